@@ -1,0 +1,51 @@
+cmake_minimum_required(VERSION 3.25)
+project(ccsynth VERSION 0.1.0 LANGUAGES C CXX)
+
+# Convex-combination controller synthesis toolkit. Each top-level folder is one library
+# target; dependencies flow one way: apps -> reports -> synthesis -> {lp, specs, lqr} -> plant_models.
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(CCS_BUILD_TESTS "Build the Catch2 test suite" ON)
+option(CCS_BUILD_BENCH "Build the Google Benchmark programs" ON)
+
+add_compile_options(-Wall -Wextra -Wpedantic)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(fmt REQUIRED)
+find_package(LAPACK REQUIRED)
+find_package(tomlplusplus REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(CLP REQUIRED IMPORTED_TARGET clp)
+find_library(SLICOT_LIBRARY NAMES slicot REQUIRED)
+# PLplot's own CMake package references Tcl/Tk files Debian ships separately; pkg-config is reliable.
+pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot)
+
+add_library(ccs_slicot INTERFACE)
+target_link_libraries(ccs_slicot INTERFACE ${SLICOT_LIBRARY} LAPACK::LAPACK)
+
+add_subdirectory(plant_models)
+add_subdirectory(lqr)
+add_subdirectory(specs)
+add_subdirectory(lp)
+add_subdirectory(synthesis)
+add_subdirectory(reports)
+add_subdirectory(apps)
+
+if(CCS_BUILD_TESTS)
+  enable_testing()
+  find_package(Catch2 2 REQUIRED)
+  add_subdirectory(tests)
+endif()
+if(CCS_BUILD_BENCH)
+  find_package(benchmark REQUIRED)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,8 @@
+# State-space models, the generalized (error) plants and the 3-PPRS machine model.
+file(GLOB ccs_plant_models_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+if(NOT ccs_plant_models_sources)
+  return()  # folder still empty while it is being written
+endif()
+add_library(ccs_plant_models STATIC ${ccs_plant_models_sources})
+target_include_directories(ccs_plant_models PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(ccs_plant_models PUBLIC Eigen3::Eigen fmt::fmt PRIVATE ccs_slicot)

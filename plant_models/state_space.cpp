@@ -1,0 +1,138 @@
+#include "plant_models/state_space.h"
+
+#include <fmt/format.h>
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <vector>
+
+#include "plant_models/errors.h"
+
+extern "C" {
+// SLICOT TB01PD: minimal, controllable or observable block Hessenberg realization.
+void tb01pd_(const char* job, const char* equil, const int* n, const int* m, const int* p, double* a,
+             const int* lda, double* b, const int* ldb, double* c, const int* ldc, int* nr,
+             const double* tol, int* iwork, double* dwork, const int* ldwork, int* info,
+             std::size_t job_len, std::size_t equil_len);
+}
+
+namespace ccs {
+
+StateSpace StateSpace::gain(const Eigen::MatrixXd& D) {
+  return StateSpace{Eigen::MatrixXd(0, 0), Eigen::MatrixXd(0, D.cols()),
+                    Eigen::MatrixXd(D.rows(), 0), D};
+}
+
+void StateSpace::validate(const std::string& what) const {
+  const auto n = A.rows();
+  auto shape = [](const Eigen::MatrixXd& m) { return fmt::format("{} x {}", m.rows(), m.cols()); };
+  if (A.cols() != n) throw InputError(fmt::format("{}: A must be square but is {}", what, shape(A)));
+  if (B.rows() != n)
+    throw InputError(fmt::format("{}: B has {} rows but A is {}", what, B.rows(), shape(A)));
+  if (C.cols() != n)
+    throw InputError(fmt::format("{}: C has {} columns but A is {}", what, C.cols(), shape(A)));
+  if (D.rows() != C.rows() || D.cols() != B.cols())
+    throw InputError(fmt::format("{}: D must be {} x {} (rows of C x columns of B) but is {}", what,
+                                 C.rows(), B.cols(), shape(D)));
+  for (const auto* m : {&A, &B, &C, &D})
+    if (!m->allFinite()) throw InputError(fmt::format("{}: matrices hold NaN or inf", what));
+}
+
+Eigen::VectorXcd poles(const StateSpace& sys) {
+  if (sys.is_static()) return Eigen::VectorXcd(0);
+  Eigen::EigenSolver<Eigen::MatrixXd> es(sys.A, /*computeEigenvectors=*/false);
+  if (es.info() != Eigen::Success) throw NumericalError("poles: eigenvalue iteration did not converge");
+  return es.eigenvalues();
+}
+
+double max_real_pole(const StateSpace& sys) {
+  if (sys.is_static()) return -std::numeric_limits<double>::infinity();
+  return poles(sys).real().maxCoeff();
+}
+
+Eigen::MatrixXd dc_gain(const StateSpace& sys) {
+  if (sys.is_static()) return sys.D;
+  Eigen::FullPivLU<Eigen::MatrixXd> lu(sys.A);
+  if (!lu.isInvertible())
+    throw NumericalError("dc_gain: A is singular (a pole at s = 0); the DC gain is infinite");
+  return sys.D - sys.C * lu.solve(sys.B);
+}
+
+Eigen::MatrixXcd freq_response(const StateSpace& sys, double w) {
+  if (sys.is_static()) return sys.D.cast<std::complex<double>>();
+  const auto n = sys.n_states();
+  Eigen::MatrixXcd M = std::complex<double>(0.0, w) * Eigen::MatrixXcd::Identity(n, n) -
+                       sys.A.cast<std::complex<double>>();
+  return sys.C.cast<std::complex<double>>() *
+             Eigen::PartialPivLU<Eigen::MatrixXcd>(M).solve(sys.B.cast<std::complex<double>>()) +
+         sys.D.cast<std::complex<double>>();
+}
+
+StateSpace series(const StateSpace& g1, const StateSpace& g2) {
+  if (g2.n_inputs() != g1.n_outputs())
+    throw InputError(fmt::format("series: g1 has {} outputs but g2 has {} inputs", g1.n_outputs(),
+                                 g2.n_inputs()));
+  const auto n1 = g1.n_states(), n2 = g2.n_states();
+  StateSpace s;
+  s.A = Eigen::MatrixXd::Zero(n1 + n2, n1 + n2);
+  s.A.topLeftCorner(n1, n1) = g1.A;
+  s.A.bottomLeftCorner(n2, n1) = g2.B * g1.C;
+  s.A.bottomRightCorner(n2, n2) = g2.A;
+  s.B.resize(n1 + n2, g1.n_inputs());
+  s.B << g1.B, g2.B * g1.D;
+  s.C.resize(g2.n_outputs(), n1 + n2);
+  s.C << g2.D * g1.C, g2.C;
+  s.D = g2.D * g1.D;
+  return s;
+}
+
+StateSpace parallel(const StateSpace& g1, const StateSpace& g2, double a, double b) {
+  if (g1.n_inputs() != g2.n_inputs() || g1.n_outputs() != g2.n_outputs())
+    throw InputError(fmt::format("parallel: sizes differ ({} x {} versus {} x {})", g1.n_outputs(),
+                                 g1.n_inputs(), g2.n_outputs(), g2.n_inputs()));
+  const auto n1 = g1.n_states(), n2 = g2.n_states();
+  StateSpace s;
+  s.A = Eigen::MatrixXd::Zero(n1 + n2, n1 + n2);
+  s.A.topLeftCorner(n1, n1) = g1.A;
+  s.A.bottomRightCorner(n2, n2) = g2.A;
+  s.B.resize(n1 + n2, g1.n_inputs());
+  s.B << g1.B, g2.B;
+  s.C.resize(g1.n_outputs(), n1 + n2);
+  s.C << a * g1.C, b * g2.C;
+  s.D = a * g1.D + b * g2.D;
+  return s;
+}
+
+StateSpace minimal_realization(const StateSpace& sys, double tol) {
+  sys.validate("minimal_realization");
+  const int n = static_cast<int>(sys.n_states());
+  if (n == 0) return sys;
+  const int m = static_cast<int>(sys.n_inputs());
+  const int p = static_cast<int>(sys.n_outputs());
+  const int mp = std::max({m, p, 1});
+  // TB01PD works in place and needs B as n x max(m,p) and C as max(m,p) x n (dual system).
+  Eigen::MatrixXd A = sys.A;
+  Eigen::MatrixXd B = Eigen::MatrixXd::Zero(n, mp);
+  B.leftCols(m) = sys.B;
+  Eigen::MatrixXd C = Eigen::MatrixXd::Zero(mp, n);
+  C.topRows(p) = sys.C;
+  const int lda = std::max(1, n), ldb = std::max(1, n), ldc = mp;
+  const int ldwork = std::max(1, n + std::max({n, 3 * m, 3 * p})) * 4;
+  std::vector<int> iwork(static_cast<std::size_t>(n + mp));
+  std::vector<double> dwork(static_cast<std::size_t>(ldwork));
+  int nr = 0, info = 0;
+  tb01pd_("M", "S", &n, &m, &p, A.data(), &lda, B.data(), &ldb, C.data(), &ldc, &nr, &tol,
+          iwork.data(), dwork.data(), &ldwork, &info, 1, 1);
+  if (info != 0) throw NumericalError(fmt::format("minimal_realization: SLICOT TB01PD info = {}", info));
+  StateSpace r;
+  r.A = A.topLeftCorner(nr, nr);
+  r.B = B.topLeftCorner(nr, m);
+  r.C = C.topLeftCorner(p, nr);
+  r.D = sys.D;
+  return r;
+}
+
+}  // namespace ccs

@@ -1,0 +1,53 @@
+#pragma once
+// Continuous-time LTI systems in state-space form, x_dot = A x + B u, y = C x + D u.
+// Sizes are run-time (Eigen::MatrixXd): n_x states, n_u inputs, n_y outputs. A static gain
+// is a StateSpace with n_x = 0 and D = the gain. Units are those of the signals.
+
+#include <Eigen/Core>
+#include <string>
+
+namespace ccs {
+
+struct StateSpace {
+  Eigen::MatrixXd A;  // n_x x n_x
+  Eigen::MatrixXd B;  // n_x x n_u
+  Eigen::MatrixXd C;  // n_y x n_x
+  Eigen::MatrixXd D;  // n_y x n_u
+
+  [[nodiscard]] Eigen::Index n_states() const { return A.rows(); }
+  [[nodiscard]] Eigen::Index n_inputs() const { return D.cols(); }
+  [[nodiscard]] Eigen::Index n_outputs() const { return D.rows(); }
+  [[nodiscard]] bool is_static() const { return A.rows() == 0; }
+
+  /// A static gain y = D u.
+  [[nodiscard]] static StateSpace gain(const Eigen::MatrixXd& D);
+
+  /// Throws InputError naming `what` if the four matrices do not fit together or hold
+  /// NaN/inf, e.g. "plant: B has 3 rows but A is 4 x 4".
+  void validate(const std::string& what) const;
+};
+
+/// Eigenvalues of A (the poles before any cancellation).
+[[nodiscard]] Eigen::VectorXcd poles(const StateSpace& sys);
+
+/// Largest real part of the poles; -inf for a static system.
+[[nodiscard]] double max_real_pole(const StateSpace& sys);
+
+/// DC gain D - C A^-1 B. Throws NumericalError if A is singular (pole at the origin).
+[[nodiscard]] Eigen::MatrixXd dc_gain(const StateSpace& sys);
+
+/// Frequency response C (jw I - A)^-1 B + D at w rad/s.
+[[nodiscard]] Eigen::MatrixXcd freq_response(const StateSpace& sys, double w);
+
+/// Series connection: y = g2(g1(u)).
+[[nodiscard]] StateSpace series(const StateSpace& g1, const StateSpace& g2);
+
+/// Sum y = a g1(u) + b g2(u) (block-diagonal states). Inputs and outputs must match.
+[[nodiscard]] StateSpace parallel(const StateSpace& g1, const StateSpace& g2, double a = 1.0,
+                                  double b = 1.0);
+
+/// Minimal realization: removes uncontrollable and unobservable states (SLICOT TB01PD,
+/// staircase form with balancing) with relative tolerance `tol` (0 = SLICOT default).
+[[nodiscard]] StateSpace minimal_realization(const StateSpace& sys, double tol = 0.0);
+
+}  // namespace ccs

@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Installs every Debian 12 package the project builds, tests and benchmarks with.
+# Needs root (or sudo). Safe to re-run: apt skips what is already installed.
+set -euo pipefail
+packages=(
+  build-essential cmake ninja-build pkg-config
+  libeigen3-dev libfmt-dev
+  liblapack-dev libblas-dev libslicot-dev gfortran
+  coinor-libclp-dev
+  libtomlplusplus-dev libcli11-dev nlohmann-json3-dev
+  libplplot-dev
+  catch2 libbenchmark-dev
+)
+if [ "$(id -u)" -ne 0 ]; then SUDO=sudo; else SUDO=; fi
+export DEBIAN_FRONTEND=noninteractive
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ "${#missing[@]}" -gt 0 ]; then
+  $SUDO apt-get update -qq
+  $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi

@@ -1,0 +1,8 @@
+# Spec-file schema and loading, and the convex closed-loop measures.
+file(GLOB ccs_specs_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+if(NOT ccs_specs_sources)
+  return()  # folder still empty while it is being written
+endif()
+add_library(ccs_specs STATIC ${ccs_specs_sources})
+target_include_directories(ccs_specs PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(ccs_specs PUBLIC ccs_plant_models tomlplusplus::tomlplusplus PRIVATE ccs_slicot LAPACK::LAPACK)

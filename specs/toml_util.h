@@ -1,0 +1,73 @@
+#pragma once
+// Reading typed values out of a parsed TOML document with errors that a user can act on:
+// every error names the file, the line:column and the full key path, e.g.
+//   examples/mmt.toml:12:7: specs[2].max: expected a finite number >= 0, found -1
+// Only specs/ sources include this header (toml++ is heavy to compile).
+
+#include <Eigen/Core>
+#include <initializer_list>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <toml++/toml.h>
+
+#include "plant_models/errors.h"
+
+namespace ccs::toml_util {
+
+/// Where a value sits: the file it came from and its key path ("plant.m_eff", "specs[2].max").
+struct Where {
+  std::string file;
+  std::string key_path;
+  [[nodiscard]] Where child(std::string_view key) const;
+  [[nodiscard]] Where index(std::size_t i) const;
+};
+
+/// Throws InputError "file:line:col: key.path: message" (line:col from `node` if it has one).
+[[noreturn]] void fail(const toml::node* node, const Where& where, const std::string& message);
+
+/// Throws InputError naming the first key of `table` that is not in `allowed`, with the
+/// closest allowed key as a suggestion ("did you mean 'max'?").
+void check_known_keys(const toml::table& table, const Where& where,
+                      std::initializer_list<std::string_view> allowed);
+
+/// The table `key` of `parent`; throws if it is missing (when `required`) or not a table.
+/// Returns nullptr when optional and absent.
+const toml::table* get_table(const toml::table& parent, std::string_view key, const Where& where,
+                             bool required);
+
+/// A required (or defaulted) finite floating-point value; integers are accepted.
+/// `min_value` is an inclusive lower bound checked with a message naming the key.
+double get_double(const toml::table& parent, std::string_view key, const Where& where);
+double get_double_or(const toml::table& parent, std::string_view key, const Where& where,
+                     double fallback);
+double get_positive(const toml::table& parent, std::string_view key, const Where& where);
+double get_positive_or(const toml::table& parent, std::string_view key, const Where& where,
+                       double fallback);
+double get_nonnegative(const toml::table& parent, std::string_view key, const Where& where);
+
+std::string get_string(const toml::table& parent, std::string_view key, const Where& where);
+std::string get_string_or(const toml::table& parent, std::string_view key, const Where& where,
+                          std::string fallback);
+bool get_bool_or(const toml::table& parent, std::string_view key, const Where& where,
+                 bool fallback);
+long long get_integer_or(const toml::table& parent, std::string_view key, const Where& where,
+                         long long fallback);
+
+/// A finite number held in `node` (integer or float).
+double as_double(const toml::node& node, const Where& where);
+
+/// A list of finite numbers.
+Eigen::VectorXd as_vector(const toml::node& node, const Where& where);
+
+/// A matrix written as an array of rows of numbers, all rows of equal length. A `rows` or
+/// `cols` of -1 means "any"; otherwise the size is checked with a message like
+/// "expected a 3 x 6 matrix but found 3 x 5".
+Eigen::MatrixXd as_matrix(const toml::node& node, const Where& where, Eigen::Index rows = -1,
+                          Eigen::Index cols = -1);
+
+/// A list of strings.
+std::vector<std::string> as_string_list(const toml::node& node, const Where& where);
+
+}  // namespace ccs::toml_util

@@ -1,0 +1,27 @@
+# One Catch2 executable per source folder (tests mirror the source layout); each TEST_CASE
+# is registered with CTest so that failures are reported one property at a time.
+include(Catch)
+add_library(ccs_catch_main STATIC catch_main.cpp)
+target_link_libraries(ccs_catch_main PUBLIC Catch2::Catch2)
+
+set(ccs_test_deps_plant_models ccs_plant_models ccs_specs)
+set(ccs_test_deps_lqr ccs_lqr)
+set(ccs_test_deps_specs ccs_specs ccs_lqr)
+set(ccs_test_deps_lp ccs_lp)
+set(ccs_test_deps_synthesis ccs_synthesis)
+set(ccs_test_deps_reports ccs_reports)
+set(ccs_test_deps_apps ccs_reports)
+
+foreach(folder plant_models lqr specs lp synthesis reports apps)
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/*.cpp)
+  if(sources)
+    add_executable(test_${folder} ${sources})
+    target_link_libraries(test_${folder} PRIVATE ccs_catch_main ${ccs_test_deps_${folder}})
+    target_compile_definitions(test_${folder} PRIVATE
+      CCS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+      CCS_SYNTHESIZE_EXE="$<TARGET_FILE:synthesize>"
+      $<$<TARGET_EXISTS:pkm-model>:CCS_PKM_MODEL_EXE="$<TARGET_FILE_DIR:synthesize>/pkm-model">)
+    add_dependencies(test_${folder} synthesize)
+    catch_discover_tests(test_${folder} TEST_PREFIX "${folder}: ")
+  endif()
+endforeach()
