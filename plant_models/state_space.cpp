@@ -4,6 +4,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
+#include <unsupported/Eigen/MatrixFunctions>
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -133,6 +134,19 @@ StateSpace minimal_realization(const StateSpace& sys, double tol) {
   r.C = C.topLeftCorner(p, nr);
   r.D = sys.D;
   return r;
+}
+
+StateSpace discretize_zoh(const StateSpace& sys, double T) {
+  if (!(T > 0.0) || !std::isfinite(T))
+    throw InputError(fmt::format("discretize_zoh: sample time must be > 0 s, found {}", T));
+  if (sys.is_static()) return sys;
+  const auto n = sys.n_states(), m = sys.n_inputs();
+  Eigen::MatrixXd M = Eigen::MatrixXd::Zero(n + m, n + m);
+  M.topLeftCorner(n, n) = sys.A * T;
+  M.topRightCorner(n, m) = sys.B * T;
+  const Eigen::MatrixXd E = M.exp();  // scaling and squaring with Pade approximants
+  if (!E.allFinite()) throw NumericalError("discretize_zoh: the matrix exponential overflowed");
+  return StateSpace{E.topLeftCorner(n, n), E.topRightCorner(n, m), sys.C, sys.D};
 }
 
 }  // namespace ccs

@@ -50,4 +50,9 @@ struct StateSpace {
 /// staircase form with balancing) with relative tolerance `tol` (0 = SLICOT default).
 [[nodiscard]] StateSpace minimal_realization(const StateSpace& sys, double tol = 0.0);
 
+/// Zero-order-hold discretization with sample time T (s): x[k+1] = Ad x[k] + Bd u[k],
+/// y[k] = C x[k] + D u[k], with [Ad Bd; 0 I] = expm([A B; 0 0] T). Exact for inputs held
+/// constant over each sample. Throws InputError if T <= 0.
+[[nodiscard]] StateSpace discretize_zoh(const StateSpace& sys, double T);
+
 }  // namespace ccs

@@ -21,7 +21,9 @@ foreach(folder plant_models lqr specs lp synthesis reports apps)
       CCS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
       CCS_SYNTHESIZE_EXE="$<TARGET_FILE:synthesize>"
       $<$<TARGET_EXISTS:pkm-model>:CCS_PKM_MODEL_EXE="$<TARGET_FILE_DIR:synthesize>/pkm-model">)
-    add_dependencies(test_${folder} synthesize)
+    if(folder STREQUAL "apps")
+      add_dependencies(test_${folder} synthesize)  # end-to-end runs of the CLI
+    endif()
     catch_discover_tests(test_${folder} TEST_PREFIX "${folder}: ")
   endif()
 endforeach()

@@ -1,0 +1,95 @@
+// synthesize SPEC: from a design spec file to a verified convex-combination controller.
+//
+// Exit codes (documented in the README and --help):
+//   0  a design (K*) meets every spec, by exact evaluation
+//   1  no design meets them (the report is still written and says why)
+//   2  bad input (spec file, arguments); nothing is written
+//   3  numerical failure (a solver result failed its own check); nothing is written
+
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+
+#include <cstdio>
+#include <exception>
+#include <string>
+
+#include "plant_models/errors.h"
+#include "reports/reports.h"
+#include "specs/spec_file.h"
+#include "synthesis/design.h"
+
+extern const char* const kEmbeddedDefaultSpec;  // examples/mmt_3pprs.toml, embedded at build time
+
+namespace {
+
+constexpr int kExitMeets = 0;
+constexpr int kExitUnmet = 1;
+constexpr int kExitBadInput = 2;
+constexpr int kExitNumerical = 3;
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "synthesize: convex-combination controller synthesis (Le, Mills, Benhabib, Robotica).\n"
+      "Reads a TOML design spec, builds the generalized plant, the sample controllers, the six\n"
+      "(or any) convex closed-loop specs, solves the LP for the convex weights lambda, recovers\n"
+      "K* through the R parameterization, checks it exactly and writes report.md, design.json,\n"
+      "gains.json and gains.h.\n\n"
+      "Exit codes: 0 K* meets every spec; 1 no design meets them (report still written);\n"
+      "2 bad input (nothing written); 3 numerical failure (nothing written).",
+      "synthesize"};
+  std::string spec_path;
+  std::string out_dir;
+  bool check_only = false, quiet = false, version = false;
+  app.add_option("SPEC", spec_path,
+                 "design spec file (TOML); without it the embedded default examples/mmt_3pprs.toml");
+  app.add_option("-o,--output", out_dir, "output folder (default: [outputs].directory, else out/<design name>)");
+  app.add_flag("--check", check_only, "validate the spec file and exit (0 valid, 2 invalid)");
+  app.add_flag("--quiet", quiet, "print nothing but errors");
+  app.add_flag("--version", version, "print the version and exit");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int rc = app.exit(e);
+    return rc == 0 ? 0 : kExitBadInput;
+  }
+  if (version) {
+    std::printf("synthesize %s\n", CCS_VERSION);
+    return 0;
+  }
+  try {
+    const ccs::SpecFile spec = spec_path.empty()
+                                   ? ccs::parse_spec(kEmbeddedDefaultSpec, "examples/mmt_3pprs.toml (embedded)")
+                                   : ccs::load_spec_file(spec_path);
+    if (check_only) {
+      if (!quiet) std::printf("%s: valid spec '%s'\n", spec.path.c_str(), spec.design_name.c_str());
+      return 0;
+    }
+    const ccs::DesignResult result = ccs::run_design(spec);
+    ccs::OutputOptions options;
+    options.directory = !out_dir.empty()                  ? out_dir
+                        : !spec.output_directory.empty() ? spec.output_directory
+                                                         : "out/" + spec.design_name;
+    options.figures = spec.figures;
+    options.tool_version = CCS_VERSION;
+    std::string cmd = "synthesize";
+    for (int i = 1; i < argc; ++i) cmd += std::string(" ") + argv[i];
+    options.command_line = cmd;
+    const ccs::WrittenOutputs written = ccs::write_design_outputs(spec, result, options);
+    if (!quiet) {
+      std::printf("%s\n", result.verdict.c_str());
+      std::printf("report: %s/report.md\n", written.directory.c_str());
+    }
+    return result.meets_all ? kExitMeets : kExitUnmet;
+  } catch (const ccs::InputError& e) {
+    std::fprintf(stderr, "synthesize: error: %s\n", e.what());
+    return kExitBadInput;
+  } catch (const ccs::NumericalError& e) {
+    std::fprintf(stderr, "synthesize: numerical failure: %s\n", e.what());
+    return kExitNumerical;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "synthesize: numerical failure (unexpected): %s\n", e.what());
+    return kExitNumerical;
+  }
+}

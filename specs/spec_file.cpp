@@ -1,0 +1,329 @@
+#include "specs/spec_file.h"
+
+#include <fmt/format.h>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+#include <fstream>
+#include <set>
+#include <sstream>
+
+#include "plant_models/errors.h"
+#include "specs/toml_util.h"
+
+namespace ccs {
+
+using toml_util::Where;
+
+const char* to_string(ControllerKind k) {
+  switch (k) {
+    case ControllerKind::kGain: return "gain";
+    case ControllerKind::kLqr: return "lqr";
+    case ControllerKind::kStateSpace: return "state_space";
+  }
+  return "?";
+}
+
+const char* to_string(MeasureKind k) {
+  switch (k) {
+    case MeasureKind::kH2: return "h2";
+    case MeasureKind::kHinf: return "hinf";
+    case MeasureKind::kStepPeak: return "step_peak";
+    case MeasureKind::kPeakToPeak: return "peak_to_peak";
+    case MeasureKind::kRobust: return "robust";
+  }
+  return "?";
+}
+
+namespace {
+
+const toml::node& require_node(const toml::table& t, std::string_view key, const Where& w) {
+  const toml::node* n = t.get(key);
+  if (!n) toml_util::fail(&t, w.child(key), "required key is missing");
+  return *n;
+}
+
+void parse_design(const toml::table& root, const Where& w, SpecFile& s) {
+  const toml::table* d = toml_util::get_table(root, "design", w, true);
+  const Where dw = w.child("design");
+  toml_util::check_known_keys(*d, dw, {"name", "servo_rate_hz", "description"});
+  s.design_name = toml_util::get_string(*d, "name", dw);
+  if (s.design_name.empty() || s.design_name.find_first_of("/\\") != std::string::npos)
+    toml_util::fail(d->get("name"), dw.child("name"),
+                    "must be a non-empty name without slashes (it names the output folder)");
+  s.servo_rate_hz = toml_util::get_positive(*d, "servo_rate_hz", dw);
+  s.description = toml_util::get_string_or(*d, "description", dw, "");
+}
+
+std::vector<std::string> names_of(const toml::table& t, std::string_view key, const Where& w) {
+  return toml_util::as_string_list(require_node(t, key, w), w.child(key));
+}
+
+void parse_plant(const toml::table& root, const Where& w, SpecFile& s) {
+  const toml::table* p = toml_util::get_table(root, "plant", w, true);
+  const Where pw = w.child("plant");
+  const std::string kind = toml_util::get_string(*p, "kind", pw);
+  if (kind == "frenet_error") {
+    toml_util::check_known_keys(*p, pw, {"kind", "m_eff", "noise_eps", "noise_eps_dot"});
+    s.frenet.m_eff = toml_util::get_positive(*p, "m_eff", pw);
+    s.frenet.noise_eps = p->get("noise_eps") ? toml_util::get_nonnegative(*p, "noise_eps", pw) : 0.0;
+    s.frenet.noise_eps_dot =
+        p->get("noise_eps_dot") ? toml_util::get_nonnegative(*p, "noise_eps_dot", pw) : 0.0;
+    s.plant = frenet_error_plant(s.frenet);
+    return;
+  }
+  if (kind != "state_space")
+    toml_util::fail(p->get("kind"), pw.child("kind"),
+                    fmt::format("unknown plant kind '{}' (known: frenet_error, state_space)", kind));
+  toml_util::check_known_keys(*p, pw, {"kind", "A", "B_w", "B_u", "C_z", "D_zw", "D_zu", "C_y", "D_yw",
+                                       "D_yu", "w", "u", "z", "y", "z_units"});
+  GeneralizedPlant& g = s.plant;
+  g.kind = "state_space";
+  g.w_names = names_of(*p, "w", pw);
+  g.u_names = names_of(*p, "u", pw);
+  g.z_names = names_of(*p, "z", pw);
+  g.y_names = names_of(*p, "y", pw);
+  const auto nw = static_cast<Eigen::Index>(g.w_names.size());
+  const auto nu = static_cast<Eigen::Index>(g.u_names.size());
+  const auto nz = static_cast<Eigen::Index>(g.z_names.size());
+  const auto ny = static_cast<Eigen::Index>(g.y_names.size());
+  g.A = toml_util::as_matrix(require_node(*p, "A", pw), pw.child("A"));
+  const auto nx = g.A.rows();
+  if (g.A.cols() != nx)
+    toml_util::fail(p->get("A"), pw.child("A"),
+                    fmt::format("A must be square but is {} x {}", g.A.rows(), g.A.cols()));
+  auto block = [&](const char* key, Eigen::Index r, Eigen::Index c, bool required) {
+    const toml::node* n = p->get(key);
+    if (!n) {
+      if (required) toml_util::fail(p, pw.child(key), "required key is missing");
+      return Eigen::MatrixXd::Zero(r, c).eval();
+    }
+    return toml_util::as_matrix(*n, pw.child(key), r, c);
+  };
+  g.B_w = block("B_w", nx, nw, true);
+  g.B_u = block("B_u", nx, nu, true);
+  g.C_z = block("C_z", nz, nx, true);
+  g.D_zw = block("D_zw", nz, nw, false);
+  g.D_zu = block("D_zu", nz, nu, false);
+  g.C_y = block("C_y", ny, nx, true);
+  g.D_yw = block("D_yw", ny, nw, false);
+  g.D_yu = block("D_yu", ny, nu, false);
+  if (p->get("z_units")) g.z_units = names_of(*p, "z_units", pw);
+  try {
+    g.validate();
+  } catch (const InputError& e) {
+    toml_util::fail(p, pw, e.what());
+  }
+}
+
+Eigen::MatrixXd weight(const toml::node& n, const Where& w, Eigen::Index size, const char* what) {
+  Eigen::MatrixXd m;
+  const toml::array* arr = n.as_array();
+  if (arr && !arr->empty() && arr->get(0)->is_number()) {
+    const Eigen::VectorXd d = toml_util::as_vector(n, w);
+    if (d.size() != size)
+      toml_util::fail(&n, w, fmt::format("expected {} diagonal entries of {} but found {}", size, what, d.size()));
+    m = d.asDiagonal();
+  } else {
+    m = toml_util::as_matrix(n, w, size, size);
+  }
+  if (!m.isApprox(m.transpose(), 1e-12) && (m - m.transpose()).norm() > 0.0)
+    toml_util::fail(&n, w, fmt::format("{} must be symmetric", what));
+  return 0.5 * (m + m.transpose());
+}
+
+void parse_controllers(const toml::table& root, const Where& w, SpecFile& s) {
+  const toml::node* node = root.get("controllers");
+  const Where cw = w.child("controllers");
+  if (!node) toml_util::fail(&root, cw, "at least one [[controllers]] entry is required");
+  const toml::array* arr = node->as_array();
+  if (!arr || arr->empty() || !arr->is_array_of_tables())
+    toml_util::fail(node, cw, "expected one or more [[controllers]] tables");
+  std::set<std::string> names;
+  const GeneralizedPlant& g = s.plant;
+  for (std::size_t i = 0; i < arr->size(); ++i) {
+    const toml::table& t = *arr->get(i)->as_table();
+    const Where iw = cw.index(i);
+    toml_util::check_known_keys(t, iw, {"name", "gain", "lqr", "state_space"});
+    ControllerSpec c;
+    c.key_path = iw.key_path;
+    c.name = toml_util::get_string(t, "name", iw);
+    if (c.name.empty()) toml_util::fail(t.get("name"), iw.child("name"), "must not be empty");
+    if (!names.insert(c.name).second)
+      toml_util::fail(t.get("name"), iw.child("name"), fmt::format("controller name '{}' is used twice", c.name));
+    const int given = (t.get("gain") ? 1 : 0) + (t.get("lqr") ? 1 : 0) + (t.get("state_space") ? 1 : 0);
+    if (given != 1)
+      toml_util::fail(&t, iw, "give exactly one of 'gain', 'lqr' or 'state_space'");
+    if (const toml::node* gn = t.get("gain")) {
+      c.kind = ControllerKind::kGain;
+      c.gain = toml_util::as_matrix(*gn, iw.child("gain"), g.n_u(), g.n_y());
+    } else if (t.get("lqr")) {
+      c.kind = ControllerKind::kLqr;
+      const toml::table* l = toml_util::get_table(t, "lqr", iw, true);
+      const Where lw = iw.child("lqr");
+      toml_util::check_known_keys(*l, lw, {"q", "r"});
+      c.q = weight(require_node(*l, "q", lw), lw.child("q"), g.n_x(), "Q");
+      c.r = weight(require_node(*l, "r", lw), lw.child("r"), g.n_u(), "R");
+      Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eq(c.q);
+      if (eq.eigenvalues().minCoeff() < -1e-12 * std::max(1.0, eq.eigenvalues().cwiseAbs().maxCoeff()))
+        toml_util::fail(l->get("q"), lw.child("q"),
+                        fmt::format("Q must be positive semidefinite (smallest eigenvalue {:.6g})",
+                                    eq.eigenvalues().minCoeff()));
+      Eigen::LLT<Eigen::MatrixXd> llt(c.r);
+      if (llt.info() != Eigen::Success)
+        toml_util::fail(l->get("r"), lw.child("r"), "R must be positive definite");
+      Eigen::FullPivLU<Eigen::MatrixXd> cy(g.C_y);
+      if (g.C_y.rows() != g.C_y.cols() || !cy.isInvertible() || !g.D_yu.isZero(0.0))
+        toml_util::fail(l, lw,
+                        "an LQR sample needs full-state measurement: C_y square and invertible, D_yu = 0");
+    } else {
+      c.kind = ControllerKind::kStateSpace;
+      const toml::table* ss = toml_util::get_table(t, "state_space", iw, true);
+      const Where sw = iw.child("state_space");
+      toml_util::check_known_keys(*ss, sw, {"A", "B", "C", "D"});
+      c.dynamic.A = toml_util::as_matrix(require_node(*ss, "A", sw), sw.child("A"));
+      const auto nk = c.dynamic.A.rows();
+      if (c.dynamic.A.cols() != nk)
+        toml_util::fail(ss->get("A"), sw.child("A"), "A must be square");
+      c.dynamic.B = toml_util::as_matrix(require_node(*ss, "B", sw), sw.child("B"), nk, g.n_y());
+      c.dynamic.C = toml_util::as_matrix(require_node(*ss, "C", sw), sw.child("C"), g.n_u(), nk);
+      c.dynamic.D = ss->get("D") ? toml_util::as_matrix(*ss->get("D"), sw.child("D"), g.n_u(), g.n_y())
+                                 : Eigen::MatrixXd::Zero(g.n_u(), g.n_y());
+    }
+    s.controllers.push_back(std::move(c));
+  }
+}
+
+std::vector<int> channels(const toml::table& t, std::string_view key, const Where& w,
+                          const std::vector<std::string>& known, const char* what,
+                          std::vector<std::string>& names_out) {
+  const toml::node& n = require_node(t, key, w);
+  names_out = toml_util::as_string_list(n, w.child(key));
+  if (names_out.empty()) toml_util::fail(&n, w.child(key), "must list at least one channel");
+  std::vector<int> idx;
+  std::set<std::string> seen;
+  for (std::size_t i = 0; i < names_out.size(); ++i) {
+    const int k = channel_index(known, names_out[i]);
+    if (k < 0) {
+      std::string list;
+      for (const auto& s : known) list += (list.empty() ? "" : ", ") + s;
+      toml_util::fail(n.as_array()->get(i), w.child(key).index(i),
+                      fmt::format("unknown {} channel '{}' (the plant has: {})", what, names_out[i], list));
+    }
+    if (!seen.insert(names_out[i]).second)
+      toml_util::fail(n.as_array()->get(i), w.child(key).index(i),
+                      fmt::format("channel '{}' is listed twice", names_out[i]));
+    idx.push_back(k);
+  }
+  return idx;
+}
+
+void parse_specs(const toml::table& root, const Where& w, SpecFile& s) {
+  const toml::node* node = root.get("specs");
+  const Where sw = w.child("specs");
+  if (!node) toml_util::fail(&root, sw, "at least one [[specs]] entry is required");
+  const toml::array* arr = node->as_array();
+  if (!arr || arr->empty() || !arr->is_array_of_tables())
+    toml_util::fail(node, sw, "expected one or more [[specs]] tables");
+  std::set<std::string> names;
+  const GeneralizedPlant& g = s.plant;
+  for (std::size_t i = 0; i < arr->size(); ++i) {
+    const toml::table& t = *arr->get(i)->as_table();
+    const Where iw = sw.index(i);
+    MeasureSpec m;
+    m.key_path = iw.key_path;
+    m.name = toml_util::get_string(t, "name", iw);
+    if (m.name.empty()) toml_util::fail(t.get("name"), iw.child("name"), "must not be empty");
+    if (!names.insert(m.name).second)
+      toml_util::fail(t.get("name"), iw.child("name"), fmt::format("spec name '{}' is used twice", m.name));
+    const std::string measure = toml_util::get_string(t, "measure", iw);
+    if (measure == "h2") m.measure = MeasureKind::kH2;
+    else if (measure == "hinf") m.measure = MeasureKind::kHinf;
+    else if (measure == "step_peak") m.measure = MeasureKind::kStepPeak;
+    else if (measure == "peak_to_peak") m.measure = MeasureKind::kPeakToPeak;
+    else if (measure == "robust") m.measure = MeasureKind::kRobust;
+    else
+      toml_util::fail(t.get("measure"), iw.child("measure"),
+                      fmt::format("unknown measure '{}' (known: h2, hinf, step_peak, peak_to_peak, robust)", measure));
+    if (m.measure == MeasureKind::kRobust) {
+      toml_util::check_known_keys(t, iw, {"name", "measure", "inputs", "effort_outputs", "error_outputs",
+                                          "delta_D", "delta_x", "max", "unit"});
+      m.effort_outputs = channels(t, "effort_outputs", iw, g.z_names, "z", m.effort_output_names);
+      m.error_outputs = channels(t, "error_outputs", iw, g.z_names, "z", m.error_output_names);
+      m.delta_D = toml_util::get_nonnegative(t, "delta_D", iw);
+      m.delta_x = toml_util::get_nonnegative(t, "delta_x", iw);
+    } else {
+      toml_util::check_known_keys(t, iw, {"name", "measure", "inputs", "outputs", "max", "unit", "input_scale"});
+      m.outputs = channels(t, "outputs", iw, g.z_names, "z", m.output_names);
+    }
+    m.inputs = channels(t, "inputs", iw, g.w_names, "w", m.input_names);
+    m.max = toml_util::get_nonnegative(t, "max", iw);
+    if (m.max == 0.0)
+      toml_util::fail(t.get("max"), iw.child("max"), "must be > 0 (specs are normalized by their threshold)");
+    m.unit = toml_util::get_string_or(t, "unit", iw, "");
+    if (const toml::node* sc = t.get("input_scale")) {
+      if (m.measure != MeasureKind::kStepPeak)
+        toml_util::fail(sc, iw.child("input_scale"), "only the step_peak measure takes input_scale");
+      m.input_scale = toml_util::as_vector(*sc, iw.child("input_scale"));
+      if (m.input_scale.size() != static_cast<Eigen::Index>(m.inputs.size()))
+        toml_util::fail(sc, iw.child("input_scale"),
+                        fmt::format("expected {} entries (one per input) but found {}", m.inputs.size(),
+                                    m.input_scale.size()));
+    } else {
+      m.input_scale = Eigen::VectorXd::Ones(static_cast<Eigen::Index>(m.inputs.size()));
+    }
+    s.specs.push_back(std::move(m));
+  }
+}
+
+}  // namespace
+
+SpecFile parse_spec(const std::string& text, const std::string& path) {
+  toml::table root;
+  try {
+    root = toml::parse(text, path);
+  } catch (const toml::parse_error& e) {
+    throw InputError(fmt::format("{}:{}:{}: TOML syntax error: {}", path, e.source().begin.line,
+                                 e.source().begin.column, e.description()));
+  }
+  const Where w{path, ""};
+  toml_util::check_known_keys(root, w, {"design", "plant", "controllers", "specs", "lp", "outputs", "machine"});
+  SpecFile s;
+  s.path = path;
+  s.text = text;
+  parse_design(root, w, s);
+  parse_plant(root, w, s);
+  parse_controllers(root, w, s);
+  parse_specs(root, w, s);
+  if (const toml::table* lp = toml_util::get_table(root, "lp", w, false)) {
+    const Where lw = w.child("lp");
+    toml_util::check_known_keys(*lp, lw, {"objective"});
+    const std::string obj = toml_util::get_string_or(*lp, "objective", lw, "max_margin");
+    if (obj == "max_margin") s.objective = LpObjectiveName::kMaxMargin;
+    else if (obj == "feasibility") s.objective = LpObjectiveName::kFeasibility;
+    else
+      toml_util::fail(lp->get("objective"), lw.child("objective"),
+                      fmt::format("unknown objective '{}' (known: max_margin, feasibility)", obj));
+  }
+  if (const toml::table* out = toml_util::get_table(root, "outputs", w, false)) {
+    const Where ow = w.child("outputs");
+    toml_util::check_known_keys(*out, ow, {"directory", "figures"});
+    s.output_directory = toml_util::get_string_or(*out, "directory", ow, "");
+    s.figures = toml_util::get_bool_or(*out, "figures", ow, true);
+  }
+  if (toml_util::get_table(root, "machine", w, false)) {
+    s.has_machine = true;  // validated by the machine model's loader (specs/machine_table.h)
+  }
+  return s;
+}
+
+SpecFile load_spec_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(fmt::format("{}: cannot open the spec file", path));
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return parse_spec(ss.str(), path);
+}
+
+}  // namespace ccs

@@ -1,0 +1,89 @@
+#pragma once
+// The design spec file (TOML): schema and loading. Every value is checked when it is read;
+// an error is an InputError "file:line:col: key.path: message". The schema, section by
+// section (see examples/ for complete files):
+//
+//   [design]      name, servo_rate_hz (> 0), description (optional)
+//   [plant]       kind = "frenet_error" (m_eff kg, noise_eps m, noise_eps_dot m/s)
+//                 or "state_space" (A, B_w, B_u, C_z, D_zw, D_zu, C_y, D_yw, D_yu matrices as lists
+//                 of rows; w, u, z, y channel-name lists; z_units optional; D_* default to 0)
+//   [[controllers]] name and exactly one of
+//                 gain = [[...]]                       (static u = K y, n_u x n_y)
+//                 lqr = { q = ..., r = ... }           (diagonal as a list or full as rows;
+//                                                      needs C_y invertible and D_yu = 0)
+//                 state_space = { A, B, C, D }         (dynamic u = K y)
+//   [[specs]]     name, measure ("h2" | "hinf" | "step_peak" | "peak_to_peak" | "robust"),
+//                 inputs (w names), outputs (z names), max (>= 0 threshold, the paper's alpha_k),
+//                 unit (optional), input_scale (step_peak only), and for robust:
+//                 effort_outputs, error_outputs, delta_D, delta_x (instead of outputs)
+//   [lp]          objective = "max_margin" (default) | "feasibility"
+//   [outputs]     directory (default "out/<design name>"), figures (default true)
+//   [machine]     optional: the 3-PPRS machine parameters (see specs/machine_table.h)
+
+#include <Eigen/Core>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "plant_models/generalized_plant.h"
+#include "plant_models/state_space.h"
+
+namespace ccs {
+
+enum class ControllerKind { kGain, kLqr, kStateSpace };
+enum class MeasureKind { kH2, kHinf, kStepPeak, kPeakToPeak, kRobust };
+enum class LpObjectiveName { kFeasibility, kMaxMargin };
+
+[[nodiscard]] const char* to_string(ControllerKind k);
+[[nodiscard]] const char* to_string(MeasureKind k);
+
+struct ControllerSpec {
+  std::string name;
+  std::string key_path;          // "controllers[2]", for messages
+  ControllerKind kind;
+  Eigen::MatrixXd gain;          // kGain: n_u x n_y
+  Eigen::MatrixXd q, r;          // kLqr: n_x x n_x and n_u x n_u (symmetric; r positive definite)
+  StateSpace dynamic;            // kStateSpace
+};
+
+struct MeasureSpec {
+  std::string name;
+  std::string key_path;          // "specs[3]"
+  MeasureKind measure;
+  std::vector<int> inputs;       // indices into plant.w_names
+  std::vector<int> outputs;      // indices into plant.z_names (not used by robust)
+  std::vector<std::string> input_names, output_names;
+  double max = 0.0;              // alpha_k, threshold; the spec is met when value <= max
+  std::string unit;
+  Eigen::VectorXd input_scale;   // step_peak: step amplitude per input (default ones)
+  // robust: phi = delta_D ||T_(effort <- w)||_inf + delta_x ||T_(error <- w)||_inf
+  std::vector<int> effort_outputs, error_outputs;
+  std::vector<std::string> effort_output_names, error_output_names;
+  double delta_D = 0.0, delta_x = 0.0;
+};
+
+struct SpecFile {
+  std::string path;              // as given on the command line
+  std::string text;              // the file's bytes (for hashing and the report)
+  std::string design_name;
+  std::string description;
+  double servo_rate_hz = 0.0;    // Hz
+  GeneralizedPlant plant;
+  FrenetErrorParams frenet;      // when plant.kind == "frenet_error"
+  std::vector<ControllerSpec> controllers;
+  std::vector<MeasureSpec> specs;
+  LpObjectiveName objective = LpObjectiveName::kMaxMargin;
+  std::string output_directory;  // "" = not set in the file
+  bool figures = true;
+  bool has_machine = false;      // a [machine] table was given and validated
+};
+
+/// Reads and validates a spec file. Throws InputError (file:line:col: key: message) for
+/// syntax errors, unknown keys, wrong types, missing keys, NaN/inf, wrong matrix sizes,
+/// unknown channel names, negative thresholds, duplicated names, R not positive definite.
+[[nodiscard]] SpecFile load_spec_file(const std::string& path);
+
+/// The same from text already in memory; `path` is used in messages only.
+[[nodiscard]] SpecFile parse_spec(const std::string& text, const std::string& path);
+
+}  // namespace ccs

@@ -1,0 +1,86 @@
+#pragma once
+// The convex-combination design pipeline (paper Sec. 3.3, Eqs. 44-53):
+//   1. the generalized plant P from the spec (Eq. 46);
+//   2. sample controllers K_j (given gains, dynamic controllers, or LQR from weights);
+//   3. closed loops H_j (Eq. 47) and the spec values phi_kj = phi_k(H_j) (Eq. 50);
+//   4. the LP for lambda (Eqs. 49-51);
+//   5. R_j = K_j (I - P_yu K_j)^-1 (Eq. 48), R* = sum lambda_j R_j (Eq. 52),
+//      K* = (I + R* P_yu)^-1 R* (Eq. 53), reduced to a minimal realization;
+//   6. the exact check: (P, K*) internally stable, H(P, K*) = sum lambda_j H_j, and every spec
+//      evaluated exactly on H* (the verdict uses these exact values, not the LP bound).
+
+#include <Eigen/Core>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "lp/lambda_lp.h"
+#include "plant_models/generalized_plant.h"
+#include "plant_models/state_space.h"
+#include "specs/spec_file.h"
+
+namespace ccs {
+
+struct SampleResult {
+  std::string name;
+  ControllerKind kind;
+  StateSpace K;                    // u = K y (static: n_x = 0, D = gain)
+  ClosedLoop loop;                 // H_j and its stability
+  bool usable = false;             // internally stable, so its specs are finite
+  std::string message;             // why not usable
+  double care_residual = 0.0;      // LQR samples: relative CARE residual
+  std::vector<double> values;      // phi_k(H_j), one per spec (inf when not usable)
+  std::vector<bool> meets;         // values[k] <= specs[k].max
+};
+
+struct CombinedResult {
+  Eigen::VectorXd lambda;          // convex weights, one per sample
+  std::vector<double> bound;       // sum_j lambda_j phi_kj (the LP bound, Eq. 44)
+  std::vector<double> exact;       // phi_k(H*) evaluated on the closed loop with K*
+  std::vector<bool> meets;         // exact[k] <= max_k
+  bool meets_all = false;
+  StateSpace K_star;               // minimal realization of K* (continuous time)
+  Eigen::Index order_before_reduction = 0;
+  bool is_static = false;          // K* reduced to a static gain (order 0)
+  Eigen::VectorXcd poles;          // poles of K*
+  std::optional<Eigen::MatrixXd> dc_gain;  // absent when K* has a pole at s = 0
+  ClosedLoop loop;                 // (P, K*)
+  double combination_error = 0.0;  // ||H(P,K*) - sum lambda_j H_j||_2 / ||sum lambda_j H_j||_2
+  double feedthrough_error = 0.0;  // the same for the D terms (max abs entry, relative)
+  StateSpace K_star_discrete;      // zero-order-hold discretization at the servo rate
+  double sample_time = 0.0;        // s
+};
+
+struct DesignResult {
+  std::vector<SampleResult> samples;
+  LambdaResult lp;
+  CombinedResult combined;
+  bool meets_all = false;          // the design (K*) meets every spec, exactly evaluated
+  std::string verdict;             // one plain sentence
+  std::vector<std::string> notes;  // warnings a designer should read
+};
+
+/// Tolerance for the identity H(P, K*) = sum lambda_j H_j (relative H2 norm of the difference).
+inline constexpr double kCombinationTol = 1e-9;
+
+/// Evaluates one spec on a closed loop H (w -> z of the plant). Throws InputError if H is
+/// unstable (the measures are defined for stable H only).
+[[nodiscard]] double evaluate_spec(const MeasureSpec& spec, const StateSpace& H);
+
+/// The sample controller of a spec entry as a state space u = K y. LQR samples are computed
+/// here (see the sign convention in plant_models/generalized_plant.h).
+/// @throws InputError if the LQR problem is not solvable (naming the controller).
+[[nodiscard]] StateSpace sample_controller(const SpecFile& spec, const ControllerSpec& c,
+                                           double* care_residual = nullptr);
+
+/// R = K (I - P_yu K)^-1 (Eq. 48) as a state space (y-sized input, u-sized output).
+[[nodiscard]] StateSpace r_parameterization(const GeneralizedPlant& plant, const StateSpace& K);
+
+/// K = (I + R P_yu)^-1 R (Eq. 53), the inverse map of r_parameterization, as a state space.
+[[nodiscard]] StateSpace controller_from_r(const GeneralizedPlant& plant, const StateSpace& R);
+
+/// Runs the whole pipeline. Legitimate outcomes (infeasible LP, unmet specs, unstable
+/// samples) are in the result; throws InputError / NumericalError otherwise.
+[[nodiscard]] DesignResult run_design(const SpecFile& spec);
+
+}  // namespace ccs

@@ -1,0 +1,136 @@
+#include <catch2/catch.hpp>
+
+#include <Eigen/Eigenvalues>
+#include <cmath>
+
+#include "plant_models/errors.h"
+#include "plant_models/generalized_plant.h"
+#include "plant_models/state_space.h"
+
+using namespace ccs;
+
+namespace {
+Eigen::MatrixXd paper_gain(double kp_t, double kd_t, double kp_n, double kd_n) {
+  Eigen::MatrixXd K = Eigen::MatrixXd::Zero(3, 6);
+  K(0, 0) = kp_t, K(1, 1) = kp_n, K(2, 2) = kp_n;
+  K(0, 3) = kd_t, K(1, 4) = kd_n, K(2, 5) = kd_n;
+  return K;
+}
+}  // namespace
+
+TEST_CASE("frenet_error plant has the channel layout and sizes of Eq. (40)") {
+  const GeneralizedPlant P = frenet_error_plant({2.0, 0.0, 0.0});
+  CHECK(P.n_x() == 6);
+  CHECK(P.n_w() == 3);
+  CHECK(P.n_u() == 3);
+  CHECK(P.n_z() == 12);
+  CHECK(P.n_y() == 6);
+  CHECK(P.z_names[9] == "f_t");
+  CHECK(channel_index(P.w_names, "d_b") == 2);
+  CHECK(channel_index(P.z_names, "nope") == -1);
+  // eps_ddot = -u + d: B_u = [0; -I], B_w = [0; I]
+  CHECK(P.B_u(3, 0) == -1.0);
+  CHECK(P.B_w(3, 0) == 1.0);
+  CHECK(P.D_zu(9, 0) == 2.0);  // f = m_eff u
+}
+
+TEST_CASE("frenet_error plant with noise adds six measurement channels into y only") {
+  const GeneralizedPlant P = frenet_error_plant({1.0, 1e-7, 1e-5});
+  REQUIRE(P.n_w() == 9);
+  CHECK(P.w_names[3] == "v_eps_t");
+  CHECK(P.D_yw(0, 3) == 1e-7);
+  CHECK(P.D_yw(3, 6) == 1e-5);
+  CHECK(P.B_w.rightCols(6).isZero());
+}
+
+TEST_CASE("frenet_error plant rejects non-physical parameters") {
+  CHECK_THROWS_AS(frenet_error_plant({0.0, 0.0, 0.0}), InputError);
+  CHECK_THROWS_AS(frenet_error_plant({1.0, -1.0, 0.0}), InputError);
+}
+
+TEST_CASE("closed loop with a static paper gain has the characteristic polynomial s^2 + K_d s + K_p per axis") {
+  const GeneralizedPlant P = frenet_error_plant({1.0, 0.0, 0.0});
+  const ClosedLoop cl = closed_loop(P, StateSpace::gain(paper_gain(2e6, 1e4, 10e6, 5e4)));
+  REQUIRE(cl.internally_stable);
+  // DC gain d_t -> eps_t = 1/K_p; d_n -> eps_dot_n = 0; d_t -> u_t = 1 (u cancels d at rest)
+  const Eigen::MatrixXd G = dc_gain(cl.H);
+  CHECK(G(0, 0) == Approx(1.0 / 2e6).epsilon(1e-12));
+  CHECK(G(1, 1) == Approx(1.0 / 10e6).epsilon(1e-12));
+  CHECK(std::abs(G(4, 1)) < 1e-18);
+  CHECK(G(6, 0) == Approx(1.0).epsilon(1e-12));
+  // poles of the t axis: roots of s^2 + 1e4 s + 2e6
+  const Eigen::VectorXcd p = poles(cl.H);
+  const double r1 = -5000.0 + std::sqrt(25e6 - 2e6), r2 = -5000.0 - std::sqrt(25e6 - 2e6);
+  int found = 0;
+  for (Eigen::Index i = 0; i < p.size(); ++i)
+    if (std::abs(p(i) - std::complex<double>(r1, 0)) < 1e-6 * std::abs(r1) ||
+        std::abs(p(i) - std::complex<double>(r2, 0)) < 1e-6 * std::abs(r2))
+      ++found;
+  CHECK(found == 2);
+}
+
+TEST_CASE("closed loop names the unstable modes of a destabilizing gain") {
+  const GeneralizedPlant P = frenet_error_plant({1.0, 0.0, 0.0});
+  const ClosedLoop cl = closed_loop(P, StateSpace::gain(paper_gain(-4.0, 0.0, 1.0, 1.0)));
+  CHECK_FALSE(cl.internally_stable);
+  CHECK(cl.max_real_pole == Approx(2.0).epsilon(1e-9));
+  CHECK_THAT(cl.message, Catch::Contains("unstable modes") && Catch::Contains("s = 2"));
+}
+
+TEST_CASE("closed loop of a dynamic controller equals the static one when the controller's states are hidden") {
+  const GeneralizedPlant P = frenet_error_plant({1.0, 0.0, 0.0});
+  const Eigen::MatrixXd K = paper_gain(2e6, 1e4, 10e6, 5e4);
+  // A stable controller state that is driven by y but never reaches u: H must not change.
+  StateSpace Kd{Eigen::MatrixXd::Constant(1, 1, -3.0), Eigen::MatrixXd::Ones(1, 6),
+                Eigen::MatrixXd::Zero(3, 1), K};
+  const ClosedLoop a = closed_loop(P, StateSpace::gain(K));
+  const ClosedLoop b = closed_loop(P, Kd);
+  REQUIRE(b.internally_stable);
+  for (double w : {0.0, 10.0, 1e3, 1e5}) {
+    CHECK((freq_response(a.H, w) - freq_response(b.H, w)).norm() <=
+          1e-12 * freq_response(a.H, w).norm());
+  }
+}
+
+TEST_CASE("closed loop rejects a controller of the wrong size with the expected shape") {
+  const GeneralizedPlant P = frenet_error_plant({1.0, 0.0, 0.0});
+  CHECK_THROWS_WITH(closed_loop(P, StateSpace::gain(Eigen::MatrixXd::Zero(3, 5))),
+                    Catch::Contains("expected 3 outputs x 6 inputs") && Catch::Contains("3 x 5"));
+}
+
+TEST_CASE("minimal realization removes uncontrollable and unobservable states and keeps the transfer function") {
+  // G(s) = 1/(s+1) realized with an extra unobservable mode at -2 and an uncontrollable one at -5.
+  StateSpace g;
+  g.A = Eigen::MatrixXd::Zero(3, 3);
+  g.A.diagonal() << -1.0, -2.0, -5.0;
+  g.B = (Eigen::MatrixXd(3, 1) << 1.0, 1.0, 0.0).finished();
+  g.C = (Eigen::MatrixXd(1, 3) << 1.0, 0.0, 1.0).finished();
+  g.D = Eigen::MatrixXd::Zero(1, 1);
+  const StateSpace m = minimal_realization(g);
+  REQUIRE(m.n_states() == 1);
+  CHECK(m.A(0, 0) == Approx(-1.0).epsilon(1e-12));
+  for (double w : {0.0, 0.5, 3.0, 100.0})
+    CHECK(std::abs(freq_response(m, w)(0, 0) - freq_response(g, w)(0, 0)) < 1e-13);
+}
+
+TEST_CASE("zero-order-hold discretization is exact for a first-order system") {
+  StateSpace g{Eigen::MatrixXd::Constant(1, 1, -50.0), Eigen::MatrixXd::Constant(1, 1, 2.0),
+               Eigen::MatrixXd::Constant(1, 1, 3.0), Eigen::MatrixXd::Zero(1, 1)};
+  const double T = 1e-4;
+  const StateSpace d = discretize_zoh(g, T);
+  CHECK(d.A(0, 0) == Approx(std::exp(-50.0 * T)).epsilon(1e-14));
+  CHECK(d.B(0, 0) == Approx(2.0 * (1.0 - std::exp(-50.0 * T)) / 50.0).epsilon(1e-12));
+  CHECK_THROWS_AS(discretize_zoh(g, 0.0), InputError);
+}
+
+TEST_CASE("series and parallel connections compose frequency responses") {
+  StateSpace a{Eigen::MatrixXd::Constant(1, 1, -1.0), Eigen::MatrixXd::Ones(1, 1),
+               Eigen::MatrixXd::Ones(1, 1), Eigen::MatrixXd::Zero(1, 1)};
+  StateSpace b{Eigen::MatrixXd::Constant(1, 1, -3.0), Eigen::MatrixXd::Ones(1, 1),
+               Eigen::MatrixXd::Constant(1, 1, 2.0), Eigen::MatrixXd::Constant(1, 1, 0.5)};
+  for (double w : {0.0, 1.0, 10.0}) {
+    const auto fa = freq_response(a, w)(0, 0), fb = freq_response(b, w)(0, 0);
+    CHECK(std::abs(freq_response(series(a, b), w)(0, 0) - fa * fb) < 1e-14);
+    CHECK(std::abs(freq_response(parallel(a, b, 0.3, 0.7), w)(0, 0) - (0.3 * fa + 0.7 * fb)) < 1e-14);
+  }
+}
