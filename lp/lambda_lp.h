@@ -15,8 +15,8 @@
 //
 // Solver: COIN-OR Clp (Debian coinor-libclp-dev), the simplex code of COIN-OR. It was chosen over
 // GLPK because it is robust on small dense LPs, returns the row duals that the infeasibility
-// certificate below is built from, is re-entrant (no global state, so one model per call is
-// thread-safe), and is packaged in Debian. Clp's own printing is silenced (log level 0).
+// certificate below is built from, and is packaged in Debian. Each call builds its own ClpSimplex
+// model (no state kept between calls). Clp's own printing is silenced (log level 0).
 
 #include <Eigen/Core>
 #include <string>
@@ -28,8 +28,10 @@ namespace ccs {
 /// What the LP optimizes. Spec-file strings: "feasibility", "max_margin" (the default).
 enum class LpObjective {
   /// Any lambda in the simplex with every normalized bound <= 1. Returns a vertex of the feasible
-  /// set (often one on its boundary, i.e. no margin). If none exists, the max-margin problem is
-  /// solved to explain why.
+  /// set (often one on its boundary, i.e. no margin). If Clp finds none, or its point is over 1
+  /// by more than kLpFeasibilityTolerance once recomputed, the max-margin problem is solved and
+  /// decides the status (and explains an infeasible one). The status is always the recomputed
+  /// worst_normalized compared with 1, never Clp's verdict alone.
   kFeasibility,
   /// minimize t  s.t.  sum_j lambda_j phi(k, j) / alpha(k) <= t for every spec k,
   /// sum_j lambda_j = 1, lambda >= 0. Always feasible; t* <= 1 iff the specs can be met.
@@ -39,8 +41,8 @@ enum class LpObjective {
 /// How the max-margin optimum is chosen when it is not unique (many lambda reach the same t*).
 /// Spec-file strings: "none", "leximin" (the default).
 enum class LpTieBreak {
-  /// Clp's optimal vertex as it comes. Deterministic for identical input (Clp is single-threaded
-  /// and has no random start), but arbitrary among the optimal lambdas.
+  /// Clp's optimal vertex as it comes. Deterministic for identical input (one fresh model per
+  /// call, no warm start; tested bit for bit), but arbitrary among the optimal lambdas.
   kNone,
   /// Lexicographic max-margin: after minimizing the worst normalized bound, the specs whose
   /// dual multiplier is positive (they cannot improve without another spec getting worse, by

@@ -2,6 +2,7 @@
 // degenerate and bad input, and a random "the LP mix meets every bound" property.
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <limits>
