@@ -1,0 +1,174 @@
+// pkm-model: print the 3-PPRS machine model (kinematics, dynamics, gyroscopics) at one state as
+// JSON. Exit codes: 0 ok, 2 bad arguments / unreachable pose / bad machine file, 3 numerical
+// failure. A pose near a parallel singularity is reported in "warnings" and on stderr.
+//
+//   pkm-model --x=0.0212,0,-0.0588,0,0.785,0 [--xdot=...] [--spindle-rpm N] [--spindle-accel A]
+//             [--machine FILE]
+// Units: x in m and rad (ZYZ Euler angles), xdot in m/s and rad/s, rpm, A in rad/s^2.
+
+#include <CLI/CLI.hpp>
+#include <cmath>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <numbers>
+#include <sstream>
+#include <string>
+
+#include "plant_models/errors.h"
+#include "plant_models/pkm_dynamics.h"
+#include "specs/machine_table.h"
+
+namespace {
+
+using ccs::Matrix6d;
+using ccs::Vector6d;
+using nlohmann::json;
+
+Vector6d parse_six(const std::string& text, const std::string& option) {
+  Vector6d v;
+  std::stringstream ss(text);
+  std::string item;
+  int n = 0;
+  while (std::getline(ss, item, ',')) {
+    double value = 0.0;
+    std::size_t used = 0;
+    try {
+      value = std::stod(item, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used == 0 || used != item.size() || !std::isfinite(value)) {
+      throw ccs::InputError(option + ": '" + item + "' is not a finite number");
+    }
+    if (n < 6) v[n] = value;
+    ++n;
+  }
+  if (n != 6) {
+    throw ccs::InputError(option +
+                          ": expected 6 comma-separated numbers (x,y,z,alpha,beta,gamma) "
+                          "but found " +
+                          std::to_string(n));
+  }
+  return v;
+}
+
+json to_json(const Eigen::Ref<const Eigen::MatrixXd>& m) {
+  json rows = json::array();
+  for (Eigen::Index i = 0; i < m.rows(); ++i) {
+    json row = json::array();
+    for (Eigen::Index j = 0; j < m.cols(); ++j) {
+      row.push_back(std::isfinite(m(i, j)) ? json(m(i, j)) : json(nullptr));
+    }
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+json to_json_vec(const Eigen::Ref<const Eigen::VectorXd>& v) {
+  json out = json::array();
+  for (Eigen::Index i = 0; i < v.size(); ++i) {
+    out.push_back(std::isfinite(v[i]) ? json(v[i]) : json(nullptr));
+  }
+  return out;
+}
+
+int run(int argc, char** argv) {
+  CLI::App app{
+      "Print the 3-PPRS machine model (IK, J^-1, J, M, C, h, g, tau_gyro) at one state "
+      "as JSON. SI units; x = [x, y, z (m), alpha, beta, gamma (rad, ZYZ)]."};
+  std::string x_text, xdot_text = "0,0,0,0,0,0", machine_file;
+  double rpm = 0.0, accel = 0.0;
+  app.add_option("--x", x_text, "pose x,y,z,alpha,beta,gamma (m, rad); use --x=... for negatives")
+      ->required();
+  app.add_option("--xdot", xdot_text, "task velocity (m/s, rad/s), default 0");
+  app.add_option("--spindle-rpm", rpm, "spindle speed xi_dot in rpm (about the tool axis)");
+  app.add_option("--spindle-accel", accel, "spindle acceleration xi_ddot in rad/s^2");
+  app.add_option("--machine", machine_file, "TOML file with a [machine] table (default Table IV)");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? 0 : 2;
+  }
+
+  const Vector6d x = parse_six(x_text, "--x");
+  const Vector6d xdot = parse_six(xdot_text, "--xdot");
+  if (!std::isfinite(rpm) || !std::isfinite(accel)) {
+    throw ccs::InputError("--spindle-rpm / --spindle-accel must be finite numbers");
+  }
+  ccs::Machine machine;
+  if (!machine_file.empty()) machine = ccs::load_machine_file(machine_file);
+  machine.validate();
+
+  const ccs::SpindleState spindle{rpm * 2.0 * std::numbers::pi / 60.0, accel};
+  ccs::PkmData data;
+  ccs::evaluate(machine, x, xdot, spindle, data);
+  const Matrix6d C = ccs::christoffel(machine, x, xdot);
+  const ccs::Conditioning exact = ccs::exact_conditioning(machine, data.kin);
+  const ccs::PkmKinematics& k = data.kin;
+
+  json warnings = json::array();
+  if (k.status != ccs::SingularityStatus::ok) {
+    std::ostringstream msg;
+    msg << "pose is " << (k.status == ccs::SingularityStatus::singular ? "at" : "near")
+        << " a parallel singularity (det J^-1 = 0): smallest singular value of the dimensionless "
+           "J^-1 is "
+        << exact.singular_values[5] << " < " << machine.singular_sigma_warn << " (condition number "
+        << exact.cond
+        << "); J and J^-T tau_qa are unreliable and the platform can move with the actuators "
+           "locked";
+    warnings.push_back(msg.str());
+  }
+
+  json out;
+  out["units"] = "SI: m, rad, kg, s; forces N, torques N m; q_a = [theta_1..3 (rad), d_1..3 (m)]";
+  out["equation"] = "M x_ddot + h + g + tau_gyro = J^-T tau_qa + tau_ext, h = C x_dot";
+  out["x"] = to_json_vec(x);
+  out["xdot"] = to_json_vec(xdot);
+  out["spindle"] = {{"xi_dot_rad_s", spindle.xi_dot}, {"xi_ddot_rad_s2", spindle.xi_ddot}};
+  out["q_a"] = to_json_vec(k.q_a);
+  out["qdot_a"] = to_json_vec(k.qdot_a);
+  out["phi"] = to_json_vec(k.phi);
+  out["M"] = to_json(data.M);
+  out["C"] = to_json(C);
+  out["h"] = to_json_vec(data.h);
+  out["g"] = to_json_vec(data.g);
+  out["tau_gyro"] = to_json_vec(data.tau_gyro);
+  out["Jinv"] = to_json(k.Jinv);
+  out["J"] = to_json(k.J);
+  out["kinetic_energy"] = data.kinetic_energy;
+  out["potential_energy"] = data.potential_energy;
+  out["singularity"] = {
+      {"status", ccs::to_string(k.status)},
+      {"sigma_min", exact.singular_values[5]},
+      {"sigma_max", exact.singular_values[0]},
+      {"cond", std::isfinite(exact.cond) ? json(exact.cond) : json(nullptr)},
+      {"det_Jinv_scaled", k.det_Jinv_scaled},
+      {"warn_below", machine.singular_sigma_warn},
+      {"singular_values", to_json_vec(exact.singular_values)},
+      {"singular_values_raw", to_json_vec(exact.singular_values_raw)},
+      {"cond_raw", std::isfinite(exact.cond_raw) ? json(exact.cond_raw) : json(nullptr)},
+      {"note",
+       "sigma/cond of S_q J^-1 S_x^-1, S_q = diag(r_b I, I), S_x = diag(I, r_pf I) "
+       "(dimensionless); *_raw for the mixed-unit J^-1"}};
+  out["reach_margin_m"] = k.reach_margin;
+  out["warnings"] = warnings;
+  std::cout << out.dump(2) << "\n";
+  for (const auto& w : warnings)
+    std::cerr << "pkm-model: warning: " << w.get<std::string>() << "\n";
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    return run(argc, argv);
+  } catch (const ccs::InputError& e) {
+    std::cerr << "pkm-model: error: " << e.what() << "\n";
+    return 2;
+  } catch (const ccs::NumericalError& e) {
+    std::cerr << "pkm-model: numerical failure: " << e.what() << "\n";
+    return 3;
+  }
+}

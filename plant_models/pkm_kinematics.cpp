@@ -1,0 +1,368 @@
+#include "plant_models/pkm_kinematics.h"
+
+#include <fmt/format.h>
+
+#include <Eigen/Geometry>
+#include <Eigen/LU>
+#include <Eigen/SVD>
+#include <cmath>
+#include <limits>
+#include <numbers>
+
+#include "plant_models/errors.h"
+
+namespace ccs {
+
+namespace {
+
+constexpr double kPsi[3] = {0.0, 2.0 * std::numbers::pi / 3.0, 4.0 * std::numbers::pi / 3.0};
+
+// Below this radius (m) theta_i = atan2(C_iy, C_ix) is numerically meaningless.
+constexpr double kRhoMin = 1e-9;
+
+Eigen::Vector3d joint_offset(const Machine& m, int i) {  // c_i of Eq. 1
+  return {m.r_pf * std::cos(kPsi[i]), m.r_pf * std::sin(kPsi[i]), m.l_tool};
+}
+
+const char* issue_text(PoseIssue issue) {
+  switch (issue) {
+    case PoseIssue::none:
+      return "ok";
+    case PoseIssue::not_finite:
+      return "the pose holds NaN or inf";
+    case PoseIssue::euler_singular:
+      return "beta is too close to 0 or pi (ZYZ Euler singularity)";
+    case PoseIssue::link_unreachable:
+      return "the link cannot reach the spherical joint";
+    case PoseIssue::on_base_axis:
+      return "the spherical joint lies on the base axis";
+  }
+  return "?";
+}
+
+double wrap_angle(double a) { return std::remainder(a, 2.0 * std::numbers::pi); }
+
+}  // namespace
+
+Eigen::Matrix3d rotation_zyz(double alpha, double beta, double gamma) {
+  const double ca = std::cos(alpha), sa = std::sin(alpha);
+  const double cb = std::cos(beta), sb = std::sin(beta);
+  const double cg = std::cos(gamma), sg = std::sin(gamma);
+  Eigen::Matrix3d R;
+  R << ca * cb * cg - sa * sg, -ca * cb * sg - sa * cg, ca * sb,  //
+      sa * cb * cg + ca * sg, -sa * cb * sg + ca * cg, sa * sb,   //
+      -sb * cg, sb * sg, cb;
+  return R;
+}
+
+Eigen::Matrix3d euler_rate_matrix_zyz(double alpha, double beta) {
+  const double ca = std::cos(alpha), sa = std::sin(alpha);
+  const double cb = std::cos(beta), sb = std::sin(beta);
+  Eigen::Matrix3d H;       // Eq. 19
+  H << 0.0, -sa, ca * sb,  //
+      0.0, ca, sa * sb,    //
+      1.0, 0.0, cb;
+  return H;
+}
+
+const char* to_string(SingularityStatus s) {
+  switch (s) {
+    case SingularityStatus::ok:
+      return "ok";
+    case SingularityStatus::near_singular:
+      return "near_singular";
+    case SingularityStatus::singular:
+      return "singular";
+  }
+  return "?";
+}
+
+namespace {
+
+// Shared by check_pose() and inverse_kinematics(): the workspace tests on precomputed R and C_i.
+PoseCheck classify_pose(const Machine& machine, const Vector6d& x, const Eigen::Vector3d& rho) {
+  PoseCheck out;
+  out.reach_margin = std::numeric_limits<double>::infinity();
+  for (int i = 0; i < 3; ++i) {
+    const double margin = machine.l_link - std::abs(machine.r_base - rho[i]);
+    if (margin < out.reach_margin) out.reach_margin = margin;
+    if (out.ok() && !(margin > 0.0)) {
+      out.issue = PoseIssue::link_unreachable;
+      out.chain = i;
+    } else if (out.ok() && rho[i] < kRhoMin) {
+      out.issue = PoseIssue::on_base_axis;
+      out.chain = i;
+    }
+  }
+  if (out.ok() && std::abs(std::sin(x[4])) < std::sin(machine.beta_min)) {
+    out.issue = PoseIssue::euler_singular;
+  }
+  return out;
+}
+
+}  // namespace
+
+PoseCheck check_pose(const Machine& machine, const Vector6d& x) {
+  if (!x.allFinite()) {
+    PoseCheck out;
+    out.issue = PoseIssue::not_finite;
+    return out;
+  }
+  const Eigen::Matrix3d R = rotation_zyz(x[3], x[4], x[5]);
+  std::array<Eigen::Vector3d, 3> C;
+  Eigen::Vector3d rho;
+  for (int i = 0; i < 3; ++i) {
+    C[i] = x.head<3>() + R * joint_offset(machine, i);
+    rho[i] = std::hypot(C[i].x(), C[i].y());
+  }
+  return classify_pose(machine, x, rho);
+}
+
+void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics& k) {
+  PoseCheck check;
+  if (!x.allFinite()) {
+    check.issue = PoseIssue::not_finite;
+  } else {
+    k.R = rotation_zyz(x[3], x[4], x[5]);
+    for (int i = 0; i < 3; ++i) {
+      k.s[i] = k.R * joint_offset(machine, i);
+      k.C[i] = x.head<3>() + k.s[i];
+      k.rho[i] = std::hypot(k.C[i].x(), k.C[i].y());
+    }
+    check = classify_pose(machine, x, k.rho);
+  }
+  if (!check.ok()) {
+    throw InputError(fmt::format(
+        "pose [{:.6g}, {:.6g}, {:.6g} m, {:.6g}, {:.6g}, {:.6g} rad] is outside the workspace: "
+        "{}{} "
+        "(reach margin l_link - |r_b - rho_i| = {:.6g} m; |sin beta| must be >= sin({:.4g} rad))",
+        x[0], x[1], x[2], x[3], x[4], x[5], issue_text(check.issue),
+        check.chain >= 0 ? fmt::format(" (chain {})", check.chain + 1) : std::string(),
+        check.reach_margin, machine.beta_min));
+  }
+  k.x = x;
+  k.H = euler_rate_matrix_zyz(x[3], x[4]);
+  k.axis = k.R.col(2);
+  k.reach_margin = check.reach_margin;
+  const double l = machine.l_link;
+  for (int i = 0; i < 3; ++i) {
+    const Eigen::Vector3d& s = k.s[i];
+    const Eigen::Vector3d& C = k.C[i];
+    const double rho = k.rho[i];
+    const double theta = std::atan2(C.y(), C.x());  // Eq. 2
+    const double cphi = (machine.r_base - rho) / l;
+    const double phi = std::acos(cphi);  // Eq. 2, in (0, pi)
+    const double sphi = std::sin(phi);
+    const double d = C.z() - l * sphi;  // Eq. 2
+    k.u[i] = Eigen::Vector3d(C.x() / rho, C.y() / rho, 0.0);
+    k.e[i] = Eigen::Vector3d(-C.y() / rho, C.x() / rho, 0.0);
+    k.B[i] = Eigen::Vector3d(machine.r_base * k.u[i].x(), machine.r_base * k.u[i].y(), d);
+    k.rho[i] = rho;
+    k.phi[i] = phi;
+    k.cos_phi[i] = cphi;
+    k.sin_phi[i] = sphi;
+    k.q_a[i] = theta;
+    k.q_a[3 + i] = d;
+
+    // dC_i/dx = [I, -[s]x H]: dC = dp + omega x s with omega = H d(eta).
+    Matrix36d& G = k.G[i];
+    G.leftCols<3>().setIdentity();
+    for (int j = 0; j < 3; ++j) G.col(3 + j) = k.H.col(j).cross(s);
+    // Differentiating Eq. 2: d theta = e.dC / rho, d rho = u.dC, d phi = d rho / (l sin phi),
+    // d d = dC_z - l cos phi d phi.
+    const Eigen::Matrix<double, 1, 6> a_rho = k.u[i].transpose() * G;
+    k.Jinv.row(i) = k.e[i].transpose() * G / rho;
+    k.Jphi.row(i) = a_rho / (l * sphi);
+    k.Jinv.row(3 + i) = G.row(2) - (cphi / sphi) * a_rho;
+  }
+}
+
+namespace {
+
+// Largest eigenvalue of a symmetric positive semidefinite B: 6 normalized squarings give
+// P ~ B^64; the Rayleigh quotient of P's dominant column is then a lower bound of lambda_max
+// with relative error (1 - r) r^128 <= 1 / (129 e) < 2.9e-3 for any ratio r = lambda_2/lambda_1
+// (and at rounding level unless r is within a few % of 1). Several times cheaper than an
+// eigen-solver, which would not fit the 2 us budget of one evaluation.
+double lambda_max_psd(const Matrix6d& B) {
+  Matrix6d P = B;
+  Matrix6d tmp;
+  for (int k = 0; k < 6; ++k) {
+    const double tr = P.trace();
+    if (!(tr > 0.0) || !std::isfinite(tr)) return 0.0;
+    P /= tr;
+    tmp.noalias() = P * P;
+    P = tmp;
+  }
+  Eigen::Index j = 0;
+  P.diagonal().maxCoeff(&j);
+  const Vector6d v = P.col(j);
+  const double vv = v.squaredNorm();
+  if (!(vv > 0.0)) return 0.0;
+  return v.dot(B * v) / vv;
+}
+
+Matrix6d scaled_inverse_jacobian(const Machine& machine, const Matrix6d& Jinv) {
+  Matrix6d A = Jinv;
+  A.topRows<3>() *= machine.r_base;
+  A.rightCols<3>() /= machine.r_pf;
+  return A;
+}
+
+}  // namespace
+
+void jacobian_and_conditioning(const Machine& machine, PkmKinematics& k) {
+  const Matrix6d A = scaled_inverse_jacobian(machine, k.Jinv);
+  const Eigen::PartialPivLU<Matrix6d> lu(A);
+  k.det_Jinv_scaled = lu.determinant();
+  Matrix6d Js = lu.inverse();  // = S_x J S_q^-1
+  const double lam_A = lambda_max_psd(A.transpose() * A);
+  const double lam_J = Js.allFinite() ? lambda_max_psd(Js.transpose() * Js) : 0.0;
+  k.sigma_max = std::sqrt(lam_A);
+  k.sigma_min = lam_J > 0.0 ? 1.0 / std::sqrt(lam_J) : 0.0;
+  // 1e3 eps relative to sigma_max: below it the LU inverse has lost all digits.
+  if (!(k.det_Jinv_scaled != 0.0) || !Js.allFinite() ||
+      !(k.sigma_min > 1e3 * std::numeric_limits<double>::epsilon() * k.sigma_max)) {
+    k.status = SingularityStatus::singular;
+    k.cond = std::numeric_limits<double>::infinity();
+    k.J.setConstant(std::numeric_limits<double>::quiet_NaN());
+    return;
+  }
+  k.cond = k.sigma_max / k.sigma_min;
+  Js.bottomRows<3>() /= machine.r_pf;  // undo the scaling: J = S_x^-1 Js S_q
+  Js.leftCols<3>() *= machine.r_base;
+  k.J = Js;
+  k.status = k.sigma_min < machine.singular_sigma_warn ? SingularityStatus::near_singular
+                                                       : SingularityStatus::ok;
+}
+
+Conditioning exact_conditioning(const Machine& machine, const PkmKinematics& k) {
+  Conditioning out;
+  out.singular_values_raw = Eigen::JacobiSVD<Matrix6d>(k.Jinv).singularValues();
+  out.singular_values =
+      Eigen::JacobiSVD<Matrix6d>(scaled_inverse_jacobian(machine, k.Jinv)).singularValues();
+  const double inf = std::numeric_limits<double>::infinity();
+  out.cond_raw = out.singular_values_raw[5] > 0.0
+                     ? out.singular_values_raw[0] / out.singular_values_raw[5]
+                     : inf;
+  out.cond = out.singular_values[5] > 0.0 ? out.singular_values[0] / out.singular_values[5] : inf;
+  return out;
+}
+
+void kinematic_rates(const Machine& machine, const Vector6d& xdot, PkmKinematics& k) {
+  k.xdot = xdot;
+  const Eigen::Vector3d eta_dot = xdot.tail<3>();
+  const Eigen::Vector3d pdot = xdot.head<3>();
+  k.omega = k.H * eta_dot;
+  // omega = alpha_dot z + beta_dot y1 + gamma_dot a with y1_dot = alpha_dot z x y1 and
+  // a_dot = omega x a, so at eta_ddot = 0: omega_dot = alpha_dot beta_dot z x y1 + gamma_dot omega
+  // x a.
+  const Eigen::Vector3d y1 = k.H.col(1);
+  k.omegadot_bias = eta_dot[0] * eta_dot[1] * Eigen::Vector3d::UnitZ().cross(y1) +
+                    eta_dot[2] * k.omega.cross(k.axis);
+  k.qdot_a.noalias() = k.Jinv * xdot;
+  k.phidot.noalias() = k.Jphi * xdot;
+  const double l = machine.l_link;
+  for (int i = 0; i < 3; ++i) {
+    const Eigen::Vector3d& s = k.s[i];
+    const Eigen::Vector3d ws = k.omega.cross(s);
+    k.Cdot[i] = pdot + ws;
+    const Eigen::Vector3d a = k.omegadot_bias.cross(s) + k.omega.cross(ws);
+    k.Cddot_bias[i] = a;
+    const double rho = k.rho[i];
+    const double thetadot = k.qdot_a[i];
+    const double rhodot = k.u[i].dot(k.Cdot[i]);
+    k.rhodot[i] = rhodot;
+    // Polar coordinates: radial a_r = rho_dd - rho theta_d^2, tangential a_t = rho theta_dd +
+    // 2 rho_d theta_d.
+    const double rhoddot = k.u[i].dot(a) + rho * thetadot * thetadot;
+    const double thetaddot = (k.e[i].dot(a) - 2.0 * rhodot * thetadot) / rho;
+    const double cphi = k.cos_phi[i], sphi = k.sin_phi[i];
+    const double phidot = k.phidot[i];
+    // cos phi = (r_b - rho)/l twice differentiated; d = C_z - l sin phi twice differentiated.
+    const double phiddot = (rhoddot / l - cphi * phidot * phidot) / sphi;
+    const double dddot = a.z() - l * (cphi * phiddot - sphi * phidot * phidot);
+    k.qddot_bias[i] = thetaddot;
+    k.qddot_bias[3 + i] = dddot;
+    k.phiddot_bias[i] = phiddot;
+  }
+}
+
+FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a, const Vector6d& x_guess,
+                            const FkOptions& options) {
+  if (!q_a.allFinite()) throw InputError("forward_kinematics: q_a holds NaN or inf");
+  PkmKinematics k;
+  inverse_kinematics(machine, x_guess, k);  // throws InputError for a guess outside the workspace
+  FkResult out;
+  Vector6d x = x_guess;
+  auto residual = [&](const PkmKinematics& kk) {
+    Vector6d r = kk.q_a - q_a;
+    for (int i = 0; i < 3; ++i) r[i] = wrap_angle(r[i]);
+    return r;
+  };
+  auto merit = [&](const Vector6d& res) {
+    return (machine.r_base * res.head<3>()).squaredNorm() + res.tail<3>().squaredNorm();
+  };
+  Vector6d r = residual(k);
+  for (int it = 1; it <= options.max_iterations; ++it) {
+    const Eigen::PartialPivLU<Matrix6d> lu(k.Jinv);
+    const double rcond_proxy = std::abs(lu.determinant());
+    if (!(rcond_proxy > 0.0) || !std::isfinite(rcond_proxy)) {
+      throw NumericalError(fmt::format(
+          "forward_kinematics: J^-1 is singular at iteration {} (parallel singularity); no pose "
+          "returned",
+          it));
+    }
+    const Vector6d step = -lu.solve(r);
+    if (!step.allFinite()) {
+      throw NumericalError(
+          fmt::format("forward_kinematics: non-finite Newton step at iteration {}", it));
+    }
+    // Damped Newton: halve steps that leave the workspace or do not reduce the residual, measured
+    // in consistent units (carriage arc length r_b theta and d, m). Near the base axis (small
+    // rho_i) theta_i is strongly nonlinear and a full step from a fair guess can overshoot.
+    const double merit0 = merit(r);
+    double t = 1.0;
+    bool moved = false;
+    Vector6d r_trial;
+    PkmKinematics k_trial;
+    for (int halving = 0; halving < 30; ++halving, t *= 0.5) {
+      const Vector6d trial = x + t * step;
+      if (!check_pose(machine, trial).ok()) continue;
+      inverse_kinematics(machine, trial, k_trial);
+      r_trial = residual(k_trial);
+      const bool converged = r_trial.head<3>().cwiseAbs().maxCoeff() <= options.tol_angle &&
+                             r_trial.tail<3>().cwiseAbs().maxCoeff() <= options.tol_length;
+      if (merit(r_trial) < merit0 || converged || halving == 29) {
+        x = trial;
+        moved = true;
+        break;
+      }
+    }
+    if (!moved) {
+      throw NumericalError(fmt::format(
+          "forward_kinematics: every Newton step at iteration {} leaves the workspace", it));
+    }
+    k = k_trial;
+    r = r_trial;
+    out.iterations = it;
+    const double step_len = (t * step).head<3>().cwiseAbs().maxCoeff();
+    const double step_ang = (t * step).tail<3>().cwiseAbs().maxCoeff();
+    const double res_ang = r.head<3>().cwiseAbs().maxCoeff();
+    const double res_len = r.tail<3>().cwiseAbs().maxCoeff();
+    if (t == 1.0 && step_len <= options.tol_length && step_ang <= options.tol_angle &&
+        res_len <= options.tol_length && res_ang <= options.tol_angle) {
+      out.x = x;
+      out.residual_angle = res_ang;
+      out.residual_length = res_len;
+      return out;
+    }
+  }
+  throw NumericalError(fmt::format(
+      "forward_kinematics: no convergence in {} Newton iterations (joint residual {:.3g} rad, "
+      "{:.3g} m; tolerances {:.3g} rad, {:.3g} m); no pose returned",
+      options.max_iterations, r.head<3>().cwiseAbs().maxCoeff(), r.tail<3>().cwiseAbs().maxCoeff(),
+      options.tol_angle, options.tol_length));
+}
+
+}  // namespace ccs

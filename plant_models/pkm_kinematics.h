@@ -1,0 +1,157 @@
+#pragma once
+// Kinematics of the 3-PPRS machine (paper Sec. 2.1, Eqs. 1-3): inverse kinematics of the active and
+// passive joints, the analytic inverse Jacobian J^-1 = dq_a/dx, its inverse J, conditioning and
+// parallel-singularity status, velocity-level quantities and forward kinematics by Newton.
+// Frames, units and joint order: see plant_models/machine.h.
+//
+// Pinocchio-style split: `Machine` is read-only; `PkmKinematics` is a caller-owned workspace that
+// the functions below fill. Everything here is fixed-size: no heap allocation on these paths
+// (exceptions are only built on failure).
+
+#include <Eigen/Core>
+#include <array>
+
+#include "plant_models/machine.h"
+
+namespace ccs {
+
+using Vector6d = Eigen::Matrix<double, 6, 1>;
+using Matrix6d = Eigen::Matrix<double, 6, 6>;
+using Matrix36d = Eigen::Matrix<double, 3, 6>;
+
+/// R = Rz(alpha) Ry(beta) Rz(gamma) (ZYZ Euler angles, rad).
+[[nodiscard]] Eigen::Matrix3d rotation_zyz(double alpha, double beta, double gamma);
+
+/// Eq. 19: omega = H(alpha, beta) [alpha_dot, beta_dot, gamma_dot], omega in the world frame.
+[[nodiscard]] Eigen::Matrix3d euler_rate_matrix_zyz(double alpha, double beta);
+
+/// Why a pose cannot be evaluated (a pose outside the workspace is bad input, not a result).
+enum class PoseIssue {
+  none,
+  not_finite,        ///< x holds NaN or inf
+  euler_singular,    ///< |sin beta| < sin(beta_min): the ZYZ angles (and M) are singular
+  link_unreachable,  ///< |r_b - rho_i| >= l_link: chain i cannot reach C_i
+  on_base_axis,      ///< rho_i ~ 0: C_i on the z axis, theta_i undefined (serial singularity)
+};
+
+/// Result of check_pose(): `issue` and the chain concerned (-1 when not chain-specific), plus the
+/// smallest reach margin l_link - |r_b - rho_i| over the chains (m; negative when out of reach).
+struct PoseCheck {
+  PoseIssue issue = PoseIssue::none;
+  int chain = -1;
+  double reach_margin = 0.0;
+  [[nodiscard]] bool ok() const { return issue == PoseIssue::none; }
+};
+
+/// Workspace check of pose x without throwing (for planners that probe poses).
+[[nodiscard]] PoseCheck check_pose(const Machine& machine, const Vector6d& x);
+
+/// Parallel-singularity status of an evaluation, judged on the dimensionless J^-1 (see below).
+enum class SingularityStatus {
+  ok,             ///< sigma_min >= machine.singular_sigma_warn
+  near_singular,  ///< 0 < sigma_min < singular_sigma_warn: J is large and inaccurate
+  singular,       ///< J^-1 numerically singular: J is not computed (set to NaN)
+};
+
+[[nodiscard]] const char* to_string(SingularityStatus s);
+
+/// Workspace of the kinematics. Filled in three stages (each requires the previous one):
+/// inverse_kinematics() -> pose level and J^-1; jacobian_and_conditioning() -> J and margins;
+/// kinematic_rates() -> velocity level and the bias accelerations (J^-1)_dot x_dot.
+struct PkmKinematics {
+  // --- inverse_kinematics(): pose level ---
+  Vector6d x = Vector6d::Zero();                    ///< task pose [p (m); alpha, beta, gamma (rad)]
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();  ///< platform orientation
+  Eigen::Matrix3d H = Eigen::Matrix3d::Zero();      ///< Eq. 19
+  Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();  ///< tool axis R e_z
+  std::array<Eigen::Vector3d, 3> s{};               ///< R c_i (m)
+  std::array<Eigen::Vector3d, 3> C{};               ///< spherical joints C_i (m)
+  std::array<Eigen::Vector3d, 3> B{};               ///< revolute joints B_i (m)
+  std::array<Eigen::Vector3d, 3> u{};  ///< radial unit vector (cos theta_i, sin theta_i, 0)
+  std::array<Eigen::Vector3d, 3> e{};  ///< tangential unit vector = revolute axis t_i
+  std::array<Matrix36d, 3> G{};        ///< dC_i/dx = [I, -[s_i]x H]
+  Eigen::Vector3d rho = Eigen::Vector3d::Zero();  ///< hypot(C_ix, C_iy) (m)
+  Eigen::Vector3d phi = Eigen::Vector3d::Zero();  ///< passive revolute angles (rad), Eq. 2
+  Eigen::Vector3d cos_phi = Eigen::Vector3d::Zero(), sin_phi = Eigen::Vector3d::Zero();
+  Vector6d q_a = Vector6d::Zero();     ///< [theta_1..3 (rad), d_1..3 (m)], Eq. 2
+  Matrix6d Jinv = Matrix6d::Zero();    ///< dq_a/dx (Eq. 3), analytic
+  Matrix36d Jphi = Matrix36d::Zero();  ///< dphi/dx
+  double reach_margin = 0.0;           ///< min_i l_link - |r_b - rho_i| (m)
+
+  // --- jacobian_and_conditioning() ---
+  Matrix6d J = Matrix6d::Zero();  ///< (J^-1)^-1 = dx/dq_a; NaN when status == singular
+  /// Conditioning of J^-1 in consistent units: the singular values of the dimensionless
+  /// S_q J^-1 S_x^-1 with S_q = diag(r_b I3, I3) (carriage arc length r_b theta_i, m) and
+  /// S_x = diag(I3, r_pf I3) (a platform rotation moves the joints by r_pf * angle, m): actuator
+  /// motion (m) per platform motion (m). The raw J^-1 mixes rad/m, m/rad, ... and its condition
+  /// number mostly measures the units (see exact_conditioning()). sigma_min -> 0 at a parallel
+  /// singularity. Fast estimates, relative error < 1.5e-3 (see the .cpp); sigma_min is estimated
+  /// from above.
+  double sigma_min = 0.0, sigma_max = 0.0, cond = 0.0;
+  double det_Jinv_scaled = 0.0;  ///< det(S_q J^-1 S_x^-1); changes sign across the singularity
+  SingularityStatus status = SingularityStatus::ok;
+
+  // --- kinematic_rates(): velocity level ---
+  Vector6d xdot = Vector6d::Zero();
+  Eigen::Vector3d omega = Eigen::Vector3d::Zero();  ///< platform angular velocity (world, rad/s)
+  Vector6d qdot_a = Vector6d::Zero();
+  Eigen::Vector3d phidot = Eigen::Vector3d::Zero();
+  Eigen::Vector3d rhodot = Eigen::Vector3d::Zero();
+  std::array<Eigen::Vector3d, 3> Cdot{};
+  /// Bias accelerations (the value at x_ddot = 0): C_i, q_a = (J^-1)_dot x_dot, phi, platform.
+  std::array<Eigen::Vector3d, 3> Cddot_bias{};
+  Vector6d qddot_bias = Vector6d::Zero();
+  Eigen::Vector3d phiddot_bias = Eigen::Vector3d::Zero();
+  Eigen::Vector3d omegadot_bias = Eigen::Vector3d::Zero();  ///< H_dot eta_dot
+};
+
+/// Eq. 1-2 and the analytic J^-1 at pose x (m, rad); fills the pose-level part of `k`.
+/// theta_i is in (-pi, pi]. @throws InputError naming the chain and the margin when
+/// check_pose(machine, x) reports an issue. Machine is assumed validated.
+void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics& k);
+
+/// J = (J^-1)^-1 by LU, the (dimensionless) sigma_min, sigma_max, cond of J^-1 and the
+/// singularity status. Requires inverse_kinematics(). Never throws: a singular J^-1 is a
+/// result (status == singular, J = NaN).
+void jacobian_and_conditioning(const Machine& machine, PkmKinematics& k);
+
+/// Exact singular values (JacobiSVD, descending) of the raw and the dimensionless J^-1, for
+/// reports; ~10 us, not for the servo tick.
+struct Conditioning {
+  Vector6d singular_values_raw = Vector6d::Zero();  ///< raw J^-1 (mixed units)
+  Vector6d singular_values = Vector6d::Zero();      ///< S_q J^-1 S_x^-1 (dimensionless)
+  double cond_raw = 0.0, cond = 0.0;
+};
+
+/// Requires inverse_kinematics().
+[[nodiscard]] Conditioning exact_conditioning(const Machine& machine, const PkmKinematics& k);
+
+/// Velocity level at x_dot (m/s, rad/s): q_a_dot = J^-1 x_dot, phi_dot, omega, and the bias
+/// accelerations (second derivatives at x_ddot = 0). Requires inverse_kinematics().
+void kinematic_rates(const Machine& machine, const Vector6d& xdot, PkmKinematics& k);
+
+/// Options of forward_kinematics(); tolerances on the last Newton step and on the joint residual
+/// (theta residual wrapped to (-pi, pi]).
+struct FkOptions {
+  int max_iterations = 30;
+  double tol_length = 1e-12;  ///< m (positions, d_i)
+  double tol_angle = 1e-12;   ///< rad (Euler angles, theta_i)
+};
+
+struct FkResult {
+  Vector6d x = Vector6d::Zero();  ///< pose with IK(x) = q_a
+  int iterations = 0;
+  double residual_length = 0.0;  ///< max |d_i(x) - d_i| (m)
+  double residual_angle = 0.0;   ///< max |theta_i(x) - theta_i| (rad)
+};
+
+/// Forward kinematics: the pose x with IK(x) = q_a, by Newton iteration on the analytic J^-1 from
+/// `x_guess` (converges in a handful of iterations from a nearby guess; finds the assembly branch
+/// nearest the guess). Steps that leave the workspace are halved.
+/// @throws InputError if q_a or x_guess is not finite or x_guess is outside the workspace;
+/// NumericalError (with the iteration count and residual) if it does not converge to the
+/// tolerances or J^-1 becomes singular on the way. Never returns an unconverged pose.
+[[nodiscard]] FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a,
+                                          const Vector6d& x_guess, const FkOptions& options = {});
+
+}  // namespace ccs

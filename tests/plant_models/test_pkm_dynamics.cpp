@@ -1,0 +1,359 @@
+// Task-space dynamics of the 3-PPRS machine checked against independent computations: body
+// energies from finite-difference velocities, the Lagrangian identity for h, the Christoffel
+// structure, the gravity gradient, the rotor Lagrangian with spin, and energy conservation in
+// free-motion simulation.
+#include <catch2/catch.hpp>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
+#include <cmath>
+#include <numbers>
+
+#include "plant_models/errors.h"
+#include "plant_models/pkm_dynamics.h"
+
+using namespace ccs;
+
+namespace {
+
+constexpr double kPi = std::numbers::pi;
+
+Vector6d hemisphere_at_time(double t) {  // Eqs. 56-57
+  const double sigma = kPi / 4 + kPi / 18 * std::sin(1.5 * kPi * t);
+  const double omega = 0.1 * kPi * t;
+  const double R = 0.030;
+  Vector6d x;
+  x << R * std::cos(sigma) * std::cos(omega), R * std::cos(sigma) * std::sin(omega),
+      -0.08 + R * std::sin(sigma), omega, -sigma + kPi / 2, 0.0;
+  return x;
+}
+
+Vector6d test_velocity() {
+  Vector6d xd;
+  xd << 0.02, -0.015, 0.01, 0.4, -0.3, 0.6;
+  return xd;
+}
+
+// Kinetic energy of every body, from positions only (IK via atan2/acos) and central differences
+// of the body positions and orientations along x(t) = x + t x_dot: independent of the Jacobians.
+double kinetic_energy_by_bodies(const Machine& m, const Vector6d& x, const Vector6d& xd) {
+  const double h = 1e-6;
+  PkmKinematics kp, km, k0;
+  inverse_kinematics(m, x + h * xd, kp);
+  inverse_kinematics(m, x - h * xd, km);
+  inverse_kinematics(m, x, k0);
+  double T = 0.0;
+  const auto vel = [&](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+    return Eigen::Vector3d((a - b) / (2 * h));
+  };
+  // Angular velocity from R_dot R^T (world frame).
+  const auto omega_of = [&](const Eigen::Matrix3d& Rp, const Eigen::Matrix3d& Rm,
+                            const Eigen::Matrix3d& R0) {
+    const Eigen::Matrix3d W = (Rp - Rm) / (2 * h) * R0.transpose();
+    return Eigen::Vector3d(0.5 * (W(2, 1) - W(1, 2)), 0.5 * (W(0, 2) - W(2, 0)),
+                           0.5 * (W(1, 0) - W(0, 1)));
+  };
+  for (int i = 0; i < 3; ++i) {
+    const auto rail = [&](const PkmKinematics& k) {
+      return Eigen::Vector3d(m.r_base * std::cos(k.q_a[i]), m.r_base * std::sin(k.q_a[i]), 0.0);
+    };
+    T += 0.5 * (m.m_carriage + m.m_rail) * vel(rail(kp), rail(km)).squaredNorm();
+    T += 0.5 * m.m_slider * vel(kp.B[i], km.B[i]).squaredNorm();
+    // Link: frame with axes (link direction, revolute axis, third), rotated by theta and phi.
+    const auto link_frame = [&](const PkmKinematics& k) {
+      const Eigen::Vector3d w = (k.C[i] - k.B[i]).normalized();
+      const Eigen::Vector3d t(-std::sin(k.q_a[i]), std::cos(k.q_a[i]), 0.0);
+      Eigen::Matrix3d F;
+      F.col(0) = w;
+      F.col(1) = t;
+      F.col(2) = w.cross(t);
+      return F;
+    };
+    const Eigen::Vector3d vc = vel(0.5 * (kp.B[i] + kp.C[i]), 0.5 * (km.B[i] + km.C[i]));
+    const Eigen::Matrix3d F0 = link_frame(k0);
+    const Eigen::Vector3d w_link = omega_of(link_frame(kp), link_frame(km), F0);
+    const Eigen::Vector3d wb = F0.transpose() * w_link;  // in (axis, t, n) coordinates
+    T += 0.5 * m.m_link * vc.squaredNorm();
+    T += 0.5 * (m.link_inertia_axial() * wb[0] * wb[0] +
+                m.link_inertia_perp() * (wb[1] * wb[1] + wb[2] * wb[2]));
+  }
+  const Eigen::Vector3d w = omega_of(kp.R, km.R, k0.R);
+  const Eigen::Vector3d wb = k0.R.transpose() * w;
+  const auto body = [&](double mass, double offset, double Ia, double Ip) {
+    const Eigen::Vector3d v = vel((x + h * xd).head<3>() + offset * kp.R.col(2),
+                                  (x - h * xd).head<3>() + offset * km.R.col(2));
+    return 0.5 * mass * v.squaredNorm() +
+           0.5 * (Ip * (wb[0] * wb[0] + wb[1] * wb[1]) + Ia * wb[2] * wb[2]);
+  };
+  T += body(m.m_platform, m.l_tool, m.platform_inertia_axial(), m.platform_inertia_perp());
+  T += body(m.m_rotor, 0.5 * m.l_tool, m.rotor_inertia_axial(), m.rotor_inertia_perp());
+  return T;
+}
+
+// Free motion: M x_ddot = -(h + g + tau_gyro), tau_qa = 0, tau_ext = 0.
+Vector6d free_acceleration(const Machine& m, const Vector6d& x, const Vector6d& xd,
+                           const SpindleState& sp, PkmData& data) {
+  evaluate(m, x, xd, sp, data);
+  return forward_dynamics(data, Vector6d::Zero(), Vector6d::Zero());
+}
+
+}  // namespace
+
+TEST_CASE("M is symmetric positive definite along the hemisphere path (Eqs. 56-57)") {
+  const Machine m;
+  PkmData data;
+  for (double t = 0.0; t <= 20.0; t += 0.05) {
+    evaluate(m, hemisphere_at_time(t), Vector6d::Zero(), {}, data);
+    INFO("t = " << t);
+    CHECK((data.M - data.M.transpose()).norm() <= 1e-15 * data.M.norm());
+    const Eigen::SelfAdjointEigenSolver<Matrix6d> eig(data.M);
+    CHECK(eig.eigenvalues().minCoeff() > 1e-9 * eig.eigenvalues().maxCoeff());
+    CHECK(Eigen::LLT<Matrix6d>(data.M).info() == Eigen::Success);
+  }
+}
+
+TEST_CASE("x_dot^T M x_dot / 2 equals the sum of body kinetic energies from finite differences") {
+  const Machine m;
+  for (double t : {0.0, 0.3, 0.9, 4.0}) {
+    const Vector6d x = hemisphere_at_time(t);
+    const Vector6d xd = test_velocity();
+    PkmData data;
+    evaluate(m, x, xd, {}, data);
+    const double T_fd = kinetic_energy_by_bodies(m, x, xd);
+    INFO("t = " << t);
+    CHECK(data.kinetic_energy == Approx(T_fd).epsilon(1e-8));
+    CHECK(0.5 * xd.dot(mass_matrix(m, x) * xd) == Approx(data.kinetic_energy).epsilon(1e-14));
+  }
+}
+
+TEST_CASE("h equals the Lagrangian identity M_dot x_dot - grad(x_dot^T M x_dot)/2 (differences)") {
+  const Machine m;
+  const double eps = 1e-6;
+  for (double t : {0.1, 0.6, 2.2}) {
+    const Vector6d x = hemisphere_at_time(t);
+    const Vector6d xd = test_velocity();
+    PkmData data;
+    evaluate(m, x, xd, {}, data);
+    const Matrix6d Mdot = (mass_matrix(m, x + eps * xd) - mass_matrix(m, x - eps * xd)) / (2 * eps);
+    Vector6d grad;
+    for (int k = 0; k < 6; ++k) {
+      Vector6d e = Vector6d::Zero();
+      e[k] = eps;
+      grad[k] =
+          (xd.dot(mass_matrix(m, x + e) * xd) - xd.dot(mass_matrix(m, x - e) * xd)) / (2 * eps);
+    }
+    const Vector6d h_fd = Mdot * xd - 0.5 * grad;
+    INFO("t = " << t << ": h = " << data.h.transpose() << ", fd = " << h_fd.transpose());
+    CHECK((data.h - h_fd).norm() <= 1e-7 * h_fd.norm());
+  }
+}
+
+TEST_CASE("Christoffel C: C x_dot = h and M_dot - 2C is skew-symmetric") {
+  const Machine m;
+  const double eps = 1e-6;
+  for (double t : {0.0, 0.45, 3.1}) {
+    const Vector6d x = hemisphere_at_time(t);
+    const Vector6d xd = test_velocity();
+    PkmData data;
+    evaluate(m, x, xd, {}, data);
+    const Matrix6d C = christoffel(m, x, xd);
+    // Two independent computations: analytic bias accelerations vs AD of M.
+    CHECK((C * xd - data.h).norm() <= 1e-12 * data.h.norm());
+    const Matrix6d Mdot = (mass_matrix(m, x + eps * xd) - mass_matrix(m, x - eps * xd)) / (2 * eps);
+    const Matrix6d N = Mdot - 2 * C;
+    CHECK((N + N.transpose()).norm() <= 1e-7 * Mdot.norm());
+    // AD derivatives of M against differences.
+    const auto dM = mass_matrix_derivatives(m, x);
+    for (int k = 0; k < 6; ++k) {
+      Vector6d e = Vector6d::Zero();
+      e[k] = eps;
+      const Matrix6d fd = (mass_matrix(m, x + e) - mass_matrix(m, x - e)) / (2 * eps);
+      CHECK((dM[k] - fd).norm() <= 1e-7 * std::max(fd.norm(), 1e-6 * data.M.norm()));
+    }
+  }
+}
+
+TEST_CASE("g is the gradient of the potential energy m g z (gravity along -z)") {
+  const Machine m;
+  const Vector6d x = hemisphere_at_time(0.7);
+  PkmData data;
+  evaluate(m, x, Vector6d::Zero(), {}, data);
+  const double eps = 1e-6;
+  Vector6d fd;
+  for (int k = 0; k < 6; ++k) {
+    Vector6d e = Vector6d::Zero();
+    e[k] = eps;
+    fd[k] = (potential_energy(m, x + e) - potential_energy(m, x - e)) / (2 * eps);
+  }
+  CHECK((data.g - fd).norm() <= 1e-7 * fd.norm());
+  CHECK(data.potential_energy == Approx(potential_energy(m, x)).epsilon(1e-14));
+  // The z row is the weight of everything but the carriages and rails (they do not move in z).
+  const double weight = 9.81 * (3 * (m.m_slider + m.m_link) + m.m_platform + m.m_rotor);
+  CHECK(data.g[2] == Approx(weight).epsilon(1e-12));
+  Machine flat = m;
+  flat.gravity = 0.0;
+  evaluate(flat, x, Vector6d::Zero(), {}, data);
+  CHECK(data.g.norm() == 0.0);
+}
+
+TEST_CASE("tau_gyro reduces to Eqs. 24 and 26 and matches the rotor Lagrangian with spin") {
+  const Machine m;
+  const double Izz = m.rotor_inertia_axial();
+  const Vector6d x = hemisphere_at_time(0.35);
+  const Vector6d xd = test_velocity();
+  const SpindleState sp{250000.0 * 2 * kPi / 60, 3000.0};
+  PkmData data;
+  evaluate(m, x, xd, sp, data);
+  const double b = x[4];
+  CHECK(data.tau_gyro.head<3>().norm() == 0.0);
+  CHECK(data.tau_gyro[3] ==
+        Approx(Izz * (sp.xi_ddot * std::cos(b) - sp.xi_dot * xd[4] * std::sin(b))));  // Eq. 24, 26
+  CHECK(data.tau_gyro[4] == Approx(Izz * sp.xi_dot * xd[3] * std::sin(b)));           // Eq. 24
+  CHECK(data.tau_gyro[5] == Approx(Izz * sp.xi_ddot));                                // Eq. 26
+
+  // Independent: rotor rotational energy with spin, 0.5 W^T I_w W, W = omega + xi_dot R e_z, with
+  // omega from R_dot R^T (R_dot by the product rule on Rz Ry Rz, not through H). The constant
+  // 0.5 I_zz xi_dot^2 is dropped (no x dependence) to keep the differences well conditioned.
+  const auto Rz = [](double a) {
+    Eigen::Matrix3d r;
+    r << std::cos(a), -std::sin(a), 0, std::sin(a), std::cos(a), 0, 0, 0, 1;
+    return r;
+  };
+  const auto dRz = [](double a) {
+    Eigen::Matrix3d r;
+    r << -std::sin(a), -std::cos(a), 0, std::cos(a), -std::sin(a), 0, 0, 0, 0;
+    return r;
+  };
+  const auto Ry = [](double a) {
+    Eigen::Matrix3d r;
+    r << std::cos(a), 0, std::sin(a), 0, 1, 0, -std::sin(a), 0, std::cos(a);
+    return r;
+  };
+  const auto dRy = [](double a) {
+    Eigen::Matrix3d r;
+    r << -std::sin(a), 0, std::cos(a), 0, 0, 0, -std::cos(a), 0, -std::sin(a);
+    return r;
+  };
+  const auto T_rot = [&](const Vector6d& q, const Vector6d& qd, double xi_dot) {
+    const Eigen::Matrix3d R = Rz(q[3]) * Ry(q[4]) * Rz(q[5]);
+    const Eigen::Matrix3d Rdot = dRz(q[3]) * Ry(q[4]) * Rz(q[5]) * qd[3] +
+                                 Rz(q[3]) * dRy(q[4]) * Rz(q[5]) * qd[4] +
+                                 Rz(q[3]) * Ry(q[4]) * dRz(q[5]) * qd[5];
+    const Eigen::Matrix3d W = Rdot * R.transpose();
+    const Eigen::Vector3d w(W(2, 1), W(0, 2), W(1, 0));
+    const Eigen::Vector3d wb = R.transpose() * w;  // the spin adds xi_dot e_z in the body frame
+    return 0.5 * (m.rotor_inertia_perp() * (wb[0] * wb[0] + wb[1] * wb[1]) + Izz * wb[2] * wb[2]) +
+           Izz * xi_dot * wb[2];  // 0.5 Izz (wb_z + xi_dot)^2 minus its constant part
+  };
+  // d/dt dT/dqd - dT/dq along q(t) = x + t xd (x_ddot = 0), xi_dot(t) = xi_dot + t xi_ddot.
+  const double e = 1e-4, d = 1e-4;
+  Vector6d lag = Vector6d::Zero();
+  for (int k = 3; k < 6; ++k) {
+    Vector6d ek = Vector6d::Zero();
+    ek[k] = 1.0;
+    const auto dT_dqd = [&](double t, double xi_dot) {
+      const Vector6d q = x + t * xd;
+      return (T_rot(q, xd + e * ek, xi_dot) - T_rot(q, xd - e * ek, xi_dot)) / (2 * e);
+    };
+    const auto lagrange = [&](double xi_dot, double xi_ddot) {
+      const double ddt =
+          (dT_dqd(d, xi_dot + d * xi_ddot) - dT_dqd(-d, xi_dot - d * xi_ddot)) / (2 * d);
+      const double dTdq = (T_rot(x + d * ek, xd, xi_dot) - T_rot(x - d * ek, xd, xi_dot)) / (2 * d);
+      return ddt - dTdq;
+    };
+    lag[k] = lagrange(sp.xi_dot, sp.xi_ddot) - lagrange(0.0, 0.0);
+  }
+  for (int k = 3; k < 6; ++k) {
+    INFO("row " << k << ": Lagrangian " << lag[k] << ", tau_gyro " << data.tau_gyro[k]);
+    CHECK(lag[k] == Approx(data.tau_gyro[k]).epsilon(1e-6).margin(1e-9 * Izz * sp.xi_dot));
+  }
+}
+
+TEST_CASE("The gyroscopic force does no work at constant spin") {
+  const Machine m;
+  PkmData data;
+  for (double t : {0.0, 0.2, 1.7}) {
+    Vector6d xd = test_velocity();
+    xd[3] = 0.9 - t;
+    evaluate(m, hemisphere_at_time(t), xd, {26000.0, 0.0}, data);
+    const double scale = data.tau_gyro.norm() * xd.norm();
+    REQUIRE(scale > 0.0);
+    CHECK(std::abs(xd.dot(data.tau_gyro)) <= 1e-15 * scale);
+  }
+  // With spin acceleration it does: power I_zz xi_ddot (cos(beta) alpha_dot + gamma_dot).
+  const Vector6d x = hemisphere_at_time(0.2);
+  const Vector6d xd = test_velocity();
+  evaluate(m, x, xd, {26000.0, 500.0}, data);
+  CHECK(xd.dot(data.tau_gyro) ==
+        Approx(m.rotor_inertia_axial() * 500.0 * (std::cos(x[4]) * xd[3] + xd[5])));
+}
+
+TEST_CASE("Free motion with gravity conserves T + U (RK4, 0.1 s), with and without spindle spin") {
+  const Machine m;
+  for (double xi_dot : {0.0, 250000.0 * 2 * kPi / 60}) {
+    const SpindleState sp{xi_dot, 0.0};
+    Vector6d x = hemisphere_at_time(0.0);  // sigma = 45 deg, far from the singularity
+    Vector6d v;
+    v << 0.01, -0.02, 0.005, 0.5, 0.2, -0.4;
+    PkmData data;
+    evaluate(m, x, v, sp, data);
+    const double E0 = data.kinetic_energy + data.potential_energy;
+    double T_max = data.kinetic_energy, drift = 0.0;
+    const double dt = 2e-5;
+    for (int n = 0; n < 5000; ++n) {  // 0.1 s
+      const Vector6d k1x = v, k1v = free_acceleration(m, x, v, sp, data);
+      const Vector6d k2x = v + 0.5 * dt * k1v;
+      const Vector6d k2v = free_acceleration(m, x + 0.5 * dt * k1x, k2x, sp, data);
+      const Vector6d k3x = v + 0.5 * dt * k2v;
+      const Vector6d k3v = free_acceleration(m, x + 0.5 * dt * k2x, k3x, sp, data);
+      const Vector6d k4x = v + dt * k3v;
+      const Vector6d k4v = free_acceleration(m, x + dt * k3x, k4x, sp, data);
+      x += dt / 6 * (k1x + 2 * k2x + 2 * k3x + k4x);
+      v += dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v);
+      evaluate(m, x, v, sp, data);
+      REQUIRE(data.kin.status == SingularityStatus::ok);
+      T_max = std::max(T_max, data.kinetic_energy);
+      drift = std::max(drift, std::abs(data.kinetic_energy + data.potential_energy - E0));
+    }
+    INFO("spin " << xi_dot << " rad/s: max |E - E0| = " << drift << " J, max T = " << T_max
+                 << " J, fall " << x[2] - hemisphere_at_time(0.0)[2] << " m");
+    CHECK(T_max > 0.01);  // the machine really moved (it falls under gravity)
+    CHECK(drift <= 1e-8 * T_max);
+  }
+}
+
+TEST_CASE("Joint-space form (Eq. 4) agrees with the task-space model through the Jacobians") {
+  const Machine m;
+  const Vector6d x = hemisphere_at_time(0.5);
+  const Vector6d xd = test_velocity();
+  Vector6d xdd;
+  xdd << 0.3, -0.2, 0.5, 2.0, -1.0, 3.0;
+  Vector6d f_ext;
+  f_ext << 0.5, -0.1, 1.2, 0.001, -0.002, 0.0005;
+  PkmData data;
+  evaluate(m, x, xd, {20000.0, 100.0}, data);
+  const JointSpaceDynamics js = joint_space_dynamics(data);
+  const Vector6d tau = inverse_dynamics(data, xdd, Vector6d::Zero());
+  // q_a_ddot = J^-1 x_ddot + (J^-1)_dot x_dot.
+  const Vector6d qdd = data.kin.Jinv * xdd + data.kin.qddot_bias;
+  const Vector6d tau_js = js.M * qdd + js.h + js.g + js.tau_gyro;
+  CHECK((tau - tau_js).norm() <= 1e-10 * tau.norm());
+  const Vector6d qd = data.kin.qdot_a;
+  CHECK(0.5 * qd.dot(js.M * qd) == Approx(data.kinetic_energy).epsilon(1e-9));
+  // Forward dynamics inverts inverse dynamics (with an external force too).
+  const Vector6d tau2 = inverse_dynamics(data, xdd, f_ext);
+  CHECK((forward_dynamics(data, tau2, f_ext) - xdd).norm() <= 1e-9 * xdd.norm());
+}
+
+TEST_CASE("Bad evaluation inputs are InputErrors") {
+  const Machine m;
+  PkmData data;
+  Vector6d xd = Vector6d::Zero();
+  xd[0] = std::nan("");
+  CHECK_THROWS_AS(evaluate(m, hemisphere_at_time(0.0), xd, {}, data), InputError);
+  Vector6d far = hemisphere_at_time(0.0);
+  far[0] = 0.4;
+  CHECK_THROWS_AS(evaluate(m, far, Vector6d::Zero(), {}, data), InputError);
+  CHECK_THROWS_AS(mass_matrix(m, far), InputError);
+}

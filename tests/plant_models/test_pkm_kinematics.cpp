@@ -1,0 +1,236 @@
+// Kinematics of the 3-PPRS machine: IK at a hand-computed pose, analytic J^-1 against central
+// differences, FK(IK(x)) = x, workspace errors and the parallel singularity on the paper's
+// hemisphere path.
+#include <catch2/catch.hpp>
+
+#include <Eigen/SVD>
+#include <cmath>
+#include <numbers>
+
+#include "plant_models/errors.h"
+#include "plant_models/pkm_kinematics.h"
+
+using namespace ccs;
+
+namespace {
+
+constexpr double kPi = std::numbers::pi;
+constexpr double kDeg = kPi / 180.0;
+
+// Eqs. 56-57 at inclination sigma and azimuth omega.
+Vector6d hemisphere_pose(double sigma, double omega) {
+  const double R = 0.030;
+  Vector6d x;
+  x << R * std::cos(sigma) * std::cos(omega), R * std::cos(sigma) * std::sin(omega),
+      -0.08 + R * std::sin(sigma), omega, -sigma + kPi / 2, 0.0;
+  return x;
+}
+
+Vector6d hemisphere_at_time(double t) {
+  const double sigma = kPi / 4 + kPi / 18 * std::sin(1.5 * kPi * t);
+  return hemisphere_pose(sigma, 0.1 * kPi * t);
+}
+
+Vector6d ik(const Machine& m, const Vector6d& x) {
+  PkmKinematics k;
+  inverse_kinematics(m, x, k);
+  return k.q_a;
+}
+
+}  // namespace
+
+TEST_CASE("IK matches a hand-computed pose (tool horizontal, beta = 90 deg)") {
+  const Machine m;
+  Vector6d x;
+  x << 0.0, 0.0, -0.08, 0.0, kPi / 2, 0.0;
+  PkmKinematics k;
+  inverse_kinematics(m, x, k);
+  // R = Ry(90 deg) maps (a, b, c) to (c, b, -a): C_1 = (0.01, 0, -0.09),
+  // C_2,3 = (0.01, +-0.005 sqrt(3), -0.075).
+  CHECK(k.C[0].isApprox(Eigen::Vector3d(0.01, 0.0, -0.09), 1e-14));
+  CHECK(k.C[1].isApprox(Eigen::Vector3d(0.01, 0.005 * std::sqrt(3.0), -0.075), 1e-14));
+  // Chain 1: rho = 0.01, cos phi = (0.125 - 0.01)/0.15 = 23/30, sin phi = sqrt(371)/30.
+  CHECK(k.q_a[0] == Approx(0.0).margin(1e-15));
+  CHECK(k.phi[0] == Approx(std::acos(23.0 / 30.0)).epsilon(1e-14));
+  CHECK(k.q_a[3] == Approx(-0.09 - 0.005 * std::sqrt(371.0)).epsilon(1e-14));
+  // Chains 2, 3: theta = +-atan(sqrt(3)/2), rho = 0.005 sqrt(7).
+  const double rho2 = 0.005 * std::sqrt(7.0);
+  const double sphi2 = std::sqrt(1.0 - std::pow((0.125 - rho2) / 0.15, 2));
+  CHECK(k.q_a[1] == Approx(std::atan(std::sqrt(3.0) / 2.0)).epsilon(1e-14));
+  CHECK(k.q_a[2] == Approx(-std::atan(std::sqrt(3.0) / 2.0)).epsilon(1e-14));
+  CHECK(k.q_a[4] == Approx(-0.075 - 0.15 * sphi2).epsilon(1e-14));
+  CHECK(k.q_a[5] == Approx(-0.075 - 0.15 * sphi2).epsilon(1e-14));
+  // Revolute point B_1 on the base circle at height d_1; link length preserved.
+  CHECK(k.B[0].isApprox(Eigen::Vector3d(0.125, 0.0, k.q_a[3]), 1e-14));
+  for (int i = 0; i < 3; ++i) CHECK((k.C[i] - k.B[i]).norm() == Approx(0.150).epsilon(1e-14));
+}
+
+TEST_CASE("Analytic J^-1 and dphi/dx agree with central differences to 1e-7 relative") {
+  const Machine m;
+  const double h = 1e-6;
+  for (double t : {0.0, 0.13, 0.4, 0.77, 1.1, 2.5, 7.3}) {
+    const Vector6d x = hemisphere_at_time(t);
+    PkmKinematics k;
+    inverse_kinematics(m, x, k);
+    for (int j = 0; j < 6; ++j) {
+      Vector6d xp = x, xm = x;
+      xp[j] += h;
+      xm[j] -= h;
+      PkmKinematics kp, km;
+      inverse_kinematics(m, xp, kp);
+      inverse_kinematics(m, xm, km);
+      const Vector6d fd_q = (kp.q_a - km.q_a) / (2 * h);
+      const Eigen::Vector3d fd_phi = (kp.phi - km.phi) / (2 * h);
+      INFO("t = " << t << ", column " << j);
+      CHECK((k.Jinv.col(j) - fd_q).norm() <= 1e-7 * k.Jinv.col(j).norm());
+      CHECK((k.Jphi.col(j) - fd_phi).norm() <= 1e-7 * std::max(k.Jphi.col(j).norm(), 1e-3));
+    }
+  }
+}
+
+TEST_CASE("Bias accelerations (J^-1)_dot x_dot agree with differences of J^-1 along x_dot") {
+  const Machine m;
+  const Vector6d x = hemisphere_at_time(0.3);
+  Vector6d xd;
+  xd << 0.02, -0.01, 0.015, 0.3, -0.2, 0.5;
+  PkmKinematics k;
+  inverse_kinematics(m, x, k);
+  kinematic_rates(m, xd, k);
+  const double h = 1e-6;
+  PkmKinematics kp, km;
+  inverse_kinematics(m, x + h * xd, kp);
+  inverse_kinematics(m, x - h * xd, km);
+  const Vector6d fd = (kp.Jinv - km.Jinv) / (2 * h) * xd;
+  CHECK((k.qddot_bias - fd).norm() <= 1e-7 * fd.norm());
+  const Eigen::Vector3d fd_phi = (kp.Jphi - km.Jphi) / (2 * h) * xd;
+  CHECK((k.phiddot_bias - fd_phi).norm() <= 1e-7 * fd_phi.norm());
+  CHECK((k.qdot_a - k.Jinv * xd).norm() <= 1e-15 * k.qdot_a.norm());
+}
+
+TEST_CASE("J is the inverse of J^-1 and the fast conditioning matches an SVD") {
+  const Machine m;
+  for (double t : {0.0, 0.2, 0.5, 1.0, 3.3}) {
+    const Vector6d x = hemisphere_at_time(t);
+    PkmKinematics k;
+    inverse_kinematics(m, x, k);
+    jacobian_and_conditioning(m, k);
+    REQUIRE(k.status != SingularityStatus::singular);
+    CHECK((k.J * k.Jinv - Matrix6d::Identity()).norm() <= 1e-12 * k.cond);
+    const Conditioning exact = exact_conditioning(m, k);
+    CHECK(k.sigma_min == Approx(exact.singular_values[5]).epsilon(1.5e-3));
+    CHECK(k.sigma_max == Approx(exact.singular_values[0]).epsilon(1.5e-3));
+    CHECK(k.sigma_min >= exact.singular_values[5] * (1 - 1e-12));  // estimated from above
+    CHECK(exact.cond_raw > exact.cond);                            // the raw J^-1 mixes units
+  }
+}
+
+TEST_CASE("FK(IK(x)) = x over a grid of the workspace in a few Newton iterations") {
+  const Machine m;
+  int tested = 0, skipped_near_singular = 0;
+  for (double px : {-0.02, 0.0, 0.015})
+    for (double py : {-0.015, 0.01})
+      for (double pz : {-0.075, -0.055})
+        for (double alpha : {0.0, 1.3, -2.4})
+          for (double beta : {38 * kDeg, 45 * kDeg, 55 * kDeg})
+            for (double gamma : {0.0, 0.4}) {
+              Vector6d x;
+              x << px, py, pz, alpha, beta, gamma;
+              if (!check_pose(m, x).ok()) continue;
+              PkmKinematics k;
+              inverse_kinematics(m, x, k);
+              jacobian_and_conditioning(m, k);
+              if (k.status != SingularityStatus::ok) {
+                ++skipped_near_singular;
+                continue;
+              }
+              Vector6d guess = x;
+              guess.head<3>() += Eigen::Vector3d(1e-3, -5e-4, 8e-4);
+              guess.tail<3>() += Eigen::Vector3d(0.02, -0.01, 0.015);
+              const FkResult fk = forward_kinematics(m, k.q_a, guess);
+              INFO("x = " << x.transpose());
+              CHECK(fk.iterations <= 8);
+              CHECK(fk.residual_length <= 1e-12);
+              CHECK(fk.residual_angle <= 1e-12);
+              // Pose error bounded by the conditioning times the joint tolerance.
+              CHECK((fk.x - x).head<3>().cwiseAbs().maxCoeff() <= 1e-12 * k.cond);
+              CHECK((fk.x - x).tail<3>().cwiseAbs().maxCoeff() <= 1e-12 * k.cond);
+              ++tested;
+            }
+  CHECK(tested >= 150);
+  CHECK(skipped_near_singular < tested / 4);
+}
+
+TEST_CASE("FK fails loudly instead of returning a wrong pose") {
+  const Machine m;
+  const Vector6d guess = hemisphere_pose(45 * kDeg, 0.0);
+  Vector6d q = ik(m, guess);
+  q[3] += 0.5;  // slider 1 half a metre above the others: no pose fits
+  CHECK_THROWS_AS(forward_kinematics(m, q, guess), NumericalError);
+  Vector6d bad = q;
+  bad[0] = std::nan("");
+  CHECK_THROWS_AS(forward_kinematics(m, bad, guess), InputError);
+  FkOptions few;
+  few.max_iterations = 1;
+  const Vector6d q_ok = ik(m, hemisphere_pose(46 * kDeg, 0.2));
+  CHECK_THROWS_WITH(forward_kinematics(m, q_ok, guess, few),
+                    Catch::Contains("no convergence in 1 Newton iterations"));
+}
+
+TEST_CASE("Poses outside the workspace are rejected with the reason and the chain") {
+  const Machine m;
+  Vector6d far = hemisphere_pose(45 * kDeg, 0.0);
+  far[0] = 0.4;  // beyond the reach of the links
+  CHECK(check_pose(m, far).issue == PoseIssue::link_unreachable);
+  CHECK(check_pose(m, far).reach_margin < 0.0);
+  CHECK_THROWS_WITH(ik(m, far), Catch::Contains("cannot reach") && Catch::Contains("chain"));
+  Vector6d vertical = hemisphere_pose(45 * kDeg, 0.0);
+  vertical[4] = 0.5 * kDeg;  // below beta_min = 1 deg
+  CHECK(check_pose(m, vertical).issue == PoseIssue::euler_singular);
+  CHECK_THROWS_WITH(ik(m, vertical), Catch::Contains("Euler singularity"));
+  Vector6d nan = vertical;
+  nan[2] = std::nan("");
+  CHECK(check_pose(m, nan).issue == PoseIssue::not_finite);
+  CHECK_THROWS_AS(ik(m, nan), InputError);
+  CHECK(check_pose(m, hemisphere_pose(45 * kDeg, 1.0)).ok());
+}
+
+TEST_CASE("The hemisphere path crosses a parallel singularity near sigma = 35.25 deg") {
+  const Machine m;
+  auto det_at = [&](double sigma, double omega) {
+    PkmKinematics k;
+    inverse_kinematics(m, hemisphere_pose(sigma, omega), k);
+    jacobian_and_conditioning(m, k);
+    return k.det_Jinv_scaled;
+  };
+  for (double omega : {0.0, 0.7, 2.1}) {
+    // det J^-1 changes sign between 35 and 36 deg; bisect to the crossing.
+    double lo = 35.0 * kDeg, hi = 36.0 * kDeg;
+    REQUIRE(det_at(lo, omega) * det_at(hi, omega) < 0.0);
+    for (int i = 0; i < 60; ++i) {
+      const double mid = 0.5 * (lo + hi);
+      (det_at(lo, omega) * det_at(mid, omega) <= 0.0 ? hi : lo) = mid;
+    }
+    const double sigma_star = 0.5 * (lo + hi) / kDeg;
+    INFO("omega = " << omega << ": det J^-1 = 0 at sigma = " << sigma_star << " deg");
+    CHECK(sigma_star == Approx(35.25).margin(0.05));
+    PkmKinematics k;
+    inverse_kinematics(m, hemisphere_pose(sigma_star * kDeg, omega), k);
+    jacobian_and_conditioning(m, k);
+    CHECK(k.status != SingularityStatus::ok);
+    CHECK(k.sigma_min < 1e-6);
+  }
+  // Elsewhere on the path's range (35..55 deg) the margin is kept and stated.
+  for (double sigma = 37.0; sigma <= 55.0; sigma += 0.5) {
+    PkmKinematics k;
+    inverse_kinematics(m, hemisphere_pose(sigma * kDeg, 0.3), k);
+    jacobian_and_conditioning(m, k);
+    INFO("sigma = " << sigma);
+    CHECK(k.status == SingularityStatus::ok);
+    CHECK(k.sigma_min > m.singular_sigma_warn);
+  }
+  // At the path's lowest inclination (35 deg) the pose is flagged.
+  PkmKinematics k;
+  inverse_kinematics(m, hemisphere_pose(35.0 * kDeg, 0.0), k);
+  jacobian_and_conditioning(m, k);
+  CHECK(k.status == SingularityStatus::near_singular);
+}
