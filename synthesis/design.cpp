@@ -49,12 +49,145 @@ std::string describe_poles(const Eigen::VectorXcd& p) {
 
 }  // namespace
 
+CombinationError combination_error(const StateSpace& H,
+                                   const std::vector<std::pair<double, const StateSpace*>>& mix) {
+  // ||G||_2^2 = (1/pi) int_0^inf ||G(jw)||_F^2 dw. Each system's frequency response is
+  // evaluated on its own realization and the difference formed pointwise: a Gramian of the
+  // stacked difference system would cancel catastrophically (floor ~ sqrt(eps) relative).
+  // Gauss-Legendre on log-spaced panels spanning the poles by three decades either side, plus
+  // the tails (flat below, ~1/w^2 above); a quadrature error of a few percent in the *size*
+  // of a difference that is ~1e-12 of the reference does not affect the verdict.
+  CombinationError out;
+  Eigen::MatrixXd D_mix = Eigen::MatrixXd::Zero(H.n_outputs(), H.n_inputs());
+  double w_min = std::numeric_limits<double>::infinity(), w_max = 0.0;
+  auto span = [&](const StateSpace& s) {
+    if (s.is_static()) return;
+    const Eigen::VectorXcd p = poles(s);
+    for (Eigen::Index i = 0; i < p.size(); ++i) {
+      const double a = std::abs(p(i));
+      if (a > 0.0) w_min = std::min(w_min, a), w_max = std::max(w_max, a);
+    }
+  };
+  span(H);
+  for (const auto& [l, s] : mix) {
+    D_mix += l * s->D;
+    span(*s);
+  }
+  const double d_ref = D_mix.cwiseAbs().maxCoeff();
+  const double d_diff = (H.D - D_mix).cwiseAbs().maxCoeff();
+  out.d_relative = d_ref > 0.0 ? d_diff / d_ref : d_diff;
+  if (!(w_max > 0.0)) return out;  // all static: only the D terms matter
+  const double lo = std::log10(w_min) - 3.0, hi = std::log10(w_max) + 3.0;
+  const int panels = static_cast<int>(std::ceil((hi - lo) * 20.0));
+  static constexpr double xg[5] = {-0.9061798459386640, -0.5384693101056831, 0.0, 0.5384693101056831,
+                                   0.9061798459386640};
+  static constexpr double wg[5] = {0.2369268850561891, 0.4786286704993665, 0.5688888888888889,
+                                   0.4786286704993665, 0.2369268850561891};
+  auto integrand = [&](double w, double& diff2, double& ref2) {
+    Eigen::MatrixXcd g_mix = Eigen::MatrixXcd::Zero(H.n_outputs(), H.n_inputs());
+    for (const auto& [l, s] : mix) g_mix += l * freq_response(*s, w);
+    const Eigen::MatrixXcd g = freq_response(H, w);
+    const Eigen::MatrixXcd dm = D_mix.cast<std::complex<double>>();
+    diff2 = (g - g_mix - (H.D - D_mix).cast<std::complex<double>>()).squaredNorm();
+    ref2 = (g_mix - dm).squaredNorm();
+  };
+  double diff_int = 0.0, ref_int = 0.0;
+  const double h = (hi - lo) / panels;
+  for (int k = 0; k < panels; ++k) {
+    const double a = lo + k * h;
+    for (int q = 0; q < 5; ++q) {
+      const double u = a + 0.5 * h * (xg[q] + 1.0);
+      const double w = std::pow(10.0, u);
+      double d2, r2;
+      integrand(w, d2, r2);
+      const double jac = 0.5 * h * wg[q] * w * std::log(10.0);  // dw = w ln10 du
+      diff_int += d2 * jac;
+      ref_int += r2 * jac;
+    }
+  }
+  double d2, r2;
+  const double w_lo = std::pow(10.0, lo), w_hi = std::pow(10.0, hi);
+  integrand(w_lo, d2, r2);
+  diff_int += d2 * w_lo;
+  ref_int += r2 * w_lo;
+  integrand(w_hi, d2, r2);
+  diff_int += d2 * w_hi;
+  ref_int += r2 * w_hi;
+  out.h2_relative = ref_int > 0.0 ? std::sqrt(diff_int / ref_int) : std::sqrt(diff_int);
+  return out;
+}
+
 StateSpace r_parameterization(const GeneralizedPlant& plant, const StateSpace& K) {
   return closed_loop(injection_plant(plant, +1.0), K).H;  // Eq. (48)
 }
 
 StateSpace controller_from_r(const GeneralizedPlant& plant, const StateSpace& R) {
   return closed_loop(injection_plant(plant, -1.0), R).H;  // Eq. (53)
+}
+
+StateSpace combined_controller(const GeneralizedPlant& P, const std::vector<StateSpace>& samples,
+                               const Eigen::VectorXd& lambda) {
+  if (!P.D_yu.isZero(0.0))
+    throw InputError("combined_controller: the structured K* realization needs D_yu = 0");
+  if (lambda.size() != static_cast<Eigen::Index>(samples.size()))
+    throw InputError("combined_controller: one weight per sample is needed");
+  const auto nx = P.n_x(), nu = P.n_u(), ny = P.n_y();
+  std::vector<std::size_t> used;
+  for (std::size_t j = 0; j < samples.size(); ++j)
+    if (lambda(static_cast<Eigen::Index>(j)) > 0.0) used.push_back(j);
+  if (used.empty()) throw InputError("combined_controller: all weights are zero");
+  // Full structured state s = [xi_1; xk_1; ...; xi_m; xk_m] (per used sample).
+  Eigen::Index n_full = 0;
+  std::vector<Eigen::Index> offset;
+  for (auto j : used) {
+    offset.push_back(n_full);
+    n_full += nx + samples[j].n_states();
+  }
+  // u = sum_j lambda_j u_j, u_j = U_j s_j + D_kj y with U_j = [D_kj C_y, C_kj].
+  Eigen::MatrixXd Cu = Eigen::MatrixXd::Zero(nu, n_full);
+  Eigen::MatrixXd Du = Eigen::MatrixXd::Zero(nu, ny);
+  for (std::size_t i = 0; i < used.size(); ++i) {
+    const StateSpace& K = samples[used[i]];
+    const double l = lambda(static_cast<Eigen::Index>(used[i]));
+    Cu.block(0, offset[i], nu, nx) += l * K.D * P.C_y;
+    Cu.block(0, offset[i] + nx, nu, K.n_states()) += l * K.C;
+    Du += l * K.D;
+  }
+  Eigen::MatrixXd Af = Eigen::MatrixXd::Zero(n_full, n_full);
+  Eigen::MatrixXd Bf = Eigen::MatrixXd::Zero(n_full, ny);
+  for (std::size_t i = 0; i < used.size(); ++i) {
+    const StateSpace& K = samples[used[i]];
+    const Eigen::Index o = offset[i], nk = K.n_states();
+    // xi_j' = A xi_j + B_u (u_j - u);  xk_j' = A_kj xk_j + B_kj (C_y xi_j + y)
+    Af.block(o, o, nx, nx) += P.A + P.B_u * K.D * P.C_y;
+    Af.block(o, o + nx, nx, nk) += P.B_u * K.C;
+    Af.block(o, 0, nx, n_full) -= P.B_u * Cu;
+    Bf.block(o, 0, nx, ny) += P.B_u * (K.D - Du);
+    Af.block(o + nx, o, nk, nx) += K.B * P.C_y;
+    Af.block(o + nx, o + nx, nk, nk) += K.A;
+    Bf.block(o + nx, 0, nk, ny) += K.B;
+  }
+  // Restrict to the invariant subspace sum_j lambda_j xi_j = 0 (the common mode evolves as
+  // d/dt sum lambda xi = A sum lambda xi whatever y is, and starts at 0): eliminate xi_last.
+  const Eigen::Index o_last = offset.back();
+  const double l_last = lambda(static_cast<Eigen::Index>(used.back()));
+  const Eigen::Index n_red = n_full - nx;
+  Eigen::MatrixXd T = Eigen::MatrixXd::Zero(n_full, n_red);  // full = T reduced
+  Eigen::MatrixXd S = Eigen::MatrixXd::Zero(n_red, n_full);  // reduced = S full
+  for (Eigen::Index r = 0, f = 0; f < n_full; ++f) {
+    if (f >= o_last && f < o_last + nx) continue;
+    T(f, r) = 1.0;
+    S(r, f) = 1.0;
+    ++r;
+  }
+  for (std::size_t i = 0; i + 1 < used.size(); ++i) {
+    const double ratio = lambda(static_cast<Eigen::Index>(used[i])) / l_last;
+    // xi_last = - sum_{j < last} (lambda_j / lambda_last) xi_j
+    const Eigen::Index o = offset[i];
+    const Eigen::Index r_o = o < o_last ? o : o - nx;
+    T.block(o_last, r_o, nx, nx) = -ratio * Eigen::MatrixXd::Identity(nx, nx);
+  }
+  return StateSpace{S * Af * T, S * Bf, Cu * T, Du};
 }
 
 StateSpace sample_controller(const SpecFile& spec, const ControllerSpec& c, double* care_residual) {
@@ -133,26 +266,32 @@ DesignResult run_design(const SpecFile& spec) {
   // K* through the R parameterization (Eqs. 48, 52, 53).
   CombinedResult& cmb = result.combined;
   cmb.lambda = result.lp.lambda;
+  StateSpace H_mix;  // sum_j lambda_j H_j (Eq. 52)
   StateSpace R_star;
-  StateSpace H_mix;  // sum_j lambda_j H_j
+  std::vector<StateSpace> sample_K;
   bool first = true;
   for (std::size_t j = 0; j < n_samples; ++j) {
+    sample_K.push_back(result.samples[j].K);
     const double l = cmb.lambda(static_cast<Eigen::Index>(j));
     if (l <= 0.0) continue;
-    const StateSpace R_j = r_parameterization(P, result.samples[j].K);
-    if (first) {
-      R_star = StateSpace{R_j.A, R_j.B, l * R_j.C, l * R_j.D};
-      H_mix = StateSpace{result.samples[j].loop.H.A, result.samples[j].loop.H.B,
-                         l * result.samples[j].loop.H.C, l * result.samples[j].loop.H.D};
-      first = false;
-    } else {
-      R_star = parallel(R_star, R_j, 1.0, l);  // Eq. (52)
-      H_mix = parallel(H_mix, result.samples[j].loop.H, 1.0, l);
-    }
+    const StateSpace& H = result.samples[j].loop.H;
+    const StateSpace R_j = r_parameterization(P, result.samples[j].K);  // Eq. (48)
+    H_mix = first ? StateSpace{H.A, H.B, l * H.C, l * H.D} : parallel(H_mix, H, 1.0, l);
+    R_star = first ? StateSpace{R_j.A, R_j.B, l * R_j.C, l * R_j.D} : parallel(R_star, R_j, 1.0, l);
+    first = false;
   }
-  const StateSpace K_full = controller_from_r(P, R_star);  // Eq. (53)
+  // Eq. (53). With D_yu = 0 the structured realization drops K*'s internal plant model and the
+  // common mode exactly; otherwise the literal loop is realized and reduced numerically.
+  const StateSpace K_full = P.D_yu.isZero(0.0) ? combined_controller(P, sample_K, cmb.lambda)
+                                               : controller_from_r(P, R_star);
   cmb.order_before_reduction = K_full.n_states();
   cmb.K_star = minimal_realization(K_full);
+  if (!closed_loop(P, cmb.K_star).internally_stable && closed_loop(P, K_full).internally_stable) {
+    // The staircase reduction cut a state it should have kept (badly scaled problem): keep
+    // the unreduced realization, which the checks below still verify.
+    cmb.K_star = K_full;
+    result.notes.push_back("minimal_realization changed the closed loop; K* is kept unreduced");
+  }
   cmb.is_static = cmb.K_star.is_static();
   cmb.poles = poles(cmb.K_star);
   try {
@@ -170,15 +309,13 @@ DesignResult run_design(const SpecFile& spec) {
         "combined sample is; the R-parameterization round trip lost accuracy",
         describe_poles(poles(cmb.loop.H))));
   {
-    StateSpace diff = parallel(cmb.loop.H, H_mix, 1.0, -1.0);
-    const double d_scale = std::max(H_mix.D.cwiseAbs().maxCoeff(), std::numeric_limits<double>::min());
-    cmb.feedthrough_error = diff.D.cwiseAbs().maxCoeff() / d_scale;
-    if (H_mix.D.cwiseAbs().maxCoeff() == 0.0) cmb.feedthrough_error = diff.D.cwiseAbs().maxCoeff();
-    diff.D.setZero();
-    StateSpace mix_sp = H_mix;
-    mix_sp.D.setZero();
-    const double ref = h2_norm(mix_sp);
-    cmb.combination_error = ref > 0.0 ? h2_norm(diff) / ref : h2_norm(diff);
+    std::vector<std::pair<double, const StateSpace*>> mix;
+    for (std::size_t j = 0; j < n_samples; ++j)
+      if (cmb.lambda(static_cast<Eigen::Index>(j)) > 0.0)
+        mix.emplace_back(cmb.lambda(static_cast<Eigen::Index>(j)), &result.samples[j].loop.H);
+    const CombinationError e = combination_error(cmb.loop.H, mix);
+    cmb.combination_error = e.h2_relative;
+    cmb.feedthrough_error = e.d_relative;
     if (!(cmb.combination_error <= kCombinationTol) || !(cmb.feedthrough_error <= kCombinationTol))
       throw NumericalError(fmt::format(
           "K* recovery: H(P, K*) differs from sum lambda_j H_j by {:.3g} (relative H2; D terms {:.3g}), "

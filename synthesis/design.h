@@ -12,6 +12,7 @@
 #include <Eigen/Core>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "lp/lambda_lp.h"
@@ -63,6 +64,17 @@ struct DesignResult {
 /// Tolerance for the identity H(P, K*) = sum lambda_j H_j (relative H2 norm of the difference).
 inline constexpr double kCombinationTol = 1e-9;
 
+struct CombinationError {
+  double h2_relative = 0.0;  // ||H - sum l_j H_j||_2 / ||sum l_j H_j||_2 (strictly proper parts)
+  double d_relative = 0.0;   // max |D - sum l_j D_j| / max |sum l_j D_j|
+};
+
+/// How far H is from the convex mix sum_j l_j H_j (all stable), in the H2 norm, computed by
+/// quadrature of each system's own frequency response (no cancellation inside a stacked
+/// realization, so differences down to ~1e-14 relative are measurable).
+[[nodiscard]] CombinationError combination_error(
+    const StateSpace& H, const std::vector<std::pair<double, const StateSpace*>>& mix);
+
 /// Evaluates one spec on a closed loop H (w -> z of the plant). Throws InputError if H is
 /// unstable (the measures are defined for stable H only).
 [[nodiscard]] double evaluate_spec(const MeasureSpec& spec, const StateSpace& H);
@@ -76,8 +88,20 @@ inline constexpr double kCombinationTol = 1e-9;
 /// R = K (I - P_yu K)^-1 (Eq. 48) as a state space (y-sized input, u-sized output).
 [[nodiscard]] StateSpace r_parameterization(const GeneralizedPlant& plant, const StateSpace& K);
 
-/// K = (I + R P_yu)^-1 R (Eq. 53), the inverse map of r_parameterization, as a state space.
+/// K = (I + R P_yu)^-1 R (Eq. 53), the inverse map of r_parameterization, as a state space
+/// (generic route: realizes the loop literally, so it carries P_yu's poles as states that
+/// only a minimal realization removes).
 [[nodiscard]] StateSpace controller_from_r(const GeneralizedPlant& plant, const StateSpace& R);
+
+/// K* = (I + R* P_yu)^-1 R* for R* = sum_j lambda_j R_j (Eqs. 52-53), realized without
+/// numerical pole-zero cancellation: in the coordinates xi_j = x_j - x_p (each R_j's copy of
+/// the plant state minus K*'s internal plant model) the internal plant model is exactly
+/// unobservable, and sum_j lambda_j xi_j = 0 is an exactly invariant (uncontrollable) subspace,
+/// so both are dropped by construction. Order: sum_j (n_x + n_Kj) - n_x over lambda_j > 0.
+/// Needs D_yu = 0 (strictly proper P_yu); throws InputError otherwise. lambda >= 0, sum 1.
+[[nodiscard]] StateSpace combined_controller(const GeneralizedPlant& plant,
+                                             const std::vector<StateSpace>& samples,
+                                             const Eigen::VectorXd& lambda);
 
 /// Runs the whole pipeline. Legitimate outcomes (infeasible LP, unmet specs, unstable
 /// samples) are in the result; throws InputError / NumericalError otherwise.

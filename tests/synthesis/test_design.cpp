@@ -1,0 +1,206 @@
+#include <catch2/catch.hpp>
+
+#include <Eigen/LU>
+#include <cmath>
+#include <string>
+
+#include "plant_models/errors.h"
+#include "plant_models/generalized_plant.h"
+#include "specs/spec_file.h"
+#include "synthesis/design.h"
+
+using namespace ccs;
+
+namespace {
+
+Eigen::MatrixXd paper_gain(double kp_t, double kd_t, double kp_n, double kd_n) {
+  Eigen::MatrixXd K = Eigen::MatrixXd::Zero(3, 6);
+  K(0, 0) = kp_t, K(1, 1) = kp_n, K(2, 2) = kp_n;
+  K(0, 3) = kd_t, K(1, 4) = kd_n, K(2, 5) = kd_n;
+  return K;
+}
+
+double rel_freq_diff(const StateSpace& a, const StateSpace& b) {
+  double worst = 0.0;
+  // (prints nothing; returns the worst relative difference over the grid)
+  for (double w : {1.0, 100.0, 1e3, 3e3, 1e4, 1e5, 1e6}) {  // not 0: P_yu has poles there
+    const Eigen::MatrixXcd fa = freq_response(a, w), fb = freq_response(b, w);
+    worst = std::max(worst, (fa - fb).norm() / std::max(fb.norm(), 1e-300));
+  }
+  return worst;
+}
+
+// Two samples that each fail one spec: K_a is stiff on contour (good position, poor lag
+// velocity), K_b is damped on lag (good lag velocity, poor contour position).
+const std::string kMixSpec = R"(
+[design]
+name = "mix"
+servo_rate_hz = 10000
+[plant]
+kind = "frenet_error"
+m_eff = 2.0
+[[controllers]]
+name = "Ka"
+gain = [[2e6, 0, 0, 0.9e4, 0, 0], [0, 12e6, 0, 0, 5e4, 0], [0, 0, 12e6, 0, 0, 5e4]]
+[[controllers]]
+name = "Kb"
+gain = [[2e6, 0, 0, 1.6e4, 0, 0], [0, 8e6, 0, 0, 5e4, 0], [0, 0, 8e6, 0, 0, 5e4]]
+[[specs]]
+name = "contour_position"
+measure = "hinf"
+inputs = ["d_n", "d_b"]
+outputs = ["eps_n", "eps_b"]
+max = 1e-7
+[[specs]]
+name = "lag_velocity"
+measure = "hinf"
+inputs = ["d_t"]
+outputs = ["eps_dot_t"]
+max = 1e-4
+)";
+
+}  // namespace
+
+TEST_CASE("R parameterization round trip (Eqs. 48, 53) returns the controller") {
+  const GeneralizedPlant P = frenet_error_plant({1.0, 0.0, 0.0});
+  SECTION("static gain") {
+    const StateSpace K = StateSpace::gain(paper_gain(2e6, 1e4, 10e6, 5e4));
+    const StateSpace back = minimal_realization(controller_from_r(P, r_parameterization(P, K)));
+    CHECK(back.n_states() == 0);
+    CHECK((back.D - K.D).norm() <= 1e-9 * K.D.norm());
+  }
+  SECTION("dynamic controller") {
+    StateSpace K{Eigen::MatrixXd::Constant(1, 1, -2e3), Eigen::MatrixXd::Constant(1, 6, 1e3),
+                 Eigen::MatrixXd::Constant(3, 1, 1e2), paper_gain(2e6, 1e4, 10e6, 5e4)};
+    // The literal loop carries P_yu's double-integrator poles, which cancel only numerically
+    // against gains of 1e7: the round trip loses about cond ~ K/w^2 digits at low frequency.
+    const StateSpace back = controller_from_r(P, r_parameterization(P, K));
+    double worst = 0.0;
+    for (double w : {1e2, 1e3, 1e4, 1e5}) {
+      const Eigen::MatrixXcd a = freq_response(back, w), b = freq_response(K, w);
+      worst = std::max(worst, (a - b).norm() / b.norm());
+    }
+    CHECK(worst < 1e-9);
+  }
+}
+
+TEST_CASE("R of a stabilizing static gain is the closed-loop map v -> u, K (I - P_yu K)^-1") {
+  const GeneralizedPlant P = frenet_error_plant({1.0, 0.0, 0.0});
+  const Eigen::MatrixXd K = paper_gain(2e6, 1e4, 10e6, 5e4);
+  const StateSpace R = r_parameterization(P, StateSpace::gain(K));
+  const StateSpace Pyu = P.p_yu();
+  // Frequencies where I - P_yu K is well conditioned, so that the reference itself is accurate.
+  for (double w : {1e3, 3e3, 1e4, 1e5}) {
+    const Eigen::MatrixXcd G = freq_response(Pyu, w);
+    const Eigen::MatrixXcd Kc = K.cast<std::complex<double>>();
+    const Eigen::MatrixXcd expected =
+        Kc * (Eigen::MatrixXcd::Identity(6, 6) - G * Kc).inverse();
+    CHECK((freq_response(R, w) - expected).norm() <= 1e-10 * expected.norm());
+  }
+}
+
+TEST_CASE("LQR samples use the paper's sign convention and match the closed form") {
+  const std::string spec = R"(
+[design]
+name = "l"
+servo_rate_hz = 1000
+[plant]
+kind = "frenet_error"
+m_eff = 1.0
+[[controllers]]
+name = "L"
+lqr = { q = [4e12, 1e14, 1e14, 9.6e7, 2.5e9, 2.5e9], r = [1, 1, 1] }
+[[specs]]
+name = "c"
+measure = "hinf"
+inputs = ["d_n"]
+outputs = ["eps_n"]
+max = 1
+)";
+  const SpecFile s = parse_spec(spec, "l.toml");
+  double residual = 1.0;
+  const StateSpace K = sample_controller(s, s.controllers[0], &residual);
+  REQUIRE(K.is_static());
+  const double kp_t = std::sqrt(4e12), kd_t = std::sqrt(9.6e7 + 2.0 * kp_t);
+  const double kp_n = std::sqrt(1e14), kd_n = std::sqrt(2.5e9 + 2.0 * kp_n);
+  CHECK(K.D(0, 0) == Approx(kp_t).epsilon(1e-12));
+  CHECK(K.D(0, 3) == Approx(kd_t).epsilon(1e-12));
+  CHECK(K.D(1, 1) == Approx(kp_n).epsilon(1e-12));
+  CHECK(K.D(2, 5) == Approx(kd_n).epsilon(1e-12));
+  CHECK(residual < 1e-10);
+}
+
+TEST_CASE("the combined closed loop H(P, K*) equals sum lambda_j H_j and specs are exact at most the bound") {
+  const SpecFile s = parse_spec(kMixSpec, "mix.toml");
+  const DesignResult r = run_design(s);
+  REQUIRE(r.samples.size() == 2);
+  // each sample fails one spec on its own
+  CHECK_FALSE(r.samples[0].meets[1]);
+  CHECK_FALSE(r.samples[1].meets[0]);
+  const CombinedResult& c = r.combined;
+  REQUIRE(c.lambda.size() == 2);
+  CHECK(c.lambda.sum() == Approx(1.0).epsilon(1e-12));
+  CHECK(c.lambda.minCoeff() > 0.0);  // the mix is essential
+  CHECK(c.loop.internally_stable);
+  CHECK(c.combination_error <= kCombinationTol);
+  // independent check on the frequency response
+  StateSpace mix = r.samples[0].loop.H;
+  mix.C *= c.lambda(0);
+  mix.D *= c.lambda(0);
+  mix = parallel(mix, r.samples[1].loop.H, 1.0, c.lambda(1));
+  CHECK(rel_freq_diff(c.loop.H, mix) < 1e-8);
+  // convexity (Eq. 44): exact value on H* never above the LP bound
+  for (std::size_t k = 0; k < s.specs.size(); ++k) CHECK(c.exact[k] <= c.bound[k] * (1.0 + 1e-9));
+  CHECK(r.meets_all);
+  CHECK_FALSE(c.is_static);  // a mix of two second-order loops needs a dynamic K*
+  CHECK(c.K_star.n_states() > 0);
+  CHECK(c.K_star.n_states() <= c.order_before_reduction);
+}
+
+TEST_CASE("a single sample gives back its own static gain as K*") {
+  std::string one = kMixSpec;
+  const auto pos = one.find("[[controllers]]\nname = \"Kb\"");
+  REQUIRE(pos != std::string::npos);
+  one.erase(pos, one.find("[[specs]]") - pos);
+  const SpecFile s = parse_spec(one, "one.toml");
+  const DesignResult r = run_design(s);
+  CHECK(r.combined.lambda(0) == Approx(1.0));
+  CHECK(r.combined.is_static);
+  CHECK((r.combined.K_star.D - r.samples[0].K.D).norm() <= 1e-8 * r.samples[0].K.D.norm());
+  CHECK_FALSE(r.meets_all);  // Ka fails lag_velocity
+}
+
+TEST_CASE("an unstable sample is left out of the combination with a note naming it") {
+  std::string bad = kMixSpec;
+  const auto pos = bad.find("[[2e6, 0, 0, 1.6e4");
+  REQUIRE(pos != std::string::npos);
+  bad.replace(pos, 5, "[[-2e6");
+  const SpecFile s = parse_spec(bad, "bad.toml");
+  const DesignResult r = run_design(s);
+  CHECK_FALSE(r.samples[1].usable);
+  CHECK(r.combined.lambda(1) == 0.0);
+  REQUIRE_FALSE(r.notes.empty());
+  CHECK_THAT(r.notes[0], Catch::Contains("Kb") && Catch::Contains("not internally stable"));
+}
+
+TEST_CASE("generic K* route (literal loop of Eq. 53) agrees with the structured realization") {
+  const GeneralizedPlant P = frenet_error_plant({1.0, 0.0, 0.0});
+  const std::vector<StateSpace> Ks = {StateSpace::gain(paper_gain(2e6, 1e4, 10e6, 5e4)),
+                                      StateSpace::gain(paper_gain(5e6, 1.2e4, 8e6, 5e4))};
+  const Eigen::VectorXd lambda = (Eigen::VectorXd(2) << 0.3, 0.7).finished();
+  const StateSpace structured = combined_controller(P, Ks, lambda);
+  CHECK(structured.n_states() == 6);  // (2 - 1) * n_x
+  StateSpace R = r_parameterization(P, Ks[0]);
+  R.C *= 0.3, R.D *= 0.3;
+  R = parallel(R, r_parameterization(P, Ks[1]), 1.0, 0.7);
+  const StateSpace generic = controller_from_r(P, R);
+  CHECK(generic.n_states() == 6 + 12);
+  // The generic realization carries P_yu's poles at s = 0 that only cancel numerically, so it is
+  // compared where its frequency response is well conditioned.
+  double worst = 0.0;
+  for (double w : {1e2, 1e3, 1e4, 1e5}) {
+    const Eigen::MatrixXcd a = freq_response(structured, w), b = freq_response(generic, w);
+    worst = std::max(worst, (a - b).norm() / b.norm());
+  }
+  CHECK(worst < 1e-8);
+}
