@@ -60,8 +60,28 @@ MatrixXd symmetric_or_throw(const MatrixXd& M, const char* name) {
 double pow2(double x) { return std::exp2(std::round(std::log2(x))); }
 
 double min_singular_value(const Eigen::MatrixXcd& M) {
+  // A real eigenvalue gives a real matrix: the real SVD is several times cheaper.
+  if (M.imag().cwiseAbs().maxCoeff() == 0.0) {
+    Eigen::JacobiSVD<MatrixXd> svd(M.real());
+    return svd.singularValues()(svd.singularValues().size() - 1);
+  }
   Eigen::JacobiSVD<Eigen::MatrixXcd> svd(M);
   return svd.singularValues()(svd.singularValues().size() - 1);
+}
+
+// Eigenvalues with Re >= -delta that a PBH test must look at: one of each conjugate pair
+// (the rank test gives the same answer for both) and one of each (numerically) repeated value.
+std::vector<std::complex<double>> modes_to_test(const Eigen::VectorXcd& eig, double delta,
+                                                double scale) {
+  std::vector<std::complex<double>> out;
+  for (Index i = 0; i < eig.size(); ++i) {
+    const std::complex<double> l = eig(i);
+    if (l.real() < -delta || l.imag() < 0.0) continue;
+    bool seen = false;
+    for (const auto& o : out) seen = seen || std::abs(o - l) <= 1e-12 * scale;
+    if (!seen) out.push_back(l);
+  }
+  return out;
 }
 
 std::string fmt_complex(std::complex<double> z) {
@@ -80,15 +100,14 @@ void check_stabilizable_detectable(const MatrixXd& A, const MatrixXd& B, const M
     const double delta = std::sqrt(kEps) * A.norm();
     Eigen::MatrixXcd M(n, n + m);
     const double scale = std::hypot(A.norm(), B.norm());
-    for (Index i = 0; i < n; ++i) {
-      if (eig(i).real() < -delta) continue;
-      M.leftCols(n) = A.cast<std::complex<double>>() - eig(i) * Eigen::MatrixXcd::Identity(n, n);
+    for (const std::complex<double> l : modes_to_test(eig, delta, A.norm())) {
+      M.leftCols(n) = A.cast<std::complex<double>>() - l * Eigen::MatrixXcd::Identity(n, n);
       M.rightCols(m) = B.cast<std::complex<double>>();
       if (min_singular_value(M) <= kPbhTol * scale) {
         throw InputError(fmt::format(
             "solve_care: (A, B) is not stabilizable: the mode at lambda = {} (Re >= 0) is "
             "uncontrollable from the inputs (PBH rank test), so no feedback can stabilize it",
-            fmt_complex(eig(i))));
+            fmt_complex(l)));
       }
     }
   }
@@ -97,16 +116,15 @@ void check_stabilizable_detectable(const MatrixXd& A, const MatrixXd& B, const M
     const double delta = std::sqrt(kEps) * Ahat.norm();
     Eigen::MatrixXcd M(2 * n, n);
     const double scale = std::hypot(Ahat.norm(), Qh.norm());
-    for (Index i = 0; i < n; ++i) {
-      if (eig(i).real() < -delta) continue;
-      M.topRows(n) = Ahat.cast<std::complex<double>>() - eig(i) * Eigen::MatrixXcd::Identity(n, n);
+    for (const std::complex<double> l : modes_to_test(eig, delta, Ahat.norm())) {
+      M.topRows(n) = Ahat.cast<std::complex<double>>() - l * Eigen::MatrixXcd::Identity(n, n);
       M.bottomRows(n) = Qh.cast<std::complex<double>>();
       if (scale == 0.0 || min_singular_value(M) <= kPbhTol * scale) {
         throw InputError(fmt::format(
             "solve_care: (Q, A) is not detectable: the mode at lambda = {} (Re >= 0) is "
             "unobservable in the state weight Q - N R^-1 N^T, so the LQR cost does not see it "
             "and the optimal control would leave it unstable; give that mode a positive weight",
-            fmt_complex(eig(i))));
+            fmt_complex(l)));
       }
     }
   }

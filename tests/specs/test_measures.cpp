@@ -283,3 +283,95 @@ TEST_CASE("static gains and zero systems", "[measures]") {
   CHECK(ccs::h2_norm(z) == 0.0);
   CHECK(ccs::peak_to_peak(z).norm == 0.0);
 }
+
+#include <unsupported/Eigen/MatrixFunctions>
+
+namespace {
+
+// A coupled 6-state, 2-input, 3-output closed loop: the 2-axis double integrator under a
+// coupled PD law with gains ~1e6-1e7 and outputs in m (small), velocity and force.
+StateSpace coupled_loop() {
+  MatrixXd K(2, 4);
+  K << 4e6, 1e6, 4e3, 5e2,  //
+      -5e5, 9e6, -2e2, 3e3;
+  MatrixXd A = MatrixXd::Zero(6, 6);
+  A.block(0, 2, 2, 2).setIdentity();
+  A.block(2, 0, 2, 4) = -K;
+  A(4, 4) = -800.0;  // a measurement filter state
+  A(5, 5) = -2500.0;
+  A(4, 0) = 800.0;
+  A(5, 1) = 2500.0;
+  A(2, 4) = -2e5;
+  MatrixXd B = MatrixXd::Zero(6, 2);
+  B(2, 0) = 1.0;
+  B(3, 1) = 1.0;
+  B(3, 0) = 0.3;
+  MatrixXd C = MatrixXd::Zero(3, 6);
+  C(0, 0) = 1.0;
+  C(0, 1) = 0.5;
+  C(1, 3) = 1.0;
+  C.row(2) = K.row(0) * MatrixXd::Identity(4, 6);
+  return {A, B, C, MatrixXd::Zero(3, 2)};
+}
+
+}  // namespace
+
+TEST_CASE("coupled 6-state MIMO loop: measures agree with brute-force references", "[measures]") {
+  const StateSpace h = coupled_loop();
+  REQUIRE(h.A.eigenvalues().real().maxCoeff() < 0.0);
+  const Eigen::Index n = 6;
+  // Impulse responses at dense times by the matrix exponential of A dt (independent of the
+  // measures' grid and balancing).
+  const double T = 0.2;
+  const int N = 400000;  // even, for Simpson
+  const double dt = T / N;
+  const MatrixXd Phi = (h.A * dt).exp();
+  MatrixXd X = h.B;  // e^{A t} B
+  MatrixXd l1 = MatrixXd::Zero(3, 2);
+  double h2sq = 0.0;
+  MatrixXd S = MatrixXd::Zero(n, 2);  // step states, by the trapezoid-free exact recursion
+  const MatrixXd Gam = [&] {
+    MatrixXd aug = MatrixXd::Zero(n + 2, n + 2);
+    aug.topLeftCorner(n, n) = h.A * dt;
+    aug.topRightCorner(n, 2) = h.B * dt;
+    return MatrixXd(aug.exp().topRightCorner(n, 2));
+  }();
+  double step_best = 0.0;
+  for (int i = 0; i <= N; ++i) {
+    const MatrixXd Hi = h.C * X;
+    const double wgt = (i == 0 || i == N) ? 1.0 : (i % 2 ? 4.0 : 2.0);
+    l1 += wgt * Hi.cwiseAbs();
+    h2sq += wgt * Hi.squaredNorm();
+    step_best = std::max(step_best, (h.C * S * VectorXd::Ones(2)).norm());
+    X = Phi * X;
+    S = Phi * S + Gam;
+  }
+  l1 *= dt / 3.0;
+  h2sq *= dt / 3.0;
+  // The slowest pole decays by e^-40 or more within T.
+  REQUIRE(-h.A.eigenvalues().real().maxCoeff() * T > 40.0);
+  CHECK(rel_err(ccs::h2_norm(h), std::sqrt(h2sq)) < 1e-8);
+  const auto p = ccs::peak_to_peak(h);
+  const VectorXd rows = l1.rowwise().sum();
+  Eigen::Index worst = 0;
+  rows.maxCoeff(&worst);
+  // Simpson with dt = 5e-7 s resolves the kinks of |h| at its zeros to ~dt^2 |h'|.
+  CHECK(rel_err(p.norm, rows.maxCoeff()) < 1e-6);
+  CHECK(p.output == worst);
+  const auto sp = ccs::step_peak(h);
+  CHECK(sp.peak >= step_best * (1 - 1e-12));
+  CHECK(rel_err(sp.peak, step_best) < 1e-8);
+  // Hinf against a dense logarithmic frequency sweep.
+  double best = 0.0;
+  for (int i = 0; i <= 20000; ++i) {
+    const double w = std::pow(10.0, -1.0 + 7.0 * i / 20000.0);
+    Eigen::MatrixXcd M = (std::complex<double>(0, w) * Eigen::MatrixXcd::Identity(n, n) -
+                          h.A.cast<std::complex<double>>());
+    const Eigen::MatrixXcd G =
+        h.C.cast<std::complex<double>>() * M.partialPivLu().solve(h.B.cast<std::complex<double>>());
+    best = std::max(best, Eigen::JacobiSVD<Eigen::MatrixXcd>(G).singularValues()(0));
+  }
+  const auto hi = ccs::hinf_norm(h);
+  CHECK(hi.norm * (1 + 1e-10) >= best);
+  CHECK(rel_err(hi.norm, best) < 1e-4);  // the sweep itself is only that fine
+}
