@@ -53,7 +53,7 @@ struct Machine {
   /// A pose is reported near a parallel singularity when the smallest singular value of the
   /// dimensionless inverse Jacobian (see PkmKinematics::sigma_min) is below this. Along the
   /// paper's hemisphere path (Eqs. 56-57) it is 0.033 at sigma = 55 deg, peaks at 0.11 near 43 deg
-  /// and drops below 0.02 for sigma in (34.0, 36.6) deg around the singularity at 35.25 deg.
+  /// and drops below 0.02 for sigma in about (33.95, 36.6) deg around the singularity at 35.25 deg.
   double singular_sigma_warn = 0.02;
 
   /// Throws InputError naming the first non-physical parameter (non-finite, non-positive mass or

@@ -179,15 +179,15 @@ void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics
 
 namespace {
 
-// Largest eigenvalue of a symmetric positive semidefinite B: 6 normalized squarings give
-// P ~ B^64; the Rayleigh quotient of P's dominant column is then a lower bound of lambda_max
-// with relative error (1 - r) r^128 <= 1 / (129 e) < 2.9e-3 for any ratio r = lambda_2/lambda_1
-// (and at rounding level unless r is within a few % of 1). Several times cheaper than an
-// eigen-solver, which would not fit the 2 us budget of one evaluation.
+// Largest eigenvalue of a symmetric positive semidefinite B: 4 normalized squarings give
+// P ~ B^16, then 4 power steps with P give v ~ B^80 e_j; the Rayleigh quotient of v is a lower
+// bound of lambda_max with relative error (1 - r) r^160 <= 1 / (161 e) < 2.3e-3 for any ratio
+// r = lambda_2/lambda_1 (at rounding level unless r is within a few % of 1). Several times
+// cheaper than an eigen-solver, which would not fit the 2 us budget of one evaluation.
 double lambda_max_psd(const Matrix6d& B) {
   Matrix6d P = B;
   Matrix6d tmp;
-  for (int k = 0; k < 6; ++k) {
+  for (int k = 0; k < 4; ++k) {
     const double tr = P.trace();
     if (!(tr > 0.0) || !std::isfinite(tr)) return 0.0;
     P /= tr;
@@ -196,9 +196,15 @@ double lambda_max_psd(const Matrix6d& B) {
   }
   Eigen::Index j = 0;
   P.diagonal().maxCoeff(&j);
-  const Vector6d v = P.col(j);
+  Vector6d v = P.col(j);
+  for (int k = 0; k < 4; ++k) {
+    const double n = v.norm();
+    if (!(n > 0.0) || !std::isfinite(n)) return 0.0;
+    const Vector6d w = P * (v / n);
+    v = w;
+  }
   const double vv = v.squaredNorm();
-  if (!(vv > 0.0)) return 0.0;
+  if (!(vv > 0.0) || !std::isfinite(vv)) return 0.0;
   return v.dot(B * v) / vv;
 }
 
@@ -304,6 +310,7 @@ FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a, const V
     return (machine.r_base * res.head<3>()).squaredNorm() + res.tail<3>().squaredNorm();
   };
   Vector6d r = residual(k);
+  double last_step_len = 0.0, last_step_ang = 0.0;
   for (int it = 1; it <= options.max_iterations; ++it) {
     const Eigen::PartialPivLU<Matrix6d> lu(k.Jinv);
     const double rcond_proxy = std::abs(lu.determinant());
@@ -348,6 +355,8 @@ FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a, const V
     out.iterations = it;
     const double step_len = (t * step).head<3>().cwiseAbs().maxCoeff();
     const double step_ang = (t * step).tail<3>().cwiseAbs().maxCoeff();
+    last_step_len = step_len;
+    last_step_ang = step_ang;
     const double res_ang = r.head<3>().cwiseAbs().maxCoeff();
     const double res_len = r.tail<3>().cwiseAbs().maxCoeff();
     if (t == 1.0 && step_len <= options.tol_length && step_ang <= options.tol_angle &&
@@ -358,11 +367,16 @@ FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a, const V
       return out;
     }
   }
+  jacobian_and_conditioning(machine, k);
   throw NumericalError(fmt::format(
       "forward_kinematics: no convergence in {} Newton iterations (joint residual {:.3g} rad, "
-      "{:.3g} m; tolerances {:.3g} rad, {:.3g} m); no pose returned",
+      "{:.3g} m; last step {:.3g} m, {:.3g} rad; tolerances {:.3g} rad, {:.3g} m; sigma_min of the "
+      "dimensionless J^-1 = {:.3g}{}); no pose returned",
       options.max_iterations, r.head<3>().cwiseAbs().maxCoeff(), r.tail<3>().cwiseAbs().maxCoeff(),
-      options.tol_angle, options.tol_length));
+      last_step_len, last_step_ang, options.tol_angle, options.tol_length, k.sigma_min,
+      k.status == SingularityStatus::ok
+          ? ""
+          : ": near a parallel singularity q_a does not determine the pose to the tolerance"));
 }
 
 }  // namespace ccs
