@@ -33,6 +33,7 @@ add_library(ccs_slicot INTERFACE)
 target_link_libraries(ccs_slicot INTERFACE ${SLICOT_LIBRARY} LAPACK::LAPACK)
 
 add_subdirectory(plant_models)
+add_subdirectory(trajectories)
 add_subdirectory(lqr)
 add_subdirectory(specs)
 add_subdirectory(lp)

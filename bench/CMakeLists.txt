@@ -2,6 +2,7 @@
 set(ccs_bench_deps_bench_care ccs_lqr)
 set(ccs_bench_deps_bench_pkm ccs_plant_models)
 set(ccs_bench_deps_bench_measures ccs_specs)
+set(ccs_bench_deps_bench_trajectories ccs_trajectories)
 file(GLOB ccs_benches CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
 foreach(src ${ccs_benches})
   get_filename_component(name ${src} NAME_WE)

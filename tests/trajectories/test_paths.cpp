@@ -1,0 +1,290 @@
+// Tests of the reference paths: analytic derivatives against finite differences, the geometry
+// of Eqs. 56-57 and of the line/circle/helix segments, the paper's speed range and minimum
+// radius of curvature, and bad parameters.
+
+#include <Eigen/Geometry>
+#include <array>
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "plant_models/errors.h"
+#include "trajectories/reference_path.h"
+
+namespace {
+
+using Catch::Matchers::Contains;
+using ccs::PathSample;
+using ccs::ReferencePath;
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kDeg = kPi / 180.0;
+
+// Derivative k of the position (k = 0..4).
+Eigen::Vector3d deriv(const PathSample& s, int k) {
+  switch (k) {
+    case 0:
+      return s.p;
+    case 1:
+      return s.v;
+    case 2:
+      return s.a;
+    case 3:
+      return s.j;
+    default:
+      return s.snap;
+  }
+}
+
+// Fourth-order central difference (truncation ~ h^4 f^(5) / 30).
+template <class F>
+Eigen::Vector3d central_difference(F&& f, double t, double h) {
+  return (f(t - 2 * h) - 8.0 * f(t - h) + 8.0 * f(t + h) - f(t + 2 * h)) / (12.0 * h);
+}
+
+std::vector<std::pair<std::string, ReferencePath>> all_paths() {
+  std::vector<std::pair<std::string, ReferencePath>> paths;
+  paths.emplace_back("hemisphere (paper)", ReferencePath(ccs::HemispherePathParams{}));
+  ccs::HemispherePathParams hp;
+  hp.radius = 0.025;
+  hp.centre = {0.001, -0.002, -0.075};
+  hp.sigma_centre = 50 * kDeg;
+  hp.sigma_amplitude = 8 * kDeg;
+  hp.sigma_rate = 3.0;
+  hp.sigma_phase = 0.7;
+  hp.omega_start = -1.1;
+  hp.omega_rate = -0.5;
+  hp.gamma = 0.3;
+  hp.duration = 10.0;
+  paths.emplace_back("hemisphere (phases, reversed omega)", ReferencePath(hp));
+  ccs::LinePathParams lp;
+  lp.start = {0.001, 0.002, -0.06};
+  lp.end = {-0.004, 0.007, -0.05};
+  lp.speed = 0.02;
+  lp.euler = {0.1, 0.4, -0.2};
+  paths.emplace_back("line", ReferencePath(lp));
+  ccs::CirclePathParams cp;
+  cp.centre = {0.02, -0.01, -0.07};
+  cp.normal = {0.3, -0.2, 1.0};
+  cp.start_direction = {0.0, 1.0, 0.2};
+  cp.radius = 0.004;
+  cp.speed = 0.015;
+  cp.duration = 3.0;
+  paths.emplace_back("circle (tilted)", ReferencePath(cp));
+  ccs::HelixPathParams xp;
+  xp.centre = {-0.01, 0.0, -0.08};
+  xp.axis = {-0.2, 0.5, 1.0};
+  xp.radius = 0.006;
+  xp.pitch = -0.003;
+  xp.speed = 0.012;
+  xp.duration = 4.0;
+  paths.emplace_back("helix (tilted, descending)", ReferencePath(xp));
+  return paths;
+}
+
+}  // namespace
+
+TEST_CASE("every path's analytic derivatives up to the fourth match central differences",
+          "[paths]") {
+  for (const auto& [name, path] : all_paths()) {
+    INFO(name);
+    // Scale of each derivative over the path, for a relative test where a component is ~0.
+    std::array<double, 5> scale{};
+    for (int i = 0; i <= 200; ++i) {
+      const PathSample s = path.sample(path.duration() * i / 200.0);
+      for (int k = 0; k < 5; ++k) scale[k] = std::max(scale[k], deriv(s, k).norm());
+    }
+    const double h = 1e-4;  // s; truncation (h w)^4 / 30 < 1e-14 for w <= 5 rad/s
+    for (int i = 1; i < 40; ++i) {
+      const double t = path.duration() * i / 40.0;
+      const PathSample s = path.sample(t);
+      CHECK(s.t == t);
+      for (int k = 1; k < 5; ++k) {
+        if (scale[k] == 0.0) {
+          CHECK(deriv(s, k).norm() == 0.0);
+          continue;
+        }
+        const Eigen::Vector3d fd =
+            central_difference([&](double tt) { return deriv(path.sample(tt), k - 1); }, t, h);
+        INFO("t = " << t << ", derivative " << k);
+        // Rounding of the differenced values: ~eps scale[k-1] / h.
+        const double tol = 1e-10 * scale[k] + 1e-15 * scale[k - 1] / h;
+        CHECK((fd - deriv(s, k)).norm() <= tol);
+      }
+      // Pose derivatives.
+      const Eigen::Vector3d fd1 =
+          central_difference([&](double tt) { return path.sample(tt).euler; }, t, h);
+      const Eigen::Vector3d fd2 =
+          central_difference([&](double tt) { return path.sample(tt).euler_dot; }, t, h);
+      CHECK((fd1 - s.euler_dot).norm() <= 1e-10 * (1.0 + s.euler_dot.norm()));
+      CHECK((fd2 - s.euler_ddot).norm() <= 1e-10 * (1.0 + s.euler_ddot.norm()));
+      CHECK(s.pose().head<3>() == s.p);
+      CHECK(s.pose().tail<3>() == s.euler);
+      CHECK(s.pose_dot().tail<3>() == s.euler_dot);
+      CHECK(s.pose_ddot().head<3>() == s.a);
+    }
+  }
+}
+
+TEST_CASE("hemisphere path satisfies Eq. 56: tip on the sphere, tool axis along the radius",
+          "[paths]") {
+  const ccs::HemispherePathParams q;
+  const ccs::HemispherePath path(q);
+  CHECK(path.duration() == 20.0);
+  for (int i = 0; i <= 400; ++i) {
+    const double t = 20.0 * i / 400.0;
+    const PathSample s = path.sample(t);
+    const double sigma = path.sigma(t);
+    CHECK(sigma >= 35 * kDeg - 1e-15);
+    CHECK(sigma <= 55 * kDeg + 1e-15);
+    CHECK(std::abs(sigma - (kPi / 4 + kPi / 18 * std::sin(1.5 * kPi * t))) <= 1e-15);  // Eq. 57
+    CHECK(std::abs((s.p - q.centre).norm() - 0.030) <= 1e-16);
+    CHECK(s.p.z() > q.centre.z());  // upper hemisphere
+    CHECK(std::abs(s.euler(0) - 0.1 * kPi * t) <= 1e-15);
+    CHECK(std::abs(s.euler(1) - (kPi / 2 - sigma)) <= 1e-15);
+    CHECK(s.euler(2) == 0.0);
+    // R = Rz(alpha) Ry(beta) Rz(gamma); the tool axis R e_z is the outward sphere normal.
+    const Eigen::Matrix3d R = (Eigen::AngleAxisd(s.euler(0), Eigen::Vector3d::UnitZ()) *
+                               Eigen::AngleAxisd(s.euler(1), Eigen::Vector3d::UnitY()) *
+                               Eigen::AngleAxisd(s.euler(2), Eigen::Vector3d::UnitZ()))
+                                  .toRotationMatrix();
+    CHECK((R.col(2) - (s.p - q.centre) / 0.030).norm() <= 1e-14);
+  }
+  // One revolution of omega closes the path smoothly.
+  const PathSample s0 = path.sample(0.0), s1 = path.sample(20.0);
+  CHECK((s0.p - s1.p).norm() <= 1e-15);
+  CHECK((s0.v - s1.v).norm() <= 1e-15);
+}
+
+TEST_CASE("line, circle and helix segments have their stated geometry and constant speed",
+          "[paths]") {
+  ccs::LinePathParams lp;
+  lp.start = {0.0, 0.0, -0.05};
+  lp.end = {0.003, -0.004, -0.05};
+  lp.speed = 0.01;
+  const ReferencePath line(lp);
+  CHECK(line.kind() == ccs::PathKind::line);
+  CHECK(std::abs(line.duration() - 0.5) <= 1e-15);
+  CHECK((line.sample(line.duration()).p - lp.end).norm() <= 1e-16);
+  CHECK(line.sample(0.2).euler == lp.euler);
+
+  ccs::CirclePathParams cp;
+  cp.centre = {0.01, 0.0, -0.06};
+  cp.normal = {0.0, 0.0, 2.0};
+  cp.start_direction = {1.0, 0.0, 0.5};  // projected onto the plane
+  cp.radius = 0.005;
+  cp.speed = 0.02;
+  const ReferencePath circle(cp);
+  CHECK(circle.kind() == ccs::PathKind::circle);
+  CHECK((circle.sample(0.0).p - (cp.centre + Eigen::Vector3d(0.005, 0, 0))).norm() <= 1e-17);
+  // Counter-clockwise about +z: starts moving along +y.
+  CHECK(circle.sample(0.0).v.normalized().isApprox(Eigen::Vector3d::UnitY(), 1e-15));
+  for (int i = 0; i < 50; ++i) {
+    const PathSample s = circle.sample(0.1 * i);
+    CHECK(std::abs((s.p - cp.centre).norm() - cp.radius) <= 1e-17);
+    CHECK(std::abs(s.p.z() - cp.centre.z()) <= 1e-17);
+    CHECK(std::abs(s.v.norm() - cp.speed) <= 1e-17);
+  }
+
+  ccs::HelixPathParams xp;
+  xp.radius = 0.004;
+  xp.pitch = 0.001;
+  xp.speed = 0.01;
+  const ccs::HelixPath helix(xp);
+  const double turn = 2 * kPi / helix.angular_rate();
+  const PathSample a = helix.sample(0.3), b = helix.sample(0.3 + turn);
+  CHECK(((b.p - a.p) - Eigen::Vector3d(0, 0, 0.001)).norm() <= 1e-16);
+  for (int i = 0; i < 50; ++i) CHECK(std::abs(helix.sample(0.1 * i).v.norm() - 0.01) <= 1e-17);
+}
+
+TEST_CASE("hemisphere speed range covers the paper's cutting-speed range (Fig. 6b)", "[paths]") {
+  const ReferencePath path(ccs::HemispherePathParams{});
+  const ccs::SpeedRange r = ccs::speed_range(path);
+  // Independent: |v|^2 = R^2 (sigma_dot^2 + cos^2 sigma omega_dot^2); the minimum is where
+  // sigma_dot = 0 at sigma = 55 deg: R omega_dot cos(55 deg).
+  CHECK(std::abs(r.min.value - 0.030 * 0.1 * kPi * std::cos(55 * kDeg)) <= 1e-15);
+  // The maximum against a dense brute-force scan (spacing 1e-5 s).
+  double vmax = 0.0;
+  for (int i = 0; i <= 2000000; ++i) vmax = std::max(vmax, path.sample(1e-5 * i).v.norm());
+  CHECK(r.max.value >= vmax);
+  CHECK(r.max.value - vmax <= 1e-12);
+  // Measured: 5.406 mm/s .. 25.560 mm/s. The paper's range 4.17 .. 25.00 mm/s: the path
+  // reaches its top (within 2.5 %) and its lower part; it does not go below 5.4 mm/s.
+  INFO("speed range " << r.min.value * 1e3 << " .. " << r.max.value * 1e3 << " mm/s");
+  CHECK(r.min.value > 4.17e-3);
+  CHECK(r.min.value < 6e-3);
+  CHECK(std::abs(r.max.value - 25.0e-3) <= 0.025 * 25.0e-3);
+  CHECK_THROWS_AS(ccs::speed_range(path, 2), ccs::InputError);
+}
+
+TEST_CASE("hemisphere minimum radius of curvature is of the paper's order (~200 um)", "[paths]") {
+  const ReferencePath path(ccs::HemispherePathParams{});
+  const ccs::PathExtremum m = ccs::min_radius_of_curvature(path);
+  double brute = 1e9;
+  for (int i = 0; i <= 2000000; ++i)
+    brute = std::min(brute, ccs::radius_of_curvature(path.sample(1e-5 * i)));
+  CHECK(m.value <= brute * (1.0 + 4 * std::numeric_limits<double>::epsilon()));
+  CHECK(brute - m.value <= 1e-9 * brute);
+  // Measured 254.4 um, at the top turning points sigma = 55 deg (t = 1/3 + 4k/3 s).
+  INFO("min radius of curvature " << m.value * 1e6 << " um at t = " << m.t);
+  CHECK(m.value > 150e-6);
+  CHECK(m.value < 300e-6);
+  const double sigma = std::get<ccs::HemispherePath>(path.impl()).sigma(m.t);
+  CHECK(std::abs(sigma - 55 * kDeg) <= 1e-6);
+  // Straight line: infinite.
+  CHECK(std::isinf(ccs::min_radius_of_curvature(ReferencePath(ccs::LinePathParams{})).value));
+  // Circle: its radius.
+  ccs::CirclePathParams cp;
+  cp.radius = 0.002;
+  CHECK(std::abs(ccs::min_radius_of_curvature(ReferencePath(cp)).value - 0.002) <= 1e-17);
+}
+
+TEST_CASE("bad path parameters throw InputError naming the parameter", "[paths]") {
+  using ccs::InputError;
+  auto hemi = [](auto edit) {
+    ccs::HemispherePathParams q;
+    edit(q);
+    return ReferencePath(q);
+  };
+  CHECK_THROWS_WITH(hemi([](auto& q) { q.radius = -0.03; }),
+                    Contains("radius must be a finite number > 0, found -0.03 m"));
+  CHECK_THROWS_AS(hemi([](auto& q) { q.radius = -0.03; }), InputError);
+  CHECK_THROWS_WITH(hemi([](auto& q) { q.sigma_centre = 80 * kDeg; }),
+                    Contains("must stay inside (0, 90) deg"));
+  CHECK_THROWS_AS(hemi([](auto& q) { q.sigma_centre = 80 * kDeg; }), InputError);
+  CHECK_THROWS_WITH(hemi([](auto& q) { q.sigma_centre = 5 * kDeg; }), Contains("spans [-5"));
+  CHECK_THROWS_AS(hemi([](auto& q) { q.sigma_amplitude = -0.1; }), InputError);
+  CHECK_THROWS_WITH(hemi([](auto& q) { q.omega_rate = 0.0; }),
+                    Contains("omega_rate must be non-zero"));
+  CHECK_THROWS_AS(hemi([](auto& q) { q.duration = 0.0; }), InputError);
+  CHECK_THROWS_AS(hemi([](auto& q) { q.centre.x() = std::nan(""); }), InputError);
+
+  ccs::LinePathParams lp;
+  lp.speed = 0.0;
+  CHECK_THROWS_WITH(ReferencePath(lp), Contains("line path: speed must be a finite number > 0"));
+  lp.speed = 0.01;
+  lp.end = lp.start;
+  CHECK_THROWS_WITH(ReferencePath(lp), Contains("start and end must differ"));
+
+  ccs::CirclePathParams cp;
+  cp.radius = -1.0;
+  CHECK_THROWS_WITH(ReferencePath(cp), Contains("circle path: radius must be a finite number > 0"));
+  cp.radius = 0.01;
+  cp.speed = 0.0;
+  CHECK_THROWS_WITH(ReferencePath(cp), Contains("circle path: speed"));
+  cp.speed = 0.01;
+  cp.start_direction = {0, 0, 3};
+  CHECK_THROWS_WITH(ReferencePath(cp), Contains("parallel to the axis/normal"));
+  cp.start_direction = {1, 0, 0};
+  cp.normal = Eigen::Vector3d::Zero();
+  CHECK_THROWS_WITH(ReferencePath(cp), Contains("normal must be a non-zero vector"));
+
+  ccs::HelixPathParams xp;
+  xp.speed = -0.01;
+  CHECK_THROWS_AS(ReferencePath(xp), InputError);
+  xp.speed = 0.01;
+  xp.pitch = std::numeric_limits<double>::infinity();
+  CHECK_THROWS_WITH(ReferencePath(xp), Contains("helix path: pitch must be a finite number"));
+}

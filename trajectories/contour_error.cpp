@@ -1,0 +1,265 @@
+#include "trajectories/contour_error.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "plant_models/errors.h"
+#include "trajectories/detail_minimize.h"
+
+namespace ccs {
+
+const char* to_string(CircularStatus s) {
+  switch (s) {
+    case CircularStatus::ok:
+      return "ok";
+    case CircularStatus::straight:
+      return "straight";
+    case CircularStatus::on_axis:
+      return "on_axis";
+    case CircularStatus::stopped:
+      return "stopped";
+  }
+  return "unknown";
+}
+
+const char* to_string(ClosestPointStatus s) {
+  switch (s) {
+    case ClosestPointStatus::interior:
+      return "interior";
+    case ClosestPointStatus::path_start:
+      return "path_start";
+    case ClosestPointStatus::path_end:
+      return "path_end";
+    case ClosestPointStatus::window_edge:
+      return "window_edge";
+  }
+  return "unknown";
+}
+
+CircularContourError circular_contour_error(const PathSample& ref, const FrenetFrame& frame,
+                                            const Eigen::Vector3d& x_E) noexcept {
+  CircularContourError r;
+  const Eigen::Vector3d d_world = x_E - ref.p;  // = -e (Eq. 40)
+  r.rho = frame.rho;
+  if (frame.status == FrenetStatus::stopped) {
+    r.eps = -d_world;
+    r.eps_circle = r.eps;
+    r.contour = r.contour_circle = r.eps.norm();
+    r.lag = 0.0;
+    r.p_circ.setConstant(std::numeric_limits<double>::quiet_NaN());
+    r.status = CircularStatus::stopped;
+    return r;
+  }
+  const Eigen::Vector3d d = frame.F.transpose() * d_world;  // (d_t, d_n, d_b)
+  const double dt = d.x(), dn = d.y(), db = d.z();
+  double c = 1.0, s = 0.0;  // cos, sin of theta
+  if (frame.status == FrenetStatus::straight) {
+    // rho -> inf: the circle becomes the tangent line, theta -> 0, F' = F.
+    r.theta = 0.0;
+    r.p_circ.setConstant(std::numeric_limits<double>::quiet_NaN());
+    r.eps_circle = Eigen::Vector3d(-dt, -dn, -db);
+    r.contour_circle = std::hypot(dn, db);
+    r.status = CircularStatus::straight;
+  } else {
+    const double rho = frame.rho;
+    r.p_circ = ref.p + rho * frame.F.col(1);  // Eq. 31
+    // In-plane vector from proj(x_E) to p_circ in (t, n) coordinates: (-d_t, rho - d_n), i.e.
+    // the projection of v_XC (Eq. 32) on the t-n plane, of length d_in.
+    const double ct = -dt, cn = rho - dn;
+    const double d_in = std::hypot(ct, cn);
+    if (d_in > 0.0) {
+      r.theta = std::atan2(ct, cn);  // Eq. 33, signed
+      c = cn / d_in;
+      s = ct / d_in;
+      r.status = CircularStatus::ok;
+    } else {
+      r.theta = 0.0;
+      r.status = CircularStatus::on_axis;
+    }
+    // d_in - rho without cancellation: (d_in^2 - rho^2) / (d_in + rho).
+    const double in_plane = (dt * dt + dn * (dn - 2.0 * rho)) / (d_in + rho);
+    r.eps_circle = Eigen::Vector3d(rho * r.theta, in_plane, -db);
+    r.contour_circle = std::hypot(in_plane, db);
+  }
+  // Eq. 34: R_theta = [[cos(-th), -sin(-th), 0], [sin(-th), cos(-th), 0], [0, 0, 1]].
+  Eigen::Matrix3d R;
+  R << c, s, 0.0, -s, c, 0.0, 0.0, 0.0, 1.0;
+  r.F_rot = frame.F * R;  // Eq. 35
+  // Eq. 36: eps = F'^T e = -R^T F^T d.
+  r.eps = Eigen::Vector3d(-(c * dt - s * dn), -(s * dt + c * dn), -db);
+  r.contour = std::hypot(r.eps.y(), r.eps.z());  // Eq. 37
+  r.lag = std::abs(r.eps.x());
+  return r;
+}
+
+// ---------------------------------------------------------------------------- closest point
+
+namespace {
+
+struct Eval {
+  double g;      // d/ds of |x_E - p(s)|^2 / 2 = -(x_E - p) . v
+  double g_dot;  // |v|^2 - (x_E - p) . a
+};
+
+Eval eval_g(const PathSample& s, const Eigen::Vector3d& x_E) {
+  const Eigen::Vector3d r = x_E - s.p;
+  return {-r.dot(s.v), s.v.squaredNorm() - r.dot(s.a)};
+}
+
+}  // namespace
+
+ClosestPoint closest_point(const ReferencePath& path, const Eigen::Vector3d& x_E, double t_guess,
+                           const ClosestPointOptions& options) {
+  if (!x_E.allFinite())
+    throw InputError(fmt::format("closest_point: x_E must be finite, found ({}, {}, {}) m", x_E.x(),
+                                 x_E.y(), x_E.z()));
+  if (!std::isfinite(t_guess))
+    throw InputError(fmt::format("closest_point: t_guess must be finite, found {} s", t_guess));
+  if (!std::isfinite(options.window) || !(options.window > 0.0))
+    throw InputError(
+        fmt::format("closest_point: options.window must be a finite number > 0, "
+                    "found {} s",
+                    options.window));
+  if (options.samples < 3)
+    throw InputError(
+        fmt::format("closest_point: options.samples must be >= 3, found {}", options.samples));
+  if (options.max_iterations < 1)
+    throw InputError(fmt::format("closest_point: options.max_iterations must be >= 1, found {}",
+                                 options.max_iterations));
+
+  const double T = path.duration();
+  double lo = std::clamp(t_guess - options.window, 0.0, T);
+  double hi = std::clamp(t_guess + options.window, 0.0, T);
+  ClosestPoint out;
+  if (!(hi > lo)) {
+    // t_guess is a full window outside the path: the nearest admissible parameter is an end.
+    lo = hi = (t_guess < 0.0) ? 0.0 : T;
+  }
+
+  // Scan.
+  const int n = (hi > lo) ? options.samples : 1;
+  const double h = (n > 1) ? (hi - lo) / (n - 1) : 0.0;
+  int best = 0;
+  double best_f = std::numeric_limits<double>::infinity();
+  for (int i = 0; i < n; ++i) {
+    const double s = (i == n - 1) ? hi : lo + i * h;
+    const double f = (x_E - path.sample(s).p).squaredNorm();
+    if (f < best_f) {
+      best_f = f;
+      best = i;
+    }
+  }
+  out.evaluations = n;
+  auto param = [&](int i) { return (i == n - 1) ? hi : lo + i * h; };
+
+  const double tol = 4.0 * std::numeric_limits<double>::epsilon() * std::max(T, 1.0);
+
+  // Safeguarded Newton (rtsafe) on g over [a, b] with g(a) <= 0 <= g(b), from s in [a, b]
+  // where g = e. The last iterate is the answer: the root of g is resolved to ~eps |p| / |v|,
+  // whereas f = |x_E - p|^2 is flat there and its rounding would allow a much wider spread.
+  auto rtsafe = [&](double a, double b, double s, Eval e, PathSample& ps) {
+    double step_prev = b - a, step = step_prev;
+    for (int it = 0; it < options.max_iterations; ++it) {
+      if (e.g == 0.0) break;
+      const double s_newton = (e.g_dot > 0.0) ? s - e.g / e.g_dot : a - 1.0;
+      step_prev = step;
+      if (s_newton > a && s_newton < b && std::abs(2.0 * e.g) <= std::abs(step_prev * e.g_dot)) {
+        step = s_newton - s;
+        s = s_newton;
+      } else {
+        const double mid = 0.5 * (a + b);
+        step = mid - s;
+        s = mid;
+      }
+      ps = path.sample(s);
+      ++out.evaluations;
+      e = eval_g(ps, x_E);
+      if (e.g < 0.0)
+        a = s;
+      else
+        b = s;
+      if (std::abs(step) <= tol || b - a <= tol) break;
+    }
+    return s;
+  };
+
+  double s_best = param(best);
+  PathSample sb = path.sample(s_best);
+  ++out.evaluations;
+  bool stationary = false;
+  if (n > 1) {
+    // The minimum of f is in [param(best - 1), param(best + 1)]; find a sign change of g in
+    // the half next to the best sample: g(a) <= 0 <= g(b).
+    const Eval eb = eval_g(sb, x_E);
+    double a, b, ga, gb;
+    if (eb.g > 0.0) {
+      a = param(std::max(best - 1, 0));
+      b = s_best;
+      gb = eb.g;
+      ga = (a < s_best) ? eval_g(path.sample(a), x_E).g : eb.g;
+    } else {
+      a = s_best;
+      b = param(std::min(best + 1, n - 1));
+      ga = eb.g;
+      gb = (b > s_best) ? eval_g(path.sample(b), x_E).g : eb.g;
+    }
+    ++out.evaluations;
+    if (eb.g == 0.0) {
+      stationary = true;
+    } else if (ga <= 0.0 && gb >= 0.0 && b > a) {
+      s_best = rtsafe(a, b, s_best, eb, sb);
+      stationary = true;
+    } else if (best > 0 && best < n - 1) {
+      // No sign change of g next to the best sample: f wiggles faster than the scan resolves.
+      // Derivative-free Brent on the full bracket (f there is below both ends), then rtsafe on
+      // a small bracket around its answer when g changes sign there.
+      const detail::MinimumResult m =
+          detail::brent_minimize([&](double s) { return (x_E - path.sample(s).p).squaredNorm(); },
+                                 param(best - 1), param(best + 1), tol);
+      out.evaluations += m.evaluations;
+      if (m.value <= best_f) {
+        s_best = m.x;
+        sb = path.sample(s_best);
+        const double w = 1e-6 * h;
+        const double a2 = std::max(param(best - 1), s_best - w);
+        const double b2 = std::min(param(best + 1), s_best + w);
+        const double ga2 = eval_g(path.sample(a2), x_E).g, gb2 = eval_g(path.sample(b2), x_E).g;
+        out.evaluations += 3;
+        if (ga2 <= 0.0 && gb2 >= 0.0) s_best = rtsafe(a2, b2, s_best, eval_g(sb, x_E), sb);
+      }
+      stationary = true;
+    }
+  }
+
+  out.t = s_best;
+  out.point = sb.p;
+  out.vector = x_E - sb.p;
+  out.distance = out.vector.norm();
+  const double speed = sb.v.norm();
+  const double tangential = speed > 0.0 ? std::abs(out.vector.dot(sb.v)) / speed : 0.0;
+  out.orthogonality = out.distance > 0.0 ? tangential / out.distance : 0.0;
+  if (stationary) {
+    out.status = ClosestPointStatus::interior;
+    // At a root of g the tangential component of x_E - p is rounding of p(s) only.
+    const double floor = 64.0 * std::numeric_limits<double>::epsilon() *
+                         std::max(sb.p.cwiseAbs().maxCoeff(), x_E.cwiseAbs().maxCoeff());
+    if (tangential > 1e-6 * out.distance + floor)
+      throw NumericalError(fmt::format(
+          "closest_point: the refined point at t = {} s is not a stationary point of the "
+          "distance (tangential component {:.3g} m of the error vector {:.6g} m exceeds "
+          "1e-6 of it plus the rounding floor {:.3g} m)",
+          out.t, tangential, out.distance, floor));
+  } else if (s_best <= 0.0) {
+    out.status = ClosestPointStatus::path_start;
+  } else if (s_best >= T) {
+    out.status = ClosestPointStatus::path_end;
+  } else {
+    out.status = ClosestPointStatus::window_edge;
+  }
+  return out;
+}
+
+}  // namespace ccs

@@ -1,0 +1,95 @@
+#include "trajectories/frenet.h"
+
+#include <Eigen/Geometry>
+#include <cmath>
+#include <limits>
+
+namespace ccs {
+
+const char* to_string(FrenetStatus s) {
+  switch (s) {
+    case FrenetStatus::regular:
+      return "regular";
+    case FrenetStatus::straight:
+      return "straight";
+    case FrenetStatus::stopped:
+      return "stopped";
+  }
+  return "unknown";
+}
+
+namespace {
+
+// u = w / |w| and its first two time derivatives from w, w_dot, w_ddot (|w| > 0):
+//   r_dot = u.w_dot, u_dot = (w_dot - u r_dot) / r,
+//   r_ddot = u_dot.w_dot + u.w_ddot, u_ddot = (w_ddot - 2 u_dot r_dot - u r_ddot) / r.
+struct UnitDerivatives {
+  Eigen::Vector3d u, u_dot, u_ddot;
+};
+
+UnitDerivatives normalize_with_derivatives(const Eigen::Vector3d& w, const Eigen::Vector3d& w_dot,
+                                           const Eigen::Vector3d& w_ddot) {
+  const double r = w.norm();
+  UnitDerivatives d;
+  d.u = w / r;
+  const double r_dot = d.u.dot(w_dot);
+  d.u_dot = (w_dot - d.u * r_dot) / r;
+  const double r_ddot = d.u_dot.dot(w_dot) + d.u.dot(w_ddot);
+  d.u_ddot = (w_ddot - 2.0 * r_dot * d.u_dot - r_ddot * d.u) / r;
+  return d;
+}
+
+}  // namespace
+
+FrenetFrame frenet_frame(const PathSample& s, const Eigen::Vector3d& fallback_normal) noexcept {
+  FrenetFrame f;
+  const double speed = s.v.norm();
+  if (!(speed > 0.0) || !std::isfinite(speed)) return f;  // stopped
+
+  // Eq. 29, t = v / |v|.
+  const UnitDerivatives t = normalize_with_derivatives(s.v, s.a, s.j);
+  const Eigen::Vector3d c = s.v.cross(s.a);
+  const double c_norm = c.norm();
+  UnitDerivatives n, b;
+  if (c_norm > kFrenetStraightSine * speed * s.a.norm()) {
+    // b = (v x a) / |v x a|; (v x a)' = v x j; (v x a)'' = a x j + v x snap.
+    b = normalize_with_derivatives(c, s.v.cross(s.j), s.a.cross(s.j) + s.v.cross(s.snap));
+    // Eq. 29 (corrected): n = b x t = (v x (a x v)) / (|v| |a x v|).
+    n.u = b.u.cross(t.u);
+    n.u_dot = b.u_dot.cross(t.u) + b.u.cross(t.u_dot);
+    n.u_ddot = b.u_ddot.cross(t.u) + 2.0 * b.u_dot.cross(t.u_dot) + b.u.cross(t.u_ddot);
+    f.rho = speed * speed * speed / c_norm;  // Eq. 30
+    f.status = FrenetStatus::regular;
+  } else {
+    // Straight: n = projection of a constant reference direction g onto the normal plane,
+    // w = g - (g.t) t, w' = -(g.t') t - (g.t) t', w'' = -(g.t'') t - 2 (g.t') t' - (g.t) t''.
+    Eigen::Vector3d g = fallback_normal;
+    const double g_norm = g.norm();
+    bool usable = std::isfinite(g_norm) && g_norm > 0.0;
+    if (usable) {
+      g /= g_norm;
+      usable = (g - g.dot(t.u) * t.u).norm() > 1e-3;
+    }
+    if (!usable) {
+      int k = 0;
+      t.u.cwiseAbs().minCoeff(&k);
+      g = Eigen::Vector3d::Unit(k);
+    }
+    const double gt = g.dot(t.u), gt1 = g.dot(t.u_dot), gt2 = g.dot(t.u_ddot);
+    const Eigen::Vector3d w = g - gt * t.u;
+    const Eigen::Vector3d w1 = -gt1 * t.u - gt * t.u_dot;
+    const Eigen::Vector3d w2 = -gt2 * t.u - 2.0 * gt1 * t.u_dot - gt * t.u_ddot;
+    n = normalize_with_derivatives(w, w1, w2);
+    b.u = t.u.cross(n.u);
+    b.u_dot = t.u_dot.cross(n.u) + t.u.cross(n.u_dot);
+    b.u_ddot = t.u_ddot.cross(n.u) + 2.0 * t.u_dot.cross(n.u_dot) + t.u.cross(n.u_ddot);
+    f.rho = std::numeric_limits<double>::infinity();
+    f.status = FrenetStatus::straight;
+  }
+  f.F << t.u, n.u, b.u;
+  f.F_dot << t.u_dot, n.u_dot, b.u_dot;
+  f.F_ddot << t.u_ddot, n.u_ddot, b.u_ddot;
+  return f;
+}
+
+}  // namespace ccs

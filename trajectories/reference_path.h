@@ -1,0 +1,222 @@
+#pragma once
+// Reference paths of the tool tip with analytic time derivatives: the paper's hemisphere
+// trajectory (Eqs. 56-57, Fig. 6) and straight-line, circle and helix segments.
+//
+// Conventions, stated once (the same as plant_models/machine.h):
+// - SI units: m, s, rad. Positions in the machine base frame {O}, z up.
+// - Pose x = [p; alpha, beta, gamma]: tool-tip position p and ZYZ Euler angles,
+//   R = Rz(alpha) Ry(beta) Rz(gamma); the tool axis is R e_z (from the tip towards the spindle).
+// - A path is the image of t in [0, duration()]; sample(t) evaluates the analytic formula for
+//   any finite t (it extrapolates outside that interval), so callers decide what "past the end"
+//   means. Time derivatives are exact (no finite differences).
+// - PathSample carries the fourth derivative (snap) as well: the second time derivative of the
+//   Frenet frame (needed by the Eq. 43 frame-rate terms) depends on the derivative of the
+//   torsion, which needs x^(4). All paths here are analytic, so it costs a few flops.
+//
+// Per-tick use: sample() is noexcept, allocation-free and works on fixed-size Eigen types; the
+// path kinds are held in a std::variant (no heap, no virtual call). Validation happens once, in
+// the constructors, which throw ccs::InputError.
+
+#include <Eigen/Core>
+#include <string_view>
+#include <variant>
+
+namespace ccs {
+
+using Vector6d = Eigen::Matrix<double, 6, 1>;
+
+/// One evaluation of a reference path at time t (s).
+struct PathSample {
+  double t = 0.0;                                        ///< s
+  Eigen::Vector3d p = Eigen::Vector3d::Zero();           ///< tool-tip position x_ref, m
+  Eigen::Vector3d v = Eigen::Vector3d::Zero();           ///< dx_ref/dt, m/s
+  Eigen::Vector3d a = Eigen::Vector3d::Zero();           ///< d2x_ref/dt2, m/s^2
+  Eigen::Vector3d j = Eigen::Vector3d::Zero();           ///< d3x_ref/dt3 (jerk), m/s^3
+  Eigen::Vector3d snap = Eigen::Vector3d::Zero();        ///< d4x_ref/dt4, m/s^4
+  Eigen::Vector3d euler = Eigen::Vector3d::Zero();       ///< [alpha, beta, gamma] ZYZ, rad
+  Eigen::Vector3d euler_dot = Eigen::Vector3d::Zero();   ///< rad/s
+  Eigen::Vector3d euler_ddot = Eigen::Vector3d::Zero();  ///< rad/s^2
+
+  /// x = [p; alpha, beta, gamma] (m, rad).
+  [[nodiscard]] Vector6d pose() const;
+  /// dx/dt = [v; euler_dot] (m/s, rad/s).
+  [[nodiscard]] Vector6d pose_dot() const;
+  /// d2x/dt2 = [a; euler_ddot] (m/s^2, rad/s^2).
+  [[nodiscard]] Vector6d pose_ddot() const;
+};
+
+// ------------------------------------------------------------------------------------------
+// Hemisphere trajectory (paper Eqs. 56-57, Fig. 6)
+// ------------------------------------------------------------------------------------------
+
+/// Parameters of the hemisphere trajectory. Defaults are the paper's (Eq. 57):
+///   sigma(t) = sigma_centre + sigma_amplitude sin(sigma_rate t + sigma_phase)
+///            = pi/4 + pi/18 sin(1.5 pi t),
+///   omega(t) = omega_start + omega_rate t = 0.1 pi t,   R_ws = 0.030 m,
+/// and Eq. 56:
+///   p     = centre + R_ws (cos sigma cos omega, cos sigma sin omega, sin sigma),
+///           centre = (0, 0, -0.08) m,
+///   alpha = omega,  beta = pi/2 - sigma,  gamma = gamma (0).
+/// sigma is the elevation of the tip above the sphere's equator (35..55 deg); beta = pi/2 - sigma
+/// is the inclination of the tool axis from z, and R e_z = (cos sigma cos omega, cos sigma sin
+/// omega, sin sigma) is the outward sphere normal at p: the tool lies along the radius, its tip
+/// on the sphere and pointing at the sphere centre (the paper's Eq. 56 verbatim).
+/// The paper gives no duration; the default 20 s is one revolution of omega (0.1 pi t = 2 pi),
+/// after which the path closes on itself (p(20) = p(0), v(20) = v(0)).
+struct HemispherePathParams {
+  double radius = 0.030;                                      ///< R_ws, m
+  Eigen::Vector3d centre = Eigen::Vector3d(0.0, 0.0, -0.08);  ///< sphere centre, m
+  double sigma_centre = 0.78539816339744830962;               ///< pi/4, rad
+  double sigma_amplitude = 0.17453292519943295769;            ///< pi/18, rad
+  double sigma_rate = 4.7123889803846896740;   ///< 1.5 pi, rad/s (argument of the sine)
+  double sigma_phase = 0.0;                    ///< rad
+  double omega_start = 0.0;                    ///< rad
+  double omega_rate = 0.31415926535897932385;  ///< 0.1 pi, rad/s
+  double gamma = 0.0;                          ///< constant third Euler angle, rad
+  double duration = 20.0;                      ///< s
+};
+
+class HemispherePath {
+ public:
+  /// @throws InputError when radius <= 0, a value is not finite, sigma_amplitude < 0,
+  /// sigma_rate < 0, omega_rate == 0 (the tip would stop at the sigma turning points),
+  /// duration <= 0, or the sigma range [centre - amplitude, centre + amplitude] is not inside
+  /// (0, 90) deg (open: at 90 deg the Euler angles are singular, at 0 the tip leaves the
+  /// hemisphere).
+  explicit HemispherePath(const HemispherePathParams& params);
+  [[nodiscard]] PathSample sample(double t) const noexcept;
+  [[nodiscard]] double duration() const noexcept { return params_.duration; }
+  [[nodiscard]] const HemispherePathParams& params() const noexcept { return params_; }
+  /// sigma(t) (Eq. 57), rad.
+  [[nodiscard]] double sigma(double t) const noexcept;
+
+ private:
+  HemispherePathParams params_;
+};
+
+// ------------------------------------------------------------------------------------------
+// Straight line, circle, helix (constant tip speed, constant tool orientation)
+// ------------------------------------------------------------------------------------------
+
+/// p(t) = start + speed t u, u = (end - start) / |end - start|, t in [0, |end - start| / speed].
+struct LinePathParams {
+  Eigen::Vector3d start = Eigen::Vector3d(0.0, 0.0, -0.05);  ///< m
+  Eigen::Vector3d end = Eigen::Vector3d(0.01, 0.0, -0.05);   ///< m
+  double speed = 0.01;                                       ///< tip speed, m/s
+  Eigen::Vector3d euler = Eigen::Vector3d::Zero();           ///< fixed ZYZ tool orientation, rad
+};
+
+/// Circle of radius `radius` about `centre` in the plane normal to `normal`, traversed
+/// counter-clockwise about `normal` (right-hand rule) at constant tip speed. The start point is
+/// centre + radius e1, e1 = start_direction projected onto the plane and normalized.
+struct CirclePathParams {
+  Eigen::Vector3d centre = Eigen::Vector3d(0.0, 0.0, -0.05);   ///< m
+  double radius = 0.01;                                        ///< m
+  Eigen::Vector3d normal = Eigen::Vector3d::UnitZ();           ///< any length > 0
+  Eigen::Vector3d start_direction = Eigen::Vector3d::UnitX();  ///< not parallel to normal
+  double speed = 0.01;                                         ///< tip speed, m/s
+  double duration = 6.2831853071795864769;          ///< s (default: one revolution at the defaults)
+  Eigen::Vector3d euler = Eigen::Vector3d::Zero();  ///< fixed ZYZ tool orientation, rad
+};
+
+/// Circular helix: p(t) = centre + radius (cos th e1 + sin th e2) + (pitch / 2 pi) th a,
+/// th = w t, w = speed / sqrt(radius^2 + (pitch / 2 pi)^2) (constant tip speed), a = axis/|axis|,
+/// e1 from start_direction as for the circle, e2 = a x e1. pitch (m per turn) may be negative
+/// (descending) or zero (a circle).
+struct HelixPathParams {
+  Eigen::Vector3d centre = Eigen::Vector3d(0.0, 0.0, -0.05);   ///< axis point at t = 0, m
+  double radius = 0.01;                                        ///< m
+  Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();             ///< any length > 0
+  Eigen::Vector3d start_direction = Eigen::Vector3d::UnitX();  ///< not parallel to axis
+  double pitch = 0.002;                                        ///< rise per turn, m
+  double speed = 0.01;                                         ///< tip speed, m/s
+  double duration = 6.0;                                       ///< s
+  Eigen::Vector3d euler = Eigen::Vector3d::Zero();             ///< fixed ZYZ tool orientation, rad
+};
+
+class LinePath {
+ public:
+  /// @throws InputError for non-finite values, speed <= 0 or start == end.
+  explicit LinePath(const LinePathParams& params);
+  [[nodiscard]] PathSample sample(double t) const noexcept;
+  [[nodiscard]] double duration() const noexcept { return duration_; }
+  [[nodiscard]] const LinePathParams& params() const noexcept { return params_; }
+
+ private:
+  LinePathParams params_;
+  Eigen::Vector3d velocity_;
+  double duration_;
+};
+
+/// Circle and helix share this implementation (a circle is a helix of pitch 0).
+class HelixPath {
+ public:
+  /// @throws InputError for non-finite values, radius <= 0, speed <= 0, duration <= 0, a zero
+  /// axis, or a start_direction (nearly) parallel to the axis. `what` prefixes the messages.
+  HelixPath(const HelixPathParams& params, std::string_view what = "helix path");
+  [[nodiscard]] PathSample sample(double t) const noexcept;
+  [[nodiscard]] double duration() const noexcept { return params_.duration; }
+  [[nodiscard]] const HelixPathParams& params() const noexcept { return params_; }
+  /// Angular rate w of the helix angle, rad/s.
+  [[nodiscard]] double angular_rate() const noexcept { return w_; }
+
+ private:
+  HelixPathParams params_;
+  Eigen::Vector3d e1_, e2_, axis_;
+  double w_, rise_rate_;  // rad/s; m/s along the axis
+};
+
+enum class PathKind { hemisphere, line, circle, helix };
+[[nodiscard]] const char* to_string(PathKind kind);
+
+/// A reference path of any kind. Value type (no heap); copy freely.
+class ReferencePath {
+ public:
+  /// Each constructor validates its parameters. @throws InputError (see the path classes).
+  explicit ReferencePath(const HemispherePathParams& params);
+  explicit ReferencePath(const LinePathParams& params);
+  explicit ReferencePath(const CirclePathParams& params);
+  explicit ReferencePath(const HelixPathParams& params);
+
+  /// Position, derivatives up to the fourth and pose at time t (s). Non-allocating.
+  [[nodiscard]] PathSample sample(double t) const noexcept;
+  /// The path is the image of [0, duration()], s.
+  [[nodiscard]] double duration() const noexcept;
+  [[nodiscard]] PathKind kind() const noexcept { return kind_; }
+  /// The underlying path, for parameter access: std::get<HemispherePath>(path.impl()).
+  [[nodiscard]] const std::variant<HemispherePath, LinePath, HelixPath>& impl() const noexcept {
+    return impl_;
+  }
+
+ private:
+  PathKind kind_;
+  std::variant<HemispherePath, LinePath, HelixPath> impl_;
+};
+
+// ------------------------------------------------------------------------------------------
+// Report helpers (dense sampling + local refinement; not for the servo tick)
+// ------------------------------------------------------------------------------------------
+
+/// A value attained at time t.
+struct PathExtremum {
+  double value = 0.0;
+  double t = 0.0;  ///< s
+};
+
+/// Tip speed |v| extremes over [0, duration()]: `samples` uniformly spaced evaluations, then a
+/// Brent (golden-section + parabolic) refinement on the bracket around each sampled extremum
+/// (relative tolerance ~1e-10 in t). m/s. @throws InputError when samples < 3.
+struct SpeedRange {
+  PathExtremum min, max;
+};
+[[nodiscard]] SpeedRange speed_range(const ReferencePath& path, int samples = 20001);
+
+/// Minimum radius of curvature rho = |v|^3 / |v x a| (Eq. 30) over [0, duration()], m; sampled
+/// and refined as speed_range(). +inf (at t = 0) for a straight line. @throws InputError when
+/// samples < 3.
+[[nodiscard]] PathExtremum min_radius_of_curvature(const ReferencePath& path, int samples = 20001);
+
+/// rho = |v|^3 / |v x a| (Eq. 30) of one sample, m; +inf where v x a = 0, 0 where v = 0.
+[[nodiscard]] double radius_of_curvature(const PathSample& s) noexcept;
+
+}  // namespace ccs
