@@ -164,9 +164,11 @@ ClosestPoint closest_point(const ReferencePath& path, const Eigen::Vector3d& x_E
     double step_prev = b - a, step = step_prev;
     for (int it = 0; it < options.max_iterations; ++it) {
       if (e.g == 0.0) break;
+      // Converged when the Newton correction is below the resolution of s.
+      if (e.g_dot > 0.0 && std::abs(e.g) <= tol * e.g_dot) break;
       const double s_newton = (e.g_dot > 0.0) ? s - e.g / e.g_dot : a - 1.0;
       step_prev = step;
-      if (s_newton > a && s_newton < b && std::abs(2.0 * e.g) <= std::abs(step_prev * e.g_dot)) {
+      if (s_newton >= a && s_newton <= b && std::abs(2.0 * e.g) <= std::abs(step_prev * e.g_dot)) {
         step = s_newton - s;
         s = s_newton;
       } else {

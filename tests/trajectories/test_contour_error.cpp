@@ -205,18 +205,22 @@ TEST_CASE("closest-point search on the hemisphere matches a brute-force dense se
     const Eigen::Vector3d x_E = path.sample(t_true).p + dist * dir;
     const double t_guess = t_true + ulag(rng);  // the reference runs ahead of or behind the tool
     const ClosestPoint cp = ccs::closest_point(path, x_E, t_guess);
-    // Brute force on the window, spacing 2e-8 s.
-    const double lo = t_guess - 0.05, h = 2e-8;
+    // Brute force on the window: a 1e-5 s grid, then a 1e-9 s grid around its best point.
     double best = std::numeric_limits<double>::infinity(), t_best = 0.0, vmax = 0.0;
-    for (int k = 0; k <= 5000000; ++k) {
-      const PathSample s = path.sample(lo + k * h);
-      const double d = (x_E - s.p).norm();
-      if (d < best) {
-        best = d;
-        t_best = lo + k * h;
+    auto scan = [&](double lo, double step, int count) {
+      for (int k = 0; k <= count; ++k) {
+        const PathSample s = path.sample(lo + k * step);
+        const double d = (x_E - s.p).norm();
+        if (d < best) {
+          best = d;
+          t_best = lo + k * step;
+        }
+        vmax = std::max(vmax, s.v.norm());
       }
-      vmax = std::max(vmax, s.v.norm());
-    }
+    };
+    scan(t_guess - 0.05, 1e-5, 10000);
+    const double h = 1e-9;
+    scan(t_best - 2e-5, h, 40000);
     INFO("i " << i << " t_true " << t_true << " distance " << dist << " -> " << cp.distance);
     CHECK(cp.status == ClosestPointStatus::interior);
     CHECK(cp.distance <= best + position_floor(x_E));
