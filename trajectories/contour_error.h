@@ -63,7 +63,7 @@ struct CircularContourError {
 
 /// Contour and lag error of tool tip x_E (m) against reference sample `ref` with its Frenet
 /// frame `frame` = frenet_frame(ref, ...) (Eqs. 30-37). Never throws, never allocates
-/// (~30 ns). Cancellation-free: d_in - rho is formed as (d_t^2 + d_n^2 - 2 rho d_n) /
+/// (~40 ns). Cancellation-free: d_in - rho is formed as (d_t^2 + d_n^2 - 2 rho d_n) /
 /// (d_in + rho), so errors of 1e-9 m on a 0.03 m path keep full relative precision.
 [[nodiscard]] CircularContourError circular_contour_error(const PathSample& ref,
                                                           const FrenetFrame& frame,
