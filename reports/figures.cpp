@@ -1,0 +1,402 @@
+// The report's figures, drawn with PLplot's svg driver. PLplot keeps global state (the current
+// stream, the error handlers), so every figure is drawn under one mutex, from plinit to plend1.
+
+#include "reports/figures.h"
+
+#include <fmt/format.h>
+#include <plplot.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <mutex>
+#include <unsupported/Eigen/MatrixFunctions>
+
+#include "plant_models/errors.h"
+#include "reports/report_util.h"
+
+namespace ccs::reports_detail {
+
+namespace {
+
+std::mutex g_plplot_mutex;
+std::string g_plplot_errors;  // guarded by g_plplot_mutex
+
+// plabort() messages (non-fatal PLplot errors, e.g. bad window limits) are collected and turned
+// into a NumericalError after the figure is closed, instead of being printed to stderr.
+void on_plplot_abort(PLCHAR_VECTOR msg) {
+  if (!g_plplot_errors.empty()) g_plplot_errors += "; ";
+  g_plplot_errors += msg ? msg : "(no message)";
+}
+
+// Colour map 0: 0 background (white), 1 axes and K* (black), then well-separated colours.
+constexpr int kNumColours = 10;
+constexpr PLINT kRed[kNumColours] = {255, 0, 31, 255, 44, 214, 148, 140, 227, 23};
+constexpr PLINT kGreen[kNumColours] = {255, 0, 119, 127, 160, 39, 103, 86, 119, 190};
+constexpr PLINT kBlue[kNumColours] = {255, 0, 180, 14, 44, 40, 189, 75, 194, 207};
+constexpr const char* kMarkers[] = {"x", "+", "#", "o", "s", "d", "v", "^"};
+
+PLINT sample_colour(std::size_t j) { return static_cast<PLINT>(2 + j % (kNumColours - 2)); }
+const char* sample_marker(std::size_t j) { return kMarkers[j % std::size(kMarkers)]; }
+
+// A scale for axis labels: the SI prefix that puts `max_abs` (in `unit`) between 1 and 1000.
+std::pair<double, std::string> axis_scale(double max_abs, const std::string& unit) {
+  if (unit.empty() || !(max_abs > 0.0) || !std::isfinite(max_abs)) return {1.0, unit};
+  struct Prefix {
+    double factor;
+    const char* name;
+  };
+  constexpr Prefix prefixes[] = {{1e9, "n"}, {1e6, "u"}, {1e3, "m"}, {1.0, ""}};
+  for (const Prefix& p : prefixes)
+    if (max_abs * p.factor < 1000.0 && (p.factor == 1.0 || max_abs * p.factor >= 1.0))
+      return {p.factor, std::string(p.name) + unit};
+  return {1.0, unit};
+}
+
+class Figure {
+ public:
+  Figure(const std::string& path, int width, int height, int nx_sub, int ny_sub) {
+    g_plplot_errors.clear();
+    plsabort(on_plplot_abort);
+    plsdev("svg");
+    plsfnam(path.c_str());
+    plspage(90.0, 90.0, width, height, 0, 0);
+    plscmap0(kRed, kGreen, kBlue, kNumColours);
+    plssub(nx_sub, ny_sub);
+    plinit();
+    plfontld(1);
+    open_ = true;
+  }
+  Figure(const Figure&) = delete;
+  Figure& operator=(const Figure&) = delete;
+  ~Figure() { close(); }
+
+  void close() {
+    if (!open_) return;
+    open_ = false;
+    plend1();
+    plsabort(nullptr);
+  }
+
+  void finish(const std::string& what) {
+    close();
+    if (!g_plplot_errors.empty())
+      throw NumericalError(fmt::format("figure {}: PLplot reported: {}", what, g_plplot_errors));
+  }
+
+ private:
+  bool open_ = false;
+};
+
+void draw_legend(const std::vector<std::string>& labels, const std::vector<PLINT>& colours,
+                 const std::vector<PLINT>& opts, const std::vector<PLFLT>& widths,
+                 const std::vector<PLINT>& styles, const std::vector<const char*>& symbols) {
+  const auto n = static_cast<PLINT>(labels.size());
+  std::vector<const char*> text;
+  for (const auto& l : labels) text.push_back(l.c_str());
+  const std::vector<PLFLT> symbol_scales(labels.size(), 1.0);
+  const std::vector<PLINT> symbol_numbers(labels.size(), 1);
+  const std::vector<PLINT> zeros(labels.size(), 0);
+  const std::vector<PLFLT> fzeros(labels.size(), 0.0);
+  PLFLT w = 0.0, h = 0.0;
+  pllegend(&w, &h, PL_LEGEND_BACKGROUND | PL_LEGEND_BOUNDING_BOX,
+           PL_POSITION_RIGHT | PL_POSITION_OUTSIDE, 0.02, 0.0, 0.06, 0, 1, 1, 0, 0, n, opts.data(),
+           1.0, 0.8, 2.0, 0.0, colours.data(), text.data(), zeros.data(), zeros.data(),
+           fzeros.data(), fzeros.data(), colours.data(), styles.data(), widths.data(),
+           colours.data(), symbol_scales.data(), symbol_numbers.data(), symbols.data());
+}
+
+struct Curve {
+  std::string label;
+  const StateSpace* H;
+  PLINT colour;
+  PLFLT width;
+  PLINT style;
+};
+
+std::string step_figure(const SpecFile& spec, const DesignResult& result,
+                        const std::string& directory) {
+  const int k = first_position_spec(spec);
+  if (k < 0) return "";
+  const MeasureSpec& m = spec.specs[static_cast<std::size_t>(k)];
+  std::vector<Curve> curves;
+  for (std::size_t j = 0; j < result.samples.size(); ++j)
+    if (result.samples[j].usable)
+      curves.push_back(
+          {result.samples[j].name, &result.samples[j].loop.H, sample_colour(j), 1.2, 1});
+  if (has_kstar(result)) curves.push_back({"K*", &result.combined.loop.H, 1, 2.4, 2});
+  if (curves.empty()) return "";
+  std::vector<const StateSpace*> systems;
+  for (const auto& c : curves) systems.push_back(c.H);
+
+  // Output i is plotted for a step on input i when the spec pairs them (same count, e.g.
+  // d_n -> eps_n, d_b -> eps_b), else for a step on the spec's first input.
+  const std::size_t n_out = std::min<std::size_t>(m.outputs.size(), 4);
+  const bool paired = m.inputs.size() == m.outputs.size();
+  auto responses = [&](const Eigen::VectorXd& grid) {
+    std::vector<std::vector<Eigen::VectorXd>> y(n_out);  // [output][curve]
+    for (std::size_t i = 0; i < n_out; ++i) {
+      const int in = m.inputs[paired ? i : 0];
+      for (const auto& c : curves)
+        y[i].push_back(step_response(*c.H, in, 1.0, grid).row(m.outputs[i]).transpose());
+    }
+    return y;
+  };
+  // The grid from the slowest pole of all loops is long enough for every mode, but the plotted
+  // channels often settle much sooner (the slow pole may be on another axis): plot 1.5 times
+  // the time after which every curve stays within 1 % of its final value.
+  Eigen::VectorXd t = step_time_grid(systems, 4001);
+  {
+    const auto y_long = responses(t);
+    Eigen::Index settle = 1;
+    for (const auto& per_output : y_long)
+      for (const Eigen::VectorXd& v : per_output) {
+        const double final_value = v(v.size() - 1);
+        const double band = 0.01 * std::max(std::abs(final_value), v.cwiseAbs().maxCoeff());
+        Eigen::Index last_out = 0;
+        for (Eigen::Index s = 0; s < v.size(); ++s)
+          if (std::abs(v(s) - final_value) > band) last_out = s;
+        settle = std::max(settle, last_out + 1);
+      }
+    const double t_plot =
+        std::min(t(t.size() - 1), 1.5 * t(std::min<Eigen::Index>(settle, t.size() - 1)));
+    t = Eigen::VectorXd::LinSpaced(801, 0.0, t_plot);
+  }
+  const auto y = responses(t);
+
+  const double t_max = t(t.size() - 1);
+  const auto [t_factor, t_unit] = axis_scale(t_max, "s");
+  const std::string file = "step_response.svg";
+  Figure fig(directory + "/" + file, 1000, static_cast<int>(260 * n_out + 80), 1,
+             static_cast<int>(n_out));
+  for (std::size_t i = 0; i < n_out; ++i) {
+    double lo = 0.0, hi = 0.0;
+    for (const auto& v : y[i]) {
+      lo = std::min(lo, v.minCoeff());
+      hi = std::max(hi, v.maxCoeff());
+    }
+    const std::string& out_name = m.output_names[i];
+    const std::string unit = channel_unit(spec.plant, out_name);
+    const auto [y_factor, y_unit] = axis_scale(std::max(std::abs(lo), std::abs(hi)), unit);
+    if (!(hi > lo)) {
+      lo -= 1.0 / y_factor;
+      hi += 1.0 / y_factor;
+    }
+    const double margin = 0.05 * (hi - lo);
+    pladv(0);
+    plvpor(0.09, 0.78, 0.16, 0.88);
+    plcol0(1);
+    plwidth(1.0);
+    pllsty(1);
+    plwind(0.0, t_max * t_factor, (lo - margin) * y_factor, (hi + margin) * y_factor);
+    plbox("bcnstg", 0.0, 0, "bcnstvg", 0.0, 0);
+    const std::string in_name = m.input_names[paired ? i : 0];
+    const std::string in_unit = channel_unit(spec.plant, in_name);
+    pllab(fmt::format("t ({})", t_unit).c_str(), fmt::format("{} ({})", out_name, y_unit).c_str(),
+          fmt::format("{}: {} for a unit step on {}{}", m.name, out_name, in_name,
+                      in_unit.empty() ? "" : " (1 " + in_unit + ")")
+              .c_str());
+    std::vector<PLFLT> tx(static_cast<std::size_t>(t.size())), yy(tx.size());
+    for (Eigen::Index s = 0; s < t.size(); ++s) tx[static_cast<std::size_t>(s)] = t(s) * t_factor;
+    for (std::size_t c = 0; c < curves.size(); ++c) {
+      for (Eigen::Index s = 0; s < t.size(); ++s)
+        yy[static_cast<std::size_t>(s)] = y[i][c](s) * y_factor;
+      plcol0(curves[c].colour);
+      plwidth(curves[c].width);
+      pllsty(curves[c].style);
+      plline(static_cast<PLINT>(tx.size()), tx.data(), yy.data());
+    }
+    pllsty(1);
+    plwidth(1.0);
+    std::vector<std::string> labels;
+    std::vector<PLINT> colours, opts, styles;
+    std::vector<PLFLT> widths;
+    std::vector<const char*> symbols;
+    for (const auto& c : curves) {
+      labels.push_back(c.label);
+      colours.push_back(c.colour);
+      opts.push_back(PL_LEGEND_LINE);
+      widths.push_back(c.width);
+      styles.push_back(c.style);
+      symbols.push_back("");
+    }
+    plcol0(1);
+    draw_legend(labels, colours, opts, widths, styles, symbols);
+  }
+  fig.finish(file);
+  return file;
+}
+
+std::string spec_value_figure(const SpecFile& spec, const DesignResult& result,
+                              const std::string& directory) {
+  const std::size_t n_specs = spec.specs.size();
+  struct Series {
+    std::string label;
+    std::vector<double> x, y;  // spec position, value / max
+    PLINT colour;
+    const char* marker;
+  };
+  std::vector<Series> series;
+  const std::size_t n_series = result.samples.size() + 2;
+  std::size_t idx = 0;
+  auto add = [&](const std::string& label, const std::vector<double>& values, PLINT colour,
+                 const char* marker) {
+    Series s{label, {}, {}, colour, marker};
+    const double offset =
+        0.5 * (static_cast<double>(idx) + 0.5) / static_cast<double>(n_series) - 0.25;
+    ++idx;
+    for (std::size_t k = 0; k < n_specs && k < values.size(); ++k) {
+      const double v = values[k] / spec.specs[k].max;
+      if (!std::isfinite(v)) continue;
+      s.x.push_back(static_cast<double>(k + 1) + offset);
+      s.y.push_back(v);
+    }
+    if (!s.x.empty()) series.push_back(std::move(s));
+  };
+  for (std::size_t j = 0; j < result.samples.size(); ++j)
+    if (result.samples[j].usable)
+      add(result.samples[j].name, result.samples[j].values, sample_colour(j), sample_marker(j));
+  if (has_kstar(result)) {
+    add("K* bound", result.combined.bound, 1, "o");
+    add("K* exact", result.combined.exact, 1, "*");
+  }
+  if (series.empty() || n_specs == 0) return "";
+
+  double lo = 1.0, hi = 1.0;
+  for (const auto& s : series)
+    for (double v : s.y) {
+      if (v > 0.0) lo = std::min(lo, v);
+      hi = std::max(hi, v);
+    }
+  const bool log_axis = hi / lo > 30.0;
+  auto ymap = [&](double v) { return log_axis ? std::log10(std::max(v, lo)) : v; };
+  const double y0 = log_axis ? std::log10(lo) - 0.1 : 0.0;
+  const double y1 = log_axis ? std::log10(hi) + 0.1 : 1.1 * hi;
+
+  const std::string file = "spec_values.svg";
+  Figure fig(directory + "/" + file, 1000, 520, 1, 1);
+  pladv(0);
+  plvpor(0.09, 0.80, 0.20, 0.88);
+  plcol0(1);
+  const double x0 = 0.5, x1 = static_cast<double>(n_specs) + 0.5;
+  plwind(x0, x1, y0, y1);
+  plbox("bc", 0.0, 0, log_axis ? "bcnstvlg" : "bcnstvg", 0.0, 0);
+  pllab("", log_axis ? "value / threshold (log scale)" : "value / threshold",
+        "Spec values normalized by their thresholds (<= 1 meets the spec)");
+  for (std::size_t k = 0; k < n_specs; ++k) {
+    const double pos = (static_cast<double>(k + 1) - x0) / (x1 - x0);
+    plmtex("b", 1.5, pos, 0.5, spec.specs[k].name.c_str());
+    plmtex("b", 2.8, pos, 0.5, to_string(spec.specs[k].measure));
+  }
+  // The threshold line, value / max = 1.
+  const PLFLT tx[2] = {x0, x1}, ty[2] = {ymap(1.0), ymap(1.0)};
+  plcol0(5);
+  plwidth(2.0);
+  pllsty(2);
+  plline(2, tx, ty);
+  pllsty(1);
+  plwidth(1.0);
+  for (const auto& s : series) {
+    std::vector<PLFLT> yy;
+    for (double v : s.y) yy.push_back(ymap(v));
+    plcol0(s.colour);
+    plstring(static_cast<PLINT>(s.x.size()), s.x.data(), yy.data(), s.marker);
+  }
+  std::vector<std::string> labels;
+  std::vector<PLINT> colours, opts, styles;
+  std::vector<PLFLT> widths;
+  std::vector<const char*> symbols;
+  for (const auto& s : series) {
+    labels.push_back(s.label);
+    colours.push_back(s.colour);
+    opts.push_back(PL_LEGEND_SYMBOL);
+    widths.push_back(1.0);
+    styles.push_back(1);
+    symbols.push_back(s.marker);
+  }
+  labels.push_back("threshold");
+  colours.push_back(5);
+  opts.push_back(PL_LEGEND_LINE);
+  widths.push_back(2.0);
+  styles.push_back(2);
+  symbols.push_back("");
+  plcol0(1);
+  draw_legend(labels, colours, opts, widths, styles, symbols);
+  fig.finish(file);
+  return file;
+}
+
+}  // namespace
+
+Eigen::VectorXd step_time_grid(const std::vector<const StateSpace*>& systems, int n) {
+  if (n < 2)
+    throw InputError(fmt::format("step_time_grid: expected at least 2 points but found {}", n));
+  double slowest = std::numeric_limits<double>::infinity();
+  for (const StateSpace* s : systems) {
+    if (s == nullptr || s->is_static()) continue;
+    const double r = -max_real_pole(*s);
+    if (r > 0.0 && std::isfinite(r)) slowest = std::min(slowest, r);
+  }
+  if (!std::isfinite(slowest))
+    throw InputError("step_time_grid: no system with a stable pole to size the time grid on");
+  return Eigen::VectorXd::LinSpaced(n, 0.0, 8.0 / slowest);
+}
+
+Eigen::MatrixXd step_response(const StateSpace& sys, int input, double amplitude,
+                              const Eigen::VectorXd& t) {
+  if (input < 0 || input >= sys.n_inputs())
+    throw InputError(fmt::format("step_response: input {} out of range for a system with {} inputs",
+                                 input, sys.n_inputs()));
+  const Eigen::Index n_t = t.size();
+  Eigen::MatrixXd y(sys.n_outputs(), n_t);
+  const Eigen::VectorXd u_col = amplitude * sys.D.col(input);
+  if (sys.is_static() || n_t == 0) {
+    for (Eigen::Index s = 0; s < n_t; ++s) y.col(s) = u_col;
+    return y;
+  }
+  if (n_t < 2 || !(t(0) == 0.0))
+    throw InputError("step_response: the time grid must start at t = 0 and have at least 2 points");
+  const double dt = t(1) - t(0);
+  for (Eigen::Index s = 1; s < n_t; ++s)
+    if (!(std::abs((t(s) - t(s - 1)) - dt) <= 1e-9 * std::max(dt, std::abs(t(s)))))
+      throw InputError(fmt::format("step_response: the time grid is not uniform at index {}", s));
+  const Eigen::Index nx = sys.n_states();
+  Eigen::MatrixXd M = Eigen::MatrixXd::Zero(nx + 1, nx + 1);
+  M.topLeftCorner(nx, nx) = sys.A * dt;
+  M.topRightCorner(nx, 1) = sys.B.col(input) * dt;
+  const Eigen::MatrixXd E = M.exp();
+  const Eigen::MatrixXd Phi = E.topLeftCorner(nx, nx);
+  const Eigen::VectorXd gamma = amplitude * E.topRightCorner(nx, 1);
+  if (!Phi.allFinite() || !gamma.allFinite())
+    throw NumericalError(
+        "step_response: the matrix exponential of the step-response grid is not finite");
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(nx);
+  for (Eigen::Index s = 0; s < n_t; ++s) {
+    y.col(s) = sys.C * x + u_col;
+    x = Phi * x + gamma;
+  }
+  return y;
+}
+
+int first_position_spec(const SpecFile& spec) {
+  for (std::size_t k = 0; k < spec.specs.size(); ++k) {
+    const MeasureSpec& m = spec.specs[k];
+    if (m.measure == MeasureKind::kRobust || m.outputs.empty() || m.inputs.empty()) continue;
+    const bool all_m =
+        std::all_of(m.output_names.begin(), m.output_names.end(),
+                    [&](const std::string& n) { return channel_unit(spec.plant, n) == "m"; });
+    if (all_m) return static_cast<int>(k);
+  }
+  return -1;
+}
+
+std::vector<std::string> write_figures(const SpecFile& spec, const DesignResult& result,
+                                       const std::string& directory) {
+  const std::lock_guard<std::mutex> lock(g_plplot_mutex);
+  std::vector<std::string> files;
+  if (std::string f = step_figure(spec, result, directory); !f.empty()) files.push_back(f);
+  if (std::string f = spec_value_figure(spec, result, directory); !f.empty()) files.push_back(f);
+  return files;
+}
+
+}  // namespace ccs::reports_detail

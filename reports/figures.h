@@ -1,0 +1,41 @@
+#pragma once
+// Internal: the SVG figures of the report (PLplot, svg driver) and the step response they
+// show. Not part of the public API; reports/reports.h is.
+
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+#include "plant_models/state_space.h"
+#include "specs/spec_file.h"
+#include "synthesis/design.h"
+
+namespace ccs::reports_detail {
+
+/// A uniform time grid t_0 = 0 ... t_{n-1} = t_end (s) for step responses of the stable systems
+/// given: t_end = 8 / (slowest decay rate), i.e. about eight time constants of the slowest
+/// closed-loop pole, so every curve has settled. @throws InputError if n < 2 or no system has
+/// a pole with negative real part (nothing to size the grid on).
+[[nodiscard]] Eigen::VectorXd step_time_grid(const std::vector<const StateSpace*>& systems, int n);
+
+/// Response of every output of `sys` to a step of `amplitude` on input `input`, from x(0) = 0,
+/// on the uniform grid t (t(0) = 0): exact at the grid points, by the matrix exponential
+/// [Phi Gamma; 0 I] = expm([A B; 0 0] dt) (the step is constant between samples).
+/// Returns n_outputs x t.size(). @throws InputError for a bad input index or a non-uniform grid.
+[[nodiscard]] Eigen::MatrixXd step_response(const StateSpace& sys, int input, double amplitude,
+                                            const Eigen::VectorXd& t);
+
+/// Index of the first spec whose outputs are all position channels (z unit "m"), skipping robust
+/// specs; -1 if there is none.
+[[nodiscard]] int first_position_spec(const SpecFile& spec);
+
+/// Writes the figures into `directory` (which must exist) and returns their file names:
+/// step_response.svg (every usable sample and K* on the first position spec's outputs, a unit
+/// step on the matching input) and spec_values.svg (each controller's spec values divided by
+/// the threshold; 1 = on the threshold). A figure without data (no position spec, no usable
+/// sample) is skipped. @throws NumericalError if PLplot reports an error.
+[[nodiscard]] std::vector<std::string> write_figures(const SpecFile& spec,
+                                                     const DesignResult& result,
+                                                     const std::string& directory);
+
+}  // namespace ccs::reports_detail

@@ -1,0 +1,335 @@
+// design.json and gains.json. The tree is built with nlohmann::ordered_json (insertion order =
+// the documented key order) and printed by the small writer below, because the project wants
+// doubles as %.17g (nlohmann prints the shortest round-trip form) and non-finite values as null.
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <nlohmann/json.hpp>
+
+#include "plant_models/errors.h"
+#include "reports/report_util.h"
+#include "reports/reports.h"
+
+namespace ccs {
+
+namespace {
+
+using json = nlohmann::ordered_json;
+using namespace reports_detail;
+
+bool is_scalar(const json& j) { return !j.is_array() && !j.is_object(); }
+
+void write_value(const json& j, std::string& out, int indent) {
+  const std::string pad(static_cast<std::size_t>(indent) * 2, ' ');
+  const std::string pad_in(static_cast<std::size_t>(indent + 1) * 2, ' ');
+  switch (j.type()) {
+    case json::value_t::number_float:
+      out += num17(j.get<double>());
+      return;
+    case json::value_t::object: {
+      if (j.empty()) {
+        out += "{}";
+        return;
+      }
+      out += "{\n";
+      bool first = true;
+      for (auto it = j.begin(); it != j.end(); ++it) {
+        if (!first) out += ",\n";
+        first = false;
+        out += pad_in + json(it.key()).dump() + ": ";
+        write_value(it.value(), out, indent + 1);
+      }
+      out += "\n" + pad + "}";
+      return;
+    }
+    case json::value_t::array: {
+      if (j.empty()) {
+        out += "[]";
+        return;
+      }
+      // Arrays of scalars (matrix rows, lambda) on one line; deeper structures one item a line.
+      const bool flat = std::all_of(j.begin(), j.end(), is_scalar);
+      out += flat ? "[" : "[\n";
+      bool first = true;
+      for (const auto& v : j) {
+        if (!first) out += flat ? ", " : ",\n";
+        first = false;
+        if (!flat) out += pad_in;
+        write_value(v, out, indent + 1);
+      }
+      out += flat ? "]" : "\n" + pad + "]";
+      return;
+    }
+    default:
+      out += j.dump();
+      return;  // strings (escaped), integers, booleans, null
+  }
+}
+
+std::string dump(const json& j) {
+  std::string out;
+  write_value(j, out, 0);
+  out += "\n";
+  return out;
+}
+
+json number(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
+
+json matrix_rows(const Eigen::MatrixXd& M) {
+  json rows = json::array();
+  for (Eigen::Index i = 0; i < M.rows(); ++i) {
+    json row = json::array();
+    for (Eigen::Index k = 0; k < M.cols(); ++k) row.push_back(number(M(i, k)));
+    rows.push_back(std::move(row));
+  }
+  return rows;
+}
+
+json names(const std::vector<std::string>& v) { return json(v); }
+
+json state_space_json(const StateSpace& s, const char* a, const char* b, const char* c,
+                      const char* d) {
+  json j = json::object();
+  j[a] = matrix_rows(s.A);
+  j[b] = matrix_rows(s.B);
+  j[c] = matrix_rows(s.C);
+  j[d] = matrix_rows(s.D);
+  return j;
+}
+
+json poles_json(const Eigen::VectorXcd& p) {
+  json arr = json::array();
+  for (const auto& [re, im] : sorted_poles(p)) arr.push_back(json::array({number(re), number(im)}));
+  return arr;
+}
+
+json per_spec_numbers(const SpecFile& spec, const std::vector<double>& v) {
+  json j = json::object();
+  for (std::size_t k = 0; k < spec.specs.size(); ++k)
+    j[spec.specs[k].name] = k < v.size() ? number(v[k]) : json(nullptr);
+  return j;
+}
+
+json per_spec_bools(const SpecFile& spec, const std::vector<bool>& v) {
+  json j = json::object();
+  for (std::size_t k = 0; k < spec.specs.size(); ++k)
+    j[spec.specs[k].name] = k < v.size() ? json(static_cast<bool>(v[k])) : json(nullptr);
+  return j;
+}
+
+json plant_json(const SpecFile& spec) {
+  const GeneralizedPlant& P = spec.plant;
+  json j = json::object();
+  j["kind"] = P.kind;
+  j["states"] = P.n_x();
+  j["w"] = names(P.w_names);
+  j["u"] = names(P.u_names);
+  j["z"] = names(P.z_names);
+  j["y"] = names(P.y_names);
+  j["z_units"] = names(P.z_units);
+  j["sign_convention"] = sign_convention(P);
+  if (P.kind == "frenet_error") {
+    j["m_eff"] = number(spec.frenet.m_eff);
+    j["noise_eps"] = number(spec.frenet.noise_eps);
+    j["noise_eps_dot"] = number(spec.frenet.noise_eps_dot);
+  }
+  return j;
+}
+
+json specs_json(const SpecFile& spec) {
+  json arr = json::array();
+  for (const MeasureSpec& m : spec.specs) {
+    json j = json::object();
+    j["name"] = m.name;
+    j["measure"] = to_string(m.measure);
+    j["max"] = number(m.max);
+    j["unit"] = m.unit;
+    j["inputs"] = names(m.input_names);
+    if (m.measure == MeasureKind::kRobust) {
+      json outs = names(m.effort_output_names);
+      for (const auto& n : m.error_output_names) outs.push_back(n);
+      j["outputs"] = std::move(outs);
+      j["effort_outputs"] = names(m.effort_output_names);
+      j["error_outputs"] = names(m.error_output_names);
+      j["delta_D"] = number(m.delta_D);
+      j["delta_x"] = number(m.delta_x);
+    } else {
+      j["outputs"] = names(m.output_names);
+    }
+    if (m.measure == MeasureKind::kStepPeak) {
+      json scale = json::array();
+      for (Eigen::Index i = 0; i < m.input_scale.size(); ++i)
+        scale.push_back(number(m.input_scale(i)));
+      j["input_scale"] = std::move(scale);
+    }
+    arr.push_back(std::move(j));
+  }
+  return arr;
+}
+
+json samples_json(const SpecFile& spec, const DesignResult& r) {
+  json arr = json::array();
+  for (std::size_t j = 0; j < r.samples.size(); ++j) {
+    const SampleResult& s = r.samples[j];
+    json o = json::object();
+    o["name"] = s.name;
+    o["kind"] = to_string(s.kind);
+    o["order"] = s.K.n_states();
+    if (s.K.is_static())
+      o["K"] = matrix_rows(s.K.D);
+    else
+      o["state_space"] = state_space_json(s.K, "A", "B", "C", "D");
+    if (s.kind == ControllerKind::kLqr && j < spec.controllers.size()) {
+      json l = json::object();
+      l["q"] = matrix_rows(spec.controllers[j].q);
+      l["r"] = matrix_rows(spec.controllers[j].r);
+      l["care_residual"] = number(s.care_residual);
+      o["lqr"] = std::move(l);
+    }
+    o["values"] = per_spec_numbers(spec, s.values);
+    o["meets"] = per_spec_bools(spec, s.meets);
+    o["stable"] = s.loop.internally_stable;
+    o["usable"] = s.usable;
+    o["closed_loop_max_real_pole"] = number(s.loop.max_real_pole);
+    o["message"] = s.message;
+    arr.push_back(std::move(o));
+  }
+  return arr;
+}
+
+json spec_name_list(const SpecFile& spec, const std::vector<int>& idx) {
+  json arr = json::array();
+  for (int k : idx)
+    arr.push_back(k >= 0 && static_cast<std::size_t>(k) < spec.specs.size()
+                      ? json(spec.specs[static_cast<std::size_t>(k)].name)
+                      : json(k));
+  return arr;
+}
+
+json lp_json(const SpecFile& spec, const DesignResult& r) {
+  const LambdaResult& lp = r.lp;
+  json j = json::object();
+  j["objective"] = spec.objective == LpObjectiveName::kFeasibility ? "feasibility" : "max_margin";
+  j["status"] = std::string(to_string(lp.status));
+  json lambda = json::object();
+  for (std::size_t s = 0; s < r.samples.size(); ++s)
+    lambda[r.samples[s].name] = number(lp.lambda(static_cast<Eigen::Index>(s)));
+  j["lambda"] = std::move(lambda);
+  j["worst_normalized"] = number(lp.worst_normalized);
+  j["certificate_bound"] = number(lp.certificate_bound);
+  j["binding_specs"] = spec_name_list(spec, lp.binding_specs);
+  json bound = json::object();
+  for (std::size_t k = 0; k < spec.specs.size() && static_cast<Eigen::Index>(k) < lp.bound.size();
+       ++k)
+    bound[spec.specs[k].name] = number(lp.bound(static_cast<Eigen::Index>(k)));
+  j["bound"] = std::move(bound);
+  json weights = json::object();
+  for (std::size_t k = 0;
+       k < spec.specs.size() && static_cast<Eigen::Index>(k) < lp.spec_weights.size(); ++k)
+    weights[spec.specs[k].name] = number(lp.spec_weights(static_cast<Eigen::Index>(k)));
+  j["spec_weights"] = std::move(weights);
+  json shortfalls = json::array();
+  for (const auto& sf : lp.shortfalls) {
+    json o = json::object();
+    o["sample"] = sf.sample >= 0 && static_cast<std::size_t>(sf.sample) < r.samples.size()
+                      ? json(r.samples[static_cast<std::size_t>(sf.sample)].name)
+                      : json(sf.sample);
+    o["spec"] = spec_name_list(spec, {sf.spec}).at(0);
+    o["value"] = number(sf.value);
+    o["needed"] = number(sf.needed);  // -inf (no value helps) becomes null
+    shortfalls.push_back(std::move(o));
+  }
+  j["shortfalls"] = std::move(shortfalls);
+  j["iterations"] = lp.iterations;
+  j["message"] = lp.message;
+  return j;
+}
+
+json combined_json(const SpecFile& spec, const DesignResult& r) {
+  const CombinedResult& c = r.combined;
+  json j = json::object();
+  json lambda = json::object();
+  for (std::size_t s = 0; s < r.samples.size(); ++s)
+    lambda[r.samples[s].name] = number(c.lambda(static_cast<Eigen::Index>(s)));
+  j["lambda"] = std::move(lambda);
+  j["bound"] = per_spec_numbers(spec, c.bound);
+  j["exact"] = per_spec_numbers(spec, c.exact);
+  j["meets"] = per_spec_bools(spec, c.meets);
+  j["meets_all"] = c.meets_all;
+  json k = json::object();
+  k["order"] = c.K_star.n_states();
+  k["static"] = c.is_static;
+  k["A"] = matrix_rows(c.K_star.A);
+  k["B"] = matrix_rows(c.K_star.B);
+  k["C"] = matrix_rows(c.K_star.C);
+  k["D"] = matrix_rows(c.K_star.D);
+  k["poles"] = poles_json(c.poles);
+  k["dc_gain"] = c.dc_gain ? matrix_rows(*c.dc_gain) : json(nullptr);
+  j["controller"] = std::move(k);
+  j["order_before_reduction"] = c.order_before_reduction;
+  j["closed_loop_stable"] = c.loop.internally_stable;
+  j["closed_loop_max_real_pole"] = number(c.loop.max_real_pole);
+  j["combination_error"] = number(c.combination_error);
+  j["feedthrough_error"] = number(c.feedthrough_error);
+  j["combination_tolerance"] = number(kCombinationTol);
+  j["sample_time"] = number(c.sample_time);
+  return j;
+}
+
+std::string io_unit(const SpecFile& spec, const std::string& name) {
+  return channel_unit(spec.plant, name);
+}
+
+}  // namespace
+
+std::string design_json(const SpecFile& spec, const DesignResult& result,
+                        const std::string& tool_version) {
+  json j = json::object();
+  j["spec_file"] = spec.path;
+  j["spec_sha256"] = sha256_hex(spec.text);
+  j["design"] = spec.design_name;
+  j["servo_rate_hz"] = number(spec.servo_rate_hz);
+  j["plant"] = plant_json(spec);
+  j["specs"] = specs_json(spec);
+  j["samples"] = samples_json(spec, result);
+  j["lp"] = has_lp(result) ? lp_json(spec, result) : json(nullptr);
+  j["combined"] = has_kstar(result) ? combined_json(spec, result) : json(nullptr);
+  j["meets_all"] = result.meets_all;
+  j["verdict"] = result.verdict;
+  j["notes"] = names(result.notes);
+  j["tool_version"] = tool_version;
+  return dump(j);
+}
+
+std::string gains_json(const SpecFile& spec, const DesignResult& result) {
+  if (!has_kstar(result))
+    throw InputError(
+        "gains.json: the design has no combined controller K* (the pipeline stopped before "
+        "the LP; see the verdict)");
+  const CombinedResult& c = result.combined;
+  const GeneralizedPlant& P = spec.plant;
+  json j = json::object();
+  j["design"] = spec.design_name;
+  j["controller"] = "K*";
+  j["sign_convention"] = sign_convention(P);
+  j["order"] = c.K_star.n_states();
+  j["static"] = c.is_static;
+  json inputs = json::array();
+  for (const auto& n : P.y_names)
+    inputs.push_back(json::object({{"name", n}, {"unit", io_unit(spec, n)}}));
+  json outputs = json::array();
+  for (const auto& n : P.u_names)
+    outputs.push_back(json::object({{"name", n}, {"unit", io_unit(spec, n)}}));
+  j["inputs"] = std::move(inputs);
+  j["outputs"] = std::move(outputs);
+  j["continuous"] = state_space_json(c.K_star, "A", "B", "C", "D");
+  json d = state_space_json(c.K_star_discrete, "Ad", "Bd", "Cd", "Dd");
+  d["sample_time"] = number(c.sample_time);
+  d["method"] = "zoh";
+  d["update"] = "x[k+1] = Ad x[k] + Bd y[k], u[k] = Cd x[k] + Dd y[k]";
+  j["discrete"] = std::move(d);
+  return dump(j);
+}
+
+}  // namespace ccs

@@ -1,0 +1,556 @@
+// report.md: what a designer reads. Every number comes from the SpecFile or the DesignResult;
+// the only hard-coded numbers are the paper's published Table III (paper_table3.h), shown
+// next to ours in the comparison section.
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <set>
+
+#include "reports/figures.h"
+#include "reports/paper_table3.h"
+#include "reports/report_util.h"
+#include "reports/reports.h"
+
+namespace ccs {
+
+namespace {
+
+using namespace reports_detail;
+
+constexpr const char* kYes = "✓";
+constexpr const char* kNo = "✗";
+constexpr Eigen::Index kMaxRealizationOrder = 12;  // larger K* realizations go to gains.json only
+
+std::string cell(std::string s) {
+  std::string out;
+  for (char c : s) {
+    if (c == '|')
+      out += "\\|";
+    else if (c == '\n')
+      out += ' ';
+    else
+      out += c;
+  }
+  return out;
+}
+
+std::string val(double v, int digits = 4) {
+  if (std::isnan(v)) return "n/a";
+  if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
+  return fmt::format("{:.{}g}", v, digits);
+}
+
+std::string join(const std::vector<std::string>& v, const char* sep = ", ") {
+  std::string s;
+  for (std::size_t i = 0; i < v.size(); ++i) s += (i ? sep : "") + v[i];
+  return s;
+}
+
+std::string code_names(const std::vector<std::string>& v) {
+  std::vector<std::string> q;
+  for (const auto& n : v) q.push_back("`" + n + "`");
+  return join(q);
+}
+
+// A matrix as an aligned text block (inside a ``` fence), %.6g per entry.
+std::string matrix_block(const Eigen::MatrixXd& M, const std::string& name = "") {
+  if (M.size() == 0)
+    return fmt::format("```\n{}({} x {}, empty)\n```\n", name.empty() ? "" : name + " ", M.rows(),
+                       M.cols());
+  std::vector<std::vector<std::string>> s(static_cast<std::size_t>(M.rows()));
+  std::size_t w = 1;
+  for (Eigen::Index i = 0; i < M.rows(); ++i)
+    for (Eigen::Index k = 0; k < M.cols(); ++k) {
+      s[static_cast<std::size_t>(i)].push_back(val(M(i, k), 6));
+      w = std::max(w, s[static_cast<std::size_t>(i)].back().size());
+    }
+  std::string out = "```\n";
+  if (!name.empty()) out += fmt::format("{} ({} x {})\n", name, M.rows(), M.cols());
+  for (const auto& row : s) {
+    out += "[";
+    for (std::size_t k = 0; k < row.size(); ++k)
+      out += fmt::format("{}{:>{}}", k ? "  " : " ", row[k], w);
+    out += " ]\n";
+  }
+  return out + "```\n";
+}
+
+std::string poles_text(const Eigen::VectorXcd& p) {
+  std::vector<std::string> parts;
+  for (const auto& [re, im] : sorted_poles(p)) {
+    if (im == 0.0)
+      parts.push_back(val(re, 6));
+    else
+      parts.push_back(
+          fmt::format("{} {} {}j", val(re, 6), im < 0 ? "-" : "+", val(std::abs(im), 6)));
+  }
+  return parts.empty() ? "none" : join(parts);
+}
+
+std::string spec_header(const MeasureSpec& m) {
+  return m.unit.empty() ? m.name : fmt::format("{} ({})", m.name, m.unit);
+}
+
+std::string spec_cell(double v, double max) {
+  if (!std::isfinite(v)) return fmt::format("{} {}", val(v), kNo);
+  return fmt::format("{} {}", val(v), v <= max ? kYes : kNo);
+}
+
+std::string measure_description(MeasureKind k) {
+  switch (k) {
+    case MeasureKind::kH2:
+      return "**h2** — the H2 norm of T(outputs <- inputs), sqrt(trace(C W_c C^T)) with the "
+             "controllability Gramian W_c from the Lyapunov equation A W_c + W_c A^T + B B^T = 0 "
+             "(the RMS output for unit-intensity white noise on the inputs).";
+    case MeasureKind::kHinf:
+      return "**hinf** — the H-infinity norm of T(outputs <- inputs), the peak over frequency of "
+             "the largest singular value (the worst output amplitude per unit of sinusoidal "
+             "input), "
+             "certified by Hamiltonian bisection (Boyd-Balakrishnan / Bruinsma-Steinbuch): gamma "
+             "is "
+             "above the norm iff the Hamiltonian matrix of gamma has no imaginary-axis eigenvalue, "
+             "and "
+             "the value is certified to lie within the iteration's relative tolerance of the true "
+             "norm.";
+    case MeasureKind::kStepPeak:
+      return "**step_peak** — the peak over time of the Euclidean norm of the output for a step of "
+             "the given amplitudes (input_scale, all inputs at once), exact in time: the state is "
+             "sampled exactly with e^{Ah} (0.25 rad of the fastest active mode per step) and every "
+             "candidate maximum is refined by a root search on y^T y_dot, final value included.";
+    case MeasureKind::kPeakToPeak:
+      return "**peak_to_peak** — the peak-to-peak (L-infinity induced) gain, the L1 norm of the "
+             "impulse response: max over outputs i of sum_j of the integral of |h_ij(t)| dt, with "
+             "the sign changes of h_ij located and the integral between them exact.";
+    case MeasureKind::kRobust:
+      return "**robust** — phi = delta_D ||T(u <- w)||_inf + delta_x ||T(e <- w)||_inf (the "
+             "paper's "
+             "phi_ROBUST after its ref. [16]): the small-gain condition phi < 1 for a "
+             "multiplicative "
+             "mass-matrix uncertainty M_true = M (I + Delta), ||Delta|| <= delta_D, acting on the "
+             "feedback-linearized loop (its effect is an extra input Delta times the commanded "
+             "effort "
+             "u), plus delta_x for the errors in C and g (an input proportional to the tracking "
+             "error e). Both norms are certified H-infinity norms as above.";
+  }
+  return "";
+}
+
+std::string describe_spec(const MeasureSpec& m) {
+  std::string s = fmt::format("`{}` ({}): ", m.name, to_string(m.measure));
+  if (m.measure == MeasureKind::kRobust) {
+    s += fmt::format("inputs {}; effort outputs {}; error outputs {}; delta_D = {}, delta_x = {}",
+                     code_names(m.input_names), code_names(m.effort_output_names),
+                     code_names(m.error_output_names), val(m.delta_D, 6), val(m.delta_x, 6));
+  } else {
+    s += fmt::format("{} -> {}", code_names(m.input_names), code_names(m.output_names));
+    if (m.measure == MeasureKind::kStepPeak && m.input_scale.size() > 0) {
+      std::vector<std::string> a;
+      for (Eigen::Index i = 0; i < m.input_scale.size(); ++i) a.push_back(val(m.input_scale(i), 6));
+      s += fmt::format(", step amplitudes [{}]", join(a));
+    }
+  }
+  s += fmt::format("; met when <= {}{}", val(m.max, 6), m.unit.empty() ? "" : " " + m.unit);
+  return s;
+}
+
+// ---- the paper comparison ----------------------------------------------------------------
+
+// The paper's Table III column this spec reproduces: by the example's spec name, else by the
+// outputs it measures (the frenet_error channel names). -1 if none.
+int paper_column(const MeasureSpec& m) {
+  for (int c = 0; c < kPaperColumns; ++c)
+    if (m.name == kPaperSpecNames[static_cast<std::size_t>(c)]) return c;
+  if (m.measure == MeasureKind::kRobust) return static_cast<int>(PaperColumn::kRobust);
+  const std::set<std::string> out(m.output_names.begin(), m.output_names.end());
+  auto subset_of = [&](std::initializer_list<const char*> allowed) {
+    if (out.empty()) return false;
+    const std::set<std::string> a(allowed.begin(), allowed.end());
+    return std::all_of(out.begin(), out.end(),
+                       [&](const std::string& n) { return a.count(n) > 0; });
+  };
+  if (subset_of({"f_t", "f_n", "f_b"}) || subset_of({"u_t", "u_n", "u_b"}))
+    return static_cast<int>(PaperColumn::kEffort);
+  if (subset_of({"eps_n", "eps_b"})) return static_cast<int>(PaperColumn::kContour);
+  if (subset_of({"eps_dot_n", "eps_dot_b"})) return static_cast<int>(PaperColumn::kContourVelocity);
+  if (subset_of({"eps_t"})) return static_cast<int>(PaperColumn::kLag);
+  if (subset_of({"eps_dot_t"})) return static_cast<int>(PaperColumn::kLagVelocity);
+  return -1;
+}
+
+// Paper sample K1..K5 (0-based) for each of our samples: the trailing number of the name when
+// those are distinct and in 1..5, else the order when there are exactly five samples.
+std::vector<int> paper_samples(const DesignResult& r) {
+  std::vector<int> idx;
+  std::set<int> seen;
+  for (const auto& s : r.samples) {
+    std::size_t e = s.name.size(), b = e;
+    while (b > 0 && std::isdigit(static_cast<unsigned char>(s.name[b - 1]))) --b;
+    const int n = (b < e && e - b <= 2) ? std::stoi(s.name.substr(b)) : 0;
+    if (n < 1 || n > kPaperSamples || !seen.insert(n).second) {
+      idx.clear();
+      break;
+    }
+    idx.push_back(n - 1);
+  }
+  if (idx.size() == r.samples.size()) return idx;
+  idx.clear();
+  if (r.samples.size() == static_cast<std::size_t>(kPaperSamples))
+    for (int j = 0; j < kPaperSamples; ++j) idx.push_back(j);
+  else
+    idx.assign(r.samples.size(), -1);
+  return idx;
+}
+
+std::string rel_diff(double ours, double paper) {
+  if (!std::isfinite(ours) || paper == 0.0) return "n/a";
+  return fmt::format("{:+.1f} %", 100.0 * (ours - paper) / paper);
+}
+
+std::string paper_comparison(const SpecFile& spec, const DesignResult& r) {
+  if (spec.plant.kind != "frenet_error") return "";
+  std::vector<int> col(spec.specs.size());
+  std::set<int> used;
+  bool any = false;
+  for (std::size_t k = 0; k < spec.specs.size(); ++k) {
+    col[k] = paper_column(spec.specs[k]);
+    if (col[k] >= 0 && !used.insert(col[k]).second) col[k] = -1;  // each paper column once
+    any = any || col[k] >= 0;
+  }
+  if (!any) return "";
+  const std::vector<int> ps = paper_samples(r);
+  std::string s = "## Comparison with the paper's Table III\n\n";
+  s += "Reference values: Table III of Le, Mills, Benhabib, \"Dynamic modeling and control design "
+       "for a "
+       "parallel-mechanism-based meso-milling machine tool\", Robotica (Sec. 4.2), as printed. The "
+       "paper "
+       "does not state which norm or input each spec uses; the spec file's comments (appendix) "
+       "give the "
+       "choices made here. Relative difference = (ours - paper) / paper.\n\n";
+  s += "| controller | spec | paper column | paper | ours | rel. diff. |\n| --- | --- | --- | --- "
+       "| --- | --- |\n";
+  for (std::size_t k = 0; k < spec.specs.size(); ++k) {
+    if (col[k] < 0) continue;
+    const auto c = static_cast<std::size_t>(col[k]);
+    s += fmt::format("| threshold | {} | {} | < {} | <= {} | {} |\n", cell(spec.specs[k].name),
+                     kPaperColumnNames[c], val(kPaperThresholds[c]), val(spec.specs[k].max),
+                     rel_diff(spec.specs[k].max, kPaperThresholds[c]));
+  }
+  for (std::size_t j = 0; j < r.samples.size(); ++j) {
+    if (ps[j] < 0) continue;
+    for (std::size_t k = 0; k < spec.specs.size(); ++k) {
+      if (col[k] < 0) continue;
+      const auto c = static_cast<std::size_t>(col[k]);
+      const double paper = kPaperSampleValues[static_cast<std::size_t>(ps[j])][c];
+      const double ours = k < r.samples[j].values.size() ? r.samples[j].values[k] : NAN;
+      s += fmt::format("| {} (paper K{}) | {} | {} | {} | {} | {} |\n", cell(r.samples[j].name),
+                       ps[j] + 1, cell(spec.specs[k].name), kPaperColumnNames[c], val(paper),
+                       val(ours), rel_diff(ours, paper));
+    }
+  }
+  if (has_kstar(r))
+    for (std::size_t k = 0; k < spec.specs.size(); ++k) {
+      if (col[k] < 0) continue;
+      const auto c = static_cast<std::size_t>(col[k]);
+      s += fmt::format("| K* exact | {} | {} | {} | {} | {} |\n", cell(spec.specs[k].name),
+                       kPaperColumnNames[c], val(kPaperKStarValues[c]), val(r.combined.exact[k]),
+                       rel_diff(r.combined.exact[k], kPaperKStarValues[c]));
+    }
+  s += "\nThe paper's K* (its Eqs. 54-55) cannot be recomputed from its own numbers: Eq. (54) "
+       "lists six "
+       "weights for five samples and Eq. (55) is not their weighted sum of Table II. Our K* is the "
+       "one this "
+       "run computed, so its row compares two different controllers; the sample rows compare the "
+       "same "
+       "gains.\n\n";
+  return s;
+}
+
+std::string fence_for(const std::string& text) {
+  std::size_t longest = 0, run = 0;
+  for (char c : text) {
+    run = c == '`' ? run + 1 : 0;
+    longest = std::max(longest, run);
+  }
+  return std::string(std::max<std::size_t>(3, longest + 1), '`');
+}
+
+}  // namespace
+
+std::string report_markdown(const SpecFile& spec, const DesignResult& r,
+                            const OutputOptions& options,
+                            const std::vector<std::string>& figure_files) {
+  const GeneralizedPlant& P = spec.plant;
+  const bool lp_ok = has_lp(r);
+  const bool kstar = has_kstar(r);
+  std::string s;
+  s += fmt::format("# Design report: {}\n\n", spec.design_name);
+  if (!spec.description.empty()) s += spec.description + "\n\n";
+  s += fmt::format("**Verdict:** {}\n\n", r.verdict);
+
+  // ---- plant
+  s += "## Plant\n\n";
+  s += fmt::format(
+      "- kind: `{}`{}\n", P.kind,
+      P.kind == "frenet_error"
+          ? " — the feedback-linearized contour/lag error plant in the Frenet frame (paper Eq. 40; "
+            "t = lag, n = contour, b = binormal)"
+          : "");
+  s += fmt::format("- states: {}\n", P.n_x());
+  auto channel_list = [&](const std::vector<std::string>& names) {
+    std::vector<std::string> v;
+    for (const auto& n : names) {
+      const std::string u = channel_unit(P, n);
+      v.push_back(u.empty() ? "`" + n + "`" : fmt::format("`{}` ({})", n, u));
+    }
+    return join(v);
+  };
+  s += fmt::format("- disturbance inputs w ({}): {}\n", P.n_w(), channel_list(P.w_names));
+  s += fmt::format("- control inputs u ({}): {}\n", P.n_u(), channel_list(P.u_names));
+  s += fmt::format("- regulated outputs z ({}): {}\n", P.n_z(), channel_list(P.z_names));
+  s += fmt::format("- measured outputs y ({}): {}\n", P.n_y(), channel_list(P.y_names));
+  if (P.kind == "frenet_error")
+    s += fmt::format(
+        "- effective task mass m_eff = {} kg (f = m_eff u); measurement noise scales {} m, {} "
+        "m/s\n",
+        val(spec.frenet.m_eff, 6), val(spec.frenet.noise_eps, 6),
+        val(spec.frenet.noise_eps_dot, 6));
+  s += fmt::format("- servo rate: {} Hz\n", val(spec.servo_rate_hz, 6));
+  s += fmt::format("- sign convention: {}\n\n", sign_convention(P));
+
+  // ---- samples
+  s += "## Sample controllers\n\n";
+  for (std::size_t j = 0; j < r.samples.size(); ++j) {
+    const SampleResult& smp = r.samples[j];
+    s += fmt::format("### {} ({})\n\n", smp.name, to_string(smp.kind));
+    if (smp.kind == ControllerKind::kLqr && j < spec.controllers.size()) {
+      s += "LQR weights (u = -K_lqr x on (A, B_u), used as K = -K_lqr C_y^-1):\n\n";
+      s += matrix_block(spec.controllers[j].q, "Q") + "\n" +
+           matrix_block(spec.controllers[j].r, "R") + "\n";
+      s +=
+          fmt::format("CARE relative residual: {}. Resulting gain:\n\n", val(smp.care_residual, 3));
+    }
+    if (smp.K.is_static()) {
+      s += matrix_block(smp.K.D, fmt::format("K (u = K y; rows {}, columns {})", join(P.u_names),
+                                             join(P.y_names)));
+    } else {
+      s += fmt::format("Dynamic controller of order {}; poles: {}.\n\n", smp.K.n_states(),
+                       poles_text(poles(smp.K)));
+      if (smp.K.n_states() <= kMaxRealizationOrder)
+        s += matrix_block(smp.K.A, "A") + matrix_block(smp.K.B, "B") + matrix_block(smp.K.C, "C") +
+             matrix_block(smp.K.D, "D");
+    }
+    s += fmt::format("\nClosed loop (Eq. 47): {}, max real pole {} rad/s{}.\n\n",
+                     smp.loop.internally_stable ? "internally stable" : "**not internally stable**",
+                     val(smp.loop.max_real_pole, 6), smp.message.empty() ? "" : "; " + smp.message);
+  }
+
+  // ---- the spec table (Table III layout)
+  s += "## Spec values (layout of the paper's Table III)\n\n";
+  s += fmt::format(
+      "{} = meets the threshold, {} = does not. The K* bound row is the LP bound sum_j lambda_j "
+      "phi_kj "
+      "(Eq. 44); the K* exact row is each spec evaluated on the closed loop with K*.\n\n",
+      kYes, kNo);
+  s += "| controller |";
+  for (const auto& m : spec.specs) s += " " + cell(spec_header(m)) + " |";
+  s += "\n| --- |";
+  for (std::size_t k = 0; k < spec.specs.size(); ++k) s += " --- |";
+  s += "\n| threshold |";
+  for (const auto& m : spec.specs) s += fmt::format(" <= {} |", val(m.max));
+  s += "\n";
+  for (const auto& smp : r.samples) {
+    s += "| " + cell(smp.name) + " |";
+    for (std::size_t k = 0; k < spec.specs.size(); ++k) {
+      if (!smp.usable)
+        s += " unstable |";
+      else
+        s += " " + spec_cell(k < smp.values.size() ? smp.values[k] : NAN, spec.specs[k].max) + " |";
+    }
+    s += "\n";
+  }
+  if (kstar) {
+    s += "| K* bound (LP) |";
+    for (std::size_t k = 0; k < spec.specs.size(); ++k)
+      s += " " + spec_cell(r.combined.bound[k], spec.specs[k].max) + " |";
+    s += "\n| K* exact |";
+    for (std::size_t k = 0; k < spec.specs.size(); ++k)
+      s += " " + spec_cell(r.combined.exact[k], spec.specs[k].max) + " |";
+    s += "\n";
+  }
+  s += "\n";
+
+  // ---- measures
+  s += "## How each measure is computed\n\n";
+  std::vector<MeasureKind> kinds;
+  for (const auto& m : spec.specs)
+    if (std::find(kinds.begin(), kinds.end(), m.measure) == kinds.end()) kinds.push_back(m.measure);
+  for (MeasureKind k : kinds) s += "- " + measure_description(k) + "\n";
+  s += "\nThe specs:\n\n";
+  for (const auto& m : spec.specs) s += "- " + describe_spec(m) + "\n";
+  s += "\nEvery measure is convex in the closed loop H (paper Sec. 4.1), which is what makes the "
+       "LP bound an upper "
+       "bound on the combined controller's value.\n\n";
+
+  // ---- lambda and the LP
+  s += "## Convex weights lambda (LP, Eqs. 49-51)\n\n";
+  if (!lp_ok) {
+    s += "The LP was not solved: no sample controller gives an internally stable closed loop.\n\n";
+  } else {
+    const LambdaResult& lp = r.lp;
+    s += fmt::format(
+        "- objective: `{}`\n- status: **{}**\n- worst normalized bound max_k bound_k / max_k: {}\n",
+        spec.objective == LpObjectiveName::kFeasibility ? "feasibility" : "max_margin",
+        to_string(lp.status), val(lp.worst_normalized, 6));
+    if (std::isfinite(lp.certificate_bound))
+      s += fmt::format("- dual certificate (no mix can do better than): {}\n",
+                       val(lp.certificate_bound, 6));
+    std::vector<std::string> binding;
+    for (int k : lp.binding_specs)
+      if (k >= 0 && static_cast<std::size_t>(k) < spec.specs.size())
+        binding.push_back(spec.specs[static_cast<std::size_t>(k)].name);
+    s += fmt::format("- binding specs: {}\n",
+                     binding.empty() ? "none reported" : code_names(binding));
+    s += fmt::format("- message: {}\n\n", lp.message);
+    s += "| sample | lambda |\n| --- | --- |\n";
+    for (std::size_t j = 0; j < r.samples.size(); ++j)
+      s += fmt::format("| {} | {} |\n", cell(r.samples[j].name),
+                       val(lp.lambda(static_cast<Eigen::Index>(j)), 6));
+    s += "\n";
+    if (!lp.is_feasible()) {
+      s += fmt::format(
+          "The LP is infeasible: the best convex combination reaches a worst normalized bound of "
+          "{} (> 1).",
+          val(lp.worst_normalized, 6));
+      if (!lp.shortfalls.empty()) {
+        s += " Shortfalls of the samples on the binding specs (the value each would need, all else "
+             "unchanged, "
+             "for the LP to become feasible; \"none\" = improving that entry alone cannot "
+             "help):\n\n";
+        s += "| sample | spec | value | needed |\n| --- | --- | --- | --- |\n";
+        for (const auto& sf : lp.shortfalls) {
+          const std::string sn =
+              sf.sample >= 0 && static_cast<std::size_t>(sf.sample) < r.samples.size()
+                  ? r.samples[static_cast<std::size_t>(sf.sample)].name
+                  : std::to_string(sf.sample);
+          const std::string kn =
+              sf.spec >= 0 && static_cast<std::size_t>(sf.spec) < spec.specs.size()
+                  ? spec.specs[static_cast<std::size_t>(sf.spec)].name
+                  : std::to_string(sf.spec);
+          s += fmt::format("| {} | {} | {} | {} |\n", cell(sn), cell(kn), val(sf.value, 6),
+                           std::isfinite(sf.needed) ? val(sf.needed, 6) : "none");
+        }
+      }
+      s += "\n\n";
+    }
+  }
+
+  // ---- K*
+  if (kstar) {
+    const CombinedResult& c = r.combined;
+    s += "## The combined controller K*\n\n";
+    s += fmt::format(
+        "K* = (I + R* P_yu)^-1 R* with R* = sum_j lambda_j R_j (Eqs. 52-53), reduced to a minimal "
+        "realization.\n\n- order: {} (before reduction: {})\n- {}\n- poles: {}\n",
+        c.K_star.n_states(), c.order_before_reduction,
+        c.is_static ? "static gain (no controller state)" : "dynamic controller",
+        poles_text(c.poles));
+    if (c.dc_gain)
+      s += "- DC gain:\n\n" + matrix_block(*c.dc_gain) + "\n";
+    else
+      s += "- DC gain: infinite (K* has a pole at s = 0)\n\n";
+    if (c.K_star.n_states() <= kMaxRealizationOrder) {
+      s += "Realization (x_dot = A x + B y, u = C x + D y):\n\n";
+      if (!c.is_static)
+        s += matrix_block(c.K_star.A, "A") + matrix_block(c.K_star.B, "B") +
+             matrix_block(c.K_star.C, "C");
+      s += matrix_block(c.K_star.D, "D") + "\n";
+    } else {
+      s += fmt::format("The realization (order {} > {}) is in gains.json and gains.h.\n\n",
+                       c.K_star.n_states(), kMaxRealizationOrder);
+    }
+    s += fmt::format(
+        "Discretized by zero-order hold at T = {} s for the servo loop (gains.json, gains.h).\n\n",
+        val(c.sample_time, 6));
+    s += "### Exact check\n\n";
+    s += fmt::format("- closed loop (P, K*): {}, max real pole {} rad/s\n",
+                     c.loop.internally_stable ? "internally stable" : "**not internally stable**",
+                     val(c.loop.max_real_pole, 6));
+    s += fmt::format(
+        "- combination error ||H(P, K*) - sum_j lambda_j H_j||_2 / ||sum_j lambda_j H_j||_2 = {} "
+        "(tolerance {}: {})\n",
+        val(c.combination_error, 3), val(kCombinationTol, 3),
+        c.combination_error <= kCombinationTol ? "passed" : "FAILED");
+    s += fmt::format("- feedthrough (D) error: {}\n\n", val(c.feedthrough_error, 3));
+    s += "### LP bound versus exact value\n\n";
+    s += "The verdict uses the exact value.\n\n";
+    s += "| spec | threshold | LP bound | exact | exact / threshold | meets (exact) |\n| --- | --- "
+         "| --- | --- | --- | --- |\n";
+    for (std::size_t k = 0; k < spec.specs.size(); ++k) {
+      const MeasureSpec& m = spec.specs[k];
+      s += fmt::format("| {} | {}{} | {} | {} | {} | {} |\n", cell(m.name), val(m.max),
+                       m.unit.empty() ? "" : " " + m.unit, val(c.bound[k]), val(c.exact[k]),
+                       val(c.exact[k] / m.max), c.meets[k] ? kYes : kNo);
+    }
+    s += "\n";
+  }
+
+  // ---- verdict
+  s += "## Verdict\n\n" + r.verdict + "\n\n";
+  if (kstar) {
+    std::vector<std::string> met, failed;
+    for (std::size_t k = 0; k < spec.specs.size(); ++k)
+      (r.combined.meets[k] ? met : failed).push_back(spec.specs[k].name);
+    s += fmt::format("By exact evaluation on the closed loop with K*, {} of {} specs are met",
+                     met.size(), spec.specs.size());
+    s += failed.empty() ? "." : fmt::format("; not met: {}.", code_names(failed));
+    if (lp_ok)
+      s += fmt::format(" The LP bound is {}{}.", r.lp.is_feasible() ? "feasible" : "infeasible",
+                       r.lp.is_feasible() == r.meets_all ? "" : " (the exact values decide)");
+    s += "\n\n";
+  }
+
+  // ---- notes
+  s += "## Notes\n\n";
+  if (r.notes.empty())
+    s += "None.\n\n";
+  else {
+    for (const auto& n : r.notes) s += "- " + n + "\n";
+    s += "\n";
+  }
+
+  // ---- figures
+  if (!figure_files.empty()) {
+    s += "## Figures\n\n";
+    for (const auto& f : figure_files) {
+      std::string alt = f == "step_response.svg" ? "Step responses of the samples and K*"
+                        : f == "spec_values.svg" ? "Spec values normalized by their thresholds"
+                                                 : f;
+      s += fmt::format("![{}]({})\n\n", alt, f);
+    }
+  }
+
+  // ---- reproduce
+  s += "## How to reproduce\n\n";
+  s += "```\n" +
+       (options.command_line.empty() ? std::string("synthesize ") + spec.path
+                                     : options.command_line) +
+       "\n```\n\n";
+  s += fmt::format("- tool version: {}\n",
+                   options.tool_version.empty() ? "unknown" : options.tool_version);
+  s += fmt::format("- spec file: `{}`, SHA-256 of its text: `{}`\n\n", spec.path,
+                   sha256_hex(spec.text));
+
+  s += paper_comparison(spec, r);
+
+  // ---- appendix
+  s += "## Appendix: the spec file\n\n";
+  const std::string fence = fence_for(spec.text);
+  s += fence + "toml\n" + spec.text + (spec.text.empty() || spec.text.back() != '\n' ? "\n" : "") +
+       fence + "\n";
+  return s;
+}
+
+}  // namespace ccs

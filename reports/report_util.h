@@ -1,0 +1,36 @@
+#pragma once
+// Internal helpers shared by the report writers (not part of the public API).
+
+#include <Eigen/Core>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "plant_models/generalized_plant.h"
+#include "specs/spec_file.h"
+#include "synthesis/design.h"
+
+namespace ccs::reports_detail {
+
+/// The LP was solved (the pipeline stops before it when no sample is usable).
+[[nodiscard]] bool has_lp(const DesignResult& r);
+/// K* was formed (lambda, R*, Eq. 53) and checked.
+[[nodiscard]] bool has_kstar(const DesignResult& r);
+
+/// Unit of a named channel: the z unit of the z channel of that name (y and u channels of the
+/// frenet_error plant reappear in z), else "".
+[[nodiscard]] std::string channel_unit(const GeneralizedPlant& p, const std::string& name);
+
+/// %.17g (round-trip) for finite values, "null" otherwise.
+[[nodiscard]] std::string num17(double v);
+
+/// SHA-256 of the bytes, as 64 lowercase hex digits (FIPS 180-4).
+[[nodiscard]] std::string sha256_hex(std::string_view bytes);
+
+/// Poles sorted by real part, then imaginary part (a stable order for the outputs).
+[[nodiscard]] std::vector<std::pair<double, double>> sorted_poles(const Eigen::VectorXcd& p);
+
+/// The paper's sign convention sentence for this plant.
+[[nodiscard]] std::string sign_convention(const GeneralizedPlant& p);
+
+}  // namespace ccs::reports_detail

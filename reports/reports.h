@@ -1,0 +1,70 @@
+#pragma once
+// The outputs of one design run (paper Sec. 3.3, Tables I-III): a machine-readable record
+// (design.json), a report a designer reads (report.md), the gains of K* for a servo loop
+// (gains.json and a C99 header gains.h) and SVG figures (PLplot).
+//
+// Conventions, stated once: all numbers are SI (m, m/s, m/s^2, N, s, rad/s); the controller
+// acts as u = K y (positive feedback, paper Eq. 47; see plant_models/generalized_plant.h);
+// every text output is deterministic: the same SpecFile and DesignResult give byte-identical
+// files (no timestamps, fixed key order, doubles printed with %.17g, non-finite -> null).
+
+#include <string>
+#include <vector>
+
+#include "specs/spec_file.h"
+#include "synthesis/design.h"
+
+namespace ccs {
+
+struct OutputOptions {
+  std::string directory;     // output folder; created (with its parents) if missing
+  bool figures = true;       // also write the SVG figures
+  std::string tool_version;  // e.g. "0.1.0", for "How to reproduce"
+  std::string command_line;  // as typed, for "How to reproduce"
+};
+
+struct WrittenOutputs {
+  std::string directory;           // options.directory
+  std::vector<std::string> files;  // paths of the files written, in their final place
+};
+
+/// Writes design.json, report.md, gains.json, gains.h and (if options.figures) the SVG figures
+/// step_response.svg and spec_values.svg into options.directory, atomically: everything is
+/// first written (and fsync'ed) into a fresh temporary folder -- inside the output folder if
+/// it exists, else the sibling "<dir>.tmp-<pid>" -- then moved with rename(2): a new folder as
+/// a whole; into an existing folder file by file over the old versions (which are restored if
+/// a later rename fails). Files in the folder that this tool did not write are never touched.
+/// On any failure the temporary folder is removed and no half-written file is left.
+/// @throws InputError if the folder cannot be created or written (naming the path and errno).
+/// @throws NumericalError if K* holds non-finite numbers or a figure cannot be drawn.
+[[nodiscard]] WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& result,
+                                                  const OutputOptions& options);
+
+/// design.json: spec_file, plant, specs, samples, lp, combined, meets_all, verdict, notes,
+/// tool_version (see the file's keys for units). Deterministic, pretty-printed, ends in "\n".
+/// lp and combined are null when the pipeline stopped before the LP (no usable sample).
+[[nodiscard]] std::string design_json(const SpecFile& spec, const DesignResult& result,
+                                      const std::string& tool_version);
+
+/// report.md (GitHub Markdown): plant, samples, the spec table in the layout of the paper's
+/// Table III, how each measure is computed, lambda and the LP outcome, K* and its exact check,
+/// the verdict, notes, figures (`figure_files` are names relative to the report, embedded as
+/// images), how to reproduce, the comparison with the paper's Table III (frenet_error plants)
+/// and the spec file's text.
+[[nodiscard]] std::string report_markdown(const SpecFile& spec, const DesignResult& result,
+                                          const OutputOptions& options,
+                                          const std::vector<std::string>& figure_files);
+
+/// gains.json: K* continuous (A, B, C, D) and ZOH-discrete (Ad, Bd, Cd, Dd, sample_time s),
+/// the names and units of its inputs (y) and outputs (u), and the sign convention u = K y.
+/// @throws InputError if the result holds no K* (the pipeline stopped before it).
+[[nodiscard]] std::string gains_json(const SpecFile& spec, const DesignResult& result);
+
+/// gains.h: a C99 header (compiles with -std=c99 -Wall -Wextra -Werror) with CCS_KSTAR_NX,
+/// _NY, _NU, the sample time and the row-major arrays of K* (discrete Ad, Bd, Cd, Dd and the
+/// continuous A, B, C, D; the state arrays are omitted when K* is static, NX = 0), plus
+/// ccs_kstar_step(), one servo tick x[k+1] = Ad x[k] + Bd y[k], u[k] = Cd x[k] + Dd y[k].
+/// @throws InputError if the result holds no K*; NumericalError if K* has non-finite entries.
+[[nodiscard]] std::string gains_header(const SpecFile& spec, const DesignResult& result);
+
+}  // namespace ccs

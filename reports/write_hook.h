@@ -1,0 +1,20 @@
+#pragma once
+// Internal test hook of write_design_outputs (not part of the public API): lets a test inject a
+// failure at a chosen step and check that nothing half-written is left behind.
+
+#include <functional>
+#include <string>
+#include <string_view>
+
+namespace ccs::reports_detail {
+
+/// Called before each step of write_design_outputs: stage "write" (a file about to be written
+/// into the temporary folder; path = that file) or "rename" (a file or the whole folder about
+/// to be moved into place; path = the destination). A hook that throws simulates a failure
+/// there. Not thread-safe: set it in single-threaded tests only.
+using WriteHook = std::function<void(std::string_view stage, const std::string& path)>;
+
+/// Installs `hook` (an empty function removes it).
+void set_write_hook(WriteHook hook);
+
+}  // namespace ccs::reports_detail
