@@ -108,10 +108,8 @@ TEST_CASE("3-axis 6-state double integrator reproduces Table II gains through lq
 }
 
 TEST_CASE("coupled 5-state 2-input CARE agrees with an independent Kleinman iteration", "[care]") {
-  // Unstable, coupled, non-symmetric A with a cross term. Independent check: Kleinman's
-  // iteration from a stabilizing gain (found by pole placement-free means: a solve_care
-  // gain of a shifted problem is NOT used) - here K0 from a large-weight LQR of the plant
-  // A + 5 I is replaced by a hand-checked stabilizing K0.
+  // Unstable, coupled, non-symmetric A with a cross term N. The reference is computed
+  // independently below by Kleinman's iteration (full Lyapunov solves, no Hamiltonian).
   MatrixXd A(5, 5);
   A << 0.2, 1.0, 0.0, -0.3, 0.0,  //
       -1.0, 0.1, 2.0, 0.0, 0.5,   //
@@ -129,8 +127,7 @@ TEST_CASE("coupled 5-state 2-input CARE agrees with an independent Kleinman iter
   N << 0.1, 0, 0, 0.05, 0, 0, 0.02, 0, 0, 0.1;
   const ccs::CareSolution s = ccs::solve_care(A, B, Q, R, N);
 
-  // Independent solution: Kleinman iteration with full Lyapunov solves, started from a
-  // stabilizing gain K0 = B^T (scaled) that makes A - B K0 Hurwitz (checked).
+  // Kleinman iteration from the stabilizing gain K0 = 10 B^T (A - B K0 Hurwitz, checked).
   MatrixXd K = 10.0 * B.transpose();
   REQUIRE((A - B * K).eigenvalues().real().maxCoeff() < 0.0);
   const MatrixXd Rinv = R.inverse();
