@@ -32,7 +32,9 @@ struct HinfNorm {
 /// norm iff the Hamiltonian of gamma has no imaginary-axis eigenvalue; the imaginary
 /// eigenvalues at gamma = (1 + rel_tol) * gamma_lb delimit the frequency bands where
 /// sigma_max > gamma_lb, whose midpoints raise gamma_lb. On return the true norm lies in
-/// [norm, (1 + rel_tol) norm] (certified by a Hamiltonian without imaginary eigenvalues).
+/// [norm, (1 + rel_tol) norm], certified by a Hamiltonian without imaginary eigenvalues
+/// (or, rarely, by detected crossings that enclose no band above the bound: a near-double
+/// eigenvalue at the peak itself, where sigma_max is within rounding of the bound).
 /// @throws InputError if H is invalid or not stable, or rel_tol is not in [1e-14, 1e-1].
 /// @throws NumericalError if the iteration does not converge in 100 steps.
 [[nodiscard]] HinfNorm hinf_norm(const StateSpace& H, double rel_tol = 1e-10);
