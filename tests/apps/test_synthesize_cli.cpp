@@ -105,7 +105,7 @@ TEST_CASE("bad input exits 2 with a located message and writes nothing") {
   };
   const std::vector<Case> cases = {
       {"typo in a key", replace(base, "servo_rate_hz", "servo_rate_Hz"), "did you mean 'servo_rate_hz'"},
-      {"wrong type", replace(base, "m_eff = 1.94", "m_eff = \"heavy\""), "plant.m_eff: expected a number"},
+      {"wrong type", replace(base, "m_eff = 1.94   #", "m_eff = \"heavy\"   #"), "plant.m_eff: expected a number"},
       {"negative threshold", replace(base, "max = 3.46", "max = -3.46"), "specs[0].max: must be >= 0"},
       {"unknown channel", replace(base, "outputs = [\"f_t\", \"f_n\", \"f_b\"]", "outputs = [\"f_t\", \"f_n\", \"f_z\"]"),
        "unknown z channel 'f_z'"},
