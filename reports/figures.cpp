@@ -34,7 +34,8 @@ constexpr int kNumColours = 10;
 constexpr PLINT kRed[kNumColours] = {255, 0, 31, 255, 44, 214, 148, 140, 227, 23};
 constexpr PLINT kGreen[kNumColours] = {255, 0, 119, 127, 160, 39, 103, 86, 119, 190};
 constexpr PLINT kBlue[kNumColours] = {255, 0, 180, 14, 44, 40, 189, 75, 194, 207};
-constexpr const char* kMarkers[] = {"x", "+", "#", "o", "s", "d", "v", "^"};
+// Plain letters: "#" is PLplot's escape character, "o" and "*" are kept for K*.
+constexpr const char* kMarkers[] = {"x", "+", "s", "d", "v", "^", "a", "w"};
 
 PLINT sample_colour(std::size_t j) { return static_cast<PLINT>(2 + j % (kNumColours - 2)); }
 const char* sample_marker(std::size_t j) { return kMarkers[j % std::size(kMarkers)]; }

@@ -94,10 +94,17 @@ std::string spec_header(const MeasureSpec& m) {
   return m.unit.empty() ? m.name : fmt::format("{} ({})", m.name, m.unit);
 }
 
-std::string spec_cell(double v, double max) {
+// A value and its mark. The digits grow (up to 12) until a failing value no longer prints like
+// its threshold, so "1e-07 ✗" against "<= 1e-07" cannot happen.
+std::string spec_cell(double v, double max, bool meets) {
   if (!std::isfinite(v)) return fmt::format("{} {}", val(v), kNo);
-  return fmt::format("{} {}", val(v), v <= max ? kYes : kNo);
+  int digits = 4;
+  while (!meets && digits < 12 && val(v, digits) == val(max, digits)) ++digits;
+  return fmt::format("{} {}", val(v, digits), meets ? kYes : kNo);
 }
+
+// The LP bound is judged by the pipeline's rule for every spec value (synthesis/design.h).
+bool bound_meets(double bound, double max) { return bound <= max * (1.0 + kSpecTolerance); }
 
 std::string measure_description(MeasureKind k) {
   switch (k) {
@@ -206,7 +213,8 @@ std::vector<int> paper_samples(const DesignResult& r) {
 
 std::string rel_diff(double ours, double paper) {
   if (!std::isfinite(ours) || paper == 0.0) return "n/a";
-  return fmt::format("{:+.1f} %", 100.0 * (ours - paper) / paper);
+  const double pct = 100.0 * (ours - paper) / paper;
+  return std::abs(pct) < 0.05 ? "0.0 %" : fmt::format("{:+.1f} %", pct);
 }
 
 std::string paper_comparison(const SpecFile& spec, const DesignResult& r) {
@@ -352,32 +360,39 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
   s += fmt::format(
       "{} = meets the threshold, {} = does not. The K* bound row is the LP bound sum_j lambda_j "
       "phi_kj "
-      "(Eq. 44); the K* exact row is each spec evaluated on the closed loop with K*.\n\n",
-      kYes, kNo);
+      "(Eq. 44); the K* exact row is each spec evaluated on the closed loop with K*. A value meets "
+      "its "
+      "threshold when value <= threshold (1 + {:.0e}) (the measures' accuracy; "
+      "synthesis/design.h).\n\n",
+      kYes, kNo, kSpecTolerance);
   s += "| controller |";
-  for (const auto& m : spec.specs) s += " " + cell(spec_header(m)) + " |";
+  for (const auto& m : spec.specs) s += fmt::format(" {} |", cell(spec_header(m)));
   s += "\n| --- |";
   for (std::size_t k = 0; k < spec.specs.size(); ++k) s += " --- |";
   s += "\n| threshold |";
   for (const auto& m : spec.specs) s += fmt::format(" <= {} |", val(m.max));
   s += "\n";
   for (const auto& smp : r.samples) {
-    s += "| " + cell(smp.name) + " |";
+    s += fmt::format("| {} |", cell(smp.name));
     for (std::size_t k = 0; k < spec.specs.size(); ++k) {
       if (!smp.usable)
         s += " unstable |";
       else
-        s += " " + spec_cell(k < smp.values.size() ? smp.values[k] : NAN, spec.specs[k].max) + " |";
+        s += fmt::format(" {} |",
+                         spec_cell(k < smp.values.size() ? smp.values[k] : NAN, spec.specs[k].max,
+                                   k < smp.meets.size() && smp.meets[k]));
     }
     s += "\n";
   }
   if (kstar) {
     s += "| K* bound (LP) |";
     for (std::size_t k = 0; k < spec.specs.size(); ++k)
-      s += " " + spec_cell(r.combined.bound[k], spec.specs[k].max) + " |";
+      s += fmt::format(" {} |", spec_cell(r.combined.bound[k], spec.specs[k].max,
+                                          bound_meets(r.combined.bound[k], spec.specs[k].max)));
     s += "\n| K* exact |";
     for (std::size_t k = 0; k < spec.specs.size(); ++k)
-      s += " " + spec_cell(r.combined.exact[k], spec.specs[k].max) + " |";
+      s += fmt::format(" {} |",
+                       spec_cell(r.combined.exact[k], spec.specs[k].max, r.combined.meets[k]));
     s += "\n";
   }
   s += "\n";
@@ -401,9 +416,10 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
   } else {
     const LambdaResult& lp = r.lp;
     s += fmt::format(
-        "- objective: `{}`\n- status: **{}**\n- worst normalized bound max_k bound_k / max_k: {}\n",
+        "- objective: `{}`\n- status: **{}**\n- worst normalized bound max_k (bound_k / "
+        "threshold_k): {}\n",
         spec.objective == LpObjectiveName::kFeasibility ? "feasibility" : "max_margin",
-        to_string(lp.status), val(lp.worst_normalized, 6));
+        to_string(lp.status), val(lp.worst_normalized, 9));
     if (std::isfinite(lp.certificate_bound))
       s += fmt::format("- dual certificate (no mix can do better than): {}\n",
                        val(lp.certificate_bound, 6));

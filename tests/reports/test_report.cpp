@@ -35,10 +35,22 @@ std::string row(const std::string& md, const std::string& label) {
   return "";
 }
 
-std::size_t count(const std::string& s, const std::string& what) {
-  std::size_t n = 0;
-  for (auto p = s.find(what); p != std::string::npos; p = s.find(what, p + what.size())) ++n;
-  return n;
+// The cells of a table row, trimmed, without the outer pipes.
+std::vector<std::string> cells(const std::string& line) {
+  std::vector<std::string> out;
+  std::stringstream s(line);
+  std::string c;
+  std::getline(s, c, '|');  // before the first pipe
+  while (std::getline(s, c, '|')) {
+    const auto b = c.find_first_not_of(' '), e = c.find_last_not_of(' ');
+    out.push_back(b == std::string::npos ? "" : c.substr(b, e - b + 1));
+  }
+  if (!out.empty() && out.back().empty()) out.pop_back();
+  return out;
+}
+
+bool ends_with(const std::string& s, const std::string& tail) {
+  return s.size() >= tail.size() && s.compare(s.size() - tail.size(), tail.size(), tail) == 0;
 }
 
 }  // namespace
@@ -53,23 +65,38 @@ TEST_CASE("report.md has the verdict, the Table III-style spec rows and a mark p
   const std::string header = row(md, "controller");
   for (const auto& m : spec.specs) CHECK(header.find(m.name) != std::string::npos);
   CHECK(row(md, "threshold").find("<= 1e-07") != std::string::npos);
-  for (const auto& s : r.samples) {
-    const std::string line = row(md, s.name);
-    REQUIRE(!line.empty());
-    CHECK(count(line, "✓") + count(line, "✗") == spec.specs.size());
-    for (std::size_t k = 0; k < spec.specs.size(); ++k)
-      CHECK(line.find(fmt::format("{:.4g}", s.values[k])) != std::string::npos);
+  for (std::size_t j = 0; j < r.samples.size(); ++j) {
+    const std::vector<std::string> c = cells(row(md, r.samples[j].name));
+    REQUIRE(c.size() == spec.specs.size() + 1);
+    for (std::size_t k = 0; k < spec.specs.size(); ++k) {
+      INFO(r.samples[j].name << " / " << spec.specs[k].name << ": " << c[k + 1]);
+      // A mark is ✓ exactly when the pipeline says the value meets the threshold.
+      CHECK(ends_with(c[k + 1], r.samples[j].meets[k] ? "✓" : "✗"));
+      CHECK(std::stod(c[k + 1]) == Approx(r.samples[j].values[k]).epsilon(1e-3));
+    }
   }
-  // A mark is ✓ exactly when the value meets the threshold.
-  const std::string ka = row(md, "Ka");
-  CHECK(count(ka, "✗") == static_cast<std::size_t>(std::count(r.samples[0].meets.begin(),
-                                                              r.samples[0].meets.end(), false)));
-  const std::string exact = row(md, "K* exact");
-  const std::string bound = row(md, "K* bound (LP)");
-  REQUIRE(!exact.empty());
-  REQUIRE(!bound.empty());
-  CHECK(count(exact, "✓") == static_cast<std::size_t>(std::count(r.combined.meets.begin(),
-                                                                 r.combined.meets.end(), true)));
+  const std::vector<std::string> exact = cells(row(md, "K* exact"));
+  const std::vector<std::string> bound = cells(row(md, "K* bound (LP)"));
+  REQUIRE(exact.size() == spec.specs.size() + 1);
+  REQUIRE(bound.size() == spec.specs.size() + 1);
+  for (std::size_t k = 0; k < spec.specs.size(); ++k) {
+    CHECK(ends_with(exact[k + 1], r.combined.meets[k] ? "✓" : "✗"));
+    CHECK(ends_with(bound[k + 1],
+                    r.combined.bound[k] <= spec.specs[k].max * (1 + kSpecTolerance) ? "✓" : "✗"));
+    CHECK(std::stod(exact[k + 1]) == Approx(r.combined.exact[k]).epsilon(1e-3));
+  }
+}
+
+TEST_CASE("a value that fails its threshold by a hair is printed with enough digits to show it") {
+  const SpecFile& spec = spec_of("mix");
+  DesignResult r = result_of("mix");
+  r.samples[0].values[0] = spec.specs[0].max * (1.0 + 3e-8);
+  r.samples[0].meets[0] = false;
+  r.samples[1].values[0] = spec.specs[0].max;
+  r.samples[1].meets[0] = true;
+  const std::string md = report_markdown(spec, r, opts(), {});
+  CHECK(cells(row(md, "Ka"))[1] == "1.00000003e-07 ✗");
+  CHECK(cells(row(md, "Kb"))[1] == "1e-07 ✓");
 }
 
 TEST_CASE(
