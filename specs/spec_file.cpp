@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "plant_models/errors.h"
+#include "specs/machine_table.h"
 #include "specs/toml_util.h"
 
 namespace ccs {
@@ -288,7 +289,8 @@ SpecFile parse_spec(const std::string& text, const std::string& path) {
                                  e.source().begin.column, e.description()));
   }
   const Where w{path, ""};
-  toml_util::check_known_keys(root, w, {"design", "plant", "controllers", "specs", "lp", "outputs", "machine"});
+  toml_util::check_known_keys(root, w, {"design", "plant", "controllers", "specs", "lp", "outputs", "machine",
+                                        "verification"});
   SpecFile s;
   s.path = path;
   s.text = text;
@@ -312,8 +314,15 @@ SpecFile parse_spec(const std::string& text, const std::string& path) {
     s.output_directory = toml_util::get_string_or(*out, "directory", ow, "");
     s.figures = toml_util::get_bool_or(*out, "figures", ow, true);
   }
-  if (toml_util::get_table(root, "machine", w, false)) {
-    s.has_machine = true;  // validated by the machine model's loader (specs/machine_table.h)
+  if (const toml::table* m = toml_util::get_table(root, "machine", w, false)) {
+    s.machine = machine_from_toml(*m, w.child("machine"));
+    s.has_machine = true;
+  }
+  if (const toml::table* v = toml_util::get_table(root, "verification", w, false)) {
+    if (s.plant.kind == "state_space")
+      toml_util::fail(v, w.child("verification"),
+                      "nonlinear verification needs the 3-PPRS error plant (plant.kind = \"frenet_error\")");
+    s.verification = verification_from_toml(*v, path);
   }
   return s;
 }

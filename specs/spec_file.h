@@ -19,6 +19,7 @@
 //   [lp]          objective = "max_margin" (default) | "feasibility"
 //   [outputs]     directory (default "out/<design name>"), figures (default true)
 //   [machine]     optional: the 3-PPRS machine parameters (see specs/machine_table.h)
+//   [verification] optional: nonlinear verification of K* (see specs/verification_spec.h)
 
 #include <Eigen/Core>
 #include <optional>
@@ -26,7 +27,9 @@
 #include <vector>
 
 #include "plant_models/generalized_plant.h"
+#include "plant_models/machine.h"
 #include "plant_models/state_space.h"
+#include "specs/verification_spec.h"
 
 namespace ccs {
 
@@ -75,7 +78,9 @@ struct SpecFile {
   LpObjectiveName objective = LpObjectiveName::kMaxMargin;
   std::string output_directory;  // "" = not set in the file
   bool figures = true;
-  bool has_machine = false;      // a [machine] table was given and validated
+  Machine machine;               // [machine], Table IV defaults when absent
+  bool has_machine = false;      // a [machine] table was given
+  std::optional<VerificationSpec> verification;  // [verification], when given
 };
 
 /// Reads and validates a spec file. Throws InputError (file:line:col: key: message) for

@@ -13,6 +13,8 @@
 
 namespace ccs {
 
+static_assert(kSpecTolerance == kLpFeasibilityTolerance, "one rule for bound and exact verdicts");
+
 namespace {
 
 // The plant whose "closed loop" with a controller C is the map v -> u of the loop
@@ -236,7 +238,7 @@ DesignResult run_design(const SpecFile& spec) {
     } else {
       for (std::size_t k = 0; k < n_specs; ++k) {
         s.values[k] = evaluate_spec(spec.specs[k], s.loop.H);
-        s.meets[k] = s.values[k] <= spec.specs[k].max;
+        s.meets[k] = s.values[k] <= spec.specs[k].max * (1.0 + kSpecTolerance);
       }
     }
     result.samples.push_back(std::move(s));
@@ -331,7 +333,7 @@ DesignResult run_design(const SpecFile& spec) {
   for (std::size_t k = 0; k < n_specs; ++k) {
     cmb.bound[k] = result.lp.bound(static_cast<Eigen::Index>(k));
     cmb.exact[k] = evaluate_spec(spec.specs[k], cmb.loop.H);
-    cmb.meets[k] = cmb.exact[k] <= spec.specs[k].max;
+    cmb.meets[k] = cmb.exact[k] <= spec.specs[k].max * (1.0 + kSpecTolerance);
     cmb.meets_all = cmb.meets_all && cmb.meets[k];
   }
   cmb.sample_time = 1.0 / spec.servo_rate_hz;

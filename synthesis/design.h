@@ -61,6 +61,12 @@ struct DesignResult {
   std::vector<std::string> notes;  // warnings a designer should read
 };
 
+/// A spec is met when value <= max (1 + kSpecTolerance). The measures are accurate to ~1e-10
+/// relative, so a finer comparison would judge rounding noise (1/1e7 evaluates to
+/// 1.0000000000000001e-07 against a threshold of 1e-07); it equals the LP's feasibility
+/// tolerance (lp/lambda_lp.h), so the bound and the exact verdict use one rule.
+inline constexpr double kSpecTolerance = 1e-9;
+
 /// Tolerance for the identity H(P, K*) = sum lambda_j H_j (relative H2 norm of the difference).
 inline constexpr double kCombinationTol = 1e-9;
 

@@ -127,7 +127,7 @@ TEST_CASE("bad input exits 2 with a located message and writes nothing") {
   }
 }
 
-TEST_CASE("--check validates without writing, and a missing file exits 2") {
+TEST_CASE("synthesize --check validates without writing, and a missing file exits 2") {
   const fs::path d = scratch("check");
   CHECK(run(example("mmt_3pprs.toml") + " --check -o " + (d / "out").string(), d).code == 0);
   CHECK_FALSE(fs::exists(d / "out"));
