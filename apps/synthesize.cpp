@@ -41,12 +41,13 @@ int main(int argc, char** argv) {
       "synthesize"};
   std::string spec_path;
   std::string out_dir;
-  bool check_only = false, quiet = false, version = false;
+  bool check_only = false, quiet = false, version = false, no_verify = false;
   app.add_option("SPEC", spec_path,
                  "design spec file (TOML); without it the embedded default examples/mmt_3pprs.toml");
   app.add_option("-o,--output", out_dir, "output folder (default: [outputs].directory, else out/<design name>)");
   app.add_flag("--check", check_only, "validate the spec file and exit (0 valid, 2 invalid)");
   app.add_flag("--quiet", quiet, "print nothing but errors");
+  app.add_flag("--no-verify", no_verify, "skip the nonlinear verification even if the spec has [verification]");
   app.add_flag("--version", version, "print the version and exit");
   try {
     app.parse(argc, argv);

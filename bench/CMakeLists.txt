@@ -11,5 +11,7 @@ foreach(src ${ccs_benches})
     set(ccs_bench_deps_${name} ccs_reports)
   endif()
   target_link_libraries(${name} PRIVATE benchmark::benchmark ${ccs_bench_deps_${name}})
-  target_compile_definitions(${name} PRIVATE CCS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  target_compile_definitions(${name} PRIVATE CCS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                             CCS_SYNTHESIZE_EXE="$<TARGET_FILE:synthesize>")
 endforeach()
+add_dependencies(bench_pipeline synthesize)
