@@ -136,3 +136,35 @@ TEST_CASE("synthesize --check validates without writing, and a missing file exit
   CHECK_THAT(r.err, Catch::Contains("missing.toml") && Catch::Contains("cannot open"));
   CHECK(run("--no-such-flag", d).code == 2);
 }
+
+TEST_CASE("the LQR example needs the combination: no sample meets every spec, K* does (exit 0)") {
+  const fs::path d = scratch("lqr_mix");
+  const Run r = run(example("lqr_contour_mix.toml") + " -o " + (d / "out").string() + " --quiet", d);
+  INFO(r.err);
+  REQUIRE(r.code == 0);
+  const auto j = nlohmann::json::parse(slurp(d / "out" / "design.json"));
+  for (const auto& s : j["samples"]) {
+    bool all = true;
+    for (const auto& [k, v] : s["meets"].items()) all = all && v.get<bool>();
+    CHECK_FALSE(all);
+  }
+  CHECK(j["combined"]["meets_all"].get<bool>());
+  CHECK_FALSE(j["combined"]["controller"]["static"].get<bool>());
+  CHECK(j["combined"]["controller"]["order"].get<int>() > 0);
+  CHECK(j["combined"]["closed_loop_max_real_pole"].get<double>() < 0.0);
+  CHECK(j["combined"]["combination_error"].get<double>() <= 1e-9);
+  for (const auto& [k, v] : j["combined"]["exact"].items())
+    CHECK(v.get<double>() <= j["combined"]["bound"][k].get<double>() * (1.0 + 1e-9));
+}
+
+TEST_CASE("the state_space example (a two-mass servo, not the PKM) synthesizes a verified K*") {
+  const fs::path d = scratch("two_mass");
+  const Run r = run(example("two_mass_servo.toml") + " -o " + (d / "out").string() + " --quiet", d);
+  INFO(r.err);
+  REQUIRE(r.code == 0);
+  const auto j = nlohmann::json::parse(slurp(d / "out" / "design.json"));
+  CHECK(j["plant"]["kind"] == "state_space");
+  CHECK(j["samples"].size() == 3);
+  CHECK(j["combined"]["meets_all"].get<bool>());
+  CHECK(j["lp"]["status"] == "feasible");
+}
