@@ -65,18 +65,33 @@ void parse_plant(const toml::table& root, const Where& w, SpecFile& s) {
   const toml::table* p = toml_util::get_table(root, "plant", w, true);
   const Where pw = w.child("plant");
   const std::string kind = toml_util::get_string(*p, "kind", pw);
-  if (kind == "frenet_error") {
-    toml_util::check_known_keys(*p, pw, {"kind", "m_eff", "noise_eps", "noise_eps_dot"});
+  if (kind == "frenet_error" || kind == "pkm_linearized") {
+    if (kind == "frenet_error") {
+      toml_util::check_known_keys(*p, pw, {"kind", "m_eff", "noise_eps", "noise_eps_dot"});
+    } else {
+      toml_util::check_known_keys(*p, pw, {"kind", "m_eff", "noise_eps", "noise_eps_dot", "linearize_at_s", "mass_scale"});
+      const toml::node* t = p->get("linearize_at_s");
+      if (!t) toml_util::fail(p, pw.child("linearize_at_s"), "required key is missing (reference times, s)");
+      const Eigen::VectorXd ts = toml_util::as_vector(*t, pw.child("linearize_at_s"));
+      if (ts.size() == 0) toml_util::fail(t, pw.child("linearize_at_s"), "must list at least one time");
+      for (Eigen::Index i = 0; i < ts.size(); ++i) {
+        if (ts(i) < 0.0)
+          toml_util::fail(t, pw.child("linearize_at_s").index(static_cast<std::size_t>(i)), "must be >= 0 s");
+        s.linearize_at_s.push_back(ts(i));
+      }
+      s.linearize_mass_scale = toml_util::get_positive_or(*p, "mass_scale", pw, 1.0);
+    }
     s.frenet.m_eff = toml_util::get_positive(*p, "m_eff", pw);
     s.frenet.noise_eps = p->get("noise_eps") ? toml_util::get_nonnegative(*p, "noise_eps", pw) : 0.0;
     s.frenet.noise_eps_dot =
         p->get("noise_eps_dot") ? toml_util::get_nonnegative(*p, "noise_eps_dot", pw) : 0.0;
     s.plant = frenet_error_plant(s.frenet);
+    if (kind == "pkm_linearized") s.plant.kind = kind;
     return;
   }
   if (kind != "state_space")
     toml_util::fail(p->get("kind"), pw.child("kind"),
-                    fmt::format("unknown plant kind '{}' (known: frenet_error, state_space)", kind));
+                    fmt::format("unknown plant kind '{}' (known: frenet_error, pkm_linearized, state_space)", kind));
   toml_util::check_known_keys(*p, pw, {"kind", "A", "B_w", "B_u", "C_z", "D_zw", "D_zu", "C_y", "D_yw",
                                        "D_yu", "w", "u", "z", "y", "z_units"});
   GeneralizedPlant& g = s.plant;
@@ -323,6 +338,16 @@ SpecFile parse_spec(const std::string& text, const std::string& path) {
       toml_util::fail(v, w.child("verification"),
                       "nonlinear verification needs the 3-PPRS error plant (plant.kind = \"frenet_error\")");
     s.verification = verification_from_toml(*v, path);
+  }
+  if (s.plant.kind == "pkm_linearized") {
+    if (!s.verification)
+      toml_util::fail(root.get("plant"), w.child("plant"),
+                      "plant.kind = \"pkm_linearized\" needs a [verification] table for the reference path");
+    const double T = s.verification->make_path().duration();
+    for (std::size_t i = 0; i < s.linearize_at_s.size(); ++i)
+      if (s.linearize_at_s[i] > T)
+        toml_util::fail(root.get("plant"), w.child("plant").child("linearize_at_s").index(i),
+                        fmt::format("{} s is after the end of the path ({} s)", s.linearize_at_s[i], T));
   }
   return s;
 }

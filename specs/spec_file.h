@@ -5,6 +5,8 @@
 //
 //   [design]      name, servo_rate_hz (> 0), description (optional)
 //   [plant]       kind = "frenet_error" (m_eff kg, noise_eps m, noise_eps_dot m/s)
+//                 or "pkm_linearized" (the same keys plus linearize_at_s = [s...], mass_scale; needs
+//                 a [verification] table for the path)
 //                 or "state_space" (A, B_w, B_u, C_z, D_zw, D_zu, C_y, D_yw, D_yu matrices as lists
 //                 of rows; w, u, z, y channel-name lists; z_units optional; D_* default to 0)
 //   [[controllers]] name and exactly one of
@@ -72,7 +74,12 @@ struct SpecFile {
   std::string description;
   double servo_rate_hz = 0.0;    // Hz
   GeneralizedPlant plant;
-  FrenetErrorParams frenet;      // when plant.kind == "frenet_error"
+  FrenetErrorParams frenet;      // when plant.kind is "frenet_error" or "pkm_linearized"
+  // plant.kind == "pkm_linearized": the design plant is the PKM's feedback-linearized error
+  // dynamics linearized at linearize_at_s[0] on the [verification] path (synthesis builds it;
+  // until then `plant` holds the ideal frenet_error plant with the same channels).
+  std::vector<double> linearize_at_s;
+  double linearize_mass_scale = 1.0;  // plant masses / controller-model masses
   std::vector<ControllerSpec> controllers;
   std::vector<MeasureSpec> specs;
   LpObjectiveName objective = LpObjectiveName::kMaxMargin;

@@ -192,8 +192,8 @@ StateSpace combined_controller(const GeneralizedPlant& P, const std::vector<Stat
   return StateSpace{S * Af * T, S * Bf, Cu * T, Du};
 }
 
-StateSpace sample_controller(const SpecFile& spec, const ControllerSpec& c, double* care_residual) {
-  const GeneralizedPlant& P = spec.plant;
+StateSpace sample_controller(const SpecFile& spec, const GeneralizedPlant& P, const ControllerSpec& c,
+                             double* care_residual) {
   switch (c.kind) {
     case ControllerKind::kGain: return StateSpace::gain(c.gain);
     case ControllerKind::kStateSpace: return c.dynamic;
@@ -217,17 +217,44 @@ StateSpace sample_controller(const SpecFile& spec, const ControllerSpec& c, doub
 }
 
 DesignResult run_design(const SpecFile& spec) {
-  const GeneralizedPlant& P = spec.plant;
   const auto n_specs = spec.specs.size();
   const auto n_samples = spec.controllers.size();
   DesignResult result;
+  result.plant = spec.plant;
+  if (spec.plant.kind == "pkm_linearized") {
+    // Linearization check (issue: the design plant comes from the nonlinear machine model).
+    LinearizationReport lin;
+    LinearizationOptions o;
+    o.mass_scale = spec.linearize_mass_scale;
+    o.spindle_rpm = spec.verification->spindle_rpm;
+    o.gyro_compensation = spec.verification->gyro_compensation;
+    lin.mass_scale = o.mass_scale;
+    lin.points = linearize_error_dynamics(spec.machine, spec.verification->make_path(), spec.linearize_at_s, o);
+    for (const auto& p : lin.points) {
+      lin.max_input_perturbation = std::max(lin.max_input_perturbation, p.input_perturbation);
+      lin.max_deviation = std::max(lin.max_deviation, p.deviation);
+    }
+    for (const auto& m : spec.specs)
+      if (m.measure == MeasureKind::kRobust) {
+        lin.delta_D = m.delta_D;
+        break;
+      }
+    result.plant = linearized_error_plant(spec.frenet, lin.points.front());
+    if (lin.delta_D >= 0.0 && lin.max_input_perturbation > lin.delta_D)
+      result.notes.push_back(fmt::format(
+          "the linearized machine's input-matrix perturbation {:.3g} exceeds the delta_D = {:.3g} the robust "
+          "spec assumes: the robust margin does not cover this model mismatch",
+          lin.max_input_perturbation, lin.delta_D));
+    result.linearization = std::move(lin);
+  }
+  const GeneralizedPlant& P = result.plant;
 
   // Samples: closed loops (Eq. 47) and their spec values (the matrix phi of Eq. 50).
   for (const ControllerSpec& c : spec.controllers) {
     SampleResult s;
     s.name = c.name;
     s.kind = c.kind;
-    s.K = sample_controller(spec, c, &s.care_residual);
+    s.K = sample_controller(spec, P, c, &s.care_residual);
     s.loop = closed_loop(P, s.K);
     s.usable = s.loop.internally_stable;
     s.values.assign(n_specs, std::numeric_limits<double>::infinity());

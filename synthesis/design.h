@@ -19,6 +19,7 @@
 #include "plant_models/generalized_plant.h"
 #include "plant_models/state_space.h"
 #include "specs/spec_file.h"
+#include "verification/linearization.h"
 
 namespace ccs {
 
@@ -52,7 +53,17 @@ struct CombinedResult {
   double sample_time = 0.0;        // s
 };
 
+struct LinearizationReport {
+  std::vector<LinearizationPoint> points;  // at plant.linearize_at_s; points[0] is the design plant
+  double mass_scale = 1.0;
+  double max_input_perturbation = 0.0;     // over the points: ||(-B_u) - I||_2
+  double max_deviation = 0.0;
+  double delta_D = -1.0;                   // of the first robust spec, -1 if none
+};
+
 struct DesignResult {
+  GeneralizedPlant plant;          // the plant designed for (the linearized one for pkm_linearized)
+  std::optional<LinearizationReport> linearization;
   std::vector<SampleResult> samples;
   LambdaResult lp;
   CombinedResult combined;
@@ -88,8 +99,8 @@ struct CombinationError {
 /// The sample controller of a spec entry as a state space u = K y. LQR samples are computed
 /// here (see the sign convention in plant_models/generalized_plant.h).
 /// @throws InputError if the LQR problem is not solvable (naming the controller).
-[[nodiscard]] StateSpace sample_controller(const SpecFile& spec, const ControllerSpec& c,
-                                           double* care_residual = nullptr);
+[[nodiscard]] StateSpace sample_controller(const SpecFile& spec, const GeneralizedPlant& plant,
+                                           const ControllerSpec& c, double* care_residual = nullptr);
 
 /// R = K (I - P_yu K)^-1 (Eq. 48) as a state space (y-sized input, u-sized output).
 [[nodiscard]] StateSpace r_parameterization(const GeneralizedPlant& plant, const StateSpace& K);

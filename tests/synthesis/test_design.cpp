@@ -119,7 +119,7 @@ max = 1
 )";
   const SpecFile s = parse_spec(spec, "l.toml");
   double residual = 1.0;
-  const StateSpace K = sample_controller(s, s.controllers[0], &residual);
+  const StateSpace K = sample_controller(s, s.plant, s.controllers[0], &residual);
   REQUIRE(K.is_static());
   const double kp_t = std::sqrt(4e12), kd_t = std::sqrt(9.6e7 + 2.0 * kp_t);
   const double kp_n = std::sqrt(1e14), kd_n = std::sqrt(2.5e9 + 2.0 * kp_n);
@@ -203,4 +203,51 @@ TEST_CASE("generic K* route (literal loop of Eq. 53) agrees with the structured 
     worst = std::max(worst, (a - b).norm() / b.norm());
   }
   CHECK(worst < 1e-8);
+}
+
+TEST_CASE("pkm_linearized: an exact model reproduces the ideal plant; a heavier plant is reported against delta_D") {
+  const std::string base = R"(
+[design]
+name = "lin"
+servo_rate_hz = 10000
+[plant]
+kind = "pkm_linearized"
+m_eff = 2.0
+linearize_at_s = [0.2, 4.0]
+MASS
+[[controllers]]
+name = "K1"
+gain = [[2e6, 0, 0, 1e4, 0, 0], [0, 10e6, 0, 0, 5e4, 0], [0, 0, 10e6, 0, 0, 5e4]]
+[[specs]]
+name = "robust"
+measure = "robust"
+inputs = ["d_t", "d_n", "d_b"]
+effort_outputs = ["u_t", "u_n", "u_b"]
+error_outputs = ["eps_t", "eps_n", "eps_b"]
+delta_D = 0.2
+delta_x = 1e5
+max = 1.0
+[verification]
+path = "hemisphere"
+[verification.hemisphere]
+sigma_centre_deg = 46
+sigma_amplitude_deg = 7
+)";
+  auto with_mass = [&](const std::string& line) {
+    std::string t = base;
+    t.replace(t.find("MASS"), 4, line);
+    return run_design(parse_spec(t, "lin.toml"));
+  };
+  const DesignResult exact = with_mass("mass_scale = 1.0");
+  REQUIRE(exact.linearization.has_value());
+  CHECK(exact.linearization->points.size() == 2);
+  CHECK(exact.linearization->max_deviation <= 1e-9);
+  CHECK(exact.plant.kind == "pkm_linearized");
+  CHECK((exact.plant.B_u - frenet_error_plant({2.0, 0.0, 0.0}).B_u).cwiseAbs().maxCoeff() <= 1e-9);
+  CHECK(exact.notes.empty());
+  const DesignResult heavy = with_mass("mass_scale = 1.5");
+  CHECK(heavy.linearization->max_input_perturbation == Approx(1.0 - 1.0 / 1.5).epsilon(1e-6));
+  CHECK(heavy.linearization->delta_D == 0.2);
+  REQUIRE_FALSE(heavy.notes.empty());
+  CHECK_THAT(heavy.notes.back(), Catch::Contains("exceeds the delta_D"));
 }
