@@ -34,6 +34,8 @@ target_link_libraries(ccs_slicot INTERFACE ${SLICOT_LIBRARY} LAPACK::LAPACK)
 
 add_subdirectory(plant_models)
 add_subdirectory(trajectories)
+add_subdirectory(control)
+add_subdirectory(verification)
 add_subdirectory(lqr)
 add_subdirectory(specs)
 add_subdirectory(lp)

@@ -28,7 +28,7 @@ struct ErrorMap {
   Eigen::Vector3d operator()(const Eigen::Vector3d& eps, const Eigen::Vector3d& eps_dot,
                              const Eigen::Vector3d& v) {
     const Eigen::Matrix3d& F = frame.F;
-    const Eigen::Vector3d e = F * eps;                                  // F orthonormal
+    const Eigen::Vector3d e = F * eps;  // F orthonormal
     const Eigen::Vector3d e_dot = F * (eps_dot - frame.F_dot.transpose() * e);
     Vector6d x = ref.pose(), x_dot = ref.pose_dot();
     x.head<3>() -= e;
@@ -42,10 +42,12 @@ struct ErrorMap {
     if (gyro) tau += model_data.tau_gyro;
     const Eigen::LLT<Matrix6d> llt(plant_data.M);
     if (llt.info() != Eigen::Success)
-      throw NumericalError("linearize_error_dynamics: the plant mass matrix is not positive definite");
+      throw NumericalError(
+          "linearize_error_dynamics: the plant mass matrix is not positive definite");
     const Vector6d x_ddot = llt.solve(tau - plant_data.h - plant_data.g - plant_data.tau_gyro);
     const Eigen::Vector3d e_ddot = ref.a - x_ddot.head<3>();
-    return F.transpose() * e_ddot + 2.0 * frame.F_dot.transpose() * e_dot + frame.F_ddot.transpose() * e;
+    return F.transpose() * e_ddot + 2.0 * frame.F_dot.transpose() * e_dot +
+           frame.F_ddot.transpose() * e;
   }
 };
 
@@ -55,22 +57,30 @@ Machine scale_masses(const Machine& m, double s) {
   if (!(s > 0.0) || !std::isfinite(s))
     throw InputError(fmt::format("mass scale must be a finite number > 0, found {}", s));
   Machine out = m;
-  for (double* mass : {&out.m_carriage, &out.m_rail, &out.m_slider, &out.m_link, &out.m_platform, &out.m_rotor})
+  for (double* mass :
+       {&out.m_carriage, &out.m_rail, &out.m_slider, &out.m_link, &out.m_platform, &out.m_rotor})
     *mass *= s;
   return out;
 }
 
-std::vector<LinearizationPoint> linearize_error_dynamics(const Machine& model, const ReferencePath& path,
+std::vector<LinearizationPoint> linearize_error_dynamics(const Machine& model,
+                                                         const ReferencePath& path,
                                                          const std::vector<double>& times,
                                                          const LinearizationOptions& options) {
-  ErrorMap map{model, scale_masses(model, options.mass_scale),
+  ErrorMap map{model,
+               scale_masses(model, options.mass_scale),
                SpindleState{options.spindle_rpm * 2.0 * std::numbers::pi / 60.0, 0.0},
-               options.gyro_compensation, {}, {}, {}, {}};
+               options.gyro_compensation,
+               {},
+               {},
+               {},
+               {}};
   constexpr double kW0 = 1e3;  // rad/s: scale between position and velocity perturbations
   std::vector<LinearizationPoint> out;
   for (double t : times) {
     if (!(t >= 0.0) || t > path.duration())
-      throw InputError(fmt::format("linearization time {} s is outside the path [0, {}] s", t, path.duration()));
+      throw InputError(
+          fmt::format("linearization time {} s is outside the path [0, {}] s", t, path.duration()));
     map.ref = path.sample(t);
     map.frame = frenet_frame(map.ref);
     LinearizationPoint p;
@@ -84,7 +94,8 @@ std::vector<LinearizationPoint> linearize_error_dynamics(const Machine& model, c
       p.A_eps_dot.col(k) = (map(z, h_vel * d, z) - map(z, -h_vel * d, z)) / (2.0 * h_vel);
       p.B_u.col(k) = (map(z, z, h_v * d) - map(z, z, -h_v * d)) / (2.0 * h_v);
     }
-    p.deviation = std::max({(p.A_eps / (kW0 * kW0)).cwiseAbs().maxCoeff(), (p.A_eps_dot / kW0).cwiseAbs().maxCoeff(),
+    p.deviation = std::max({(p.A_eps / (kW0 * kW0)).cwiseAbs().maxCoeff(),
+                            (p.A_eps_dot / kW0).cwiseAbs().maxCoeff(),
                             (p.B_u + Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff()});
     p.input_perturbation =
         Eigen::JacobiSVD<Eigen::Matrix3d>(-p.B_u - Eigen::Matrix3d::Identity()).singularValues()(0);
@@ -93,7 +104,8 @@ std::vector<LinearizationPoint> linearize_error_dynamics(const Machine& model, c
   return out;
 }
 
-GeneralizedPlant linearized_error_plant(const FrenetErrorParams& params, const LinearizationPoint& point) {
+GeneralizedPlant linearized_error_plant(const FrenetErrorParams& params,
+                                        const LinearizationPoint& point) {
   GeneralizedPlant g = frenet_error_plant(params);
   g.kind = "pkm_linearized";
   g.A.bottomLeftCorner(3, 3) = point.A_eps;

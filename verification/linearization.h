@@ -24,20 +24,20 @@
 namespace ccs {
 
 struct LinearizationPoint {
-  double t = 0.0;                // s, reference time
-  Eigen::Matrix3d A_eps;         // d eps_ddot / d eps (ideal: 0), 1/s^2
-  Eigen::Matrix3d A_eps_dot;     // d eps_ddot / d eps_dot (ideal: 0), 1/s
-  Eigen::Matrix3d B_u;           // d eps_ddot / d v (ideal: -I)
-  double deviation = 0.0;        // max abs entry of [A_eps A_eps_dot B_u] - ideal, scaled:
-                                 // A_eps by 1/w0^2, A_eps_dot by 1/w0 (w0 = 1e3 rad/s)
+  double t = 0.0;                   // s, reference time
+  Eigen::Matrix3d A_eps;            // d eps_ddot / d eps (ideal: 0), 1/s^2
+  Eigen::Matrix3d A_eps_dot;        // d eps_ddot / d eps_dot (ideal: 0), 1/s
+  Eigen::Matrix3d B_u;              // d eps_ddot / d v (ideal: -I)
+  double deviation = 0.0;           // max abs entry of [A_eps A_eps_dot B_u] - ideal, scaled:
+                                    // A_eps by 1/w0^2, A_eps_dot by 1/w0 (w0 = 1e3 rad/s)
   double input_perturbation = 0.0;  // ||(-B_u) - I||_2: the multiplicative input uncertainty
 };
 
 struct LinearizationOptions {
-  double mass_scale = 1.0;        // plant masses = mass_scale x the controller model's
+  double mass_scale = 1.0;  // plant masses = mass_scale x the controller model's
   double spindle_rpm = 0.0;
   bool gyro_compensation = true;
-  double step_eps = 1e-7;         // m, central-difference step on eps (and eps_dot in m/s x 1e3)
+  double step_eps = 1e-7;  // m, central-difference step on eps (and eps_dot in m/s x 1e3)
 };
 
 /// Linearizes the error dynamics at each reference time in `times`. `model` is the controller's

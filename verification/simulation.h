@@ -1,0 +1,225 @@
+#pragma once
+// Sampled-data simulation of the full nonlinear 3-PPRS machine under the deployable control law
+// (issue 4, item 4; paper Sec. 4.3, Fig. 4).
+//
+// Plant: the machine model of plant_models/pkm_dynamics.h,
+//   M(x) x_ddot + h(x, x_dot) + g(x) + tau_gyro(x, x_dot, xi_dot, xi_ddot) = J^-T tau_qa + tau_ext,
+// with its own Machine (e.g. scaled_masses() of the controller's: model mismatch), integrated on
+// the 12-dim state [x; x_dot] by classical fixed-step RK4, `substeps` steps per servo tick.
+// Servo loop, per tick k at t_k = k T (T = 1 / servo_rate_hz):
+//   1. the plant is evaluated at (x_k, x_dot_k) (this is also RK4's first stage);
+//   2. sensors: encoder quantization of q_a (mapped to the pose to first order by J, error
+//      O(resolution^2)), Gaussian noise on x and x_dot (seeded std::mt19937_64: deterministic),
+//      optional backward-difference velocity;
+//   3. the ControlLaw (exactly the deployable component) computes tau_qa from the reference
+//      sample at t_k and the measurement;
+//   4. with computation_delay the command computed at tick k is applied during tick k + 1 (the
+//      first tick applies its own command); each channel is clipped to +-actuator_limit and a
+//      clipped tick is counted (never silently);
+//   5. the applied tau_qa is held (zero-order hold) while the plant is integrated to t_k+1;
+//      the spindle speed xi_dot(t) = xi_dot0 + xi_ddot t and the task-space disturbance
+//      tau_ext(t) are evaluated at each RK4 stage time.
+// Per tick it computes the true contour error (closest_point() on the reference path, started
+// from the previous tick's parameter + T) and the statistics; every record_every-th tick it stores
+// the time series (preallocated; no heap allocation inside the tick loop).
+// The machine starts on the path: x(0) = x_ref(0), x_dot(0) = x_ref_dot(0).
+//
+// Integration accuracy: with forces held over the tick, the plant is a smooth open-loop
+// rigid-body motion inside each tick (time scale ~ path, not loop), so one RK4 step per tick has
+// a local error ~ T^5 |x^(5)| / 120 ~ 1e-20 m at 10 kHz. The default substeps = 1 is backed by
+// the step-halving test (tests/verification): halving the step changes the max true contour
+// error by far less than 1 %.
+
+#include <Eigen/Core>
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "control/control_law.h"
+#include "plant_models/pkm_dynamics.h"
+#include "trajectories/contour_error.h"
+#include "trajectories/reference_path.h"
+
+namespace ccs {
+
+/// rpm -> rad/s.
+[[nodiscard]] constexpr double rpm_to_rad_per_s(double rpm) {
+  return rpm * 0.10471975511965977462;  // 2 pi / 60
+}
+
+/// A copy of `machine` with every mass (carriage, rail, slider, link, platform, rotor) times
+/// `factor`; the inertias follow (they are computed from mass and dimensions). For plant/model
+/// mismatch: a uniform scale s perturbs M by (s - 1) M, the multiplicative delta_D of the robust
+/// spec. @throws InputError if factor is not finite and > 0.
+[[nodiscard]] Machine scaled_masses(const Machine& machine, double factor);
+
+/// Spindle speed: constant (xi_ddot = 0) or ramped, xi_dot(t) = xi_dot0 + xi_ddot t.
+struct SpindleProfile {
+  double xi_dot0 = 0.0;  ///< rad/s (rpm_to_rad_per_s(rpm))
+  double xi_ddot = 0.0;  ///< rad/s^2
+  [[nodiscard]] SpindleState at(double t) const { return {xi_dot0 + xi_ddot * t, xi_ddot}; }
+};
+
+enum class VelocityMeasurement {
+  exact,                ///< the true x_dot (plus noise_velocity / noise_angular_velocity)
+  backward_difference,  ///< (x_meas,k - x_meas,k-1) / T; the first tick uses the true x_dot
+};
+
+/// Sensor imperfections (all 0 / exact = ideal sensors).
+struct SensorModel {
+  double encoder_resolution_theta = 0.0;  ///< carriage encoders, rad per count (0 = off)
+  double encoder_resolution_d = 0.0;      ///< slider encoders, m per count (0 = off)
+  double noise_position = 0.0;            ///< std dev of white noise on p, m
+  double noise_angle = 0.0;               ///< ... on the Euler angles, rad
+  double noise_velocity = 0.0;            ///< ... on p_dot, m/s
+  double noise_angular_velocity = 0.0;    ///< ... on the Euler rates, rad/s
+  VelocityMeasurement velocity = VelocityMeasurement::exact;
+  std::uint64_t seed = 1;  ///< std::mt19937_64 seed (runs are deterministic)
+};
+
+struct SimulationOptions {
+  double servo_rate_hz = 10000.0;  ///< Hz
+  int substeps = 1;                ///< RK4 steps per servo tick (>= 1)
+  double duration = 0.0;           ///< s; 0 = the path's duration()
+  bool computation_delay = false;  ///< apply each command one tick late
+  /// |tau_qa_i| limit: theta_i torques (N m), d_i forces (N). +inf = no limit.
+  Vector6d actuator_limit = Vector6d::Constant(std::numeric_limits<double>::infinity());
+  SensorModel sensors;
+  SpindleProfile spindle;
+  Vector6d disturbance = Vector6d::Zero();  ///< constant task-space tau_ext (N, N m)
+  /// Optional time-varying task-space disturbance added to `disturbance` (must not allocate
+  /// per call if the run is to stay allocation-free).
+  std::function<Vector6d(double)> disturbance_fn;
+  int record_every = 1;  ///< time-series decimation (>= 1); statistics use every tick
+  /// Per-tick true-contour search: a narrow window around the previous parameter; a result at
+  /// the window edge is retried with the default (wide) ClosestPointOptions and counted.
+  ClosestPointOptions contour_search{0.005, 5, 60};
+  /// The run stops with status diverged when the true contour error exceeds this (m).
+  double divergence_limit = 1e-3;
+  bool singularity_scan = true;            ///< run scan_path_singularity() first
+  double singularity_scan_spacing = 1e-3;  ///< s
+
+  /// @throws InputError naming the option (rates, counts, limits > 0, noise >= 0, ...).
+  void validate() const;
+};
+
+// ------------------------------------------------------------------------------------------
+// Checks before simulating
+// ------------------------------------------------------------------------------------------
+
+/// A time interval of the path where sigma_min of the dimensionless J^-1 (pkm_kinematics.h) is
+/// below the machine's singular_sigma_warn, or the pose is outside the workspace.
+struct SingularityInterval {
+  double t_begin = 0.0, t_end = 0.0;  ///< s (scan samples)
+  double sigma_min = 0.0;             ///< smallest sampled value (0 outside the workspace)
+  double t_at_min = 0.0;              ///< s
+  Vector6d pose_at_min = Vector6d::Zero();
+  bool outside_workspace = false;  ///< some pose in the interval failed check_pose()
+};
+
+struct SingularityScan {
+  double spacing = 0.0;           ///< s
+  double warn_threshold = 0.0;    ///< machine.singular_sigma_warn
+  std::vector<double> t;          ///< s
+  std::vector<double> sigma_min;  ///< per sample (0 where the pose is outside the workspace)
+  double min_sigma = 0.0;
+  double t_at_min = 0.0;
+  Vector6d pose_at_min = Vector6d::Zero();
+  std::vector<SingularityInterval> near_singular;
+  [[nodiscard]] bool ok() const { return near_singular.empty(); }
+};
+
+/// sigma_min of J^-1 along the path's poses at t = 0, spacing, ..., duration (and duration
+/// itself), with the intervals below machine.singular_sigma_warn. ~1.3 us per sample.
+/// @throws InputError if spacing or duration is not finite and > 0.
+[[nodiscard]] SingularityScan scan_path_singularity(const Machine& machine,
+                                                    const ReferencePath& path, double spacing,
+                                                    double duration);
+
+/// Spectral radius of the ideal sampled error loops (feedback linearization exact, frame
+/// rotation within a tick neglected): per-axis double integrator eps_ddot = -v under a
+/// zero-order hold of period T, closed by the configured linear controller (contour_lag) or the
+/// axial PD, and the Euler-angle PD loop; with one_tick_delay the command is applied one tick
+/// late. stable iff both radii are < 1. E.g. diagonal PD without delay: stable iff
+/// 0 < K_p T^2 / 2 < K_d T < 2; Table II K1 needs T < 4e-5 s (> 25 kHz).
+struct SampledLoopCheck {
+  double spectral_radius_position = 0.0;
+  double spectral_radius_orientation = 0.0;
+  bool stable = false;
+  std::string message;  ///< names the unstable loop
+};
+/// @throws InputError if T is not finite and > 0 or the config is invalid.
+[[nodiscard]] SampledLoopCheck sampled_loop_check(const ControlLawConfig& config, double T,
+                                                  bool one_tick_delay);
+
+// ------------------------------------------------------------------------------------------
+// Simulation
+// ------------------------------------------------------------------------------------------
+
+enum class SimulationStatus {
+  completed,
+  diverged,           ///< contour error above divergence_limit, state not finite or pose
+                      ///< outside the workspace (see message and t_end)
+  controller_failed,  ///< the control law returned singular / outside_workspace / invalid
+};
+[[nodiscard]] const char* to_string(SimulationStatus s);
+
+/// Time series, one entry per recorded tick (record_every), at the tick start t_k.
+struct SimulationTrace {
+  std::vector<double> t;                  ///< s
+  std::vector<Vector6d> x, x_ref;         ///< plant pose and reference pose (m, rad)
+  std::vector<Eigen::Vector3d> eps;       ///< controller's Frenet error estimate (m)
+  std::vector<double> contour_true;       ///< shortest distance to the path (m)
+  std::vector<double> contour_estimated;  ///< Eq. 37 from the controller (m)
+  std::vector<double> lag;                ///< |eps_t| from the controller (m)
+  std::vector<Vector6d> tau_x;            ///< controller's task force / torque (N, N m)
+  std::vector<Vector6d> tau_qa;           ///< applied actuator forces (N m, N), after clipping
+  std::vector<Eigen::Vector3d> tau_gyro;  ///< plant gyroscopic torque on alpha, beta, gamma (N m)
+  std::vector<double> sigma_min;          ///< dimensionless J^-1 at the plant pose
+  std::vector<double> spindle_speed;      ///< xi_dot (rad/s)
+};
+
+struct SimulationResult {
+  SimulationStatus status = SimulationStatus::completed;
+  std::string message;  ///< empty when completed
+  double servo_rate_hz = 0.0;
+  double duration_s = 0.0;  ///< simulated machine time (t_end when stopped early)
+  int substeps = 0;
+  std::size_t ticks = 0;
+
+  double max_contour_error_true = 0.0;  ///< m
+  double t_max_contour_error_true = 0.0;
+  double rms_contour_error_true = 0.0;        ///< m, over all ticks
+  double max_contour_error_estimated = 0.0;   ///< Eq. 37 (controller's estimate), m
+  double max_lag_error = 0.0;                 ///< |eps_t|, m
+  double peak_task_force = 0.0;               ///< max |tau_x(1:3)|, N
+  double peak_task_torque = 0.0;              ///< max |tau_x(4:6)|, N m
+  Vector6d peak_actuator = Vector6d::Zero();  ///< max |tau_qa_i| commanded (before clipping)
+  std::size_t saturated_ticks = 0;            ///< ticks with any channel clipped
+  std::array<std::size_t, 6> saturated_ticks_per_joint{};
+  /// max over ticks of |tau_gyro(4:6)| / |tau_x(4:6)| (plant gyro torque against the controller's
+  /// Euler-angle torque; the paper's Fig. 7 reports ~5 %).
+  double gyro_to_control_torque_ratio = 0.0;
+  double peak_gyro_torque = 0.0;           ///< max |tau_gyro(4:6)|, N m
+  std::size_t near_singular_ticks = 0;     ///< controller reported near_singular
+  std::size_t contour_search_retries = 0;  ///< narrow closest-point window was not enough
+  std::size_t timing_mismatch_ticks = 0;
+
+  SampledLoopCheck loop_check;  ///< sampled_loop_check() of the controller at this rate
+  SingularityScan singularity;  ///< empty unless options.singularity_scan
+  SimulationTrace trace;
+};
+
+/// Runs the closed loop of `plant` and `controller` (reset() first) along `path`.
+/// Legitimate outcomes (divergence, controller failure, a path near a singularity) are in the
+/// result. @throws InputError for invalid options or a plant machine that fails validate(), or
+/// if the path's start pose is outside the plant's workspace; NumericalError if the plant's M
+/// is not positive definite.
+[[nodiscard]] SimulationResult simulate(const Machine& plant, ControlLaw& controller,
+                                        const ReferencePath& path,
+                                        const SimulationOptions& options);
+
+}  // namespace ccs
