@@ -400,4 +400,96 @@ std::vector<std::string> write_figures(const SpecFile& spec, const DesignResult&
   return files;
 }
 
+void write_line_chart(const std::string& path, const std::vector<ChartPanel>& panels) {
+  if (panels.empty()) throw InputError("write_line_chart: no panels");
+  const std::lock_guard<std::mutex> lock(g_plplot_mutex);
+  Figure fig(path, 760, 300 * static_cast<int>(panels.size()), 1, static_cast<int>(panels.size()));
+  for (const ChartPanel& panel : panels) {
+    double x_lo = std::numeric_limits<double>::infinity(), x_hi = -x_lo;
+    double y_lo = x_lo, y_hi = -x_lo;
+    for (const Series& s : panel.series) {
+      if (s.x.size() != s.y.size()) throw InputError("write_line_chart: x and y sizes differ");
+      for (std::size_t i = 0; i < s.x.size(); ++i) {
+        if (!std::isfinite(s.x[i]) || !std::isfinite(s.y[i])) continue;
+        if (panel.log_y && !(s.y[i] > 0.0)) continue;
+        x_lo = std::min(x_lo, s.x[i]), x_hi = std::max(x_hi, s.x[i]);
+        y_lo = std::min(y_lo, s.y[i]), y_hi = std::max(y_hi, s.y[i]);
+      }
+    }
+    for (double h : panel.hlines)
+      if (std::isfinite(h) && (!panel.log_y || h > 0.0)) y_lo = std::min(y_lo, h), y_hi = std::max(y_hi, h);
+    if (!(x_hi >= x_lo) || !(y_hi >= y_lo))
+      throw InputError(fmt::format("write_line_chart: panel '{}' has no finite data", panel.title));
+    if (x_hi == x_lo) x_hi = x_lo + 1.0;
+    const auto [xf, xu] = axis_scale(std::max(std::abs(x_lo), std::abs(x_hi)), panel.x_unit);
+    double yf = 1.0;
+    std::string yu = panel.y_unit;
+    double ylo, yhi;
+    if (panel.log_y) {
+      ylo = std::floor(std::log10(y_lo));
+      yhi = std::ceil(std::log10(y_hi));
+      if (yhi <= ylo) yhi = ylo + 1.0;
+    } else {
+      std::tie(yf, yu) = axis_scale(std::max(std::abs(y_lo), std::abs(y_hi)), panel.y_unit);
+      const double margin = 0.05 * std::max(y_hi - y_lo, 1e-300);
+      ylo = (y_lo - margin) * yf;
+      yhi = (y_hi + margin) * yf;
+      if (yhi <= ylo) yhi = ylo + 1.0;
+    }
+    pladv(0);
+    plvpor(0.10, 0.74, 0.16, 0.88);
+    plcol0(1);
+    plwind(x_lo * xf, x_hi * xf, ylo, yhi);
+    plbox("bcnstg", 0.0, 0, panel.log_y ? "bcnstvlg" : "bcnstvg", 0.0, 0);
+    const std::string xl = xu.empty() ? panel.x_label : fmt::format("{} ({})", panel.x_label, xu);
+    const std::string yl = yu.empty() ? panel.y_label : fmt::format("{} ({})", panel.y_label, yu);
+    pllab(xl.c_str(), yl.c_str(), panel.title.c_str());
+    std::vector<std::string> labels;
+    std::vector<PLINT> colours, opts, styles;
+    std::vector<PLFLT> widths;
+    std::vector<const char*> symbols;
+    for (std::size_t k = 0; k < panel.series.size(); ++k) {
+      const Series& s = panel.series[k];
+      const PLINT colour = k == 0 ? 1 : sample_colour(k - 1);
+      plcol0(colour);
+      plwidth(k == 0 ? 2.0 : 1.3);
+      std::vector<PLFLT> xs, ys;
+      auto flush = [&] {
+        if (xs.empty()) return;
+        if (s.markers) plstring(static_cast<PLINT>(xs.size()), xs.data(), ys.data(), sample_marker(k));
+        else plline(static_cast<PLINT>(xs.size()), xs.data(), ys.data());
+        xs.clear(), ys.clear();
+      };
+      for (std::size_t i = 0; i < s.x.size(); ++i) {
+        const bool ok = std::isfinite(s.x[i]) && std::isfinite(s.y[i]) && (!panel.log_y || s.y[i] > 0.0);
+        if (!ok) {
+          flush();
+          continue;
+        }
+        xs.push_back(s.x[i] * xf);
+        ys.push_back(panel.log_y ? std::log10(s.y[i]) : s.y[i] * yf);
+      }
+      flush();
+      labels.push_back(s.label);
+      colours.push_back(colour);
+      opts.push_back(s.markers ? PL_LEGEND_SYMBOL : PL_LEGEND_LINE);
+      styles.push_back(1);
+      widths.push_back(k == 0 ? 2.0 : 1.3);
+      symbols.push_back(sample_marker(k));
+    }
+    plwidth(1.0);
+    pllsty(2);
+    plcol0(1);
+    for (double h : panel.hlines) {
+      if (!std::isfinite(h) || (panel.log_y && !(h > 0.0))) continue;
+      const PLFLT hy = panel.log_y ? std::log10(h) : h * yf;
+      PLFLT tx[2] = {x_lo * xf, x_hi * xf}, ty[2] = {hy, hy};
+      plline(2, tx, ty);
+    }
+    pllsty(1);
+    if (!labels.empty()) draw_legend(labels, colours, opts, widths, styles, symbols);
+  }
+  fig.finish(path);
+}
+
 }  // namespace ccs::reports_detail

@@ -38,4 +38,23 @@ namespace ccs::reports_detail {
                                                      const DesignResult& result,
                                                      const std::string& directory);
 
+/// One curve of a line chart; y may hold NaN to break the line.
+struct Series {
+  std::string label;
+  std::vector<double> x, y;
+  bool markers = false;  // draw markers at the points instead of a line
+};
+
+/// One panel: axes labels carry the SI unit, scaled by a prefix chosen from the data.
+struct ChartPanel {
+  std::string title, x_label, x_unit, y_label, y_unit;
+  std::vector<Series> series;
+  bool log_y = false;
+  std::vector<double> hlines;  // dashed horizontal reference lines (e.g. a threshold), y units
+};
+
+/// Writes an SVG of the panels stacked vertically to `path` (PLplot svg driver).
+/// @throws InputError for a panel without data; NumericalError if PLplot reports an error.
+void write_line_chart(const std::string& path, const std::vector<ChartPanel>& panels);
+
 }  // namespace ccs::reports_detail

@@ -2,6 +2,8 @@
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <string>
 
 #include "plant_models/errors.h"
@@ -106,4 +108,30 @@ TEST_CASE("write_figures draws both figures as SVG with the controllers' names")
     CHECK(svg.find("</svg>") != std::string::npos);
   }
   if (!std::getenv("CCS_KEEP")) std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("a line chart is written as SVG with its series labels, and an empty panel is refused") {
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / "ccs_line_chart_test";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  ChartPanel p;
+  p.title = "contour error";
+  p.x_label = "t";
+  p.x_unit = "s";
+  p.y_label = "error";
+  p.y_unit = "m";
+  Series a{"true", {0.0, 0.5, 1.0}, {1e-8, 3e-8, 2e-8}, false};
+  Series b{"estimated", {0.0, 0.5, 1.0}, {1.1e-8, 2.9e-8, std::nan("")}, true};
+  p.series = {a, b};
+  p.hlines = {4e-8};
+  const std::string path = (dir / "chart.svg").string();
+  write_line_chart(path, {p, p});
+  std::ifstream in(path);
+  const std::string svg((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  CHECK_THAT(svg, Catch::Contains("<svg") && Catch::Contains("estimated") && Catch::Contains("true"));
+  ChartPanel empty = p;
+  empty.series = {Series{"none", {}, {}, false}};
+  empty.hlines.clear();
+  CHECK_THROWS_AS(write_line_chart((dir / "empty.svg").string(), {empty}), InputError);
+  std::filesystem::remove_all(dir);
 }
