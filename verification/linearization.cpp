@@ -10,6 +10,7 @@
 #include "plant_models/errors.h"
 #include "plant_models/pkm_dynamics.h"
 #include "trajectories/frenet.h"
+#include "verification/simulation.h"
 
 namespace ccs {
 
@@ -53,22 +54,12 @@ struct ErrorMap {
 
 }  // namespace
 
-Machine scale_masses(const Machine& m, double s) {
-  if (!(s > 0.0) || !std::isfinite(s))
-    throw InputError(fmt::format("mass scale must be a finite number > 0, found {}", s));
-  Machine out = m;
-  for (double* mass :
-       {&out.m_carriage, &out.m_rail, &out.m_slider, &out.m_link, &out.m_platform, &out.m_rotor})
-    *mass *= s;
-  return out;
-}
-
 std::vector<LinearizationPoint> linearize_error_dynamics(const Machine& model,
                                                          const ReferencePath& path,
                                                          const std::vector<double>& times,
                                                          const LinearizationOptions& options) {
   ErrorMap map{model,
-               scale_masses(model, options.mass_scale),
+               scaled_masses(model, options.mass_scale),
                SpindleState{options.spindle_rpm * 2.0 * std::numbers::pi / 60.0, 0.0},
                options.gyro_compensation,
                {},

@@ -52,7 +52,4 @@ struct LinearizationOptions {
 [[nodiscard]] GeneralizedPlant linearized_error_plant(const FrenetErrorParams& params,
                                                       const LinearizationPoint& point);
 
-/// `machine` with every body mass multiplied by `scale` (> 0).
-[[nodiscard]] Machine scale_masses(const Machine& machine, double scale);
-
 }  // namespace ccs
