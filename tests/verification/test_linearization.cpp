@@ -17,7 +17,9 @@ ReferencePath margin_path() {
 }
 }  // namespace
 
-TEST_CASE("with an exact controller model the linearized PKM error dynamics is the ideal frenet_error plant to 1e-9") {
+TEST_CASE(
+    "with an exact controller model the linearized PKM error dynamics is the ideal frenet_error "
+    "plant to 1e-9") {
   const Machine m = table_iv_machine();
   LinearizationOptions o;
   o.spindle_rpm = 200000.0;
@@ -36,7 +38,9 @@ TEST_CASE("with an exact controller model the linearized PKM error dynamics is t
   CHECK(lin.z_names == ideal.z_names);
 }
 
-TEST_CASE("a plant heavier than the controller's model shows up as an input-matrix perturbation of about the mass error") {
+TEST_CASE(
+    "a plant heavier than the controller's model shows up as an input-matrix perturbation of about "
+    "the mass error") {
   const Machine m = table_iv_machine();
   LinearizationOptions o;
   o.mass_scale = 1.1;  // plant 10 % heavier: eps_ddot = -(M^-1 M_hat) v ~ -v / 1.1

@@ -1,0 +1,360 @@
+// Sampled-data simulation of the full machine under the deployable control law (issue 4,
+// items 4 and 8). Paths: the paper's hemisphere (Eqs. 56-57) with the sigma centre raised by
+// 3 deg and the amplitude cut to 7 deg (sigma in [41, 55] deg, clear of the parallel singularity
+// at 35.25 deg).
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <numbers>
+
+#include "plant_models/errors.h"
+#include "verification/simulation.h"
+
+using namespace ccs;
+
+namespace {
+
+constexpr double kDeg = std::numbers::pi / 180.0;
+
+ReferencePath margin_path() {
+  HemispherePathParams p;
+  p.sigma_centre = std::numbers::pi / 4 + 3 * kDeg;
+  p.sigma_amplitude = 7 * kDeg;
+  return ReferencePath(p);
+}
+
+// The paper's Table V controller 3 (contour-weighted, stable at 10 kHz: K_d T <= 1.05).
+Matrix36d table_v_k3() {
+  return diagonal_pd_gain({0.3e6, 1.21e6, 1.21e6}, {4.5e3, 10.5e3, 10.5e3});
+}
+
+ControlLawConfig config_with(const Matrix36d& K) {
+  ControlLawConfig c;
+  c.linear = DiscreteController::static_gain(K);
+  return c;
+}
+
+SimulationOptions short_run(double rate_hz, double duration) {
+  SimulationOptions o;
+  o.servo_rate_hz = rate_hz;
+  o.duration = duration;
+  return o;
+}
+
+SimulationResult run(const Machine& plant, const Machine& model, const ControlLawConfig& cfg,
+                     const SimulationOptions& o) {
+  ControlLaw law(model, cfg);
+  return simulate(plant, law, margin_path(), o);
+}
+
+}  // namespace
+
+TEST_CASE("Perfect model, no disturbance, no spin: the true contour error stays at the floor") {
+  const Machine m;
+  SECTION("paper's Table II K1 at 50 kHz (its sampled loop needs > 25 kHz)") {
+    const SimulationResult r = run(m, m, ControlLawConfig{}, short_run(50000.0, 1.4));
+    REQUIRE(r.status == SimulationStatus::completed);
+    CHECK(r.loop_check.stable);
+    CHECK(r.ticks == 70000);
+    CHECK(r.max_contour_error_true <= 1e-9);
+    CHECK(r.max_contour_error_true > 0.0);
+    CHECK(r.max_lag_error <= 1e-9);
+    CHECK(r.saturated_ticks == 0);
+    CHECK(r.singularity.ok());
+    CHECK(r.singularity.min_sigma > m.singular_sigma_warn);
+  }
+  SECTION("Table V controller 3 at the default 10 kHz, estimate against truth") {
+    SimulationOptions o = short_run(10000.0, 2.0);
+    const SimulationResult r = run(m, m, config_with(table_v_k3()), o);
+    REQUIRE(r.status == SimulationStatus::completed);
+    CHECK(r.max_contour_error_true <= 1e-9);
+    // At errors of 1e-10 m the circular approximation equals the true contour error.
+    CHECK(std::abs(r.max_contour_error_estimated - r.max_contour_error_true) <=
+          1e-3 * r.max_contour_error_true);
+    CHECK(r.trace.t.size() == 20000);
+    CHECK(r.trace.t[1] == Approx(1e-4).epsilon(1e-12));
+    // Recorded reference and plant poses agree to the same floor.
+    double worst = 0.0;
+    for (std::size_t i = 0; i < r.trace.t.size(); ++i) {
+      worst = std::max(worst, (r.trace.x[i] - r.trace.x_ref[i]).head<3>().norm());
+    }
+    CHECK(worst <= 1e-8);
+  }
+}
+
+TEST_CASE("Table II K1 at 10 kHz: the sampled-loop check predicts the divergence the run shows") {
+  const Machine m;
+  const SampledLoopCheck c = sampled_loop_check(ControlLawConfig{}, 1e-4, false);
+  CHECK_FALSE(c.stable);
+  CHECK(c.spectral_radius_position > 3.9);  // K_d T = 5 on the contour axes: 1 - 5 -> ~ -4
+  CHECK(c.message.find("position") != std::string::npos);
+  CHECK(sampled_loop_check(ControlLawConfig{}, 1.0 / 30000.0, false).stable);
+  const SimulationResult r = run(m, m, ControlLawConfig{}, short_run(10000.0, 0.1));
+  CHECK(r.status == SimulationStatus::diverged);
+  CHECK(r.ticks < 100);
+  CHECK(r.message.find("divergence limit") != std::string::npos);
+}
+
+TEST_CASE("The sampled-loop check matches the diagonal PD stability bound K_d T < 2") {
+  const double T = 1e-4;
+  for (const double kdT : {1.9, 2.1}) {
+    ControlLawConfig c = config_with(
+        diagonal_pd_gain(Eigen::Vector3d::Constant(1e5), Eigen::Vector3d::Constant(kdT / T)));
+    const SampledLoopCheck s = sampled_loop_check(c, T, false);
+    CHECK(s.stable == (kdT < 2.0));
+  }
+  // A one-tick delay shrinks the margin: stable without, unstable with.
+  ControlLawConfig c = config_with(
+      diagonal_pd_gain(Eigen::Vector3d::Constant(1e6), Eigen::Vector3d::Constant(1.5e4)));
+  CHECK(sampled_loop_check(c, T, false).stable);
+  CHECK_FALSE(sampled_loop_check(c, T, true).stable);
+}
+
+TEST_CASE("Gyroscopic compensation on reduces the contour error against off at 200,000 rpm") {
+  const Machine m;
+  SimulationOptions o = short_run(10000.0, 1.5);
+  o.spindle.xi_dot0 = rpm_to_rad_per_s(200000.0);
+  ControlLawConfig on = config_with(table_v_k3());
+  ControlLawConfig off = on;
+  off.gyro_compensation = false;
+  const SimulationResult r_on = run(m, m, on, o);
+  const SimulationResult r_off = run(m, m, off, o);
+  REQUIRE(r_on.status == SimulationStatus::completed);
+  REQUIRE(r_off.status == SimulationStatus::completed);
+  CHECK(r_on.max_contour_error_true <= 1e-9);
+  CHECK(r_off.max_contour_error_true > 100.0 * r_on.max_contour_error_true);
+  CHECK(r_off.max_contour_error_true > 1e-8);
+  // The gyroscopic torque is there in both runs and is a small fraction of the Euler torque.
+  CHECK(r_on.peak_gyro_torque > 1e-4);
+  CHECK(r_on.gyro_to_control_torque_ratio > 0.0);
+  CHECK(r_on.gyro_to_control_torque_ratio < 0.2);
+}
+
+TEST_CASE("Contour/lag control beats axial control on contour error at equal gain norm") {
+  // Plant masses 10 % above the controller's model: the feedback linearization leaves a
+  // disturbance that each law rejects with its own gain distribution.
+  const Machine model;
+  const Machine plant = scaled_masses(model, 1.1);
+  const Matrix36d K = table_v_k3();
+  ControlLawConfig contour = config_with(K);
+  ControlLawConfig axial = contour;
+  axial.mode = ControlMode::axial;
+  // Equal Frobenius norms of K_p and of K_d, spread evenly over the axes.
+  axial.kp_axial.setConstant(K.leftCols<3>().norm() / std::sqrt(3.0));
+  axial.kd_axial.setConstant(K.rightCols<3>().norm() / std::sqrt(3.0));
+  REQUIRE(diagonal_pd_gain(axial.kp_axial, axial.kd_axial).leftCols<3>().norm() ==
+          Approx(K.leftCols<3>().norm()).epsilon(1e-12));
+  const SimulationOptions o = short_run(10000.0, 2.0);
+  const SimulationResult rc = run(plant, model, contour, o);
+  const SimulationResult ra = run(plant, model, axial, o);
+  REQUIRE(rc.status == SimulationStatus::completed);
+  REQUIRE(ra.status == SimulationStatus::completed);
+  CHECK(rc.max_contour_error_true < ra.max_contour_error_true);
+  CHECK(rc.rms_contour_error_true < ra.rms_contour_error_true);
+  // ... and pays for it in lag, as the paper's Table V / Fig. 11 discussion expects.
+  CHECK(rc.max_lag_error > ra.max_lag_error);
+}
+
+TEST_CASE("Halving the integration step changes the max contour error by less than 1 %") {
+  // A run with a real error (uncompensated gyroscopics at 200,000 rpm, 5 % mass mismatch).
+  const Machine model;
+  const Machine plant = scaled_masses(model, 1.05);
+  ControlLawConfig cfg = config_with(table_v_k3());
+  cfg.gyro_compensation = false;
+  SimulationOptions o = short_run(10000.0, 1.5);
+  o.spindle.xi_dot0 = rpm_to_rad_per_s(200000.0);
+  const SimulationResult r1 = run(plant, model, cfg, o);
+  o.substeps = 2;
+  const SimulationResult r2 = run(plant, model, cfg, o);
+  REQUIRE(r1.status == SimulationStatus::completed);
+  REQUIRE(r2.status == SimulationStatus::completed);
+  REQUIRE(r1.max_contour_error_true > 1e-7);
+  const double change =
+      std::abs(r2.max_contour_error_true - r1.max_contour_error_true) / r2.max_contour_error_true;
+  CHECK(change < 0.01);
+  CHECK(change < 1e-5);  // in fact far below: RK4's local error at T = 1e-4 s is ~1e-20 m
+}
+
+TEST_CASE("Actuator saturation is counted per joint and the applied forces are clipped") {
+  const Machine m;
+  SimulationOptions o = short_run(10000.0, 0.2);
+  const SimulationResult free_run = run(m, m, config_with(table_v_k3()), o);
+  REQUIRE(free_run.status == SimulationStatus::completed);
+  CHECK(free_run.saturated_ticks == 0);
+  // The sliders carry the weight (~14 N on d_1): limit them to 80 % of their peak.
+  o.actuator_limit.tail<3>() = 0.8 * free_run.peak_actuator.tail<3>();
+  o.divergence_limit = 1.0;
+  const SimulationResult r = run(m, m, config_with(table_v_k3()), o);
+  CHECK(r.saturated_ticks > 0);
+  CHECK(r.saturated_ticks_per_joint[3] > 0);
+  CHECK(r.saturated_ticks_per_joint[0] == 0);  // carriage torques are not limited
+  for (const Vector6d& tau : r.trace.tau_qa) {
+    for (int i = 3; i < 6; ++i) CHECK(std::abs(tau[i]) <= o.actuator_limit[i]);
+  }
+  CHECK(r.max_contour_error_true > 1e3 * free_run.max_contour_error_true);
+}
+
+TEST_CASE("A dynamic K* realization of a static gain gives the same closed loop as the gain") {
+  // Two identical controller states whose outputs cancel exactly: u = Dd y for any input, but
+  // the state path of the law (Ad, Bd, Cd products) is exercised with non-zero states.
+  const Matrix36d K = table_v_k3();
+  DiscreteController dyn;
+  dyn.Ad = Eigen::MatrixXd::Identity(2, 2) * 0.9;
+  dyn.Bd = Eigen::MatrixXd::Zero(2, 6);
+  dyn.Bd.row(0) << 1e3, 2e3, 3e3, 1.0, 2.0, 3.0;
+  dyn.Bd.row(1) = dyn.Bd.row(0);
+  dyn.Cd = Eigen::MatrixXd::Zero(3, 2);
+  dyn.Cd.col(0) << 0.5, -1.0, 2.0;
+  dyn.Cd.col(1) = -dyn.Cd.col(0);
+  dyn.Dd = K;
+  dyn.sample_time = 1e-4;
+  const Machine model;
+  const Machine plant = scaled_masses(model, 1.1);
+  ControlLawConfig c_dyn;
+  c_dyn.linear = dyn;
+  const SimulationOptions o = short_run(10000.0, 0.5);
+  ControlLaw law_dyn(model, c_dyn);
+  const SimulationResult rd = simulate(plant, law_dyn, margin_path(), o);
+  const SimulationResult rs = run(plant, model, config_with(K), o);
+  REQUIRE(rd.status == SimulationStatus::completed);
+  CHECK(law_dyn.controller_state().norm() > 0.0);
+  CHECK(rd.timing_mismatch_ticks == 0);
+  CHECK(rd.max_contour_error_true == rs.max_contour_error_true);
+  CHECK(rd.max_lag_error == rs.max_lag_error);
+  for (std::size_t i = 0; i < rs.trace.t.size(); i += 97) CHECK(rd.trace.x[i] == rs.trace.x[i]);
+}
+
+TEST_CASE("A one-tick computation delay: the predicted loop radius decides, the run agrees") {
+  const Machine m;
+  SimulationOptions o = short_run(10000.0, 0.5);
+  o.computation_delay = true;
+  SECTION("Table V controller 3 (K_d T = 1.05) loses stability with the delay") {
+    const SimulationResult r = run(m, m, config_with(table_v_k3()), o);
+    CHECK_FALSE(r.loop_check.stable);
+    CHECK(r.loop_check.message.find("one-tick delay") != std::string::npos);
+    CHECK(r.status == SimulationStatus::diverged);
+  }
+  SECTION("Table V controller 1 (K_d T = 0.9) keeps it; the delay is applied") {
+    const ControlLawConfig c = config_with(
+        diagonal_pd_gain(Eigen::Vector3d::Constant(1e6), Eigen::Vector3d::Constant(9e3)));
+    const SimulationResult r1 = run(m, m, c, o);
+    o.computation_delay = false;
+    const SimulationResult r0 = run(m, m, c, o);
+    REQUIRE(r1.status == SimulationStatus::completed);
+    CHECK(r1.loop_check.stable);
+    CHECK(r1.loop_check.spectral_radius_position > r0.loop_check.spectral_radius_position);
+    // The feedforward M x_ddot_ref(t_k) acts one tick late (an acceleration error ~ jerk T).
+    CHECK(r1.max_contour_error_true > 2.0 * r0.max_contour_error_true);
+    // The applied force at tick k is the command of tick k - 1 (tick 0 applies its own).
+    CHECK(r1.trace.tau_qa[1] == r1.trace.tau_qa[0]);
+    CHECK(r0.trace.tau_qa[1] != r0.trace.tau_qa[0]);
+  }
+}
+
+TEST_CASE("Encoder quantization and noise: deterministic for a seed, error above the floor") {
+  const Machine m;
+  SimulationOptions o = short_run(10000.0, 0.3);
+  o.sensors.encoder_resolution_theta = 2 * std::numbers::pi / (1 << 24);
+  o.sensors.encoder_resolution_d = 1e-8;
+  o.sensors.noise_position = 1e-9;
+  o.sensors.noise_velocity = 1e-7;
+  o.sensors.seed = 42;
+  const SimulationResult a = run(m, m, config_with(table_v_k3()), o);
+  const SimulationResult b = run(m, m, config_with(table_v_k3()), o);
+  o.sensors.seed = 43;
+  const SimulationResult c = run(m, m, config_with(table_v_k3()), o);
+  REQUIRE(a.status == SimulationStatus::completed);
+  CHECK(a.max_contour_error_true == b.max_contour_error_true);
+  CHECK(a.trace.x.back() == b.trace.x.back());
+  CHECK(a.max_contour_error_true != c.max_contour_error_true);
+  CHECK(a.max_contour_error_true > 1e-9);  // quantization is visible ...
+  CHECK(a.max_contour_error_true < 1e-6);  // ... and bounded
+  o.sensors = SensorModel{};
+  o.sensors.velocity = VelocityMeasurement::backward_difference;
+  const SimulationResult d = run(m, m, config_with(table_v_k3()), o);
+  CHECK(d.status == SimulationStatus::completed);
+}
+
+TEST_CASE("A spindle ramp drives the plant's gyroscopic torque with xi_dot(t)") {
+  const Machine m;
+  SimulationOptions o = short_run(10000.0, 0.5);
+  o.spindle.xi_ddot = rpm_to_rad_per_s(250000.0) / 0.5;  // 0 -> 250,000 rpm in 0.5 s
+  const SimulationResult r = run(m, m, config_with(table_v_k3()), o);
+  REQUIRE(r.status == SimulationStatus::completed);
+  CHECK(r.trace.spindle_speed.front() == 0.0);
+  CHECK(r.trace.spindle_speed.back() == Approx(rpm_to_rad_per_s(250000.0)).epsilon(1e-3));
+  // gamma row = I_zz xi_ddot (Eq. 26), constant during the ramp.
+  const double Izz = m.rotor_inertia_axial();
+  CHECK(r.trace.tau_gyro[100][2] == Approx(Izz * o.spindle.xi_ddot).epsilon(1e-12));
+  CHECK(r.max_contour_error_true <= 1e-9);  // compensated
+}
+
+TEST_CASE("A task-space disturbance moves the tool; its function form adds to the constant") {
+  const Machine m;
+  SimulationOptions o = short_run(10000.0, 0.3);
+  o.disturbance[2] = 1.0;  // 1 N along z
+  const SimulationResult a = run(m, m, config_with(table_v_k3()), o);
+  o.disturbance[2] = 0.5;
+  o.disturbance_fn = [](double) {
+    Vector6d d = Vector6d::Zero();
+    d[2] = 0.5;
+    return d;
+  };
+  const SimulationResult b = run(m, m, config_with(table_v_k3()), o);
+  REQUIRE(a.status == SimulationStatus::completed);
+  CHECK(a.max_contour_error_true > 1e-7);
+  CHECK(b.max_contour_error_true == Approx(a.max_contour_error_true).epsilon(1e-9));
+}
+
+TEST_CASE(
+    "The singularity scan flags the paper's path near sigma = 35.25 deg, not the raised one") {
+  const Machine m;
+  const SingularityScan paper =
+      scan_path_singularity(m, ReferencePath(HemispherePathParams{}), 1e-3, 4.0);
+  REQUIRE_FALSE(paper.ok());
+  CHECK(paper.min_sigma < 1e-3);
+  // sigma = 45 - 10 sin(...) deg reaches 35 deg at t = 1 s, 2.33 s, 3.67 s (period 4/3 s).
+  CHECK(paper.near_singular.size() == 3);
+  CHECK(paper.near_singular.front().t_begin < 1.0);
+  CHECK(paper.near_singular.front().t_end > 1.0);
+  const Vector6d pose = paper.near_singular.front().pose_at_min;
+  const double sigma = std::numbers::pi / 2 - pose[4];
+  CHECK(std::abs(sigma / kDeg - 35.25) < 0.5);
+  const SingularityScan raised = scan_path_singularity(m, margin_path(), 1e-3, 4.0);
+  CHECK(raised.ok());
+  CHECK(raised.min_sigma > m.singular_sigma_warn);
+  CHECK(raised.t.size() == 4001);
+}
+
+TEST_CASE("Bad simulation settings are InputErrors that name the setting") {
+  const Machine m;
+  ControlLaw law(m, config_with(table_v_k3()));
+  const ReferencePath path = margin_path();
+  auto message = [&](SimulationOptions o) {
+    try {
+      (void)simulate(m, law, path, o);
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  SimulationOptions o;
+  o.servo_rate_hz = 0.0;
+  CHECK(message(o).find("servo_rate_hz") != std::string::npos);
+  o = {};
+  o.substeps = 0;
+  CHECK(message(o).find("substeps") != std::string::npos);
+  o = {};
+  o.actuator_limit[4] = -1.0;
+  CHECK(message(o).find("actuator_limit[4]") != std::string::npos);
+  o = {};
+  o.sensors.noise_angle = -1e-9;
+  CHECK(message(o).find("noise_angle") != std::string::npos);
+  o = {};
+  o.record_every = 0;
+  CHECK(message(o).find("record_every") != std::string::npos);
+  o = {};
+  o.duration = 1e-6;
+  CHECK(message(o).find("shorter than one servo tick") != std::string::npos);
+  CHECK_THROWS_AS(scaled_masses(m, 0.0), InputError);
+}
