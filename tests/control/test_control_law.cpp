@@ -1,0 +1,279 @@
+// The deployable control law (control/control_law.h): Eq. 39 feedback linearization, Eqs. 41-43
+// contour/lag correction with the frame-rate terms, Euler-angle PD, axial PD, the discrete K*
+// state and the gains.h array constructor.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <limits>
+#include <numbers>
+
+#include "control/control_law.h"
+#include "plant_models/errors.h"
+#include "trajectories/frenet.h"
+
+using namespace ccs;
+
+namespace {
+
+constexpr double kDeg = std::numbers::pi / 180.0;
+
+ReferencePath margin_path() {
+  HemispherePathParams p;
+  p.sigma_centre = std::numbers::pi / 4 + 3 * kDeg;
+  p.sigma_amplitude = 7 * kDeg;
+  return ReferencePath(p);
+}
+
+// A measured state near the reference sample at t: position error ~1e-6 m, velocity error
+// ~1e-4 m/s, Euler error ~1e-5 rad.
+struct Probe {
+  PathSample ref;
+  Vector6d x, xd;
+};
+
+Probe probe(double t) {
+  Probe p;
+  p.ref = margin_path().sample(t);
+  p.x = p.ref.pose();
+  p.xd = p.ref.pose_dot();
+  p.x.head<3>() += Eigen::Vector3d(1.2e-6, -0.7e-6, 0.9e-6);
+  p.x.tail<3>() += Eigen::Vector3d(2e-5, -1e-5, 3e-5);
+  p.xd.head<3>() += Eigen::Vector3d(-1e-4, 2e-4, 0.5e-4);
+  p.xd.tail<3>() += Eigen::Vector3d(1e-3, -2e-3, 0.5e-3);
+  return p;
+}
+
+double rel(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
+  return (a - b).norm() / std::max(b.norm(), 1e-300);
+}
+
+}  // namespace
+
+TEST_CASE("Table II K1 and diagonal gains are laid out as K = [K_p K_d]") {
+  const Matrix36d K = table_ii_k1();
+  CHECK(K(0, 0) == 2e6);
+  CHECK(K(1, 1) == 10e6);
+  CHECK(K(2, 2) == 10e6);
+  CHECK(K(0, 3) == 1e4);
+  CHECK(K(1, 4) == 5e4);
+  CHECK(K(2, 5) == 5e4);
+  CHECK(K.cwiseAbs().sum() == 2e6 + 20e6 + 1e4 + 10e4);
+}
+
+TEST_CASE("Eq. 43 with the frame-rate terms makes the Frenet error obey eps_ddot = -v exactly") {
+  const Machine m;
+  ControlLawConfig cfg;
+  cfg.estimate = ContourEstimate::frame_projection;  // eps = F^T e: Eqs. 41-43 exact
+  ControlLaw law(m, cfg);
+  for (const double t : {0.1, 0.37, 0.9, 1.25}) {
+    const Probe p = probe(t);
+    const ControlOutput& o = law.update(p.ref, p.x, p.xd, {}, 1e-4);
+    REQUIRE(o.status == ControlStatus::ok);
+    const FrenetFrame f = frenet_frame(p.ref);
+    const Eigen::Vector3d e = p.ref.p - p.x.head<3>();
+    const Eigen::Vector3d ed = p.ref.v - p.xd.head<3>();
+    CHECK(rel(o.eps, f.F.transpose() * e) < 1e-14);
+    CHECK(rel(o.eps_dot, f.F.transpose() * ed + f.F_dot.transpose() * e) < 1e-14);
+    Vector6d y;
+    y << o.eps, o.eps_dot;
+    CHECK(rel(o.v, table_ii_k1() * y) < 1e-14);
+    // Feedback linearization gives e_ddot = -u_x (Eq. 40); then Eq. 41's second line:
+    const Eigen::Vector3d edd = -o.u_x.head<3>();
+    const Eigen::Vector3d eps_ddot =
+        f.F.transpose() * edd + 2.0 * f.F_dot.transpose() * ed + f.F_ddot.transpose() * e;
+    CHECK(rel(eps_ddot, -o.v) < 1e-12);
+  }
+}
+
+TEST_CASE("Feedback linearization: with the plant equal to the model, x_ddot = x_ddot_ref + u_x") {
+  const Machine m;
+  ControlLaw law(m, ControlLawConfig{});
+  const SpindleState spin{2.0e4, 50.0};
+  for (const double t : {0.05, 0.6, 1.1}) {
+    const Probe p = probe(t);
+    const ControlOutput& o = law.update(p.ref, p.x, p.xd, spin, 1e-4);
+    REQUIRE(o.status == ControlStatus::ok);
+    PkmData d;
+    evaluate(m, p.x, p.xd, spin, d);
+    // tau_qa = J^T tau_x (the model's convention J^-T tau_qa = tau_x).
+    CHECK(rel(o.tau_qa, d.kin.J.transpose() * o.tau_x) < 1e-10);
+    const Vector6d xdd = forward_dynamics(d, o.tau_qa, Vector6d::Zero());
+    CHECK(rel(xdd, o.x_ddot_cmd) < 1e-9);
+    CHECK(rel(o.x_ddot_cmd.head<3>(), p.ref.a + o.u_x.head<3>()) < 1e-15);
+    CHECK(o.tau_gyro[3] != 0.0);
+    CHECK(o.sigma_min == Approx(d.kin.sigma_min).epsilon(1e-15));
+  }
+}
+
+TEST_CASE("Gyroscopic compensation adds exactly the model's tau_gyro to tau_x") {
+  const Machine m;
+  ControlLawConfig on_cfg;
+  ControlLawConfig off_cfg;
+  off_cfg.gyro_compensation = false;
+  ControlLaw on(m, on_cfg), off(m, off_cfg);
+  const Probe p = probe(0.4);
+  const SpindleState spin{200000.0 * 2.0 * std::numbers::pi / 60.0, 0.0};
+  const Vector6d a = on.update(p.ref, p.x, p.xd, spin, 1e-4).tau_x;
+  const ControlOutput& o = off.update(p.ref, p.x, p.xd, spin, 1e-4);
+  CHECK(rel(a - o.tau_x, o.tau_gyro) < 1e-9);
+  CHECK(o.tau_gyro.head<3>().isZero());
+  CHECK(o.tau_gyro.tail<3>().norm() > 1e-4);
+}
+
+TEST_CASE("Orientation PD and axial PD act on the plain errors with their own gains") {
+  const Machine m;
+  ControlLawConfig cfg;
+  cfg.mode = ControlMode::axial;
+  cfg.kp_axial = Eigen::Vector3d(1e6, 2e6, 3e6);
+  cfg.kd_axial = Eigen::Vector3d(1e3, 2e3, 3e3);
+  cfg.kp_orientation = Eigen::Vector3d(4e5, 5e5, 6e5);
+  cfg.kd_orientation = Eigen::Vector3d(1e3, 1.5e3, 2e3);
+  ControlLaw law(m, cfg);
+  const Probe p = probe(0.8);
+  const ControlOutput& o = law.update(p.ref, p.x, p.xd, {}, 1e-4);
+  const Eigen::Vector3d e = p.ref.p - p.x.head<3>(), ed = p.ref.v - p.xd.head<3>();
+  const Eigen::Vector3d eo = p.ref.euler - p.x.tail<3>(), eod = p.ref.euler_dot - p.xd.tail<3>();
+  CHECK(rel(o.u_x.head<3>(), cfg.kp_axial.cwiseProduct(e) + cfg.kd_axial.cwiseProduct(ed)) < 1e-15);
+  CHECK(rel(o.u_x.tail<3>(),
+            cfg.kp_orientation.cwiseProduct(eo) + cfg.kd_orientation.cwiseProduct(eod)) < 1e-15);
+  CHECK(o.v.isZero());
+  // The Frenet error is still estimated for comparison.
+  CHECK(o.contour_estimate > 0.0);
+  CHECK(o.lag_estimate > 0.0);
+}
+
+TEST_CASE("Circular and frame-projection estimates differ only at second order in the error") {
+  const Machine m;
+  ControlLawConfig a;
+  ControlLawConfig b;
+  b.estimate = ContourEstimate::frame_projection;
+  ControlLaw la(m, a), lb(m, b);
+  const Probe p = probe(0.3);
+  const Eigen::Vector3d ea = la.update(p.ref, p.x, p.xd, {}, 1e-4).eps;
+  const Eigen::Vector3d eb = lb.update(p.ref, p.x, p.xd, {}, 1e-4).eps;
+  const double err = (p.ref.p - p.x.head<3>()).norm();
+  const double rho = la.last().rho;
+  CHECK((ea - eb).norm() > 0.0);
+  CHECK((ea - eb).norm() < 4.0 * err * err / rho);
+}
+
+TEST_CASE("A failed tick outputs zero force, reports why and never throws") {
+  const Machine m;
+  ControlLaw law(m, ControlLawConfig{});
+  const Probe p = probe(0.2);
+  Vector6d bad = p.x;
+  bad[1] = std::numeric_limits<double>::quiet_NaN();
+  CHECK(law.update(p.ref, bad, p.xd, {}, 1e-4).status == ControlStatus::invalid_measurement);
+  CHECK(law.last().tau_qa.isZero());
+  bad = p.x;
+  bad[4] = 0.0;  // beta = 0: Euler angles singular
+  CHECK(law.update(p.ref, bad, p.xd, {}, 1e-4).status == ControlStatus::outside_workspace);
+  CHECK(law.last().tau_qa.isZero());
+  CHECK(law.update(p.ref, p.x, p.xd, {}, 1e-4).status == ControlStatus::ok);
+}
+
+TEST_CASE("The paper's path near sigma = 35.25 deg is reported near_singular by the law") {
+  const Machine m;
+  ControlLaw law(m, ControlLawConfig{});
+  const PathSample s = ReferencePath(HemispherePathParams{}).sample(1.0);  // sigma = 35 deg
+  const ControlOutput& o = law.update(s, s.pose(), s.pose_dot(), {}, 1e-4);
+  CHECK(o.status == ControlStatus::near_singular);
+  CHECK(o.sigma_min < m.singular_sigma_warn);
+  ControlLawConfig fast;
+  fast.conditioning_check = false;
+  ControlLaw law2(m, fast);
+  const ControlOutput& o2 = law2.update(s, s.pose(), s.pose_dot(), {}, 1e-4);
+  CHECK(o2.status == ControlStatus::ok);  // not checked, but the forces agree
+  CHECK(std::isnan(o2.sigma_min));
+  CHECK(rel(o2.tau_qa, o.tau_qa) == 0.0);
+}
+
+TEST_CASE("The gains.h array constructor gives the same controller as the Eigen one") {
+  const Machine m;
+  // A dynamic K* with 2 states (row-major arrays as gains.h writes them).
+  const double Ad[] = {0.9, 0.05, -0.02, 0.8};
+  const double Bd[] = {1e3,  2e3, 3e3, 1.0, 2.0,  3.0,  //
+                       -5e2, 1e3, 0.0, 0.5, -1.0, 0.0};
+  const double Cd[] = {0.5, 0.1, -1.0, 0.2, 2.0, -0.3};
+  double Dd[18];
+  const Matrix36d K = table_ii_k1();
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 6; ++j) Dd[i * 6 + j] = K(i, j);
+  DiscreteController dc;
+  dc.Ad.resize(2, 2);
+  dc.Ad << 0.9, 0.05, -0.02, 0.8;
+  dc.Bd.resize(2, 6);
+  dc.Bd << 1e3, 2e3, 3e3, 1.0, 2.0, 3.0, -5e2, 1e3, 0.0, 0.5, -1.0, 0.0;
+  dc.Cd.resize(3, 2);
+  dc.Cd << 0.5, 0.1, -1.0, 0.2, 2.0, -0.3;
+  dc.Dd = K;
+  dc.sample_time = 1e-4;
+  ControlLawConfig cfg;
+  cfg.linear = dc;
+  ControlLaw a(m, cfg);
+  ControlLaw b(m, ControlLawConfig{}, 2, 3, 6, Ad, Bd, Cd, Dd, 1e-4);
+  REQUIRE(b.config().linear.Ad == dc.Ad);
+  REQUIRE(b.config().linear.Cd == dc.Cd);
+  for (int k = 0; k < 20; ++k) {
+    const Probe p = probe(0.1 + 1e-4 * k);
+    const Vector6d ta = a.update(p.ref, p.x, p.xd, {}, 1e-4).tau_qa;
+    const Vector6d tb = b.update(p.ref, p.x, p.xd, {}, 1e-4).tau_qa;
+    CHECK(ta == tb);
+  }
+  CHECK(a.controller_state() == b.controller_state());
+  CHECK(a.controller_state().norm() > 0.0);
+  // Static K* (NX = 0): the state arrays may be null.
+  ControlLaw c(m, ControlLawConfig{}, 0, 3, 6, nullptr, nullptr, nullptr, Dd, 1e-4);
+  ControlLaw d(m, ControlLawConfig{});
+  const Probe p = probe(0.5);
+  CHECK(c.update(p.ref, p.x, p.xd, {}, 1e-4).tau_qa == d.update(p.ref, p.x, p.xd, {}, 1e-4).tau_qa);
+  // dt different from the design's sample time is flagged (not silently accepted).
+  CHECK(a.update(p.ref, p.x, p.xd, {}, 2e-4).timing_mismatch);
+  CHECK_FALSE(c.update(p.ref, p.x, p.xd, {}, 2e-4).timing_mismatch);
+}
+
+TEST_CASE("reset() zeroes the controller state so a second run repeats the first") {
+  const Machine m;
+  const double Ad[] = {0.5};
+  const double Bd[] = {1e3, 0, 0, 1, 0, 0};
+  const double Cd[] = {1.0, 0.0, 0.0};
+  double Dd[18] = {};
+  ControlLaw law(m, ControlLawConfig{}, 1, 3, 6, Ad, Bd, Cd, Dd, 1e-4);
+  const Probe p = probe(0.5);
+  const Vector6d first = law.update(p.ref, p.x, p.xd, {}, 1e-4).tau_qa;
+  const Vector6d second = law.update(p.ref, p.x, p.xd, {}, 1e-4).tau_qa;
+  CHECK(first != second);  // the state moved
+  law.reset();
+  CHECK(law.update(p.ref, p.x, p.xd, {}, 1e-4).tau_qa == first);
+}
+
+TEST_CASE("Bad gains and controller shapes are InputErrors with the expected shape") {
+  const Machine m;
+  auto message = [&](const ControlLawConfig& c) {
+    try {
+      ControlLaw law(m, c);
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  ControlLawConfig c;
+  c.linear.Dd = Eigen::MatrixXd::Zero(3, 5);
+  CHECK(message(c).find("expected (3, 6) but found (3, 5)") != std::string::npos);
+  c = {};
+  c.kd_orientation[1] = -1.0;
+  CHECK(message(c).find("kd_orientation[1]") != std::string::npos);
+  c = {};
+  c.linear.Ad = Eigen::MatrixXd::Identity(2, 2);
+  c.linear.Bd = Eigen::MatrixXd::Zero(2, 6);
+  c.linear.Cd = Eigen::MatrixXd::Zero(3, 2);
+  CHECK(message(c).find("sample time") != std::string::npos);
+  const double D[18] = {};
+  CHECK_THROWS_WITH(ControlLaw(m, ControlLawConfig{}, 0, 2, 6, nullptr, nullptr, nullptr, D, 1e-4),
+                    Catch::Contains("expected NU = 3, NY = 6"));
+  CHECK_THROWS_WITH(ControlLaw(m, ControlLawConfig{}, 2, 3, 6, nullptr, nullptr, nullptr, D, 1e-4),
+                    Catch::Contains("null"));
+  Machine bad;
+  bad.m_link = -1.0;
+  CHECK_THROWS_AS(ControlLaw(bad, ControlLawConfig{}), InputError);
+}

@@ -1,0 +1,81 @@
+// No heap allocation per control cycle: a counting replacement of the global operator new for
+// this test executable (test_control), read around ControlLaw::update().
+#include <catch2/catch.hpp>
+
+#include <atomic>
+#include <cstdlib>
+#include <new>
+#include <numbers>
+
+#include "control/control_law.h"
+
+namespace {
+std::atomic<long> g_allocations{0};
+}  // namespace
+
+void* operator new(std::size_t n) {
+  ++g_allocations;
+  if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t n) { return ::operator new(n); }
+void* operator new(std::size_t n, std::align_val_t a) {
+  ++g_allocations;
+  const std::size_t al = static_cast<std::size_t>(a);
+  if (void* p = std::aligned_alloc(al, (n + al - 1) / al * al)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t n, std::align_val_t a) { return ::operator new(n, a); }
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+
+using namespace ccs;
+
+TEST_CASE("ControlLaw::update allocates nothing, with a dynamic K* and in every mode") {
+  HemispherePathParams hp;
+  hp.sigma_centre = std::numbers::pi / 4 + 3 * std::numbers::pi / 180;
+  hp.sigma_amplitude = 7 * std::numbers::pi / 180;
+  const ReferencePath path(hp);
+  const Machine m;
+  // A 4-state controller, large enough for Eigen to use its general matrix-vector kernels.
+  DiscreteController dc;
+  dc.Ad = 0.5 * Eigen::MatrixXd::Identity(4, 4);
+  dc.Bd = Eigen::MatrixXd::Constant(4, 6, 1.0);
+  dc.Cd = Eigen::MatrixXd::Constant(3, 4, 0.1);
+  dc.Dd = table_ii_k1();
+  dc.sample_time = 1e-4;
+  for (const ControlMode mode : {ControlMode::contour_lag, ControlMode::axial}) {
+    for (const bool check : {true, false}) {
+      for (const ContourEstimate est :
+           {ContourEstimate::circular, ContourEstimate::frame_projection}) {
+        ControlLawConfig cfg;
+        cfg.linear = dc;
+        cfg.mode = mode;
+        cfg.conditioning_check = check;
+        cfg.estimate = est;
+        ControlLaw law(m, cfg);
+        const SpindleState spin{2e4, 0.0};
+        double sum = 0.0;
+        const long before = g_allocations.load();
+        for (int k = 0; k < 1000; ++k) {
+          const PathSample s = path.sample(1e-4 * k);
+          Vector6d x = s.pose();
+          x[0] += 1e-6;
+          sum += law.update(s, x, s.pose_dot(), spin, 1e-4).tau_qa.sum();
+        }
+        // A failed tick (outside the workspace) does not allocate either.
+        Vector6d bad = path.sample(0.0).pose();
+        bad[4] = 0.0;
+        sum += law.update(path.sample(0.0), bad, Vector6d::Zero(), spin, 1e-4).tau_qa.sum();
+        CHECK(g_allocations.load() - before == 0);
+        CHECK(std::isfinite(sum));
+      }
+    }
+  }
+}

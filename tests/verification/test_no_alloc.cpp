@@ -1,0 +1,69 @@
+// No heap allocation inside the simulation's tick loop: with a counting global operator new
+// (this test executable only), a run allocates the same number of blocks whatever its length
+// (all buffers are allocated before the loop).
+#include <catch2/catch.hpp>
+
+#include <atomic>
+#include <cstdlib>
+#include <new>
+#include <numbers>
+
+#include "verification/simulation.h"
+
+namespace {
+std::atomic<long> g_allocations{0};
+}  // namespace
+
+void* operator new(std::size_t n) {
+  ++g_allocations;
+  if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t n) { return ::operator new(n); }
+void* operator new(std::size_t n, std::align_val_t a) {
+  ++g_allocations;
+  const std::size_t al = static_cast<std::size_t>(a);
+  if (void* p = std::aligned_alloc(al, (n + al - 1) / al * al)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t n, std::align_val_t a) { return ::operator new(n, a); }
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+
+using namespace ccs;
+
+TEST_CASE("simulate allocates only before its tick loop (count independent of the run length)") {
+  HemispherePathParams hp;
+  hp.sigma_centre = std::numbers::pi / 4 + 3 * std::numbers::pi / 180;
+  hp.sigma_amplitude = 7 * std::numbers::pi / 180;
+  const ReferencePath path(hp);
+  const Machine m;
+  ControlLawConfig cfg;
+  cfg.linear = DiscreteController::static_gain(
+      diagonal_pd_gain({0.3e6, 1.21e6, 1.21e6}, {4.5e3, 10.5e3, 10.5e3}));
+  ControlLaw law(m, cfg);
+  auto count = [&](double duration) {
+    SimulationOptions o;
+    o.duration = duration;
+    o.sensors.noise_position = 1e-10;
+    o.sensors.encoder_resolution_d = 1e-9;
+    o.spindle.xi_dot0 = 1e4;
+    o.computation_delay = true;
+    const long before = g_allocations.load();
+    const SimulationResult r = simulate(scaled_masses(m, 1.05), law, path, o);
+    const long n = g_allocations.load() - before;
+    CHECK(r.status == SimulationStatus::completed);
+    CHECK(r.ticks == static_cast<std::size_t>(std::llround(duration * 1e4)));
+    return n;
+  };
+  const long short_run = count(0.05);
+  const long long_run = count(0.4);
+  CHECK(short_run == long_run);
+  CHECK(short_run < 64);  // the result's vectors and the singularity scan, nothing per tick
+}
