@@ -17,6 +17,11 @@
 #include "reports/reports.h"
 #include "specs/spec_file.h"
 #include "synthesis/design.h"
+#include "synthesis/verify.h"
+
+#include <unistd.h>
+#include <chrono>
+#include <optional>
 
 extern const char* const kEmbeddedDefaultSpec;  // examples/mmt_3pprs.toml, embedded at build time
 
@@ -36,7 +41,8 @@ int main(int argc, char** argv) {
       "(or any) convex closed-loop specs, solves the LP for the convex weights lambda, recovers\n"
       "K* through the R parameterization, checks it exactly and writes report.md, design.json,\n"
       "gains.json and gains.h.\n\n"
-      "Exit codes: 0 K* meets every spec; 1 no design meets them (report still written);\n"
+      "Exit codes: 0 K* meets every spec (and passes the [verification], if any); 1 no design\n"
+      "meets them or the nonlinear verification fails (report still written);\n"
       "2 bad input (nothing written); 3 numerical failure (nothing written).",
       "synthesize"};
   std::string spec_path;
@@ -68,6 +74,18 @@ int main(int argc, char** argv) {
       return 0;
     }
     const ccs::DesignResult result = ccs::run_design(spec);
+    std::optional<ccs::VerificationReport> verification;
+    if (spec.verification && !no_verify) {
+      // Progress on stderr only when a person watches it (a terminal).
+      const bool show = !quiet && ::isatty(2);
+      const auto t0 = std::chrono::steady_clock::now();
+      verification = ccs::verify_design(spec, result, [&](double f, const std::string& what) {
+        if (!show) return;
+        const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        std::fprintf(stderr, "\rverification: %3.0f %% %-40s (%.1f s)", 100.0 * f, what.c_str(), s);
+        if (f >= 1.0) std::fprintf(stderr, "\n");
+      });
+    }
     ccs::OutputOptions options;
     options.directory = !out_dir.empty()                  ? out_dir
                         : !spec.output_directory.empty() ? spec.output_directory
@@ -77,12 +95,15 @@ int main(int argc, char** argv) {
     std::string cmd = "synthesize";
     for (int i = 1; i < argc; ++i) cmd += std::string(" ") + argv[i];
     options.command_line = cmd;
-    const ccs::WrittenOutputs written = ccs::write_design_outputs(spec, result, options);
+    const ccs::WrittenOutputs written =
+        ccs::write_design_outputs(spec, result, options, verification ? &*verification : nullptr);
     if (!quiet) {
       std::printf("%s\n", result.verdict.c_str());
+      if (verification) std::printf("verification: %s\n", verification->message.c_str());
       std::printf("report: %s/report.md\n", written.directory.c_str());
     }
-    return result.meets_all ? kExitMeets : kExitUnmet;
+    const bool verified = !verification || verification->passed;
+    return result.meets_all && verified ? kExitMeets : kExitUnmet;
   } catch (const ccs::InputError& e) {
     std::fprintf(stderr, "synthesize: error: %s\n", e.what());
     return kExitBadInput;

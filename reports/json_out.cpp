@@ -257,6 +257,7 @@ json combined_json(const SpecFile& spec, const DesignResult& r) {
   j["exact"] = per_spec_numbers(spec, c.exact);
   j["meets"] = per_spec_bools(spec, c.meets);
   j["meets_all"] = c.meets_all;
+  j["sampled_spectral_radius"] = number(c.sampled_spectral_radius);
   json k = json::object();
   k["order"] = c.K_star.n_states();
   k["static"] = c.is_static;
@@ -277,6 +278,102 @@ json combined_json(const SpecFile& spec, const DesignResult& r) {
   return j;
 }
 
+json run_json(const SimulationResult& r) {
+  json j = json::object();
+  j["status"] = to_string(r.status);
+  j["message"] = r.message;
+  j["max_contour_error_true"] = number(r.max_contour_error_true);
+  j["t_max_contour_error_true"] = number(r.t_max_contour_error_true);
+  j["rms_contour_error_true"] = number(r.rms_contour_error_true);
+  j["max_contour_error_estimated"] = number(r.max_contour_error_estimated);
+  j["max_lag_error"] = number(r.max_lag_error);
+  j["peak_task_force"] = number(r.peak_task_force);
+  j["peak_task_torque"] = number(r.peak_task_torque);
+  json pa = json::array();
+  for (int i = 0; i < 6; ++i) pa.push_back(number(r.peak_actuator(i)));
+  j["peak_actuator"] = std::move(pa);
+  j["saturated_ticks"] = r.saturated_ticks;
+  j["gyro_to_control_torque_ratio"] = number(r.gyro_to_control_torque_ratio);
+  j["peak_gyro_torque"] = number(r.peak_gyro_torque);
+  j["near_singular_ticks"] = r.near_singular_ticks;
+  j["servo_rate_hz"] = number(r.servo_rate_hz);
+  j["duration_s"] = number(r.duration_s);
+  j["substeps"] = r.substeps;
+  j["ticks"] = r.ticks;
+  return j;
+}
+
+json named_runs_json(const std::vector<NamedRun>& runs) {
+  json a = json::array();
+  for (const auto& n : runs) {
+    json j = run_json(n.result);
+    j["name"] = n.name;
+    a.push_back(std::move(j));
+  }
+  return a;
+}
+
+json verification_json(const VerificationReport& v) {
+  json j = json::object();
+  j["status"] = to_string(v.status);
+  j["passed"] = v.passed;
+  j["message"] = v.message;
+  j["warnings"] = names(v.warnings);
+  j["conditions"] = v.conditions;
+  j["path"] = json::object({{"kind", v.path_kind},
+                            {"duration_s", number(v.path_duration_s)},
+                            {"min_speed", number(v.speed.min.value)},
+                            {"max_speed", number(v.speed.max.value)},
+                            {"min_radius_of_curvature", number(v.min_radius.value)},
+                            {"min_singularity_margin", number(v.singularity.min_sigma)},
+                            {"t_min_singularity_margin", number(v.singularity.t_at_min)},
+                            {"singularity_warn_threshold", number(v.singularity.warn_threshold)},
+                            {"near_singular_intervals", v.singularity.near_singular.size()}});
+  if (v.status == VerificationStatus::kRefusedSingular) return j;
+  // The K* run's figures, flat as the issue lists them, then the rest.
+  const json k = run_json(v.kstar);
+  for (auto it = k.begin(); it != k.end(); ++it) j[it.key()] = it.value();
+  j["step_halving"] = json::object({{"relative_change_of_max_contour_error", number(v.step_halving_change)},
+                                    {"max_contour_error_true", number(v.step_halving_max_error)}});
+  json lim = json::array();
+  for (const auto& l : v.limits)
+    lim.push_back(json::object({{"name", l.name}, {"value", number(l.value)}, {"limit", number(l.limit)}, {"ok", l.ok}}));
+  j["limits"] = std::move(lim);
+  j["samples"] = named_runs_json(v.samples);
+  json st = json::object();
+  st["disturbance"] = v.study_disturbance;
+  st["gyro_uncompensated"] = run_json(v.gyro_uncompensated);
+  json sweep = json::array();
+  for (std::size_t i = 0; i < v.sweep_rpm.size(); ++i)
+    sweep.push_back(json::object({{"rpm", number(v.sweep_rpm[i])},
+                                  {"max_contour_error_true", number(v.sweep_max_contour[i])},
+                                  {"max_lag_error", number(v.sweep_max_lag[i])}}));
+  st["spindle_sweep"] = std::move(sweep);
+  st["contour_vs_axial"] = named_runs_json(v.contour_vs_axial);
+  st["contour_vs_axial_kp_norm"] = number(v.contour_vs_axial_kp_norm);
+  st["contour_vs_axial_kd_norm"] = number(v.contour_vs_axial_kd_norm);
+  st["table_v"] = named_runs_json(v.table_v);
+  j["studies"] = std::move(st);
+  return j;
+}
+
+json linearization_json(const LinearizationReport& l) {
+  json j = json::object();
+  j["mass_scale"] = number(l.mass_scale);
+  j["max_input_perturbation"] = number(l.max_input_perturbation);
+  j["max_deviation"] = number(l.max_deviation);
+  j["delta_D"] = l.delta_D >= 0.0 ? number(l.delta_D) : json(nullptr);
+  json pts = json::array();
+  for (const auto& p : l.points) {
+    json B = json::array();
+    for (int r = 0; r < 3; ++r) B.push_back(json::array({number(p.B_u(r, 0)), number(p.B_u(r, 1)), number(p.B_u(r, 2))}));
+    pts.push_back(json::object({{"t", number(p.t)}, {"deviation", number(p.deviation)},
+                                {"input_perturbation", number(p.input_perturbation)}, {"B_u", std::move(B)}}));
+  }
+  j["points"] = std::move(pts);
+  return j;
+}
+
 std::string io_unit(const SpecFile& spec, const std::string& name) {
   return channel_unit(spec.plant, name);
 }
@@ -284,7 +381,7 @@ std::string io_unit(const SpecFile& spec, const std::string& name) {
 }  // namespace
 
 std::string design_json(const SpecFile& spec, const DesignResult& result,
-                        const std::string& tool_version) {
+                        const std::string& tool_version, const VerificationReport* verification) {
   json j = json::object();
   j["spec_file"] = spec.path;
   j["spec_sha256"] = sha256_hex(spec.text);
@@ -298,6 +395,8 @@ std::string design_json(const SpecFile& spec, const DesignResult& result,
   j["meets_all"] = result.meets_all;
   j["verdict"] = result.verdict;
   j["notes"] = names(result.notes);
+  if (result.linearization) j["linearization"] = linearization_json(*result.linearization);
+  if (verification) j["verification"] = verification_json(*verification);
   j["tool_version"] = tool_version;
   return dump(j);
 }

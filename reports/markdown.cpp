@@ -10,6 +10,7 @@
 #include <set>
 
 #include "reports/figures.h"
+#include "reports/verification_out.h"
 #include "reports/paper_table3.h"
 #include "reports/report_util.h"
 #include "reports/reports.h"
@@ -289,7 +290,8 @@ std::string fence_for(const std::string& text) {
 
 std::string report_markdown(const SpecFile& spec, const DesignResult& r,
                             const OutputOptions& options,
-                            const std::vector<std::string>& figure_files) {
+                            const std::vector<std::string>& figure_files,
+                            const VerificationReport* verification) {
   const GeneralizedPlant& P = spec.plant;
   const bool lp_ok = has_lp(r);
   const bool kstar = has_kstar(r);
@@ -514,7 +516,11 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
   }
 
   // ---- verdict
+  if (verification) s += verification_section(spec, *verification, figure_files);
   s += "## Verdict\n\n" + r.verdict + "\n\n";
+  if (verification)
+    s += fmt::format("Nonlinear verification: {}{}\n\n", verification->message,
+                     verification->passed ? "" : " The exit code is 1.");
   if (kstar) {
     std::vector<std::string> met, failed;
     for (std::size_t k = 0; k < spec.specs.size(); ++k)
@@ -541,9 +547,9 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
   if (!figure_files.empty()) {
     s += "## Figures\n\n";
     for (const auto& f : figure_files) {
-      std::string alt = f == "step_response.svg" ? "Step responses of the samples and K*"
-                        : f == "spec_values.svg" ? "Spec values normalized by their thresholds"
-                                                 : f;
+      if (f != "step_response.svg" && f != "spec_values.svg") continue;  // verification's are above
+      const std::string alt = f == "step_response.svg" ? "Step responses of the samples and K*"
+                                                       : "Spec values normalized by their thresholds";
       s += fmt::format("![{}]({})\n\n", alt, f);
     }
   }

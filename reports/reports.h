@@ -13,6 +13,7 @@
 
 #include "specs/spec_file.h"
 #include "synthesis/design.h"
+#include "synthesis/verify.h"
 
 namespace ccs {
 
@@ -38,13 +39,15 @@ struct WrittenOutputs {
 /// @throws InputError if the folder cannot be created or written (naming the path and errno).
 /// @throws NumericalError if K* holds non-finite numbers or a figure cannot be drawn.
 [[nodiscard]] WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& result,
-                                                  const OutputOptions& options);
+                                                  const OutputOptions& options,
+                                                  const VerificationReport* verification = nullptr);
 
 /// design.json: spec_file, plant, specs, samples, lp, combined, meets_all, verdict, notes,
 /// tool_version (see the file's keys for units). Deterministic, pretty-printed, ends in "\n".
 /// lp and combined are null when the pipeline stopped before the LP (no usable sample).
 [[nodiscard]] std::string design_json(const SpecFile& spec, const DesignResult& result,
-                                      const std::string& tool_version);
+                                      const std::string& tool_version,
+                                      const VerificationReport* verification = nullptr);
 
 /// report.md (GitHub Markdown): plant, samples, the spec table in the layout of the paper's
 /// Table III, how each measure is computed, lambda and the LP outcome, K* and its exact check,
@@ -53,7 +56,8 @@ struct WrittenOutputs {
 /// and the spec file's text.
 [[nodiscard]] std::string report_markdown(const SpecFile& spec, const DesignResult& result,
                                           const OutputOptions& options,
-                                          const std::vector<std::string>& figure_files);
+                                          const std::vector<std::string>& figure_files,
+                                          const VerificationReport* verification = nullptr);
 
 /// gains.json: K* continuous (A, B, C, D) and ZOH-discrete (Ad, Bd, Cd, Dd, sample_time s),
 /// the names and units of its inputs (y) and outputs (u), and the sign convention u = K y.

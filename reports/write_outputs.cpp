@@ -16,6 +16,7 @@
 
 #include "plant_models/errors.h"
 #include "reports/figures.h"
+#include "reports/verification_out.h"
 #include "reports/report_util.h"
 #include "reports/reports.h"
 #include "reports/write_hook.h"
@@ -114,14 +115,14 @@ struct Entry {
 }  // namespace
 
 WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& result,
-                                    const OutputOptions& options) {
+                                    const OutputOptions& options, const VerificationReport* verification) {
   if (options.directory.empty()) throw InputError("output folder: the path is empty");
   const fs::path dir = fs::path(options.directory).lexically_normal();
   const fs::path target = dir.has_filename() ? dir : dir.parent_path();  // "out/x/" -> "out/x"
 
   // Every text that can fail to build is built before anything touches the disk.
   std::vector<Entry> entries;
-  entries.push_back({"design.json", design_json(spec, result, options.tool_version)});
+  entries.push_back({"design.json", design_json(spec, result, options.tool_version, verification)});
   if (has_kstar(result)) {
     entries.push_back({"gains.json", gains_json(spec, result)});
     entries.push_back({"gains.h", gains_header(spec, result)});
@@ -165,13 +166,17 @@ WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& re
   std::vector<std::string> figure_files;
   if (options.figures) {
     figure_files = write_figures(spec, result, tmp.string());
+    if (verification) {
+      const auto more = write_verification_figures(*verification, tmp.string());
+      figure_files.insert(figure_files.end(), more.begin(), more.end());
+    }
     for (const auto& f : figure_files) {
       call_hook("write", tmp / f);
       fsync_path(tmp / f, false);
       entries.push_back({f, "", true});
     }
   }
-  entries.push_back({"report.md", report_markdown(spec, result, options, figure_files)});
+  entries.push_back({"report.md", report_markdown(spec, result, options, figure_files, verification)});
   write_new_file(tmp / "report.md", entries.back().text);
   fsync_path(tmp, true);
 

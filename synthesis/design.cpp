@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
@@ -216,6 +217,20 @@ StateSpace sample_controller(const SpecFile& spec, const GeneralizedPlant& P, co
   throw InputError("unknown controller kind");
 }
 
+double sampled_spectral_radius(const GeneralizedPlant& P, const StateSpace& Kd, double T) {
+  const StateSpace Pd = discretize_zoh(P.p_yu(), T);
+  // The discrete loop has the same algebra as the continuous one: reuse closed_loop() on a plant
+  // whose "A" is the discrete transition matrix and read the spectral radius of the result.
+  GeneralizedPlant g = P;
+  g.A = Pd.A;
+  g.B_u = Pd.B;
+  const StateSpace H = closed_loop(g, Kd).H;
+  if (H.A.rows() == 0) return 0.0;
+  Eigen::EigenSolver<Eigen::MatrixXd> es(H.A, false);
+  if (es.info() != Eigen::Success) throw NumericalError("sampled_spectral_radius: eigenvalues did not converge");
+  return es.eigenvalues().cwiseAbs().maxCoeff();
+}
+
 DesignResult run_design(const SpecFile& spec) {
   const auto n_specs = spec.specs.size();
   const auto n_samples = spec.controllers.size();
@@ -365,9 +380,22 @@ DesignResult run_design(const SpecFile& spec) {
   }
   cmb.sample_time = 1.0 / spec.servo_rate_hz;
   cmb.K_star_discrete = discretize_zoh(cmb.K_star, cmb.sample_time);
-  result.meets_all = cmb.meets_all;
+  cmb.sampled_spectral_radius = sampled_spectral_radius(P, cmb.K_star_discrete, cmb.sample_time);
+  const bool sampled_ok = cmb.sampled_spectral_radius < 1.0;
+  if (!sampled_ok)
+    result.notes.push_back(fmt::format(
+        "K* is too fast for the servo rate: the sampled loop (plant by zero-order hold at {} Hz, K* "
+        "discretized the same way) has spectral radius {:.4g} >= 1, so the exported gains would be "
+        "unstable on the servo. Raise [design].servo_rate_hz (a PD axis needs K_d T < 2) or use slower samples.",
+        spec.servo_rate_hz, cmb.sampled_spectral_radius));
+  result.meets_all = cmb.meets_all && sampled_ok;
 
-  if (cmb.meets_all && result.lp.is_feasible()) {
+  if (cmb.meets_all && !sampled_ok) {
+    result.verdict = fmt::format(
+        "K* meets every spec in continuous time, but not at the servo rate: the sampled loop is unstable "
+        "(spectral radius {:.4g}); no implementable design at {} Hz.",
+        cmb.sampled_spectral_radius, spec.servo_rate_hz);
+  } else if (cmb.meets_all && result.lp.is_feasible()) {
     result.verdict = "K* meets every spec, both by the LP bound and by exact evaluation.";
   } else if (cmb.meets_all) {
     result.verdict = fmt::format(

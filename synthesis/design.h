@@ -51,6 +51,9 @@ struct CombinedResult {
   double feedthrough_error = 0.0;  // the same for the D terms (max abs entry, relative)
   StateSpace K_star_discrete;      // zero-order-hold discretization at the servo rate
   double sample_time = 0.0;        // s
+  // Spectral radius of the sampled loop: the plant discretized by ZOH at the servo rate, closed
+  // by K_star_discrete. >= 1 means the exported gains would not be stable on the servo.
+  double sampled_spectral_radius = 0.0;
 };
 
 struct LinearizationReport {
@@ -119,6 +122,11 @@ struct CombinationError {
 [[nodiscard]] StateSpace combined_controller(const GeneralizedPlant& plant,
                                              const std::vector<StateSpace>& samples,
                                              const Eigen::VectorXd& lambda);
+
+/// Spectral radius of the sampled-data loop: plant (A, B_u, C_y, D_yu) discretized by ZOH with
+/// sample time T, closed by the discrete controller Kd (u[k] = C_d x_k + D_d y[k]).
+/// @throws NumericalError if the loop is ill-posed.
+[[nodiscard]] double sampled_spectral_radius(const GeneralizedPlant& plant, const StateSpace& Kd, double T);
 
 /// Runs the whole pipeline. Legitimate outcomes (infeasible LP, unmet specs, unstable
 /// samples) are in the result; throws InputError / NumericalError otherwise.

@@ -1,0 +1,272 @@
+#include "synthesis/verify.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <future>
+
+#include "plant_models/errors.h"
+
+namespace ccs {
+
+namespace {
+
+constexpr double kStudyRpm = 200000.0;  // rpm: spindle speed of the comparison studies when the spec has none
+
+SimulationOptions base_options(const SpecFile& spec, const VerificationSpec& v, double duration) {
+  SimulationOptions o;
+  o.servo_rate_hz = spec.servo_rate_hz;
+  o.substeps = v.substeps;
+  o.duration = duration;
+  o.computation_delay = v.delay_ticks == 1;
+  // joints 0-2 are the carriages (torque about z, N m), 3-5 the sliders (force, N)
+  for (int i = 0; i < 3; ++i) {
+    if (v.torque_limit_Nm > 0.0) o.actuator_limit(i) = v.torque_limit_Nm;
+    if (v.force_limit_N > 0.0) o.actuator_limit(i + 3) = v.force_limit_N;
+  }
+  o.sensors.encoder_resolution_theta = v.quantization_rad;
+  o.sensors.encoder_resolution_d = v.quantization_m;
+  o.sensors.noise_position = v.noise_m;
+  o.sensors.noise_angle = v.noise_rad;
+  o.sensors.seed = v.seed;
+  const double w = rpm_to_rad_per_s(v.spindle_rpm);
+  // A ramp runs linearly from standstill at t = 0 to spindle_rpm at t = spindle_ramp_s and holds
+  // nothing beyond: the run is cut to the ramp (SpindleProfile is affine in time).
+  if (v.spindle_ramp_s > 0.0) {
+    o.spindle.xi_dot0 = 0.0;
+    o.spindle.xi_ddot = w / v.spindle_ramp_s;
+  } else {
+    o.spindle.xi_dot0 = w;
+  }
+  o.record_every = std::max(1, static_cast<int>(std::lround(spec.servo_rate_hz / 1000.0)));  // 1 kHz traces
+  o.singularity_scan = false;  // done once, up front
+  return o;
+}
+
+ControlLawConfig law_config(const VerificationSpec& v, const DiscreteController& linear, bool gyro) {
+  ControlLawConfig c;
+  c.mode = ControlMode::contour_lag;
+  c.estimate = v.circular_estimator ? ContourEstimate::circular : ContourEstimate::frame_projection;
+  c.gyro_compensation = gyro;
+  c.linear = linear;
+  c.kp_orientation = v.orientation_kp;
+  c.kd_orientation = v.orientation_kd;
+  return c;
+}
+
+SimulationResult run(const Machine& plant, const Machine& model, const ControlLawConfig& cfg,
+                     const ReferencePath& path, const SimulationOptions& o) {
+  ControlLaw law(model, cfg);
+  law.reset();
+  return simulate(plant, law, path, o);
+}
+
+double frobenius(const Eigen::Vector3d& d) { return d.norm(); }
+
+}  // namespace
+
+const char* to_string(VerificationStatus s) {
+  switch (s) {
+    case VerificationStatus::kPassed: return "passed";
+    case VerificationStatus::kFailedLimits: return "failed_limits";
+    case VerificationStatus::kRefusedSingular: return "refused_singular";
+    case VerificationStatus::kSimulationFailed: return "simulation_failed";
+  }
+  return "?";
+}
+
+std::vector<std::pair<std::string, Matrix36d>> table_v_controllers() {
+  return {
+      {"TableV-1", diagonal_pd_gain({1e6, 1e6, 1e6}, {9e3, 9e3, 9e3})},
+      {"TableV-2", diagonal_pd_gain({0.6e6, 1.15e6, 1.15e6}, {6.5e3, 10e3, 10e3})},
+      {"TableV-3", diagonal_pd_gain({0.3e6, 1.21e6, 1.21e6}, {4.5e3, 10.5e3, 10.5e3})},
+  };
+}
+
+VerificationReport verify_design(const SpecFile& spec, const DesignResult& design,
+                                 const std::function<void(double, const std::string&)>& progress) {
+  if (!spec.verification) throw InputError("verify_design: the spec has no [verification] table");
+  const VerificationSpec& v = *spec.verification;
+  auto say = [&](double f, const std::string& what) {
+    if (progress) progress(f, what);
+  };
+  VerificationReport rep;
+  const ReferencePath path = v.make_path();
+  double duration = path.duration();
+  if (v.spindle_ramp_s > 0.0) duration = std::min(duration, v.spindle_ramp_s);
+  rep.path_kind = to_string(path.kind());
+  rep.path_duration_s = duration;
+  rep.speed = speed_range(path);
+  rep.min_radius = min_radius_of_curvature(path);
+
+  const Machine& model = spec.machine;
+  const Machine plant = scaled_masses(model, v.plant_mass_scale);
+  rep.conditions = fmt::format(
+      "plant masses {} x the controller's model, spindle {:.0f} rpm{}, gyroscopic compensation {}, "
+      "{} kHz servo, {} RK4 step(s) per tick{}{}",
+      v.plant_mass_scale, v.spindle_rpm, v.spindle_ramp_s > 0.0 ? " (ramped from 0)" : "",
+      v.gyro_compensation ? "on" : "off", spec.servo_rate_hz / 1e3, v.substeps,
+      v.delay_ticks ? ", one-tick computation delay" : "",
+      (v.force_limit_N > 0.0 || v.torque_limit_Nm > 0.0) ? ", actuator limits" : "");
+
+  // 1. The path against the machine's parallel singularity, before anything runs.
+  say(0.0, "singularity scan");
+  rep.singularity = scan_path_singularity(model, path, 1e-3, duration);
+  if (!rep.singularity.ok()) {
+    std::string where;
+    for (const auto& iv : rep.singularity.near_singular)
+      where += fmt::format(
+          "{}t = {:.3f}..{:.3f} s (sigma_min {:.3g} at t = {:.3f} s, pose x = [{:.4f} {:.4f} {:.4f}] m, "
+          "[{:.2f} {:.2f} {:.2f}] deg){}",
+          where.empty() ? "" : "; ", iv.t_begin, iv.t_end, iv.sigma_min, iv.t_at_min, iv.pose_at_min(0),
+          iv.pose_at_min(1), iv.pose_at_min(2), iv.pose_at_min(3) * 180.0 / M_PI,
+          iv.pose_at_min(4) * 180.0 / M_PI, iv.pose_at_min(5) * 180.0 / M_PI,
+          iv.outside_workspace ? " outside the workspace" : "");
+    const std::string msg = fmt::format(
+        "the reference path comes within the singularity warning threshold (smallest singular value of "
+        "the dimensionless J^-1 below {:.3g}) in {} interval(s): {}",
+        rep.singularity.warn_threshold, rep.singularity.near_singular.size(), where);
+    if (v.refuse_singular) {
+      rep.status = VerificationStatus::kRefusedSingular;
+      rep.message = "not simulated: " + msg +
+                    ". Raise the path's sigma centre or reduce its amplitude (the default spec uses "
+                    "sigma in [39, 53] deg), or set singularity = \"warn\" to simulate anyway.";
+      return rep;
+    }
+    rep.warnings.push_back(msg + "; simulated anyway (singularity = \"warn\"): J^-T is unreliable there");
+  }
+
+  const SimulationOptions opts = base_options(spec, v, duration);
+  const DiscreteController kstar =
+      DiscreteController::from_state_space(design.combined.K_star_discrete, design.combined.sample_time);
+  const ControlLawConfig kcfg = law_config(v, kstar, v.gyro_compensation);
+
+  // 2. K*, with the study disturbance for the step-halving check, in parallel on two cores.
+  say(0.05, "K* run");
+  ControlLawConfig disturbed = kcfg;
+  disturbed.gyro_compensation = false;
+  SimulationOptions dist_opts = opts;
+  if (dist_opts.spindle.xi_dot0 == 0.0 && dist_opts.spindle.xi_ddot == 0.0)
+    dist_opts.spindle.xi_dot0 = rpm_to_rad_per_s(kStudyRpm);
+  rep.study_disturbance = fmt::format(
+      "The comparison studies run with the rotor's gyroscopic force uncompensated at {:.0f} rpm (plus the "
+      "mass mismatch above), so that there is a disturbance to compare the controllers on",
+      dist_opts.spindle.xi_ddot > 0.0 ? v.spindle_rpm : dist_opts.spindle.xi_dot0 * 60.0 / (2.0 * M_PI));
+  auto main_run = std::async(std::launch::async, [&] { return run(plant, model, kcfg, path, opts); });
+  SimulationOptions half = dist_opts;
+  half.substeps = 2 * dist_opts.substeps;
+  half.record_every = dist_opts.record_every;
+  rep.gyro_uncompensated = run(plant, model, disturbed, path, dist_opts);
+  const SimulationResult halved = run(plant, model, disturbed, path, half);
+  rep.kstar = main_run.get();
+  rep.step_halving_max_error = rep.gyro_uncompensated.max_contour_error_true;
+  rep.step_halving_change =
+      std::abs(halved.max_contour_error_true - rep.gyro_uncompensated.max_contour_error_true) /
+      std::max(rep.gyro_uncompensated.max_contour_error_true, 1e-300);
+  if (rep.step_halving_change > 0.01)
+    rep.warnings.push_back(fmt::format(
+        "halving the integration step changes the maximum contour error by {:.2g} % (> 1 %): raise "
+        "[verification].substeps",
+        100.0 * rep.step_halving_change));
+  if (rep.kstar.status != SimulationStatus::completed) {
+    rep.status = VerificationStatus::kSimulationFailed;
+    rep.message = fmt::format("the K* run stopped: {} ({})", to_string(rep.kstar.status), rep.kstar.message);
+    return rep;
+  }
+
+  // 3. The samples, for comparison.
+  if (v.compare_samples) {
+    say(0.2, "sample runs");
+    std::vector<std::future<NamedRun>> jobs;
+    for (const auto& s : design.samples) {
+      if (!s.usable) continue;
+      const StateSpace Kd = discretize_zoh(s.K, 1.0 / spec.servo_rate_hz);
+      const DiscreteController dc = DiscreteController::from_state_space(Kd, 1.0 / spec.servo_rate_hz);
+      jobs.push_back(std::async(std::launch::deferred, [&, dc, name = s.name] {
+        return NamedRun{name, run(plant, model, law_config(v, dc, v.gyro_compensation), path, opts)};
+      }));
+    }
+    for (auto& j : jobs) rep.samples.push_back(j.get());
+    for (auto& r : rep.samples) r.result.trace = SimulationTrace{};  // keep only the statistics
+  }
+
+  // 4. Studies.
+  if (!v.spindle_sweep_rpm.empty()) {
+    say(0.4, "spindle-speed sweep");
+    std::vector<std::future<SimulationResult>> jobs;
+    for (double rpm : v.spindle_sweep_rpm) {
+      SimulationOptions o = dist_opts;
+      o.spindle = SpindleProfile{rpm_to_rad_per_s(rpm), 0.0};
+      jobs.push_back(std::async(std::launch::async, [&, o] { return run(plant, model, disturbed, path, o); }));
+      if (jobs.size() == 2) {  // two cores
+        for (auto& j : jobs) {
+          const SimulationResult r = j.get();
+          rep.sweep_max_contour.push_back(r.max_contour_error_true);
+          rep.sweep_max_lag.push_back(r.max_lag_error);
+        }
+        jobs.clear();
+      }
+      rep.sweep_rpm.push_back(rpm);
+    }
+    for (auto& j : jobs) {
+      const SimulationResult r = j.get();
+      rep.sweep_max_contour.push_back(r.max_contour_error_true);
+      rep.sweep_max_lag.push_back(r.max_lag_error);
+    }
+  }
+  const auto tv = table_v_controllers();
+  if (v.study_contour_vs_axial) {
+    say(0.6, "contour/lag against axial control");
+    // Equal Frobenius norms of K_p and K_d (paper Fig. 10): Table V controller 3 in the Frenet
+    // frame against uniform Cartesian gains with the same norms.
+    const Matrix36d& K3 = tv[2].second;
+    const Eigen::Vector3d kp = K3.leftCols<3>().diagonal(), kd = K3.rightCols<3>().diagonal();
+    rep.contour_vs_axial_kp_norm = frobenius(kp);
+    rep.contour_vs_axial_kd_norm = frobenius(kd);
+    ControlLawConfig axial = disturbed;
+    axial.mode = ControlMode::axial;
+    axial.kp_axial = Eigen::Vector3d::Constant(frobenius(kp) / std::sqrt(3.0));
+    axial.kd_axial = Eigen::Vector3d::Constant(frobenius(kd) / std::sqrt(3.0));
+    ControlLawConfig contour = disturbed;
+    contour.linear = DiscreteController::static_gain(K3);
+    auto a = std::async(std::launch::async, [&] { return run(plant, model, axial, path, dist_opts); });
+    rep.contour_vs_axial.push_back({"contour/lag (Table V-3)", run(plant, model, contour, path, dist_opts)});
+    rep.contour_vs_axial.push_back({"axial (equal norms)", a.get()});
+  }
+  if (v.study_table_v) {
+    say(0.8, "Table V reweighting");
+    std::vector<std::future<SimulationResult>> jobs;
+    for (const auto& [name, K] : tv) {
+      ControlLawConfig c = disturbed;
+      c.linear = DiscreteController::static_gain(K);
+      jobs.push_back(std::async(std::launch::deferred, [&, c] { return run(plant, model, c, path, dist_opts); }));
+    }
+    for (std::size_t i = 0; i < jobs.size(); ++i) rep.table_v.push_back({tv[i].first, jobs[i].get()});
+  }
+
+  // 5. Limits.
+  auto limit = [&](const char* name, double value, const std::optional<double>& lim) {
+    if (lim) rep.limits.push_back({name, value, *lim, value <= *lim});
+  };
+  limit("max_contour_error_m", rep.kstar.max_contour_error_true, v.max_contour_error_m);
+  limit("max_lag_error_m", rep.kstar.max_lag_error, v.max_lag_error_m);
+  if (v.max_saturated_ticks)
+    limit("max_saturated_ticks", static_cast<double>(rep.kstar.saturated_ticks),
+          static_cast<double>(*v.max_saturated_ticks));
+  rep.passed = std::all_of(rep.limits.begin(), rep.limits.end(), [](const LimitCheck& l) { return l.ok; });
+  rep.status = rep.passed ? VerificationStatus::kPassed : VerificationStatus::kFailedLimits;
+  if (rep.passed) {
+    rep.message = fmt::format("K* verified on the nonlinear machine: max true contour error {:.3g} m, max lag {:.3g} m",
+                              rep.kstar.max_contour_error_true, rep.kstar.max_lag_error);
+  } else {
+    std::string failed;
+    for (const auto& l : rep.limits)
+      if (!l.ok) failed += fmt::format("{}{} = {:.4g} > {:.4g}", failed.empty() ? "" : ", ", l.name, l.value, l.limit);
+    rep.message = "the nonlinear verification fails its limits: " + failed;
+  }
+  say(1.0, "done");
+  return rep;
+}
+
+}  // namespace ccs

@@ -1,0 +1,78 @@
+#pragma once
+// Nonlinear verification of a design (issue: "verify K* in a simulation of the full nonlinear
+// 3-PPRS model, with the same control-law code a user would link into the servo loop"):
+// the path is checked for singularity proximity first, then K* (and, for comparison, the
+// samples) run in the sampled-data simulation of verification/simulation.h, then the paper's
+// studies (Figs. 6-11) as the spec asks. Everything here is a result; the caller decides the
+// exit code from VerificationReport::passed.
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "specs/spec_file.h"
+#include "synthesis/design.h"
+#include "verification/simulation.h"
+
+namespace ccs {
+
+enum class VerificationStatus {
+  kPassed,            // every limit of [verification.limits] met
+  kFailedLimits,      // a limit is exceeded (named in `limits`)
+  kRefusedSingular,   // the path comes near a parallel singularity and singularity = "refuse"
+  kSimulationFailed,  // the K* run diverged or the controller failed
+};
+[[nodiscard]] const char* to_string(VerificationStatus s);
+
+struct LimitCheck {
+  std::string name;  // "max_contour_error_m", ...
+  double value = 0.0, limit = 0.0;
+  bool ok = true;
+};
+
+struct NamedRun {
+  std::string name;
+  SimulationResult result;
+};
+
+struct VerificationReport {
+  VerificationStatus status = VerificationStatus::kPassed;
+  bool passed = false;
+  std::string message;
+  std::vector<std::string> warnings;
+  std::string conditions;        // one sentence: what the runs simulate (mismatch, spindle, ...)
+  // the path (Fig. 6)
+  std::string path_kind;
+  double path_duration_s = 0.0;
+  SpeedRange speed;
+  PathExtremum min_radius;
+  SingularityScan singularity;
+  // the K* run and its step-halving twin
+  SimulationResult kstar;
+  double step_halving_change = 0.0;  // |max_e(h/2) - max_e(h)| / max_e(h) on the disturbed run
+  double step_halving_max_error = 0.0;  // m, the disturbed run's max true contour error
+  std::vector<NamedRun> samples;     // compare_samples
+  std::vector<LimitCheck> limits;
+  // studies
+  std::vector<double> sweep_rpm, sweep_max_contour, sweep_max_lag;  // Fig. 8, compensation off
+  SimulationResult gyro_uncompensated;                               // Fig. 7 companion
+  std::vector<NamedRun> contour_vs_axial;                            // Fig. 10
+  double contour_vs_axial_kp_norm = 0.0, contour_vs_axial_kd_norm = 0.0;
+  std::vector<NamedRun> table_v;                                     // Fig. 11
+  std::string study_disturbance;  // what drives the comparison studies
+};
+
+/// Runs the verification that `spec.verification` describes on `design` (its K*).
+/// `progress(fraction, what)` is called between runs (may be empty).
+/// Preconditions: spec.verification is set; design has a K*.
+/// @throws InputError for settings the simulation rejects; NumericalError from the simulation.
+[[nodiscard]] VerificationReport verify_design(
+    const SpecFile& spec, const DesignResult& design,
+    const std::function<void(double, const std::string&)>& progress = {});
+
+/// The paper's Table V controllers (K_p, K_d diagonal): 1 = (1e6, 9e3) on every axis, 2 =
+/// (0.6e6, 1.15e6, 1.15e6; 6.5e3, 10e3, 10e3), 3 = (0.3e6, 1.21e6, 1.21e6; 4.5e3, 10.5e3, 10.5e3).
+/// K_p2 is illegible in the text; ours matches its printed Frobenius norm 1.734e6.
+[[nodiscard]] std::vector<std::pair<std::string, Matrix36d>> table_v_controllers();
+
+}  // namespace ccs
