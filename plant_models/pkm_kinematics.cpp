@@ -8,6 +8,7 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <utility>
 
 #include "plant_models/errors.h"
 
@@ -179,28 +180,35 @@ void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics
 
 namespace {
 
-// Largest eigenvalue of a symmetric positive semidefinite B: 4 normalized squarings give
-// P ~ B^16, then 4 power steps with P give v ~ B^80 e_j; the Rayleigh quotient of v is a lower
-// bound of lambda_max with relative error (1 - r) r^160 <= 1 / (161 e) < 2.3e-3 for any ratio
-// r = lambda_2/lambda_1 (at rounding level unless r is within a few % of 1). Several times
-// cheaper than an eigen-solver, which would not fit the 2 us budget of one evaluation.
-double lambda_max_psd(const Matrix6d& B) {
-  Matrix6d P = B;
-  Matrix6d tmp;
-  for (int k = 0; k < 4; ++k) {
-    const double tr = P.trace();
-    if (!(tr > 0.0) || !std::isfinite(tr)) return 0.0;
-    P /= tr;
-    tmp.noalias() = P * P;
-    P = tmp;
+// Gram matrix A^T A: the 21 column dot products of the upper triangle, mirrored (half the work of
+// the general product, and exactly symmetric).
+Matrix6d gram(const Matrix6d& A) {
+  Matrix6d B;
+  for (int j = 0; j < 6; ++j) {
+    for (int i = 0; i <= j; ++i) B(i, j) = B(j, i) = A.col(i).dot(A.col(j));
   }
+  return B;
+}
+
+// Largest eigenvalue of a symmetric positive semidefinite B: 4 squarings give P ~ B^16, then 4
+// power steps with P give v ~ B^80 e_j; the Rayleigh quotient of v is a lower bound of lambda_max
+// with relative error (1 - r) r^160 <= 1 / (161 e) < 2.3e-3 for any ratio r = lambda_2/lambda_1
+// (at rounding level unless r is within a few % of 1). Several times cheaper than an eigen-solver,
+// which would not fit the 2 us budget of one evaluation.
+double lambda_max_psd(const Matrix6d& B) {
+  const double tr = B.trace();
+  if (!(tr > 0.0) || !std::isfinite(tr)) return 0.0;
+  // One normalization suffices: with trace(P) = 1, |P_ij| <= 1 and lambda_max(P) >= 1/6, so the
+  // powers below neither overflow nor lose their dominant part (lambda_max(P^16) >= 6^-16), and
+  // the Rayleigh quotient does not depend on the scale of v. (Normalizing every step would put a
+  // division on the critical path of this latency-bound chain.)
+  Matrix6d P = B * (1.0 / tr);
+  for (int k = 0; k < 4; ++k) P = gram(P);  // P^2 = P^T P, P symmetric
   Eigen::Index j = 0;
   P.diagonal().maxCoeff(&j);
   Vector6d v = P.col(j);
   for (int k = 0; k < 4; ++k) {
-    const double n = v.norm();
-    if (!(n > 0.0) || !std::isfinite(n)) return 0.0;
-    const Vector6d w = P * (v / n);
+    const Vector6d w = P * v;
     v = w;
   }
   const double vv = v.squaredNorm();
@@ -215,15 +223,74 @@ Matrix6d scaled_inverse_jacobian(const Machine& machine, const Matrix6d& Jinv) {
   return A;
 }
 
+// P A = L U with partial pivoting (L unit lower, stored below the diagonal of lu; U on and above
+// it): the unblocked algorithm of Eigen::PartialPivLU, written out for the fixed size because
+// Eigen's inverse() of the factors runs through its dynamic-size blocked triangular solvers, which
+// cost more than the factorization itself.
+struct Lu6 {
+  Matrix6d lu;
+  std::array<int, 6> row{0, 1, 2, 3, 4, 5};  ///< row k of P A is row row[k] of A
+  double det = 1.0;                          ///< det A; 0 when a pivot is exactly 0
+};
+
+Lu6 lu_factor(const Matrix6d& A) {
+  Lu6 f;
+  f.lu = A;
+  Matrix6d& lu = f.lu;
+  for (int k = 0; k < 6; ++k) {
+    int p = k;
+    double biggest = std::abs(lu(k, k));
+    for (int i = k + 1; i < 6; ++i) {
+      if (std::abs(lu(i, k)) > biggest) {
+        biggest = std::abs(lu(i, k));
+        p = i;
+      }
+    }
+    if (p != k) {
+      lu.row(k).swap(lu.row(p));
+      std::swap(f.row[k], f.row[p]);
+      f.det = -f.det;
+    }
+    const double pivot = lu(k, k);
+    f.det *= pivot;
+    if (pivot == 0.0) continue;  // singular: det = 0, the caller does not use the factors
+    for (int i = k + 1; i < 6; ++i) lu(i, k) /= pivot;
+    for (int j = k + 1; j < 6; ++j) {
+      for (int i = k + 1; i < 6; ++i) lu(i, j) -= lu(i, k) * lu(k, j);
+    }
+  }
+  return f;
+}
+
+// A^-1 = U^-1 L^-1 P from lu_factor() (det != 0), by row operations on P (rows contiguous).
+Matrix6d lu_inverse(const Lu6& f) {
+  Eigen::Matrix<double, 6, 6, Eigen::RowMajor> X =
+      Eigen::Matrix<double, 6, 6, Eigen::RowMajor>::Zero();
+  for (int k = 0; k < 6; ++k) X(k, f.row[k]) = 1.0;
+  for (int k = 0; k < 6; ++k) {  // L Y = P
+    for (int i = k + 1; i < 6; ++i) X.row(i) -= f.lu(i, k) * X.row(k);
+  }
+  for (int k = 5; k >= 0; --k) {  // U X = Y
+    for (int j = k + 1; j < 6; ++j) X.row(k) -= f.lu(k, j) * X.row(j);
+    X.row(k) /= f.lu(k, k);
+  }
+  return X;
+}
+
 }  // namespace
 
 void jacobian_and_conditioning(const Machine& machine, PkmKinematics& k) {
   const Matrix6d A = scaled_inverse_jacobian(machine, k.Jinv);
-  const Eigen::PartialPivLU<Matrix6d> lu(A);
-  k.det_Jinv_scaled = lu.determinant();
-  Matrix6d Js = lu.inverse();  // = S_x J S_q^-1
-  const double lam_A = lambda_max_psd(A.transpose() * A);
-  const double lam_J = Js.allFinite() ? lambda_max_psd(Js.transpose() * Js) : 0.0;
+  const Lu6 lu = lu_factor(A);
+  k.det_Jinv_scaled = lu.det;
+  Matrix6d Js;  // = S_x J S_q^-1 = A^-1
+  if (lu.det != 0.0) {
+    Js = lu_inverse(lu);
+  } else {
+    Js.setConstant(std::numeric_limits<double>::quiet_NaN());
+  }
+  const double lam_A = lambda_max_psd(gram(A));
+  const double lam_J = Js.allFinite() ? lambda_max_psd(gram(Js)) : 0.0;
   k.sigma_max = std::sqrt(lam_A);
   k.sigma_min = lam_J > 0.0 ? 1.0 / std::sqrt(lam_J) : 0.0;
   // 1e3 eps relative to sigma_max: below it the LU inverse has lost all digits.
