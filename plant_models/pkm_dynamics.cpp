@@ -63,59 +63,79 @@ Geometry<T> geometry_t(const Machine& m, const Eigen::Matrix<T, 6, 1>& x) {
 }
 
 // M(x) by energy equivalence (Eqs. 7-13 in task coordinates): every body velocity is written as
-// a Jacobian times x_dot, M = sum J_v^T m J_v + J_w^T I J_w.
+// a Jacobian times x_dot, M = sum J_v^T m J_v + J_w^T I J_w. Every velocity of chain i is a
+// linear function of C_i_dot = G_i x_dot (theta_i, rho_i, phi_i and d_i depend on C_i alone), so
+// the chain contributes G_i^T Q_i G_i with a 3x3 apparent inertia Q_i at C_i; with G_i = [I, B_i]
+// that is [Q, Q B; B^T Q, B^T Q B] (3x3 blocks instead of 6x6 outer products).
 template <class T>
 Eigen::Matrix<T, 6, 6> accumulate_mass(const Machine& m, const Geometry<T>& g) {
   using V3 = Eigen::Matrix<T, 3, 1>;
-  using M36 = Eigen::Matrix<T, 3, 6>;
-  using R6 = Eigen::Matrix<T, 1, 6>;
-  Eigen::Matrix<T, 6, 6> M = Eigen::Matrix<T, 6, 6>::Zero();
+  using M3 = Eigen::Matrix<T, 3, 3>;
   const T l(m.l_link), rb(m.r_base);
   const T m_circ(m.m_carriage + m.m_rail + m.m_slider), m_sl(m.m_slider), m_l(m.m_link);
   const T Ia_l(m.link_inertia_axial()), Ip_l(m.link_inertia_perp());
+  const V3 z(T(0.0), T(0.0), T(1.0));
+  M3 Mpp = M3::Zero(), Mpe = M3::Zero(), Mee = M3::Zero();  // blocks p-p, p-eta, eta-eta
   for (int i = 0; i < 3; ++i) {
-    const M36& G = g.G[i];
     const V3& u = g.u[i];
     const V3& e = g.e[i];
     const T cphi = g.cphi[i], sphi = g.sphi[i];
-    // Differentiated Eq. 2 (as in inverse_kinematics()).
-    const R6 a_th = (e.transpose() * G) / g.rho[i];
-    const R6 a_rho = u.transpose() * G;
-    const R6 a_phi = a_rho / (l * sphi);
-    const R6 a_d = G.row(2) - (cphi / sphi) * a_rho;
-    // Carriage + rail + slider move on the circle r_b (speed r_b theta_dot); slider also at d_dot.
-    M.noalias() += (m_circ * rb * rb) * (a_th.transpose() * a_th);
-    M.noalias() += m_sl * (a_d.transpose() * a_d);
-    // Link: centre (B_i + C_i)/2, angular velocity theta_dot z + phi_dot t_i.
-    M36 Jv = T(0.5) * G;
-    Jv.row(0) += (T(0.5) * rb * e.x()) * a_th;
-    Jv.row(1) += (T(0.5) * rb * e.y()) * a_th;
-    Jv.row(2) += T(0.5) * a_d;
-    M36 Jw;
-    Jw.row(0) = e.x() * a_phi;
-    Jw.row(1) = e.y() * a_phi;
-    Jw.row(2) = a_th;
-    const V3 w(-cphi * u.x(), -cphi * u.y(), sphi);  // link direction B_i -> C_i
-    const R6 wJ = w.transpose() * Jw;
-    M.noalias() += m_l * (Jv.transpose() * Jv);
-    M.noalias() += Ip_l * (Jw.transpose() * Jw);
-    M.noalias() += (Ia_l - Ip_l) * (wJ.transpose() * wJ);
+    // Differentiated Eq. 2 (as in inverse_kinematics()): theta_dot = c_th^T C_dot, phi_dot =
+    // c_phi^T C_dot, d_dot = c_d^T C_dot.
+    const V3 c_th = e / g.rho[i];
+    const V3 c_phi = u / (l * sphi);
+    const V3 c_d = z - (cphi / sphi) * u;
+    // Carriage + rail + slider move on the circle r_b (speed r_b theta_dot); slider also at d_dot:
+    // m_circ r_b^2 c_th c_th^T + m_sl c_d c_d^T.
+    // Link: centre (B_i + C_i)/2 with velocity Cv C_dot, Cv = 0.5 (I + r_b e c_th^T + z c_d^T);
+    // angular velocity theta_dot z + phi_dot e = Cw C_dot, Cw = e c_phi^T + z c_th^T, whose
+    // component along the link direction w is Cw^T w = sin(phi) c_th (e is horizontal and
+    // orthogonal to u). With e.e = z.z = 1 and e.z = 0, m_l Cv^T Cv + Ip Cw^T Cw +
+    // (Ia - Ip) (Cw^T w)(Cw^T w)^T expands to the terms below.
+    const T k_th = m_circ * rb * rb + T(0.25) * m_l * rb * rb + Ip_l + (Ia_l - Ip_l) * sphi * sphi;
+    const T k_d = m_sl + T(0.25) * m_l;
+    M3 Q = k_th * (c_th * c_th.transpose());
+    Q.noalias() += k_d * (c_d * c_d.transpose());
+    Q.noalias() += Ip_l * (c_phi * c_phi.transpose());
+    M3 S = (T(0.25) * m_l * rb) * (c_th * e.transpose());
+    S.noalias() += (T(0.25) * m_l) * (c_d * z.transpose());
+    Q += S + S.transpose();
+    Q.diagonal().array() += T(0.25) * m_l;
+    const M3 B = g.G[i].template rightCols<3>();
+    const M3 QB = Q * B;
+    Mpp += Q;
+    Mpe += QB;
+    Mee.noalias() += B.transpose() * QB;
   }
-  // Platform disk at p + l_tool a and rotor at p + (l_tool/2) a (Eq. 17); omega = H eta_dot.
+  // Platform disk at p + l_tool a and rotor at p + (l_tool/2) a (Eq. 17); omega = H eta_dot. A
+  // point s = l_b a moves at p_dot + B_b eta_dot with B_b = l_b B_a, (B_a)_j = H_j x a.
   const double bodies[2][4] = {
       {m.m_platform, m.l_tool, m.platform_inertia_axial(), m.platform_inertia_perp()},
       {m.m_rotor, 0.5 * m.l_tool, m.rotor_inertia_axial(), m.rotor_inertia_perp()}};
+  T m_b(0.0), ml_b(0.0), mll_b(0.0), Ip_b(0.0), dI_b(0.0);  // sum m, m l, m l^2, Ip, Ia - Ip
+  for (const auto& b : bodies) {
+    m_b += T(b[0]);
+    ml_b += T(b[0] * b[1]);
+    mll_b += T(b[0] * b[1] * b[1]);
+    Ip_b += T(b[3]);
+    dI_b += T(b[2] - b[3]);
+  }
+  M3 Ba;
+  for (int j = 0; j < 3; ++j) Ba.col(j) = g.H.col(j).cross(g.axis);
   Eigen::Matrix<T, 1, 3> aH;  // a^T H = [cos beta, 0, 1]
   aH << g.cos_beta, T(0.0), T(1.0);
-  const Eigen::Matrix<T, 3, 3> HtH = g.H.transpose() * g.H;
-  for (const auto& b : bodies) {
-    const T mb(b[0]), Ia(b[2]), Ip(b[3]);
-    const V3 sp = T(b[1]) * g.axis;
-    M36 Jv;
-    Jv.template leftCols<3>().setIdentity();
-    for (int j = 0; j < 3; ++j) Jv.col(3 + j) = g.H.col(j).cross(sp);
-    M.noalias() += mb * (Jv.transpose() * Jv);
-    M.template bottomRightCorner<3, 3>().noalias() += Ip * HtH + (Ia - Ip) * (aH.transpose() * aH);
+  Mpp.diagonal().array() += m_b;
+  Mpe += ml_b * Ba;
+  Mee.noalias() += mll_b * (Ba.transpose() * Ba);
+  Mee.noalias() += Ip_b * (g.H.transpose() * g.H);
+  Mee.noalias() += dI_b * (aH.transpose() * aH);
+  Eigen::Matrix<T, 6, 6> M;
+  M.template topLeftCorner<3, 3>() = Mpp;
+  M.template topRightCorner<3, 3>() = Mpe;
+  M.template bottomLeftCorner<3, 3>() = Mpe.transpose();
+  // Exactly symmetric: B^T (Q B) is symmetric only to rounding.
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) M(3 + r, 3 + c) = r <= c ? Mee(r, c) : Mee(c, r);
   }
   return M;
 }
@@ -126,15 +146,6 @@ Eigen::Matrix<T, 6, 6> mass_matrix_t(const Machine& m, const Eigen::Matrix<T, 6,
 }
 
 using Ad6 = Eigen::AutoDiffScalar<Eigen::Matrix<double, 6, 1>>;
-
-// G^T f for G = [I, -[s]x H]: [f; H^T (s x f)].
-inline Vector6d point_force(const Eigen::Matrix3d& H, const Eigen::Vector3d& s,
-                            const Eigen::Vector3d& f) {
-  Vector6d out;
-  out.head<3>() = f;
-  out.tail<3>().noalias() = H.transpose() * s.cross(f);
-  return out;
-}
 
 }  // namespace
 
@@ -214,40 +225,50 @@ void evaluate(const Machine& machine, const Vector6d& x, const Vector6d& xdot,
 
   // h = sum J_v^T m a_bias + J_w^T (I w_dot_bias + w x I w) with the analytic bias accelerations;
   // this equals C x_dot for the Christoffel C (checked in the tests against christoffel()).
+  // As for M, every Jacobian row of chain i is c^T G_i, so the chain's share of h (and of g) is
+  // G_i^T F_i with a force F_i at C_i; G_i^T F = [F; H^T (s_i x F)] (a force at the point s_i of
+  // the platform), summed over the chains and bodies before the one product with H^T.
   const double g0 = machine.gravity;
-  const double rb = machine.r_base;
+  const double rb = machine.r_base, l = machine.l_link;
   const double m_circ = machine.m_carriage + machine.m_rail + machine.m_slider;
   const double m_sl = machine.m_slider, m_l = machine.m_link;
   const double Ia_l = machine.link_inertia_axial(), Ip_l = machine.link_inertia_perp();
   const Eigen::Vector3d z = Eigen::Vector3d::UnitZ();
-  Vector6d h = Vector6d::Zero();
-  Vector6d g = Vector6d::Zero();
+  Eigen::Vector3d h_force = Eigen::Vector3d::Zero(), h_moment = Eigen::Vector3d::Zero();
+  Eigen::Vector3d g_force = Eigen::Vector3d::Zero(), g_moment = Eigen::Vector3d::Zero();
   double U = 0.0;
   for (int i = 0; i < 3; ++i) {
-    const auto a_th = k.Jinv.row(i).transpose();
-    const auto a_d = k.Jinv.row(3 + i).transpose();
-    const auto a_phi = k.Jphi.row(i).transpose();
-    const double thd = k.qdot_a[i], phd = k.phidot[i];
-    const double thdd = k.qddot_bias[i], ddd = k.qddot_bias[3 + i], phdd = k.phiddot_bias[i];
     const Eigen::Vector3d& u = k.u[i];
     const Eigen::Vector3d& e = k.e[i];
-    h.noalias() += (m_circ * rb * rb * thdd) * a_th + (m_sl * ddd) * a_d;
-    // Link translation.
+    const double cphi = k.cos_phi[i], sphi = k.sin_phi[i];
+    // theta_dot = c_th^T C_dot, phi_dot = c_phi^T C_dot, d_dot = c_d^T C_dot (as in M).
+    const Eigen::Vector3d c_th = e / k.rho[i];
+    const Eigen::Vector3d c_phi = u / (l * sphi);
+    const Eigen::Vector3d c_d = z - (cphi / sphi) * u;
+    const double thd = k.qdot_a[i], phd = k.phidot[i];
+    const double thdd = k.qddot_bias[i], ddd = k.qddot_bias[3 + i], phdd = k.phiddot_bias[i];
+    // Carriage + rail + slider (r_b theta) and slider (d).
+    double f_th = m_circ * rb * rb * thdd, f_d = m_sl * ddd;
+    // Link translation: centre (B_i + C_i)/2.
     const Eigen::Vector3d aB = (rb * thdd) * e - (rb * thd * thd) * u + ddd * z;
     const Eigen::Vector3d f = (0.5 * m_l) * (aB + k.Cddot_bias[i]);
-    h.noalias() += (0.5 * rb * e.dot(f)) * a_th + (0.5 * f.z()) * a_d;
-    h.noalias() += 0.5 * point_force(k.H, k.s[i], f);
+    f_th += 0.5 * rb * e.dot(f);
+    f_d += 0.5 * f.z();
     // Link rotation: w = theta_dot z + phi_dot e, w_dot = theta_dd z + phi_dd e - phi_d theta_d u.
-    const Eigen::Vector3d w(-k.cos_phi[i] * u.x(), -k.cos_phi[i] * u.y(), k.sin_phi[i]);
+    const Eigen::Vector3d w(-cphi * u.x(), -cphi * u.y(), sphi);
     const Eigen::Vector3d om = thd * z + phd * e;
     const Eigen::Vector3d omd = thdd * z + phdd * e - (phd * thd) * u;
     const Eigen::Vector3d Iom = Ip_l * om + ((Ia_l - Ip_l) * w.dot(om)) * w;
     const Eigen::Vector3d Iomd = Ip_l * omd + ((Ia_l - Ip_l) * w.dot(omd)) * w;
     const Eigen::Vector3d tau = Iomd + om.cross(Iom);
-    h.noalias() += tau.z() * a_th + e.dot(tau) * a_phi;
+    f_th += tau.z();
+    const Eigen::Vector3d F = f_th * c_th + f_d * c_d + 0.5 * f + e.dot(tau) * c_phi;
+    h_force += F;
+    h_moment += k.s[i].cross(F);
     // Gravity: slider at d_i, link centre at (d_i + C_iz)/2.
-    g.noalias() += (m_sl * g0) * a_d + (0.5 * m_l * g0) * a_d;
-    g.noalias() += (0.5 * m_l * g0) * point_force(k.H, k.s[i], z);
+    const Eigen::Vector3d Fg = ((m_sl + 0.5 * m_l) * g0) * c_d + (0.5 * m_l * g0) * z;
+    g_force += Fg;
+    g_moment += k.s[i].cross(Fg);
     U += g0 * (m_sl * k.q_a[3 + i] + 0.5 * m_l * (k.q_a[3 + i] + k.C[i].z()));
   }
   const double bodies[2][4] = {{machine.m_platform, machine.l_tool,
@@ -260,13 +281,17 @@ void evaluate(const Machine& machine, const Vector6d& x, const Vector6d& xdot,
     const double mb = b[0], Ia = b[2], Ip = b[3];
     const Eigen::Vector3d sp = b[1] * a;
     const Eigen::Vector3d acc = k.omegadot_bias.cross(sp) + om.cross(om.cross(sp));
-    h.noalias() += point_force(k.H, sp, mb * acc);
+    h_force += mb * acc;
     const Eigen::Vector3d Iom = Ip * om + ((Ia - Ip) * a.dot(om)) * a;
     const Eigen::Vector3d Iomd = Ip * k.omegadot_bias + ((Ia - Ip) * a.dot(k.omegadot_bias)) * a;
-    h.tail<3>().noalias() += k.H.transpose() * (Iomd + om.cross(Iom));
-    g.noalias() += (mb * g0) * point_force(k.H, sp, z);
+    h_moment += sp.cross(mb * acc) + Iomd + om.cross(Iom);
+    g_force += (mb * g0) * z;
+    g_moment += sp.cross((mb * g0) * z);
     U += mb * g0 * (x[2] + sp.z());
   }
+  Vector6d h, g;
+  h << h_force, k.H.transpose() * h_moment;
+  g << g_force, k.H.transpose() * g_moment;
   data.h = h;
   data.g = g;
   data.potential_energy = U;
