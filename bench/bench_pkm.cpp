@@ -67,6 +67,41 @@ void BM_InverseKinematics(benchmark::State& state) {
 }
 BENCHMARK(BM_InverseKinematics);
 
+// The stages of evaluate() on their own (fixed pose; each stage only reads the previous ones).
+void BM_JacobianAndConditioning(benchmark::State& state) {
+  const Machine m;
+  PkmKinematics k;
+  inverse_kinematics(m, pose_at(0.3), k);
+  for (auto _ : state) {
+    jacobian_and_conditioning(m, k);
+    benchmark::DoNotOptimize(k.J.data());
+  }
+}
+BENCHMARK(BM_JacobianAndConditioning);
+
+void BM_KinematicRates(benchmark::State& state) {
+  const Machine m;
+  PkmKinematics k;
+  inverse_kinematics(m, pose_at(0.3), k);
+  const Vector6d xd = velocity();
+  for (auto _ : state) {
+    kinematic_rates(m, xd, k);
+    benchmark::DoNotOptimize(k.qddot_bias.data());
+  }
+}
+BENCHMARK(BM_KinematicRates);
+
+// mass_matrix(): workspace check + the pose geometry + M (the M part of evaluate() plus a pose).
+void BM_MassMatrix(benchmark::State& state) {
+  const Machine m;
+  const Vector6d x = pose_at(0.3);
+  for (auto _ : state) {
+    const Matrix6d M = mass_matrix(m, x);
+    benchmark::DoNotOptimize(M.data());
+  }
+}
+BENCHMARK(BM_MassMatrix);
+
 // FK from the previous tick's pose (the servo use case: guess = last pose, 10 us earlier).
 void BM_ForwardKinematics(benchmark::State& state) {
   const Machine m;
