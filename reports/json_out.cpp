@@ -332,7 +332,11 @@ json verification_json(const VerificationReport& v) {
   if (v.status == VerificationStatus::kRefusedSingular) return j;
   // The K* run's figures, flat as the issue lists them, then the rest.
   const json k = run_json(v.kstar);
-  for (auto it = k.begin(); it != k.end(); ++it) j[it.key()] = it.value();
+  for (auto it = k.begin(); it != k.end(); ++it) {
+    if (it.key() == "status" || it.key() == "message") continue;  // the verification's own
+    j[it.key()] = it.value();
+  }
+  j["simulation_status"] = k["status"];
   j["step_halving"] = json::object({{"relative_change_of_max_contour_error", number(v.step_halving_change)},
                                     {"max_contour_error_true", number(v.step_halving_max_error)}});
   json lim = json::array();

@@ -68,7 +68,7 @@ TEST_CASE("synthesize --version and --help exit 0") {
 
 TEST_CASE("synthesize on the default spec writes the four outputs and a design.json with the required keys") {
   const fs::path d = scratch("default");
-  const Run r = run(example("mmt_3pprs.toml") + " -o " + (d / "out").string() + " --quiet", d);
+  const Run r = run(example("mmt_3pprs.toml") + " -o " + (d / "out").string() + " --quiet --no-verify", d);
   INFO(r.err);
   REQUIRE((r.code == 0 || r.code == 1));
   for (const char* f : {"report.md", "design.json", "gains.json", "gains.h"}) CHECK(fs::exists(d / "out" / f));
@@ -80,18 +80,81 @@ TEST_CASE("synthesize on the default spec writes the four outputs and a design.j
   CHECK((r.code == 0) == j["combined"]["meets_all"].get<bool>());
 }
 
-TEST_CASE("the same spec gives a byte-identical design.json twice") {
+// The default spec with a short verification (0.5 s of machine time, two sweep points): the
+// full default takes ~20 s and runs once in CI's smoke check.
+std::string short_verification_spec() {
+  std::string t = slurp(example("mmt_3pprs.toml"));
+  t = replace(t, "duration_s = 4.0", "duration_s = 0.5");
+  t = replace(t, "spindle_sweep_rpm = [0.0, 50000.0, 100000.0, 150000.0, 200000.0, 250000.0]",
+              "spindle_sweep_rpm = [0.0, 250000.0]\ntable_v = false");
+  return t;
+}
+
+TEST_CASE("the same spec, verification included, gives a byte-identical design.json twice") {
   const fs::path d = scratch("determinism");
-  REQUIRE(run(example("mmt_3pprs.toml") + " -o " + (d / "a").string() + " --quiet", d).code <= 1);
-  REQUIRE(run(example("mmt_3pprs.toml") + " -o " + (d / "b").string() + " --quiet", d).code <= 1);
-  CHECK(slurp(d / "a" / "design.json") == slurp(d / "b" / "design.json"));
+  { std::ofstream(d / "spec.toml") << short_verification_spec(); }
+  const std::string spec = (d / "spec.toml").string();
+  REQUIRE(run(spec + " -o " + (d / "a").string() + " --quiet", d).code == 0);
+  REQUIRE(run(spec + " -o " + (d / "b").string() + " --quiet", d).code == 0);
+  const std::string a = slurp(d / "a" / "design.json");
+  CHECK(a == slurp(d / "b" / "design.json"));
+  const auto j = nlohmann::json::parse(a);
+  REQUIRE(j.contains("verification"));
+  const auto& v = j["verification"];
+  for (const char* k : {"max_contour_error_true", "rms_contour_error_true", "max_contour_error_estimated",
+                        "max_lag_error", "peak_task_force", "peak_task_torque", "peak_actuator", "saturated_ticks",
+                        "gyro_to_control_torque_ratio", "servo_rate_hz", "duration_s"})
+    CHECK(v.contains(k));
+  CHECK(v["status"] == "passed");
+  CHECK(v["peak_actuator"].size() == 6);
+  CHECK(v["duration_s"].get<double>() == Approx(0.5));
+  CHECK(v["servo_rate_hz"].get<double>() == 50000.0);
+  CHECK(v["max_contour_error_true"].get<double>() < 1e-6);
+  CHECK(v["step_halving"]["relative_change_of_max_contour_error"].get<double>() < 0.01);
+  CHECK(v["studies"]["spindle_sweep"].size() == 2);
+  for (const char* f : {"path.svg", "contour_error.svg", "gyro_torque.svg", "spindle_sweep.svg", "contour_vs_axial.svg"})
+    CHECK(fs::exists(d / "a" / f));
+  CHECK_FALSE(fs::exists(d / "a" / "table_v.svg"));  // that study was switched off
+  CHECK_THAT(slurp(d / "a" / "report.md"), Catch::Contains("## Nonlinear verification"));
+}
+
+TEST_CASE("a verification that fails its own limit makes the exit code 1 and the report says so") {
+  const fs::path d = scratch("verification_limit");
+  { std::ofstream(d / "spec.toml") << replace(short_verification_spec(), "max_contour_error_m = 1e-6", "max_contour_error_m = 1e-12"); }
+  const Run r = run((d / "spec.toml").string() + " -o " + (d / "out").string(), d);
+  CHECK(r.code == 1);
+  CHECK_THAT(r.out, Catch::Contains("fails its limits"));
+  const auto j = nlohmann::json::parse(slurp(d / "out" / "design.json"));
+  CHECK(j["verification"]["status"] == "failed_limits");
+  CHECK_FALSE(j["verification"]["limits"][0]["ok"].get<bool>());
+  CHECK_THAT(slurp(d / "out" / "report.md"), Catch::Contains("The exit code is 1"));
+}
+
+TEST_CASE("the paper's exact path is refused before simulating, naming the times and poses near the singularity") {
+  const fs::path d = scratch("paper_path");
+  const Run r = run(example("mmt_3pprs_paper_path.toml") + " -o " + (d / "out").string(), d);
+  CHECK(r.code == 1);
+  CHECK_THAT(r.out, Catch::Contains("not simulated") && Catch::Contains("t = 0.880") && Catch::Contains("54.7"));
+  const auto j = nlohmann::json::parse(slurp(d / "out" / "design.json"));
+  CHECK(j["verification"]["status"] == "refused_singular");
+  CHECK(j["verification"]["path"]["min_singularity_margin"].get<double>() < 1e-3);
+  CHECK_FALSE(j["verification"].contains("max_contour_error_true"));
+}
+
+TEST_CASE("bad verification settings exit 2 and write nothing") {
+  const fs::path d = scratch("bad_verification");
+  { std::ofstream(d / "spec.toml") << replace(slurp(example("mmt_3pprs.toml")), "sigma_centre_deg = 46.0", "sigma_centre_deg = 88.0"); }
+  const Run r = run((d / "spec.toml").string() + " -o " + (d / "out").string(), d);
+  CHECK(r.code == 2);
+  CHECK_THAT(r.err, Catch::Contains("verification.hemisphere") && Catch::Contains("spec.toml:"));
+  CHECK_FALSE(fs::exists(d / "out"));
 }
 
 TEST_CASE("an existing output folder keeps files the tool did not write") {
   const fs::path d = scratch("foreign");
   fs::create_directories(d / "out");
   { std::ofstream(d / "out" / "my_notes.txt") << "keep me"; }
-  REQUIRE(run(example("mmt_3pprs.toml") + " -o " + (d / "out").string() + " --quiet", d).code <= 1);
+  REQUIRE(run(example("mmt_3pprs.toml") + " -o " + (d / "out").string() + " --quiet --no-verify", d).code <= 1);
   CHECK(slurp(d / "out" / "my_notes.txt") == "keep me");
   CHECK(fs::exists(d / "out" / "design.json"));
 }
