@@ -45,25 +45,45 @@ double wrap_angle(double a) { return std::remainder(a, 2.0 * std::numbers::pi); 
 
 }  // namespace
 
-Eigen::Matrix3d rotation_zyz(double alpha, double beta, double gamma) {
-  const double ca = std::cos(alpha), sa = std::sin(alpha);
-  const double cb = std::cos(beta), sb = std::sin(beta);
-  const double cg = std::cos(gamma), sg = std::sin(gamma);
+namespace {
+
+// sin and cos of the ZYZ Euler angles, computed once per pose (R, H and the workspace test share
+// them).
+struct EulerTrig {
+  double ca, sa, cb, sb, cg, sg;
+  EulerTrig(double alpha, double beta, double gamma)
+      : ca(std::cos(alpha)),
+        sa(std::sin(alpha)),
+        cb(std::cos(beta)),
+        sb(std::sin(beta)),
+        cg(std::cos(gamma)),
+        sg(std::sin(gamma)) {}
+};
+
+Eigen::Matrix3d rotation_zyz(const EulerTrig& t) {
   Eigen::Matrix3d R;
-  R << ca * cb * cg - sa * sg, -ca * cb * sg - sa * cg, ca * sb,  //
-      sa * cb * cg + ca * sg, -sa * cb * sg + ca * cg, sa * sb,   //
-      -sb * cg, sb * sg, cb;
+  R << t.ca * t.cb * t.cg - t.sa * t.sg, -t.ca * t.cb * t.sg - t.sa * t.cg, t.ca * t.sb,  //
+      t.sa * t.cb * t.cg + t.ca * t.sg, -t.sa * t.cb * t.sg + t.ca * t.cg, t.sa * t.sb,   //
+      -t.sb * t.cg, t.sb * t.sg, t.cb;
   return R;
 }
 
-Eigen::Matrix3d euler_rate_matrix_zyz(double alpha, double beta) {
-  const double ca = std::cos(alpha), sa = std::sin(alpha);
-  const double cb = std::cos(beta), sb = std::sin(beta);
-  Eigen::Matrix3d H;       // Eq. 19
-  H << 0.0, -sa, ca * sb,  //
-      0.0, ca, sa * sb,    //
-      1.0, 0.0, cb;
+Eigen::Matrix3d euler_rate_matrix_zyz(const EulerTrig& t) {
+  Eigen::Matrix3d H;             // Eq. 19
+  H << 0.0, -t.sa, t.ca * t.sb,  //
+      0.0, t.ca, t.sa * t.sb,    //
+      1.0, 0.0, t.cb;
   return H;
+}
+
+}  // namespace
+
+Eigen::Matrix3d rotation_zyz(double alpha, double beta, double gamma) {
+  return rotation_zyz(EulerTrig(alpha, beta, gamma));
+}
+
+Eigen::Matrix3d euler_rate_matrix_zyz(double alpha, double beta) {
+  return euler_rate_matrix_zyz(EulerTrig(alpha, beta, 0.0));
 }
 
 const char* to_string(SingularityStatus s) {
@@ -81,7 +101,7 @@ const char* to_string(SingularityStatus s) {
 namespace {
 
 // Shared by check_pose() and inverse_kinematics(): the workspace tests on precomputed R and C_i.
-PoseCheck classify_pose(const Machine& machine, const Vector6d& x, const Eigen::Vector3d& rho) {
+PoseCheck classify_pose(const Machine& machine, double sin_beta, const Eigen::Vector3d& rho) {
   PoseCheck out;
   out.reach_margin = std::numeric_limits<double>::infinity();
   for (int i = 0; i < 3; ++i) {
@@ -95,7 +115,7 @@ PoseCheck classify_pose(const Machine& machine, const Vector6d& x, const Eigen::
       out.chain = i;
     }
   }
-  if (out.ok() && std::abs(std::sin(x[4])) < std::sin(machine.beta_min)) {
+  if (out.ok() && std::abs(sin_beta) < std::sin(machine.beta_min)) {
     out.issue = PoseIssue::euler_singular;
   }
   return out;
@@ -109,14 +129,14 @@ PoseCheck check_pose(const Machine& machine, const Vector6d& x) {
     out.issue = PoseIssue::not_finite;
     return out;
   }
-  const Eigen::Matrix3d R = rotation_zyz(x[3], x[4], x[5]);
-  std::array<Eigen::Vector3d, 3> C;
+  const EulerTrig trig(x[3], x[4], x[5]);
+  const Eigen::Matrix3d R = rotation_zyz(trig);
   Eigen::Vector3d rho;
   for (int i = 0; i < 3; ++i) {
-    C[i] = x.head<3>() + R * joint_offset(machine, i);
-    rho[i] = std::hypot(C[i].x(), C[i].y());
+    const Eigen::Vector3d C = x.head<3>() + R * joint_offset(machine, i);
+    rho[i] = std::sqrt(C.x() * C.x() + C.y() * C.y());
   }
-  return classify_pose(machine, x, rho);
+  return classify_pose(machine, trig.sb, rho);
 }
 
 void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics& k) {
@@ -124,13 +144,16 @@ void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics
   if (!x.allFinite()) {
     check.issue = PoseIssue::not_finite;
   } else {
-    k.R = rotation_zyz(x[3], x[4], x[5]);
+    const EulerTrig trig(x[3], x[4], x[5]);
+    k.R = rotation_zyz(trig);
+    k.H = euler_rate_matrix_zyz(trig);
     for (int i = 0; i < 3; ++i) {
       k.s[i] = k.R * joint_offset(machine, i);
       k.C[i] = x.head<3>() + k.s[i];
-      k.rho[i] = std::hypot(k.C[i].x(), k.C[i].y());
+      // |C_i,xy|; coordinates are O(0.1 m), so hypot's overflow protection is not needed.
+      k.rho[i] = std::sqrt(k.C[i].x() * k.C[i].x() + k.C[i].y() * k.C[i].y());
     }
-    check = classify_pose(machine, x, k.rho);
+    check = classify_pose(machine, trig.sb, k.rho);
   }
   if (!check.ok()) {
     throw InputError(fmt::format(
@@ -142,7 +165,6 @@ void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics
         check.reach_margin, machine.beta_min));
   }
   k.x = x;
-  k.H = euler_rate_matrix_zyz(x[3], x[4]);
   k.axis = k.R.col(2);
   k.reach_margin = check.reach_margin;
   const double l = machine.l_link;
@@ -153,7 +175,8 @@ void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics
     const double theta = std::atan2(C.y(), C.x());  // Eq. 2
     const double cphi = (machine.r_base - rho) / l;
     const double phi = std::acos(cphi);  // Eq. 2, in (0, pi)
-    const double sphi = std::sin(phi);
+    // sin(phi) > 0 without a second transcendental call; (1 - c)(1 + c) is accurate for all c.
+    const double sphi = std::sqrt((1.0 - cphi) * (1.0 + cphi));
     const double d = C.z() - l * sphi;  // Eq. 2
     k.u[i] = Eigen::Vector3d(C.x() / rho, C.y() / rho, 0.0);
     k.e[i] = Eigen::Vector3d(-C.y() / rho, C.x() / rho, 0.0);
