@@ -35,7 +35,7 @@ double rel_freq_diff(const StateSpace& a, const StateSpace& b) {
 const std::string kMixSpec = R"(
 [design]
 name = "mix"
-servo_rate_hz = 10000
+servo_rate_hz = 50000  # K_d = 5e4 needs K_d T < 2 in the sampled loop
 [plant]
 kind = "frenet_error"
 m_eff = 2.0
@@ -209,7 +209,7 @@ TEST_CASE("pkm_linearized: an exact model reproduces the ideal plant; a heavier 
   const std::string base = R"(
 [design]
 name = "lin"
-servo_rate_hz = 10000
+servo_rate_hz = 50000
 [plant]
 kind = "pkm_linearized"
 m_eff = 2.0
@@ -249,5 +249,36 @@ sigma_amplitude_deg = 7
   CHECK(heavy.linearization->max_input_perturbation == Approx(1.0 - 1.0 / 1.5).epsilon(1e-6));
   CHECK(heavy.linearization->delta_D == 0.2);
   REQUIRE_FALSE(heavy.notes.empty());
-  CHECK_THAT(heavy.notes.back(), Catch::Contains("exceeds the delta_D"));
+  CHECK_THAT(heavy.notes.front(), Catch::Contains("exceeds the delta_D"));
+}
+
+TEST_CASE("a K* that is too fast for the servo rate fails the design with a note, even if every spec is met") {
+  // Table II's K1 (K_d = 5e4 1/s) at 10 kHz: K_d T = 5 > 2, the sampled loop is unstable.
+  const std::string spec = R"(
+[design]
+name = "fast"
+servo_rate_hz = 10000
+[plant]
+kind = "frenet_error"
+m_eff = 2.0
+[[controllers]]
+name = "K1"
+gain = [[2e6, 0, 0, 1e4, 0, 0], [0, 10e6, 0, 0, 5e4, 0], [0, 0, 10e6, 0, 0, 5e4]]
+[[specs]]
+name = "contour"
+measure = "hinf"
+inputs = ["d_n"]
+outputs = ["eps_n"]
+max = 1e-6
+)";
+  const DesignResult slow = run_design(parse_spec(spec, "fast.toml"));
+  CHECK(slow.combined.meets_all);
+  CHECK(slow.combined.sampled_spectral_radius > 1.0);
+  CHECK_FALSE(slow.meets_all);
+  CHECK_THAT(slow.verdict, Catch::Contains("not at the servo rate"));
+  std::string fast = spec;
+  fast.replace(fast.find("servo_rate_hz = 10000"), 21, "servo_rate_hz = 50000");
+  const DesignResult ok = run_design(parse_spec(fast, "fast.toml"));
+  CHECK(ok.combined.sampled_spectral_radius < 1.0);
+  CHECK(ok.meets_all);
 }
