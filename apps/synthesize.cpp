@@ -6,8 +6,8 @@
 //   2  bad input (spec file, arguments); nothing is written
 //   3  numerical failure (a solver result failed its own check); nothing is written
 
-#include <CLI/CLI.hpp>
 #include <fmt/format.h>
+#include <CLI/CLI.hpp>
 
 #include <cstdio>
 #include <exception>
@@ -48,12 +48,15 @@ int main(int argc, char** argv) {
   std::string spec_path;
   std::string out_dir;
   bool check_only = false, quiet = false, version = false, no_verify = false;
-  app.add_option("SPEC", spec_path,
-                 "design spec file (TOML); without it the embedded default examples/mmt_3pprs.toml");
-  app.add_option("-o,--output", out_dir, "output folder (default: [outputs].directory, else out/<design name>)");
+  app.add_option(
+      "SPEC", spec_path,
+      "design spec file (TOML); without it the embedded default examples/mmt_3pprs.toml");
+  app.add_option("-o,--output", out_dir,
+                 "output folder (default: [outputs].directory, else out/<design name>)");
   app.add_flag("--check", check_only, "validate the spec file and exit (0 valid, 2 invalid)");
   app.add_flag("--quiet", quiet, "print nothing but errors");
-  app.add_flag("--no-verify", no_verify, "skip the nonlinear verification even if the spec has [verification]");
+  app.add_flag("--no-verify", no_verify,
+               "skip the nonlinear verification even if the spec has [verification]");
   app.add_flag("--version", version, "print the version and exit");
   try {
     app.parse(argc, argv);
@@ -66,9 +69,10 @@ int main(int argc, char** argv) {
     return 0;
   }
   try {
-    const ccs::SpecFile spec = spec_path.empty()
-                                   ? ccs::parse_spec(kEmbeddedDefaultSpec, "examples/mmt_3pprs.toml (embedded)")
-                                   : ccs::load_spec_file(spec_path);
+    const ccs::SpecFile spec =
+        spec_path.empty()
+            ? ccs::parse_spec(kEmbeddedDefaultSpec, "examples/mmt_3pprs.toml (embedded)")
+            : ccs::load_spec_file(spec_path);
     if (check_only) {
       if (!quiet) std::printf("%s: valid spec '%s'\n", spec.path.c_str(), spec.design_name.c_str());
       return 0;
@@ -81,13 +85,14 @@ int main(int argc, char** argv) {
       const auto t0 = std::chrono::steady_clock::now();
       verification = ccs::verify_design(spec, result, [&](double f, const std::string& what) {
         if (!show) return;
-        const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        const double s =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
         std::fprintf(stderr, "\rverification: %3.0f %% %-40s (%.1f s)", 100.0 * f, what.c_str(), s);
         if (f >= 1.0) std::fprintf(stderr, "\n");
       });
     }
     ccs::OutputOptions options;
-    options.directory = !out_dir.empty()                  ? out_dir
+    options.directory = !out_dir.empty()                 ? out_dir
                         : !spec.output_directory.empty() ? spec.output_directory
                                                          : "out/" + spec.design_name;
     options.figures = spec.figures;

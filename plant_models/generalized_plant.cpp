@@ -29,8 +29,9 @@ void check_names(const std::vector<std::string>& names, Eigen::Index expected, c
 
 void check_block(const Eigen::MatrixXd& m, Eigen::Index rows, Eigen::Index cols, const char* name) {
   if (m.rows() != rows || m.cols() != cols)
-    throw InputError(fmt::format("plant: incompatible dimensions of {}; expected ({}, {}) but found ({}, {})",
-                                 name, rows, cols, m.rows(), m.cols()));
+    throw InputError(
+        fmt::format("plant: incompatible dimensions of {}; expected ({}, {}) but found ({}, {})",
+                    name, rows, cols, m.rows(), m.cols()));
   if (!m.allFinite()) throw InputError(fmt::format("plant: {} holds NaN or inf", name));
 }
 
@@ -57,7 +58,8 @@ void GeneralizedPlant::validate() const {
 
 GeneralizedPlant frenet_error_plant(const FrenetErrorParams& p) {
   if (!(p.m_eff > 0.0) || !std::isfinite(p.m_eff))
-    throw InputError(fmt::format("frenet_error: m_eff must be a finite mass > 0 kg, found {}", p.m_eff));
+    throw InputError(
+        fmt::format("frenet_error: m_eff must be a finite mass > 0 kg, found {}", p.m_eff));
   if (!(p.noise_eps >= 0.0) || !(p.noise_eps_dot >= 0.0))
     throw InputError("frenet_error: noise scales must be >= 0");
   const Eigen::MatrixXd I3 = Eigen::MatrixXd::Identity(3, 3);
@@ -91,7 +93,8 @@ GeneralizedPlant frenet_error_plant(const FrenetErrorParams& p) {
 
   g.w_names = {"d_t", "d_n", "d_b"};
   if (noise)
-    for (const char* n : {"v_eps_t", "v_eps_n", "v_eps_b", "v_eps_dot_t", "v_eps_dot_n", "v_eps_dot_b"})
+    for (const char* n :
+         {"v_eps_t", "v_eps_n", "v_eps_b", "v_eps_dot_t", "v_eps_dot_n", "v_eps_dot_b"})
       g.w_names.emplace_back(n);
   g.u_names = {"u_t", "u_n", "u_b"};
   g.z_names = {"eps_t", "eps_n", "eps_b", "eps_dot_t", "eps_dot_n", "eps_dot_b",
@@ -154,9 +157,11 @@ ClosedLoop closed_loop(const GeneralizedPlant& P, const StateSpace& K, double st
     std::string modes;
     for (Eigen::Index i = 0; i < ev.size(); ++i) {
       if (ev(i).real() >= -stability_margin && ev(i).imag() >= 0.0)
-        modes += fmt::format("{}s = {:.6g}{:+.6g}j", modes.empty() ? "" : ", ", ev(i).real(), ev(i).imag());
+        modes += fmt::format("{}s = {:.6g}{:+.6g}j", modes.empty() ? "" : ", ", ev(i).real(),
+                             ev(i).imag());
     }
-    cl.message = fmt::format("the closed loop is not internally stable: unstable modes at {}", modes);
+    cl.message =
+        fmt::format("the closed loop is not internally stable: unstable modes at {}", modes);
   }
   return cl;
 }
@@ -169,14 +174,17 @@ StateSpace select_channels(const StateSpace& sys, const std::vector<int>& inputs
   s.C.resize(static_cast<Eigen::Index>(outputs.size()), sys.n_states());
   s.D.resize(static_cast<Eigen::Index>(outputs.size()), static_cast<Eigen::Index>(inputs.size()));
   for (std::size_t j = 0; j < inputs.size(); ++j) {
-    if (inputs[j] < 0 || inputs[j] >= sys.n_inputs()) throw InputError("select_channels: input index out of range");
+    if (inputs[j] < 0 || inputs[j] >= sys.n_inputs())
+      throw InputError("select_channels: input index out of range");
     s.B.col(static_cast<Eigen::Index>(j)) = sys.B.col(inputs[j]);
   }
   for (std::size_t i = 0; i < outputs.size(); ++i) {
-    if (outputs[i] < 0 || outputs[i] >= sys.n_outputs()) throw InputError("select_channels: output index out of range");
+    if (outputs[i] < 0 || outputs[i] >= sys.n_outputs())
+      throw InputError("select_channels: output index out of range");
     s.C.row(static_cast<Eigen::Index>(i)) = sys.C.row(outputs[i]);
     for (std::size_t j = 0; j < inputs.size(); ++j)
-      s.D(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) = sys.D(outputs[i], inputs[j]);
+      s.D(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) =
+          sys.D(outputs[i], inputs[j]);
   }
   return s;
 }

@@ -41,9 +41,9 @@ struct GeneralizedPlant {
 
 /// Parameters of the paper's feedback-linearized error plant in the Frenet frame (Eq. 40).
 struct FrenetErrorParams {
-  double m_eff = 1.0;           // kg: effective task mass, f = m_eff u (N); > 0
-  double noise_eps = 0.0;       // m: scale of the position-measurement noise channels (0 = none)
-  double noise_eps_dot = 0.0;   // m/s: scale of the velocity-measurement noise channels
+  double m_eff = 1.0;          // kg: effective task mass, f = m_eff u (N); > 0
+  double noise_eps = 0.0;      // m: scale of the position-measurement noise channels (0 = none)
+  double noise_eps_dot = 0.0;  // m/s: scale of the velocity-measurement noise channels
 };
 
 /// The three-axis (t = lag, n = contour, b = binormal) double-integrator error plant of
@@ -59,10 +59,10 @@ struct FrenetErrorParams {
 
 /// Closed loop of a generalized plant and a controller u = K y (paper Eq. 47).
 struct ClosedLoop {
-  StateSpace H;               // w -> z; states [x; x_K]
+  StateSpace H;  // w -> z; states [x; x_K]
   bool internally_stable = false;
-  double max_real_pole = 0.0; // rad/s
-  std::string message;        // names the unstable modes when not stable
+  double max_real_pole = 0.0;  // rad/s
+  std::string message;         // names the unstable modes when not stable
 };
 
 /// H = P_zw + P_zu K (I - P_yu K)^-1 P_yw (Eq. 47) for a static or dynamic K (n_u outputs,

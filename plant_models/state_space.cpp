@@ -4,19 +4,19 @@
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
-#include <unsupported/Eigen/MatrixFunctions>
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <unsupported/Eigen/MatrixFunctions>
 #include <vector>
 
 #include "plant_models/errors.h"
 
 extern "C" {
 // SLICOT TB01PD: minimal, controllable or observable block Hessenberg realization.
-void tb01pd_(const char* job, const char* equil, const int* n, const int* m, const int* p, double* a,
-             const int* lda, double* b, const int* ldb, double* c, const int* ldc, int* nr,
-             const double* tol, int* iwork, double* dwork, const int* ldwork, int* info,
+void tb01pd_(const char* job, const char* equil, const int* n, const int* m, const int* p,
+             double* a, const int* lda, double* b, const int* ldb, double* c, const int* ldc,
+             int* nr, const double* tol, int* iwork, double* dwork, const int* ldwork, int* info,
              std::size_t job_len, std::size_t equil_len);
 }
 
@@ -30,7 +30,8 @@ StateSpace StateSpace::gain(const Eigen::MatrixXd& D) {
 void StateSpace::validate(const std::string& what) const {
   const auto n = A.rows();
   auto shape = [](const Eigen::MatrixXd& m) { return fmt::format("{} x {}", m.rows(), m.cols()); };
-  if (A.cols() != n) throw InputError(fmt::format("{}: A must be square but is {}", what, shape(A)));
+  if (A.cols() != n)
+    throw InputError(fmt::format("{}: A must be square but is {}", what, shape(A)));
   if (B.rows() != n)
     throw InputError(fmt::format("{}: B has {} rows but A is {}", what, B.rows(), shape(A)));
   if (C.cols() != n)
@@ -45,7 +46,8 @@ void StateSpace::validate(const std::string& what) const {
 Eigen::VectorXcd poles(const StateSpace& sys) {
   if (sys.is_static()) return Eigen::VectorXcd(0);
   Eigen::EigenSolver<Eigen::MatrixXd> es(sys.A, /*computeEigenvectors=*/false);
-  if (es.info() != Eigen::Success) throw NumericalError("poles: eigenvalue iteration did not converge");
+  if (es.info() != Eigen::Success)
+    throw NumericalError("poles: eigenvalue iteration did not converge");
   return es.eigenvalues();
 }
 
@@ -127,7 +129,8 @@ StateSpace minimal_realization(const StateSpace& sys, double tol) {
   int nr = 0, info = 0;
   tb01pd_("M", "S", &n, &m, &p, A.data(), &lda, B.data(), &ldb, C.data(), &ldc, &nr, &tol,
           iwork.data(), dwork.data(), &ldwork, &info, 1, 1);
-  if (info != 0) throw NumericalError(fmt::format("minimal_realization: SLICOT TB01PD info = {}", info));
+  if (info != 0)
+    throw NumericalError(fmt::format("minimal_realization: SLICOT TB01PD info = {}", info));
   StateSpace r;
   r.A = A.topLeftCorner(nr, nr);
   r.B = B.topLeftCorner(nr, m);

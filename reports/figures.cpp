@@ -417,7 +417,8 @@ void write_line_chart(const std::string& path, const std::vector<ChartPanel>& pa
       }
     }
     for (double h : panel.hlines)
-      if (std::isfinite(h) && (!panel.log_y || h > 0.0)) y_lo = std::min(y_lo, h), y_hi = std::max(y_hi, h);
+      if (std::isfinite(h) && (!panel.log_y || h > 0.0))
+        y_lo = std::min(y_lo, h), y_hi = std::max(y_hi, h);
     if (!(x_hi >= x_lo) || !(y_hi >= y_lo))
       throw InputError(fmt::format("write_line_chart: panel '{}' has no finite data", panel.title));
     if (x_hi == x_lo) x_hi = x_lo + 1.0;
@@ -456,12 +457,15 @@ void write_line_chart(const std::string& path, const std::vector<ChartPanel>& pa
       std::vector<PLFLT> xs, ys;
       auto flush = [&] {
         if (xs.empty()) return;
-        if (s.markers) plstring(static_cast<PLINT>(xs.size()), xs.data(), ys.data(), sample_marker(k));
-        else plline(static_cast<PLINT>(xs.size()), xs.data(), ys.data());
+        if (s.markers)
+          plstring(static_cast<PLINT>(xs.size()), xs.data(), ys.data(), sample_marker(k));
+        else
+          plline(static_cast<PLINT>(xs.size()), xs.data(), ys.data());
         xs.clear(), ys.clear();
       };
       for (std::size_t i = 0; i < s.x.size(); ++i) {
-        const bool ok = std::isfinite(s.x[i]) && std::isfinite(s.y[i]) && (!panel.log_y || s.y[i] > 0.0);
+        const bool ok =
+            std::isfinite(s.x[i]) && std::isfinite(s.y[i]) && (!panel.log_y || s.y[i] > 0.0);
         if (!ok) {
           flush();
           continue;

@@ -337,11 +337,13 @@ json verification_json(const VerificationReport& v) {
     j[it.key()] = it.value();
   }
   j["simulation_status"] = k["status"];
-  j["step_halving"] = json::object({{"relative_change_of_max_contour_error", number(v.step_halving_change)},
-                                    {"max_contour_error_true", number(v.step_halving_max_error)}});
+  j["step_halving"] =
+      json::object({{"relative_change_of_max_contour_error", number(v.step_halving_change)},
+                    {"max_contour_error_true", number(v.step_halving_max_error)}});
   json lim = json::array();
   for (const auto& l : v.limits)
-    lim.push_back(json::object({{"name", l.name}, {"value", number(l.value)}, {"limit", number(l.limit)}, {"ok", l.ok}}));
+    lim.push_back(json::object(
+        {{"name", l.name}, {"value", number(l.value)}, {"limit", number(l.limit)}, {"ok", l.ok}}));
   j["limits"] = std::move(lim);
   j["samples"] = named_runs_json(v.samples);
   json st = json::object();
@@ -370,9 +372,12 @@ json linearization_json(const LinearizationReport& l) {
   json pts = json::array();
   for (const auto& p : l.points) {
     json B = json::array();
-    for (int r = 0; r < 3; ++r) B.push_back(json::array({number(p.B_u(r, 0)), number(p.B_u(r, 1)), number(p.B_u(r, 2))}));
-    pts.push_back(json::object({{"t", number(p.t)}, {"deviation", number(p.deviation)},
-                                {"input_perturbation", number(p.input_perturbation)}, {"B_u", std::move(B)}}));
+    for (int r = 0; r < 3; ++r)
+      B.push_back(json::array({number(p.B_u(r, 0)), number(p.B_u(r, 1)), number(p.B_u(r, 2))}));
+    pts.push_back(json::object({{"t", number(p.t)},
+                                {"deviation", number(p.deviation)},
+                                {"input_perturbation", number(p.input_perturbation)},
+                                {"B_u", std::move(B)}}));
   }
   j["points"] = std::move(pts);
   return j;

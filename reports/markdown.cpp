@@ -10,10 +10,10 @@
 #include <set>
 
 #include "reports/figures.h"
-#include "reports/verification_out.h"
 #include "reports/paper_table3.h"
 #include "reports/report_util.h"
 #include "reports/reports.h"
+#include "reports/verification_out.h"
 
 namespace ccs {
 
@@ -548,8 +548,9 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
     s += "## Figures\n\n";
     for (const auto& f : figure_files) {
       if (f != "step_response.svg" && f != "spec_values.svg") continue;  // verification's are above
-      const std::string alt = f == "step_response.svg" ? "Step responses of the samples and K*"
-                                                       : "Spec values normalized by their thresholds";
+      const std::string alt = f == "step_response.svg"
+                                  ? "Step responses of the samples and K*"
+                                  : "Spec values normalized by their thresholds";
       s += fmt::format("![{}]({})\n\n", alt, f);
     }
   }

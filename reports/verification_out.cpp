@@ -27,19 +27,23 @@ bool has(const std::vector<std::string>& figs, const std::string& f) {
   return std::find(figs.begin(), figs.end(), f) != figs.end();
 }
 
-std::string fig(const std::vector<std::string>& figs, const std::string& f, const std::string& caption) {
+std::string fig(const std::vector<std::string>& figs, const std::string& f,
+                const std::string& caption) {
   return has(figs, f) ? fmt::format("![{}]({})\n\n", caption, f) : "";
 }
 
 std::string run_row(const std::string& name, const SimulationResult& r) {
-  return fmt::format("| {} | {} | {:.4g} | {:.4g} | {:.4g} | {:.4g} | {:.4g} | {} |\n", name, to_string(r.status),
-                     r.max_contour_error_true, r.rms_contour_error_true, r.max_contour_error_estimated,
-                     r.max_lag_error, r.peak_task_force, r.saturated_ticks);
+  return fmt::format("| {} | {} | {:.4g} | {:.4g} | {:.4g} | {:.4g} | {:.4g} | {} |\n", name,
+                     to_string(r.status), r.max_contour_error_true, r.rms_contour_error_true,
+                     r.max_contour_error_estimated, r.max_lag_error, r.peak_task_force,
+                     r.saturated_ticks);
 }
 
 constexpr const char* kRunHeader =
-    "| run | status | max true contour error (m) | rms true contour error (m) | max estimated contour error (m) | "
-    "max lag error (m) | peak task force (N) | saturated ticks |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n";
+    "| run | status | max true contour error (m) | rms true contour error (m) | max estimated "
+    "contour error (m) | "
+    "max lag error (m) | peak task force (N) | saturated ticks |\n| --- | --- | --- | --- | --- | "
+    "--- | --- | --- |\n";
 
 }  // namespace
 
@@ -49,10 +53,14 @@ std::string verification_section(const SpecFile& spec, const VerificationReport&
   std::string s = "## Nonlinear verification\n\n";
   s += fmt::format("**Result: {}.** {}\n\n", v.passed ? "passed" : to_string(v.status), v.message);
   s += "K* runs in a sampled-data simulation of the full nonlinear 3-PPRS machine (kinematics, "
-       "energy-equivalence dynamics, spindle gyroscopic forces), driven by the same control-law code "
-       "(`control/control_law.h`) that the exported gains load into: feedback linearization with the "
-       "controller's own model (Eq. 39), contour/lag control in the Frenet frame with the frame-rate "
-       "terms (Eqs. 41-43), the Euler angles under their own PD gains. Between servo ticks the plant is "
+       "energy-equivalence dynamics, spindle gyroscopic forces), driven by the same control-law "
+       "code "
+       "(`control/control_law.h`) that the exported gains load into: feedback linearization with "
+       "the "
+       "controller's own model (Eq. 39), contour/lag control in the Frenet frame with the "
+       "frame-rate "
+       "terms (Eqs. 41-43), the Euler angles under their own PD gains. Between servo ticks the "
+       "plant is "
        "integrated by RK4 with the actuator forces held (zero-order hold).\n\n";
   s += fmt::format("Conditions: {}.\n\n", v.conditions);
   for (const auto& w : v.warnings) s += fmt::format("> **Warning:** {}\n\n", w);
@@ -61,24 +69,34 @@ std::string verification_section(const SpecFile& spec, const VerificationReport&
   s += fmt::format("- kind: `{}`, duration {:.4g} s\n", v.path_kind, v.path_duration_s);
   if (vs.path_kind == PathKind::hemisphere) {
     const auto& h = vs.hemisphere;
-    const double lo = (h.sigma_centre - h.sigma_amplitude) * kRad2Deg, hi = (h.sigma_centre + h.sigma_amplitude) * kRad2Deg;
-    s += fmt::format("- hemisphere of Eqs. 56-57: radius {:.4g} m, sigma = {:.4g} deg + {:.4g} deg sin({:.4g} t), "
-                     "so sigma in [{:.4g}, {:.4g}] deg (the paper: 45 deg + 10 deg, [35, 55] deg)\n",
-                     h.radius, h.sigma_centre * kRad2Deg, h.sigma_amplitude * kRad2Deg, h.sigma_rate, lo, hi);
-    if (std::abs(h.sigma_centre * kRad2Deg - 45.0) > 1e-9 || std::abs(h.sigma_amplitude * kRad2Deg - 10.0) > 1e-9)
-      s += "- **departure from Eq. 57:** with the machine as modelled (Table IV, spherical joints l_tool up the tool "
-           "axis) the paper's path crosses a parallel singularity (det J^-1 = 0) at sigma = 35.25 deg; this "
-           "spec's sigma range keeps the stated margin below instead. `examples/mmt_3pprs_paper_path.toml` keeps "
+    const double lo = (h.sigma_centre - h.sigma_amplitude) * kRad2Deg,
+                 hi = (h.sigma_centre + h.sigma_amplitude) * kRad2Deg;
+    s += fmt::format(
+        "- hemisphere of Eqs. 56-57: radius {:.4g} m, sigma = {:.4g} deg + {:.4g} deg sin({:.4g} "
+        "t), "
+        "so sigma in [{:.4g}, {:.4g}] deg (the paper: 45 deg + 10 deg, [35, 55] deg)\n",
+        h.radius, h.sigma_centre * kRad2Deg, h.sigma_amplitude * kRad2Deg, h.sigma_rate, lo, hi);
+    if (std::abs(h.sigma_centre * kRad2Deg - 45.0) > 1e-9 ||
+        std::abs(h.sigma_amplitude * kRad2Deg - 10.0) > 1e-9)
+      s += "- **departure from Eq. 57:** with the machine as modelled (Table IV, spherical joints "
+           "l_tool up the tool "
+           "axis) the paper's path crosses a parallel singularity (det J^-1 = 0) at sigma = 35.25 "
+           "deg; this "
+           "spec's sigma range keeps the stated margin below instead. "
+           "`examples/mmt_3pprs_paper_path.toml` keeps "
            "the paper's exact path and shows the detection.\n";
   }
-  s += fmt::format("- tip speed {:.4g} to {:.4g} mm/s (the paper's cutting-speed range: 4.17 to 25 mm/s)\n",
-                   v.speed.min.value * 1e3, v.speed.max.value * 1e3);
-  s += fmt::format("- minimum radius of curvature {:.4g} um at t = {:.4g} s (Eq. 30; the paper: about 200 um)\n",
-                   v.min_radius.value * 1e6, v.min_radius.t);
-  s += fmt::format("- singularity margin: smallest singular value of the dimensionless J^-1 along the path "
-                   "{:.4g} at t = {:.4g} s (warning threshold {:.4g}; {} interval(s) below it)\n\n",
-                   v.singularity.min_sigma, v.singularity.t_at_min, v.singularity.warn_threshold,
-                   v.singularity.near_singular.size());
+  s += fmt::format(
+      "- tip speed {:.4g} to {:.4g} mm/s (the paper's cutting-speed range: 4.17 to 25 mm/s)\n",
+      v.speed.min.value * 1e3, v.speed.max.value * 1e3);
+  s += fmt::format(
+      "- minimum radius of curvature {:.4g} um at t = {:.4g} s (Eq. 30; the paper: about 200 um)\n",
+      v.min_radius.value * 1e6, v.min_radius.t);
+  s += fmt::format(
+      "- singularity margin: smallest singular value of the dimensionless J^-1 along the path "
+      "{:.4g} at t = {:.4g} s (warning threshold {:.4g}; {} interval(s) below it)\n\n",
+      v.singularity.min_sigma, v.singularity.t_at_min, v.singularity.warn_threshold,
+      v.singularity.near_singular.size());
   s += fig(figures, "path.svg", "tool path, speed and singularity margin");
   if (v.status == VerificationStatus::kRefusedSingular) return s;
 
@@ -87,67 +105,89 @@ std::string verification_section(const SpecFile& spec, const VerificationReport&
   s += run_row("K*", v.kstar);
   for (const auto& r : v.samples) s += run_row(r.name, r.result);
   s += "\n";
-  s += fmt::format("- peak actuator effort per joint (theta_1..3 in N m, d_1..3 in N): {:.4g} {:.4g} {:.4g} {:.4g} {:.4g} {:.4g}\n",
-                   v.kstar.peak_actuator(0), v.kstar.peak_actuator(1), v.kstar.peak_actuator(2),
-                   v.kstar.peak_actuator(3), v.kstar.peak_actuator(4), v.kstar.peak_actuator(5));
-  s += fmt::format("- peak task torque {:.4g} N m; {} tick(s) near a singularity; sampled loop check: {}\n",
-                   v.kstar.peak_task_torque, v.kstar.near_singular_ticks,
-                   v.kstar.loop_check.stable ? "stable" : v.kstar.loop_check.message);
-  s += fmt::format("- integration error: halving the RK4 step changes the maximum true contour error of the "
-                   "disturbed run ({:.4g} m) by {:.3g} % (the check asks < 1 %)\n\n",
-                   v.step_halving_max_error, 100.0 * v.step_halving_change);
+  s += fmt::format(
+      "- peak actuator effort per joint (theta_1..3 in N m, d_1..3 in N): {:.4g} {:.4g} {:.4g} "
+      "{:.4g} {:.4g} {:.4g}\n",
+      v.kstar.peak_actuator(0), v.kstar.peak_actuator(1), v.kstar.peak_actuator(2),
+      v.kstar.peak_actuator(3), v.kstar.peak_actuator(4), v.kstar.peak_actuator(5));
+  s += fmt::format(
+      "- peak task torque {:.4g} N m; {} tick(s) near a singularity; sampled loop check: {}\n",
+      v.kstar.peak_task_torque, v.kstar.near_singular_ticks,
+      v.kstar.loop_check.stable ? "stable" : v.kstar.loop_check.message);
+  s += fmt::format(
+      "- integration error: halving the RK4 step changes the maximum true contour error of the "
+      "disturbed run ({:.4g} m) by {:.3g} % (the check asks < 1 %)\n\n",
+      v.step_halving_max_error, 100.0 * v.step_halving_change);
   if (!v.limits.empty()) {
     s += "| limit | value | max | met |\n| --- | --- | --- | --- |\n";
     for (const auto& l : v.limits)
-      s += fmt::format("| {} | {:.4g} | {:.4g} | {} |\n", l.name, l.value, l.limit, l.ok ? "✓" : "✗");
+      s += fmt::format("| {} | {:.4g} | {:.4g} | {} |\n", l.name, l.value, l.limit,
+                       l.ok ? "✓" : "✗");
     s += "\n";
   }
   s += fig(figures, "contour_error.svg", "true contour error against the circular approximation");
-  s += "The circular approximation (Eqs. 30-37) is compared with the true contour error, the shortest "
-       "distance from the tool tip to the reference path found by a bracketed, safeguarded Newton search "
+  s += "The circular approximation (Eqs. 30-37) is compared with the true contour error, the "
+       "shortest "
+       "distance from the tool tip to the reference path found by a bracketed, safeguarded Newton "
+       "search "
        "on the path parameter near the current reference time (paper Fig. 9).\n\n";
 
   s += "### Studies\n\n";
   s += v.study_disturbance + ".\n\n";
   if (v.gyro_uncompensated.ticks > 0) {
-    s += fmt::format("**Gyroscopic torque (Fig. 7).** Without compensation the rotor's gyroscopic torque reaches {:.3g} "
-                     "N m, at most {:.3g} % of the Euler-angle control torque (the paper: about 5 %); with "
-                     "compensation on, the K* run above has a ratio of {:.3g} %.\n\n",
-                     v.gyro_uncompensated.peak_gyro_torque, 100.0 * v.gyro_uncompensated.gyro_to_control_torque_ratio,
-                     100.0 * v.kstar.gyro_to_control_torque_ratio);
-    s += fig(figures, "gyro_torque.svg", "gyroscopic torque against the Euler-angle control torque");
+    s += fmt::format(
+        "**Gyroscopic torque (Fig. 7).** Without compensation the rotor's gyroscopic torque "
+        "reaches {:.3g} "
+        "N m, at most {:.3g} % of the Euler-angle control torque (the paper: about 5 %); with "
+        "compensation on, the K* run above has a ratio of {:.3g} %.\n\n",
+        v.gyro_uncompensated.peak_gyro_torque,
+        100.0 * v.gyro_uncompensated.gyro_to_control_torque_ratio,
+        100.0 * v.kstar.gyro_to_control_torque_ratio);
+    s +=
+        fig(figures, "gyro_torque.svg", "gyroscopic torque against the Euler-angle control torque");
   }
   if (!v.sweep_rpm.empty()) {
-    s += "**Tracking error against spindle speed (Fig. 8),** gyroscopic compensation off:\n\n| spindle (rpm) | max true contour error (m) | max lag error (m) |\n| --- | --- | --- |\n";
+    s += "**Tracking error against spindle speed (Fig. 8),** gyroscopic compensation off:\n\n| "
+         "spindle (rpm) | max true contour error (m) | max lag error (m) |\n| --- | --- | --- |\n";
     for (std::size_t i = 0; i < v.sweep_rpm.size(); ++i)
-      s += fmt::format("| {:.0f} | {:.4g} | {:.4g} |\n", v.sweep_rpm[i], v.sweep_max_contour[i], v.sweep_max_lag[i]);
+      s += fmt::format("| {:.0f} | {:.4g} | {:.4g} |\n", v.sweep_rpm[i], v.sweep_max_contour[i],
+                       v.sweep_max_lag[i]);
     s += "\n" + fig(figures, "spindle_sweep.svg", "tracking error against spindle speed");
   }
   if (!v.contour_vs_axial.empty()) {
-    s += fmt::format("**Contour/lag against axial control (Fig. 10)** at equal Frobenius norms ||K_p||_F = {:.4g}, "
-                     "||K_d||_F = {:.4g}:\n\n",
-                     v.contour_vs_axial_kp_norm, v.contour_vs_axial_kd_norm);
+    s += fmt::format(
+        "**Contour/lag against axial control (Fig. 10)** at equal Frobenius norms ||K_p||_F = "
+        "{:.4g}, "
+        "||K_d||_F = {:.4g}:\n\n",
+        v.contour_vs_axial_kp_norm, v.contour_vs_axial_kd_norm);
     s += kRunHeader;
     for (const auto& r : v.contour_vs_axial) s += run_row(r.name, r.result);
-    s += "\n" + fig(figures, "contour_vs_axial.svg", "contour error, contour/lag against axial control");
+    s += "\n" +
+         fig(figures, "contour_vs_axial.svg", "contour error, contour/lag against axial control");
   }
   if (!v.table_v.empty()) {
-    s += "**Table V reweighting (Fig. 11).** K_p2 of Table V is illegible in the paper's text; ours, diag(0.6e6, "
+    s += "**Table V reweighting (Fig. 11).** K_p2 of Table V is illegible in the paper's text; "
+         "ours, diag(0.6e6, "
          "1.15e6, 1.15e6), matches its printed Frobenius norm 1.734e6.\n\n";
     s += kRunHeader;
     for (const auto& r : v.table_v) s += run_row(r.name, r.result);
-    const double c1 = v.table_v.front().result.max_contour_error_true, c3 = v.table_v.back().result.max_contour_error_true;
-    const double l1 = v.table_v.front().result.max_lag_error, l3 = v.table_v.back().result.max_lag_error;
+    const double c1 = v.table_v.front().result.max_contour_error_true,
+                 c3 = v.table_v.back().result.max_contour_error_true;
+    const double l1 = v.table_v.front().result.max_lag_error,
+                 l3 = v.table_v.back().result.max_lag_error;
     if (c1 > 0.0 && l1 > 0.0)
-      s += fmt::format("\nFrom controller 1 to 3 the maximum contour error changes by {:+.3g} % and the maximum lag "
-                       "error by {:+.3g} % (the paper: about -20 % and +300 %).\n\n",
-                       100.0 * (c3 / c1 - 1.0), 100.0 * (l3 / l1 - 1.0));
+      s += fmt::format(
+          "\nFrom controller 1 to 3 the maximum contour error changes by {:+.3g} % and the maximum "
+          "lag "
+          "error by {:+.3g} % (the paper: about -20 % and +300 %).\n\n",
+          100.0 * (c3 / c1 - 1.0), 100.0 * (l3 / l1 - 1.0));
     s += fig(figures, "table_v.svg", "contour and lag error of the Table V controllers");
   }
   return s;
 }
 
-std::vector<std::string> write_verification_figures(const VerificationReport& v, const std::string& dir) {
+std::vector<std::string> write_verification_figures(const VerificationReport& v,
+                                                    const std::string& dir) {
   std::vector<std::string> out;
   auto path = [&](const char* f) { return dir + "/" + f; };
   // Fig. 6: path (top view), speed, singularity margin.
@@ -162,13 +202,15 @@ std::vector<std::string> write_verification_figures(const VerificationReport& v,
       ChartPanel spd{"tool-tip speed", "t", "s", "speed", "m/s", {}, false, {4.17e-3, 25e-3}};
       std::vector<double> sp(tr.t.size(), 0.0);
       for (std::size_t i = 1; i + 1 < tr.t.size(); ++i)
-        sp[i] = (tr.x_ref[i + 1].head<3>() - tr.x_ref[i - 1].head<3>()).norm() / (tr.t[i + 1] - tr.t[i - 1]);
+        sp[i] = (tr.x_ref[i + 1].head<3>() - tr.x_ref[i - 1].head<3>()).norm() /
+                (tr.t[i + 1] - tr.t[i - 1]);
       if (sp.size() > 2) sp.front() = sp[1], sp.back() = sp[sp.size() - 2];
       spd.series.push_back({"|v_ref|", times(tr), sp, false});
       panels.push_back(spd);
     }
     if (!v.singularity.t.empty()) {
-      ChartPanel sg{"singularity margin", "t", "s", "sigma_min(J^-1)", "", {}, true, {v.singularity.warn_threshold}};
+      ChartPanel sg{"singularity margin",          "t", "s", "sigma_min(J^-1)", "", {}, true,
+                    {v.singularity.warn_threshold}};
       sg.series.push_back({"sigma_min", v.singularity.t, v.singularity.sigma_min, false});
       panels.push_back(sg);
     }
@@ -189,15 +231,31 @@ std::vector<std::string> write_verification_figures(const VerificationReport& v,
   // Fig. 7: gyro torque against the Euler-angle control torque (uncompensated run).
   const SimulationTrace& g = v.gyro_uncompensated.trace;
   if (!g.t.empty()) {
-    ChartPanel p{"gyroscopic against control torque (compensation off)", "t", "s", "torque", "N m", {}, true, {}};
-    p.series.push_back({"|tau_x (Euler rows)|", times(g), map(g, [&](std::size_t i) { return g.tau_x[i].tail<3>().norm(); }), false});
-    p.series.push_back({"|tau_gyro|", times(g), map(g, [&](std::size_t i) { return g.tau_gyro[i].norm(); }), false});
+    ChartPanel p{"gyroscopic against control torque (compensation off)",
+                 "t",
+                 "s",
+                 "torque",
+                 "N m",
+                 {},
+                 true,
+                 {}};
+    p.series.push_back({"|tau_x (Euler rows)|", times(g),
+                        map(g, [&](std::size_t i) { return g.tau_x[i].tail<3>().norm(); }), false});
+    p.series.push_back({"|tau_gyro|", times(g),
+                        map(g, [&](std::size_t i) { return g.tau_gyro[i].norm(); }), false});
     write_line_chart(path("gyro_torque.svg"), {p});
     out.push_back("gyro_torque.svg");
   }
   // Fig. 8: sweep.
   if (v.sweep_rpm.size() >= 2) {
-    ChartPanel p{"tracking error against spindle speed (compensation off)", "spindle speed", "rpm", "max error", "m", {}, false, {}};
+    ChartPanel p{"tracking error against spindle speed (compensation off)",
+                 "spindle speed",
+                 "rpm",
+                 "max error",
+                 "m",
+                 {},
+                 false,
+                 {}};
     p.series.push_back({"contour", v.sweep_rpm, v.sweep_max_contour, true});
     p.series.push_back({"lag", v.sweep_rpm, v.sweep_max_lag, true});
     write_line_chart(path("spindle_sweep.svg"), {p});
@@ -205,8 +263,10 @@ std::vector<std::string> write_verification_figures(const VerificationReport& v,
   }
   // Fig. 10.
   if (!v.contour_vs_axial.empty() && !v.contour_vs_axial.front().result.trace.t.empty()) {
-    ChartPanel p{"true contour error at equal gain norms", "t", "s", "contour error", "m", {}, false, {}};
-    for (const auto& r : v.contour_vs_axial) p.series.push_back({r.name, r.result.trace.t, r.result.trace.contour_true, false});
+    ChartPanel p{
+        "true contour error at equal gain norms", "t", "s", "contour error", "m", {}, false, {}};
+    for (const auto& r : v.contour_vs_axial)
+      p.series.push_back({r.name, r.result.trace.t, r.result.trace.contour_true, false});
     write_line_chart(path("contour_vs_axial.svg"), {p});
     out.push_back("contour_vs_axial.svg");
   }

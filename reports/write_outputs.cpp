@@ -16,9 +16,9 @@
 
 #include "plant_models/errors.h"
 #include "reports/figures.h"
-#include "reports/verification_out.h"
 #include "reports/report_util.h"
 #include "reports/reports.h"
+#include "reports/verification_out.h"
 #include "reports/write_hook.h"
 
 namespace ccs {
@@ -115,7 +115,8 @@ struct Entry {
 }  // namespace
 
 WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& result,
-                                    const OutputOptions& options, const VerificationReport* verification) {
+                                    const OutputOptions& options,
+                                    const VerificationReport* verification) {
   if (options.directory.empty()) throw InputError("output folder: the path is empty");
   const fs::path dir = fs::path(options.directory).lexically_normal();
   const fs::path target = dir.has_filename() ? dir : dir.parent_path();  // "out/x/" -> "out/x"
@@ -176,7 +177,8 @@ WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& re
       entries.push_back({f, "", true});
     }
   }
-  entries.push_back({"report.md", report_markdown(spec, result, options, figure_files, verification)});
+  entries.push_back(
+      {"report.md", report_markdown(spec, result, options, figure_files, verification)});
   write_new_file(tmp / "report.md", entries.back().text);
   fsync_path(tmp, true);
 

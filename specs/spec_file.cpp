@@ -19,20 +19,28 @@ using toml_util::Where;
 
 const char* to_string(ControllerKind k) {
   switch (k) {
-    case ControllerKind::kGain: return "gain";
-    case ControllerKind::kLqr: return "lqr";
-    case ControllerKind::kStateSpace: return "state_space";
+    case ControllerKind::kGain:
+      return "gain";
+    case ControllerKind::kLqr:
+      return "lqr";
+    case ControllerKind::kStateSpace:
+      return "state_space";
   }
   return "?";
 }
 
 const char* to_string(MeasureKind k) {
   switch (k) {
-    case MeasureKind::kH2: return "h2";
-    case MeasureKind::kHinf: return "hinf";
-    case MeasureKind::kStepPeak: return "step_peak";
-    case MeasureKind::kPeakToPeak: return "peak_to_peak";
-    case MeasureKind::kRobust: return "robust";
+    case MeasureKind::kH2:
+      return "h2";
+    case MeasureKind::kHinf:
+      return "hinf";
+    case MeasureKind::kStepPeak:
+      return "step_peak";
+    case MeasureKind::kPeakToPeak:
+      return "peak_to_peak";
+    case MeasureKind::kRobust:
+      return "robust";
   }
   return "?";
 }
@@ -69,20 +77,26 @@ void parse_plant(const toml::table& root, const Where& w, SpecFile& s) {
     if (kind == "frenet_error") {
       toml_util::check_known_keys(*p, pw, {"kind", "m_eff", "noise_eps", "noise_eps_dot"});
     } else {
-      toml_util::check_known_keys(*p, pw, {"kind", "m_eff", "noise_eps", "noise_eps_dot", "linearize_at_s", "mass_scale"});
+      toml_util::check_known_keys(
+          *p, pw, {"kind", "m_eff", "noise_eps", "noise_eps_dot", "linearize_at_s", "mass_scale"});
       const toml::node* t = p->get("linearize_at_s");
-      if (!t) toml_util::fail(p, pw.child("linearize_at_s"), "required key is missing (reference times, s)");
+      if (!t)
+        toml_util::fail(p, pw.child("linearize_at_s"),
+                        "required key is missing (reference times, s)");
       const Eigen::VectorXd ts = toml_util::as_vector(*t, pw.child("linearize_at_s"));
-      if (ts.size() == 0) toml_util::fail(t, pw.child("linearize_at_s"), "must list at least one time");
+      if (ts.size() == 0)
+        toml_util::fail(t, pw.child("linearize_at_s"), "must list at least one time");
       for (Eigen::Index i = 0; i < ts.size(); ++i) {
         if (ts(i) < 0.0)
-          toml_util::fail(t, pw.child("linearize_at_s").index(static_cast<std::size_t>(i)), "must be >= 0 s");
+          toml_util::fail(t, pw.child("linearize_at_s").index(static_cast<std::size_t>(i)),
+                          "must be >= 0 s");
         s.linearize_at_s.push_back(ts(i));
       }
       s.linearize_mass_scale = toml_util::get_positive_or(*p, "mass_scale", pw, 1.0);
     }
     s.frenet.m_eff = toml_util::get_positive(*p, "m_eff", pw);
-    s.frenet.noise_eps = p->get("noise_eps") ? toml_util::get_nonnegative(*p, "noise_eps", pw) : 0.0;
+    s.frenet.noise_eps =
+        p->get("noise_eps") ? toml_util::get_nonnegative(*p, "noise_eps", pw) : 0.0;
     s.frenet.noise_eps_dot =
         p->get("noise_eps_dot") ? toml_util::get_nonnegative(*p, "noise_eps_dot", pw) : 0.0;
     s.plant = frenet_error_plant(s.frenet);
@@ -90,10 +104,13 @@ void parse_plant(const toml::table& root, const Where& w, SpecFile& s) {
     return;
   }
   if (kind != "state_space")
-    toml_util::fail(p->get("kind"), pw.child("kind"),
-                    fmt::format("unknown plant kind '{}' (known: frenet_error, pkm_linearized, state_space)", kind));
-  toml_util::check_known_keys(*p, pw, {"kind", "A", "B_w", "B_u", "C_z", "D_zw", "D_zu", "C_y", "D_yw",
-                                       "D_yu", "w", "u", "z", "y", "z_units"});
+    toml_util::fail(
+        p->get("kind"), pw.child("kind"),
+        fmt::format("unknown plant kind '{}' (known: frenet_error, pkm_linearized, state_space)",
+                    kind));
+  toml_util::check_known_keys(*p, pw,
+                              {"kind", "A", "B_w", "B_u", "C_z", "D_zw", "D_zu", "C_y", "D_yw",
+                               "D_yu", "w", "u", "z", "y", "z_units"});
   GeneralizedPlant& g = s.plant;
   g.kind = "state_space";
   g.w_names = names_of(*p, "w", pw);
@@ -139,7 +156,9 @@ Eigen::MatrixXd weight(const toml::node& n, const Where& w, Eigen::Index size, c
   if (arr && !arr->empty() && arr->get(0)->is_number()) {
     const Eigen::VectorXd d = toml_util::as_vector(n, w);
     if (d.size() != size)
-      toml_util::fail(&n, w, fmt::format("expected {} diagonal entries of {} but found {}", size, what, d.size()));
+      toml_util::fail(
+          &n, w,
+          fmt::format("expected {} diagonal entries of {} but found {}", size, what, d.size()));
     m = d.asDiagonal();
   } else {
     m = toml_util::as_matrix(n, w, size, size);
@@ -167,10 +186,11 @@ void parse_controllers(const toml::table& root, const Where& w, SpecFile& s) {
     c.name = toml_util::get_string(t, "name", iw);
     if (c.name.empty()) toml_util::fail(t.get("name"), iw.child("name"), "must not be empty");
     if (!names.insert(c.name).second)
-      toml_util::fail(t.get("name"), iw.child("name"), fmt::format("controller name '{}' is used twice", c.name));
-    const int given = (t.get("gain") ? 1 : 0) + (t.get("lqr") ? 1 : 0) + (t.get("state_space") ? 1 : 0);
-    if (given != 1)
-      toml_util::fail(&t, iw, "give exactly one of 'gain', 'lqr' or 'state_space'");
+      toml_util::fail(t.get("name"), iw.child("name"),
+                      fmt::format("controller name '{}' is used twice", c.name));
+    const int given =
+        (t.get("gain") ? 1 : 0) + (t.get("lqr") ? 1 : 0) + (t.get("state_space") ? 1 : 0);
+    if (given != 1) toml_util::fail(&t, iw, "give exactly one of 'gain', 'lqr' or 'state_space'");
     if (const toml::node* gn = t.get("gain")) {
       c.kind = ControllerKind::kGain;
       c.gain = toml_util::as_matrix(*gn, iw.child("gain"), g.n_u(), g.n_y());
@@ -182,7 +202,8 @@ void parse_controllers(const toml::table& root, const Where& w, SpecFile& s) {
       c.q = weight(require_node(*l, "q", lw), lw.child("q"), g.n_x(), "Q");
       c.r = weight(require_node(*l, "r", lw), lw.child("r"), g.n_u(), "R");
       Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eq(c.q);
-      if (eq.eigenvalues().minCoeff() < -1e-12 * std::max(1.0, eq.eigenvalues().cwiseAbs().maxCoeff()))
+      if (eq.eigenvalues().minCoeff() <
+          -1e-12 * std::max(1.0, eq.eigenvalues().cwiseAbs().maxCoeff()))
         toml_util::fail(l->get("q"), lw.child("q"),
                         fmt::format("Q must be positive semidefinite (smallest eigenvalue {:.6g})",
                                     eq.eigenvalues().minCoeff()));
@@ -191,8 +212,9 @@ void parse_controllers(const toml::table& root, const Where& w, SpecFile& s) {
         toml_util::fail(l->get("r"), lw.child("r"), "R must be positive definite");
       Eigen::FullPivLU<Eigen::MatrixXd> cy(g.C_y);
       if (g.C_y.rows() != g.C_y.cols() || !cy.isInvertible() || !g.D_yu.isZero(0.0))
-        toml_util::fail(l, lw,
-                        "an LQR sample needs full-state measurement: C_y square and invertible, D_yu = 0");
+        toml_util::fail(
+            l, lw,
+            "an LQR sample needs full-state measurement: C_y square and invertible, D_yu = 0");
     } else {
       c.kind = ControllerKind::kStateSpace;
       const toml::table* ss = toml_util::get_table(t, "state_space", iw, true);
@@ -204,8 +226,9 @@ void parse_controllers(const toml::table& root, const Where& w, SpecFile& s) {
         toml_util::fail(ss->get("A"), sw.child("A"), "A must be square");
       c.dynamic.B = toml_util::as_matrix(require_node(*ss, "B", sw), sw.child("B"), nk, g.n_y());
       c.dynamic.C = toml_util::as_matrix(require_node(*ss, "C", sw), sw.child("C"), g.n_u(), nk);
-      c.dynamic.D = ss->get("D") ? toml_util::as_matrix(*ss->get("D"), sw.child("D"), g.n_u(), g.n_y())
-                                 : Eigen::MatrixXd::Zero(g.n_u(), g.n_y());
+      c.dynamic.D = ss->get("D")
+                        ? toml_util::as_matrix(*ss->get("D"), sw.child("D"), g.n_u(), g.n_y())
+                        : Eigen::MatrixXd::Zero(g.n_u(), g.n_y());
     }
     s.controllers.push_back(std::move(c));
   }
@@ -224,8 +247,9 @@ std::vector<int> channels(const toml::table& t, std::string_view key, const Wher
     if (k < 0) {
       std::string list;
       for (const auto& s : known) list += (list.empty() ? "" : ", ") + s;
-      toml_util::fail(n.as_array()->get(i), w.child(key).index(i),
-                      fmt::format("unknown {} channel '{}' (the plant has: {})", what, names_out[i], list));
+      toml_util::fail(
+          n.as_array()->get(i), w.child(key).index(i),
+          fmt::format("unknown {} channel '{}' (the plant has: {})", what, names_out[i], list));
     }
     if (!seen.insert(names_out[i]).second)
       toml_util::fail(n.as_array()->get(i), w.child(key).index(i),
@@ -252,40 +276,52 @@ void parse_specs(const toml::table& root, const Where& w, SpecFile& s) {
     m.name = toml_util::get_string(t, "name", iw);
     if (m.name.empty()) toml_util::fail(t.get("name"), iw.child("name"), "must not be empty");
     if (!names.insert(m.name).second)
-      toml_util::fail(t.get("name"), iw.child("name"), fmt::format("spec name '{}' is used twice", m.name));
+      toml_util::fail(t.get("name"), iw.child("name"),
+                      fmt::format("spec name '{}' is used twice", m.name));
     const std::string measure = toml_util::get_string(t, "measure", iw);
-    if (measure == "h2") m.measure = MeasureKind::kH2;
-    else if (measure == "hinf") m.measure = MeasureKind::kHinf;
-    else if (measure == "step_peak") m.measure = MeasureKind::kStepPeak;
-    else if (measure == "peak_to_peak") m.measure = MeasureKind::kPeakToPeak;
-    else if (measure == "robust") m.measure = MeasureKind::kRobust;
+    if (measure == "h2")
+      m.measure = MeasureKind::kH2;
+    else if (measure == "hinf")
+      m.measure = MeasureKind::kHinf;
+    else if (measure == "step_peak")
+      m.measure = MeasureKind::kStepPeak;
+    else if (measure == "peak_to_peak")
+      m.measure = MeasureKind::kPeakToPeak;
+    else if (measure == "robust")
+      m.measure = MeasureKind::kRobust;
     else
-      toml_util::fail(t.get("measure"), iw.child("measure"),
-                      fmt::format("unknown measure '{}' (known: h2, hinf, step_peak, peak_to_peak, robust)", measure));
+      toml_util::fail(
+          t.get("measure"), iw.child("measure"),
+          fmt::format("unknown measure '{}' (known: h2, hinf, step_peak, peak_to_peak, robust)",
+                      measure));
     if (m.measure == MeasureKind::kRobust) {
-      toml_util::check_known_keys(t, iw, {"name", "measure", "inputs", "effort_outputs", "error_outputs",
-                                          "delta_D", "delta_x", "max", "unit"});
+      toml_util::check_known_keys(t, iw,
+                                  {"name", "measure", "inputs", "effort_outputs", "error_outputs",
+                                   "delta_D", "delta_x", "max", "unit"});
       m.effort_outputs = channels(t, "effort_outputs", iw, g.z_names, "z", m.effort_output_names);
       m.error_outputs = channels(t, "error_outputs", iw, g.z_names, "z", m.error_output_names);
       m.delta_D = toml_util::get_nonnegative(t, "delta_D", iw);
       m.delta_x = toml_util::get_nonnegative(t, "delta_x", iw);
     } else {
-      toml_util::check_known_keys(t, iw, {"name", "measure", "inputs", "outputs", "max", "unit", "input_scale"});
+      toml_util::check_known_keys(
+          t, iw, {"name", "measure", "inputs", "outputs", "max", "unit", "input_scale"});
       m.outputs = channels(t, "outputs", iw, g.z_names, "z", m.output_names);
     }
     m.inputs = channels(t, "inputs", iw, g.w_names, "w", m.input_names);
     m.max = toml_util::get_nonnegative(t, "max", iw);
     if (m.max == 0.0)
-      toml_util::fail(t.get("max"), iw.child("max"), "must be > 0 (specs are normalized by their threshold)");
+      toml_util::fail(t.get("max"), iw.child("max"),
+                      "must be > 0 (specs are normalized by their threshold)");
     m.unit = toml_util::get_string_or(t, "unit", iw, "");
     if (const toml::node* sc = t.get("input_scale")) {
       if (m.measure != MeasureKind::kStepPeak)
-        toml_util::fail(sc, iw.child("input_scale"), "only the step_peak measure takes input_scale");
+        toml_util::fail(sc, iw.child("input_scale"),
+                        "only the step_peak measure takes input_scale");
       m.input_scale = toml_util::as_vector(*sc, iw.child("input_scale"));
       if (m.input_scale.size() != static_cast<Eigen::Index>(m.inputs.size()))
         toml_util::fail(sc, iw.child("input_scale"),
-                        fmt::format("expected {} entries (one per input) but found {}", m.inputs.size(),
-                                    m.input_scale.size()));
+                        fmt::format("expected {} entries (one per input) but found {}",
+                                    m.inputs.size(), m.input_scale.size()));
     } else {
       m.input_scale = Eigen::VectorXd::Ones(static_cast<Eigen::Index>(m.inputs.size()));
     }
@@ -304,8 +340,9 @@ SpecFile parse_spec(const std::string& text, const std::string& path) {
                                  e.source().begin.column, e.description()));
   }
   const Where w{path, ""};
-  toml_util::check_known_keys(root, w, {"design", "plant", "controllers", "specs", "lp", "outputs", "machine",
-                                        "verification"});
+  toml_util::check_known_keys(
+      root, w,
+      {"design", "plant", "controllers", "specs", "lp", "outputs", "machine", "verification"});
   SpecFile s;
   s.path = path;
   s.text = text;
@@ -317,8 +354,10 @@ SpecFile parse_spec(const std::string& text, const std::string& path) {
     const Where lw = w.child("lp");
     toml_util::check_known_keys(*lp, lw, {"objective"});
     const std::string obj = toml_util::get_string_or(*lp, "objective", lw, "max_margin");
-    if (obj == "max_margin") s.objective = LpObjectiveName::kMaxMargin;
-    else if (obj == "feasibility") s.objective = LpObjectiveName::kFeasibility;
+    if (obj == "max_margin")
+      s.objective = LpObjectiveName::kMaxMargin;
+    else if (obj == "feasibility")
+      s.objective = LpObjectiveName::kFeasibility;
     else
       toml_util::fail(lp->get("objective"), lw.child("objective"),
                       fmt::format("unknown objective '{}' (known: max_margin, feasibility)", obj));
@@ -335,19 +374,22 @@ SpecFile parse_spec(const std::string& text, const std::string& path) {
   }
   if (const toml::table* v = toml_util::get_table(root, "verification", w, false)) {
     if (s.plant.kind == "state_space")
-      toml_util::fail(v, w.child("verification"),
-                      "nonlinear verification needs the 3-PPRS error plant (plant.kind = \"frenet_error\")");
+      toml_util::fail(
+          v, w.child("verification"),
+          "nonlinear verification needs the 3-PPRS error plant (plant.kind = \"frenet_error\")");
     s.verification = verification_from_toml(*v, path);
   }
   if (s.plant.kind == "pkm_linearized") {
     if (!s.verification)
-      toml_util::fail(root.get("plant"), w.child("plant"),
-                      "plant.kind = \"pkm_linearized\" needs a [verification] table for the reference path");
+      toml_util::fail(
+          root.get("plant"), w.child("plant"),
+          "plant.kind = \"pkm_linearized\" needs a [verification] table for the reference path");
     const double T = s.verification->make_path().duration();
     for (std::size_t i = 0; i < s.linearize_at_s.size(); ++i)
       if (s.linearize_at_s[i] > T)
-        toml_util::fail(root.get("plant"), w.child("plant").child("linearize_at_s").index(i),
-                        fmt::format("{} s is after the end of the path ({} s)", s.linearize_at_s[i], T));
+        toml_util::fail(
+            root.get("plant"), w.child("plant").child("linearize_at_s").index(i),
+            fmt::format("{} s is after the end of the path ({} s)", s.linearize_at_s[i], T));
   }
   return s;
 }

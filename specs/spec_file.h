@@ -5,10 +5,10 @@
 //
 //   [design]      name, servo_rate_hz (> 0), description (optional)
 //   [plant]       kind = "frenet_error" (m_eff kg, noise_eps m, noise_eps_dot m/s)
-//                 or "pkm_linearized" (the same keys plus linearize_at_s = [s...], mass_scale; needs
-//                 a [verification] table for the path)
-//                 or "state_space" (A, B_w, B_u, C_z, D_zw, D_zu, C_y, D_yw, D_yu matrices as lists
-//                 of rows; w, u, z, y channel-name lists; z_units optional; D_* default to 0)
+//                 or "pkm_linearized" (the same keys plus linearize_at_s = [s...], mass_scale;
+//                 needs a [verification] table for the path) or "state_space" (A, B_w, B_u, C_z,
+//                 D_zw, D_zu, C_y, D_yw, D_yu matrices as lists of rows; w, u, z, y channel-name
+//                 lists; z_units optional; D_* default to 0)
 //   [[controllers]] name and exactly one of
 //                 gain = [[...]]                       (static u = K y, n_u x n_y)
 //                 lqr = { q = ..., r = ... }           (diagonal as a list or full as rows;
@@ -44,23 +44,23 @@ enum class LpObjectiveName { kFeasibility, kMaxMargin };
 
 struct ControllerSpec {
   std::string name;
-  std::string key_path;          // "controllers[2]", for messages
+  std::string key_path;  // "controllers[2]", for messages
   ControllerKind kind;
-  Eigen::MatrixXd gain;          // kGain: n_u x n_y
-  Eigen::MatrixXd q, r;          // kLqr: n_x x n_x and n_u x n_u (symmetric; r positive definite)
-  StateSpace dynamic;            // kStateSpace
+  Eigen::MatrixXd gain;  // kGain: n_u x n_y
+  Eigen::MatrixXd q, r;  // kLqr: n_x x n_x and n_u x n_u (symmetric; r positive definite)
+  StateSpace dynamic;    // kStateSpace
 };
 
 struct MeasureSpec {
   std::string name;
-  std::string key_path;          // "specs[3]"
+  std::string key_path;  // "specs[3]"
   MeasureKind measure;
-  std::vector<int> inputs;       // indices into plant.w_names
-  std::vector<int> outputs;      // indices into plant.z_names (not used by robust)
+  std::vector<int> inputs;   // indices into plant.w_names
+  std::vector<int> outputs;  // indices into plant.z_names (not used by robust)
   std::vector<std::string> input_names, output_names;
-  double max = 0.0;              // alpha_k, threshold; the spec is met when value <= max
+  double max = 0.0;  // alpha_k, threshold; the spec is met when value <= max
   std::string unit;
-  Eigen::VectorXd input_scale;   // step_peak: step amplitude per input (default ones)
+  Eigen::VectorXd input_scale;  // step_peak: step amplitude per input (default ones)
   // robust: phi = delta_D ||T_(effort <- w)||_inf + delta_x ||T_(error <- w)||_inf
   std::vector<int> effort_outputs, error_outputs;
   std::vector<std::string> effort_output_names, error_output_names;
@@ -68,13 +68,13 @@ struct MeasureSpec {
 };
 
 struct SpecFile {
-  std::string path;              // as given on the command line
-  std::string text;              // the file's bytes (for hashing and the report)
+  std::string path;  // as given on the command line
+  std::string text;  // the file's bytes (for hashing and the report)
   std::string design_name;
   std::string description;
-  double servo_rate_hz = 0.0;    // Hz
+  double servo_rate_hz = 0.0;  // Hz
   GeneralizedPlant plant;
-  FrenetErrorParams frenet;      // when plant.kind is "frenet_error" or "pkm_linearized"
+  FrenetErrorParams frenet;  // when plant.kind is "frenet_error" or "pkm_linearized"
   // plant.kind == "pkm_linearized": the design plant is the PKM's feedback-linearized error
   // dynamics linearized at linearize_at_s[0] on the [verification] path (synthesis builds it;
   // until then `plant` holds the ideal frenet_error plant with the same channels).
@@ -85,8 +85,8 @@ struct SpecFile {
   LpObjectiveName objective = LpObjectiveName::kMaxMargin;
   std::string output_directory;  // "" = not set in the file
   bool figures = true;
-  Machine machine;               // [machine], Table IV defaults when absent
-  bool has_machine = false;      // a [machine] table was given
+  Machine machine;                               // [machine], Table IV defaults when absent
+  bool has_machine = false;                      // a [machine] table was given
   std::optional<VerificationSpec> verification;  // [verification], when given
 };
 

@@ -18,13 +18,20 @@ std::string location(const toml::node* node, const std::string& file) {
 
 std::string type_name(const toml::node& node) {
   switch (node.type()) {
-    case toml::node_type::table: return "a table";
-    case toml::node_type::array: return "an array";
-    case toml::node_type::string: return "a string";
-    case toml::node_type::integer: return "an integer";
-    case toml::node_type::floating_point: return "a number";
-    case toml::node_type::boolean: return "a boolean";
-    default: return "a date/time";
+    case toml::node_type::table:
+      return "a table";
+    case toml::node_type::array:
+      return "an array";
+    case toml::node_type::string:
+      return "a string";
+    case toml::node_type::integer:
+      return "an integer";
+    case toml::node_type::floating_point:
+      return "a number";
+    case toml::node_type::boolean:
+      return "a boolean";
+    default:
+      return "a date/time";
   }
 }
 
@@ -35,7 +42,8 @@ std::size_t edit_distance(std::string_view a, std::string_view b) {
   for (std::size_t i = 1; i <= a.size(); ++i) {
     cur[0] = i;
     for (std::size_t j = 1; j <= b.size(); ++j) {
-      cur[j] = std::min({prev[j] + 1, cur[j - 1] + 1, prev[j - 1] + (a[i - 1] != b[j - 1] ? 1u : 0u)});
+      cur[j] =
+          std::min({prev[j] + 1, cur[j - 1] + 1, prev[j - 1] + (a[i - 1] != b[j - 1] ? 1u : 0u)});
     }
     std::swap(prev, cur);
   }
@@ -159,7 +167,8 @@ long long get_integer_or(const toml::table& parent, std::string_view key, const 
 
 Eigen::VectorXd as_vector(const toml::node& node, const Where& where) {
   const toml::array* arr = node.as_array();
-  if (!arr) fail(&node, where, fmt::format("expected a list of numbers, found {}", type_name(node)));
+  if (!arr)
+    fail(&node, where, fmt::format("expected a list of numbers, found {}", type_name(node)));
   Eigen::VectorXd v(static_cast<Eigen::Index>(arr->size()));
   for (std::size_t i = 0; i < arr->size(); ++i)
     v(static_cast<Eigen::Index>(i)) = as_double(*arr->get(i), where.index(i));
@@ -194,13 +203,15 @@ Eigen::MatrixXd as_matrix(const toml::node& node, const Where& where, Eigen::Ind
                      cols >= 0 ? std::to_string(cols) : std::string("m"), r, c));
   }
   Eigen::MatrixXd m(r, c);
-  for (Eigen::Index i = 0; i < r; ++i) m.row(i) = row_values[static_cast<std::size_t>(i)].transpose();
+  for (Eigen::Index i = 0; i < r; ++i)
+    m.row(i) = row_values[static_cast<std::size_t>(i)].transpose();
   return m;
 }
 
 std::vector<std::string> as_string_list(const toml::node& node, const Where& where) {
   const toml::array* arr = node.as_array();
-  if (!arr) fail(&node, where, fmt::format("expected a list of strings, found {}", type_name(node)));
+  if (!arr)
+    fail(&node, where, fmt::format("expected a list of strings, found {}", type_name(node)));
   std::vector<std::string> out;
   for (std::size_t i = 0; i < arr->size(); ++i) {
     const toml::node& item = *arr->get(i);

@@ -15,11 +15,13 @@ namespace {
 
 constexpr double kDeg = std::numbers::pi / 180.0;
 
-Eigen::Vector3d vec3(const toml::table& t, std::string_view key, const Where& w, const Eigen::Vector3d& fallback) {
+Eigen::Vector3d vec3(const toml::table& t, std::string_view key, const Where& w,
+                     const Eigen::Vector3d& fallback) {
   const toml::node* n = t.get(key);
   if (!n) return fallback;
   const Eigen::VectorXd v = toml_util::as_vector(*n, w.child(key));
-  if (v.size() != 3) toml_util::fail(n, w.child(key), fmt::format("expected 3 numbers but found {}", v.size()));
+  if (v.size() != 3)
+    toml_util::fail(n, w.child(key), fmt::format("expected 3 numbers but found {}", v.size()));
   return v;
 }
 
@@ -46,7 +48,8 @@ ReferencePath VerificationSpec::make_path() const {
       if (duration_s) p.duration = *duration_s;
       return ReferencePath(p);
     }
-    case PathKind::line: return ReferencePath(line);
+    case PathKind::line:
+      return ReferencePath(line);
     case PathKind::circle: {
       CirclePathParams p = circle;
       if (duration_s) p.duration = *duration_s;
@@ -63,24 +66,51 @@ ReferencePath VerificationSpec::make_path() const {
 
 VerificationSpec verification_from_toml(const toml::table& t, const std::string& file) {
   const Where w{file, "verification"};
-  toml_util::check_known_keys(
-      t, w,
-      {"path", "duration_s", "substeps", "delay_ticks", "spindle_rpm", "spindle_ramp_s", "gyro_compensation",
-       "estimator", "orientation_kp", "orientation_kd", "force_limit_N", "torque_limit_Nm", "quantization_m",
-       "quantization_rad", "noise_m", "noise_rad", "seed", "plant_mass_scale", "singularity", "compare_samples",
-       "hemisphere", "line", "circle", "helix", "limits", "studies"});
+  toml_util::check_known_keys(t, w,
+                              {"path",
+                               "duration_s",
+                               "substeps",
+                               "delay_ticks",
+                               "spindle_rpm",
+                               "spindle_ramp_s",
+                               "gyro_compensation",
+                               "estimator",
+                               "orientation_kp",
+                               "orientation_kd",
+                               "force_limit_N",
+                               "torque_limit_Nm",
+                               "quantization_m",
+                               "quantization_rad",
+                               "noise_m",
+                               "noise_rad",
+                               "seed",
+                               "plant_mass_scale",
+                               "singularity",
+                               "compare_samples",
+                               "hemisphere",
+                               "line",
+                               "circle",
+                               "helix",
+                               "limits",
+                               "studies"});
   VerificationSpec v;
   const std::string path = toml_util::get_string(t, "path", w);
-  if (path == "hemisphere") v.path_kind = PathKind::hemisphere;
-  else if (path == "line") v.path_kind = PathKind::line;
-  else if (path == "circle") v.path_kind = PathKind::circle;
-  else if (path == "helix") v.path_kind = PathKind::helix;
+  if (path == "hemisphere")
+    v.path_kind = PathKind::hemisphere;
+  else if (path == "line")
+    v.path_kind = PathKind::line;
+  else if (path == "circle")
+    v.path_kind = PathKind::circle;
+  else if (path == "helix")
+    v.path_kind = PathKind::helix;
   else
-    toml_util::fail(t.get("path"), w.child("path"),
-                    fmt::format("unknown path '{}' (known: hemisphere, line, circle, helix)", path));
+    toml_util::fail(
+        t.get("path"), w.child("path"),
+        fmt::format("unknown path '{}' (known: hemisphere, line, circle, helix)", path));
   for (const char* other : {"hemisphere", "line", "circle", "helix"})
     if (t.get(other) && path != other)
-      toml_util::fail(t.get(other), w.child(other), fmt::format("a [{}] table but path = \"{}\"", other, path));
+      toml_util::fail(t.get(other), w.child(other),
+                      fmt::format("a [{}] table but path = \"{}\"", other, path));
   if (t.get("duration_s")) v.duration_s = toml_util::get_positive(t, "duration_s", w);
   v.substeps = static_cast<int>(toml_util::get_integer_or(t, "substeps", w, 1));
   if (v.substeps < 1 || v.substeps > 64)
@@ -120,12 +150,15 @@ VerificationSpec verification_from_toml(const toml::table& t, const std::string&
 
   if (const toml::table* h = toml_util::get_table(t, "hemisphere", w, false)) {
     const Where hw = w.child("hemisphere");
-    toml_util::check_known_keys(*h, hw, {"radius", "centre", "sigma_centre_deg", "sigma_amplitude_deg", "sigma_rate",
-                                         "sigma_phase_deg", "omega_rate", "omega_start_deg", "gamma_deg"});
+    toml_util::check_known_keys(
+        *h, hw,
+        {"radius", "centre", "sigma_centre_deg", "sigma_amplitude_deg", "sigma_rate",
+         "sigma_phase_deg", "omega_rate", "omega_start_deg", "gamma_deg"});
     auto& p = v.hemisphere;
     p.radius = toml_util::get_positive_or(*h, "radius", hw, p.radius);
     p.centre = vec3(*h, "centre", hw, p.centre);
-    p.sigma_centre = toml_util::get_double_or(*h, "sigma_centre_deg", hw, p.sigma_centre / kDeg) * kDeg;
+    p.sigma_centre =
+        toml_util::get_double_or(*h, "sigma_centre_deg", hw, p.sigma_centre / kDeg) * kDeg;
     p.sigma_amplitude = nonneg_or(*h, "sigma_amplitude_deg", hw, p.sigma_amplitude / kDeg) * kDeg;
     p.sigma_rate = nonneg_or(*h, "sigma_rate", hw, p.sigma_rate);
     p.sigma_phase = toml_util::get_double_or(*h, "sigma_phase_deg", hw, 0.0) * kDeg;
@@ -157,7 +190,9 @@ VerificationSpec verification_from_toml(const toml::table& t, const std::string&
   };
   if (const toml::table* c = toml_util::get_table(t, "circle", w, false)) {
     const Where cw = w.child("circle");
-    toml_util::check_known_keys(*c, cw, {"centre", "radius", "normal", "start_direction", "speed", "duration", "euler_deg"});
+    toml_util::check_known_keys(
+        *c, cw,
+        {"centre", "radius", "normal", "start_direction", "speed", "duration", "euler_deg"});
     circle_like(v.circle, c, cw, false);
     v.circle.normal = vec3(*c, "normal", cw, v.circle.normal);
     check_path(v.circle, c, cw);
@@ -166,7 +201,9 @@ VerificationSpec verification_from_toml(const toml::table& t, const std::string&
   }
   if (const toml::table* c = toml_util::get_table(t, "helix", w, false)) {
     const Where cw = w.child("helix");
-    toml_util::check_known_keys(*c, cw, {"centre", "radius", "axis", "start_direction", "pitch", "speed", "duration", "euler_deg"});
+    toml_util::check_known_keys(
+        *c, cw,
+        {"centre", "radius", "axis", "start_direction", "pitch", "speed", "duration", "euler_deg"});
     circle_like(v.helix, c, cw, true);
     v.helix.axis = vec3(*c, "axis", cw, v.helix.axis);
     v.helix.pitch = toml_util::get_double_or(*c, "pitch", cw, v.helix.pitch);
@@ -176,18 +213,24 @@ VerificationSpec verification_from_toml(const toml::table& t, const std::string&
   }
   if (const toml::table* l = toml_util::get_table(t, "limits", w, false)) {
     const Where lw = w.child("limits");
-    toml_util::check_known_keys(*l, lw, {"max_contour_error_m", "max_lag_error_m", "max_saturated_ticks"});
-    if (l->get("max_contour_error_m")) v.max_contour_error_m = toml_util::get_positive(*l, "max_contour_error_m", lw);
-    if (l->get("max_lag_error_m")) v.max_lag_error_m = toml_util::get_positive(*l, "max_lag_error_m", lw);
+    toml_util::check_known_keys(*l, lw,
+                                {"max_contour_error_m", "max_lag_error_m", "max_saturated_ticks"});
+    if (l->get("max_contour_error_m"))
+      v.max_contour_error_m = toml_util::get_positive(*l, "max_contour_error_m", lw);
+    if (l->get("max_lag_error_m"))
+      v.max_lag_error_m = toml_util::get_positive(*l, "max_lag_error_m", lw);
     if (l->get("max_saturated_ticks")) {
       v.max_saturated_ticks = toml_util::get_integer_or(*l, "max_saturated_ticks", lw, 0);
       if (*v.max_saturated_ticks < 0)
-        toml_util::fail(l->get("max_saturated_ticks"), lw.child("max_saturated_ticks"), "must be >= 0");
+        toml_util::fail(l->get("max_saturated_ticks"), lw.child("max_saturated_ticks"),
+                        "must be >= 0");
     }
   }
   if (const toml::table* s = toml_util::get_table(t, "studies", w, false)) {
     const Where sw = w.child("studies");
-    toml_util::check_known_keys(*s, sw, {"path", "gyro", "spindle_sweep_rpm", "circular_vs_true", "contour_vs_axial", "table_v"});
+    toml_util::check_known_keys(
+        *s, sw,
+        {"path", "gyro", "spindle_sweep_rpm", "circular_vs_true", "contour_vs_axial", "table_v"});
     v.study_path = toml_util::get_bool_or(*s, "path", sw, true);
     v.study_gyro = toml_util::get_bool_or(*s, "gyro", sw, true);
     v.study_circular_vs_true = toml_util::get_bool_or(*s, "circular_vs_true", sw, true);
@@ -196,7 +239,9 @@ VerificationSpec verification_from_toml(const toml::table& t, const std::string&
     if (const toml::node* n = s->get("spindle_sweep_rpm")) {
       const Eigen::VectorXd r = toml_util::as_vector(*n, sw.child("spindle_sweep_rpm"));
       for (Eigen::Index i = 0; i < r.size(); ++i) {
-        if (r(i) < 0.0) toml_util::fail(n, sw.child("spindle_sweep_rpm").index(static_cast<std::size_t>(i)), "must be >= 0 rpm");
+        if (r(i) < 0.0)
+          toml_util::fail(n, sw.child("spindle_sweep_rpm").index(static_cast<std::size_t>(i)),
+                          "must be >= 0 rpm");
         v.spindle_sweep_rpm.push_back(r(i));
       }
     }

@@ -10,19 +10,20 @@
 //   delay_ticks = 0                # 0 or 1: one-tick computation delay
 //   spindle_rpm = 0.0              # rotor speed (rpm); spindle_ramp_s > 0 ramps up from 0
 //   gyro_compensation = true       # the control law compensates the rotor's gyroscopic force
-//   estimator = "circular"         # contour error for the control law: circular (Eqs. 30-37) | projection (F^T e)
-//   orientation_kp = [..3..]       # 1/s^2, PD gains of the Euler angles (alpha, beta, gamma)
-//   orientation_kd = [..3..]       # 1/s
-//   force_limit_N = 0, torque_limit_Nm = 0   # actuator limits (0 = none)
-//   quantization_m = 0, quantization_rad = 0, noise_m = 0, noise_rad = 0, seed = 1
-//   plant_mass_scale = 1.0         # plant masses = scale x the controller model's (mismatch)
-//   singularity = "refuse"         # refuse | warn, when the path comes near a parallel singularity
-//   compare_samples = true         # also simulate every sample controller
-//   [verification.hemisphere]      # Eqs. 56-57: radius, centre, sigma_centre_deg, sigma_amplitude_deg,
+//   estimator = "circular"         # contour error for the control law: circular (Eqs. 30-37) |
+//   projection (F^T e) orientation_kp = [..3..]       # 1/s^2, PD gains of the Euler angles (alpha,
+//   beta, gamma) orientation_kd = [..3..]       # 1/s force_limit_N = 0, torque_limit_Nm = 0   #
+//   actuator limits (0 = none) quantization_m = 0, quantization_rad = 0, noise_m = 0, noise_rad =
+//   0, seed = 1 plant_mass_scale = 1.0         # plant masses = scale x the controller model's
+//   (mismatch) singularity = "refuse"         # refuse | warn, when the path comes near a parallel
+//   singularity compare_samples = true         # also simulate every sample controller
+//   [verification.hemisphere]      # Eqs. 56-57: radius, centre, sigma_centre_deg,
+//   sigma_amplitude_deg,
 //                                  # sigma_rate, omega_rate, gamma_deg
-//   [verification.line] / [verification.circle] / [verification.helix]   # see trajectories/reference_path.h
-//   [verification.limits]          # max_contour_error_m, max_lag_error_m, max_saturated_ticks
-//   [verification.studies]         # path = true, gyro = true, spindle_sweep_rpm = [..], circular_vs_true = true,
+//   [verification.line] / [verification.circle] / [verification.helix]   # see
+//   trajectories/reference_path.h [verification.limits]          # max_contour_error_m,
+//   max_lag_error_m, max_saturated_ticks [verification.studies]         # path = true, gyro = true,
+//   spindle_sweep_rpm = [..], circular_vs_true = true,
 //                                  # contour_vs_axial = true, table_v = true
 
 #include <Eigen/Core>
@@ -76,6 +77,7 @@ struct VerificationSpec {
 };
 
 /// Reads a `[verification]` table. @throws InputError "file:line:col: verification.key: ..."
-[[nodiscard]] VerificationSpec verification_from_toml(const toml::table& table, const std::string& file);
+[[nodiscard]] VerificationSpec verification_from_toml(const toml::table& table,
+                                                      const std::string& file);
 
 }  // namespace ccs

@@ -82,8 +82,8 @@ CombinationError combination_error(const StateSpace& H,
   if (!(w_max > 0.0)) return out;  // all static: only the D terms matter
   const double lo = std::log10(w_min) - 3.0, hi = std::log10(w_max) + 3.0;
   const int panels = static_cast<int>(std::ceil((hi - lo) * 20.0));
-  static constexpr double xg[5] = {-0.9061798459386640, -0.5384693101056831, 0.0, 0.5384693101056831,
-                                   0.9061798459386640};
+  static constexpr double xg[5] = {-0.9061798459386640, -0.5384693101056831, 0.0,
+                                   0.5384693101056831, 0.9061798459386640};
   static constexpr double wg[5] = {0.2369268850561891, 0.4786286704993665, 0.5688888888888889,
                                    0.4786286704993665, 0.2369268850561891};
   auto integrand = [&](double w, double& diff2, double& ref2) {
@@ -193,11 +193,13 @@ StateSpace combined_controller(const GeneralizedPlant& P, const std::vector<Stat
   return StateSpace{S * Af * T, S * Bf, Cu * T, Du};
 }
 
-StateSpace sample_controller(const SpecFile& spec, const GeneralizedPlant& P, const ControllerSpec& c,
-                             double* care_residual) {
+StateSpace sample_controller(const SpecFile& spec, const GeneralizedPlant& P,
+                             const ControllerSpec& c, double* care_residual) {
   switch (c.kind) {
-    case ControllerKind::kGain: return StateSpace::gain(c.gain);
-    case ControllerKind::kStateSpace: return c.dynamic;
+    case ControllerKind::kGain:
+      return StateSpace::gain(c.gain);
+    case ControllerKind::kStateSpace:
+      return c.dynamic;
     case ControllerKind::kLqr: {
       // LQR (u = -K_lqr x) on (A, B_u); with y = C_y x the paper-convention gain u = K y is
       // K = -K_lqr C_y^-1 (see plant_models/generalized_plant.h).
@@ -227,7 +229,8 @@ double sampled_spectral_radius(const GeneralizedPlant& P, const StateSpace& Kd, 
   const StateSpace H = closed_loop(g, Kd).H;
   if (H.A.rows() == 0) return 0.0;
   Eigen::EigenSolver<Eigen::MatrixXd> es(H.A, false);
-  if (es.info() != Eigen::Success) throw NumericalError("sampled_spectral_radius: eigenvalues did not converge");
+  if (es.info() != Eigen::Success)
+    throw NumericalError("sampled_spectral_radius: eigenvalues did not converge");
   return es.eigenvalues().cwiseAbs().maxCoeff();
 }
 
@@ -244,7 +247,8 @@ DesignResult run_design(const SpecFile& spec) {
     o.spindle_rpm = spec.verification->spindle_rpm;
     o.gyro_compensation = spec.verification->gyro_compensation;
     lin.mass_scale = o.mass_scale;
-    lin.points = linearize_error_dynamics(spec.machine, spec.verification->make_path(), spec.linearize_at_s, o);
+    lin.points = linearize_error_dynamics(spec.machine, spec.verification->make_path(),
+                                          spec.linearize_at_s, o);
     for (const auto& p : lin.points) {
       lin.max_input_perturbation = std::max(lin.max_input_perturbation, p.input_perturbation);
       lin.max_deviation = std::max(lin.max_deviation, p.deviation);
@@ -256,10 +260,11 @@ DesignResult run_design(const SpecFile& spec) {
       }
     result.plant = linearized_error_plant(spec.frenet, lin.points.front());
     if (lin.delta_D >= 0.0 && lin.max_input_perturbation > lin.delta_D)
-      result.notes.push_back(fmt::format(
-          "the linearized machine's input-matrix perturbation {:.3g} exceeds the delta_D = {:.3g} the robust "
-          "spec assumes: the robust margin does not cover this model mismatch",
-          lin.max_input_perturbation, lin.delta_D));
+      result.notes.push_back(
+          fmt::format("the linearized machine's input-matrix perturbation {:.3g} exceeds the "
+                      "delta_D = {:.3g} the robust "
+                      "spec assumes: the robust margin does not cover this model mismatch",
+                      lin.max_input_perturbation, lin.delta_D));
     result.linearization = std::move(lin);
   }
   const GeneralizedPlant& P = result.plant;
@@ -285,7 +290,8 @@ DesignResult run_design(const SpecFile& spec) {
     }
     result.samples.push_back(std::move(s));
   }
-  if (std::none_of(result.samples.begin(), result.samples.end(), [](auto& s) { return s.usable; })) {
+  if (std::none_of(result.samples.begin(), result.samples.end(),
+                   [](auto& s) { return s.usable; })) {
     result.verdict = "No sample controller stabilizes the plant; there is nothing to combine.";
     return result;
   }
@@ -299,12 +305,13 @@ DesignResult run_design(const SpecFile& spec) {
     lp.spec_names.push_back(spec.specs[k].name);
     for (std::size_t j = 0; j < n_samples; ++j) {
       const double v = result.samples[j].values[k];
-      lp.phi(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(j)) = std::isfinite(v) ? v : 0.0;
+      lp.phi(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(j)) =
+          std::isfinite(v) ? v : 0.0;
     }
   }
   for (const auto& s : result.samples) lp.usable.push_back(s.usable);
   lp.objective = spec.objective == LpObjectiveName::kFeasibility ? LpObjective::kFeasibility
-                                                                  : LpObjective::kMaxMargin;
+                                                                 : LpObjective::kMaxMargin;
   result.lp = solve_lambda_lp(lp);
 
   // K* through the R parameterization (Eqs. 48, 52, 53).
@@ -361,10 +368,11 @@ DesignResult run_design(const SpecFile& spec) {
     cmb.combination_error = e.h2_relative;
     cmb.feedthrough_error = e.d_relative;
     if (!(cmb.combination_error <= kCombinationTol) || !(cmb.feedthrough_error <= kCombinationTol))
-      throw NumericalError(fmt::format(
-          "K* recovery: H(P, K*) differs from sum lambda_j H_j by {:.3g} (relative H2; D terms {:.3g}), "
-          "above the tolerance {:.0e}",
-          cmb.combination_error, cmb.feedthrough_error, kCombinationTol));
+      throw NumericalError(
+          fmt::format("K* recovery: H(P, K*) differs from sum lambda_j H_j by {:.3g} (relative H2; "
+                      "D terms {:.3g}), "
+                      "above the tolerance {:.0e}",
+                      cmb.combination_error, cmb.feedthrough_error, kCombinationTol));
   }
 
   // Every spec evaluated exactly on H* next to the LP bound.
@@ -384,15 +392,18 @@ DesignResult run_design(const SpecFile& spec) {
   const bool sampled_ok = cmb.sampled_spectral_radius < 1.0;
   if (!sampled_ok)
     result.notes.push_back(fmt::format(
-        "K* is too fast for the servo rate: the sampled loop (plant by zero-order hold at {} Hz, K* "
+        "K* is too fast for the servo rate: the sampled loop (plant by zero-order hold at {} Hz, "
+        "K* "
         "discretized the same way) has spectral radius {:.4g} >= 1, so the exported gains would be "
-        "unstable on the servo. Raise [design].servo_rate_hz (a PD axis needs K_d T < 2) or use slower samples.",
+        "unstable on the servo. Raise [design].servo_rate_hz (a PD axis needs K_d T < 2) or use "
+        "slower samples.",
         spec.servo_rate_hz, cmb.sampled_spectral_radius));
   result.meets_all = cmb.meets_all && sampled_ok;
 
   if (cmb.meets_all && !sampled_ok) {
     result.verdict = fmt::format(
-        "K* meets every spec in continuous time, but not at the servo rate: the sampled loop is unstable "
+        "K* meets every spec in continuous time, but not at the servo rate: the sampled loop is "
+        "unstable "
         "(spectral radius {:.4g}); no implementable design at {} Hz.",
         cmb.sampled_spectral_radius, spec.servo_rate_hz);
   } else if (cmb.meets_all && result.lp.is_feasible()) {
@@ -406,7 +417,8 @@ DesignResult run_design(const SpecFile& spec) {
     std::string failed;
     for (std::size_t k = 0; k < n_specs; ++k)
       if (!cmb.meets[k]) failed += (failed.empty() ? "" : ", ") + spec.specs[k].name;
-    result.verdict = fmt::format("No design meets every spec: K* (the best convex combination) fails {}.", failed);
+    result.verdict = fmt::format(
+        "No design meets every spec: K* (the best convex combination) fails {}.", failed);
   }
   return result;
 }

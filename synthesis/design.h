@@ -26,27 +26,27 @@ namespace ccs {
 struct SampleResult {
   std::string name;
   ControllerKind kind;
-  StateSpace K;                    // u = K y (static: n_x = 0, D = gain)
-  ClosedLoop loop;                 // H_j and its stability
-  bool usable = false;             // internally stable, so its specs are finite
-  std::string message;             // why not usable
-  double care_residual = 0.0;      // LQR samples: relative CARE residual
-  std::vector<double> values;      // phi_k(H_j), one per spec (inf when not usable)
-  std::vector<bool> meets;         // values[k] <= specs[k].max
+  StateSpace K;                // u = K y (static: n_x = 0, D = gain)
+  ClosedLoop loop;             // H_j and its stability
+  bool usable = false;         // internally stable, so its specs are finite
+  std::string message;         // why not usable
+  double care_residual = 0.0;  // LQR samples: relative CARE residual
+  std::vector<double> values;  // phi_k(H_j), one per spec (inf when not usable)
+  std::vector<bool> meets;     // values[k] <= specs[k].max
 };
 
 struct CombinedResult {
-  Eigen::VectorXd lambda;          // convex weights, one per sample
-  std::vector<double> bound;       // sum_j lambda_j phi_kj (the LP bound, Eq. 44)
-  std::vector<double> exact;       // phi_k(H*) evaluated on the closed loop with K*
-  std::vector<bool> meets;         // exact[k] <= max_k
+  Eigen::VectorXd lambda;     // convex weights, one per sample
+  std::vector<double> bound;  // sum_j lambda_j phi_kj (the LP bound, Eq. 44)
+  std::vector<double> exact;  // phi_k(H*) evaluated on the closed loop with K*
+  std::vector<bool> meets;    // exact[k] <= max_k
   bool meets_all = false;
-  StateSpace K_star;               // minimal realization of K* (continuous time)
+  StateSpace K_star;  // minimal realization of K* (continuous time)
   Eigen::Index order_before_reduction = 0;
-  bool is_static = false;          // K* reduced to a static gain (order 0)
-  Eigen::VectorXcd poles;          // poles of K*
+  bool is_static = false;                  // K* reduced to a static gain (order 0)
+  Eigen::VectorXcd poles;                  // poles of K*
   std::optional<Eigen::MatrixXd> dc_gain;  // absent when K* has a pole at s = 0
-  ClosedLoop loop;                 // (P, K*)
+  ClosedLoop loop;                         // (P, K*)
   double combination_error = 0.0;  // ||H(P,K*) - sum lambda_j H_j||_2 / ||sum lambda_j H_j||_2
   double feedthrough_error = 0.0;  // the same for the D terms (max abs entry, relative)
   StateSpace K_star_discrete;      // zero-order-hold discretization at the servo rate
@@ -59,13 +59,13 @@ struct CombinedResult {
 struct LinearizationReport {
   std::vector<LinearizationPoint> points;  // at plant.linearize_at_s; points[0] is the design plant
   double mass_scale = 1.0;
-  double max_input_perturbation = 0.0;     // over the points: ||(-B_u) - I||_2
+  double max_input_perturbation = 0.0;  // over the points: ||(-B_u) - I||_2
   double max_deviation = 0.0;
-  double delta_D = -1.0;                   // of the first robust spec, -1 if none
+  double delta_D = -1.0;  // of the first robust spec, -1 if none
 };
 
 struct DesignResult {
-  GeneralizedPlant plant;          // the plant designed for (the linearized one for pkm_linearized)
+  GeneralizedPlant plant;  // the plant designed for (the linearized one for pkm_linearized)
   std::optional<LinearizationReport> linearization;
   std::vector<SampleResult> samples;
   LambdaResult lp;
@@ -103,7 +103,8 @@ struct CombinationError {
 /// here (see the sign convention in plant_models/generalized_plant.h).
 /// @throws InputError if the LQR problem is not solvable (naming the controller).
 [[nodiscard]] StateSpace sample_controller(const SpecFile& spec, const GeneralizedPlant& plant,
-                                           const ControllerSpec& c, double* care_residual = nullptr);
+                                           const ControllerSpec& c,
+                                           double* care_residual = nullptr);
 
 /// R = K (I - P_yu K)^-1 (Eq. 48) as a state space (y-sized input, u-sized output).
 [[nodiscard]] StateSpace r_parameterization(const GeneralizedPlant& plant, const StateSpace& K);
@@ -126,7 +127,8 @@ struct CombinationError {
 /// Spectral radius of the sampled-data loop: plant (A, B_u, C_y, D_yu) discretized by ZOH with
 /// sample time T, closed by the discrete controller Kd (u[k] = C_d x_k + D_d y[k]).
 /// @throws NumericalError if the loop is ill-posed.
-[[nodiscard]] double sampled_spectral_radius(const GeneralizedPlant& plant, const StateSpace& Kd, double T);
+[[nodiscard]] double sampled_spectral_radius(const GeneralizedPlant& plant, const StateSpace& Kd,
+                                             double T);
 
 /// Runs the whole pipeline. Legitimate outcomes (infeasible LP, unmet specs, unstable
 /// samples) are in the result; throws InputError / NumericalError otherwise.

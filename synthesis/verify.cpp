@@ -12,7 +12,8 @@ namespace ccs {
 
 namespace {
 
-constexpr double kStudyRpm = 200000.0;  // rpm: spindle speed of the comparison studies when the spec has none
+constexpr double kStudyRpm =
+    200000.0;  // rpm: spindle speed of the comparison studies when the spec has none
 
 SimulationOptions base_options(const SpecFile& spec, const VerificationSpec& v, double duration) {
   SimulationOptions o;
@@ -39,12 +40,14 @@ SimulationOptions base_options(const SpecFile& spec, const VerificationSpec& v, 
   } else {
     o.spindle.xi_dot0 = w;
   }
-  o.record_every = std::max(1, static_cast<int>(std::lround(spec.servo_rate_hz / 1000.0)));  // 1 kHz traces
+  o.record_every =
+      std::max(1, static_cast<int>(std::lround(spec.servo_rate_hz / 1000.0)));  // 1 kHz traces
   o.singularity_scan = false;  // done once, up front
   return o;
 }
 
-ControlLawConfig law_config(const VerificationSpec& v, const DiscreteController& linear, bool gyro) {
+ControlLawConfig law_config(const VerificationSpec& v, const DiscreteController& linear,
+                            bool gyro) {
   ControlLawConfig c;
   c.mode = ControlMode::contour_lag;
   c.estimate = v.circular_estimator ? ContourEstimate::circular : ContourEstimate::frame_projection;
@@ -68,10 +71,14 @@ double frobenius(const Eigen::Vector3d& d) { return d.norm(); }
 
 const char* to_string(VerificationStatus s) {
   switch (s) {
-    case VerificationStatus::kPassed: return "passed";
-    case VerificationStatus::kFailedLimits: return "failed_limits";
-    case VerificationStatus::kRefusedSingular: return "refused_singular";
-    case VerificationStatus::kSimulationFailed: return "simulation_failed";
+    case VerificationStatus::kPassed:
+      return "passed";
+    case VerificationStatus::kFailedLimits:
+      return "failed_limits";
+    case VerificationStatus::kRefusedSingular:
+      return "refused_singular";
+    case VerificationStatus::kSimulationFailed:
+      return "simulation_failed";
   }
   return "?";
 }
@@ -117,29 +124,33 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
     std::string where;
     for (const auto& iv : rep.singularity.near_singular)
       where += fmt::format(
-          "{}t = {:.3f}..{:.3f} s (sigma_min {:.3g} at t = {:.3f} s, pose x = [{:.4f} {:.4f} {:.4f}] m, "
+          "{}t = {:.3f}..{:.3f} s (sigma_min {:.3g} at t = {:.3f} s, pose x = [{:.4f} {:.4f} "
+          "{:.4f}] m, "
           "[{:.2f} {:.2f} {:.2f}] deg){}",
-          where.empty() ? "" : "; ", iv.t_begin, iv.t_end, iv.sigma_min, iv.t_at_min, iv.pose_at_min(0),
-          iv.pose_at_min(1), iv.pose_at_min(2), iv.pose_at_min(3) * 180.0 / M_PI,
+          where.empty() ? "" : "; ", iv.t_begin, iv.t_end, iv.sigma_min, iv.t_at_min,
+          iv.pose_at_min(0), iv.pose_at_min(1), iv.pose_at_min(2), iv.pose_at_min(3) * 180.0 / M_PI,
           iv.pose_at_min(4) * 180.0 / M_PI, iv.pose_at_min(5) * 180.0 / M_PI,
           iv.outside_workspace ? " outside the workspace" : "");
     const std::string msg = fmt::format(
-        "the reference path comes within the singularity warning threshold (smallest singular value of "
+        "the reference path comes within the singularity warning threshold (smallest singular "
+        "value of "
         "the dimensionless J^-1 below {:.3g}) in {} interval(s): {}",
         rep.singularity.warn_threshold, rep.singularity.near_singular.size(), where);
     if (v.refuse_singular) {
       rep.status = VerificationStatus::kRefusedSingular;
-      rep.message = "not simulated: " + msg +
-                    ". Raise the path's sigma centre or reduce its amplitude (the default spec uses "
-                    "sigma in [39, 53] deg), or set singularity = \"warn\" to simulate anyway.";
+      rep.message =
+          "not simulated: " + msg +
+          ". Raise the path's sigma centre or reduce its amplitude (the default spec uses "
+          "sigma in [39, 53] deg), or set singularity = \"warn\" to simulate anyway.";
       return rep;
     }
-    rep.warnings.push_back(msg + "; simulated anyway (singularity = \"warn\"): J^-T is unreliable there");
+    rep.warnings.push_back(msg +
+                           "; simulated anyway (singularity = \"warn\"): J^-T is unreliable there");
   }
 
   const SimulationOptions opts = base_options(spec, v, duration);
-  const DiscreteController kstar =
-      DiscreteController::from_state_space(design.combined.K_star_discrete, design.combined.sample_time);
+  const DiscreteController kstar = DiscreteController::from_state_space(
+      design.combined.K_star_discrete, design.combined.sample_time);
   const ControlLawConfig kcfg = law_config(v, kstar, v.gyro_compensation);
 
   // 2. K*, with the study disturbance for the step-halving check, in parallel on two cores.
@@ -150,10 +161,13 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
   if (dist_opts.spindle.xi_dot0 == 0.0 && dist_opts.spindle.xi_ddot == 0.0)
     dist_opts.spindle.xi_dot0 = rpm_to_rad_per_s(kStudyRpm);
   rep.study_disturbance = fmt::format(
-      "The comparison studies run with the rotor's gyroscopic force uncompensated at {:.0f} rpm (plus the "
+      "The comparison studies run with the rotor's gyroscopic force uncompensated at {:.0f} rpm "
+      "(plus the "
       "mass mismatch above), so that there is a disturbance to compare the controllers on",
-      dist_opts.spindle.xi_ddot > 0.0 ? v.spindle_rpm : dist_opts.spindle.xi_dot0 * 60.0 / (2.0 * M_PI));
-  auto main_run = std::async(std::launch::async, [&] { return run(plant, model, kcfg, path, opts); });
+      dist_opts.spindle.xi_ddot > 0.0 ? v.spindle_rpm
+                                      : dist_opts.spindle.xi_dot0 * 60.0 / (2.0 * M_PI));
+  auto main_run =
+      std::async(std::launch::async, [&] { return run(plant, model, kcfg, path, opts); });
   SimulationOptions half = dist_opts;
   half.substeps = 2 * dist_opts.substeps;
   half.record_every = dist_opts.record_every;
@@ -171,7 +185,8 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
         100.0 * rep.step_halving_change));
   if (rep.kstar.status != SimulationStatus::completed) {
     rep.status = VerificationStatus::kSimulationFailed;
-    rep.message = fmt::format("the K* run stopped: {} ({})", to_string(rep.kstar.status), rep.kstar.message);
+    rep.message =
+        fmt::format("the K* run stopped: {} ({})", to_string(rep.kstar.status), rep.kstar.message);
     return rep;
   }
 
@@ -182,9 +197,11 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
     for (const auto& s : design.samples) {
       if (!s.usable) continue;
       const StateSpace Kd = discretize_zoh(s.K, 1.0 / spec.servo_rate_hz);
-      const DiscreteController dc = DiscreteController::from_state_space(Kd, 1.0 / spec.servo_rate_hz);
+      const DiscreteController dc =
+          DiscreteController::from_state_space(Kd, 1.0 / spec.servo_rate_hz);
       jobs.push_back(std::async(std::launch::deferred, [&, dc, name = s.name] {
-        return NamedRun{name, run(plant, model, law_config(v, dc, v.gyro_compensation), path, opts)};
+        return NamedRun{name,
+                        run(plant, model, law_config(v, dc, v.gyro_compensation), path, opts)};
       }));
     }
     for (auto& j : jobs) rep.samples.push_back(j.get());
@@ -198,7 +215,8 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
     for (double rpm : v.spindle_sweep_rpm) {
       SimulationOptions o = dist_opts;
       o.spindle = SpindleProfile{rpm_to_rad_per_s(rpm), 0.0};
-      jobs.push_back(std::async(std::launch::async, [&, o] { return run(plant, model, disturbed, path, o); }));
+      jobs.push_back(
+          std::async(std::launch::async, [&, o] { return run(plant, model, disturbed, path, o); }));
       if (jobs.size() == 2) {  // two cores
         for (auto& j : jobs) {
           const SimulationResult r = j.get();
@@ -230,8 +248,10 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
     axial.kd_axial = Eigen::Vector3d::Constant(frobenius(kd) / std::sqrt(3.0));
     ControlLawConfig contour = disturbed;
     contour.linear = DiscreteController::static_gain(K3);
-    auto a = std::async(std::launch::async, [&] { return run(plant, model, axial, path, dist_opts); });
-    rep.contour_vs_axial.push_back({"contour/lag (Table V-3)", run(plant, model, contour, path, dist_opts)});
+    auto a =
+        std::async(std::launch::async, [&] { return run(plant, model, axial, path, dist_opts); });
+    rep.contour_vs_axial.push_back(
+        {"contour/lag (Table V-3)", run(plant, model, contour, path, dist_opts)});
     rep.contour_vs_axial.push_back({"axial (equal norms)", a.get()});
   }
   if (v.study_table_v) {
@@ -240,9 +260,11 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
     for (const auto& [name, K] : tv) {
       ControlLawConfig c = disturbed;
       c.linear = DiscreteController::static_gain(K);
-      jobs.push_back(std::async(std::launch::deferred, [&, c] { return run(plant, model, c, path, dist_opts); }));
+      jobs.push_back(std::async(std::launch::deferred,
+                                [&, c] { return run(plant, model, c, path, dist_opts); }));
     }
-    for (std::size_t i = 0; i < jobs.size(); ++i) rep.table_v.push_back({tv[i].first, jobs[i].get()});
+    for (std::size_t i = 0; i < jobs.size(); ++i)
+      rep.table_v.push_back({tv[i].first, jobs[i].get()});
   }
 
   // 5. Limits.
@@ -254,15 +276,19 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
   if (v.max_saturated_ticks)
     limit("max_saturated_ticks", static_cast<double>(rep.kstar.saturated_ticks),
           static_cast<double>(*v.max_saturated_ticks));
-  rep.passed = std::all_of(rep.limits.begin(), rep.limits.end(), [](const LimitCheck& l) { return l.ok; });
+  rep.passed =
+      std::all_of(rep.limits.begin(), rep.limits.end(), [](const LimitCheck& l) { return l.ok; });
   rep.status = rep.passed ? VerificationStatus::kPassed : VerificationStatus::kFailedLimits;
   if (rep.passed) {
-    rep.message = fmt::format("K* verified on the nonlinear machine: max true contour error {:.3g} m, max lag {:.3g} m",
-                              rep.kstar.max_contour_error_true, rep.kstar.max_lag_error);
+    rep.message = fmt::format(
+        "K* verified on the nonlinear machine: max true contour error {:.3g} m, max lag {:.3g} m",
+        rep.kstar.max_contour_error_true, rep.kstar.max_lag_error);
   } else {
     std::string failed;
     for (const auto& l : rep.limits)
-      if (!l.ok) failed += fmt::format("{}{} = {:.4g} > {:.4g}", failed.empty() ? "" : ", ", l.name, l.value, l.limit);
+      if (!l.ok)
+        failed += fmt::format("{}{} = {:.4g} > {:.4g}", failed.empty() ? "" : ", ", l.name, l.value,
+                              l.limit);
     rep.message = "the nonlinear verification fails its limits: " + failed;
   }
   say(1.0, "done");

@@ -40,7 +40,7 @@ struct VerificationReport {
   bool passed = false;
   std::string message;
   std::vector<std::string> warnings;
-  std::string conditions;        // one sentence: what the runs simulate (mismatch, spindle, ...)
+  std::string conditions;  // one sentence: what the runs simulate (mismatch, spindle, ...)
   // the path (Fig. 6)
   std::string path_kind;
   double path_duration_s = 0.0;
@@ -49,16 +49,16 @@ struct VerificationReport {
   SingularityScan singularity;
   // the K* run and its step-halving twin
   SimulationResult kstar;
-  double step_halving_change = 0.0;  // |max_e(h/2) - max_e(h)| / max_e(h) on the disturbed run
+  double step_halving_change = 0.0;     // |max_e(h/2) - max_e(h)| / max_e(h) on the disturbed run
   double step_halving_max_error = 0.0;  // m, the disturbed run's max true contour error
-  std::vector<NamedRun> samples;     // compare_samples
+  std::vector<NamedRun> samples;        // compare_samples
   std::vector<LimitCheck> limits;
   // studies
   std::vector<double> sweep_rpm, sweep_max_contour, sweep_max_lag;  // Fig. 8, compensation off
-  SimulationResult gyro_uncompensated;                               // Fig. 7 companion
-  std::vector<NamedRun> contour_vs_axial;                            // Fig. 10
+  SimulationResult gyro_uncompensated;                              // Fig. 7 companion
+  std::vector<NamedRun> contour_vs_axial;                           // Fig. 10
   double contour_vs_axial_kp_norm = 0.0, contour_vs_axial_kd_norm = 0.0;
-  std::vector<NamedRun> table_v;                                     // Fig. 11
+  std::vector<NamedRun> table_v;  // Fig. 11
   std::string study_disturbance;  // what drives the comparison studies
 };
 

@@ -40,7 +40,8 @@ std::string slurp(const fs::path& p) {
 
 Run run(const std::string& args, const fs::path& dir) {
   const fs::path out = dir / "stdout.txt", err = dir / "stderr.txt";
-  const std::string cmd = std::string(CCS_SYNTHESIZE_EXE) + " " + args + " >" + out.string() + " 2>" + err.string();
+  const std::string cmd =
+      std::string(CCS_SYNTHESIZE_EXE) + " " + args + " >" + out.string() + " 2>" + err.string();
   const int status = std::system(cmd.c_str());
   Run r{WIFEXITED(status) ? WEXITSTATUS(status) : -1, slurp(err), slurp(out)};
   fs::remove(out);
@@ -48,7 +49,9 @@ Run run(const std::string& args, const fs::path& dir) {
   return r;
 }
 
-std::string example(const std::string& name) { return std::string(CCS_SOURCE_DIR) + "/examples/" + name; }
+std::string example(const std::string& name) {
+  return std::string(CCS_SOURCE_DIR) + "/examples/" + name;
+}
 
 std::string replace(std::string text, const std::string& from, const std::string& to) {
   const auto pos = text.find(from);
@@ -66,14 +69,19 @@ TEST_CASE("synthesize --version and --help exit 0") {
   CHECK_THAT(h.out, Catch::Contains("Exit codes"));
 }
 
-TEST_CASE("synthesize on the default spec writes the four outputs and a design.json with the required keys") {
+TEST_CASE(
+    "synthesize on the default spec writes the four outputs and a design.json with the required "
+    "keys") {
   const fs::path d = scratch("default");
-  const Run r = run(example("mmt_3pprs.toml") + " -o " + (d / "out").string() + " --quiet --no-verify", d);
+  const Run r =
+      run(example("mmt_3pprs.toml") + " -o " + (d / "out").string() + " --quiet --no-verify", d);
   INFO(r.err);
   REQUIRE((r.code == 0 || r.code == 1));
-  for (const char* f : {"report.md", "design.json", "gains.json", "gains.h"}) CHECK(fs::exists(d / "out" / f));
+  for (const char* f : {"report.md", "design.json", "gains.json", "gains.h"})
+    CHECK(fs::exists(d / "out" / f));
   const auto j = nlohmann::json::parse(slurp(d / "out" / "design.json"));
-  for (const char* k : {"spec_file", "plant", "specs", "samples", "lp", "combined", "tool_version"}) CHECK(j.contains(k));
+  for (const char* k : {"spec_file", "plant", "specs", "samples", "lp", "combined", "tool_version"})
+    CHECK(j.contains(k));
   CHECK(j["samples"].size() == 5);
   CHECK(j["combined"].contains("exact"));
   CHECK(j["combined"]["controller"].contains("order"));
@@ -101,9 +109,10 @@ TEST_CASE("the same spec, verification included, gives a byte-identical design.j
   const auto j = nlohmann::json::parse(a);
   REQUIRE(j.contains("verification"));
   const auto& v = j["verification"];
-  for (const char* k : {"max_contour_error_true", "rms_contour_error_true", "max_contour_error_estimated",
-                        "max_lag_error", "peak_task_force", "peak_task_torque", "peak_actuator", "saturated_ticks",
-                        "gyro_to_control_torque_ratio", "servo_rate_hz", "duration_s"})
+  for (const char* k :
+       {"max_contour_error_true", "rms_contour_error_true", "max_contour_error_estimated",
+        "max_lag_error", "peak_task_force", "peak_task_torque", "peak_actuator", "saturated_ticks",
+        "gyro_to_control_torque_ratio", "servo_rate_hz", "duration_s"})
     CHECK(v.contains(k));
   CHECK(v["status"] == "passed");
   CHECK(v["peak_actuator"].size() == 6);
@@ -112,7 +121,8 @@ TEST_CASE("the same spec, verification included, gives a byte-identical design.j
   CHECK(v["max_contour_error_true"].get<double>() < 1e-6);
   CHECK(v["step_halving"]["relative_change_of_max_contour_error"].get<double>() < 0.01);
   CHECK(v["studies"]["spindle_sweep"].size() == 2);
-  for (const char* f : {"path.svg", "contour_error.svg", "gyro_torque.svg", "spindle_sweep.svg", "contour_vs_axial.svg"})
+  for (const char* f : {"path.svg", "contour_error.svg", "gyro_torque.svg", "spindle_sweep.svg",
+                        "contour_vs_axial.svg"})
     CHECK(fs::exists(d / "a" / f));
   CHECK_FALSE(fs::exists(d / "a" / "table_v.svg"));  // that study was switched off
   CHECK_THAT(slurp(d / "a" / "report.md"), Catch::Contains("## Nonlinear verification"));
@@ -120,7 +130,10 @@ TEST_CASE("the same spec, verification included, gives a byte-identical design.j
 
 TEST_CASE("a verification that fails its own limit makes the exit code 1 and the report says so") {
   const fs::path d = scratch("verification_limit");
-  { std::ofstream(d / "spec.toml") << replace(short_verification_spec(), "max_contour_error_m = 1e-6", "max_contour_error_m = 1e-12"); }
+  {
+    std::ofstream(d / "spec.toml") << replace(
+        short_verification_spec(), "max_contour_error_m = 1e-6", "max_contour_error_m = 1e-12");
+  }
   const Run r = run((d / "spec.toml").string() + " -o " + (d / "out").string(), d);
   CHECK(r.code == 1);
   CHECK_THAT(r.out, Catch::Contains("fails its limits"));
@@ -130,11 +143,14 @@ TEST_CASE("a verification that fails its own limit makes the exit code 1 and the
   CHECK_THAT(slurp(d / "out" / "report.md"), Catch::Contains("The exit code is 1"));
 }
 
-TEST_CASE("the paper's exact path is refused before simulating, naming the times and poses near the singularity") {
+TEST_CASE(
+    "the paper's exact path is refused before simulating, naming the times and poses near the "
+    "singularity") {
   const fs::path d = scratch("paper_path");
   const Run r = run(example("mmt_3pprs_paper_path.toml") + " -o " + (d / "out").string(), d);
   CHECK(r.code == 1);
-  CHECK_THAT(r.out, Catch::Contains("not simulated") && Catch::Contains("t = 0.880") && Catch::Contains("54.7"));
+  CHECK_THAT(r.out, Catch::Contains("not simulated") && Catch::Contains("t = 0.880") &&
+                        Catch::Contains("54.7"));
   const auto j = nlohmann::json::parse(slurp(d / "out" / "design.json"));
   CHECK(j["verification"]["status"] == "refused_singular");
   CHECK(j["verification"]["path"]["min_singularity_margin"].get<double>() < 1e-3);
@@ -143,7 +159,10 @@ TEST_CASE("the paper's exact path is refused before simulating, naming the times
 
 TEST_CASE("bad verification settings exit 2 and write nothing") {
   const fs::path d = scratch("bad_verification");
-  { std::ofstream(d / "spec.toml") << replace(slurp(example("mmt_3pprs.toml")), "sigma_centre_deg = 46.0", "sigma_centre_deg = 88.0"); }
+  {
+    std::ofstream(d / "spec.toml") << replace(slurp(example("mmt_3pprs.toml")),
+                                              "sigma_centre_deg = 46.0", "sigma_centre_deg = 88.0");
+  }
   const Run r = run((d / "spec.toml").string() + " -o " + (d / "out").string(), d);
   CHECK(r.code == 2);
   CHECK_THAT(r.err, Catch::Contains("verification.hemisphere") && Catch::Contains("spec.toml:"));
@@ -154,7 +173,8 @@ TEST_CASE("an existing output folder keeps files the tool did not write") {
   const fs::path d = scratch("foreign");
   fs::create_directories(d / "out");
   { std::ofstream(d / "out" / "my_notes.txt") << "keep me"; }
-  REQUIRE(run(example("mmt_3pprs.toml") + " -o " + (d / "out").string() + " --quiet --no-verify", d).code <= 1);
+  REQUIRE(run(example("mmt_3pprs.toml") + " -o " + (d / "out").string() + " --quiet --no-verify", d)
+              .code <= 1);
   CHECK(slurp(d / "out" / "my_notes.txt") == "keep me");
   CHECK(fs::exists(d / "out" / "design.json"));
 }
@@ -167,12 +187,18 @@ TEST_CASE("bad input exits 2 with a located message and writes nothing") {
     const char* fragment;
   };
   const std::vector<Case> cases = {
-      {"typo in a key", replace(base, "servo_rate_hz", "servo_rate_Hz"), "did you mean 'servo_rate_hz'"},
-      {"wrong type", replace(base, "m_eff = 1.94   #", "m_eff = \"heavy\"   #"), "plant.m_eff: expected a number"},
-      {"negative threshold", replace(base, "max = 3.46", "max = -3.46"), "specs[0].max: must be >= 0"},
-      {"unknown channel", replace(base, "outputs = [\"f_t\", \"f_n\", \"f_b\"]", "outputs = [\"f_t\", \"f_n\", \"f_z\"]"),
+      {"typo in a key", replace(base, "servo_rate_hz", "servo_rate_Hz"),
+       "did you mean 'servo_rate_hz'"},
+      {"wrong type", replace(base, "m_eff = 1.94   #", "m_eff = \"heavy\"   #"),
+       "plant.m_eff: expected a number"},
+      {"negative threshold", replace(base, "max = 3.46", "max = -3.46"),
+       "specs[0].max: must be >= 0"},
+      {"unknown channel",
+       replace(base, "outputs = [\"f_t\", \"f_n\", \"f_b\"]",
+               "outputs = [\"f_t\", \"f_n\", \"f_z\"]"),
        "unknown z channel 'f_z'"},
-      {"wrong matrix size", replace(base, "[0, 0, 10e6, 0, 0, 5e4]]", "[0, 0, 10e6, 0, 5e4]]"), "controllers[0].gain"},
+      {"wrong matrix size", replace(base, "[0, 0, 10e6, 0, 0, 5e4]]", "[0, 0, 10e6, 0, 5e4]]"),
+       "controllers[0].gain"},
       {"syntax", replace(base, "[design]", "[design"), "TOML syntax error"},
   };
   for (const auto& c : cases) {
@@ -181,7 +207,8 @@ TEST_CASE("bad input exits 2 with a located message and writes nothing") {
     { std::ofstream(d / "spec.toml") << c.text; }
     const Run r = run((d / "spec.toml").string() + " -o " + (d / "out").string(), d);
     CHECK(r.code == 2);
-    CHECK_THAT(r.err, Catch::Contains(c.fragment) && Catch::Contains((d / "spec.toml").string() + ":"));
+    CHECK_THAT(r.err,
+               Catch::Contains(c.fragment) && Catch::Contains((d / "spec.toml").string() + ":"));
     CHECK_FALSE(fs::exists(d / "out"));
     // nothing else appeared beside the spec either
     int entries = 0;
@@ -202,7 +229,8 @@ TEST_CASE("synthesize --check validates without writing, and a missing file exit
 
 TEST_CASE("the LQR example needs the combination: no sample meets every spec, K* does (exit 0)") {
   const fs::path d = scratch("lqr_mix");
-  const Run r = run(example("lqr_contour_mix.toml") + " -o " + (d / "out").string() + " --quiet", d);
+  const Run r =
+      run(example("lqr_contour_mix.toml") + " -o " + (d / "out").string() + " --quiet", d);
   INFO(r.err);
   REQUIRE(r.code == 0);
   const auto j = nlohmann::json::parse(slurp(d / "out" / "design.json"));

@@ -48,7 +48,9 @@ TEST_CASE("frenet_error plant rejects non-physical parameters") {
   CHECK_THROWS_AS(frenet_error_plant({1.0, -1.0, 0.0}), InputError);
 }
 
-TEST_CASE("closed loop with a static paper gain has the characteristic polynomial s^2 + K_d s + K_p per axis") {
+TEST_CASE(
+    "closed loop with a static paper gain has the characteristic polynomial s^2 + K_d s + K_p per "
+    "axis") {
   const GeneralizedPlant P = frenet_error_plant({1.0, 0.0, 0.0});
   const ClosedLoop cl = closed_loop(P, StateSpace::gain(paper_gain(2e6, 1e4, 10e6, 5e4)));
   REQUIRE(cl.internally_stable);
@@ -77,7 +79,9 @@ TEST_CASE("closed loop names the unstable modes of a destabilizing gain") {
   CHECK_THAT(cl.message, Catch::Contains("unstable modes") && Catch::Contains("s = 2"));
 }
 
-TEST_CASE("closed loop of a dynamic controller equals the static one when the controller's states are hidden") {
+TEST_CASE(
+    "closed loop of a dynamic controller equals the static one when the controller's states are "
+    "hidden") {
   const GeneralizedPlant P = frenet_error_plant({1.0, 0.0, 0.0});
   const Eigen::MatrixXd K = paper_gain(2e6, 1e4, 10e6, 5e4);
   // A stable controller state that is driven by y but never reaches u: H must not change.
@@ -98,7 +102,9 @@ TEST_CASE("closed loop rejects a controller of the wrong size with the expected 
                     Catch::Contains("expected 3 outputs x 6 inputs") && Catch::Contains("3 x 5"));
 }
 
-TEST_CASE("minimal realization removes uncontrollable and unobservable states and keeps the transfer function") {
+TEST_CASE(
+    "minimal realization removes uncontrollable and unobservable states and keeps the transfer "
+    "function") {
   // G(s) = 1/(s+1) realized with an extra unobservable mode at -2 and an uncontrollable one at -5.
   StateSpace g;
   g.A = Eigen::MatrixXd::Zero(3, 3);
@@ -131,6 +137,7 @@ TEST_CASE("series and parallel connections compose frequency responses") {
   for (double w : {0.0, 1.0, 10.0}) {
     const auto fa = freq_response(a, w)(0, 0), fb = freq_response(b, w)(0, 0);
     CHECK(std::abs(freq_response(series(a, b), w)(0, 0) - fa * fb) < 1e-14);
-    CHECK(std::abs(freq_response(parallel(a, b, 0.3, 0.7), w)(0, 0) - (0.3 * fa + 0.7 * fb)) < 1e-14);
+    CHECK(std::abs(freq_response(parallel(a, b, 0.3, 0.7), w)(0, 0) - (0.3 * fa + 0.7 * fb)) <
+          1e-14);
   }
 }

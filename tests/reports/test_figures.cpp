@@ -130,7 +130,8 @@ TEST_CASE("a line chart is written as SVG with its series labels, and an empty p
   const std::string svg = decode_entities(
       std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>()));
   // the y axis is scaled to the data: 1e-8 m is labelled in nm
-  CHECK_THAT(svg, Catch::Contains("<svg") && Catch::Contains("estimated") && Catch::Contains("error (nm)"));
+  CHECK_THAT(svg, Catch::Contains("<svg") && Catch::Contains("estimated") &&
+                      Catch::Contains("error (nm)"));
   ChartPanel empty = p;
   empty.series = {Series{"none", {}, {}, false}};
   empty.hlines.clear();

@@ -29,7 +29,9 @@ outputs = ["eps_n"]
 max = 1e-7
 )";
 
-SpecFile with(const std::string& verification) { return parse_spec(kBase + verification, "v.toml"); }
+SpecFile with(const std::string& verification) {
+  return parse_spec(kBase + verification, "v.toml");
+}
 
 }  // namespace
 
@@ -80,16 +82,23 @@ TEST_CASE("bad verification settings are InputErrors naming the key") {
   };
   const std::vector<Case> cases = {
       {"[verification]\npath = \"spiral\"\n", {"verification.path", "unknown path 'spiral'"}},
-      {"[verification]\npath = \"hemisphere\"\nsubsteps = 0\n", {"verification.substeps", "between 1 and 64"}},
-      {"[verification]\npath = \"hemisphere\"\nspindle_rmp = 1\n", {"verification.spindle_rmp", "did you mean 'spindle_rpm'"}},
-      {"[verification]\npath = \"hemisphere\"\nspindle_rpm = -5\n", {"verification.spindle_rpm", ">= 0"}},
-      {"[verification]\npath = \"hemisphere\"\n[verification.hemisphere]\nsigma_centre_deg = 85\nsigma_amplitude_deg = 10\n",
+      {"[verification]\npath = \"hemisphere\"\nsubsteps = 0\n",
+       {"verification.substeps", "between 1 and 64"}},
+      {"[verification]\npath = \"hemisphere\"\nspindle_rmp = 1\n",
+       {"verification.spindle_rmp", "did you mean 'spindle_rpm'"}},
+      {"[verification]\npath = \"hemisphere\"\nspindle_rpm = -5\n",
+       {"verification.spindle_rpm", ">= 0"}},
+      {"[verification]\npath = \"hemisphere\"\n[verification.hemisphere]\nsigma_centre_deg = "
+       "85\nsigma_amplitude_deg = 10\n",
        {"v.toml:", "verification.hemisphere", "(0, 90)"}},
-      {"[verification]\npath = \"line\"\n[verification.hemisphere]\nradius = 0.01\n", {"verification.hemisphere", "path = \"line\""}},
-      {"[verification]\npath = \"hemisphere\"\nsingularity = \"ignore\"\n", {"verification.singularity", "refuse, warn"}},
+      {"[verification]\npath = \"line\"\n[verification.hemisphere]\nradius = 0.01\n",
+       {"verification.hemisphere", "path = \"line\""}},
+      {"[verification]\npath = \"hemisphere\"\nsingularity = \"ignore\"\n",
+       {"verification.singularity", "refuse, warn"}},
       {"[verification]\npath = \"hemisphere\"\n[verification.limits]\nmax_contour_error_m = 0\n",
        {"verification.limits.max_contour_error_m", "> 0"}},
-      {"[verification]\npath = \"hemisphere\"\norientation_kp = [1, 2]\n", {"verification.orientation_kp", "3 numbers"}},
+      {"[verification]\npath = \"hemisphere\"\norientation_kp = [1, 2]\n",
+       {"verification.orientation_kp", "3 numbers"}},
       {"[verification]\nspindle_rpm = 1\n", {"verification.path", "required key is missing"}},
   };
   for (const auto& c : cases) {
@@ -131,7 +140,8 @@ max = 1
 [verification]
 path = "hemisphere"
 )";
-  CHECK_THROWS_WITH(parse_spec(ss, "m.toml"), Catch::Contains("verification") && Catch::Contains("frenet_error"));
+  CHECK_THROWS_WITH(parse_spec(ss, "m.toml"),
+                    Catch::Contains("verification") && Catch::Contains("frenet_error"));
 }
 
 TEST_CASE("a [machine] table in a spec is validated by the machine loader") {

@@ -93,8 +93,7 @@ TEST_CASE("R of a stabilizing static gain is the closed-loop map v -> u, K (I - 
   for (double w : {1e3, 3e3, 1e4, 1e5}) {
     const Eigen::MatrixXcd G = freq_response(Pyu, w);
     const Eigen::MatrixXcd Kc = K.cast<std::complex<double>>();
-    const Eigen::MatrixXcd expected =
-        Kc * (Eigen::MatrixXcd::Identity(6, 6) - G * Kc).inverse();
+    const Eigen::MatrixXcd expected = Kc * (Eigen::MatrixXcd::Identity(6, 6) - G * Kc).inverse();
     CHECK((freq_response(R, w) - expected).norm() <= 1e-10 * expected.norm());
   }
 }
@@ -130,7 +129,9 @@ max = 1
   CHECK(residual < 1e-10);
 }
 
-TEST_CASE("the combined closed loop H(P, K*) equals sum lambda_j H_j and specs are exact at most the bound") {
+TEST_CASE(
+    "the combined closed loop H(P, K*) equals sum lambda_j H_j and specs are exact at most the "
+    "bound") {
   const SpecFile s = parse_spec(kMixSpec, "mix.toml");
   const DesignResult r = run_design(s);
   REQUIRE(r.samples.size() == 2);
@@ -205,7 +206,9 @@ TEST_CASE("generic K* route (literal loop of Eq. 53) agrees with the structured 
   CHECK(worst < 1e-8);
 }
 
-TEST_CASE("pkm_linearized: an exact model reproduces the ideal plant; a heavier plant is reported against delta_D") {
+TEST_CASE(
+    "pkm_linearized: an exact model reproduces the ideal plant; a heavier plant is reported "
+    "against delta_D") {
   const std::string base = R"(
 [design]
 name = "lin"
@@ -252,7 +255,9 @@ sigma_amplitude_deg = 7
   CHECK_THAT(heavy.notes.front(), Catch::Contains("exceeds the delta_D"));
 }
 
-TEST_CASE("a K* that is too fast for the servo rate fails the design with a note, even if every spec is met") {
+TEST_CASE(
+    "a K* that is too fast for the servo rate fails the design with a note, even if every spec is "
+    "met") {
   // Table II's K1 (K_d = 5e4 1/s) at 10 kHz: K_d T = 5 > 2, the sampled loop is unstable.
   const std::string spec = R"(
 [design]
