@@ -27,7 +27,7 @@ Vector6d velocity() {
   return xd;
 }
 
-// IK, J^-1, J (LU), conditioning + status, rates, M, h, g, tau_gyro, energies.
+// IK, J^-1, J (Gauss-Jordan), conditioning + status, rates, M, h, g, tau_gyro, energies.
 void BM_FullEvaluation(benchmark::State& state) {
   const Machine m;
   PkmData data;

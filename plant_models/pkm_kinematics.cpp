@@ -8,7 +8,6 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
-#include <utility>
 
 #include "plant_models/errors.h"
 
@@ -246,77 +245,54 @@ Matrix6d scaled_inverse_jacobian(const Machine& machine, const Matrix6d& Jinv) {
   return A;
 }
 
-// P A = L U with partial pivoting (L unit lower, stored below the diagonal of lu; U on and above
-// it): the unblocked algorithm of Eigen::PartialPivLU, written out for the fixed size because
-// Eigen's inverse() of the factors runs through its dynamic-size blocked triangular solvers, which
-// cost more than the factorization itself.
-struct Lu6 {
-  Matrix6d lu;
-  std::array<int, 6> row{0, 1, 2, 3, 4, 5};  ///< row k of P A is row row[k] of A
-  double det = 1.0;                          ///< det A; 0 when a pivot is exactly 0
-};
-
-Lu6 lu_factor(const Matrix6d& A) {
-  Lu6 f;
-  f.lu = A;
-  Matrix6d& lu = f.lu;
+// A^-1 and det A by Gauss-Jordan elimination with partial pivoting on [A | I] (row-major, so every
+// step is whole-row operations of fixed length), the same pivots as the LU with partial pivoting
+// and as accurate for the inverse (Higham, Accuracy and Stability of Numerical Algorithms,
+// Sec. 14.4). Written out because Eigen's PartialPivLU::inverse() of a fixed 6x6 runs through its
+// dynamic-size blocked triangular solvers (about 2.5x the time). Returns det A; when it is 0 (an
+// exactly zero pivot), inv is not computed.
+double gauss_jordan_inverse(const Matrix6d& A, Matrix6d& inv) {
+  Eigen::Matrix<double, 6, 12, Eigen::RowMajor> W;
+  W.leftCols<6>() = A;
+  W.rightCols<6>().setIdentity();
+  double det = 1.0;
   for (int k = 0; k < 6; ++k) {
     int p = k;
-    double biggest = std::abs(lu(k, k));
+    double biggest = std::abs(W(k, k));
     for (int i = k + 1; i < 6; ++i) {
-      if (std::abs(lu(i, k)) > biggest) {
-        biggest = std::abs(lu(i, k));
+      if (std::abs(W(i, k)) > biggest) {
+        biggest = std::abs(W(i, k));
         p = i;
       }
     }
     if (p != k) {
-      lu.row(k).swap(lu.row(p));
-      std::swap(f.row[k], f.row[p]);
-      f.det = -f.det;
+      W.row(k).swap(W.row(p));
+      det = -det;
     }
-    const double pivot = lu(k, k);
-    f.det *= pivot;
-    if (pivot == 0.0) continue;  // singular: det = 0, the caller does not use the factors
-    for (int i = k + 1; i < 6; ++i) lu(i, k) /= pivot;
-    for (int j = k + 1; j < 6; ++j) {
-      for (int i = k + 1; i < 6; ++i) lu(i, j) -= lu(i, k) * lu(k, j);
+    const double pivot = W(k, k);
+    det *= pivot;
+    if (pivot == 0.0) return 0.0;
+    W.row(k) *= 1.0 / pivot;
+    for (int i = 0; i < 6; ++i) {
+      if (i != k) W.row(i) -= W(i, k) * W.row(k);
     }
   }
-  return f;
-}
-
-// A^-1 = U^-1 L^-1 P from lu_factor() (det != 0), by row operations on P (rows contiguous).
-Matrix6d lu_inverse(const Lu6& f) {
-  Eigen::Matrix<double, 6, 6, Eigen::RowMajor> X =
-      Eigen::Matrix<double, 6, 6, Eigen::RowMajor>::Zero();
-  for (int k = 0; k < 6; ++k) X(k, f.row[k]) = 1.0;
-  for (int k = 0; k < 6; ++k) {  // L Y = P
-    for (int i = k + 1; i < 6; ++i) X.row(i) -= f.lu(i, k) * X.row(k);
-  }
-  for (int k = 5; k >= 0; --k) {  // U X = Y
-    for (int j = k + 1; j < 6; ++j) X.row(k) -= f.lu(k, j) * X.row(j);
-    X.row(k) /= f.lu(k, k);
-  }
-  return X;
+  inv = W.rightCols<6>();
+  return det;
 }
 
 }  // namespace
 
 void jacobian_and_conditioning(const Machine& machine, PkmKinematics& k) {
   const Matrix6d A = scaled_inverse_jacobian(machine, k.Jinv);
-  const Lu6 lu = lu_factor(A);
-  k.det_Jinv_scaled = lu.det;
   Matrix6d Js;  // = S_x J S_q^-1 = A^-1
-  if (lu.det != 0.0) {
-    Js = lu_inverse(lu);
-  } else {
-    Js.setConstant(std::numeric_limits<double>::quiet_NaN());
-  }
+  k.det_Jinv_scaled = gauss_jordan_inverse(A, Js);
+  if (k.det_Jinv_scaled == 0.0) Js.setConstant(std::numeric_limits<double>::quiet_NaN());
   const double lam_A = lambda_max_psd(gram(A));
   const double lam_J = Js.allFinite() ? lambda_max_psd(gram(Js)) : 0.0;
   k.sigma_max = std::sqrt(lam_A);
   k.sigma_min = lam_J > 0.0 ? 1.0 / std::sqrt(lam_J) : 0.0;
-  // 1e3 eps relative to sigma_max: below it the LU inverse has lost all digits.
+  // 1e3 eps relative to sigma_max: below it the inverse has lost all digits.
   if (!(k.det_Jinv_scaled != 0.0) || !Js.allFinite() ||
       !(k.sigma_min > 1e3 * std::numeric_limits<double>::epsilon() * k.sigma_max)) {
     k.status = SingularityStatus::singular;

@@ -110,9 +110,9 @@ struct PkmKinematics {
 /// check_pose(machine, x) reports an issue. Machine is assumed validated.
 void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics& k);
 
-/// J = (J^-1)^-1 by LU, the (dimensionless) sigma_min, sigma_max, cond of J^-1 and the
-/// singularity status. Requires inverse_kinematics(). Never throws: a singular J^-1 is a
-/// result (status == singular, J = NaN).
+/// J = (J^-1)^-1 (Gauss-Jordan, partial pivoting), the (dimensionless) sigma_min, sigma_max, cond
+/// of J^-1 and the singularity status. Requires inverse_kinematics(). Never throws: a singular J^-1
+/// is a result (status == singular, J = NaN).
 void jacobian_and_conditioning(const Machine& machine, PkmKinematics& k);
 
 /// Exact singular values (JacobiSVD, descending) of the raw and the dimensionless J^-1, for
