@@ -212,7 +212,7 @@ void evaluate(const Machine& machine, const Vector6d& x, const Vector6d& xdot,
     Geometry<double> geo;
     geo.H = k.H;
     geo.axis = k.axis;
-    geo.cos_beta = std::cos(x[4]);
+    geo.cos_beta = k.R(2, 2);  // cos(beta)
     geo.G = k.G;
     geo.u = k.u;
     geo.e = k.e;
@@ -299,7 +299,7 @@ void evaluate(const Machine& machine, const Vector6d& x, const Vector6d& xdot,
   // Spindle spin: L_spin = I_zz xi_dot (cos(beta) alpha_dot + gamma_dot); Lagrange's equations
   // give Eqs. 24 (xi_dot terms) and 26 (xi_ddot terms), on the left-hand side of the EoM.
   const double Izz = machine.rotor_inertia_axial();
-  const double sbeta = std::sin(x[4]), cbeta = std::cos(x[4]);
+  const double sbeta = std::sin(x[4]), cbeta = k.R(2, 2);
   data.tau_gyro.setZero();
   data.tau_gyro[3] = Izz * (spindle.xi_ddot * cbeta - spindle.xi_dot * xdot[4] * sbeta);
   data.tau_gyro[4] = Izz * spindle.xi_dot * xdot[3] * sbeta;
