@@ -42,7 +42,7 @@ struct PkmData {
 };
 
 /// One full evaluation at (x, x_dot, spindle): IK, J^-1, J, conditioning and status, rates, M, h,
-/// g, tau_gyro and the energies. About 1 us; no heap allocation.
+/// g, tau_gyro and the energies. About 1.2 us (BENCHMARKS.md); no heap allocation.
 /// @throws InputError when x is outside the workspace (see inverse_kinematics()) or x_dot is not
 /// finite. A pose near or at a parallel singularity is a result: check data.kin.status.
 void evaluate(const Machine& machine, const Vector6d& x, const Vector6d& xdot,
@@ -56,7 +56,7 @@ void evaluate(const Machine& machine, const Vector6d& x, const Vector6d& xdot,
                                                               const Vector6d& x);
 
 /// The Christoffel-form C(x, x_dot): C_ij = sum_k 0.5 (dM_ij/dx_k + dM_ik/dx_j - dM_jk/dx_i)
-/// x_dot_k, so that C x_dot = h and M_dot - 2C is skew-symmetric. About 10x the cost of evaluate().
+/// x_dot_k, so that C x_dot = h and M_dot - 2C is skew-symmetric. About 5x the cost of evaluate().
 /// @throws as evaluate().
 [[nodiscard]] Matrix6d christoffel(const Machine& machine, const Vector6d& x, const Vector6d& xdot);
 
