@@ -6,8 +6,8 @@
 #include <cmath>
 #include <limits>
 
-#include "control/model_dynamics.h"
 #include "plant_models/errors.h"
+#include "plant_models/pkm_dynamics.h"
 #include "trajectories/contour_error.h"
 
 namespace ccs {

@@ -199,13 +199,18 @@ double potential_energy(const Machine& machine, const Vector6d& x) {
 
 void evaluate(const Machine& machine, const Vector6d& x, const Vector6d& xdot,
               const SpindleState& spindle, PkmData& data) {
+  evaluate_dynamics(machine, x, xdot, spindle, data);
+  jacobian_and_conditioning(machine, data.kin);
+}
+
+void evaluate_dynamics(const Machine& machine, const Vector6d& x, const Vector6d& xdot,
+                       const SpindleState& spindle, PkmData& data) {
   if (!xdot.allFinite()) throw InputError("evaluate: x_dot holds NaN or inf");
   if (!std::isfinite(spindle.xi_dot) || !std::isfinite(spindle.xi_ddot)) {
     throw InputError("evaluate: spindle xi_dot / xi_ddot is not finite");
   }
   PkmKinematics& k = data.kin;
   inverse_kinematics(machine, x, k);
-  jacobian_and_conditioning(machine, k);
   kinematic_rates(machine, xdot, k);
 
   {

@@ -48,6 +48,15 @@ struct PkmData {
 void evaluate(const Machine& machine, const Vector6d& x, const Vector6d& xdot,
               const SpindleState& spindle, PkmData& data);
 
+/// evaluate() without J and the conditioning estimate (about half of its cost): what a
+/// feedback-linearizing controller and a plant integrator need every tick. Fills data.kin's pose
+/// and velocity levels (q_a, J^-1, rates, bias accelerations) and data.M, h, g, tau_gyro and the
+/// energies exactly as evaluate() does; leaves data.kin.J, sigma_min, sigma_max, cond,
+/// det_Jinv_scaled and status as they were (call jacobian_and_conditioning() when needed).
+/// No heap allocation. @throws as evaluate().
+void evaluate_dynamics(const Machine& machine, const Vector6d& x, const Vector6d& xdot,
+                       const SpindleState& spindle, PkmData& data);
+
 /// M(x) alone, computed from x (used for checks and by christoffel()). @throws as evaluate().
 [[nodiscard]] Matrix6d mass_matrix(const Machine& machine, const Vector6d& x);
 

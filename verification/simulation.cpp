@@ -8,8 +8,8 @@
 #include <cmath>
 #include <random>
 
-#include "control/model_dynamics.h"
 #include "plant_models/errors.h"
+#include "plant_models/pkm_dynamics.h"
 
 namespace ccs {
 

@@ -1,12 +1,12 @@
-// evaluate_dynamics() (control/model_dynamics.h) is a copy of the machine model's evaluate()
-// without J and the conditioning estimate; these tests keep the two in step.
+// evaluate_dynamics() is evaluate() without J and the conditioning estimate; it runs the same
+// code, so everything it fills must equal evaluate()'s bit for bit.
 #include <catch2/catch.hpp>
 
 #include <cmath>
 #include <numbers>
 #include <random>
 
-#include "control/model_dynamics.h"
+#include "plant_models/pkm_dynamics.h"
 #include "plant_models/errors.h"
 
 using namespace ccs;
@@ -19,7 +19,7 @@ double rel(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
 
 }  // namespace
 
-TEST_CASE("evaluate_dynamics agrees with evaluate to rounding on random poses, rates and spin") {
+TEST_CASE("evaluate_dynamics equals evaluate bit for bit on random poses, rates and spin") {
   const double pi = std::numbers::pi;
   std::mt19937_64 rng(7);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
@@ -41,10 +41,10 @@ TEST_CASE("evaluate_dynamics agrees with evaluate to rounding on random poses, r
     const SpindleState sp{2.6e4 * u(rng), 1e3 * u(rng)};
     evaluate(m, x, xd, sp, ref);
     evaluate_dynamics(m, x, xd, sp, fast);
-    CHECK(rel(fast.M, ref.M) < 1e-14);
-    CHECK(rel(fast.h, ref.h) < 1e-13);
-    CHECK(rel(fast.g, ref.g) < 1e-14);
-    CHECK(rel(fast.tau_gyro, ref.tau_gyro) < 1e-14);
+    CHECK(rel(fast.M, ref.M) == 0.0);
+    CHECK(rel(fast.h, ref.h) == 0.0);
+    CHECK(rel(fast.g, ref.g) == 0.0);
+    CHECK(rel(fast.tau_gyro, ref.tau_gyro) == 0.0);
     CHECK(rel(fast.kin.Jinv, ref.kin.Jinv) == 0.0);
     CHECK(rel(fast.kin.qddot_bias, ref.kin.qddot_bias) == 0.0);
     ++checked;
