@@ -454,10 +454,16 @@ LambdaResult solve_lambda_lp(const LambdaProblem& problem) {
 
   if (r.worst_normalized <= 1.0 + kLpFeasibilityTolerance) {
     r.status = LpStatus::kFeasible;
+    // Within the feasibility tolerance of 1 the bound sits on the threshold: a "margin" of
+    // -2e-14 % would only print rounding noise.
+    const double margin = 1.0 - r.worst_normalized;
+    const std::string margin_words = std::abs(margin) <= kLpFeasibilityTolerance
+                                         ? std::string("on the threshold, no margin")
+                                         : fmt::format("{:.3g} % margin", 100.0 * margin);
     r.message = fmt::format(
         "feasible: the max-margin mix of the {} usable samples meets every spec bound with "
-        "worst normalized bound {:.6g} ({:.3g} % margin); limited by {}",
-        nc, r.worst_normalized, 100.0 * (1.0 - r.worst_normalized), binding_words);
+        "worst normalized bound {:.6g} ({}); limited by {}",
+        nc, r.worst_normalized, margin_words, binding_words);
     return r;
   }
 

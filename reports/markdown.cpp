@@ -501,7 +501,13 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
         "(tolerance {}: {})\n",
         val(c.combination_error, 3), val(kCombinationTol, 3),
         c.combination_error <= kCombinationTol ? "passed" : "FAILED");
-    s += fmt::format("- feedthrough (D) error: {}\n\n", val(c.feedthrough_error, 3));
+    s += fmt::format("- feedthrough (D) error: {}\n", val(c.feedthrough_error, 3));
+    s += fmt::format(
+        "- sampled loop at the servo rate ({} Hz; plant and K* by zero-order hold): spectral radius "
+        "{} ({})\n\n",
+        spec.servo_rate_hz, val(c.sampled_spectral_radius, 6),
+        c.sampled_spectral_radius < 1.0 ? "< 1: the exported gains are stable on the servo"
+                                        : ">= 1: UNSTABLE on the servo, raise the servo rate");
     s += "### LP bound versus exact value\n\n";
     s += "The verdict uses the exact value.\n\n";
     s += "| spec | threshold | LP bound | exact | exact / threshold | meets (exact) |\n| --- | --- "
