@@ -503,7 +503,8 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
         c.combination_error <= kCombinationTol ? "passed" : "FAILED");
     s += fmt::format("- feedthrough (D) error: {}\n", val(c.feedthrough_error, 3));
     s += fmt::format(
-        "- sampled loop at the servo rate ({} Hz; plant and K* by zero-order hold): spectral radius "
+        "- sampled loop at the servo rate ({} Hz; plant and K* by zero-order hold): spectral "
+        "radius "
         "{} ({})\n\n",
         spec.servo_rate_hz, val(c.sampled_spectral_radius, 6),
         c.sampled_spectral_radius < 1.0 ? "< 1: the exported gains are stable on the servo"

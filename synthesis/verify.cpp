@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <future>
 
 #include "plant_models/errors.h"
@@ -66,6 +67,20 @@ SimulationResult run(const Machine& plant, const Machine& model, const ControlLa
 }
 
 double frobenius(const Eigen::Vector3d& d) { return d.norm(); }
+
+// Runs independent simulations two at a time (the machines here have two cores), results in
+// the order of `jobs` so that the output does not depend on scheduling.
+std::vector<SimulationResult> run_pairwise(
+    const std::vector<std::function<SimulationResult()>>& jobs) {
+  std::vector<SimulationResult> out(jobs.size());
+  for (std::size_t i = 0; i < jobs.size(); i += 2) {
+    std::future<SimulationResult> second;
+    if (i + 1 < jobs.size()) second = std::async(std::launch::async, jobs[i + 1]);
+    out[i] = jobs[i]();
+    if (second.valid()) out[i + 1] = second.get();
+  }
+  return out;
+}
 
 }  // namespace
 
@@ -193,42 +208,33 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
   // 3. The samples, for comparison.
   if (v.compare_samples) {
     say(0.2, "sample runs");
-    std::vector<std::future<NamedRun>> jobs;
+    std::vector<std::function<SimulationResult()>> jobs;
+    std::vector<std::string> names;
     for (const auto& s : design.samples) {
       if (!s.usable) continue;
       const StateSpace Kd = discretize_zoh(s.K, 1.0 / spec.servo_rate_hz);
       const DiscreteController dc =
           DiscreteController::from_state_space(Kd, 1.0 / spec.servo_rate_hz);
-      jobs.push_back(std::async(std::launch::deferred, [&, dc, name = s.name] {
-        return NamedRun{name,
-                        run(plant, model, law_config(v, dc, v.gyro_compensation), path, opts)};
-      }));
+      const ControlLawConfig cfg = law_config(v, dc, v.gyro_compensation);
+      jobs.push_back([&, cfg] { return run(plant, model, cfg, path, opts); });
+      names.push_back(s.name);
     }
-    for (auto& j : jobs) rep.samples.push_back(j.get());
+    const auto results = run_pairwise(jobs);
+    for (std::size_t i = 0; i < results.size(); ++i) rep.samples.push_back({names[i], results[i]});
     for (auto& r : rep.samples) r.result.trace = SimulationTrace{};  // keep only the statistics
   }
 
   // 4. Studies.
   if (!v.spindle_sweep_rpm.empty()) {
     say(0.4, "spindle-speed sweep");
-    std::vector<std::future<SimulationResult>> jobs;
+    std::vector<std::function<SimulationResult()>> jobs;
     for (double rpm : v.spindle_sweep_rpm) {
       SimulationOptions o = dist_opts;
       o.spindle = SpindleProfile{rpm_to_rad_per_s(rpm), 0.0};
-      jobs.push_back(
-          std::async(std::launch::async, [&, o] { return run(plant, model, disturbed, path, o); }));
-      if (jobs.size() == 2) {  // two cores
-        for (auto& j : jobs) {
-          const SimulationResult r = j.get();
-          rep.sweep_max_contour.push_back(r.max_contour_error_true);
-          rep.sweep_max_lag.push_back(r.max_lag_error);
-        }
-        jobs.clear();
-      }
+      jobs.push_back([&, o] { return run(plant, model, disturbed, path, o); });
       rep.sweep_rpm.push_back(rpm);
     }
-    for (auto& j : jobs) {
-      const SimulationResult r = j.get();
+    for (const SimulationResult& r : run_pairwise(jobs)) {
       rep.sweep_max_contour.push_back(r.max_contour_error_true);
       rep.sweep_max_lag.push_back(r.max_lag_error);
     }
@@ -256,15 +262,15 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
   }
   if (v.study_table_v) {
     say(0.8, "Table V reweighting");
-    std::vector<std::future<SimulationResult>> jobs;
+    std::vector<std::function<SimulationResult()>> jobs;
     for (const auto& [name, K] : tv) {
       ControlLawConfig c = disturbed;
       c.linear = DiscreteController::static_gain(K);
-      jobs.push_back(std::async(std::launch::deferred,
-                                [&, c] { return run(plant, model, c, path, dist_opts); }));
+      jobs.push_back([&, c] { return run(plant, model, c, path, dist_opts); });
     }
-    for (std::size_t i = 0; i < jobs.size(); ++i)
-      rep.table_v.push_back({tv[i].first, jobs[i].get()});
+    const auto results = run_pairwise(jobs);
+    for (std::size_t i = 0; i < results.size(); ++i)
+      rep.table_v.push_back({tv[i].first, results[i]});
   }
 
   // 5. Limits.
