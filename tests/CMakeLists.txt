@@ -27,6 +27,10 @@ foreach(folder plant_models lqr specs lp synthesis reports apps trajectories con
     if(folder STREQUAL "apps")
       add_dependencies(test_${folder} synthesize)  # end-to-end runs of the CLI
     endif()
+    if(folder STREQUAL "control" OR folder STREQUAL "verification")
+      # "no heap allocation per cycle" tests count global operator new calls
+      target_sources(test_${folder} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/common/allocation_counter.cpp)
+    endif()
     catch_discover_tests(test_${folder} TEST_PREFIX "${folder}: ")
   endif()
 endforeach()

@@ -2,38 +2,14 @@
 // this test executable (test_control), read around ControlLaw::update().
 #include <catch2/catch.hpp>
 
+#include "tests/common/allocation_counter.h"
+
 #include <atomic>
 #include <cstdlib>
 #include <new>
 #include <numbers>
 
 #include "control/control_law.h"
-
-namespace {
-std::atomic<long> g_allocations{0};
-}  // namespace
-
-void* operator new(std::size_t n) {
-  ++g_allocations;
-  if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t n) { return ::operator new(n); }
-void* operator new(std::size_t n, std::align_val_t a) {
-  ++g_allocations;
-  const std::size_t al = static_cast<std::size_t>(a);
-  if (void* p = std::aligned_alloc(al, (n + al - 1) / al * al)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t n, std::align_val_t a) { return ::operator new(n, a); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
-void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
 
 using namespace ccs;
 
@@ -62,7 +38,7 @@ TEST_CASE("ControlLaw::update allocates nothing, with a dynamic K* and in every 
         ControlLaw law(m, cfg);
         const SpindleState spin{2e4, 0.0};
         double sum = 0.0;
-        const long before = g_allocations.load();
+        const long before = ccs_test::allocation_count();
         for (int k = 0; k < 1000; ++k) {
           const PathSample s = path.sample(1e-4 * k);
           Vector6d x = s.pose();
@@ -73,7 +49,7 @@ TEST_CASE("ControlLaw::update allocates nothing, with a dynamic K* and in every 
         Vector6d bad = path.sample(0.0).pose();
         bad[4] = 0.0;
         sum += law.update(path.sample(0.0), bad, Vector6d::Zero(), spin, 1e-4).tau_qa.sum();
-        CHECK(g_allocations.load() - before == 0);
+        CHECK(ccs_test::allocation_count() - before == 0);
         CHECK(std::isfinite(sum));
       }
     }

@@ -3,38 +3,14 @@
 // (all buffers are allocated before the loop).
 #include <catch2/catch.hpp>
 
+#include "tests/common/allocation_counter.h"
+
 #include <atomic>
 #include <cstdlib>
 #include <new>
 #include <numbers>
 
 #include "verification/simulation.h"
-
-namespace {
-std::atomic<long> g_allocations{0};
-}  // namespace
-
-void* operator new(std::size_t n) {
-  ++g_allocations;
-  if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t n) { return ::operator new(n); }
-void* operator new(std::size_t n, std::align_val_t a) {
-  ++g_allocations;
-  const std::size_t al = static_cast<std::size_t>(a);
-  if (void* p = std::aligned_alloc(al, (n + al - 1) / al * al)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t n, std::align_val_t a) { return ::operator new(n, a); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
-void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
 
 using namespace ccs;
 
@@ -55,9 +31,9 @@ TEST_CASE("simulate allocates only before its tick loop (count independent of th
     o.sensors.encoder_resolution_d = 1e-9;
     o.spindle.xi_dot0 = 1e4;
     o.computation_delay = true;
-    const long before = g_allocations.load();
+    const long before = ccs_test::allocation_count();
     const SimulationResult r = simulate(scaled_masses(m, 1.05), law, path, o);
-    const long n = g_allocations.load() - before;
+    const long n = ccs_test::allocation_count() - before;
     CHECK(r.status == SimulationStatus::completed);
     CHECK(r.ticks == static_cast<std::size_t>(std::llround(duration * 1e4)));
     return n;
