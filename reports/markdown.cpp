@@ -304,7 +304,7 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
   s += "## Plant\n\n";
   s += fmt::format(
       "- kind: `{}`{}\n", P.kind,
-      P.kind == "frenet_error"
+      P.kind == "frenet_error" || P.kind == "pkm_linearized"
           ? " — the feedback-linearized contour/lag error plant in the Frenet frame (paper Eq. 40; "
             "t = lag, n = contour, b = binormal)"
           : "");
@@ -321,7 +321,7 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
   s += fmt::format("- control inputs u ({}): {}\n", P.n_u(), channel_list(P.u_names));
   s += fmt::format("- regulated outputs z ({}): {}\n", P.n_z(), channel_list(P.z_names));
   s += fmt::format("- measured outputs y ({}): {}\n", P.n_y(), channel_list(P.y_names));
-  if (P.kind == "frenet_error")
+  if (P.kind == "frenet_error" || P.kind == "pkm_linearized")
     s += fmt::format(
         "- effective task mass m_eff = {} kg (f = m_eff u); measurement noise scales {} m, {} "
         "m/s\n",
@@ -329,6 +329,33 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
         val(spec.frenet.noise_eps_dot, 6));
   s += fmt::format("- servo rate: {} Hz\n", val(spec.servo_rate_hz, 6));
   s += fmt::format("- sign convention: {}\n\n", sign_convention(P));
+  if (r.linearization) {
+    const LinearizationReport& l = *r.linearization;
+    s += "### Linearization check (plant kind pkm_linearized)\n\n";
+    s += fmt::format(
+        "The design plant is the machine's feedback-linearized error dynamics, linearized "
+        "numerically "
+        "on the [verification] path (controller model = [machine], plant masses x {}). With an "
+        "exact "
+        "model it is the ideal frenet_error plant (eps_ddot = -u + d) to 1e-9; a mismatch shows up "
+        "as "
+        "a state-matrix term and an input-matrix perturbation, compared here with the robust "
+        "spec's "
+        "delta_D{}.\n\n",
+        val(l.mass_scale, 6),
+        l.delta_D >= 0.0 ? fmt::format(" = {}", val(l.delta_D, 6)) : " (no robust spec)");
+    s += "| t (s) | deviation from the ideal plant | input perturbation, 2-norm of (-B_u) - I |\n| "
+         "--- | --- | --- |\n";
+    for (const auto& p : l.points)
+      s += fmt::format("| {} | {} | {} |\n", val(p.t, 6), val(p.deviation, 3),
+                       val(p.input_perturbation, 4));
+    s += fmt::format("\nThe design uses the first point (t = {} s).{}\n\n",
+                     val(l.points.front().t, 6),
+                     l.delta_D >= 0.0 && l.max_input_perturbation > l.delta_D
+                         ? " **The input perturbation exceeds delta_D: the robust spec does not "
+                           "cover this mismatch.**"
+                         : "");
+  }
 
   // ---- samples
   s += "## Sample controllers\n\n";

@@ -259,3 +259,20 @@ TEST_CASE("the state_space example (a two-mass servo, not the PKM) synthesizes a
   CHECK(j["combined"]["meets_all"].get<bool>());
   CHECK(j["lp"]["status"] == "feasible");
 }
+
+TEST_CASE(
+    "the pkm_linearized example designs on the linearized machine and reports the mass mismatch") {
+  const fs::path d = scratch("linearized");
+  const Run r =
+      run(example("mmt_3pprs_linearized.toml") + " -o " + (d / "out").string() + " --quiet", d);
+  INFO(r.err);
+  REQUIRE(r.code == 0);
+  const auto j = nlohmann::json::parse(slurp(d / "out" / "design.json"));
+  REQUIRE(j.contains("linearization"));
+  // every mass x 1.08 scales M by 1.08: B_u = -I / 1.08, perturbation 1 - 1/1.08
+  CHECK(j["linearization"]["max_input_perturbation"].get<double>() ==
+        Approx(1.0 - 1.0 / 1.08).epsilon(1e-6));
+  CHECK(j["linearization"]["points"].size() == 4);
+  CHECK(j["plant"]["kind"] == "pkm_linearized");
+  CHECK_THAT(slurp(d / "out" / "report.md"), Catch::Contains("### Linearization check"));
+}
