@@ -403,7 +403,7 @@ std::vector<std::string> write_figures(const SpecFile& spec, const DesignResult&
 void write_line_chart(const std::string& path, const std::vector<ChartPanel>& panels) {
   if (panels.empty()) throw InputError("write_line_chart: no panels");
   const std::lock_guard<std::mutex> lock(g_plplot_mutex);
-  Figure fig(path, 760, 300 * static_cast<int>(panels.size()), 1, static_cast<int>(panels.size()));
+  Figure fig(path, 880, 300 * static_cast<int>(panels.size()), 1, static_cast<int>(panels.size()));
   for (const ChartPanel& panel : panels) {
     double x_lo = std::numeric_limits<double>::infinity(), x_hi = -x_lo;
     double y_lo = x_lo, y_hi = -x_lo;
@@ -422,6 +422,12 @@ void write_line_chart(const std::string& path, const std::vector<ChartPanel>& pa
     if (!(x_hi >= x_lo) || !(y_hi >= y_lo))
       throw InputError(fmt::format("write_line_chart: panel '{}' has no finite data", panel.title));
     if (x_hi == x_lo) x_hi = x_lo + 1.0;
+    // Markers sit on the data's extreme x values: pad so that they are not cut in half.
+    if (std::any_of(panel.series.begin(), panel.series.end(),
+                    [](const Series& s) { return s.markers; })) {
+      const double pad = 0.04 * (x_hi - x_lo);
+      x_lo -= pad, x_hi += pad;
+    }
     const auto [xf, xu] = axis_scale(std::max(std::abs(x_lo), std::abs(x_hi)), panel.x_unit);
     double yf = 1.0;
     std::string yu = panel.y_unit;
@@ -438,7 +444,7 @@ void write_line_chart(const std::string& path, const std::vector<ChartPanel>& pa
       if (yhi <= ylo) yhi = ylo + 1.0;
     }
     pladv(0);
-    plvpor(0.10, 0.74, 0.16, 0.88);
+    plvpor(0.09, 0.66, 0.16, 0.88);  // room on the right for the legend
     plcol0(1);
     plwind(x_lo * xf, x_hi * xf, ylo, yhi);
     plbox("bcnstg", 0.0, 0, panel.log_y ? "bcnstvlg" : "bcnstvg", 0.0, 0);

@@ -126,11 +126,24 @@ std::string verification_section(const SpecFile& spec, const VerificationReport&
     s += "\n";
   }
   s += fig(figures, "contour_error.svg", "true contour error against the circular approximation");
-  s += "The circular approximation (Eqs. 30-37) is compared with the true contour error, the "
-       "shortest "
-       "distance from the tool tip to the reference path found by a bracketed, safeguarded Newton "
-       "search "
-       "on the path parameter near the current reference time (paper Fig. 9).\n\n";
+  s +=
+      "The circular approximation (Eqs. 30-37) is compared with the true contour error, the "
+      "shortest distance from the tool tip to the reference path found by a bracketed, safeguarded "
+      "Newton search on the path parameter near the current reference time (paper Fig. 9).";
+  {
+    const SimulationTrace& tr = v.kstar.trace;
+    double worst = 0.0, at = 0.0;
+    for (std::size_t i = 0; i < tr.t.size(); ++i) {
+      const double d = std::abs(tr.contour_estimated[i] - tr.contour_true[i]);
+      if (d > worst) worst = d, at = tr.t[i];
+    }
+    if (!tr.t.empty())
+      s += fmt::format(
+          " Largest difference over the recorded ticks: {:.3g} m at t = {:.4g} s ({:.3g} of the "
+          "maximum contour error).",
+          worst, at, worst / std::max(v.kstar.max_contour_error_true, 1e-300));
+  }
+  s += "\n\n";
 
   s += "### Studies\n\n";
   s += v.study_disturbance + ".\n\n";
@@ -225,7 +238,20 @@ std::vector<std::string> write_verification_figures(const VerificationReport& v,
     ChartPanel p{"contour error of K*", "t", "s", "contour error", "m", {}, false, {}};
     p.series.push_back({"true (closest point)", times(tr), tr.contour_true, false});
     p.series.push_back({"circular approximation", times(tr), tr.contour_estimated, false});
-    write_line_chart(path("contour_error.svg"), {p});
+    // The two curves overlap at this scale; the difference is what Fig. 9 is about.
+    ChartPanel d{"circular approximation minus true contour error",
+                 "t",
+                 "s",
+                 "difference",
+                 "m",
+                 {},
+                 false,
+                 {}};
+    d.series.push_back(
+        {"estimate - true", times(tr),
+         map(tr, [&](std::size_t i) { return tr.contour_estimated[i] - tr.contour_true[i]; }),
+         false});
+    write_line_chart(path("contour_error.svg"), {p, d});
     out.push_back("contour_error.svg");
   }
   // Fig. 7: gyro torque against the Euler-angle control torque (uncompensated run).
