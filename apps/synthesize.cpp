@@ -1,10 +1,13 @@
 // synthesize SPEC: from a design spec file to a verified convex-combination controller.
 //
 // Exit codes (documented in the README and --help):
-//   0  a design (K*) meets every spec, by exact evaluation
-//   1  no design meets them (the report is still written and says why)
+//   0  a design (K*) meets every spec, by exact evaluation, its sampled loop at the servo rate
+//      is stable, and it passes the [verification] (if the spec has one)
+//   1  otherwise (no design meets the specs, K* too fast for the servo, verification failed or
+//      refused); the report is still written and says why
 //   2  bad input (spec file, arguments); nothing is written
-//   3  numerical failure (a solver result failed its own check); nothing is written
+//   3  numerical failure (a solver result failed its own check) or an internal error; nothing is
+//      written
 
 #include <fmt/format.h>
 #include <CLI/CLI.hpp>
@@ -79,7 +82,7 @@ int main(int argc, char** argv) {
     }
     const ccs::DesignResult result = ccs::run_design(spec);
     std::optional<ccs::VerificationReport> verification;
-    if (spec.verification && !no_verify) {
+    if (spec.verification && !no_verify && result.combined.lambda.size() > 0) {
       // Progress on stderr only when a person watches it (a terminal).
       const bool show = !quiet && ::isatty(2);
       const auto t0 = std::chrono::steady_clock::now();
@@ -116,7 +119,7 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "synthesize: numerical failure: %s\n", e.what());
     return kExitNumerical;
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "synthesize: numerical failure (unexpected): %s\n", e.what());
+    std::fprintf(stderr, "synthesize: internal error: %s\n", e.what());
     return kExitNumerical;
   }
 }

@@ -329,7 +329,9 @@ json verification_json(const VerificationReport& v) {
                             {"t_min_singularity_margin", number(v.singularity.t_at_min)},
                             {"singularity_warn_threshold", number(v.singularity.warn_threshold)},
                             {"near_singular_intervals", v.singularity.near_singular.size()}});
-  if (v.status == VerificationStatus::kRefusedSingular) return j;
+  if (v.status == VerificationStatus::kRefusedSingular ||
+      v.status == VerificationStatus::kNotSimulated)
+    return j;
   // The K* run's figures, flat as the issue lists them, then the rest.
   const json k = run_json(v.kstar);
   for (auto it = k.begin(); it != k.end(); ++it) {

@@ -52,6 +52,7 @@ std::string verification_section(const SpecFile& spec, const VerificationReport&
   const VerificationSpec& vs = *spec.verification;
   std::string s = "## Nonlinear verification\n\n";
   s += fmt::format("**Result: {}.** {}\n\n", v.passed ? "passed" : to_string(v.status), v.message);
+  if (v.status == VerificationStatus::kNotSimulated) return s;
   s += "K* runs in a sampled-data simulation of the full nonlinear 3-PPRS machine (kinematics, "
        "energy-equivalence dynamics, spindle gyroscopic forces), driven by the same control-law "
        "code "
@@ -232,7 +233,7 @@ std::vector<std::string> write_verification_figures(const VerificationReport& v,
       out.push_back("path.svg");
     }
   }
-  if (tr.t.empty()) return out;
+  if (tr.t.empty()) return out;  // refused, failed or not simulated
   // Fig. 9: true against estimated contour error.
   {
     ChartPanel p{"contour error of K*", "t", "s", "contour error", "m", {}, false, {}};

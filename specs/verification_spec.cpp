@@ -111,13 +111,22 @@ VerificationSpec verification_from_toml(const toml::table& t, const std::string&
     if (t.get(other) && path != other)
       toml_util::fail(t.get(other), w.child(other),
                       fmt::format("a [{}] table but path = \"{}\"", other, path));
-  if (t.get("duration_s")) v.duration_s = toml_util::get_positive(t, "duration_s", w);
-  v.substeps = static_cast<int>(toml_util::get_integer_or(t, "substeps", w, 1));
-  if (v.substeps < 1 || v.substeps > 64)
+  if (t.get("duration_s")) {
+    if (v.path_kind == PathKind::line)
+      toml_util::fail(
+          t.get("duration_s"), w.child("duration_s"),
+          "a line's duration is its length / speed; set [verification.line] end or speed instead");
+    v.duration_s = toml_util::get_positive(t, "duration_s", w);
+  }
+  // Range checks on the 64-bit values, before they are narrowed.
+  const long long substeps = toml_util::get_integer_or(t, "substeps", w, 1);
+  if (substeps < 1 || substeps > 64)
     toml_util::fail(t.get("substeps"), w.child("substeps"), "must be between 1 and 64");
-  v.delay_ticks = static_cast<int>(toml_util::get_integer_or(t, "delay_ticks", w, 0));
-  if (v.delay_ticks != 0 && v.delay_ticks != 1)
+  v.substeps = static_cast<int>(substeps);
+  const long long delay = toml_util::get_integer_or(t, "delay_ticks", w, 0);
+  if (delay != 0 && delay != 1)
     toml_util::fail(t.get("delay_ticks"), w.child("delay_ticks"), "must be 0 or 1");
+  v.delay_ticks = static_cast<int>(delay);
   v.spindle_rpm = nonneg_or(t, "spindle_rpm", w, 0.0);
   v.spindle_ramp_s = nonneg_or(t, "spindle_ramp_s", w, 0.0);
   v.gyro_compensation = toml_util::get_bool_or(t, "gyro_compensation", w, true);
@@ -139,7 +148,10 @@ VerificationSpec verification_from_toml(const toml::table& t, const std::string&
   v.quantization_rad = nonneg_or(t, "quantization_rad", w, 0.0);
   v.noise_m = nonneg_or(t, "noise_m", w, 0.0);
   v.noise_rad = nonneg_or(t, "noise_rad", w, 0.0);
-  v.seed = static_cast<unsigned>(toml_util::get_integer_or(t, "seed", w, 1));
+  const long long seed = toml_util::get_integer_or(t, "seed", w, 1);
+  if (seed < 0 || seed > 0xFFFFFFFFLL)
+    toml_util::fail(t.get("seed"), w.child("seed"), "must be between 0 and 4294967295");
+  v.seed = static_cast<unsigned>(seed);
   v.plant_mass_scale = toml_util::get_positive_or(t, "plant_mass_scale", w, 1.0);
   const std::string sing = toml_util::get_string_or(t, "singularity", w, "refuse");
   if (sing != "refuse" && sing != "warn")

@@ -34,10 +34,11 @@ SimulationOptions base_options(const SpecFile& spec, const VerificationSpec& v, 
   o.sensors.seed = v.seed;
   const double w = rpm_to_rad_per_s(v.spindle_rpm);
   // A ramp runs linearly from standstill at t = 0 to spindle_rpm at t = spindle_ramp_s and holds
-  // nothing beyond: the run is cut to the ramp (SpindleProfile is affine in time).
+  // that speed afterwards.
   if (v.spindle_ramp_s > 0.0) {
     o.spindle.xi_dot0 = 0.0;
     o.spindle.xi_ddot = w / v.spindle_ramp_s;
+    o.spindle.ramp_end = v.spindle_ramp_s;
   } else {
     o.spindle.xi_dot0 = w;
   }
@@ -110,13 +111,19 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
                                  const std::function<void(double, const std::string&)>& progress) {
   if (!spec.verification) throw InputError("verify_design: the spec has no [verification] table");
   const VerificationSpec& v = *spec.verification;
+  if (design.combined.lambda.size() == 0) {
+    VerificationReport none;
+    none.status = VerificationStatus::kNotSimulated;
+    none.message =
+        "not simulated: the design has no combined controller K* (no sample stabilizes the plant)";
+    return none;
+  }
   auto say = [&](double f, const std::string& what) {
     if (progress) progress(f, what);
   };
   VerificationReport rep;
   const ReferencePath path = v.make_path();
-  double duration = path.duration();
-  if (v.spindle_ramp_s > 0.0) duration = std::min(duration, v.spindle_ramp_s);
+  const double duration = path.duration();
   rep.path_kind = to_string(path.kind());
   rep.path_duration_s = duration;
   rep.speed = speed_range(path);

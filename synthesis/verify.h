@@ -21,6 +21,7 @@ enum class VerificationStatus {
   kFailedLimits,      // a limit is exceeded (named in `limits`)
   kRefusedSingular,   // the path comes near a parallel singularity and singularity = "refuse"
   kSimulationFailed,  // the K* run diverged or the controller failed
+  kNotSimulated,      // the design has no K* (no sample stabilizes the plant)
 };
 [[nodiscard]] const char* to_string(VerificationStatus s);
 

@@ -59,8 +59,13 @@ namespace ccs {
 /// Spindle speed: constant (xi_ddot = 0) or ramped, xi_dot(t) = xi_dot0 + xi_ddot t.
 struct SpindleProfile {
   double xi_dot0 = 0.0;  ///< rad/s (rpm_to_rad_per_s(rpm))
-  double xi_ddot = 0.0;  ///< rad/s^2
-  [[nodiscard]] SpindleState at(double t) const { return {xi_dot0 + xi_ddot * t, xi_ddot}; }
+  double xi_ddot = 0.0;  ///< rad/s^2, until ramp_end
+  /// s: from here on the speed holds at xi_dot0 + xi_ddot ramp_end (a ramp up to a set speed).
+  double ramp_end = std::numeric_limits<double>::infinity();
+  [[nodiscard]] SpindleState at(double t) const {
+    return t < ramp_end ? SpindleState{xi_dot0 + xi_ddot * t, xi_ddot}
+                        : SpindleState{xi_dot0 + xi_ddot * ramp_end, 0.0};
+  }
 };
 
 enum class VelocityMeasurement {

@@ -276,3 +276,23 @@ TEST_CASE(
   CHECK(j["plant"]["kind"] == "pkm_linearized");
   CHECK_THAT(slurp(d / "out" / "report.md"), Catch::Contains("### Linearization check"));
 }
+
+TEST_CASE(
+    "no stabilizing sample with a [verification] table: exit 1, the report is written and says "
+    "why") {
+  const fs::path d = scratch("no_sample");
+  std::string t = short_verification_spec();
+  // keep only K1 and make it destabilizing (negative lag stiffness)
+  t = replace(t, "gain = [[2e6, 0, 0, 1e4, 0, 0],", "gain = [[-2e6, 0, 0, 1e4, 0, 0],");
+  for (const char* k : {"K2", "K3", "K4", "K5"}) {
+    const auto pos = t.find(std::string("[[controllers]]\nname = \"") + k + "\"");
+    REQUIRE(pos != std::string::npos);
+    t.erase(pos, t.find("\n[[", pos + 2) + 1 - pos);  // up to the next table header
+  }
+  { std::ofstream(d / "spec.toml") << t; }
+  const Run r = run((d / "spec.toml").string() + " -o " + (d / "out").string(), d);
+  INFO(r.err);
+  CHECK(r.code == 1);
+  CHECK(fs::exists(d / "out" / "report.md"));
+  CHECK_THAT(slurp(d / "out" / "report.md"), Catch::Contains("No sample controller stabilizes"));
+}

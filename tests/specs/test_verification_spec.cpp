@@ -100,6 +100,12 @@ TEST_CASE("bad verification settings are InputErrors naming the key") {
       {"[verification]\npath = \"hemisphere\"\norientation_kp = [1, 2]\n",
        {"verification.orientation_kp", "3 numbers"}},
       {"[verification]\nspindle_rpm = 1\n", {"verification.path", "required key is missing"}},
+      {"[verification]\npath = \"line\"\nduration_s = 0.05\n",
+       {"verification.duration_s", "length / speed"}},
+      {"[verification]\npath = \"hemisphere\"\nsubsteps = 4294967297\n",
+       {"verification.substeps", "between 1 and 64"}},
+      {"[verification]\npath = \"hemisphere\"\nseed = -1\n",
+       {"verification.seed", "between 0 and"}},
   };
   for (const auto& c : cases) {
     INFO(c.text);

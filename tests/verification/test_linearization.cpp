@@ -4,6 +4,7 @@
 
 #include "plant_models/errors.h"
 #include "verification/linearization.h"
+#include "verification/simulation.h"
 
 using namespace ccs;
 
@@ -62,4 +63,18 @@ TEST_CASE("linearization rejects times outside the path and bad mass scales") {
   LinearizationOptions o;
   o.mass_scale = 0.0;
   CHECK_THROWS_AS(linearize_error_dynamics(m, margin_path(), {1.0}, o), InputError);
+}
+
+TEST_CASE("a spindle ramp reaches its set speed at ramp_end and holds it") {
+  SpindleProfile p;
+  p.xi_dot0 = 0.0;
+  p.xi_ddot = 1000.0;
+  p.ramp_end = 2.0;
+  CHECK(p.at(1.0).xi_dot == 1000.0);
+  CHECK(p.at(1.0).xi_ddot == 1000.0);
+  CHECK(p.at(2.0).xi_dot == 2000.0);
+  CHECK(p.at(5.0).xi_dot == 2000.0);
+  CHECK(p.at(5.0).xi_ddot == 0.0);
+  const SpindleProfile constant{300.0, 0.0};
+  CHECK(constant.at(1e6).xi_dot == 300.0);
 }
