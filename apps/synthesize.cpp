@@ -82,7 +82,7 @@ int main(int argc, char** argv) {
     }
     const ccs::DesignResult result = ccs::run_design(spec);
     std::optional<ccs::VerificationReport> verification;
-    if (spec.verification && !no_verify && result.combined.lambda.size() > 0) {
+    if (spec.verification && !no_verify) {
       // Progress on stderr only when a person watches it (a terminal).
       const bool show = !quiet && ::isatty(2);
       const auto t0 = std::chrono::steady_clock::now();

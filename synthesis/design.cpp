@@ -42,14 +42,6 @@ GeneralizedPlant injection_plant(const GeneralizedPlant& P, double s_y) {
   return g;
 }
 
-std::string describe_poles(const Eigen::VectorXcd& p) {
-  std::string s;
-  for (Eigen::Index i = 0; i < p.size(); ++i)
-    if (p(i).real() >= 0.0 && p(i).imag() >= 0.0)
-      s += fmt::format("{}{:.6g}{:+.6g}j", s.empty() ? "" : ", ", p(i).real(), p(i).imag());
-  return s;
-}
-
 }  // namespace
 
 CombinationError combination_error(const StateSpace& H,
@@ -317,31 +309,38 @@ DesignResult run_design(const SpecFile& spec) {
   // K* through the R parameterization (Eqs. 48, 52, 53).
   CombinedResult& cmb = result.combined;
   cmb.lambda = result.lp.lambda;
-  StateSpace H_mix;  // sum_j lambda_j H_j (Eq. 52)
-  StateSpace R_star;
   std::vector<StateSpace> sample_K;
-  bool first = true;
-  for (std::size_t j = 0; j < n_samples; ++j) {
-    sample_K.push_back(result.samples[j].K);
-    const double l = cmb.lambda(static_cast<Eigen::Index>(j));
-    if (l <= 0.0) continue;
-    const StateSpace& H = result.samples[j].loop.H;
-    const StateSpace R_j = r_parameterization(P, result.samples[j].K);  // Eq. (48)
-    H_mix = first ? StateSpace{H.A, H.B, l * H.C, l * H.D} : parallel(H_mix, H, 1.0, l);
-    R_star = first ? StateSpace{R_j.A, R_j.B, l * R_j.C, l * R_j.D} : parallel(R_star, R_j, 1.0, l);
-    first = false;
-  }
+  for (const auto& smp : result.samples) sample_K.push_back(smp.K);
   // Eq. (53). With D_yu = 0 the structured realization drops K*'s internal plant model and the
-  // common mode exactly; otherwise the literal loop is realized and reduced numerically.
-  const StateSpace K_full = P.D_yu.isZero(0.0) ? combined_controller(P, sample_K, cmb.lambda)
-                                               : controller_from_r(P, R_star);
+  // common mode exactly; otherwise the literal loop around R* = sum lambda_j R_j (Eqs. 48, 52) is
+  // realized and reduced numerically.
+  auto literal_route = [&] {
+    StateSpace R_star;
+    bool first = true;
+    for (std::size_t j = 0; j < n_samples; ++j) {
+      const double l = cmb.lambda(static_cast<Eigen::Index>(j));
+      if (l <= 0.0) continue;
+      const StateSpace R_j = r_parameterization(P, sample_K[j]);  // Eq. (48)
+      R_star =
+          first ? StateSpace{R_j.A, R_j.B, l * R_j.C, l * R_j.D} : parallel(R_star, R_j, 1.0, l);
+      first = false;
+    }
+    return controller_from_r(P, R_star);
+  };
+  const StateSpace K_full =
+      P.D_yu.isZero(0.0) ? combined_controller(P, sample_K, cmb.lambda) : literal_route();
   cmb.order_before_reduction = K_full.n_states();
   cmb.K_star = minimal_realization(K_full);
-  if (!closed_loop(P, cmb.K_star).internally_stable && closed_loop(P, K_full).internally_stable) {
-    // The staircase reduction cut a state it should have kept (badly scaled problem): keep
-    // the unreduced realization, which the checks below still verify.
-    cmb.K_star = K_full;
-    result.notes.push_back("minimal_realization changed the closed loop; K* is kept unreduced");
+  cmb.loop = closed_loop(P, cmb.K_star);
+  if (!cmb.loop.internally_stable) {
+    ClosedLoop unreduced = closed_loop(P, K_full);
+    if (unreduced.internally_stable) {
+      // The staircase reduction cut a state it should have kept (badly scaled problem): keep
+      // the unreduced realization, which the checks below still verify.
+      cmb.K_star = K_full;
+      cmb.loop = std::move(unreduced);
+      result.notes.push_back("minimal_realization changed the closed loop; K* is kept unreduced");
+    }
   }
   cmb.is_static = cmb.K_star.is_static();
   cmb.poles = poles(cmb.K_star);
@@ -353,12 +352,11 @@ DesignResult run_design(const SpecFile& spec) {
   }
 
   // The exact check: (P, K*) is internally stable and its closed loop is the convex mix.
-  cmb.loop = closed_loop(P, cmb.K_star);
   if (!cmb.loop.internally_stable)
     throw NumericalError(fmt::format(
-        "K* recovery: the closed loop (P, K*) is not internally stable (poles {}), although every "
-        "combined sample is; the R-parameterization round trip lost accuracy",
-        describe_poles(poles(cmb.loop.H))));
+        "K* recovery: {}, although every combined sample is stable; the R-parameterization "
+        "round trip lost accuracy",
+        cmb.loop.message));
   {
     std::vector<std::pair<double, const StateSpace*>> mix;
     for (std::size_t j = 0; j < n_samples; ++j)
