@@ -188,14 +188,15 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
       "mass mismatch above), so that there is a disturbance to compare the controllers on",
       dist_opts.spindle.xi_ddot > 0.0 ? v.spindle_rpm
                                       : dist_opts.spindle.xi_dot0 * 60.0 / (2.0 * M_PI));
-  auto main_run =
-      std::async(std::launch::async, [&] { return run(plant, model, kcfg, path, opts); });
   SimulationOptions half = dist_opts;
   half.substeps = 2 * dist_opts.substeps;
-  half.record_every = dist_opts.record_every;
-  rep.gyro_uncompensated = run(plant, model, disturbed, path, dist_opts);
+  {
+    auto runs = run_pairwise({[&] { return run(plant, model, kcfg, path, opts); },
+                              [&] { return run(plant, model, disturbed, path, dist_opts); }});
+    rep.kstar = std::move(runs[0]);
+    rep.gyro_uncompensated = std::move(runs[1]);
+  }
   const SimulationResult halved = run(plant, model, disturbed, path, half);
-  rep.kstar = main_run.get();
   rep.step_halving_max_error = rep.gyro_uncompensated.max_contour_error_true;
   rep.step_halving_change =
       std::abs(halved.max_contour_error_true - rep.gyro_uncompensated.max_contour_error_true) /
@@ -261,11 +262,10 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
     axial.kd_axial = Eigen::Vector3d::Constant(frobenius(kd) / std::sqrt(3.0));
     ControlLawConfig contour = disturbed;
     contour.linear = DiscreteController::static_gain(K3);
-    auto a =
-        std::async(std::launch::async, [&] { return run(plant, model, axial, path, dist_opts); });
-    rep.contour_vs_axial.push_back(
-        {"contour/lag (Table V-3)", run(plant, model, contour, path, dist_opts)});
-    rep.contour_vs_axial.push_back({"axial (equal norms)", a.get()});
+    auto runs = run_pairwise({[&] { return run(plant, model, contour, path, dist_opts); },
+                              [&] { return run(plant, model, axial, path, dist_opts); }});
+    rep.contour_vs_axial.push_back({"contour/lag (Table V-3)", std::move(runs[0])});
+    rep.contour_vs_axial.push_back({"axial (equal norms)", std::move(runs[1])});
   }
   if (v.study_table_v) {
     say(0.8, "Table V reweighting");
