@@ -2,7 +2,6 @@
 
 #include <fmt/format.h>
 
-#include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
@@ -10,6 +9,7 @@
 #include <set>
 
 #include "plant_models/errors.h"
+#include "plant_models/stability.h"
 
 namespace ccs {
 
@@ -110,7 +110,7 @@ int channel_index(const std::vector<std::string>& names, const std::string& name
   return it == names.end() ? -1 : static_cast<int>(it - names.begin());
 }
 
-ClosedLoop closed_loop(const GeneralizedPlant& P, const StateSpace& K, double stability_margin) {
+ClosedLoop closed_loop(const GeneralizedPlant& P, const StateSpace& K) {
   K.validate("controller");
   if (K.n_outputs() != P.n_u() || K.n_inputs() != P.n_y())
     throw InputError(fmt::format(
@@ -142,27 +142,12 @@ ClosedLoop closed_loop(const GeneralizedPlant& P, const StateSpace& K, double st
   H.C << P.C_z + P.D_zu * Ux, P.D_zu * Uk;
   H.D = P.D_zw + P.D_zu * Uw;
 
-  if (H.A.rows() == 0) {
-    cl.internally_stable = true;
-    cl.max_real_pole = -std::numeric_limits<double>::infinity();
-    return cl;
-  }
-  Eigen::EigenSolver<Eigen::MatrixXd> es(H.A, false);
-  if (es.info() != Eigen::Success)
-    throw NumericalError("closed_loop: eigenvalues of the closed-loop A did not converge");
-  const Eigen::VectorXcd ev = es.eigenvalues();
-  cl.max_real_pole = ev.real().maxCoeff();
-  cl.internally_stable = cl.max_real_pole < -stability_margin;
-  if (!cl.internally_stable) {
-    std::string modes;
-    for (Eigen::Index i = 0; i < ev.size(); ++i) {
-      if (ev(i).real() >= -stability_margin && ev(i).imag() >= 0.0)
-        modes += fmt::format("{}s = {:.6g}{:+.6g}j", modes.empty() ? "" : ", ", ev(i).real(),
-                             ev(i).imag());
-    }
-    cl.message =
-        fmt::format("the closed loop is not internally stable: unstable modes at {}", modes);
-  }
+  const Stability st = continuous_stability(H.A);
+  cl.max_real_pole = st.abscissa;
+  cl.internally_stable = st.stable();
+  cl.stability = st.status;
+  if (!cl.internally_stable)
+    cl.message = fmt::format("the closed loop is not internally stable: {}", st.message);
   return cl;
 }
 

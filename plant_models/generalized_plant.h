@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "plant_models/stability.h"
 #include "plant_models/state_space.h"
 
 namespace ccs {
@@ -61,16 +62,17 @@ struct FrenetErrorParams {
 struct ClosedLoop {
   StateSpace H;  // w -> z; states [x; x_K]
   bool internally_stable = false;
+  StabilityClass stability = StabilityClass::kUnstable;
   double max_real_pole = 0.0;  // rad/s
-  std::string message;         // names the unstable modes when not stable
+  std::string message;         // names the unstable or marginal modes when not stable
 };
 
 /// H = P_zw + P_zu K (I - P_yu K)^-1 P_yw (Eq. 47) for a static or dynamic K (n_u outputs,
 /// n_y inputs), realized on the states [x; x_K]. Internal stability is judged on the
-/// eigenvalues of the closed-loop A (all real parts < -stability_margin). Throws InputError
-/// on size mismatch and NumericalError if I - D_K D_yu is singular (ill-posed loop).
-[[nodiscard]] ClosedLoop closed_loop(const GeneralizedPlant& plant, const StateSpace& K,
-                                     double stability_margin = 0.0);
+/// eigenvalues of the closed-loop A by the project's rule (plant_models/stability.h: decay
+/// rate above a damping ratio of 1e-8; marginal loops are not stable). Throws InputError on
+/// size mismatch and NumericalError if I - D_K D_yu is singular (ill-posed loop).
+[[nodiscard]] ClosedLoop closed_loop(const GeneralizedPlant& plant, const StateSpace& K);
 
 /// The rows `outputs` and columns `inputs` of a system (channel indices).
 [[nodiscard]] StateSpace select_channels(const StateSpace& sys, const std::vector<int>& inputs,

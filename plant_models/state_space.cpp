@@ -2,7 +2,6 @@
 
 #include <fmt/format.h>
 
-#include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
@@ -11,6 +10,7 @@
 #include <vector>
 
 #include "plant_models/errors.h"
+#include "plant_models/stability.h"
 
 extern "C" {
 // SLICOT TB01PD: minimal, controllable or observable block Hessenberg realization.
@@ -18,6 +18,9 @@ void tb01pd_(const char* job, const char* equil, const int* n, const int* m, con
              double* a, const int* lda, double* b, const int* ldb, double* c, const int* ldc,
              int* nr, const double* tol, int* iwork, double* dwork, const int* ldwork, int* info,
              std::size_t job_len, std::size_t equil_len);
+void tb01id_(const char* job, const int* n, const int* m, const int* p, double* maxred, double* a,
+             const int* lda, double* b, const int* ldb, double* c, const int* ldc, double* scale,
+             int* info, std::size_t);
 }
 
 namespace ccs {
@@ -45,10 +48,7 @@ void StateSpace::validate(const std::string& what) const {
 
 Eigen::VectorXcd poles(const StateSpace& sys) {
   if (sys.is_static()) return Eigen::VectorXcd(0);
-  Eigen::EigenSolver<Eigen::MatrixXd> es(sys.A, /*computeEigenvectors=*/false);
-  if (es.info() != Eigen::Success)
-    throw NumericalError("poles: eigenvalue iteration did not converge");
-  return es.eigenvalues();
+  return eigenvalues_balanced(sys.A);
 }
 
 double max_real_pole(const StateSpace& sys) {
@@ -137,6 +137,47 @@ StateSpace minimal_realization(const StateSpace& sys, double tol) {
   r.C = C.topLeftCorner(p, nr);
   r.D = sys.D;
   return r;
+}
+
+StateSpace balanced(const StateSpace& sys) {
+  StateSpace s = sys;
+  const int n = static_cast<int>(s.n_states());
+  if (n == 0) return s;
+  const int m = static_cast<int>(s.n_inputs()), p = static_cast<int>(s.n_outputs());
+  // TB01ID chooses the scaling (its factors are powers of 10, which would round); its factors
+  // are rounded to powers of two here and applied exactly, so the transfer function of the
+  // result is that of the input to the last bit.
+  Eigen::MatrixXd A = s.A;
+  Eigen::MatrixXd B = Eigen::MatrixXd::Zero(n, std::max(m, 1));
+  B.leftCols(m) = s.B;
+  Eigen::MatrixXd C = Eigen::MatrixXd::Zero(std::max(p, 1), n);
+  C.topRows(p) = s.C;
+  double maxred = 0.0;  // SLICOT default (10)
+  Eigen::VectorXd scale(n);
+  int info = 0;
+  const int ldc = std::max(p, 1);
+  tb01id_(m > 0 && p > 0 ? "A" : (m > 0 ? "B" : (p > 0 ? "C" : "N")), &n, &m, &p, &maxred, A.data(),
+          &n, B.data(), &n, C.data(), &ldc, scale.data(), &info, 1);
+  if (info != 0) throw NumericalError(fmt::format("balanced: SLICOT TB01ID info = {}", info));
+  Eigen::VectorXi e(n);
+  for (int i = 0; i < n; ++i) {
+    const double d = scale(i);
+    e(i) = d > 0.0 && std::isfinite(d) ? static_cast<int>(std::lround(std::log2(d))) : 0;
+  }
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) s.A(i, j) = std::ldexp(sys.A(i, j), e(j) - e(i));  // D^-1 A D
+  for (int j = 0; j < m; ++j)
+    for (int i = 0; i < n; ++i) s.B(i, j) = std::ldexp(sys.B(i, j), -e(i));  // D^-1 B
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < p; ++i) s.C(i, j) = std::ldexp(sys.C(i, j), e(j));  // C D
+  // Exact unless an entry left the normal range (never for sane scalings): then keep the input.
+  auto exact = [](const Eigen::MatrixXd& in, const Eigen::MatrixXd& out) {
+    for (Eigen::Index k = 0; k < in.size(); ++k)
+      if (in.data()[k] != 0.0 && std::fpclassify(out.data()[k]) != FP_NORMAL) return false;
+    return true;
+  };
+  if (!exact(sys.A, s.A) || !exact(sys.B, s.B) || !exact(sys.C, s.C)) return sys;
+  return s;
 }
 
 StateSpace discretize_zoh(const StateSpace& sys, double T) {

@@ -50,6 +50,12 @@ struct StateSpace {
 /// staircase form with balancing) with relative tolerance `tol` (0 = SLICOT default).
 [[nodiscard]] StateSpace minimal_realization(const StateSpace& sys, double tol = 0.0);
 
+/// The same system balanced: the diagonal similarity SLICOT TB01ID chooses to equalize the row
+/// and column norms of [A B; C 0], with its factors (powers of 10) rounded to powers of two and
+/// applied exactly (A -> S^-1 A S, B -> S^-1 B, C -> C S), so that gains of 1e7 and outputs of
+/// 1e-7 in one model cost no accuracy and the transfer function is unchanged to the last bit.
+[[nodiscard]] StateSpace balanced(const StateSpace& sys);
+
 /// Zero-order-hold discretization with sample time T (s): x[k+1] = Ad x[k] + Bd u[k],
 /// y[k] = C x[k] + D u[k], with [Ad Bd; 0 I] = expm([A B; 0 0] T). Exact for inputs held
 /// constant over each sample. Throws InputError if T <= 0.
