@@ -46,7 +46,7 @@ void BM_H2(benchmark::State& state) {
 }
 void BM_Hinf(benchmark::State& state) {
   const ccs::StateSpace h = paper_loop(static_cast<int>(state.range(0)));
-  for (auto _ : state) benchmark::DoNotOptimize(ccs::hinf_norm(h).norm);
+  for (auto _ : state) benchmark::DoNotOptimize(ccs::hinf_norm(h).upper);
 }
 void BM_StepPeak(benchmark::State& state) {
   const ccs::StateSpace h = paper_loop(static_cast<int>(state.range(0)));

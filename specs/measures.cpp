@@ -1,3 +1,7 @@
+// The time- and frequency-domain measures of Table I. The H-infinity norm lives in
+// hinf_norm.cpp; this file holds H2, the step peak and the peak-to-peak norm, whose
+// certified bounds share one piece of machinery: the Lyapunov metric of the stable A and an
+// adaptive time march with exact dyadic steps (see measures.h).
 #include "specs/measures.h"
 
 #include <fmt/format.h>
@@ -5,236 +9,153 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
-#include <complex>
 #include <cstddef>
 #include <limits>
+#include <map>
+#include <memory>
+#include <queue>
 #include <unsupported/Eigen/MatrixFunctions>
 #include <vector>
 
 #include "plant_models/errors.h"
 #include "plant_models/lyapunov.h"
-
-extern "C" {
-// Fortran prototypes; the trailing size_t are gfortran's hidden CHARACTER lengths.
-void tb01id_(const char* job, const int* n, const int* m, const int* p, double* maxred, double* a,
-             const int* lda, double* b, const int* ldb, double* c, const int* ldc, double* scale,
-             int* info, std::size_t);
-void dgeev_(const char* jobvl, const char* jobvr, const int* n, double* a, const int* lda,
-            double* wr, double* wi, double* vl, const int* ldvl, double* vr, const int* ldvr,
-            double* work, const int* lwork, int* info, std::size_t, std::size_t);
-}
+#include "plant_models/stability.h"
 
 namespace ccs {
 
 namespace {
 
 using Eigen::Index;
-using Eigen::MatrixXcd;
 using Eigen::MatrixXd;
 using Eigen::VectorXd;
-using cd = std::complex<double>;
 
 constexpr double kEps = std::numeric_limits<double>::epsilon();
 constexpr double kInf = std::numeric_limits<double>::infinity();
+// Slack of the forward march relative to the a-priori size of the response; intervals above
+// the best value are then halved down to rel_tol.
+constexpr double kCoarse = 1e-3;
+constexpr long kMaxSamples = 5'000'000;
+constexpr int kMaxHalvings = 24;
+constexpr int kMinStep = -60, kMaxStep = 60;  // dyadic range of steps around 1/rho(A)
 
-// Time grid of step_peak / peak_to_peak (see measures.h for why these values).
-constexpr double kTheta = 0.25;         // max phase/decay of the fastest active mode per sample
-constexpr double kDecayHorizon = 45.0;  // time constants after which a mode is dropped
-constexpr double kMaxSamples = 5e6;
-
-// Balanced realization of a validated, stable H with its poles.
+// A validated, stable, balanced realization.
 struct System {
   MatrixXd A, B, C, D;
-  Eigen::VectorXcd poles;
   Index n = 0, m = 0, p = 0;
+  Eigen::VectorXcd poles;
 };
 
 System prepare(const StateSpace& H, const char* fn) {
   H.validate(fn);
-  System s{H.A, H.B, H.C, H.D, {}, H.n_states(), H.n_inputs(), H.n_outputs()};
-  if (s.n == 0) return s;
-  if (s.m > 0 && s.p > 0) {
-    const int n = static_cast<int>(s.n), m = static_cast<int>(s.m), p = static_cast<int>(s.p);
-    double maxred = 0.0;  // SLICOT default (10)
-    VectorXd scale(s.n);
-    int info = 0;
-    tb01id_("A", &n, &m, &p, &maxred, s.A.data(), &n, s.B.data(), &n, s.C.data(), &p, scale.data(),
-            &info, 1);
-    if (info != 0) throw NumericalError(fmt::format("{}: balancing (TB01ID) info = {}", fn, info));
-  }
-  s.poles = s.A.eigenvalues();
-  Index worst = 0;
-  const double max_re = s.poles.real().maxCoeff(&worst);
-  // A pole within rounding of the axis counts as unstable: the norm would be ~1/eps or infinite.
-  if (!(max_re < -100.0 * kEps * s.A.norm())) {
-    throw InputError(fmt::format(
-        "{}: the closed loop is not stable: pole at {:.6g}{:+.6g}i (the measure is only defined "
-        "for a Hurwitz A)",
-        fn, s.poles(worst).real(), s.poles(worst).imag()));
-  }
-  return s;
+  const Stability st = continuous_stability(H.A);
+  if (!st.stable())
+    throw InputError(
+        fmt::format("{}: the map is not stable ({}); the measure is only defined for a stable map",
+                    fn, st.message));
+  const StateSpace b = balanced(H);
+  return System{b.A, b.B, b.C, b.D, b.n_states(), b.n_inputs(), b.n_outputs(), st.poles};
 }
 
-double sigma_max(const MatrixXcd& G) {
-  if (G.size() == 0) return 0.0;
-  if (G.size() == 1) return std::abs(G(0, 0));
-  Eigen::JacobiSVD<MatrixXcd> svd(G);
-  return svd.singularValues()(0);
+double sym_lambda_max(const MatrixXd& S) {
+  const Eigen::SelfAdjointEigenSolver<MatrixXd> es(S, Eigen::EigenvaluesOnly);
+  if (es.info() != Eigen::Success)
+    throw NumericalError("measures: symmetric eigenvalue solver did not converge");
+  return es.eigenvalues()(es.eigenvalues().size() - 1);
 }
 
-double sigma_max_at(const System& s, double w) {
-  if (std::isinf(w) || s.n == 0) return sigma_max(s.D.cast<cd>());
-  MatrixXcd M = -s.A.cast<cd>();
-  M.diagonal().array() += cd(0.0, w);
-  const MatrixXcd G = s.C.cast<cd>() * M.partialPivLu().solve(s.B.cast<cd>()) + s.D.cast<cd>();
-  return sigma_max(G);
-}
-
-// Eigenvalues by LAPACK dgeev (which balances the matrix first).
-Eigen::VectorXcd eigenvalues_balanced(MatrixXd M) {
-  const int n = static_cast<int>(M.rows());
-  std::vector<double> wr(n), wi(n);
-  int lwork = -1, info = 0, one = 1;
-  double wq = 0.0, dummy = 0.0;
-  dgeev_("N", "N", &n, M.data(), &n, wr.data(), wi.data(), &dummy, &one, &dummy, &one, &wq, &lwork,
-         &info, 1, 1);
-  lwork = static_cast<int>(wq);
-  std::vector<double> work(static_cast<std::size_t>(lwork));
-  dgeev_("N", "N", &n, M.data(), &n, wr.data(), wi.data(), &dummy, &one, &dummy, &one, work.data(),
-         &lwork, &info, 1, 1);
-  if (info != 0) {
-    throw NumericalError(
-        fmt::format("hinf_norm: Hamiltonian eigenvalues failed (dgeev info "
-                    "= {})",
-                    info));
+// The Lyapunov metric ||z||_P = sqrt(z'Pz), A'P + PA = -I. Along any trajectory of
+// z_dot = A z, V = z'Pz is non-increasing (checked: A'P + PA < 0 beyond its rounding), and
+// dV/dt <= -decay V.
+struct Metric {
+  MatrixXd P;
+  MatrixXd Lt;  // P = Lt' Lt (Lt upper triangular)
+  Eigen::LLT<MatrixXd> llt;
+  double decay = 0.0;      // 1/s
+  double cond_sqrt = 1.0;  // sqrt(lambda_max(P) / lambda_min(P))
+  [[nodiscard]] double norm(const VectorXd& z) const { return (Lt * z).norm(); }
+  // sup ||C z||_2 over z'Pz <= 1 = ||L^-1 C'||_2, rounded up.
+  [[nodiscard]] double kappa(const MatrixXd& C) const {
+    if (C.size() == 0) return 0.0;
+    const MatrixXd W = llt.matrixL().solve(C.transpose());
+    return std::sqrt(sym_lambda_max(W.transpose() * W)) * (1.0 + 1e-10);
   }
-  Eigen::VectorXcd ev(n);
-  for (int i = 0; i < n; ++i) ev(i) = cd(wr[i], wi[i]);
-  return ev;
-}
-
-// Frequencies w >= 0 where sigma_max(H(jw)) = gamma: the imaginary-axis eigenvalues of
-// [A + B R^-1 D^T C, B R^-1 B^T; -C^T (I + D R^-1 D^T) C, -(A + B R^-1 D^T C)^T],
-// R = gamma^2 I - D^T D (the push-through form of Boyd-Balakrishnan-Kabamba 1989).
-std::vector<double> crossing_frequencies(const System& s, double gamma) {
-  const Index n = s.n;
-  const MatrixXd R = gamma * gamma * MatrixXd::Identity(s.m, s.m) - s.D.transpose() * s.D;
-  const Eigen::LLT<MatrixXd> llt(R);
-  const MatrixXd Ah = s.A + s.B * llt.solve(s.D.transpose() * s.C);
-  MatrixXd G = s.B * llt.solve(s.B.transpose());
-  MatrixXd Q =
-      s.C.transpose() * (MatrixXd::Identity(s.p, s.p) + s.D * llt.solve(s.D.transpose())) * s.C;
-  // Similarity diag(I, beta I) to balance the off-diagonal blocks (the spectrum is unchanged).
-  const double gn = G.norm(), qn = Q.norm();
-  if (gn > 0.0 && qn > 0.0) {
-    const double beta = std::sqrt(qn / gn);
-    G *= beta;
-    Q /= beta;
+  // sup ||M e||_P / ||e||_P = ||Lt M Lt^-1||_2, rounded up.
+  [[nodiscard]] double induced(const MatrixXd& M) const {
+    const MatrixXd W =
+        llt.matrixU().transpose().solve((Lt * M).transpose()).transpose();  // Lt M Lt^-1
+    return std::sqrt(sym_lambda_max(W.transpose() * W)) * (1.0 + 1e-10);
   }
-  MatrixXd Ham(2 * n, 2 * n);
-  Ham << Ah, G, -Q, -Ah.transpose();
-  const Eigen::VectorXcd ev = eigenvalues_balanced(Ham);
-  const double abs_tol = 1e3 * kEps * Ham.norm();
-  std::vector<double> w;
-  for (Index i = 0; i < ev.size(); ++i) {
-    const double re = std::abs(ev(i).real()), im = ev(i).imag();
-    if (im >= 0.0 && re <= 1e-8 * std::abs(ev(i)) + abs_tol) w.push_back(im);
-  }
-  std::sort(w.begin(), w.end());
-  return w;
-}
-
-// Piecewise-uniform sampling grid: within each segment every still-active mode turns by at
-// most kTheta per sample; Phi = e^{A h}, Gam = int_0^h e^{A s} ds Bcols.
-struct Segment {
-  double t0 = 0.0, h = 0.0;
-  long steps = 0;
-  MatrixXd Phi, Gam;
 };
 
-std::vector<Segment> make_grid(const System& s, const MatrixXd& Bcols, const char* fn) {
+Metric make_metric(const System& s, const char* fn) {
   const Index n = s.n;
-  std::vector<double> T(n);
-  for (Index i = 0; i < n; ++i) T[i] = kDecayHorizon / -s.poles(i).real();
-  std::vector<double> ends(T);
-  std::sort(ends.begin(), ends.end());
-  std::vector<std::pair<double, double>> spans;  // (end, rho)
-  double start = 0.0;
-  for (double end : ends) {
-    if (!(end > start)) continue;
-    double rho = 0.0;
-    for (Index i = 0; i < n; ++i) {
-      if (T[i] >= end) rho = std::max(rho, std::abs(s.poles(i)));
-    }
-    if (!spans.empty() && spans.back().second == rho) {
-      spans.back().first = end;
-    } else {
-      spans.emplace_back(end, rho);
-    }
-    start = end;
-  }
-  std::vector<Segment> grid;
-  double total = 0.0;
-  start = 0.0;
-  const Index m = Bcols.cols();
-  MatrixXd aug = MatrixXd::Zero(n + m, n + m);
-  for (const auto& [end, rho] : spans) {
-    Segment seg;
-    seg.t0 = start;
-    const double len = end - start;
-    seg.steps = std::max(1L, static_cast<long>(std::ceil(len * rho / kTheta)));
-    total += static_cast<double>(seg.steps);
-    if (total > kMaxSamples) {
-      throw NumericalError(fmt::format(
-          "{}: the closed loop spans too many time scales (fastest pole |lambda| = {:.3g} rad/s, "
-          "slowest decay {:.3g} 1/s): more than {:.0g} samples needed",
-          fn, s.poles.cwiseAbs().maxCoeff(), -s.poles.real().maxCoeff(), kMaxSamples));
-    }
-    seg.h = len / static_cast<double>(seg.steps);
-    aug.topLeftCorner(n, n) = s.A * seg.h;
-    aug.topRightCorner(n, m) = Bcols * seg.h;
-    const MatrixXd E = aug.exp();
-    seg.Phi = E.topLeftCorner(n, n);
-    seg.Gam = E.topRightCorner(n, m);
-    grid.push_back(std::move(seg));
-    start = end;
-  }
-  return grid;
+  Metric mt;
+  mt.P = solve_lyapunov(s.A.transpose(), MatrixXd::Identity(n, n)).X;
+  mt.P = (0.5 * (mt.P + mt.P.transpose())).eval();
+  MatrixXd N = s.A.transpose() * mt.P;
+  N = (N + N.transpose()).eval();
+  const MatrixXd aAP = s.A.cwiseAbs().transpose() * mt.P.cwiseAbs();
+  const double err = 4.0 * kEps * static_cast<double>(n + 4) * (aAP + aAP.transpose()).norm() +
+                     8.0 * kEps * static_cast<double>(n) * N.norm();
+  const double nmax = sym_lambda_max(N);
+  if (!(nmax + err < 0.0))
+    throw NumericalError(fmt::format(
+        "{}: the Lyapunov metric failed its check (A'P + PA has eigenvalue {:.3g}, rounding "
+        "bound {:.3g}); the loop is too ill-conditioned to bound its time response",
+        fn, nmax, err));
+  mt.llt.compute(mt.P);
+  if (mt.llt.info() != Eigen::Success)
+    throw NumericalError(fmt::format("{}: the Lyapunov solution P is not positive definite", fn));
+  mt.Lt = mt.llt.matrixU();
+  const Eigen::SelfAdjointEigenSolver<MatrixXd> ep(mt.P, Eigen::EigenvaluesOnly);
+  const double pmin = ep.eigenvalues()(0), pmax = ep.eigenvalues()(n - 1);
+  if (!(pmin > 0.0))
+    throw NumericalError(fmt::format("{}: the Lyapunov solution P is not positive definite", fn));
+  mt.decay = -(nmax + err) / pmax;
+  mt.cond_sqrt = std::sqrt(pmax / pmin);
+  return mt;
 }
 
-// State step response x(t) = int_0^t e^{A s} ds b, exactly (not from the recursion).
-VectorXd step_state(const MatrixXd& A, const VectorXd& b, double t) {
-  const Index n = A.rows();
-  MatrixXd aug = MatrixXd::Zero(n + 1, n + 1);
-  aug.topLeftCorner(n, n) = A * t;
-  aug.topRightCorner(n, 1) = b * t;
-  return aug.exp().topRightCorner(n, 1);
+// Exact transition matrices e^{A h0 2^j}, computed on first use.
+class DyadicSteps {
+ public:
+  DyadicSteps(const MatrixXd& A, double h0, const Metric& mt) : A_(A), h0_(h0), mt_(mt) {}
+  [[nodiscard]] double h(int j) const { return std::ldexp(h0_, j); }
+  const MatrixXd& phi(int j) {
+    auto it = phi_.find(j);
+    if (it != phi_.end()) return it->second;
+    MatrixXd E = (A_ * h(j)).exp();
+    if (!E.allFinite()) throw NumericalError("measures: the matrix exponential overflowed");
+    // First-order bound on one propagation step in the P metric: the product's rounding
+    // (n ulps of |Phi||z|) and Pade/squaring error of Phi (~ (10 + squarings) ulps of
+    // ||Phi||), mapped into the metric through its condition.
+    const double sq = std::max(0.0, std::log2(std::max(1.0, (A_ * h(j)).norm())));
+    err_[j] = kEps * (static_cast<double>(A_.rows()) + 10.0 + sq) * E.norm() * mt_.cond_sqrt;
+    return phi_.emplace(j, std::move(E)).first->second;
+  }
+  // Bound on the P-norm error added by one step from a state of P-norm zP.
+  [[nodiscard]] double step_error(int j, double zP) const { return err_.at(j) * zP; }
+
+ private:
+  const MatrixXd& A_;
+  double h0_;
+  const Metric& mt_;
+  std::map<int, MatrixXd> phi_;
+  std::map<int, double> err_;
+};
+
+int dyadic_floor(double h, double h0) {
+  if (!(h > 0.0)) return kMinStep;
+  if (std::isinf(h)) return kMaxStep;
+  const double l = std::floor(std::log2(h / h0));
+  return static_cast<int>(std::clamp(l, double(kMinStep), double(kMaxStep)));
 }
 
-// Root of f on [a, b] with f(a) f(b) < 0 (Illinois variant of regula falsi, bisection as a
-// fallback), to |b - a| <= tol.
-template <class F>
-double find_root(F&& f, double a, double b, double fa, double fb, double tol) {
-  int side = 0;
-  for (int it = 0; it < 100 && std::abs(b - a) > tol; ++it) {
-    double c = (a * fb - b * fa) / (fb - fa);
-    if (!(c > std::min(a, b) && c < std::max(a, b))) c = 0.5 * (a + b);
-    if (it % 8 == 7) c = 0.5 * (a + b);  // guarantees the bracket shrinks
-    const double fc = f(c);
-    if (fc == 0.0) return c;
-    if ((fc > 0) == (fb > 0)) {
-      b = c;
-      fb = fc;
-      if (side == -1) fa *= 0.5;
-      side = -1;
-    } else {
-      a = c;
-      fa = fc;
-      if (side == 1) fb *= 0.5;
-      side = 1;
-    }
-  }
-  return std::abs(fa) < std::abs(fb) ? a : b;
+double spectral_radius(const System& s) { return s.poles.cwiseAbs().maxCoeff(); }
+
+void check_rel_tol(double rel_tol, const char* fn) {
+  if (!(rel_tol >= 1e-14 && rel_tol <= 1e-2))
+    throw InputError(fmt::format("{}: rel_tol must be in [1e-14, 1e-2]; found {}", fn, rel_tol));
 }
 
 }  // namespace
@@ -263,213 +184,301 @@ double h2_norm(const StateSpace& H) {
   return std::sqrt(std::max(0.5 * (tc + to), 0.0));
 }
 
-HinfNorm hinf_norm(const StateSpace& H, double rel_tol) {
-  if (!(rel_tol >= 1e-14 && rel_tol <= 1e-1)) {
-    throw InputError(fmt::format("hinf_norm: rel_tol must be in [1e-14, 1e-1]; found {}", rel_tol));
-  }
-  const System s = prepare(H, "hinf_norm");
-  HinfNorm out;
-  if (s.m == 0 || s.p == 0) return out;
-  out.norm = sigma_max(s.D.cast<cd>());
-  out.peak_frequency = kInf;
-  if (s.n == 0) {
-    if (out.norm == 0.0) out.peak_frequency = 0.0;
-    return out;
-  }
-  // Starting lower bound: DC, the poles' magnitudes and imaginary parts, and n + 1 distinct
-  // frequencies (a nonzero H of order n cannot vanish at all of them, so gamma = 0 here means
-  // H = 0).
-  std::vector<double> w0{0.0};
-  for (Index i = 0; i < s.n; ++i) {
-    w0.push_back(std::abs(s.poles(i)));
-    if (s.poles(i).imag() > 0.0) w0.push_back(s.poles(i).imag());
-  }
-  const double wscale = 1.0 + s.poles.cwiseAbs().maxCoeff();
-  for (Index k = 1; k <= s.n + 1; ++k) w0.push_back(wscale * static_cast<double>(k) / 3.0);
-  for (double w : w0) {
-    const double g = sigma_max_at(s, w);
-    if (g > out.norm) {
-      out.norm = g;
-      out.peak_frequency = w;
-    }
-  }
-  if (out.norm == 0.0) {
-    out.peak_frequency = 0.0;
-    return out;
-  }
-  for (int it = 0; it < 100; ++it) {
-    out.iterations = it + 1;
-    const double gamma = (1.0 + rel_tol) * out.norm;
-    const std::vector<double> w = crossing_frequencies(s, gamma);
-    if (w.empty()) return out;  // certified: norm <= gamma
-    // sigma_max > gamma between consecutive crossings; evaluating every midpoint (and beyond
-    // the ends) covers the bands whatever the parity of the detected crossings.
-    std::vector<double> mids{0.5 * w.front(), 2.0 * w.back() + 1.0};
-    for (std::size_t k = 0; k + 1 < w.size(); ++k) mids.push_back(0.5 * (w[k] + w[k + 1]));
-    double best = 0.0, wbest = 0.0;
-    for (double wm : mids) {
-      const double g = sigma_max_at(s, wm);
-      if (g > best) {
-        best = g;
-        wbest = wm;
-      }
-    }
-    // No band above gamma_lb: the "crossings" were a near-double eigenvalue at the peak
-    // itself (sigma within rounding of gamma_lb there), so gamma_lb is the norm.
-    if (!(best > out.norm)) return out;
-    out.norm = best;
-    out.peak_frequency = wbest;
-  }
-  throw NumericalError(fmt::format(
-      "hinf_norm: no convergence in 100 Hamiltonian iterations (last bound {:.12e} at {:.6g} "
-      "rad/s)",
-      out.norm, out.peak_frequency));
-}
-
-StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale) {
+StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_tol) {
+  check_rel_tol(rel_tol, "step_peak");
   const System s = prepare(H, "step_peak");
-  VectorXd u = input_scale.size() == 0 ? VectorXd::Ones(s.m) : input_scale;
-  if (u.size() != s.m) {
+  const VectorXd u = input_scale.size() == 0 ? VectorXd::Ones(s.m) : input_scale;
+  if (u.size() != s.m)
     throw InputError(
         fmt::format("step_peak: input_scale has {} entries but H has {} inputs", u.size(), s.m));
-  }
   if (!u.allFinite()) throw InputError("step_peak: input_scale holds NaN or inf");
   StepPeak out;
   const VectorXd Du = s.D * u;
-  out.peak = Du.norm();  // y(0) = D u
-  out.time = 0.0;
   if (s.n == 0 || s.p == 0) {
-    out.final_value = out.peak;
+    out.peak = out.upper = out.final_value = Du.norm();
     return out;
   }
-  const VectorXd b = s.B * u;
-  const VectorXd yinf = Du - s.C * s.A.partialPivLu().solve(b);
+  // y(t) = y_inf + C z(t), z(t) = e^{At} z0, z0 = A^-1 B u.
+  const Eigen::PartialPivLU<MatrixXd> lu(s.A);
+  const VectorXd z0 = lu.solve(s.B * u);
+  const VectorXd yinf = Du - s.C * z0;
   out.final_value = yinf.norm();
+  const Metric mt = make_metric(s, "step_peak");
+  const double kC = mt.kappa(s.C);
+  const MatrixXd A2 = s.A * s.A;
+  const double kA2 = mt.induced(A2);
+  const double scale = out.final_value + kC * mt.norm(z0);  // bound (ii) at t = 0
+  if (!(scale > 0.0)) return out;                           // y = 0 for all t
+  const double h0 = 1.0 / spectral_radius(s);
+  DyadicSteps steps(s.A, h0, mt);
 
-  auto exact = [&](double t, VectorXd& y, VectorXd& yd) {
-    const VectorXd x = step_state(s.A, b, t);
-    y = s.C * x + Du;
-    yd = s.C * (s.A * x + b);
+  double L = std::max(Du.norm(), out.final_value);  // best value so far (sampled or the limit)
+  double best_t = Du.norm() >= out.final_value ? 0.0 : kInf;
+  double best_h = 0.0;  // width of the sampling interval that gave best_t
+  auto target = [&] { return L * (1.0 + 0.5 * rel_tol); };
+  auto note = [&](double v, double t, double h) {
+    if (v > L) L = v, best_t = t, best_h = h;
   };
 
-  struct Candidate {
-    double a, b, ga, gb, bound;
+  struct Interval {
+    double t;
+    int j;
+    VectorXd z;  // state at t
+    double acc;  // propagation error bound (P metric) at t
+    double ya, yb, bound;
+    int depth;
   };
-  std::vector<Candidate> cands;
-  const std::vector<Segment> grid = make_grid(s, b, "step_peak");
-  VectorXd x = VectorXd::Zero(s.n), xn(s.n), xd(s.n), y(s.p), yd(s.p);
-  double t = 0.0;
-  y = Du;
-  yd = s.C * b;
-  double fa = y.norm(), ga = y.dot(yd), da = yd.norm();
-  for (const Segment& seg : grid) {
-    for (long k = 0; k < seg.steps; ++k) {
-      xn.noalias() = seg.Phi * x;
-      xn += seg.Gam.col(0);
-      x = xn;
-      const double tn = seg.t0 + static_cast<double>(k + 1) * seg.h;
-      xd.noalias() = s.A * x;
-      xd += b;
-      y.noalias() = s.C * x;
-      y += Du;
-      yd.noalias() = s.C * xd;
-      const double fb = y.norm(), gb = y.dot(yd), db = yd.norm();
-      if (ga > 0.0 && gb <= 0.0) {
-        cands.push_back({t, tn, ga, gb, std::max(fa, fb) + 2.0 * seg.h * std::max(da, db)});
-      }
-      t = tn;
-      fa = fb;
-      ga = gb;
-      da = db;
-    }
+  std::vector<Interval> pending;
+  VectorXd z = z0, zn(s.n), y(s.p);
+  double t = 0.0, acc = 0.0, ny = Du.norm();
+  for (long k = 0;; ++k) {
+    const double zP = mt.norm(z);
+    if (out.final_value + kC * (zP + acc) <= target()) break;  // (ii): nothing later can beat L
+    if (k >= kMaxSamples)
+      throw NumericalError(fmt::format(
+          "step_peak: more than {:.0e} samples needed to bound the response (t = {:.6g} s, "
+          "remaining envelope {:.3g} of the best value {:.6g})",
+          double(kMaxSamples), t, kC * zP / L, L));
+    const double wP = mt.norm(A2 * z) + kA2 * acc;
+    const double allowed = std::max(kCoarse * scale, target() - ny);
+    const int j = dyadic_floor(wP > 0.0 ? std::sqrt(8.0 * allowed / (kC * wP)) : kInf, h0);
+    const double h = steps.h(j);
+    zn.noalias() = steps.phi(j) * z;
+    // Errors made earlier decay with the dynamics: ||e^{A h} e||_P <= e^{-decay h / 2} ||e||_P.
+    const double acc_n = acc * std::exp(-0.5 * mt.decay * h) + steps.step_error(j, zP + acc);
+    y = yinf + s.C * zn;
+    const double nyn = y.norm();
+    note(nyn, t + h, h);
+    const double bound = std::max(ny, nyn) + kC * acc_n + h * h / 8.0 * kC * wP;  // (i)
+    if (bound > target()) pending.push_back({t, j, z, acc, ny, nyn, bound, 0});
+    t += h;
+    z = zn;
+    acc = acc_n;
+    ny = nyn;
   }
-  std::sort(cands.begin(), cands.end(),
-            [](const Candidate& l, const Candidate& r) { return l.bound > r.bound; });
-  VectorXd ye(s.p), yde(s.p);
-  for (const Candidate& c : cands) {
-    if (c.bound <= out.peak) break;
-    double tstar = c.b;
-    if (c.gb < 0.0) {
-      auto g = [&](double tt) {
-        exact(tt, ye, yde);
-        return ye.dot(yde);
-      };
-      tstar = find_root(g, c.a, c.b, c.ga, c.gb, 1e-9 * (c.b - c.a));
+  // Halve every interval whose bound is above the best value, until none is (within a work
+  // budget; what is left unresolved widens the reported interval).
+  double unresolved = 0.0;
+  long work = 0;
+  while (!pending.empty()) {
+    Interval iv = std::move(pending.back());
+    pending.pop_back();
+    if (iv.bound <= target()) continue;
+    if (iv.depth >= kMaxHalvings || iv.j - 1 < kMinStep || ++work > kMaxSamples) {
+      unresolved = std::max(unresolved, iv.bound);
+      continue;
     }
-    exact(tstar, ye, yde);
-    if (ye.norm() > out.peak) {
-      out.peak = ye.norm();
-      out.time = tstar;
-    }
+    const int j = iv.j - 1;
+    const double h = steps.h(j);
+    const VectorXd zm = steps.phi(j) * iv.z;
+    const double acc_m = iv.acc + steps.step_error(j, mt.norm(iv.z) + iv.acc);
+    const double acc_b = acc_m + steps.step_error(j, mt.norm(zm) + acc_m);
+    const double ym = (yinf + s.C * zm).norm();
+    note(ym, iv.t + h, h);
+    const double wa = mt.norm(A2 * iv.z) + kA2 * iv.acc, wm = mt.norm(A2 * zm) + kA2 * acc_m;
+    const double bl = std::max(iv.ya, ym) + kC * acc_m + h * h / 8.0 * kC * wa;
+    const double br = std::max(ym, iv.yb) + kC * acc_b + h * h / 8.0 * kC * wm;
+    pending.push_back({iv.t, j, iv.z, iv.acc, iv.ya, ym, bl, iv.depth + 1});
+    pending.push_back({iv.t + h, j, zm, acc_m, ym, iv.yb, br, iv.depth + 1});
   }
-  if (out.final_value >= out.peak) {
+  out.upper = std::max(target(), unresolved);
+  out.time = best_t;
+  if (std::isinf(best_t)) {
     out.peak = out.final_value;
-    out.time = kInf;
+  } else {
+    // The attained value, recomputed from e^{A t} directly (not from the march), at the best
+    // sample and at the local maximum around it (golden section on the exact response).
+    auto exact = [&](double tt) { return (yinf + s.C * ((s.A * tt).exp() * z0)).norm(); };
+    double a = std::max(0.0, best_t - best_h), b = best_t + best_h;
+    out.peak = exact(best_t);
+    const double g = 0.5 * (std::sqrt(5.0) - 1.0);
+    double x1 = b - g * (b - a), x2 = a + g * (b - a), f1 = exact(x1), f2 = exact(x2);
+    for (int it = 0; it < 80 && b - a > 1e-15 * std::max(1.0, b); ++it) {
+      if (f1 > f2) {
+        b = x2, x2 = x1, f2 = f1, x1 = b - g * (b - a), f1 = exact(x1);
+      } else {
+        a = x1, x1 = x2, f1 = f2, x2 = a + g * (b - a), f2 = exact(x2);
+      }
+    }
+    if (f1 > out.peak) out.peak = f1, out.time = x1;
+    if (f2 > out.peak) out.peak = f2, out.time = x2;
+    if (out.final_value > out.peak) out.peak = out.final_value, out.time = kInf;
   }
+  out.upper = std::max(out.upper, out.peak);
   return out;
 }
 
-PeakToPeak peak_to_peak(const StateSpace& H) {
+namespace {
+
+// ||h||_1 of one input-output pair h(t) = c e^{At} b (a minimal, balanced, stable SISO
+// realization) as [lo, up]; see peak_to_peak in measures.h.
+struct L1Pair {
+  double lo = 0.0, up = 0.0;
+};
+
+class PairL1 {
+ public:
+  PairL1(const StateSpace& siso, double rel_tol)
+      : A_(siso.A), b_(siso.B.col(0)), c_(siso.C.row(0)), rel_tol_(rel_tol) {
+    const Index n = A_.rows();
+    System s{A_, siso.B, siso.C, siso.D, n, 1, 1, eigenvalues_balanced(A_)};
+    mt_ = make_metric(s, "peak_to_peak");
+    cAi_ = A_.transpose().partialPivLu().solve(c_.transpose()).transpose();  // c A^-1
+    kC_ = mt_.kappa(c_);
+    kF_ = mt_.kappa(cAi_);
+    A2_ = A_ * A_;
+    kA2_ = mt_.induced(A2_);
+    h0_ = 1.0 / spectral_radius(s);
+    steps_ = std::make_unique<DyadicSteps>(A_, h0_, mt_);
+  }
+
+  // The forward march (pass 1): certified intervals are summed exactly, the others are kept
+  // for refinement with their conservative bounds.
+  void march() {
+    VectorXd x = b_;
+    double t = 0.0, acc = 0.0;
+    double hv = c_.dot(x), Fv = cAi_.dot(x);
+    for (long k = 0;; ++k) {
+      const double xP = mt_.norm(x) + acc;
+      const double tail = 2.0 * kC_ * xP / mt_.decay;
+      if (tail <= 0.05 * rel_tol_ * res_.lo || xP == 0.0) break;
+      if (k >= kMaxSamples)
+        throw NumericalError(fmt::format(
+            "peak_to_peak: more than {:.0e} samples needed to bound the impulse response "
+            "(t = {:.6g} s, remaining tail bound {:.3g} of the value so far {:.6g})",
+            double(kMaxSamples), t, tail / res_.lo, res_.lo));
+      const double rate = std::sqrt(mt_.norm(A2_ * x) / std::max(mt_.norm(x), 1e-300));
+      const int j = dyadic_floor(rate > 0.0 ? 0.5 / rate : kInf, h0_);
+      const VectorXd xn = steps_->phi(j) * x;
+      const double hn = c_.dot(xn), Fn = cAi_.dot(xn);
+      add_piece(Piece{x, j, hv, hn, Fv, Fn, acc, 0.0});
+      acc = acc * std::exp(-0.5 * mt_.decay * steps_->h(j)) + steps_->step_error(j, xP);
+      x = xn;
+      hv = hn;
+      Fv = Fn;
+      t += steps_->h(j);
+    }
+    // Tail after the last sample: int_T^inf h = -c A^-1 x(T); |.| <= 2 kappa ||x(T)||_P / r.
+    const double xP = mt_.norm(x) + acc;
+    res_.lo += std::abs(Fv);
+    res_.up += std::max(std::abs(Fv), 2.0 * kC_ * xP / mt_.decay);
+    acc_end_ = acc;
+  }
+
+  // Pass 2: halve the interval with the largest slack until the total slack is below
+  // `target` (or the work budget is spent: the wider interval is then what is reported).
+  void refine(double target) {
+    long work = 0;
+    while (slack_ > target && !queue_.empty() && work < kMaxRefinements) {
+      Piece pc = queue_.top();
+      queue_.pop();
+      slack_ -= pc.slack;
+      res_.lo -= std::abs(pc.Fb - pc.Fa);
+      res_.up -= std::abs(pc.Fb - pc.Fa) + pc.slack;
+      if (pc.j - 1 < kMinStep) {  // cannot halve: keep its bound
+        add_piece(pc, /*refinable=*/false);
+        continue;
+      }
+      const int jm = pc.j - 1;
+      const VectorXd xm = steps_->phi(jm) * pc.xa;
+      const double acc_m = pc.acc + steps_->step_error(jm, mt_.norm(pc.xa) + pc.acc);
+      const double hm = c_.dot(xm), Fm = cAi_.dot(xm);
+      add_piece(Piece{pc.xa, jm, pc.ha, hm, pc.Fa, Fm, pc.acc, 0.0});
+      add_piece(Piece{xm, jm, hm, pc.hb, Fm, pc.Fb, acc_m, 0.0});
+      ++work;
+    }
+  }
+
+  [[nodiscard]] L1Pair result() const {
+    L1Pair r = res_;
+    // Antiderivative values carry the propagation error once per sign run.
+    r.up += 2.0 * kF_ * acc_end_ * static_cast<double>(uncertified_ + 1);
+    r.up = std::max(r.up, r.lo);
+    return r;
+  }
+  [[nodiscard]] double lower() const { return res_.lo; }
+
+ private:
+  struct Piece {
+    VectorXd xa;
+    int j;
+    double ha, hb, Fa, Fb, acc, slack;
+    bool operator<(const Piece& o) const { return slack < o.slack; }
+  };
+  static constexpr long kMaxRefinements = 200'000;
+
+  // Sums one interval: exact where h cannot change sign (|h(a)|, |h(b)| above the
+  // interpolation bound), else bounded: |int h| <= int |h| <= h (max(|h(a)|, |h(b)|) + delta).
+  void add_piece(Piece pc, bool refinable = true) {
+    const double h = steps_->h(pc.j);
+    const double wa = mt_.norm(A2_ * pc.xa) + kA2_ * pc.acc;
+    const double delta = h * h / 8.0 * kC_ * wa + kC_ * pc.acc;
+    const double exact = std::abs(pc.Fb - pc.Fa);
+    res_.lo += exact;
+    if ((pc.ha > delta && pc.hb > delta) || (pc.ha < -delta && pc.hb < -delta)) {
+      res_.up += exact;
+      return;
+    }
+    const double cons = h * (std::max(std::abs(pc.ha), std::abs(pc.hb)) + delta);
+    pc.slack = std::max(cons - exact, 0.0);
+    res_.up += exact + pc.slack;
+    ++uncertified_;
+    if (pc.slack > 0.0 && refinable) {
+      slack_ += pc.slack;
+      queue_.push(std::move(pc));
+    }
+  }
+
+  MatrixXd A_;
+  VectorXd b_;
+  Eigen::RowVectorXd c_, cAi_;
+  double rel_tol_;
+  Metric mt_;
+  double kC_ = 0.0, kF_ = 0.0, kA2_ = 0.0, h0_ = 0.0, acc_end_ = 0.0, slack_ = 0.0;
+  MatrixXd A2_;
+  std::unique_ptr<DyadicSteps> steps_;
+  std::priority_queue<Piece> queue_;
+  L1Pair res_;
+  long uncertified_ = 0;
+};
+
+}  // namespace
+
+PeakToPeak peak_to_peak(const StateSpace& H, double rel_tol) {
+  check_rel_tol(rel_tol, "peak_to_peak");
   const System s = prepare(H, "peak_to_peak");
   PeakToPeak out;
   if (s.m == 0 || s.p == 0) return out;
-  MatrixXd l1 = s.D.cwiseAbs();  // p x m: |D_ij| + ||h_ij||_1
-  if (s.n > 0) {
-    const MatrixXd Sinf = -s.C * s.A.partialPivLu().solve(s.B);  // s_ij(inf)
-    const VectorXd cnorm = s.C.rowwise().norm();
-    const std::vector<Segment> grid = make_grid(s, s.B, "peak_to_peak");
-    // Per (i, j): last sample with a significant h (value, time), last extremum of s.
-    MatrixXd h_last = s.C * s.B, t_last = MatrixXd::Zero(s.p, s.m);
-    MatrixXd s_ext = MatrixXd::Zero(s.p, s.m), tv = MatrixXd::Zero(s.p, s.m);
-    MatrixXd X = MatrixXd::Zero(s.n, s.m), Xn(s.n, s.m), Z(s.n, s.m), Hs(s.p, s.m);
-    VectorXd znorm = s.B.colwise().norm().transpose();
-    // |h| below the rounding of forming C_i z_j is no sign information.
-    auto noise = [&](Index i, Index j) { return 64.0 * kEps * cnorm(i) * znorm(j); };
-    for (Index i = 0; i < s.p; ++i)
-      for (Index j = 0; j < s.m; ++j)
-        if (std::abs(h_last(i, j)) <= noise(i, j)) h_last(i, j) = 0.0;
-    double t = 0.0;
-    for (const Segment& seg : grid) {
-      for (long k = 0; k < seg.steps; ++k) {
-        Xn.noalias() = seg.Phi * X;
-        Xn += seg.Gam;
-        X = Xn;
-        const double tn = seg.t0 + static_cast<double>(k + 1) * seg.h;
-        Z.noalias() = s.A * X;
-        Z += s.B;
-        Hs.noalias() = s.C * Z;
-        znorm = Z.colwise().norm().transpose();
-        for (Index j = 0; j < s.m; ++j) {
-          for (Index i = 0; i < s.p; ++i) {
-            const double hv = Hs(i, j);
-            if (std::abs(hv) <= noise(i, j)) continue;
-            if (h_last(i, j) != 0.0 && (hv > 0.0) != (h_last(i, j) > 0.0)) {
-              const VectorXd bj = s.B.col(j);
-              const auto Ci = s.C.row(i);
-              auto hfun = [&](double tt) {
-                const VectorXd xs = step_state(s.A, bj, tt);
-                return Ci.dot(s.A * xs + bj);
-              };
-              // s_ij is stationary at the root, so a loose root tolerance is exact enough.
-              const double r =
-                  find_root(hfun, t_last(i, j), tn, h_last(i, j), hv, 1e-6 * (tn - t_last(i, j)));
-              const double sr = Ci.dot(step_state(s.A, bj, r));
-              tv(i, j) += std::abs(sr - s_ext(i, j));
-              s_ext(i, j) = sr;
-            }
-            h_last(i, j) = hv;
-            t_last(i, j) = tn;
-          }
-        }
-        t = tn;
-      }
+  MatrixXd lo = s.D.cwiseAbs(), up = s.D.cwiseAbs();  // p x m: |D_ij| + ||h_ij||_1
+  // Each input-output pair on its own minimal realization (SLICOT TB01PD): a pair that does
+  // not see a mode contributes nothing from it, and a structurally zero pair has order 0.
+  std::vector<std::unique_ptr<PairL1>> pairs(static_cast<std::size_t>(s.p * s.m));
+  for (Index i = 0; i < s.p; ++i)
+    for (Index j = 0; j < s.m; ++j) {
+      if (s.n == 0) continue;
+      const StateSpace siso =
+          minimal_realization(StateSpace{s.A, s.B.col(j), s.C.row(i), MatrixXd::Zero(1, 1)});
+      if (siso.n_states() == 0) continue;
+      auto& pr = pairs[static_cast<std::size_t>(i * s.m + j)];
+      pr = std::make_unique<PairL1>(balanced(siso), rel_tol);
+      pr->march();
     }
-    (void)t;
-    tv += (Sinf - s_ext).cwiseAbs();
-    l1 += tv;
-  }
-  const VectorXd rows = l1.rowwise().sum();
-  out.norm = rows.maxCoeff(&out.output);
+  VectorXd rows = lo.rowwise().sum();
+  for (Index i = 0; i < s.p; ++i)
+    for (Index j = 0; j < s.m; ++j)
+      if (const auto& pr = pairs[static_cast<std::size_t>(i * s.m + j)]) rows(i) += pr->lower();
+  const double best = rows.maxCoeff();
+  for (Index i = 0; i < s.p; ++i)
+    for (Index j = 0; j < s.m; ++j)
+      if (auto& pr = pairs[static_cast<std::size_t>(i * s.m + j)]) {
+        pr->refine(0.2 * rel_tol * std::max(pr->lower(), best / static_cast<double>(s.m)));
+        const L1Pair r = pr->result();
+        lo(i, j) += r.lo;
+        up(i, j) += r.up;
+      }
+  const VectorXd rows_lo = lo.rowwise().sum(), rows_up = up.rowwise().sum();
+  out.norm = rows_lo.maxCoeff(&out.output);
+  out.upper = std::max(rows_up.maxCoeff(), out.norm);
   return out;
 }
 
@@ -483,7 +492,8 @@ RobustMeasure robust_measure(const StateSpace& T_uw, const StateSpace& T_ew, dou
   RobustMeasure out;
   out.T_uw_norm = hinf_norm(T_uw, rel_tol);
   out.T_ew_norm = hinf_norm(T_ew, rel_tol);
-  out.value = delta_D * out.T_uw_norm.norm + delta_x * out.T_ew_norm.norm;  // phi_ROBUST
+  out.value = delta_D * out.T_uw_norm.upper + delta_x * out.T_ew_norm.upper;  // phi_ROBUST
+  out.lower = delta_D * out.T_uw_norm.lower + delta_x * out.T_ew_norm.lower;
   return out;
 }
 

@@ -4,85 +4,85 @@
 // (Eq. (47)-(48)), which is what makes the convex-combination design work.
 //
 // Every function takes the already-selected subsystem (the caller picks the rows/columns of
-// H for the spec). H must be stable (A Hurwitz). Signals keep their SI units: a norm of a map
+// H for the spec). H must be stable by the project's rule (plant_models/stability.h).
+// Every measure returns a certified interval: an attained (lower) value and an upper bound
+// that is proven, not estimated; verdicts use the upper bound (H2 is computed from two
+// Gramians that must agree to 1e-8, see h2_norm). Signals keep their SI units: a norm of a map
 // from w [N] to e [m] is in m/N (hinf, peak_to_peak), m/N/sqrt(s) (h2), and step_peak is in
 // the output's unit for a step of input_scale [input unit].
 //
-// All functions first balance the realization (SLICOT TB01ID, an exact diagonal similarity by
-// powers of two), so gains of 1e7 and outputs of 1e-7 cost no accuracy.
+// All functions first balance the realization (plant_models/state_space.h: balanced(), an
+// exact diagonal similarity by powers of two), so gains of 1e7 and outputs of 1e-7 cost no
+// accuracy.
 
 #include <Eigen/Core>
 
 #include "plant_models/state_space.h"
+#include "specs/hinf_norm.h"
 
 namespace ccs {
 
-/// H2 norm sqrt(trace(C Wc C^T)), A Wc + Wc A^T + B B^T = 0 (controllability Gramian).
+/// H2 norm sqrt(trace(C Wc C^T)), A Wc + Wc A^T + B B^T = 0 (controllability Gramian). The
+/// observability Gramian gives the same trace; both are computed and must agree to 1e-8
+/// relative (else NumericalError), and the returned value is their mean.
 /// @throws InputError if H does not validate, is not stable, or D != 0 (the H2 norm is then
 ///         infinite).
 [[nodiscard]] double h2_norm(const StateSpace& H);
 
-struct HinfNorm {
-  double norm = 0.0;            // sup_w sigma_max(H(jw)); a lower bound attained at peak_frequency
-  double peak_frequency = 0.0;  // rad/s; +inf if the supremum is the w -> inf limit sigma_max(D)
-  int iterations = 0;           // Hamiltonian eigenvalue tests performed
-};
-
-/// H-infinity norm by the Boyd-Balakrishnan / Bruinsma-Steinbuch iteration: gamma is above the
-/// norm iff the Hamiltonian of gamma has no imaginary-axis eigenvalue; the imaginary
-/// eigenvalues at gamma = (1 + rel_tol) * gamma_lb delimit the frequency bands where
-/// sigma_max > gamma_lb, whose midpoints raise gamma_lb. On return the true norm lies in
-/// [norm, (1 + rel_tol) norm], certified by a Hamiltonian without imaginary eigenvalues
-/// (or, rarely, by detected crossings that enclose no band above the bound: a near-double
-/// eigenvalue at the peak itself, where sigma_max is within rounding of the bound).
-/// @throws InputError if H is invalid or not stable, or rel_tol is not in [1e-14, 1e-1].
-/// @throws NumericalError if the iteration does not converge in 100 steps.
-[[nodiscard]] HinfNorm hinf_norm(const StateSpace& H, double rel_tol = 1e-10);
-
 struct StepPeak {
-  double peak = 0.0;         // max over t >= 0 of ||y(t)||_2 (including the limit t -> inf)
+  double peak = 0.0;         // attained: ||y(time)||_2, or the final value when that is the sup
+  double upper = 0.0;        // certified: ||y(t)||_2 <= upper for every t >= 0
   double time = 0.0;         // s; +inf if the peak is the final value (approached, not attained)
   double final_value = 0.0;  // ||y(inf)||_2 = ||(D - C A^-1 B) u||_2
+  [[nodiscard]] double gap() const { return peak > 0.0 ? upper / peak - 1.0 : 0.0; }
 };
 
 /// Peak of the Euclidean norm of the step response y(t) = D u + C A^-1 (e^{At} - I) B u, for
-/// the step u(t) = input_scale (all inputs at once; empty = ones).
-/// Method: x(t) is sampled exactly (zero-order-hold recursion with e^{Ah}); the spacing in
-/// each time segment is h = 0.25 / max |lambda_i| over the modes still active (a mode is
-/// dropped after 45 of its time constants, e^-45 = 3e-20), so no active mode turns more than
-/// 0.25 rad between samples. Every sample interval where d||y||^2/dt = 2 y^T y_dot changes sign
-/// from + to - and whose bound ||y(t_k)|| + h max ||y_dot|| can beat the best peak so far is
-/// refined by a bracketing root search on y^T y_dot with y(t) from e^{At} (not from the
-/// recursion). Why the peak is not missed: a maximum can only hide inside one interval together
-/// with a minimum (no sign change at the ends), which needs two extrema within 0.25 rad of the
-/// fastest active mode; the value there exceeds the sampled ones by at most
-/// h max ||y_dot|| (first order), and with 25 samples per period of the fastest oscillation
-/// that is below 1e-3 of its amplitude - tight local maxima of well-damped closed loops are
-/// far wider. The final value (t -> inf) is included.
+/// the step u(t) = input_scale (all inputs at once; empty = ones), as a certified interval
+/// [peak, upper] with upper / peak - 1 <= rel_tol (to the floating-point bound below).
+/// Method (see measures.cpp): y(t) = y_inf + C z(t), z(t) = e^{At} A^-1 B u, is sampled
+/// exactly on an adaptive grid of dyadic steps. Two bounds make the result rigorous, both
+/// from the Lyapunov metric V(z) = z'Pz, A'P + PA = -I (checked negative definite beyond its
+/// rounding): V never increases along a trajectory, so
+///   (i)  on [t, t + h]:  ||y|| <= max(||y(t)||, ||y(t+h)||) + h^2/8 kappa ||A^2 z(t)||_P
+///        (the linear-interpolation error bound with sup ||y''|| <= kappa ||A^2 z(t)||_P,
+///        kappa = max ||C z|| over V(z) = 1);
+///   (ii) for every t' >= t:  ||y(t')|| <= ||y_inf|| + kappa ||z(t)||_P  (the tail).
+/// Intervals whose bound (i) exceeds the best sample are halved until it does not; the time
+/// march stops when (ii) drops below it. The step grows as the response settles, so lightly
+/// damped loops (damping ratio 1e-4 and below) need ~1/zeta samples, not millions. The
+/// floating-point error of the exact-step propagation is bounded (first order, per step)
+/// and added to every sampled value.
 /// @throws InputError if H is invalid or not stable, or input_scale has the wrong size.
-/// @throws NumericalError if the time scales need more than 5e6 samples.
+/// @throws NumericalError if the Lyapunov metric fails its check, or more than 5e6 samples
+///         would be needed (the measure cannot be computed for this loop).
 [[nodiscard]] StepPeak step_peak(const StateSpace& H,
-                                 const Eigen::VectorXd& input_scale = Eigen::VectorXd());
+                                 const Eigen::VectorXd& input_scale = Eigen::VectorXd(),
+                                 double rel_tol = 1e-10);
 
 struct PeakToPeak {
-  double norm = 0.0;        // max_i sum_j (|D_ij| + ||h_ij||_1)
-  Eigen::Index output = 0;  // the row i attaining it
+  double norm = 0.0;        // attained lower bound: max_i sum_j (|D_ij| + ||h_ij||_1)
+  double upper = 0.0;       // certified upper bound of the same
+  Eigen::Index output = 0;  // the row i attaining `norm`
+  [[nodiscard]] double gap() const { return norm > 0.0 ? upper / norm - 1.0 : 0.0; }
 };
 
-/// L-infinity-induced (peak-to-peak) norm: max over outputs i of sum_j ||h_ij||_1, with the
-/// impulse response h_ij(t) = C_i e^{At} B_j and the D term as |D_ij|. ||h_ij||_1 is the total
-/// variation of the step response s_ij(t) = C_i A^-1 (e^{At} - I) B_j: the sign changes of
-/// h_ij are located on the step_peak grid and refined by a root search, and between them the
-/// integral is exact, |s_ij(t2) - s_ij(t1)| with s from e^{At}. After the last sample (all
-/// modes decayed by e^-45) the tail |s(inf) - s(T)| is added, exact if h keeps its sign.
-/// Accuracy: ~1e-12 relative; only pairs of sign changes closer than the sample spacing (0.25
-/// rad of the fastest active mode) are not resolved, whose lobe is below h max|h| in area.
+/// L-infinity-induced (peak-to-peak) norm: max over outputs i of sum_j (|D_ij| + ||h_ij||_1),
+/// h_ij(t) = C_i e^{At} B_j, as a certified interval [norm, upper]. ||h_ij||_1 is summed over
+/// the sampling intervals of the impulse response (adaptive dyadic steps, as step_peak): on an
+/// interval where h keeps its sign -- certified when min(|h(a)|, |h(b)|) exceeds the
+/// interpolation bound h^2/8 kappa_i ||A^2 x(a)||_P -- the integral is exact, |s(b) - s(a)|
+/// with the step response s = C_i A^-1 x + const. Other intervals are halved (down to 2^-24
+/// of the step) and the few left are bounded from both sides. After the last sample the tail
+/// int_T^inf |h| lies in [|s(inf) - s(T)|, 2 kappa_i ||x(T)||_P / r] (r the decay rate of V).
 /// @throws InputError if H is invalid or not stable.
-/// @throws NumericalError if the time scales need more than 5e6 samples.
-[[nodiscard]] PeakToPeak peak_to_peak(const StateSpace& H);
+/// @throws NumericalError as step_peak.
+[[nodiscard]] PeakToPeak peak_to_peak(const StateSpace& H, double rel_tol = 1e-10);
 
 struct RobustMeasure {
-  double value = 0.0;  // delta_D ||T_uw||_inf + delta_x ||T_ew||_inf; robust if < 1
+  double value = 0.0;  // delta_D ||T_uw||_inf + delta_x ||T_ew||_inf from the certified upper
+                       // bounds of the two norms; robust if < 1
+  double lower = 0.0;  // the same from the attained lower values
   HinfNorm T_uw_norm;  // ||T_u<-w||_inf
   HinfNorm T_ew_norm;  // ||T_e<-w||_inf
 };

@@ -7,24 +7,34 @@
 
 namespace ccs {
 
-double evaluate_spec(const MeasureSpec& spec, const StateSpace& H) {
-  // The measures are accurate to ~1e-10 relative; that is far below any threshold margin that
-  // matters and keeps H-infinity bisection to a few dozen Hamiltonian eigenvalue tests.
+SpecValue evaluate_spec(const MeasureSpec& spec, const StateSpace& H) {
+  // Every measure returns a certified interval; the relative gap is 1e-10 unless the loop is
+  // so ill-conditioned that its certificate needs more (then the wider gap is what it is).
   constexpr double kRelTol = 1e-10;
   switch (spec.measure) {
-    case MeasureKind::kH2:
-      return h2_norm(select_channels(H, spec.inputs, spec.outputs));
-    case MeasureKind::kHinf:
-      return hinf_norm(select_channels(H, spec.inputs, spec.outputs), kRelTol).norm;
-    case MeasureKind::kStepPeak:
-      return step_peak(select_channels(H, spec.inputs, spec.outputs), spec.input_scale).peak;
-    case MeasureKind::kPeakToPeak:
-      return peak_to_peak(select_channels(H, spec.inputs, spec.outputs)).norm;
-    case MeasureKind::kRobust:
-      return robust_measure(select_channels(H, spec.inputs, spec.effort_outputs),
-                            select_channels(H, spec.inputs, spec.error_outputs), spec.delta_D,
-                            spec.delta_x, kRelTol)
-          .value;
+    case MeasureKind::kH2: {
+      const double v = h2_norm(select_channels(H, spec.inputs, spec.outputs));
+      return {v, v};
+    }
+    case MeasureKind::kHinf: {
+      const HinfNorm r = hinf_norm(select_channels(H, spec.inputs, spec.outputs), kRelTol);
+      return {r.upper, r.lower};
+    }
+    case MeasureKind::kStepPeak: {
+      const StepPeak r =
+          step_peak(select_channels(H, spec.inputs, spec.outputs), spec.input_scale, kRelTol);
+      return {r.upper, r.peak};
+    }
+    case MeasureKind::kPeakToPeak: {
+      const PeakToPeak r = peak_to_peak(select_channels(H, spec.inputs, spec.outputs), kRelTol);
+      return {r.upper, r.norm};
+    }
+    case MeasureKind::kRobust: {
+      const RobustMeasure r = robust_measure(select_channels(H, spec.inputs, spec.effort_outputs),
+                                             select_channels(H, spec.inputs, spec.error_outputs),
+                                             spec.delta_D, spec.delta_x, kRelTol);
+      return {r.value, r.lower};
+    }
   }
   throw InputError(fmt::format("{}: unknown measure", spec.key_path));
 }

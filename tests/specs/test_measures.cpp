@@ -17,6 +17,17 @@ namespace {
 
 double rel_err(double a, double b) { return std::abs(a - b) / std::abs(b); }
 
+// A certified interval [lo, up] contains `exact` (to rounding) and is at most `tol` wide.
+bool brackets(double lo, double up, double exact, double tol) {
+  const double r = 1e-12 * std::abs(exact);
+  return lo <= exact + r && up >= exact - r && up <= exact * (1 + tol) + r &&
+         lo >= exact * (1 - tol) - r;
+}
+template <class N>
+bool hinf_brackets(const N& hi, double exact, double tol) {
+  return brackets(hi.lower, hi.upper, exact, tol);
+}
+
 // k / (s + a)
 StateSpace first_order(double a, double k = 1.0) {
   return {MatrixXd::Constant(1, 1, -a), MatrixXd::Constant(1, 1, 1.0), MatrixXd::Constant(1, 1, k),
@@ -62,7 +73,7 @@ TEST_CASE("first-order 1/(s+a): H2, Hinf, step peak and L1 closed forms", "[meas
   const StateSpace h = first_order(a);
   CHECK(rel_err(ccs::h2_norm(h), 1.0 / std::sqrt(2.0 * a)) < 1e-10);
   const auto hi = ccs::hinf_norm(h);
-  CHECK(rel_err(hi.norm, 1.0 / a) < 1e-10);
+  CHECK(hinf_brackets(hi, 1.0 / a, 1e-10));
   CHECK(hi.peak_frequency == 0.0);
   const auto sp = ccs::step_peak(h);
   CHECK(rel_err(sp.peak, 1.0 / a) < 1e-10);  // approached as t -> inf
@@ -78,7 +89,7 @@ TEST_CASE("second-order resonance: Hinf closed form for zeta < 1/sqrt(2)", "[mea
   const auto hi = ccs::hinf_norm(h);
   const double expect = k / (2 * zeta * std::sqrt(1 - zeta * zeta) * w * w);
   INFO("zeta = " << zeta << ", w = " << w);
-  CHECK(rel_err(hi.norm, expect) < 1e-9);
+  CHECK(hinf_brackets(hi, expect, 1e-9));
   CHECK(rel_err(hi.peak_frequency, w * std::sqrt(1 - 2 * zeta * zeta)) < 1e-4);
   // H2^2 = k^2 / (4 zeta w^3)
   CHECK(rel_err(ccs::h2_norm(h), k / std::sqrt(4 * zeta * w * w * w)) < 1e-10);
@@ -89,7 +100,7 @@ TEST_CASE("over-damped second order: Hinf at DC", "[measures]") {
   const double w = 50.0;
   const StateSpace h = second_order(2 * zeta * w, w * w, 1.0);
   const auto hi = ccs::hinf_norm(h);
-  CHECK(rel_err(hi.norm, 1.0 / (w * w)) < 1e-10);
+  CHECK(hinf_brackets(hi, 1.0 / (w * w), 1e-10));
   CHECK(hi.peak_frequency < 1e-3 * w);
 }
 
@@ -101,6 +112,8 @@ TEST_CASE("step overshoot of w^2/(s^2 + 2 zeta w s + w^2) matches 1 + exp(-zeta 
   const auto sp = ccs::step_peak(h);
   const double wd = w * std::sqrt(1 - zeta * zeta);
   CHECK(rel_err(sp.peak, 1.0 + std::exp(-zeta * M_PI / std::sqrt(1 - zeta * zeta))) < 1e-10);
+  CHECK(
+      brackets(sp.peak, sp.upper, 1.0 + std::exp(-zeta * M_PI / std::sqrt(1 - zeta * zeta)), 1e-9));
   CHECK(rel_err(sp.time, M_PI / wd) < 1e-6);
   CHECK(rel_err(sp.final_value, 1.0) < 1e-12);
   // Critically damped / over-damped: no overshoot, the peak is the final value.
@@ -122,7 +135,7 @@ TEST_CASE("step peak with a feedthrough term and input scaling", "[measures]") {
   // Its L1 norm: |D| + ||e^-t||_1 = 2; its Hinf norm: sup |jw/(jw+1)| = 1 at w -> inf.
   CHECK(rel_err(ccs::peak_to_peak(h).norm, 2.0) < 1e-10);
   const auto hi = ccs::hinf_norm(h);
-  CHECK(rel_err(hi.norm, 1.0) < 1e-10);
+  CHECK(hinf_brackets(hi, 1.0, 1e-10));
   CHECK(std::isinf(hi.peak_frequency));
 }
 
@@ -147,6 +160,7 @@ TEST_CASE("L1 of an oscillatory impulse response with many sign changes", "[meas
   REQUIRE(rel_err(ref, closed) < 1e-8);  // the reference itself is sound
   const auto p2p = ccs::peak_to_peak(h);
   CHECK(rel_err(p2p.norm, closed) < 1e-9);
+  CHECK(brackets(p2p.norm, p2p.upper, closed, 1e-9));
   CHECK(rel_err(p2p.norm, ref) < 1e-7);
   // Non-oscillatory but sign-changing: h = 3 e^-t - 5 e^-4t (one sign change at t = ln(5/3)/3).
   MatrixXd A(2, 2), B(2, 1), C(1, 2);
@@ -167,7 +181,7 @@ TEST_CASE("MIMO: norms of a diagonal system and sums over inputs", "[measures]")
   const double h2_1 = 3.0 / std::sqrt(4.0), h2_2 = 25.0 / std::sqrt(4 * 0.1 * 125.0);
   CHECK(rel_err(ccs::h2_norm(h), std::hypot(h2_1, h2_2)) < 1e-10);
   const double hinf2 = 1.0 / (2 * 0.1 * std::sqrt(1 - 0.01));
-  CHECK(rel_err(ccs::hinf_norm(h).norm, std::max(1.5, hinf2)) < 1e-9);
+  CHECK(hinf_brackets(ccs::hinf_norm(h), std::max(1.5, hinf2), 1e-9));
   // Step on both inputs: y = (y1, y2), y1 = 1.5 (1 - e^-2t), y2 = unit step overshoot response.
   // Reference: dense evaluation of the closed forms, then the golden-section peak.
   auto ynorm = [](double t) {
@@ -207,14 +221,14 @@ TEST_CASE("MIMO: norms of a diagonal system and sums over inputs", "[measures]")
 TEST_CASE("badly scaled closed loops: 1e7 gains, 1e-7 outputs", "[measures]") {
   // 1/(s^2 + 1e4 s + 2e6): over-damped, Hinf = 1/2e6 = 5e-7 at DC.
   const StateSpace lp = second_order(1e4, 2e6, 1.0);
-  CHECK(rel_err(ccs::hinf_norm(lp).norm, 5e-7) < 1e-10);
+  CHECK(hinf_brackets(ccs::hinf_norm(lp), 5e-7, 1e-10));
   CHECK(rel_err(ccs::h2_norm(lp), std::sqrt(1.0 / (2 * 1e4 * 2e6))) < 1e-10);
   CHECK(rel_err(ccs::step_peak(lp).peak, 5e-7) < 1e-10);
   CHECK(rel_err(ccs::peak_to_peak(lp).norm, 5e-7) < 1e-10);  // h >= 0: L1 = DC gain
   // s/(s^2 + 1e4 s + 2e6): band-pass, Hinf = 1/1e4 exactly at w = sqrt(2e6).
   const StateSpace bp = second_order(1e4, 2e6, 0.0, 1.0);
   const auto hb = ccs::hinf_norm(bp);
-  CHECK(rel_err(hb.norm, 1e-4) < 1e-10);
+  CHECK(hinf_brackets(hb, 1e-4, 1e-10));
   CHECK(rel_err(hb.peak_frequency, std::sqrt(2e6)) < 1e-4);
   CHECK(rel_err(ccs::h2_norm(bp), std::sqrt(1.0 / (2 * 1e4))) < 1e-10);
   // A paper-like error loop: e = w / (s^2 + K_d s + K_p) with K_p = 1e7, K_d = 5e4, outputs in
@@ -222,7 +236,7 @@ TEST_CASE("badly scaled closed loops: 1e7 gains, 1e-7 outputs", "[measures]") {
   const double kp = 1e7, kd = 5e4;
   const StateSpace e = second_order(kd, kp, 1.0);
   const StateSpace u = second_order(kd, kp, kp, kd);
-  CHECK(rel_err(ccs::hinf_norm(e).norm, 1.0 / kp) < 1e-10);  // zeta = 7.9 > 1/sqrt(2): at DC
+  CHECK(hinf_brackets(ccs::hinf_norm(e), 1.0 / kp, 1e-10));  // zeta = 7.9 > 1/sqrt(2): at DC
   CHECK(rel_err(ccs::step_peak(e).peak, 1.0 / kp) < 1e-10);
   // u/w = (kp + kd s)/(s^2 + kd s + kp): |.|^2 = (kp^2 + kd^2 w^2)/((kp - w^2)^2 + kd^2 w^2)
   double best = 0;
@@ -231,7 +245,7 @@ TEST_CASE("badly scaled closed loops: 1e7 gains, 1e-7 outputs", "[measures]") {
     best = std::max(best, std::sqrt((kp * kp + kd * kd * w * w) /
                                     ((kp - w * w) * (kp - w * w) + kd * kd * w * w)));
   }
-  const double hu = ccs::hinf_norm(u).norm;
+  const double hu = ccs::hinf_norm(u).upper;
   INFO("hinf " << hu << ", grid " << best << ", rel " << (best - hu) / best);
   CHECK(hu * (1 + 1e-10) >= best);  // the certified bracket [norm, (1 + rel_tol) norm]
   CHECK(rel_err(hu, best) < 1e-8);
@@ -240,8 +254,8 @@ TEST_CASE("badly scaled closed loops: 1e7 gains, 1e-7 outputs", "[measures]") {
   small.C *= 1e-7;
   StateSpace big = bp;
   big.C *= 1e7;
-  CHECK(rel_err(ccs::hinf_norm(small).norm, 1e-11) < 1e-10);
-  CHECK(rel_err(ccs::hinf_norm(big).norm, 1e3) < 1e-10);
+  CHECK(hinf_brackets(ccs::hinf_norm(small), 1e-11, 1e-10));
+  CHECK(hinf_brackets(ccs::hinf_norm(big), 1e3, 1e-10));
   CHECK(rel_err(ccs::peak_to_peak(small).norm, 1e-7 * ccs::peak_to_peak(bp).norm) < 1e-10);
 }
 
@@ -250,9 +264,9 @@ TEST_CASE("robust measure is delta_D ||T_uw|| + delta_x ||T_ew||", "[measures]")
   const StateSpace tew = first_order(4.0);
   const auto r = ccs::robust_measure(tuw, tew, 0.1, 2.0);
   const double n1 = 1.0 / (2 * 0.1 * std::sqrt(0.99));
-  CHECK(rel_err(r.T_uw_norm.norm, n1) < 1e-9);
-  CHECK(rel_err(r.T_ew_norm.norm, 0.25) < 1e-10);
-  CHECK(rel_err(r.value, 0.1 * n1 + 2.0 * 0.25) < 1e-9);
+  CHECK(hinf_brackets(r.T_uw_norm, n1, 1e-9));
+  CHECK(hinf_brackets(r.T_ew_norm, 0.25, 1e-9));
+  CHECK(brackets(r.lower, r.value, 0.1 * n1 + 2.0 * 0.25, 1e-9));
   CHECK_THROWS_AS(ccs::robust_measure(tuw, tew, -0.1, 2.0), ccs::InputError);
 }
 
@@ -274,12 +288,12 @@ TEST_CASE("unstable or marginal closed loops and infinite H2 are InputErrors", "
 
 TEST_CASE("static gains and zero systems", "[measures]") {
   const StateSpace g = StateSpace::gain(MatrixXd{{3.0, -4.0}});
-  CHECK(rel_err(ccs::hinf_norm(g).norm, 5.0) < 1e-14);
+  CHECK(hinf_brackets(ccs::hinf_norm(g), 5.0, 1e-14));
   CHECK(rel_err(ccs::peak_to_peak(g).norm, 7.0) < 1e-14);
   CHECK(rel_err(ccs::step_peak(g).peak, 1.0) < 1e-14);
   StateSpace z = first_order(1.0);
   z.C.setZero();
-  CHECK(ccs::hinf_norm(z).norm == 0.0);
+  CHECK(ccs::hinf_norm(z).upper == 0.0);
   CHECK(ccs::h2_norm(z) == 0.0);
   CHECK(ccs::peak_to_peak(z).norm == 0.0);
 }
@@ -372,6 +386,7 @@ TEST_CASE("coupled 6-state MIMO loop: measures agree with brute-force references
     best = std::max(best, Eigen::JacobiSVD<Eigen::MatrixXcd>(G).singularValues()(0));
   }
   const auto hi = ccs::hinf_norm(h);
-  CHECK(hi.norm * (1 + 1e-10) >= best);
-  CHECK(rel_err(hi.norm, best) < 1e-4);  // the sweep itself is only that fine
+  CHECK(hi.upper * (1 + 1e-10) >= best);
+  CHECK(hi.lower >= best * (1 - 1e-12));  // the attained value is at least any sampled one
+  CHECK(rel_err(hi.upper, best) < 1e-4);  // the sweep itself is only that fine
 }
