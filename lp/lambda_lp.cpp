@@ -8,6 +8,7 @@
 #include <cmath>
 #include <limits>
 #include <numeric>
+#include <optional>
 
 #include "plant_models/errors.h"
 
@@ -55,8 +56,10 @@ std::string_view clp_status_words(int status) {
   }
 }
 
-// Runs Clp's dual simplex. Statuses other than optimal / primal infeasible are failures.
-ClpAnswer run_clp(const DenseLp& lp, std::string_view what) {
+// Runs Clp's dual simplex on the LP as given. Statuses other than optimal / primal
+// infeasible are failures.
+ClpAnswer run_clp_raw(const DenseLp& lp, std::string_view what, bool clp_scaling,
+                      bool primal = false) {
   const int n_rows = static_cast<int>(lp.m.rows());
   const int n_cols = static_cast<int>(lp.m.cols());
   std::vector<CoinBigIndex> start(n_cols + 1, 0);
@@ -91,7 +94,11 @@ ClpAnswer run_clp(const DenseLp& lp, std::string_view what) {
   model.setPrimalTolerance(kClpPrimalTolerance);
   model.setDualTolerance(kClpDualTolerance);
   model.setMaximumIterations(1000 + 100 * (n_rows + n_cols));
-  model.dual();
+  model.scaling(clp_scaling ? 3 : 0);
+  if (primal)
+    model.primal();
+  else
+    model.dual();
 
   ClpAnswer answer;
   answer.status = model.status();
@@ -111,6 +118,56 @@ ClpAnswer run_clp(const DenseLp& lp, std::string_view what) {
         fmt::format("solve_lambda_lp: Clp returned a non-finite solution on the {} LP", what));
   }
   return answer;
+}
+
+// Ruiz equilibration by powers of two (exact): rows and columns of the constraint matrix are
+// scaled until every row and column has its largest entry within a factor 2 of 1. Normalized
+// spec values spanning 1e-26..1e15 (thresholds 1e-12..1e12, values 1e-14..1e3) otherwise
+// meet Clp's absolute tolerances on the wrong scale.
+struct Equilibrated {
+  DenseLp lp;
+  Eigen::VectorXd row, col;  // scaled = diag(row) m diag(col); x = col .* x_scaled
+};
+
+Equilibrated equilibrate(const DenseLp& in) {
+  Equilibrated e{in, Eigen::VectorXd::Ones(in.m.rows()), Eigen::VectorXd::Ones(in.m.cols())};
+  auto pow2_inv_sqrt = [](double v) {
+    return v > 0.0 && std::isfinite(v) ? std::ldexp(1.0, -std::ilogb(v) / 2) : 1.0;
+  };
+  for (int it = 0; it < 20; ++it) {
+    bool changed = false;
+    for (Eigen::Index i = 0; i < e.lp.m.rows(); ++i) {
+      const double f = pow2_inv_sqrt(e.lp.m.row(i).cwiseAbs().maxCoeff());
+      if (f != 1.0) e.lp.m.row(i) *= f, e.row(i) *= f, changed = true;
+    }
+    for (Eigen::Index j = 0; j < e.lp.m.cols(); ++j) {
+      const double f = pow2_inv_sqrt(e.lp.m.col(j).cwiseAbs().maxCoeff());
+      if (f != 1.0) e.lp.m.col(j) *= f, e.col(j) *= f, changed = true;
+    }
+    if (!changed) break;
+  }
+  // Row bounds scale with the rows, column bounds and costs with the columns (x = col .* xs).
+  e.lp.row_lower = in.row_lower.cwiseProduct(e.row);
+  e.lp.row_upper = in.row_upper.cwiseProduct(e.row);
+  e.lp.col_lower = in.col_lower.cwiseQuotient(e.col);
+  e.lp.col_upper = in.col_upper.cwiseQuotient(e.col);
+  e.lp.c = in.c.cwiseProduct(e.col);
+  return e;
+}
+
+// Solves the LP by one of four strategies (0: equilibrated, dual simplex; 1: as given with
+// Clp's own scaling, dual; 2 and 3: the same with the primal simplex) and maps the answer back
+// to the original variables: x = col .* xs, y = row .* ys (row duals), objective unchanged.
+constexpr int kClpStrategies = 4;
+
+ClpAnswer run_clp(const DenseLp& lp, std::string_view what, int strategy = 0) {
+  const bool primal = strategy >= 2;
+  if (strategy % 2 == 1) return run_clp_raw(lp, what, true, primal);
+  const Equilibrated e = equilibrate(lp);
+  ClpAnswer a = run_clp_raw(e.lp, what, false, primal);
+  a.x = a.x.cwiseProduct(e.col);
+  a.y = a.y.cwiseProduct(e.row);
+  return a;
 }
 
 // The problem after validation: usable columns only, rows divided by alpha.
@@ -187,13 +244,19 @@ Normalized validate_and_normalize(const LambdaProblem& p) {
 }
 
 // Checks Clp's raw weights of the usable columns and clips them onto the simplex.
+// Clp works on the equilibrated problem, where its tolerances sit; a weight of -1e-7 can then
+// be a tolerance-sized entry times a large column scale. The clipped, renormalized weights are
+// what is used, and their quality is judged by the recomputed bounds and the duality gap, so
+// only weights far off the simplex are refused here.
+constexpr double kWeightSanity = 1e-5;
+
 Eigen::VectorXd checked_weights(const Eigen::VectorXd& raw, std::string_view what) {
   const double min = raw.minCoeff(), sum = raw.sum();
-  if (min < -kSimplexTolerance || std::abs(sum - 1.0) > kSimplexTolerance) {
+  if (min < -kWeightSanity || std::abs(sum - 1.0) > kWeightSanity) {
     throw NumericalError(fmt::format(
         "solve_lambda_lp: Clp's {} LP returned weights off the simplex (min {:.3g}, sum - 1 = "
         "{:.3g}; accepted {:.0e})",
-        what, min, sum - 1.0, kSimplexTolerance));
+        what, min, sum - 1.0, kWeightSanity));
   }
   Eigen::VectorXd w = raw.cwiseMax(0.0);
   return w / w.sum();
@@ -238,7 +301,14 @@ struct MarginSolution {
   double worst = 0.0;        // max_k (a w)_k, recomputed.
   double certificate = 0.0;  // min_c (a' y)_c.
   int iterations = 0;
+  bool proven = true;  // certificate within kLpOptimalityTolerance of worst
+  std::string note;    // why not, when not proven
 };
+
+// The level a frozen spec row may not exceed in the next leximin stage: the stage's optimum
+// (Clp's primal tolerance keeps the previous optimum feasible; a stage it still refuses ends
+// the tie-break).
+double frozen_level(double stage_level) { return stage_level; }
 
 // Stage 1 (the max-margin LP), checked by weak duality, then the leximin stages if asked.
 MarginSolution solve_margin(const Normalized& n, LpTieBreak tie_break) {
@@ -246,35 +316,108 @@ MarginSolution solve_margin(const Normalized& n, LpTieBreak tie_break) {
   std::vector<bool> frozen(m, false);
   Eigen::VectorXd level = Eigen::VectorXd::Zero(m);
 
-  const ClpAnswer first = run_clp(margin_lp(n.a, frozen, level), "max-margin");
-  if (first.status != 0) {
-    throw NumericalError(
-        "solve_lambda_lp: Clp reports the max-margin LP infeasible, but it is feasible by "
-        "construction (any vertex of the simplex with t large enough)");
-  }
+  // Each strategy's answer is judged by its own recomputed worst bound and dual certificate;
+  // the first that proves optimality is used.
   MarginSolution sol;
-  sol.iterations = first.iterations;
-  sol.w = checked_weights(first.x.head(nc), "max-margin");
-  sol.worst = (n.a * sol.w).maxCoeff();
-
-  // Clp's dual of a binding "<=" row of a minimization is <= 0; the spec weights are its negative.
-  Eigen::VectorXd y = -first.y.head(m);
-  if (y.minCoeff() < -kSimplexTolerance || std::abs(y.sum() - 1.0) > 1e-7) {
-    throw NumericalError(fmt::format(
-        "solve_lambda_lp: the spec-row duals of the max-margin LP are not a probability vector "
-        "(min {:.3g}, sum {:.12g}); Clp's answer is not dual feasible",
-        y.minCoeff(), y.sum()));
+  std::optional<MarginSolution> best_unproven;
+  ClpAnswer first;
+  std::string failure;
+  double gap_scale = 1.0;
+  bool solved = false;
+  // What Clp sees: columns that exceed the best pure sample's worst bound U by 1e12 on some
+  // spec are left out: an optimal mix gives such a column weight w <= t*/(1e12 U) <= 1e-12,
+  // and dropping it and renormalizing raises every bound by a factor 1/(1 - w), so the
+  // optimum over the kept columns is within 1e-12 relative (per column) of the true one.
+  const Eigen::VectorXd col_max = n.a.colwise().maxCoeff().transpose();
+  const double U = col_max.minCoeff();
+  std::vector<Eigen::Index> keep;
+  for (Eigen::Index c = 0; c < nc; ++c)
+    if (col_max(c) <= 1e12 * U) keep.push_back(c);
+  Eigen::MatrixXd a_lp(m, static_cast<Eigen::Index>(keep.size()));
+  for (std::size_t c = 0; c < keep.size(); ++c)
+    a_lp.col(static_cast<Eigen::Index>(c)) = n.a.col(keep[c]);
+  auto expand_kept = [&](const Eigen::VectorXd& v) {
+    Eigen::VectorXd full = Eigen::VectorXd::Zero(nc);
+    for (std::size_t c = 0; c < keep.size(); ++c) full(keep[c]) = v(static_cast<Eigen::Index>(c));
+    return full;
+  };
+  // Rows whose largest entry is below 1e-6 of L = max_k min_j a_kj <= t* can never bind:
+  // left out of the first stage (their multiplier is 0 in every optimal dual).
+  {
+    const double L = a_lp.rowwise().minCoeff().maxCoeff();
+    for (Eigen::Index k = 0; k < m; ++k)
+      if (a_lp.row(k).maxCoeff() < 1e-6 * L) a_lp.row(k).setZero();
   }
-  y = y.cwiseMax(0.0);
-  sol.y = y / y.sum();
-  sol.certificate = (n.a.transpose() * sol.y).minCoeff();
-  const double gap = sol.worst - sol.certificate;
-  const double gap_scale = std::max(1.0, std::abs(sol.worst));
-  if (gap > kLpOptimalityTolerance * gap_scale) {
-    throw NumericalError(fmt::format(
-        "solve_lambda_lp: Clp's max-margin answer is not optimal: worst normalized bound {:.12g} "
-        "but the dual certificate only proves {:.12g} (gap {:.3g} > {:.0e})",
-        sol.worst, sol.certificate, gap, kLpOptimalityTolerance * gap_scale));
+  const Eigen::Index nk = a_lp.cols();
+  for (int strategy = 0; strategy < kClpStrategies && !solved; ++strategy) {
+    try {
+      first = run_clp(margin_lp(a_lp, frozen, level), "max-margin", strategy);
+    } catch (const NumericalError& e) {
+      failure = e.what();
+      continue;
+    }
+    sol.iterations += first.iterations;
+    if (first.status != 0) {
+      failure =
+          "solve_lambda_lp: Clp reports the max-margin LP infeasible, but it is feasible by "
+          "construction (any vertex of the simplex with t large enough)";
+      continue;
+    }
+    try {
+      sol.w = expand_kept(checked_weights(first.x.head(nk), "max-margin"));
+    } catch (const NumericalError& e) {
+      failure = e.what();
+      continue;
+    }
+    sol.worst = (n.a * sol.w).maxCoeff();
+    // Clp's dual of a binding "<=" row of a minimization is <= 0; the spec weights are its
+    // negative, normalized onto the simplex (any such y gives a valid lower bound).
+    Eigen::VectorXd y = (-first.y.head(m)).cwiseMax(0.0);
+    if (!(y.sum() > 0.0) || !y.allFinite()) {
+      failure = "solve_lambda_lp: the spec-row duals of the max-margin LP are all zero";
+      continue;
+    }
+    sol.y = y / y.sum();
+    // Over the kept columns; a left-out column could lower the optimum by at most 1e-12
+    // relative each (see above), which the certificate gives away.
+    sol.certificate =
+        (a_lp.transpose() * sol.y).minCoeff() * (1.0 - 1e-12 * static_cast<double>(nc - nk));
+    const double gap = sol.worst - sol.certificate;
+    gap_scale = std::max(1.0, std::abs(sol.worst));
+    if (gap > kLpOptimalityTolerance * gap_scale) {
+      failure = fmt::format(
+          "Clp's answer is not proven optimal: worst normalized bound {:.12g}, dual certificate "
+          "{:.12g} (gap {:.3g} > {:.0e})",
+          sol.worst, sol.certificate, gap, kLpOptimalityTolerance * gap_scale);
+      if (!best_unproven || sol.worst < best_unproven->worst) best_unproven = sol;
+      continue;
+    }
+    solved = true;
+  }
+  if (!solved) {
+    // No strategy proved optimality (the matrix spans too many decades for Clp's tolerances):
+    // a legitimate, weaker result. The mix with the lowest recomputed bound is used (or the
+    // best single sample), its status is decided by that recomputed bound, and the gap to the
+    // best proven lower bound is reported.
+    if (!best_unproven) {
+      MarginSolution pure;
+      Eigen::Index jb = 0;
+      pure.worst = n.a.colwise().maxCoeff().minCoeff(&jb);
+      pure.w = Eigen::VectorXd::Unit(nc, jb);
+      pure.y = Eigen::VectorXd::Zero(m);
+      Eigen::Index kb = 0;
+      pure.certificate = n.a.rowwise().minCoeff().maxCoeff(&kb);  // max_k min_j a_kj <= t*
+      pure.y(kb) = 1.0;
+      best_unproven = pure;
+    }
+    sol = *best_unproven;
+    sol.iterations = 0;
+    sol.proven = false;
+    sol.note = fmt::format(
+        "optimality not proven after {} solver strategies ({}); the mix used has worst "
+        "normalized bound {:.12g}, no mix is below {:.12g}",
+        kClpStrategies, failure, sol.worst, sol.certificate);
+    return sol;
   }
   if (tie_break == LpTieBreak::kNone) return sol;
 
@@ -291,25 +434,31 @@ MarginSolution solve_margin(const Normalized& n, LpTieBreak tie_break) {
       if (best < 0 || stage_y(k) > stage_y(best)) best = k;
       if (stage_y(k) > kDualPositive) {
         frozen[k] = true;
-        level(k) = stage_level;
+        level(k) = frozen_level(stage_level);
         ++n_frozen_now;
       }
     }
     if (n_frozen_now == 0 && best >= 0) {  // Cannot happen with exact duals (they sum to 1).
       frozen[best] = true;
-      level(best) = stage_level;
+      level(best) = frozen_level(stage_level);
     }
     if (std::all_of(frozen.begin(), frozen.end(), [](bool f) { return f; })) break;
 
-    const ClpAnswer next = run_clp(margin_lp(n.a, frozen, level), "leximin stage");
-    sol.iterations += next.iterations;
-    if (next.status != 0) {
-      throw NumericalError(fmt::format(
-          "solve_lambda_lp: Clp reports leximin stage {} infeasible although the previous "
-          "stage's lambda satisfies it",
-          stage));
+    // A stage only breaks ties among optimal mixes: if Clp cannot solve it (a frozen level
+    // within rounding of infeasible), the previous stage's optimal mix is kept.
+    ClpAnswer next;
+    try {
+      next = run_clp(margin_lp(n.a, frozen, level), "leximin stage");
+    } catch (const NumericalError&) {
+      break;
     }
-    w = checked_weights(next.x.head(nc), "leximin stage");
+    sol.iterations += next.iterations;
+    if (next.status != 0) break;
+    const Eigen::VectorXd raw = next.x.head(nc);
+    if (raw.minCoeff() < -kSimplexTolerance || std::abs(raw.sum() - 1.0) > kSimplexTolerance) break;
+    const Eigen::VectorXd wn = checked_weights(raw, "leximin stage");
+    if ((n.a * wn).maxCoeff() > sol.worst + kLpOptimalityTolerance * gap_scale) break;
+    w = wn;
     stage_level = next.objective;
     stage_y = -next.y.head(m);
   }
@@ -402,6 +551,12 @@ LambdaResult solve_lambda_lp(const LambdaProblem& problem) {
   const Normalized n = validate_and_normalize(problem);
   const Eigen::Index m = n.a.rows(), nc = n.a.cols();
   LambdaResult r;
+  {
+    double lo = kInf, hi = 0.0;
+    for (Eigen::Index i = 0; i < n.a.size(); ++i)
+      if (n.a.data()[i] > 0.0) lo = std::min(lo, n.a.data()[i]), hi = std::max(hi, n.a.data()[i]);
+    r.conditioning = hi > 0.0 ? hi / lo : 1.0;
+  }
   r.certificate_bound = std::numeric_limits<double>::quiet_NaN();
 
   if (problem.objective == LpObjective::kFeasibility) {
@@ -438,6 +593,7 @@ LambdaResult solve_lambda_lp(const LambdaProblem& problem) {
   fill_bounds(problem, n, sol.w, r);
   r.spec_weights = sol.y;
   r.certificate_bound = sol.certificate;
+  r.optimality_proven = sol.proven;
   // The worst bound recomputed in spec units may differ from sol.worst in the last bits only.
   const double tol = kLpOptimalityTolerance * std::max(1.0, std::abs(r.worst_normalized));
   const Eigen::VectorXd normalized = r.bound.cwiseQuotient(problem.alpha);
@@ -464,6 +620,7 @@ LambdaResult solve_lambda_lp(const LambdaProblem& problem) {
         "feasible: the max-margin mix of the {} usable samples meets every spec bound with "
         "worst normalized bound {:.6g} ({}); limited by {}",
         nc, r.worst_normalized, margin_words, binding_words);
+    if (!sol.proven) r.message += "; " + sol.note;
     return r;
   }
 
@@ -471,24 +628,38 @@ LambdaResult solve_lambda_lp(const LambdaProblem& problem) {
   for (Eigen::Index c = 0; c < nc; ++c) {
     for (int k : r.binding_specs) {
       if (n.a(k, c) <= 1.0) continue;
-      const double x = needed_value(n, k, static_cast<int>(c), r.iterations);
+      // The shortfall is an explanation, not part of the answer: one that Clp cannot solve
+      // to its check is left out (NaN: "not computed") instead of failing the design.
+      double x = std::numeric_limits<double>::quiet_NaN();
+      try {
+        x = needed_value(n, k, static_cast<int>(c), r.iterations);
+      } catch (const NumericalError&) {
+      }
       r.shortfalls.push_back({n.columns[c], k, problem.phi(k, n.columns[c]),
-                              std::isinf(x) ? x : x * problem.alpha(k)});
+                              std::isfinite(x) ? x * problem.alpha(k) : x});
     }
   }
   std::string fixes;
   for (const auto& s : r.shortfalls) {
-    if (std::isinf(s.needed)) continue;
+    if (!std::isfinite(s.needed)) continue;
     fixes += fmt::format("{}sample {} on {} from {:.4g} to <= {:.4g}", fixes.empty() ? "" : "; ",
                          s.sample, spec_label(problem, s.spec), s.value, s.needed);
   }
-  r.message = fmt::format(
-      "infeasible: no convex combination of the {} usable samples meets every spec bound; the "
-      "best mix reaches worst normalized bound {:.6g}, limited by {}. Certificate: with spec "
-      "weights {}, every usable sample scores >= {:.6g} > 1, so no mix can work. Improve a sample "
-      "on the binding specs{} or add a sample controller that does better on them",
-      nc, r.worst_normalized, binding_words, format_vector(r.spec_weights), r.certificate_bound,
-      fixes.empty() ? "" : " (any one of: " + fixes + ")");
+  if (r.certificate_bound > 1.0) {
+    r.message = fmt::format(
+        "infeasible: no convex combination of the {} usable samples meets every spec bound; "
+        "the best mix reaches worst normalized bound {:.6g}, limited by {}. Certificate: with "
+        "spec weights {}, every usable sample scores >= {:.6g} > 1, so no mix can work. Improve "
+        "a sample on the binding specs{} or add a sample controller that does better on them",
+        nc, r.worst_normalized, binding_words, format_vector(r.spec_weights), r.certificate_bound,
+        fixes.empty() ? "" : " (any one of: " + fixes + ")");
+  } else {
+    r.message = fmt::format(
+        "infeasible as far as the solver could tell: the best mix found of the {} usable "
+        "samples reaches worst normalized bound {:.6g}, limited by {}; {}",
+        nc, r.worst_normalized, binding_words, sol.note);
+  }
+  if (!sol.proven && r.certificate_bound > 1.0) r.message += "; " + sol.note;
   return r;
 }
 

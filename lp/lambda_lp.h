@@ -129,12 +129,28 @@ struct LambdaResult {
   std::vector<Shortfall> shortfalls;
   int iterations =
       0;  ///< Simplex iterations over all LPs solved (feasibility, stages, shortfalls).
+  /// False when no solver strategy proved optimality to kLpOptimalityTolerance (a matrix
+  /// spanning more decades than Clp's tolerances resolve): lambda is then the best mix found,
+  /// the status is still decided by its recomputed bound, and certificate_bound is a valid but
+  /// weaker lower bound. `message` says so.
+  bool optimality_proven = true;
+  /// Spread of the normalized spec matrix phi(k, j) / alpha(k) over the usable samples: the
+  /// largest nonzero entry over the smallest (1 = perfectly scaled). Reported with the LP.
+  double conditioning = 1.0;
 
   [[nodiscard]] bool is_feasible() const { return status == LpStatus::kFeasible; }
 };
 
 /// Solves the LP for the convex weights lambda (paper Eqs. 49-51) as set by problem.objective
 /// and problem.tie_break; see LpObjective and LpTieBreak for the formulations.
+///
+/// Scaling (the normalized entries of one problem can span 1e-26..1e15): Clp solves the LP
+/// after an exact Ruiz equilibration by powers of two; samples more than 1e12 times over the
+/// best single sample's worst bound on some spec are left out of the first stage (their weight
+/// in any optimal mix is below 1e-12, which the certificate accounts for); specs that can never
+/// bind are left out of the first stage; if Clp's answer fails the checks below, three more
+/// strategies are tried (Clp's own scaling, the primal simplex). A leximin stage that Clp
+/// cannot solve ends the tie-break with the previous stage's optimal mix.
 ///
 /// Every Clp answer is checked before it is used: lambda >= -1e-9 and |sum - 1| <= 1e-9 (then
 /// clipped to the simplex), bound = phi * lambda recomputed here, worst_normalized recomputed

@@ -541,3 +541,41 @@ TEST_CASE("max-margin optimum is certified by duality on random problems of eith
   CHECK(n_infeasible > 20);  // Both outcomes are exercised.
   CHECK(n_infeasible < 180);
 }
+
+TEST_CASE("badly scaled LPs solve: thresholds 1e-12..1e12, spec values 1e-14..1e3", "[lp]") {
+  // The normalized entries phi / alpha span 1e-26..1e15. Every problem must give an answer on
+  // the simplex whose recomputed worst bound decides the status, and (proven or not) a dual
+  // bound no larger than it.
+  std::mt19937 g(20261215);
+  std::uniform_real_distribution<double> U(0.0, 1.0);
+  int unproven = 0;
+  for (int k = 0; k < 5000; ++k) {
+    const int ns = 1 + static_cast<int>(g() % 8), nj = 1 + static_cast<int>(g() % 8);
+    ccs::LambdaProblem p;
+    p.phi.resize(ns, nj);
+    p.alpha.resize(ns);
+    for (int i = 0; i < ns; ++i) {
+      p.alpha(i) = std::pow(10.0, -12.0 + 24.0 * U(g));
+      for (int j = 0; j < nj; ++j) p.phi(i, j) = std::pow(10.0, -14.0 + 17.0 * U(g));
+    }
+    if (k % 3 == 0)  // thresholds near the values: feasibility decided near 1
+      for (int i = 0; i < ns; ++i)
+        p.alpha(i) = p.phi.row(i).mean() * std::pow(10.0, -1.0 + 2.0 * U(g));
+    p.objective = k % 2 ? ccs::LpObjective::kMaxMargin : ccs::LpObjective::kFeasibility;
+    INFO("problem " << k << " (" << ns << " x " << nj << ")");
+    ccs::LambdaResult r;
+    REQUIRE_NOTHROW(r = ccs::solve_lambda_lp(p));
+    REQUIRE(r.lambda.minCoeff() >= 0.0);
+    REQUIRE(std::abs(r.lambda.sum() - 1.0) < 1e-12);
+    const double worst = (p.phi * r.lambda).cwiseQuotient(p.alpha).maxCoeff();
+    CHECK(std::abs(worst - r.worst_normalized) <= 1e-12 * worst);
+    CHECK(r.is_feasible() == (worst <= 1.0 + ccs::kLpFeasibilityTolerance));
+    if (!std::isnan(r.certificate_bound)) {
+      CHECK(r.certificate_bound <= worst * (1 + 1e-12));
+      if (r.optimality_proven)
+        CHECK(worst - r.certificate_bound <= ccs::kLpOptimalityTolerance * std::max(1.0, worst));
+    }
+    if (!r.optimality_proven) ++unproven;
+  }
+  CHECK(unproven <= 5);  // measured: 0 of 5000 (and 0 of 20000 with another seed)
+}
