@@ -331,6 +331,39 @@ void parse_specs(const toml::table& root, const Where& w, SpecFile& s) {
 
 }  // namespace
 
+namespace {
+
+// Records the source position of every node under its key path.
+void record_positions(const toml::node& node, const std::string& key_path, const std::string& file,
+                      std::map<std::string, std::string>& out) {
+  if (node.source().begin && !key_path.empty())
+    out[key_path] =
+        fmt::format("{}:{}:{}", file, node.source().begin.line, node.source().begin.column);
+  if (const toml::table* t = node.as_table()) {
+    for (auto&& [k, v] : *t)
+      record_positions(
+          v, key_path.empty() ? std::string(k.str()) : key_path + "." + std::string(k.str()), file,
+          out);
+  } else if (const toml::array* a = node.as_array()) {
+    for (std::size_t i = 0; i < a->size(); ++i)
+      record_positions(*a->get(i), fmt::format("{}[{}]", key_path, i), file, out);
+  }
+}
+
+}  // namespace
+
+std::string SpecFile::where(const std::string& key_path) const {
+  std::string k = key_path;
+  while (!k.empty()) {
+    const auto it = source_positions.find(k);
+    if (it != source_positions.end()) return fmt::format("{}: {}", it->second, key_path);
+    const auto cut = k.find_last_of(".[");
+    if (cut == std::string::npos) break;
+    k = k.substr(0, cut);
+  }
+  return fmt::format("{}: {}", path, key_path);
+}
+
 SpecFile parse_spec(const std::string& text, const std::string& path) {
   toml::table root;
   try {
@@ -346,13 +379,22 @@ SpecFile parse_spec(const std::string& text, const std::string& path) {
   SpecFile s;
   s.path = path;
   s.text = text;
+  record_positions(root, "", path, s.source_positions);
   parse_design(root, w, s);
   parse_plant(root, w, s);
   parse_controllers(root, w, s);
   parse_specs(root, w, s);
   if (const toml::table* lp = toml_util::get_table(root, "lp", w, false)) {
     const Where lw = w.child("lp");
-    toml_util::check_known_keys(*lp, lw, {"objective"});
+    toml_util::check_known_keys(*lp, lw, {"objective", "tie_break"});
+    const std::string tb = toml_util::get_string_or(*lp, "tie_break", lw, "leximin");
+    if (tb == "leximin")
+      s.tie_break = LpTieBreakName::kLeximin;
+    else if (tb == "none")
+      s.tie_break = LpTieBreakName::kNone;
+    else
+      toml_util::fail(lp->get("tie_break"), lw.child("tie_break"),
+                      fmt::format("unknown tie_break '{}' (known: leximin, none)", tb));
     const std::string obj = toml_util::get_string_or(*lp, "objective", lw, "max_margin");
     if (obj == "max_margin")
       s.objective = LpObjectiveName::kMaxMargin;

@@ -15,15 +15,17 @@
 //                                                      needs C_y invertible and D_yu = 0)
 //                 state_space = { A, B, C, D }         (dynamic u = K y)
 //   [[specs]]     name, measure ("h2" | "hinf" | "step_peak" | "peak_to_peak" | "robust"),
-//                 inputs (w names), outputs (z names), max (>= 0 threshold, the paper's alpha_k),
+//                 inputs (w names), outputs (z names), max (> 0 threshold, the paper's alpha_k),
 //                 unit (optional), input_scale (step_peak only), and for robust:
 //                 effort_outputs, error_outputs, delta_D, delta_x (instead of outputs)
-//   [lp]          objective = "max_margin" (default) | "feasibility"
+//   [lp]          objective = "max_margin" (default) | "feasibility";
+//                 tie_break = "leximin" (default) | "none" (see lp/lambda_lp.h)
 //   [outputs]     directory (default "out/<design name>"), figures (default true)
 //   [machine]     optional: the 3-PPRS machine parameters (see specs/machine_table.h)
 //   [verification] optional: nonlinear verification of K* (see specs/verification_spec.h)
 
 #include <Eigen/Core>
+#include <map>
 #include <optional>
 #include <string>
 #include <vector>
@@ -38,6 +40,7 @@ namespace ccs {
 enum class ControllerKind { kGain, kLqr, kStateSpace };
 enum class MeasureKind { kH2, kHinf, kStepPeak, kPeakToPeak, kRobust };
 enum class LpObjectiveName { kFeasibility, kMaxMargin };
+enum class LpTieBreakName { kNone, kLeximin };
 
 [[nodiscard]] const char* to_string(ControllerKind k);
 [[nodiscard]] const char* to_string(MeasureKind k);
@@ -83,11 +86,19 @@ struct SpecFile {
   std::vector<ControllerSpec> controllers;
   std::vector<MeasureSpec> specs;
   LpObjectiveName objective = LpObjectiveName::kMaxMargin;
+  LpTieBreakName tie_break = LpTieBreakName::kLeximin;
   std::string output_directory;  // "" = not set in the file
   bool figures = true;
   Machine machine;                               // [machine], Table IV defaults when absent
   bool has_machine = false;                      // a [machine] table was given
   std::optional<VerificationSpec> verification;  // [verification], when given
+  /// "file:line:col" of every key path in the file ("specs[2].max", "controllers[0].lqr").
+  std::map<std::string, std::string> source_positions;
+
+  /// "file:line:col: key.path" for a message about `key_path`, located at the key itself or,
+  /// if it is not in the file (a default), at its nearest parent that is; "file: key.path"
+  /// if none is.
+  [[nodiscard]] std::string where(const std::string& key_path) const;
 };
 
 /// Reads and validates a spec file. Throws InputError (file:line:col: key: message) for

@@ -2,7 +2,6 @@
 
 #include <fmt/format.h>
 
-#include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
@@ -211,20 +210,65 @@ StateSpace sample_controller(const SpecFile& spec, const GeneralizedPlant& P,
   throw InputError("unknown controller kind");
 }
 
-double sampled_spectral_radius(const GeneralizedPlant& P, const StateSpace& Kd, double T) {
+Stability sampled_loop_stability(const GeneralizedPlant& P, const StateSpace& Kd, double T) {
   const StateSpace Pd = discretize_zoh(P.p_yu(), T);
   // The discrete loop has the same algebra as the continuous one: reuse closed_loop() on a plant
-  // whose "A" is the discrete transition matrix and read the spectral radius of the result.
+  // whose "A" is the discrete transition matrix and judge its eigenvalues on the unit circle.
   GeneralizedPlant g = P;
   g.A = Pd.A;
   g.B_u = Pd.B;
   const StateSpace H = closed_loop(g, Kd).H;
-  if (H.A.rows() == 0) return 0.0;
-  Eigen::EigenSolver<Eigen::MatrixXd> es(H.A, false);
-  if (es.info() != Eigen::Success)
-    throw NumericalError("sampled_spectral_radius: eigenvalues did not converge");
-  return es.eigenvalues().cwiseAbs().maxCoeff();
+  return discrete_stability(H.A);
 }
+
+double sampled_spectral_radius(const GeneralizedPlant& P, const StateSpace& Kd, double T) {
+  return sampled_loop_stability(P, Kd, T).abscissa;
+}
+
+namespace {
+
+void prune_negligible_weights(const LambdaProblem& lp, DesignResult& result) {
+  // A weight of 1e-8 on a sample is LP rounding, not a design decision, but it makes K* carry
+  // that sample's states (a static K* becomes a dynamic one whose near-cancelling modes cost
+  // certificate accuracy). Weights below kLambdaPrune are dropped, the LP re-solved without
+  // those samples, and the pruned answer kept if it is as good: feasible when the original
+  // was, and its worst normalized bound within kLambdaPrune of the original's.
+  const Eigen::VectorXd& lam = result.lp.lambda;
+  std::vector<std::string> pruned;
+  LambdaProblem again = lp;
+  for (Eigen::Index j = 0; j < lam.size(); ++j)
+    if (lam(j) > 0.0 && lam(j) < kLambdaPrune) {
+      again.usable[static_cast<std::size_t>(j)] = false;
+      pruned.push_back(
+          fmt::format("{} ({:.3g})", result.samples[static_cast<std::size_t>(j)].name, lam(j)));
+    }
+  if (pruned.empty()) return;
+  LambdaResult r2;
+  try {
+    r2 = solve_lambda_lp(again);
+  } catch (const NumericalError&) {
+    return;  // keep the original answer
+  }
+  const double w1 = result.lp.worst_normalized, w2 = r2.worst_normalized;
+  const bool as_good = (!result.lp.is_feasible() || r2.is_feasible()) &&
+                       w2 <= w1 + kLambdaPrune * std::max(1.0, std::abs(w1));
+  std::string list;
+  for (const auto& p : pruned) list += (list.empty() ? "" : ", ") + p;
+  if (!as_good) {
+    result.notes.push_back(fmt::format(
+        "negligible weights on {} were kept: without them the LP's worst normalized bound "
+        "would rise from {:.9g} to {:.9g}",
+        list, w1, w2));
+    return;
+  }
+  result.notes.push_back(fmt::format(
+      "negligible weights (below {:.0e}) on {} were pruned and the LP re-solved without them: "
+      "worst normalized bound {:.9g} -> {:.9g}",
+      kLambdaPrune, list, w1, w2));
+  result.lp = std::move(r2);
+}
+
+}  // namespace
 
 DesignResult run_design(const SpecFile& spec) {
   const auto n_specs = spec.specs.size();
@@ -261,7 +305,9 @@ DesignResult run_design(const SpecFile& spec) {
   }
   const GeneralizedPlant& P = result.plant;
 
-  // Samples: closed loops (Eq. 47) and their spec values (the matrix phi of Eq. 50).
+  // Samples: closed loops (Eq. 47) and their spec values (the matrix phi of Eq. 50). A sample
+  // whose loop is unstable or marginal, or one of whose measures cannot be certified, is left
+  // out of the combination with the reason; the design goes on with the rest.
   for (const ControllerSpec& c : spec.controllers) {
     SampleResult s;
     s.name = c.name;
@@ -270,21 +316,41 @@ DesignResult run_design(const SpecFile& spec) {
     s.loop = closed_loop(P, s.K);
     s.usable = s.loop.internally_stable;
     s.values.assign(n_specs, std::numeric_limits<double>::infinity());
+    s.lower.assign(n_specs, std::numeric_limits<double>::quiet_NaN());
     s.meets.assign(n_specs, false);
     if (!s.usable) {
       s.message = fmt::format("{}: {}; it is left out of the combination", c.name, s.loop.message);
       result.notes.push_back(s.message);
     } else {
       for (std::size_t k = 0; k < n_specs; ++k) {
-        s.values[k] = evaluate_spec(spec.specs[k], s.loop.H);
-        s.meets[k] = s.values[k] <= spec.specs[k].max * (1.0 + kSpecTolerance);
+        const MeasureSpec& m = spec.specs[k];
+        try {
+          const SpecValue v = evaluate_spec(m, s.loop.H);
+          s.values[k] = v.value;
+          s.lower[k] = v.lower;
+          s.meets[k] = s.values[k] <= m.max * (1.0 + kSpecTolerance);
+        } catch (const NumericalError& e) {
+          s.usable = false;
+          s.values[k] = std::numeric_limits<double>::quiet_NaN();
+          s.message += fmt::format("{}spec '{}' cannot be evaluated on {}: {}",
+                                   s.message.empty() ? "" : "; ", m.name, c.name, e.what());
+        } catch (const InputError& e) {
+          throw InputError(fmt::format("{}: on sample '{}': {}",
+                                       spec.where(m.key_path + ".measure"), c.name, e.what()));
+        }
+      }
+      if (!s.usable) {
+        s.message += "; it is left out of the combination";
+        result.notes.push_back(s.message);
       }
     }
     result.samples.push_back(std::move(s));
   }
   if (std::none_of(result.samples.begin(), result.samples.end(),
                    [](auto& s) { return s.usable; })) {
-    result.verdict = "No sample controller stabilizes the plant; there is nothing to combine.";
+    result.verdict =
+        "No sample controller gives a usable closed loop (each is unstable, marginal or has a "
+        "spec that cannot be certified; see the notes); there is nothing to combine.";
     return result;
   }
 
@@ -304,7 +370,9 @@ DesignResult run_design(const SpecFile& spec) {
   for (const auto& s : result.samples) lp.usable.push_back(s.usable);
   lp.objective = spec.objective == LpObjectiveName::kFeasibility ? LpObjective::kFeasibility
                                                                  : LpObjective::kMaxMargin;
+  lp.tie_break = spec.tie_break == LpTieBreakName::kNone ? LpTieBreak::kNone : LpTieBreak::kLeximin;
   result.lp = solve_lambda_lp(lp);
+  prune_negligible_weights(lp, result);
 
   // K* through the R parameterization (Eqs. 48, 52, 53).
   CombinedResult& cmb = result.combined;
@@ -378,16 +446,31 @@ DesignResult run_design(const SpecFile& spec) {
   cmb.exact.resize(n_specs);
   cmb.meets.resize(n_specs);
   cmb.meets_all = true;
+  cmb.exact_lower.assign(n_specs, std::numeric_limits<double>::quiet_NaN());
   for (std::size_t k = 0; k < n_specs; ++k) {
     cmb.bound[k] = result.lp.bound(static_cast<Eigen::Index>(k));
-    cmb.exact[k] = evaluate_spec(spec.specs[k], cmb.loop.H);
-    cmb.meets[k] = cmb.exact[k] <= spec.specs[k].max * (1.0 + kSpecTolerance);
+    try {
+      const SpecValue v = evaluate_spec(spec.specs[k], cmb.loop.H);
+      cmb.exact[k] = v.value;
+      cmb.exact_lower[k] = v.lower;
+      cmb.meets[k] = cmb.exact[k] <= spec.specs[k].max * (1.0 + kSpecTolerance);
+    } catch (const NumericalError& e) {
+      // Not certified is not met: the verdict never rests on an unproven value.
+      cmb.exact[k] = std::numeric_limits<double>::quiet_NaN();
+      cmb.meets[k] = false;
+      result.notes.push_back(fmt::format(
+          "spec '{}' cannot be certified on the closed loop with K*: {}; it counts as not met",
+          spec.specs[k].name, e.what()));
+    }
     cmb.meets_all = cmb.meets_all && cmb.meets[k];
   }
   cmb.sample_time = 1.0 / spec.servo_rate_hz;
   cmb.K_star_discrete = discretize_zoh(cmb.K_star, cmb.sample_time);
-  cmb.sampled_spectral_radius = sampled_spectral_radius(P, cmb.K_star_discrete, cmb.sample_time);
-  const bool sampled_ok = cmb.sampled_spectral_radius < 1.0;
+  // The project's stability rule (plant_models/stability.h), in its discrete form: a loop
+  // within the damping margin of the unit circle is marginal, not stable.
+  const Stability sampled = sampled_loop_stability(P, cmb.K_star_discrete, cmb.sample_time);
+  cmb.sampled_spectral_radius = sampled.abscissa;
+  const bool sampled_ok = sampled.stable();
   if (!sampled_ok)
     result.notes.push_back(fmt::format(
         "K* is too fast for the servo rate: the sampled loop (plant by zero-order hold at {} Hz, "

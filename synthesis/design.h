@@ -31,15 +31,19 @@ struct SampleResult {
   bool usable = false;         // internally stable, so its specs are finite
   std::string message;         // why not usable
   double care_residual = 0.0;  // LQR samples: relative CARE residual
-  std::vector<double> values;  // phi_k(H_j), one per spec (inf when not usable)
+  std::vector<double> values;  // phi_k(H_j), certified upper bound, one per spec (inf: not
+                               // usable; NaN: the measure could not be certified)
+  std::vector<double> lower;   // attained values of the same (NaN when not evaluated)
   std::vector<bool> meets;     // values[k] <= specs[k].max
 };
 
 struct CombinedResult {
-  Eigen::VectorXd lambda;     // convex weights, one per sample
-  std::vector<double> bound;  // sum_j lambda_j phi_kj (the LP bound, Eq. 44)
-  std::vector<double> exact;  // phi_k(H*) evaluated on the closed loop with K*
-  std::vector<bool> meets;    // exact[k] <= max_k
+  Eigen::VectorXd lambda;           // convex weights, one per sample
+  std::vector<double> bound;        // sum_j lambda_j phi_kj (the LP bound, Eq. 44)
+  std::vector<double> exact;        // phi_k(H*) on the closed loop with K*, certified upper bound
+                                    // (NaN: could not be certified, counts as not met)
+  std::vector<double> exact_lower;  // attained values of the same
+  std::vector<bool> meets;          // exact[k] <= max_k
   bool meets_all = false;
   StateSpace K_star;  // minimal realization of K* (continuous time)
   Eigen::Index order_before_reduction = 0;
@@ -81,6 +85,10 @@ struct DesignResult {
 /// tolerance (lp/lambda_lp.h), so the bound and the exact verdict use one rule.
 inline constexpr double kSpecTolerance = 1e-9;
 
+/// Convex weights below this are LP rounding: they are pruned and the LP re-solved (kept only
+/// if the re-solved LP is as good; see run_design).
+inline constexpr double kLambdaPrune = 1e-6;
+
 /// Tolerance for the identity H(P, K*) = sum lambda_j H_j (relative H2 norm of the difference).
 inline constexpr double kCombinationTol = 1e-9;
 
@@ -95,9 +103,16 @@ struct CombinationError {
 [[nodiscard]] CombinationError combination_error(
     const StateSpace& H, const std::vector<std::pair<double, const StateSpace*>>& mix);
 
+/// A spec's value on one closed loop: a certified interval [lower, value].
+struct SpecValue {
+  double value = 0.0;  // certified upper bound; the verdict and the LP use this
+  double lower = 0.0;  // attained value (a witness: sigma_max at a frequency, y at a time)
+};
+
 /// Evaluates one spec on a closed loop H (w -> z of the plant). Throws InputError if H is
-/// unstable (the measures are defined for stable H only).
-[[nodiscard]] double evaluate_spec(const MeasureSpec& spec, const StateSpace& H);
+/// not stable (the measures are defined for stable H only), NumericalError if the measure
+/// cannot certify its value.
+[[nodiscard]] SpecValue evaluate_spec(const MeasureSpec& spec, const StateSpace& H);
 
 /// The sample controller of a spec entry as a state space u = K y. LQR samples are computed
 /// here (see the sign convention in plant_models/generalized_plant.h).
@@ -124,9 +139,14 @@ struct CombinationError {
                                              const std::vector<StateSpace>& samples,
                                              const Eigen::VectorXd& lambda);
 
-/// Spectral radius of the sampled-data loop: plant (A, B_u, C_y, D_yu) discretized by ZOH with
-/// sample time T, closed by the discrete controller Kd (u[k] = C_d x_k + D_d y[k]).
+/// Stability of the sampled-data loop: plant (A, B_u, C_y, D_yu) discretized by ZOH with
+/// sample time T, closed by the discrete controller Kd (u[k] = C_d x_k + D_d y[k]), judged by
+/// the project's rule (plant_models/stability.h; abscissa = spectral radius).
 /// @throws NumericalError if the loop is ill-posed.
+[[nodiscard]] Stability sampled_loop_stability(const GeneralizedPlant& plant, const StateSpace& Kd,
+                                               double T);
+
+/// Spectral radius of the same sampled loop.
 [[nodiscard]] double sampled_spectral_radius(const GeneralizedPlant& plant, const StateSpace& Kd,
                                              double T);
 

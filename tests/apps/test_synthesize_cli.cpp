@@ -294,5 +294,5 @@ TEST_CASE(
   INFO(r.err);
   CHECK(r.code == 1);
   CHECK(fs::exists(d / "out" / "report.md"));
-  CHECK_THAT(slurp(d / "out" / "report.md"), Catch::Contains("No sample controller stabilizes"));
+  CHECK_THAT(slurp(d / "out" / "report.md"), Catch::Contains("No sample controller gives a usable closed loop"));
 }
