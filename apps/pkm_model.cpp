@@ -1,12 +1,14 @@
 // pkm-model: print the 3-PPRS machine model (kinematics, dynamics, gyroscopics) at one state as
-// JSON. Exit codes: 0 ok, 2 bad arguments / unreachable pose / bad machine file, 3 numerical
-// failure. A pose near a parallel singularity is reported in "warnings" and on stderr.
+// JSON. Exit codes: 0 ok, 2 bad arguments (including values outside the bounds below) /
+// unreachable pose / bad machine file, 3 numerical failure (a non-finite result) or internal
+// error. A pose near a parallel singularity is reported in "warnings" and on stderr.
 //
 //   pkm-model --x=0.0212,0,-0.0588,0,0.785,0 [--xdot=...] [--spindle-rpm N] [--spindle-accel A]
 //             [--machine FILE]
 // Units: x in m and rad (ZYZ Euler angles), xdot in m/s and rad/s, rpm, A in rad/s^2.
 
 #include <CLI/CLI.hpp>
+#include <array>
 #include <cmath>
 #include <iostream>
 #include <nlohmann/json.hpp>
@@ -24,7 +26,39 @@ using ccs::Matrix6d;
 using ccs::Vector6d;
 using nlohmann::json;
 
-Vector6d parse_six(const std::string& text, const std::string& option) {
+// Bounds on the state arguments. They are workspace-scale, not machine limits: with the Machine
+// parameter ranges (plant_models/machine.h, lengths <= 10 m) no chain reaches beyond about 35 m
+// in x, y, and the Euler angles are periodic; the rates are far above any machine tool (1-2 m/s,
+// a few rad/s) and spindle (<= 300 000 rpm). What they exclude is input such as z = 1.7e308,
+// whose energies and matrices overflow to inf and would be printed as null.
+constexpr double kMaxPosition = 100.0;                // m
+constexpr double kMaxAngle = 2.0 * std::numbers::pi;  // rad
+constexpr double kMaxSpeed = 100.0;                   // m/s
+constexpr double kMaxAngularRate = 1000.0;            // rad/s
+constexpr double kMaxRpm = 1e6;                       // rpm
+constexpr double kMaxSpindleAccel = 1e7;              // rad/s^2
+
+struct Bound {
+  const char* name;
+  double max_abs;
+  const char* range;  // for messages and --help
+};
+constexpr std::array<Bound, 6> kPoseBounds = {{{"x", kMaxPosition, "[-100, 100] m"},
+                                               {"y", kMaxPosition, "[-100, 100] m"},
+                                               {"z", kMaxPosition, "[-100, 100] m"},
+                                               {"alpha", kMaxAngle, "[-2 pi, 2 pi] rad"},
+                                               {"beta", kMaxAngle, "[-2 pi, 2 pi] rad"},
+                                               {"gamma", kMaxAngle, "[-2 pi, 2 pi] rad"}}};
+constexpr std::array<Bound, 6> kRateBounds = {
+    {{"x_dot", kMaxSpeed, "[-100, 100] m/s"},
+     {"y_dot", kMaxSpeed, "[-100, 100] m/s"},
+     {"z_dot", kMaxSpeed, "[-100, 100] m/s"},
+     {"alpha_dot", kMaxAngularRate, "[-1000, 1000] rad/s"},
+     {"beta_dot", kMaxAngularRate, "[-1000, 1000] rad/s"},
+     {"gamma_dot", kMaxAngularRate, "[-1000, 1000] rad/s"}}};
+
+Vector6d parse_six(const std::string& text, const std::string& option,
+                   const std::array<Bound, 6>& bounds) {
   Vector6d v;
   std::stringstream ss(text);
   std::string item;
@@ -49,7 +83,27 @@ Vector6d parse_six(const std::string& text, const std::string& option) {
                           "but found " +
                           std::to_string(n));
   }
+  for (int i = 0; i < 6; ++i) {
+    const Bound& b = bounds[static_cast<std::size_t>(i)];
+    if (!(std::abs(v[i]) <= b.max_abs)) {
+      std::ostringstream msg;
+      msg << option << ": " << b.name << " = " << v[i] << " is outside " << b.range
+          << " (see --help)";
+      throw ccs::InputError(msg.str());
+    }
+  }
   return v;
+}
+
+// Second line of defence: the argument bounds and the Machine ranges keep every result finite;
+// should one still be NaN or inf, that is a numerical failure (exit 3), never a model printed
+// with null entries and exit 0. J is exempt at a singular pose, where it is NaN by contract
+// (printed as null, with the singularity status saying why).
+void require_finite(const char* what, const Eigen::Ref<const Eigen::MatrixXd>& m) {
+  if (!m.allFinite()) {
+    throw ccs::NumericalError(std::string("evaluate: ") + what +
+                              " is not finite at this state (NaN or inf); not printing it");
+  }
 }
 
 json to_json(const Eigen::Ref<const Eigen::MatrixXd>& m) {
@@ -76,6 +130,14 @@ int run(int argc, char** argv) {
   CLI::App app{
       "Print the 3-PPRS machine model (IK, J^-1, J, M, C, h, g, tau_gyro) at one state "
       "as JSON. SI units; x = [x, y, z (m), alpha, beta, gamma (rad, ZYZ)]."};
+  app.footer(
+      "Bounds (exit 2 outside them): positions |x|, |y|, |z| <= 100 m; angles |alpha|, |beta|, "
+      "|gamma| <= 2 pi rad; velocities <= 100 m/s and <= 1000 rad/s; |spindle rpm| <= 1e6; "
+      "|spindle accel| <= 1e7 rad/s^2. Machine parameters: masses in [1e-6, 1e4] kg, lengths in "
+      "[1e-6, 10] m, gravity in [0, 100] m/s^2, beta_min in (0, pi/2) rad, singular_sigma_warn "
+      "in (0, 1), r_pf < r_base.\n"
+      "Exit codes: 0 ok (also near a singularity, with a warning), 2 bad arguments, pose outside "
+      "the workspace or bad machine file, 3 numerical failure or internal error.");
   std::string x_text, xdot_text = "0,0,0,0,0,0", machine_file;
   double rpm = 0.0, accel = 0.0;
   app.add_option("--x", x_text, "pose x,y,z,alpha,beta,gamma (m, rad); use --x=... for negatives")
@@ -91,10 +153,15 @@ int run(int argc, char** argv) {
     return code == 0 ? 0 : 2;
   }
 
-  const Vector6d x = parse_six(x_text, "--x");
-  const Vector6d xdot = parse_six(xdot_text, "--xdot");
-  if (!std::isfinite(rpm) || !std::isfinite(accel)) {
-    throw ccs::InputError("--spindle-rpm / --spindle-accel must be finite numbers");
+  const Vector6d x = parse_six(x_text, "--x", kPoseBounds);
+  const Vector6d xdot = parse_six(xdot_text, "--xdot", kRateBounds);
+  if (!(std::abs(rpm) <= kMaxRpm)) {
+    throw ccs::InputError("--spindle-rpm: " + std::to_string(rpm) +
+                          " is not a finite number in [-1e6, 1e6] rpm (see --help)");
+  }
+  if (!(std::abs(accel) <= kMaxSpindleAccel)) {
+    throw ccs::InputError("--spindle-accel: " + std::to_string(accel) +
+                          " is not a finite number in [-1e7, 1e7] rad/s^2 (see --help)");
   }
   ccs::Machine machine;
   if (!machine_file.empty()) machine = ccs::load_machine_file(machine_file);
@@ -106,6 +173,21 @@ int run(int argc, char** argv) {
   const Matrix6d C = ccs::christoffel(machine, x, xdot);
   const ccs::Conditioning exact = ccs::exact_conditioning(machine, data.kin);
   const ccs::PkmKinematics& k = data.kin;
+  require_finite("q_a", k.q_a);
+  require_finite("qdot_a", k.qdot_a);
+  require_finite("phi", k.phi);
+  require_finite("M", data.M);
+  require_finite("C", C);
+  require_finite("h", data.h);
+  require_finite("g", data.g);
+  require_finite("tau_gyro", data.tau_gyro);
+  require_finite("Jinv", k.Jinv);
+  if (k.status != ccs::SingularityStatus::singular) require_finite("J", k.J);
+  require_finite("the singular values of J^-1", exact.singular_values);
+  require_finite("the raw singular values of J^-1", exact.singular_values_raw);
+  const Eigen::Vector4d scalars(data.kinetic_energy, data.potential_energy, k.reach_margin,
+                                k.det_Jinv_scaled);
+  require_finite("an energy, the reach margin or det J^-1", scalars);
 
   json warnings = json::array();
   if (k.status != ccs::SingularityStatus::ok) {
@@ -169,6 +251,11 @@ int main(int argc, char** argv) {
     return 2;
   } catch (const ccs::NumericalError& e) {
     std::cerr << "pkm-model: numerical failure: " << e.what() << "\n";
+    return 3;
+  } catch (const std::exception& e) {
+    // A bug, not the user's input: report it and exit 3 as synthesize does, instead of letting
+    // it escape main and abort the process (SIGABRT).
+    std::cerr << "pkm-model: internal error: " << e.what() << "\n";
     return 3;
   }
 }

@@ -2,7 +2,6 @@
 
 #include <fmt/format.h>
 
-#include <cmath>
 #include <numbers>
 
 #include "plant_models/errors.h"
@@ -11,41 +10,47 @@ namespace ccs {
 
 namespace {
 
-void require_positive(const std::string& what, const char* name, double v) {
-  if (!std::isfinite(v) || v <= 0.0) {
-    throw InputError(fmt::format("{}: {} must be a finite number > 0, found {}", what, name, v));
-  }
-}
+constexpr double kHalfPi = std::numbers::pi / 2;
+
+// The ranges and their reasons are documented at MachineParameter (machine.h).
+constexpr MachineParameter kParameters[] = {
+    {"m_carriage", &Machine::m_carriage, 1e-6, 1e4, false, false, "a mass in [1e-6, 1e4] kg"},
+    {"m_rail", &Machine::m_rail, 1e-6, 1e4, false, false, "a mass in [1e-6, 1e4] kg"},
+    {"m_slider", &Machine::m_slider, 1e-6, 1e4, false, false, "a mass in [1e-6, 1e4] kg"},
+    {"m_link", &Machine::m_link, 1e-6, 1e4, false, false, "a mass in [1e-6, 1e4] kg"},
+    {"r_link", &Machine::r_link, 1e-6, 10.0, false, false, "a length in [1e-6, 10] m"},
+    {"l_link", &Machine::l_link, 1e-6, 10.0, false, false, "a length in [1e-6, 10] m"},
+    {"m_platform", &Machine::m_platform, 1e-6, 1e4, false, false, "a mass in [1e-6, 1e4] kg"},
+    {"r_pf", &Machine::r_pf, 1e-6, 10.0, false, false, "a length in [1e-6, 10] m"},
+    {"t_platform", &Machine::t_platform, 1e-6, 10.0, false, false, "a length in [1e-6, 10] m"},
+    {"m_rotor", &Machine::m_rotor, 1e-6, 1e4, false, false, "a mass in [1e-6, 1e4] kg"},
+    {"r_rotor", &Machine::r_rotor, 1e-6, 10.0, false, false, "a length in [1e-6, 10] m"},
+    {"l_tool", &Machine::l_tool, 1e-6, 10.0, false, false, "a length in [1e-6, 10] m"},
+    {"r_base", &Machine::r_base, 1e-6, 10.0, false, false, "a length in [1e-6, 10] m"},
+    {"gravity", &Machine::gravity, 0.0, 100.0, false, false,
+     "an acceleration in [0, 100] m/s^2 (acting along -z)"},
+    {"beta_min", &Machine::beta_min, 0.0, kHalfPi, true, true, "an angle in (0, pi/2) rad"},
+    {"singular_sigma_warn", &Machine::singular_sigma_warn, 0.0, 1.0, true, true,
+     "a number in (0, 1)"},
+};
 
 }  // namespace
 
+std::span<const MachineParameter> machine_parameters() { return kParameters; }
+
+std::string machine_parameter_error(const MachineParameter& p, double value) {
+  // Written so that NaN fails every comparison and is refused.
+  const bool above_min = p.min_open ? value > p.min : value >= p.min;
+  const bool below_max = p.max_open ? value < p.max : value <= p.max;
+  if (above_min && below_max) return {};
+  return fmt::format("must be {}, found {}", p.range, value);
+}
+
 void Machine::validate(const std::string& what) const {
-  require_positive(what, "m_carriage", m_carriage);
-  require_positive(what, "m_rail", m_rail);
-  require_positive(what, "m_slider", m_slider);
-  require_positive(what, "m_link", m_link);
-  require_positive(what, "r_link", r_link);
-  require_positive(what, "l_link", l_link);
-  require_positive(what, "m_platform", m_platform);
-  require_positive(what, "r_pf", r_pf);
-  require_positive(what, "t_platform", t_platform);
-  require_positive(what, "m_rotor", m_rotor);
-  require_positive(what, "r_rotor", r_rotor);
-  require_positive(what, "l_tool", l_tool);
-  require_positive(what, "r_base", r_base);
-  if (!std::isfinite(gravity) || gravity < 0.0) {
-    throw InputError(
-        fmt::format("{}: gravity must be a finite number >= 0 (m/s^2, acting along -z), found {}",
-                    what, gravity));
-  }
-  if (!std::isfinite(beta_min) || beta_min <= 0.0 || beta_min >= std::numbers::pi / 2) {
-    throw InputError(
-        fmt::format("{}: beta_min must be in (0, pi/2) rad, found {}", what, beta_min));
-  }
-  if (!std::isfinite(singular_sigma_warn) || singular_sigma_warn <= 0.0 ||
-      singular_sigma_warn >= 1.0) {
-    throw InputError(fmt::format("{}: singular_sigma_warn must be in (0, 1), found {}", what,
-                                 singular_sigma_warn));
+  for (const MachineParameter& p : kParameters) {
+    if (std::string e = machine_parameter_error(p, this->*p.member); !e.empty()) {
+      throw InputError(fmt::format("{}: {} {}", what, p.name, e));
+    }
   }
   if (r_pf >= r_base) {
     throw InputError(fmt::format(

@@ -21,6 +21,7 @@
 //   spindle rotor, a solid cylinder of length l_tool centred at p + R (0, 0, l_tool / 2) (Eq. 17),
 //   spinning at a prescribed rate about the tool axis.
 
+#include <span>
 #include <string>
 
 namespace ccs {
@@ -56,9 +57,9 @@ struct Machine {
   /// and drops below 0.02 for sigma in about (33.95, 36.6) deg around the singularity at 35.25 deg.
   double singular_sigma_warn = 0.02;
 
-  /// Throws InputError naming the first non-physical parameter (non-finite, non-positive mass or
-  /// length, negative gravity, beta_min outside (0, pi/2), singular_sigma_warn outside (0, 1)).
-  /// `what` prefixes the message, e.g. "machine: l_link must be a finite number > 0, found -1".
+  /// Throws InputError naming the first parameter outside its admissible range (see
+  /// machine_parameters()) or r_pf >= r_base. `what` prefixes the message, e.g.
+  /// "machine: l_link must be a length in [1e-6, 10] m, found -1".
   void validate(const std::string& what = "machine") const;
 
   /// Principal inertias (kg m^2) of the homogeneous bodies, from the dimensions above.
@@ -69,6 +70,41 @@ struct Machine {
   [[nodiscard]] double rotor_inertia_axial() const;  // I_zz of Eqs. 24 and 26
   [[nodiscard]] double rotor_inertia_perp() const;
 };
+
+/// The admissible range of one Machine parameter. validate() and the `[machine]` TOML table
+/// (specs/machine_table.h) enforce these, so that no admissible machine at an admissible state
+/// can make evaluate() overflow: every quantity it computes is a bounded product of these
+/// parameters, of the pose/velocity and of 1 / sin(phi_i) (which the reach check keeps finite).
+///
+///   masses  m_carriage, m_rail, m_slider, m_link, m_platform, m_rotor   [1e-6, 1e4] kg
+///   lengths r_link, l_link, r_pf, t_platform, r_rotor, l_tool, r_base   [1e-6, 10] m
+///   gravity                                                             [0, 100] m/s^2
+///   beta_min                                                            (0, pi/2) rad
+///   singular_sigma_warn                                                 (0, 1)
+///   and r_pf < r_base (the platform sits inside the base circle).
+///
+/// Why these bounds: a milligram and a micrometre are below any real carriage, link or rotor,
+/// and 10 t and 10 m are above any real parallel machine, yet both ends stay many decades away
+/// from overflow and underflow (the paper's machine is 0.007-0.35 kg and 0.004-0.15 m). A lower
+/// bound above 0 matters: the conditioning divides by r_pf and the kinematics by l_link, so a
+/// length of 1e-308 would give inf. The principal inertias derive from these (the Machine has
+/// no inertia parameters): they are finite and >= 0, at most m (3 r^2 + L^2) / 12 <= 3.4e5 kg
+/// m^2. Gravity up to 100 m/s^2 (about 10 g) allows a machine tested on a shaker or in a
+/// simulation check; 0 is a machine lying flat.
+struct MachineParameter {
+  const char* name;         ///< the field name, also the `[machine]` key
+  double Machine::*member;  ///< the field
+  double min, max;          ///< bounds of the admissible range
+  bool min_open, max_open;  ///< the bound itself is excluded
+  const char* range;        ///< for messages: "a length in [1e-6, 10] m"
+};
+
+/// Every parameter of Machine with its range, in declaration order.
+[[nodiscard]] std::span<const MachineParameter> machine_parameters();
+
+/// Empty when `value` is admissible for `p`, else the reason, e.g.
+/// "must be a length in [1e-6, 10] m, found 1e+300" (NaN and inf are never admissible).
+[[nodiscard]] std::string machine_parameter_error(const MachineParameter& p, double value);
 
 /// Table IV of the paper (the default-constructed Machine).
 [[nodiscard]] inline Machine table_iv_machine() { return Machine{}; }

@@ -101,9 +101,21 @@ const toml::table* get_table(const toml::table& parent, std::string_view key, co
 }
 
 double as_double(const toml::node& node, const Where& where) {
-  if (!node.is_number())
+  double v = 0.0;
+  if (const auto* f = node.as_floating_point()) {
+    v = f->get();
+  } else if (const auto* i = node.as_integer()) {
+    // Not node.value<double>(): toml++ returns an empty optional for an integer above 2^53 in
+    // magnitude (it will not round). We do round, to nearest (ties to even), so 2^53 + 1 reads
+    // as 2^53: an integer literal means the same number as a float literal with the same
+    // digits, and those are rounded to a double too (relative error <= 2^-53, far below any
+    // tolerance here). Refusing would make `max = 9007199254740993` an error while
+    // `max = 9007199254740993.0` is accepted. Integers beyond int64 never get here: toml++
+    // reports them as syntax errors with their line:col.
+    v = static_cast<double>(i->get());
+  } else {
     fail(&node, where, fmt::format("expected a number, found {}", type_name(node)));
-  const double v = node.value<double>().value();
+  }
   if (!std::isfinite(v)) fail(&node, where, fmt::format("expected a finite number, found {}", v));
   return v;
 }
@@ -139,7 +151,7 @@ std::string get_string(const toml::table& parent, std::string_view key, const Wh
   const toml::node* node = require(parent, key, where);
   if (!node->is_string())
     fail(node, where.child(key), fmt::format("expected a string, found {}", type_name(*node)));
-  return std::string(*node->value<std::string_view>());
+  return std::string(node->as_string()->get());
 }
 
 std::string get_string_or(const toml::table& parent, std::string_view key, const Where& where,
@@ -153,7 +165,7 @@ bool get_bool_or(const toml::table& parent, std::string_view key, const Where& w
   if (!node) return fallback;
   if (!node->is_boolean())
     fail(node, where.child(key), fmt::format("expected true or false, found {}", type_name(*node)));
-  return *node->value<bool>();
+  return node->as_boolean()->get();
 }
 
 long long get_integer_or(const toml::table& parent, std::string_view key, const Where& where,
@@ -162,7 +174,7 @@ long long get_integer_or(const toml::table& parent, std::string_view key, const 
   if (!node) return fallback;
   if (!node->is_integer())
     fail(node, where.child(key), fmt::format("expected an integer, found {}", type_name(*node)));
-  return *node->value<long long>();
+  return node->as_integer()->get();  // int64: toml++ refuses larger integers when parsing
 }
 
 Eigen::VectorXd as_vector(const toml::node& node, const Where& where) {
@@ -217,7 +229,7 @@ std::vector<std::string> as_string_list(const toml::node& node, const Where& whe
     const toml::node& item = *arr->get(i);
     if (!item.is_string())
       fail(&item, where.index(i), fmt::format("expected a string, found {}", type_name(item)));
-    out.emplace_back(*item.value<std::string_view>());
+    out.emplace_back(item.as_string()->get());
   }
   return out;
 }

@@ -37,8 +37,8 @@ void check_known_keys(const toml::table& table, const Where& where,
 const toml::table* get_table(const toml::table& parent, std::string_view key, const Where& where,
                              bool required);
 
-/// A required (or defaulted) finite floating-point value; integers are accepted.
-/// `min_value` is an inclusive lower bound checked with a message naming the key.
+/// A required (or defaulted) finite number; integers are accepted (see as_double()).
+/// get_positive* and get_nonnegative check > 0 and >= 0 with a message naming the key.
 double get_double(const toml::table& parent, std::string_view key, const Where& where);
 double get_double_or(const toml::table& parent, std::string_view key, const Where& where,
                      double fallback);
@@ -52,10 +52,13 @@ std::string get_string_or(const toml::table& parent, std::string_view key, const
                           std::string fallback);
 bool get_bool_or(const toml::table& parent, std::string_view key, const Where& where,
                  bool fallback);
+/// An integer (int64; a float such as 1.0 or 1e3 is refused, so a count is never rounded).
 long long get_integer_or(const toml::table& parent, std::string_view key, const Where& where,
                          long long fallback);
 
-/// A finite number held in `node` (integer or float).
+/// A finite number held in `node` (integer or float). An integer is rounded to the nearest
+/// double, exactly so for |n| <= 2^53 and with relative error <= 2^-53 above (as a float literal
+/// with the same digits would be); integers beyond int64 are TOML syntax errors already.
 double as_double(const toml::node& node, const Where& where);
 
 /// A list of finite numbers.
