@@ -85,6 +85,18 @@ ClpAnswer run_clp_raw(const DenseLp& lp, std::string_view what, bool clp_scaling
   const auto cl = clp_bounds(lp.col_lower), cu = clp_bounds(lp.col_upper);
   const auto rl = clp_bounds(lp.row_lower), ru = clp_bounds(lp.row_upper);
 
+  // Clp asserts (aborting the process) on coefficients beyond ~1e25: refuse such data here,
+  // as a strategy failure the caller can recover from.
+  auto too_big = [](const Eigen::VectorXd& v) {
+    for (Eigen::Index i = 0; i < v.size(); ++i)
+      if (std::isfinite(v(i)) && std::abs(v(i)) > 1e20) return true;
+    return false;
+  };
+  if (!lp.m.allFinite() || (lp.m.size() > 0 && lp.m.cwiseAbs().maxCoeff() > 1e20) ||
+      too_big(lp.c) || too_big(lp.col_lower) || too_big(lp.col_upper) || too_big(lp.row_lower) ||
+      too_big(lp.row_upper))
+    throw NumericalError(fmt::format(
+        "solve_lambda_lp: the {} LP has coefficients beyond 1e20, outside Clp's range", what));
   ClpSimplex model;
   model.setLogLevel(0);
   model.messageHandler()->setLogLevel(0);
@@ -336,6 +348,11 @@ MarginSolution solve_margin(const Normalized& n, LpTieBreak tie_break) {
   Eigen::MatrixXd a_lp(m, static_cast<Eigen::Index>(keep.size()));
   for (std::size_t c = 0; c < keep.size(); ++c)
     a_lp.col(static_cast<Eigen::Index>(c)) = n.a.col(keep[c]);
+  // Divided by U, the optimum lies in [0, 1] whatever the thresholds' scale (1e-50 or 1e12):
+  // the weights and duals are unchanged, objectives and certificates scale by U.
+  const double lp_scale = U > 0.0 ? U : 1.0;
+  a_lp /= lp_scale;
+  const Eigen::MatrixXd a_scaled = n.a / lp_scale;  // for the leximin stages
   auto expand_kept = [&](const Eigen::VectorXd& v) {
     Eigen::VectorXd full = Eigen::VectorXd::Zero(nc);
     for (std::size_t c = 0; c < keep.size(); ++c) full(keep[c]) = v(static_cast<Eigen::Index>(c));
@@ -380,8 +397,8 @@ MarginSolution solve_margin(const Normalized& n, LpTieBreak tie_break) {
     sol.y = y / y.sum();
     // Over the kept columns; a left-out column could lower the optimum by at most 1e-12
     // relative each (see above), which the certificate gives away.
-    sol.certificate =
-        (a_lp.transpose() * sol.y).minCoeff() * (1.0 - 1e-12 * static_cast<double>(nc - nk));
+    sol.certificate = (a_lp.transpose() * sol.y).minCoeff() * lp_scale *
+                      (1.0 - 1e-12 * static_cast<double>(nc - nk));
     const double gap = sol.worst - sol.certificate;
     gap_scale = std::max(1.0, std::abs(sol.worst));
     if (gap > kLpOptimalityTolerance * gap_scale) {
@@ -448,7 +465,7 @@ MarginSolution solve_margin(const Normalized& n, LpTieBreak tie_break) {
     // within rounding of infeasible), the previous stage's optimal mix is kept.
     ClpAnswer next;
     try {
-      next = run_clp(margin_lp(n.a, frozen, level), "leximin stage");
+      next = run_clp(margin_lp(a_scaled, frozen, level), "leximin stage");
     } catch (const NumericalError&) {
       break;
     }
@@ -570,10 +587,24 @@ LambdaResult solve_lambda_lp(const LambdaProblem& problem) {
     lp.c = Eigen::VectorXd::Zero(nc);
     lp.col_lower = Eigen::VectorXd::Zero(nc);
     lp.col_upper = Eigen::VectorXd::Constant(nc, kInf);
-    const ClpAnswer ans = run_clp(lp, "feasibility");
+    // Any trouble here is not fatal: the max-margin problem below decides (and explains).
+    ClpAnswer ans;
+    try {
+      ans = run_clp(lp, "feasibility");
+    } catch (const NumericalError&) {
+      ans.status = -1;
+    }
     r.iterations += ans.iterations;
+    Eigen::VectorXd wf;
     if (ans.status == 0) {
-      fill_bounds(problem, n, checked_weights(ans.x, "feasibility"), r);
+      try {
+        wf = checked_weights(ans.x, "feasibility");
+      } catch (const NumericalError&) {
+        ans.status = -1;
+      }
+    }
+    if (ans.status == 0) {
+      fill_bounds(problem, n, wf, r);
       // Clp's own primal tolerance could let a hair over 1 through; then decide by max-margin.
       if (r.worst_normalized <= 1.0 + kLpFeasibilityTolerance) {
         r.status = LpStatus::kFeasible;
