@@ -10,6 +10,7 @@
 #include <cmath>
 #include <limits>
 #include <mutex>
+#include <string_view>
 #include <unsupported/Eigen/MatrixFunctions>
 
 #include "plant_models/errors.h"
@@ -37,6 +38,90 @@ constexpr PLINT kBlue[kNumColours] = {255, 0, 180, 14, 44, 40, 189, 75, 194, 207
 // Plain letters: "#" is PLplot's escape character, "o" and "*" are kept for K*.
 constexpr const char* kMarkers[] = {"x", "+", "s", "d", "v", "^", "a", "w"};
 
+// One well-formed UTF-8 sequence at s[i]: its length (1 to 4) with the code point in `cp`, or 0
+// for a stray continuation byte, a truncated or overlong sequence, a surrogate or a value above
+// U+10FFFF (all of which PLplot's UTF-8 decoder and an XML reader of the SVG would choke on).
+std::size_t utf8_sequence(std::string_view s, std::size_t i, char32_t& cp) {
+  const auto byte = [&](std::size_t k) { return static_cast<unsigned char>(s[k]); };
+  const unsigned char c0 = byte(i);
+  if (c0 < 0x80) {
+    cp = c0;
+    return 1;
+  }
+  std::size_t n = 0;
+  char32_t min = 0;
+  if ((c0 & 0xE0) == 0xC0) {
+    n = 2, cp = c0 & 0x1F, min = 0x80;
+  } else if ((c0 & 0xF0) == 0xE0) {
+    n = 3, cp = c0 & 0x0F, min = 0x800;
+  } else if ((c0 & 0xF8) == 0xF0) {
+    n = 4, cp = c0 & 0x07, min = 0x10000;
+  } else {
+    return 0;
+  }
+  if (i + n > s.size()) return 0;
+  for (std::size_t k = 1; k < n; ++k) {
+    if ((byte(i + k) & 0xC0) != 0x80) return 0;
+    cp = (cp << 6) | (byte(i + k) & 0x3F);
+  }
+  if (cp < min || cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF)) return 0;
+  return n;
+}
+
+// The printable part of `text` (see figure_name), cut to `max_chars` code points with "...".
+std::string printable_cut(std::string_view text, std::size_t max_chars) {
+  std::string clean;
+  std::vector<std::size_t> starts;  // byte offset of each code point in `clean`
+  for (std::size_t i = 0; i < text.size();) {
+    char32_t cp = 0;
+    std::size_t n = utf8_sequence(text, i, cp);
+    std::string_view piece;
+    if (n == 0) {
+      piece = "?", n = 1;  // one '?' per bad byte: the reader sees how much was dropped
+    } else if (cp < 0x20 || cp == 0x7F || (cp >= 0x80 && cp < 0xA0)) {
+      const bool space = (cp >= 0x09 && cp <= 0x0D) || cp == 0x85;
+      piece = space ? " " : "?";
+    } else if (cp == 0xFFFE || cp == 0xFFFF) {
+      piece = "?";
+    } else {
+      piece = text.substr(i, n);
+    }
+    starts.push_back(clean.size());
+    clean += piece;
+    i += n;
+  }
+  if (starts.size() <= max_chars) return clean;
+  const std::size_t keep = max_chars > 3 ? max_chars - 3 : 0;
+  std::string cut = clean.substr(0, starts[keep]);
+  while (!cut.empty() && cut.back() == ' ') cut.pop_back();
+  return cut + "...";
+}
+
+// Every string handed to PLplot goes through here, once: bounded (kFigureTextMax) and with
+// PLplot's text escape character '#' doubled, so that a name like "K#1" is drawn as typed
+// instead of being read as a font or super/subscript command.
+std::string plot_text(std::string_view text) {
+  const std::string clean = printable_cut(text, kFigureTextMax);
+  std::string out;
+  out.reserve(clean.size());
+  for (char c : clean) {
+    if (c == '#') out += '#';
+    out += c;
+  }
+  return out;
+}
+
+// A unit as a figure shows it; unlike a name, an empty unit stays empty (no "(unnamed)").
+std::string figure_unit(std::string_view unit) {
+  return unit.empty() ? std::string() : figure_name(unit);
+}
+
+// PLplot calls exit() on a fatal error (after its own message on stderr). Exit status 3, the
+// documented "internal error", instead of PLplot's 1, which `synthesize` uses for "no design
+// meets the specs"; the temporary output folder is removed by the atexit cleanup of
+// write_design_outputs.
+int on_plplot_exit(PLCHAR_VECTOR) { return 3; }
+
 PLINT sample_colour(std::size_t j) { return static_cast<PLINT>(2 + j % (kNumColours - 2)); }
 const char* sample_marker(std::size_t j) { return kMarkers[j % std::size(kMarkers)]; }
 
@@ -59,6 +144,7 @@ class Figure {
   Figure(const std::string& path, int width, int height, int nx_sub, int ny_sub) {
     g_plplot_errors.clear();
     plsabort(on_plplot_abort);
+    plsexit(on_plplot_exit);
     plsdev("svg");
     plsfnam(path.c_str());
     plspage(90.0, 90.0, width, height, 0, 0);
@@ -77,6 +163,7 @@ class Figure {
     open_ = false;
     plend1();
     plsabort(nullptr);
+    plsexit(nullptr);
   }
 
   void finish(const std::string& what) {
@@ -93,8 +180,10 @@ void draw_legend(const std::vector<std::string>& labels, const std::vector<PLINT
                  const std::vector<PLINT>& opts, const std::vector<PLFLT>& widths,
                  const std::vector<PLINT>& styles, const std::vector<const char*>& symbols) {
   const auto n = static_cast<PLINT>(labels.size());
+  std::vector<std::string> shown;
+  for (const auto& l : labels) shown.push_back(plot_text(figure_name(l)));
   std::vector<const char*> text;
-  for (const auto& l : labels) text.push_back(l.c_str());
+  for (const auto& l : shown) text.push_back(l.c_str());
   const std::vector<PLFLT> symbol_scales(labels.size(), 1.0);
   const std::vector<PLINT> symbol_numbers(labels.size(), 1);
   const std::vector<PLINT> zeros(labels.size(), 0);
@@ -176,8 +265,8 @@ std::string step_figure(const SpecFile& spec, const DesignResult& result,
       lo = std::min(lo, v.minCoeff());
       hi = std::max(hi, v.maxCoeff());
     }
-    const std::string& out_name = m.output_names[i];
-    const std::string unit = channel_unit(spec.plant, out_name);
+    const std::string out_name = figure_name(m.output_names[i]);
+    const std::string unit = figure_unit(channel_unit(spec.plant, m.output_names[i]));
     const auto [y_factor, y_unit] = axis_scale(std::max(std::abs(lo), std::abs(hi)), unit);
     if (!(hi > lo)) {
       lo -= 1.0 / y_factor;
@@ -191,11 +280,13 @@ std::string step_figure(const SpecFile& spec, const DesignResult& result,
     pllsty(1);
     plwind(0.0, t_max * t_factor, (lo - margin) * y_factor, (hi + margin) * y_factor);
     plbox("bcnstg", 0.0, 0, "bcnstvg", 0.0, 0);
-    const std::string in_name = m.input_names[paired ? i : 0];
-    const std::string in_unit = channel_unit(spec.plant, in_name);
-    pllab(fmt::format("t ({})", t_unit).c_str(), fmt::format("{} ({})", out_name, y_unit).c_str(),
-          fmt::format("{}: {} for a unit step on {}{}", m.name, out_name, in_name,
-                      in_unit.empty() ? "" : " (1 " + in_unit + ")")
+    const std::string& raw_in = m.input_names[paired ? i : 0];
+    const std::string in_name = figure_name(raw_in);
+    const std::string in_unit = figure_unit(channel_unit(spec.plant, raw_in));
+    pllab(plot_text(fmt::format("t ({})", t_unit)).c_str(),
+          plot_text(fmt::format("{} ({})", out_name, y_unit)).c_str(),
+          plot_text(fmt::format("{}: {} for a unit step on {}{}", figure_name(m.name), out_name,
+                                in_name, in_unit.empty() ? "" : " (1 " + in_unit + ")"))
               .c_str());
     std::vector<PLFLT> tx(static_cast<std::size_t>(t.size())), yy(tx.size());
     for (Eigen::Index s = 0; s < t.size(); ++s) tx[static_cast<std::size_t>(s)] = t(s) * t_factor;
@@ -286,7 +377,7 @@ std::string spec_value_figure(const SpecFile& spec, const DesignResult& result,
         "Spec values normalized by their thresholds (<= 1 meets the spec)");
   for (std::size_t k = 0; k < n_specs; ++k) {
     const double pos = (static_cast<double>(k + 1) - x0) / (x1 - x0);
-    plmtex("b", 1.5, pos, 0.5, spec.specs[k].name.c_str());
+    plmtex("b", 1.5, pos, 0.5, plot_text(figure_name(spec.specs[k].name)).c_str());
     plmtex("b", 2.8, pos, 0.5, to_string(spec.specs[k].measure));
   }
   // The threshold line, value / max = 1.
@@ -328,6 +419,12 @@ std::string spec_value_figure(const SpecFile& spec, const DesignResult& result,
 }
 
 }  // namespace
+
+std::string figure_name(std::string_view name, std::size_t max_chars) {
+  std::string shown = printable_cut(name, max_chars);
+  if (shown.find_first_not_of(' ') == std::string::npos) return "(unnamed)";
+  return shown;
+}
 
 Eigen::VectorXd step_time_grid(const std::vector<const StateSpace*>& systems, int n) {
   if (n < 2)
@@ -450,7 +547,7 @@ void write_line_chart(const std::string& path, const std::vector<ChartPanel>& pa
     plbox("bcnstg", 0.0, 0, panel.log_y ? "bcnstvlg" : "bcnstvg", 0.0, 0);
     const std::string xl = xu.empty() ? panel.x_label : fmt::format("{} ({})", panel.x_label, xu);
     const std::string yl = yu.empty() ? panel.y_label : fmt::format("{} ({})", panel.y_label, yu);
-    pllab(xl.c_str(), yl.c_str(), panel.title.c_str());
+    pllab(plot_text(xl).c_str(), plot_text(yl).c_str(), plot_text(panel.title).c_str());
     std::vector<std::string> labels;
     std::vector<PLINT> colours, opts, styles;
     std::vector<PLFLT> widths;

@@ -3,7 +3,9 @@
 // show. Not part of the public API; reports/reports.h is.
 
 #include <Eigen/Core>
+#include <cstddef>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "plant_models/state_space.h"
@@ -11,6 +13,24 @@
 #include "synthesis/design.h"
 
 namespace ccs::reports_detail {
+
+/// Longest name (controller, spec, channel, unit) a figure shows, in characters (code points):
+/// PLplot's text code crashes on strings of about a thousand characters, and a legend or tick
+/// label longer than this is unreadable anyway. report.md and design.json keep the full names.
+inline constexpr std::size_t kFigureNameMax = 60;
+/// Longest composed text (title, axis label) a figure shows, in characters; it holds a few
+/// names of at most kFigureNameMax each.
+inline constexpr std::size_t kFigureTextMax = 240;
+
+/// `name` as a figure shows it, for any bytes: well-formed UTF-8 is kept except control
+/// characters (tab, newline and other white-space controls become a space, the rest '?'),
+/// malformed or overlong sequences, surrogates and the noncharacters U+FFFE/U+FFFF, which SVG
+/// (XML 1.0) cannot hold (each bad byte becomes '?'); then cut to `max_chars` code points,
+/// ending in "..." when cut. A name that is empty or only spaces becomes "(unnamed)", so that a
+/// legend entry stays visible. PLplot's escape character '#' is not escaped here: every text
+/// is escaped once, where it is handed to PLplot.
+[[nodiscard]] std::string figure_name(std::string_view name,
+                                      std::size_t max_chars = kFigureNameMax);
 
 /// A uniform time grid t_0 = 0 ... t_{n-1} = t_end (s) for step responses of the stable systems
 /// given: t_end = 8 / (slowest decay rate), i.e. about eight time constants of the slowest

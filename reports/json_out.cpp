@@ -18,6 +18,13 @@ namespace {
 using json = nlohmann::ordered_json;
 using namespace reports_detail;
 
+// A scalar as JSON text. Strings that are not valid UTF-8 (a spec path from the command line
+// can hold any bytes; JSON cannot) get U+FFFD for each bad sequence instead of nlohmann's
+// exception, which would have turned a valid design into an "internal error".
+std::string scalar_text(const json& j) {
+  return j.dump(-1, ' ', false, json::error_handler_t::replace);
+}
+
 bool is_scalar(const json& j) { return !j.is_array() && !j.is_object(); }
 
 void write_value(const json& j, std::string& out, int indent) {
@@ -37,7 +44,7 @@ void write_value(const json& j, std::string& out, int indent) {
       for (auto it = j.begin(); it != j.end(); ++it) {
         if (!first) out += ",\n";
         first = false;
-        out += pad_in + json(it.key()).dump() + ": ";
+        out += pad_in + scalar_text(json(it.key())) + ": ";
         write_value(it.value(), out, indent + 1);
       }
       out += "\n" + pad + "}";
@@ -62,7 +69,7 @@ void write_value(const json& j, std::string& out, int indent) {
       return;
     }
     default:
-      out += j.dump();
+      out += scalar_text(j);
       return;  // strings (escaped), integers, booleans, null
   }
 }
@@ -315,7 +322,7 @@ json named_runs_json(const std::vector<NamedRun>& runs) {
 
 json verification_json(const VerificationReport& v) {
   json j = json::object();
-  j["status"] = to_string(v.status);
+  j["status"] = verification_status_name(v.status);
   j["passed"] = v.passed;
   j["message"] = v.message;
   j["warnings"] = names(v.warnings);

@@ -405,7 +405,7 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
     s += fmt::format("| {} |", cell(smp.name));
     for (std::size_t k = 0; k < spec.specs.size(); ++k) {
       if (!smp.usable)
-        s += " unstable |";
+        s += smp.loop.internally_stable ? " unusable |" : " unstable |";
       else
         s += fmt::format(" {} |",
                          spec_cell(k < smp.values.size() ? smp.values[k] : NAN, spec.specs[k].max,

@@ -99,7 +99,12 @@ std::string sha256_hex(std::string_view bytes) {
 std::vector<std::pair<double, double>> sorted_poles(const Eigen::VectorXcd& p) {
   std::vector<std::pair<double, double>> v;
   v.reserve(static_cast<std::size_t>(p.size()));
-  for (Eigen::Index i = 0; i < p.size(); ++i) v.emplace_back(p(i).real(), p(i).imag());
+  // An imaginary part below 1e-9 of the magnitude is the rounding of a real eigenvalue by the
+  // eigensolver (the rule of format_pole, plant_models/stability.h): shown as 0.
+  for (Eigen::Index i = 0; i < p.size(); ++i) {
+    const double im = std::abs(p(i).imag()) < 1e-9 * std::abs(p(i)) ? 0.0 : p(i).imag();
+    v.emplace_back(p(i).real(), im);
+  }
   std::sort(v.begin(), v.end());
   return v;
 }
@@ -110,6 +115,23 @@ std::string sign_convention(const GeneralizedPlant& p) {
     s += "; the error plant is eps_ddot = -u + d (Eq. 40), so K = [K_p K_d] with positive entries "
          "gives eps_ddot + K_d eps_dot + K_p eps = d (Eq. 42)";
   return s;
+}
+
+const char* verification_status_name(VerificationStatus s) {
+  switch (s) {
+    case VerificationStatus::kPassed:
+      return "passed";
+    case VerificationStatus::kFailedLimits:
+      return "failed_limits";
+    case VerificationStatus::kRefusedSingular:
+      return "refused_singular";
+    case VerificationStatus::kSimulationFailed:
+      return "simulation_failed";
+    case VerificationStatus::kNotSimulated:
+      return "not_simulated";
+  }
+  // Only an out-of-range value (memory corruption) gets here; say so instead of guessing.
+  return "invalid_status";
 }
 
 }  // namespace ccs::reports_detail

@@ -9,6 +9,7 @@
 #include "plant_models/generalized_plant.h"
 #include "specs/spec_file.h"
 #include "synthesis/design.h"
+#include "synthesis/verify.h"
 
 namespace ccs::reports_detail {
 
@@ -27,10 +28,17 @@ namespace ccs::reports_detail {
 /// SHA-256 of the bytes, as 64 lowercase hex digits (FIPS 180-4).
 [[nodiscard]] std::string sha256_hex(std::string_view bytes);
 
-/// Poles sorted by real part, then imaginary part (a stable order for the outputs).
+/// Poles as (re, im) sorted by real part, then imaginary part (a stable order for the outputs),
+/// with an imaginary part below 1e-9 |pole| (eigensolver rounding of a real pole) set to 0.
 [[nodiscard]] std::vector<std::pair<double, double>> sorted_poles(const Eigen::VectorXcd& p);
 
 /// The paper's sign convention sentence for this plant.
 [[nodiscard]] std::string sign_convention(const GeneralizedPlant& p);
+
+/// The name of a verification status as design.json and report.md print it ("passed",
+/// "failed_limits", "refused_singular", "simulation_failed", "not_simulated"). The reports own
+/// this switch, without a default, so that -Wswitch names any status added to synthesis/verify.h
+/// that the outputs would otherwise print as "?".
+[[nodiscard]] const char* verification_status_name(VerificationStatus s);
 
 }  // namespace ccs::reports_detail

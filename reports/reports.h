@@ -26,17 +26,36 @@ struct OutputOptions {
 
 struct WrittenOutputs {
   std::string directory;           // options.directory
-  std::vector<std::string> files;  // paths of the files written, in their final place
+  std::vector<std::string> files;  // paths of the outputs written, in their final place (the
+                                   // manifest ".ccsynth-outputs" is not listed)
 };
+
+/// @throws InputError if `directory` cannot be an output folder: it is empty, or it is the file
+/// system root (lexically, e.g. "/" or "/tmp/..", or after resolving symlinks). Nothing is
+/// touched. write_design_outputs() checks this first; a caller may check it before a long run.
+void check_output_directory(const std::string& directory);
 
 /// Writes design.json, report.md, gains.json, gains.h and (if options.figures) the SVG figures
 /// step_response.svg and spec_values.svg into options.directory, atomically: everything is
 /// first written (and fsync'ed) into a fresh temporary folder -- inside the output folder if
 /// it exists, else the sibling "<dir>.tmp-<pid>" -- then moved with rename(2): a new folder as
 /// a whole; into an existing folder file by file over the old versions (which are restored if
-/// a later rename fails). Files in the folder that this tool did not write are never touched.
-/// On any failure the temporary folder is removed and no half-written file is left.
-/// @throws InputError if the folder cannot be created or written (naming the path and errno).
+/// a later rename fails).
+/// The output set is replaced as one unit: the hidden manifest ".ccsynth-outputs" (one line
+/// "<sha256>  <name>" per output, the format of sha256sum) lists what the run wrote, and the
+/// next run into the folder removes, after its own files are in place, the files of the old
+/// manifest it does not write again, if they still hold what was written (so a run without K*
+/// leaves no gains.h of an earlier design beside its design.json). Files in the folder that
+/// this tool did not write, or that were changed since, are never touched. The replacement
+/// runs under an advisory lock (flock on ".ccsynth-lock" in the folder, removed again), so
+/// concurrent runs into one folder take turns.
+/// On any failure the temporary folder is removed and no half-written file is left; also on
+/// SIGINT, SIGTERM, SIGHUP, SIGQUIT and, as a best effort, crashes (SIGSEGV, SIGBUS, SIGFPE,
+/// SIGILL, SIGABRT) and exit(): handlers are installed for the call over signals at their
+/// default action only, remove the temporary folder and re-raise the signal with its default
+/// action (a signal during the final renames is raised once they are done).
+/// @throws InputError if the folder cannot be created or written (naming the path and errno),
+/// or check_output_directory() refuses it.
 /// @throws NumericalError if K* holds non-finite numbers or a figure cannot be drawn.
 [[nodiscard]] WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& result,
                                                   const OutputOptions& options,
@@ -68,6 +87,9 @@ struct WrittenOutputs {
 /// _NY, _NU, the sample time and the row-major arrays of K* (discrete Ad, Bd, Cd, Dd and the
 /// continuous A, B, C, D; the state arrays are omitted when K* is static, NX = 0), plus
 /// ccs_kstar_step(), one servo tick x[k+1] = Ad x[k] + Bd y[k], u[k] = Cd x[k] + Dd y[k].
+/// The header is printable ASCII: the design, channel and unit names and the spec path appear
+/// in its comments only, escaped so that no bytes of theirs can end a comment or form a
+/// trigraph or line splice (gains.json keeps them as they are).
 /// @throws InputError if the result holds no K*; NumericalError if K* has non-finite entries.
 [[nodiscard]] std::string gains_header(const SpecFile& spec, const DesignResult& result);
 

@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include "reports/figures.h"
+#include "reports/report_util.h"
 
 namespace ccs::reports_detail {
 
@@ -51,7 +52,8 @@ std::string verification_section(const SpecFile& spec, const VerificationReport&
                                  const std::vector<std::string>& figures) {
   const VerificationSpec& vs = *spec.verification;
   std::string s = "## Nonlinear verification\n\n";
-  s += fmt::format("**Result: {}.** {}\n\n", v.passed ? "passed" : to_string(v.status), v.message);
+  s += fmt::format("**Result: {}.** {}\n\n",
+                   v.passed ? "passed" : verification_status_name(v.status), v.message);
   if (v.status == VerificationStatus::kNotSimulated) return s;
   s += "K* runs in a sampled-data simulation of the full nonlinear 3-PPRS machine (kinematics, "
        "energy-equivalence dynamics, spindle gyroscopic forces), driven by the same control-law "

@@ -9,9 +9,11 @@
 namespace ccs::reports_detail {
 
 /// Called before each step of write_design_outputs: stage "write" (a file about to be written
-/// into the temporary folder; path = that file) or "rename" (a file or the whole folder about
-/// to be moved into place; path = the destination). A hook that throws simulates a failure
-/// there. Not thread-safe: set it in single-threaded tests only.
+/// into the temporary folder; path = that file), "lock" (the folder's lock about to be taken;
+/// path = the lock file), "rename" (a file or the whole folder about to be moved into place;
+/// path = the destination) or "remove" (a file of the earlier design about to be removed; path
+/// = that file). A hook that throws simulates a failure there. Not thread-safe: set it in
+/// single-threaded tests only.
 using WriteHook = std::function<void(std::string_view stage, const std::string& path)>;
 
 /// Installs `hook` (an empty function removes it).

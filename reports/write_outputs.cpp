@@ -2,16 +2,36 @@
 // place with rename(2), so a reader (or a crash) never sees a half-written file. Into an
 // existing folder each file replaces its old version; the old versions are kept (hard links,
 // else copies) until every rename has succeeded, so a failure half-way restores them.
+//
+// The output set is replaced as one unit: the manifest (kManifestName) lists, with their
+// SHA-256, the files the last run wrote; the next run removes those of them it does not write
+// again (and only if they still hold what the tool wrote), so a folder never mixes two designs.
+// The commit (reading the old manifest, the renames, the removals) runs under an advisory lock
+// (flock on kLockName in the folder), so two runs into the same folder cannot interleave.
+//
+// The temporary folder is removed on every exit path: by a destructor on exceptions, and by an
+// async-signal-safe handler (paths stored beforehand) on SIGINT, SIGTERM, SIGHUP, SIGQUIT and,
+// as a best effort, on crashes (SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT) and exit().
 
+#include <dirent.h>
 #include <errno.h>
 #include <fcntl.h>
 #include <fmt/format.h>
+#include <limits.h>
+#include <signal.h>
+#include <sys/file.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <atomic>
+#include <cstddef>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <mutex>
 #include <optional>
+#include <set>
 #include <system_error>
 
 #include "plant_models/errors.h"
@@ -38,6 +58,9 @@ namespace {
 namespace fs = std::filesystem;
 using namespace reports_detail;
 
+constexpr const char* kManifestName = ".ccsynth-outputs";
+constexpr const char* kLockName = ".ccsynth-lock";
+
 void call_hook(std::string_view stage, const fs::path& p) {
   if (hook_slot()) hook_slot()(stage, p.string());
 }
@@ -46,6 +69,214 @@ void call_hook(std::string_view stage, const fs::path& p) {
   throw InputError(
       fmt::format("output folder: cannot {} '{}': {}", what, p.string(), std::strerror(err)));
 }
+
+// ---- Cleanup on signals and exit() --------------------------------------------------------
+//
+// A signal handler may only make async-signal-safe calls and must not allocate, so everything
+// it needs is stored before it is needed, in fixed arrays: the temporary folder, the innermost
+// parent folder this run created with the number of created levels, and the lock file while it
+// is held. A path too long for the arrays is simply not cleaned on a signal (best effort).
+
+constexpr int kMaxTreeDepth = 4;  // the temporary folder, its ".old", and some slack
+constexpr int kAsyncSignals[] = {SIGINT, SIGTERM, SIGHUP, SIGQUIT};
+constexpr int kCrashSignals[] = {SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT};
+
+struct EmergencyState {
+  char tmp[PATH_MAX];
+  char parent[PATH_MAX];
+  char lock[PATH_MAX];
+  std::atomic<bool> tmp_set{false};
+  std::atomic<int> parent_levels{0};
+  std::atomic<bool> lock_set{false};
+  // While the renames into place run, a removal of the temporary folder would destroy the
+  // only copies of the old versions: an asynchronous signal is only recorded then and raised
+  // again once the commit is complete; a crash there skips the temporary folder.
+  std::atomic<bool> committing{false};
+  std::atomic<int> pending_signal{0};
+  std::atomic<bool> cleaned{false};
+};
+EmergencyState g_emergency;
+std::atomic<bool> g_emergency_in_use{false};  // one write at a time owns the handlers
+alignas(8) char g_dirent_buffer[kMaxTreeDepth + 1][4096];
+
+static_assert(std::atomic<bool>::is_always_lock_free && std::atomic<int>::is_always_lock_free,
+              "the signal handler needs lock-free atomics");
+
+bool store_path(char (&dst)[PATH_MAX], const std::string& s) {
+  if (s.size() >= PATH_MAX || s.find('\0') != std::string::npos) return false;
+  std::memcpy(dst, s.c_str(), s.size() + 1);
+  return true;
+}
+
+bool is_dot_entry(const char* name) {
+  return name[0] == '.' && (name[1] == '\0' || (name[1] == '.' && name[2] == '\0'));
+}
+
+// Removes `name` relative to `parent_fd` (a file, or a folder tree at most kMaxTreeDepth deep)
+// with async-signal-safe calls only: unlinkat, openat, getdents64, lseek, close. Best effort.
+void remove_tree_at(int parent_fd, const char* name, int depth) {
+  if (::unlinkat(parent_fd, name, 0) == 0 || (errno != EISDIR && errno != EPERM)) return;
+  if (depth >= kMaxTreeDepth) return;
+  const int fd = ::openat(parent_fd, name, O_RDONLY | O_DIRECTORY | O_NOFOLLOW | O_CLOEXEC);
+  if (fd < 0) return;
+  char* const buffer = g_dirent_buffer[depth];
+  // Entries removed while a directory is read can make the reading skip others: read it again
+  // from the start until it is empty (a few passes; a file that cannot be removed ends it).
+  for (int pass = 0; pass < 8; ++pass) {
+    bool saw_entry = false;
+    ::lseek(fd, 0, SEEK_SET);
+    for (;;) {
+      const ssize_t n = ::getdents64(fd, buffer, sizeof g_dirent_buffer[depth]);
+      if (n <= 0) break;
+      for (ssize_t off = 0; off < n;) {
+        unsigned short reclen = 0;
+        std::memcpy(&reclen, buffer + off + offsetof(struct dirent64, d_reclen), sizeof reclen);
+        const char* entry = buffer + off + offsetof(struct dirent64, d_name);
+        off += reclen;
+        if (reclen == 0) break;
+        if (is_dot_entry(entry)) continue;
+        saw_entry = true;
+        remove_tree_at(fd, entry, depth + 1);
+      }
+    }
+    if (!saw_entry) break;
+  }
+  ::close(fd);
+  ::unlinkat(parent_fd, name, AT_REMOVEDIR);
+}
+
+// The cleanup itself, for a signal handler or exit(): async-signal-safe, runs once.
+void emergency_cleanup(bool crashed) {
+  if (g_emergency.cleaned.exchange(true)) return;
+  const bool keep_tmp = crashed && g_emergency.committing.load();
+  if (g_emergency.tmp_set.load() && !keep_tmp) remove_tree_at(AT_FDCWD, g_emergency.tmp, 0);
+  // Created parents, innermost first; rmdir only removes them while they are empty.
+  for (int level = g_emergency.parent_levels.load(); level > 0; --level) {
+    if (::rmdir(g_emergency.parent) != 0) break;
+    char* slash = std::strrchr(g_emergency.parent, '/');
+    if (slash == nullptr || slash == g_emergency.parent) break;
+    *slash = '\0';
+  }
+  if (g_emergency.lock_set.load()) ::unlink(g_emergency.lock);
+}
+
+void on_signal(int sig) {
+  const int saved_errno = errno;
+  const bool crash =
+      std::find(std::begin(kCrashSignals), std::end(kCrashSignals), sig) != std::end(kCrashSignals);
+  if (!crash && g_emergency.committing.load()) {
+    g_emergency.pending_signal.store(sig);  // raised again when the commit is complete
+    errno = saved_errno;
+    return;
+  }
+  emergency_cleanup(crash);
+  // Die of the same signal, with its default action (core dump, exit status): the signal is
+  // blocked while this handler runs, so it is delivered as soon as the handler returns.
+  struct sigaction dfl {};
+  dfl.sa_handler = SIG_DFL;
+  ::sigemptyset(&dfl.sa_mask);
+  ::sigaction(sig, &dfl, nullptr);
+  ::raise(sig);
+  errno = saved_errno;
+}
+
+void on_exit_cleanup() {
+  if (g_emergency_in_use.load()) emergency_cleanup(false);
+}
+
+// Installs the handlers for the duration of one write, only over signals left at their default
+// action (an ignored SIGHUP under nohup stays ignored; a handler of the program stays its own),
+// and restores them afterwards. Registers the exit() cleanup once per process.
+class EmergencyCleanup {
+ public:
+  EmergencyCleanup() {
+    bool expected = false;
+    if (!g_emergency_in_use.compare_exchange_strong(expected, true)) return;  // best effort
+    active_ = true;
+    g_emergency.tmp_set = false;
+    g_emergency.parent_levels = 0;
+    g_emergency.lock_set = false;
+    g_emergency.committing = false;
+    g_emergency.pending_signal = 0;
+    g_emergency.cleaned = false;
+    static std::once_flag once;
+    std::call_once(once, [] { std::atexit(on_exit_cleanup); });
+    struct sigaction ours {};
+    ours.sa_handler = on_signal;
+    ::sigemptyset(&ours.sa_mask);
+    ours.sa_flags = SA_RESTART;  // an interrupted write or flock resumes after a deferred signal
+    std::size_t i = 0;
+    for (int sig : kAsyncSignals) install(ours, sig, i++);
+    for (int sig : kCrashSignals) install(ours, sig, i++);
+  }
+  EmergencyCleanup(const EmergencyCleanup&) = delete;
+  EmergencyCleanup& operator=(const EmergencyCleanup&) = delete;
+  ~EmergencyCleanup() {
+    if (!active_) return;
+    g_emergency.tmp_set = false;
+    g_emergency.parent_levels = 0;
+    g_emergency.lock_set = false;
+    for (std::size_t i = 0; i < kCount; ++i)
+      if (installed_[i]) ::sigaction(signal_[i], &old_[i], nullptr);
+    g_emergency_in_use = false;
+  }
+
+  void set_tmp(const fs::path& p) {
+    if (!active_) return;
+    g_emergency.tmp_set = false;
+    g_emergency.tmp_set = store_path(g_emergency.tmp, p.string());
+  }
+  void clear_tmp() {
+    if (active_) g_emergency.tmp_set = false;
+  }
+  void set_parents(const fs::path& innermost, int levels) {
+    if (!active_) return;
+    g_emergency.parent_levels = 0;
+    if (store_path(g_emergency.parent, innermost.string())) g_emergency.parent_levels = levels;
+  }
+  void clear_parents() {
+    if (active_) g_emergency.parent_levels = 0;
+  }
+  void set_lock(const fs::path& p) {
+    if (!active_) return;
+    g_emergency.lock_set = false;
+    g_emergency.lock_set = store_path(g_emergency.lock, p.string());
+  }
+  void clear_lock() {
+    if (active_) g_emergency.lock_set = false;
+  }
+  void begin_commit() {
+    if (active_) g_emergency.committing = true;
+  }
+  // Ends the commit; a signal that came during it is raised now (and ends the process, after
+  // the cleanup of what is left: the old versions and the lock).
+  void end_commit() {
+    if (!active_) return;
+    g_emergency.committing = false;
+    if (const int sig = g_emergency.pending_signal.exchange(0); sig != 0) on_signal(sig);
+  }
+
+ private:
+  static constexpr std::size_t kCount = std::size(kAsyncSignals) + std::size(kCrashSignals);
+  void install(const struct sigaction& ours, int sig, std::size_t i) {
+    signal_[i] = sig;
+    struct sigaction old {};
+    if (::sigaction(sig, &ours, &old) != 0) return;
+    const bool was_default = !(old.sa_flags & SA_SIGINFO) && old.sa_handler == SIG_DFL;
+    if (!was_default) {
+      ::sigaction(sig, &old, nullptr);
+      return;
+    }
+    old_[i] = old;
+    installed_[i] = true;
+  }
+  bool active_ = false;
+  int signal_[kCount] = {};
+  struct sigaction old_[kCount] = {};
+  bool installed_[kCount] = {};
+};
+
+// ---- Files ----------------------------------------------------------------------------------
 
 void fsync_path(const fs::path& p, bool directory) {
   const int fd = ::open(p.c_str(), (directory ? O_RDONLY | O_DIRECTORY : O_RDONLY) | O_CLOEXEC);
@@ -81,6 +312,37 @@ void write_new_file(const fs::path& p, const std::string& text) {
   if (::close(fd) != 0) fail("close", p, errno);
 }
 
+// The bytes of a regular file (not following a symlink), or nothing if it is not one, cannot be
+// read or is larger than `max_bytes`.
+std::optional<std::string> read_regular_file(const fs::path& p, std::size_t max_bytes) {
+  const int fd = ::open(p.c_str(), O_RDONLY | O_NOFOLLOW | O_CLOEXEC);
+  if (fd < 0) return std::nullopt;
+  struct stat st {};
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode) ||
+      static_cast<std::size_t>(st.st_size) > max_bytes) {
+    ::close(fd);
+    return std::nullopt;
+  }
+  std::string text;
+  char buf[65536];
+  for (;;) {
+    const ssize_t n = ::read(fd, buf, sizeof buf);
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) {
+      ::close(fd);
+      return std::nullopt;
+    }
+    if (n == 0) break;
+    text.append(buf, static_cast<std::size_t>(n));
+    if (text.size() > max_bytes) {
+      ::close(fd);
+      return std::nullopt;
+    }
+  }
+  ::close(fd);
+  return text;
+}
+
 // A fresh folder "<base><n>" (n = "", "-1", "-2", ...): mkdir fails on an existing name, so a
 // folder left by an earlier crashed run with the same pid is never reused.
 fs::path make_fresh_dir(const std::string& base) {
@@ -92,19 +354,141 @@ fs::path make_fresh_dir(const std::string& base) {
   fail("find a free name for the temporary folder", fs::path(base), EEXIST);
 }
 
-// Removes the temporary folder and the parent folders this call created, without throwing.
-struct Cleanup {
-  std::optional<fs::path> tmp;
-  std::vector<fs::path> created_parents;  // outermost first
-  bool armed = true;
-  ~Cleanup() {
-    if (!armed) return;
+// The temporary folder and the parent folders this call created: removed on every exit path
+// that is not a success (the destructor for exceptions, EmergencyCleanup for signals).
+class Scratch {
+ public:
+  Scratch() = default;
+  Scratch(const Scratch&) = delete;
+  Scratch& operator=(const Scratch&) = delete;
+  ~Scratch() {
     std::error_code ec;
-    if (tmp) fs::remove_all(*tmp, ec);
-    for (auto it = created_parents.rbegin(); it != created_parents.rend(); ++it)
-      fs::remove(*it, ec);  // empty only
+    if (tmp_) fs::remove_all(*tmp_, ec);
+    for (auto it = parents_.rbegin(); it != parents_.rend(); ++it) fs::remove(*it, ec);  // empty
   }
+  void set_tmp(const fs::path& p) {
+    tmp_ = p;
+    emergency_.set_tmp(p);
+  }
+  // The temporary folder became the output folder: nothing to remove any more.
+  void keep_all() {
+    emergency_.clear_tmp();
+    emergency_.clear_parents();
+    tmp_.reset();
+    parents_.clear();
+  }
+  void add_parent(const fs::path& p) {
+    parents_.push_back(p);
+    emergency_.set_parents(p, static_cast<int>(parents_.size()));
+  }
+  EmergencyCleanup& emergency() { return emergency_; }
+
+ private:
+  EmergencyCleanup emergency_;  // declared first: destroyed last, after the removal above
+  std::optional<fs::path> tmp_;
+  std::vector<fs::path> parents_;  // outermost first
 };
+
+// The advisory lock of one output folder: flock on kLockName inside it. Whoever holds the lock
+// removes the lock file before releasing it, and a waiter that then gets the lock on the
+// removed file sees that the path no longer names its file and tries again, so at most one run
+// holds the lock and no lock file is left behind.
+class FolderLock {
+ public:
+  FolderLock(const fs::path& folder, EmergencyCleanup& emergency)
+      : path_(folder / kLockName), emergency_(emergency) {
+    call_hook("lock", path_);
+    for (;;) {
+      fd_ = ::open(path_.c_str(), O_RDWR | O_CREAT | O_NOFOLLOW | O_CLOEXEC, 0666);
+      if (fd_ < 0) fail("create the lock file", path_, errno);
+      while (::flock(fd_, LOCK_EX) != 0) {
+        if (errno == EINTR) continue;
+        const int err = errno;
+        ::close(fd_);
+        fail("lock", path_, err);
+      }
+      struct stat held {
+      }, named{};
+      if (::fstat(fd_, &held) == 0 && ::stat(path_.c_str(), &named) == 0 &&
+          held.st_dev == named.st_dev && held.st_ino == named.st_ino)
+        break;
+      ::close(fd_);  // the previous holder removed it: lock the file that is there now
+    }
+    emergency_.set_lock(path_);
+  }
+  FolderLock(const FolderLock&) = delete;
+  FolderLock& operator=(const FolderLock&) = delete;
+  ~FolderLock() {
+    // Forget the path first: once unlinked, the name may be another run's lock file.
+    emergency_.clear_lock();
+    ::unlink(path_.c_str());
+    ::close(fd_);
+  }
+
+ private:
+  fs::path path_;
+  EmergencyCleanup& emergency_;
+  int fd_ = -1;
+};
+
+// ---- The manifest ---------------------------------------------------------------------------
+
+struct ManifestEntry {
+  std::string name;
+  std::string sha256;  // 64 lowercase hex digits
+};
+
+// A name the manifest may list: a plain visible file in the folder itself (never a path, never
+// a hidden file such as the manifest, the lock or a temporary folder).
+bool plain_output_name(std::string_view name) {
+  return !name.empty() && name.front() != '.' && name.find('/') == std::string_view::npos &&
+         name.find('\0') == std::string_view::npos;
+}
+
+// One line per file, "<sha256>  <name>" (the format of sha256sum, so that `sha256sum -c` checks
+// the folder).
+std::string manifest_text(const std::vector<ManifestEntry>& entries) {
+  std::string s;
+  for (const auto& e : entries) s += fmt::format("{}  {}\n", e.sha256, e.name);
+  return s;
+}
+
+// The manifest in `folder`, or none: a missing, unreadable or foreign file lists nothing, and a
+// line that is not "<64 hex>  <plain name>" is skipped, so that nothing is removed on its word.
+std::vector<ManifestEntry> read_manifest(const fs::path& folder) {
+  std::vector<ManifestEntry> out;
+  const auto text = read_regular_file(folder / kManifestName, std::size_t{1} << 20);
+  if (!text) return out;
+  std::size_t pos = 0;
+  while (pos < text->size()) {
+    std::size_t end = text->find('\n', pos);
+    if (end == std::string::npos) end = text->size();
+    const std::string_view line(text->data() + pos, end - pos);
+    pos = end + 1;
+    if (line.size() < 67 || line[64] != ' ' || line[65] != ' ') continue;
+    const std::string_view hash = line.substr(0, 64), name = line.substr(66);
+    if (!std::all_of(hash.begin(), hash.end(),
+                     [](char c) { return (c >= '0' && c <= '9') || (c >= 'a' && c <= 'f'); }))
+      continue;
+    if (plain_output_name(name)) out.push_back({std::string(name), std::string(hash)});
+  }
+  return out;
+}
+
+// Files of the old manifest that this run does not write and that still hold exactly what the
+// tool wrote (same SHA-256, a regular file): the ones to remove. A file changed since, or
+// replaced by a folder or a symlink, is the user's now and stays.
+std::vector<std::string> stale_outputs(const fs::path& folder, const std::set<std::string>& now) {
+  constexpr std::size_t kMaxOutputBytes = std::size_t{256} << 20;  // larger: not ours
+  std::vector<std::string> stale;
+  for (const ManifestEntry& e : read_manifest(folder)) {
+    if (now.count(e.name) != 0) continue;
+    if (std::find(stale.begin(), stale.end(), e.name) != stale.end()) continue;
+    const auto bytes = read_regular_file(folder / e.name, kMaxOutputBytes);
+    if (bytes && sha256_hex(*bytes) == e.sha256) stale.push_back(e.name);
+  }
+  return stale;
+}
 
 struct Entry {
   std::string name;
@@ -112,12 +496,102 @@ struct Entry {
   bool is_figure = false;
 };
 
+// Keeps the old version of `dst` as `keep` (a hard link, else a copy). False if there is none.
+bool keep_old_version(const fs::path& dst, const fs::path& keep) {
+  std::error_code ec;
+  const fs::file_status ds = fs::symlink_status(dst, ec);
+  if (!fs::exists(ds)) return false;
+  if (fs::is_directory(ds)) fail("replace a folder with the file", dst, EISDIR);
+  if (::link(dst.c_str(), keep.c_str()) != 0) {
+    fs::copy_file(dst, keep, fs::copy_options::copy_symlinks, ec);
+    if (ec) fail("keep the old version of", dst, ec.value());
+  }
+  return true;
+}
+
+// Moves the finished files of `tmp` into the existing folder `target`, under its lock: each over
+// its old version, then removes the old manifest's files this run does not write. If any step
+// fails, every file is put back as it was (old versions, removed files) and the error rethrown.
+void commit_into_existing(const fs::path& tmp, const fs::path& target,
+                          const std::vector<std::string>& names, Scratch& scratch) {
+  const FolderLock lock(target, scratch.emergency());
+  const std::set<std::string> now(names.begin(), names.end());
+  const std::vector<std::string> stale = stale_outputs(target, now);
+
+  // Every old version is kept until all renames and removals are done.
+  const fs::path backup = tmp / ".old";
+  if (::mkdir(backup.c_str(), 0777) != 0) fail("create", backup, errno);
+  std::vector<bool> had_old(names.size(), false);
+  for (std::size_t i = 0; i < names.size(); ++i)
+    had_old[i] = keep_old_version(target / names[i], backup / names[i]);
+  for (const std::string& name : stale) keep_old_version(target / name, backup / name);
+
+  scratch.emergency().begin_commit();
+  std::size_t moved = 0, removed = 0;
+  try {
+    for (; moved < names.size(); ++moved) {
+      const fs::path dst = target / names[moved];
+      call_hook("rename", dst);
+      if (::rename((tmp / names[moved]).c_str(), dst.c_str()) != 0) fail("replace", dst, errno);
+    }
+    for (; removed < stale.size(); ++removed) {
+      const fs::path dst = target / stale[removed];
+      call_hook("remove", dst);
+      if (::unlink(dst.c_str()) != 0 && errno != ENOENT)
+        fail("remove the earlier design's file", dst, errno);
+    }
+    fsync_path(target, true);
+  } catch (...) {
+    for (std::size_t i = removed; i-- > 0;)
+      ::rename((backup / stale[i]).c_str(), (target / stale[i]).c_str());
+    for (std::size_t i = moved; i-- > 0;) {
+      const fs::path dst = target / names[i];
+      if (had_old[i])
+        ::rename((backup / names[i]).c_str(), dst.c_str());
+      else
+        ::unlink(dst.c_str());
+    }
+    scratch.emergency().end_commit();
+    throw;
+  }
+  scratch.emergency().end_commit();
+}
+
+// The folder `target` as it is now: true if it is a folder (or a symlink to one), false if
+// nothing is there. @throws InputError for anything else.
+bool existing_folder(const fs::path& target) {
+  std::error_code ec;
+  const fs::file_status st = fs::symlink_status(target, ec);
+  if (ec && ec != std::errc::no_such_file_or_directory) fail("inspect", target, ec.value());
+  if (!fs::exists(st)) return false;
+  const bool dir =
+      fs::is_symlink(st) ? fs::is_directory(fs::status(target, ec)) : fs::is_directory(st);
+  if (!dir) fail("use as a folder (it is a file)", target, ENOTDIR);
+  return true;
+}
+
 }  // namespace
+
+void check_output_directory(const std::string& directory) {
+  if (directory.empty()) throw InputError("output folder: the path is empty");
+  std::error_code ec;
+  fs::path lexical = fs::absolute(fs::path(directory), ec);
+  if (ec) lexical = fs::path(directory);
+  lexical = lexical.lexically_normal();
+  const bool lexical_root = lexical.has_root_directory() && lexical == lexical.root_path();
+  const fs::path real = fs::canonical(fs::path(directory), ec);  // symlinks resolved, if it exists
+  const bool real_root = !ec && real == real.root_path();
+  if (lexical_root || real_root)
+    throw InputError(fmt::format(
+        "output folder '{}': refusing to write into the file system root; choose a folder "
+        "below it",
+        directory));
+}
 
 WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& result,
                                     const OutputOptions& options,
                                     const VerificationReport* verification) {
-  if (options.directory.empty()) throw InputError("output folder: the path is empty");
+  check_output_directory(options.directory);
   const fs::path dir = fs::path(options.directory).lexically_normal();
   const fs::path target = dir.has_filename() ? dir : dir.parent_path();  // "out/x/" -> "out/x"
 
@@ -129,38 +603,28 @@ WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& re
     entries.push_back({"gains.h", gains_header(spec, result)});
   }
 
-  std::error_code ec;
-  const fs::file_status st = fs::symlink_status(target, ec);
-  if (ec && ec != std::errc::no_such_file_or_directory) fail("inspect", target, ec.value());
-  bool existed = false;
-  if (fs::exists(st)) {
-    if (fs::is_symlink(st))
-      existed = fs::is_directory(fs::status(target, ec));
-    else
-      existed = fs::is_directory(st);
-    if (!existed) fail("use as a folder (it is a file)", target, ENOTDIR);
-  }
-
-  Cleanup cleanup;
+  const bool existed = existing_folder(target);
+  Scratch scratch;
   fs::path tmp;
   if (existed) {
     tmp = make_fresh_dir((target / fmt::format(".ccs-tmp-{}", ::getpid())).string());
-    cleanup.tmp = tmp;
+    scratch.set_tmp(tmp);
   } else {
     // Parents the tool creates (e.g. "out/" of the default "out/<design>") are removed again on
     // failure; an existing ancestor is never touched.
     const fs::path parent = target.has_parent_path() ? target.parent_path() : fs::path(".");
     std::vector<fs::path> missing;
+    std::error_code ec;
     for (fs::path p = parent; !p.empty() && !fs::exists(p, ec); p = p.parent_path()) {
       missing.insert(missing.begin(), p);
       if (p == p.parent_path()) break;
     }
     for (const fs::path& p : missing) {
       if (::mkdir(p.c_str(), 0777) != 0 && errno != EEXIST) fail("create", p, errno);
-      cleanup.created_parents.push_back(p);
+      scratch.add_parent(p);
     }
     tmp = make_fresh_dir(fmt::format("{}.tmp-{}", target.string(), ::getpid()));
-    cleanup.tmp = tmp;
+    scratch.set_tmp(tmp);
   }
 
   for (const Entry& e : entries) write_new_file(tmp / e.name, e.text);
@@ -180,59 +644,49 @@ WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& re
   entries.push_back(
       {"report.md", report_markdown(spec, result, options, figure_files, verification)});
   write_new_file(tmp / "report.md", entries.back().text);
+
+  // The manifest, written last and moved into place last: it names this run's files only.
+  std::vector<ManifestEntry> manifest;
+  for (const Entry& e : entries) {
+    if (!e.is_figure) {
+      manifest.push_back({e.name, sha256_hex(e.text)});
+      continue;
+    }
+    const auto bytes = read_regular_file(tmp / e.name, std::size_t{1} << 30);
+    if (!bytes) fail("read back the figure", tmp / e.name, EIO);
+    manifest.push_back({e.name, sha256_hex(*bytes)});
+  }
+  write_new_file(tmp / kManifestName, manifest_text(manifest));
   fsync_path(tmp, true);
 
   WrittenOutputs out;
   out.directory = options.directory;
-  for (const Entry& e : entries) out.files.push_back((target / e.name).string());
+  std::vector<std::string> names;
+  for (const Entry& e : entries) {
+    out.files.push_back((target / e.name).string());
+    names.push_back(e.name);
+  }
+  names.push_back(kManifestName);
 
   if (!existed) {
     call_hook("rename", target);
-    if (::rename(tmp.c_str(), target.c_str()) != 0)
-      fail("move the finished folder into place as", target, errno);
-    cleanup.tmp.reset();  // it is the output folder now
-    cleanup.armed = false;
-    const fs::path parent = target.has_parent_path() ? target.parent_path() : fs::path(".");
-    fsync_path(parent, true);
-    return out;
-  }
-
-  // Existing folder: keep every old version until all renames are done.
-  const fs::path backup = tmp / ".old";
-  if (::mkdir(backup.c_str(), 0777) != 0) fail("create", backup, errno);
-  std::vector<std::optional<fs::path>> old(entries.size());
-  for (std::size_t i = 0; i < entries.size(); ++i) {
-    const fs::path dst = target / entries[i].name;
-    const fs::file_status ds = fs::symlink_status(dst, ec);
-    if (!fs::exists(ds)) continue;
-    if (fs::is_directory(ds)) fail("replace a folder with the file", dst, EISDIR);
-    const fs::path keep = backup / entries[i].name;
-    if (::link(dst.c_str(), keep.c_str()) != 0) {
-      fs::copy_file(dst, keep, fs::copy_options::copy_symlinks, ec);
-      if (ec) fail("keep the old version of", dst, ec.value());
+    scratch.emergency().begin_commit();
+    if (::rename(tmp.c_str(), target.c_str()) == 0) {
+      scratch.keep_all();  // the temporary folder is the output folder now
+      scratch.emergency().end_commit();
+      const fs::path parent = target.has_parent_path() ? target.parent_path() : fs::path(".");
+      fsync_path(parent, true);
+      return out;
     }
-    old[i] = keep;
+    const int err = errno;
+    scratch.emergency().end_commit();
+    // Another run created the folder in the meantime: join it like any existing folder (from
+    // the sibling temporary folder, on the same file system), under its lock.
+    if ((err != EEXIST && err != ENOTEMPTY) || !existing_folder(target))
+      fail("move the finished folder into place as", target, err);
   }
-  std::size_t moved = 0;
-  try {
-    for (; moved < entries.size(); ++moved) {
-      const fs::path dst = target / entries[moved].name;
-      call_hook("rename", dst);
-      if (::rename((tmp / entries[moved].name).c_str(), dst.c_str()) != 0)
-        fail("replace", dst, errno);
-    }
-  } catch (...) {
-    for (std::size_t i = moved; i-- > 0;) {
-      const fs::path dst = target / entries[i].name;
-      if (old[i])
-        ::rename(old[i]->c_str(), dst.c_str());
-      else
-        ::unlink(dst.c_str());
-    }
-    throw;
-  }
-  fsync_path(target, true);
-  return out;  // the Cleanup removes the temporary folder and the old versions
+  commit_into_existing(tmp, target, names, scratch);
+  return out;  // the Scratch removes the temporary folder and the old versions
 }
 
 }  // namespace ccs

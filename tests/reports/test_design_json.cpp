@@ -200,3 +200,41 @@ TEST_CASE("sha256_hex matches the FIPS 180-4 test vectors") {
   CHECK(sha256_hex(std::string(1000000, 'a')) ==
         "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0");
 }
+
+TEST_CASE("design.json names every verification status, also a verification that did not run") {
+  // A design without K* is not simulated: its status must be named, not printed as "?".
+  VerificationReport v;
+  v.status = VerificationStatus::kNotSimulated;
+  v.message = "not simulated: the design has no combined controller K*";
+  const json j = json::parse(design_json(spec_of("unstable"), result_of("unstable"), "test", &v));
+  CHECK(j["verification"]["status"] == "not_simulated");
+  CHECK_FALSE(j["verification"].contains("max_contour_error_true"));
+  for (const VerificationStatus s :
+       {VerificationStatus::kPassed, VerificationStatus::kFailedLimits,
+        VerificationStatus::kRefusedSingular, VerificationStatus::kSimulationFailed,
+        VerificationStatus::kNotSimulated})
+    CHECK(std::string(reports_detail::verification_status_name(s)).find('?') == std::string::npos);
+}
+
+TEST_CASE("design.json of a spec path that is not UTF-8 is still written, with U+FFFD") {
+  // A path from the command line can hold any bytes; JSON text cannot.
+  SpecFile spec = spec_of("mix");
+  spec.path = "dir\xff\xfe/mix.toml";
+  std::string text;
+  REQUIRE_NOTHROW(text = design_json(spec, result_of("mix"), "test"));
+  const json j = json::parse(text);
+  CHECK(j["spec_file"] == "dir\xef\xbf\xbd\xef\xbf\xbd/mix.toml");
+}
+
+TEST_CASE("poles are written without the eigensolver's rounding noise in the imaginary part") {
+  using reports_detail::sorted_poles;
+  Eigen::VectorXcd p(4);
+  p << std::complex<double>(-187.938, -1.45506e-12), std::complex<double>(-1.0, 2.0),
+      std::complex<double>(-1.0, -2.0), std::complex<double>(-5e-10, 1414.21);
+  const auto v = sorted_poles(p);
+  REQUIRE(v.size() == 4);
+  CHECK(v[0] == std::pair<double, double>(-187.938, 0.0));  // noise dropped
+  CHECK(v[1] == std::pair<double, double>(-1.0, -2.0));     // a real pair kept
+  CHECK(v[2] == std::pair<double, double>(-1.0, 2.0));
+  CHECK(v[3] == std::pair<double, double>(-5e-10, 1414.21));  // a marginal mode kept exactly
+}

@@ -1,3 +1,6 @@
+#include <fmt/format.h>
+
+#include <algorithm>
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <cstdlib>
@@ -8,6 +11,8 @@
 
 #include "plant_models/errors.h"
 #include "reports/figures.h"
+#include "specs/spec_file.h"
+#include "synthesis/design.h"
 
 namespace reports_test {
 const ccs::SpecFile& spec_of(const std::string& which);
@@ -136,5 +141,86 @@ TEST_CASE("a line chart is written as SVG with its series labels, and an empty p
   empty.series = {Series{"none", {}, {}, false}};
   empty.hlines.clear();
   CHECK_THROWS_AS(write_line_chart((dir / "empty.svg").string(), {empty}), InputError);
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("figure_name bounds a name and keeps only what an SVG text can hold") {
+  CHECK(figure_name("K1") == "K1");
+  CHECK(figure_name(std::string(60, 'a')) == std::string(60, 'a'));
+  CHECK(figure_name(std::string(61, 'a')) == std::string(57, 'a') + "...");
+  CHECK(figure_name(std::string(100000, 'b')).size() == 60);
+  // Code points, not bytes: 70 x "ε" (2 bytes each) is cut after 57 of them, never inside one.
+  std::string eps;
+  for (int i = 0; i < 70; ++i) eps += "\xce\xb5";
+  CHECK(figure_name(eps) == eps.substr(0, 2 * 57) + "...");
+  CHECK(figure_name("a\tb\nc\rd") == "a b c d");
+  CHECK(figure_name(std::string("nul\0\x01\x7f", 6)) == "nul???");
+  CHECK(figure_name("bad \xff\xfe \xc0\xaf \xed\xa0\x80 end") == "bad ?? ?? ??? end");
+  CHECK(figure_name("\xe6\xbc\xa2\xe5\xad\x97 \xf0\x9f\x99\x82") ==
+        "\xe6\xbc\xa2\xe5\xad\x97 \xf0\x9f\x99\x82");  // CJK and an emoji are kept
+  CHECK(figure_name("\xef\xbf\xbe") == "?");  // U+FFFE: a code point, but not an XML character
+  CHECK(figure_name("") == "(unnamed)");
+  CHECK(figure_name(" \n\t ") == "(unnamed)");
+  CHECK(figure_name("K#1") == "K#1");  // PLplot's escape is doubled later, once
+}
+
+TEST_CASE(
+    "figures of names of any length and any bytes are drawn (PLplot crashed on ~1030 "
+    "characters), bounded and as typed") {
+  SpecFile spec = reports_test::spec_of("mix");
+  DesignResult r = reports_test::result_of("mix");
+  const std::string long_name = "L" + std::string(5000, 'x');
+  r.samples[0].name = long_name;
+  r.samples[1].name = std::string("K#1 \x01\n\xff", 8);
+  spec.specs[0].name = std::string(1100, 's');
+  spec.specs[1].name = "";
+  // A channel renamed in the plant and in the spec alike (the figure finds its unit by name).
+  spec.plant.z_names[static_cast<std::size_t>(spec.specs[0].outputs[0])] =
+      spec.specs[0].output_names[0] = std::string(2000, 'o');
+  spec.specs[0].input_names[0] = "in\x1b[31m";
+  const std::string dir = reports_test::make_temp_dir();
+  std::vector<std::string> files;
+  REQUIRE_NOTHROW(files = write_figures(spec, r, dir));
+  REQUIRE(files == std::vector<std::string>{"step_response.svg", "spec_values.svg"});
+  for (const auto& f : files) {
+    INFO(f);
+    const std::string raw = reports_test::read_file(dir + "/" + f);
+    CHECK(raw.find("</svg>") != std::string::npos);
+    // No control character is written, raw or as a character reference (invalid in XML 1.0).
+    CHECK(std::none_of(raw.begin(), raw.end(), [](char c) {
+      return static_cast<unsigned char>(c) < 0x20 && c != '\n' && c != '\t' && c != '\r';
+    }));
+    for (int c = 1; c < 0x20; ++c)
+      if (c != '\n' && c != '\t' && c != '\r')
+        CHECK(raw.find(fmt::format("&#x{:x};", c)) == std::string::npos);
+    const std::string svg = decode_entities(raw);
+    CHECK(svg.find("L" + std::string(56, 'x') + "...") != std::string::npos);
+    CHECK(svg.find(std::string(61, 'x')) == std::string::npos);
+    CHECK(svg.find("K#1") != std::string::npos);  // '#' drawn as typed, not a PLplot escape
+  }
+  const std::string spec_svg = decode_entities(reports_test::read_file(dir + "/spec_values.svg"));
+  CHECK(spec_svg.find(std::string(57, 's') + "...") != std::string::npos);
+  CHECK(spec_svg.find("(unnamed)") != std::string::npos);
+  const std::string step_svg = decode_entities(reports_test::read_file(dir + "/step_response.svg"));
+  CHECK(step_svg.find(std::string(57, 'o') + "...") != std::string::npos);
+  if (!std::getenv("CCS_KEEP")) std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("line chart titles, axis labels and series labels are bounded too") {
+  const std::string dir = reports_test::make_temp_dir();
+  ChartPanel p;
+  p.title = std::string(3000, 't');
+  p.x_label = std::string(3000, 'x');
+  p.x_unit = "s";
+  p.y_label = "y\x02";
+  p.y_unit = std::string(2000, 'u');
+  p.series = {Series{std::string(4000, 'n'), {0.0, 1.0}, {1.0, 2.0}, false},
+              Series{"", {0.0, 1.0}, {2.0, 1.0}, true}};
+  REQUIRE_NOTHROW(write_line_chart(dir + "/c.svg", {p}));
+  const std::string svg = decode_entities(reports_test::read_file(dir + "/c.svg"));
+  CHECK(svg.find("</svg>") != std::string::npos);
+  CHECK(svg.find(std::string(57, 'n') + "...") != std::string::npos);
+  CHECK(svg.find(std::string(kFigureTextMax + 1, 't')) == std::string::npos);
+  CHECK(svg.find(std::string(kFigureTextMax - 3, 't')) != std::string::npos);
   std::filesystem::remove_all(dir);
 }

@@ -1,5 +1,6 @@
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <cstdlib>
@@ -101,9 +102,7 @@ int main(void) {
 // Compiles the header with the system C compiler in strict C99 and runs a program that uses
 // every symbol; checks the arrays (from the header text and from the program) and the servo
 // step against the discrete K* simulated here.
-void check_header_compiles_and_runs(const std::string& which) {
-  const SpecFile& spec = spec_of(which);
-  const DesignResult& r = result_of(which);
+void check_header_compiles_and_runs(const SpecFile& spec, const DesignResult& r) {
   const std::string h = gains_header(spec, r);
   const std::string dir = make_temp_dir();
   write_file(dir + "/gains.h", h);
@@ -115,6 +114,8 @@ void check_header_compiles_and_runs(const std::string& which) {
   INFO(read_file(dir + "/cc.log"));
   // Including it without using anything must not warn either (unused static arrays).
   CHECK(run(flags + " -o " + dir + "/unused " + dir + "/unused.c 2>> " + dir + "/cc.log") == 0);
+  CHECK(run("cc -std=c99 -Wall -Wextra -Werror -fsyntax-only -I" + dir + " " + dir +
+            "/unused.c 2>> " + dir + "/cc.log") == 0);
   REQUIRE(run(dir + "/prog > " + dir + "/out.txt") == 0);
 
   const StateSpace& Kc = r.combined.K_star;
@@ -182,12 +183,12 @@ void check_header_compiles_and_runs(const std::string& which) {
 TEST_CASE(
     "gains.h of a dynamic K* compiles as strict C99 and its numbers and servo step round-trip") {
   REQUIRE(result_of("mix").combined.K_star.n_states() > 0);
-  check_header_compiles_and_runs("mix");
+  check_header_compiles_and_runs(spec_of("mix"), result_of("mix"));
 }
 
 TEST_CASE("gains.h of a static K* (order 0) compiles without zero-size arrays") {
   REQUIRE(result_of("single").combined.is_static);
-  check_header_compiles_and_runs("single");
+  check_header_compiles_and_runs(spec_of("single"), result_of("single"));
 }
 
 TEST_CASE("gains.h states the units and the sign convention of the frenet_error plant") {
@@ -200,4 +201,51 @@ TEST_CASE("gains.h states the units and the sign convention of the frenet_error 
   CHECK(h.find("eps_dot_n (m/s)") != std::string::npos);
   CHECK(h.find("u_b (m/s^2)") != std::string::npos);
   CHECK(h.find("zero-order hold") != std::string::npos);
+}
+
+TEST_CASE(
+    "gains.h stays a valid C99 header whatever the names and the spec path hold, and is pure "
+    "ASCII") {
+  // Each of these broke out of (or warned inside) the header's comments: "*/" ends the comment,
+  // "/*" warns (-Wcomment), "?\?/" is a trigraph backslash, a backslash or "?\?/" before a line
+  // break splices the next line onto a "*" to form "*/".
+  const std::vector<std::string> hostile = {"a*/ int broken; /*",
+                                            "back\\slash\\",
+                                            "quote\"d",
+                                            "new\nline */ x",
+                                            "utf8 \xce\xb5_n",
+                                            "bad \xff\xfe bytes",
+                                            "tri?\?/\n/graph",
+                                            "*\\\n/",
+                                            "?\?=?\?(?\?)?\?'?\?<?\?>?\?!?\?-",
+                                            "/*/*/",
+                                            std::string("nul\0byte", 8),
+                                            "\x01\x1f\x7f controls"};
+  for (const char* which : {"mix", "single"}) {  // a dynamic and a static K*
+    INFO(which);
+    SpecFile spec = spec_of(which);
+    spec.design_name = hostile[0] + hostile[6];
+    spec.path = "/tmp/x*/" + hostile[3] + "/spec.toml?\?/";
+    // gains.h lists the y and u channels with their units (the z unit of the same name).
+    for (std::size_t i = 0; i < spec.plant.y_names.size(); ++i)
+      spec.plant.y_names[i] = hostile[i % hostile.size()];
+    for (std::size_t i = 0; i < spec.plant.u_names.size(); ++i)
+      spec.plant.u_names[i] = hostile[(i + 6) % hostile.size()];
+    spec.plant.z_names[0] = spec.plant.y_names[0];
+    spec.plant.z_units[0] = "m*/ /*?\?/";
+    const std::string h = gains_header(spec, result_of(which));
+    CHECK(std::all_of(h.begin(), h.end(), [](char c) {
+      return c == '\n' ||
+             (static_cast<unsigned char>(c) >= 0x20 && static_cast<unsigned char>(c) < 0x7f);
+    }));
+    // One comment closer per comment opener: none comes from the names.
+    std::size_t open = 0, close = 0;
+    for (std::size_t p = h.find("/*"); p != std::string::npos; p = h.find("/*", p + 1)) ++open;
+    for (std::size_t p = h.find("*/"); p != std::string::npos; p = h.find("*/", p + 1)) ++close;
+    CHECK(open == close);
+    CHECK(h.find("??") == std::string::npos);
+    CHECK(h.find("\\\n") == std::string::npos);  // no line ends in a backslash
+    CHECK(h.find("utf8 \\xce\\xb5_n") != std::string::npos);
+    check_header_compiles_and_runs(spec, result_of(which));
+  }
 }
