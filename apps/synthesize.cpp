@@ -14,6 +14,7 @@
 
 #include <cstdio>
 #include <exception>
+#include <filesystem>
 #include <string>
 
 #include "plant_models/errors.h"
@@ -34,6 +35,41 @@ constexpr int kExitMeets = 0;
 constexpr int kExitUnmet = 1;
 constexpr int kExitBadInput = 2;
 constexpr int kExitNumerical = 3;
+
+namespace fs = std::filesystem;
+
+// SPEC must be a file: a folder would otherwise be read as an empty spec and reported as a
+// missing [design] table, and a FIFO or device could block or never end. A path that does not
+// exist is left to the loader, which names it ("cannot open").
+void check_spec_path(const std::string& path) {
+  std::error_code ec;
+  const fs::file_status st = fs::status(path, ec);
+  if (ec || !fs::exists(st)) return;
+  if (fs::is_directory(st))
+    throw ccs::InputError(fmt::format("{}: is a directory, not a spec file", path));
+  if (!fs::is_regular_file(st))
+    throw ccs::InputError(fmt::format("{}: is not a regular file (a spec file is expected)", path));
+}
+
+// The output folder: -o, else [outputs].directory, else out/<design name>. Only the last comes
+// from a name rather than a path the user typed, so only it must stay a folder inside out/: a
+// name like ".." or "a/../.." would otherwise write (and replace an earlier design's files)
+// in the working directory or above it. The file system root is refused for every source.
+std::string output_directory(const ccs::SpecFile& spec, const std::string& out_dir) {
+  if (!out_dir.empty()) return out_dir;
+  if (!spec.output_directory.empty()) return spec.output_directory;
+  const std::string dir = "out/" + spec.design_name;
+  const fs::path normal = fs::path(dir).lexically_normal();  // "out/.." -> "."
+  const fs::path rel = normal.lexically_relative("out");
+  const bool inside =
+      !normal.is_absolute() && !rel.empty() && *rel.begin() != "." && *rel.begin() != "..";
+  if (!inside)
+    throw ccs::InputError(fmt::format(
+        "{}: the design name '{}' gives the output folder '{}', which resolves to '{}', not a "
+        "folder inside out/; rename the design or choose the folder with -o DIR",
+        spec.path, spec.design_name, dir, normal.string()));
+  return dir;
+}
 
 }  // namespace
 
@@ -72,10 +108,18 @@ int main(int argc, char** argv) {
     return 0;
   }
   try {
+    if (!spec_path.empty()) check_spec_path(spec_path);
     const ccs::SpecFile spec =
         spec_path.empty()
             ? ccs::parse_spec(kEmbeddedDefaultSpec, "examples/mmt_3pprs.toml (embedded)")
             : ccs::load_spec_file(spec_path);
+    // Checked before the design runs, so that a bad folder fails at once and writes nothing.
+    const std::string directory = output_directory(spec, out_dir);
+    ccs::check_output_directory(directory);
+    // Every error that depends only on the spec (LQR weights, ill-posed or non-finite loops, H2
+    // on a map with feedthrough, the verification budget) is found here, located, so that
+    // --check refuses what the design would refuse.
+    ccs::validate_design_inputs(spec);
     if (check_only) {
       if (!quiet) std::printf("%s: valid spec '%s'\n", spec.path.c_str(), spec.design_name.c_str());
       return 0;
@@ -95,9 +139,7 @@ int main(int argc, char** argv) {
       });
     }
     ccs::OutputOptions options;
-    options.directory = !out_dir.empty()                 ? out_dir
-                        : !spec.output_directory.empty() ? spec.output_directory
-                                                         : "out/" + spec.design_name;
+    options.directory = directory;
     options.figures = spec.figures;
     options.tool_version = CCS_VERSION;
     std::string cmd = "synthesize";

@@ -5,6 +5,8 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
+#include <algorithm>
+#include <filesystem>
 #include <fstream>
 #include <set>
 #include <sstream>
@@ -58,10 +60,20 @@ void parse_design(const toml::table& root, const Where& w, SpecFile& s) {
   const Where dw = w.child("design");
   toml_util::check_known_keys(*d, dw, {"name", "servo_rate_hz", "description"});
   s.design_name = toml_util::get_string(*d, "name", dw);
-  if (s.design_name.empty() || s.design_name.find_first_of("/\\") != std::string::npos)
+  // The name becomes the default output folder out/<name>: it must be one plain path component.
+  const std::string& nm = s.design_name;
+  const bool control = std::any_of(nm.begin(), nm.end(),
+                                   [](char ch) { return static_cast<unsigned char>(ch) < 0x20; });
+  if (nm.empty() || nm.size() > 128 || nm.find_first_of("/\\") != std::string::npos ||
+      nm[0] == '.' || control)
     toml_util::fail(d->get("name"), dw.child("name"),
-                    "must be a non-empty name without slashes (it names the output folder)");
+                    "must be a plain name of 1 to 128 characters without slashes, control "
+                    "characters or a leading '.' (it names the output folder out/<name>)");
   s.servo_rate_hz = toml_util::get_positive(*d, "servo_rate_hz", dw);
+  // The servo period 1/rate must be a normal, finite time; beyond these bounds it is a typo.
+  if (!(s.servo_rate_hz >= 1e-3 && s.servo_rate_hz <= 1e9))
+    toml_util::fail(d->get("servo_rate_hz"), dw.child("servo_rate_hz"),
+                    fmt::format("must be between 1e-3 Hz and 1e9 Hz, found {}", s.servo_rate_hz));
   s.description = toml_util::get_string_or(*d, "description", dw, "");
 }
 
@@ -437,6 +449,9 @@ SpecFile parse_spec(const std::string& text, const std::string& path) {
 }
 
 SpecFile load_spec_file(const std::string& path) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec))
+    throw InputError(fmt::format("{}: is a directory, not a spec file", path));
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(fmt::format("{}: cannot open the spec file", path));
   std::ostringstream ss;

@@ -198,9 +198,9 @@ StateSpace sample_controller(const SpecFile& spec, const GeneralizedPlant& P,
       try {
         sol = lqr(P.A, P.B_u, c.q, c.r);
       } catch (const InputError& e) {
-        throw InputError(fmt::format("{}: {}.lqr: {}", spec.path, c.key_path, e.what()));
+        throw InputError(fmt::format("{}: {}", spec.where(c.key_path + ".lqr"), e.what()));
       } catch (const NumericalError& e) {
-        throw NumericalError(fmt::format("{}: {}.lqr: {}", spec.path, c.key_path, e.what()));
+        throw NumericalError(fmt::format("{}: {}", spec.where(c.key_path + ".lqr"), e.what()));
       }
       if (care_residual) *care_residual = sol.relative_residual;
       const Eigen::MatrixXd K = -sol.K * Eigen::FullPivLU<Eigen::MatrixXd>(P.C_y).inverse();
@@ -230,9 +230,7 @@ namespace {
 void prune_negligible_weights(const LambdaProblem& lp, DesignResult& result) {
   // A weight of 1e-8 on a sample is LP rounding, not a design decision, but it makes K* carry
   // that sample's states (a static K* becomes a dynamic one whose near-cancelling modes cost
-  // certificate accuracy). Weights below kLambdaPrune are dropped, the LP re-solved without
-  // those samples, and the pruned answer kept if it is as good: feasible when the original
-  // was, and its worst normalized bound within kLambdaPrune of the original's.
+  // certificate accuracy). See kLambdaPrune (design.h).
   const Eigen::VectorXd& lam = result.lp.lambda;
   std::vector<std::string> pruned;
   LambdaProblem again = lp;
@@ -271,6 +269,7 @@ void prune_negligible_weights(const LambdaProblem& lp, DesignResult& result) {
 }  // namespace
 
 DesignResult run_design(const SpecFile& spec) {
+  validate_design_inputs(spec);
   const auto n_specs = spec.specs.size();
   const auto n_samples = spec.controllers.size();
   DesignResult result;

@@ -28,7 +28,7 @@ struct SampleResult {
   ControllerKind kind;
   StateSpace K;                // u = K y (static: n_x = 0, D = gain)
   ClosedLoop loop;             // H_j and its stability
-  bool usable = false;         // internally stable, so its specs are finite
+  bool usable = false;         // internally stable and every spec certified
   std::string message;         // why not usable
   double care_residual = 0.0;  // LQR samples: relative CARE residual
   std::vector<double> values;  // phi_k(H_j), certified upper bound, one per spec (inf: not
@@ -85,9 +85,12 @@ struct DesignResult {
 /// tolerance (lp/lambda_lp.h), so the bound and the exact verdict use one rule.
 inline constexpr double kSpecTolerance = 1e-9;
 
-/// Convex weights below this are LP rounding: they are pruned and the LP re-solved (kept only
-/// if the re-solved LP is as good; see run_design).
-inline constexpr double kLambdaPrune = 1e-6;
+/// Convex weights below this are negligible: a weight of 1e-5 moves no spec by more than 1e-5
+/// of a sample's value but makes K* carry that sample's states. They are pruned and the LP
+/// re-solved without those samples; the pruned answer is kept only if it is as good (feasible
+/// when the original was, worst normalized bound within kLambdaPrune of the original's), and
+/// K* is then checked exactly as always.
+inline constexpr double kLambdaPrune = 1e-4;
 
 /// Tolerance for the identity H(P, K*) = sum lambda_j H_j (relative H2 norm of the difference).
 inline constexpr double kCombinationTol = 1e-9;
@@ -149,6 +152,13 @@ struct SpecValue {
 /// Spectral radius of the same sampled loop.
 [[nodiscard]] double sampled_spectral_radius(const GeneralizedPlant& plant, const StateSpace& Kd,
                                              double T);
+
+/// Every check that depends on the spec alone, so that `synthesize --check` finds it: the
+/// sample controllers can be formed (LQR solvable), each closes a well-posed loop with finite
+/// matrices, no H2 spec sits on a map with a direct feedthrough for any sample, and the
+/// verification fits its size bounds. Messages are "file:line:col: key.path: ...".
+/// @throws InputError for any of these; NumericalError if a Riccati solver fails its check.
+void validate_design_inputs(const SpecFile& spec);
 
 /// Runs the whole pipeline. Legitimate outcomes (infeasible LP, unmet specs, unstable
 /// samples) are in the result; throws InputError / NumericalError otherwise.

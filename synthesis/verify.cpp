@@ -95,6 +95,8 @@ const char* to_string(VerificationStatus s) {
       return "refused_singular";
     case VerificationStatus::kSimulationFailed:
       return "simulation_failed";
+    case VerificationStatus::kNotSimulated:
+      return "not_simulated";
   }
   return "?";
 }
@@ -107,9 +109,27 @@ std::vector<std::pair<std::string, Matrix36d>> table_v_controllers() {
   };
 }
 
+void check_verification_budget(const SpecFile& spec) {
+  if (!spec.verification) return;
+  const VerificationSpec& v = *spec.verification;
+  const double duration = v.make_path().duration();
+  const double ticks = duration * spec.servo_rate_hz;
+  const double records = ticks / std::max(1, base_options(spec, v, duration).record_every);
+  // One tick costs ~1 us and one recorded sample ~300 bytes of traces; a run is repeated for the
+  // samples and the studies.
+  if (!(ticks <= kMaxVerificationTicks) || !(records <= kMaxVerificationRecords))
+    throw InputError(fmt::format(
+        "{}: the verification would simulate {:.3g} s at {:.6g} Hz = {:.3g} servo ticks "
+        "({:.3g} recorded samples); at most {:.0e} ticks and {:.0e} recorded samples per run "
+        "are allowed (shorten the path or lower the servo rate)",
+        spec.where("verification.duration_s"), duration, spec.servo_rate_hz, ticks, records,
+        kMaxVerificationTicks, kMaxVerificationRecords));
+}
+
 VerificationReport verify_design(const SpecFile& spec, const DesignResult& design,
                                  const std::function<void(double, const std::string&)>& progress) {
   if (!spec.verification) throw InputError("verify_design: the spec has no [verification] table");
+  check_verification_budget(spec);
   const VerificationSpec& v = *spec.verification;
   if (design.combined.lambda.size() == 0) {
     VerificationReport none;
@@ -292,7 +312,13 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
   rep.passed =
       std::all_of(rep.limits.begin(), rep.limits.end(), [](const LimitCheck& l) { return l.ok; });
   rep.status = rep.passed ? VerificationStatus::kPassed : VerificationStatus::kFailedLimits;
-  if (rep.passed) {
+  if (rep.passed && rep.limits.empty()) {
+    // An all-of over no limits proves nothing: say what was done, not "verified".
+    rep.message = fmt::format(
+        "K* simulated on the nonlinear machine, no limits set ([verification.limits] is empty): "
+        "max true contour error {:.3g} m, max lag {:.3g} m",
+        rep.kstar.max_contour_error_true, rep.kstar.max_lag_error);
+  } else if (rep.passed) {
     rep.message = fmt::format(
         "K* verified on the nonlinear machine: max true contour error {:.3g} m, max lag {:.3g} m",
         rep.kstar.max_contour_error_true, rep.kstar.max_lag_error);

@@ -63,6 +63,15 @@ struct VerificationReport {
   std::string study_disturbance;  // what drives the comparison studies
 };
 
+/// Largest simulated length of one verification run: servo ticks, and recorded trace samples
+/// (~300 bytes each).
+inline constexpr double kMaxVerificationTicks = 2e8;
+inline constexpr double kMaxVerificationRecords = 4e6;
+
+/// Throws InputError (located at [verification]) if the verification the spec describes
+/// would exceed those bounds; nothing when the spec has no [verification].
+void check_verification_budget(const SpecFile& spec);
+
 /// Runs the verification that `spec.verification` describes on `design` (its K*).
 /// `progress(fraction, what)` is called between runs (may be empty).
 /// Preconditions: spec.verification is set; design has a K*.

@@ -294,5 +294,156 @@ TEST_CASE(
   INFO(r.err);
   CHECK(r.code == 1);
   CHECK(fs::exists(d / "out" / "report.md"));
-  CHECK_THAT(slurp(d / "out" / "report.md"), Catch::Contains("No sample controller gives a usable closed loop"));
+  CHECK_THAT(slurp(d / "out" / "report.md"),
+             Catch::Contains("No sample controller gives a usable closed loop"));
+  const auto j = nlohmann::json::parse(slurp(d / "out" / "design.json"));
+  CHECK(j["verification"]["status"] == "not_simulated");  // was "?" (a switch missed the case)
+}
+
+// ---- Hard but legal inputs give a report; spec-only errors are found by --check, located ----
+
+namespace {
+
+// `base` with each (from, to) replaced once, written to DIR/spec.toml; returns its path.
+std::string write_spec(const fs::path& d, std::string text,
+                       const std::vector<std::pair<std::string, std::string>>& edits) {
+  for (const auto& [from, to] : edits) text = replace(text, from, to);
+  { std::ofstream(d / "spec.toml") << text; }
+  return (d / "spec.toml").string();
+}
+
+}  // namespace
+
+TEST_CASE(
+    "a lightly damped sample (lag K_d = 0.1) no longer aborts the design: the report is written") {
+  const fs::path d = scratch("light");
+  const std::string spec = write_spec(d, slurp(example("mmt_3pprs.toml")),
+                                      {{"[[2e6, 0, 0, 1e4, 0, 0],", "[[2e6, 0, 0, 0.1, 0, 0],"}});
+  const Run r = run(spec + " -o " + (d / "out").string() + " --no-verify --quiet", d);
+  INFO(r.err);
+  CHECK((r.code == 0 || r.code == 1));
+  const auto j = nlohmann::json::parse(slurp(d / "out" / "design.json"));
+  // K1's lag step peak is certified, not skipped: about 1/sqrt(1 - zeta^2) (1 + exp(-pi zeta)).
+  const auto& k1 = j["samples"][0];
+  CHECK(k1["name"] == "K1");
+  CHECK(k1["usable"].get<bool>());
+}
+
+TEST_CASE(
+    "a marginal sample (poles -5e-10 +- 1414i) is left out with its reason, and the run goes on") {
+  const fs::path d = scratch("marginal");
+  const std::string spec = write_spec(d, slurp(example("mmt_3pprs.toml")),
+                                      {{"[[2e6, 0, 0, 1e4, 0, 0],", "[[2e6, 0, 0, 1e-9, 0, 0],"}});
+  const Run r = run(spec + " -o " + (d / "out").string() + " --no-verify --quiet", d);
+  INFO(r.err);
+  CHECK((r.code == 0 || r.code == 1));
+  const std::string report = slurp(d / "out" / "report.md");
+  CHECK_THAT(report, Catch::Contains("K1: the closed loop is not internally stable: marginally "
+                                     "stable modes at s = -5e-10+1414.21j"));
+  const auto j = nlohmann::json::parse(slurp(d / "out" / "design.json"));
+  CHECK_FALSE(j["samples"][0]["usable"].get<bool>());
+  CHECK(j["samples"][1]["usable"].get<bool>());
+}
+
+TEST_CASE("thresholds of 1e12 and 1e-50 on the default spec solve the LP (exit 0 or 1, not 3)") {
+  for (const char* threshold : {"1e12", "1e-50", "1e8", "1e-12"}) {
+    INFO(threshold);
+    const fs::path d = scratch(std::string("threshold_") + threshold);
+    const std::string spec = write_spec(d, slurp(example("mmt_3pprs.toml")),
+                                        {{"max = 1e-7", std::string("max = ") + threshold}});
+    const Run r = run(spec + " -o " + (d / "out").string() + " --no-verify --quiet", d);
+    INFO(r.err);
+    CHECK((r.code == 0 || r.code == 1));
+    const auto j = nlohmann::json::parse(slurp(d / "out" / "design.json"));
+    CHECK(j["lp"].contains("status"));
+  }
+}
+
+TEST_CASE("--check finds what the design would refuse, located: an H2 spec on a feedthrough map") {
+  const fs::path d = scratch("check_h2_feedthrough");
+  const std::string spec =
+      write_spec(d, slurp(example("two_mass_servo.toml")),
+                 {{"D_zu = [[0], [1]]", "D_zu = [[0], [1]]\nD_zw = [[0], [1]]"},
+                  {"inputs = [\"f_load\"]\noutputs = [\"x_load\"]\nmax = 1e-2",
+                   "inputs = [\"f_load\"]\noutputs = [\"f_motor\"]\nmax = 1e-2"}});
+  for (const char* mode : {" --check", ""}) {
+    INFO(mode);
+    const Run r = run(spec + mode + " -o " + (d / "out").string(), d);
+    CHECK(r.code == 2);
+    CHECK_THAT(r.err, Catch::Contains(spec + ":") && Catch::Contains("specs[1].measure") &&
+                          Catch::Contains("direct feedthrough") && Catch::Contains("gentle"));
+    CHECK_FALSE(fs::exists(d / "out"));
+  }
+}
+
+TEST_CASE("an LQR sample on a plant it cannot stabilize is a located error under --check") {
+  const fs::path d = scratch("check_unstabilizable");
+  const std::string spec =
+      write_spec(d, slurp(example("two_mass_servo.toml")),
+                 {{"B_u = [[0], [0], [1], [0]]", "B_u = [[0], [0], [0], [0]]"}});
+  const Run r = run(spec + " --check", d);
+  CHECK(r.code == 2);
+  CHECK_THAT(r.err, Catch::Contains(spec + ":35:") && Catch::Contains("controllers[0].lqr") &&
+                        Catch::Contains("not stabilizable"));
+}
+
+TEST_CASE("bad design names, servo rates and a directory as SPEC are located errors (exit 2)") {
+  const std::string base = slurp(example("mmt_3pprs.toml"));
+  struct Case {
+    const char* what;
+    std::pair<std::string, std::string> edit;
+    const char* fragment;
+  };
+  const std::vector<Case> cases = {
+      {"servo rate 5e-324",
+       {"servo_rate_hz = 50000.0", "servo_rate_hz = 5e-324"},
+       ":29:17: design.servo_rate_hz: must be between"},
+      {"design name ..", {"name = \"mmt_3pprs\"", "name = \"..\""}, ":28:8: design.name"},
+      {"design name with a slash",
+       {"name = \"mmt_3pprs\"", "name = \"a/b\""},
+       ":28:8: design.name"},
+      {"duration 1e12 s", {"duration_s = 4.0", "duration_s = 1e12"}, "verification.duration_s"},
+  };
+  for (const auto& c : cases) {
+    INFO(c.what);
+    const fs::path d = scratch("located");
+    const std::string spec = write_spec(d, base, {c.edit});
+    for (const char* mode : {" --check", ""}) {
+      const Run r = run(spec + mode, d);  // without -o: out/<name> next to the working directory
+      CHECK(r.code == 2);
+      CHECK_THAT(r.err, Catch::Contains(spec) && Catch::Contains(c.fragment));
+    }
+  }
+  const fs::path d = scratch("directory_spec");
+  const Run r = run(d.string(), d);
+  CHECK(r.code == 2);
+  CHECK_THAT(r.err, Catch::Contains("is a directory, not a spec file"));
+}
+
+TEST_CASE("a negligible weight is pruned: the linearized example's K* is static") {
+  const fs::path d = scratch("pruned");
+  const Run r =
+      run(example("mmt_3pprs_linearized.toml") + " -o " + (d / "out").string() + " --quiet", d);
+  INFO(r.err);
+  REQUIRE(r.code == 0);
+  const auto j = nlohmann::json::parse(slurp(d / "out" / "design.json"));
+  CHECK(j["combined"]["controller"]["static"].get<bool>());
+  for (const auto& [name, l] : j["lp"]["lambda"].items()) {
+    INFO(name);
+    const double v = l.get<double>();
+    CHECK((v == 0.0 || v >= 1e-4));
+  }
+}
+
+TEST_CASE("a [verification] without limits says 'simulated, no limits set', not 'verified'") {
+  const fs::path d = scratch("no_limits");
+  std::string t = short_verification_spec();
+  const auto from = t.find("[verification.limits]"), to = t.find("[verification.studies]");
+  REQUIRE((from != std::string::npos && to != std::string::npos && from < to));
+  t.erase(from, to - from);
+  const std::string spec = write_spec(d, t, {});
+  const Run r = run(spec + " -o " + (d / "out").string(), d);
+  INFO(r.err);
+  CHECK_THAT(r.out, Catch::Contains("no limits set"));
+  CHECK_THAT(r.out, !Catch::Contains("K* verified"));
 }

@@ -234,7 +234,7 @@ TEST_CASE("wrong sizes are InputErrors with expected and found shapes", "[care][
                          ccs::InputError, Catch::Matchers::Contains("A must be square"));
 }
 
-TEST_CASE("indefinite cost weight [Q N; N^T R] is an InputError", "[care][errors]") {
+TEST_CASE("an indefinite cost weight (Q, N, R) is an InputError", "[care][errors]") {
   MatrixXd A(2, 2), B(2, 1);
   A << 0, 1, 0, 0;
   B << 0, 1;

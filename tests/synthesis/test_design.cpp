@@ -207,7 +207,7 @@ TEST_CASE("generic K* route (literal loop of Eq. 53) agrees with the structured 
 }
 
 TEST_CASE(
-    "pkm_linearized: an exact model reproduces the ideal plant; a heavier plant is reported "
+    "pkm_linearized: an exact model reproduces the ideal plant, and a heavier plant is reported "
     "against delta_D") {
   const std::string base = R"(
 [design]

@@ -1,0 +1,52 @@
+// The spec-only checks of validate_design_inputs (design.h): what `synthesize --check` can find
+// without running the design.
+#include <fmt/format.h>
+
+#include <Eigen/LU>
+
+#include "plant_models/errors.h"
+#include "synthesis/design.h"
+#include "synthesis/verify.h"
+
+namespace ccs {
+
+void validate_design_inputs(const SpecFile& spec) {
+  check_verification_budget(spec);
+  const GeneralizedPlant& P = spec.plant;
+  for (const ControllerSpec& c : spec.controllers) {
+    const StateSpace K = sample_controller(spec, P, c);
+    const Eigen::MatrixXd IminusDD = Eigen::MatrixXd::Identity(P.n_u(), P.n_u()) - K.D * P.D_yu;
+    if (!Eigen::FullPivLU<Eigen::MatrixXd>(IminusDD).isInvertible())
+      throw InputError(fmt::format(
+          "{}: the loop with this controller is ill-posed: I - D_K D_yu is singular (the "
+          "controller's feedthrough cancels the plant's)",
+          spec.where(c.key_path)));
+    ClosedLoop cl;
+    try {
+      cl = closed_loop(P, K);
+    } catch (const InputError& e) {
+      throw InputError(fmt::format("{}: {}", spec.where(c.key_path), e.what()));
+    } catch (const NumericalError& e) {
+      throw InputError(fmt::format("{}: {}", spec.where(c.key_path), e.what()));
+    }
+    const StateSpace& H = cl.H;
+    if (!H.A.allFinite() || !H.B.allFinite() || !H.C.allFinite() || !H.D.allFinite())
+      throw InputError(fmt::format(
+          "{}: the closed loop with this controller overflows (entries beyond 1e308): the plant "
+          "matrices or the gains are out of any physical scale",
+          spec.where(c.key_path)));
+    for (const MeasureSpec& m : spec.specs) {
+      if (m.measure != MeasureKind::kH2) continue;
+      const Eigen::MatrixXd D = select_channels(H, m.inputs, m.outputs).D;
+      if (D.size() > 0 && D.cwiseAbs().maxCoeff() != 0.0)
+        throw InputError(fmt::format(
+            "{}: an H2 spec needs a strictly proper map, but with sample '{}' the closed loop has "
+            "a direct feedthrough from its inputs to its outputs (max |D| = {:.3g}, from D_zw + "
+            "D_zu K D_yw): its H2 norm is infinite. Use hinf or peak_to_peak, or outputs without "
+            "feedthrough",
+            spec.where(m.key_path + ".measure"), c.name, D.cwiseAbs().maxCoeff()));
+    }
+  }
+}
+
+}  // namespace ccs
