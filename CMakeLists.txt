@@ -14,8 +14,26 @@ endif()
 
 option(CCS_BUILD_TESTS "Build the Catch2 test suite" ON)
 option(CCS_BUILD_BENCH "Build the Google Benchmark programs" ON)
+option(CCS_SANITIZE "Instrument everything with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(CCS_BUILD_FUZZERS "Build the libFuzzer targets in fuzz/ (needs clang)" OFF)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
+# Both set before any target exists, so that every library, test and app is instrumented (the
+# Fortran/LAPACK/SLICOT/Clp system libraries are not: their memory is invisible to ASan).
+if(CCS_SANITIZE)
+  # No recovery: a UBSan report fails the test instead of scrolling past in its log.
+  set(ccs_sanitize_flags -fsanitize=address,undefined -fno-omit-frame-pointer
+                         -fno-sanitize-recover=undefined)
+  add_compile_options(${ccs_sanitize_flags})
+  add_link_options(${ccs_sanitize_flags})
+endif()
+if(CCS_BUILD_FUZZERS)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "CCS_BUILD_FUZZERS needs clang (libFuzzer): configure with CXX=clang++")
+  endif()
+  # Coverage feedback from the code under test, not only from the fuzz target itself.
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(fmt REQUIRED)
@@ -51,4 +69,7 @@ endif()
 if(CCS_BUILD_BENCH)
   find_package(benchmark REQUIRED)
   add_subdirectory(bench)
+endif()
+if(CCS_BUILD_FUZZERS)
+  add_subdirectory(fuzz)
 endif()

@@ -10,6 +10,7 @@ packages=(
   libtomlplusplus-dev libcli11-dev nlohmann-json3-dev
   libplplot-dev
   catch2 libbenchmark-dev
+  clang libclang-rt-14-dev  # scripts/fuzz.sh: clang++ and its libFuzzer + sanitizer runtimes
 )
 if [ "$(id -u)" -ne 0 ]; then SUDO=sudo; else SUDO=; fi
 export DEBIAN_FRONTEND=noninteractive

@@ -31,6 +31,9 @@ foreach(folder plant_models lqr specs lp synthesis reports apps trajectories con
       # "no heap allocation per cycle" tests count global operator new calls
       target_sources(test_${folder} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/common/allocation_counter.cpp)
     endif()
-    catch_discover_tests(test_${folder} TEST_PREFIX "${folder}: ")
+    # `-w NoTests`: an entry whose name filter matches no TEST_CASE fails instead of passing
+    # having run nothing. CTest splits a discovered name at ';' (it is CMake's list separator)
+    # into entries that match nothing, so test names must not contain ';'.
+    catch_discover_tests(test_${folder} TEST_PREFIX "${folder}: " EXTRA_ARGS -w NoTests)
   endif()
 endforeach()

@@ -4,7 +4,8 @@
 
 namespace ccs_test {
 
-/// Number of global operator new calls (all forms) since the program started.
+/// Number of global operator new calls since the program started, every form counted once
+/// (plain, array, aligned; throwing and nothrow).
 [[nodiscard]] long allocation_count() noexcept;
 
 }  // namespace ccs_test

@@ -289,7 +289,7 @@ TEST_CASE("A spindle ramp drives the plant's gyroscopic torque with xi_dot(t)") 
   CHECK(r.max_contour_error_true <= 1e-9);  // compensated
 }
 
-TEST_CASE("A task-space disturbance moves the tool; its function form adds to the constant") {
+TEST_CASE("A task-space disturbance moves the tool and its function form adds to the constant") {
   const Machine m;
   SimulationOptions o = short_run(10000.0, 0.3);
   o.disturbance[2] = 1.0;  // 1 N along z

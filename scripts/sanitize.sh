@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# Builds the project and its test suite with AddressSanitizer + UndefinedBehaviorSanitizer
+# (CCS_SANITIZE=ON, the default compiler) in build-asan/ and runs every test there.
+# Extra arguments go to ctest, e.g. `bash scripts/sanitize.sh -R 'specs: '`.
+# The system Fortran/LAPACK/SLICOT/Clp libraries are not instrumented: ASan sees their heap
+# blocks but not their accesses.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/install-deps.sh
+# RelWithDebInfo: optimized as the shipped build (so the heavy tests stay affordable) but with
+# line numbers in the sanitizer stacks. The benchmarks are never run under a sanitizer.
+cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCCS_SANITIZE=ON \
+  -DCCS_BUILD_BENCH=OFF >/dev/null
+cmake --build build-asan -j "$(nproc)"
+# Leaks are errors; a UBSan report stops the test (and fails it) with its stack.
+export ASAN_OPTIONS="detect_leaks=1${ASAN_OPTIONS:+:$ASAN_OPTIONS}"
+export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1${UBSAN_OPTIONS:+:$UBSAN_OPTIONS}"
+ctest --test-dir build-asan --output-on-failure -j "$(nproc)" "$@"
