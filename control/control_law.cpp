@@ -180,7 +180,6 @@ ControlLaw::ControlLaw(const Machine& model, ControlLawConfig config, int nx, in
 void ControlLaw::reset() noexcept {
   xk_.setZero();
   xk_next_.setZero();
-  fallback_normal_ = Eigen::Vector3d::UnitZ();
   out_ = ControlOutput{};
 }
 
@@ -224,26 +223,29 @@ const ControlOutput& ControlLaw::update(const PathSample& ref, const Vector6d& x
     o.sigma_min = std::numeric_limits<double>::quiet_NaN();
   }
 
-  // Errors (Eq. 40) and the Frenet frame of the reference sample (Eqs. 28-29).
+  // Errors (Eq. 40) and the path frame of the reference sample (Eqs. 28-29, frenet.h).
   const Eigen::Vector3d p = x.head<3>();
   o.e = ref.p - p;
   o.e_dot = ref.v - xdot.head<3>();
   o.e_o = ref.euler - x.tail<3>();
   const Eigen::Vector3d e_o_dot = ref.euler_dot - xdot.tail<3>();
-  const FrenetFrame frame = frenet_frame(ref, fallback_normal_);
-  if (frame.status == FrenetStatus::regular || frame.status == FrenetStatus::straight) {
-    fallback_normal_ = frame.F.col(1);  // keeps a straight segment's frame continuous
-  }
+  const FrenetFrame frame = frenet_frame(ref);
   o.rho = frame.rho;
   o.frame_status = frame.status;
+  // One frame F' = F R_theta for eps, eps_dot and the output (see the header).
+  Eigen::Matrix3d R_theta = Eigen::Matrix3d::Identity();
   if (config_.estimate == ContourEstimate::circular) {
-    o.eps = circular_contour_error(ref, frame, p).eps;  // Eq. 36
+    const CircularContourError c = circular_contour_error(ref, frame, p);
+    o.eps = c.eps;  // Eq. 36: F'^T e
+    R_theta = c.R_theta;
   } else {
     o.eps.noalias() = frame.F.transpose() * o.e;
   }
-  o.eps_dot.noalias() = frame.F.transpose() * o.e_dot;  // Eq. 41
-  o.eps_dot.noalias() += frame.F_dot.transpose() * o.e;
-  o.contour_estimate = std::hypot(o.eps[1], o.eps[2]);  // Eq. 37
+  o.frame.noalias() = frame.F * R_theta;
+  Eigen::Vector3d eps_dot_F = frame.F.transpose() * o.e_dot;  // Eq. 41, in F
+  eps_dot_F.noalias() += frame.F_dot.transpose() * o.e;
+  o.eps_dot.noalias() = R_theta.transpose() * eps_dot_F;  // F'^T e_dot + F'_dot^T e
+  o.contour_estimate = std::hypot(o.eps[1], o.eps[2]);    // Eq. 37
   o.lag_estimate = std::abs(o.eps[0]);
 
   Vector6d y;
@@ -252,8 +254,9 @@ const ControlOutput& ControlLaw::update(const PathSample& ref, const Vector6d& x
   if (config_.mode == ControlMode::contour_lag) {
     o.v.noalias() = Dd_ * y;
     if (advance) o.v.noalias() += lin.Cd * xk_;
-    // Eq. 43 with the frame-rate terms: u_x,pos = F (v + 2 F_dot^T e_dot + F_ddot^T e).
-    Eigen::Vector3d w = o.v;
+    // Eq. 43 with the frame-rate terms: u_x,pos = F' (v + 2 F'_dot^T e_dot + F'_ddot^T e)
+    // = F (R_theta v + 2 F_dot^T e_dot + F_ddot^T e).
+    Eigen::Vector3d w = R_theta * o.v;
     w.noalias() += 2.0 * (frame.F_dot.transpose() * o.e_dot);
     w.noalias() += frame.F_ddot.transpose() * o.e;
     o.u_x.head<3>().noalias() = frame.F * w;

@@ -12,29 +12,43 @@
 // - Model: M x_ddot + h + g + tau_gyro = J^-T tau_qa + tau_ext (pkm_dynamics.h), J^-1 = dq_a/dx.
 //   The law computes the task force tau_x and the actuator forces tau_qa with J^-T tau_qa = tau_x,
 //   i.e. tau_qa = J^T tau_x: theta_i torques about z (N m), d_i vertical forces (N).
-// - Errors: e = x_ref - x (Eq. 40), world frame; F = [t n b] is the Frenet frame of the reference
-//   sample (trajectories/frenet.h); eps = [eps_t (lag), eps_n, eps_b (contour)].
+// - Errors: e = x_ref - x (Eq. 40), world frame; F = [t n b] is the path frame of the reference
+//   sample (trajectories/frenet.h: the Frenet frame on the hemisphere, circle and helix, the
+//   rotation-minimizing frame on the line and figure eight, smooth through inflections), a
+//   function of the sample only (no state); eps = [eps_t (lag), eps_n, eps_b (contour)] in the
+//   frame F' the law works in (below).
 // - Linear controller sign (plant_models/generalized_plant.h): v = K y with y = [eps; eps_dot],
 //   and the loop below realizes the frenet_error plant eps_ddot = -v + d, so positive K_p, K_d give
 //   eps_ddot + K_d eps_dot + K_p eps = d (Eq. 42).
 //
+// One frame throughout, as the paper does (Eqs. 36, 41 and 43 all use its rotated frame):
+//   F' = F R_theta, with R_theta the circular approximation's rotation (Eqs. 33-35, in the
+//   frame's coordinates, trajectories/contour_error.h) for ContourEstimate::circular, and
+//   R_theta = I (F' = F) for ContourEstimate::frame_projection. theta is held over the tick
+//   (R_theta_dot taken as 0), so F'_dot = F_dot R_theta and F'_ddot = F_ddot R_theta.
 // Derivation of the position correction (Eq. 43 with the frame-rate terms, signs checked):
-//   eps = F^T e,  eps_dot = F^T e_dot + F_dot^T e,                                   (Eq. 41)
-//   eps_ddot = F^T e_ddot + 2 F_dot^T e_dot + F_ddot^T e.
+//   eps = F'^T e = R_theta^T F^T e,                                                  (Eq. 36)
+//   eps_dot = F'^T e_dot + F'_dot^T e = R_theta^T (F^T e_dot + F_dot^T e),           (Eq. 41)
+//   eps_ddot = F'^T e_ddot + 2 F'_dot^T e_dot + F'_ddot^T e.
 //   Feedback linearization makes x_ddot = x_ddot_ref + u_x, so e_ddot = -u_x (Eq. 40) and
-//   eps_ddot = -F^T u_x + 2 F_dot^T e_dot + F_ddot^T e. Requiring eps_ddot = -v gives
-//   F^T u_x = v + 2 F_dot^T e_dot + F_ddot^T e, and since F is orthonormal ((F^T)^-1 = F):
-//     u_x,pos = F (v + 2 F_dot^T e_dot + F_ddot^T e).                                  (Eq. 43)
-//   With a disturbance acceleration a_d (x_ddot = x_ddot_ref + u_x + a_d) the Frenet error obeys
-//   eps_ddot = -v - F^T a_d exactly, i.e. d = -F^T a_d in the frenet_error plant.
+//   eps_ddot = -F'^T u_x + 2 F'_dot^T e_dot + F'_ddot^T e. Requiring eps_ddot = -v gives
+//   F'^T u_x = v + 2 F'_dot^T e_dot + F'_ddot^T e, and since F' is orthonormal:
+//     u_x,pos = F' (v + 2 F'_dot^T e_dot + F'_ddot^T e)
+//             = F (R_theta v + 2 F_dot^T e_dot + F_ddot^T e).                          (Eq. 43)
+//   The frame-rate terms do not depend on theta; only v is turned back by R_theta.
+//   With a disturbance acceleration a_d (x_ddot = x_ddot_ref + u_x + a_d) the error obeys
+//   eps_ddot = -v - F'^T a_d exactly (theta held), i.e. d = -F'^T a_d in the frenet_error plant.
 // What is approximated:
 //   1. The frame is the reference sample's (at x_ref(t)), not the closest point's: eps_n, eps_b
 //      are the contour error only to O(lag^2 / rho) (see trajectories/contour_error.h).
-//   2. With ContourEstimate::circular (the default, as in the paper), eps is the circular
-//      approximation F'^T e of Eq. 36 (F' = F R_theta, theta ~ lag / rho), not F^T e; the
-//      derivation above then holds to first order in theta: eps differs from F^T e by
-//      O(|e| lag / rho), and eps_dot is still F^T e_dot + F_dot^T e (Eq. 41, as in the paper).
-//      ContourEstimate::frame_projection uses eps = F^T e, for which Eqs. 41-43 are exact.
+//   2. ContourEstimate::circular (the default, as in the paper): theta (~ lag / rho) moves with
+//      the error, and holding it drops R_theta_dot^T F^T e from eps_dot (and its derivative from
+//      eps_ddot). theta_dot ~ e_dot_t / rho + lag rho_dot / rho^2, so that is second order in the
+//      error, O(|e| |e_dot| / rho + |e|^2 |rho_dot| / rho^2): eps_dot is the time derivative of
+//      eps to that order (tests/control: "eps_dot is the time derivative of eps"). Until issue
+//      12 eps was F'^T e but eps_dot, the frame-rate terms and the output mapping used F: eps_dot
+//      then differed from d(eps)/dt at first order, by about theta |e_dot|, and v acted along
+//      F instead of F'. ContourEstimate::frame_projection (theta = 0) makes Eqs. 41-43 exact.
 //   3. Feedback linearization uses the controller's model (M, h, g, tau_gyro of its own Machine)
 //      at the measured state and is held over the tick (zero-order hold): e_ddot = -u_x holds at
 //      the sampling instant; model mismatch, the change of M, h, x_ddot_ref within the tick
@@ -159,15 +173,19 @@ struct ControlOutput {
   Eigen::Vector3d e = Eigen::Vector3d::Zero();      ///< x_ref - x (position), m
   Eigen::Vector3d e_dot = Eigen::Vector3d::Zero();  ///< m/s
   Eigen::Vector3d e_o = Eigen::Vector3d::Zero();    ///< Euler-angle error, rad
-  /// Frenet-frame error [lag, contour n, contour b] (m, m/s): the controller's y. Computed in
-  /// axial mode as well (for comparison), with the configured estimate.
+  /// Error in the frame F' = F R_theta [lag, contour n', contour b'] (m, m/s): the controller's
+  /// y, eps = F'^T e and eps_dot = F'^T e_dot + F'_dot^T e (theta held). Computed in axial mode
+  /// as well (for comparison), with the configured estimate.
   Eigen::Vector3d eps = Eigen::Vector3d::Zero();
   Eigen::Vector3d eps_dot = Eigen::Vector3d::Zero();
   double contour_estimate = 0.0;  ///< Eq. 37: sqrt(eps_n^2 + eps_b^2), m
   double lag_estimate = 0.0;      ///< Eq. 37: |eps_t|, m
   double rho = 0.0;               ///< radius of curvature of the reference (Eq. 30), m
   FrenetStatus frame_status = FrenetStatus::regular;
-  Eigen::Vector3d v = Eigen::Vector3d::Zero();  ///< linear controller output (Frenet), m/s^2
+  /// F' = F R_theta, the frame eps, eps_dot and v are expressed in (F itself with
+  /// frame_projection); columns t', n', b'.
+  Eigen::Matrix3d frame = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d v = Eigen::Vector3d::Zero();  ///< linear controller output (along F'), m/s^2
   Vector6d u_x = Vector6d::Zero();              ///< task correction acceleration (m/s^2, rad/s^2)
   Vector6d x_ddot_cmd = Vector6d::Zero();       ///< x_ddot_ref + u_x
   Vector6d tau_x = Vector6d::Zero();            ///< Eq. 39 task force (N) / torque (N m)
@@ -192,7 +210,8 @@ class ControlLaw {
              const double* Ad, const double* Bd, const double* Cd, const double* Dd,
              double sample_time);
 
-  /// Zeroes the linear controller's state and the Frenet fallback normal. Call before a run.
+  /// Zeroes the linear controller's state. Call before a run. (The frame has no state: it is a
+  /// function of the reference sample.)
   void reset() noexcept;
 
   /// One servo tick: reference sample `ref` at the current time (position derivatives up to
@@ -218,7 +237,6 @@ class ControlLaw {
   Eigen::VectorXd xk_;  // controller state
   Eigen::VectorXd xk_next_;
   PkmData data_;
-  Eigen::Vector3d fallback_normal_ = Eigen::Vector3d::UnitZ();
   ControlOutput out_;
 };
 

@@ -53,43 +53,57 @@ CircularContourError circular_contour_error(const PathSample& ref, const FrenetF
     r.status = CircularStatus::stopped;
     return r;
   }
-  const Eigen::Vector3d d = frame.F.transpose() * d_world;  // (d_t, d_n, d_b)
-  const double dt = d.x(), dn = d.y(), db = d.z();
-  double c = 1.0, s = 0.0;  // cos, sin of theta
-  if (frame.status == FrenetStatus::straight) {
-    // rho -> inf: the circle becomes the tangent line, theta -> 0, F' = F.
+  const Eigen::Vector3d d_frame = frame.F.transpose() * d_world;  // (d_t, d_n, d_b) in F
+  // Curvature in the frame's normal plane: F^T kappa = (~0, kappa_n, kappa_b).
+  const double k_n = frame.F.col(1).dot(frame.kappa), k_b = frame.F.col(2).dot(frame.kappa);
+  const double kappa = std::hypot(k_n, k_b);
+  if (!(kappa >= 1e-200)) {
+    // kappa -> 0: the circle becomes the tangent line, theta -> 0, F' = F.
     r.theta = 0.0;
     r.p_circ.setConstant(std::numeric_limits<double>::quiet_NaN());
-    r.eps_circle = Eigen::Vector3d(-dt, -dn, -db);
-    r.contour_circle = std::hypot(dn, db);
+    r.eps = -d_frame;
+    r.eps_circle = r.eps;
+    r.contour = r.contour_circle = std::hypot(d_frame.y(), d_frame.z());
+    r.lag = std::abs(d_frame.x());
+    r.F_rot = frame.F;
     r.status = CircularStatus::straight;
-  } else {
-    const double rho = frame.rho;
-    r.p_circ = ref.p + rho * frame.F.col(1);  // Eq. 31
-    // In-plane vector from proj(x_E) to p_circ in (t, n) coordinates: (-d_t, rho - d_n), i.e.
-    // the projection of v_XC (Eq. 32) on the t-n plane, of length d_in.
-    const double ct = -dt, cn = rho - dn;
-    const double d_in = std::hypot(ct, cn);
-    if (d_in > 0.0) {
-      r.theta = std::atan2(ct, cn);  // Eq. 33, signed
-      c = cn / d_in;
-      s = ct / d_in;
-      r.status = CircularStatus::ok;
-    } else {
-      r.theta = 0.0;
-      r.status = CircularStatus::on_axis;
-    }
-    // d_in - rho without cancellation: (d_in^2 - rho^2) / (d_in + rho).
-    const double in_plane = (dt * dt + dn * (dn - 2.0 * rho)) / (d_in + rho);
-    r.eps_circle = Eigen::Vector3d(rho * r.theta, in_plane, -db);
-    r.contour_circle = std::hypot(in_plane, db);
+    return r;
   }
-  // Eq. 34: R_theta = [[cos(-th), -sin(-th), 0], [sin(-th), cos(-th), 0], [0, 0, 1]].
+  // P: osculating coordinates -> frame coordinates (rotation about t by phi).
+  const double cp = k_n / kappa, sp = k_b / kappa;
+  Eigen::Matrix3d P;
+  P << 1.0, 0.0, 0.0, 0.0, cp, -sp, 0.0, sp, cp;
+  const double dt = d_frame.x();
+  const double dn = cp * d_frame.y() + sp * d_frame.z();   // towards the centre of curvature
+  const double db = -sp * d_frame.y() + cp * d_frame.z();  // along the osculating binormal
+  const double rho = 1.0 / kappa;
+  r.p_circ = ref.p + (rho * rho) * frame.kappa;  // Eq. 31: x_ref + rho k^
+  // In-plane vector from proj(x_E) to p_circ in osculating (t, k^) coordinates: (-d_t, rho -
+  // d_n), the projection of v_XC (Eq. 32) on the t-k^ plane, of length d_in; times kappa:
+  const double ct = -dt * kappa, cn = 1.0 - dn * kappa;
+  const double D = std::hypot(ct, cn);  // d_in kappa
+  double c = 1.0, sn = 0.0;             // cos, sin of theta
+  if (D > 0.0) {
+    r.theta = std::atan2(ct, cn);  // Eq. 33, signed: atan2(-d_t, rho - d_n)
+    c = cn / D;
+    sn = ct / D;
+    r.status = CircularStatus::ok;
+  } else {
+    r.theta = 0.0;
+    r.status = CircularStatus::on_axis;
+  }
+  // d_in - rho without cancellation: (d_in^2 - rho^2) / (d_in + rho).
+  const double in_plane = (kappa * (dt * dt + dn * dn) - 2.0 * dn) / (D + 1.0);
+  r.eps_circle = P * Eigen::Vector3d(r.theta / kappa, in_plane, -db);
+  r.contour_circle = std::hypot(in_plane, db);
+  // Eq. 34: R = [[cos(-th), -sin(-th), 0], [sin(-th), cos(-th), 0], [0, 0, 1]] in osculating
+  // coordinates; in the frame's: R_theta = P R P^T, F' = F R_theta (Eq. 35).
   Eigen::Matrix3d R;
-  R << c, s, 0.0, -s, c, 0.0, 0.0, 0.0, 1.0;
-  r.F_rot = frame.F * R;  // Eq. 35
-  // Eq. 36: eps = F'^T e = -R^T F^T d.
-  r.eps = Eigen::Vector3d(-(c * dt - s * dn), -(s * dt + c * dn), -db);
+  R << c, sn, 0.0, -sn, c, 0.0, 0.0, 0.0, 1.0;
+  r.R_theta = P * R * P.transpose();
+  r.F_rot = frame.F * r.R_theta;
+  // Eq. 36: eps = F'^T e = -P R^T (dt, dn, db).
+  r.eps = P * Eigen::Vector3d(-(c * dt - sn * dn), -(sn * dt + c * dn), -db);
   r.contour = std::hypot(r.eps.y(), r.eps.z());  // Eq. 37
   r.lag = std::abs(r.eps.x());
   return r;

@@ -6,15 +6,27 @@
 // Conventions, stated once:
 // - Tracking error e = x_ref - x_E (Eq. 40), m, world frame; x_E is the tool-tip position.
 // - Local coordinates of the tool tip: d = x_E - x_ref = -e, (d_t, d_n, d_b) = F^T d with the
-//   Frenet frame F = [t n b] of frenet.h (n towards the centre of curvature).
+//   path frame F = [t n b] of frenet.h. Below, "osculating coordinates" are those of the
+//   Frenet frame O = [t k^ t x k^], k^ = kappa / |kappa| (n towards the centre of curvature);
+//   the path frame's normal plane may be turned against it (O = F P, P a rotation about t by
+//   phi = atan2(kappa_b, kappa_n), F^T kappa = (0, kappa_n, kappa_b): phi = 0 for the Frenet
+//   frame, pi on the clockwise lobe of a figure eight). The osculating-circle construction is
+//   done in O and its results are expressed in F (eps = P eps_O), so they do not depend on how
+//   the frame's normal plane is oriented, and they are continuous as the curvature goes to 0.
 // - The circular approximation replaces the path near x_ref(t_o) by its osculating circle:
-//   radius rho (Eq. 30), centre p_circ = x_ref + rho n (Eq. 31), in the t-n plane through x_ref.
+//   radius rho (Eq. 30), centre p_circ = x_ref + rho k^ (Eq. 31), in the t-k^ plane through x_ref.
 //   theta_circ is the angle at p_circ from x_ref to the projection of x_E on that plane.
 //   Eq. 33 prints theta = acos(v_XC . n), which loses the sign and (through v_XC's b-component)
 //   mixes in the binormal offset. Here theta = atan2(-d_t, rho - d_n): the signed angle of the
 //   projection of v_XC on the t-n plane (which the paper assumes equal to v_XC), so that the
 //   rotated normal n' of Eqs. 34-35 is exactly aligned with that projection. theta < 0 when the
-//   tool is ahead of the reference (d_t > 0).
+//   tool is ahead of the reference (d_t > 0). (d_n, d_b here in osculating coordinates.)
+//   Computed as theta = atan2(-d_t kappa, 1 - d_n kappa) (the same angle, no rho): theta -> 0
+//   and F' -> F continuously as kappa -> 0, e.g. through an inflection. A curvature below
+//   1e-200 1/m counts as straight (the difference is below kappa |d|^2).
+// - Eq. 35 in the path frame: F' = F R_theta with R_theta = P R_34(theta) P^T (R_34 = Eq. 34):
+//   the rotation by theta about the osculating binormal, written in F's coordinates; for the
+//   Frenet frame (P = I) it is Eq. 34 literally.
 // - Eq. 36's eps = F'^T e is then, in closed form,
 //     eps_t = rho sin(theta),  eps_n = d_in - rho cos(theta),  eps_b = -d_b,
 //   d_in = |p_circ - proj(x_E)|. Its eps_n is not the signed distance to the circle
@@ -34,8 +46,8 @@
 namespace ccs {
 
 enum class CircularStatus {
-  ok,        ///< regular frame, theta defined
-  straight,  ///< frame.status == straight: the circle degenerates to the tangent line (theta = 0)
+  ok,        ///< curvature > 0, theta defined
+  straight,  ///< curvature 0 (< 1e-200 1/m): the circle is the tangent line (theta = 0, F' = F)
   on_axis,   ///< x_E projects onto p_circ: theta undefined, set to 0 (contour error ~ rho)
   stopped,   ///< frame.status == stopped: eps = e in world axes, nothing else defined
 };
@@ -43,28 +55,35 @@ enum class CircularStatus {
 
 /// Result of circular_contour_error(). Lengths in m, angles in rad.
 struct CircularContourError {
-  /// Eq. 36: eps = F'^T e = [eps_t (lag), eps_n (contour, in the osculating plane), eps_b
-  /// (contour, binormal)]. This is the quantity the Eq. 43 control law regulates.
+  /// Eq. 36: eps = F'^T e = [eps_t (lag), eps_n, eps_b (contour, along the path frame's n', b')].
+  /// For the Frenet frame eps_n is in the osculating plane and eps_b along the binormal. This
+  /// is the quantity the Eq. 43 control law regulates.
   Eigen::Vector3d eps = Eigen::Vector3d::Zero();
   double contour = 0.0;  ///< Eq. 37: sqrt(eps_n^2 + eps_b^2)
   double lag = 0.0;      ///< Eq. 37: |eps_t|
   double theta = 0.0;    ///< Eq. 33 (signed, see the header comment)
   double rho = 0.0;      ///< Eq. 30 (copied from the frame); +inf when straight
-  Eigen::Matrix3d F_rot = Eigen::Matrix3d::Identity();  ///< Eq. 35: F' = F R_theta (Eq. 34)
-  /// Eq. 31: p_circ = x_ref + rho n; NaN unless status == ok or on_axis.
+  Eigen::Matrix3d F_rot = Eigen::Matrix3d::Identity();  ///< Eq. 35: F' = F R_theta
+  /// Eq. 34 in the frame's coordinates (see the header comment): F_rot = F R_theta, eps =
+  /// R_theta^T F^T e. Identity when straight or stopped.
+  Eigen::Matrix3d R_theta = Eigen::Matrix3d::Identity();
+  /// Eq. 31: p_circ = x_ref + rho k^; NaN unless status == ok or on_axis.
   Eigen::Vector3d p_circ = Eigen::Vector3d::Zero();
   /// Exact error against the osculating circle (the line when straight), same signs as eps:
-  /// [rho theta (arc-length lag), d_in - rho (signed in-plane distance, > 0 outside), eps_b].
+  /// [rho theta (arc-length lag), then the in-plane distance d_in - rho (> 0 outside the
+  /// circle) along n' and the binormal offset along b', both in osculating coordinates and
+  /// turned into the frame's (n', b') by P].
   Eigen::Vector3d eps_circle = Eigen::Vector3d::Zero();
   /// Shortest distance from x_E to the osculating circle (to the tangent line when straight).
   double contour_circle = 0.0;
   CircularStatus status = CircularStatus::stopped;
 };
 
-/// Contour and lag error of tool tip x_E (m) against reference sample `ref` with its Frenet
-/// frame `frame` = frenet_frame(ref, ...) (Eqs. 30-37). Never throws, never allocates
-/// (~40 ns). Cancellation-free: d_in - rho is formed as (d_t^2 + d_n^2 - 2 rho d_n) /
-/// (d_in + rho), so errors of 1e-9 m on a 0.03 m path keep full relative precision.
+/// Contour and lag error of tool tip x_E (m) against reference sample `ref` with its path
+/// frame `frame` = frenet_frame(ref) (Eqs. 30-37; uses frame.F, frame.kappa, frame.rho).
+/// Never throws, never allocates (~60 ns). Cancellation-free: d_in - rho is formed as
+/// (kappa (d_t^2 + d_n^2) - 2 d_n) / (d_in kappa + 1), so errors of 1e-9 m on a 0.03 m path
+/// keep full relative precision.
 [[nodiscard]] CircularContourError circular_contour_error(const PathSample& ref,
                                                           const FrenetFrame& frame,
                                                           const Eigen::Vector3d& x_E) noexcept;

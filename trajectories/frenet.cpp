@@ -10,6 +10,8 @@ const char* to_string(FrenetStatus s) {
   switch (s) {
     case FrenetStatus::regular:
       return "regular";
+    case FrenetStatus::axis:
+      return "axis";
     case FrenetStatus::straight:
       return "straight";
     case FrenetStatus::stopped:
@@ -39,9 +41,33 @@ UnitDerivatives normalize_with_derivatives(const Eigen::Vector3d& w, const Eigen
   return d;
 }
 
+// The axis frame of g (see the header): b = normalized normal-plane part of g, n = b x t.
+void axis_frame(const UnitDerivatives& t, Eigen::Vector3d g, UnitDerivatives& n,
+                UnitDerivatives& b) noexcept {
+  const double g_norm = g.norm();
+  bool usable = std::isfinite(g_norm) && g_norm > 0.0;
+  if (usable) {
+    g /= g_norm;
+    usable = (g - g.dot(t.u) * t.u).norm() > 1e-6;
+  }
+  if (!usable) {
+    int k = 0;
+    t.u.cwiseAbs().minCoeff(&k);
+    g = Eigen::Vector3d::Unit(k);
+  }
+  const double gt = g.dot(t.u), gt1 = g.dot(t.u_dot), gt2 = g.dot(t.u_ddot);
+  const Eigen::Vector3d w = g - gt * t.u;
+  const Eigen::Vector3d w1 = -gt1 * t.u - gt * t.u_dot;
+  const Eigen::Vector3d w2 = -gt2 * t.u - 2.0 * gt1 * t.u_dot - gt * t.u_ddot;
+  b = normalize_with_derivatives(w, w1, w2);
+  n.u = b.u.cross(t.u);
+  n.u_dot = b.u_dot.cross(t.u) + b.u.cross(t.u_dot);
+  n.u_ddot = b.u_ddot.cross(t.u) + 2.0 * b.u_dot.cross(t.u_dot) + b.u.cross(t.u_ddot);
+}
+
 }  // namespace
 
-FrenetFrame frenet_frame(const PathSample& s, const Eigen::Vector3d& fallback_normal) noexcept {
+FrenetFrame frenet_frame(const PathSample& s) noexcept {
   FrenetFrame f;
   const double speed = s.v.norm();
   if (!(speed > 0.0) || !std::isfinite(speed)) return f;  // stopped
@@ -50,42 +76,22 @@ FrenetFrame frenet_frame(const PathSample& s, const Eigen::Vector3d& fallback_no
   const UnitDerivatives t = normalize_with_derivatives(s.v, s.a, s.j);
   const Eigen::Vector3d c = s.v.cross(s.a);
   const double c_norm = c.norm();
+  const double speed3 = speed * speed * speed;
   UnitDerivatives n, b;
-  if (c_norm > kFrenetStraightSine * speed * s.a.norm()) {
+  if (s.frame_rule == FrameRule::frenet && c_norm >= kFrenetMinCurvature * speed3) {
     // b = (v x a) / |v x a|; (v x a)' = v x j; (v x a)'' = a x j + v x snap.
     b = normalize_with_derivatives(c, s.v.cross(s.j), s.a.cross(s.j) + s.v.cross(s.snap));
     // Eq. 29 (corrected): n = b x t = (v x (a x v)) / (|v| |a x v|).
     n.u = b.u.cross(t.u);
     n.u_dot = b.u_dot.cross(t.u) + b.u.cross(t.u_dot);
     n.u_ddot = b.u_ddot.cross(t.u) + 2.0 * b.u_dot.cross(t.u_dot) + b.u.cross(t.u_ddot);
-    f.rho = speed * speed * speed / c_norm;  // Eq. 30
     f.status = FrenetStatus::regular;
   } else {
-    // Straight: n = projection of a constant reference direction g onto the normal plane,
-    // w = g - (g.t) t, w' = -(g.t') t - (g.t) t', w'' = -(g.t'') t - 2 (g.t') t' - (g.t) t''.
-    Eigen::Vector3d g = fallback_normal;
-    const double g_norm = g.norm();
-    bool usable = std::isfinite(g_norm) && g_norm > 0.0;
-    if (usable) {
-      g /= g_norm;
-      usable = (g - g.dot(t.u) * t.u).norm() > 1e-3;
-    }
-    if (!usable) {
-      int k = 0;
-      t.u.cwiseAbs().minCoeff(&k);
-      g = Eigen::Vector3d::Unit(k);
-    }
-    const double gt = g.dot(t.u), gt1 = g.dot(t.u_dot), gt2 = g.dot(t.u_ddot);
-    const Eigen::Vector3d w = g - gt * t.u;
-    const Eigen::Vector3d w1 = -gt1 * t.u - gt * t.u_dot;
-    const Eigen::Vector3d w2 = -gt2 * t.u - 2.0 * gt1 * t.u_dot - gt * t.u_ddot;
-    n = normalize_with_derivatives(w, w1, w2);
-    b.u = t.u.cross(n.u);
-    b.u_dot = t.u_dot.cross(n.u) + t.u.cross(n.u_dot);
-    b.u_ddot = t.u_ddot.cross(n.u) + 2.0 * t.u_dot.cross(n.u_dot) + t.u.cross(n.u_ddot);
-    f.rho = std::numeric_limits<double>::infinity();
-    f.status = FrenetStatus::straight;
+    axis_frame(t, s.frame_axis, n, b);
+    f.status = s.frame_rule == FrameRule::axis ? FrenetStatus::axis : FrenetStatus::straight;
   }
+  f.kappa = t.u_dot / speed;
+  f.rho = c_norm > 0.0 ? speed3 / c_norm : std::numeric_limits<double>::infinity();  // Eq. 30
   f.F << t.u, n.u, b.u;
   f.F_dot << t.u_dot, n.u_dot, b.u_dot;
   f.F_ddot << t.u_ddot, n.u_ddot, b.u_ddot;

@@ -69,6 +69,11 @@ Vector6d PathSample::pose_ddot() const {
 HemispherePath::HemispherePath(const HemispherePathParams& params) : params_(params) {
   constexpr std::string_view what = "hemisphere path";
   require_positive(what, "radius", params.radius, "m");
+  if (!(params.radius < 1.0 / kFrenetMinCurvature))
+    throw InputError(fmt::format(
+        "{}: radius must be < {} m, found {} m: the hemisphere uses the Frenet frame, which needs "
+        "a curvature >= {} 1/m (on a sphere it is >= 1 / radius)",
+        what, 1.0 / kFrenetMinCurvature, params.radius, kFrenetMinCurvature));
   require_finite(what, "centre", params.centre, "m");
   require_finite(what, "sigma_centre", params.sigma_centre, "rad");
   require_finite(what, "sigma_amplitude", params.sigma_amplitude, "rad");
@@ -169,6 +174,7 @@ PathSample HemispherePath::sample(double t) const noexcept {
   s.euler = Eigen::Vector3d(om, kPi / 2 - s0, q.gamma);  // Eq. 56: alpha, beta, gamma
   s.euler_dot = Eigen::Vector3d(Om, -s1, 0.0);
   s.euler_ddot = Eigen::Vector3d(0.0, -s2, 0.0);
+  s.frame_rule = FrameRule::frenet;  // curvature >= 1 / radius > kFrenetMinCurvature
   return s;
 }
 
@@ -184,8 +190,14 @@ LinePath::LinePath(const LinePathParams& params) : params_(params) {
   if (!(length > 0.0))
     throw InputError(fmt::format("{}: start and end must differ, both are ({}, {}, {}) m", what,
                                  params.start.x(), params.start.y(), params.start.z()));
-  velocity_ = params.speed * (params.end - params.start) / length;
+  const Eigen::Vector3d u = (params.end - params.start) / length;
+  velocity_ = params.speed * u;
   duration_ = length / params.speed;
+  // Constant frame: n = normal-plane part of +z (of +x within 0.1 rad of vertical), b = u x n.
+  const Eigen::Vector3d up =
+      std::abs(u.z()) < std::cos(0.1) ? Eigen::Vector3d::UnitZ() : Eigen::Vector3d::UnitX();
+  const Eigen::Vector3d n = (up - up.dot(u) * u).normalized();
+  frame_axis_ = u.cross(n).normalized();
 }
 
 PathSample LinePath::sample(double t) const noexcept {
@@ -194,6 +206,8 @@ PathSample LinePath::sample(double t) const noexcept {
   s.p = params_.start + t * velocity_;
   s.v = velocity_;
   s.euler = params_.euler;
+  s.frame_rule = FrameRule::axis;
+  s.frame_axis = frame_axis_;
   return s;
 }
 
@@ -219,6 +233,13 @@ HelixPath::HelixPath(const HelixPathParams& params, std::string_view what) : par
   e1_ = in_plane.normalized();
   e2_ = axis_.cross(e1_);
   const double h = params.pitch / (2.0 * kPi);
+  // The frame's binormal is the normal-plane part of the axis, of length radius / hypot(radius,
+  // h) = sine of the angle between tangent and axis.
+  if (!(params.radius >= 1e-5 * std::hypot(params.radius, h)))
+    throw InputError(fmt::format(
+        "{}: pitch {} m is too steep for radius {} m: the tangent comes within 1e-5 rad of the "
+        "axis (need |pitch| / 2 pi <= 1e5 radius; the path frame takes its binormal from the axis)",
+        what, params.pitch, params.radius));
   w_ = params.speed / std::hypot(params.radius, h);
   rise_rate_ = h * w_;
 }
@@ -238,6 +259,60 @@ PathSample HelixPath::sample(double t) const noexcept {
   s.j = (-r * w2 * w_) * tangential;
   s.snap = (r * w2 * w2) * radial;
   s.euler = params_.euler;
+  s.frame_rule = FrameRule::axis;  // = the Frenet frame of a circular helix
+  s.frame_axis = axis_;
+  return s;
+}
+
+// ---------------------------------------------------------------------------- figure eight
+
+FigureEightPath::FigureEightPath(const FigureEightPathParams& params) : params_(params) {
+  constexpr std::string_view what = "figure-eight path";
+  require_finite(what, "centre", params.centre, "m");
+  require_positive(what, "size", params.size, "m");
+  require_positive(what, "period", params.period, "s");
+  require_finite(what, "phase", params.phase, "rad");
+  require_positive(what, "duration", params.duration, "s");
+  require_finite(what, "euler", params.euler, "rad");
+  e3_ = unit_vector(what, "normal", params.normal);
+  const Eigen::Vector3d d = unit_vector(what, "major_direction", params.major_direction);
+  const Eigen::Vector3d in_plane = d - d.dot(e3_) * e3_;
+  if (!(in_plane.norm() > 1e-6))
+    throw InputError(fmt::format(
+        "{}: major_direction ({}, {}, {}) is parallel to the normal ({}, {}, {}); give a "
+        "direction in the plane of the figure eight",
+        what, params.major_direction.x(), params.major_direction.y(), params.major_direction.z(),
+        params.normal.x(), params.normal.y(), params.normal.z()));
+  e1_ = in_plane.normalized();
+  e2_ = e3_.cross(e1_);
+  w_ = 2.0 * kPi / params.period;
+}
+
+PathSample FigureEightPath::sample(double t) const noexcept {
+  // x = size sin th, y = (size / 2) sin 2 th; d^k/dt^k sin(m th) = (m w)^k sin(m th + k pi / 2).
+  const double th = params_.phase + w_ * t;
+  const double s1 = std::sin(th), c1 = std::cos(th);
+  const double s2 = 2.0 * s1 * c1, c2 = (c1 - s1) * (c1 + s1);
+  const double a = params_.size, w = w_;
+  const double sx[5] = {s1, c1, -s1, -c1, s1};
+  const double sy[5] = {s2, c2, -s2, -c2, s2};
+  Eigen::Vector3d d[5];
+  double fx = a, fy = 0.5 * a;
+  for (int k = 0; k < 5; ++k) {
+    d[k] = (fx * sx[k]) * e1_ + (fy * sy[k]) * e2_;
+    fx *= w;
+    fy *= 2.0 * w;
+  }
+  PathSample s;
+  s.t = t;
+  s.p = params_.centre + d[0];
+  s.v = d[1];
+  s.a = d[2];
+  s.j = d[3];
+  s.snap = d[4];
+  s.euler = params_.euler;
+  s.frame_rule = FrameRule::axis;  // planar: the rotation-minimizing frame, b = e3
+  s.frame_axis = e3_;
   return s;
 }
 
@@ -253,6 +328,8 @@ const char* to_string(PathKind kind) {
       return "circle";
     case PathKind::helix:
       return "helix";
+    case PathKind::figure_eight:
+      return "figure_eight";
   }
   return "unknown";
 }
@@ -281,6 +358,8 @@ ReferencePath::ReferencePath(const CirclePathParams& params)
     : kind_(PathKind::circle), impl_(HelixPath(circle_as_helix(params), "circle path")) {}
 ReferencePath::ReferencePath(const HelixPathParams& params)
     : kind_(PathKind::helix), impl_(HelixPath(params, "helix path")) {}
+ReferencePath::ReferencePath(const FigureEightPathParams& params)
+    : kind_(PathKind::figure_eight), impl_(FigureEightPath(params)) {}
 
 PathSample ReferencePath::sample(double t) const noexcept {
   return std::visit([t](const auto& path) { return path.sample(t); }, impl_);

@@ -1,6 +1,7 @@
 #pragma once
 // Reference paths of the tool tip with analytic time derivatives: the paper's hemisphere
-// trajectory (Eqs. 56-57, Fig. 6) and straight-line, circle and helix segments.
+// trajectory (Eqs. 56-57, Fig. 6), straight-line, circle and helix segments, and a planar
+// figure eight (lemniscate of Gerono) with two inflections per period.
 //
 // Conventions, stated once (the same as plant_models/machine.h):
 // - SI units: m, s, rad. Positions in the machine base frame {O}, z up.
@@ -12,6 +13,11 @@
 // - PathSample carries the fourth derivative (snap) as well: the second time derivative of the
 //   Frenet frame (needed by the Eq. 43 frame-rate terms) depends on the derivative of the
 //   torsion, which needs x^(4). All paths here are analytic, so it costs a few flops.
+// - PathSample also says which moving frame the path uses (frame_rule, frame_axis; see
+//   trajectories/frenet.h for the frame and why): the Frenet frame for the hemisphere (its
+//   curvature is >= 1 / radius everywhere), the axis frame (binormal = the normal-plane part of
+//   a constant axis) for the line, circle, helix and figure eight. Both are closed-form functions
+//   of the sample, so the frame is a deterministic function of path time.
 //
 // Per-tick use: sample() is noexcept, allocation-free and works on fixed-size Eigen types; the
 // path kinds are held in a std::variant (no heap, no virtual call). Validation happens once, in
@@ -25,6 +31,22 @@ namespace ccs {
 
 using Vector6d = Eigen::Matrix<double, 6, 1>;
 
+/// Which moving frame frenet_frame() builds for a sample (trajectories/frenet.h).
+enum class FrameRule : unsigned char {
+  /// The Frenet frame of Eq. 29, for paths whose curvature never drops below
+  /// kFrenetMinCurvature (the hemisphere: a curve on a sphere has curvature >= 1 / radius).
+  /// Below it the axis frame of frame_axis is used instead (a guard for hand-made samples).
+  frenet,
+  /// The axis frame: b = normal-plane part of the constant axis frame_axis, n = b x t. For a
+  /// planar path with frame_axis = the plane normal this is the rotation-minimizing frame and
+  /// the Frenet frame up to the sign of n and b, continuous through inflections.
+  axis,
+};
+
+/// Curvature (1/m) below which FrameRule::frenet falls back to the axis frame: radius of
+/// curvature 1 m, 33 times the machine's 30 mm workspace. HemispherePath requires radius < 1 m.
+inline constexpr double kFrenetMinCurvature = 1.0;
+
 /// One evaluation of a reference path at time t (s).
 struct PathSample {
   double t = 0.0;                                        ///< s
@@ -36,6 +58,12 @@ struct PathSample {
   Eigen::Vector3d euler = Eigen::Vector3d::Zero();       ///< [alpha, beta, gamma] ZYZ, rad
   Eigen::Vector3d euler_dot = Eigen::Vector3d::Zero();   ///< rad/s
   Eigen::Vector3d euler_ddot = Eigen::Vector3d::Zero();  ///< rad/s^2
+  /// Frame of this sample (trajectories/frenet.h). Hand-made samples get the Frenet frame.
+  FrameRule frame_rule = FrameRule::frenet;
+  /// Constant axis g of the axis frame (any length > 0; the paths store it unit): the plane
+  /// normal of a circle or figure eight, the helix axis, a fixed normal of a line. Also the
+  /// fallback axis of FrameRule::frenet below kFrenetMinCurvature.
+  Eigen::Vector3d frame_axis = Eigen::Vector3d::UnitZ();
 
   /// x = [p; alpha, beta, gamma] (m, rad).
   [[nodiscard]] Vector6d pose() const;
@@ -78,7 +106,9 @@ struct HemispherePathParams {
 
 class HemispherePath {
  public:
-  /// @throws InputError when radius <= 0, a value is not finite, sigma_amplitude < 0,
+  /// @throws InputError when radius <= 0 or >= 1 / kFrenetMinCurvature = 1 m (the path uses the
+  /// Frenet frame, which needs curvature >= kFrenetMinCurvature; on a sphere it is >= 1 /
+  /// radius), a value is not finite, sigma_amplitude < 0,
   /// sigma_rate < 0, omega_rate == 0 (the tip would stop at the sigma turning points),
   /// duration <= 0, or the sigma range [centre - amplitude, centre + amplitude] is not inside
   /// (0, 90) deg (open: at 90 deg the Euler angles are singular, at 0 the tip leaves the
@@ -99,6 +129,8 @@ class HemispherePath {
 // ------------------------------------------------------------------------------------------
 
 /// p(t) = start + speed t u, u = (end - start) / |end - start|, t in [0, |end - start| / speed].
+/// Frame: constant, n = the normal-plane part of +z (of +x when the line is within 0.1 rad of
+/// vertical), b = u x n (frame_axis = b).
 struct LinePathParams {
   Eigen::Vector3d start = Eigen::Vector3d(0.0, 0.0, -0.05);  ///< m
   Eigen::Vector3d end = Eigen::Vector3d(0.01, 0.0, -0.05);   ///< m
@@ -109,6 +141,7 @@ struct LinePathParams {
 /// Circle of radius `radius` about `centre` in the plane normal to `normal`, traversed
 /// counter-clockwise about `normal` (right-hand rule) at constant tip speed. The start point is
 /// centre + radius e1, e1 = start_direction projected onto the plane and normalized.
+/// Frame: axis frame with frame_axis = normal, which is the Frenet frame (n towards the centre).
 struct CirclePathParams {
   Eigen::Vector3d centre = Eigen::Vector3d(0.0, 0.0, -0.05);   ///< m
   double radius = 0.01;                                        ///< m
@@ -122,7 +155,8 @@ struct CirclePathParams {
 /// Circular helix: p(t) = centre + radius (cos th e1 + sin th e2) + (pitch / 2 pi) th a,
 /// th = w t, w = speed / sqrt(radius^2 + (pitch / 2 pi)^2) (constant tip speed), a = axis/|axis|,
 /// e1 from start_direction as for the circle, e2 = a x e1. pitch (m per turn) may be negative
-/// (descending) or zero (a circle).
+/// (descending) or zero (a circle). Frame: axis frame with frame_axis = a; for a circular helix
+/// the normal-plane part of the axis is the Frenet binormal, so this is the Frenet frame.
 struct HelixPathParams {
   Eigen::Vector3d centre = Eigen::Vector3d(0.0, 0.0, -0.05);   ///< axis point at t = 0, m
   double radius = 0.01;                                        ///< m
@@ -145,6 +179,7 @@ class LinePath {
  private:
   LinePathParams params_;
   Eigen::Vector3d velocity_;
+  Eigen::Vector3d frame_axis_;
   double duration_;
 };
 
@@ -152,7 +187,9 @@ class LinePath {
 class HelixPath {
  public:
   /// @throws InputError for non-finite values, radius <= 0, speed <= 0, duration <= 0, a zero
-  /// axis, or a start_direction (nearly) parallel to the axis. `what` prefixes the messages.
+  /// axis, a start_direction (nearly) parallel to the axis, or a pitch so steep that the tangent
+  /// comes within 1e-5 rad of the axis (|pitch| / 2 pi > 1e5 radius: the frame takes its binormal
+  /// from the axis). `what` prefixes the messages.
   HelixPath(const HelixPathParams& params, std::string_view what = "helix path");
   [[nodiscard]] PathSample sample(double t) const noexcept;
   [[nodiscard]] double duration() const noexcept { return params_.duration; }
@@ -166,7 +203,59 @@ class HelixPath {
   double w_, rise_rate_;  // rad/s; m/s along the axis
 };
 
-enum class PathKind { hemisphere, line, circle, helix };
+// ------------------------------------------------------------------------------------------
+// Figure eight (lemniscate of Gerono): planar, closed, two inflections per period
+// ------------------------------------------------------------------------------------------
+
+/// p(t) = centre + size (sin th e1 + sin th cos th e2) = centre + size sin th e1 + (size / 2)
+/// sin 2 th e2,  th = phase + 2 pi t / period.
+/// e3 = normal / |normal|, e1 = major_direction projected onto the plane normal to e3 and
+/// normalized, e2 = e3 x e1. The eight spans +-size along e1 and +-size / 2 along e2, and
+/// crosses itself at the centre (th = 0 and pi). There the path has its two inflections: the
+/// signed curvature about e3, size^2 w^3 sin th (2 sin^2 th - 3) / |v|^3 (w = 2 pi / period),
+/// changes sign (< 0 on the lobe at +e1, > 0 on the lobe at -e1), so the Frenet normal flips
+/// while the path frame (axis frame, frame_axis = e3: b = e3, n = e3 x t) stays smooth.
+/// Starting at th = 0 the tip moves along (e1 + e2) / sqrt(2) through the centre, turns
+/// clockwise about e3 round the lobe at +e1 (th in (0, pi)), crosses the centre again at th = pi
+/// moving along (-e1 + e2) / sqrt(2), and turns counter-clockwise round the lobe at -e1.
+/// The speed is not constant: |v| = size w sqrt(cos^2 th + cos^2 2 th), from size w sqrt(7) / 4
+/// (cos^2 th = 3/8) to size w sqrt(2) (at the centre); the radius of curvature is size at the
+/// lobe tips (th = pi/2, 3 pi/2), smallest (0.20876 size) where |cos th| = 0.62164, and
+/// infinite at the two inflections. The tool orientation is constant (euler).
+/// Defaults: size 5 mm, period 4 s (centre speed 11.1 mm/s, slowest 5.2 mm/s, smallest radius
+/// of curvature 1.04 mm), one period.
+struct FigureEightPathParams {
+  Eigen::Vector3d centre = Eigen::Vector3d(0.0, 0.0, -0.05);   ///< crossing point, m
+  double size = 0.005;                                         ///< half-length along e1, m
+  Eigen::Vector3d normal = Eigen::Vector3d::UnitZ();           ///< plane normal, any length > 0
+  Eigen::Vector3d major_direction = Eigen::Vector3d::UnitX();  ///< e1, not parallel to normal
+  double period = 4.0;                                         ///< time of one figure eight, s
+  double phase = 0.0;                                          ///< th at t = 0, rad
+  double duration = 4.0;                                       ///< s
+  Eigen::Vector3d euler = Eigen::Vector3d::Zero();             ///< fixed ZYZ tool orientation, rad
+};
+
+class FigureEightPath {
+ public:
+  /// @throws InputError for non-finite values, size <= 0, period <= 0, duration <= 0, a zero
+  /// normal, or a major_direction (nearly) parallel to the normal.
+  explicit FigureEightPath(const FigureEightPathParams& params);
+  [[nodiscard]] PathSample sample(double t) const noexcept;
+  [[nodiscard]] double duration() const noexcept { return params_.duration; }
+  [[nodiscard]] const FigureEightPathParams& params() const noexcept { return params_; }
+  /// th(t) = phase + 2 pi t / period, rad (inflections where sin th = 0).
+  [[nodiscard]] double angle(double t) const noexcept { return params_.phase + w_ * t; }
+  /// Unit plane normal e3 (= frame_axis of the samples).
+  [[nodiscard]] const Eigen::Vector3d& plane_normal() const noexcept { return e3_; }
+
+ private:
+  FigureEightPathParams params_;
+  Eigen::Vector3d e1_, e2_, e3_;
+  double w_;  // rad/s
+};
+
+enum class PathKind { hemisphere, line, circle, helix, figure_eight };
+/// "hemisphere", "line", "circle", "helix", "figure_eight".
 [[nodiscard]] const char* to_string(PathKind kind);
 
 /// A reference path of any kind. Value type (no heap); copy freely.
@@ -177,6 +266,7 @@ class ReferencePath {
   explicit ReferencePath(const LinePathParams& params);
   explicit ReferencePath(const CirclePathParams& params);
   explicit ReferencePath(const HelixPathParams& params);
+  explicit ReferencePath(const FigureEightPathParams& params);
 
   /// Position, derivatives up to the fourth and pose at time t (s). Non-allocating.
   [[nodiscard]] PathSample sample(double t) const noexcept;
@@ -184,13 +274,14 @@ class ReferencePath {
   [[nodiscard]] double duration() const noexcept;
   [[nodiscard]] PathKind kind() const noexcept { return kind_; }
   /// The underlying path, for parameter access: std::get<HemispherePath>(path.impl()).
-  [[nodiscard]] const std::variant<HemispherePath, LinePath, HelixPath>& impl() const noexcept {
+  [[nodiscard]] const std::variant<HemispherePath, LinePath, HelixPath, FigureEightPath>& impl()
+      const noexcept {
     return impl_;
   }
 
  private:
   PathKind kind_;
-  std::variant<HemispherePath, LinePath, HelixPath> impl_;
+  std::variant<HemispherePath, LinePath, HelixPath, FigureEightPath> impl_;
 };
 
 // ------------------------------------------------------------------------------------------

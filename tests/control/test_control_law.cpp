@@ -9,6 +9,7 @@
 
 #include "control/control_law.h"
 #include "plant_models/errors.h"
+#include "trajectories/contour_error.h"
 #include "trajectories/frenet.h"
 
 using namespace ccs;
@@ -276,4 +277,159 @@ TEST_CASE("Bad gains and controller shapes are InputErrors with the expected sha
   Machine bad;
   bad.m_link = -1.0;
   CHECK_THROWS_AS(ControlLaw(bad, ControlLawConfig{}), InputError);
+}
+
+namespace {
+
+// A reachable tool pose (the hemisphere's at sigma = 45 deg, omega = 0) and paths about it.
+Eigen::Vector3d reachable_point() {
+  return {0.03 * std::cos(std::numbers::pi / 4), 0.0,
+          -0.08 + 0.03 * std::sin(std::numbers::pi / 4)};
+}
+const Eigen::Vector3d kReachableEuler(0.0, std::numbers::pi / 4, 0.0);
+
+// Horizontal figure eight, 2 mm, 2 s; th = 0 (an inflection, at the centre) at t = 0.
+ReferencePath reachable_eight() {
+  FigureEightPathParams q;
+  q.centre = reachable_point();
+  q.size = 0.002;
+  q.period = 2.0;
+  q.euler = kReachableEuler;
+  return ReferencePath(q);
+}
+
+}  // namespace
+
+TEST_CASE(
+    "through the figure eight's inflection the law's eps_n, eps_b and its output stay "
+    "continuous with a nonzero error (static and dynamic K*, both estimators)") {
+  const Machine m;
+  const ReferencePath path = reachable_eight();
+  const double T = 1e-4;
+  // A dynamic K*: K1 plus an integrator on each error component (so its state carries the
+  // error's history in the frame's coordinates), gain 1e11 1/s^3.
+  DiscreteController dyn = DiscreteController::static_gain(table_ii_k1());
+  dyn.Ad = Eigen::MatrixXd::Identity(3, 3);
+  dyn.Bd = Eigen::MatrixXd::Zero(3, 6);
+  dyn.Bd.leftCols(3) = T * Eigen::MatrixXd::Identity(3, 3);
+  dyn.Cd = 1e11 * Eigen::MatrixXd::Identity(3, 3);
+  dyn.sample_time = T;
+  const Eigen::Vector3d e0(1e-6, -2e-6, 1.5e-6), e0_dot(1e-4, 0.5e-4, -1e-4);  // world frame
+  for (const bool dynamic : {false, true}) {
+    for (const ContourEstimate est :
+         {ContourEstimate::circular, ContourEstimate::frame_projection}) {
+      ControlLawConfig cfg;
+      cfg.estimate = est;
+      if (dynamic) cfg.linear = dyn;
+      ControlLaw law(m, cfg);
+      INFO((dynamic ? "dynamic K*" : "static K1") << ", " << to_string(est));
+      Eigen::Vector3d eps_prev = Eigen::Vector3d::Zero(), u_prev = Eigen::Vector3d::Zero(),
+                      du_prev = Eigen::Vector3d::Zero();
+      for (int k = -50; k <= 50; ++k) {  // 5 ms either side; k = 0 is the inflection itself
+        const PathSample ref = path.sample(k * T);
+        Vector6d x = ref.pose(), xd = ref.pose_dot();
+        x.head<3>() -= e0;
+        xd.head<3>() -= e0_dot;
+        const ControlOutput& o = law.update(ref, x, xd, {}, T);
+        REQUIRE((o.status == ControlStatus::ok || o.status == ControlStatus::near_singular));
+        REQUIRE(o.frame_status == FrenetStatus::axis);
+        INFO("tick " << k << ": eps " << o.eps.transpose() << ", u_x "
+                     << o.u_x.head<3>().transpose());
+        const Eigen::Vector3d u = o.u_x.head<3>();
+        if (k > -50) {
+          // A flip of n would move eps_n, eps_b by ~2 |e0| = 5e-6 m in one tick.
+          CHECK((o.eps - eps_prev).norm() <= 1e-4 * e0.norm());
+          CHECK(o.eps.y() * eps_prev.y() > 0.0);
+          CHECK(o.eps.z() * eps_prev.z() > 0.0);
+          // The output changes smoothly: its second difference (ramp of the integrator state,
+          // turning frame) stays tiny; a dynamic state left in the old frame would kink it by
+          // ~2 |Cd x_K| (~1e3 m/s^2 here).
+          const Eigen::Vector3d du = u - u_prev;
+          if (k > -49) CHECK((du - du_prev).norm() <= 1e-2);
+          du_prev = du;
+        }
+        eps_prev = o.eps;
+        u_prev = u;
+      }
+    }
+  }
+}
+
+TEST_CASE(
+    "circular estimate: eps, eps_dot and the output use one frame F' = F R_theta, so "
+    "eps_ddot = -v with theta held") {
+  const Machine m;
+  ControlLaw law(m, ControlLawConfig{});  // circular estimate (default), Table II K1
+  for (const double t : {0.1, 0.37, 0.9, 1.25}) {
+    const Probe p = probe(t);
+    const ControlOutput& o = law.update(p.ref, p.x, p.xd, {}, 1e-4);
+    REQUIRE(o.status == ControlStatus::ok);
+    const FrenetFrame f = frenet_frame(p.ref);
+    const CircularContourError c = circular_contour_error(p.ref, f, p.x.head<3>());
+    const Eigen::Matrix3d& R = c.R_theta;
+    REQUIRE(std::abs(c.theta) > 1e-6);  // a real rotation: ~lag / rho
+    const Eigen::Matrix3d Fp = f.F * R, Fp_dot = f.F_dot * R, Fp_ddot = f.F_ddot * R;
+    const Eigen::Vector3d e = p.ref.p - p.x.head<3>();
+    const Eigen::Vector3d ed = p.ref.v - p.xd.head<3>();
+    CHECK(rel(o.frame, Fp) < 1e-14);
+    CHECK(rel(o.eps, Fp.transpose() * e) < 1e-12);                                // Eq. 36
+    CHECK(rel(o.eps_dot, Fp.transpose() * ed + Fp_dot.transpose() * e) < 1e-12);  // Eq. 41
+    Vector6d y;
+    y << o.eps, o.eps_dot;
+    CHECK(rel(o.v, table_ii_k1() * y) < 1e-14);
+    // e_ddot = -u_x (Eq. 40) in Eq. 41's second line, in F' with theta held:
+    const Eigen::Vector3d edd = -o.u_x.head<3>();
+    const Eigen::Vector3d eps_ddot =
+        Fp.transpose() * edd + 2.0 * Fp_dot.transpose() * ed + Fp_ddot.transpose() * e;
+    CHECK(rel(eps_ddot, -o.v) < 1e-12);
+    // Mixing frames (eps in F', eps_dot and the output in F, as before issue 12) misses both
+    // by ~theta:
+    CHECK(rel(f.F.transpose() * ed + f.F_dot.transpose() * e, o.eps_dot) > 0.1 * std::abs(c.theta));
+  }
+}
+
+TEST_CASE("circular estimate: eps_dot is the time derivative of eps up to the held-theta term") {
+  // A 1 mm circle at 10 mm/s; the tool keeps a steady 20 um lag in the frame while its contour
+  // error grows at 1 mm/s. theta ~ -lag / rho = -0.02 rad changes only through d_n:
+  // theta_dot ~ 0.02 rad/s, so the held-theta term R_theta_dot^T F^T e is ~|e| theta_dot =
+  // 4e-7 m/s, whereas eps_dot in the unrotated frame F misses d(eps)/dt by ~theta |eps_dot| =
+  // 2e-5 m/s.
+  const Machine m;
+  CirclePathParams cp;
+  cp.centre = reachable_point() - Eigen::Vector3d(0.001, 0.0, 0.0);
+  cp.radius = 0.001;
+  cp.speed = 0.01;
+  cp.euler = kReachableEuler;
+  const ReferencePath circle(cp);
+  const Eigen::Vector3d d0(20e-6, 5e-6, 3e-6), d_rate(0.0, 1e-3, 0.0);  // frame coordinates
+  ControlLaw law(m, ControlLawConfig{});
+  struct Tick {
+    Eigen::Vector3d eps, eps_dot;
+    double theta, err;
+  };
+  auto tick = [&](double t0, double s) {  // at t0 + s, with d = d0 + s d_rate
+    const PathSample ref = circle.sample(t0 + s);
+    const FrenetFrame f = frenet_frame(ref);
+    const Eigen::Vector3d d = d0 + s * d_rate;  // x - x_ref in F
+    Vector6d x = ref.pose(), xd = ref.pose_dot();
+    x.head<3>() += f.F * d;
+    xd.head<3>() += f.F_dot * d + f.F * d_rate;
+    const ControlOutput& o = law.update(ref, x, xd, {}, 1e-4);
+    REQUIRE((o.status == ControlStatus::ok || o.status == ControlStatus::near_singular));
+    const CircularContourError c = circular_contour_error(ref, f, x.head<3>());
+    return Tick{o.eps, o.eps_dot, c.theta, o.e.norm()};
+  };
+  const double h = 1e-6;
+  for (const double t : {0.0, 0.05, 0.1, 0.2, 0.5}) {
+    const Tick mid = tick(t, 0.0), lo = tick(t, -h), hi = tick(t, h);
+    const Eigen::Vector3d fd = (hi.eps - lo.eps) / (2 * h);
+    const double theta_dot = (hi.theta - lo.theta) / (2 * h);
+    INFO("t = " << t << ": theta " << mid.theta << ", theta_dot " << theta_dot
+                << ", |fd - eps_dot| " << (fd - mid.eps_dot).norm());
+    REQUIRE(std::abs(mid.theta) > 0.015);
+    // Held-theta term |R_theta_dot^T F^T e| = |theta_dot| |(e_t, e_n)|, plus the difference's
+    // rounding (|x| ~ 0.06 m: ~1e-17 m / 2h).
+    CHECK((fd - mid.eps_dot).norm() <= 1.01 * std::abs(theta_dot) * mid.err + 1e-10);
+    CHECK((fd - mid.eps_dot).norm() <= 1e-6);
+  }
 }

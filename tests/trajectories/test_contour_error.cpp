@@ -311,3 +311,91 @@ TEST_CASE("closest-point search reports a window edge and rejects bad input", "[
   CHECK_THROWS_AS(ccs::closest_point(path, x_E, std::numeric_limits<double>::infinity()),
                   ccs::InputError);
 }
+
+TEST_CASE(
+    "the circular approximation does not depend on the orientation of the frame's normal plane",
+    "[contour]") {
+  // Figure eight, clockwise lobe: the path frame is the Frenet frame with n and b negated.
+  ccs::FigureEightPathParams q;
+  q.normal = {0.2, -0.4, 1.0};
+  q.major_direction = {1.0, 0.3, 0.0};
+  const ReferencePath eight(q);
+  for (const double t : {0.4, 1.0, 1.7}) {  // th in (0, pi): turning clockwise about e3
+    const PathSample s = eight.sample(t);
+    PathSample s_frenet = s;
+    s_frenet.frame_rule = ccs::FrameRule::frenet;
+    const FrenetFrame f = ccs::frenet_frame(s);
+    const FrenetFrame g = ccs::frenet_frame(s_frenet);
+    REQUIRE(f.status == ccs::FrenetStatus::axis);
+    REQUIRE(g.status == ccs::FrenetStatus::regular);
+    REQUIRE((f.n() + g.n()).norm() <= 1e-12);  // n = -N here
+    // The same frame turned about t by an arbitrary angle (only F is used besides kappa, rho).
+    FrenetFrame h = g;
+    const double psi = 0.7;
+    Eigen::Matrix3d Rx;
+    Rx << 1, 0, 0, 0, std::cos(psi), -std::sin(psi), 0, std::sin(psi), std::cos(psi);
+    h.F = g.F * Rx;
+    for (const Eigen::Vector3d& dir : frenet_directions()) {
+      for (double delta : {1e-6, 1e-4}) {
+        const Eigen::Vector3d x_E = s.p + delta * (g.F * dir);
+        const CircularContourError cf = ccs::circular_contour_error(s, f, x_E);
+        const CircularContourError cg = ccs::circular_contour_error(s_frenet, g, x_E);
+        const CircularContourError ch = ccs::circular_contour_error(s, h, x_E);
+        INFO("t " << t << " dir " << dir.transpose() << " delta " << delta);
+        const double tol = 1e-12 * delta + position_floor(s.p);
+        CHECK(cf.status == ccs::CircularStatus::ok);
+        CHECK(std::abs(cf.theta - cg.theta) <= 1e-12 * std::abs(cg.theta) + 1e-15);
+        CHECK(std::abs(cf.contour - cg.contour) <= tol);
+        CHECK(std::abs(cf.lag - cg.lag) <= tol);
+        CHECK(std::abs(cf.contour_circle - cg.contour_circle) <= tol);
+        CHECK((cf.p_circ - cg.p_circ).norm() <= 1e-15);
+        CHECK((cf.eps - Eigen::Vector3d(cg.eps.x(), -cg.eps.y(), -cg.eps.z())).norm() <= tol);
+        CHECK((cf.eps_circle -
+               Eigen::Vector3d(cg.eps_circle.x(), -cg.eps_circle.y(), -cg.eps_circle.z()))
+                  .norm() <= tol);
+        // eps = F'^T e with F' = F R_theta, and F' is the Frenet F' with n', b' negated.
+        CHECK((cf.F_rot - f.F * cf.R_theta).norm() <= 1e-15);
+        CHECK((cf.F_rot.transpose() * (s.p - x_E) - cf.eps).norm() <= tol);
+        CHECK((cf.F_rot.col(0) - cg.F_rot.col(0)).norm() <= 1e-12);
+        CHECK((cf.F_rot.col(1) + cg.F_rot.col(1)).norm() <= 1e-12);
+        // Turned frame: eps turned by the same angle, everything else unchanged.
+        CHECK((ch.eps - Rx.transpose() * cg.eps).norm() <= tol);
+        CHECK(std::abs(ch.contour - cg.contour) <= tol);
+        CHECK((ch.F_rot - cg.F_rot * Rx).norm() <= 1e-12);
+      }
+    }
+  }
+}
+
+TEST_CASE(
+    "through the figure eight's inflection the circular approximation is continuous and tends "
+    "to the frame projection F^T e",
+    "[contour]") {
+  const ReferencePath eight(ccs::FigureEightPathParams{});                 // inflection at t = 0
+  const Eigen::Vector3d offset = 2e-5 * Eigen::Vector3d(0.6, -0.3, 0.74);  // lag and contour
+  const double dt = 1e-5;
+  CircularContourError prev{};
+  for (int k = -2000; k <= 2000; ++k) {
+    const double t = k * dt;
+    const PathSample s = eight.sample(t);
+    const FrenetFrame f = ccs::frenet_frame(s);
+    const Eigen::Vector3d x_E = s.p + offset;
+    const CircularContourError c = ccs::circular_contour_error(s, f, x_E);
+    const Eigen::Vector3d projection = f.F.transpose() * (s.p - x_E);
+    INFO("t = " << t << "  rho " << c.rho);
+    // eps - F^T e is the curvature correction, O(|e|^2 / rho): 0 at the inflection.
+    CHECK((c.eps - projection).norm() <= 2.0 * offset.squaredNorm() / c.rho + 1e-18);
+    if (k > -2000) {
+      // Continuous: over a 10 us step eps moves by the frame's turn |F_dot| |e| dt and the
+      // change of the O(|e|^2 / rho) correction, ~1e-11 m here; a flip of n would move it by
+      // 2 |eps_n| ~ 1e-5 m.
+      CHECK((c.eps - prev.eps).norm() <= 1e-6 * offset.norm());
+      CHECK(c.eps.y() * prev.eps.y() > 0.0);  // no sign flip of eps_n or eps_b
+      CHECK(c.eps.z() * prev.eps.z() > 0.0);
+    }
+    prev = c;
+  }
+  const CircularContourError at = ccs::circular_contour_error(
+      eight.sample(0.0), ccs::frenet_frame(eight.sample(0.0)), eight.sample(0.0).p + offset);
+  CHECK(std::abs(at.theta) <= 1e-12);
+}

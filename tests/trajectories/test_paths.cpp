@@ -81,6 +81,17 @@ std::vector<std::pair<std::string, ReferencePath>> all_paths() {
   xp.speed = 0.012;
   xp.duration = 4.0;
   paths.emplace_back("helix (tilted, descending)", ReferencePath(xp));
+  paths.emplace_back("figure eight (default)", ReferencePath(ccs::FigureEightPathParams{}));
+  ccs::FigureEightPathParams fp;
+  fp.centre = {0.01, -0.005, -0.07};
+  fp.size = 0.004;
+  fp.normal = {0.2, -0.4, 1.0};
+  fp.major_direction = {1.0, 0.3, 0.0};
+  fp.period = 3.0;
+  fp.phase = 0.4;
+  fp.duration = 6.0;
+  fp.euler = {0.2, 0.5, -0.1};
+  paths.emplace_back("figure eight (tilted, phase)", ReferencePath(fp));
   return paths;
 }
 
@@ -199,6 +210,79 @@ TEST_CASE("line, circle and helix segments have their stated geometry and consta
   for (int i = 0; i < 50; ++i) CHECK(std::abs(helix.sample(0.1 * i).v.norm() - 0.01) <= 1e-17);
 }
 
+TEST_CASE(
+    "figure eight is the lemniscate of Gerono in its plane, closed, with inflections at the "
+    "centre and its stated speed range and minimum radius",
+    "[paths]") {
+  ccs::FigureEightPathParams q;
+  q.centre = {0.01, 0.0, -0.06};
+  q.normal = {0.0, 0.0, 3.0};
+  q.major_direction = {1.0, 0.0, 0.4};  // projected onto the plane: +x
+  q.size = 0.004;
+  q.period = 2.0;
+  q.duration = 4.0;
+  q.euler = {0.1, 0.7, 0.0};
+  const ReferencePath path(q);
+  CHECK(path.kind() == ccs::PathKind::figure_eight);
+  CHECK(std::string(ccs::to_string(path.kind())) == "figure_eight");
+  CHECK(path.duration() == 4.0);
+  const auto& eight = std::get<ccs::FigureEightPath>(path.impl());
+  CHECK((eight.plane_normal() - Eigen::Vector3d::UnitZ()).norm() <= 1e-16);
+  const double w = kPi;  // 2 pi / period
+  for (int i = 0; i <= 400; ++i) {
+    const double t = 4.0 * i / 400.0;
+    const PathSample s = path.sample(t);
+    const double th = eight.angle(t);
+    CHECK(std::abs(th - w * t) <= 1e-15 * (1.0 + th));
+    const Eigen::Vector3d d = s.p - q.centre;
+    const double floor = 4 * std::numeric_limits<double>::epsilon() * 0.06;  // |p| ~ 0.06 m
+    CHECK(std::abs(d.z()) <= floor);                                         // in its plane
+    CHECK(std::abs(d.x() - 0.004 * std::sin(th)) <= floor);                  // along e1
+    CHECK(std::abs(d.y() - 0.002 * std::sin(2 * th)) <= floor);              // along e2
+    CHECK(std::abs(d.y() - d.x() * std::cos(th)) <= floor);                  // y = x cos th
+    CHECK(s.euler == q.euler);
+    CHECK(s.euler_dot.isZero());
+    CHECK(s.frame_rule == ccs::FrameRule::axis);
+    CHECK(s.frame_axis == eight.plane_normal());
+    // |v| = size w sqrt(cos^2 th + cos^2 2 th).
+    CHECK(std::abs(s.v.norm() - 0.004 * w * std::hypot(std::cos(th), std::cos(2 * th))) <= 1e-17);
+  }
+  // Inflections at th = 0 and pi: at the centre, v x a = 0, moving along (+-e1 + e2) / sqrt(2).
+  for (const double t : {0.0, 1.0, 2.0}) {
+    const PathSample s = path.sample(t);
+    CHECK((s.p - q.centre).norm() <= 1e-17);
+    CHECK(s.v.cross(s.a).norm() <= 1e-18);
+    const double sx = (t == 1.0) ? -1.0 : 1.0;
+    CHECK((s.v.normalized() - Eigen::Vector3d(sx, 1.0, 0.0).normalized()).norm() <= 1e-15);
+  }
+  // The signed curvature about e3 changes sign there: clockwise on the +e1 lobe.
+  auto signed_curvature = [&](double t) {
+    const PathSample s = path.sample(t);
+    return s.v.cross(s.a).z() / std::pow(s.v.norm(), 3);
+  };
+  CHECK(signed_curvature(0.5) < 0.0);
+  CHECK(signed_curvature(1.5) > 0.0);
+  CHECK(signed_curvature(-0.01) * signed_curvature(0.01) < 0.0);
+  // Closed: one period later the same point and velocity.
+  CHECK((path.sample(2.0).p - path.sample(0.0).p).norm() <= 1e-17);
+  CHECK((path.sample(2.3).v - path.sample(0.3).v).norm() <= 1e-16);
+  // Speed between size w sqrt(7) / 4 and size w sqrt(2); radius of curvature size at the tips,
+  // smallest 0.20876 size at |cos th| = 0.62164 (independent dense scan of the closed form
+  // rho = size (cos^2 th + cos^2 2 th)^1.5 / |sin th (2 sin^2 th - 3)|).
+  const ccs::SpeedRange r = ccs::speed_range(path);
+  CHECK(std::abs(r.min.value - 0.004 * w * std::sqrt(7.0) / 4.0) <= 1e-14);
+  CHECK(std::abs(r.max.value - 0.004 * w * std::sqrt(2.0)) <= 1e-14);
+  const ccs::PathExtremum m = ccs::min_radius_of_curvature(path);
+  CHECK(std::abs(ccs::radius_of_curvature(path.sample(0.5)) - 0.004) <= 1e-15);  // th = pi/2
+  CHECK(std::abs(m.value - 0.20875565445 * 0.004) <= 1e-12 * 0.004);
+  CHECK(std::abs(std::abs(std::cos(eight.angle(m.t))) - 0.62163678566) <= 1e-6);
+  CHECK(std::isinf(ccs::radius_of_curvature(path.sample(0.0))));
+  // Defaults: 5 mm, 4 s: 11.1 mm/s through the centre, 5.2 mm/s slowest.
+  const ReferencePath d(ccs::FigureEightPathParams{});
+  CHECK(std::abs(ccs::speed_range(d).max.value - 0.005 * kPi / 2 * std::sqrt(2.0)) <= 1e-14);
+  CHECK(d.duration() == 4.0);
+}
+
 TEST_CASE("hemisphere speed range covers the paper's cutting-speed range (Fig. 6b)", "[paths]") {
   const ReferencePath path(ccs::HemispherePathParams{});
   const ccs::SpeedRange r = ccs::speed_range(path);
@@ -287,4 +371,35 @@ TEST_CASE("bad path parameters throw InputError naming the parameter", "[paths]"
   xp.speed = 0.01;
   xp.pitch = std::numeric_limits<double>::infinity();
   CHECK_THROWS_WITH(ReferencePath(xp), Contains("helix path: pitch must be a finite number"));
+  xp.pitch = 2 * kPi * 1.1e5 * xp.radius;
+  CHECK_THROWS_WITH(ReferencePath(xp), Contains("too steep"));
+  xp.pitch = 2 * kPi * 0.9e5 * xp.radius;
+  CHECK_NOTHROW(ReferencePath(xp));
+
+  CHECK_THROWS_WITH(hemi([](auto& q) { q.radius = 1.0; }), Contains("radius must be < 1 m"));
+
+  auto eight = [](auto edit) {
+    ccs::FigureEightPathParams q;
+    edit(q);
+    return ReferencePath(q);
+  };
+  CHECK_THROWS_WITH(eight([](auto& q) { q.size = 0.0; }),
+                    Contains("figure-eight path: size must be a finite number > 0, found 0 m"));
+  CHECK_THROWS_WITH(eight([](auto& q) { q.period = -1.0; }),
+                    Contains("figure-eight path: period must be a finite number > 0"));
+  CHECK_THROWS_WITH(eight([](auto& q) { q.duration = 0.0; }),
+                    Contains("figure-eight path: duration must be a finite number > 0"));
+  CHECK_THROWS_WITH(eight([](auto& q) { q.phase = std::nan(""); }),
+                    Contains("figure-eight path: phase must be a finite number"));
+  CHECK_THROWS_WITH(eight([](auto& q) { q.centre.y() = std::nan(""); }),
+                    Contains("figure-eight path: centre must be finite"));
+  CHECK_THROWS_WITH(eight([](auto& q) { q.euler.x() = INFINITY; }),
+                    Contains("figure-eight path: euler must be finite"));
+  CHECK_THROWS_WITH(eight([](auto& q) { q.normal = Eigen::Vector3d::Zero(); }),
+                    Contains("figure-eight path: normal must be a non-zero vector"));
+  CHECK_THROWS_WITH(eight([](auto& q) {
+                      q.major_direction = {0.0, 0.0, -2.0};
+                    }),
+                    Contains("major_direction (0, 0, -2) is parallel to the normal"));
+  CHECK_THROWS_AS(eight([](auto& q) { q.size = -1.0; }), InputError);
 }
