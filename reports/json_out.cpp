@@ -293,7 +293,8 @@ json run_json(const SimulationResult& r) {
   j["t_max_contour_error_true"] = number(r.t_max_contour_error_true);
   j["rms_contour_error_true"] = number(r.rms_contour_error_true);
   j["max_contour_error_estimated"] = number(r.max_contour_error_estimated);
-  j["max_lag_error"] = number(r.max_lag_error);
+  j["max_lag_error"] = number(r.max_lag_error);  // the controller's estimate |eps_t|
+  j["max_lag_error_true"] = number(r.max_lag_error_true);
   j["peak_task_force"] = number(r.peak_task_force);
   j["peak_task_torque"] = number(r.peak_task_torque);
   json pa = json::array();
@@ -303,6 +304,9 @@ json run_json(const SimulationResult& r) {
   j["gyro_to_control_torque_ratio"] = number(r.gyro_to_control_torque_ratio);
   j["peak_gyro_torque"] = number(r.peak_gyro_torque);
   j["near_singular_ticks"] = r.near_singular_ticks;
+  j["contour_search_retries"] = r.contour_search_retries;
+  j["contour_search_failures"] = r.contour_search_failures;
+  j["sampled_loop_spectral_radius"] = number(r.loop_check.spectral_radius);
   j["servo_rate_hz"] = number(r.servo_rate_hz);
   j["duration_s"] = number(r.duration_s);
   j["substeps"] = r.substeps;
@@ -327,6 +331,10 @@ json verification_json(const VerificationReport& v) {
   j["message"] = v.message;
   j["warnings"] = names(v.warnings);
   j["conditions"] = v.conditions;
+  json plants = json::array();
+  for (const auto& p : v.plants)
+    plants.push_back(json::object({{"name", p.name}, {"differs_by", p.description}}));
+  j["plants"] = std::move(plants);
   j["path"] = json::object({{"kind", v.path_kind},
                             {"duration_s", number(v.path_duration_s)},
                             {"min_speed", number(v.speed.min.value)},
@@ -346,6 +354,13 @@ json verification_json(const VerificationReport& v) {
     j[it.key()] = it.value();
   }
   j["simulation_status"] = k["status"];
+  j["sampled_loop"] = json::object({{"stable", v.loop.worst.stable},
+                                    {"spectral_radius", number(v.loop.worst.spectral_radius)},
+                                    {"t_worst", number(v.loop.t_worst)},
+                                    {"plant", v.loop.variant},
+                                    {"poses_checked", v.loop.poses},
+                                    {"message", v.loop.worst.message}});
+  j["kstar_other_plants"] = named_runs_json(v.kstar_other_plants);
   j["step_halving"] =
       json::object({{"relative_change_of_max_contour_error", number(v.step_halving_change)},
                     {"max_contour_error_true", number(v.step_halving_max_error)}});

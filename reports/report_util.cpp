@@ -129,6 +129,8 @@ const char* verification_status_name(VerificationStatus s) {
       return "simulation_failed";
     case VerificationStatus::kNotSimulated:
       return "not_simulated";
+    case VerificationStatus::kUnstableLoop:
+      return "unstable_loop";
   }
   // Only an out-of-range value (memory corruption) gets here; say so instead of guessing.
   return "invalid_status";

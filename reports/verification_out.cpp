@@ -34,17 +34,16 @@ std::string fig(const std::vector<std::string>& figs, const std::string& f,
 }
 
 std::string run_row(const std::string& name, const SimulationResult& r) {
-  return fmt::format("| {} | {} | {:.4g} | {:.4g} | {:.4g} | {:.4g} | {:.4g} | {} |\n", name,
-                     to_string(r.status), r.max_contour_error_true, r.rms_contour_error_true,
-                     r.max_contour_error_estimated, r.max_lag_error, r.peak_task_force,
-                     r.saturated_ticks);
+  return fmt::format("| {} | {} | {:.4g} | {:.4g} | {:.4g} | {:.4g} | {:.4g} | {:.4g} | {} |\n",
+                     name, to_string(r.status), r.max_contour_error_true, r.rms_contour_error_true,
+                     r.max_contour_error_estimated, r.max_lag_error_true, r.max_lag_error,
+                     r.peak_task_force, r.saturated_ticks);
 }
 
 constexpr const char* kRunHeader =
     "| run | status | max true contour error (m) | rms true contour error (m) | max estimated "
-    "contour error (m) | "
-    "max lag error (m) | peak task force (N) | saturated ticks |\n| --- | --- | --- | --- | --- | "
-    "--- | --- | --- |\n";
+    "contour error (m) | max true lag error (m) | max estimated lag error (m) | peak task force "
+    "(N) | saturated ticks |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n";
 
 }  // namespace
 
@@ -66,6 +65,20 @@ std::string verification_section(const SpecFile& spec, const VerificationReport&
        "plant is "
        "integrated by RK4 with the actuator forces held (zero-order hold).\n\n";
   s += fmt::format("Conditions: {}.\n\n", v.conditions);
+  if (!v.plants.empty()) {
+    s += "Simulated machines (the controller keeps the nominal `[machine]` model; "
+         "`[verification.plant]` says how the machine differs):\n\n";
+    for (const auto& p : v.plants) s += fmt::format("- {}: {}\n", p.name, p.description);
+    s += "\n";
+  }
+  if (v.loop.poses > 0)
+    s += fmt::format(
+        "Sampled loop as simulated (servo period, computation delay, drive lag, and each "
+        "machine's mass and friction mismatch frozen at {} poses along the path, frame rotation "
+        "within a tick neglected): {}, largest spectral radius {:.6g} at t = {:.4g} s on the {}. "
+        "An unstable or marginal loop fails the verification whatever the simulated errors.\n\n",
+        v.loop.poses, v.loop.worst.stable ? "stable" : "**not stable**",
+        v.loop.worst.spectral_radius, v.loop.t_worst, v.loop.variant);
   for (const auto& w : v.warnings) s += fmt::format("> **Warning:** {}\n\n", w);
 
   s += "### Reference path (paper Fig. 6)\n\n";
@@ -100,12 +113,13 @@ std::string verification_section(const SpecFile& spec, const VerificationReport&
       "{:.4g} at t = {:.4g} s (warning threshold {:.4g}; {} interval(s) below it)\n\n",
       v.singularity.min_sigma, v.singularity.t_at_min, v.singularity.warn_threshold,
       v.singularity.near_singular.size());
-  s += fig(figures, "path.svg", "tool path, speed and singularity margin");
+  if (v.show_path) s += fig(figures, "path.svg", "tool path, speed and singularity margin");
   if (v.status == VerificationStatus::kRefusedSingular) return s;
 
   s += "### K* on the machine\n\n";
   s += kRunHeader;
-  s += run_row("K*", v.kstar);
+  s += run_row(v.kstar_other_plants.empty() ? "K*" : "K* on the plant", v.kstar);
+  for (const auto& r : v.kstar_other_plants) s += run_row(r.name, r.result);
   for (const auto& r : v.samples) s += run_row(r.name, r.result);
   s += "\n";
   s += fmt::format(
@@ -114,9 +128,12 @@ std::string verification_section(const SpecFile& spec, const VerificationReport&
       v.kstar.peak_actuator(0), v.kstar.peak_actuator(1), v.kstar.peak_actuator(2),
       v.kstar.peak_actuator(3), v.kstar.peak_actuator(4), v.kstar.peak_actuator(5));
   s += fmt::format(
-      "- peak task torque {:.4g} N m; {} tick(s) near a singularity; sampled loop check: {}\n",
-      v.kstar.peak_task_torque, v.kstar.near_singular_ticks,
-      v.kstar.loop_check.stable ? "stable" : v.kstar.loop_check.message);
+      "- peak task torque {:.4g} N m; {} tick(s) near a singularity; closest-point search: {} "
+      "wide retries, {} ended at a window edge\n",
+      v.kstar.peak_task_torque, v.kstar.near_singular_ticks, v.kstar.contour_search_retries,
+      v.kstar.contour_search_failures);
+  s += "- true lag error: the distance from the reference p(t) to the closest path point; the "
+       "estimated lag error is the controller's |eps_t| from the measured state\n";
   s += fmt::format(
       "- integration error: halving the RK4 step changes the maximum true contour error of the "
       "disturbed run ({:.4g} m) by {:.3g} % (the check asks < 1 %)\n\n",
@@ -128,29 +145,31 @@ std::string verification_section(const SpecFile& spec, const VerificationReport&
                        l.ok ? "✓" : "✗");
     s += "\n";
   }
-  s += fig(figures, "contour_error.svg", "true contour error against the circular approximation");
-  s +=
-      "The circular approximation (Eqs. 30-37) is compared with the true contour error, the "
-      "shortest distance from the tool tip to the reference path found by a bracketed, safeguarded "
-      "Newton search on the path parameter near the current reference time (paper Fig. 9).";
-  {
-    const SimulationTrace& tr = v.kstar.trace;
-    double worst = 0.0, at = 0.0;
-    for (std::size_t i = 0; i < tr.t.size(); ++i) {
-      const double d = std::abs(tr.contour_estimated[i] - tr.contour_true[i]);
-      if (d > worst) worst = d, at = tr.t[i];
+  if (v.show_circular_vs_true) {
+    s += fig(figures, "contour_error.svg", "true contour error against the circular approximation");
+    s += "The circular approximation (Eqs. 30-37) is compared with the true contour error, the "
+         "shortest distance from the tool tip to the reference path found by a bracketed, "
+         "safeguarded "
+         "Newton search on the path parameter near the current reference time (paper Fig. 9).";
+    {
+      const SimulationTrace& tr = v.kstar.trace;
+      double worst = 0.0, at = 0.0;
+      for (std::size_t i = 0; i < tr.t.size(); ++i) {
+        const double d = std::abs(tr.contour_estimated[i] - tr.contour_true[i]);
+        if (d > worst) worst = d, at = tr.t[i];
+      }
+      if (!tr.t.empty())
+        s += fmt::format(
+            " Largest difference over the recorded ticks: {:.3g} m at t = {:.4g} s ({:.3g} of the "
+            "maximum contour error).",
+            worst, at, worst / std::max(v.kstar.max_contour_error_true, 1e-300));
     }
-    if (!tr.t.empty())
-      s += fmt::format(
-          " Largest difference over the recorded ticks: {:.3g} m at t = {:.4g} s ({:.3g} of the "
-          "maximum contour error).",
-          worst, at, worst / std::max(v.kstar.max_contour_error_true, 1e-300));
+    s += "\n\n";
   }
-  s += "\n\n";
 
   s += "### Studies\n\n";
   s += v.study_disturbance + ".\n\n";
-  if (v.gyro_uncompensated.ticks > 0) {
+  if (v.show_gyro && v.gyro_uncompensated.ticks > 0) {
     s += fmt::format(
         "**Gyroscopic torque (Fig. 7).** Without compensation the rotor's gyroscopic torque "
         "reaches {:.3g} "
@@ -208,7 +227,7 @@ std::vector<std::string> write_verification_figures(const VerificationReport& v,
   auto path = [&](const char* f) { return dir + "/" + f; };
   // Fig. 6: path (top view), speed, singularity margin.
   const SimulationTrace& tr = v.kstar.trace;
-  {
+  if (v.show_path) {
     std::vector<ChartPanel> panels;
     if (!tr.t.empty()) {
       ChartPanel top{"tool path, top view", "x", "m", "y", "m", {}, false, {}};
@@ -224,7 +243,10 @@ std::vector<std::string> write_verification_figures(const VerificationReport& v,
       spd.series.push_back({"|v_ref|", times(tr), sp, false});
       panels.push_back(spd);
     }
-    if (!v.singularity.t.empty()) {
+    // A log-scale panel needs a positive value (a path entirely outside the workspace has
+    // none; the report says so in words).
+    if (std::any_of(v.singularity.sigma_min.begin(), v.singularity.sigma_min.end(),
+                    [](double x) { return x > 0.0; })) {
       ChartPanel sg{"singularity margin",          "t", "s", "sigma_min(J^-1)", "", {}, true,
                     {v.singularity.warn_threshold}};
       sg.series.push_back({"sigma_min", v.singularity.t, v.singularity.sigma_min, false});
@@ -237,7 +259,7 @@ std::vector<std::string> write_verification_figures(const VerificationReport& v,
   }
   if (tr.t.empty()) return out;  // refused, failed or not simulated
   // Fig. 9: true against estimated contour error.
-  {
+  if (v.show_circular_vs_true) {
     ChartPanel p{"contour error of K*", "t", "s", "contour error", "m", {}, false, {}};
     p.series.push_back({"true (closest point)", times(tr), tr.contour_true, false});
     p.series.push_back({"circular approximation", times(tr), tr.contour_estimated, false});
@@ -259,7 +281,7 @@ std::vector<std::string> write_verification_figures(const VerificationReport& v,
   }
   // Fig. 7: gyro torque against the Euler-angle control torque (uncompensated run).
   const SimulationTrace& g = v.gyro_uncompensated.trace;
-  if (!g.t.empty()) {
+  if (v.show_gyro && !g.t.empty()) {
     ChartPanel p{"gyroscopic against control torque (compensation off)",
                  "t",
                  "s",

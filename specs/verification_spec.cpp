@@ -5,6 +5,7 @@
 #include <cmath>
 #include <numbers>
 
+#include "plant_models/machine.h"
 #include "specs/toml_util.h"
 
 namespace ccs {
@@ -14,6 +15,12 @@ using toml_util::Where;
 namespace {
 
 constexpr double kDeg = std::numbers::pi / 180.0;
+
+// Default tool orientation of the line, circle and helix paths, ZYZ degrees: a 50 deg tilt.
+// At 45 deg the default paths (around (0, 0, -0.05) m, 10 mm long or wide) cross the parallel
+// singularity near x = 4.8 mm, sigma_min(J^-1) = 2e-5; at 50 deg they stay clear of it (the
+// verification runs them; tests/specs/test_verification_spec.cpp).
+const Eigen::Vector3d kDefaultToolTilt(0.0, 50.0, 0.0);
 
 Eigen::Vector3d vec3(const toml::table& t, std::string_view key, const Where& w,
                      const Eigen::Vector3d& fallback) {
@@ -39,6 +46,77 @@ void check_path(const Params& p, const toml::table* t, const Where& w) {
   }
 }
 
+Eigen::Matrix<double, 6, 1> vec6(const toml::table& t, std::string_view key, const Where& w,
+                                 bool nonnegative) {
+  const toml::node* n = t.get(key);
+  if (!n) return Eigen::Matrix<double, 6, 1>::Zero();
+  const Eigen::VectorXd v = toml_util::as_vector(*n, w.child(key));
+  if (v.size() != 6)
+    toml_util::fail(n, w.child(key),
+                    fmt::format("expected 6 numbers (theta_1..3, d_1..3) but found {}", v.size()));
+  for (Eigen::Index i = 0; i < 6; ++i)
+    if (nonnegative && !(v(i) >= 0.0))
+      toml_util::fail(n, w.child(key).index(static_cast<std::size_t>(i)), "must be >= 0");
+  return v;
+}
+
+// Factors within [0.5, 2]: a machine off its model by more is a different machine (and the
+// mirrored run divides by the factor).
+constexpr double kMinScale = 0.5, kMaxScale = 2.0;
+
+PlantMismatchSpec plant_mismatch_from_toml(const toml::table& t, const Where& w) {
+  toml_util::check_known_keys(
+      t, w,
+      {"scale", "joint_offset", "spindle_speed_error", "viscous_friction", "coulomb_friction",
+       "actuator_lag_s", "payload_kg", "both_directions"});
+  PlantMismatchSpec p;
+  p.given = true;
+  if (const toml::table* sc = toml_util::get_table(t, "scale", w, false)) {
+    const Where sw = w.child("scale");
+    for (const auto& [key, node] : *sc) {
+      const std::string name(key.str());
+      const Where kw = sw.child(name);
+      bool known = false;
+      for (const MachineParameter& mp : machine_parameters())
+        if (name == mp.name && (name.rfind("m_", 0) == 0 || name.rfind("r_", 0) == 0 ||
+                                name.rfind("l_", 0) == 0 || name == "t_platform"))
+          known = true;
+      if (!known)
+        toml_util::fail(&node, kw,
+                        "not a [machine] mass or length (known: m_carriage, m_rail, m_slider, "
+                        "m_link, m_platform, m_rotor, r_link, l_link, r_pf, t_platform, r_rotor, "
+                        "l_tool, r_base)");
+      const double f = toml_util::as_double(node, kw);
+      if (!(f >= kMinScale && f <= kMaxScale))
+        toml_util::fail(
+            &node, kw,
+            fmt::format("a factor must be in [{}, {}], found {}", kMinScale, kMaxScale, f));
+      p.scale.emplace_back(name, f);
+    }
+  }
+  p.joint_offset = vec6(t, "joint_offset", w, false);
+  p.spindle_speed_error = toml_util::get_double_or(t, "spindle_speed_error", w, 0.0);
+  if (!(std::abs(p.spindle_speed_error) < 0.5))
+    toml_util::fail(t.get("spindle_speed_error"), w.child("spindle_speed_error"),
+                    "must be between -0.5 and 0.5 (a relative error)");
+  p.viscous_friction = vec6(t, "viscous_friction", w, true);
+  p.coulomb_friction = vec6(t, "coulomb_friction", w, true);
+  p.actuator_lag_s = nonneg_or(t, "actuator_lag_s", w, 0.0);
+  if (p.actuator_lag_s > 1.0)
+    toml_util::fail(t.get("actuator_lag_s"), w.child("actuator_lag_s"),
+                    "must be at most 1 s (a drive's time constant)");
+  p.payload_kg = nonneg_or(t, "payload_kg", w, 0.0);
+  if (p.payload_kg > 1e4)
+    toml_util::fail(t.get("payload_kg"), w.child("payload_kg"), "must be at most 1e4 kg");
+  p.both_directions = toml_util::get_bool_or(t, "both_directions", w, true);
+  for (Eigen::Index i = 0; i < 6; ++i)
+    if (std::abs(p.joint_offset(i)) > 0.1)
+      toml_util::fail(t.get("joint_offset"),
+                      w.child("joint_offset").index(static_cast<std::size_t>(i)),
+                      "an encoder offset must be at most 0.1 (rad or m)");
+  return p;
+}
+
 }  // namespace
 
 ReferencePath VerificationSpec::make_path() const {
@@ -57,6 +135,11 @@ ReferencePath VerificationSpec::make_path() const {
     }
     case PathKind::helix: {
       HelixPathParams p = helix;
+      if (duration_s) p.duration = *duration_s;
+      return ReferencePath(p);
+    }
+    case PathKind::figure_eight: {
+      FigureEightPathParams p = figure_eight;
       if (duration_s) p.duration = *duration_s;
       return ReferencePath(p);
     }
@@ -83,6 +166,9 @@ VerificationSpec verification_from_toml(const toml::table& t, const std::string&
                                "quantization_rad",
                                "noise_m",
                                "noise_rad",
+                               "noise_velocity",
+                               "noise_angular_velocity",
+                               "velocity",
                                "seed",
                                "plant_mass_scale",
                                "singularity",
@@ -91,8 +177,10 @@ VerificationSpec verification_from_toml(const toml::table& t, const std::string&
                                "line",
                                "circle",
                                "helix",
+                               "figure_eight",
                                "limits",
-                               "studies"});
+                               "studies",
+                               "plant"});
   VerificationSpec v;
   const std::string path = toml_util::get_string(t, "path", w);
   if (path == "hemisphere")
@@ -103,11 +191,14 @@ VerificationSpec verification_from_toml(const toml::table& t, const std::string&
     v.path_kind = PathKind::circle;
   else if (path == "helix")
     v.path_kind = PathKind::helix;
+  else if (path == "figure_eight")
+    v.path_kind = PathKind::figure_eight;
   else
     toml_util::fail(
         t.get("path"), w.child("path"),
-        fmt::format("unknown path '{}' (known: hemisphere, line, circle, helix)", path));
-  for (const char* other : {"hemisphere", "line", "circle", "helix"})
+        fmt::format("unknown path '{}' (known: hemisphere, line, circle, helix, figure_eight)",
+                    path));
+  for (const char* other : {"hemisphere", "line", "circle", "helix", "figure_eight"})
     if (t.get(other) && path != other)
       toml_util::fail(t.get(other), w.child(other),
                       fmt::format("a [{}] table but path = \"{}\"", other, path));
@@ -148,6 +239,15 @@ VerificationSpec verification_from_toml(const toml::table& t, const std::string&
   v.quantization_rad = nonneg_or(t, "quantization_rad", w, 0.0);
   v.noise_m = nonneg_or(t, "noise_m", w, 0.0);
   v.noise_rad = nonneg_or(t, "noise_rad", w, 0.0);
+  v.noise_velocity = nonneg_or(t, "noise_velocity", w, 0.0);
+  v.noise_angular_velocity = nonneg_or(t, "noise_angular_velocity", w, 0.0);
+  const std::string vel = toml_util::get_string_or(t, "velocity", w, "measured");
+  if (vel != "measured" && vel != "differentiated")
+    toml_util::fail(t.get("velocity"), w.child("velocity"),
+                    fmt::format("unknown value '{}' (known: measured, differentiated)", vel));
+  v.velocity_differentiated = vel == "differentiated";
+  if (const toml::table* pt = toml_util::get_table(t, "plant", w, false))
+    v.plant = plant_mismatch_from_toml(*pt, w.child("plant"));
   const long long seed = toml_util::get_integer_or(t, "seed", w, 1);
   if (seed < 0 || seed > 0xFFFFFFFFLL)
     toml_util::fail(t.get("seed"), w.child("seed"), "must be between 0 and 4294967295");
@@ -186,10 +286,10 @@ VerificationSpec verification_from_toml(const toml::table& t, const std::string&
     p.start = vec3(*l, "start", lw, p.start);
     p.end = vec3(*l, "end", lw, p.end);
     p.speed = toml_util::get_positive_or(*l, "speed", lw, p.speed);
-    p.euler = vec3(*l, "euler_deg", lw, Eigen::Vector3d(0.0, 45.0, 0.0)) * kDeg;
+    p.euler = vec3(*l, "euler_deg", lw, kDefaultToolTilt) * kDeg;
     check_path(p, l, lw);
   } else {
-    v.line.euler = Eigen::Vector3d(0.0, 45.0, 0.0) * kDeg;
+    v.line.euler = kDefaultToolTilt * kDeg;
   }
   auto circle_like = [&](auto& p, const toml::table* c, const Where& cw, bool helix) {
     p.centre = vec3(*c, "centre", cw, p.centre);
@@ -197,7 +297,7 @@ VerificationSpec verification_from_toml(const toml::table& t, const std::string&
     p.start_direction = vec3(*c, "start_direction", cw, p.start_direction);
     p.speed = toml_util::get_positive_or(*c, "speed", cw, p.speed);
     p.duration = toml_util::get_positive_or(*c, "duration", cw, p.duration);
-    p.euler = vec3(*c, "euler_deg", cw, Eigen::Vector3d(0.0, 45.0, 0.0)) * kDeg;
+    p.euler = vec3(*c, "euler_deg", cw, kDefaultToolTilt) * kDeg;
     (void)helix;
   };
   if (const toml::table* c = toml_util::get_table(t, "circle", w, false)) {
@@ -209,7 +309,7 @@ VerificationSpec verification_from_toml(const toml::table& t, const std::string&
     v.circle.normal = vec3(*c, "normal", cw, v.circle.normal);
     check_path(v.circle, c, cw);
   } else {
-    v.circle.euler = Eigen::Vector3d(0.0, 45.0, 0.0) * kDeg;
+    v.circle.euler = kDefaultToolTilt * kDeg;
   }
   if (const toml::table* c = toml_util::get_table(t, "helix", w, false)) {
     const Where cw = w.child("helix");
@@ -221,16 +321,42 @@ VerificationSpec verification_from_toml(const toml::table& t, const std::string&
     v.helix.pitch = toml_util::get_double_or(*c, "pitch", cw, v.helix.pitch);
     check_path(v.helix, c, cw);
   } else {
-    v.helix.euler = Eigen::Vector3d(0.0, 45.0, 0.0) * kDeg;
+    v.helix.euler = kDefaultToolTilt * kDeg;
+  }
+  if (const toml::table* c = toml_util::get_table(t, "figure_eight", w, false)) {
+    const Where cw = w.child("figure_eight");
+    toml_util::check_known_keys(*c, cw,
+                                {"centre", "size", "normal", "major_direction", "period",
+                                 "phase_deg", "duration", "euler_deg"});
+    auto& p = v.figure_eight;
+    p.centre = vec3(*c, "centre", cw, p.centre);
+    p.size = toml_util::get_positive_or(*c, "size", cw, p.size);
+    p.normal = vec3(*c, "normal", cw, p.normal);
+    p.major_direction = vec3(*c, "major_direction", cw, p.major_direction);
+    p.period = toml_util::get_positive_or(*c, "period", cw, p.period);
+    p.phase = toml_util::get_double_or(*c, "phase_deg", cw, 0.0) * kDeg;
+    p.duration = toml_util::get_positive_or(*c, "duration", cw, p.duration);
+    p.euler = vec3(*c, "euler_deg", cw, kDefaultToolTilt) * kDeg;
+    check_path(p, c, cw);
+  } else {
+    v.figure_eight.euler = kDefaultToolTilt * kDeg;
   }
   if (const toml::table* l = toml_util::get_table(t, "limits", w, false)) {
     const Where lw = w.child("limits");
+    if (l->get("max_lag_error_m"))
+      toml_util::fail(l->get("max_lag_error_m"), lw.child("max_lag_error_m"),
+                      "name the lag error this limit bounds: max_lag_error_true_m (the closest "
+                      "point's lag behind the reference) or max_lag_error_estimated_m (the "
+                      "controller's estimate |eps_t| from the measured state)");
     toml_util::check_known_keys(*l, lw,
-                                {"max_contour_error_m", "max_lag_error_m", "max_saturated_ticks"});
+                                {"max_contour_error_m", "max_lag_error_true_m",
+                                 "max_lag_error_estimated_m", "max_saturated_ticks"});
     if (l->get("max_contour_error_m"))
       v.max_contour_error_m = toml_util::get_positive(*l, "max_contour_error_m", lw);
-    if (l->get("max_lag_error_m"))
-      v.max_lag_error_m = toml_util::get_positive(*l, "max_lag_error_m", lw);
+    if (l->get("max_lag_error_true_m"))
+      v.max_lag_error_true_m = toml_util::get_positive(*l, "max_lag_error_true_m", lw);
+    if (l->get("max_lag_error_estimated_m"))
+      v.max_lag_error_estimated_m = toml_util::get_positive(*l, "max_lag_error_estimated_m", lw);
     if (l->get("max_saturated_ticks")) {
       v.max_saturated_ticks = toml_util::get_integer_or(*l, "max_saturated_ticks", lw, 0);
       if (*v.max_saturated_ticks < 0)

@@ -7,7 +7,12 @@
 #include <functional>
 #include <future>
 
+#include <Eigen/Cholesky>
+
 #include "plant_models/errors.h"
+#include "plant_models/pkm_dynamics.h"
+#include "plant_models/pkm_kinematics.h"
+#include "trajectories/frenet.h"
 
 namespace ccs {
 
@@ -31,6 +36,10 @@ SimulationOptions base_options(const SpecFile& spec, const VerificationSpec& v, 
   o.sensors.encoder_resolution_d = v.quantization_m;
   o.sensors.noise_position = v.noise_m;
   o.sensors.noise_angle = v.noise_rad;
+  o.sensors.noise_velocity = v.noise_velocity;
+  o.sensors.noise_angular_velocity = v.noise_angular_velocity;
+  o.sensors.velocity = v.velocity_differentiated ? VelocityMeasurement::backward_difference
+                                                 : VelocityMeasurement::exact;
   o.sensors.seed = v.seed;
   const double w = rpm_to_rad_per_s(v.spindle_rpm);
   // A ramp runs linearly from standstill at t = 0 to spindle_rpm at t = spindle_ramp_s and holds
@@ -97,8 +106,132 @@ const char* to_string(VerificationStatus s) {
       return "simulation_failed";
     case VerificationStatus::kNotSimulated:
       return "not_simulated";
+    case VerificationStatus::kUnstableLoop:
+      return "unstable_loop";
   }
   return "?";
+}
+
+namespace {
+
+// Lengths that change the kinematics (a drive then measures the pose through its model's
+// geometry); r_link, t_platform and r_rotor only change inertias.
+bool is_geometry(const std::string& name) {
+  return name == "l_link" || name == "r_pf" || name == "l_tool" || name == "r_base";
+}
+
+std::string vec6_text(const Vector6d& v) {
+  return fmt::format("[{:.3g} {:.3g} {:.3g} {:.3g} {:.3g} {:.3g}]", v(0), v(1), v(2), v(3), v(4),
+                     v(5));
+}
+
+PlantVariant make_variant(const SpecFile& spec, int direction) {
+  const VerificationSpec& v = *spec.verification;
+  const PlantMismatchSpec& pm = v.plant;
+  auto factor = [&](double f) { return direction > 0 ? f : 1.0 / f; };
+  PlantVariant pv;
+  pv.name = direction > 0 ? "plant" : "mirrored plant";
+  pv.machine = scaled_masses(spec.machine, factor(v.plant_mass_scale));
+  std::vector<std::string> parts;
+  if (v.plant_mass_scale != 1.0)
+    parts.push_back(fmt::format("every mass x {:.4g}", factor(v.plant_mass_scale)));
+  bool geometry = false;
+  for (const auto& [name, f] : pm.scale) {
+    for (const MachineParameter& mp : machine_parameters())
+      if (name == mp.name) pv.machine.*(mp.member) *= factor(f);
+    parts.push_back(fmt::format("{} x {:.4g}", name, factor(f)));
+    geometry = geometry || (is_geometry(name) && f != 1.0);
+  }
+  try {
+    pv.machine.validate("the simulated machine");
+  } catch (const InputError& e) {
+    throw InputError(
+        fmt::format("{}: {} ({})", spec.where("verification.plant.scale"), e.what(), pv.name));
+  }
+  PlantImperfections& im = pv.imperfections;
+  im.joint_offset = direction * pm.joint_offset;
+  im.spindle_speed_factor = 1.0 + direction * pm.spindle_speed_error;
+  im.viscous_friction = pm.viscous_friction;
+  im.coulomb_friction = pm.coulomb_friction;
+  im.actuator_lag_s = pm.actuator_lag_s;
+  im.payload_kg = pm.payload_kg;
+  if (geometry || !im.joint_offset.isZero(0.0)) im.sensor_model = spec.machine;
+  if (!im.joint_offset.isZero(0.0))
+    parts.push_back("encoder offsets " + vec6_text(im.joint_offset) + " rad/m");
+  if (pm.spindle_speed_error != 0.0)
+    parts.push_back(fmt::format("rotor speed {:+.3g} % off the compensated speed",
+                                100.0 * direction * pm.spindle_speed_error));
+  if (!im.viscous_friction.isZero(0.0))
+    parts.push_back("viscous friction " + vec6_text(im.viscous_friction) + " N m s/rad, N s/m");
+  if (!im.coulomb_friction.isZero(0.0))
+    parts.push_back("Coulomb friction " + vec6_text(im.coulomb_friction) + " N m, N");
+  if (im.actuator_lag_s > 0.0)
+    parts.push_back(fmt::format("drive lag {:.3g} ms", 1e3 * im.actuator_lag_s));
+  if (im.payload_kg > 0.0)
+    parts.push_back(fmt::format("payload {:.3g} kg at the tool", im.payload_kg));
+  if (im.sensor_model) parts.push_back("pose measured through the model's forward kinematics");
+  std::string d;
+  for (const auto& p : parts) d += (d.empty() ? "" : ", ") + p;
+  pv.description = d.empty() ? "identical to the controller's model" : d;
+  return pv;
+}
+
+}  // namespace
+
+std::vector<PlantVariant> plant_variants(const SpecFile& spec) {
+  if (!spec.verification) throw InputError("plant_variants: the spec has no [verification] table");
+  const VerificationSpec& v = *spec.verification;
+  const PlantMismatchSpec& pm = v.plant;
+  std::vector<PlantVariant> out{make_variant(spec, +1)};
+  bool mirrorable =
+      v.plant_mass_scale != 1.0 || pm.spindle_speed_error != 0.0 || !pm.joint_offset.isZero(0.0);
+  for (const auto& [name, f] : pm.scale) mirrorable = mirrorable || f != 1.0;
+  if (pm.given && pm.both_directions && mirrorable) out.push_back(make_variant(spec, -1));
+  return out;
+}
+
+LoopVerdict sampled_loop_verdict(const SpecFile& spec, const ControlLawConfig& cfg,
+                                 const std::vector<PlantVariant>& variants, int samples) {
+  const VerificationSpec& v = *spec.verification;
+  const ReferencePath path = v.make_path();
+  const double duration = path.duration();
+  const double T = 1.0 / spec.servo_rate_hz;
+  LoopVerdict out;
+  out.poses = samples;
+  bool first = true;
+  PkmKinematics k;
+  for (const PlantVariant& pv : variants) {
+    for (int i = 0; i < samples; ++i) {
+      const double t = duration * i / std::max(1, samples - 1);
+      const PathSample ps = path.sample(t);
+      const Vector6d x = ps.pose();
+      if (!check_pose(pv.machine, x).ok() || !check_pose(spec.machine, x).ok()) continue;
+      LoopModel lm;
+      lm.actuator_lag_s = pv.imperfections.actuator_lag_s;
+      Matrix6d Mp = mass_matrix(pv.machine, x);
+      Mp.topLeftCorner<3, 3>().diagonal().array() += pv.imperfections.payload_kg;
+      const Matrix6d Mm = mass_matrix(spec.machine, x);
+      const Eigen::LDLT<Matrix6d> ldlt(Mp);
+      inverse_kinematics(pv.machine, x, k);
+      const Matrix6d B = pv.imperfections.viscous_friction.asDiagonal();
+      Matrix6d P = Matrix6d::Identity();
+      P.topLeftCorner<3, 3>() = frenet_frame(ps).F;
+      lm.G = P.transpose() * ldlt.solve(Mm) * P;
+      lm.D = P.transpose() * ldlt.solve(k.Jinv.transpose() * B * k.Jinv) * P;
+      const SampledLoopCheck c = sampled_loop_check(cfg, T, v.delay_ticks == 1, lm);
+      // Worse: not stable before stable, then the larger spectral radius.
+      const bool worse =
+          first || (c.stable != out.worst.stable ? !c.stable
+                                                 : c.spectral_radius > out.worst.spectral_radius);
+      if (worse) {
+        out.worst = c;
+        out.t_worst = t;
+        out.variant = pv.name;
+      }
+      first = false;
+    }
+  }
+  return out;
 }
 
 std::vector<std::pair<std::string, Matrix36d>> table_v_controllers() {
@@ -124,6 +257,7 @@ void check_verification_budget(const SpecFile& spec) {
         "are allowed (shorten the path or lower the servo rate)",
         spec.where("verification.duration_s"), duration, spec.servo_rate_hz, ticks, records,
         kMaxVerificationTicks, kMaxVerificationRecords));
+  (void)plant_variants(spec);  // an inadmissible scaled machine is a located input error
 }
 
 VerificationReport verify_design(const SpecFile& spec, const DesignResult& design,
@@ -142,6 +276,9 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
     if (progress) progress(f, what);
   };
   VerificationReport rep;
+  rep.show_path = v.study_path;
+  rep.show_gyro = v.study_gyro;
+  rep.show_circular_vs_true = v.study_circular_vs_true;
   const ReferencePath path = v.make_path();
   const double duration = path.duration();
   rep.path_kind = to_string(path.kind());
@@ -150,14 +287,27 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
   rep.min_radius = min_radius_of_curvature(path);
 
   const Machine& model = spec.machine;
-  const Machine plant = scaled_masses(model, v.plant_mass_scale);
+  rep.plants = plant_variants(spec);
+  const Machine& plant = rep.plants.front().machine;
+  std::string sensing;
+  if (v.noise_m > 0.0 || v.noise_rad > 0.0) sensing += ", pose noise";
+  if (v.noise_velocity > 0.0 || v.noise_angular_velocity > 0.0) sensing += ", velocity noise";
+  if (v.quantization_m > 0.0 || v.quantization_rad > 0.0) sensing += ", encoder quantization";
+  sensing +=
+      v.velocity_differentiated ? ", velocity by backward difference" : ", velocity measured";
   rep.conditions = fmt::format(
-      "plant masses {} x the controller's model, spindle {:.0f} rpm{}, gyroscopic compensation {}, "
-      "{} kHz servo, {} RK4 step(s) per tick{}{}",
-      v.plant_mass_scale, v.spindle_rpm, v.spindle_ramp_s > 0.0 ? " (ramped from 0)" : "",
+      "spindle {:.0f} rpm{}, gyroscopic compensation {}, {} kHz servo, {} RK4 step(s) per "
+      "tick{}{}{}; simulated machine{}: {}",
+      v.spindle_rpm, v.spindle_ramp_s > 0.0 ? " (ramped from 0)" : "",
       v.gyro_compensation ? "on" : "off", spec.servo_rate_hz / 1e3, v.substeps,
       v.delay_ticks ? ", one-tick computation delay" : "",
-      (v.force_limit_N > 0.0 || v.torque_limit_Nm > 0.0) ? ", actuator limits" : "");
+      (v.force_limit_N > 0.0 || v.torque_limit_Nm > 0.0) ? ", actuator limits" : "", sensing,
+      rep.plants.size() > 1 ? "s" : "", [&] {
+        std::string d;
+        for (const auto& pv : rep.plants)
+          d += fmt::format("{}{} ({})", d.empty() ? "" : "; ", pv.name, pv.description);
+        return d;
+      }());
 
   // 1. The path against the machine's parallel singularity, before anything runs.
   say(0.0, "singularity scan");
@@ -180,20 +330,35 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
         rep.singularity.warn_threshold, rep.singularity.near_singular.size(), where);
     if (v.refuse_singular) {
       rep.status = VerificationStatus::kRefusedSingular;
-      rep.message =
-          "not simulated: " + msg +
-          ". Raise the path's sigma centre or reduce its amplitude (the default spec uses "
-          "sigma in [39, 53] deg), or set singularity = \"warn\" to simulate anyway.";
+      // The advice names what this path kind has to change.
+      const std::string advice =
+          v.path_kind == PathKind::hemisphere
+              ? "Raise the path's sigma centre or reduce its amplitude (the default spec uses "
+                "sigma in [39, 53] deg)"
+              : fmt::format(
+                    "Change the tool orientation ([verification.{}] euler_deg: beta away from 0, "
+                    "where the ZYZ angles are singular, and from tilts where the machine "
+                    "is singular) or move the path in the workspace",
+                    to_string(v.path_kind));
+      rep.message = "not simulated: " + msg + ". " + advice +
+                    ", or set singularity = \"warn\" to simulate anyway.";
       return rep;
     }
     rep.warnings.push_back(msg +
                            "; simulated anyway (singularity = \"warn\"): J^-T is unreliable there");
   }
 
-  const SimulationOptions opts = base_options(spec, v, duration);
+  SimulationOptions opts = base_options(spec, v, duration);
+  opts.imperfections = rep.plants.front().imperfections;
   const DiscreteController kstar = DiscreteController::from_state_space(
       design.combined.K_star_discrete, design.combined.sample_time);
   const ControlLawConfig kcfg = law_config(v, kstar, v.gyro_compensation);
+
+  // The sampled loop as it runs (servo rate, delay, drive lag, mass and friction mismatch of
+  // every simulated machine along the path): an unstable or marginal loop fails the
+  // verification whatever the simulated errors are; a 4 s run may not show a slow divergence.
+  say(0.02, "sampled-loop check");
+  rep.loop = sampled_loop_verdict(spec, kcfg, rep.plants);
 
   // 2. K*, with the study disturbance for the step-halving check, in parallel on two cores.
   say(0.05, "K* run");
@@ -211,10 +376,20 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
   SimulationOptions half = dist_opts;
   half.substeps = 2 * dist_opts.substeps;
   {
-    auto runs = run_pairwise({[&] { return run(plant, model, kcfg, path, opts); },
-                              [&] { return run(plant, model, disturbed, path, dist_opts); }});
+    std::vector<std::function<SimulationResult()>> jobs = {
+        [&] { return run(plant, model, kcfg, path, opts); },
+        [&] { return run(plant, model, disturbed, path, dist_opts); }};
+    for (std::size_t i = 1; i < rep.plants.size(); ++i)
+      jobs.push_back([&, i] {
+        SimulationOptions o = opts;
+        o.imperfections = rep.plants[i].imperfections;
+        return run(rep.plants[i].machine, model, kcfg, path, o);
+      });
+    auto runs = run_pairwise(jobs);
     rep.kstar = std::move(runs[0]);
     rep.gyro_uncompensated = std::move(runs[1]);
+    for (std::size_t i = 1; i < rep.plants.size(); ++i)
+      rep.kstar_other_plants.push_back({"K* on the " + rep.plants[i].name, std::move(runs[i + 1])});
   }
   const SimulationResult halved = run(plant, model, disturbed, path, half);
   rep.step_halving_max_error = rep.gyro_uncompensated.max_contour_error_true;
@@ -226,6 +401,14 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
         "halving the integration step changes the maximum contour error by {:.2g} % (> 1 %): raise "
         "[verification].substeps",
         100.0 * rep.step_halving_change));
+  for (const auto& other : rep.kstar_other_plants)
+    if (rep.kstar.status == SimulationStatus::completed &&
+        other.result.status != SimulationStatus::completed) {
+      rep.status = VerificationStatus::kSimulationFailed;
+      rep.message = fmt::format("the run of {} stopped: {} ({})", other.name,
+                                to_string(other.result.status), other.result.message);
+      return rep;
+    }
   if (rep.kstar.status != SimulationStatus::completed) {
     rep.status = VerificationStatus::kSimulationFailed;
     rep.message =
@@ -304,24 +487,55 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
   auto limit = [&](const char* name, double value, const std::optional<double>& lim) {
     if (lim) rep.limits.push_back({name, value, *lim, value <= *lim});
   };
-  limit("max_contour_error_m", rep.kstar.max_contour_error_true, v.max_contour_error_m);
-  limit("max_lag_error_m", rep.kstar.max_lag_error, v.max_lag_error_m);
+  // The worst over the simulated machines.
+  auto worst = [&](auto member) {
+    double w = rep.kstar.*member;
+    for (const auto& o : rep.kstar_other_plants) w = std::max(w, o.result.*member);
+    return w;
+  };
+  const double max_contour = worst(&SimulationResult::max_contour_error_true);
+  const double max_lag_true = worst(&SimulationResult::max_lag_error_true);
+  const double max_lag_est = worst(&SimulationResult::max_lag_error);
+  double saturated = static_cast<double>(rep.kstar.saturated_ticks);
+  for (const auto& o : rep.kstar_other_plants)
+    saturated = std::max(saturated, static_cast<double>(o.result.saturated_ticks));
+  limit("max_contour_error_m", max_contour, v.max_contour_error_m);
+  limit("max_lag_error_true_m", max_lag_true, v.max_lag_error_true_m);
+  limit("max_lag_error_estimated_m", max_lag_est, v.max_lag_error_estimated_m);
   if (v.max_saturated_ticks)
-    limit("max_saturated_ticks", static_cast<double>(rep.kstar.saturated_ticks),
-          static_cast<double>(*v.max_saturated_ticks));
-  rep.passed =
+    limit("max_saturated_ticks", saturated, static_cast<double>(*v.max_saturated_ticks));
+  const bool limits_ok =
       std::all_of(rep.limits.begin(), rep.limits.end(), [](const LimitCheck& l) { return l.ok; });
-  rep.status = rep.passed ? VerificationStatus::kPassed : VerificationStatus::kFailedLimits;
-  if (rep.passed && rep.limits.empty()) {
+  std::size_t search_failures = rep.kstar.contour_search_failures;
+  for (const auto& o : rep.kstar_other_plants) search_failures += o.result.contour_search_failures;
+  if (search_failures > 0)
+    rep.warnings.push_back(fmt::format(
+        "the closest-point search ended at its window edge after the wide retry on {} tick(s): "
+        "there the contour error is the distance to a nearby path point, an upper bound of the "
+        "true one",
+        search_failures));
+  rep.passed = limits_ok && rep.loop.worst.stable;
+  rep.status = !rep.loop.worst.stable ? VerificationStatus::kUnstableLoop
+               : limits_ok            ? VerificationStatus::kPassed
+                                      : VerificationStatus::kFailedLimits;
+  const std::string runs_over =
+      rep.plants.size() > 1 ? fmt::format(" (worst of {} machines)", rep.plants.size()) : "";
+  if (!rep.loop.worst.stable) {
+    rep.message = fmt::format(
+        "the verification fails: at t = {:.4g} s on the {}, {} (the simulated errors do not "
+        "decide: a short run may not show the divergence)",
+        rep.loop.t_worst, rep.loop.variant, rep.loop.worst.message);
+  } else if (rep.passed && rep.limits.empty()) {
     // An all-of over no limits proves nothing: say what was done, not "verified".
     rep.message = fmt::format(
         "K* simulated on the nonlinear machine, no limits set ([verification.limits] is empty): "
-        "max true contour error {:.3g} m, max lag {:.3g} m",
-        rep.kstar.max_contour_error_true, rep.kstar.max_lag_error);
+        "max true contour error {:.3g} m, max true lag {:.3g} m{}",
+        max_contour, max_lag_true, runs_over);
   } else if (rep.passed) {
     rep.message = fmt::format(
-        "K* verified on the nonlinear machine: max true contour error {:.3g} m, max lag {:.3g} m",
-        rep.kstar.max_contour_error_true, rep.kstar.max_lag_error);
+        "K* verified on the nonlinear machine: max true contour error {:.3g} m, max true lag "
+        "{:.3g} m{}, sampled loop stable (spectral radius {:.6g})",
+        max_contour, max_lag_true, runs_over, rep.loop.worst.spectral_radius);
   } else {
     std::string failed;
     for (const auto& l : rep.limits)

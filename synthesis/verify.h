@@ -22,6 +22,8 @@ enum class VerificationStatus {
   kRefusedSingular,   // the path comes near a parallel singularity and singularity = "refuse"
   kSimulationFailed,  // the K* run diverged or the controller failed
   kNotSimulated,      // the design has no K* (no sample stabilizes the plant)
+  kUnstableLoop,      // the sampled loop as simulated (servo rate, delay, drive lag, plant
+                      // mismatch along the path) is unstable or marginal, whatever the limits
 };
 [[nodiscard]] const char* to_string(VerificationStatus s);
 
@@ -36,6 +38,33 @@ struct NamedRun {
   SimulationResult result;
 };
 
+/// One simulated machine: the controller's model changed as [verification.plant] says.
+struct PlantVariant {
+  std::string name;         // "plant" or "mirrored plant"
+  std::string description;  // what differs from the model, e.g. "m_platform x 1.1, ..."
+  Machine machine;
+  PlantImperfections imperfections;
+};
+
+/// The machines the verification simulates: the plant of [verification.plant] (with
+/// plant_mass_scale) and, with both_directions and a mismatch to mirror, its mirror image
+/// (factors f -> 1/f, offsets and the spindle speed error negated). @throws InputError located
+/// at verification.plant when a scaled machine is not admissible.
+[[nodiscard]] std::vector<PlantVariant> plant_variants(const SpecFile& spec);
+
+/// The sampled loop of `cfg` at the servo period with the delay, the drive lag and each
+/// variant's mass and friction mismatch frozen at `samples` poses along the path (LoopModel of
+/// verification/simulation.h): the worst (largest spectral radius) over poses and variants.
+struct LoopVerdict {
+  SampledLoopCheck worst;
+  double t_worst = 0.0;  // s, the pose of the worst check
+  std::string variant;   // its plant
+  int poses = 0;         // poses checked per variant
+};
+[[nodiscard]] LoopVerdict sampled_loop_verdict(const SpecFile& spec, const ControlLawConfig& cfg,
+                                               const std::vector<PlantVariant>& variants,
+                                               int samples = 41);
+
 struct VerificationReport {
   VerificationStatus status = VerificationStatus::kPassed;
   bool passed = false;
@@ -48,8 +77,11 @@ struct VerificationReport {
   SpeedRange speed;
   PathExtremum min_radius;
   SingularityScan singularity;
+  std::vector<PlantVariant> plants;  // the simulated machines (first: `kstar`)
+  LoopVerdict loop;                  // decides with the limits
   // the K* run and its step-halving twin
   SimulationResult kstar;
+  std::vector<NamedRun> kstar_other_plants;  // K* on the other variants (the mirrored plant)
   double step_halving_change = 0.0;     // |max_e(h/2) - max_e(h)| / max_e(h) on the disturbed run
   double step_halving_max_error = 0.0;  // m, the disturbed run's max true contour error
   std::vector<NamedRun> samples;        // compare_samples
@@ -61,6 +93,9 @@ struct VerificationReport {
   double contour_vs_axial_kp_norm = 0.0, contour_vs_axial_kd_norm = 0.0;
   std::vector<NamedRun> table_v;  // Fig. 11
   std::string study_disturbance;  // what drives the comparison studies
+  // [verification.studies] path, gyro, circular_vs_true: which figures and sections the
+  // report shows (the runs behind them also serve the K* checks, so they always run)
+  bool show_path = true, show_gyro = true, show_circular_vs_true = true;
 };
 
 /// Largest simulated length of one verification run: servo ticks, and recorded trace samples
@@ -69,7 +104,8 @@ inline constexpr double kMaxVerificationTicks = 2e8;
 inline constexpr double kMaxVerificationRecords = 4e6;
 
 /// Throws InputError (located at [verification]) if the verification the spec describes
-/// would exceed those bounds; nothing when the spec has no [verification].
+/// would exceed those bounds or its plant mismatch gives an inadmissible machine; nothing when
+/// the spec has no [verification].
 void check_verification_budget(const SpecFile& spec);
 
 /// Runs the verification that `spec.verification` describes on `design` (its K*).

@@ -10,6 +10,8 @@
 
 #include "plant_models/errors.h"
 #include "plant_models/pkm_dynamics.h"
+#include "plant_models/stability.h"
+#include "plant_models/state_space.h"
 
 namespace ccs {
 
@@ -24,44 +26,49 @@ void check_nonneg(double v, const char* name) {
           fmt::format("simulation: {} must be a finite number >= 0, found {}", name, v));
 }
 
-double spectral_radius(const Eigen::MatrixXd& A) {
-  if (A.rows() == 0) return 0.0;
-  const Eigen::EigenSolver<Eigen::MatrixXd> es(A, false);
-  if (es.info() != Eigen::Success) {
-    throw NumericalError("sampled_loop_check: eigenvalue iteration did not converge");
+// The sampled error loop of n axes: plant e_ddot = -G a - D e_dot (a = u, or a first-order lag
+// of u) under a zero-order hold of period T, output y = [e; e_dot]; the discrete controller
+// x_K+ = Ak x_K + Bk y, u = Ck x_K + Dk y; with `delay` the plant sees last tick's u.
+// Returns the stability of the closed loop by the project's rule (balanced dgeev).
+Stability error_loop_stability(const Eigen::MatrixXd& G, const Eigen::MatrixXd& D, double lag,
+                               const Eigen::MatrixXd& Ak, const Eigen::MatrixXd& Bk,
+                               const Eigen::MatrixXd& Ck, const Eigen::MatrixXd& Dk, double T,
+                               bool delay) {
+  const Eigen::Index n = G.rows();
+  const Eigen::Index np = lag > 0.0 ? 3 * n : 2 * n;
+  StateSpace c;
+  c.A = Eigen::MatrixXd::Zero(np, np);
+  c.B = Eigen::MatrixXd::Zero(np, n);
+  c.A.block(0, n, n, n).setIdentity();
+  c.A.block(n, n, n, n) = -D;
+  if (lag > 0.0) {
+    c.A.block(n, 2 * n, n, n) = -G;
+    c.A.block(2 * n, 2 * n, n, n) = -Eigen::MatrixXd::Identity(n, n) / lag;
+    c.B.block(2 * n, 0, n, n) = Eigen::MatrixXd::Identity(n, n) / lag;
+  } else {
+    c.B.block(n, 0, n, n) = -G;
   }
-  return es.eigenvalues().cwiseAbs().maxCoeff();
-}
-
-// Closed loop of n_a double integrators eps_ddot = -v (ZOH, period T) and the discrete
-// controller x_K+ = Ad x_K + Bd y, v = Cd x_K + Dd y, y = [eps; eps_dot].
-double error_loop_radius(const Eigen::MatrixXd& Ad, const Eigen::MatrixXd& Bd,
-                         const Eigen::MatrixXd& Cd, const Eigen::MatrixXd& Dd, int n_a, double T,
-                         bool delay) {
-  const Eigen::Index nk = Ad.rows();
-  Eigen::MatrixXd Ap = Eigen::MatrixXd::Identity(2 * n_a, 2 * n_a);
-  Ap.topRightCorner(n_a, n_a) = T * Eigen::MatrixXd::Identity(n_a, n_a);
-  Eigen::MatrixXd Bp(2 * n_a, n_a);
-  Bp << -0.5 * T * T * Eigen::MatrixXd::Identity(n_a, n_a),
-      -T * Eigen::MatrixXd::Identity(n_a, n_a);
+  c.C = Eigen::MatrixXd::Identity(2 * n, np);
+  c.D = Eigen::MatrixXd::Zero(2 * n, n);
+  const StateSpace d = discretize_zoh(c, T);
+  const Eigen::Index nk = Ak.rows();
   if (!delay) {
-    Eigen::MatrixXd A(2 * n_a + nk, 2 * n_a + nk);
-    A.topLeftCorner(2 * n_a, 2 * n_a) = Ap + Bp * Dd;
-    A.topRightCorner(2 * n_a, nk) = Bp * Cd;
-    A.bottomLeftCorner(nk, 2 * n_a) = Bd;
-    A.bottomRightCorner(nk, nk) = Ad;
-    return spectral_radius(A);
+    Eigen::MatrixXd A(np + nk, np + nk);
+    A.topLeftCorner(np, np) = d.A + d.B * Dk * d.C;
+    A.topRightCorner(np, nk) = d.B * Ck;
+    A.bottomLeftCorner(nk, np) = Bk * d.C;
+    A.bottomRightCorner(nk, nk) = Ak;
+    return discrete_stability(A);
   }
-  // States [x_p; v_prev; x_K]: the plant sees last tick's command.
-  const Eigen::Index n = 2 * n_a + n_a + nk;
-  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(n, n);
-  A.block(0, 0, 2 * n_a, 2 * n_a) = Ap;
-  A.block(0, 2 * n_a, 2 * n_a, n_a) = Bp;
-  A.block(2 * n_a, 0, n_a, 2 * n_a) = Dd;
-  A.block(2 * n_a, 3 * n_a, n_a, nk) = Cd;
-  A.block(3 * n_a, 0, nk, 2 * n_a) = Bd;
-  A.block(3 * n_a, 3 * n_a, nk, nk) = Ad;
-  return spectral_radius(A);
+  // States [x_p; u_prev; x_K].
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(np + n + nk, np + n + nk);
+  A.block(0, 0, np, np) = d.A;
+  A.block(0, np, np, n) = d.B;
+  A.block(np, 0, n, np) = Dk * d.C;
+  A.block(np, np + n, n, nk) = Ck;
+  A.block(np + n, 0, nk, np) = Bk * d.C;
+  A.block(np + n, np + n, nk, nk) = Ak;
+  return discrete_stability(A);
 }
 
 // Appends the values below the warning threshold to intervals (merging consecutive samples).
@@ -98,7 +105,29 @@ Machine scaled_masses(const Machine& machine, double factor) {
   return m;
 }
 
+bool PlantImperfections::ideal() const {
+  return joint_offset.isZero(0.0) && spindle_speed_factor == 1.0 && viscous_friction.isZero(0.0) &&
+         coulomb_friction.isZero(0.0) && actuator_lag_s == 0.0 && payload_kg == 0.0 &&
+         !sensor_model;
+}
+
 void SimulationOptions::validate() const {
+  const PlantImperfections& im = imperfections;
+  require(im.joint_offset.allFinite(), "simulation: imperfections.joint_offset holds NaN or inf");
+  require(std::isfinite(im.spindle_speed_factor) && im.spindle_speed_factor >= 0.0,
+          fmt::format("simulation: imperfections.spindle_speed_factor must be a finite number >= "
+                      "0, found {}",
+                      im.spindle_speed_factor));
+  for (int i = 0; i < 6; ++i) {
+    check_nonneg(im.viscous_friction[i], "imperfections.viscous_friction");
+    check_nonneg(im.coulomb_friction[i], "imperfections.coulomb_friction");
+  }
+  check_nonneg(im.actuator_lag_s, "imperfections.actuator_lag_s");
+  check_nonneg(im.payload_kg, "imperfections.payload_kg");
+  require(im.sensor_model || im.joint_offset.isZero(0.0),
+          "simulation: imperfections.joint_offset needs a sensor_model (the encoders are read "
+          "through the model's forward kinematics)");
+  if (im.sensor_model) im.sensor_model->validate("simulation: sensor model");
   require(std::isfinite(servo_rate_hz) && servo_rate_hz > 0.0,
           fmt::format("simulation: servo_rate_hz must be a finite number > 0, found {}",
                       servo_rate_hz));
@@ -121,6 +150,7 @@ void SimulationOptions::validate() const {
   require(std::isfinite(spindle.xi_dot0) && std::isfinite(spindle.xi_ddot),
           "simulation: spindle xi_dot0 / xi_ddot must be finite");
   require(disturbance.allFinite(), "simulation: disturbance holds NaN or inf");
+  require(initial_offset.allFinite(), "simulation: initial_offset holds NaN or inf");
   require(record_every >= 1,
           fmt::format("simulation: record_every must be >= 1, found {}", record_every));
   require(std::isfinite(contour_search.window) && contour_search.window > 0.0 &&
@@ -174,31 +204,67 @@ SingularityScan scan_path_singularity(const Machine& machine, const ReferencePat
   return scan;
 }
 
-SampledLoopCheck sampled_loop_check(const ControlLawConfig& config, double T, bool one_tick_delay) {
+SampledLoopCheck sampled_loop_check(const ControlLawConfig& config, double T, bool one_tick_delay,
+                                    const LoopModel& model) {
   require(std::isfinite(T) && T > 0.0,
           fmt::format("sampled_loop_check: T must be a finite number > 0 s, found {}", T));
+  require(model.G.allFinite() && model.D.allFinite() && std::isfinite(model.actuator_lag_s) &&
+              model.actuator_lag_s >= 0.0,
+          "sampled_loop_check: the loop model holds NaN/inf or a negative actuator lag");
   config.validate();
-  SampledLoopCheck c;
+  // The position controller on y = [eps; eps_dot] and the Euler-angle PD on [eta; eta_dot].
+  Eigen::MatrixXd Ak, Bk, Ck, Dk;
   if (config.mode == ControlMode::contour_lag) {
     const DiscreteController& k = config.linear;
-    c.spectral_radius_position = error_loop_radius(k.Ad, k.Bd, k.Cd, k.Dd, 3, T, one_tick_delay);
+    Ak = k.Ad, Bk = k.Bd, Ck = k.Cd, Dk = k.Dd;
   } else {
-    const Matrix36d K = diagonal_pd_gain(config.kp_axial, config.kd_axial);
-    c.spectral_radius_position = error_loop_radius(Eigen::MatrixXd(0, 0), Eigen::MatrixXd(0, 6),
-                                                   Eigen::MatrixXd(3, 0), K, 3, T, one_tick_delay);
+    Ak.resize(0, 0), Bk.resize(0, 6), Ck.resize(3, 0);
+    Dk = diagonal_pd_gain(config.kp_axial, config.kd_axial);
   }
-  const Matrix36d Ko = diagonal_pd_gain(config.kp_orientation, config.kd_orientation);
-  c.spectral_radius_orientation =
-      error_loop_radius(Eigen::MatrixXd(0, 0), Eigen::MatrixXd(0, 6), Eigen::MatrixXd(3, 0), Ko, 3,
-                        T, one_tick_delay);
-  c.stable = c.spectral_radius_position < 1.0 && c.spectral_radius_orientation < 1.0;
+  const Eigen::MatrixXd Ko = diagonal_pd_gain(config.kp_orientation, config.kd_orientation);
+  const Eigen::MatrixXd I3 = Eigen::MatrixXd::Identity(3, 3);
+  const double lag = model.actuator_lag_s;
+  SampledLoopCheck c;
+  const Stability pos = error_loop_stability(I3, model.D.topLeftCorner<3, 3>(), lag, Ak, Bk, Ck, Dk,
+                                             T, one_tick_delay);
+  const Stability ori =
+      error_loop_stability(I3, model.D.bottomRightCorner<3, 3>(), lag, Eigen::MatrixXd(0, 0),
+                           Eigen::MatrixXd(0, 6), Eigen::MatrixXd(3, 0), Ko, T, one_tick_delay);
+  c.spectral_radius_position = pos.abscissa;
+  c.spectral_radius_orientation = ori.abscissa;
+  // The coupled loop: e = [eps; eta], y = [eps; eta; eps_dot; eta_dot], u = [v; v_eta].
+  const Eigen::Index nk = Ak.rows();
+  Eigen::MatrixXd Sp = Eigen::MatrixXd::Zero(6, 12), So = Eigen::MatrixXd::Zero(6, 12);
+  for (int i = 0; i < 3; ++i) {
+    Sp(i, i) = Sp(3 + i, 6 + i) = 1.0;
+    So(i, 3 + i) = So(3 + i, 9 + i) = 1.0;
+  }
+  Eigen::MatrixXd Bc = Bk * Sp, Cc = Eigen::MatrixXd::Zero(6, nk), Dc(6, 12);
+  Cc.topRows(3) = Ck;
+  Dc << Dk * Sp, Ko * So;
+  const Stability all =
+      error_loop_stability(model.G, model.D, lag, Ak, Bc, Cc, Dc, T, one_tick_delay);
+  // The nominal loops (G = I: the machine as the controller models it) must be stable too: a
+  // loop that is stable only because this machine happens to be heavier is no verdict.
+  c.spectral_radius = std::max({pos.abscissa, ori.abscissa, all.abscissa});
+  c.stable = pos.stable() && ori.stable() && all.stable();
   if (!c.stable) {
+    const char* which = !pos.stable()   ? "position"
+                        : !ori.stable() ? "orientation"
+                                        : "coupled (plant/model mismatch)";
+    const double rho = !pos.stable() ? pos.abscissa : !ori.stable() ? ori.abscissa : all.abscissa;
+    std::string modelled = fmt::format("T = {:.6g} s", T);
+    if (one_tick_delay) modelled += ", a one-tick computation delay";
+    if (lag > 0.0) modelled += fmt::format(", an actuator lag of {:.3g} s", lag);
+    // The bound K_d T < 2 holds for the diagonal PD without delay and lag only.
+    const bool plain = !one_tick_delay && lag == 0.0;
     c.message = fmt::format(
-        "the sampled {} loop is unstable at T = {} s{} (spectral radius {:.6g}); raise the servo "
-        "rate or lower the gains (diagonal PD needs K_d T < 2)",
-        c.spectral_radius_position >= 1.0 ? "position" : "orientation", T,
-        one_tick_delay ? " with a one-tick delay" : "",
-        std::max(c.spectral_radius_position, c.spectral_radius_orientation));
+        "the sampled {} loop is {} with {} (spectral radius {:.6g}{}); raise the servo rate or "
+        "lower the gains{}",
+        which, rho >= 1.0 ? "unstable" : "marginal (within the stability margin of |z| = 1)",
+        modelled, rho, rho >= 1.0 ? "" : ", see plant_models/stability.h",
+        plain ? " (a diagonal PD without delay needs 0 < K_p T^2 / 2 < K_d T < 2)"
+              : " (the delay and the lag lower the bound K_d T < 2 of the ideal loop)");
   }
   return c;
 }
@@ -222,6 +288,9 @@ struct PlantRhs {
   const Machine& plant;
   const SimulationOptions& opt;
   PkmData data;
+  // The drive's force over the current tick: command + (start - command) exp(-(t - t_k) / lag).
+  Vector6d command = Vector6d::Zero(), start = Vector6d::Zero();
+  double t_tick = 0.0;
 
   Vector6d tau_ext(double t) const {
     Vector6d d = opt.disturbance;
@@ -229,21 +298,49 @@ struct PlantRhs {
     return d;
   }
 
+  SpindleState spindle(double t) const {
+    SpindleState s = opt.spindle.at(t);
+    s.xi_dot *= opt.imperfections.spindle_speed_factor;
+    s.xi_ddot *= opt.imperfections.spindle_speed_factor;
+    return s;
+  }
+
+  Vector6d applied(double t) const {
+    const double lag = opt.imperfections.actuator_lag_s;
+    if (lag <= 0.0) return command;
+    return command + (start - command) * std::exp(-(t - t_tick) / lag);
+  }
+
   // Requires `data` evaluated at (x, xd) and time t.
-  Vector6d accel(double t, const Vector6d& tau_qa) const {
+  Vector6d accel(double t, const Vector6d& xd) {
+    const PlantImperfections& im = opt.imperfections;
+    if (im.payload_kg > 0.0) {
+      data.M.topLeftCorner<3, 3>().diagonal().array() += im.payload_kg;
+      data.g(2) += im.payload_kg * plant.gravity;
+    }
     const Eigen::LLT<Matrix6d> llt(data.M);
     if (llt.info() != Eigen::Success) {
       throw NumericalError("simulate: the plant's M is not positive definite (Cholesky failed)");
+    }
+    Vector6d tau_qa = applied(t);
+    if (has_friction) {
+      const Vector6d qd = data.kin.Jinv * xd;
+      for (int i = 0; i < 6; ++i)
+        tau_qa[i] -=
+            im.viscous_friction[i] * qd[i] +
+            im.coulomb_friction[i] * std::tanh(qd[i] / PlantImperfections::kCoulombSmoothing);
     }
     Vector6d rhs = tau_ext(t) - data.h - data.g - data.tau_gyro;
     rhs.noalias() += data.kin.Jinv.transpose() * tau_qa;
     return llt.solve(rhs);
   }
 
-  Vector6d eval_accel(double t, const Vector6d& x, const Vector6d& xd, const Vector6d& tau_qa) {
-    evaluate_dynamics(plant, x, xd, opt.spindle.at(t), data);
-    return accel(t, tau_qa);
+  Vector6d eval_accel(double t, const Vector6d& x, const Vector6d& xd) {
+    evaluate_dynamics(plant, x, xd, spindle(t), data);
+    return accel(t, xd);
   }
+
+  bool has_friction = false;
 };
 
 }  // namespace
@@ -262,13 +359,17 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
   SimulationResult r;
   r.servo_rate_hz = opt.servo_rate_hz;
   r.substeps = opt.substeps;
-  r.loop_check = sampled_loop_check(controller.config(), T, opt.computation_delay);
+  {
+    LoopModel lm;
+    lm.actuator_lag_s = opt.imperfections.actuator_lag_s;
+    r.loop_check = sampled_loop_check(controller.config(), T, opt.computation_delay, lm);
+  }
   if (opt.singularity_scan) {
     r.singularity = scan_path_singularity(plant, path, opt.singularity_scan_spacing, duration);
   }
 
   const PathSample ref0 = path.sample(0.0);
-  Vector6d x = ref0.pose();
+  Vector6d x = ref0.pose() + opt.initial_offset;
   Vector6d xd = ref0.pose_dot();
   {
     const PoseCheck pc = check_pose(plant, x);
@@ -289,6 +390,7 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
   tr.contour_true.reserve(n_rec);
   tr.contour_estimated.reserve(n_rec);
   tr.lag.reserve(n_rec);
+  tr.lag_true.reserve(n_rec);
   tr.tau_x.reserve(n_rec);
   tr.tau_qa.reserve(n_rec);
   tr.tau_gyro.reserve(n_rec);
@@ -296,6 +398,12 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
   tr.spindle_speed.reserve(n_rec);
 
   PlantRhs rhs{plant, opt, PkmData{}};
+  const PlantImperfections& im = opt.imperfections;
+  rhs.has_friction = im.viscous_friction.any() || im.coulomb_friction.any();
+  // The drive's own view of the machine: the pose from the joints by the model's kinematics.
+  const Machine* sensor_model = im.sensor_model ? &*im.sensor_model : nullptr;
+  PkmKinematics model_kin;
+  Vector6d x_fk = x;  // warm start of the forward kinematics: the previous tick's measured pose
   std::mt19937_64 rng(opt.sensors.seed);
   std::normal_distribution<double> normal(0.0, 1.0);
   const SensorModel& sen = opt.sensors;
@@ -316,12 +424,34 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
     for (; k < n_ticks; ++k) {
       const double t = static_cast<double>(k) * T;
       // 1. Plant at the tick start (RK4's first stage of the first substep).
-      const SpindleState spin = opt.spindle.at(t);
-      evaluate_dynamics(plant, x, xd, spin, rhs.data);
+      const SpindleState spin = opt.spindle.at(t);  // what the controller is told
+      evaluate_dynamics(plant, x, xd, rhs.spindle(t), rhs.data);
 
       // 2. Sensors.
       Vector6d x_meas = x, xd_meas = xd;
-      if (quantize) {
+      if (sensor_model) {
+        // q_meas = q_a + offset (+ quantization); x_meas = FK_model(q_meas), and the velocity
+        // the model's Jacobian gives for the true joint rates.
+        Vector6d q = rhs.data.kin.q_a + im.joint_offset;
+        for (int i = 0; i < 6; ++i) {
+          const double res = i < 3 ? sen.encoder_resolution_theta : sen.encoder_resolution_d;
+          if (res > 0.0) q[i] = res * std::round(q[i] / res);
+        }
+        const Vector6d qd = rhs.data.kin.Jinv * xd;
+        try {
+          x_meas = forward_kinematics(*sensor_model, q, x_fk).x;
+        } catch (const NumericalError& e) {
+          r.status = SimulationStatus::controller_failed;
+          r.message = fmt::format(
+              "the drive's forward kinematics (controller's model) found no pose for the "
+              "measured joints at t = {} s: {}",
+              t, e.what());
+          break;
+        }
+        x_fk = x_meas;
+        inverse_kinematics(*sensor_model, x_meas, model_kin);
+        xd_meas = Eigen::PartialPivLU<Matrix6d>(model_kin.Jinv).solve(qd);
+      } else if (quantize) {
         Vector6d dq = Vector6d::Zero();
         for (int i = 0; i < 6; ++i) {
           const double res = i < 3 ? sen.encoder_resolution_theta : sen.encoder_resolution_d;
@@ -377,9 +507,14 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
       if (cp.status == ClosestPointStatus::window_edge) {
         ++r.contour_search_retries;
         cp = closest_point(path, p, t);
+        // Still at an edge: the distance is to a path point, an upper bound of the true
+        // contour error; counted and reported, not taken silently.
+        if (cp.status == ClosestPointStatus::window_edge) ++r.contour_search_failures;
       }
       t_closest = cp.t;
       const double c_true = cp.distance;
+      const double lag_true = (ref.p - cp.point).norm();
+      r.max_lag_error_true = std::max(r.max_lag_error_true, lag_true);
       sum_sq += c_true * c_true;
       ++n_stats;
       if (c_true > r.max_contour_error_true) {
@@ -406,6 +541,7 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
         tr.contour_true.push_back(c_true);
         tr.contour_estimated.push_back(out.contour_estimate);
         tr.lag.push_back(out.lag_estimate);
+        tr.lag_true.push_back(lag_true);
         tr.tau_x.push_back(out.tau_x);
         tr.tau_qa.push_back(tau);
         tr.tau_gyro.push_back(rhs.data.tau_gyro.tail<3>());
@@ -421,19 +557,23 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
         break;
       }
 
-      // 5. RK4 with the held forces.
+      // 5. RK4 with the held command (through the drive's lag, if any).
+      rhs.command = tau;
+      rhs.t_tick = t;
+      if (k == 0) rhs.start = tau;  // the drives hold the machine on the path at t = 0
       for (int s = 0; s < opt.substeps; ++s) {
         const double ts = t + s * h;
-        const Vector6d a1 = s == 0 ? rhs.accel(ts, tau) : rhs.eval_accel(ts, x, xd, tau);
+        const Vector6d a1 = s == 0 ? rhs.accel(ts, xd) : rhs.eval_accel(ts, x, xd);
         const Vector6d x2 = x + 0.5 * h * xd, v2 = xd + 0.5 * h * a1;
-        const Vector6d a2 = rhs.eval_accel(ts + 0.5 * h, x2, v2, tau);
+        const Vector6d a2 = rhs.eval_accel(ts + 0.5 * h, x2, v2);
         const Vector6d x3 = x + 0.5 * h * v2, v3 = xd + 0.5 * h * a2;
-        const Vector6d a3 = rhs.eval_accel(ts + 0.5 * h, x3, v3, tau);
+        const Vector6d a3 = rhs.eval_accel(ts + 0.5 * h, x3, v3);
         const Vector6d x4 = x + h * v3, v4 = xd + h * a3;
-        const Vector6d a4 = rhs.eval_accel(ts + h, x4, v4, tau);
+        const Vector6d a4 = rhs.eval_accel(ts + h, x4, v4);
         x += (h / 6.0) * (xd + 2.0 * v2 + 2.0 * v3 + v4);
         xd += (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
       }
+      rhs.start = rhs.applied(t + T);
       if (!x.allFinite() || !xd.allFinite()) {
         r.status = SimulationStatus::diverged;
         r.message = fmt::format("the plant state became NaN/inf at t = {} s", t + T);

@@ -22,7 +22,7 @@
 // Per tick it computes the true contour error (closest_point() on the reference path, started
 // from the previous tick's parameter + T) and the statistics; every record_every-th tick it stores
 // the time series (preallocated; no heap allocation inside the tick loop).
-// The machine starts on the path: x(0) = x_ref(0), x_dot(0) = x_ref_dot(0).
+// The machine starts on the path: x(0) = x_ref(0) (+ initial_offset), x_dot(0) = x_ref_dot(0).
 //
 // Integration accuracy: with forces held over the tick, the plant is a smooth open-loop
 // rigid-body motion inside each tick (time scale ~ path, not loop), so one RK4 step per tick has
@@ -35,6 +35,7 @@
 #include <cstdint>
 #include <functional>
 #include <limits>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -85,6 +86,38 @@ struct SensorModel {
   std::uint64_t seed = 1;  ///< std::mt19937_64 seed (runs are deterministic)
 };
 
+/// How the simulated machine differs from the controller's model beyond its Machine parameters
+/// (which simulate() takes as `plant`; the controller keeps its own). All zero / 1 / unset = a
+/// plant that is exactly its Machine. Conventions: joint order theta_1..3 (carriage angle, rad;
+/// generalized force N m), d_1..3 (slider height, m; force N).
+struct PlantImperfections {
+  /// Encoder zero errors: the drive reads q_a + joint_offset (rad, m). Needs sensor_model.
+  Vector6d joint_offset = Vector6d::Zero();
+  /// The rotor's true speed (and acceleration) is this factor times the spindle profile, which
+  /// is what the controller's gyroscopic compensation is told.
+  double spindle_speed_factor = 1.0;
+  /// Joint friction, applied against q_a_dot: viscous b_i q_dot_i (N m s/rad, N s/m) and
+  /// Coulomb F_i tanh(q_dot_i / kCoulombSmoothing) (N m, N).
+  Vector6d viscous_friction = Vector6d::Zero();
+  Vector6d coulomb_friction = Vector6d::Zero();
+  /// Drive bandwidth: the applied force follows the command through a first-order lag of this
+  /// time constant (s; 0 = ideal). Integrated exactly over each tick (the command is held).
+  double actuator_lag_s = 0.0;
+  /// A point mass at the tool tip (kg): adds payload_kg to M's translation block and its weight
+  /// to g (exact: the tool tip is the task coordinate p, so there is no coupling term).
+  double payload_kg = 0.0;
+  /// When set, the drive measures as a real one does: the pose is the forward kinematics of
+  /// this machine (the controller's model) from the plant's joint positions q_a (+ offsets,
+  /// + quantization), and the velocity is J_model q_a_dot. Needed when the plant's geometry
+  /// differs from the model's; unset, the sensors see the plant's pose directly.
+  std::optional<Machine> sensor_model;
+
+  /// Slip velocity below which Coulomb friction is smoothed (rad/s, m/s): the tanh keeps the
+  /// plant smooth for RK4 (slope F_i / 1e-4 is far below the loop's stiffness).
+  static constexpr double kCoulombSmoothing = 1e-4;
+  [[nodiscard]] bool ideal() const;
+};
+
 struct SimulationOptions {
   double servo_rate_hz = 10000.0;  ///< Hz
   int substeps = 1;                ///< RK4 steps per servo tick (>= 1)
@@ -93,8 +126,12 @@ struct SimulationOptions {
   /// |tau_qa_i| limit: theta_i torques (N m), d_i forces (N). +inf = no limit.
   Vector6d actuator_limit = Vector6d::Constant(std::numeric_limits<double>::infinity());
   SensorModel sensors;
+  PlantImperfections imperfections;
   SpindleProfile spindle;
   Vector6d disturbance = Vector6d::Zero();  ///< constant task-space tau_ext (N, N m)
+  /// The machine starts at x_ref(0) + initial_offset (m, rad), velocity x_ref_dot(0): an initial
+  /// error whose decay shows the loop's own dynamics.
+  Vector6d initial_offset = Vector6d::Zero();
   /// Optional time-varying task-space disturbance added to `disturbance` (must not allocate
   /// per call if the run is to stay allocation-free).
   std::function<Vector6d(double)> disturbance_fn;
@@ -144,21 +181,40 @@ struct SingularityScan {
                                                     const ReferencePath& path, double spacing,
                                                     double duration);
 
-/// Spectral radius of the ideal sampled error loops (feedback linearization exact, frame
-/// rotation within a tick neglected): per-axis double integrator eps_ddot = -v under a
-/// zero-order hold of period T, closed by the configured linear controller (contour_lag) or the
-/// axial PD, and the Euler-angle PD loop; with one_tick_delay the command is applied one tick
-/// late. stable iff both radii are < 1. E.g. diagonal PD without delay: stable iff
-/// 0 < K_p T^2 / 2 < K_d T < 2; Table II K1 needs T < 4e-5 s (> 25 kHz).
+/// Stability of the sampled error loops (frame rotation within a tick neglected): per axis the
+/// double integrator eps_ddot = -v under a zero-order hold of period T, closed by the configured
+/// linear controller (contour_lag) or the axial PD, and the Euler-angle PD loop, each with the
+/// LoopModel's drive lag and damping and first with G = I (the machine as the controller models
+/// it), then coupled with the LoopModel's G; with one_tick_delay the command is applied one tick
+/// late. Stable by discrete_stability() (balanced dgeev, marginal counts as not stable). E.g.
+/// diagonal PD without delay or lag: stable iff 0 < K_p T^2 / 2 < K_d T < 2; Table II K1 needs
+/// T < 4e-5 s (> 25 kHz); with one tick of delay K1 at 50 kHz has radius 1.00101 (unstable).
 struct SampledLoopCheck {
-  double spectral_radius_position = 0.0;
-  double spectral_radius_orientation = 0.0;
-  bool stable = false;
-  std::string message;  ///< names the unstable loop
+  double spectral_radius_position = 0.0;     ///< decoupled position loop (G = I)
+  double spectral_radius_orientation = 0.0;  ///< decoupled Euler-angle loop (G = I)
+  /// The largest of the two above and of the coupled 6-axis loop with the LoopModel's G, D and
+  /// actuator lag: the nominal loops (G = I, the machine as modelled) and the mismatched one must
+  /// all be stable, so that a loop stable only on a heavier machine does not pass.
+  double spectral_radius = 0.0;
+  bool stable = false;  ///< by discrete_stability() (plant_models/stability.h): marginal fails
+  std::string message;  ///< names the unstable loop and what was modelled
 };
-/// @throws InputError if T is not finite and > 0 or the config is invalid.
+
+/// What the sampled error loop sees of the plant beyond the ideal double integrators, frozen at
+/// one pose of the path: e_ddot = -G a - D e_dot, with e = [eps (Frenet frame); Euler-angle
+/// error], a the applied command (the controller's output through the actuator lag) and
+///   G = P^T M_plant^-1 M_model P,  D = P^T M_plant^-1 J^-T B J^-1 P,  P = diag(F, I),
+/// F the path frame, B the viscous joint friction. G = I, D = 0 when the model is exact.
+struct LoopModel {
+  Matrix6d G = Matrix6d::Identity();
+  Matrix6d D = Matrix6d::Zero();  ///< 1/s
+  double actuator_lag_s = 0.0;    ///< s
+};
+
+/// @throws InputError if T is not finite and > 0, the config is invalid or the model holds
+/// NaN/inf or a negative lag.
 [[nodiscard]] SampledLoopCheck sampled_loop_check(const ControlLawConfig& config, double T,
-                                                  bool one_tick_delay);
+                                                  bool one_tick_delay, const LoopModel& model = {});
 
 // ------------------------------------------------------------------------------------------
 // Simulation
@@ -180,6 +236,7 @@ struct SimulationTrace {
   std::vector<double> contour_true;       ///< shortest distance to the path (m)
   std::vector<double> contour_estimated;  ///< Eq. 37 from the controller (m)
   std::vector<double> lag;                ///< |eps_t| from the controller (m)
+  std::vector<double> lag_true;           ///< |p_ref(t) - p(t_closest)| (m)
   std::vector<Vector6d> tau_x;            ///< controller's task force / torque (N, N m)
   std::vector<Vector6d> tau_qa;           ///< applied actuator forces (N m, N), after clipping
   std::vector<Eigen::Vector3d> tau_gyro;  ///< plant gyroscopic torque on alpha, beta, gamma (N m)
@@ -199,7 +256,7 @@ struct SimulationResult {
   double t_max_contour_error_true = 0.0;
   double rms_contour_error_true = 0.0;        ///< m, over all ticks
   double max_contour_error_estimated = 0.0;   ///< Eq. 37 (controller's estimate), m
-  double max_lag_error = 0.0;                 ///< |eps_t|, m
+  double max_lag_error = 0.0;                 ///< |eps_t| (controller's estimate), m
   double peak_task_force = 0.0;               ///< max |tau_x(1:3)|, N
   double peak_task_torque = 0.0;              ///< max |tau_x(4:6)|, N m
   Vector6d peak_actuator = Vector6d::Zero();  ///< max |tau_qa_i| commanded (before clipping)
@@ -211,6 +268,12 @@ struct SimulationResult {
   double peak_gyro_torque = 0.0;           ///< max |tau_gyro(4:6)|, N m
   std::size_t near_singular_ticks = 0;     ///< controller reported near_singular
   std::size_t contour_search_retries = 0;  ///< narrow closest-point window was not enough
+  /// ticks whose wide retry still ended at a window edge: their contour error is an upper
+  /// bound of the true one (the distance to a path point), not the shortest distance
+  std::size_t contour_search_failures = 0;
+  /// True lag error: the path length between the reference p(t) and the closest point
+  /// p(t_closest), approximated by the chord |p(t) - p(t_closest)| (exact to O(lag^3 / rho^2)).
+  double max_lag_error_true = 0.0;  ///< m
   std::size_t timing_mismatch_ticks = 0;
 
   SampledLoopCheck loop_check;  ///< sampled_loop_check() of the controller at this rate

@@ -118,7 +118,13 @@ TEST_CASE("the same spec, verification included, gives a byte-identical design.j
   CHECK(v["peak_actuator"].size() == 6);
   CHECK(v["duration_s"].get<double>() == Approx(0.5));
   CHECK(v["servo_rate_hz"].get<double>() == 50000.0);
-  CHECK(v["max_contour_error_true"].get<double>() < 1e-6);
+  CHECK(v["max_contour_error_true"].get<double>() < 5e-6);
+  // The default's [verification.plant]: a machine and its mirror image, both simulated.
+  REQUIRE(v["plants"].size() == 2);
+  CHECK(v["kstar_other_plants"].size() == 1);
+  CHECK(v["sampled_loop"]["stable"].get<bool>());
+  CHECK(v["sampled_loop"]["spectral_radius"].get<double>() < 1.0);
+  CHECK(v["max_lag_error_true"].get<double>() > 0.0);
   CHECK(v["step_halving"]["relative_change_of_max_contour_error"].get<double>() < 0.01);
   CHECK(v["studies"]["spindle_sweep"].size() == 2);
   for (const char* f : {"path.svg", "contour_error.svg", "gyro_torque.svg", "spindle_sweep.svg",
@@ -132,7 +138,7 @@ TEST_CASE("a verification that fails its own limit makes the exit code 1 and the
   const fs::path d = scratch("verification_limit");
   {
     std::ofstream(d / "spec.toml") << replace(
-        short_verification_spec(), "max_contour_error_m = 1e-6", "max_contour_error_m = 1e-12");
+        short_verification_spec(), "max_contour_error_m = 5e-6", "max_contour_error_m = 1e-12");
   }
   const Run r = run((d / "spec.toml").string() + " -o " + (d / "out").string(), d);
   CHECK(r.code == 1);
@@ -359,7 +365,8 @@ TEST_CASE("thresholds of 1e12 and 1e-50 on the default spec solve the LP (exit 0
   }
 }
 
-TEST_CASE("--check finds what the design would refuse, located: an H2 spec on a feedthrough map") {
+TEST_CASE(
+    "the check mode finds what the design would refuse, located: an H2 spec on a feedthrough map") {
   const fs::path d = scratch("check_h2_feedthrough");
   const std::string spec =
       write_spec(d, slurp(example("two_mass_servo.toml")),

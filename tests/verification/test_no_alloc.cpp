@@ -41,5 +41,7 @@ TEST_CASE("simulate allocates only before its tick loop (count independent of th
   const long short_run = count(0.05);
   const long long_run = count(0.4);
   CHECK(short_run == long_run);
-  CHECK(short_run < 64);  // the result's vectors and the singularity scan, nothing per tick
+  // Setup only: the result's vectors, the singularity scan and the sampled-loop check's dense
+  // matrices (84 allocations measured); nothing per tick (the equality above).
+  CHECK(short_run < 128);
 }

@@ -231,7 +231,7 @@ TEST_CASE("A one-tick computation delay: the predicted loop radius decides, the 
   SECTION("Table V controller 3 (K_d T = 1.05) loses stability with the delay") {
     const SimulationResult r = run(m, m, config_with(table_v_k3()), o);
     CHECK_FALSE(r.loop_check.stable);
-    CHECK(r.loop_check.message.find("one-tick delay") != std::string::npos);
+    CHECK(r.loop_check.message.find("one-tick computation delay") != std::string::npos);
     CHECK(r.status == SimulationStatus::diverged);
   }
   SECTION("Table V controller 1 (K_d T = 0.9) keeps it; the delay is applied") {

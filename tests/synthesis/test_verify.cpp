@@ -1,0 +1,229 @@
+// The verification's verdict inputs (issue 12): the sampled loop as simulated, the plant
+// mismatch table and its mirror image, the limits naming the lag error they bound, and default
+// paths that stay clear of the machine's singularity.
+#include <catch2/catch.hpp>
+
+#include <Eigen/Eigenvalues>
+#include <cmath>
+#include <fstream>
+#include <random>
+#include <sstream>
+#include <string>
+
+#include "plant_models/errors.h"
+#include "specs/spec_file.h"
+#include "synthesis/verify.h"
+#include "verification/simulation.h"
+
+using namespace ccs;
+
+namespace {
+
+std::string slurp(const std::string& p) {
+  std::ifstream in(p);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+std::string default_spec_text() {
+  return slurp(std::string(CCS_SOURCE_DIR) + "/examples/mmt_3pprs.toml");
+}
+
+std::string replace(std::string text, const std::string& from, const std::string& to) {
+  const auto pos = text.find(from);
+  REQUIRE(pos != std::string::npos);
+  return text.replace(pos, from.size(), to);
+}
+
+// Largest |root| of z^3 - 2 z^2 + z + c2 (z + 1) + c1 (z - 1) = 0 with c2 = K_p T^2 / 2 and
+// c1 = K_d T: the characteristic polynomial, derived by hand, of one axis of
+// eps_ddot = -u under a zero-order hold with u = K_p eps + K_d eps_dot applied one tick late.
+double delayed_pd_radius(double kp, double kd, double T) {
+  const double c2 = 0.5 * kp * T * T, c1 = kd * T;
+  // z^3 + a2 z^2 + a1 z + a0
+  const double a2 = -2.0, a1 = 1.0 + c2 + c1, a0 = c2 - c1;
+  Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
+  C(0, 0) = -a2, C(0, 1) = -a1, C(0, 2) = -a0;
+  C(1, 0) = 1.0, C(2, 1) = 1.0;
+  return Eigen::EigenSolver<Eigen::Matrix3d>(C).eigenvalues().cwiseAbs().maxCoeff();
+}
+
+// Without delay: z^2 + (c2 + c1 - 2) z + (1 + c2 - c1).
+double pd_radius(double kp, double kd, double T) {
+  const double c2 = 0.5 * kp * T * T, c1 = kd * T;
+  Eigen::Matrix2d C;
+  C << -(c2 + c1 - 2.0), -(1.0 + c2 - c1), 1.0, 0.0;
+  return Eigen::EigenSolver<Eigen::Matrix2d>(C).eigenvalues().cwiseAbs().maxCoeff();
+}
+
+}  // namespace
+
+TEST_CASE(
+    "the sampled PD loop's spectral radius matches its closed-form characteristic polynomial, "
+    "with and without the one-tick delay") {
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const double T = 2e-5;
+  for (int trial = 0; trial < 200; ++trial) {
+    // K_d T in (0.01, 2), K_p T^2 / 2 in (1e-4, 1) x K_d T: stable, marginal and unstable cases.
+    Eigen::Vector3d kp, kd;
+    for (int i = 0; i < 3; ++i) {
+      kd(i) = std::pow(10.0, -2.0 + 2.3 * (0.5 + 0.5 * u(rng))) / T;
+      kp(i) = 2.0 * kd(i) * T * std::pow(10.0, -4.0 + 4.0 * (0.5 + 0.5 * u(rng))) / (T * T);
+    }
+    ControlLawConfig cfg;
+    cfg.mode = ControlMode::contour_lag;
+    cfg.linear = DiscreteController::static_gain(diagonal_pd_gain(kp, kd));
+    for (const bool delay : {false, true}) {
+      INFO("trial " << trial << (delay ? " delayed" : ""));
+      const SampledLoopCheck c = sampled_loop_check(cfg, T, delay);
+      double expected = 0.0;
+      for (int i = 0; i < 3; ++i)
+        expected = std::max(
+            expected, delay ? delayed_pd_radius(kp(i), kd(i), T) : pd_radius(kp(i), kd(i), T));
+      CHECK(c.spectral_radius_position == Approx(expected).epsilon(1e-9));
+      if (expected > 1.0 + 1e-6) CHECK_FALSE(c.stable);
+    }
+  }
+}
+
+TEST_CASE(
+    "a drive lag lowers the sampled loop's margin, and a lag that is too slow destabilizes it") {
+  ControlLawConfig cfg;
+  cfg.mode = ControlMode::contour_lag;
+  cfg.linear = DiscreteController::static_gain(
+      diagonal_pd_gain(Eigen::Vector3d::Constant(2e6), Eigen::Vector3d::Constant(1e4)));
+  const double T = 2e-5;
+  LoopModel ideal, lagged, slow;
+  lagged.actuator_lag_s = 5e-5;
+  // Continuous-time Routh bound of tau s^3 + s^2 + K_d s + K_p: stable iff tau < K_d / K_p = 5 ms.
+  slow.actuator_lag_s = 1e-2;
+  const SampledLoopCheck a = sampled_loop_check(cfg, T, false, ideal);
+  const SampledLoopCheck b = sampled_loop_check(cfg, T, false, lagged);
+  const SampledLoopCheck c = sampled_loop_check(cfg, T, false, slow);
+  CHECK(a.stable);
+  CHECK(b.spectral_radius_position > a.spectral_radius_position);
+  CHECK_FALSE(c.stable);
+  CHECK_THAT(c.message, Catch::Contains("actuator lag"));
+}
+
+TEST_CASE(
+    "the issue's case: K* = K1 at 50 kHz with one tick of delay fails the loop verdict "
+    "(radius 1.00101), without the delay it passes") {
+  // Without [verification.plant]: the plain loop of the issue.
+  std::string plain = default_spec_text();
+  const auto from = plain.find("[verification.plant]"),
+             to = plain.find("[verification.hemisphere]");
+  REQUIRE((from != std::string::npos && to != std::string::npos));
+  plain.erase(from, to - from);
+  const std::string delay = "singularity = \"refuse\"\ndelay_ticks = 1";
+  const SpecFile base = parse_spec(plain, "plain.toml");
+  const SpecFile delayed = parse_spec(replace(plain, "singularity = \"refuse\"", delay), "d.toml");
+  const SpecFile realistic =
+      parse_spec(replace(default_spec_text(), "singularity = \"refuse\"", delay), "r.toml");
+  const Matrix36d K1 = base.controllers[0].gain;
+  ControlLawConfig cfg;
+  cfg.mode = ControlMode::contour_lag;
+  cfg.linear = DiscreteController::static_gain(K1);
+  cfg.kp_orientation = base.verification->orientation_kp;
+  cfg.kd_orientation = base.verification->orientation_kd;
+  const LoopVerdict ok = sampled_loop_verdict(base, cfg, plant_variants(base));
+  CHECK(ok.worst.stable);
+  CHECK(ok.poses == 41);
+  const LoopVerdict bad = sampled_loop_verdict(delayed, cfg, plant_variants(delayed));
+  CHECK_FALSE(bad.worst.stable);
+  CHECK(bad.worst.spectral_radius == Approx(1.00101).epsilon(1e-5));
+  CHECK_THAT(bad.worst.message, Catch::Contains("one-tick computation delay") &&
+                                    !Catch::Contains("needs 0 < K_p T^2 / 2 < K_d T < 2"));
+  // The default's drive lag and mismatch make the delayed loop worse still.
+  const LoopVerdict worse = sampled_loop_verdict(realistic, cfg, plant_variants(realistic));
+  CHECK_FALSE(worse.worst.stable);
+  CHECK(worse.worst.spectral_radius > bad.worst.spectral_radius);
+}
+
+TEST_CASE(
+    "[verification.plant] gives a machine and its mirror image: factors inverted, offsets "
+    "and the spindle speed error negated, friction, lag and payload kept") {
+  const SpecFile s = parse_spec(default_spec_text(), "mmt_3pprs.toml");
+  const auto v = plant_variants(s);
+  REQUIRE(v.size() == 2);
+  const Machine& m = s.machine;
+  CHECK(v[0].machine.m_platform == Approx(m.m_platform * 1.05 * 1.10));
+  CHECK(v[1].machine.m_platform == Approx(m.m_platform / (1.05 * 1.10)));
+  CHECK(v[0].machine.r_rotor == Approx(m.r_rotor * 1.05));
+  CHECK(v[1].machine.r_rotor == Approx(m.r_rotor / 1.05));
+  CHECK(v[0].imperfections.joint_offset == -v[1].imperfections.joint_offset);
+  CHECK(v[0].imperfections.joint_offset.cwiseAbs().maxCoeff() > 0.0);
+  CHECK(v[0].imperfections.spindle_speed_factor == Approx(1.02));
+  CHECK(v[1].imperfections.spindle_speed_factor == Approx(0.98));
+  for (const auto& pv : v) {
+    CHECK(pv.imperfections.actuator_lag_s == 5e-5);
+    CHECK(pv.imperfections.payload_kg == 0.005);
+    CHECK(pv.imperfections.viscous_friction(3) == 20.0);
+    CHECK(pv.imperfections.coulomb_friction(0) == 0.01);
+    CHECK(pv.imperfections.sensor_model.has_value());  // geometry and offsets differ
+  }
+  CHECK_THAT(v[0].description, Catch::Contains("m_platform x 1.1") && Catch::Contains("payload"));
+  // one direction only
+  const SpecFile one = parse_spec(
+      replace(default_spec_text(), "both_directions = true", "both_directions = false"), "o.toml");
+  CHECK(plant_variants(one).size() == 1);
+}
+
+TEST_CASE("bad [verification.plant] entries and an unnamed lag limit are located errors") {
+  const std::string base = default_spec_text();
+  struct Case {
+    std::string from, to, fragment;
+  };
+  const std::vector<Case> cases = {
+      {"m_platform = 1.10", "m_platform = 3.0", "verification.plant.scale.m_platform: a factor"},
+      {"m_platform = 1.10", "gravity = 1.1", "verification.plant.scale.gravity: not a [machine]"},
+      {"actuator_lag_s = 5e-5", "actuator_lag_s = -1", "verification.plant.actuator_lag_s"},
+      {"payload_kg = 0.005", "payload = 0.005", "verification.plant"},
+      {"viscous_friction = [0.05, 0.05, 0.05, 20.0, 20.0, 20.0]", "viscous_friction = [1, 2]",
+       "expected 6 numbers"},
+      {"coulomb_friction = [0.01, 0.01, 0.01, 0.5, 0.5, 0.5]",
+       "coulomb_friction = [0.01, 0.01, -0.01, 0.5, 0.5, 0.5]",
+       "coulomb_friction[2]: must be >= 0"},
+      {"spindle_speed_error = 0.02", "spindle_speed_error = 0.7", "spindle_speed_error"},
+      {"max_saturated_ticks = 0", "max_saturated_ticks = 0\nmax_lag_error_m = 1e-6",
+       "name the lag error this limit bounds"},
+      {"singularity = \"refuse\"", "velocity = \"estimated\"", "known: measured, differentiated"},
+  };
+  for (const auto& c : cases) {
+    INFO(c.to);
+    CHECK_THROWS_WITH(parse_spec(replace(base, c.from, c.to), "p.toml"),
+                      Catch::StartsWith("p.toml:") && Catch::Contains(c.fragment));
+  }
+  // The limits that name their lag error, and the sensing keys, are read.
+  const SpecFile s = parse_spec(
+      replace(replace(base, "max_saturated_ticks = 0",
+                      "max_saturated_ticks = 0\nmax_lag_error_true_m = 2e-6\n"
+                      "max_lag_error_estimated_m = 3e-6"),
+              "singularity = \"refuse\"",
+              "singularity = \"refuse\"\nvelocity = \"differentiated\"\nnoise_velocity = 1e-6"),
+      "p.toml");
+  CHECK(*s.verification->max_lag_error_true_m == 2e-6);
+  CHECK(*s.verification->max_lag_error_estimated_m == 3e-6);
+  CHECK(s.verification->velocity_differentiated);
+  CHECK(s.verification->noise_velocity == 1e-6);
+}
+
+TEST_CASE(
+    "the default line, circle, helix and figure-eight paths stay clear of the machine's "
+    "singularity") {
+  const std::string base = default_spec_text();
+  const auto from = base.find("[verification]"), to = base.find("[verification.limits]");
+  REQUIRE((from != std::string::npos && to != std::string::npos));
+  for (const char* kind : {"line", "circle", "helix", "figure_eight"}) {
+    INFO(kind);
+    const std::string text =
+        base.substr(0, from) + "[verification]\npath = \"" + kind + "\"\n\n" + base.substr(to);
+    const SpecFile s = parse_spec(text, "k.toml");
+    const ReferencePath path = s.verification->make_path();
+    const SingularityScan scan = scan_path_singularity(s.machine, path, 1e-3, path.duration());
+    CHECK(scan.ok());
+    CHECK(scan.min_sigma > s.machine.singular_sigma_warn);
+  }
+}
