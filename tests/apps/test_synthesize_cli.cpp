@@ -454,3 +454,35 @@ TEST_CASE("a [verification] without limits says 'simulated, no limits set', not 
   CHECK_THAT(r.out, Catch::Contains("no limits set"));
   CHECK_THAT(r.out, !Catch::Contains("K* verified"));
 }
+
+TEST_CASE("the figure-eight example verifies K* through the path's inflections (exit 0)") {
+  const fs::path d = scratch("figure_eight");
+  const Run r =
+      run(example("mmt_3pprs_figure_eight.toml") + " -o " + (d / "out").string() + " --quiet", d);
+  INFO(r.err);
+  REQUIRE(r.code == 0);
+  const auto j = nlohmann::json::parse(slurp(d / "out" / "design.json"));
+  CHECK(j["verification"]["path"]["kind"] == "figure_eight");
+  CHECK(j["verification"]["status"] == "passed");
+  CHECK(j["verification"]["contour_search_failures"].get<int>() == 0);
+}
+
+TEST_CASE(
+    "a line at Euler angles (0, 0, 0) is refused with advice about the tool orientation, and the "
+    "report is written (it used to exit 2 on an empty figure panel)") {
+  const fs::path d = scratch("line_000");
+  std::string t = slurp(example("mmt_3pprs.toml"));
+  const auto from = t.find("[verification]"), to = t.find("[verification.limits]");
+  REQUIRE((from != std::string::npos && to != std::string::npos));
+  t = t.substr(0, from) +
+      "[verification]\npath = \"line\"\n\n[verification.line]\neuler_deg = [0, 0, 0]\n\n" +
+      t.substr(to);
+  { std::ofstream(d / "spec.toml") << t; }
+  const Run r = run((d / "spec.toml").string() + " -o " + (d / "out").string(), d);
+  INFO(r.err);
+  CHECK(r.code == 1);
+  const auto j = nlohmann::json::parse(slurp(d / "out" / "design.json"));
+  CHECK(j["verification"]["status"] == "refused_singular");
+  CHECK_THAT(j["verification"]["message"].get<std::string>(),
+             Catch::Contains("euler_deg") && !Catch::Contains("sigma centre"));
+}
