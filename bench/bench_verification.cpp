@@ -13,13 +13,14 @@ namespace {
 
 using namespace ccs;
 
-void run(benchmark::State& state, bool conditioning_check, int substeps, int record_every) {
+void run(benchmark::State& state, bool conditioning_check, int substeps, int record_every,
+         bool mismatch = false) {
   HemispherePathParams hp;
   hp.sigma_centre = std::numbers::pi / 4 + 3 * std::numbers::pi / 180;
   hp.sigma_amplitude = 7 * std::numbers::pi / 180;
   const ReferencePath path(hp);
   const Machine model;
-  const Machine plant = scaled_masses(model, 1.05);
+  Machine plant = scaled_masses(model, 1.05);
   ControlLawConfig cfg;
   cfg.linear = DiscreteController::static_gain(
       diagonal_pd_gain({0.3e6, 1.21e6, 1.21e6}, {4.5e3, 10.5e3, 10.5e3}));  // Table V K3
@@ -30,6 +31,21 @@ void run(benchmark::State& state, bool conditioning_check, int substeps, int rec
   o.substeps = substeps;
   o.record_every = record_every;
   o.spindle.xi_dot0 = rpm_to_rad_per_s(200000.0);
+  if (mismatch) {
+    // The default spec's [verification.plant]: the drive measures through the model's forward
+    // kinematics (Newton, warm-started), friction, drive lag, payload.
+    plant.m_platform *= 1.10;
+    plant.l_link *= 1.0000013;
+    plant.r_base *= 0.9999992;
+    PlantImperfections& im = o.imperfections;
+    im.joint_offset << 1e-6, -1e-6, 1e-6, 2e-7, -2e-7, 2e-7;
+    im.spindle_speed_factor = 1.02;
+    im.viscous_friction << 0.05, 0.05, 0.05, 20.0, 20.0, 20.0;
+    im.coulomb_friction << 0.01, 0.01, 0.01, 0.5, 0.5, 0.5;
+    im.actuator_lag_s = 5e-5;
+    im.payload_kg = 0.005;
+    im.sensor_model = model;
+  }
   double err = 0.0;
   for (auto _ : state) {
     const SimulationResult r = simulate(plant, law, path, o);
@@ -54,6 +70,9 @@ BENCHMARK(BM_Simulate20s_10kHz_RecordEveryTick)->Unit(benchmark::kMillisecond)->
 
 void BM_Simulate20s_10kHz_TwoSubsteps(benchmark::State& state) { run(state, false, 2, 10); }
 BENCHMARK(BM_Simulate20s_10kHz_TwoSubsteps)->Unit(benchmark::kMillisecond)->Iterations(1);
+
+void BM_Simulate20s_10kHz_PlantMismatch(benchmark::State& state) { run(state, false, 1, 10, true); }
+BENCHMARK(BM_Simulate20s_10kHz_PlantMismatch)->Unit(benchmark::kMillisecond)->Iterations(1);
 
 }  // namespace
 
