@@ -2,6 +2,9 @@
 
 #include <fmt/format.h>
 
+#include <fstream>
+#include <sstream>
+
 namespace ccs {
 
 Machine machine_from_toml(const toml::table& machine_table, const toml_util::Where& where) {
@@ -43,7 +46,16 @@ Machine machine_from_toml(const toml::table& machine_table, const toml_util::Whe
 Machine load_machine_file(const std::string& path) {
   toml::table doc;
   try {
-    doc = toml::parse_file(path);
+    std::ifstream in(path, std::ios::binary);
+    if (in) {
+      std::ostringstream ss;
+      ss << in.rdbuf();
+      const std::string text = ss.str();
+      toml_util::check_toml_text(text, path);  // what toml++ 3.3.0 cannot read without UB
+      doc = toml::parse(text, path);
+    } else {
+      doc = toml::parse_file(path);  // toml++'s own "could not be opened" error
+    }
   } catch (const toml::parse_error& e) {
     const auto& b = e.source().begin;
     throw InputError(fmt::format("{}:{}:{}: {}", path, b.line, b.column, e.description()));

@@ -378,6 +378,7 @@ std::string SpecFile::where(const std::string& key_path) const {
 
 SpecFile parse_spec(const std::string& text, const std::string& path) {
   toml::table root;
+  toml_util::check_toml_text(text, path);  // what toml++ 3.3.0 cannot read without UB
   try {
     root = toml::parse(text, path);
   } catch (const toml::parse_error& e) {

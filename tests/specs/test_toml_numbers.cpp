@@ -96,8 +96,10 @@ const std::vector<std::string> kLiterals = {"9007199254740993",
 // The outcome of parsing `text`: "" when it parsed, "input error" for a located InputError, or
 // a description of what went wrong (an unlocated InputError or another exception type).
 std::string outcome(const std::string& text, const std::string& file) {
-  const std::regex located("^" + std::regex_replace(file, std::regex("\\."), "\\.") +
-                           ":[0-9]+:[0-9]+: ");
+  std::string pattern = std::regex_replace(file, std::regex("\\."), "\\.");
+  pattern.insert(pattern.begin(), '^');  // (operator+ on a temporary trips GCC 12's -Wrestrict)
+  pattern += ":[0-9]+:[0-9]+: ";
+  const std::regex located(pattern);
   try {
     (void)parse_spec(text, file);
     return "";
