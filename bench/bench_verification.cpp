@@ -38,7 +38,7 @@ void run(benchmark::State& state, bool conditioning_check, int substeps, int rec
     plant.l_link *= 1.0000013;
     plant.r_base *= 0.9999992;
     PlantImperfections& im = o.imperfections;
-    im.joint_offset << 1e-6, -1e-6, 1e-6, 2e-7, -2e-7, 2e-7;
+    im.joint_offset << 1e-7, -1e-7, 1e-7, 2e-8, -2e-8, 2e-8;
     im.spindle_speed_factor = 1.02;
     im.viscous_friction << 0.05, 0.05, 0.05, 20.0, 20.0, 20.0;
     im.coulomb_friction << 0.01, 0.01, 0.01, 0.5, 0.5, 0.5;

@@ -139,7 +139,7 @@ PlantVariant make_variant(const SpecFile& spec, int direction) {
   for (const auto& [name, f] : pm.scale) {
     for (const MachineParameter& mp : machine_parameters())
       if (name == mp.name) pv.machine.*(mp.member) *= factor(f);
-    parts.push_back(fmt::format("{} x {:.4g}", name, factor(f)));
+    parts.push_back(fmt::format("{} x {:.8g}", name, factor(f)));
     geometry = geometry || (is_geometry(name) && f != 1.0);
   }
   try {
@@ -297,17 +297,12 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
       v.velocity_differentiated ? ", velocity by backward difference" : ", velocity measured";
   rep.conditions = fmt::format(
       "spindle {:.0f} rpm{}, gyroscopic compensation {}, {} kHz servo, {} RK4 step(s) per "
-      "tick{}{}{}; simulated machine{}: {}",
+      "tick{}{}{}; {} simulated machine{} (below)",
       v.spindle_rpm, v.spindle_ramp_s > 0.0 ? " (ramped from 0)" : "",
       v.gyro_compensation ? "on" : "off", spec.servo_rate_hz / 1e3, v.substeps,
       v.delay_ticks ? ", one-tick computation delay" : "",
       (v.force_limit_N > 0.0 || v.torque_limit_Nm > 0.0) ? ", actuator limits" : "", sensing,
-      rep.plants.size() > 1 ? "s" : "", [&] {
-        std::string d;
-        for (const auto& pv : rep.plants)
-          d += fmt::format("{}{} ({})", d.empty() ? "" : "; ", pv.name, pv.description);
-        return d;
-      }());
+      rep.plants.size(), rep.plants.size() > 1 ? "s" : "");
 
   // 1. The path against the machine's parallel singularity, before anything runs.
   say(0.0, "singularity scan");

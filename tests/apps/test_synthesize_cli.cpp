@@ -118,7 +118,7 @@ TEST_CASE("the same spec, verification included, gives a byte-identical design.j
   CHECK(v["peak_actuator"].size() == 6);
   CHECK(v["duration_s"].get<double>() == Approx(0.5));
   CHECK(v["servo_rate_hz"].get<double>() == 50000.0);
-  CHECK(v["max_contour_error_true"].get<double>() < 5e-6);
+  CHECK(v["max_contour_error_true"].get<double>() < 1e-6);
   // The default's [verification.plant]: a machine and its mirror image, both simulated.
   REQUIRE(v["plants"].size() == 2);
   CHECK(v["kstar_other_plants"].size() == 1);
@@ -138,7 +138,7 @@ TEST_CASE("a verification that fails its own limit makes the exit code 1 and the
   const fs::path d = scratch("verification_limit");
   {
     std::ofstream(d / "spec.toml") << replace(
-        short_verification_spec(), "max_contour_error_m = 5e-6", "max_contour_error_m = 1e-12");
+        short_verification_spec(), "max_contour_error_m = 1e-6", "max_contour_error_m = 1e-12");
   }
   const Run r = run((d / "spec.toml").string() + " -o " + (d / "out").string(), d);
   CHECK(r.code == 1);
