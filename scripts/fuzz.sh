@@ -16,7 +16,7 @@ runs="${1:-1000000}"
 if [ "$#" -gt 0 ]; then shift; fi
 targets=("$@")
 [ "${#targets[@]}" -gt 0 ] || targets=(fuzz_spec_loader fuzz_spec_check)
-bash scripts/install-deps.sh
+bash scripts/install-deps.sh --fuzz
 # The tests and benchmarks are not built here: the fuzz build instruments everything for
 # libFuzzer's coverage feedback, which only the fuzz targets link a runtime for.
 cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \

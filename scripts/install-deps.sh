@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Installs every Debian 12 package the project builds, tests and benchmarks with.
+# Installs every Debian 12 package the project builds, tests and benchmarks with; with --fuzz
+# also clang++ and its libFuzzer and sanitizer runtimes (scripts/fuzz.sh).
 # Needs root (or sudo). Safe to re-run: apt skips what is already installed.
 set -euo pipefail
 packages=(
@@ -10,8 +11,8 @@ packages=(
   libtomlplusplus-dev libcli11-dev nlohmann-json3-dev
   libplplot-dev
   catch2 libbenchmark-dev
-  clang libclang-rt-14-dev  # scripts/fuzz.sh: clang++ and its libFuzzer + sanitizer runtimes
 )
+if [ "${1:-}" = "--fuzz" ]; then packages+=(clang libclang-rt-14-dev); fi
 if [ "$(id -u)" -ne 0 ]; then SUDO=sudo; else SUDO=; fi
 export DEBIAN_FRONTEND=noninteractive
 missing=()
