@@ -306,7 +306,9 @@ json run_json(const SimulationResult& r) {
   j["near_singular_ticks"] = r.near_singular_ticks;
   j["contour_search_retries"] = r.contour_search_retries;
   j["contour_search_failures"] = r.contour_search_failures;
-  j["sampled_loop_spectral_radius"] = number(r.loop_check.spectral_radius);
+  // The run's own check: servo period, delay, drive lag, G = I (the verdict's is
+  // verification.sampled_loop, with each machine's mismatch along the path).
+  j["nominal_loop_spectral_radius"] = number(r.loop_check.spectral_radius);
   j["servo_rate_hz"] = number(r.servo_rate_hz);
   j["duration_s"] = number(r.duration_s);
   j["substeps"] = r.substeps;

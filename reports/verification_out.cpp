@@ -73,10 +73,11 @@ std::string verification_section(const SpecFile& spec, const VerificationReport&
   }
   if (v.loop.poses > 0)
     s += fmt::format(
-        "Sampled loop as simulated (servo period, computation delay, drive lag, and each "
-        "machine's mass and friction mismatch frozen at {} poses along the path, frame rotation "
-        "within a tick neglected): {}, largest spectral radius {:.6g} at t = {:.4g} s on the {}. "
-        "An unstable or marginal loop fails the verification whatever the simulated errors.\n\n",
+        "Sampled loop as simulated (servo period, computation delay, drive lag, velocity "
+        "measurement, and each machine's mass, friction and geometry mismatch frozen at {} poses "
+        "along the path, frame rotation within a tick neglected): {}, largest spectral radius "
+        "{:.6g} at t = {:.4g} s on the {}. An unstable or marginal loop fails the verification "
+        "whatever the simulated errors.\n\n",
         v.loop.poses, v.loop.worst.stable ? "stable" : "**not stable**",
         v.loop.worst.spectral_radius, v.loop.t_worst, v.loop.variant);
   for (const auto& w : v.warnings) s += fmt::format("> **Warning:** {}\n\n", w);

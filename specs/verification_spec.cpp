@@ -102,9 +102,10 @@ PlantMismatchSpec plant_mismatch_from_toml(const toml::table& t, const Where& w)
   p.viscous_friction = vec6(t, "viscous_friction", w, true);
   p.coulomb_friction = vec6(t, "coulomb_friction", w, true);
   p.actuator_lag_s = nonneg_or(t, "actuator_lag_s", w, 0.0);
-  if (p.actuator_lag_s > 1.0)
+  if (p.actuator_lag_s != 0.0 && !(p.actuator_lag_s >= 1e-7 && p.actuator_lag_s <= 1.0))
     toml_util::fail(t.get("actuator_lag_s"), w.child("actuator_lag_s"),
-                    "must be at most 1 s (a drive's time constant)");
+                    "must be 0 (an ideal drive) or between 1e-7 s and 1 s (a drive's time "
+                    "constant)");
   p.payload_kg = nonneg_or(t, "payload_kg", w, 0.0);
   if (p.payload_kg > 1e4)
     toml_util::fail(t.get("payload_kg"), w.child("payload_kg"), "must be at most 1e4 kg");
@@ -246,6 +247,11 @@ VerificationSpec verification_from_toml(const toml::table& t, const std::string&
     toml_util::fail(t.get("velocity"), w.child("velocity"),
                     fmt::format("unknown value '{}' (known: measured, differentiated)", vel));
   v.velocity_differentiated = vel == "differentiated";
+  if (v.velocity_differentiated && (v.noise_velocity > 0.0 || v.noise_angular_velocity > 0.0))
+    toml_util::fail(t.get(v.noise_velocity > 0.0 ? "noise_velocity" : "noise_angular_velocity"),
+                    w.child(v.noise_velocity > 0.0 ? "noise_velocity" : "noise_angular_velocity"),
+                    "has no effect with velocity = \"differentiated\": the backward difference of "
+                    "the noisy pose carries the noise (set noise_m / noise_rad instead)");
   if (const toml::table* pt = toml_util::get_table(t, "plant", w, false))
     v.plant = plant_mismatch_from_toml(*pt, w.child("plant"));
   const long long seed = toml_util::get_integer_or(t, "seed", w, 1);

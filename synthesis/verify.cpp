@@ -8,6 +8,7 @@
 #include <future>
 
 #include <Eigen/Cholesky>
+#include <Eigen/LU>
 
 #include "plant_models/errors.h"
 #include "plant_models/pkm_dynamics.h"
@@ -186,7 +187,9 @@ std::vector<PlantVariant> plant_variants(const SpecFile& spec) {
   bool mirrorable =
       v.plant_mass_scale != 1.0 || pm.spindle_speed_error != 0.0 || !pm.joint_offset.isZero(0.0);
   for (const auto& [name, f] : pm.scale) mirrorable = mirrorable || f != 1.0;
-  if (pm.given && pm.both_directions && mirrorable) out.push_back(make_variant(spec, -1));
+  // both_directions defaults to true with or without a [verification.plant] table, so that a
+  // plant_mass_scale alone is also simulated lighter and heavier.
+  if (pm.both_directions && mirrorable) out.push_back(make_variant(spec, -1));
   return out;
 }
 
@@ -197,9 +200,8 @@ LoopVerdict sampled_loop_verdict(const SpecFile& spec, const ControlLawConfig& c
   const double duration = path.duration();
   const double T = 1.0 / spec.servo_rate_hz;
   LoopVerdict out;
-  out.poses = samples;
   bool first = true;
-  PkmKinematics k;
+  PkmKinematics k, km;
   for (const PlantVariant& pv : variants) {
     for (int i = 0; i < samples; ++i) {
       const double t = duration * i / std::max(1, samples - 1);
@@ -213,12 +215,22 @@ LoopVerdict sampled_loop_verdict(const SpecFile& spec, const ControlLawConfig& c
       const Matrix6d Mm = mass_matrix(spec.machine, x);
       const Eigen::LDLT<Matrix6d> ldlt(Mp);
       inverse_kinematics(pv.machine, x, k);
+      inverse_kinematics(spec.machine, x, km);
+      const Eigen::PartialPivLU<Matrix6d> Jinv_m(km.Jinv);
       const Matrix6d B = pv.imperfections.viscous_friction.asDiagonal();
       Matrix6d P = Matrix6d::Identity();
       P.topLeftCorner<3, 3>() = frenet_frame(ps).F;
-      lm.G = P.transpose() * ldlt.solve(Mm) * P;
+      // The controller maps its task force through its model's J (tau_qa = J_model^T tau_x); the
+      // machine applies it through its own J^-T: (J_plant^-1)^T J_model^T.
+      const Matrix6d force_map =
+          k.Jinv.transpose() * Jinv_m.transpose().solve(Matrix6d::Identity());
+      lm.G = P.transpose() * ldlt.solve(force_map * Mm) * P;
       lm.D = P.transpose() * ldlt.solve(k.Jinv.transpose() * B * k.Jinv) * P;
+      // Measured through the model's kinematics, a pose error e reads J_model J_plant^-1 e.
+      if (pv.imperfections.sensor_model) lm.S = P.transpose() * Jinv_m.solve(k.Jinv) * P;
+      lm.differentiated_velocity = v.velocity_differentiated;
       const SampledLoopCheck c = sampled_loop_check(cfg, T, v.delay_ticks == 1, lm);
+      ++out.poses;
       // Worse: not stable before stable, then the larger spectral radius.
       const bool worse =
           first || (c.stable != out.worst.stable ? !c.stable
@@ -230,6 +242,12 @@ LoopVerdict sampled_loop_verdict(const SpecFile& spec, const ControlLawConfig& c
       }
       first = false;
     }
+  }
+  if (out.poses == 0) {
+    out.worst.stable = false;
+    out.worst.message =
+        "no pose of the path is admissible for both the simulated machine and the controller's "
+        "model, so the sampled loop could not be checked";
   }
   return out;
 }

@@ -59,7 +59,7 @@ struct LoopVerdict {
   SampledLoopCheck worst;
   double t_worst = 0.0;  // s, the pose of the worst check
   std::string variant;   // its plant
-  int poses = 0;         // poses checked per variant
+  int poses = 0;         // poses checked (over all variants); 0: not checked, counted as not stable
 };
 [[nodiscard]] LoopVerdict sampled_loop_verdict(const SpecFile& spec, const ControlLawConfig& cfg,
                                                const std::vector<PlantVariant>& variants,

@@ -27,18 +27,20 @@ void check_nonneg(double v, const char* name) {
 }
 
 // The sampled error loop of n axes: plant e_ddot = -G a - D e_dot (a = u, or a first-order lag
-// of u) under a zero-order hold of period T, output y = [e; e_dot]; the discrete controller
-// x_K+ = Ak x_K + Bk y, u = Ck x_K + Dk y; with `delay` the plant sees last tick's u.
-// Returns the stability of the closed loop by the project's rule (balanced dgeev).
-Stability error_loop_stability(const Eigen::MatrixXd& G, const Eigen::MatrixXd& D, double lag,
+// of u) under a zero-order hold of period T; the drive measures S e and S e_dot (or, with
+// `differentiated`, the backward difference (S e_k - S e_k-1) / T), y = [S e; rate]; the
+// discrete controller x_K+ = Ak x_K + Bk y, u = Ck x_K + Dk y; with `delay` the plant sees last
+// tick's u. Returns the stability of the closed loop by the project's rule (balanced dgeev).
+Stability error_loop_stability(const Eigen::MatrixXd& G, const Eigen::MatrixXd& D,
+                               const Eigen::MatrixXd& S, double lag, bool differentiated,
                                const Eigen::MatrixXd& Ak, const Eigen::MatrixXd& Bk,
                                const Eigen::MatrixXd& Ck, const Eigen::MatrixXd& Dk, double T,
                                bool delay) {
   const Eigen::Index n = G.rows();
-  const Eigen::Index np = lag > 0.0 ? 3 * n : 2 * n;
+  const Eigen::Index nc = lag > 0.0 ? 3 * n : 2 * n;
   StateSpace c;
-  c.A = Eigen::MatrixXd::Zero(np, np);
-  c.B = Eigen::MatrixXd::Zero(np, n);
+  c.A = Eigen::MatrixXd::Zero(nc, nc);
+  c.B = Eigen::MatrixXd::Zero(nc, n);
   c.A.block(0, n, n, n).setIdentity();
   c.A.block(n, n, n, n) = -D;
   if (lag > 0.0) {
@@ -48,25 +50,39 @@ Stability error_loop_stability(const Eigen::MatrixXd& G, const Eigen::MatrixXd& 
   } else {
     c.B.block(n, 0, n, n) = -G;
   }
-  c.C = Eigen::MatrixXd::Identity(2 * n, np);
+  c.C = Eigen::MatrixXd::Identity(2 * n, nc);
   c.D = Eigen::MatrixXd::Zero(2 * n, n);
   const StateSpace d = discretize_zoh(c, T);
+  // The discrete plant the controller sees: states x_p (and e_prev), output y.
+  const Eigen::Index np = differentiated ? nc + n : nc;
+  Eigen::MatrixXd Ap = Eigen::MatrixXd::Zero(np, np), Bp = Eigen::MatrixXd::Zero(np, n),
+                  Cy = Eigen::MatrixXd::Zero(2 * n, np);
+  Ap.topLeftCorner(nc, nc) = d.A;
+  Bp.topRows(nc) = d.B;
+  Cy.block(0, 0, n, n) = S;
+  if (differentiated) {
+    Ap.block(nc, 0, n, n).setIdentity();  // e_prev+ = e
+    Cy.block(n, 0, n, n) = S / T;
+    Cy.block(n, nc, n, n) = -S / T;
+  } else {
+    Cy.block(n, n, n, n) = S;
+  }
   const Eigen::Index nk = Ak.rows();
   if (!delay) {
     Eigen::MatrixXd A(np + nk, np + nk);
-    A.topLeftCorner(np, np) = d.A + d.B * Dk * d.C;
-    A.topRightCorner(np, nk) = d.B * Ck;
-    A.bottomLeftCorner(nk, np) = Bk * d.C;
+    A.topLeftCorner(np, np) = Ap + Bp * Dk * Cy;
+    A.topRightCorner(np, nk) = Bp * Ck;
+    A.bottomLeftCorner(nk, np) = Bk * Cy;
     A.bottomRightCorner(nk, nk) = Ak;
     return discrete_stability(A);
   }
   // States [x_p; u_prev; x_K].
   Eigen::MatrixXd A = Eigen::MatrixXd::Zero(np + n + nk, np + n + nk);
-  A.block(0, 0, np, np) = d.A;
-  A.block(0, np, np, n) = d.B;
-  A.block(np, 0, n, np) = Dk * d.C;
+  A.block(0, 0, np, np) = Ap;
+  A.block(0, np, np, n) = Bp;
+  A.block(np, 0, n, np) = Dk * Cy;
   A.block(np, np + n, n, nk) = Ck;
-  A.block(np + n, 0, nk, np) = Bk * d.C;
+  A.block(np + n, 0, nk, np) = Bk * Cy;
   A.block(np + n, np + n, nk, nk) = Ak;
   return discrete_stability(A);
 }
@@ -208,8 +224,8 @@ SampledLoopCheck sampled_loop_check(const ControlLawConfig& config, double T, bo
                                     const LoopModel& model) {
   require(std::isfinite(T) && T > 0.0,
           fmt::format("sampled_loop_check: T must be a finite number > 0 s, found {}", T));
-  require(model.G.allFinite() && model.D.allFinite() && std::isfinite(model.actuator_lag_s) &&
-              model.actuator_lag_s >= 0.0,
+  require(model.G.allFinite() && model.D.allFinite() && model.S.allFinite() &&
+              std::isfinite(model.actuator_lag_s) && model.actuator_lag_s >= 0.0,
           "sampled_loop_check: the loop model holds NaN/inf or a negative actuator lag");
   config.validate();
   // The position controller on y = [eps; eps_dot] and the Euler-angle PD on [eta; eta_dot].
@@ -225,11 +241,12 @@ SampledLoopCheck sampled_loop_check(const ControlLawConfig& config, double T, bo
   const Eigen::MatrixXd I3 = Eigen::MatrixXd::Identity(3, 3);
   const double lag = model.actuator_lag_s;
   SampledLoopCheck c;
-  const Stability pos = error_loop_stability(I3, model.D.topLeftCorner<3, 3>(), lag, Ak, Bk, Ck, Dk,
-                                             T, one_tick_delay);
-  const Stability ori =
-      error_loop_stability(I3, model.D.bottomRightCorner<3, 3>(), lag, Eigen::MatrixXd(0, 0),
-                           Eigen::MatrixXd(0, 6), Eigen::MatrixXd(3, 0), Ko, T, one_tick_delay);
+  const bool diff = model.differentiated_velocity;
+  const Stability pos = error_loop_stability(I3, model.D.topLeftCorner<3, 3>(), I3, lag, diff, Ak,
+                                             Bk, Ck, Dk, T, one_tick_delay);
+  const Stability ori = error_loop_stability(I3, model.D.bottomRightCorner<3, 3>(), I3, lag, diff,
+                                             Eigen::MatrixXd(0, 0), Eigen::MatrixXd(0, 6),
+                                             Eigen::MatrixXd(3, 0), Ko, T, one_tick_delay);
   c.spectral_radius_position = pos.abscissa;
   c.spectral_radius_orientation = ori.abscissa;
   // The coupled loop: e = [eps; eta], y = [eps; eta; eps_dot; eta_dot], u = [v; v_eta].
@@ -243,7 +260,7 @@ SampledLoopCheck sampled_loop_check(const ControlLawConfig& config, double T, bo
   Cc.topRows(3) = Ck;
   Dc << Dk * Sp, Ko * So;
   const Stability all =
-      error_loop_stability(model.G, model.D, lag, Ak, Bc, Cc, Dc, T, one_tick_delay);
+      error_loop_stability(model.G, model.D, model.S, lag, diff, Ak, Bc, Cc, Dc, T, one_tick_delay);
   // The nominal loops (G = I: the machine as the controller models it) must be stable too: a
   // loop that is stable only because this machine happens to be heavier is no verdict.
   c.spectral_radius = std::max({pos.abscissa, ori.abscissa, all.abscissa});
@@ -256,15 +273,17 @@ SampledLoopCheck sampled_loop_check(const ControlLawConfig& config, double T, bo
     std::string modelled = fmt::format("T = {:.6g} s", T);
     if (one_tick_delay) modelled += ", a one-tick computation delay";
     if (lag > 0.0) modelled += fmt::format(", an actuator lag of {:.3g} s", lag);
+    if (diff) modelled += ", the velocity by backward difference";
     // The bound K_d T < 2 holds for the diagonal PD without delay and lag only.
-    const bool plain = !one_tick_delay && lag == 0.0;
+    const bool plain = !one_tick_delay && lag == 0.0 && !diff;
     c.message = fmt::format(
         "the sampled {} loop is {} with {} (spectral radius {:.6g}{}); raise the servo rate or "
         "lower the gains{}",
         which, rho >= 1.0 ? "unstable" : "marginal (within the stability margin of |z| = 1)",
         modelled, rho, rho >= 1.0 ? "" : ", see plant_models/stability.h",
         plain ? " (a diagonal PD without delay needs 0 < K_p T^2 / 2 < K_d T < 2)"
-              : " (the delay and the lag lower the bound K_d T < 2 of the ideal loop)");
+              : " (the delay, the lag and a differentiated velocity lower the ideal loop's bound "
+                "K_d T < 2)");
   }
   return c;
 }
@@ -362,6 +381,7 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
   {
     LoopModel lm;
     lm.actuator_lag_s = opt.imperfections.actuator_lag_s;
+    lm.differentiated_velocity = opt.sensors.velocity == VelocityMeasurement::backward_difference;
     r.loop_check = sampled_loop_check(controller.config(), T, opt.computation_delay, lm);
   }
   if (opt.singularity_scan) {
@@ -440,7 +460,7 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
         const Vector6d qd = rhs.data.kin.Jinv * xd;
         try {
           x_meas = forward_kinematics(*sensor_model, q, x_fk).x;
-        } catch (const NumericalError& e) {
+        } catch (const std::exception& e) {  // NumericalError, or InputError (guess outside)
           r.status = SimulationStatus::controller_failed;
           r.message = fmt::format(
               "the drive's forward kinematics (controller's model) found no pose for the "

@@ -113,7 +113,9 @@ struct PlantImperfections {
   std::optional<Machine> sensor_model;
 
   /// Slip velocity below which Coulomb friction is smoothed (rad/s, m/s): the tanh keeps the
-  /// plant smooth for RK4 (slope F_i / 1e-4 is far below the loop's stiffness).
+  /// plant smooth for RK4. Near zero slip it damps like a viscous F_i / 1e-4 (5e3 N s/m for
+  /// 0.5 N), which over a 20 us tick of a ~1 kg body is a step h b / m ~ 0.1, well inside RK4's
+  /// stability region.
   static constexpr double kCoulombSmoothing = 1e-4;
   [[nodiscard]] bool ideal() const;
 };
@@ -203,12 +205,17 @@ struct SampledLoopCheck {
 /// What the sampled error loop sees of the plant beyond the ideal double integrators, frozen at
 /// one pose of the path: e_ddot = -G a - D e_dot, with e = [eps (Frenet frame); Euler-angle
 /// error], a the applied command (the controller's output through the actuator lag) and
-///   G = P^T M_plant^-1 M_model P,  D = P^T M_plant^-1 J^-T B J^-1 P,  P = diag(F, I),
-/// F the path frame, B the viscous joint friction. G = I, D = 0 when the model is exact.
+///   G = P^T M_plant^-1 (J_plant^-1)^T J_model^T M_model P,  D = P^T M_plant^-1 J^-T B J^-1 P,
+/// P = diag(F, I), F the path frame, B the viscous joint friction (Coulomb friction is left out:
+/// it damps only near zero slip). G = I, D = 0, S = I when the model is exact.
 struct LoopModel {
   Matrix6d G = Matrix6d::Identity();
   Matrix6d D = Matrix6d::Zero();  ///< 1/s
-  double actuator_lag_s = 0.0;    ///< s
+  /// What the drive measures of the error: S e (S = P^T J_model J_plant^-1 P when the pose is
+  /// measured through the model's kinematics; I otherwise).
+  Matrix6d S = Matrix6d::Identity();
+  double actuator_lag_s = 0.0;           ///< s
+  bool differentiated_velocity = false;  ///< the rate is the backward difference of S e
 };
 
 /// @throws InputError if T is not finite and > 0, the config is invalid or the model holds
@@ -238,7 +245,8 @@ struct SimulationTrace {
   std::vector<double> lag;                ///< |eps_t| from the controller (m)
   std::vector<double> lag_true;           ///< |p_ref(t) - p(t_closest)| (m)
   std::vector<Vector6d> tau_x;            ///< controller's task force / torque (N, N m)
-  std::vector<Vector6d> tau_qa;           ///< applied actuator forces (N m, N), after clipping
+  std::vector<Vector6d> tau_qa;           ///< commanded actuator forces after clipping (N m, N); a
+                                          ///< drive lag, if any, follows them
   std::vector<Eigen::Vector3d> tau_gyro;  ///< plant gyroscopic torque on alpha, beta, gamma (N m)
   std::vector<double> sigma_min;          ///< dimensionless J^-1 at the plant pose
   std::vector<double> spindle_speed;      ///< xi_dot (rad/s)

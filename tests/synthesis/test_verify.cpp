@@ -116,7 +116,9 @@ TEST_CASE(
   const auto from = plain.find("[verification.plant]"),
              to = plain.find("[verification.hemisphere]");
   REQUIRE((from != std::string::npos && to != std::string::npos));
-  plain.erase(from, to - from);
+  // One machine, 5 % heavier (plant_mass_scale), as in the issue; its mirror image is checked
+  // below.
+  plain.replace(from, to - from, "[verification.plant]\nboth_directions = false\n\n");
   const std::string delay = "singularity = \"refuse\"\ndelay_ticks = 1";
   const SpecFile base = parse_spec(plain, "plain.toml");
   const SpecFile delayed = parse_spec(replace(plain, "singularity = \"refuse\"", delay), "d.toml");
@@ -136,6 +138,15 @@ TEST_CASE(
   CHECK(bad.worst.spectral_radius == Approx(1.00101).epsilon(1e-5));
   CHECK_THAT(bad.worst.message, Catch::Contains("one-tick computation delay") &&
                                     !Catch::Contains("needs 0 < K_p T^2 / 2 < K_d T < 2"));
+  // The lighter mirror image (masses / 1.05) has more loop gain: worse still.
+  const SpecFile mirrored =
+      parse_spec(replace(replace(plain, "both_directions = false", "both_directions = true"),
+                         "singularity = \"refuse\"", delay),
+                 "m.toml");
+  const LoopVerdict lighter = sampled_loop_verdict(mirrored, cfg, plant_variants(mirrored));
+  CHECK(lighter.poses == 82);
+  CHECK(lighter.variant == "mirrored plant");
+  CHECK(lighter.worst.spectral_radius > bad.worst.spectral_radius);
   // The default's drive lag and mismatch make the delayed loop worse still.
   const LoopVerdict worse = sampled_loop_verdict(realistic, cfg, plant_variants(realistic));
   CHECK_FALSE(worse.worst.stable);
@@ -197,17 +208,28 @@ TEST_CASE("bad [verification.plant] entries and an unnamed lag limit are located
                       Catch::StartsWith("p.toml:") && Catch::Contains(c.fragment));
   }
   // The limits that name their lag error, and the sensing keys, are read.
-  const SpecFile s = parse_spec(
-      replace(replace(base, "max_saturated_ticks = 0",
-                      "max_saturated_ticks = 0\nmax_lag_error_true_m = 2e-6\n"
-                      "max_lag_error_estimated_m = 3e-6"),
-              "singularity = \"refuse\"",
-              "singularity = \"refuse\"\nvelocity = \"differentiated\"\nnoise_velocity = 1e-6"),
-      "p.toml");
+  const SpecFile s =
+      parse_spec(replace(replace(base, "max_saturated_ticks = 0",
+                                 "max_saturated_ticks = 0\nmax_lag_error_true_m = 2e-6\n"
+                                 "max_lag_error_estimated_m = 3e-6"),
+                         "singularity = \"refuse\"",
+                         "singularity = \"refuse\"\nvelocity = \"differentiated\"\nnoise_m = 1e-9"),
+                 "p.toml");
   CHECK(*s.verification->max_lag_error_true_m == 2e-6);
   CHECK(*s.verification->max_lag_error_estimated_m == 3e-6);
   CHECK(s.verification->velocity_differentiated);
-  CHECK(s.verification->noise_velocity == 1e-6);
+  CHECK(s.verification->noise_m == 1e-9);
+  // Velocity noise with a differentiated velocity would be silently dropped: refused.
+  CHECK_THROWS_WITH(
+      parse_spec(
+          replace(base, "singularity = \"refuse\"",
+                  "singularity = \"refuse\"\nvelocity = \"differentiated\"\nnoise_velocity = 1e-6"),
+          "p.toml"),
+      Catch::StartsWith("p.toml:") &&
+          Catch::Contains("verification.noise_velocity: has no effect"));
+  CHECK_THROWS_WITH(
+      parse_spec(replace(base, "actuator_lag_s = 5e-5", "actuator_lag_s = 1e-300"), "p.toml"),
+      Catch::Contains("verification.plant.actuator_lag_s: must be 0"));
 }
 
 TEST_CASE(
@@ -226,4 +248,28 @@ TEST_CASE(
     CHECK(scan.ok());
     CHECK(scan.min_sigma > s.machine.singular_sigma_warn);
   }
+}
+
+TEST_CASE(
+    "the loop verdict sees what the simulation does: a differentiated velocity and a "
+    "geometry mismatch change the sampled loop") {
+  const std::string base = default_spec_text();
+  const SpecFile s = parse_spec(base, "mmt_3pprs.toml");
+  ControlLawConfig cfg;
+  cfg.mode = ControlMode::contour_lag;
+  cfg.linear = DiscreteController::static_gain(s.controllers[0].gain);
+  cfg.kp_orientation = s.verification->orientation_kp;
+  cfg.kd_orientation = s.verification->orientation_kd;
+  const LoopVerdict measured = sampled_loop_verdict(s, cfg, plant_variants(s));
+  const SpecFile d = parse_spec(replace(base, "singularity = \"refuse\"",
+                                        "singularity = \"refuse\"\nvelocity = \"differentiated\""),
+                                "d.toml");
+  const LoopVerdict differentiated = sampled_loop_verdict(d, cfg, plant_variants(d));
+  // Half a tick of phase lag in the rate at K_d T = 0.2 (the lag axis of K1 at 50 kHz).
+  CHECK(differentiated.worst.spectral_radius != measured.worst.spectral_radius);
+  CHECK(differentiated.poses == 82);  // 41 poses x 2 machines
+  // A base radius 5 % off: the controller's J maps its forces wrongly; the loop gain changes.
+  const SpecFile g = parse_spec(replace(base, "r_base = 0.9999992", "r_base = 1.05"), "g.toml");
+  const LoopVerdict geometry = sampled_loop_verdict(g, cfg, plant_variants(g));
+  CHECK(std::abs(geometry.worst.spectral_radius - measured.worst.spectral_radius) > 1e-6);
 }
