@@ -121,8 +121,9 @@ void check_toml_text(std::string_view text, const std::string& file) {
   };
   const auto describe = [&](std::size_t pos) {
     const Utf8 u = decode_utf8(text, pos);
-    return u.cp < 0 ? fmt::format("byte 0x{:02X} (not UTF-8)", static_cast<unsigned char>(text[pos]))
-                    : fmt::format("U+{:04X}", u.cp);
+    return u.cp < 0
+               ? fmt::format("byte 0x{:02X} (not UTF-8)", static_cast<unsigned char>(text[pos]))
+               : fmt::format("U+{:04X}", u.cp);
   };
   const auto is_ascii = [&](std::size_t k) { return static_cast<unsigned char>(text[k]) < 0x80; };
   // The closing delimiter of a multi-line string: three quotes, plus up to two more that belong
@@ -246,6 +247,10 @@ void check_toml_text(std::string_view text, const std::string& file) {
           ++segments;
         } else if (c == '=') {
           end_key(i, open.empty() ? table_depth : depth.back());
+          reading_key = false;
+        } else if (c == '}' && !open.empty() && open.back() == '{') {  // "{}": no key
+          open.pop_back();
+          depth.pop_back();
           reading_key = false;
         } else if (c == '\n' && !open.empty()) {
           reading_key = false;  // a line break inside an inline table: toml++ refuses it

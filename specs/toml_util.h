@@ -18,19 +18,18 @@ namespace ccs::toml_util {
 
 /// Refuses, before toml++ sees them, the inputs on which toml++ 3.3.0 (Debian 12) reaches
 /// undefined behaviour: its whitespace test is_non_ascii_horizontal_whitespace() runs into
-/// __builtin_unreachable() for most code points in U+00A1..U+0499, U+14E2..U+18DB,
-/// U+1CD6..U+20CF, U+2D8E..U+3187 and U+FB56..U+FEFE (toml++ issues #190 and #295, fixed
-/// upstream by PR #305). toml++ asks that question only (a) of characters outside strings and
-/// comments, where TOML allows no non-ASCII character anyway, (b) of the character after a '\'
-/// in a multi-line basic string, which is an invalid escape when it is not ASCII, and (c) of the
-/// first character after a line-ending backslash in a multi-line basic string, which is valid
-/// TOML. So (a) and (b) refuse any non-ASCII character and (c) only the code points that reach
-/// the bug (with a hint to write them as \uXXXX). The scan stops at the first construct that
-/// toml++ rejects by itself (a line break in a single-line string, a backslash that does not end
-/// its line), since toml++ reads no further than its first error.
-/// It also follows the nesting of tables through the key syntax ([a.b] headers, dotted keys,
-/// inline tables) and refuses keys more than kMaxTomlDepth tables deep: toml++ and the loaders
-/// walk the tree recursively, so a 1 MB file of "a.a.a..." overflowed the stack (SIGSEGV).
+/// __builtin_unreachable() for the 3019 code points U+00A1..U+0499, U+2C5E..U+3057 (but U+3000)
+/// and U+FB26..U+FEFE (toml++ issues #190 and #295, fixed upstream by PR #305). toml++ asks that
+/// question only (a) of characters outside strings and comments, where TOML allows no non-ASCII
+/// character anyway, (b) of the character after a '\' in a multi-line basic string, which is an
+/// invalid escape when it is not ASCII, and (c) of the first character after a line-ending
+/// backslash in a multi-line basic string, which is valid TOML. So (a) and (b) refuse any non-ASCII
+/// character and (c) only the code points that reach the bug (with a hint to write them as \uXXXX).
+/// The scan stops at the first construct that toml++ rejects by itself (a line break in a
+/// single-line string, a backslash that does not end its line), since toml++ reads no further than
+/// its first error. It also follows the nesting of tables through the key syntax ([a.b] headers,
+/// dotted keys, inline tables) and refuses keys more than kMaxTomlDepth tables deep: toml++ and the
+/// loaders walk the tree recursively, so a 1 MB file of "a.a.a..." overflowed the stack (SIGSEGV).
 /// Throws InputError "file:line:col: ..." (col counted in code points).
 inline constexpr std::size_t kMaxTomlDepth = 128;
 void check_toml_text(std::string_view text, const std::string& file);
