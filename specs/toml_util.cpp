@@ -126,6 +126,11 @@ void check_toml_text(std::string_view text, const std::string& file) {
                : fmt::format("U+{:04X}", u.cp);
   };
   const auto is_ascii = [&](std::size_t k) { return static_cast<unsigned char>(text[k]) < 0x80; };
+  const auto is_blank = [](char ch) { return ch == ' ' || ch == '\t' || ch == '\r'; };
+  const auto is_bare_key = [](char ch) {
+    return (ch >= 'A' && ch <= 'Z') || (ch >= 'a' && ch <= 'z') || (ch >= '0' && ch <= '9') ||
+           ch == '_' || ch == '-';
+  };
   // The closing delimiter of a multi-line string: three quotes, plus up to two more that belong
   // to the string. Returns the position after it, or npos.
   const auto ml_close = [&](std::size_t k, char q) {
@@ -134,13 +139,76 @@ void check_toml_text(std::string_view text, const std::string& file) {
     for (int extra = 0; extra < 2 && at(k) == q; ++extra) ++k;
     return k;
   };
+  // Scans the string that starts at text[k] (a quote); returns the position after it, or npos
+  // where toml++ refuses it by itself (it reads no further than its first error).
+  const auto skip_string = [&](std::size_t k) -> std::size_t {
+    const char q = text[k];
+    if (at(k + 1) == q && at(k + 2) == q) {  // multi-line
+      k += 3;
+      for (;;) {
+        if (k >= n) return std::string_view::npos;
+        if (const std::size_t end = ml_close(k, q); end != std::string_view::npos) return end;
+        if (q == '\'' || text[k] != '\\') {
+          ++k;
+          continue;
+        }
+        ++k;  // the character after the backslash
+        if (k >= n) return std::string_view::npos;
+        if (!is_ascii(k))
+          fail_at(k, fmt::format("TOML syntax error: unexpected character {} after '\\' in a "
+                                 "string",
+                                 describe(k)));
+        if (!is_blank(text[k]) && text[k] != '\n') {
+          ++k;  // an ASCII escape (the hex digits of \uXXXX are ASCII too)
+          continue;
+        }
+        // A line-ending backslash: spaces or tabs, a line break, then toml++ skips whitespace
+        // and line breaks, asking of each character whether it is whitespace.
+        while (at(k) == ' ' || at(k) == '\t') ++k;
+        if (at(k) == '\r') ++k;
+        if (at(k) != '\n') return std::string_view::npos;  // toml++ refuses this backslash
+        for (;;) {
+          if (k >= n) return std::string_view::npos;
+          if (is_blank(text[k]) || text[k] == '\n') {
+            ++k;
+            continue;
+          }
+          if (is_ascii(k)) break;
+          const Utf8 u = decode_utf8(text, k);
+          if (u.cp < 0) return std::string_view::npos;  // toml++ refuses malformed UTF-8
+          bool undefined = false;
+          if (tomlpp_non_ascii_whitespace(u.cp, undefined)) {
+            k += u.length;
+            continue;
+          }
+          if (undefined)
+            fail_at(k, fmt::format("{} as the first character after a line-ending backslash is "
+                                   "not supported by the TOML parser (toml++ 3.3.0); write it "
+                                   "as \\u{:04X}",
+                                   describe(k), u.cp));
+          break;
+        }
+      }
+    }
+    for (++k;;) {  // single-line
+      if (k >= n || text[k] == '\n' || text[k] == '\r') return std::string_view::npos;
+      if (text[k] == q) return k + 1;
+      k += (q == '"' && text[k] == '\\') ? 2 : 1;  // "\"" is no closing quote
+    }
+  };
 
+  // Where the scan is in TOML's grammar, outside strings and comments. A quote opens a string
+  // only where a key segment or a value starts: toml++ reads any other quote as a character of
+  // the bare value or key around it (its value scan goes on to a ',', ']', '}', '#' or blank,
+  // and past a blank after a date), and asks of each such character whether it is whitespace.
+  // Valid TOML has no other quotes; a file with one is refused by toml++ anyway.
+  enum class At { kKeyStart, kBareKey, kAfterKey, kValueStart, kBareValue, kAfterValue };
+  At state = At::kKeyStart;
   // The depth of the table tree, followed through the key syntax: a [header] sits at the depth
   // of its segments, a key at its table's depth plus its segments, an inline table or array at
   // the depth of the key (or array) that holds it.
   std::vector<char> open;          // the '[' and '{' of the values being read
   std::vector<std::size_t> depth;  // the depth of each of them
-  bool reading_key = true;         // at the start of a line (outside values), after '{' or ','
   bool header = false;             // inside [header] or [[header]]
   std::size_t segments = 1, table_depth = 0, key_depth = 0;
   const auto end_key = [&](std::size_t pos, std::size_t base) {
@@ -150,125 +218,103 @@ void check_toml_text(std::string_view text, const std::string& file) {
                                "keys and inline tables together)",
                                key_depth, kMaxTomlDepth));
   };
+  const auto close = [&](char bracket) {
+    if (!open.empty() && open.back() == bracket) {
+      open.pop_back();
+      depth.pop_back();
+    }
+    state = At::kAfterValue;
+  };
 
   std::size_t i = 0;
   if (text.substr(0, 3) == "\xEF\xBB\xBF") i = 3;  // a byte-order mark, which toml++ skips
   while (i < n) {
     const char c = text[i];
-    if (c == '#') {  // a comment, to the end of its line
-      while (i < n && text[i] != '\n') ++i;
-    } else if (c == '"' && at(i + 1) == '"' && at(i + 2) == '"') {  // multi-line basic string
-      i += 3;
-      for (;;) {
-        if (i >= n) return;
-        if (const std::size_t end = ml_close(i, '"'); end != std::string_view::npos) {
-          i = end;
-          break;
-        }
-        if (text[i] != '\\') {
-          ++i;
-          continue;
-        }
-        ++i;  // the character after the backslash
-        if (i >= n) return;
-        if (!is_ascii(i))
-          fail_at(i, fmt::format("TOML syntax error: unexpected character {} after '\\' in a "
-                                 "string",
-                                 describe(i)));
-        if (text[i] != ' ' && text[i] != '\t' && text[i] != '\r' && text[i] != '\n') {
-          ++i;  // an ASCII escape (the hex digits of \uXXXX are ASCII too)
-          continue;
-        }
-        // A line-ending backslash: spaces or tabs, a line break, then toml++ skips whitespace and
-        // line breaks, asking of each character whether it is whitespace.
-        while (at(i) == ' ' || at(i) == '\t') ++i;
-        if (at(i) == '\r') ++i;
-        if (at(i) != '\n') return;  // toml++ refuses this backslash
-        for (;;) {
-          if (i >= n) return;
-          if (text[i] == ' ' || text[i] == '\t' || text[i] == '\r' || text[i] == '\n') {
-            ++i;
-            continue;
-          }
-          if (is_ascii(i)) break;
-          const Utf8 u = decode_utf8(text, i);
-          if (u.cp < 0) return;  // toml++ refuses malformed UTF-8
-          bool undefined = false;
-          if (tomlpp_non_ascii_whitespace(u.cp, undefined)) {
-            i += u.length;
-            continue;
-          }
-          if (undefined)
-            fail_at(i, fmt::format("{} as the first character after a line-ending backslash is "
-                                   "not supported by the TOML parser (toml++ 3.3.0); write it "
-                                   "as \\u{:04X}",
-                                   describe(i), u.cp));
-          break;
-        }
-      }
-    } else if (c == '\'' && at(i + 1) == '\'' && at(i + 2) == '\'') {  // multi-line literal
-      i += 3;
-      for (;;) {
-        if (i >= n) return;
-        if (const std::size_t end = ml_close(i, '\''); end != std::string_view::npos) {
-          i = end;
-          break;
-        }
-        ++i;
-      }
-    } else if (c == '"' || c == '\'') {  // a single-line string (a value or a quoted key)
-      ++i;
-      for (;;) {
-        if (i >= n || text[i] == '\n' || text[i] == '\r') return;  // toml++ refuses it
-        if (text[i] == c) {
-          ++i;
-          break;
-        }
-        i += (c == '"' && text[i] == '\\') ? 2 : 1;  // "\"" is no closing quote
-      }
-    } else if (!is_ascii(i)) {
+    if (!is_ascii(i))
       fail_at(i, fmt::format("TOML syntax error: unexpected character {} outside a string or "
                              "comment",
                              describe(i)));
-    } else {
-      if (header) {
-        if (c == '.') ++segments;
-        if (c == ']') {
-          end_key(i, 0);
-          table_depth = key_depth;
-          header = reading_key = false;
-          if (at(i + 1) == ']') ++i;
-        }
-      } else if (reading_key) {
-        if (c == '[' && open.empty() && segments == 1) {  // a [header] or [[header]]
+    if (c == '#') {  // a comment, to the end of its line
+      while (i < n && text[i] != '\n') ++i;
+      continue;
+    }
+    if (c == '\n') {
+      if (open.empty()) {  // a new line: a key, a [header] or nothing
+        state = At::kKeyStart;
+        header = false;
+        segments = 1;
+      } else if (state == At::kBareValue) {
+        state = At::kAfterValue;
+      }
+      ++i;
+      continue;
+    }
+    if ((c == '"' || c == '\'') && (state == At::kKeyStart || state == At::kValueStart)) {
+      i = skip_string(i);
+      if (i == std::string_view::npos) return;
+      state = state == At::kKeyStart ? At::kAfterKey : At::kAfterValue;
+      continue;
+    }
+    switch (state) {
+      case At::kKeyStart:
+        if (c == '[' && open.empty() && !header && segments == 1) {  // [header], [[header]]
           header = true;
           if (at(i + 1) == '[') ++i;
-        } else if (c == '.') {
-          ++segments;
-        } else if (c == '=') {
-          end_key(i, open.empty() ? table_depth : depth.back());
-          reading_key = false;
-        } else if (c == '}' && !open.empty() && open.back() == '{') {  // "{}": no key
-          open.pop_back();
-          depth.pop_back();
-          reading_key = false;
-        } else if (c == '\n' && !open.empty()) {
-          reading_key = false;  // a line break inside an inline table: toml++ refuses it
+        } else if (c == '}' && !open.empty() && open.back() == '{' && segments == 1) {
+          close('{');  // "{}"
+        } else if (is_bare_key(c)) {
+          state = At::kBareKey;
+        } else if (!is_blank(c)) {
+          state = At::kBareValue;  // not TOML: toml++ refuses it
         }
-      } else if (c == '[' || c == '{') {  // a value that holds values
-        const std::size_t d = (open.empty() || open.back() == '{') ? key_depth : depth.back() + 1;
-        open.push_back(c);
-        depth.push_back(d);
-        if (c == '{') reading_key = true, segments = 1;
-      } else if ((c == ']' || c == '}') && !open.empty()) {
-        open.pop_back();
-        depth.pop_back();
-      } else if (c == ',' && !open.empty() && open.back() == '{') {
-        reading_key = true, segments = 1;
-      }
-      if (c == '\n' && open.empty() && !header) reading_key = true, segments = 1;
-      ++i;
+        break;
+      case At::kBareKey:
+      case At::kAfterKey:
+        if (c == '.') {
+          ++segments;
+          state = At::kKeyStart;
+        } else if (c == ']' && header) {
+          end_key(i, 0);
+          table_depth = key_depth;
+          if (at(i + 1) == ']') ++i;
+          state = At::kAfterValue;  // only a comment may follow
+        } else if (c == '=' && !header) {
+          end_key(i, open.empty() ? table_depth : depth.back());
+          state = At::kValueStart;
+        } else if (is_blank(c)) {
+          state = At::kAfterKey;
+        } else if (!(state == At::kBareKey && is_bare_key(c))) {
+          state = At::kBareValue;  // not TOML: toml++ refuses it
+        }
+        break;
+      case At::kValueStart:
+        if (c == '[' || c == '{') {  // a value that holds values
+          open.push_back(c);
+          depth.push_back((open.size() == 1 || open[open.size() - 2] == '{') ? key_depth
+                                                                             : depth.back() + 1);
+          state = c == '[' ? At::kValueStart : At::kKeyStart;
+          segments = 1;
+        } else if (c == ']') {
+          close('[');  // "[]" or a trailing comma
+        } else if (!is_blank(c)) {
+          state = At::kBareValue;
+        }
+        break;
+      case At::kBareValue:
+      case At::kAfterValue:
+        if (c == ']' || c == '}') {
+          close(c == ']' ? '[' : '{');
+        } else if (c == ',' && !open.empty()) {
+          state = open.back() == '[' ? At::kValueStart : At::kKeyStart;
+          segments = 1;
+        } else if (is_blank(c)) {
+          if (state == At::kBareValue) state = At::kAfterValue;
+        } else {
+          state = At::kBareValue;  // a value's characters, or what follows a date and a blank
+        }
+        break;
     }
+    ++i;
   }
 }
 

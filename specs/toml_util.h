@@ -25,12 +25,15 @@ namespace ccs::toml_util {
 /// invalid escape when it is not ASCII, and (c) of the first character after a line-ending
 /// backslash in a multi-line basic string, which is valid TOML. So (a) and (b) refuse any non-ASCII
 /// character and (c) only the code points that reach the bug (with a hint to write them as \uXXXX).
-/// The scan stops at the first construct that toml++ rejects by itself (a line break in a
-/// single-line string, a backslash that does not end its line), since toml++ reads no further than
-/// its first error. It also follows the nesting of tables through the key syntax ([a.b] headers,
-/// dotted keys, inline tables) and refuses keys more than kMaxTomlDepth tables deep: toml++ and the
-/// loaders walk the tree recursively, so a 1 MB file of "a.a.a..." overflowed the stack (SIGSEGV).
-/// Throws InputError "file:line:col: ..." (col counted in code points).
+/// A quote opens a string only where a key segment or a value starts: inside a bare value toml++
+/// reads a quote as one more character of the value and scans on to a ',', ']', '}', '#' or blank
+/// (past a blank after a date), asking of each whether it is whitespace. The scan stops at the
+/// first construct that toml++ rejects by itself (a line break in a single-line string, a backslash
+/// that does not end its line), since toml++ reads no further than its first error. It also follows
+/// the nesting of tables through the key syntax ([a.b] headers, dotted keys, inline tables) and
+/// refuses keys more than kMaxTomlDepth tables deep: toml++ and the loaders walk the tree
+/// recursively, so a 1 MB file of "a.a.a..." overflowed the stack (SIGSEGV). Throws InputError
+/// "file:line:col: ..." (col counted in code points).
 inline constexpr std::size_t kMaxTomlDepth = 128;
 void check_toml_text(std::string_view text, const std::string& file);
 

@@ -8,6 +8,8 @@
 //    "execution reached an unreachable program point" in is_non_ascii_horizontal_whitespace;
 //    fuzz_spec_loader found it within 9000 runs; toml++ issues #190/#295, fixed upstream by
 //    PR #305);
+//    A second run found the same UB behind a quote inside a bare value ("1'<U+0409>"): toml++
+//    reads such a quote as a character of the value, not as the start of a string;
 //  * keys nested tens of thousands of tables deep ("a.a.a..." or [a.a.a...]) overflowed the
 //    stack inside toml++ (SIGSEGV in `synthesize --check` on a 1 MB file).
 // These tests run in every build; under scripts/sanitize.sh they also run with ASan + UBSan
@@ -250,6 +252,40 @@ TEST_CASE(
   }
   // A byte-order mark is not refused.
   CHECK(outcome("\xEF\xBB\xBF" + kBase).empty());
+}
+
+TEST_CASE(
+    "fuzz regressions: a quote inside a bare value opens no string: a non-ASCII character "
+    "after it is a located syntax error") {
+  // fuzz_spec_loader crash-1b9b3c37 (the same UBSan report, from toml++'s scan of a bare value
+  // to its end), minimized: "a = 1'" then U+0409. toml++ scans on past quotes, '[', '{', '.'
+  // and '=' inside a value, and past a blank after a date.
+  CHECK_THROWS_WITH(parse_spec("a = 1'\xD0\x89", "f.toml"),
+                    "f.toml:1:7: TOML syntax error: unexpected character U+0409 outside a "
+                    "string or comment");
+  for (const std::string& text :
+       {std::string("kind =1980-05-27g'axa_degT\xD0\x89o:1\n"), std::string("a = 1.\"\xCE\xBB\"\n"),
+        std::string("a = 1=\"\xCE\xBB\"\n"), std::string("a = 1[\"\xCE\xBB\"]\n"),
+        std::string("a = true\xCE\xBB\n"), std::string("a = \"x\"\xCE\xBB\n"),
+        std::string("d = 1980-05-27 \xCE\xBB\n"), std::string("x = [1, 2'\xCE\xBB']\n"),
+        std::string("x = {a = 1\"\xCE\xBB\"}\n"), std::string("a\"\xCE\xBB\" = 1\n"),
+        replace(kBase, "max = 1.35", "max = 1.35'\xC2\xA7'")}) {
+    const std::string r = outcome(text);
+    INFO(r);
+    CHECK(r.find("outside a string or comment") != std::string::npos);
+  }
+  // Where a value or a key segment starts, a quote does open a string, however it is spaced.
+  for (const std::string& text :
+       {std::string("s = '\xCE\xBB'\n"), std::string("s=\"\xCE\xBB\"\n"),
+        std::string("s = [ \"\xCE\xBB\" ,'\xCE\xBB',\n # c\n\"\xCE\xBB\"]\n"),
+        std::string("s = {a = '\xCE\xBB', b.\"\xCE\xBB\" = \"\xCE\xBB\"}\n"),
+        std::string("\"\xCE\xBB\" . '\xCE\xBB' = 1\n"), std::string("[ \"\xCE\xBB\" . x ]\n"),
+        std::string("[[\"\xCE\xBB\"]]\n"),
+        std::string("d = 1979-05-27 07:32:00Z\ns = \"\xCE\xBB\"\n")}) {
+    const std::string r = outcome(text);
+    INFO(text << ": " << r);
+    CHECK(r.find("unknown key") != std::string::npos);
+  }
 }
 
 TEST_CASE(
