@@ -162,9 +162,29 @@ void check_toml_text(std::string_view text, const std::string& file) {
           ++k;  // an ASCII escape (the hex digits of \uXXXX are ASCII too)
           continue;
         }
-        // A line-ending backslash: spaces or tabs, a line break, then toml++ skips whitespace
-        // and line breaks, asking of each character whether it is whitespace.
-        while (at(k) == ' ' || at(k) == '\t') ++k;
+        // A line-ending backslash: whitespace, a line break, then toml++ skips whitespace and
+        // line breaks, asking of each character whether it is whitespace -- of the characters
+        // before the line break too (a non-ASCII one there reached the same bug).
+        for (;;) {
+          if (at(k) == ' ' || at(k) == '\t') {
+            ++k;
+            continue;
+          }
+          if (k >= n || is_ascii(k)) break;
+          const Utf8 u = decode_utf8(text, k);
+          if (u.cp < 0) return std::string_view::npos;  // toml++ refuses malformed UTF-8
+          bool undefined = false;
+          if (tomlpp_non_ascii_whitespace(u.cp, undefined)) {
+            k += u.length;
+            continue;
+          }
+          if (undefined)
+            fail_at(k, fmt::format("{} after a '\\' and blanks in a multi-line string is not "
+                                   "supported by the TOML parser (toml++ 3.3.0); write it as "
+                                   "\\u{:04X}",
+                                   describe(k), u.cp));
+          break;
+        }
         if (at(k) == '\r') ++k;
         if (at(k) != '\n') return std::string_view::npos;  // toml++ refuses this backslash
         for (;;) {

@@ -289,6 +289,29 @@ TEST_CASE(
 }
 
 TEST_CASE(
+    "fuzz regressions: a non-ASCII character after a backslash and blanks in a multi-line "
+    "string is refused located, not undefined behaviour") {
+  // fuzz_spec_check crash-1a909cfa (UBSan in is_non_ascii_horizontal_whitespace, called by
+  // toml++'s consume_leading_whitespace after a backslash and blanks), minimized: a backslash,
+  // two spaces, then U+0422 inside """...""".
+  const std::string crash =
+      "#A  plm_ffnot\ngyro = \"\"\"f\\\\\\\n\\\\\\  \xD0"
+      "\xA2"
+      " on\n\\\\\\\\\\aad\"]\n";
+  const std::string r = outcome(crash);
+  INFO(r);
+  CHECK(r.find("f.toml:3:6:") != std::string::npos);
+  CHECK(r.find("U+0422") != std::string::npos);
+  CHECK(outcome("s = \"\"\"a\\  \xD0\xA2\"\"\"\n").find("f.toml:1:12: U+0422") !=
+        std::string::npos);
+  // Non-ASCII whitespace toml++ can test (U+3000) goes on to toml++, which refuses it there
+  // itself (only spaces and tabs may follow the backslash), located.
+  const std::string ws = outcome("s = \"\"\"a\\ \xE3\x80\x80\n  b\"\"\"\n");
+  INFO(ws);
+  CHECK(ws.find("f.toml:1:11: TOML syntax error") != std::string::npos);
+}
+
+TEST_CASE(
     "fuzz regressions: a non-ASCII character after a backslash in a multi-line string "
     "is a located syntax error") {
   // toml++ asks whether the escaped character is whitespace (a line-ending backslash) first.
