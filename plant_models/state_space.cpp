@@ -139,19 +139,18 @@ StateSpace minimal_realization(const StateSpace& sys, double tol) {
   return r;
 }
 
-StateSpace balanced(const StateSpace& sys) {
-  StateSpace s = sys;
-  const int n = static_cast<int>(s.n_states());
-  if (n == 0) return s;
-  const int m = static_cast<int>(s.n_inputs()), p = static_cast<int>(s.n_outputs());
-  // TB01ID chooses the scaling (its factors are powers of 10, which would round); its factors
-  // are rounded to powers of two here and applied exactly, so the transfer function of the
-  // result is that of the input to the last bit.
-  Eigen::MatrixXd A = s.A;
+namespace {
+
+// The exponents e of the diagonal similarity D = diag(2^e) that TB01ID chooses to equalize the
+// row and column norms of [A B; C 0] (its factors, powers of 10, rounded to powers of two).
+Eigen::VectorXi balancing_exponents(const StateSpace& sys) {
+  const int n = static_cast<int>(sys.n_states());
+  const int m = static_cast<int>(sys.n_inputs()), p = static_cast<int>(sys.n_outputs());
+  Eigen::MatrixXd A = sys.A;
   Eigen::MatrixXd B = Eigen::MatrixXd::Zero(n, std::max(m, 1));
-  B.leftCols(m) = s.B;
+  B.leftCols(m) = sys.B;
   Eigen::MatrixXd C = Eigen::MatrixXd::Zero(std::max(p, 1), n);
-  C.topRows(p) = s.C;
+  C.topRows(p) = sys.C;
   double maxred = 0.0;  // SLICOT default (10)
   Eigen::VectorXd scale(n);
   int info = 0;
@@ -164,19 +163,36 @@ StateSpace balanced(const StateSpace& sys) {
     const double d = scale(i);
     e(i) = d > 0.0 && std::isfinite(d) ? static_cast<int>(std::lround(std::log2(d))) : 0;
   }
-  for (int j = 0; j < n; ++j)
-    for (int i = 0; i < n; ++i) s.A(i, j) = std::ldexp(sys.A(i, j), e(j) - e(i));  // D^-1 A D
-  for (int j = 0; j < m; ++j)
-    for (int i = 0; i < n; ++i) s.B(i, j) = std::ldexp(sys.B(i, j), -e(i));  // D^-1 B
-  for (int j = 0; j < n; ++j)
-    for (int i = 0; i < p; ++i) s.C(i, j) = std::ldexp(sys.C(i, j), e(j));  // C D
-  // Exact unless an entry left the normal range (never for sane scalings): then keep the input.
+  return e;
+}
+
+// D^-1 A D, D^-1 B, C D for D = diag(2^e): exact unless an entry leaves the normal range.
+bool apply_scaling(const StateSpace& sys, const Eigen::VectorXi& e, StateSpace& s) {
+  const Eigen::Index n = sys.n_states(), m = sys.n_inputs(), p = sys.n_outputs();
+  s = sys;
+  for (Eigen::Index j = 0; j < n; ++j)
+    for (Eigen::Index i = 0; i < n; ++i) s.A(i, j) = std::ldexp(sys.A(i, j), e(j) - e(i));
+  for (Eigen::Index j = 0; j < m; ++j)
+    for (Eigen::Index i = 0; i < n; ++i) s.B(i, j) = std::ldexp(sys.B(i, j), -e(i));
+  for (Eigen::Index j = 0; j < n; ++j)
+    for (Eigen::Index i = 0; i < p; ++i) s.C(i, j) = std::ldexp(sys.C(i, j), e(j));
   auto exact = [](const Eigen::MatrixXd& in, const Eigen::MatrixXd& out) {
     for (Eigen::Index k = 0; k < in.size(); ++k)
       if (in.data()[k] != 0.0 && std::fpclassify(out.data()[k]) != FP_NORMAL) return false;
     return true;
   };
-  if (!exact(sys.A, s.A) || !exact(sys.B, s.B) || !exact(sys.C, s.C)) return sys;
+  return exact(sys.A, s.A) && exact(sys.B, s.B) && exact(sys.C, s.C);
+}
+
+}  // namespace
+
+StateSpace balanced(const StateSpace& sys) {
+  if (sys.n_states() == 0) return sys;
+  // TB01ID chooses the scaling; it is applied exactly (powers of two), so the transfer function
+  // of the result is that of the input to the last bit. Never for sane scalings does an entry
+  // leave the normal range; if one would, the input is kept.
+  StateSpace s;
+  if (!apply_scaling(sys, balancing_exponents(sys), s)) return sys;
   return s;
 }
 
@@ -185,12 +201,26 @@ StateSpace discretize_zoh(const StateSpace& sys, double T) {
     throw InputError(fmt::format("discretize_zoh: sample time must be > 0 s, found {}", T));
   if (sys.is_static()) return sys;
   const auto n = sys.n_states(), m = sys.n_inputs();
+  // The exponential is taken of the balanced system (an exact power-of-two similarity D) and
+  // mapped back exactly: states scaled by 1e-7 and 1e7 in one model would otherwise make
+  // ||A T|| huge and the scaling-and-squaring lose everything (or overflow).
+  const Eigen::VectorXi e = balancing_exponents(sys);
+  StateSpace s;
+  const bool scaled = apply_scaling(sys, e, s);
+  if (!scaled) s = sys;
   Eigen::MatrixXd M = Eigen::MatrixXd::Zero(n + m, n + m);
-  M.topLeftCorner(n, n) = sys.A * T;
-  M.topRightCorner(n, m) = sys.B * T;
+  M.topLeftCorner(n, n) = s.A * T;
+  M.topRightCorner(n, m) = s.B * T;
   const Eigen::MatrixXd E = M.exp();  // scaling and squaring with Pade approximants
   if (!E.allFinite()) throw NumericalError("discretize_zoh: the matrix exponential overflowed");
-  return StateSpace{E.topLeftCorner(n, n), E.topRightCorner(n, m), sys.C, sys.D};
+  StateSpace d{E.topLeftCorner(n, n), E.topRightCorner(n, m), sys.C, sys.D};
+  if (scaled) {
+    for (Eigen::Index j = 0; j < n; ++j)
+      for (Eigen::Index i = 0; i < n; ++i) d.A(i, j) = std::ldexp(d.A(i, j), e(i) - e(j));
+    for (Eigen::Index j = 0; j < m; ++j)
+      for (Eigen::Index i = 0; i < n; ++i) d.B(i, j) = std::ldexp(d.B(i, j), e(i));
+  }
+  return d;
 }
 
 }  // namespace ccs
