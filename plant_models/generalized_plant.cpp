@@ -151,6 +151,53 @@ ClosedLoop closed_loop(const GeneralizedPlant& P, const StateSpace& K) {
   return cl;
 }
 
+SampledLoop sampled_closed_loop(const GeneralizedPlant& P, const StateSpace& Kd, double T) {
+  if (!(T > 0.0) || !std::isfinite(T))
+    throw InputError(
+        fmt::format("sampled_closed_loop: the sample time must be > 0 s; found {}", T));
+  const Eigen::Index nx = P.n_x(), nw = P.n_w(), nu = P.n_u(), nz = P.n_z();
+  // The plant in balanced state coordinates (an exact power-of-two similarity): every map from
+  // w and u to z and y is unchanged, and the matrix exponentials here and in the sampled
+  // measures see no 1e-7/1e7 state scaling.
+  Eigen::MatrixXd Bwu(nx, nw + nu), Czy(nz + P.n_y(), nx);
+  Bwu << P.B_w, P.B_u;
+  Czy << P.C_z, P.C_y;
+  const StateSpace bal =
+      balanced(StateSpace{P.A, Bwu, Czy, Eigen::MatrixXd::Zero(Czy.rows(), nw + nu)});
+  SampledLoop L;
+  L.T = T;
+  L.A = bal.A;
+  L.B = bal.B;
+  L.C_z = bal.C.topRows(nz);
+  L.D_z.resize(P.n_z(), nw + nu);
+  L.D_z << P.D_zw, P.D_zu;
+  const StateSpace held = discretize_zoh(StateSpace{L.A, L.B, L.C_z, L.D_z}, T);
+  // The same loop algebra as closed_loop(), on a plant whose "A" is the transition matrix and
+  // whose output is the held vector p = [x; w; u].
+  GeneralizedPlant g = P;
+  g.A = held.A;
+  g.B_w = held.B.leftCols(nw);
+  g.B_u = held.B.rightCols(nu);
+  g.C_y = bal.C.bottomRows(P.n_y());
+  g.C_z = Eigen::MatrixXd::Zero(nx + nw + nu, nx);
+  g.C_z.topRows(nx).setIdentity();
+  g.D_zw = Eigen::MatrixXd::Zero(nx + nw + nu, nw);
+  g.D_zw.middleRows(nx, nw).setIdentity();
+  g.D_zu = Eigen::MatrixXd::Zero(nx + nw + nu, nu);
+  g.D_zu.bottomRows(nu).setIdentity();
+  L.hold = closed_loop(g, Kd).H;
+  Eigen::MatrixXd Zp(nz, nx + nw + nu);  // z = [C_z D_zw D_zu] p at t = kT
+  Zp << L.C_z, L.D_z;
+  L.H = StateSpace{L.hold.A, L.hold.B, Zp * L.hold.C, Zp * L.hold.D};
+  const Stability st = discrete_stability(L.H.A);
+  L.spectral_radius = st.abscissa;
+  L.stable = st.stable();
+  L.stability = st.status;
+  if (!L.stable)
+    L.message = fmt::format("the sampled loop at T = {:.6g} s is not stable: {}", T, st.message);
+  return L;
+}
+
 StateSpace select_channels(const StateSpace& sys, const std::vector<int>& inputs,
                            const std::vector<int>& outputs) {
   StateSpace s;

@@ -74,6 +74,32 @@ struct ClosedLoop {
 /// size mismatch and NumericalError if I - D_K D_yu is singular (ill-posed loop).
 [[nodiscard]] ClosedLoop closed_loop(const GeneralizedPlant& plant, const StateSpace& K);
 
+/// The sampled-data loop that runs on the servo (period T, s). Convention, stated once: the
+/// controller reads y at t = kT and applies u[k] at once; a zero-order hold keeps u[k] and
+/// w[k] constant over [kT, (k+1)T). w is held like u, which makes the discrete plant exact for
+/// piecewise-constant disturbances (a step disturbance is one). [Ad | Bwd Bud] come from one
+/// matrix exponential of [A B_w B_u; 0 0 0] T; C and D are unchanged.
+struct SampledLoop {
+  double T = 0.0;   // s
+  StateSpace H;     // discrete w[k] -> z[k] at t = kT (after u[k] is applied); states [x; x_K]
+  StateSpace hold;  // discrete w[k] -> p[k] = [x[k]; w[k]; u[k]] on the same states: what the
+                    // continuous plant starts each period from (x in the balanced coordinates
+                    // of A, B, C_z below: an exact power-of-two scaling of the plant's states)
+  // The continuous plant, to evaluate z between samples: with q(0) = p[k],
+  //   q_dot = [A B; 0 0] q,  z(kT + tau) = [C_z D_z] q(tau),  tau in [0, T].
+  Eigen::MatrixXd A, B, C_z, D_z;  // B = [B_w B_u], D_z = [D_zw D_zu]
+  bool stable = false;             // by the project's discrete rule (plant_models/stability.h)
+  StabilityClass stability = StabilityClass::kUnstable;
+  double spectral_radius = 0.0;
+  std::string message;  // names the unstable or marginal modes when not stable
+};
+
+/// The sampled-data closed loop of `plant` and the discrete controller Kd (u[k] = Kd y[k],
+/// states updated once per period), as described at SampledLoop. Throws InputError if T <= 0 or
+/// the sizes do not fit, NumericalError if the loop is ill-posed (I - D_K D_yu singular).
+[[nodiscard]] SampledLoop sampled_closed_loop(const GeneralizedPlant& plant, const StateSpace& Kd,
+                                              double T);
+
 /// The rows `outputs` and columns `inputs` of a system (channel indices).
 [[nodiscard]] StateSpace select_channels(const StateSpace& sys, const std::vector<int>& inputs,
                                          const std::vector<int>& outputs);

@@ -1,0 +1,368 @@
+// The measures of Table I on the sampled-data loop (see measures_sampled.h). The time-domain
+// bounds use the discrete Lyapunov metric ||e||_P = sqrt(e'Pe), A'PA - P = -I: along
+// e[k+1] = A e[k] it contracts by rho_P < 1 each step, so the envelope of the remaining response
+// is known at every sample, and the march can stop with a proof instead of a guess.
+#include "specs/measures_sampled.h"
+
+#include <fmt/format.h>
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <map>
+#include <unsupported/Eigen/MatrixFunctions>
+#include <vector>
+
+#include "plant_models/errors.h"
+#include "plant_models/lyapunov.h"
+#include "plant_models/stability.h"
+
+namespace ccs {
+
+namespace {
+
+using Eigen::Index;
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+
+constexpr double kEps = std::numeric_limits<double>::epsilon();
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr long kMaxPeriods = 5'000'000;
+constexpr long kMaxPending = 1'000'000;  // periods kept for refinement
+constexpr int kFirstPoints = 8;          // points per period in the march (N)
+constexpr int kMaxPoints = 1 << 16;      // refinement limit
+
+void require_stable(const SampledLoop& L, const char* fn) {
+  if (!L.stable)
+    throw InputError(
+        fmt::format("{}: {}; the measure is only defined for a stable loop", fn,
+                    L.message.empty() ? std::string("the sampled loop is not stable") : L.message));
+}
+
+void check_rel_tol(double rel_tol, const char* fn) {
+  if (!(rel_tol >= 1e-14 && rel_tol <= 1e-2))
+    throw InputError(fmt::format("{}: rel_tol must be in [1e-14, 1e-2]; found {}", fn, rel_tol));
+}
+
+MatrixXd pick_rows(const MatrixXd& M, const std::vector<int>& idx) {
+  MatrixXd out(static_cast<Index>(idx.size()), M.cols());
+  for (std::size_t i = 0; i < idx.size(); ++i) {
+    if (idx[i] < 0 || idx[i] >= M.rows()) throw InputError("sampled measure: output out of range");
+    out.row(static_cast<Index>(i)) = M.row(idx[i]);
+  }
+  return out;
+}
+
+MatrixXd pick_cols(const MatrixXd& M, const std::vector<int>& idx) {
+  MatrixXd out(M.rows(), static_cast<Index>(idx.size()));
+  for (std::size_t j = 0; j < idx.size(); ++j) {
+    if (idx[j] < 0 || idx[j] >= M.cols()) throw InputError("sampled measure: input out of range");
+    out.col(static_cast<Index>(j)) = M.col(idx[j]);
+  }
+  return out;
+}
+
+double sym_lambda_max(const MatrixXd& S) {
+  const Eigen::SelfAdjointEigenSolver<MatrixXd> es(S, Eigen::EigenvaluesOnly);
+  if (es.info() != Eigen::Success)
+    throw NumericalError("sampled measure: symmetric eigenvalue solver did not converge");
+  return es.eigenvalues()(es.eigenvalues().size() - 1);
+}
+
+// ||M||_2, rounded up.
+double norm2(const MatrixXd& M) {
+  if (M.size() == 0) return 0.0;
+  return std::sqrt(sym_lambda_max(M.transpose() * M)) * (1.0 + 1e-10);
+}
+
+struct DiscreteMetric {
+  Eigen::LLT<MatrixXd> llt;
+  MatrixXd Lt;                 // P = Lt' Lt
+  double rho = 0.0;            // ||A e||_P <= rho ||e||_P
+  double one_minus_rho = 1.0;  // 1 - rho, without cancellation
+  double sqrt_pmax = 1.0;      // ||e||_P <= sqrt_pmax ||e||_2
+  [[nodiscard]] double norm(const VectorXd& e) const { return (Lt * e).norm(); }
+  // sup ||C e||_2 over e'Pe <= 1, rounded up.
+  [[nodiscard]] double kappa(const MatrixXd& C) const {
+    if (C.size() == 0) return 0.0;
+    const MatrixXd W = llt.matrixL().solve(C.transpose());
+    return std::sqrt(sym_lambda_max(W.transpose() * W)) * (1.0 + 1e-10);
+  }
+};
+
+DiscreteMetric make_metric(const MatrixXd& A, const char* fn) {
+  const Index n = A.rows();
+  DiscreteMetric mt;
+  MatrixXd P = solve_discrete_lyapunov(A.transpose(), MatrixXd::Identity(n, n)).X;  // A'PA - P + I
+  P = (0.5 * (P + P.transpose())).eval();
+  MatrixXd N = A.transpose() * P * A - P;
+  N = (0.5 * (N + N.transpose())).eval();
+  const MatrixXd aPa = A.cwiseAbs().transpose() * P.cwiseAbs() * A.cwiseAbs();
+  const double err = 4.0 * kEps * static_cast<double>(2 * n + 4) * (aPa.norm() + P.norm()) +
+                     8.0 * kEps * static_cast<double>(n) * N.norm();
+  const double nmax = sym_lambda_max(N);
+  if (!(nmax + err < 0.0))
+    throw NumericalError(fmt::format(
+        "{}: the discrete Lyapunov metric failed its check (A'PA - P has eigenvalue {:.3g}, "
+        "rounding bound {:.3g}); the sampled loop is too ill-conditioned to bound its response",
+        fn, nmax, err));
+  mt.llt.compute(P);
+  if (mt.llt.info() != Eigen::Success)
+    throw NumericalError(fmt::format("{}: the Lyapunov solution P is not positive definite", fn));
+  mt.Lt = mt.llt.matrixU();
+  const Eigen::SelfAdjointEigenSolver<MatrixXd> ep(P, Eigen::EigenvaluesOnly);
+  const double pmin = ep.eigenvalues()(0), pmax = ep.eigenvalues()(n - 1);
+  if (!(pmin > 0.0))
+    throw NumericalError(fmt::format("{}: the Lyapunov solution P is not positive definite", fn));
+  // ||A e||_P^2 = ||e||_P^2 + e'Ne <= (1 - a) ||e||_P^2, a = -(nmax + err) / pmax.
+  const double a = std::min(1.0, -(nmax + err) / pmax);
+  mt.rho = std::sqrt(1.0 - a);
+  mt.one_minus_rho = a / (1.0 + mt.rho);
+  mt.sqrt_pmax = std::sqrt(pmax);
+  return mt;
+}
+
+// The P-norm of the rounding error of one product A e.
+double step_error(const MatrixXd& absA, const VectorXd& e, const DiscreteMetric& mt) {
+  return mt.sqrt_pmax * kEps * static_cast<double>(absA.rows() + 2) * (absA * e.cwiseAbs()).norm();
+}
+
+}  // namespace
+
+double h2_norm_sampled(const SampledLoop& loop, const std::vector<int>& inputs,
+                       const std::vector<int>& outputs) {
+  require_stable(loop, "h2_norm_sampled");
+  const StateSpace s = balanced(select_channels(loop.H, inputs, outputs));
+  const double dd = s.D.squaredNorm();
+  if (s.n_states() == 0 || s.n_inputs() == 0 || s.n_outputs() == 0) return std::sqrt(dd / loop.T);
+  const MatrixXd Wc = solve_discrete_lyapunov(s.A, s.B * s.B.transpose()).X;
+  const MatrixXd Wo = solve_discrete_lyapunov(s.A.transpose(), s.C.transpose() * s.C).X;
+  const double tc = (s.C * Wc * s.C.transpose()).trace() + dd;
+  const double to = (s.B.transpose() * Wo * s.B).trace() + dd;
+  if (!(std::abs(tc - to) <= 1e-8 * std::max(std::abs(tc), std::abs(to)) + 1e-300))
+    throw NumericalError(fmt::format(
+        "h2_norm_sampled: controllability and observability Gramians disagree (trace {:.12e} vs "
+        "{:.12e}): the discrete Lyapunov equations are ill-conditioned",
+        tc, to));
+  return std::sqrt(std::max(0.5 * (tc + to), 0.0) / loop.T);
+}
+
+HinfNorm hinf_norm_sampled(const SampledLoop& loop, const std::vector<int>& inputs,
+                           const std::vector<int>& outputs, double rel_tol) {
+  require_stable(loop, "hinf_norm_sampled");
+  return hinf_norm_discrete(select_channels(loop.H, inputs, outputs), loop.T, rel_tol);
+}
+
+RobustMeasure robust_measure_sampled(const SampledLoop& loop, const std::vector<int>& inputs,
+                                     const std::vector<int>& effort_outputs,
+                                     const std::vector<int>& error_outputs, double delta_D,
+                                     double delta_x, double rel_tol) {
+  if (!(delta_D >= 0.0) || !(delta_x >= 0.0) || std::isinf(delta_D) || std::isinf(delta_x))
+    throw InputError(fmt::format(
+        "robust_measure_sampled: delta_D and delta_x must be finite and >= 0; found {} and {}",
+        delta_D, delta_x));
+  RobustMeasure out;
+  out.T_uw_norm = hinf_norm_sampled(loop, inputs, effort_outputs, rel_tol);
+  out.T_ew_norm = hinf_norm_sampled(loop, inputs, error_outputs, rel_tol);
+  out.value = delta_D * out.T_uw_norm.upper + delta_x * out.T_ew_norm.upper;
+  out.lower = delta_D * out.T_uw_norm.lower + delta_x * out.T_ew_norm.lower;
+  return out;
+}
+
+StepPeak step_peak_sampled(const SampledLoop& loop, const std::vector<int>& inputs,
+                           const std::vector<int>& outputs, const VectorXd& input_scale,
+                           double rel_tol) {
+  check_rel_tol(rel_tol, "step_peak_sampled");
+  require_stable(loop, "step_peak_sampled");
+  const Index m_in = static_cast<Index>(inputs.size());
+  const VectorXd u = input_scale.size() == 0 ? VectorXd::Ones(m_in) : input_scale;
+  if (u.size() != m_in)
+    throw InputError(
+        fmt::format("step_peak_sampled: input_scale has {} entries but {} inputs", u.size(), m_in));
+  if (!u.allFinite()) throw InputError("step_peak_sampled: input_scale holds NaN or inf");
+  const double T = loop.T;
+  // The loop from the step to the held vector p = [x; w; u], balanced (an exact similarity).
+  const StateSpace hp = balanced(StateSpace{loop.hold.A, pick_cols(loop.hold.B, inputs),
+                                            loop.hold.C, pick_cols(loop.hold.D, inputs)});
+  const Index n = hp.n_states(), nq = hp.n_outputs(), nx = loop.A.rows();
+  // Between samples q = p evolves by q_dot = M q, z = Zq q.
+  MatrixXd M = MatrixXd::Zero(nq, nq);
+  M.topRows(nx) << loop.A, loop.B;
+  MatrixXd Zq(static_cast<Index>(outputs.size()), nq);
+  Zq << pick_rows(loop.C_z, outputs), pick_rows(loop.D_z, outputs);
+  const MatrixXd CzA = pick_rows(loop.C_z, outputs) * loop.A;
+  const double g_curv = norm2(CzA);     // ||z''|| <= g_curv ||e^{A s}|| ||x'||
+  const double a_norm = norm2(loop.A);  // ||e^{A s}|| <= e^{a_norm s}
+  const double m_norm = norm2(M);       // ||e^{M s}|| <= e^{m_norm s}
+  const MatrixXd Rq = M.topRows(nx);    // x' = Rq q
+  const double zq_norm = norm2(Zq);
+
+  StepPeak out;
+  VectorXd zeta_inf = VectorXd::Zero(n);
+  if (n > 0) zeta_inf = (MatrixXd::Identity(n, n) - hp.A).partialPivLu().solve(hp.B * u);
+  const VectorXd p_inf = hp.C * zeta_inf + hp.D * u;
+  out.final_value = (Zq * p_inf).norm();
+
+  // The march's evaluation points tau_i = i T / N, i = 0..N (tau_N: the left limit at (k+1)T).
+  const int N0 = kFirstPoints;
+  const Index pz = Zq.rows();
+  MatrixXd Y((N0 + 1) * pz, n);  // z(tau_i) = c_i + Y_i e, the blocks of rows i pz .. i pz + pz
+  VectorXd c((N0 + 1) * pz);
+  double kY = 0.0, c_max = 0.0;
+  for (int i = 0; i <= N0; ++i) {
+    const MatrixXd Zi = Zq * (M * (T * i / N0)).exp();
+    Y.middleRows(i * pz, pz) = Zi * hp.C;
+    c.segment(i * pz, pz) = Zi * p_inf;
+    c_max = std::max(c_max, c.segment(i * pz, pz).norm());
+  }
+  const MatrixXd Cr = Rq * hp.C;
+  const VectorXd cr = Rq * p_inf;
+  const double h0 = T / N0;
+  const double curv0 = h0 * h0 / 8.0 * g_curv * std::exp(a_norm * T);
+  const double eval_tol = 64.0 * kEps * static_cast<double>(nq + n + 10);
+
+  double L = out.final_value, best_t = kInf;
+  auto target = [&] { return L * (1.0 + 0.5 * rel_tol); };
+  auto note = [&](double v, double t) {
+    if (v > L) L = v, best_t = t;
+  };
+  if (n == 0) {  // a static loop on a static plant: z is constant
+    out.peak = out.upper = out.final_value;
+    out.time = kInf;
+    return out;
+  }
+  const DiscreteMetric mt = make_metric(hp.A, "step_peak_sampled");
+  for (int i = 0; i <= N0; ++i) kY = std::max(kY, mt.kappa(Y.middleRows(i * pz, pz)));
+  const double kR = mt.kappa(Cr), kP = mt.kappa(hp.C);
+  const MatrixXd absA = hp.A.cwiseAbs();
+
+  struct Pending {
+    long k;
+    VectorXd e;
+    double acc, bound;
+  };
+  std::vector<Pending> pending;
+  double unresolved = 0.0;
+  VectorXd e = -zeta_inf, en(n), v(N0 + 1), zk(c.size()), rk(cr.size());
+  double acc = 0.0;
+  for (long k = 0;; ++k) {
+    const double eP = mt.norm(e);
+    const double tail =
+        c_max + curv0 * cr.norm() + (kY + curv0 * kR) * (eP + acc) + eval_tol * (c_max + kY * eP);
+    if (tail <= target()) break;
+    if (k >= kMaxPeriods)
+      throw NumericalError(fmt::format(
+          "step_peak_sampled: more than {:.0e} periods needed to bound the response (t = {:.6g} "
+          "s, remaining envelope {:.3g} of the best value {:.6g})",
+          double(kMaxPeriods), k * T, tail / L, L));
+    zk = c;
+    zk.noalias() += Y * e;
+    // tau_N is the left limit at (k+1)T: approached, not attained, when u changes there, and
+    // still a lower bound of the sup (z is continuous inside the period).
+    for (int i = 0; i <= N0; ++i) {
+      v(i) = zk.segment(i * pz, pz).norm();
+      note(v(i), static_cast<double>(k) * T + T * i / N0);
+    }
+    rk = cr;
+    rk.noalias() += Cr * e;
+    const double bound =
+        v.maxCoeff() + curv0 * rk.norm() + (kY + curv0 * kR) * acc + eval_tol * (c_max + kY * eP);
+    if (bound > target()) {
+      if (static_cast<long>(pending.size()) < kMaxPending)
+        pending.push_back({k, e, acc, bound});
+      else
+        unresolved = std::max(unresolved, bound);
+    }
+    en.noalias() = hp.A * e;
+    acc = mt.rho * acc + step_error(absA, e, mt);
+    e.swap(en);
+  }
+
+  // Periods whose bound is above the best value: re-evaluated from p[k] with N doubled, each
+  // sub-interval's curvature bounded from its own start (x' = e^{A s} x'(tau_j)).
+  std::map<int, MatrixXd> E_h;
+  for (const Pending& pd : pending) {
+    if (pd.bound <= target()) continue;
+    const VectorXd q0 = p_inf + hp.C * pd.e;
+    double bound = pd.bound;
+    for (int N = 2 * N0; N <= kMaxPoints && bound > target(); N *= 2) {
+      const double h = T / N;
+      auto it = E_h.find(N);
+      if (it == E_h.end()) it = E_h.emplace(N, (M * h).exp()).first;
+      const MatrixXd& E = it->second;
+      const double local = h * h / 8.0 * g_curv * std::exp(a_norm * h);
+      // Rounding: the march's error in p, carried by e^{M tau}, and N + 1 products.
+      const double err = zq_norm * std::exp(m_norm * T) *
+                             (kP * pd.acc + static_cast<double>(N + 1) *
+                                                static_cast<double>(nq + 10) * kEps * q0.norm()) +
+                         local * norm2(Rq) * std::exp(m_norm * T) * kP * pd.acc;
+      VectorXd q = q0;
+      double prev = (Zq * q).norm(), worst = 0.0, top = prev;
+      note(prev, static_cast<double>(pd.k) * T);
+      for (int j = 0; j < N; ++j) {
+        const double curv = local * (Rq * q).norm();
+        q = E * q;
+        const double val = (Zq * q).norm();
+        note(val, static_cast<double>(pd.k) * T + h * (j + 1));
+        worst = std::max(worst, std::max(prev, val) + curv);
+        top = std::max(top, val);
+        prev = val;
+      }
+      bound = worst + err;
+      // Finer points shrink only the curvature term; once the rounding bound dominates it,
+      // doubling again cannot close the gap.
+      if (worst - top <= err) break;
+    }
+    if (bound > target()) unresolved = std::max(unresolved, bound);
+  }
+  out.peak = L;
+  out.time = best_t;
+  out.upper = std::max({target(), unresolved, out.peak});
+  return out;
+}
+
+PeakToPeak peak_to_peak_sampled(const SampledLoop& loop, const std::vector<int>& inputs,
+                                const std::vector<int>& outputs, double rel_tol) {
+  check_rel_tol(rel_tol, "peak_to_peak_sampled");
+  require_stable(loop, "peak_to_peak_sampled");
+  const StateSpace s = balanced(select_channels(loop.H, inputs, outputs));
+  const Index n = s.n_states(), m = s.n_inputs(), p = s.n_outputs();
+  PeakToPeak out;
+  if (m == 0 || p == 0) return out;
+  MatrixXd lo = s.D.cwiseAbs();  // |D_ij| + sum_k |h_ij[k]| so far
+  VectorXd err = VectorXd::Zero(p), tail = VectorXd::Zero(p);
+  if (n > 0) {
+    const DiscreteMetric mt = make_metric(s.A, "peak_to_peak_sampled");
+    VectorXd kap(p);
+    for (Index i = 0; i < p; ++i) kap(i) = mt.kappa(s.C.row(i));
+    const MatrixXd absA = s.A.cwiseAbs();
+    MatrixXd X = s.B, Xn(n, m);  // h[k] = C A^{k-1} B
+    VectorXd acc = VectorXd::Zero(m), colP(m);
+    for (long k = 1;; ++k) {
+      for (Index j = 0; j < m; ++j) colP(j) = mt.norm(X.col(j)) + acc(j);
+      tail = kap * (colP.sum() / mt.one_minus_rho);
+      const double best = lo.rowwise().sum().maxCoeff();
+      if (colP.sum() == 0.0 || (best > 0.0 && tail.maxCoeff() <= 0.25 * rel_tol * best)) break;
+      if (k > kMaxPeriods)
+        throw NumericalError(fmt::format(
+            "peak_to_peak_sampled: more than {:.0e} samples needed to bound the pulse response "
+            "(remaining tail bound {:.3g} of the value so far {:.6g})",
+            double(kMaxPeriods), tail.maxCoeff() / best, best));
+      lo += (s.C * X).cwiseAbs();
+      err += kap * acc.sum();
+      Xn.noalias() = s.A * X;
+      for (Index j = 0; j < m; ++j) acc(j) = mt.rho * acc(j) + step_error(absA, X.col(j), mt);
+      X.swap(Xn);
+    }
+  }
+  const VectorXd rows_lo = lo.rowwise().sum();
+  out.norm = rows_lo.maxCoeff(&out.output);
+  // Rounding of each |C_i x| evaluation (a few ulps of the row) on top of the march's error.
+  const VectorXd rows_up =
+      rows_lo * (1.0 + 8.0 * kEps * static_cast<double>(n + m + 2)) + err + tail;
+  out.upper = std::max(rows_up.maxCoeff(), out.norm);
+  return out;
+}
+
+}  // namespace ccs

@@ -1,0 +1,78 @@
+#pragma once
+// The measures of Table I on the sampled-data loop that runs on the servo (plant_models/
+// generalized_plant.h: SampledLoop, w and u held over each period T). Each is the discrete
+// counterpart of the continuous measure in specs/measures.h, in the same unit, so the two can
+// stand side by side in a report:
+//
+//   h2            sqrt(sum_k ||h[k]||_F^2 / T) for the pulse response h[k] of w[k] -> z[k]. A
+//                 held white sequence of variance 1/T has the low-frequency spectral density
+//                 of unit white noise, so this is the continuous H2 norm's unit (m/N/sqrt(s))
+//                 and tends to it as T -> 0.
+//   hinf          the discrete H-infinity norm on the unit circle (certified, specs/hinf_norm.h),
+//                 at the sampling instants.
+//   step_peak     sup over t >= 0 of ||z(t)|| for a step in w at t = 0, between the samples
+//                 too: the continuous plant state is propagated exactly inside each period.
+//   peak_to_peak  the l1 norm of the pulse response, max_i sum_j (sum_k |h_ij[k]|), the
+//                 l-infinity-induced norm at the sampling instants.
+//   robust        delta_D ||T_uw||_inf + delta_x ||T_ew||_inf with the discrete norms.
+//
+// Every measure is a certified interval [attained, upper] as in specs/measures.h; the upper
+// bound is what verdicts use. Preconditions: the loop is stable (SampledLoop::stable) and the
+// channel indices are in range; otherwise InputError.
+
+#include <Eigen/Core>
+#include <vector>
+
+#include "plant_models/generalized_plant.h"
+#include "specs/measures.h"
+
+namespace ccs {
+
+/// H2 norm of the sampled loop from the w channels `inputs` to the z channels `outputs`, as
+/// described above: both discrete Gramians (SLICOT SB03MD, residual-checked) must give the same
+/// trace to 1e-8 relative. Finite also when D != 0 (a held sequence has finite power).
+/// @throws InputError if the loop is not stable; NumericalError if the Gramians disagree.
+[[nodiscard]] double h2_norm_sampled(const SampledLoop& loop, const std::vector<int>& inputs,
+                                     const std::vector<int>& outputs);
+
+/// Discrete H-infinity norm of w[k] -> z[k] on the unit circle (hinf_norm_discrete; the peak
+/// frequency in rad/s, at most pi / T).
+[[nodiscard]] HinfNorm hinf_norm_sampled(const SampledLoop& loop, const std::vector<int>& inputs,
+                                         const std::vector<int>& outputs, double rel_tol = 1e-10);
+
+/// Peak of ||z(t)||_2 over all t >= 0 (between samples included) for the step w(t) =
+/// input_scale (empty = ones) applied from t = 0. Method: the discrete loop is marched sample
+/// by sample; inside each period z(kT + tau) is evaluated at N + 1 points tau_i = i T / N from
+/// the held vector p[k], and between two points the deviation from the chord is at most
+/// (T/N)^2 / 8 sup ||z''||, sup ||z''|| <= ||C_z A|| e^{||A|| T} ||A x[k] + B v[k]||. Periods whose
+/// bound exceeds the best attained value are re-evaluated with N doubled (up to 2^16). The march
+/// stops when the Lyapunov envelope of the remaining response (A'PA - P = -I, checked) is below
+/// the best value. The rounding of the march is bounded to first order and added; on lightly
+/// damped loops (spectral radius near 1, P badly conditioned) that bound, not rel_tol, sets the
+/// gap upper / peak - 1 (up to ~1e-7 on the randomized tests), which is reported as it is.
+/// `time` is where the peak is attained or approached, t = kT + tau in s (+inf if it is the
+/// final value); at a sampling instant the peak may be the left limit there (the value just
+/// before u changes), which the sup includes.
+/// @throws NumericalError if the metric fails its check or more than 5e6 periods are needed.
+[[nodiscard]] StepPeak step_peak_sampled(const SampledLoop& loop, const std::vector<int>& inputs,
+                                         const std::vector<int>& outputs,
+                                         const Eigen::VectorXd& input_scale = Eigen::VectorXd(),
+                                         double rel_tol = 1e-10);
+
+/// l1 norm of the pulse response of w[k] -> z[k]: max over outputs i of
+/// sum_j (|D_ij| + sum_{k >= 1} |C_i A^{k-1} B_j|), the tail after the last sample bounded by
+/// kappa_i ||x_K||_P / (1 - rho_P) in the Lyapunov metric above. The interval is rel_tol wide
+/// plus the first-order rounding bound of the march (up to ~1e-5 relative on very lightly damped
+/// loops in the randomized tests).
+/// @throws NumericalError as step_peak_sampled.
+[[nodiscard]] PeakToPeak peak_to_peak_sampled(const SampledLoop& loop,
+                                              const std::vector<int>& inputs,
+                                              const std::vector<int>& outputs,
+                                              double rel_tol = 1e-10);
+
+/// phi_ROBUST on the sampled loop (discrete H-infinity norms of w -> effort and w -> error).
+[[nodiscard]] RobustMeasure robust_measure_sampled(
+    const SampledLoop& loop, const std::vector<int>& inputs, const std::vector<int>& effort_outputs,
+    const std::vector<int>& error_outputs, double delta_D, double delta_x, double rel_tol = 1e-10);
+
+}  // namespace ccs

@@ -1,0 +1,332 @@
+// The sampled-loop measures (specs/measures_sampled.h) against independent computations on
+// random hard loops (lightly damped and unstable open-loop plants, states scaled by 1e-7..1e7,
+// MIMO, static and dynamic discrete controllers): a brute-force simulation of the continuous
+// plant with held inputs (its own matrix exponential per sub-step, the controller run sample by
+// sample, no lifting and no loop algebra shared with sampled_closed_loop), direct sums of the
+// pulse response, a dense evaluation on the unit circle, and a Kronecker solve of the discrete
+// Lyapunov equation.
+#include <catch2/catch.hpp>
+
+#include <Eigen/Dense>
+#include <cmath>
+#include <complex>
+#include <random>
+#include <unsupported/Eigen/MatrixFunctions>
+#include <vector>
+
+#include "lqr/lqr.h"
+#include "plant_models/errors.h"
+#include "plant_models/generalized_plant.h"
+#include "plant_models/lyapunov.h"
+#include "specs/measures_sampled.h"
+
+using ccs::GeneralizedPlant;
+using ccs::SampledLoop;
+using ccs::StateSpace;
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+
+namespace {
+
+struct Case {
+  GeneralizedPlant P;
+  GeneralizedPlant P_unscaled;  // the same maps before the state scaling (for the reference)
+  StateSpace Kd;
+  double T = 0.0;
+};
+
+MatrixXd rnd(std::mt19937& g, Eigen::Index r, Eigen::Index c) {
+  std::uniform_real_distribution<double> U(-1.0, 1.0);
+  MatrixXd M(r, c);
+  for (Eigen::Index j = 0; j < c; ++j)
+    for (Eigen::Index i = 0; i < r; ++i) M(i, j) = U(g);
+  return M;
+}
+
+// A random plant (n states, all measured), stabilized by a continuous LQR gain used as the
+// static part of a discrete controller, with a random stable dynamic part in half the cases,
+// sampled at a T that puts the loop's fastest pole at 0.05..1 rad per sample.
+Case random_case(std::mt19937& g) {
+  std::uniform_real_distribution<double> U(0.0, 1.0);
+  std::uniform_int_distribution<int> nd(1, 6), md(1, 3);
+  const int n = nd(g), nu = md(g), nw = md(g), nz = md(g);
+  MatrixXd A = rnd(g, n, n);
+  const double kind = U(g);
+  if (kind < 0.3 && n >= 2) {  // a lightly damped mode
+    const double w = std::pow(10.0, 2.0 * U(g)), zeta = std::pow(10.0, -4.0 + 2.0 * U(g));
+    A.topLeftCorner(2, 2) << -zeta * w, w, -w, -zeta * w;
+  } else if (kind < 0.6) {  // unstable open loop
+    A += 0.5 * MatrixXd::Identity(n, n);
+  }
+  const MatrixXd Bu = rnd(g, n, nu);
+  const MatrixXd Q = MatrixXd::Identity(n, n) * std::pow(10.0, -1.0 + 2.0 * U(g));
+  const ccs::CareSolution sol = ccs::lqr(A, Bu, Q, MatrixXd::Identity(nu, nu));
+  const MatrixXd Acl = A - Bu * sol.K;
+  const double fastest = Acl.eigenvalues().cwiseAbs().maxCoeff();
+  Case c;
+  c.T = (0.05 + 0.95 * U(g)) / fastest;
+  GeneralizedPlant& P = c.P;
+  P.A = A;
+  P.B_w = rnd(g, n, nw);
+  P.B_u = Bu;
+  P.C_z = rnd(g, nz, n);
+  P.D_zw = U(g) < 0.5 ? MatrixXd::Zero(nz, nw) : MatrixXd(0.1 * rnd(g, nz, nw));
+  P.D_zu = U(g) < 0.5 ? MatrixXd::Zero(nz, nu) : MatrixXd(0.1 * rnd(g, nz, nu));
+  P.C_y = MatrixXd::Identity(n, n);
+  P.D_yw = U(g) < 0.5 ? MatrixXd::Zero(n, nw) : MatrixXd(0.1 * rnd(g, n, nw));
+  P.D_yu = MatrixXd::Zero(n, nu);
+  if (U(g) < 0.5) {
+    c.Kd = StateSpace::gain(-sol.K);
+  } else {
+    const int nk = md(g);
+    MatrixXd Ak = MatrixXd::Zero(nk, nk);
+    for (int i = 0; i < nk; ++i) Ak(i, i) = 0.9 * (2.0 * U(g) - 1.0);
+    const double s = 0.05 * sol.K.norm();
+    c.Kd = StateSpace{Ak, rnd(g, nk, n), s * rnd(g, nu, nk), -sol.K};
+  }
+  // Badly scaled states: x -> diag(d) x with d in 1e-7..1e7. The transfer functions do not
+  // change; the brute-force reference runs on the unscaled copy, so that its own matrix
+  // exponential is accurate.
+  c.P_unscaled = P;
+  VectorXd d(n);
+  for (int i = 0; i < n; ++i) d(i) = std::pow(10.0, -7.0 + 14.0 * U(g));
+  const MatrixXd S = d.asDiagonal(), Si = d.cwiseInverse().asDiagonal();
+  P.A = Si * P.A * S;
+  P.B_w = Si * P.B_w;
+  P.B_u = Si * P.B_u;
+  P.C_z = P.C_z * S;
+  P.C_y = P.C_y * S;
+  for (int i = 0; i < nw; ++i) P.w_names.push_back("w" + std::to_string(i));
+  for (int i = 0; i < nu; ++i) P.u_names.push_back("u" + std::to_string(i));
+  for (int i = 0; i < nz; ++i) P.z_names.push_back("z" + std::to_string(i));
+  for (int i = 0; i < n; ++i) P.y_names.push_back("y" + std::to_string(i));
+  return c;
+}
+
+std::vector<int> all(Eigen::Index k) {
+  std::vector<int> v(static_cast<std::size_t>(k));
+  for (std::size_t i = 0; i < v.size(); ++i) v[i] = static_cast<int>(i);
+  return v;
+}
+
+// The step response z(t) of the sampled-data loop, simulated from the definitions: per period,
+// y[k] = C_y x + D_yw w, u[k] = C_K x_K + D_K y[k], x_K <- A_K x_K + B_K y[k], and the continuous
+// plant driven by the held (w, u[k]) over `sub` sub-steps of its own matrix exponential.
+// Returns max ||z|| over the sub-step grid and the value z at each sampling instant.
+struct Brute {
+  double max_norm = 0.0;
+  std::vector<VectorXd> z_samples;
+};
+Brute brute_step(const Case& c, const VectorXd& w, long periods, int sub) {
+  const GeneralizedPlant& P = c.P_unscaled;
+  const Eigen::Index n = P.n_x(), nw = P.n_w(), nu = P.n_u();
+  MatrixXd Mg = MatrixXd::Zero(n + nw + nu, n + nw + nu);
+  Mg.topLeftCorner(n, n) = P.A;
+  Mg.block(0, n, n, nw) = P.B_w;
+  Mg.block(0, n + nw, n, nu) = P.B_u;
+  const MatrixXd E = (Mg * (c.T / sub)).exp();
+  VectorXd x = VectorXd::Zero(n), xk = VectorXd::Zero(c.Kd.n_states()), q(n + nw + nu);
+  Brute b;
+  for (long k = 0; k < periods; ++k) {
+    const VectorXd y = P.C_y * x + P.D_yw * w;
+    const VectorXd u = c.Kd.C * xk + c.Kd.D * y;
+    xk = (c.Kd.A * xk + c.Kd.B * y).eval();
+    q << x, w, u;
+    for (int j = 0; j <= sub; ++j) {
+      const VectorXd z = P.C_z * q.head(n) + P.D_zw * w + P.D_zu * u;
+      if (j == 0) b.z_samples.push_back(z);
+      b.max_norm = std::max(b.max_norm, z.norm());
+      if (j < sub) q = (E * q).eval();
+    }
+    x = q.head(n);
+  }
+  return b;
+}
+
+// ||z|| at one time t of the same simulation (its own exponential over the last part), from
+// the period that starts at floor(t/T) T -- or, with left_limit, the left limit at t, from the
+// period before.
+double brute_value_at(const Case& c, const VectorXd& w, double t, bool left_limit = false) {
+  const GeneralizedPlant& P = c.P_unscaled;
+  const Eigen::Index n = P.n_x(), nw = P.n_w(), nu = P.n_u();
+  MatrixXd Mg = MatrixXd::Zero(n + nw + nu, n + nw + nu);
+  Mg.topLeftCorner(n, n) = P.A;
+  Mg.block(0, n, n, nw) = P.B_w;
+  Mg.block(0, n + nw, n, nu) = P.B_u;
+  const MatrixXd E = (Mg * c.T).exp();
+  long periods = static_cast<long>(std::floor(t / c.T));
+  if (left_limit) --periods;
+  const double tau = t - static_cast<double>(periods) * c.T;
+  VectorXd x = VectorXd::Zero(n), xk = VectorXd::Zero(c.Kd.n_states()), q(n + nw + nu), u;
+  for (long k = 0; k <= periods; ++k) {
+    const VectorXd y = P.C_y * x + P.D_yw * w;
+    u = c.Kd.C * xk + c.Kd.D * y;
+    xk = (c.Kd.A * xk + c.Kd.B * y).eval();
+    q << x, w, u;
+    if (k == periods) break;
+    x = (E * q).head(n);
+  }
+  q = ((Mg * tau).exp() * q).eval();
+  return (P.C_z * q.head(n) + P.D_zw * w + P.D_zu * u).norm();
+}
+
+}  // namespace
+
+TEST_CASE("solve_discrete_lyapunov agrees with a Kronecker solve on random stable matrices",
+          "[sampled]") {
+  std::mt19937 g(11);
+  for (int trial = 0; trial < 50; ++trial) {
+    const int n = 1 + trial % 7;
+    MatrixXd A = rnd(g, n, n);
+    A *= 0.95 / A.eigenvalues().cwiseAbs().maxCoeff();
+    const MatrixXd B = rnd(g, n, 2);
+    const MatrixXd Q = B * B.transpose();
+    const ccs::LyapunovSolution s = ccs::solve_discrete_lyapunov(A, Q);
+    // vec(A X A') = (A kron A) vec(X): (I - A kron A) vec(X) = vec(Q).
+    MatrixXd K(n * n, n * n);
+    for (int i = 0; i < n; ++i)
+      for (int j = 0; j < n; ++j) K.block(i * n, j * n, n, n) = A(i, j) * A;
+    const VectorXd x = (MatrixXd::Identity(n * n, n * n) - K)
+                           .fullPivLu()
+                           .solve(Eigen::Map<const VectorXd>(Q.data(), n * n));
+    const MatrixXd X = Eigen::Map<const MatrixXd>(x.data(), n, n);
+    CHECK((s.X - X).norm() <= 1e-10 * X.norm());
+    CHECK(s.relative_residual <= ccs::kLyapunovResidualTol);
+  }
+  MatrixXd unstable = MatrixXd::Identity(2, 2);
+  CHECK_THROWS_AS(ccs::solve_discrete_lyapunov(unstable, MatrixXd::Identity(2, 2)),
+                  ccs::NumericalError);
+}
+
+TEST_CASE(
+    "sampled measures on 150 random hard loops agree with a brute-force sampled-data "
+    "simulation, direct pulse-response sums and a dense unit-circle sweep",
+    "[sampled]") {
+  std::mt19937 g(2026);
+  int checked = 0, skipped_unstable = 0, dynamic = 0, lightly_damped = 0;
+  double worst_step_gap = 0.0;
+  for (int trial = 0; checked < 150 && trial < 2000; ++trial) {
+    const Case c = random_case(g);
+    const SampledLoop L = ccs::sampled_closed_loop(c.P, c.Kd, c.T);
+    if (!L.stable) {
+      ++skipped_unstable;
+      continue;
+    }
+    ++checked;
+    dynamic += c.Kd.is_static() ? 0 : 1;
+    const double rho = L.spectral_radius;
+    if (rho > 0.999) ++lightly_damped;
+    INFO("trial " << trial << ", n = " << c.P.n_x() << ", rho = " << rho << ", T = " << c.T);
+    const std::vector<int> in = all(c.P.n_w()), out = all(c.P.n_z());
+    const StateSpace& H = L.H;
+
+    // The pulse response h[0] = D, h[k] = C A^{k-1} B, summed directly far into its tail.
+    const long K = std::min<long>(2'000'000, static_cast<long>(60.0 / (1.0 - rho)) + 100);
+    double h2sum = H.D.squaredNorm();
+    MatrixXd l1 = H.D.cwiseAbs();
+    MatrixXd X = H.B;
+    for (long k = 1; k < K && X.norm() > 1e-300; ++k) {
+      const MatrixXd h = H.C * X;
+      h2sum += h.squaredNorm();
+      l1 += h.cwiseAbs();
+      X = (H.A * X).eval();
+    }
+    const double h2 = ccs::h2_norm_sampled(L, in, out);
+    CHECK(std::abs(h2 * h2 * c.T - h2sum) <= 1e-8 * h2sum + 1e-300);
+    // The direct sum lies in the certified interval, and the interval is narrow (its width is
+    // mostly the first-order rounding bound of the long march on lightly damped loops).
+    const ccs::PeakToPeak p2p = ccs::peak_to_peak_sampled(L, in, out);
+    const double l1max = l1.rowwise().sum().maxCoeff();
+    CHECK(p2p.upper >= l1max * (1.0 - 1e-12));
+    CHECK(p2p.norm <= l1max * (1.0 + 1e-12));
+    CHECK(p2p.gap() <= 1e-5);
+
+    // H-infinity: never below sigma_max on a dense grid of the unit circle, and the witness.
+    const ccs::HinfNorm hn = ccs::hinf_norm_sampled(L, in, out);
+    double dense = 0.0;
+    for (int i = 0; i <= 4000; ++i) {
+      const double th = M_PI * i / 4000.0;
+      const Eigen::MatrixXcd Hz = H.C.cast<std::complex<double>>() *
+                                      (std::exp(std::complex<double>(0.0, th)) *
+                                           Eigen::MatrixXcd::Identity(H.n_states(), H.n_states()) -
+                                       H.A.cast<std::complex<double>>())
+                                          .partialPivLu()
+                                          .solve(H.B.cast<std::complex<double>>()) +
+                                  H.D.cast<std::complex<double>>();
+      dense = std::max(dense, Eigen::JacobiSVD<Eigen::MatrixXcd>(Hz).singularValues()(0));
+    }
+    CHECK(hn.upper >= dense * (1.0 - 1e-12));
+    CHECK(hn.upper >= hn.lower);
+    CHECK(hn.peak_frequency <= M_PI / c.T * (1.0 + 1e-12));
+
+    // The step response, between samples included, against the brute-force simulation.
+    VectorXd w(c.P.n_w());
+    for (Eigen::Index i = 0; i < w.size(); ++i) w(i) = 0.5 + 0.25 * static_cast<double>(i);
+    const ccs::StepPeak sp = ccs::step_peak_sampled(L, in, out, w);
+    const long periods = std::min<long>(200'000, static_cast<long>(40.0 / (1.0 - rho)) + 50);
+    const Brute b = brute_step(c, w, periods, 64);
+    REQUIRE(std::isfinite(b.max_norm));
+    // Certified: nothing on the reference's T/64 grid is above the bound. Attained: the
+    // reference evaluated at the reported peak time gives the reported peak. Narrow: the
+    // interval [peak, upper] is the requested 1e-10 plus the march's rounding bound.
+    CHECK(sp.upper >= b.max_norm * (1.0 - 1e-12));
+    CHECK(sp.peak <= sp.upper);
+    if (std::isfinite(sp.time)) {
+      // At (or within rounding of) a sampling instant the peak may be the left limit there.
+      const double at = brute_value_at(c, w, sp.time);
+      const double near = std::round(sp.time / c.T);
+      const bool instant = near >= 1.0 && std::abs(sp.time / c.T - near) <= 1e-9;
+      const double at_left = instant ? brute_value_at(c, w, near * c.T, true) : at;
+      CHECK(std::min(std::abs(at - sp.peak), std::abs(at_left - sp.peak)) <= 1e-9 * sp.peak);
+    } else {
+      CHECK(std::abs(sp.peak - sp.final_value) <= 1e-12 * sp.peak);
+    }
+    worst_step_gap = std::max(worst_step_gap, sp.gap());
+    CHECK(sp.gap() <= 1e-6);
+    // The loop's samples are the brute-force samples: the ZOH plant and the loop algebra.
+    VectorXd zeta = VectorXd::Zero(H.n_states());
+    for (std::size_t k = 0; k < std::min<std::size_t>(b.z_samples.size(), 200); ++k) {
+      const VectorXd z = H.C * zeta + H.D * w;
+      REQUIRE(b.z_samples[k].allFinite());
+      CHECK((z - b.z_samples[k]).norm() <= 1e-9 * (b.z_samples[k].norm() + b.max_norm));
+      zeta = (H.A * zeta + H.B * w).eval();
+    }
+  }
+  INFO("unstable sampled loops skipped: " << skipped_unstable << ", dynamic controllers: "
+                                          << dynamic << ", rho > 0.999: " << lightly_damped
+                                          << ", worst step gap: " << worst_step_gap);
+  CHECK(checked == 150);
+  CHECK(dynamic >= 30);
+}
+
+TEST_CASE("a sampled loop that is not stable has no sampled measure", "[sampled]") {
+  // A double integrator under PD with K_d T = 2.5 (> 2): the hold makes the loop unstable.
+  GeneralizedPlant P;
+  P.A = (MatrixXd(2, 2) << 0, 1, 0, 0).finished();
+  P.B_w = (MatrixXd(2, 1) << 0, 1).finished();
+  P.B_u = (MatrixXd(2, 1) << 0, -1).finished();
+  P.C_z = (MatrixXd(1, 2) << 1, 0).finished();
+  P.D_zw = MatrixXd::Zero(1, 1);
+  P.D_zu = MatrixXd::Zero(1, 1);
+  P.C_y = MatrixXd::Identity(2, 2);
+  P.D_yw = MatrixXd::Zero(2, 1);
+  P.D_yu = MatrixXd::Zero(2, 1);
+  P.w_names = {"d"};
+  P.u_names = {"u"};
+  P.z_names = {"e"};
+  P.y_names = {"e", "e_dot"};
+  const double Kd = 5e4, Kp = 1e8;
+  const StateSpace K = StateSpace::gain((MatrixXd(1, 2) << Kp, Kd).finished());
+  const SampledLoop slow = ccs::sampled_closed_loop(P, K, 2.5 / Kd);
+  CHECK_FALSE(slow.stable);
+  CHECK(slow.spectral_radius >= 1.0);
+  CHECK_THROWS_AS(ccs::hinf_norm_sampled(slow, {0}, {0}), ccs::InputError);
+  CHECK_THROWS_AS(ccs::step_peak_sampled(slow, {0}, {0}), ccs::InputError);
+  const SampledLoop fast = ccs::sampled_closed_loop(P, K, 0.5 / Kd);
+  CHECK(fast.stable);
+  // As T -> 0 the sampled values tend to the continuous ones (w and u held).
+  const SampledLoop fine = ccs::sampled_closed_loop(P, K, 1e-3 / Kd);
+  const double h2_fine = ccs::h2_norm_sampled(fine, {0}, {0});
+  // Continuous: e'' = -Kd e' - Kp e + d, ||.||_2^2 = 1 / (2 Kp Kd).
+  CHECK(std::abs(h2_fine / std::sqrt(1.0 / (2.0 * Kp * Kd)) - 1.0) < 2e-3);
+}
