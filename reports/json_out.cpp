@@ -265,6 +265,17 @@ json combined_json(const SpecFile& spec, const DesignResult& r) {
   j["meets"] = per_spec_bools(spec, c.meets);
   j["meets_all"] = c.meets_all;
   j["sampled_spectral_radius"] = number(c.sampled_spectral_radius);
+  // The specs on the sampled loop (specs/measures_sampled.h), same units as "exact".
+  j["sampled"] = per_spec_numbers(spec, c.sampled);
+  j["sampled_lower"] = per_spec_numbers(spec, c.sampled_lower);
+  j["sampled_meets"] = per_spec_bools(spec, c.sampled_meets);
+  j["sampled_meets_all"] = c.sampled_meets_all;
+  {
+    std::vector<double> gap(spec.specs.size(), std::nan(""));
+    for (std::size_t k = 0; k < gap.size() && k < c.sampled.size(); ++k)
+      gap[k] = c.sampled[k] / c.exact[k] - 1.0;
+    j["sampled_relative_gap"] = per_spec_numbers(spec, gap);
+  }
   json k = json::object();
   k["order"] = c.K_star.n_states();
   k["static"] = c.is_static;

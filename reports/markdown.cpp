@@ -536,17 +536,40 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
         spec.servo_rate_hz, val(c.sampled_spectral_radius, 6),
         c.sampled_spectral_radius < 1.0 ? "< 1: the exported gains are stable on the servo"
                                         : ">= 1: UNSTABLE on the servo, raise the servo rate");
-    s += "### LP bound versus exact value\n\n";
-    s += "The verdict uses the exact value.\n\n";
-    s += "| spec | threshold | LP bound | exact | exact / threshold | meets (exact) |\n| --- | --- "
-         "| --- | --- | --- | --- |\n";
+    s += "### LP bound, exact value, and the sampled loop\n\n";
+    s += fmt::format(
+        "The verdict uses the exact (continuous-time) value. The sampled column is the same spec "
+        "on the loop that runs: the plant with w and u held over T = {} s (a zero-order hold; "
+        "exact for piecewise-constant disturbances), closed by the exported discrete K*. H2 is "
+        "sqrt(sum_k ||h[k]||^2 / T), in the continuous unit; H-infinity is the certified norm on "
+        "the unit circle; the step peak includes the response between samples; peak-to-peak is "
+        "the l1 norm of the pulse response (specs/measures_sampled.h). gap = sampled / exact - "
+        "1.\n\n",
+        val(c.sample_time, 6));
+    s += "| spec | threshold | LP bound | exact | exact / threshold | meets (exact) | sampled | "
+         "gap | meets (sampled) |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n";
+    std::vector<std::string> large_gap;
     for (std::size_t k = 0; k < spec.specs.size(); ++k) {
       const MeasureSpec& m = spec.specs[k];
-      s += fmt::format("| {} | {}{} | {} | {} | {} | {} |\n", cell(m.name), val(m.max),
-                       m.unit.empty() ? "" : " " + m.unit, val(c.bound[k]), val(c.exact[k]),
-                       val(c.exact[k] / m.max), c.meets[k] ? kYes : kNo);
+      const double smp = k < c.sampled.size() ? c.sampled[k] : std::nan("");
+      const double gap = smp / c.exact[k] - 1.0;
+      if (std::abs(gap) > 0.05) large_gap.push_back(m.name);
+      s += fmt::format("| {} | {}{} | {} | {} | {} | {} | {} | {} | {} |\n", cell(m.name),
+                       val(m.max), m.unit.empty() ? "" : " " + m.unit, val(c.bound[k]),
+                       val(c.exact[k]), val(c.exact[k] / m.max), c.meets[k] ? kYes : kNo, val(smp),
+                       std::isfinite(gap) ? fmt::format("{:+.2f} %", 100.0 * gap) : "-",
+                       k < c.sampled_meets.size() && c.sampled_meets[k] ? kYes : kNo);
     }
     s += "\n";
+    if (c.sampled_spectral_radius >= 1.0)
+      s += "The sampled loop is not stable, so it has no spec values.\n\n";
+    else if (!large_gap.empty())
+      s += fmt::format(
+          "The sampled value differs from the continuous one by more than 5 % for {}. The hold "
+          "delays the control by about T/2, a phase lag of omega T / 2 rad at omega rad/s, so a "
+          "loop whose bandwidth is not far below the servo rate ({:.4g} rad/s Nyquist) loses "
+          "damping; the continuous value then describes a loop that never runs.\n\n",
+          code_names(large_gap), 3.141592653589793 / c.sample_time);
   }
 
   // ---- verdict

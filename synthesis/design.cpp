@@ -467,9 +467,28 @@ DesignResult run_design(const SpecFile& spec) {
   cmb.K_star_discrete = discretize_zoh(cmb.K_star, cmb.sample_time);
   // The project's stability rule (plant_models/stability.h), in its discrete form: a loop
   // within the damping margin of the unit circle is marginal, not stable.
-  const Stability sampled = sampled_loop_stability(P, cmb.K_star_discrete, cmb.sample_time);
-  cmb.sampled_spectral_radius = sampled.abscissa;
-  const bool sampled_ok = sampled.stable();
+  const SampledLoop sampled_loop = sampled_closed_loop(P, cmb.K_star_discrete, cmb.sample_time);
+  cmb.sampled_spectral_radius = sampled_loop.spectral_radius;
+  const bool sampled_ok = sampled_loop.stable;
+  // The specs on the loop that runs, next to the continuous values (same units).
+  cmb.sampled.assign(n_specs, std::numeric_limits<double>::quiet_NaN());
+  cmb.sampled_lower.assign(n_specs, std::numeric_limits<double>::quiet_NaN());
+  cmb.sampled_meets.assign(n_specs, false);
+  cmb.sampled_meets_all = sampled_ok;
+  for (std::size_t k = 0; k < n_specs && sampled_ok; ++k) {
+    try {
+      const SpecValue v = evaluate_spec_sampled(spec.specs[k], sampled_loop);
+      cmb.sampled[k] = v.value;
+      cmb.sampled_lower[k] = v.lower;
+      cmb.sampled_meets[k] = v.value <= spec.specs[k].max * (1.0 + kSpecTolerance);
+    } catch (const NumericalError& e) {
+      result.notes.push_back(fmt::format(
+          "spec '{}' cannot be certified on the sampled loop at {} Hz: {}; it counts as not met "
+          "there",
+          spec.specs[k].name, spec.servo_rate_hz, e.what()));
+    }
+    cmb.sampled_meets_all = cmb.sampled_meets_all && cmb.sampled_meets[k];
+  }
   if (!sampled_ok)
     result.notes.push_back(fmt::format(
         "K* is too fast for the servo rate: the sampled loop (plant by zero-order hold at {} Hz, "
@@ -480,6 +499,12 @@ DesignResult run_design(const SpecFile& spec) {
         spec.servo_rate_hz, cmb.sampled_spectral_radius));
   result.meets_all = cmb.meets_all && sampled_ok;
 
+  // What the continuous verdict does not show: the sampled values that miss their threshold.
+  std::string sampled_failed;
+  for (std::size_t k = 0; k < n_specs && sampled_ok; ++k)
+    if (!cmb.sampled_meets[k])
+      sampled_failed += fmt::format("{}{} ({:.4g} > {:.4g})", sampled_failed.empty() ? "" : ", ",
+                                    spec.specs[k].name, cmb.sampled[k], spec.specs[k].max);
   if (cmb.meets_all && !sampled_ok) {
     result.verdict = fmt::format(
         "K* meets every spec in continuous time, but not at the servo rate: the sampled loop is "
@@ -499,6 +524,17 @@ DesignResult run_design(const SpecFile& spec) {
       if (!cmb.meets[k]) failed += (failed.empty() ? "" : ", ") + spec.specs[k].name;
     result.verdict = fmt::format(
         "No design meets every spec: K* (the best convex combination) fails {}.", failed);
+  }
+  if (sampled_ok && !sampled_failed.empty()) {
+    result.verdict += fmt::format(
+        " On the sampled loop that runs ({} Hz, the plant with w and u held, K* as exported) it "
+        "does not meet {}: the continuous values describe a loop that never runs.",
+        spec.servo_rate_hz, sampled_failed);
+    result.notes.push_back(fmt::format(
+        "The sampled loop at {} Hz misses {}. The hold delays u by about T/2 (phase omega T / 2), "
+        "which a loop with gains near 1/T feels; raise [design].servo_rate_hz or use slower "
+        "samples.",
+        spec.servo_rate_hz, sampled_failed));
   }
   return result;
 }

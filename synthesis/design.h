@@ -58,6 +58,13 @@ struct CombinedResult {
   // Spectral radius of the sampled loop: the plant discretized by ZOH at the servo rate, closed
   // by K_star_discrete. >= 1 means the exported gains would not be stable on the servo.
   double sampled_spectral_radius = 0.0;
+  // Every spec on the sampled loop that runs (the plant with w and u held over T, closed by
+  // K_star_discrete; specs/measures_sampled.h), next to `exact`: certified upper bound and
+  // attained value, NaN where it could not be certified or the sampled loop is not stable.
+  std::vector<double> sampled;
+  std::vector<double> sampled_lower;
+  std::vector<bool> sampled_meets;
+  bool sampled_meets_all = false;
 };
 
 struct LinearizationReport {
@@ -116,6 +123,10 @@ struct SpecValue {
 /// not stable (the measures are defined for stable H only), NumericalError if the measure
 /// cannot certify its value.
 [[nodiscard]] SpecValue evaluate_spec(const MeasureSpec& spec, const StateSpace& H);
+
+/// The same spec on a sampled-data loop (specs/measures_sampled.h), in the same unit. Throws
+/// InputError if the loop is not stable, NumericalError if the measure cannot certify.
+[[nodiscard]] SpecValue evaluate_spec_sampled(const MeasureSpec& spec, const SampledLoop& loop);
 
 /// The sample controller of a spec entry as a state space u = K y. LQR samples are computed
 /// here (see the sign convention in plant_models/generalized_plant.h).

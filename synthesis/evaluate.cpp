@@ -3,6 +3,7 @@
 
 #include "plant_models/errors.h"
 #include "specs/measures.h"
+#include "specs/measures_sampled.h"
 #include "synthesis/design.h"
 
 namespace ccs {
@@ -33,6 +34,36 @@ SpecValue evaluate_spec(const MeasureSpec& spec, const StateSpace& H) {
       const RobustMeasure r = robust_measure(select_channels(H, spec.inputs, spec.effort_outputs),
                                              select_channels(H, spec.inputs, spec.error_outputs),
                                              spec.delta_D, spec.delta_x, kRelTol);
+      return {r.value, r.lower};
+    }
+  }
+  throw InputError(fmt::format("{}: unknown measure", spec.key_path));
+}
+
+SpecValue evaluate_spec_sampled(const MeasureSpec& spec, const SampledLoop& loop) {
+  constexpr double kRelTol = 1e-10;
+  switch (spec.measure) {
+    case MeasureKind::kH2: {
+      const double v = h2_norm_sampled(loop, spec.inputs, spec.outputs);
+      return {v, v};
+    }
+    case MeasureKind::kHinf: {
+      const HinfNorm r = hinf_norm_sampled(loop, spec.inputs, spec.outputs, kRelTol);
+      return {r.upper, r.lower};
+    }
+    case MeasureKind::kStepPeak: {
+      const StepPeak r =
+          step_peak_sampled(loop, spec.inputs, spec.outputs, spec.input_scale, kRelTol);
+      return {r.upper, r.peak};
+    }
+    case MeasureKind::kPeakToPeak: {
+      const PeakToPeak r = peak_to_peak_sampled(loop, spec.inputs, spec.outputs, kRelTol);
+      return {r.upper, r.norm};
+    }
+    case MeasureKind::kRobust: {
+      const RobustMeasure r =
+          robust_measure_sampled(loop, spec.inputs, spec.effort_outputs, spec.error_outputs,
+                                 spec.delta_D, spec.delta_x, kRelTol);
       return {r.value, r.lower};
     }
   }
