@@ -23,6 +23,7 @@
 #include "synthesis/design.h"
 #include "synthesis/verify.h"
 
+#include <dlfcn.h>
 #include <unistd.h>
 #include <chrono>
 #include <optional>
@@ -73,7 +74,21 @@ std::string output_directory(const ccs::SpecFile& spec, const std::string& out_d
 
 }  // namespace
 
+namespace {
+
+// When the system BLAS (a Debian alternative) is OpenBLAS, its thread pool's idle threads spin
+// in sched_yield and doubled the CPU time of a design (measured in review: 118 ms CPU on a 70 ms
+// wall, 64 ms with OPENBLAS_NUM_THREADS=1); the matrices here are far too small for threads.
+// Looked up at run time, so no BLAS is linked for it; the reference BLAS has no such symbol.
+void use_one_blas_thread() {
+  using SetThreads = void (*)(int);
+  if (void* f = dlsym(RTLD_DEFAULT, "openblas_set_num_threads")) reinterpret_cast<SetThreads>(f)(1);
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
+  use_one_blas_thread();
   CLI::App app{
       "synthesize: convex-combination controller synthesis (Le, Mills, Benhabib, Robotica).\n"
       "Reads a TOML design spec, builds the generalized plant, the sample controllers, the six\n"

@@ -497,6 +497,48 @@ std::vector<std::string> write_figures(const SpecFile& spec, const DesignResult&
   return files;
 }
 
+std::string write_servo_sweep_figure(const SpecFile& spec, const DesignResult& result,
+                                     const std::string& directory) {
+  const CombinedResult& c = result.combined;
+  if (!has_kstar(result) || c.servo_sweep.empty()) return "";
+  ChartPanel rho{"Sampled loop with K*: spectral radius against the servo rate (< 1 is stable)",
+                 "servo rate",
+                 "Hz",
+                 "spectral radius",
+                 "",
+                 {},
+                 false,
+                 {1.0}};
+  Series r{"K*", {}, {}, true};
+  for (const auto& pt : c.servo_sweep) {
+    r.x.push_back(pt.rate_hz);
+    r.y.push_back(pt.spectral_radius);
+  }
+  rho.series.push_back(std::move(r));
+  ChartPanel val{"Sampled spec values of K* / threshold (<= 1 meets the spec)",
+                 "servo rate",
+                 "Hz",
+                 "value / threshold",
+                 "",
+                 {},
+                 false,
+                 {1.0}};
+  for (std::size_t k = 0; k < spec.specs.size(); ++k) {
+    Series s{figure_name(spec.specs[k].name), {}, {}, true};
+    for (const auto& pt : c.servo_sweep)
+      if (k < pt.sampled.size() && std::isfinite(pt.sampled[k]) && pt.sampled[k] > 0.0) {
+        s.x.push_back(pt.rate_hz);
+        s.y.push_back(pt.sampled[k] / spec.specs[k].max);
+      }
+    if (!s.x.empty()) val.series.push_back(std::move(s));
+  }
+  std::vector<ChartPanel> panels{rho};
+  if (!val.series.empty()) panels.push_back(std::move(val));
+  const std::string file = "servo_sweep.svg";
+  write_line_chart(directory + "/" + file, panels);
+  return file;
+}
+
 void write_line_chart(const std::string& path, const std::vector<ChartPanel>& panels) {
   if (panels.empty()) throw InputError("write_line_chart: no panels");
   const std::lock_guard<std::mutex> lock(g_plplot_mutex);

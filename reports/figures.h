@@ -58,6 +58,12 @@ inline constexpr std::size_t kFigureTextMax = 240;
                                                      const DesignResult& result,
                                                      const std::string& directory);
 
+/// servo_sweep.svg: K*'s sampled loop at the sweep's servo rates (synthesis/design.h,
+/// kServoSweepFactors), its spectral radius and each spec's sampled value / threshold. Returns
+/// "" when there is no K*. @throws NumericalError if PLplot reports an error.
+[[nodiscard]] std::string write_servo_sweep_figure(const SpecFile& spec, const DesignResult& result,
+                                                   const std::string& directory);
+
 /// One curve of a line chart; y may hold NaN to break the line.
 struct Series {
   std::string label;

@@ -276,6 +276,18 @@ json combined_json(const SpecFile& spec, const DesignResult& r) {
       gap[k] = c.sampled[k] / c.exact[k] - 1.0;
     j["sampled_relative_gap"] = per_spec_numbers(spec, gap);
   }
+  json sweep = json::array();
+  for (const auto& pt : c.servo_sweep) {
+    json o = json::object();
+    o["rate_hz"] = number(pt.rate_hz);
+    o["spectral_radius"] = number(pt.spectral_radius);
+    o["stable"] = pt.stable;
+    o["sampled"] = per_spec_numbers(spec, pt.sampled);
+    o["meets"] = per_spec_bools(spec, pt.meets);
+    sweep.push_back(std::move(o));
+  }
+  j["servo_sweep"] = std::move(sweep);
+  j["min_stable_servo_rate_hz"] = number(c.min_stable_rate_hz);
   json k = json::object();
   k["order"] = c.K_star.n_states();
   k["static"] = c.is_static;

@@ -570,6 +570,40 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
           "loop whose bandwidth is not far below the servo rate ({:.4g} rad/s Nyquist) loses "
           "damping; the continuous value then describes a loop that never runs.\n\n",
           code_names(large_gap), 3.141592653589793 / c.sample_time);
+    // The servo rate as a design variable.
+    if (!c.servo_sweep.empty()) {
+      s += "### The servo rate\n\n";
+      s += "K* discretized by zero-order hold at other servo rates, its sampled loop and the "
+           "sampled spec values (value / threshold; - where the loop is not stable):\n\n";
+      s += "| servo rate | spectral radius |";
+      for (const auto& m : spec.specs) s += " " + cell(m.name) + " |";
+      s += "\n| --- | --- |";
+      for (std::size_t k = 0; k < spec.specs.size(); ++k) s += " --- |";
+      s += "\n";
+      for (const auto& pt : c.servo_sweep) {
+        s += fmt::format("| {:.6g} Hz | {} |", pt.rate_hz, val(pt.spectral_radius, 6));
+        for (std::size_t k = 0; k < spec.specs.size(); ++k) {
+          const double v = k < pt.sampled.size() ? pt.sampled[k] : std::nan("");
+          s += std::isfinite(v)
+                   ? fmt::format(" {} {} |", val(v / spec.specs[k].max), pt.meets[k] ? kYes : kNo)
+                   : std::string(" - |");
+        }
+        s += "\n";
+      }
+      s += "\n";
+      if (std::isnan(c.min_stable_rate_hz))
+        s += fmt::format("The sampled loop is stable at every rate from {} Hz to {} Hz.\n\n",
+                         val(1e-3 * spec.servo_rate_hz), val(4.0 * spec.servo_rate_hz));
+      else if (std::isinf(c.min_stable_rate_hz))
+        s += fmt::format("The sampled loop is not stable at any rate up to {} Hz.\n\n",
+                         val(4.0 * spec.servo_rate_hz));
+      else
+        s += fmt::format(
+            "Computed stability boundary: the sampled loop with K* is stable at {} Hz and not "
+            "0.1 % below it (T = {} s); the servo runs at {:.3g} times that rate.\n\n",
+            val(c.min_stable_rate_hz, 4), val(1.0 / c.min_stable_rate_hz, 4),
+            spec.servo_rate_hz / c.min_stable_rate_hz);
+    }
   }
 
   // ---- verdict
@@ -604,10 +638,12 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
   if (!figure_files.empty()) {
     s += "## Figures\n\n";
     for (const auto& f : figure_files) {
-      if (f != "step_response.svg" && f != "spec_values.svg") continue;  // verification's are above
-      const std::string alt = f == "step_response.svg"
-                                  ? "Step responses of the samples and K*"
-                                  : "Spec values normalized by their thresholds";
+      if (f != "step_response.svg" && f != "spec_values.svg" && f != "servo_sweep.svg")
+        continue;  // verification's are above
+      const std::string alt = f == "step_response.svg" ? "Step responses of the samples and K*"
+                              : f == "spec_values.svg"
+                                  ? "Spec values normalized by their thresholds"
+                                  : "K* on the sampled loop against the servo rate";
       s += fmt::format("![{}]({})\n\n", alt, f);
     }
   }

@@ -631,6 +631,8 @@ WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& re
   std::vector<std::string> figure_files;
   if (options.figures) {
     figure_files = write_figures(spec, result, tmp.string());
+    if (std::string f = write_servo_sweep_figure(spec, result, tmp.string()); !f.empty())
+      figure_files.push_back(f);
     if (verification) {
       const auto more = write_verification_figures(*verification, tmp.string());
       figure_files.insert(figure_files.end(), more.begin(), more.end());

@@ -499,6 +499,48 @@ DesignResult run_design(const SpecFile& spec) {
         spec.servo_rate_hz, cmb.sampled_spectral_radius));
   result.meets_all = cmb.meets_all && sampled_ok;
 
+  // The servo sweep and the stability boundary in the servo rate.
+  for (const double f : kServoSweepFactors) {
+    ServoSweepPoint pt;
+    pt.rate_hz = f * spec.servo_rate_hz;
+    const double Ts = 1.0 / pt.rate_hz;
+    const SampledLoop sl = sampled_closed_loop(P, discretize_zoh(cmb.K_star, Ts), Ts);
+    pt.spectral_radius = sl.spectral_radius;
+    pt.stable = sl.stable;
+    pt.sampled.assign(n_specs, std::numeric_limits<double>::quiet_NaN());
+    pt.meets.assign(n_specs, false);
+    for (std::size_t k = 0; k < n_specs && sl.stable; ++k) {
+      try {
+        pt.sampled[k] = evaluate_spec_sampled(spec.specs[k], sl).value;
+        pt.meets[k] = pt.sampled[k] <= spec.specs[k].max * (1.0 + kSpecTolerance);
+      } catch (const NumericalError&) {
+        // not certified at this rate: NaN, not met
+      }
+    }
+    cmb.servo_sweep.push_back(std::move(pt));
+  }
+  {
+    const auto stable_at = [&](double rate) {
+      const double Ts = 1.0 / rate;
+      return sampled_closed_loop(P, discretize_zoh(cmb.K_star, Ts), Ts).stable;
+    };
+    double lo = 1e-3 * spec.servo_rate_hz, hi = 4.0 * spec.servo_rate_hz;
+    if (stable_at(lo)) {
+      cmb.min_stable_rate_hz = std::numeric_limits<double>::quiet_NaN();
+    } else if (!stable_at(hi)) {
+      cmb.min_stable_rate_hz = std::numeric_limits<double>::infinity();
+    } else {
+      // Bisection in log(rate) between an unstable and a stable rate: the result is stable and
+      // a rate 0.1 % below it is not (stability can in principle change more than once in the
+      // range; the sweep table shows the rates actually evaluated).
+      while (hi / lo > 1.001) {
+        const double mid = std::sqrt(lo * hi);
+        (stable_at(mid) ? hi : lo) = mid;
+      }
+      cmb.min_stable_rate_hz = hi;
+    }
+  }
+
   // What the continuous verdict does not show: the sampled values that miss their threshold.
   std::string sampled_failed;
   for (std::size_t k = 0; k < n_specs && sampled_ok; ++k)

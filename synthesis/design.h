@@ -37,6 +37,15 @@ struct SampleResult {
   std::vector<bool> meets;     // values[k] <= specs[k].max
 };
 
+/// K* (continuous) discretized by ZOH at another servo rate, with its sampled spec values.
+struct ServoSweepPoint {
+  double rate_hz = 0.0;
+  double spectral_radius = 0.0;  // of the sampled loop
+  bool stable = false;
+  std::vector<double> sampled;  // certified upper bounds, NaN where unstable or not certified
+  std::vector<bool> meets;
+};
+
 struct CombinedResult {
   Eigen::VectorXd lambda;           // convex weights, one per sample
   std::vector<double> bound;        // sum_j lambda_j phi_kj (the LP bound, Eq. 44)
@@ -65,7 +74,17 @@ struct CombinedResult {
   std::vector<double> sampled_lower;
   std::vector<bool> sampled_meets;
   bool sampled_meets_all = false;
+  // The servo rate as a design variable: K* at kServoSweepFactors x the spec's servo rate, and
+  // the lowest rate at which its sampled loop is stable (bisection on the spectral radius to
+  // 0.1 %, within 1e-3..4 x the servo rate; NaN if it is stable over all of that range, +inf if
+  // it is stable nowhere in it).
+  std::vector<ServoSweepPoint> servo_sweep;
+  double min_stable_rate_hz = 0.0;
 };
+
+/// Multiples of [design].servo_rate_hz at which K* is evaluated (10, 20, 25, 50, 100 kHz for
+/// the default 50 kHz).
+inline constexpr double kServoSweepFactors[] = {0.2, 0.4, 0.5, 1.0, 2.0};
 
 struct LinearizationReport {
   std::vector<LinearizationPoint> points;  // at plant.linearize_at_s; points[0] is the design plant

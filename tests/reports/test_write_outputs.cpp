@@ -269,11 +269,13 @@ TEST_CASE("with figures the SVG files are written and embedded in the report") {
       write_design_outputs(spec_of("mix"), result_of("mix"), options_for(root + "/f", true));
   CHECK(entries(root + "/f") == std::vector<std::string>{".ccsynth-outputs", "design.json",
                                                          "gains.h", "gains.json", "report.md",
-                                                         "spec_values.svg", "step_response.svg"});
+                                                         "servo_sweep.svg", "spec_values.svg",
+                                                         "step_response.svg"});
   const std::string report = read_file(root + "/f/report.md");
   CHECK(report.find("](step_response.svg)") != std::string::npos);
   CHECK(report.find("](spec_values.svg)") != std::string::npos);
-  for (const char* f : {"/f/step_response.svg", "/f/spec_values.svg"}) {
+  CHECK(report.find("](servo_sweep.svg)") != std::string::npos);
+  for (const char* f : {"/f/step_response.svg", "/f/spec_values.svg", "/f/servo_sweep.svg"}) {
     const std::string svg = read_file(root + f);
     CHECK(svg.find("<svg") != std::string::npos);
     CHECK(svg.find("</svg>") != std::string::npos);
@@ -289,11 +291,12 @@ TEST_CASE(
   (void)write_design_outputs(spec_of("mix"), result_of("mix"), options_for(dir, true));
   REQUIRE(entries(dir) == std::vector<std::string>{".ccsynth-outputs", "design.json", "gains.h",
                                                    "gains.json", "notes.txt", "report.md",
-                                                   "spec_values.svg", "step_response.svg"});
+                                                   "servo_sweep.svg", "spec_values.svg",
+                                                   "step_response.svg"});
   const auto first = manifest_of(dir);
   CHECK(names_of(first) == std::vector<std::string>{"design.json", "gains.h", "gains.json",
-                                                    "report.md", "spec_values.svg",
-                                                    "step_response.svg"});
+                                                    "report.md", "servo_sweep.svg",
+                                                    "spec_values.svg", "step_response.svg"});
   for (const auto& [name, hash] : first)
     CHECK(reports_detail::sha256_hex(read_file(dir + "/" + name)) == hash);
   write_file(dir + "/gains.json", "{\"edited\": true}\n");  // changed since: the user's now
