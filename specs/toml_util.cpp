@@ -139,6 +139,33 @@ void check_toml_text(std::string_view text, const std::string& file) {
     for (int extra = 0; extra < 2 && at(k) == q; ++extra) ++k;
     return k;
   };
+  // Skips what toml++ skips as whitespace from text[k] on (spaces and tabs, with line_breaks
+  // also line breaks), deciding each non-ASCII character as toml++ does and refusing, located,
+  // the code points that reach its undefined behaviour. Returns false where toml++ refuses the
+  // text by itself (malformed UTF-8).
+  const auto skip_whitespace = [&](std::size_t& k, bool line_breaks, const char* where) {
+    for (;;) {
+      if (k >= n) return true;
+      const char ch = text[k];
+      if (ch == ' ' || ch == '\t' || (line_breaks && (ch == '\r' || ch == '\n'))) {
+        ++k;
+        continue;
+      }
+      if (is_ascii(k)) return true;
+      const Utf8 u = decode_utf8(text, k);
+      if (u.cp < 0) return false;
+      bool undefined = false;
+      if (tomlpp_non_ascii_whitespace(u.cp, undefined)) {
+        k += u.length;
+        continue;
+      }
+      if (undefined)
+        fail_at(k, fmt::format("{} {} is not supported by the TOML parser (toml++ 3.3.0); write "
+                               "it as \\u{:04X}",
+                               describe(k), where, u.cp));
+      return true;
+    }
+  };
   // Scans the string that starts at text[k] (a quote); returns the position after it, or npos
   // where toml++ refuses it by itself (it reads no further than its first error).
   const auto skip_string = [&](std::size_t k) -> std::size_t {
@@ -165,49 +192,13 @@ void check_toml_text(std::string_view text, const std::string& file) {
         // A line-ending backslash: whitespace, a line break, then toml++ skips whitespace and
         // line breaks, asking of each character whether it is whitespace -- of the characters
         // before the line break too (a non-ASCII one there reached the same bug).
-        for (;;) {
-          if (at(k) == ' ' || at(k) == '\t') {
-            ++k;
-            continue;
-          }
-          if (k >= n || is_ascii(k)) break;
-          const Utf8 u = decode_utf8(text, k);
-          if (u.cp < 0) return std::string_view::npos;  // toml++ refuses malformed UTF-8
-          bool undefined = false;
-          if (tomlpp_non_ascii_whitespace(u.cp, undefined)) {
-            k += u.length;
-            continue;
-          }
-          if (undefined)
-            fail_at(k, fmt::format("{} after a '\\' and blanks in a multi-line string is not "
-                                   "supported by the TOML parser (toml++ 3.3.0); write it as "
-                                   "\\u{:04X}",
-                                   describe(k), u.cp));
-          break;
-        }
+        if (!skip_whitespace(k, false, "after a '\\' and blanks in a multi-line string"))
+          return std::string_view::npos;
         if (at(k) == '\r') ++k;
         if (at(k) != '\n') return std::string_view::npos;  // toml++ refuses this backslash
-        for (;;) {
-          if (k >= n) return std::string_view::npos;
-          if (is_blank(text[k]) || text[k] == '\n') {
-            ++k;
-            continue;
-          }
-          if (is_ascii(k)) break;
-          const Utf8 u = decode_utf8(text, k);
-          if (u.cp < 0) return std::string_view::npos;  // toml++ refuses malformed UTF-8
-          bool undefined = false;
-          if (tomlpp_non_ascii_whitespace(u.cp, undefined)) {
-            k += u.length;
-            continue;
-          }
-          if (undefined)
-            fail_at(k, fmt::format("{} as the first character after a line-ending backslash is "
-                                   "not supported by the TOML parser (toml++ 3.3.0); write it "
-                                   "as \\u{:04X}",
-                                   describe(k), u.cp));
-          break;
-        }
+        if (!skip_whitespace(k, true, "as the first character after a line-ending backslash") ||
+            k >= n)
+          return std::string_view::npos;
       }
     }
     for (++k;;) {  // single-line

@@ -503,6 +503,14 @@ DesignResult run_design(const SpecFile& spec) {
   for (const double f : kServoSweepFactors) {
     ServoSweepPoint pt;
     pt.rate_hz = f * spec.servo_rate_hz;
+    if (f == 1.0) {  // the servo rate itself: evaluated above
+      pt.spectral_radius = cmb.sampled_spectral_radius;
+      pt.stable = sampled_ok;
+      pt.sampled = cmb.sampled;
+      pt.meets = cmb.sampled_meets;
+      cmb.servo_sweep.push_back(std::move(pt));
+      continue;
+    }
     const double Ts = 1.0 / pt.rate_hz;
     const SampledLoop sl = sampled_closed_loop(P, discretize_zoh(cmb.K_star, Ts), Ts);
     pt.spectral_radius = sl.spectral_radius;

@@ -109,6 +109,16 @@ std::vector<int> all(Eigen::Index k) {
   return v;
 }
 
+// q_dot = Mg q for q = [x; w; u] with w and u held: the plant between two samples.
+MatrixXd held_generator(const GeneralizedPlant& P) {
+  const Eigen::Index n = P.n_x(), nw = P.n_w(), nu = P.n_u();
+  MatrixXd Mg = MatrixXd::Zero(n + nw + nu, n + nw + nu);
+  Mg.topLeftCorner(n, n) = P.A;
+  Mg.block(0, n, n, nw) = P.B_w;
+  Mg.block(0, n + nw, n, nu) = P.B_u;
+  return Mg;
+}
+
 // The step response z(t) of the sampled-data loop, simulated from the definitions: per period,
 // y[k] = C_y x + D_yw w, u[k] = C_K x_K + D_K y[k], x_K <- A_K x_K + B_K y[k], and the continuous
 // plant driven by the held (w, u[k]) over `sub` sub-steps of its own matrix exponential.
@@ -120,10 +130,7 @@ struct Brute {
 Brute brute_step(const Case& c, const VectorXd& w, long periods, int sub) {
   const GeneralizedPlant& P = c.P_unscaled;
   const Eigen::Index n = P.n_x(), nw = P.n_w(), nu = P.n_u();
-  MatrixXd Mg = MatrixXd::Zero(n + nw + nu, n + nw + nu);
-  Mg.topLeftCorner(n, n) = P.A;
-  Mg.block(0, n, n, nw) = P.B_w;
-  Mg.block(0, n + nw, n, nu) = P.B_u;
+  const MatrixXd Mg = held_generator(P);
   const MatrixXd E = (Mg * (c.T / sub)).exp();
   VectorXd x = VectorXd::Zero(n), xk = VectorXd::Zero(c.Kd.n_states()), q(n + nw + nu);
   Brute b;
@@ -149,10 +156,7 @@ Brute brute_step(const Case& c, const VectorXd& w, long periods, int sub) {
 double brute_value_at(const Case& c, const VectorXd& w, double t, bool left_limit = false) {
   const GeneralizedPlant& P = c.P_unscaled;
   const Eigen::Index n = P.n_x(), nw = P.n_w(), nu = P.n_u();
-  MatrixXd Mg = MatrixXd::Zero(n + nw + nu, n + nw + nu);
-  Mg.topLeftCorner(n, n) = P.A;
-  Mg.block(0, n, n, nw) = P.B_w;
-  Mg.block(0, n + nw, n, nu) = P.B_u;
+  const MatrixXd Mg = held_generator(P);
   const MatrixXd E = (Mg * c.T).exp();
   long periods = static_cast<long>(std::floor(t / c.T));
   if (left_limit) --periods;
