@@ -9,6 +9,7 @@
 #include <limits>
 #include <vector>
 
+#include "lqr/detail_checks.h"
 #include "plant_models/errors.h"
 #include "plant_models/lyapunov.h"
 
@@ -35,29 +36,6 @@ constexpr double kEps = std::numeric_limits<double>::epsilon();
 // (unobservable). Weakly controllable modes above it are accepted; the final residual and
 // stability checks still guard the result.
 constexpr double kPbhTol = 1e-10;
-
-void check_shape(const MatrixXd& M, const char* name, Index rows, Index cols) {
-  if (M.rows() != rows || M.cols() != cols) {
-    throw InputError(fmt::format(
-        "solve_care: incompatible dimensions of {} matrix; expected ({}, {}) but found ({}, {})",
-        name, rows, cols, M.rows(), M.cols()));
-  }
-  if (!M.allFinite()) throw InputError(fmt::format("solve_care: {} holds NaN or inf", name));
-}
-
-MatrixXd symmetric_or_throw(const MatrixXd& M, const char* name) {
-  const double asym = (M - M.transpose()).norm();
-  if (asym > 100.0 * kEps * M.norm()) {
-    throw InputError(
-        fmt::format("solve_care: {} must be symmetric; ||{} - {}^T||_F = {:.3e} "
-                    "relative to ||{}||_F = {:.3e}",
-                    name, name, name, asym, name, M.norm()));
-  }
-  return 0.5 * (M + M.transpose());
-}
-
-// Nearest power of two, so that diagonal scalings by it are exact in floating point.
-double pow2(double x) { return std::exp2(std::round(std::log2(x))); }
 
 double min_singular_value(const Eigen::MatrixXcd& M) {
   // A real eigenvalue gives a real matrix: the real SVD is several times cheaper.
@@ -214,21 +192,21 @@ CareSolution solve_care(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q_
     throw InputError(
         fmt::format("solve_care: A must be square; found ({}, {})", A.rows(), A.cols()));
   }
-  check_shape(A, "A", n, n);
-  if (B.rows() != n) check_shape(B, "B", n, B.cols());
+  detail::check_shape("solve_care", A, "A", n, n);
+  if (B.rows() != n) detail::check_shape("solve_care", B, "B", n, B.cols());
   const Index m = B.cols();
-  check_shape(B, "B", n, m);
-  check_shape(Q_in, "Q", n, n);
-  check_shape(R_in, "R", m, m);
-  check_shape(N, "N", n, m);
+  detail::check_shape("solve_care", B, "B", n, m);
+  detail::check_shape("solve_care", Q_in, "Q", n, n);
+  detail::check_shape("solve_care", R_in, "R", m, m);
+  detail::check_shape("solve_care", N, "N", n, m);
   if (n == 0 || m == 0) {
     throw InputError(
         fmt::format("solve_care: needs at least one state and one input; found "
                     "n = {}, m = {}",
                     n, m));
   }
-  const MatrixXd Q = symmetric_or_throw(Q_in, "Q");
-  const MatrixXd R = symmetric_or_throw(R_in, "R");
+  const MatrixXd Q = detail::symmetric_or_throw("solve_care", Q_in, "Q");
+  const MatrixXd R = detail::symmetric_or_throw("solve_care", R_in, "R");
   {
     Eigen::SelfAdjointEigenSolver<MatrixXd> es(R, Eigen::EigenvaluesOnly);
     const double lmin = es.eigenvalues()(0), lmax = es.eigenvalues()(m - 1);
@@ -242,7 +220,7 @@ CareSolution solve_care(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q_
 
   // Input scaling u = E u_s with E = diag(2^k) ~ diag(R)^-1/2: exact in floating point.
   Eigen::VectorXd e(m);
-  for (Index j = 0; j < m; ++j) e(j) = pow2(1.0 / std::sqrt(R(j, j)));
+  for (Index j = 0; j < m; ++j) e(j) = detail::pow2(1.0 / std::sqrt(R(j, j)));
   const MatrixXd Rs = e.asDiagonal() * R * e.asDiagonal();
   const MatrixXd Bs = B * e.asDiagonal();
   const MatrixXd Ns = N * e.asDiagonal();
@@ -281,7 +259,7 @@ CareSolution solve_care(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q_
   Eigen::VectorXd d = Eigen::VectorXd::Ones(n);
   if (pmax > 0.0) {
     for (Index i = 0; i < n; ++i) {
-      d(i) = pow2(1.0 / std::sqrt(std::max(std::abs(P0(i, i)), kEps * pmax)));
+      d(i) = detail::pow2(1.0 / std::sqrt(std::max(std::abs(P0(i, i)), kEps * pmax)));
     }
   }
   const Eigen::VectorXd dinv = d.cwiseInverse();

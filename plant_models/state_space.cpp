@@ -196,6 +196,16 @@ StateSpace balanced(const StateSpace& sys) {
   return s;
 }
 
+Eigen::VectorXd balancing_scaling(const StateSpace& sys) {
+  Eigen::VectorXd d = Eigen::VectorXd::Ones(sys.n_states());
+  if (sys.n_states() == 0) return d;
+  const Eigen::VectorXi e = balancing_exponents(sys);
+  StateSpace s;
+  if (!apply_scaling(sys, e, s)) return d;
+  for (Eigen::Index i = 0; i < d.size(); ++i) d(i) = std::ldexp(1.0, e(i));
+  return d;
+}
+
 StateSpace discretize_zoh(const StateSpace& sys, double T) {
   if (!(T > 0.0) || !std::isfinite(T))
     throw InputError(fmt::format("discretize_zoh: sample time must be > 0 s, found {}", T));

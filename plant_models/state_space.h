@@ -56,6 +56,10 @@ struct StateSpace {
 /// 1e-7 in one model cost no accuracy and the transfer function is unchanged to the last bit.
 [[nodiscard]] StateSpace balanced(const StateSpace& sys);
 
+/// The diagonal S (powers of two, one per state) of that balancing: balanced(sys) has
+/// A -> S^-1 A S, B -> S^-1 B, C -> C S. Ones when the system is static or cannot be scaled.
+[[nodiscard]] Eigen::VectorXd balancing_scaling(const StateSpace& sys);
+
 /// Zero-order-hold discretization with sample time T (s): x[k+1] = Ad x[k] + Bd u[k],
 /// y[k] = C x[k] + D u[k], with [Ad Bd; 0 I] = expm([A B; 0 0] T). Exact for inputs held
 /// constant over each sample. Throws InputError if T <= 0.

@@ -1,7 +1,8 @@
 // The measures of Table I on the sampled-data loop (see measures_sampled.h). The time-domain
-// bounds use the discrete Lyapunov metric ||e||_P = sqrt(e'Pe), A'PA - P = -I: along
-// e[k+1] = A e[k] it contracts by rho_P < 1 each step, so the envelope of the remaining response
-// is known at every sample, and the march can stop with a proof instead of a guess.
+// bounds use the discrete Lyapunov metric ||e||_P = sqrt(e'Pe), A'PA - r^2 P = -r^2 I with
+// r = sqrt(rho(A)): along e[k+1] = A e[k] it contracts by rho_P < 1 each step, so the envelope of
+// the remaining response is known at every sample, and the march can stop with a proof instead of a
+// guess.
 #include "specs/measures_sampled.h"
 
 #include <fmt/format.h>
@@ -94,9 +95,19 @@ struct DiscreteMetric {
 DiscreteMetric make_metric(const MatrixXd& A, const char* fn) {
   const Index n = A.rows();
   DiscreteMetric mt;
-  MatrixXd P = solve_discrete_lyapunov(A.transpose(), MatrixXd::Identity(n, n)).X;  // A'PA - P + I
+  // The metric of A / r with r = sqrt(rho(A)) between the spectral radius and 1:
+  // A'PA - r^2 P = -r^2 I, so ||A e||_P <= ~r ||e||_P. With P from A'PA - P = -I (r = 1) the
+  // contraction would be sqrt(1 - 1/lambda_max(P)), which for a lightly damped loop is so close
+  // to 1 that a bound on the remaining response needs millions of samples.
+  const double spectral = A.size() ? A.eigenvalues().cwiseAbs().maxCoeff() : 0.0;
+  const double r = std::max(std::sqrt(spectral), 1e-2);
+  if (!(spectral < 1.0))
+    throw NumericalError(
+        fmt::format("{}: the sampled loop is not stable (spectral radius {:.12g})", fn, spectral));
+  const MatrixXd As = A / r;
+  MatrixXd P = solve_discrete_lyapunov(As.transpose(), MatrixXd::Identity(n, n)).X;
   P = (0.5 * (P + P.transpose())).eval();
-  MatrixXd N = A.transpose() * P * A - P;
+  MatrixXd N = A.transpose() * P * A - (r * r) * P;
   N = (0.5 * (N + N.transpose())).eval();
   const MatrixXd aPa = A.cwiseAbs().transpose() * P.cwiseAbs() * A.cwiseAbs();
   const double err = 4.0 * kEps * static_cast<double>(2 * n + 4) * (aPa.norm() + P.norm()) +
@@ -104,7 +115,7 @@ DiscreteMetric make_metric(const MatrixXd& A, const char* fn) {
   const double nmax = sym_lambda_max(N);
   if (!(nmax + err < 0.0))
     throw NumericalError(fmt::format(
-        "{}: the discrete Lyapunov metric failed its check (A'PA - P has eigenvalue {:.3g}, "
+        "{}: the discrete Lyapunov metric failed its check (A'PA - r^2 P has eigenvalue {:.3g}, "
         "rounding bound {:.3g}); the sampled loop is too ill-conditioned to bound its response",
         fn, nmax, err));
   mt.llt.compute(P);
@@ -115,10 +126,10 @@ DiscreteMetric make_metric(const MatrixXd& A, const char* fn) {
   const double pmin = ep.eigenvalues()(0), pmax = ep.eigenvalues()(n - 1);
   if (!(pmin > 0.0))
     throw NumericalError(fmt::format("{}: the Lyapunov solution P is not positive definite", fn));
-  // ||A e||_P^2 = ||e||_P^2 + e'Ne <= (1 - a) ||e||_P^2, a = -(nmax + err) / pmax.
-  const double a = std::min(1.0, -(nmax + err) / pmax);
-  mt.rho = std::sqrt(1.0 - a);
-  mt.one_minus_rho = a / (1.0 + mt.rho);
+  // ||A e||_P^2 = r^2 ||e||_P^2 + e'Ne <= (r^2 - a) ||e||_P^2, a = -(nmax + err) / pmax.
+  const double a = std::min(r * r, -(nmax + err) / pmax);
+  mt.rho = std::sqrt(r * r - a);
+  mt.one_minus_rho = ((1.0 - r) * (1.0 + r) + a) / (1.0 + mt.rho);
   mt.sqrt_pmax = std::sqrt(pmax);
   return mt;
 }

@@ -46,13 +46,13 @@ namespace ccs {
 /// the held vector p[k], and between two points the deviation from the chord is at most
 /// (T/N)^2 / 8 sup ||z''||, sup ||z''|| <= ||C_z A|| e^{||A|| T} ||A x[k] + B v[k]||. Periods whose
 /// bound exceeds the best attained value are re-evaluated with N doubled (up to 2^16). The march
-/// stops when the Lyapunov envelope of the remaining response (A'PA - P = -I, checked) is below
-/// the best value. The rounding of the march is bounded to first order and added; on lightly
-/// damped loops (spectral radius near 1, P badly conditioned) that bound, not rel_tol, sets the
-/// gap upper / peak - 1 (up to ~1e-7 on the randomized tests), which is reported as it is.
-/// `time` is where the peak is attained or approached, t = kT + tau in s (+inf if it is the
-/// final value); at a sampling instant the peak may be the left limit there (the value just
-/// before u changes), which the sup includes.
+/// stops when the Lyapunov envelope of the remaining response (A'PA - r^2 P = -r^2 I, r =
+/// sqrt(rho(A)), checked) is below the best value. The rounding of the march is bounded to first
+/// order and added; on lightly damped loops (spectral radius near 1, P badly conditioned) that
+/// bound, not rel_tol, sets the gap upper / peak - 1 (up to ~1e-7 on the randomized tests), which
+/// is reported as it is. `time` is where the peak is attained or approached, t = kT + tau in s
+/// (+inf if it is the final value); at a sampling instant the peak may be the left limit there (the
+/// value just before u changes), which the sup includes.
 /// @throws NumericalError if the metric fails its check or more than 5e6 periods are needed.
 [[nodiscard]] StepPeak step_peak_sampled(const SampledLoop& loop, const std::vector<int>& inputs,
                                          const std::vector<int>& outputs,
