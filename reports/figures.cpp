@@ -211,10 +211,13 @@ std::string step_figure(const SpecFile& spec, const DesignResult& result,
   const MeasureSpec& m = spec.specs[static_cast<std::size_t>(k)];
   std::vector<Curve> curves;
   for (std::size_t j = 0; j < result.samples.size(); ++j)
-    if (result.samples[j].usable)
+    if (result.samples[j].usable && result.samples[j].loop.internally_stable)
       curves.push_back(
           {result.samples[j].name, &result.samples[j].loop.H, sample_colour(j), 1.2, 1});
-  if (has_kstar(result)) curves.push_back({"K*", &result.combined.loop.H, 1, 2.4, 2});
+  // Continuous step responses; in the sampled domain K*'s continuous counterpart, when it exists.
+  if (has_kstar(result) && result.combined.has_continuous)
+    curves.push_back({result.combined.domain == DesignDomain::kSampled ? "K* (cont.)" : "K*",
+                      &result.combined.loop.H, 1, 2.4, 2});
   if (curves.empty()) return "";
   std::vector<const StateSpace*> systems;
   for (const auto& c : curves) systems.push_back(c.H);
@@ -329,7 +332,7 @@ std::string spec_value_figure(const SpecFile& spec, const DesignResult& result,
     const char* marker;
   };
   std::vector<Series> series;
-  const std::size_t n_series = result.samples.size() + 2;
+  const std::size_t n_series = result.samples.size() + 3;
   std::size_t idx = 0;
   auto add = [&](const std::string& label, const std::vector<double>& values, PLINT colour,
                  const char* marker) {
@@ -351,6 +354,7 @@ std::string spec_value_figure(const SpecFile& spec, const DesignResult& result,
   if (has_kstar(result)) {
     add("K* bound", result.combined.bound, 1, "o");
     add("K* exact", result.combined.exact, 1, "*");
+    add("K* sampled", result.combined.sampled, 9, "x");
   }
   if (series.empty() || n_specs == 0) return "";
 

@@ -100,16 +100,20 @@ std::string gains_header(const SpecFile& spec, const DesignResult& result) {
   const CombinedResult& c = result.combined;
   const StateSpace& Kc = c.K_star;
   const StateSpace& Kd = c.K_star_discrete;
-  const Eigen::Index nx = Kc.n_states(), ny = Kc.n_inputs(), nu = Kc.n_outputs();
-  if (Kd.n_states() != nx || Kd.n_inputs() != ny || Kd.n_outputs() != nu)
+  // In the sampled domain K* is designed in discrete time and exported as designed; its
+  // continuous counterpart (report only) need not have the same order and is not exported.
+  const bool with_continuous = c.domain == DesignDomain::kContinuous;
+  const Eigen::Index nx = Kd.n_states(), ny = Kd.n_inputs(), nu = Kd.n_outputs();
+  if (with_continuous && Kc.n_states() != nx || Kd.n_inputs() != ny || Kd.n_outputs() != nu)
     throw NumericalError(
         fmt::format("gains_header: the discrete K* is {} x {} with {} states but the continuous "
                     "one is {} x {} with {}",
-                    Kd.n_outputs(), Kd.n_inputs(), Kd.n_states(), nu, ny, nx));
-  for (const auto& [M, name] : {std::pair{&Kc.A, "A"},
-                                {&Kc.B, "B"},
-                                {&Kc.C, "C"},
-                                {&Kc.D, "D"},
+                    Kd.n_outputs(), Kd.n_inputs(), Kd.n_states(), Kc.n_outputs(), Kc.n_inputs(),
+                    Kc.n_states()));
+  for (const auto& [M, name] : {std::pair{with_continuous ? &Kc.A : &Kd.A, "A"},
+                                {with_continuous ? &Kc.B : &Kd.B, "B"},
+                                {with_continuous ? &Kc.C : &Kd.C, "C"},
+                                {with_continuous ? &Kc.D : &Kd.D, "D"},
                                 {&Kd.A, "Ad"},
                                 {&Kd.B, "Bd"},
                                 {&Kd.C, "Cd"},
@@ -135,13 +139,17 @@ std::string gains_header(const SpecFile& spec, const DesignResult& result) {
       " * Inputs y (CCS_KSTAR_NY = {}):\n{}"
       " * Outputs u (CCS_KSTAR_NU = {}):\n{}"
       " *\n"
-      " * Discrete controller, zero-order hold at the servo rate ({} Hz, T = CCS_KSTAR_SAMPLE_TIME "
-      "s):\n"
+      " * Discrete controller, {} ({} Hz, T = CCS_KSTAR_SAMPLE_TIME s):\n"
       " *   x[k+1] = Ad x[k] + Bd y[k],   u[k] = Cd x[k] + Dd y[k]\n"
-      " * Continuous realization (for reference): x_dot = A x + B y, u = C x + D y.\n"
+      "{}"
       " * All arrays are row-major: M[i * cols + j] is row i, column j.\n",
       ny, unit_list(spec, P.y_names), nu, unit_list(spec, P.u_names),
-      fmt::format("{:.17g}", spec.servo_rate_hz));
+      with_continuous ? "zero-order hold of the continuous K* at the servo rate"
+                      : "designed in the sampled domain at the servo rate, exported as designed",
+      fmt::format("{:.17g}", spec.servo_rate_hz),
+      with_continuous
+          ? " * Continuous realization (for reference): x_dot = A x + B y, u = C x + D y.\n"
+          : " * There is no continuous realization: K* was designed on the sampled loop.\n");
   if (nx == 0)
     h += " * K* is a static gain (order 0): there is no controller state and u[k] = Dd y[k];\n"
          " * the state arrays are omitted (C99 has no zero-size arrays).\n";
@@ -165,13 +173,14 @@ std::string gains_header(const SpecFile& spec, const DesignResult& result) {
     h += c_array("ccs_kstar_Cd", "CCS_KSTAR_NU", "CCS_KSTAR_NX", Kd.C, "Cd: NU x NX");
   }
   h += c_array("ccs_kstar_Dd", "CCS_KSTAR_NU", "CCS_KSTAR_NY", Kd.D, "Dd: NU x NY");
-  if (nx > 0) {
+  if (with_continuous && nx > 0) {
     h += c_array("ccs_kstar_A", "CCS_KSTAR_NX", "CCS_KSTAR_NX", Kc.A,
                  "A (continuous, 1/s): NX x NX");
     h += c_array("ccs_kstar_B", "CCS_KSTAR_NX", "CCS_KSTAR_NY", Kc.B, "B (continuous): NX x NY");
     h += c_array("ccs_kstar_C", "CCS_KSTAR_NU", "CCS_KSTAR_NX", Kc.C, "C (continuous): NU x NX");
   }
-  h += c_array("ccs_kstar_D", "CCS_KSTAR_NU", "CCS_KSTAR_NY", Kc.D, "D (continuous): NU x NY");
+  if (with_continuous)
+    h += c_array("ccs_kstar_D", "CCS_KSTAR_NU", "CCS_KSTAR_NY", Kc.D, "D (continuous): NU x NY");
   h += "/* One servo tick: reads y[NY], writes u[NU] and advances the state x[NX] in place\n"
        " * (x is ignored and may be 0 when NX is 0). Start from x = 0. */\n";
   if (nx > 0) {

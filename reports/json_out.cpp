@@ -194,8 +194,17 @@ json samples_json(const SpecFile& spec, const DesignResult& r) {
       l["care_residual"] = number(s.care_residual);
       o["lqr"] = std::move(l);
     }
-    o["values"] = per_spec_numbers(spec, s.values);
+    o["values"] = per_spec_numbers(spec, s.values);  // in the design's domain (the LP's)
     o["meets"] = per_spec_bools(spec, s.meets);
+    o["continuous"] = per_spec_numbers(spec, s.continuous);
+    o["sampled"] = per_spec_numbers(spec, s.sampled);
+    o["sampled_spectral_radius"] = number(s.sampled_spectral_radius);
+    if (s.K_discrete.is_static())
+      o["K_discrete"] = matrix_rows(s.K_discrete.D);
+    else
+      o["discrete_state_space"] = state_space_json(s.K_discrete, "Ad", "Bd", "Cd", "Dd");
+    if (s.kind == ControllerKind::kLqr && spec.domain == DesignDomain::kSampled)
+      o["dare_residual"] = number(s.dare_residual);
     o["stable"] = s.loop.internally_stable;
     o["usable"] = s.usable;
     o["closed_loop_max_real_pole"] = number(s.loop.max_real_pole);
@@ -260,6 +269,9 @@ json combined_json(const SpecFile& spec, const DesignResult& r) {
   for (std::size_t s = 0; s < r.samples.size(); ++s)
     lambda[r.samples[s].name] = number(c.lambda(static_cast<Eigen::Index>(s)));
   j["lambda"] = std::move(lambda);
+  j["domain"] = to_string(c.domain);
+  j["has_continuous"] = c.has_continuous;  // sampled domain: the continuous counterpart exists
+  j["sampled_combination_error"] = number(c.sampled_combination_error);
   j["bound"] = per_spec_numbers(spec, c.bound);
   j["exact"] = per_spec_numbers(spec, c.exact);
   j["meets"] = per_spec_bools(spec, c.meets);
@@ -289,12 +301,16 @@ json combined_json(const SpecFile& spec, const DesignResult& r) {
   j["servo_sweep"] = std::move(sweep);
   j["min_stable_servo_rate_hz"] = number(c.min_stable_rate_hz);
   json k = json::object();
-  k["order"] = c.K_star.n_states();
+  // The designed K*: continuous in the continuous domain, discrete (z-plane poles) in the
+  // sampled domain.
+  const StateSpace& Kdes = c.domain == DesignDomain::kSampled ? c.K_star_discrete : c.K_star;
+  k["time"] = c.domain == DesignDomain::kSampled ? "discrete" : "continuous";
+  k["order"] = Kdes.n_states();
   k["static"] = c.is_static;
-  k["A"] = matrix_rows(c.K_star.A);
-  k["B"] = matrix_rows(c.K_star.B);
-  k["C"] = matrix_rows(c.K_star.C);
-  k["D"] = matrix_rows(c.K_star.D);
+  k["A"] = matrix_rows(Kdes.A);
+  k["B"] = matrix_rows(Kdes.B);
+  k["C"] = matrix_rows(Kdes.C);
+  k["D"] = matrix_rows(Kdes.D);
   k["poles"] = poles_json(c.poles);
   k["dc_gain"] = c.dc_gain ? matrix_rows(*c.dc_gain) : json(nullptr);
   j["controller"] = std::move(k);
@@ -445,6 +461,7 @@ std::string design_json(const SpecFile& spec, const DesignResult& result,
   j["spec_sha256"] = sha256_hex(spec.text);
   j["design"] = spec.design_name;
   j["servo_rate_hz"] = number(spec.servo_rate_hz);
+  j["domain"] = to_string(spec.domain);
   j["plant"] = plant_json(spec);
   j["specs"] = specs_json(spec);
   j["samples"] = samples_json(spec, result);
@@ -470,8 +487,9 @@ std::string gains_json(const SpecFile& spec, const DesignResult& result) {
   j["design"] = spec.design_name;
   j["controller"] = "K*";
   j["sign_convention"] = sign_convention(P);
-  j["order"] = c.K_star.n_states();
+  j["order"] = c.K_star_discrete.n_states();
   j["static"] = c.is_static;
+  j["domain"] = to_string(c.domain);
   json inputs = json::array();
   for (const auto& n : P.y_names)
     inputs.push_back(json::object({{"name", n}, {"unit", io_unit(spec, n)}}));
@@ -480,10 +498,13 @@ std::string gains_json(const SpecFile& spec, const DesignResult& result) {
     outputs.push_back(json::object({{"name", n}, {"unit", io_unit(spec, n)}}));
   j["inputs"] = std::move(inputs);
   j["outputs"] = std::move(outputs);
-  j["continuous"] = state_space_json(c.K_star, "A", "B", "C", "D");
+  // Sampled domain: K* was designed in discrete time; there is no continuous realization.
+  j["continuous"] = c.domain == DesignDomain::kContinuous
+                        ? state_space_json(c.K_star, "A", "B", "C", "D")
+                        : json(nullptr);
   json d = state_space_json(c.K_star_discrete, "Ad", "Bd", "Cd", "Dd");
   d["sample_time"] = number(c.sample_time);
-  d["method"] = "zoh";
+  d["method"] = c.domain == DesignDomain::kContinuous ? "zoh" : "designed";
   d["update"] = "x[k+1] = Ad x[k] + Bd y[k], u[k] = Cd x[k] + Dd y[k]";
   j["discrete"] = std::move(d);
   return dump(j);

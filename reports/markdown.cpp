@@ -253,7 +253,8 @@ std::string paper_comparison(const SpecFile& spec, const DesignResult& r) {
       if (col[k] < 0) continue;
       const auto c = static_cast<std::size_t>(col[k]);
       const double paper = kPaperSampleValues[static_cast<std::size_t>(ps[j])][c];
-      const double ours = k < r.samples[j].values.size() ? r.samples[j].values[k] : NAN;
+      // The paper's values are continuous: compare with the continuous column in either domain.
+      const double ours = k < r.samples[j].continuous.size() ? r.samples[j].continuous[k] : NAN;
       s += fmt::format("| {} (paper K{}) | {} | {} | {} | {} | {} |\n", cell(r.samples[j].name),
                        ps[j] + 1, cell(spec.specs[k].name), kPaperColumnNames[c], val(paper),
                        val(ours), rel_diff(ours, paper));
@@ -299,6 +300,20 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
   s += fmt::format("# Design report: {}\n\n", spec.design_name);
   if (!spec.description.empty()) s += spec.description + "\n\n";
   s += fmt::format("**Verdict:** {}\n\n", r.verdict);
+  const bool sampled_domain = spec.domain == DesignDomain::kSampled;
+  s += sampled_domain
+           ? fmt::format(
+                 "**Design domain:** sampled ([design] domain = \"sampled\"): the samples, their "
+                 "spec values, the LP, K* and the verdict are on the loop that runs at {} Hz (the "
+                 "plant by zero-order hold with w and u held, T = {} s); LQR samples are "
+                 "sampled-cost discrete LQR designs. The continuous values are shown beside.\n\n",
+                 spec.servo_rate_hz, val(1.0 / spec.servo_rate_hz, 6))
+           : fmt::format(
+                 "**Design domain:** continuous (the paper's method; [design] domain = "
+                 "\"continuous\"): the LP, K* and the verdict use the continuous-time loop; K* is "
+                 "then discretized by zero-order hold for the {} Hz servo, and the sampled values "
+                 "of the loop that runs are shown beside.\n\n",
+                 spec.servo_rate_hz);
 
   // ---- plant
   s += "## Plant\n\n";
@@ -369,6 +384,14 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
       s +=
           fmt::format("CARE relative residual: {}. Resulting gain:\n\n", val(smp.care_residual, 3));
     }
+    if (sampled_domain && smp.kind == ControllerKind::kLqr) {
+      s += fmt::format(
+          "Continuous LQR gain above (for the continuous column); the gain that runs is the "
+          "sampled-cost LQR of the same weights at T = {} s (lqr/dare.h, DARE relative residual "
+          "{}):\n\n",
+          val(1.0 / spec.servo_rate_hz, 6), val(smp.dare_residual, 3));
+      s += matrix_block(smp.K_discrete.D, "K_d (u[k] = K_d y[k])");
+    }
     if (smp.K.is_static()) {
       s += matrix_block(smp.K.D, fmt::format("K (u = K y; rows {}, columns {})", join(P.u_names),
                                              join(P.y_names)));
@@ -379,21 +402,26 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
         s += matrix_block(smp.K.A, "A") + matrix_block(smp.K.B, "B") + matrix_block(smp.K.C, "C") +
              matrix_block(smp.K.D, "D");
     }
-    s += fmt::format("\nClosed loop (Eq. 47): {}, max real pole {} rad/s{}.\n\n",
-                     smp.loop.internally_stable ? "internally stable" : "**not internally stable**",
-                     val(smp.loop.max_real_pole, 6), smp.message.empty() ? "" : "; " + smp.message);
+    s += fmt::format(
+        "\nClosed loop (Eq. 47): {}, max real pole {} rad/s; sampled loop at {} Hz: spectral "
+        "radius {}{}.\n\n",
+        smp.loop.internally_stable ? "internally stable" : "**not internally stable**",
+        val(smp.loop.max_real_pole, 6), spec.servo_rate_hz, val(smp.sampled_spectral_radius, 6),
+        smp.message.empty() ? "" : "; " + smp.message);
   }
 
   // ---- the spec table (Table III layout)
   s += "## Spec values (layout of the paper's Table III)\n\n";
   s += fmt::format(
-      "{} = meets the threshold, {} = does not. The K* bound row is the LP bound sum_j lambda_j "
-      "phi_kj "
-      "(Eq. 44); the K* exact row is each spec evaluated on the closed loop with K*. A value meets "
-      "its "
-      "threshold when value <= threshold (1 + {:.0e}) (the measures' accuracy; "
-      "synthesis/design.h).\n\n",
-      kYes, kNo, kSpecTolerance);
+      "{} = meets the threshold, {} = does not. Each sample has a row in the design's domain "
+      "({}; the LP's values) and a row in the other (marked; - where that loop is not stable). "
+      "The K* bound row is the LP bound sum_j lambda_j phi_kj (Eq. 44); the K* rows are each spec "
+      "evaluated on the closed loop with K*{}. A value meets its threshold when value <= "
+      "threshold (1 + {:.0e}) (the measures' accuracy; synthesis/design.h).\n\n",
+      kYes, kNo, to_string(spec.domain),
+      sampled_domain ? " as designed (sampled) and on its continuous counterpart"
+                     : " (continuous, exact) and on the sampled loop with K* as exported",
+      kSpecTolerance);
   s += "| controller |";
   for (const auto& m : spec.specs) s += fmt::format(" {} |", cell(spec_header(m)));
   s += "\n| --- |";
@@ -411,6 +439,14 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
                          spec_cell(k < smp.values.size() ? smp.values[k] : NAN, spec.specs[k].max,
                                    k < smp.meets.size() && smp.meets[k]));
     }
+    s += fmt::format("\n| {}, {} |", cell(smp.name), sampled_domain ? "continuous" : "sampled");
+    const std::vector<double>& other = sampled_domain ? smp.continuous : smp.sampled;
+    for (std::size_t k = 0; k < spec.specs.size(); ++k) {
+      const double v = k < other.size() ? other[k] : NAN;
+      s += std::isfinite(v) ? fmt::format(" {} |", spec_cell(v, spec.specs[k].max,
+                                                             bound_meets(v, spec.specs[k].max)))
+                            : std::string(" - |");
+    }
     s += "\n";
   }
   if (kstar) {
@@ -418,10 +454,21 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
     for (std::size_t k = 0; k < spec.specs.size(); ++k)
       s += fmt::format(" {} |", spec_cell(r.combined.bound[k], spec.specs[k].max,
                                           bound_meets(r.combined.bound[k], spec.specs[k].max)));
-    s += "\n| K* exact |";
-    for (std::size_t k = 0; k < spec.specs.size(); ++k)
-      s += fmt::format(" {} |",
-                       spec_cell(r.combined.exact[k], spec.specs[k].max, r.combined.meets[k]));
+    const auto row = [&](const char* name, const std::vector<double>& v,
+                         const std::vector<bool>& meets) {
+      s += fmt::format("\n| {} |", name);
+      for (std::size_t k = 0; k < spec.specs.size(); ++k)
+        s += k < v.size() && std::isfinite(v[k])
+                 ? fmt::format(" {} |", spec_cell(v[k], spec.specs[k].max, meets[k]))
+                 : std::string(" - |");
+    };
+    if (sampled_domain) {
+      row("K* sampled (as designed)", r.combined.sampled, r.combined.sampled_meets);
+      row("K* continuous counterpart", r.combined.exact, r.combined.meets);
+    } else {
+      row("K* exact", r.combined.exact, r.combined.meets);
+      row("K* sampled (as exported)", r.combined.sampled, r.combined.sampled_meets);
+    }
     s += "\n";
   }
   s += "\n";
@@ -496,41 +543,63 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
   if (kstar) {
     const CombinedResult& c = r.combined;
     s += "## The combined controller K*\n\n";
+    const StateSpace& Kd = sampled_domain ? c.K_star_discrete : c.K_star;
     s += fmt::format(
         "K* = (I + R* P_yu)^-1 R* with R* = sum_j lambda_j R_j (Eqs. 52-53), reduced to a minimal "
-        "realization.\n\n- order: {} (before reduction: {})\n- {}\n- poles: {}\n",
-        c.K_star.n_states(), c.order_before_reduction,
+        "realization{}.\n\n- order: {} (before reduction: {})\n- {}\n- poles{}: {}\n",
+        sampled_domain ? ", in discrete time on the ZOH plant at T (the algebra of Eqs. 47-53 "
+                         "holds there unchanged)"
+                       : "",
+        Kd.n_states(), c.order_before_reduction,
         c.is_static ? "static gain (no controller state)" : "dynamic controller",
-        poles_text(c.poles));
+        sampled_domain ? " (z-plane)" : "", poles_text(c.poles));
     if (c.dc_gain)
       s += "- DC gain:\n\n" + matrix_block(*c.dc_gain) + "\n";
     else
-      s += "- DC gain: infinite (K* has a pole at s = 0)\n\n";
-    if (c.K_star.n_states() <= kMaxRealizationOrder) {
-      s += "Realization (x_dot = A x + B y, u = C x + D y):\n\n";
+      s += fmt::format("- DC gain: infinite (K* has a pole at {})\n\n",
+                       sampled_domain ? "z = 1" : "s = 0");
+    if (Kd.n_states() <= kMaxRealizationOrder) {
+      s += sampled_domain ? "Realization (x[k+1] = A x[k] + B y[k], u[k] = C x[k] + D y[k]):\n\n"
+                          : "Realization (x_dot = A x + B y, u = C x + D y):\n\n";
       if (!c.is_static)
-        s += matrix_block(c.K_star.A, "A") + matrix_block(c.K_star.B, "B") +
-             matrix_block(c.K_star.C, "C");
-      s += matrix_block(c.K_star.D, "D") + "\n";
+        s += matrix_block(Kd.A, "A") + matrix_block(Kd.B, "B") + matrix_block(Kd.C, "C");
+      s += matrix_block(Kd.D, "D") + "\n";
     } else {
       s += fmt::format("The realization (order {} > {}) is in gains.json and gains.h.\n\n",
-                       c.K_star.n_states(), kMaxRealizationOrder);
+                       Kd.n_states(), kMaxRealizationOrder);
     }
-    s += fmt::format(
-        "Discretized by zero-order hold at T = {} s for the servo loop (gains.json, gains.h).\n\n",
-        val(c.sample_time, 6));
+    s += sampled_domain
+             ? fmt::format(
+                   "Designed at T = {} s and exported as designed, without a second "
+                   "discretization (gains.json, gains.h).\n\n",
+                   val(c.sample_time, 6))
+             : fmt::format(
+                   "Discretized by zero-order hold at T = {} s for the servo loop (gains.json, "
+                   "gains.h).\n\n",
+                   val(c.sample_time, 6));
     s += "### Exact check\n\n";
-    s += fmt::format("- closed loop (P, K*): {}, max real pole {} rad/s\n",
-                     c.loop.internally_stable ? "internally stable" : "**not internally stable**",
-                     val(c.loop.max_real_pole, 6));
+    if (!sampled_domain)
+      s += fmt::format("- closed loop (P, K*): {}, max real pole {} rad/s\n",
+                       c.loop.internally_stable ? "internally stable" : "**not internally stable**",
+                       val(c.loop.max_real_pole, 6));
+    else
+      s += fmt::format(
+          "- continuous counterpart (the same lambda on the samples' continuous forms): {}\n",
+          c.has_continuous ? "internally stable"
+                           : "not available (a continuous loop is not stable "
+                             "or its check failed; see the notes)");
     s += fmt::format(
         "- combination error ||H(P, K*) - sum_j lambda_j H_j||_2 / ||sum_j lambda_j H_j||_2 = {} "
-        "(tolerance {}: {})\n",
+        "(tolerance {}: {}){}\n",
         val(c.combination_error, 3), val(kCombinationTol, 3),
-        c.combination_error <= kCombinationTol ? "passed" : "FAILED");
+        c.combination_error <= kCombinationTol ? "passed" : "FAILED",
+        sampled_domain ? ", on the unit circle, for w -> z and for the held vector [x; w; u] the "
+                         "inter-sample measures start from"
+                       : "");
     s += fmt::format("- feedthrough (D) error: {}\n", val(c.feedthrough_error, 3));
     s += fmt::format(
-        "- sampled loop at the servo rate ({} Hz; plant and K* by zero-order hold): spectral "
+        "- sampled loop at the servo rate ({} Hz; plant by zero-order hold, K* as exported): "
+        "spectral "
         "radius "
         "{} ({})\n\n",
         spec.servo_rate_hz, val(c.sampled_spectral_radius, 6),
@@ -538,14 +607,16 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
                                         : ">= 1: UNSTABLE on the servo, raise the servo rate");
     s += "### LP bound, exact value, and the sampled loop\n\n";
     s += fmt::format(
-        "The verdict uses the exact (continuous-time) value. The sampled column is the same spec "
-        "on the loop that runs: the plant with w and u held over T = {} s (a zero-order hold; "
+        "The verdict uses the {} value. The sampled column is the same spec on the loop that "
+        "runs: the plant with w and u held over T = {} s (a zero-order hold; "
         "exact for piecewise-constant disturbances), closed by the exported discrete K*. H2 is "
         "sqrt(sum_k ||h[k]||^2 / T), in the continuous unit; H-infinity is the certified norm on "
         "the unit circle; the step peak includes the response between samples; peak-to-peak is "
         "the l1 norm of the pulse response (specs/measures_sampled.h). gap = sampled / exact - "
-        "1.\n\n",
-        val(c.sample_time, 6));
+        "1.{}\n\n",
+        sampled_domain ? "sampled (as designed)" : "exact (continuous-time)", val(c.sample_time, 6),
+        sampled_domain ? " In the sampled domain the exact column is K*'s continuous counterpart."
+                       : "");
     s += "| spec | threshold | LP bound | exact | exact / threshold | meets (exact) | sampled | "
          "gap | meets (sampled) |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n";
     std::vector<std::string> large_gap;
@@ -568,13 +639,23 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
           "The sampled value differs from the continuous one by more than 5 % for {}. The hold "
           "delays the control by about T/2, a phase lag of omega T / 2 rad at omega rad/s, so a "
           "loop whose bandwidth is not far below the servo rate ({:.4g} rad/s Nyquist) loses "
-          "damping; the continuous value then describes a loop that never runs.\n\n",
-          code_names(large_gap), 3.141592653589793 / c.sample_time);
+          "damping; the continuous value then describes a loop that never runs.{}\n\n",
+          code_names(large_gap), 3.141592653589793 / c.sample_time,
+          sampled_domain
+              ? " In the sampled domain the two columns are also different controllers for LQR "
+                "samples: the sampled-cost LQR of the same weights is the optimum among held "
+                "inputs, which at this rate is not the continuous optimum's gain."
+              : "");
     // The servo rate as a design variable.
     if (!c.servo_sweep.empty()) {
       s += "### The servo rate\n\n";
-      s += "K* discretized by zero-order hold at other servo rates, its sampled loop and the "
-           "sampled spec values (value / threshold; - where the loop is not stable):\n\n";
+      s += sampled_domain
+               ? "K*'s continuous counterpart discretized by zero-order hold at servo rates "
+                 "around the design rate (the designed K* exists for its own period only; at the "
+                 "design rate its values are those above), its sampled loop and the sampled spec "
+                 "values (value / threshold; - where the loop is not stable):\n\n"
+               : "K* discretized by zero-order hold at other servo rates, its sampled loop and the "
+                 "sampled spec values (value / threshold; - where the loop is not stable):\n\n";
       s += "| servo rate | spectral radius |";
       for (const auto& m : spec.specs) s += " " + cell(m.name) + " |";
       s += "\n| --- | --- |";

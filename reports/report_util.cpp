@@ -14,7 +14,7 @@ bool has_lp(const DesignResult& r) {
 }
 
 bool has_kstar(const DesignResult& r) {
-  return has_lp(r) && r.combined.K_star.D.size() > 0 &&
+  return has_lp(r) && r.combined.K_star_discrete.D.size() > 0 &&
          r.combined.exact.size() == r.combined.bound.size() && !r.combined.exact.empty();
 }
 

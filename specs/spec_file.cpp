@@ -31,6 +31,10 @@ const char* to_string(ControllerKind k) {
   return "?";
 }
 
+const char* to_string(DesignDomain d) {
+  return d == DesignDomain::kSampled ? "sampled" : "continuous";
+}
+
 const char* to_string(MeasureKind k) {
   switch (k) {
     case MeasureKind::kH2:
@@ -58,7 +62,7 @@ const toml::node& require_node(const toml::table& t, std::string_view key, const
 void parse_design(const toml::table& root, const Where& w, SpecFile& s) {
   const toml::table* d = toml_util::get_table(root, "design", w, true);
   const Where dw = w.child("design");
-  toml_util::check_known_keys(*d, dw, {"name", "servo_rate_hz", "description"});
+  toml_util::check_known_keys(*d, dw, {"name", "servo_rate_hz", "description", "domain"});
   s.design_name = toml_util::get_string(*d, "name", dw);
   // The name becomes the default output folder out/<name>: it must be one plain path component.
   const std::string& nm = s.design_name;
@@ -75,6 +79,14 @@ void parse_design(const toml::table& root, const Where& w, SpecFile& s) {
     toml_util::fail(d->get("servo_rate_hz"), dw.child("servo_rate_hz"),
                     fmt::format("must be between 1e-3 Hz and 1e9 Hz, found {}", s.servo_rate_hz));
   s.description = toml_util::get_string_or(*d, "description", dw, "");
+  const std::string domain = toml_util::get_string_or(*d, "domain", dw, "continuous");
+  if (domain == "continuous")
+    s.domain = DesignDomain::kContinuous;
+  else if (domain == "sampled")
+    s.domain = DesignDomain::kSampled;
+  else
+    toml_util::fail(d->get("domain"), dw.child("domain"),
+                    fmt::format("unknown domain '{}' (known: continuous, sampled)", domain));
 }
 
 std::vector<std::string> names_of(const toml::table& t, std::string_view key, const Where& w) {

@@ -3,7 +3,12 @@
 // an error is an InputError "file:line:col: key.path: message". The schema, section by
 // section (see examples/ for complete files):
 //
-//   [design]      name, servo_rate_hz (> 0), description (optional)
+//   [design]      name, servo_rate_hz (> 0), description (optional),
+//                 domain = "continuous" (default) | "sampled": where the samples, the spec
+//                 values, the LP, K* and the verdict live. "continuous" is the paper's method
+//                 (K* designed in continuous time, then discretized by ZOH for the servo, its
+//                 sampled values reported beside); "sampled" designs at the servo period T on
+//                 the loop that runs (synthesis/design.h), so the verdict is that loop's.
 //   [plant]       kind = "frenet_error" (m_eff kg, noise_eps m, noise_eps_dot m/s)
 //                 or "pkm_linearized" (the same keys plus linearize_at_s = [s...], mass_scale;
 //                 needs a [verification] table for the path) or "state_space" (A, B_w, B_u, C_z,
@@ -41,9 +46,11 @@ enum class ControllerKind { kGain, kLqr, kStateSpace };
 enum class MeasureKind { kH2, kHinf, kStepPeak, kPeakToPeak, kRobust };
 enum class LpObjectiveName { kFeasibility, kMaxMargin };
 enum class LpTieBreakName { kNone, kLeximin };
+enum class DesignDomain { kContinuous, kSampled };
 
 [[nodiscard]] const char* to_string(ControllerKind k);
 [[nodiscard]] const char* to_string(MeasureKind k);
+[[nodiscard]] const char* to_string(DesignDomain d);  // "continuous" | "sampled"
 
 struct ControllerSpec {
   std::string name;
@@ -76,6 +83,7 @@ struct SpecFile {
   std::string design_name;
   std::string description;
   double servo_rate_hz = 0.0;  // Hz
+  DesignDomain domain = DesignDomain::kContinuous;
   GeneralizedPlant plant;
   FrenetErrorParams frenet;  // when plant.kind is "frenet_error" or "pkm_linearized"
   // plant.kind == "pkm_linearized": the design plant is the PKM's feedback-linearized error

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <limits>
 
+#include "lqr/dare.h"
 #include "lqr/lqr.h"
 #include "plant_models/errors.h"
 #include "specs/measures.h"
@@ -43,72 +44,143 @@ GeneralizedPlant injection_plant(const GeneralizedPlant& P, double s_y) {
 
 }  // namespace
 
-CombinationError combination_error(const StateSpace& H,
-                                   const std::vector<std::pair<double, const StateSpace*>>& mix) {
-  // ||G||_2^2 = (1/pi) int_0^inf ||G(jw)||_F^2 dw. Each system's frequency response is
-  // evaluated on its own realization and the difference formed pointwise: a Gramian of the
-  // stacked difference system would cancel catastrophically (floor ~ sqrt(eps) relative).
-  // Gauss-Legendre on log-spaced panels spanning the poles by three decades either side, plus
-  // the tails (flat below, ~1/w^2 above); a quadrature error of a few percent in the *size*
-  // of a difference that is ~1e-12 of the reference does not affect the verdict.
-  CombinationError out;
-  Eigen::MatrixXd D_mix = Eigen::MatrixXd::Zero(H.n_outputs(), H.n_inputs());
-  double w_min = std::numeric_limits<double>::infinity(), w_max = 0.0;
-  auto span = [&](const StateSpace& s) {
-    if (s.is_static()) return;
-    const Eigen::VectorXcd p = poles(s);
-    for (Eigen::Index i = 0; i < p.size(); ++i) {
-      const double a = std::abs(p(i));
-      if (a > 0.0) w_min = std::min(w_min, a), w_max = std::max(w_max, a);
-    }
-  };
-  span(H);
-  for (const auto& [l, s] : mix) {
-    D_mix += l * s->D;
-    span(*s);
-  }
-  const double d_ref = D_mix.cwiseAbs().maxCoeff();
-  const double d_diff = (H.D - D_mix).cwiseAbs().maxCoeff();
-  out.d_relative = d_ref > 0.0 ? d_diff / d_ref : d_diff;
-  if (!(w_max > 0.0)) return out;  // all static: only the D terms matter
-  const double lo = std::log10(w_min) - 3.0, hi = std::log10(w_max) + 3.0;
-  const int panels = static_cast<int>(std::ceil((hi - lo) * 20.0));
+namespace {
+
+// ||G - sum l_j G_j|| by quadrature of each system's own response G(x) (x a frequency in rad/s,
+// or an angle on the unit circle), the difference formed pointwise: a Gramian of the stacked
+// difference system would cancel catastrophically (floor ~ sqrt(eps) relative). Gauss-Legendre
+// on log-spaced panels over [x_lo, x_hi], plus the flat low tail and, when `upper_tail`, the
+// ~1/x^2 high tail; a quadrature error of a few percent in the *size* of a difference that is
+// ~1e-12 of the reference does not affect the verdict. `full` includes the D terms in the
+// integrand (discrete: D is the first sample of the pulse response).
+template <class Response>
+double mix_error(const StateSpace& H, const std::vector<std::pair<double, const StateSpace*>>& mix,
+                 const Eigen::MatrixXd& D_mix, Response&& response, double x_lo, double x_hi,
+                 bool upper_tail, bool full) {
+  const double lo = std::log10(x_lo), hi = std::log10(x_hi);
+  const int panels = std::max(1, static_cast<int>(std::ceil((hi - lo) * 20.0)));
   static constexpr double xg[5] = {-0.9061798459386640, -0.5384693101056831, 0.0,
                                    0.5384693101056831, 0.9061798459386640};
   static constexpr double wg[5] = {0.2369268850561891, 0.4786286704993665, 0.5688888888888889,
                                    0.4786286704993665, 0.2369268850561891};
-  auto integrand = [&](double w, double& diff2, double& ref2) {
+  const Eigen::MatrixXcd dm = D_mix.cast<std::complex<double>>();
+  const Eigen::MatrixXcd dd = (H.D - D_mix).cast<std::complex<double>>();
+  auto integrand = [&](double x, double& diff2, double& ref2) {
     Eigen::MatrixXcd g_mix = Eigen::MatrixXcd::Zero(H.n_outputs(), H.n_inputs());
-    for (const auto& [l, s] : mix) g_mix += l * freq_response(*s, w);
-    const Eigen::MatrixXcd g = freq_response(H, w);
-    const Eigen::MatrixXcd dm = D_mix.cast<std::complex<double>>();
-    diff2 = (g - g_mix - (H.D - D_mix).cast<std::complex<double>>()).squaredNorm();
-    ref2 = (g_mix - dm).squaredNorm();
+    for (const auto& [l, sys] : mix) g_mix += l * response(*sys, x);
+    const Eigen::MatrixXcd g = response(H, x);
+    diff2 = (full ? (g - g_mix).eval() : (g - g_mix - dd).eval()).squaredNorm();
+    ref2 = (full ? g_mix : (g_mix - dm).eval()).squaredNorm();
   };
   double diff_int = 0.0, ref_int = 0.0;
   const double h = (hi - lo) / panels;
   for (int k = 0; k < panels; ++k) {
     const double a = lo + k * h;
     for (int q = 0; q < 5; ++q) {
-      const double u = a + 0.5 * h * (xg[q] + 1.0);
-      const double w = std::pow(10.0, u);
+      const double x = std::pow(10.0, a + 0.5 * h * (xg[q] + 1.0));
       double d2, r2;
-      integrand(w, d2, r2);
-      const double jac = 0.5 * h * wg[q] * w * std::log(10.0);  // dw = w ln10 du
+      integrand(x, d2, r2);
+      const double jac = 0.5 * h * wg[q] * x * std::log(10.0);  // dx = x ln10 du
       diff_int += d2 * jac;
       ref_int += r2 * jac;
     }
   }
   double d2, r2;
-  const double w_lo = std::pow(10.0, lo), w_hi = std::pow(10.0, hi);
-  integrand(w_lo, d2, r2);
-  diff_int += d2 * w_lo;
-  ref_int += r2 * w_lo;
-  integrand(w_hi, d2, r2);
-  diff_int += d2 * w_hi;
-  ref_int += r2 * w_hi;
-  out.h2_relative = ref_int > 0.0 ? std::sqrt(diff_int / ref_int) : std::sqrt(diff_int);
+  integrand(x_lo, d2, r2);
+  diff_int += d2 * x_lo;
+  ref_int += r2 * x_lo;
+  if (upper_tail) {
+    integrand(x_hi, d2, r2);
+    diff_int += d2 * x_hi;
+    ref_int += r2 * x_hi;
+  }
+  return ref_int > 0.0 ? std::sqrt(diff_int / ref_int) : std::sqrt(diff_int);
+}
+
+Eigen::MatrixXd mixed_feedthrough(const StateSpace& H,
+                                  const std::vector<std::pair<double, const StateSpace*>>& mix) {
+  Eigen::MatrixXd D_mix = Eigen::MatrixXd::Zero(H.n_outputs(), H.n_inputs());
+  for (const auto& [l, sys] : mix) D_mix += l * sys->D;
+  return D_mix;
+}
+
+double relative_d_error(const StateSpace& H, const Eigen::MatrixXd& D_mix) {
+  const double d_ref = D_mix.size() ? D_mix.cwiseAbs().maxCoeff() : 0.0;
+  const double d_diff = D_mix.size() ? (H.D - D_mix).cwiseAbs().maxCoeff() : 0.0;
+  return d_ref > 0.0 ? d_diff / d_ref : d_diff;
+}
+
+}  // namespace
+
+CombinationError combination_error(const StateSpace& H,
+                                   const std::vector<std::pair<double, const StateSpace*>>& mix) {
+  // ||G||_2^2 = (1/pi) int_0^inf ||G(jw)||_F^2 dw, panels spanning the poles by three decades.
+  CombinationError out;
+  const Eigen::MatrixXd D_mix = mixed_feedthrough(H, mix);
+  out.d_relative = relative_d_error(H, D_mix);
+  double w_min = std::numeric_limits<double>::infinity(), w_max = 0.0;
+  auto span = [&](const StateSpace& sys) {
+    if (sys.is_static()) return;
+    const Eigen::VectorXcd p = poles(sys);
+    for (Eigen::Index i = 0; i < p.size(); ++i) {
+      const double a = std::abs(p(i));
+      if (a > 0.0) w_min = std::min(w_min, a), w_max = std::max(w_max, a);
+    }
+  };
+  span(H);
+  for (const auto& [l, sys] : mix) span(*sys);
+  if (!(w_max > 0.0)) return out;  // all static: only the D terms matter
+  out.h2_relative = mix_error(
+      H, mix, D_mix, [](const StateSpace& sys, double w) { return freq_response(sys, w); },
+      w_min * 1e-3, w_max * 1e3, true, false);
   return out;
+}
+
+CombinationError combination_error_discrete(
+    const StateSpace& H, const std::vector<std::pair<double, const StateSpace*>>& mix) {
+  // ||G||_2^2 = (1/pi) int_0^pi ||G(e^{j theta})||_F^2 d theta, D included (h[0] = D). Panels
+  // log-spaced from three decades below the slowest pole's angle |log z| up to pi.
+  CombinationError out;
+  const Eigen::MatrixXd D_mix = mixed_feedthrough(H, mix);
+  out.d_relative = relative_d_error(H, D_mix);
+  constexpr double kPi = 3.14159265358979323846;
+  double t_min = kPi;
+  auto span = [&](const StateSpace& sys) {
+    if (sys.is_static()) return;
+    const Eigen::VectorXcd p = poles(sys);
+    for (Eigen::Index i = 0; i < p.size(); ++i) {
+      const double a = std::abs(std::log(p(i)));
+      if (a > 0.0 && std::isfinite(a)) t_min = std::min(t_min, a);
+    }
+  };
+  span(H);
+  for (const auto& [l, sys] : mix) span(*sys);
+  const auto response = [](const StateSpace& sys, double theta) -> Eigen::MatrixXcd {
+    if (sys.is_static()) return sys.D.cast<std::complex<double>>();
+    const std::complex<double> z = std::polar(1.0, theta);
+    Eigen::MatrixXcd M = -sys.A.cast<std::complex<double>>();
+    M.diagonal().array() += z;
+    return sys.C.cast<std::complex<double>>() *
+               Eigen::PartialPivLU<Eigen::MatrixXcd>(M).solve(sys.B.cast<std::complex<double>>()) +
+           sys.D.cast<std::complex<double>>();
+  };
+  out.h2_relative =
+      mix_error(H, mix, D_mix, response, std::min(t_min, 1.0) * 1e-3, kPi, false, true);
+  return out;
+}
+
+GeneralizedPlant discretized_plant(const GeneralizedPlant& P, double T) {
+  const auto nx = P.n_x(), nw = P.n_w(), nu = P.n_u();
+  Eigen::MatrixXd B(nx, nw + nu);
+  B << P.B_w, P.B_u;
+  const StateSpace d =
+      discretize_zoh(StateSpace{P.A, B, P.C_z, Eigen::MatrixXd::Zero(P.n_z(), nw + nu)}, T);
+  GeneralizedPlant g = P;
+  g.kind = P.kind + " (ZOH)";
+  g.A = d.A;
+  g.B_w = d.B.leftCols(nw);
+  g.B_u = d.B.rightCols(nu);
+  return g;
 }
 
 StateSpace r_parameterization(const GeneralizedPlant& plant, const StateSpace& K) {
@@ -210,6 +282,28 @@ StateSpace sample_controller(const SpecFile& spec, const GeneralizedPlant& P,
   throw InputError("unknown controller kind");
 }
 
+StateSpace sample_controller_discrete(const SpecFile& spec, const GeneralizedPlant& P,
+                                      const ControllerSpec& c, const StateSpace& K,
+                                      double* dare_residual) {
+  const double T = 1.0 / spec.servo_rate_hz;
+  if (spec.domain == DesignDomain::kContinuous || c.kind != ControllerKind::kLqr)
+    return discretize_zoh(K, T);  // a static gain stays static
+  // The sampled-cost LQR (lqrd): the spec's continuous cost, integrated exactly over each held
+  // period, so the gain is optimal for the loop that runs, not the ZOH of a continuous optimum.
+  DareSolution sol;
+  try {
+    sol = lqr_sampled(P.A, P.B_u, c.q, c.r, Eigen::MatrixXd(), T);
+  } catch (const InputError& e) {
+    throw InputError(fmt::format("{}: {}", spec.where(c.key_path + ".lqr"), e.what()));
+  } catch (const NumericalError& e) {
+    throw NumericalError(fmt::format("{}: sampled-cost LQR at {} Hz: {}",
+                                     spec.where(c.key_path + ".lqr"), spec.servo_rate_hz,
+                                     e.what()));
+  }
+  if (dare_residual) *dare_residual = sol.relative_residual;
+  return StateSpace::gain(-sol.K * Eigen::FullPivLU<Eigen::MatrixXd>(P.C_y).inverse());
+}
+
 Stability sampled_loop_stability(const GeneralizedPlant& P, const StateSpace& Kd, double T) {
   const StateSpace Pd = discretize_zoh(P.p_yu(), T);
   // The discrete loop has the same algebra as the continuous one: reuse closed_loop() on a plant
@@ -303,57 +397,102 @@ DesignResult run_design(const SpecFile& spec) {
     result.linearization = std::move(lin);
   }
   const GeneralizedPlant& P = result.plant;
+  const double T = 1.0 / spec.servo_rate_hz;
+  const bool sampled_domain = spec.domain == DesignDomain::kSampled;
+  const char* domain_name = to_string(spec.domain);
+  constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+  const auto meets_max = [&](std::size_t k, double v) {
+    return v <= spec.specs[k].max * (1.0 + kSpecTolerance);
+  };
 
-  // Samples: closed loops (Eq. 47) and their spec values (the matrix phi of Eq. 50). A sample
-  // whose loop is unstable or marginal, or one of whose measures cannot be certified, is left
-  // out of the combination with the reason; the design goes on with the rest.
+  // Samples: closed loops (Eq. 47) and their spec values (the matrix phi of Eq. 50), in both
+  // domains. A sample whose loop in the design's domain is unstable or marginal, or one of whose
+  // measures cannot be certified there, is left out of the combination with the reason; the
+  // design goes on with the rest. In the other domain such a value is NaN (shown, not used).
+  std::vector<SampledLoop> sample_sampled_loops;
   for (const ControllerSpec& c : spec.controllers) {
     SampleResult s;
     s.name = c.name;
     s.kind = c.kind;
     s.K = sample_controller(spec, P, c, &s.care_residual);
+    s.K_discrete = sample_controller_discrete(spec, P, c, s.K, &s.dare_residual);
     s.loop = closed_loop(P, s.K);
-    s.usable = s.loop.internally_stable;
-    s.values.assign(n_specs, std::numeric_limits<double>::infinity());
-    s.lower.assign(n_specs, std::numeric_limits<double>::quiet_NaN());
-    s.meets.assign(n_specs, false);
-    if (!s.usable) {
-      s.message = fmt::format("{}: {}; it is left out of the combination", c.name, s.loop.message);
-      result.notes.push_back(s.message);
-    } else {
+    SampledLoop sl;
+    try {
+      sl = sampled_closed_loop(P, s.K_discrete, T);
+    } catch (const NumericalError& e) {
+      sl.stable = false;
+      sl.spectral_radius = kNaN;
+      sl.message = e.what();
+    }
+    s.sampled_spectral_radius = sl.spectral_radius;
+    s.continuous.assign(n_specs, kNaN);
+    s.sampled.assign(n_specs, kNaN);
+    std::vector<double> c_lower(n_specs, kNaN), s_lower(n_specs, kNaN);
+    std::string c_fail, s_fail;  // specs that cannot be certified, per domain
+    const auto evaluate_all = [&](bool in_sampled, std::vector<double>& val,
+                                  std::vector<double>& low, std::string& fail) {
+      const bool design_domain = in_sampled == sampled_domain;
       for (std::size_t k = 0; k < n_specs; ++k) {
         const MeasureSpec& m = spec.specs[k];
         try {
-          const SpecValue v = evaluate_spec(m, s.loop.H);
-          s.values[k] = v.value;
-          s.lower[k] = v.lower;
-          s.meets[k] = s.values[k] <= m.max * (1.0 + kSpecTolerance);
+          const SpecValue v =
+              in_sampled ? evaluate_spec_sampled(m, sl) : evaluate_spec(m, s.loop.H);
+          val[k] = v.value;
+          low[k] = v.lower;
         } catch (const NumericalError& e) {
-          s.usable = false;
-          s.values[k] = std::numeric_limits<double>::quiet_NaN();
-          s.message += fmt::format("{}spec '{}' cannot be evaluated on {}: {}",
-                                   s.message.empty() ? "" : "; ", m.name, c.name, e.what());
+          fail += fmt::format("{}spec '{}' cannot be evaluated on {} ({}): {}",
+                              fail.empty() ? "" : "; ", m.name, c.name,
+                              in_sampled ? "sampled" : "continuous", e.what());
         } catch (const InputError& e) {
-          throw InputError(fmt::format("{}: on sample '{}': {}",
-                                       spec.where(m.key_path + ".measure"), c.name, e.what()));
+          // In the design's domain a spec that does not apply is an input error; in the other
+          // (e.g. a continuous H2 norm that a feedthrough makes infinite) it is only not shown.
+          if (design_domain)
+            throw InputError(fmt::format("{}: on sample '{}': {}",
+                                         spec.where(m.key_path + ".measure"), c.name, e.what()));
         }
       }
-      if (!s.usable) {
-        s.message += "; it is left out of the combination";
-        result.notes.push_back(s.message);
-      }
+    };
+    if (s.loop.internally_stable) evaluate_all(false, s.continuous, c_lower, c_fail);
+    if (sl.stable) evaluate_all(true, s.sampled, s_lower, s_fail);
+    const bool stable = sampled_domain ? sl.stable : s.loop.internally_stable;
+    const std::string& fail = sampled_domain ? s_fail : c_fail;
+    s.usable = stable && fail.empty();
+    s.values.assign(n_specs, std::numeric_limits<double>::infinity());
+    s.lower.assign(n_specs, kNaN);
+    s.meets.assign(n_specs, false);
+    if (stable) {
+      s.values = sampled_domain ? s.sampled : s.continuous;
+      s.lower = sampled_domain ? s_lower : c_lower;
+      for (std::size_t k = 0; k < n_specs; ++k) s.meets[k] = meets_max(k, s.values[k]);
     }
+    if (!stable) {
+      s.message =
+          sampled_domain
+              ? fmt::format(
+                    "{}: the sampled loop at {} Hz is not stable ({}); it is left "
+                    "out of the combination",
+                    c.name, spec.servo_rate_hz, sl.message)
+              : fmt::format("{}: {}; it is left out of the combination", c.name, s.loop.message);
+      result.notes.push_back(s.message);
+    } else if (!fail.empty()) {
+      s.message = fail + "; it is left out of the combination";
+      result.notes.push_back(s.message);
+    }
+    sample_sampled_loops.push_back(std::move(sl));
     result.samples.push_back(std::move(s));
   }
   if (std::none_of(result.samples.begin(), result.samples.end(),
                    [](auto& s) { return s.usable; })) {
-    result.verdict =
-        "No sample controller gives a usable closed loop (each is unstable, marginal or has a "
-        "spec that cannot be certified; see the notes); there is nothing to combine.";
+    result.verdict = fmt::format(
+        "No sample controller gives a usable closed loop in the {} domain (each is unstable, "
+        "marginal or has a spec that cannot be certified; see the notes); there is nothing to "
+        "combine.",
+        domain_name);
     return result;
   }
 
-  // The LP for lambda (Eqs. 49-51), on the usable samples.
+  // The LP for lambda (Eqs. 49-51), on the usable samples' values in the design's domain.
   LambdaProblem lp;
   lp.phi.resize(static_cast<Eigen::Index>(n_specs), static_cast<Eigen::Index>(n_samples));
   lp.alpha.resize(static_cast<Eigen::Index>(n_specs));
@@ -373,106 +512,189 @@ DesignResult run_design(const SpecFile& spec) {
   result.lp = solve_lambda_lp(lp);
   prune_negligible_weights(lp, result);
 
-  // K* through the R parameterization (Eqs. 48, 52, 53).
+  // K* through the R parameterization (Eqs. 48, 52, 53), in the design's domain: the loop
+  // algebra is the same in discrete time, on the ZOH plant (discretized_plant).
   CombinedResult& cmb = result.combined;
+  cmb.domain = spec.domain;
   cmb.lambda = result.lp.lambda;
-  std::vector<StateSpace> sample_K;
-  for (const auto& smp : result.samples) sample_K.push_back(smp.K);
+  cmb.sample_time = T;
+  const auto weights_on = [&](auto&& select) {
+    std::vector<std::pair<double, const StateSpace*>> mix;
+    for (std::size_t j = 0; j < n_samples; ++j)
+      if (cmb.lambda(static_cast<Eigen::Index>(j)) > 0.0)
+        mix.emplace_back(cmb.lambda(static_cast<Eigen::Index>(j)), select(j));
+    return mix;
+  };
   // Eq. (53). With D_yu = 0 the structured realization drops K*'s internal plant model and the
   // common mode exactly; otherwise the literal loop around R* = sum lambda_j R_j (Eqs. 48, 52) is
   // realized and reduced numerically.
-  auto literal_route = [&] {
+  const auto recover = [&](const GeneralizedPlant& plant, const std::vector<StateSpace>& Ks) {
+    if (plant.D_yu.isZero(0.0)) return combined_controller(plant, Ks, cmb.lambda);
     StateSpace R_star;
     bool first = true;
     for (std::size_t j = 0; j < n_samples; ++j) {
       const double l = cmb.lambda(static_cast<Eigen::Index>(j));
       if (l <= 0.0) continue;
-      const StateSpace R_j = r_parameterization(P, sample_K[j]);  // Eq. (48)
+      const StateSpace R_j = r_parameterization(plant, Ks[j]);  // Eq. (48)
       R_star =
           first ? StateSpace{R_j.A, R_j.B, l * R_j.C, l * R_j.D} : parallel(R_star, R_j, 1.0, l);
       first = false;
     }
-    return controller_from_r(P, R_star);
+    return controller_from_r(plant, R_star);
   };
-  const StateSpace K_full =
-      P.D_yu.isZero(0.0) ? combined_controller(P, sample_K, cmb.lambda) : literal_route();
-  cmb.order_before_reduction = K_full.n_states();
-  cmb.K_star = minimal_realization(K_full);
-  cmb.loop = closed_loop(P, cmb.K_star);
-  if (!cmb.loop.internally_stable) {
-    ClosedLoop unreduced = closed_loop(P, K_full);
-    if (unreduced.internally_stable) {
-      // The staircase reduction cut a state it should have kept (badly scaled problem): keep
-      // the unreduced realization, which the checks below still verify.
-      cmb.K_star = K_full;
-      cmb.loop = std::move(unreduced);
-      result.notes.push_back("minimal_realization changed the closed loop; K* is kept unreduced");
-    }
-  }
-  cmb.is_static = cmb.K_star.is_static();
-  cmb.poles = poles(cmb.K_star);
-  try {
-    cmb.dc_gain = dc_gain(cmb.K_star);
-  } catch (const NumericalError&) {
-    cmb.dc_gain.reset();
-    result.notes.push_back("K* has a pole at s = 0 (integral action); its DC gain is infinite.");
-  }
+  const auto discrete_dc_gain = [](const StateSpace& K) {  // D + C (I - A)^-1 B
+    StateSpace shifted = K;
+    shifted.A -= Eigen::MatrixXd::Identity(K.n_states(), K.n_states());
+    return dc_gain(shifted);
+  };
 
-  // The exact check: (P, K*) is internally stable and its closed loop is the convex mix.
-  if (!cmb.loop.internally_stable)
-    throw NumericalError(fmt::format(
-        "K* recovery: {}, although every combined sample is stable; the R-parameterization "
-        "round trip lost accuracy",
-        cmb.loop.message));
-  {
-    std::vector<std::pair<double, const StateSpace*>> mix;
-    for (std::size_t j = 0; j < n_samples; ++j)
-      if (cmb.lambda(static_cast<Eigen::Index>(j)) > 0.0)
-        mix.emplace_back(cmb.lambda(static_cast<Eigen::Index>(j)), &result.samples[j].loop.H);
-    const CombinationError e = combination_error(cmb.loop.H, mix);
+  // The continuous K*: the design in the continuous domain; in the sampled domain the
+  // counterpart for the continuous column (the same lambda on the samples' continuous forms).
+  const auto continuous_kstar = [&]() -> bool {
+    std::vector<StateSpace> Ks;
+    for (const auto& smp : result.samples) Ks.push_back(smp.K);
+    const StateSpace K_full = recover(P, Ks);
+    if (!sampled_domain) cmb.order_before_reduction = K_full.n_states();
+    cmb.K_star = minimal_realization(K_full);
+    cmb.loop = closed_loop(P, cmb.K_star);
+    if (!cmb.loop.internally_stable) {
+      ClosedLoop unreduced = closed_loop(P, K_full);
+      if (unreduced.internally_stable) {
+        // The staircase reduction cut a state it should have kept (badly scaled problem): keep
+        // the unreduced realization, which the checks below still verify.
+        cmb.K_star = K_full;
+        cmb.loop = std::move(unreduced);
+        result.notes.push_back("minimal_realization changed the closed loop; K* is kept unreduced");
+      }
+    }
+    if (!cmb.loop.internally_stable) {
+      if (sampled_domain) return false;
+      throw NumericalError(fmt::format(
+          "K* recovery: {}, although every combined sample is stable; the R-parameterization "
+          "round trip lost accuracy",
+          cmb.loop.message));
+    }
+    const CombinationError e = combination_error(
+        cmb.loop.H, weights_on([&](std::size_t j) { return &result.samples[j].loop.H; }));
     cmb.combination_error = e.h2_relative;
     cmb.feedthrough_error = e.d_relative;
-    if (!(cmb.combination_error <= kCombinationTol) || !(cmb.feedthrough_error <= kCombinationTol))
-      throw NumericalError(
-          fmt::format("K* recovery: H(P, K*) differs from sum lambda_j H_j by {:.3g} (relative H2; "
-                      "D terms {:.3g}), "
-                      "above the tolerance {:.0e}",
-                      cmb.combination_error, cmb.feedthrough_error, kCombinationTol));
+    if (!(cmb.combination_error <= kCombinationTol) ||
+        !(cmb.feedthrough_error <= kCombinationTol)) {
+      const std::string msg = fmt::format(
+          "K* recovery: H(P, K*) differs from sum lambda_j H_j by {:.3g} (relative H2; D terms "
+          "{:.3g}), above the tolerance {:.0e}",
+          cmb.combination_error, cmb.feedthrough_error, kCombinationTol);
+      if (sampled_domain) {
+        result.notes.push_back("the continuous counterpart of K* is not shown: " + msg);
+        return false;
+      }
+      throw NumericalError(msg);
+    }
+    return true;
+  };
+
+  std::optional<SampledLoop> designed_loop;  // sampled domain: the loop K* was designed for
+  if (sampled_domain) {
+    const GeneralizedPlant Pd = discretized_plant(P, T);
+    std::vector<StateSpace> Kds;
+    for (const auto& smp : result.samples) Kds.push_back(smp.K_discrete);
+    const StateSpace K_full = recover(Pd, Kds);
+    cmb.order_before_reduction = K_full.n_states();
+    cmb.K_star_discrete = minimal_realization(K_full);
+    SampledLoop sl = sampled_closed_loop(P, cmb.K_star_discrete, T);
+    if (!sl.stable) {
+      SampledLoop unreduced = sampled_closed_loop(P, K_full, T);
+      if (unreduced.stable) {
+        cmb.K_star_discrete = K_full;
+        sl = std::move(unreduced);
+        result.notes.push_back(
+            "minimal_realization changed the sampled loop; K* is kept unreduced");
+      }
+    }
+    if (!sl.stable)
+      throw NumericalError(fmt::format(
+          "K* recovery (sampled domain): {}, although every combined sample's sampled loop is "
+          "stable; the R-parameterization round trip lost accuracy",
+          sl.message));
+    // The exact check in discrete time: both the sampled closed loop w -> z and the held vector
+    // p = [x; w; u] that the inter-sample measures start from are the convex mix.
+    const CombinationError eh = combination_error_discrete(
+        sl.H, weights_on([&](std::size_t j) { return &sample_sampled_loops[j].H; }));
+    const CombinationError ep = combination_error_discrete(
+        sl.hold, weights_on([&](std::size_t j) { return &sample_sampled_loops[j].hold; }));
+    cmb.sampled_combination_error = std::max(eh.h2_relative, ep.h2_relative);
+    const double d_err = std::max(eh.d_relative, ep.d_relative);
+    if (!(cmb.sampled_combination_error <= kCombinationTol) || !(d_err <= kCombinationTol))
+      throw NumericalError(fmt::format(
+          "K* recovery (sampled domain): H_d(P, K*) differs from sum lambda_j H_dj by {:.3g} "
+          "(relative, on the unit circle; D terms {:.3g}), above the tolerance {:.0e}",
+          cmb.sampled_combination_error, d_err, kCombinationTol));
+    cmb.combination_error = cmb.sampled_combination_error;
+    cmb.feedthrough_error = d_err;
+    designed_loop = std::move(sl);
+    cmb.is_static = cmb.K_star_discrete.is_static();
+    cmb.poles = poles(cmb.K_star_discrete);  // z-plane
+    try {
+      cmb.dc_gain = discrete_dc_gain(cmb.K_star_discrete);
+    } catch (const NumericalError&) {
+      cmb.dc_gain.reset();
+      result.notes.push_back("K* has a pole at z = 1 (integral action); its DC gain is infinite.");
+    }
+    cmb.has_continuous =
+        std::all_of(result.samples.begin(), result.samples.end(),
+                    [&](const SampleResult& smp) { return smp.loop.internally_stable; }) &&
+        continuous_kstar();
+    if (!cmb.has_continuous) {
+      cmb.K_star = StateSpace{};
+      cmb.loop = ClosedLoop{};
+    }
+  } else {
+    continuous_kstar();
+    cmb.is_static = cmb.K_star.is_static();
+    cmb.poles = poles(cmb.K_star);
+    try {
+      cmb.dc_gain = dc_gain(cmb.K_star);
+    } catch (const NumericalError&) {
+      cmb.dc_gain.reset();
+      result.notes.push_back("K* has a pole at s = 0 (integral action); its DC gain is infinite.");
+    }
   }
 
-  // Every spec evaluated exactly on H* next to the LP bound.
+  // Every spec evaluated exactly on the continuous H* next to the LP bound.
   cmb.bound.resize(n_specs);
-  cmb.exact.resize(n_specs);
-  cmb.meets.resize(n_specs);
-  cmb.meets_all = true;
-  cmb.exact_lower.assign(n_specs, std::numeric_limits<double>::quiet_NaN());
+  cmb.exact.assign(n_specs, kNaN);
+  cmb.meets.assign(n_specs, false);
+  cmb.exact_lower.assign(n_specs, kNaN);
+  cmb.meets_all = cmb.has_continuous;
   for (std::size_t k = 0; k < n_specs; ++k) {
     cmb.bound[k] = result.lp.bound(static_cast<Eigen::Index>(k));
+    if (!cmb.has_continuous) continue;
     try {
       const SpecValue v = evaluate_spec(spec.specs[k], cmb.loop.H);
       cmb.exact[k] = v.value;
       cmb.exact_lower[k] = v.lower;
-      cmb.meets[k] = cmb.exact[k] <= spec.specs[k].max * (1.0 + kSpecTolerance);
-    } catch (const NumericalError& e) {
+      cmb.meets[k] = meets_max(k, cmb.exact[k]);
+    } catch (const std::runtime_error& e) {
       // Not certified is not met: the verdict never rests on an unproven value.
-      cmb.exact[k] = std::numeric_limits<double>::quiet_NaN();
-      cmb.meets[k] = false;
+      if (!sampled_domain && dynamic_cast<const InputError*>(&e)) throw;
       result.notes.push_back(fmt::format(
-          "spec '{}' cannot be certified on the closed loop with K*: {}; it counts as not met",
-          spec.specs[k].name, e.what()));
+          "spec '{}' cannot be certified on the {}closed loop with K*: {}; it counts as not met "
+          "there",
+          spec.specs[k].name, sampled_domain ? "continuous counterpart's " : "", e.what()));
     }
     cmb.meets_all = cmb.meets_all && cmb.meets[k];
   }
-  cmb.sample_time = 1.0 / spec.servo_rate_hz;
-  cmb.K_star_discrete = discretize_zoh(cmb.K_star, cmb.sample_time);
+
+  // The loop that runs: K* discretized by ZOH (continuous domain) or as designed (sampled).
+  if (!sampled_domain) cmb.K_star_discrete = discretize_zoh(cmb.K_star, T);
   // The project's stability rule (plant_models/stability.h), in its discrete form: a loop
   // within the damping margin of the unit circle is marginal, not stable.
-  const SampledLoop sampled_loop = sampled_closed_loop(P, cmb.K_star_discrete, cmb.sample_time);
+  const SampledLoop sampled_loop =
+      designed_loop ? std::move(*designed_loop) : sampled_closed_loop(P, cmb.K_star_discrete, T);
   cmb.sampled_spectral_radius = sampled_loop.spectral_radius;
   const bool sampled_ok = sampled_loop.stable;
-  // The specs on the loop that runs, next to the continuous values (same units).
-  cmb.sampled.assign(n_specs, std::numeric_limits<double>::quiet_NaN());
-  cmb.sampled_lower.assign(n_specs, std::numeric_limits<double>::quiet_NaN());
+  cmb.sampled.assign(n_specs, kNaN);
+  cmb.sampled_lower.assign(n_specs, kNaN);
   cmb.sampled_meets.assign(n_specs, false);
   cmb.sampled_meets_all = sampled_ok;
   for (std::size_t k = 0; k < n_specs && sampled_ok; ++k) {
@@ -480,7 +702,7 @@ DesignResult run_design(const SpecFile& spec) {
       const SpecValue v = evaluate_spec_sampled(spec.specs[k], sampled_loop);
       cmb.sampled[k] = v.value;
       cmb.sampled_lower[k] = v.lower;
-      cmb.sampled_meets[k] = v.value <= spec.specs[k].max * (1.0 + kSpecTolerance);
+      cmb.sampled_meets[k] = meets_max(k, v.value);
     } catch (const NumericalError& e) {
       result.notes.push_back(fmt::format(
           "spec '{}' cannot be certified on the sampled loop at {} Hz: {}; it counts as not met "
@@ -492,49 +714,49 @@ DesignResult run_design(const SpecFile& spec) {
   if (!sampled_ok)
     result.notes.push_back(fmt::format(
         "K* is too fast for the servo rate: the sampled loop (plant by zero-order hold at {} Hz, "
-        "K* "
-        "discretized the same way) has spectral radius {:.4g} >= 1, so the exported gains would be "
-        "unstable on the servo. Raise [design].servo_rate_hz (a PD axis needs K_d T < 2) or use "
-        "slower samples.",
+        "K* discretized the same way) has spectral radius {:.4g} >= 1, so the exported gains "
+        "would be unstable on the servo. Raise [design].servo_rate_hz (a PD axis needs K_d T < 2) "
+        "or use slower samples.",
         spec.servo_rate_hz, cmb.sampled_spectral_radius));
-  result.meets_all = cmb.meets_all && sampled_ok;
+  result.meets_all = sampled_domain ? cmb.sampled_meets_all : cmb.meets_all && sampled_ok;
 
-  // The servo sweep and the stability boundary in the servo rate.
-  for (const double f : kServoSweepFactors) {
-    ServoSweepPoint pt;
-    pt.rate_hz = f * spec.servo_rate_hz;
-    if (f == 1.0) {  // the servo rate itself: evaluated above
-      pt.spectral_radius = cmb.sampled_spectral_radius;
-      pt.stable = sampled_ok;
-      pt.sampled = cmb.sampled;
-      pt.meets = cmb.sampled_meets;
-      cmb.servo_sweep.push_back(std::move(pt));
-      continue;
-    }
-    const double Ts = 1.0 / pt.rate_hz;
-    const SampledLoop sl = sampled_closed_loop(P, discretize_zoh(cmb.K_star, Ts), Ts);
-    pt.spectral_radius = sl.spectral_radius;
-    pt.stable = sl.stable;
-    pt.sampled.assign(n_specs, std::numeric_limits<double>::quiet_NaN());
-    pt.meets.assign(n_specs, false);
-    for (std::size_t k = 0; k < n_specs && sl.stable; ++k) {
-      try {
-        pt.sampled[k] = evaluate_spec_sampled(spec.specs[k], sl).value;
-        pt.meets[k] = pt.sampled[k] <= spec.specs[k].max * (1.0 + kSpecTolerance);
-      } catch (const NumericalError&) {
-        // not certified at this rate: NaN, not met
+  // The servo sweep and the stability boundary in the servo rate, of the continuous K* (in the
+  // sampled domain its counterpart: the designed K* exists for its own period only).
+  if (cmb.has_continuous) {
+    for (const double f : kServoSweepFactors) {
+      ServoSweepPoint pt;
+      pt.rate_hz = f * spec.servo_rate_hz;
+      if (f == 1.0 && !sampled_domain) {  // the servo rate itself: evaluated above
+        pt.spectral_radius = cmb.sampled_spectral_radius;
+        pt.stable = sampled_ok;
+        pt.sampled = cmb.sampled;
+        pt.meets = cmb.sampled_meets;
+        cmb.servo_sweep.push_back(std::move(pt));
+        continue;
       }
+      const double Ts = 1.0 / pt.rate_hz;
+      const SampledLoop sl = sampled_closed_loop(P, discretize_zoh(cmb.K_star, Ts), Ts);
+      pt.spectral_radius = sl.spectral_radius;
+      pt.stable = sl.stable;
+      pt.sampled.assign(n_specs, kNaN);
+      pt.meets.assign(n_specs, false);
+      for (std::size_t k = 0; k < n_specs && sl.stable; ++k) {
+        try {
+          pt.sampled[k] = evaluate_spec_sampled(spec.specs[k], sl).value;
+          pt.meets[k] = meets_max(k, pt.sampled[k]);
+        } catch (const NumericalError&) {
+          // not certified at this rate: NaN, not met
+        }
+      }
+      cmb.servo_sweep.push_back(std::move(pt));
     }
-    cmb.servo_sweep.push_back(std::move(pt));
-  }
-  {
     const auto stable_at = [&](double rate) {
       const double Ts = 1.0 / rate;
       return sampled_closed_loop(P, discretize_zoh(cmb.K_star, Ts), Ts).stable;
     };
     double lo = 1e-3 * spec.servo_rate_hz, hi = 4.0 * spec.servo_rate_hz;
     if (stable_at(lo)) {
-      cmb.min_stable_rate_hz = std::numeric_limits<double>::quiet_NaN();
+      cmb.min_stable_rate_hz = kNaN;
     } else if (!stable_at(hi)) {
       cmb.min_stable_rate_hz = std::numeric_limits<double>::infinity();
     } else {
@@ -547,19 +769,52 @@ DesignResult run_design(const SpecFile& spec) {
       }
       cmb.min_stable_rate_hz = hi;
     }
+  } else {
+    cmb.min_stable_rate_hz = kNaN;
+  }
+
+  const auto list_failed = [&](const std::vector<bool>& meets, const std::vector<double>& vals) {
+    std::string out;
+    for (std::size_t k = 0; k < n_specs; ++k)
+      if (!meets[k])
+        out += fmt::format("{}{} ({:.4g} > {:.4g})", out.empty() ? "" : ", ", spec.specs[k].name,
+                           vals[k], spec.specs[k].max);
+    return out;
+  };
+  if (sampled_domain) {
+    // The verdict is the sampled loop's: K* as designed and exported, at the servo rate.
+    if (cmb.sampled_meets_all && result.lp.is_feasible()) {
+      result.verdict = fmt::format(
+          "K* meets every spec on the sampled loop that runs ({} Hz, designed in the sampled "
+          "domain), both by the LP bound and by exact evaluation.",
+          spec.servo_rate_hz);
+    } else if (cmb.sampled_meets_all) {
+      result.verdict = fmt::format(
+          "K* meets every spec on the sampled loop that runs ({} Hz) by exact evaluation, "
+          "although the LP bound alone does not prove it (worst normalized bound {:.6g} > 1): "
+          "the convex bound is conservative here.",
+          spec.servo_rate_hz, result.lp.worst_normalized);
+    } else {
+      result.verdict = fmt::format(
+          "No design meets every spec on the sampled loop at {} Hz: K* (the best convex "
+          "combination, designed in the sampled domain) fails {}.",
+          spec.servo_rate_hz, list_failed(cmb.sampled_meets, cmb.sampled));
+    }
+    if (cmb.has_continuous && cmb.meets_all != cmb.sampled_meets_all)
+      result.notes.push_back(fmt::format(
+          "The continuous counterpart (the same lambda on the samples' continuous forms) {}: the "
+          "continuous values would give another verdict than the loop that runs.",
+          cmb.meets_all ? "meets every spec" : "fails " + list_failed(cmb.meets, cmb.exact)));
+    return result;
   }
 
   // What the continuous verdict does not show: the sampled values that miss their threshold.
-  std::string sampled_failed;
-  for (std::size_t k = 0; k < n_specs && sampled_ok; ++k)
-    if (!cmb.sampled_meets[k])
-      sampled_failed += fmt::format("{}{} ({:.4g} > {:.4g})", sampled_failed.empty() ? "" : ", ",
-                                    spec.specs[k].name, cmb.sampled[k], spec.specs[k].max);
+  const std::string sampled_failed =
+      sampled_ok ? list_failed(cmb.sampled_meets, cmb.sampled) : std::string();
   if (cmb.meets_all && !sampled_ok) {
     result.verdict = fmt::format(
         "K* meets every spec in continuous time, but not at the servo rate: the sampled loop is "
-        "unstable "
-        "(spectral radius {:.4g}); no implementable design at {} Hz.",
+        "unstable (spectral radius {:.4g}); no implementable design at {} Hz.",
         cmb.sampled_spectral_radius, spec.servo_rate_hz);
   } else if (cmb.meets_all && result.lp.is_feasible()) {
     result.verdict = "K* meets every spec, both by the LP bound and by exact evaluation.";
@@ -582,8 +837,8 @@ DesignResult run_design(const SpecFile& spec) {
         spec.servo_rate_hz, sampled_failed);
     result.notes.push_back(fmt::format(
         "The sampled loop at {} Hz misses {}. The hold delays u by about T/2 (phase omega T / 2), "
-        "which a loop with gains near 1/T feels; raise [design].servo_rate_hz or use slower "
-        "samples.",
+        "which a loop with gains near 1/T feels; raise [design].servo_rate_hz, use slower "
+        "samples, or design on the loop that runs with [design] domain = \"sampled\".",
         spec.servo_rate_hz, sampled_failed));
   }
   return result;

@@ -26,15 +26,26 @@ namespace ccs {
 struct SampleResult {
   std::string name;
   ControllerKind kind;
-  StateSpace K;                // u = K y (static: n_x = 0, D = gain)
-  ClosedLoop loop;             // H_j and its stability
-  bool usable = false;         // internally stable and every spec certified
-  std::string message;         // why not usable
-  double care_residual = 0.0;  // LQR samples: relative CARE residual
-  std::vector<double> values;  // phi_k(H_j), certified upper bound, one per spec (inf: not
-                               // usable; NaN: the measure could not be certified)
+  StateSpace K;           // continuous form, u = K y (static: n_x = 0, D = gain); for LQR
+                          // samples the continuous LQR of the spec's weights
+  StateSpace K_discrete;  // what runs at the servo rate, u[k] = K_d y[k]: the ZOH of K in
+                          // the continuous domain; in the sampled domain static gains as
+                          // given, dynamic samples by ZOH, LQR by the sampled-cost DARE
+  ClosedLoop loop;        // H_j (continuous, with K) and its stability
+  double sampled_spectral_radius = 0.0;  // of the sampled loop with K_discrete
+  bool usable = false;                   // stable and every spec certified in the design's domain
+  std::string message;                   // why not usable
+  double care_residual = 0.0;            // LQR samples: relative CARE residual
+  double dare_residual = 0.0;  // LQR samples in the sampled domain: relative DARE residual
+  std::vector<double> values;  // phi_k(H_j) in the design's domain, certified upper bound, one
+                               // per spec (inf: not usable; NaN: the measure could not be
+                               // certified); the LP's matrix phi (Eq. 50)
   std::vector<double> lower;   // attained values of the same (NaN when not evaluated)
   std::vector<bool> meets;     // values[k] <= specs[k].max
+  // Both columns, whatever the domain (one of them equals `values`): the continuous loop with K
+  // and the sampled loop with K_discrete; NaN where that loop is not stable or the measure could
+  // not be certified there.
+  std::vector<double> continuous, sampled;
 };
 
 /// K* (continuous) discretized by ZOH at another servo rate, with its sampled spec values.
@@ -47,6 +58,7 @@ struct ServoSweepPoint {
 };
 
 struct CombinedResult {
+  DesignDomain domain = DesignDomain::kContinuous;
   Eigen::VectorXd lambda;           // convex weights, one per sample
   std::vector<double> bound;        // sum_j lambda_j phi_kj (the LP bound, Eq. 44)
   std::vector<double> exact;        // phi_k(H*) on the closed loop with K*, certified upper bound
@@ -54,7 +66,12 @@ struct CombinedResult {
   std::vector<double> exact_lower;  // attained values of the same
   std::vector<bool> meets;          // exact[k] <= max_k
   bool meets_all = false;
-  StateSpace K_star;  // minimal realization of K* (continuous time)
+  // Minimal realization of K* in continuous time. In the sampled domain this is the continuous
+  // counterpart (the same lambda on the samples' continuous forms, for the continuous column;
+  // empty with has_continuous = false when one of their loops is not stable); the designed K*
+  // is then K_star_discrete.
+  StateSpace K_star;
+  bool has_continuous = true;
   Eigen::Index order_before_reduction = 0;
   bool is_static = false;                  // K* reduced to a static gain (order 0)
   Eigen::VectorXcd poles;                  // poles of K*
@@ -62,8 +79,13 @@ struct CombinedResult {
   ClosedLoop loop;                         // (P, K*)
   double combination_error = 0.0;  // ||H(P,K*) - sum lambda_j H_j||_2 / ||sum lambda_j H_j||_2
   double feedthrough_error = 0.0;  // the same for the D terms (max abs entry, relative)
-  StateSpace K_star_discrete;      // zero-order-hold discretization at the servo rate
-  double sample_time = 0.0;        // s
+  // K* as it runs at the servo rate: the ZOH discretization of K_star (continuous domain), or
+  // K* designed at the servo period (sampled domain, Eqs. 48-53 in discrete time).
+  StateSpace K_star_discrete;
+  // Sampled domain: ||H_d(P, K*) - sum lambda_j H_dj|| on the unit circle (w -> z and the held
+  // vector p = [x; w; u]), relative, as combination_error; 0 in the continuous domain.
+  double sampled_combination_error = 0.0;
+  double sample_time = 0.0;  // s
   // Spectral radius of the sampled loop: the plant discretized by ZOH at the servo rate, closed
   // by K_star_discrete. >= 1 means the exported gains would not be stable on the servo.
   double sampled_spectral_radius = 0.0;
@@ -132,6 +154,16 @@ struct CombinationError {
 [[nodiscard]] CombinationError combination_error(
     const StateSpace& H, const std::vector<std::pair<double, const StateSpace*>>& mix);
 
+/// The same for discrete systems on the unit circle (z = e^{j theta}, theta in [0, pi]).
+[[nodiscard]] CombinationError combination_error_discrete(
+    const StateSpace& H, const std::vector<std::pair<double, const StateSpace*>>& mix);
+
+/// The discrete plant of the sampled-data loop as a GeneralizedPlant: (A, B_w, B_u) by one ZOH
+/// exponential with w and u held (plant_models/generalized_plant.h), C and D unchanged. The
+/// loop algebra (closed_loop, combined_controller, r_parameterization) then holds in discrete
+/// time unchanged; its stability must be judged on the unit circle.
+[[nodiscard]] GeneralizedPlant discretized_plant(const GeneralizedPlant& plant, double T);
+
 /// A spec's value on one closed loop: a certified interval [lower, value].
 struct SpecValue {
   double value = 0.0;  // certified upper bound; the verdict and the LP use this
@@ -153,6 +185,15 @@ struct SpecValue {
 [[nodiscard]] StateSpace sample_controller(const SpecFile& spec, const GeneralizedPlant& plant,
                                            const ControllerSpec& c,
                                            double* care_residual = nullptr);
+
+/// The sample controller as it runs at the servo period T, u[k] = K_d y[k]: in the continuous
+/// domain the ZOH of `K` (sample_controller's result); in the sampled domain a static gain as
+/// given, a dynamic sample by ZOH, an LQR sample by the sampled-cost discrete LQR of the same
+/// weights (lqr/dare.h: lqr_sampled, residual-checked). @throws as sample_controller.
+[[nodiscard]] StateSpace sample_controller_discrete(const SpecFile& spec,
+                                                    const GeneralizedPlant& plant,
+                                                    const ControllerSpec& c, const StateSpace& K,
+                                                    double* dare_residual = nullptr);
 
 /// R = K (I - P_yu K)^-1 (Eq. 48) as a state space (y-sized input, u-sized output).
 [[nodiscard]] StateSpace r_parameterization(const GeneralizedPlant& plant, const StateSpace& K);

@@ -15,6 +15,8 @@ void validate_design_inputs(const SpecFile& spec) {
   const GeneralizedPlant& P = spec.plant;
   for (const ControllerSpec& c : spec.controllers) {
     const StateSpace K = sample_controller(spec, P, c);
+    // The sampled domain's sample (for LQR: the sampled-cost DARE must be solvable).
+    if (spec.domain == DesignDomain::kSampled) (void)sample_controller_discrete(spec, P, c, K);
     const Eigen::MatrixXd IminusDD = Eigen::MatrixXd::Identity(P.n_u(), P.n_u()) - K.D * P.D_yu;
     if (!Eigen::FullPivLU<Eigen::MatrixXd>(IminusDD).isInvertible())
       throw InputError(fmt::format(
@@ -36,7 +38,8 @@ void validate_design_inputs(const SpecFile& spec) {
           "matrices or the gains are out of any physical scale",
           spec.where(c.key_path)));
     for (const MeasureSpec& m : spec.specs) {
-      if (m.measure != MeasureKind::kH2) continue;
+      // A held sequence has finite power: on the sampled loop a feedthrough is fine.
+      if (m.measure != MeasureKind::kH2 || spec.domain == DesignDomain::kSampled) continue;
       const Eigen::MatrixXd D = select_channels(H, m.inputs, m.outputs).D;
       if (D.size() > 0 && D.cwiseAbs().maxCoeff() != 0.0)
         throw InputError(fmt::format(

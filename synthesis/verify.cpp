@@ -436,9 +436,8 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
     std::vector<std::string> names;
     for (const auto& s : design.samples) {
       if (!s.usable) continue;
-      const StateSpace Kd = discretize_zoh(s.K, 1.0 / spec.servo_rate_hz);
       const DiscreteController dc =
-          DiscreteController::from_state_space(Kd, 1.0 / spec.servo_rate_hz);
+          DiscreteController::from_state_space(s.K_discrete, 1.0 / spec.servo_rate_hz);
       const ControlLawConfig cfg = law_config(v, dc, v.gyro_compensation);
       jobs.push_back([&, cfg] { return run(plant, model, cfg, path, opts); });
       names.push_back(s.name);

@@ -370,7 +370,8 @@ TEST_CASE(
   const fs::path d = scratch("check_h2_feedthrough");
   const std::string spec =
       write_spec(d, slurp(example("two_mass_servo.toml")),
-                 {{"D_zu = [[0], [1]]", "D_zu = [[0], [1]]\nD_zw = [[0], [1]]"},
+                 {{"domain = \"sampled\"", "domain = \"continuous\""},
+                  {"D_zu = [[0], [1]]", "D_zu = [[0], [1]]\nD_zw = [[0], [1]]"},
                   {"inputs = [\"f_load\"]\noutputs = [\"x_load\"]\nmax = 1e-2",
                    "inputs = [\"f_load\"]\noutputs = [\"f_motor\"]\nmax = 1e-2"}});
   for (const char* mode : {" --check", ""}) {
@@ -381,6 +382,18 @@ TEST_CASE(
                           Catch::Contains("direct feedthrough") && Catch::Contains("gentle"));
     CHECK_FALSE(fs::exists(d / "out"));
   }
+  // On the sampled loop the same H2 spec is finite (a held sequence has finite power): accepted.
+  const fs::path ds = scratch("sampled_h2_feedthrough");
+  const std::string sampled =
+      write_spec(ds, slurp(example("two_mass_servo.toml")),
+                 {{"D_zu = [[0], [1]]", "D_zu = [[0], [1]]\nD_zw = [[0], [1]]"},
+                  {"inputs = [\"f_load\"]\noutputs = [\"x_load\"]\nmax = 1e-2",
+                   "inputs = [\"f_load\"]\noutputs = [\"f_motor\"]\nmax = 1e-2"}});
+  const Run rs = run(sampled + " -o " + (ds / "out").string() + " --quiet", ds);
+  INFO(rs.err);
+  CHECK((rs.code == 0 || rs.code == 1));
+  const auto j = nlohmann::json::parse(slurp(ds / "out" / "design.json"));
+  CHECK(j["samples"][0]["sampled"]["load_rms"].is_number());
 }
 
 TEST_CASE("an LQR sample on a plant it cannot stabilize is a located error under --check") {
@@ -390,7 +403,7 @@ TEST_CASE("an LQR sample on a plant it cannot stabilize is a located error under
                  {{"B_u = [[0], [0], [1], [0]]", "B_u = [[0], [0], [0], [0]]"}});
   const Run r = run(spec + " --check", d);
   CHECK(r.code == 2);
-  CHECK_THAT(r.err, Catch::Contains(spec + ":35:") && Catch::Contains("controllers[0].lqr") &&
+  CHECK_THAT(r.err, Catch::Contains(spec + ":39:") && Catch::Contains("controllers[0].lqr") &&
                         Catch::Contains("not stabilizable"));
 }
 
@@ -427,10 +440,13 @@ TEST_CASE("bad design names, servo rates and a directory as SPEC are located err
   CHECK_THAT(r.err, Catch::Contains("is a directory, not a spec file"));
 }
 
-TEST_CASE("a negligible weight is pruned: the linearized example's K* is static") {
+TEST_CASE(
+    "a negligible weight is pruned: the linearized example's K* is static in the continuous "
+    "domain") {
   const fs::path d = scratch("pruned");
-  const Run r =
-      run(example("mmt_3pprs_linearized.toml") + " -o " + (d / "out").string() + " --quiet", d);
+  const std::string spec = write_spec(d, slurp(example("mmt_3pprs_linearized.toml")),
+                                      {{"domain = \"sampled\"", "domain = \"continuous\""}});
+  const Run r = run(spec + " -o " + (d / "out").string() + " --quiet", d);
   INFO(r.err);
   REQUIRE(r.code == 0);
   const auto j = nlohmann::json::parse(slurp(d / "out" / "design.json"));
