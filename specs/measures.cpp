@@ -207,6 +207,23 @@ StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_
   const double kC = mt.kappa(s.C);
   const MatrixXd A2 = s.A * s.A;
   const double kA2 = mt.induced(A2);
+  // A second, tighter bound on sup ||y''|| over an interval of width h starting from z (within
+  // acc in the P metric): y''(t + tau) = C A^2 z + int_0^tau C A^3 e^{A sigma} z, so
+  //   sup ||y''|| <= ||C A^2 z|| + kappa(C A^2) acc + h kC (||A^3 z||_P + ||A^3||_P acc),
+  // with ||e^{A sigma} w||_P <= ||w||_P. Its leading term is the true curvature, where
+  // kC ||A^2 z||_P can overestimate it by the metric's conditioning (1e6 on Table II loops), and
+  // the refinement near the peak then needs ~sqrt(1e6) intervals per level instead of a few.
+  // The products' rounding is bounded to first order (3 n ulps of |C| |A| |A| |z|).
+  const MatrixXd CA2 = s.C * A2, A3 = A2 * s.A;
+  const MatrixXd absCA2 = s.C.cwiseAbs() * (s.A.cwiseAbs() * s.A.cwiseAbs());
+  const double kCA2 = mt.kappa(CA2), kA3 = mt.induced(A3);
+  const double round_ca2 = 3.0 * static_cast<double>(s.n + 2) * kEps;
+  auto curvature = [&](const VectorXd& zz, double a, double h) {
+    const double metric_bound = kC * (mt.norm(A2 * zz) + kA2 * a);
+    const double taylor_bound = (CA2 * zz).norm() + round_ca2 * (absCA2 * zz.cwiseAbs()).norm() +
+                                kCA2 * a + h * kC * (mt.norm(A3 * zz) + kA3 * a);
+    return std::min(metric_bound, taylor_bound);
+  };
   const double scale = out.final_value + kC * mt.norm(z0);  // bound (ii) at t = 0
   if (!(scale > 0.0)) return out;                           // y = 0 for all t
   const double h0 = 1.0 / spectral_radius(s);
@@ -227,6 +244,8 @@ StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_
     double acc;  // propagation error bound (P metric) at t
     double ya, yb, bound;
     int depth;
+    double floor;  // kC x the propagation error bound in `bound`: no halving reduces it
+    double curv;   // the curvature term h^2/8 sup||y''|| in `bound`
   };
   std::vector<Interval> pending;
   VectorXd z = z0, zn(s.n), y(s.p);
@@ -249,8 +268,9 @@ StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_
     y = yinf + s.C * zn;
     const double nyn = y.norm();
     note(nyn, t + h, h);
-    const double bound = std::max(ny, nyn) + kC * acc_n + h * h / 8.0 * kC * wP;  // (i)
-    if (bound > target()) pending.push_back({t, j, z, acc, ny, nyn, bound, 0});
+    const double curv = h * h / 8.0 * std::min(kC * wP, curvature(z, acc, h));
+    const double bound = std::max(ny, nyn) + kC * acc_n + curv;  // (i)
+    if (bound > target()) pending.push_back({t, j, z, acc, ny, nyn, bound, 0, kC * acc_n, curv});
     t += h;
     z = zn;
     acc = acc_n;
@@ -264,6 +284,13 @@ StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_
     Interval iv = std::move(pending.back());
     pending.pop_back();
     if (iv.bound <= target()) continue;
+    // At an endpoint within the propagation error of the target, halving cannot certify the
+    // interval (a child keeps that endpoint and the error); once the curvature term is below
+    // that error the bound is as tight as the march's accuracy allows: keep it as it is.
+    if (std::max(iv.ya, iv.yb) + iv.floor > target() && iv.curv <= 0.125 * iv.floor) {
+      unresolved = std::max(unresolved, iv.bound);
+      continue;
+    }
     if (iv.depth >= kMaxHalvings || iv.j - 1 < kMinStep || ++work > kMaxSamples) {
       unresolved = std::max(unresolved, iv.bound);
       continue;
@@ -275,11 +302,13 @@ StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_
     const double acc_b = acc_m + steps.step_error(j, mt.norm(zm) + acc_m);
     const double ym = (yinf + s.C * zm).norm();
     note(ym, iv.t + h, h);
-    const double wa = mt.norm(A2 * iv.z) + kA2 * iv.acc, wm = mt.norm(A2 * zm) + kA2 * acc_m;
-    const double bl = std::max(iv.ya, ym) + kC * acc_m + h * h / 8.0 * kC * wa;
-    const double br = std::max(ym, iv.yb) + kC * acc_b + h * h / 8.0 * kC * wm;
-    pending.push_back({iv.t, j, iv.z, iv.acc, iv.ya, ym, bl, iv.depth + 1});
-    pending.push_back({iv.t + h, j, zm, acc_m, ym, iv.yb, br, iv.depth + 1});
+    const double ca = curvature(iv.z, iv.acc, h), cm = curvature(zm, acc_m, h);
+    const double bl = std::max(iv.ya, ym) + kC * acc_m + h * h / 8.0 * ca;
+    const double br = std::max(ym, iv.yb) + kC * acc_b + h * h / 8.0 * cm;
+    pending.push_back(
+        {iv.t, j, iv.z, iv.acc, iv.ya, ym, bl, iv.depth + 1, kC * acc_m, h * h / 8.0 * ca});
+    pending.push_back(
+        {iv.t + h, j, zm, acc_m, ym, iv.yb, br, iv.depth + 1, kC * acc_b, h * h / 8.0 * cm});
   }
   out.upper = std::max(target(), unresolved);
   out.time = best_t;

@@ -44,15 +44,19 @@ struct StepPeak {
 /// exactly on an adaptive grid of dyadic steps. Two bounds make the result rigorous, both
 /// from the Lyapunov metric V(z) = z'Pz, A'P + PA = -I (checked negative definite beyond its
 /// rounding): V never increases along a trajectory, so
-///   (i)  on [t, t + h]:  ||y|| <= max(||y(t)||, ||y(t+h)||) + h^2/8 kappa ||A^2 z(t)||_P
-///        (the linear-interpolation error bound with sup ||y''|| <= kappa ||A^2 z(t)||_P,
-///        kappa = max ||C z|| over V(z) = 1);
+///   (i)  on [t, t + h]:  ||y|| <= max(||y(t)||, ||y(t+h)||) + h^2/8 M
+///        (the linear-interpolation error bound), with sup ||y''|| <= M the smaller of
+///        kappa ||A^2 z(t)||_P (kappa = max ||C z|| over V(z) = 1) and the Taylor bound
+///        ||C A^2 z(t)|| + h kappa ||A^3 z(t)||_P, whose leading term is the true curvature;
 ///   (ii) for every t' >= t:  ||y(t')|| <= ||y_inf|| + kappa ||z(t)||_P  (the tail).
 /// Intervals whose bound (i) exceeds the best sample are halved until it does not; the time
 /// march stops when (ii) drops below it. The step grows as the response settles, so lightly
 /// damped loops (damping ratio 1e-4 and below) need ~1/zeta samples, not millions. The
 /// floating-point error of the exact-step propagation is bounded (first order, per step)
-/// and added to every sampled value.
+/// and added to every sampled value; where that error alone keeps an interval above the best
+/// sample, halving stops once the curvature term is below it, and the interval's bound is
+/// reported as it is. That floor, not rel_tol, then sets the gap: up to ~2e-6 relative on the
+/// randomized tests (lightly damped modes, states scaled over 1e-5..1e5), ~1e-9 on Table II.
 /// @throws InputError if H is invalid or not stable, or input_scale has the wrong size.
 /// @throws NumericalError if the Lyapunov metric fails its check, or more than 5e6 samples
 ///         would be needed (the measure cannot be computed for this loop).
