@@ -5,6 +5,7 @@
 #include <Eigen/Core>
 
 #include "lqr/care.h"
+#include "lqr/dare.h"
 #include "lqr/lqr.h"
 
 namespace {
@@ -47,6 +48,17 @@ void BM_SolveCare6Coupled(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_SolveCare6Coupled)->Unit(benchmark::kMicrosecond);
+
+void BM_LqrSampled6(benchmark::State& state) {
+  // The sampled-cost LQR (lqrd) of the same weights at 50 kHz: the cost integral by quadrature
+  // (12 matrix exponentials) plus the DARE (SB02OD, Newton refinement, checks).
+  const Problem p = table2_k1();
+  for (auto _ : state) {
+    ccs::DareSolution s = ccs::lqr_sampled(p.A, p.B, p.Q, p.R, Eigen::MatrixXd(), 2e-5);
+    benchmark::DoNotOptimize(s.K.data());
+  }
+}
+BENCHMARK(BM_LqrSampled6)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 

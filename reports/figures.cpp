@@ -230,8 +230,11 @@ std::string step_figure(const SpecFile& spec, const DesignResult& result,
     std::vector<std::vector<Eigen::VectorXd>> y(n_out);  // [output][curve]
     for (std::size_t i = 0; i < n_out; ++i) {
       const int in = m.inputs[paired ? i : 0];
-      for (const auto& c : curves)
-        y[i].push_back(step_response(*c.H, in, 1.0, grid).row(m.outputs[i]).transpose());
+      for (const auto& c : curves) {
+        // Only the plotted output row of the loop: the step response of (A, B_in, c_i, d_i).
+        const StateSpace row{c.H->A, c.H->B, c.H->C.row(m.outputs[i]), c.H->D.row(m.outputs[i])};
+        y[i].push_back(step_response(row, in, 1.0, grid).row(0).transpose());
+      }
     }
     return y;
   };
@@ -472,10 +475,14 @@ Eigen::MatrixXd step_response(const StateSpace& sys, int input, double amplitude
   if (!Phi.allFinite() || !gamma.allFinite())
     throw NumericalError(
         "step_response: the matrix exponential of the step-response grid is not finite");
-  Eigen::VectorXd x = Eigen::VectorXd::Zero(nx);
+  // Two state buffers and no temporaries: one gemv per output and per state update.
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(nx), x_next(nx);
   for (Eigen::Index s = 0; s < n_t; ++s) {
-    y.col(s) = sys.C * x + u_col;
-    x = Phi * x + gamma;
+    y.col(s).noalias() = sys.C * x;
+    y.col(s) += u_col;
+    x_next.noalias() = Phi * x;
+    x_next += gamma;
+    x.swap(x_next);
   }
   return y;
 }
