@@ -4,8 +4,11 @@
 
 #include <Eigen/LU>
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <exception>
 #include <limits>
+#include <thread>
 
 #include "lqr/dare.h"
 #include "lqr/lqr.h"
@@ -321,6 +324,31 @@ double sampled_spectral_radius(const GeneralizedPlant& P, const StateSpace& Kd, 
 
 namespace {
 
+// Runs fn(0..n-1) on up to hardware_concurrency() threads. Each index writes only its own
+// results, so the outcome is the serial one; the first exception by index is rethrown.
+template <class F>
+void for_each_index_parallel(std::size_t n, F&& fn) {
+  const std::size_t workers =
+      std::min<std::size_t>(n, std::max(1u, std::thread::hardware_concurrency()));
+  std::vector<std::exception_ptr> errors(n);
+  std::atomic<std::size_t> next{0};
+  auto work = [&] {
+    for (std::size_t i = next++; i < n; i = next++) {
+      try {
+        fn(i);
+      } catch (...) {
+        errors[i] = std::current_exception();
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (std::size_t w = 1; w < workers; ++w) pool.emplace_back(work);
+  work();
+  for (auto& t : pool) t.join();
+  for (const auto& e : errors)
+    if (e) std::rethrow_exception(e);
+}
+
 void prune_negligible_weights(const LambdaProblem& lp, DesignResult& result) {
   // A weight of 1e-8 on a sample is LP rounding, not a design decision, but it makes K* carry
   // that sample's states (a static K* becomes a dynamic one whose near-cancelling modes cost
@@ -409,9 +437,13 @@ DesignResult run_design(const SpecFile& spec) {
   // domains. A sample whose loop in the design's domain is unstable or marginal, or one of whose
   // measures cannot be certified there, is left out of the combination with the reason; the
   // design goes on with the rest. In the other domain such a value is NaN (shown, not used).
-  std::vector<SampledLoop> sample_sampled_loops;
-  for (const ControllerSpec& c : spec.controllers) {
-    SampleResult s;
+  // The samples are independent: evaluated on all cores, results and notes in sample order.
+  std::vector<SampledLoop> sample_sampled_loops(n_samples);
+  result.samples.resize(n_samples);
+  std::vector<std::string> sample_notes(n_samples);
+  for_each_index_parallel(n_samples, [&](std::size_t idx) {
+    const ControllerSpec& c = spec.controllers[idx];
+    SampleResult& s = result.samples[idx];
     s.name = c.name;
     s.kind = c.kind;
     s.K = sample_controller(spec, P, c, &s.care_residual);
@@ -474,14 +506,15 @@ DesignResult run_design(const SpecFile& spec) {
                     "out of the combination",
                     c.name, spec.servo_rate_hz, sl.message)
               : fmt::format("{}: {}; it is left out of the combination", c.name, s.loop.message);
-      result.notes.push_back(s.message);
+      sample_notes[idx] = s.message;
     } else if (!fail.empty()) {
       s.message = fail + "; it is left out of the combination";
-      result.notes.push_back(s.message);
+      sample_notes[idx] = s.message;
     }
-    sample_sampled_loops.push_back(std::move(sl));
-    result.samples.push_back(std::move(s));
-  }
+    sample_sampled_loops[idx] = std::move(sl);
+  });
+  for (auto& note : sample_notes)
+    if (!note.empty()) result.notes.push_back(std::move(note));
   if (std::none_of(result.samples.begin(), result.samples.end(),
                    [](auto& s) { return s.usable; })) {
     result.verdict = fmt::format(
@@ -665,25 +698,8 @@ DesignResult run_design(const SpecFile& spec) {
   cmb.exact.assign(n_specs, kNaN);
   cmb.meets.assign(n_specs, false);
   cmb.exact_lower.assign(n_specs, kNaN);
-  cmb.meets_all = cmb.has_continuous;
-  for (std::size_t k = 0; k < n_specs; ++k) {
+  for (std::size_t k = 0; k < n_specs; ++k)
     cmb.bound[k] = result.lp.bound(static_cast<Eigen::Index>(k));
-    if (!cmb.has_continuous) continue;
-    try {
-      const SpecValue v = evaluate_spec(spec.specs[k], cmb.loop.H);
-      cmb.exact[k] = v.value;
-      cmb.exact_lower[k] = v.lower;
-      cmb.meets[k] = meets_max(k, cmb.exact[k]);
-    } catch (const std::runtime_error& e) {
-      // Not certified is not met: the verdict never rests on an unproven value.
-      if (!sampled_domain && dynamic_cast<const InputError*>(&e)) throw;
-      result.notes.push_back(fmt::format(
-          "spec '{}' cannot be certified on the {}closed loop with K*: {}; it counts as not met "
-          "there",
-          spec.specs[k].name, sampled_domain ? "continuous counterpart's " : "", e.what()));
-    }
-    cmb.meets_all = cmb.meets_all && cmb.meets[k];
-  }
 
   // The loop that runs: K* discretized by ZOH (continuous domain) or as designed (sampled).
   if (!sampled_domain) cmb.K_star_discrete = discretize_zoh(cmb.K_star, T);
@@ -696,19 +712,52 @@ DesignResult run_design(const SpecFile& spec) {
   cmb.sampled.assign(n_specs, kNaN);
   cmb.sampled_lower.assign(n_specs, kNaN);
   cmb.sampled_meets.assign(n_specs, false);
-  cmb.sampled_meets_all = sampled_ok;
-  for (std::size_t k = 0; k < n_specs && sampled_ok; ++k) {
+
+  // Every spec on both loops of K*, on all cores: task k < n_specs is spec k on the continuous
+  // loop, task n_specs + k spec k on the sampled loop; notes kept in that order.
+  std::vector<std::string> spec_notes(2 * n_specs);
+  // Per-task flags as char: std::vector<bool> packs bits, and tasks write different k at once.
+  std::vector<char> meets_c(n_specs, 0), sampled_meets_c(n_specs, 0);
+  for_each_index_parallel(2 * n_specs, [&](std::size_t task) {
+    const std::size_t k = task % n_specs;
+    if (task < n_specs) {
+      if (!cmb.has_continuous) return;
+      try {
+        const SpecValue v = evaluate_spec(spec.specs[k], cmb.loop.H);
+        cmb.exact[k] = v.value;
+        cmb.exact_lower[k] = v.lower;
+        meets_c[k] = meets_max(k, cmb.exact[k]);
+      } catch (const std::runtime_error& e) {
+        // Not certified is not met: the verdict never rests on an unproven value.
+        if (!sampled_domain && dynamic_cast<const InputError*>(&e)) throw;
+        spec_notes[task] = fmt::format(
+            "spec '{}' cannot be certified on the {}closed loop with K*: {}; it counts as not "
+            "met there",
+            spec.specs[k].name, sampled_domain ? "continuous counterpart's " : "", e.what());
+      }
+      return;
+    }
+    if (!sampled_ok) return;
     try {
       const SpecValue v = evaluate_spec_sampled(spec.specs[k], sampled_loop);
       cmb.sampled[k] = v.value;
       cmb.sampled_lower[k] = v.lower;
-      cmb.sampled_meets[k] = meets_max(k, v.value);
+      sampled_meets_c[k] = meets_max(k, v.value);
     } catch (const NumericalError& e) {
-      result.notes.push_back(fmt::format(
+      spec_notes[task] = fmt::format(
           "spec '{}' cannot be certified on the sampled loop at {} Hz: {}; it counts as not met "
           "there",
-          spec.specs[k].name, spec.servo_rate_hz, e.what()));
+          spec.specs[k].name, spec.servo_rate_hz, e.what());
     }
+  });
+  for (auto& note : spec_notes)
+    if (!note.empty()) result.notes.push_back(std::move(note));
+  cmb.meets_all = cmb.has_continuous;
+  cmb.sampled_meets_all = sampled_ok;
+  for (std::size_t k = 0; k < n_specs; ++k) {
+    cmb.meets[k] = meets_c[k] != 0;
+    cmb.sampled_meets[k] = sampled_meets_c[k] != 0;
+    cmb.meets_all = cmb.meets_all && cmb.meets[k];
     cmb.sampled_meets_all = cmb.sampled_meets_all && cmb.sampled_meets[k];
   }
   if (!sampled_ok)
@@ -723,16 +772,18 @@ DesignResult run_design(const SpecFile& spec) {
   // The servo sweep and the stability boundary in the servo rate, of the continuous K* (in the
   // sampled domain its counterpart: the designed K* exists for its own period only).
   if (cmb.has_continuous) {
-    for (const double f : kServoSweepFactors) {
-      ServoSweepPoint pt;
+    constexpr std::size_t n_rates = std::size(kServoSweepFactors);
+    cmb.servo_sweep.resize(n_rates);
+    for_each_index_parallel(n_rates, [&](std::size_t r) {
+      const double f = kServoSweepFactors[r];
+      ServoSweepPoint& pt = cmb.servo_sweep[r];
       pt.rate_hz = f * spec.servo_rate_hz;
       if (f == 1.0 && !sampled_domain) {  // the servo rate itself: evaluated above
         pt.spectral_radius = cmb.sampled_spectral_radius;
         pt.stable = sampled_ok;
         pt.sampled = cmb.sampled;
         pt.meets = cmb.sampled_meets;
-        cmb.servo_sweep.push_back(std::move(pt));
-        continue;
+        return;
       }
       const double Ts = 1.0 / pt.rate_hz;
       const SampledLoop sl = sampled_closed_loop(P, discretize_zoh(cmb.K_star, Ts), Ts);
@@ -748,8 +799,7 @@ DesignResult run_design(const SpecFile& spec) {
           // not certified at this rate: NaN, not met
         }
       }
-      cmb.servo_sweep.push_back(std::move(pt));
-    }
+    });
     const auto stable_at = [&](double rate) {
       const double Ts = 1.0 / rate;
       return sampled_closed_loop(P, discretize_zoh(cmb.K_star, Ts), Ts).stable;
