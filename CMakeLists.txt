@@ -46,6 +46,8 @@ pkg_check_modules(CLP REQUIRED IMPORTED_TARGET clp)
 find_library(SLICOT_LIBRARY NAMES slicot REQUIRED)
 # PLplot's own CMake package references Tcl/Tk files Debian ships separately; pkg-config is reliable.
 pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot)
+# SHA-256 of the spec and of every output (design.json, the output manifest): Nettle.
+pkg_check_modules(NETTLE REQUIRED IMPORTED_TARGET nettle)
 
 add_library(ccs_slicot INTERFACE)
 target_link_libraries(ccs_slicot INTERFACE ${SLICOT_LIBRARY} LAPACK::LAPACK)

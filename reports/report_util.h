@@ -25,7 +25,7 @@ namespace ccs::reports_detail {
 /// %.17g (round-trip) for finite values, "null" otherwise.
 [[nodiscard]] std::string num17(double v);
 
-/// SHA-256 of the bytes, as 64 lowercase hex digits (FIPS 180-4).
+/// SHA-256 of the bytes (Nettle), as 64 lowercase hex digits (FIPS 180-4).
 [[nodiscard]] std::string sha256_hex(std::string_view bytes);
 
 /// Poles as (re, im) sorted by real part, then imaginary part (a stable order for the outputs),
