@@ -466,6 +466,24 @@ std::string design_json(const SpecFile& spec, const DesignResult& result,
   j["specs"] = specs_json(spec);
   j["samples"] = samples_json(spec, result);
   j["lp"] = has_lp(result) ? lp_json(spec, result) : json(nullptr);
+  if (result.exact_lambda) {
+    const ExactLambdaResult& ex = *result.exact_lambda;
+    json e = json::object();
+    json lambda = json::object();
+    for (std::size_t i = 0; i < result.samples.size(); ++i)
+      lambda[result.samples[i].name] = number(ex.lambda(static_cast<Eigen::Index>(i)));
+    e["lambda"] = std::move(lambda);
+    e["worst_normalized_exact"] = number(ex.best);
+    e["worst_normalized_exact_at_lp_lambda"] = number(ex.start);
+    e["lower_bound"] = number(ex.lower_bound);
+    e["exact"] = per_spec_numbers(spec, ex.exact);
+    e["converged"] = ex.converged;
+    e["iterations"] = ex.iterations;
+    e["message"] = ex.message;
+    j["exact_lambda"] = std::move(e);
+  } else {
+    j["exact_lambda"] = nullptr;
+  }
   j["combined"] = has_kstar(result) ? combined_json(spec, result) : json(nullptr);
   j["meets_all"] = result.meets_all;
   j["verdict"] = result.verdict;

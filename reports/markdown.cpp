@@ -537,6 +537,36 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
       }
       s += "\n\n";
     }
+    if (r.exact_lambda) {
+      const ExactLambdaResult& ex = *r.exact_lambda;
+      s += "### Exact-lambda optimization ([lp] exact_lambda)\n\n";
+      s += fmt::format(
+          "The LP minimizes an upper bound (sum_j lambda_j phi_kj). This minimizes the worst "
+          "normalized *exact* spec value F(lambda) = max_k phi_k(sum_j lambda_j H_j) / alpha_k, "
+          "which is convex in lambda, by a cutting-plane method from the LP's lambda: each "
+          "evaluation adds, per spec, a linear minorant valid on the whole simplex (an "
+          "H-infinity peak's singular vectors, an H2 inner product, the step peak's direction, "
+          "an impulse response's signs), and the LP over those cuts gives a certified lower "
+          "bound (synthesis/exact_lambda.h).\n\n"
+          "| | worst normalized exact value |\n| --- | --- |\n"
+          "| at the LP's lambda | {} |\n| exact optimum found | {} |\n"
+          "| certified lower bound (no lambda does better) | {} |\n\n"
+          "{} ({} evaluations, {:.3f} s). K* uses the {} lambda:",
+          val(ex.start, 9), val(ex.best, 9), val(ex.lower_bound, 9),
+          ex.converged ? "Converged" : "Not converged", ex.iterations, ex.seconds,
+          ex.best < ex.start * (1.0 - 1e-9) ? "exact-optimal" : "LP's");
+      for (std::size_t j = 0; j < r.samples.size(); ++j)
+        s += fmt::format("{} {} = {}", j == 0 ? "" : ",", r.samples[j].name,
+                         val(r.combined.lambda.size() > static_cast<Eigen::Index>(j)
+                                 ? r.combined.lambda(static_cast<Eigen::Index>(j))
+                                 : NAN,
+                             6));
+      s += ".";
+      if (ex.lower_bound >= ex.start * (1.0 - kExactLambdaTol))
+        s += " The lower bound equals the LP's answer: no mix of these samples does better, by "
+             "exact evaluation as well as by the LP bound.";
+      s += "\n\n";
+    }
   }
 
   // ---- K*

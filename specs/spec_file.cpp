@@ -411,7 +411,8 @@ SpecFile parse_spec(const std::string& text, const std::string& path) {
   parse_specs(root, w, s);
   if (const toml::table* lp = toml_util::get_table(root, "lp", w, false)) {
     const Where lw = w.child("lp");
-    toml_util::check_known_keys(*lp, lw, {"objective", "tie_break"});
+    toml_util::check_known_keys(*lp, lw, {"objective", "tie_break", "exact_lambda"});
+    s.exact_lambda = toml_util::get_bool_or(*lp, "exact_lambda", lw, false);
     const std::string tb = toml_util::get_string_or(*lp, "tie_break", lw, "leximin");
     if (tb == "leximin")
       s.tie_break = LpTieBreakName::kLeximin;

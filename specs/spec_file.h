@@ -24,7 +24,10 @@
 //                 unit (optional), input_scale (step_peak only), and for robust:
 //                 effort_outputs, error_outputs, delta_D, delta_x (instead of outputs)
 //   [lp]          objective = "max_margin" (default) | "feasibility";
-//                 tie_break = "leximin" (default) | "none" (see lp/lambda_lp.h)
+//                 tie_break = "leximin" (default) | "none" (see lp/lambda_lp.h);
+//                 exact_lambda = false (default) | true: after the LP, minimize the worst
+//                 normalized *exact* spec value over lambda (synthesis/exact_lambda.h; the
+//                 continuous domain), and design K* with that lambda when it is better
 //   [outputs]     directory (default "out/<design name>"), figures (default true)
 //   [machine]     optional: the 3-PPRS machine parameters (see specs/machine_table.h)
 //   [verification] optional: nonlinear verification of K* (see specs/verification_spec.h)
@@ -95,6 +98,7 @@ struct SpecFile {
   std::vector<MeasureSpec> specs;
   LpObjectiveName objective = LpObjectiveName::kMaxMargin;
   LpTieBreakName tie_break = LpTieBreakName::kLeximin;
+  bool exact_lambda = false;     // [lp] exact_lambda
   std::string output_directory;  // "" = not set in the file
   bool figures = true;
   Machine machine;                               // [machine], Table IV defaults when absent

@@ -550,6 +550,33 @@ DesignResult run_design(const SpecFile& spec) {
   CombinedResult& cmb = result.combined;
   cmb.domain = spec.domain;
   cmb.lambda = result.lp.lambda;
+  if (spec.exact_lambda && sampled_domain) {
+    result.notes.push_back(
+        "[lp] exact_lambda runs in the continuous domain only (the sampled measures have no "
+        "minorants yet); K* uses the LP's lambda");
+  } else if (spec.exact_lambda) {
+    std::vector<const StateSpace*> loops(n_samples, nullptr);
+    for (std::size_t j = 0; j < n_samples; ++j)
+      if (result.samples[j].usable) loops[j] = &result.samples[j].loop.H;
+    try {
+      result.exact_lambda = optimize_exact_lambda(spec, loops, result.lp.lambda);
+    } catch (const NumericalError& e) {
+      result.notes.push_back(fmt::format(
+          "exact-lambda optimization not done: a spec could not be certified on the LP's mix "
+          "({}); K* uses the LP's lambda",
+          e.what()));
+    }
+    if (result.exact_lambda) {
+      const ExactLambdaResult& ex = *result.exact_lambda;
+      const bool better = ex.best < ex.start * (1.0 - 1e-9);
+      if (better) cmb.lambda = ex.lambda;
+      // No wall time here: design.json is byte-identical run to run (the report gives it).
+      result.notes.push_back(fmt::format(
+          "exact-lambda optimization: worst normalized exact value {:.9g} (at the LP's lambda "
+          "{:.9g}), certified lower bound {:.9g}, {} evaluations; K* uses the {} lambda",
+          ex.best, ex.start, ex.lower_bound, ex.iterations, better ? "exact-optimal" : "LP's"));
+    }
+  }
   cmb.sample_time = T;
   const auto weights_on = [&](auto&& select) {
     std::vector<std::pair<double, const StateSpace*>> mix;
@@ -698,8 +725,18 @@ DesignResult run_design(const SpecFile& spec) {
   cmb.exact.assign(n_specs, kNaN);
   cmb.meets.assign(n_specs, false);
   cmb.exact_lower.assign(n_specs, kNaN);
+  // The LP bound sum_j lambda_j phi_kj (Eq. 44) at the lambda K* uses.
+  for (std::size_t k = 0; k < n_specs; ++k) {
+    cmb.bound[k] = 0.0;
+    for (std::size_t j = 0; j < n_samples; ++j) {
+      const double l = cmb.lambda(static_cast<Eigen::Index>(j));
+      if (l > 0.0) cmb.bound[k] += l * result.samples[j].values[k];
+    }
+  }
+  double bound_worst = 0.0;
   for (std::size_t k = 0; k < n_specs; ++k)
-    cmb.bound[k] = result.lp.bound(static_cast<Eigen::Index>(k));
+    bound_worst = std::max(bound_worst, cmb.bound[k] / spec.specs[k].max);
+  const bool bound_ok = bound_worst <= 1.0 + kSpecTolerance;
 
   // The loop that runs: K* discretized by ZOH (continuous domain) or as designed (sampled).
   if (!sampled_domain) cmb.K_star_discrete = discretize_zoh(cmb.K_star, T);
@@ -833,7 +870,7 @@ DesignResult run_design(const SpecFile& spec) {
   };
   if (sampled_domain) {
     // The verdict is the sampled loop's: K* as designed and exported, at the servo rate.
-    if (cmb.sampled_meets_all && result.lp.is_feasible()) {
+    if (cmb.sampled_meets_all && bound_ok) {
       result.verdict = fmt::format(
           "K* meets every spec on the sampled loop that runs ({} Hz, designed in the sampled "
           "domain), both by the LP bound and by exact evaluation.",
@@ -843,7 +880,7 @@ DesignResult run_design(const SpecFile& spec) {
           "K* meets every spec on the sampled loop that runs ({} Hz) by exact evaluation, "
           "although the LP bound alone does not prove it (worst normalized bound {:.6g} > 1): "
           "the convex bound is conservative here.",
-          spec.servo_rate_hz, result.lp.worst_normalized);
+          spec.servo_rate_hz, bound_worst);
     } else {
       result.verdict = fmt::format(
           "No design meets every spec on the sampled loop at {} Hz: K* (the best convex "
@@ -866,13 +903,13 @@ DesignResult run_design(const SpecFile& spec) {
         "K* meets every spec in continuous time, but not at the servo rate: the sampled loop is "
         "unstable (spectral radius {:.4g}); no implementable design at {} Hz.",
         cmb.sampled_spectral_radius, spec.servo_rate_hz);
-  } else if (cmb.meets_all && result.lp.is_feasible()) {
+  } else if (cmb.meets_all && bound_ok) {
     result.verdict = "K* meets every spec, both by the LP bound and by exact evaluation.";
   } else if (cmb.meets_all) {
     result.verdict = fmt::format(
         "K* meets every spec by exact evaluation, although the LP bound alone does not prove it "
         "(worst normalized bound {:.6g} > 1): the convex bound is conservative here.",
-        result.lp.worst_normalized);
+        bound_worst);
   } else {
     std::string failed;
     for (std::size_t k = 0; k < n_specs; ++k)

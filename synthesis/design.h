@@ -19,6 +19,7 @@
 #include "plant_models/generalized_plant.h"
 #include "plant_models/state_space.h"
 #include "specs/spec_file.h"
+#include "synthesis/exact_lambda.h"
 #include "verification/linearization.h"
 
 namespace ccs {
@@ -121,6 +122,9 @@ struct DesignResult {
   std::optional<LinearizationReport> linearization;
   std::vector<SampleResult> samples;
   LambdaResult lp;
+  // [lp] exact_lambda: the cutting-plane optimum of the exact specs over lambda, when run. K* uses
+  // its lambda when it is better than the LP's (combined.lambda says which was used).
+  std::optional<ExactLambdaResult> exact_lambda;
   CombinedResult combined;
   bool meets_all = false;          // the design (K*) meets every spec, exactly evaluated
   std::string verdict;             // one plain sentence
