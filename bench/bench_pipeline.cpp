@@ -30,6 +30,29 @@ void BM_RunDesign(benchmark::State& state) {
 }
 BENCHMARK(BM_RunDesign)->Unit(benchmark::kMillisecond);
 
+// Exact-lambda optimization alone on the default case (its samples' loops, from the LP's lambda).
+void BM_ExactLambdaDefault(benchmark::State& state) {
+  const ccs::SpecFile spec = ccs::load_spec_file(kSpec);
+  const ccs::DesignResult r = ccs::run_design(spec);
+  std::vector<const ccs::StateSpace*> loops;
+  for (const auto& s : r.samples) loops.push_back(s.usable ? &s.loop.H : nullptr);
+  for (auto _ : state)
+    benchmark::DoNotOptimize(ccs::optimize_exact_lambda(spec, loops, r.lp.lambda));
+}
+BENCHMARK(BM_ExactLambdaDefault)->Unit(benchmark::kMillisecond);
+
+// The same on examples/lqr_contour_mix.toml, where the optimum moves off the LP's lambda.
+void BM_ExactLambdaLqrMix(benchmark::State& state) {
+  ccs::SpecFile spec =
+      ccs::load_spec_file(std::string(CCS_SOURCE_DIR) + "/examples/lqr_contour_mix.toml");
+  const ccs::DesignResult r = ccs::run_design(spec);
+  std::vector<const ccs::StateSpace*> loops;
+  for (const auto& s : r.samples) loops.push_back(s.usable ? &s.loop.H : nullptr);
+  for (auto _ : state)
+    benchmark::DoNotOptimize(ccs::optimize_exact_lambda(spec, loops, r.lp.lambda));
+}
+BENCHMARK(BM_ExactLambdaLqrMix)->Unit(benchmark::kMillisecond);
+
 void BM_RunDesignAndWrite(benchmark::State& state) {
   const std::string dir = (std::filesystem::temp_directory_path() / "ccs_bench_pipeline").string();
   for (auto _ : state) {
