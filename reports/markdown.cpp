@@ -166,11 +166,9 @@ std::string describe_spec(const MeasureSpec& m) {
 
 // ---- the paper comparison ----------------------------------------------------------------
 
-// The paper's Table III column this spec reproduces: by the example's spec name, else by the
-// outputs it measures (the frenet_error channel names). -1 if none.
+// The paper's Table III column this spec reproduces, read from what it measures (the measure
+// and the frenet_error output channels), never from its name. -1 if none.
 int paper_column(const MeasureSpec& m) {
-  for (int c = 0; c < kPaperColumns; ++c)
-    if (m.name == kPaperSpecNames[static_cast<std::size_t>(c)]) return c;
   if (m.measure == MeasureKind::kRobust) return static_cast<int>(PaperColumn::kRobust);
   const std::set<std::string> out(m.output_names.begin(), m.output_names.end());
   auto subset_of = [&](std::initializer_list<const char*> allowed) {
@@ -188,27 +186,12 @@ int paper_column(const MeasureSpec& m) {
   return -1;
 }
 
-// Paper sample K1..K5 (0-based) for each of our samples: the trailing number of the name when
-// those are distinct and in 1..5, else the order when there are exactly five samples.
+// Paper sample K1..K5 (0-based) for each of our samples: the order ([outputs]
+// paper_comparison requires exactly the five Table II samples, in order).
 std::vector<int> paper_samples(const DesignResult& r) {
-  std::vector<int> idx;
-  std::set<int> seen;
-  for (const auto& s : r.samples) {
-    std::size_t e = s.name.size(), b = e;
-    while (b > 0 && std::isdigit(static_cast<unsigned char>(s.name[b - 1]))) --b;
-    const int n = (b < e && e - b <= 2) ? std::stoi(s.name.substr(b)) : 0;
-    if (n < 1 || n > kPaperSamples || !seen.insert(n).second) {
-      idx.clear();
-      break;
-    }
-    idx.push_back(n - 1);
-  }
-  if (idx.size() == r.samples.size()) return idx;
-  idx.clear();
+  std::vector<int> idx(r.samples.size(), -1);
   if (r.samples.size() == static_cast<std::size_t>(kPaperSamples))
-    for (int j = 0; j < kPaperSamples; ++j) idx.push_back(j);
-  else
-    idx.assign(r.samples.size(), -1);
+    for (int j = 0; j < kPaperSamples; ++j) idx[static_cast<std::size_t>(j)] = j;
   return idx;
 }
 
@@ -219,7 +202,7 @@ std::string rel_diff(double ours, double paper) {
 }
 
 std::string paper_comparison(const SpecFile& spec, const DesignResult& r) {
-  if (spec.plant.kind != "frenet_error") return "";
+  if (!spec.paper_comparison || spec.plant.kind != "frenet_error") return "";
   std::vector<int> col(spec.specs.size());
   std::set<int> used;
   bool any = false;

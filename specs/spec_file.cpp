@@ -432,9 +432,16 @@ SpecFile parse_spec(const std::string& text, const std::string& path) {
   }
   if (const toml::table* out = toml_util::get_table(root, "outputs", w, false)) {
     const Where ow = w.child("outputs");
-    toml_util::check_known_keys(*out, ow, {"directory", "figures"});
+    toml_util::check_known_keys(*out, ow, {"directory", "figures", "paper_comparison"});
     s.output_directory = toml_util::get_string_or(*out, "directory", ow, "");
     s.figures = toml_util::get_bool_or(*out, "figures", ow, true);
+    s.paper_comparison = toml_util::get_bool_or(*out, "paper_comparison", ow, false);
+    if (s.paper_comparison && (s.plant.kind != "frenet_error" || s.controllers.size() != 5))
+      toml_util::fail(out->get("paper_comparison"), ow.child("paper_comparison"),
+                      fmt::format("the comparison with the paper's Table III needs the "
+                                  "frenet_error plant and exactly the five Table II samples "
+                                  "K1..K5 in order; this spec has a {} plant and {} samples",
+                                  s.plant.kind, s.controllers.size()));
   }
   if (const toml::table* m = toml_util::get_table(root, "machine", w, false)) {
     s.machine = machine_from_toml(*m, w.child("machine"));

@@ -28,7 +28,11 @@
 //                 exact_lambda = false (default) | true: after the LP, minimize the worst
 //                 normalized *exact* spec value over lambda (synthesis/exact_lambda.h; the
 //                 continuous domain), and design K* with that lambda when it is better
-//   [outputs]     directory (default "out/<design name>"), figures (default true)
+//   [outputs]     directory (default "out/<design name>"), figures (default true),
+//                 paper_comparison (default false): the report's comparison with the paper's
+//                 Table III; needs the frenet_error plant and exactly the five Table II samples,
+//                 in the order K1..K5 (each spec's Table III column is read from its measure and
+//                 outputs, never from names)
 //   [machine]     optional: the 3-PPRS machine parameters (see specs/machine_table.h)
 //   [verification] optional: nonlinear verification of K* (see specs/verification_spec.h)
 
@@ -101,6 +105,7 @@ struct SpecFile {
   bool exact_lambda = false;     // [lp] exact_lambda
   std::string output_directory;  // "" = not set in the file
   bool figures = true;
+  bool paper_comparison = false;  // [outputs] paper_comparison
   Machine machine;                               // [machine], Table IV defaults when absent
   bool has_machine = false;                      // a [machine] table was given
   std::optional<VerificationSpec> verification;  // [verification], when given

@@ -290,6 +290,7 @@ TEST_CASE(
   std::string t = short_verification_spec();
   // keep only K1 and make it destabilizing (negative lag stiffness)
   t = replace(t, "gain = [[2e6, 0, 0, 1e4, 0, 0],", "gain = [[-2e6, 0, 0, 1e4, 0, 0],");
+  t = replace(t, "paper_comparison = true", "paper_comparison = false");  // needs K1..K5
   for (const char* k : {"K2", "K3", "K4", "K5"}) {
     const auto pos = t.find(std::string("[[controllers]]\nname = \"") + k + "\"");
     REQUIRE(pos != std::string::npos);
@@ -394,6 +395,29 @@ TEST_CASE(
   CHECK((rs.code == 0 || rs.code == 1));
   const auto j = nlohmann::json::parse(slurp(ds / "out" / "design.json"));
   CHECK(j["samples"][0]["sampled"]["load_rms"].is_number());
+}
+
+TEST_CASE("the paper comparison is switched on by its key only, and refuses a spec without the "
+          "five Table II samples, located") {
+  const fs::path d = scratch("paper_key");
+  // Without the key, no comparison (whatever the sample names).
+  const std::string off = write_spec(d, slurp(example("mmt_3pprs.toml")),
+                                     {{"paper_comparison = true", "paper_comparison = false"}});
+  const Run a = run(off + " -o " + (d / "off").string() + " --no-verify --quiet", d);
+  INFO(a.err);
+  CHECK((a.code == 0 || a.code == 1));
+  CHECK(slurp(d / "off" / "report.md").find("Comparison with the paper") == std::string::npos);
+  // With the key and four samples: a located error.
+  const fs::path d2 = scratch("paper_key_four");
+  std::string t = slurp(example("mmt_3pprs.toml"));
+  const auto pos = t.find("[[controllers]]\nname = \"K5\"");
+  REQUIRE(pos != std::string::npos);
+  t.erase(pos, t.find("\n[[", pos + 2) + 1 - pos);
+  { std::ofstream(d2 / "spec.toml") << t; }
+  const Run b = run((d2 / "spec.toml").string() + " --check", d2);
+  CHECK(b.code == 2);
+  CHECK_THAT(b.err, Catch::Contains("outputs.paper_comparison") &&
+                        Catch::Contains("five Table II samples"));
 }
 
 TEST_CASE("an LQR sample on a plant it cannot stabilize is a located error under --check") {

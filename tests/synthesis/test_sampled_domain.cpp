@@ -185,7 +185,6 @@ TEST_CASE(
   const DesignResult rc = run_design(cont);
   const DesignResult rs = run_design(smp);
   REQUIRE(rs.samples.size() == rc.samples.size());
-  const double T = 1.0 / smp.servo_rate_hz;
   for (std::size_t j = 0; j < rs.samples.size(); ++j) {
     const SampleResult& s = rs.samples[j];
     INFO(s.name);
