@@ -239,7 +239,13 @@ SampledCost sampled_cost(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q
                             .colwise()
                             .sum()
                             .maxCoeff();
-  const int panels = std::clamp(static_cast<int>(std::ceil(4.0 * a_norm * T)), 1, 256);
+  const double want = std::ceil(4.0 * a_norm * T);
+  if (!(want <= 1e6))
+    throw NumericalError(fmt::format(
+        "{}: ||A|| T = {:.3g} needs more than 1e6 quadrature panels; the servo period is far "
+        "longer than the plant's fastest dynamics",
+        fn, a_norm * T));
+  const int panels = std::max(1, static_cast<int>(want));
   static constexpr double xg[12] = {-0.9815606342467192, -0.9041172563704749, -0.7699026741943047,
                                     -0.5873179542866175, -0.3678314989981802, -0.1252334085114689,
                                     0.1252334085114689,  0.3678314989981802,  0.5873179542866175,
@@ -249,17 +255,26 @@ SampledCost sampled_cost(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q
                                     0.2491470458134028, 0.2334925365383548, 0.2031674267230659,
                                     0.1600783285433462, 0.1069393259953184, 0.0471753363865118};
   const double h = T / panels;
+  // F(t0 + tau) = F(tau) F(t0): the 12 node exponentials once, the panel start by one product
+  // per panel (F(h) from discretize_zoh as well).
+  const auto augmented = [&](double tau) {
+    const StateSpace d = discretize_zoh(sys, tau);
+    MatrixXd F = MatrixXd::Identity(n + m, n + m);
+    F.topLeftCorner(n, n) = d.A;
+    F.topRightCorner(n, m) = d.B;
+    return F;
+  };
+  std::vector<MatrixXd> nodes;
+  for (int q = 0; q < 12; ++q) nodes.push_back(augmented(0.5 * h * (xg[q] + 1.0)));
+  const MatrixXd step = panels > 1 ? augmented(h) : MatrixXd::Identity(n + m, n + m);
   MatrixXd acc = MatrixXd::Zero(n + m, n + m);
-  MatrixXd F = MatrixXd::Identity(n + m, n + m);
+  MatrixXd start = MatrixXd::Identity(n + m, n + m);
   for (int p = 0; p < panels; ++p) {
-    const double t0 = p * h;
     for (int q = 0; q < 12; ++q) {
-      const double tau = t0 + 0.5 * h * (xg[q] + 1.0);
-      const StateSpace d = discretize_zoh(sys, tau);
-      F.topLeftCorner(n, n) = d.A;
-      F.topRightCorner(n, m) = d.B;
+      const MatrixXd F = nodes[static_cast<std::size_t>(q)] * start;
       acc.noalias() += (0.5 * h * wg[q]) * (F.transpose() * W * F);
     }
+    if (p + 1 < panels) start = step * start;
   }
   acc = 0.5 * (acc + acc.transpose()).eval();
   out.Qd = acc.topLeftCorner(n, n);

@@ -45,7 +45,8 @@ inline constexpr double kDareResidualTol = 1e-10;
 /// so that sum_k [x;u][k]^T W_d [x;u][k] is the continuous cost int x^T Q x + 2 x^T N u + u^T R u
 /// dt of the held input, exactly. Computed by composite 12-point Gauss-Legendre quadrature of
 /// the definition (F(t) from discretize_zoh, in balanced coordinates), on panels short enough
-/// that the integrand is a polynomial of degree < 24 to rounding; symmetrized.
+/// that the integrand is a polynomial of degree < 24 to rounding (||A_bal|| h <= 1/4; the panel
+/// starts propagated by products of F(h)); symmetrized. NumericalError beyond 1e6 panels.
 struct SampledCost {
   Eigen::MatrixXd Ad, Bd;      // ZOH discretization of (A, B) at T
   Eigen::MatrixXd Qd, Rd, Nd;  // the sampled cost

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <mutex>
 #include <unsupported/Eigen/MatrixFunctions>
 #include <vector>
 
@@ -127,8 +128,14 @@ StateSpace minimal_realization(const StateSpace& sys, double tol) {
   std::vector<int> iwork(static_cast<std::size_t>(n + mp));
   std::vector<double> dwork(static_cast<std::size_t>(ldwork));
   int nr = 0, info = 0;
-  tb01pd_("M", "S", &n, &m, &p, A.data(), &lda, B.data(), &ldb, C.data(), &ldc, &nr, &tol,
-          iwork.data(), dwork.data(), &ldwork, &info, 1, 1);
+  {
+    // TB01PD reaches SLICOT's MB01PD, which keeps lazily set SAVE variables (machine constants):
+    // one call at a time, since the design evaluates its samples on several threads.
+    static std::mutex tb01pd_mutex;
+    const std::lock_guard<std::mutex> lock(tb01pd_mutex);
+    tb01pd_("M", "S", &n, &m, &p, A.data(), &lda, B.data(), &ldb, C.data(), &ldc, &nr, &tol,
+            iwork.data(), dwork.data(), &ldwork, &info, 1, 1);
+  }
   if (info != 0)
     throw NumericalError(fmt::format("minimal_realization: SLICOT TB01PD info = {}", info));
   StateSpace r;

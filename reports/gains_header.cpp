@@ -104,7 +104,8 @@ std::string gains_header(const SpecFile& spec, const DesignResult& result) {
   // continuous counterpart (report only) need not have the same order and is not exported.
   const bool with_continuous = c.domain == DesignDomain::kContinuous;
   const Eigen::Index nx = Kd.n_states(), ny = Kd.n_inputs(), nu = Kd.n_outputs();
-  if (with_continuous && Kc.n_states() != nx || Kd.n_inputs() != ny || Kd.n_outputs() != nu)
+  if (with_continuous &&
+      (Kc.n_states() != nx || Kc.n_inputs() != ny || Kc.n_outputs() != nu))
     throw NumericalError(
         fmt::format("gains_header: the discrete K* is {} x {} with {} states but the continuous "
                     "one is {} x {} with {}",

@@ -205,7 +205,8 @@ json samples_json(const SpecFile& spec, const DesignResult& r) {
       o["discrete_state_space"] = state_space_json(s.K_discrete, "Ad", "Bd", "Cd", "Dd");
     if (s.kind == ControllerKind::kLqr && spec.domain == DesignDomain::kSampled)
       o["dare_residual"] = number(s.dare_residual);
-    o["stable"] = s.loop.internally_stable;
+    o["stable"] = s.loop.internally_stable;  // the continuous loop
+    o["sampled_stable"] = s.sampled_stable;
     o["usable"] = s.usable;
     o["closed_loop_max_real_pole"] = number(s.loop.max_real_pole);
     o["message"] = s.message;
@@ -315,8 +316,10 @@ json combined_json(const SpecFile& spec, const DesignResult& r) {
   k["dc_gain"] = c.dc_gain ? matrix_rows(*c.dc_gain) : json(nullptr);
   j["controller"] = std::move(k);
   j["order_before_reduction"] = c.order_before_reduction;
-  j["closed_loop_stable"] = c.loop.internally_stable;
-  j["closed_loop_max_real_pole"] = number(c.loop.max_real_pole);
+  // The designed loop: continuous in the continuous domain, the sampled loop in the sampled one.
+  const bool sampled_design = c.domain == DesignDomain::kSampled;
+  j["closed_loop_stable"] = sampled_design ? c.sampled_stable : c.loop.internally_stable;
+  j["closed_loop_max_real_pole"] = sampled_design ? json(nullptr) : number(c.loop.max_real_pole);
   j["combination_error"] = number(c.combination_error);
   j["feedthrough_error"] = number(c.feedthrough_error);
   j["combination_tolerance"] = number(kCombinationTol);

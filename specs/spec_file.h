@@ -26,8 +26,8 @@
 //   [lp]          objective = "max_margin" (default) | "feasibility";
 //                 tie_break = "leximin" (default) | "none" (see lp/lambda_lp.h);
 //                 exact_lambda = false (default) | true: after the LP, minimize the worst
-//                 normalized *exact* spec value over lambda (synthesis/exact_lambda.h; the
-//                 continuous domain), and design K* with that lambda when it is better
+//                 normalized *exact* spec value over lambda (synthesis/exact_lambda.h, in
+//                 the design's domain), and design K* with that lambda when it is better
 //   [outputs]     directory (default "out/<design name>"), figures (default true),
 //                 paper_comparison (default false): the report's comparison with the paper's
 //                 Table III; needs the frenet_error plant and exactly the five Table II samples,

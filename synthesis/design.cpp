@@ -8,6 +8,7 @@
 #include <cmath>
 #include <exception>
 #include <limits>
+#include <system_error>
 #include <thread>
 
 #include "lqr/dare.h"
@@ -342,7 +343,11 @@ void for_each_index_parallel(std::size_t n, F&& fn) {
     }
   };
   std::vector<std::thread> pool;
-  for (std::size_t w = 1; w < workers; ++w) pool.emplace_back(work);
+  try {
+    for (std::size_t w = 1; w < workers; ++w) pool.emplace_back(work);
+  } catch (const std::system_error&) {
+    // No thread available: the threads started and this one share the remaining indices.
+  }
   work();
   for (auto& t : pool) t.join();
   for (const auto& e : errors)
@@ -458,6 +463,7 @@ DesignResult run_design(const SpecFile& spec) {
       sl.message = e.what();
     }
     s.sampled_spectral_radius = sl.spectral_radius;
+    s.sampled_stable = sl.stable;
     s.continuous.assign(n_specs, kNaN);
     s.sampled.assign(n_specs, kNaN);
     std::vector<double> c_lower(n_specs, kNaN), s_lower(n_specs, kNaN);
@@ -550,21 +556,21 @@ DesignResult run_design(const SpecFile& spec) {
   CombinedResult& cmb = result.combined;
   cmb.domain = spec.domain;
   cmb.lambda = result.lp.lambda;
-  if (spec.exact_lambda && sampled_domain) {
-    result.notes.push_back(
-        "[lp] exact_lambda runs in the continuous domain only (the sampled measures have no "
-        "minorants yet); K* uses the LP's lambda");
-  } else if (spec.exact_lambda) {
+  if (spec.exact_lambda) {
     std::vector<const StateSpace*> loops(n_samples, nullptr);
+    std::vector<const SampledLoop*> sampled_loops(n_samples, nullptr);
     for (std::size_t j = 0; j < n_samples; ++j)
-      if (result.samples[j].usable) loops[j] = &result.samples[j].loop.H;
+      if (result.samples[j].usable) {
+        loops[j] = &result.samples[j].loop.H;
+        sampled_loops[j] = &sample_sampled_loops[j];
+      }
     try {
-      result.exact_lambda = optimize_exact_lambda(spec, loops, result.lp.lambda);
-    } catch (const NumericalError& e) {
-      result.notes.push_back(fmt::format(
-          "exact-lambda optimization not done: a spec could not be certified on the LP's mix "
-          "({}); K* uses the LP's lambda",
-          e.what()));
+      result.exact_lambda =
+          sampled_domain ? optimize_exact_lambda_sampled(spec, sampled_loops, result.lp.lambda)
+                         : optimize_exact_lambda(spec, loops, result.lp.lambda);
+    } catch (const std::runtime_error& e) {
+      result.notes.push_back(
+          fmt::format("exact-lambda optimization not done: {}; K* uses the LP's lambda", e.what()));
     }
     if (result.exact_lambda) {
       const ExactLambdaResult& ex = *result.exact_lambda;
@@ -636,14 +642,16 @@ DesignResult run_design(const SpecFile& spec) {
     }
     const CombinationError e = combination_error(
         cmb.loop.H, weights_on([&](std::size_t j) { return &result.samples[j].loop.H; }));
-    cmb.combination_error = e.h2_relative;
-    cmb.feedthrough_error = e.d_relative;
-    if (!(cmb.combination_error <= kCombinationTol) ||
-        !(cmb.feedthrough_error <= kCombinationTol)) {
+    // In the sampled domain these fields hold the designed K*'s unit-circle check (set before).
+    if (!sampled_domain) {
+      cmb.combination_error = e.h2_relative;
+      cmb.feedthrough_error = e.d_relative;
+    }
+    if (!(e.h2_relative <= kCombinationTol) || !(e.d_relative <= kCombinationTol)) {
       const std::string msg = fmt::format(
           "K* recovery: H(P, K*) differs from sum lambda_j H_j by {:.3g} (relative H2; D terms "
           "{:.3g}), above the tolerance {:.0e}",
-          cmb.combination_error, cmb.feedthrough_error, kCombinationTol);
+          e.h2_relative, e.d_relative, kCombinationTol);
       if (sampled_domain) {
         result.notes.push_back("the continuous counterpart of K* is not shown: " + msg);
         return false;
@@ -700,10 +708,20 @@ DesignResult run_design(const SpecFile& spec) {
       cmb.dc_gain.reset();
       result.notes.push_back("K* has a pole at z = 1 (integral action); its DC gain is infinite.");
     }
-    cmb.has_continuous =
-        std::all_of(result.samples.begin(), result.samples.end(),
-                    [&](const SampleResult& smp) { return smp.loop.internally_stable; }) &&
-        continuous_kstar();
+    // The counterpart is for the report only: a failure of its realization never stops the
+    // sampled design. It needs the continuous loops of the samples K* mixes.
+    bool counterpart_possible = true;
+    for (std::size_t j = 0; j < n_samples; ++j)
+      if (cmb.lambda(static_cast<Eigen::Index>(j)) > 0.0 &&
+          !result.samples[j].loop.internally_stable)
+        counterpart_possible = false;
+    try {
+      cmb.has_continuous = counterpart_possible && continuous_kstar();
+    } catch (const std::runtime_error& e) {
+      cmb.has_continuous = false;
+      result.notes.push_back(
+          fmt::format("the continuous counterpart of K* is not shown: {}", e.what()));
+    }
     if (!cmb.has_continuous) {
       cmb.K_star = StateSpace{};
       cmb.loop = ClosedLoop{};
@@ -746,6 +764,7 @@ DesignResult run_design(const SpecFile& spec) {
       designed_loop ? std::move(*designed_loop) : sampled_closed_loop(P, cmb.K_star_discrete, T);
   cmb.sampled_spectral_radius = sampled_loop.spectral_radius;
   const bool sampled_ok = sampled_loop.stable;
+  cmb.sampled_stable = sampled_ok;
   cmb.sampled.assign(n_specs, kNaN);
   cmb.sampled_lower.assign(n_specs, kNaN);
   cmb.sampled_meets.assign(n_specs, false);

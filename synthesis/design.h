@@ -34,6 +34,7 @@ struct SampleResult {
                           // given, dynamic samples by ZOH, LQR by the sampled-cost DARE
   ClosedLoop loop;        // H_j (continuous, with K) and its stability
   double sampled_spectral_radius = 0.0;  // of the sampled loop with K_discrete
+  bool sampled_stable = false;           // that loop is stable (discrete rule)
   bool usable = false;                   // stable and every spec certified in the design's domain
   std::string message;                   // why not usable
   double care_residual = 0.0;            // LQR samples: relative CARE residual
@@ -90,6 +91,7 @@ struct CombinedResult {
   // Spectral radius of the sampled loop: the plant discretized by ZOH at the servo rate, closed
   // by K_star_discrete. >= 1 means the exported gains would not be stable on the servo.
   double sampled_spectral_radius = 0.0;
+  bool sampled_stable = false;  // that loop is stable by the project's discrete rule
   // Every spec on the sampled loop that runs (the plant with w and u held over T, closed by
   // K_star_discrete; specs/measures_sampled.h), next to `exact`: certified upper bound and
   // attained value, NaN where it could not be certified or the sampled loop is not stable.

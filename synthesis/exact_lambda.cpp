@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cmath>
 #include <complex>
+#include <functional>
 #include <limits>
 #include <unsupported/Eigen/MatrixFunctions>
 
@@ -16,6 +17,7 @@
 #include "plant_models/generalized_plant.h"
 #include "plant_models/lyapunov.h"
 #include "specs/measures.h"
+#include "specs/measures_sampled.h"
 
 namespace ccs {
 
@@ -214,32 +216,16 @@ StateSpace mixed_loop(const std::vector<const StateSpace*>& loops, const VectorX
   return s;
 }
 
-ExactLambdaResult optimize_exact_lambda(const SpecFile& spec,
-                                        const std::vector<const StateSpace*>& loops,
-                                        const VectorXd& lambda0) {
+namespace {
+
+// Kelley's method over the simplex of `used` (indices into n_total samples); cut(k, lu) gives
+// spec k's certified value and minorant at the weights lu over the used samples.
+ExactLambdaResult kelley(const SpecFile& spec, std::size_t n_total,
+                         const std::vector<std::size_t>& used, const VectorXd& lambda0,
+                         const std::function<Cut(std::size_t, const VectorXd&)>& cut) {
   const auto t_start = std::chrono::steady_clock::now();
   const std::size_t n_specs = spec.specs.size();
-  std::vector<std::size_t> used;  // sample indices with a loop
-  for (std::size_t j = 0; j < loops.size(); ++j)
-    if (loops[j]) used.push_back(j);
-  if (used.empty()) throw InputError("optimize_exact_lambda: no usable sample");
   const auto nu = static_cast<Index>(used.size());
-  // Per spec, the samples' selected channels (balanced: the transfer functions are unchanged).
-  std::vector<std::vector<StateSpace>> sel(n_specs), sel2(n_specs);
-  std::vector<MatrixXd> gram(n_specs);
-  for (std::size_t k = 0; k < n_specs; ++k) {
-    const MeasureSpec& m = spec.specs[k];
-    for (const std::size_t j : used) {
-      if (m.measure == MeasureKind::kRobust) {
-        sel[k].push_back(balanced(select_channels(*loops[j], m.inputs, m.effort_outputs)));
-        sel2[k].push_back(balanced(select_channels(*loops[j], m.inputs, m.error_outputs)));
-      } else {
-        sel[k].push_back(balanced(select_channels(*loops[j], m.inputs, m.outputs)));
-      }
-    }
-    if (m.measure == MeasureKind::kH2) gram[k] = h2_gram(sel[k]);
-  }
-
   std::vector<VectorXd> cuts;  // normalized minorants over the used samples
   ExactLambdaResult out;
   out.best = std::numeric_limits<double>::infinity();
@@ -249,27 +235,10 @@ ExactLambdaResult optimize_exact_lambda(const SpecFile& spec,
     std::vector<double> values(n_specs);
     for (std::size_t k = 0; k < n_specs; ++k) {
       const MeasureSpec& m = spec.specs[k];
-      Cut c;
-      switch (m.measure) {
-        case MeasureKind::kHinf:
-          c = hinf_cut(sel[k], lu);
-          break;
-        case MeasureKind::kH2:
-          c = h2_cut(sel[k], gram[k], lu);
-          break;
-        case MeasureKind::kStepPeak:
-          c = step_cut(sel[k], m.input_scale, lu);
-          break;
-        case MeasureKind::kPeakToPeak:
-          c = p2p_cut(sel[k], lu);
-          break;
-        case MeasureKind::kRobust: {
-          const Cut a = hinf_cut(sel[k], lu), b = hinf_cut(sel2[k], lu);
-          c.value = m.delta_D * a.value + m.delta_x * b.value;
-          c.c = m.delta_D * a.c + m.delta_x * b.c;
-          break;
-        }
-      }
+      const Cut c = cut(k, lu);
+      if (!std::isfinite(c.value) || !c.c.allFinite())
+        throw NumericalError(fmt::format(
+            "exact lambda: spec '{}' gave a non-finite value or minorant on a mixed loop", m.name));
       values[k] = c.value;
       worst = std::max(worst, c.value / m.max);
       cuts.push_back(c.c / m.max);
@@ -278,13 +247,14 @@ ExactLambdaResult optimize_exact_lambda(const SpecFile& spec,
     return std::pair{worst, values};
   };
   auto to_full = [&](const VectorXd& lu) {
-    VectorXd l = VectorXd::Zero(static_cast<Index>(loops.size()));
+    VectorXd l = VectorXd::Zero(static_cast<Index>(n_total));
     for (Index i = 0; i < nu; ++i) l(static_cast<Index>(used[static_cast<std::size_t>(i)])) = lu(i);
     return l;
   };
 
   VectorXd lu(nu);
   for (Index i = 0; i < nu; ++i) lu(i) = std::max(0.0, lambda0(static_cast<Index>(used[i])));
+  if (!(lu.sum() > 0.0)) throw InputError("optimize_exact_lambda: the start weights sum to 0");
   lu /= lu.sum();
   {
     auto [f, v] = evaluate(lu);
@@ -346,6 +316,324 @@ ExactLambdaResult optimize_exact_lambda(const SpecFile& spec,
                 "bound {:.9g} (gap {:.3g})",
                 out.iterations, out.best, out.lower_bound, out.best - out.lower_bound);
   return out;
+}
+
+}  // namespace
+
+ExactLambdaResult optimize_exact_lambda(const SpecFile& spec,
+                                        const std::vector<const StateSpace*>& loops,
+                                        const VectorXd& lambda0) {
+  const std::size_t n_specs = spec.specs.size();
+  std::vector<std::size_t> used;  // sample indices with a loop
+  for (std::size_t j = 0; j < loops.size(); ++j)
+    if (loops[j]) used.push_back(j);
+  if (used.empty()) throw InputError("optimize_exact_lambda: no usable sample");
+  // Per spec, the samples' selected channels (balanced: the transfer functions are unchanged).
+  std::vector<std::vector<StateSpace>> sel(n_specs), sel2(n_specs);
+  std::vector<MatrixXd> gram(n_specs);
+  for (std::size_t k = 0; k < n_specs; ++k) {
+    const MeasureSpec& m = spec.specs[k];
+    for (const std::size_t j : used) {
+      if (m.measure == MeasureKind::kRobust) {
+        sel[k].push_back(balanced(select_channels(*loops[j], m.inputs, m.effort_outputs)));
+        sel2[k].push_back(balanced(select_channels(*loops[j], m.inputs, m.error_outputs)));
+      } else {
+        sel[k].push_back(balanced(select_channels(*loops[j], m.inputs, m.outputs)));
+      }
+    }
+    if (m.measure == MeasureKind::kH2) gram[k] = h2_gram(sel[k]);
+  }
+  return kelley(spec, loops.size(), used, lambda0, [&](std::size_t k, const VectorXd& lu) {
+    const MeasureSpec& m = spec.specs[k];
+    Cut c;
+    switch (m.measure) {
+      case MeasureKind::kHinf:
+        c = hinf_cut(sel[k], lu);
+        break;
+      case MeasureKind::kH2:
+        c = h2_cut(sel[k], gram[k], lu);
+        break;
+      case MeasureKind::kStepPeak:
+        c = step_cut(sel[k], m.input_scale, lu);
+        break;
+      case MeasureKind::kPeakToPeak:
+        c = p2p_cut(sel[k], lu);
+        break;
+      case MeasureKind::kRobust: {
+        const Cut a = hinf_cut(sel[k], lu), b = hinf_cut(sel2[k], lu);
+        c.value = m.delta_D * a.value + m.delta_x * b.value;
+        c.c = m.delta_D * a.c + m.delta_x * b.c;
+        break;
+      }
+    }
+    return c;
+  });
+}
+
+namespace {
+
+// C (zI - A)^-1 B + D at z = e^{j theta} of a discrete system.
+Eigen::MatrixXcd response_discrete(const StateSpace& s, double theta) {
+  if (s.is_static()) return s.D.cast<cd>();
+  Eigen::MatrixXcd M = -s.A.cast<cd>();
+  M.diagonal().array() += std::polar(1.0, theta);
+  return s.C.cast<cd>() * M.partialPivLu().solve(s.B.cast<cd>()) + s.D.cast<cd>();
+}
+
+Cut hinf_cut_sampled(const SampledLoop& mix, const std::vector<StateSpace>& sel,
+                     const std::vector<int>& in, const std::vector<int>& out_ch) {
+  const HinfNorm r = hinf_norm_sampled(mix, in, out_ch, kRelTol);
+  const double theta = std::isfinite(r.peak_frequency) ? r.peak_frequency * mix.T : 0.0;
+  Cut out;
+  out.value = r.upper;
+  out.c = VectorXd::Zero(static_cast<Index>(sel.size()));
+  Eigen::MatrixXcd M = Eigen::MatrixXcd::Zero(sel.front().n_outputs(), sel.front().n_inputs());
+  std::vector<Eigen::MatrixXcd> Gj;
+  for (const auto& g : sel) Gj.push_back(response_discrete(g, theta));
+  // The mixed response from the per-sample ones (the weights are folded in by the caller's
+  // lambda through `weights`); recomputed here from the mix itself for the singular vectors.
+  M = response_discrete(select_channels(mix.H, in, out_ch), theta);
+  if (M.size() == 0) return out;
+  const Eigen::JacobiSVD<Eigen::MatrixXcd> svd(M, Eigen::ComputeThinU | Eigen::ComputeThinV);
+  const Eigen::VectorXcd u = svd.matrixU().col(0), v = svd.matrixV().col(0);
+  for (std::size_t j = 0; j < sel.size(); ++j)
+    out.c(static_cast<Index>(j)) = (u.adjoint() * Gj[j] * v)(0).real();
+  return out;
+}
+
+// G_ij = (tr(D_i D_j') + tr(C_i W_ij C_j')) / T, W the discrete controllability Gramian of the
+// stacked systems: the inner product of sqrt(sum_k ||h[k]||^2 / T) (specs/measures_sampled.h).
+MatrixXd h2_gram_discrete(const std::vector<StateSpace>& sel, double T) {
+  Index n = 0;
+  for (const auto& g : sel) n += g.n_states();
+  const Index m = sel.front().n_inputs();
+  MatrixXd A = MatrixXd::Zero(n, n), B(n, m);
+  std::vector<Index> off;
+  Index o = 0;
+  for (const auto& g : sel) {
+    off.push_back(o);
+    A.block(o, o, g.n_states(), g.n_states()) = g.A;
+    B.middleRows(o, g.n_states()) = g.B;
+    o += g.n_states();
+  }
+  const MatrixXd W = solve_discrete_lyapunov(A, B * B.transpose()).X;
+  const auto k = static_cast<Index>(sel.size());
+  MatrixXd G(k, k);
+  for (Index i = 0; i < k; ++i)
+    for (Index j = 0; j < k; ++j) {
+      const auto& gi = sel[static_cast<std::size_t>(i)];
+      const auto& gj = sel[static_cast<std::size_t>(j)];
+      G(i, j) = ((gi.D * gj.D.transpose()).trace() +
+                 (gi.C *
+                  W.block(off[static_cast<std::size_t>(i)], off[static_cast<std::size_t>(j)],
+                          gi.n_states(), gj.n_states()) *
+                  gj.C.transpose())
+                     .trace()) /
+                T;
+    }
+  return 0.5 * (G + G.transpose());
+}
+
+// z(kT + tau) of loop l's step response (step `u` on the inputs `in`), outputs `out_ch`.
+VectorXd sampled_step_output(const SampledLoop& l, const std::vector<int>& in,
+                             const std::vector<int>& out_ch, const VectorXd& u, long k,
+                             double tau) {
+  const StateSpace hold = select_channels(l.hold, in, [&] {
+    std::vector<int> all(static_cast<std::size_t>(l.hold.n_outputs()));
+    for (std::size_t i = 0; i < all.size(); ++i) all[i] = static_cast<int>(i);
+    return all;
+  }());
+  VectorXd x = VectorXd::Zero(hold.n_states());
+  const VectorXd Bu = hold.B * u;
+  for (long i = 0; i < k; ++i) x = hold.A * x + Bu;
+  const VectorXd p = hold.C * x + hold.D * u;
+  const Index nq = l.A.rows() + l.B.cols();
+  MatrixXd M = MatrixXd::Zero(nq, nq);
+  M.topLeftCorner(l.A.rows(), l.A.cols()) = l.A * tau;
+  M.topRightCorner(l.A.rows(), l.B.cols()) = l.B * tau;
+  const VectorXd q = M.exp() * p;
+  MatrixXd CD(l.C_z.rows(), nq);
+  CD << l.C_z, l.D_z;
+  VectorXd z(static_cast<Index>(out_ch.size()));
+  for (std::size_t i = 0; i < out_ch.size(); ++i)
+    z(static_cast<Index>(i)) = CD.row(out_ch[i]).dot(q);
+  return z;
+}
+
+Cut step_cut_sampled(const SampledLoop& mix, const std::vector<const SampledLoop*>& loops,
+                     const MeasureSpec& m, const VectorXd& lu) {
+  const StepPeak r = step_peak_sampled(mix, m.inputs, m.outputs, m.input_scale, kRelTol);
+  Cut out;
+  out.value = r.upper;
+  const VectorXd u =
+      m.input_scale.size() ? m.input_scale : VectorXd::Ones(static_cast<Index>(m.inputs.size()));
+  const auto k = static_cast<Index>(loops.size());
+  out.c = VectorXd::Zero(k);
+  std::vector<VectorXd> y(loops.size());
+  if (!std::isfinite(r.time)) {
+    // The final value: the discrete DC gain D + C (I - A)^-1 B of each selected loop.
+    for (std::size_t j = 0; j < loops.size(); ++j) {
+      const StateSpace g = select_channels(loops[j]->H, m.inputs, m.outputs);
+      VectorXd v = g.D * u;
+      if (!g.is_static()) {
+        const MatrixXd IA = MatrixXd::Identity(g.n_states(), g.n_states()) - g.A;
+        v += g.C * IA.partialPivLu().solve(g.B * u);
+      }
+      y[j] = v;
+    }
+  } else {
+    // The peak at t = kT + tau, or the left limit at a sampling instant (from the period
+    // before): take whichever the mix attains with the larger norm (both give minorants).
+    const long kk = static_cast<long>(std::floor(r.time / mix.T + 1e-12));
+    const double tau = std::max(0.0, r.time - static_cast<double>(kk) * mix.T);
+    auto at = [&](long kp, double tp) {
+      std::vector<VectorXd> v;
+      VectorXd ym = VectorXd::Zero(static_cast<Index>(m.outputs.size()));
+      for (std::size_t j = 0; j < loops.size(); ++j) {
+        v.push_back(sampled_step_output(*loops[j], m.inputs, m.outputs, u, kp, tp));
+        ym += lu(static_cast<Index>(j)) * v.back();
+      }
+      return std::pair{v, ym.norm()};
+    };
+    auto a = at(kk, tau);
+    if (kk > 0 && tau <= 1e-9 * mix.T) {
+      auto b = at(kk - 1, mix.T);
+      if (b.second > a.second) a = std::move(b);
+    }
+    y = std::move(a.first);
+  }
+  VectorXd ymix = VectorXd::Zero(static_cast<Index>(m.outputs.size()));
+  for (std::size_t j = 0; j < loops.size(); ++j) ymix += lu(static_cast<Index>(j)) * y[j];
+  const double ny = ymix.norm();
+  if (!(ny > 0.0)) return out;
+  for (std::size_t j = 0; j < loops.size(); ++j) out.c(static_cast<Index>(j)) = ymix.dot(y[j]) / ny;
+  return out;
+}
+
+Cut p2p_cut_sampled(const SampledLoop& mix, const std::vector<StateSpace>& sel,
+                    const MeasureSpec& m, const VectorXd& lu) {
+  const PeakToPeak r = peak_to_peak_sampled(mix, m.inputs, m.outputs, kRelTol);
+  Cut out;
+  out.value = r.upper;
+  const auto k = static_cast<Index>(sel.size());
+  out.c = VectorXd::Zero(k);
+  const Index row = r.output;
+  double rho = 0.0;
+  for (const auto& g : sel)
+    if (!g.is_static()) rho = std::max(rho, g.A.eigenvalues().cwiseAbs().maxCoeff());
+  const long horizon =
+      rho > 0.0 ? std::clamp<long>(static_cast<long>(std::ceil(40.0 / std::max(1e-12, 1.0 - rho))),
+                                   100, 200000)
+                : 1;
+  for (Index q = 0; q < sel.front().n_inputs(); ++q) {
+    std::vector<VectorXd> x;
+    double hmix = 0.0;
+    for (Index j = 0; j < k; ++j) {
+      const StateSpace& g = sel[static_cast<std::size_t>(j)];
+      hmix += lu(j) * g.D(row, q);
+      x.push_back(g.B.col(q));
+    }
+    const double s0 = hmix > 0.0 ? 1.0 : (hmix < 0.0 ? -1.0 : 0.0);
+    for (Index j = 0; j < k; ++j) out.c(j) += s0 * sel[static_cast<std::size_t>(j)].D(row, q);
+    VectorXd h(k);
+    for (long t = 0; t < horizon; ++t) {
+      double hm = 0.0;
+      for (Index j = 0; j < k; ++j) {
+        const StateSpace& g = sel[static_cast<std::size_t>(j)];
+        if (g.is_static()) {
+          h(j) = 0.0;
+          continue;
+        }
+        auto& xj = x[static_cast<std::size_t>(j)];
+        h(j) = g.C.row(row).dot(xj);
+        hm += lu(j) * h(j);
+        xj = g.A * xj;
+      }
+      const double s = hm > 0.0 ? 1.0 : (hm < 0.0 ? -1.0 : 0.0);
+      out.c += s * h;
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+SampledLoop mixed_sampled_loop(const std::vector<const SampledLoop*>& loops,
+                               const VectorXd& lambda) {
+  const SampledLoop* first = nullptr;
+  std::vector<const StateSpace*> H, hold;
+  double rho = 0.0;
+  for (std::size_t j = 0; j < loops.size(); ++j) {
+    H.push_back(loops[j] ? &loops[j]->H : nullptr);
+    hold.push_back(loops[j] ? &loops[j]->hold : nullptr);
+    if (loops[j] && lambda(static_cast<Index>(j)) > 0.0) {
+      if (!first) first = loops[j];
+      rho = std::max(rho, loops[j]->spectral_radius);
+    }
+  }
+  if (!first) throw InputError("mixed_sampled_loop: every weight is zero");
+  SampledLoop m = *first;
+  m.H = mixed_loop(H, lambda);
+  m.hold = mixed_loop(hold, lambda);
+  m.spectral_radius = rho;
+  m.stable = true;  // every mixed loop is stable
+  m.message.clear();
+  return m;
+}
+
+ExactLambdaResult optimize_exact_lambda_sampled(const SpecFile& spec,
+                                                const std::vector<const SampledLoop*>& loops,
+                                                const VectorXd& lambda0) {
+  const std::size_t n_specs = spec.specs.size();
+  std::vector<std::size_t> used;
+  std::vector<const SampledLoop*> used_loops;
+  for (std::size_t j = 0; j < loops.size(); ++j)
+    if (loops[j]) used.push_back(j), used_loops.push_back(loops[j]);
+  if (used.empty()) throw InputError("optimize_exact_lambda_sampled: no usable sample");
+  std::vector<std::vector<StateSpace>> sel(n_specs), sel2(n_specs);
+  std::vector<MatrixXd> gram(n_specs);
+  for (std::size_t k = 0; k < n_specs; ++k) {
+    const MeasureSpec& m = spec.specs[k];
+    for (const SampledLoop* l : used_loops) {
+      if (m.measure == MeasureKind::kRobust) {
+        sel[k].push_back(select_channels(l->H, m.inputs, m.effort_outputs));
+        sel2[k].push_back(select_channels(l->H, m.inputs, m.error_outputs));
+      } else {
+        sel[k].push_back(select_channels(l->H, m.inputs, m.outputs));
+      }
+    }
+    if (m.measure == MeasureKind::kH2) gram[k] = h2_gram_discrete(sel[k], used_loops.front()->T);
+  }
+  return kelley(spec, loops.size(), used, lambda0, [&](std::size_t k, const VectorXd& lu) {
+    const MeasureSpec& m = spec.specs[k];
+    const SampledLoop mix = mixed_sampled_loop(used_loops, lu);
+    Cut c;
+    switch (m.measure) {
+      case MeasureKind::kHinf:
+        c = hinf_cut_sampled(mix, sel[k], m.inputs, m.outputs);
+        break;
+      case MeasureKind::kH2: {
+        c.value = h2_norm_sampled(mix, m.inputs, m.outputs);
+        const double q = lu.dot(gram[k] * lu);
+        c.c = q > 0.0 ? VectorXd(gram[k] * lu / std::sqrt(q)) : VectorXd::Zero(lu.size());
+        break;
+      }
+      case MeasureKind::kStepPeak:
+        c = step_cut_sampled(mix, used_loops, m, lu);
+        break;
+      case MeasureKind::kPeakToPeak:
+        c = p2p_cut_sampled(mix, sel[k], m, lu);
+        break;
+      case MeasureKind::kRobust: {
+        const Cut a = hinf_cut_sampled(mix, sel[k], m.inputs, m.effort_outputs);
+        const Cut b = hinf_cut_sampled(mix, sel2[k], m.inputs, m.error_outputs);
+        c.value = m.delta_D * a.value + m.delta_x * b.value;
+        c.c = m.delta_D * a.c + m.delta_x * b.c;
+        break;
+      }
+    }
+    return c;
+  });
 }
 
 }  // namespace ccs

@@ -25,6 +25,7 @@
 #include <string>
 #include <vector>
 
+#include "plant_models/generalized_plant.h"
 #include "plant_models/state_space.h"
 #include "specs/spec_file.h"
 
@@ -51,6 +52,19 @@ struct ExactLambdaResult {
 [[nodiscard]] ExactLambdaResult optimize_exact_lambda(const SpecFile& spec,
                                                       const std::vector<const StateSpace*>& loops,
                                                       const Eigen::VectorXd& lambda0);
+
+/// The same in the sampled domain: loops[j] the samples' sampled-data loops at the servo period
+/// (plant_models/generalized_plant.h; the same plant and T), the sampled measures
+/// (specs/measures_sampled.h) with their discrete minorants (H-infinity on the unit circle, the
+/// discrete H2 Gram matrix, the inter-sample step peak's direction, the pulse response's signs).
+[[nodiscard]] ExactLambdaResult optimize_exact_lambda_sampled(
+    const SpecFile& spec, const std::vector<const SampledLoop*>& loops,
+    const Eigen::VectorXd& lambda0);
+
+/// The sampled-data loop of sum_j lambda_j K_j's loops: w -> z and the held vector p mixed (both
+/// are affine in lambda), the plant part shared.
+[[nodiscard]] SampledLoop mixed_sampled_loop(const std::vector<const SampledLoop*>& loops,
+                                             const Eigen::VectorXd& lambda);
 
 /// The block-diagonal realization of sum_j lambda_j H_j over the j with lambda_j > 0.
 [[nodiscard]] StateSpace mixed_loop(const std::vector<const StateSpace*>& loops,

@@ -16,7 +16,15 @@ void validate_design_inputs(const SpecFile& spec) {
   for (const ControllerSpec& c : spec.controllers) {
     const StateSpace K = sample_controller(spec, P, c);
     // The sampled domain's sample (for LQR: the sampled-cost DARE must be solvable).
-    if (spec.domain == DesignDomain::kSampled) (void)sample_controller_discrete(spec, P, c, K);
+    if (spec.domain == DesignDomain::kSampled) {
+      const StateSpace Kd = sample_controller_discrete(spec, P, c, K);
+      const Eigen::MatrixXd IDd = Eigen::MatrixXd::Identity(P.n_u(), P.n_u()) - Kd.D * P.D_yu;
+      if (!Eigen::FullPivLU<Eigen::MatrixXd>(IDd).isInvertible())
+        throw InputError(fmt::format(
+            "{}: the sampled loop with this controller is ill-posed: I - D_K D_yu is singular "
+            "for its sampled-domain gain",
+            spec.where(c.key_path)));
+    }
     const Eigen::MatrixXd IminusDD = Eigen::MatrixXd::Identity(P.n_u(), P.n_u()) - K.D * P.D_yu;
     if (!Eigen::FullPivLU<Eigen::MatrixXd>(IminusDD).isInvertible())
       throw InputError(fmt::format(

@@ -210,3 +210,48 @@ TEST_CASE("on the paper's samples the exact optimum is K1 alone, proven by the l
   CHECK(r.exact_lambda->best == Approx(1.0).epsilon(1e-9));
   CHECK(r.combined.lambda(0) == 1.0);
 }
+
+TEST_CASE(
+    "sampled domain: exact lambda matches a brute-force grid of the sampled H-infinity norm "
+    "and meets the spec the LP bound cannot prove",
+    "[exact_lambda][sampled]") {
+  // Two resonances (1e3 and 3.16e3 rad/s, both peaking at 1/K_d = 1e-2 s) at 100 kHz.
+  const std::vector<std::array<double, 4>> samples = {{1e6, 1e6, 2e3, 100.0},
+                                                      {1e6, 1e7, 2e3, 100.0}};
+  std::string text = design_text(samples, R"(
+[[specs]]
+name = "contour_velocity"
+measure = "hinf"
+inputs = ["d_n"]
+outputs = ["eps_dot_n"]
+max = 8e-3
+)",
+                                 true, 1e5);
+  text.replace(text.find("[plant]"), 7, "domain = \"sampled\"\n\n[plant]");
+  const SpecFile spec = parse_spec(text, "sampled_exact.toml");
+  REQUIRE(spec.domain == DesignDomain::kSampled);
+  const DesignResult r = run_design(spec);
+  REQUIRE(r.exact_lambda.has_value());
+  const ExactLambdaResult& ex = *r.exact_lambda;
+  INFO(ex.message);
+  CHECK(ex.converged);
+  CHECK_FALSE(r.lp.is_feasible());
+  // The grid, on mixed sampled loops evaluated by the pipeline's own sampled measure.
+  const double T = 1.0 / spec.servo_rate_hz;
+  std::vector<SampledLoop> sl;
+  for (const auto& s : r.samples) sl.push_back(sampled_closed_loop(r.plant, s.K_discrete, T));
+  const std::vector<const SampledLoop*> loops = {&sl[0], &sl[1]};
+  double grid_min = 1e300;
+  for (int a = 0; a <= 100; ++a) {
+    Eigen::VectorXd l(2);
+    l << a / 100.0, 1.0 - a / 100.0;
+    const double f = evaluate_spec_sampled(spec.specs[0], mixed_sampled_loop(loops, l)).value /
+                     spec.specs[0].max;
+    grid_min = std::min(grid_min, f);
+    CHECK(ex.lower_bound <= f * (1.0 + 1e-9));
+  }
+  CHECK(ex.best <= grid_min * (1.0 + 1e-9));
+  CHECK(ex.best < 1.0);
+  CHECK(r.meets_all);
+  CHECK(r.combined.sampled[0] <= 8e-3 * (1.0 + 1e-9));
+}
