@@ -10,6 +10,7 @@
 #include <complex>
 #include <functional>
 #include <limits>
+#include <optional>
 #include <unsupported/Eigen/MatrixFunctions>
 
 #include "lp/lambda_lp.h"
@@ -48,24 +49,32 @@ struct Cut {
   VectorXd c;
 };
 
+// c_j = Re(u^H G_j v), u, v the top singular vectors of the mixed response M: the minorant of
+// sigma_max at one frequency (sigma_max(sum l_j G_j) >= Re(u^H (sum l_j G_j) v) for every l).
+VectorXd singular_projection(const Eigen::MatrixXcd& M, const std::vector<Eigen::MatrixXcd>& Gj) {
+  VectorXd c = VectorXd::Zero(static_cast<Index>(Gj.size()));
+  if (M.size() == 0) return c;
+  const Eigen::JacobiSVD<Eigen::MatrixXcd> svd(M, Eigen::ComputeThinU | Eigen::ComputeThinV);
+  const Eigen::VectorXcd u = svd.matrixU().col(0), v = svd.matrixV().col(0);
+  for (std::size_t j = 0; j < Gj.size(); ++j)
+    c(static_cast<Index>(j)) = (u.adjoint() * Gj[j] * v)(0).real();
+  return c;
+}
+
 Cut hinf_cut(const std::vector<StateSpace>& sel, const VectorXd& lambda) {
   const StateSpace mix = mix_of(sel, lambda);
   const HinfNorm r = hinf_norm(mix, kRelTol);
-  Cut out;
-  out.value = r.upper;
-  out.c = VectorXd::Zero(static_cast<Index>(sel.size()));
-  const Eigen::MatrixXcd M = response(mix, r.peak_frequency);
-  if (M.size() == 0) return out;
-  const Eigen::JacobiSVD<Eigen::MatrixXcd> svd(M, Eigen::ComputeThinU | Eigen::ComputeThinV);
-  const Eigen::VectorXcd u = svd.matrixU().col(0), v = svd.matrixV().col(0);
-  for (std::size_t j = 0; j < sel.size(); ++j)
-    out.c(static_cast<Index>(j)) = (u.adjoint() * response(sel[j], r.peak_frequency) * v)(0).real();
-  return out;
+  std::vector<Eigen::MatrixXcd> Gj;
+  for (const auto& g : sel) Gj.push_back(response(g, r.peak_frequency));
+  return {r.upper, singular_projection(response(mix, r.peak_frequency), Gj)};
 }
 
-// The Gram matrix G_ij = <H_i, H_j> (H2 inner product) of strictly proper systems, from the
-// controllability Gramian of their stacked (block-diagonal) realization.
-MatrixXd h2_gram(const std::vector<StateSpace>& sel) {
+// The Gram matrix G_ij = <H_i, H_j> of the H2 inner product, from the controllability Gramian W
+// of the stacked (block-diagonal) realization. Continuous (strictly proper): tr(C_i W_ij C_j').
+// Discrete (T > 0): (tr(D_i D_j') + tr(C_i W_ij C_j')) / T, W the discrete Gramian, the inner
+// product of sqrt(sum_k ||h[k]||^2 / T) (specs/measures_sampled.h).
+MatrixXd h2_gram(const std::vector<StateSpace>& sel, double T = 0.0) {
+  const bool discrete = T > 0.0;
   Index n = 0;
   for (const auto& s : sel) n += s.n_states();
   const Index m = sel.front().n_inputs();
@@ -78,18 +87,21 @@ MatrixXd h2_gram(const std::vector<StateSpace>& sel) {
     B.middleRows(o, s.n_states()) = s.B;
     o += s.n_states();
   }
-  const MatrixXd W = solve_lyapunov(A, B * B.transpose()).X;
+  const MatrixXd BB = B * B.transpose();
+  const MatrixXd W = discrete ? solve_discrete_lyapunov(A, BB).X : solve_lyapunov(A, BB).X;
   const auto k = static_cast<Index>(sel.size());
   MatrixXd G(k, k);
   for (Index i = 0; i < k; ++i)
     for (Index j = 0; j < k; ++j) {
       const auto& si = sel[static_cast<std::size_t>(i)];
       const auto& sj = sel[static_cast<std::size_t>(j)];
-      G(i, j) = (si.C *
-                 W.block(off[static_cast<std::size_t>(i)], off[static_cast<std::size_t>(j)],
-                         si.n_states(), sj.n_states()) *
-                 sj.C.transpose())
-                    .trace();
+      const double states =
+          (si.C *
+           W.block(off[static_cast<std::size_t>(i)], off[static_cast<std::size_t>(j)],
+                   si.n_states(), sj.n_states()) *
+           sj.C.transpose())
+              .trace();
+      G(i, j) = discrete ? ((si.D * sj.D.transpose()).trace() + states) / T : states;
     }
   return 0.5 * (G + G.transpose());
 }
@@ -384,54 +396,10 @@ Cut hinf_cut_sampled(const SampledLoop& mix, const std::vector<StateSpace>& sel,
                      const std::vector<int>& in, const std::vector<int>& out_ch) {
   const HinfNorm r = hinf_norm_sampled(mix, in, out_ch, kRelTol);
   const double theta = std::isfinite(r.peak_frequency) ? r.peak_frequency * mix.T : 0.0;
-  Cut out;
-  out.value = r.upper;
-  out.c = VectorXd::Zero(static_cast<Index>(sel.size()));
-  Eigen::MatrixXcd M = Eigen::MatrixXcd::Zero(sel.front().n_outputs(), sel.front().n_inputs());
   std::vector<Eigen::MatrixXcd> Gj;
   for (const auto& g : sel) Gj.push_back(response_discrete(g, theta));
-  // The mixed response from the per-sample ones (the weights are folded in by the caller's
-  // lambda through `weights`); recomputed here from the mix itself for the singular vectors.
-  M = response_discrete(select_channels(mix.H, in, out_ch), theta);
-  if (M.size() == 0) return out;
-  const Eigen::JacobiSVD<Eigen::MatrixXcd> svd(M, Eigen::ComputeThinU | Eigen::ComputeThinV);
-  const Eigen::VectorXcd u = svd.matrixU().col(0), v = svd.matrixV().col(0);
-  for (std::size_t j = 0; j < sel.size(); ++j)
-    out.c(static_cast<Index>(j)) = (u.adjoint() * Gj[j] * v)(0).real();
-  return out;
-}
-
-// G_ij = (tr(D_i D_j') + tr(C_i W_ij C_j')) / T, W the discrete controllability Gramian of the
-// stacked systems: the inner product of sqrt(sum_k ||h[k]||^2 / T) (specs/measures_sampled.h).
-MatrixXd h2_gram_discrete(const std::vector<StateSpace>& sel, double T) {
-  Index n = 0;
-  for (const auto& g : sel) n += g.n_states();
-  const Index m = sel.front().n_inputs();
-  MatrixXd A = MatrixXd::Zero(n, n), B(n, m);
-  std::vector<Index> off;
-  Index o = 0;
-  for (const auto& g : sel) {
-    off.push_back(o);
-    A.block(o, o, g.n_states(), g.n_states()) = g.A;
-    B.middleRows(o, g.n_states()) = g.B;
-    o += g.n_states();
-  }
-  const MatrixXd W = solve_discrete_lyapunov(A, B * B.transpose()).X;
-  const auto k = static_cast<Index>(sel.size());
-  MatrixXd G(k, k);
-  for (Index i = 0; i < k; ++i)
-    for (Index j = 0; j < k; ++j) {
-      const auto& gi = sel[static_cast<std::size_t>(i)];
-      const auto& gj = sel[static_cast<std::size_t>(j)];
-      G(i, j) = ((gi.D * gj.D.transpose()).trace() +
-                 (gi.C *
-                  W.block(off[static_cast<std::size_t>(i)], off[static_cast<std::size_t>(j)],
-                          gi.n_states(), gj.n_states()) *
-                  gj.C.transpose())
-                     .trace()) /
-                T;
-    }
-  return 0.5 * (G + G.transpose());
+  const Eigen::MatrixXcd M = response_discrete(select_channels(mix.H, in, out_ch), theta);
+  return {r.upper, singular_projection(M, Gj)};
 }
 
 // z(kT + tau) of loop l's step response (step `u` on the inputs `in`), outputs `out_ch`.
@@ -602,11 +570,18 @@ ExactLambdaResult optimize_exact_lambda_sampled(const SpecFile& spec,
         sel[k].push_back(select_channels(l->H, m.inputs, m.outputs));
       }
     }
-    if (m.measure == MeasureKind::kH2) gram[k] = h2_gram_discrete(sel[k], used_loops.front()->T);
+    if (m.measure == MeasureKind::kH2) gram[k] = h2_gram(sel[k], used_loops.front()->T);
   }
+  // One mixed loop per evaluation (kelley asks for every spec at the same weights in turn).
+  VectorXd mix_weights;
+  std::optional<SampledLoop> mix_cache;
   return kelley(spec, loops.size(), used, lambda0, [&](std::size_t k, const VectorXd& lu) {
     const MeasureSpec& m = spec.specs[k];
-    const SampledLoop mix = mixed_sampled_loop(used_loops, lu);
+    if (!mix_cache || mix_weights.size() != lu.size() || mix_weights != lu) {
+      mix_cache = mixed_sampled_loop(used_loops, lu);
+      mix_weights = lu;
+    }
+    const SampledLoop& mix = *mix_cache;
     Cut c;
     switch (m.measure) {
       case MeasureKind::kHinf:
