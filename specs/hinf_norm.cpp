@@ -543,14 +543,22 @@ bool schur_complement(const DD& M11, const DD& M21, const DD& M22, Schur& out) {
   return out.S.allFinite() && out.Z.hi.allFinite() && std::isfinite(out.dz);
 }
 
-// Newton refinement of SB02OD's X on the regularized Riccati equation, with the residual
-// evaluated exactly as the certificate will (double-double blocks, Schur complement):
-//   R(X) = S(X) + eps I  (continuous: A'X + XA + Q + W Rg^-1 W'; discrete: the DARE),
-// and X itself kept double-double. Each step solves Ac' dX + dX Ac = -R(X) (Stein:
-// Ac' dX Ac - dX = -R(X)) with SLICOT SB03MD, Ac = A + B (-M22)^-1 M21 the closed loop of the
-// current X. The certificate needs the residual far below eps, which neither a
-// backward-stable Schur method nor an X rounded to double gives when gamma is near the norm.
-void newton_refine(const Sys& s, double gamma, const VectorXd& reg, DD& X) {
+// Newton refinement of SB02OD's X on the regularized Riccati equation
+//   R(X) = S(X) + eps I  (continuous: A'X + XA + Q + W Rg^-1 W'; discrete: the DARE).
+// Each step solves Ac' dX + dX Ac = -R(X) (Stein: Ac' dX Ac - dX = -R(X)) with SLICOT SB03MD,
+// Ac = A + B (-M22)^-1 M21 the closed loop of the current X. The certificate needs the
+// residual far below eps, which neither a backward-stable Schur method nor an X rounded to
+// double gives when gamma is near the norm; so the residual is evaluated exactly as the
+// certificate will (double-double blocks, Schur complement) and X is kept double-double.
+// With fast = true the refinement ends once ||R||_F < 1e-3 min(eps), which usually leaves the
+// check a margin of about eps (the last steps to ||R|| ~ 1e-20 eps were 40 % of the
+// refinement on the default spec); the caller refines on (fast = false) if the check fails.
+// Only a candidate either way: check_brl decides. Returns true if it ended at that residual,
+// i.e. further steps may still help. (Newton steps in plain double precision first were
+// tried and dropped: on one of the 1000 random discrete systems of the certified-norm test
+// they led to an X that the double-double steps could not refine, and they saved nothing.)
+bool newton_refine(const Sys& s, double gamma, const VectorXd& reg, DD& X, bool fast) {
+  const double stop_below = fast ? 1e-3 * reg.minCoeff() : 0.0;
   const int N = static_cast<int>(s.n);
   auto residual = [&](const DD& Xc, MatrixXd& Ac, MatrixXd& R) {
     const BrlBlocks b = brl_blocks(s, Xc, gamma);
@@ -561,24 +569,31 @@ void newton_refine(const Sys& s, double gamma, const VectorXd& reg, DD& X) {
     Ac = s.A + s.B * (sc.Z.hi * b.M21.hi);
     return R.allFinite() && Ac.allFinite();
   };
-  MatrixXd Ac, R;
-  if (!residual(X, Ac, R)) return;
-  double rn = R.norm();
-  for (int it = 0; it < 30 && rn > 0.0; ++it) {
-    MatrixXd A = Ac, U(s.n, s.n), C = -R;
-    VectorXd wr(s.n), wi(s.n);
-    std::vector<int> iwork(static_cast<std::size_t>(N * N + 1));
-    const int ldwork = 4 * N * N + 16 * N + 16;
-    std::vector<double> dwork(static_cast<std::size_t>(ldwork));
+  std::vector<int> iwork(static_cast<std::size_t>(N * N + 1));
+  const int ldwork = 4 * N * N + 16 * N + 16;
+  std::vector<double> dwork(static_cast<std::size_t>(ldwork));
+  MatrixXd U(s.n, s.n);
+  VectorXd wr(s.n), wi(s.n);
+  // dX from Ac' dX + dX Ac = -R (or the Stein equation); false if SB03MD fails.
+  auto newton_step = [&](const MatrixXd& Ac, const MatrixXd& R, MatrixXd& dX) {
+    MatrixXd A = Ac, C = -R;
     double scale = 1.0, sep = 0.0, ferr = 0.0;
     int info = 0;
     sb03md_(s.discrete ? "D" : "C", "X", "N", "N", &N, A.data(), &N, U.data(), &N, C.data(), &N,
             &scale, &sep, &ferr, wr.data(), wi.data(), iwork.data(), dwork.data(), &ldwork, &info,
             1, 1, 1, 1);
-    if (info != 0 || !(scale > 0.0) || !C.allFinite()) return;
+    if (info != 0 || !(scale > 0.0) || !C.allFinite()) return false;
+    dX = (0.5 / scale) * (C + C.transpose());
+    return true;
+  };
+  MatrixXd Ac, R, dX;
+  if (!residual(X, Ac, R)) return false;
+  double rn = R.norm();
+  for (int it = 0; it < 30 && rn > 0.0; ++it) {
+    if (rn < stop_below) return true;
+    if (!newton_step(Ac, R, dX)) return false;
     // Damped Newton: near the norm the linearization is nearly singular and a full step can
     // overshoot; halve it until the residual decreases.
-    const MatrixXd dX = (0.5 / scale) * (C + C.transpose());
     DD Xn = X;
     MatrixXd Acn, Rn;
     double rnn = kInf;
@@ -591,13 +606,14 @@ void newton_refine(const Sys& s, double gamma, const VectorXd& reg, DD& X) {
       if (r < rnn) Xn = std::move(Xt), Acn = std::move(Act), Rn = std::move(Rt), rnn = r;
       if (rnn < rn) break;
     }
-    if (!(rnn < rn)) return;  // no progress: keep the better one
+    if (!(rnn < rn)) return false;  // no progress: keep the better one
     X = std::move(Xn);
     Ac = std::move(Acn);
     R = std::move(Rn);
-    if (!(rnn < 0.9 * rn)) return;
+    if (!(rnn < 0.9 * rn)) return false;
     rn = rnn;
   }
+  return false;
 }
 
 // Rigorous check that M(X, gamma) < 0 for X = X.hi + X.lo (see hinf_norm.h), after an exact
@@ -733,9 +749,14 @@ HinfCertificate certify(const Sys& s, double gamma, double lower) {
       reg *= 0.01;  // the weighted regularization was too strong
       continue;
     }
+    // The fast refinement first; if it ended early and its X fails the check, refine on.
     DD X(X0);
-    newton_refine(sn, gn, reg, X);
-    const BrlCheck c = check_brl(sn, X, gn);
+    BrlCheck c;
+    if (newton_refine(sn, gn, reg, X, true)) {
+      c = check_brl(sn, X, gn);
+      if (!c.ok) newton_refine(sn, gn, reg, X, false);
+    }
+    if (!c.ok) c = check_brl(sn, X, gn);
     cert.margin = c.margin;
     cert.error_bound = c.floor;
     if (c.ok) {
