@@ -48,6 +48,8 @@ find_library(SLICOT_LIBRARY NAMES slicot REQUIRED)
 pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot)
 # SHA-256 of the spec and of every output (design.json, the output manifest): Nettle.
 pkg_check_modules(NETTLE REQUIRED IMPORTED_TARGET nettle)
+# NLopt (Subplex): the weight searches of generated samples ([samples] generate).
+find_package(NLopt REQUIRED)
 
 add_library(ccs_slicot INTERFACE)
 target_link_libraries(ccs_slicot INTERFACE ${SLICOT_LIBRARY} LAPACK::LAPACK)

@@ -187,10 +187,11 @@ json samples_json(const SpecFile& spec, const DesignResult& r) {
       o["K"] = matrix_rows(s.K.D);
     else
       o["state_space"] = state_space_json(s.K, "A", "B", "C", "D");
-    if (s.kind == ControllerKind::kLqr && j < spec.controllers.size()) {
+    o["generated"] = s.generated;
+    if (s.kind == ControllerKind::kLqr && s.q.size() > 0) {
       json l = json::object();
-      l["q"] = matrix_rows(spec.controllers[j].q);
-      l["r"] = matrix_rows(spec.controllers[j].r);
+      l["q"] = matrix_rows(s.q);
+      l["r"] = matrix_rows(s.r);
       l["care_residual"] = number(s.care_residual);
       o["lqr"] = std::move(l);
     }
@@ -486,6 +487,33 @@ std::string design_json(const SpecFile& spec, const DesignResult& result,
     j["exact_lambda"] = std::move(e);
   } else {
     j["exact_lambda"] = nullptr;
+  }
+  if (result.generation) {
+    const SampleGenerationResult& g = *result.generation;
+    json e = json::object();
+    json arr = json::array();
+    for (const auto& gs : g.samples) {
+      json o = json::object();
+      o["name"] = gs.controller.name;
+      o["prices"] = per_spec_numbers(
+          spec, std::vector<double>(gs.prices.data(), gs.prices.data() + gs.prices.size()));
+      o["generated_for"] = gs.target_spec >= 0
+                               ? json(spec.specs[static_cast<std::size_t>(gs.target_spec)].name)
+                               : json(nullptr);
+      o["priced_score"] = number(gs.priced);
+      o["lp_bound_before"] = number(gs.lp_before);
+      o["lp_bound_after"] = number(gs.lp_after);
+      o["evaluations"] = gs.evaluations;
+      arr.push_back(std::move(o));
+    }
+    e["samples"] = std::move(arr);
+    e["lp_bound_given_samples"] = number(g.lp_start);
+    e["lp_bound_with_generated"] = number(g.lp_end);
+    e["evaluations"] = g.evaluations;
+    e["stop_reason"] = g.stop_reason;
+    j["generation"] = std::move(e);
+  } else {
+    j["generation"] = nullptr;
   }
   j["combined"] = has_kstar(result) ? combined_json(spec, result) : json(nullptr);
   j["meets_all"] = result.meets_all;

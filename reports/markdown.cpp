@@ -188,9 +188,11 @@ int paper_column(const MeasureSpec& m) {
 
 // Paper sample K1..K5 (0-based) for each of our samples: the order ([outputs]
 // paper_comparison requires exactly the five Table II samples, in order).
-std::vector<int> paper_samples(const DesignResult& r) {
+// Generated samples ([samples] generate) come after the given ones and have no paper row.
+std::vector<int> paper_samples(const SpecFile& spec, const DesignResult& r) {
   std::vector<int> idx(r.samples.size(), -1);
-  if (r.samples.size() == static_cast<std::size_t>(kPaperSamples))
+  if (spec.controllers.size() == static_cast<std::size_t>(kPaperSamples) &&
+      r.samples.size() >= static_cast<std::size_t>(kPaperSamples))
     for (int j = 0; j < kPaperSamples; ++j) idx[static_cast<std::size_t>(j)] = j;
   return idx;
 }
@@ -212,7 +214,7 @@ std::string paper_comparison(const SpecFile& spec, const DesignResult& r) {
     any = any || col[k] >= 0;
   }
   if (!any) return "";
-  const std::vector<int> ps = paper_samples(r);
+  const std::vector<int> ps = paper_samples(spec, r);
   std::string s = "## Comparison with the paper's Table III\n\n";
   s += "Reference values: Table III of Le, Mills, Benhabib, \"Dynamic modeling and control design "
        "for a "
@@ -360,10 +362,10 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
   for (std::size_t j = 0; j < r.samples.size(); ++j) {
     const SampleResult& smp = r.samples[j];
     s += fmt::format("### {} ({})\n\n", smp.name, to_string(smp.kind));
-    if (smp.kind == ControllerKind::kLqr && j < spec.controllers.size()) {
+    if (smp.generated) s.append("Generated ([samples] generate; see the section below).\n\n");
+    if (smp.kind == ControllerKind::kLqr && smp.q.size() > 0) {
       s += "LQR weights (u = -K_lqr x on (A, B_u), used as K = -K_lqr C_y^-1):\n\n";
-      s += matrix_block(spec.controllers[j].q, "Q") + "\n" +
-           matrix_block(spec.controllers[j].r, "R") + "\n";
+      s += matrix_block(smp.q, "Q") + "\n" + matrix_block(smp.r, "R") + "\n";
       s +=
           fmt::format("CARE relative residual: {}. Resulting gain:\n\n", val(smp.care_residual, 3));
     }
@@ -520,6 +522,34 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
       }
       s += "\n\n";
     }
+    if (r.generation) {
+      const SampleGenerationResult& g = *r.generation;
+      s += "### Generated samples ([samples] generate)\n\n";
+      s += fmt::format(
+          "LQR samples made by column generation on this LP (synthesis/sample_generation.h): "
+          "each minimizes the specs weighted by the LP's dual prices (10 % spread evenly, so "
+          "that no spec is free) over a diagonal Q on a log scale, by NLopt's Subplex within two "
+          "decades of the best-scoring sample, and is kept only if it scores below the LP bound "
+          "under the LP's own prices (then it lowers the bound). A candidate's loop must be "
+          "stable both continuous and sampled at the servo rate, and its H-infinity, robust and "
+          "H2 values count as the worse of the two (a search on continuous values alone drives "
+          "the gains past what the servo holds). LP bound (worst normalized) on the given "
+          "samples: {}; with the generated ones: {}. Stopped: {} ({} evaluations, {:.2f} s).\n\n",
+          val(g.lp_start, 6), val(g.lp_end, 6), g.stop_reason, g.evaluations, g.seconds);
+      if (!g.samples.empty()) {
+        s += "| sample | priced mostly on | score under the LP prices | LP bound before | LP "
+             "bound after | evaluations |\n| --- | --- | --- | --- | --- | --- |\n";
+        for (const auto& gs : g.samples) {
+          std::string target = "-";
+          if (gs.target_spec >= 0)
+            target = cell(spec.specs[static_cast<std::size_t>(gs.target_spec)].name);
+          s += fmt::format("| {} | {} | {} | {} | {} | {} |\n", cell(gs.controller.name), target,
+                           val(gs.priced, 6), val(gs.lp_before, 6), val(gs.lp_after, 6),
+                           gs.evaluations);
+        }
+        s += "\n";
+      }
+    }
     if (r.exact_lambda) {
       const ExactLambdaResult& ex = *r.exact_lambda;
       s += "### Exact-lambda optimization ([lp] exact_lambda)\n\n";
@@ -670,7 +700,7 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
                : "K* discretized by zero-order hold at other servo rates, its sampled loop and the "
                  "sampled spec values (value / threshold; - where the loop is not stable):\n\n";
       s += "| servo rate | spectral radius |";
-      for (const auto& m : spec.specs) s += " " + cell(m.name) + " |";
+      for (const auto& m : spec.specs) s += fmt::format(" {} |", cell(m.name));
       s += "\n| --- | --- |";
       for (std::size_t k = 0; k < spec.specs.size(); ++k) s += " --- |";
       s += "\n";

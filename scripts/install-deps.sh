@@ -9,7 +9,7 @@ packages=(
   liblapack-dev libblas-dev libslicot-dev gfortran
   coinor-libclp-dev
   libtomlplusplus-dev libcli11-dev nlohmann-json3-dev
-  libplplot-dev nettle-dev
+  libplplot-dev nettle-dev libnlopt-dev
   catch2 libbenchmark-dev
 )
 if [ "${1:-}" = "--fuzz" ]; then packages+=(clang libclang-rt-14-dev); fi

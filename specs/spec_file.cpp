@@ -398,9 +398,9 @@ SpecFile parse_spec(const std::string& text, const std::string& path) {
                                  e.source().begin.column, e.description()));
   }
   const Where w{path, ""};
-  toml_util::check_known_keys(
-      root, w,
-      {"design", "plant", "controllers", "specs", "lp", "outputs", "machine", "verification"});
+  toml_util::check_known_keys(root, w,
+                              {"design", "plant", "controllers", "specs", "lp", "samples",
+                               "outputs", "machine", "verification"});
   SpecFile s;
   s.path = path;
   s.text = text;
@@ -429,6 +429,34 @@ SpecFile parse_spec(const std::string& text, const std::string& path) {
     else
       toml_util::fail(lp->get("objective"), lw.child("objective"),
                       fmt::format("unknown objective '{}' (known: max_margin, feasibility)", obj));
+  }
+  if (const toml::table* smp = toml_util::get_table(root, "samples", w, false)) {
+    const Where sw = w.child("samples");
+    toml_util::check_known_keys(*smp, sw, {"generate", "budget", "target_margin", "evaluations"});
+    auto& g = s.generation;
+    g.enabled = toml_util::get_bool_or(*smp, "generate", sw, false);
+    const long long budget = toml_util::get_integer_or(*smp, "budget", sw, g.budget);
+    if (budget < 1 || budget > 50)
+      toml_util::fail(smp->get("budget"), sw.child("budget"),
+                      fmt::format("must be an integer in [1, 50]; found {}", budget));
+    g.budget = static_cast<int>(budget);
+    const long long evals = toml_util::get_integer_or(*smp, "evaluations", sw, g.evaluations);
+    if (evals < 10 || evals > 100000)
+      toml_util::fail(smp->get("evaluations"), sw.child("evaluations"),
+                      fmt::format("must be an integer in [10, 100000]; found {}", evals));
+    g.evaluations = static_cast<int>(evals);
+    g.target_margin = toml_util::get_double_or(*smp, "target_margin", sw, g.target_margin);
+    if (!(g.target_margin >= 0.0 && g.target_margin < 1.0))
+      toml_util::fail(smp->get("target_margin"), sw.child("target_margin"),
+                      fmt::format("must be in [0, 1) (a fraction of each threshold); found {}",
+                                  g.target_margin));
+    const GeneralizedPlant& gp = s.plant;
+    Eigen::FullPivLU<Eigen::MatrixXd> cy(gp.C_y);
+    if (g.enabled && (gp.C_y.rows() != gp.C_y.cols() || !cy.isInvertible() || !gp.D_yu.isZero(0.0)))
+      toml_util::fail(smp->get("generate"), sw.child("generate"),
+                      "generated samples are LQR state feedback, which needs C_y square and "
+                      "invertible and D_yu = 0; this plant measures y otherwise (output-feedback "
+                      "samples are not generated yet)");
   }
   if (const toml::table* out = toml_util::get_table(root, "outputs", w, false)) {
     const Where ow = w.child("outputs");

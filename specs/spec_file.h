@@ -28,6 +28,14 @@
 //                 exact_lambda = false (default) | true: after the LP, minimize the worst
 //                 normalized *exact* spec value over lambda (synthesis/exact_lambda.h, in
 //                 the design's domain), and design K* with that lambda when it is better
+//   [samples]     optional: generate = false (default) | true: add LQR samples made from the
+//                 plant and the specs alone (synthesis/sample_generation.h): each new sample's
+//                 diagonal Q (log scale; R from the first LQR sample, else I) is searched by
+//                 NLopt's Subplex to minimize the specs weighted by the LP's dual prices, until
+//                 the LP bound has target_margin (default 0.05: every spec <= 0.95 of its
+//                 threshold), no LQR sample can improve it, or budget (default 4) samples are
+//                 made; evaluations (default 150) caps each search. Needs what LQR samples
+//                 need (C_y invertible, D_yu = 0).
 //   [outputs]     directory (default "out/<design name>"), figures (default true),
 //                 paper_comparison (default false): the report's comparison with the paper's
 //                 Table III; needs the frenet_error plant and exactly the five Table II samples,
@@ -102,10 +110,16 @@ struct SpecFile {
   std::vector<MeasureSpec> specs;
   LpObjectiveName objective = LpObjectiveName::kMaxMargin;
   LpTieBreakName tie_break = LpTieBreakName::kLeximin;
-  bool exact_lambda = false;     // [lp] exact_lambda
+  bool exact_lambda = false;  // [lp] exact_lambda
+  struct SampleGeneration {
+    bool enabled = false;         // [samples] generate
+    int budget = 4;               // at most this many generated samples
+    double target_margin = 0.05;  // stop once the LP bound is <= (1 - target_margin) alpha
+    int evaluations = 150;        // spec evaluations per sample search
+  } generation;
   std::string output_directory;  // "" = not set in the file
   bool figures = true;
-  bool paper_comparison = false;  // [outputs] paper_comparison
+  bool paper_comparison = false;                 // [outputs] paper_comparison
   Machine machine;                               // [machine], Table IV defaults when absent
   bool has_machine = false;                      // a [machine] table was given
   std::optional<VerificationSpec> verification;  // [verification], when given

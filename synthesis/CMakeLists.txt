@@ -6,3 +6,5 @@ endif()
 add_library(ccs_synthesis STATIC ${ccs_synthesis_sources})
 target_include_directories(ccs_synthesis PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(ccs_synthesis PUBLIC ccs_specs ccs_lqr ccs_lp ccs_verification ccs_plant_models)
+# NLopt: the derivative-free searches of generated samples (sample_generation.cpp).
+target_link_libraries(ccs_synthesis PRIVATE NLopt::nlopt)

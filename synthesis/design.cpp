@@ -15,6 +15,7 @@
 #include "lqr/lqr.h"
 #include "plant_models/errors.h"
 #include "specs/measures.h"
+#include "synthesis/sample_generation.h"
 
 namespace ccs {
 
@@ -398,7 +399,9 @@ void prune_negligible_weights(const LambdaProblem& lp, DesignResult& result) {
 DesignResult run_design(const SpecFile& spec) {
   validate_design_inputs(spec);
   const auto n_specs = spec.specs.size();
-  const auto n_samples = spec.controllers.size();
+  // The given samples, then (with [samples] generate) the generated ones.
+  std::vector<ControllerSpec> controllers = spec.controllers;
+  auto n_samples = controllers.size();
   DesignResult result;
   result.plant = spec.plant;
   if (spec.plant.kind == "pkm_linearized") {
@@ -446,11 +449,12 @@ DesignResult run_design(const SpecFile& spec) {
   std::vector<SampledLoop> sample_sampled_loops(n_samples);
   result.samples.resize(n_samples);
   std::vector<std::string> sample_notes(n_samples);
-  for_each_index_parallel(n_samples, [&](std::size_t idx) {
-    const ControllerSpec& c = spec.controllers[idx];
+  const auto evaluate_sample = [&](std::size_t idx) {
+    const ControllerSpec& c = controllers[idx];
     SampleResult& s = result.samples[idx];
     s.name = c.name;
     s.kind = c.kind;
+    if (c.kind == ControllerKind::kLqr) s.q = c.q, s.r = c.r;
     s.K = sample_controller(spec, P, c, &s.care_residual);
     s.K_discrete = sample_controller_discrete(spec, P, c, s.K, &s.dare_residual);
     s.loop = closed_loop(P, s.K);
@@ -518,7 +522,34 @@ DesignResult run_design(const SpecFile& spec) {
       sample_notes[idx] = s.message;
     }
     sample_sampled_loops[idx] = std::move(sl);
-  });
+  };
+  for_each_index_parallel(n_samples, evaluate_sample);
+  if (spec.generation.enabled) {
+    // Generated samples (synthesis/sample_generation.h), from the given ones' values; then
+    // evaluated like every sample, at the reported accuracy.
+    Eigen::MatrixXd phi(static_cast<Eigen::Index>(n_specs), static_cast<Eigen::Index>(n_samples));
+    std::vector<bool> usable(n_samples);
+    for (std::size_t j = 0; j < n_samples; ++j) {
+      usable[j] = result.samples[j].usable;
+      for (std::size_t k = 0; k < n_specs; ++k) {
+        const double v = result.samples[j].values[k];
+        phi(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(j)) =
+            std::isfinite(v) ? v : 0.0;
+      }
+    }
+    SampleGenerationResult gen = generate_samples(spec, P, phi, usable);
+    const std::size_t n_given = n_samples;
+    for (const auto& g : gen.samples) controllers.push_back(g.controller);
+    n_samples = controllers.size();
+    sample_sampled_loops.resize(n_samples);
+    result.samples.resize(n_samples);
+    sample_notes.resize(n_samples);
+    for_each_index_parallel(n_samples - n_given,
+                            [&](std::size_t i) { evaluate_sample(n_given + i); });
+    for (std::size_t i = 0; i < gen.samples.size(); ++i)
+      result.samples[n_given + i].generated = true;
+    result.generation = std::move(gen);
+  }
   for (auto& note : sample_notes)
     if (!note.empty()) result.notes.push_back(std::move(note));
   if (std::none_of(result.samples.begin(), result.samples.end(),

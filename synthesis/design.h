@@ -20,6 +20,7 @@
 #include "plant_models/state_space.h"
 #include "specs/spec_file.h"
 #include "synthesis/exact_lambda.h"
+#include "synthesis/sample_generation.h"
 #include "verification/linearization.h"
 
 namespace ccs {
@@ -37,6 +38,8 @@ struct SampleResult {
   bool sampled_stable = false;           // that loop is stable (discrete rule)
   bool usable = false;                   // stable and every spec certified in the design's domain
   std::string message;                   // why not usable
+  bool generated = false;                // made by [samples] generate (result.generation)
+  Eigen::MatrixXd q, r;                  // LQR samples: the weights
   double care_residual = 0.0;            // LQR samples: relative CARE residual
   double dare_residual = 0.0;  // LQR samples in the sampled domain: relative DARE residual
   std::vector<double> values;  // phi_k(H_j) in the design's domain, certified upper bound, one
@@ -127,6 +130,7 @@ struct DesignResult {
   // [lp] exact_lambda: the cutting-plane optimum of the exact specs over lambda, when run. K* uses
   // its lambda when it is better than the LP's (combined.lambda says which was used).
   std::optional<ExactLambdaResult> exact_lambda;
+  std::optional<SampleGenerationResult> generation;  // [samples] generate
   CombinedResult combined;
   bool meets_all = false;          // the design (K*) meets every spec, exactly evaluated
   std::string verdict;             // one plain sentence
@@ -176,14 +180,17 @@ struct SpecValue {
   double lower = 0.0;  // attained value (a witness: sigma_max at a frequency, y at a time)
 };
 
-/// Evaluates one spec on a closed loop H (w -> z of the plant). Throws InputError if H is
-/// not stable (the measures are defined for stable H only), NumericalError if the measure
-/// cannot certify its value.
-[[nodiscard]] SpecValue evaluate_spec(const MeasureSpec& spec, const StateSpace& H);
+/// Evaluates one spec on a closed loop H (w -> z of the plant), certified to the relative gap
+/// rel_tol (1e-10 for every reported value; a search may ask for less). Throws InputError if
+/// H is not stable (the measures are defined for stable H only), NumericalError if the
+/// measure cannot certify its value.
+[[nodiscard]] SpecValue evaluate_spec(const MeasureSpec& spec, const StateSpace& H,
+                                      double rel_tol = 1e-10);
 
 /// The same spec on a sampled-data loop (specs/measures_sampled.h), in the same unit. Throws
 /// InputError if the loop is not stable, NumericalError if the measure cannot certify.
-[[nodiscard]] SpecValue evaluate_spec_sampled(const MeasureSpec& spec, const SampledLoop& loop);
+[[nodiscard]] SpecValue evaluate_spec_sampled(const MeasureSpec& spec, const SampledLoop& loop,
+                                              double rel_tol = 1e-10);
 
 /// The sample controller of a spec entry as a state space u = K y. LQR samples are computed
 /// here (see the sign convention in plant_models/generalized_plant.h).

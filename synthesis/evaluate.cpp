@@ -8,62 +8,60 @@
 
 namespace ccs {
 
-SpecValue evaluate_spec(const MeasureSpec& spec, const StateSpace& H) {
-  // Every measure returns a certified interval; the relative gap is 1e-10 unless the loop is
+SpecValue evaluate_spec(const MeasureSpec& spec, const StateSpace& H, double rel_tol) {
+  // Every measure returns a certified interval; the relative gap is rel_tol unless the loop is
   // so ill-conditioned that its certificate needs more (then the wider gap is what it is).
-  constexpr double kRelTol = 1e-10;
   switch (spec.measure) {
     case MeasureKind::kH2: {
       const double v = h2_norm(select_channels(H, spec.inputs, spec.outputs));
       return {v, v};
     }
     case MeasureKind::kHinf: {
-      const HinfNorm r = hinf_norm(select_channels(H, spec.inputs, spec.outputs), kRelTol);
+      const HinfNorm r = hinf_norm(select_channels(H, spec.inputs, spec.outputs), rel_tol);
       return {r.upper, r.lower};
     }
     case MeasureKind::kStepPeak: {
       const StepPeak r =
-          step_peak(select_channels(H, spec.inputs, spec.outputs), spec.input_scale, kRelTol);
+          step_peak(select_channels(H, spec.inputs, spec.outputs), spec.input_scale, rel_tol);
       return {r.upper, r.peak};
     }
     case MeasureKind::kPeakToPeak: {
-      const PeakToPeak r = peak_to_peak(select_channels(H, spec.inputs, spec.outputs), kRelTol);
+      const PeakToPeak r = peak_to_peak(select_channels(H, spec.inputs, spec.outputs), rel_tol);
       return {r.upper, r.norm};
     }
     case MeasureKind::kRobust: {
       const RobustMeasure r = robust_measure(select_channels(H, spec.inputs, spec.effort_outputs),
                                              select_channels(H, spec.inputs, spec.error_outputs),
-                                             spec.delta_D, spec.delta_x, kRelTol);
+                                             spec.delta_D, spec.delta_x, rel_tol);
       return {r.value, r.lower};
     }
   }
   throw InputError(fmt::format("{}: unknown measure", spec.key_path));
 }
 
-SpecValue evaluate_spec_sampled(const MeasureSpec& spec, const SampledLoop& loop) {
-  constexpr double kRelTol = 1e-10;
+SpecValue evaluate_spec_sampled(const MeasureSpec& spec, const SampledLoop& loop, double rel_tol) {
   switch (spec.measure) {
     case MeasureKind::kH2: {
       const double v = h2_norm_sampled(loop, spec.inputs, spec.outputs);
       return {v, v};
     }
     case MeasureKind::kHinf: {
-      const HinfNorm r = hinf_norm_sampled(loop, spec.inputs, spec.outputs, kRelTol);
+      const HinfNorm r = hinf_norm_sampled(loop, spec.inputs, spec.outputs, rel_tol);
       return {r.upper, r.lower};
     }
     case MeasureKind::kStepPeak: {
       const StepPeak r =
-          step_peak_sampled(loop, spec.inputs, spec.outputs, spec.input_scale, kRelTol);
+          step_peak_sampled(loop, spec.inputs, spec.outputs, spec.input_scale, rel_tol);
       return {r.upper, r.peak};
     }
     case MeasureKind::kPeakToPeak: {
-      const PeakToPeak r = peak_to_peak_sampled(loop, spec.inputs, spec.outputs, kRelTol);
+      const PeakToPeak r = peak_to_peak_sampled(loop, spec.inputs, spec.outputs, rel_tol);
       return {r.upper, r.norm};
     }
     case MeasureKind::kRobust: {
       const RobustMeasure r =
           robust_measure_sampled(loop, spec.inputs, spec.effort_outputs, spec.error_outputs,
-                                 spec.delta_D, spec.delta_x, kRelTol);
+                                 spec.delta_D, spec.delta_x, rel_tol);
       return {r.value, r.lower};
     }
   }

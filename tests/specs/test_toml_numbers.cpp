@@ -201,8 +201,9 @@ TEST_CASE("every number of the fuzz base spec, mutated, parses or is a located I
 }
 
 TEST_CASE("every number of the shipped examples, mutated, parses or is a located InputError") {
-  for (const char* name : {"mmt_3pprs.toml", "lqr_contour_mix.toml", "two_mass_servo.toml",
-                           "mmt_3pprs_linearized.toml", "mmt_3pprs_paper_path.toml"}) {
+  for (const char* name :
+       {"mmt_3pprs.toml", "mmt_3pprs_generated.toml", "lqr_contour_mix.toml", "two_mass_servo.toml",
+        "mmt_3pprs_linearized.toml", "mmt_3pprs_paper_path.toml"}) {
     const std::string path = std::string(CCS_SOURCE_DIR) + "/examples/" + name;
     std::ifstream f(path);
     REQUIRE(f);

@@ -1,0 +1,319 @@
+// Generated LQR samples by column generation on the lambda LP; see sample_generation.h.
+#include "synthesis/sample_generation.h"
+
+#include <fmt/format.h>
+#include <nlopt.h>
+
+#include <Eigen/LU>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <set>
+
+#include "lp/lambda_lp.h"
+#include "plant_models/errors.h"
+#include "synthesis/design.h"
+
+namespace ccs {
+
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kSearchRelTol = 1e-3;  // certified gap of the values inside a search
+constexpr double kDecades = 2.0;        // search box: start +- this many decades per weight
+
+std::vector<double> scored_values(const SpecFile& spec, const GeneralizedPlant& P,
+                                  const ControllerSpec& c, double rel_tol,
+                                  const Eigen::VectorXd* prices, double abandon_above,
+                                  double* partial = nullptr);
+
+double priced_score(const std::vector<double>& v, const SpecFile& spec, const Eigen::VectorXd& y) {
+  if (v.empty()) return kInf;
+  double f = 0.0;
+  for (std::size_t k = 0; k < v.size(); ++k) {
+    if (!std::isfinite(v[k])) return kInf;
+    f += y(static_cast<Eigen::Index>(k)) * v[k] / spec.specs[k].max;
+  }
+  return f;
+}
+
+struct SearchData {
+  const SpecFile* spec = nullptr;
+  const GeneralizedPlant* P = nullptr;
+  const Eigen::VectorXd* prices = nullptr;
+  Eigen::MatrixXd r;
+  int evaluations = 0;
+  double best = kInf;
+  Eigen::VectorXd best_theta;
+  std::vector<double> best_values;
+};
+
+ControllerSpec lqr_spec(const Eigen::VectorXd& theta, const Eigen::MatrixXd& r,
+                        const std::string& name) {
+  ControllerSpec c;
+  c.name = name;
+  c.key_path = "samples.generate";
+  c.kind = ControllerKind::kLqr;
+  c.q = theta.unaryExpr([](double t) { return std::pow(10.0, t); }).asDiagonal();
+  c.r = r;
+  return c;
+}
+
+double search_objective(unsigned n, const double* x, double* /*grad*/, void* data) {
+  auto* d = static_cast<SearchData*>(data);
+  ++d->evaluations;
+  const Eigen::VectorXd theta = Eigen::Map<const Eigen::VectorXd>(x, n);
+  std::vector<double> v;
+  try {
+    double partial = 0.0;
+    v = scored_values(*d->spec, *d->P, lqr_spec(theta, d->r, "candidate"), kSearchRelTol, d->prices,
+                      1.5 * d->best, &partial);
+    if (!v.empty() && std::isfinite(d->best) && partial > 1.5 * d->best) return partial;
+  } catch (const InputError&) {
+    v.clear();  // e.g. a weight so small that (A, B, Q) loses detectability: not a sample
+  } catch (const NumericalError&) {
+    v.clear();
+  }
+  const double f = priced_score(v, *d->spec, *d->prices);
+  if (f < d->best) {
+    d->best = f;
+    d->best_theta = theta;
+    d->best_values = v;
+  }
+  // Subplex needs finite values: an unusable candidate scores far above any usable one.
+  return std::isfinite(f) ? f : 1e30;
+}
+
+// Start weights for a given sample: its own Q (LQR), else diag(C_y' K' R K C_y) of its DC
+// gain, floored so that every state has a weight (log10 of 0 is not a start).
+Eigen::VectorXd start_theta(const SpecFile& spec, const GeneralizedPlant& P,
+                            const ControllerSpec& c, const Eigen::MatrixXd& r) {
+  Eigen::VectorXd q;
+  if (c.kind == ControllerKind::kLqr) {
+    q = c.q.diagonal();
+  } else {
+    Eigen::MatrixXd K;
+    if (c.kind == ControllerKind::kGain) {
+      K = c.gain;
+    } else {
+      const StateSpace& k = c.dynamic;
+      const Eigen::FullPivLU<Eigen::MatrixXd> lu(k.A);
+      K = lu.isInvertible() ? Eigen::MatrixXd(k.D - k.C * lu.solve(k.B)) : k.D;
+    }
+    const Eigen::MatrixXd KC = K * P.C_y;
+    q = (KC.transpose() * r * KC).diagonal();
+  }
+  (void)spec;
+  const double top = std::max(q.cwiseAbs().maxCoeff(), 1e-300);
+  Eigen::VectorXd theta(q.size());
+  for (Eigen::Index i = 0; i < q.size(); ++i) theta(i) = std::log10(std::max(q(i), 1e-8 * top));
+  return theta;
+}
+
+LambdaResult solve_pool(const SpecFile& spec, const Eigen::MatrixXd& phi,
+                        const std::vector<bool>& usable) {
+  LambdaProblem lp;
+  lp.phi = phi;
+  lp.alpha.resize(static_cast<Eigen::Index>(spec.specs.size()));
+  for (std::size_t k = 0; k < spec.specs.size(); ++k) {
+    lp.alpha(static_cast<Eigen::Index>(k)) = spec.specs[k].max;
+    lp.spec_names.push_back(spec.specs[k].name);
+  }
+  lp.usable = usable;
+  lp.objective = LpObjective::kMaxMargin;
+  lp.tie_break = LpTieBreak::kNone;  // only t and the prices are used
+  return solve_lambda_lp(lp);
+}
+
+// The values of sample_spec_values, the frequency-domain specs first. With prices given, the
+// evaluation is abandoned once the priced partial sum (every term >= 0) exceeds abandon_above:
+// such a candidate is worse than the best one so far whatever its remaining values, and the
+// remaining ones are the expensive ones on the slow loops a search also visits (a step peak of
+// a loop with a 0.2 rad/s mode took seconds). Abandoned values are +inf, and the partial sum is
+// returned in *partial.
+std::vector<double> scored_values(const SpecFile& spec, const GeneralizedPlant& P,
+                                  const ControllerSpec& c, double rel_tol,
+                                  const Eigen::VectorXd* prices, double abandon_above,
+                                  double* partial) {
+  const StateSpace K = sample_controller(spec, P, c);
+  const StateSpace Kd = sample_controller_discrete(spec, P, c, K);
+  // The sampled loop first: it is the cheaper test and the one a fast gain fails.
+  const SampledLoop sl = sampled_closed_loop(P, Kd, 1.0 / spec.servo_rate_hz);
+  if (!sl.stable) return {};
+  const ClosedLoop cl = closed_loop(P, K);
+  if (!cl.internally_stable) return {};
+  const std::size_t n = spec.specs.size();
+  std::vector<double> v(n, kInf);
+  const bool sampled_domain = spec.domain == DesignDomain::kSampled;
+  auto frequency_domain = [&](std::size_t k) {
+    const MeasureKind m = spec.specs[k].measure;
+    return m == MeasureKind::kHinf || m == MeasureKind::kRobust || m == MeasureKind::kH2;
+  };
+  std::vector<std::size_t> order;
+  for (std::size_t k = 0; k < n; ++k)
+    if (frequency_domain(k)) order.push_back(k);
+  for (std::size_t k = 0; k < n; ++k)
+    if (!frequency_domain(k)) order.push_back(k);
+  double sum = 0.0;
+  for (const std::size_t k : order) {
+    const MeasureSpec& m = spec.specs[k];
+    if (sampled_domain) {
+      v[k] = evaluate_spec_sampled(m, sl, rel_tol).value;
+    } else if (frequency_domain(k)) {
+      v[k] = std::max(evaluate_spec(m, cl.H, rel_tol).value,
+                      evaluate_spec_sampled(m, sl, rel_tol).value);
+    } else {
+      v[k] = evaluate_spec(m, cl.H, rel_tol).value;
+    }
+    if (prices) {
+      sum += (*prices)(static_cast<Eigen::Index>(k)) * v[k] / m.max;
+      if (sum > abandon_above) break;
+    }
+  }
+  if (partial) *partial = sum;
+  return v;
+}
+
+}  // namespace
+
+std::vector<double> sample_spec_values(const SpecFile& spec, const GeneralizedPlant& P,
+                                       const ControllerSpec& c, double rel_tol) {
+  return scored_values(spec, P, c, rel_tol, nullptr, kInf);
+}
+
+SampleGenerationResult generate_samples(const SpecFile& spec, const GeneralizedPlant& P,
+                                        const Eigen::MatrixXd& phi_given,
+                                        const std::vector<bool>& usable_given) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto& opt = spec.generation;
+  const auto n_specs = static_cast<Eigen::Index>(spec.specs.size());
+  const Eigen::Index n_x = P.n_x();
+  SampleGenerationResult out;
+
+  Eigen::MatrixXd r = Eigen::MatrixXd::Identity(P.n_u(), P.n_u());
+  for (const auto& c : spec.controllers)
+    if (c.kind == ControllerKind::kLqr) {
+      r = c.r;
+      break;
+    }
+  std::set<std::string> names;
+  for (const auto& c : spec.controllers) names.insert(c.name);
+  auto fresh_name = [&](int i) {
+    std::string nm = fmt::format("gen{}", i);
+    while (names.count(nm)) nm += "'";
+    names.insert(nm);
+    return nm;
+  };
+
+  Eigen::MatrixXd phi = phi_given;
+  std::vector<bool> usable = usable_given;
+  std::vector<Eigen::VectorXd> starts;  // one per pool column
+  for (const auto& c : spec.controllers) starts.push_back(start_theta(spec, P, c, r));
+
+  const bool any_usable = std::any_of(usable.begin(), usable.end(), [](bool b) { return b; });
+  Eigen::VectorXd prices = Eigen::VectorXd::Constant(n_specs, 1.0 / static_cast<double>(n_specs));
+  double t = kInf;
+  if (any_usable) {
+    const LambdaResult lr = solve_pool(spec, phi, usable);
+    t = lr.worst_normalized;
+    if (lr.spec_weights.size() == n_specs) prices = lr.spec_weights;
+  }
+  out.lp_start = t;
+  const double goal = 1.0 - opt.target_margin;
+
+  for (int g = 1; g <= opt.budget; ++g) {
+    if (t <= goal) {
+      out.stop_reason = fmt::format(
+          "the LP bound {:.6g} is within the target margin ({:.3g} % below every threshold)", t,
+          100.0 * opt.target_margin);
+      break;
+    }
+    // The start: the pool member (given or generated) that scores best under the prices; with
+    // no usable member, unit weights.
+    Eigen::VectorXd theta0 = Eigen::VectorXd::Zero(n_x);
+    double s0 = kInf;
+    for (std::size_t j = 0; j < starts.size(); ++j) {
+      if (!usable[j]) continue;
+      std::vector<double> v(static_cast<std::size_t>(n_specs));
+      for (Eigen::Index k = 0; k < n_specs; ++k)
+        v[static_cast<std::size_t>(k)] = phi(k, static_cast<Eigen::Index>(j));
+      const double s = priced_score(v, spec, prices);
+      if (s < s0) s0 = s, theta0 = starts[j];
+    }
+    // The search prices: the LP's, with 10 % spread evenly. The LP's duals are often degenerate
+    // (zero on specs that are not binding), and a search under them alone wanders where those
+    // specs are violated by orders of magnitude (measured on the default spec: a contour
+    // stiffness of 1e4 N/m/kg, 1000 times its threshold, at a price of 0) -- a sample no mix
+    // can use, and slow loops whose step peaks cost seconds. Acceptance below uses the LP's own.
+    const Eigen::VectorXd search_prices =
+        0.9 * prices + Eigen::VectorXd::Constant(n_specs, 0.1 / static_cast<double>(n_specs));
+    SearchData d;
+    d.spec = &spec;
+    d.P = &P;
+    d.prices = &search_prices;
+    d.r = r;
+    nlopt_opt o = nlopt_create(NLOPT_LN_SBPLX, static_cast<unsigned>(n_x));
+    if (!o) throw NumericalError("samples.generate: NLopt could not create its Subplex optimizer");
+    Eigen::VectorXd lo = theta0.array() - kDecades, hi = theta0.array() + kDecades;
+    Eigen::VectorXd step = Eigen::VectorXd::Constant(n_x, 0.5);  // half a decade
+    nlopt_set_lower_bounds(o, lo.data());
+    nlopt_set_upper_bounds(o, hi.data());
+    nlopt_set_initial_step(o, step.data());
+    nlopt_set_min_objective(o, search_objective, &d);
+    nlopt_set_maxeval(o, opt.evaluations);
+    nlopt_set_xtol_abs1(o, 1e-3);  // 0.2 % in a weight
+    nlopt_set_ftol_rel(o, 1e-7);
+    Eigen::VectorXd x = theta0;
+    double fmin = 0.0;
+    const nlopt_result rc = nlopt_optimize(o, x.data(), &fmin);
+    nlopt_destroy(o);
+    out.evaluations += d.evaluations;
+    if (rc < 0 && rc != NLOPT_ROUNDOFF_LIMITED && !std::isfinite(d.best))
+      throw NumericalError(
+          fmt::format("samples.generate: NLopt Subplex failed (code {})", static_cast<int>(rc)));
+    // Improves the LP only if it scores below t under the LP's prices; 1e-6 relative keeps
+    // rounding out.
+    const double priced = priced_score(d.best_values, spec, prices);
+    if (!(priced < t * (1.0 - 1e-6))) {
+      out.stop_reason = fmt::format(
+          "the search found no LQR sample that scores below the LP bound {:.6g} under its dual "
+          "prices (best {:.6g} after {} evaluations), so none that lowers it (a local search: "
+          "not a proof that none exists)",
+          t, priced, d.evaluations);
+      break;
+    }
+    GeneratedSample gs;
+    gs.controller = lqr_spec(d.best_theta, r, fresh_name(g));
+    gs.controller.key_path = fmt::format("samples.generate[{}]", g - 1);
+    gs.prices = prices;
+    prices.maxCoeff(&gs.target_spec);
+    gs.priced = priced;
+    gs.lp_before = t;
+    gs.evaluations = d.evaluations;
+    // The new column, at the search's accuracy; run_design re-evaluates it at 1e-10.
+    phi.conservativeResize(Eigen::NoChange, phi.cols() + 1);
+    for (Eigen::Index k = 0; k < n_specs; ++k)
+      phi(k, phi.cols() - 1) = d.best_values[static_cast<std::size_t>(k)];
+    usable.push_back(true);
+    starts.push_back(d.best_theta);
+    const LambdaResult lr = solve_pool(spec, phi, usable);
+    t = lr.worst_normalized;
+    if (lr.spec_weights.size() == n_specs) prices = lr.spec_weights;
+    gs.lp_after = t;
+    out.samples.push_back(std::move(gs));
+    if (g == opt.budget)
+      out.stop_reason = fmt::format("the budget of {} generated samples is spent (LP bound {:.6g})",
+                                    opt.budget, t);
+  }
+  if (t <= goal)
+    out.stop_reason = fmt::format(
+        "the LP bound {:.6g} is within the target margin ({:.3g} % below every threshold)", t,
+        100.0 * opt.target_margin);
+  out.lp_end = t;
+  out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return out;
+}
+
+}  // namespace ccs

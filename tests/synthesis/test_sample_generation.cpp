@@ -1,0 +1,190 @@
+// Generated samples (synthesis/sample_generation.h): the column generation reaches the known
+// optimum of the LQR family on a scalar plant (closed form), lowers the LP bound on the
+// paper's case to a K* that meets every spec by exact evaluation, and bad keys are refused.
+#include <catch2/catch.hpp>
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include "plant_models/errors.h"
+#include "specs/spec_file.h"
+#include "synthesis/design.h"
+#include "synthesis/sample_generation.h"
+
+using namespace ccs;
+
+namespace {
+
+// x' = u + d, y = x, z = (x, u); u = -k x from LQR with Q = q, R = 1 (k = sqrt(q)). Then
+// ||d -> x||_2 = 1 / sqrt(2k) and ||d -> u||_2 = sqrt(k / 2). With thresholds a1 (x) and a2
+// (u) the worst normalized value of a single sample is smallest where both are equal, at
+// k = a2 / a1, where it is t* = 1 / sqrt(2 a1 a2). Every spec value is convex along the
+// family and the curve (1 / (a1 sqrt(2k)), sqrt(k/2) / a2) is the hyperbola x y = t*^2, so no
+// mix of LQR samples has an LP bound below t*: column generation must end at t*.
+std::string scalar_spec(double a1, double a2, double q0, double margin, int budget) {
+  return fmt::format(R"(
+[design]
+name = "scalar"
+servo_rate_hz = 1e6
+
+[plant]
+kind = "state_space"
+A = [[0]]
+B_w = [[1]]
+B_u = [[1]]
+C_z = [[1], [0]]
+D_zu = [[0], [1]]
+C_y = [[1]]
+w = ["d"]
+u = ["u"]
+z = ["x", "u_out"]
+y = ["x"]
+
+[[controllers]]
+name = "start"
+lqr = {{ q = [{}], r = [1] }}
+
+[[specs]]
+name = "x_rms"
+measure = "h2"
+inputs = ["d"]
+outputs = ["x"]
+max = {}
+
+[[specs]]
+name = "u_rms"
+measure = "h2"
+inputs = ["d"]
+outputs = ["u_out"]
+max = {}
+
+[samples]
+generate = true
+budget = {}
+target_margin = {}
+evaluations = 200
+
+[outputs]
+figures = false
+)",
+                     q0, a1, a2, budget, margin);
+}
+
+std::string slurp(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+}  // namespace
+
+TEST_CASE("generated LQR samples reach the closed-form optimum of a scalar plant",
+          "[synthesis][generation]") {
+  const double a1 = 0.5, a2 = 2.0;
+  const double t_star = 1.0 / std::sqrt(2.0 * a1 * a2);  // 0.7071, at k = 4 (q = 16)
+  // Start far from it (k = 1: worst normalized 1.414) and ask for more than is possible, so the
+  // generation stops because the family cannot improve the bound (or the budget).
+  const SpecFile spec = parse_spec(scalar_spec(a1, a2, 1.0, 0.5, 8), "scalar.toml");
+  const DesignResult r = run_design(spec);
+  REQUIRE(r.generation);
+  const SampleGenerationResult& g = *r.generation;
+  CHECK(g.lp_start == Approx(std::sqrt(2.0)).epsilon(1e-6));
+  REQUIRE_FALSE(g.samples.empty());
+  for (const auto& gs : g.samples) CHECK(gs.lp_after < gs.lp_before);
+  // Never below the family's optimum (the search values are certified upper bounds), and at it
+  // to the search's accuracy.
+  CHECK(g.lp_end >= t_star * (1.0 - 1e-6));
+  CHECK(g.lp_end <= t_star * (1.0 + 2e-3));
+  // The pipeline's own LP, on the values re-evaluated at 1e-10, agrees.
+  CHECK(r.lp.worst_normalized >= t_star * (1.0 - 1e-9));
+  CHECK(r.lp.worst_normalized <= t_star * (1.0 + 2e-3));
+  CHECK_FALSE(g.stop_reason.empty());
+  // Some generated gain is the optimal one, k = a2 / a1 = 4, to 2 %.
+  double best_k_err = 1e300;
+  for (const auto& s : r.samples)
+    if (s.generated) best_k_err = std::min(best_k_err, std::abs(-s.K.D(0, 0) / 4.0 - 1.0));
+  CHECK(best_k_err < 0.02);
+}
+
+TEST_CASE("generated samples stop at the target margin", "[synthesis][generation]") {
+  // t* = 0.7071 is reachable below 1 - 0.2 = 0.8: the generation stops there.
+  const SpecFile spec = parse_spec(scalar_spec(0.5, 2.0, 1.0, 0.2, 8), "scalar.toml");
+  const DesignResult r = run_design(spec);
+  REQUIRE(r.generation);
+  CHECK(r.generation->lp_end <= 0.8);
+  CHECK(r.generation->stop_reason.find("target margin") != std::string::npos);
+  CHECK(r.meets_all);
+}
+
+TEST_CASE("generated samples lower the paper case's LP bound to a K* that meets every spec",
+          "[synthesis][generation]") {
+  const std::string path = std::string(CCS_SOURCE_DIR) + "/examples/mmt_3pprs.toml";
+  std::string text = slurp(path);
+  const auto at = text.find("[outputs]");
+  REQUIRE(at != std::string::npos);
+  text.insert(at, "[samples]\ngenerate = true\n\n");
+  SpecFile spec = parse_spec(text, path);
+  spec.verification.reset();
+  const DesignResult r = run_design(spec);
+  REQUIRE(r.generation);
+  const SampleGenerationResult& g = *r.generation;
+  // On the five Table II samples the LP bound is 1 (K1 alone, three specs on their thresholds).
+  CHECK(g.lp_start == Approx(1.0).epsilon(1e-6));
+  REQUIRE_FALSE(g.samples.empty());
+  CHECK(g.lp_end < 0.995);
+  CHECK(r.lp.worst_normalized < 0.995);
+  // Every generated sample is a usable sample of the design, with certified values in both
+  // columns, and the exact K* meets every spec with margin.
+  std::size_t n_generated = 0;
+  for (const auto& s : r.samples)
+    if (s.generated) {
+      ++n_generated;
+      CHECK(s.usable);
+      CHECK(s.sampled_stable);
+      for (std::size_t k = 0; k < spec.specs.size(); ++k) CHECK(s.values[k] == s.continuous[k]);
+    }
+  CHECK(n_generated == g.samples.size());
+  REQUIRE(r.meets_all);
+  for (std::size_t k = 0; k < spec.specs.size(); ++k)
+    CHECK(r.combined.exact[k] < spec.specs[k].max * 0.995);
+  // Why no design has 5 % margin on this spec: a loop that rejects a step of d settles at
+  // u = -d, so the effort's step peak is at least its final value m_eff ||(1, 1, 1)|| =
+  // 1.94 sqrt(3) = 3.360 N, 2.9 % below the threshold 3.46 N. Every sample and K* obey it.
+  std::size_t effort = spec.specs.size();
+  for (std::size_t k = 0; k < spec.specs.size(); ++k)
+    if (spec.specs[k].name == "effort") effort = k;
+  REQUIRE(effort < spec.specs.size());
+  const double floor = 1.94 * std::sqrt(3.0);
+  for (const auto& s : r.samples) CHECK(s.continuous[effort] >= floor * (1.0 - 1e-9));
+  CHECK(r.combined.exact[effort] >= floor * (1.0 - 1e-9));
+  CHECK(1.0 - floor / spec.specs[effort].max < 0.05);
+}
+
+TEST_CASE("sample generation keys are checked", "[synthesis][generation][spec]") {
+  const std::string ok = scalar_spec(0.5, 2.0, 1.0, 0.2, 4);
+  auto with = [&](const std::string& from, const std::string& to) {
+    std::string t = ok;
+    const auto at = t.find(from);
+    REQUIRE(at != std::string::npos);
+    t.replace(at, from.size(), to);
+    return t;
+  };
+  CHECK_THROWS_WITH(parse_spec(with("budget = 4", "budget = 0"), "s.toml"),
+                    Catch::Contains("samples.budget"));
+  CHECK_THROWS_WITH(parse_spec(with("target_margin = 0.2", "target_margin = 1.0"), "s.toml"),
+                    Catch::Contains("samples.target_margin"));
+  CHECK_THROWS_WITH(parse_spec(with("evaluations = 200", "evaluations = 2"), "s.toml"),
+                    Catch::Contains("samples.evaluations"));
+  CHECK_THROWS_WITH(parse_spec(with("budget = 4", "budgett = 4"), "s.toml"),
+                    Catch::Contains("budgett"));
+  // An output-feedback plant (y = x + u: D_yu != 0) has no LQR samples to generate.
+  std::string of = with("y = [\"x\"]", "y = [\"x\"]\nD_yu = [[0.5]]");
+  const std::string lqr = "lqr = { q = [1], r = [1] }";
+  of.replace(of.find(lqr), lqr.size(), "gain = [[-1]]");
+  CHECK_THROWS_WITH(parse_spec(of, "s.toml"), Catch::Contains("samples.generate"));
+}
