@@ -481,8 +481,7 @@ Eigen::MatrixXd step_response(const StateSpace& sys, int input, double amplitude
     y.col(s).noalias() = sys.C * x;
     y.col(s) += u_col;
     x_next.noalias() = Phi * x;
-    x_next += gamma;
-    x.swap(x_next);
+    x = x_next + gamma;  // same size: no allocation
   }
   return y;
 }

@@ -104,8 +104,7 @@ std::string gains_header(const SpecFile& spec, const DesignResult& result) {
   // continuous counterpart (report only) need not have the same order and is not exported.
   const bool with_continuous = c.domain == DesignDomain::kContinuous;
   const Eigen::Index nx = Kd.n_states(), ny = Kd.n_inputs(), nu = Kd.n_outputs();
-  if (with_continuous &&
-      (Kc.n_states() != nx || Kc.n_inputs() != ny || Kc.n_outputs() != nu))
+  if (with_continuous && (Kc.n_states() != nx || Kc.n_inputs() != ny || Kc.n_outputs() != nu))
     throw NumericalError(
         fmt::format("gains_header: the discrete K* is {} x {} with {} states but the continuous "
                     "one is {} x {} with {}",
@@ -211,6 +210,26 @@ std::string gains_header(const SpecFile& spec, const DesignResult& result) {
          "  for (i = 0; i < CCS_KSTAR_NU; ++i) {\n"
          "    double s = 0.0;\n"
          "    for (j = 0; j < CCS_KSTAR_NY; ++j) s += ccs_kstar_Dd[i * CCS_KSTAR_NY + j] * y[j];\n"
+         "    u[i] = s;\n"
+         "  }\n"
+         "}\n\n";
+  }
+  if (result.structured && result.structured->K.size() > 0) {
+    const StructuredResult& st = *result.structured;
+    check_finite(st.K, "structured K");
+    h += fmt::format(
+        "/* The structured gain ([structured] form = \"{}\"), a second controller: static,\n"
+        " * u[k] = K y[k] with the same y and u as K*, the same at the servo rate as in\n"
+        " * continuous time. In the design's domain it {} (report.md). */\n",
+        st.form, st.meets_all ? "meets every spec" : "does not meet every spec");
+    h += c_array("ccs_structured_K", "CCS_KSTAR_NU", "CCS_KSTAR_NY", st.K, "K: NU x NY");
+    h += "static inline void ccs_structured_step(const double y[CCS_KSTAR_NY],\n"
+         "                                       double u[CCS_KSTAR_NU]) {\n"
+         "  int i, j;\n"
+         "  for (i = 0; i < CCS_KSTAR_NU; ++i) {\n"
+         "    double s = 0.0;\n"
+         "    for (j = 0; j < CCS_KSTAR_NY; ++j) s += ccs_structured_K[i * CCS_KSTAR_NY + j] * "
+         "y[j];\n"
          "    u[i] = s;\n"
          "  }\n"
          "}\n\n";

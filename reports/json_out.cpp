@@ -515,6 +515,29 @@ std::string design_json(const SpecFile& spec, const DesignResult& result,
   } else {
     j["generation"] = nullptr;
   }
+  if (result.structured) {
+    const StructuredResult& st = *result.structured;
+    json e = json::object();
+    e["form"] = st.form;
+    e["K"] = st.K.size() > 0 ? matrix_rows(st.K) : json(nullptr);
+    e["start"] = st.start;
+    e["worst_normalized_at_start"] = number(st.start_value);
+    e["worst_normalized"] = number(st.worst_normalized);
+    e["stable"] = st.stable;
+    e["sampled_stable"] = st.sampled_stable;
+    e["sampled_spectral_radius"] = number(st.sampled_spectral_radius);
+    e["continuous"] = per_spec_numbers(spec, st.continuous);
+    e["sampled"] = per_spec_numbers(spec, st.sampled);
+    e["meets"] = per_spec_bools(spec, st.meets);
+    e["sampled_meets"] = per_spec_bools(spec, st.sampled_meets);
+    e["meets_all"] = st.meets_all;
+    e["sampled_meets_all"] = st.sampled_meets_all;
+    e["evaluations"] = st.evaluations;
+    e["message"] = st.message;
+    j["structured"] = std::move(e);
+  } else {
+    j["structured"] = nullptr;
+  }
   j["combined"] = has_kstar(result) ? combined_json(spec, result) : json(nullptr);
   j["meets_all"] = result.meets_all;
   j["verdict"] = result.verdict;
@@ -556,6 +579,19 @@ std::string gains_json(const SpecFile& spec, const DesignResult& result) {
   d["method"] = c.domain == DesignDomain::kContinuous ? "zoh" : "designed";
   d["update"] = "x[k+1] = Ad x[k] + Bd y[k], u[k] = Cd x[k] + Dd y[k]";
   j["discrete"] = std::move(d);
+  // A second controller for drives that take only that structure ([structured]).
+  if (result.structured && result.structured->K.size() > 0) {
+    const StructuredResult& st = *result.structured;
+    json e = json::object();
+    e["controller"] = "structured";
+    e["form"] = st.form;
+    e["K"] = matrix_rows(st.K);
+    e["update"] = "u[k] = K y[k] (static: the same gain in continuous time and at the servo rate)";
+    e["meets_all"] = st.meets_all;
+    j["structured"] = std::move(e);
+  } else {
+    j["structured"] = nullptr;
+  }
   return dump(j);
 }
 

@@ -582,6 +582,44 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
     }
   }
 
+  // ---- the structured gain
+  if (r.structured) {
+    const StructuredResult& st = *r.structured;
+    s += fmt::format("## Structured gain ([structured] form = \"{}\")\n\n", st.form);
+    s += "A static gain u = K y of this structure minimizing the worst normalized spec value, "
+         "found by NLopt's COBYLA on the epigraph (a local search of a nonconvex problem) from "
+         "K*'s DC gain and the best sample, scored like the generated samples (both loops "
+         "stable; H-infinity, robust and H2 values the worse of the continuous and the sampled "
+         "loop), then certified like K* (synthesis/structured.h). It is exported beside K* in "
+         "gains.json and gains.h; the verdict and the exit code remain K*'s.\n\n";
+    if (st.K.size() == 0) {
+      s += fmt::format("No structured gain: {}\n\n", st.message);
+    } else {
+      s += matrix_block(st.K, "K") + "\n";
+      s += fmt::format(
+          "From {} (worst normalized {} there, search values); {} evaluations, {:.2f} s. "
+          "Continuous loop {}, sampled loop at {} Hz {} (spectral radius {}).\n\n",
+          st.start, val(st.start_value, 6), st.evaluations, st.seconds,
+          st.stable ? "stable" : "not stable", spec.servo_rate_hz,
+          st.sampled_stable ? "stable" : "not stable", val(st.sampled_spectral_radius, 6));
+      s += "| spec | threshold | continuous | meets | sampled | meets | K* (design domain) |\n"
+           "| --- | --- | --- | --- | --- | --- | --- |\n";
+      for (std::size_t k = 0; k < spec.specs.size(); ++k) {
+        std::string kstar_value = "-";
+        if (kstar && k < r.combined.exact.size())
+          kstar_value = val(sampled_domain ? r.combined.sampled[k] : r.combined.exact[k]);
+        s += fmt::format("| {} | {} | {} | {} | {} | {} | {} |\n", cell(spec.specs[k].name),
+                         val(spec.specs[k].max), val(st.continuous[k]), st.meets[k] ? kYes : kNo,
+                         val(st.sampled[k]), st.sampled_meets[k] ? kYes : kNo, kstar_value);
+      }
+      s += fmt::format(
+          "\nIn the design's domain it {} (worst normalized {}, margin {:.2f} %).{}\n\n",
+          st.meets_all ? "meets every spec" : "does not meet every spec",
+          val(st.worst_normalized, 6), 100.0 * (1.0 - st.worst_normalized),
+          st.message.empty() ? "" : " Note: " + st.message);
+    }
+  }
+
   // ---- K*
   if (kstar) {
     const CombinedResult& c = r.combined;

@@ -188,7 +188,8 @@ std::string verification_section(const SpecFile& spec, const VerificationReport&
     for (std::size_t i = 0; i < v.sweep_rpm.size(); ++i)
       s += fmt::format("| {:.0f} | {:.4g} | {:.4g} |\n", v.sweep_rpm[i], v.sweep_max_contour[i],
                        v.sweep_max_lag[i]);
-    s += "\n" + fig(figures, "spindle_sweep.svg", "tracking error against spindle speed");
+    s += "\n";
+    s += fig(figures, "spindle_sweep.svg", "tracking error against spindle speed");
   }
   if (!v.contour_vs_axial.empty()) {
     s += fmt::format(
@@ -198,8 +199,8 @@ std::string verification_section(const SpecFile& spec, const VerificationReport&
         v.contour_vs_axial_kp_norm, v.contour_vs_axial_kd_norm);
     s += kRunHeader;
     for (const auto& r : v.contour_vs_axial) s += run_row(r.name, r.result);
-    s += "\n" +
-         fig(figures, "contour_vs_axial.svg", "contour error, contour/lag against axial control");
+    s += "\n";
+    s += fig(figures, "contour_vs_axial.svg", "contour error, contour/lag against axial control");
   }
   if (!v.table_v.empty()) {
     s += "**Table V reweighting (Fig. 11).** K_p2 of Table V is illegible in the paper's text; "

@@ -400,7 +400,7 @@ SpecFile parse_spec(const std::string& text, const std::string& path) {
   const Where w{path, ""};
   toml_util::check_known_keys(root, w,
                               {"design", "plant", "controllers", "specs", "lp", "samples",
-                               "outputs", "machine", "verification"});
+                               "structured", "outputs", "machine", "verification"});
   SpecFile s;
   s.path = path;
   s.text = text;
@@ -457,6 +457,28 @@ SpecFile parse_spec(const std::string& text, const std::string& path) {
                       "generated samples are LQR state feedback, which needs C_y square and "
                       "invertible and D_yu = 0; this plant measures y otherwise (output-feedback "
                       "samples are not generated yet)");
+  }
+  if (const toml::table* st = toml_util::get_table(root, "structured", w, false)) {
+    const Where sw = w.child("structured");
+    toml_util::check_known_keys(*st, sw, {"form", "evaluations"});
+    auto& g = s.structured;
+    g.enabled = true;
+    const std::string form = toml_util::get_string(*st, "form", sw);
+    if (form == "diagonal_pd")
+      g.diagonal_pd = true;
+    else if (form != "static")
+      toml_util::fail(st->get("form"), sw.child("form"),
+                      fmt::format("unknown form '{}' (known: static, diagonal_pd)", form));
+    if (g.diagonal_pd && s.plant.n_y() != 2 * s.plant.n_u())
+      toml_util::fail(st->get("form"), sw.child("form"),
+                      fmt::format("diagonal_pd needs y = [e; e_dot] with 2 n_u = {} measured "
+                                  "outputs; this plant has {}",
+                                  2 * s.plant.n_u(), s.plant.n_y()));
+    const long long evals = toml_util::get_integer_or(*st, "evaluations", sw, g.evaluations);
+    if (evals < 10 || evals > 100000)
+      toml_util::fail(st->get("evaluations"), sw.child("evaluations"),
+                      fmt::format("must be an integer in [10, 100000]; found {}", evals));
+    g.evaluations = static_cast<int>(evals);
   }
   if (const toml::table* out = toml_util::get_table(root, "outputs", w, false)) {
     const Where ow = w.child("outputs");

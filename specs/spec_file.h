@@ -36,6 +36,13 @@
 //                 threshold), no LQR sample can improve it, or budget (default 4) samples are
 //                 made; evaluations (default 150) caps each search. Needs what LQR samples
 //                 need (C_y invertible, D_yu = 0).
+//   [structured]  optional: form = "static" | "diagonal_pd": a gain of that structure (u = K y;
+//                 diagonal_pd needs y = [e; e_dot] with n_y = 2 n_u, K = [diag(k_p) diag(k_d)])
+//                 that minimizes the worst normalized spec value, found by NLopt's COBYLA on
+//                 the epigraph from K*'s DC gain and the best sample, then certified by the
+//                 same exact measures on both loops (synthesis/structured.h); evaluations
+//                 (default 400) caps the search. Reported next to K*, exported as a second
+//                 controller in gains.json and gains.h.
 //   [outputs]     directory (default "out/<design name>"), figures (default true),
 //                 paper_comparison (default false): the report's comparison with the paper's
 //                 Table III; needs the frenet_error plant and exactly the five Table II samples,
@@ -117,6 +124,11 @@ struct SpecFile {
     double target_margin = 0.05;  // stop once the LP bound is <= (1 - target_margin) alpha
     int evaluations = 150;        // spec evaluations per sample search
   } generation;
+  struct Structured {
+    bool enabled = false;      // a [structured] table was given
+    bool diagonal_pd = false;  // form = "diagonal_pd" (else "static")
+    int evaluations = 400;     // spec-set evaluations of the search
+  } structured;
   std::string output_directory;  // "" = not set in the file
   bool figures = true;
   bool paper_comparison = false;                 // [outputs] paper_comparison

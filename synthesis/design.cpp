@@ -16,6 +16,7 @@
 #include "plant_models/errors.h"
 #include "specs/measures.h"
 #include "synthesis/sample_generation.h"
+#include "synthesis/structured.h"
 
 namespace ccs {
 
@@ -396,7 +397,8 @@ void prune_negligible_weights(const LambdaProblem& lp, DesignResult& result) {
 
 }  // namespace
 
-DesignResult run_design(const SpecFile& spec) {
+// Everything but the structured gain: samples (given and generated), LP, K*, its checks.
+static DesignResult run_design_combination(const SpecFile& spec) {
   validate_design_inputs(spec);
   const auto n_specs = spec.specs.size();
   // The given samples, then (with [samples] generate) the generated ones.
@@ -978,6 +980,35 @@ DesignResult run_design(const SpecFile& spec) {
         "samples, or design on the loop that runs with [design] domain = \"sampled\".",
         spec.servo_rate_hz, sampled_failed));
   }
+  return result;
+}
+
+DesignResult run_design(const SpecFile& spec) {
+  DesignResult result = run_design_combination(spec);
+  if (!spec.structured.enabled) return result;
+  // The structured gain ([structured], synthesis/structured.h), from K*'s DC gain and the best
+  // usable sample's static (or DC) gain.
+  std::vector<std::pair<std::string, Eigen::MatrixXd>> starts;
+  if (result.combined.dc_gain) starts.emplace_back("K*'s DC gain", *result.combined.dc_gain);
+  double best = std::numeric_limits<double>::infinity();
+  const SampleResult* best_sample = nullptr;
+  for (const auto& s : result.samples) {
+    if (!s.usable) continue;
+    double w = 0.0;
+    for (std::size_t k = 0; k < spec.specs.size(); ++k)
+      w = std::max(w, s.values[k] / spec.specs[k].max);
+    if (w < best) best = w, best_sample = &s;
+  }
+  if (best_sample) {
+    const StateSpace& K = best_sample->K;
+    Eigen::MatrixXd G = K.D;
+    if (!K.is_static()) {
+      const Eigen::FullPivLU<Eigen::MatrixXd> lu(K.A);
+      if (lu.isInvertible()) G = K.D - K.C * lu.solve(K.B);
+    }
+    starts.emplace_back(fmt::format("sample {}", best_sample->name), G);
+  }
+  result.structured = structured_gain(spec, result.plant, starts);
   return result;
 }
 

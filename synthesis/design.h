@@ -21,6 +21,7 @@
 #include "specs/spec_file.h"
 #include "synthesis/exact_lambda.h"
 #include "synthesis/sample_generation.h"
+#include "synthesis/structured.h"
 #include "verification/linearization.h"
 
 namespace ccs {
@@ -131,6 +132,7 @@ struct DesignResult {
   // its lambda when it is better than the LP's (combined.lambda says which was used).
   std::optional<ExactLambdaResult> exact_lambda;
   std::optional<SampleGenerationResult> generation;  // [samples] generate
+  std::optional<StructuredResult> structured;        // [structured]: reported beside K*
   CombinedResult combined;
   bool meets_all = false;          // the design (K*) meets every spec, exactly evaluated
   std::string verdict;             // one plain sentence

@@ -139,6 +139,15 @@ std::vector<double> scored_values(const SpecFile& spec, const GeneralizedPlant& 
                                   double* partial) {
   const StateSpace K = sample_controller(spec, P, c);
   const StateSpace Kd = sample_controller_discrete(spec, P, c, K);
+  return search_values(spec, P, K, Kd, rel_tol, prices, abandon_above, partial);
+}
+
+}  // namespace
+
+std::vector<double> search_values(const SpecFile& spec, const GeneralizedPlant& P,
+                                  const StateSpace& K, const StateSpace& Kd, double rel_tol,
+                                  const Eigen::VectorXd* prices, double abandon_above,
+                                  double* partial) {
   // The sampled loop first: it is the cheaper test and the one a fast gain fails.
   const SampledLoop sl = sampled_closed_loop(P, Kd, 1.0 / spec.servo_rate_hz);
   if (!sl.stable) return {};
@@ -175,8 +184,6 @@ std::vector<double> scored_values(const SpecFile& spec, const GeneralizedPlant& 
   if (partial) *partial = sum;
   return v;
 }
-
-}  // namespace
 
 std::vector<double> sample_spec_values(const SpecFile& spec, const GeneralizedPlant& P,
                                        const ControllerSpec& c, double rel_tol) {

@@ -70,6 +70,19 @@ struct SampleGenerationResult {
                                                      const GeneralizedPlant& P,
                                                      const ControllerSpec& c, double rel_tol);
 
+/// The same values for a controller given as its continuous form K and the form Kd that runs
+/// at the servo period (a static gain: both the same). With prices, the evaluation goes
+/// frequency-domain specs first and stops once the priced partial sum exceeds abandon_above
+/// (the remaining values are +inf, the partial sum in *partial): the searches' shortcut past
+/// candidates already worse than their best. @throws NumericalError if a value cannot be
+/// certified.
+[[nodiscard]] std::vector<double> search_values(const SpecFile& spec, const GeneralizedPlant& P,
+                                                const StateSpace& K, const StateSpace& Kd,
+                                                double rel_tol,
+                                                const Eigen::VectorXd* prices = nullptr,
+                                                double abandon_above = 1e300,
+                                                double* partial = nullptr);
+
 /// Generates LQR samples as described above. phi: n_specs x n_given values of the given
 /// samples in the design's domain, usable: which of them the LP may use. The names avoid
 /// those of spec.controllers. @throws NumericalError if the LP fails its own check.

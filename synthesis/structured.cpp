@@ -1,0 +1,227 @@
+// The structured gain: COBYLA on the epigraph of the worst normalized spec value; see
+// structured.h.
+#include "synthesis/structured.h"
+
+#include <fmt/format.h>
+#include <nlopt.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+
+#include "plant_models/errors.h"
+#include "synthesis/design.h"
+#include "synthesis/sample_generation.h"
+
+namespace ccs {
+
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kSearchRelTol = 1e-6;
+constexpr double kPenalty = 1e6;  // normalized value of an unusable candidate
+
+struct Entry {
+  Eigen::Index row, col;
+};
+
+std::vector<Entry> structure(bool diagonal_pd, Eigen::Index n_u, Eigen::Index n_y) {
+  std::vector<Entry> e;
+  if (diagonal_pd) {
+    for (Eigen::Index i = 0; i < n_u; ++i) e.push_back({i, i});
+    for (Eigen::Index i = 0; i < n_u; ++i) e.push_back({i, n_u + i});
+  } else {
+    for (Eigen::Index i = 0; i < n_u; ++i)
+      for (Eigen::Index j = 0; j < n_y; ++j) e.push_back({i, j});
+  }
+  return e;
+}
+
+struct Search {
+  const SpecFile* spec = nullptr;
+  const GeneralizedPlant* P = nullptr;
+  std::vector<Entry> entries;
+  Eigen::MatrixXd K0, S;
+  int evaluations = 0;
+  double best = kInf;
+  Eigen::MatrixXd best_K;
+  // The last point's normalized values (COBYLA asks for the constraints once per point).
+  Eigen::VectorXd last_theta;
+  std::vector<double> last_values;
+
+  Eigen::MatrixXd gain(const double* theta) const {
+    Eigen::MatrixXd K = Eigen::MatrixXd::Zero(K0.rows(), K0.cols());
+    for (std::size_t i = 0; i < entries.size(); ++i) {
+      const Entry& e = entries[i];
+      K(e.row, e.col) = K0(e.row, e.col) + S(e.row, e.col) * theta[i];
+    }
+    return K;
+  }
+
+  const std::vector<double>& normalized(const double* theta) {
+    const auto p = static_cast<Eigen::Index>(entries.size());
+    const Eigen::Map<const Eigen::VectorXd> th(theta, p);
+    if (last_theta.size() == p && last_theta == th) return last_values;
+    ++evaluations;
+    const Eigen::MatrixXd K = gain(theta);
+    std::vector<double> v;
+    try {
+      const StateSpace Ks = StateSpace::gain(K);
+      v = search_values(*spec, *P, Ks, Ks, kSearchRelTol);
+    } catch (const NumericalError&) {
+      v.clear();
+    } catch (const InputError&) {
+      v.clear();
+    }
+    const std::size_t n = spec->specs.size();
+    last_values.assign(n, kPenalty);
+    double worst = v.empty() ? kInf : 0.0;
+    if (!v.empty())
+      for (std::size_t k = 0; k < n; ++k) {
+        last_values[k] = std::isfinite(v[k]) ? v[k] / spec->specs[k].max : kPenalty;
+        worst = std::max(worst, last_values[k]);
+      }
+    if (worst < best) best = worst, best_K = K;
+    last_theta = th;
+    return last_values;
+  }
+};
+
+double epigraph_objective(unsigned n, const double* x, double* grad, void* /*data*/) {
+  if (grad) std::fill(grad, grad + n, 0.0);
+  return x[n - 1];  // t
+}
+
+void epigraph_constraints(unsigned m, double* result, unsigned n, const double* x, double* grad,
+                          void* data) {
+  auto* s = static_cast<Search*>(data);
+  const std::vector<double>& v = s->normalized(x);
+  for (unsigned k = 0; k < m; ++k) result[k] = v[k] - x[n - 1];
+  if (grad) std::fill(grad, grad + m * n, 0.0);
+}
+
+Eigen::MatrixXd scale_of(const Eigen::MatrixXd& K0) {
+  Eigen::MatrixXd S = K0.cwiseAbs();
+  for (Eigen::Index i = 0; i < S.rows(); ++i) {
+    const double row = S.row(i).maxCoeff();
+    for (Eigen::Index j = 0; j < S.cols(); ++j)
+      if (S(i, j) == 0.0) S(i, j) = row > 0.0 ? 1e-3 * row : 1.0;
+  }
+  return S;
+}
+
+}  // namespace
+
+StructuredResult structured_gain(
+    const SpecFile& spec, const GeneralizedPlant& P,
+    const std::vector<std::pair<std::string, Eigen::MatrixXd>>& starts) {
+  const auto t0 = std::chrono::steady_clock::now();
+  StructuredResult out;
+  const bool pd = spec.structured.diagonal_pd;
+  out.form = pd ? "diagonal_pd" : "static";
+  const std::size_t n_specs = spec.specs.size();
+  const std::vector<Entry> entries = structure(pd, P.n_u(), P.n_y());
+  const auto p = static_cast<unsigned>(entries.size());
+  const int per_start =
+      std::max(10, spec.structured.evaluations / std::max<int>(1, static_cast<int>(starts.size())));
+
+  double best = kInf;
+  for (const auto& [name, K_start] : starts) {
+    if (K_start.rows() != P.n_u() || K_start.cols() != P.n_y() || !K_start.allFinite()) continue;
+    Search s;
+    s.spec = &spec;
+    s.P = &P;
+    s.entries = entries;
+    s.K0 = Eigen::MatrixXd::Zero(P.n_u(), P.n_y());
+    for (const Entry& e : entries) s.K0(e.row, e.col) = K_start(e.row, e.col);  // projected
+    s.S = scale_of(s.K0);
+    std::vector<double> x(p + 1, 0.0);
+    const std::vector<double>& v0 = s.normalized(x.data());
+    const double f0 = *std::max_element(v0.begin(), v0.end());
+    x[p] = f0;
+    std::vector<double> lo(p + 1, -10.0), hi(p + 1, 10.0), step(p + 1, 0.05);
+    lo[p] = 0.0;
+    hi[p] = 2.0 * kPenalty;
+    step[p] = 0.1 * f0;
+    nlopt_opt o = nlopt_create(NLOPT_LN_COBYLA, p + 1);
+    if (!o) throw NumericalError("structured: NLopt could not create its COBYLA optimizer");
+    nlopt_set_lower_bounds(o, lo.data());
+    nlopt_set_upper_bounds(o, hi.data());
+    nlopt_set_initial_step(o, step.data());
+    nlopt_set_min_objective(o, epigraph_objective, nullptr);
+    const std::vector<double> tol(n_specs, 1e-9);
+    nlopt_add_inequality_mconstraint(o, static_cast<unsigned>(n_specs), epigraph_constraints, &s,
+                                     tol.data());
+    nlopt_set_maxeval(o, per_start);
+    nlopt_set_xtol_rel(o, 1e-7);
+    double fmin = 0.0;
+    const nlopt_result rc = nlopt_optimize(o, x.data(), &fmin);
+    nlopt_destroy(o);
+    out.evaluations += s.evaluations;
+    if (rc < 0 && rc != NLOPT_ROUNDOFF_LIMITED)
+      out.message +=
+          fmt::format("COBYLA from {} ended with NLopt code {}; ", name, static_cast<int>(rc));
+    // The best point evaluated, whatever COBYLA's own iterate (it may end slightly infeasible).
+    if (s.best < best) {
+      best = s.best;
+      out.K = s.best_K;
+      out.start = name;
+      out.start_value = f0;
+      out.search_value = s.best;
+    }
+  }
+  out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (!std::isfinite(best)) {
+    out.message += "no start gave a gain whose loops are stable: no structured gain";
+    return out;
+  }
+
+  // Certified like K*: both loops, every spec, at the reported accuracy.
+  const StateSpace Ks = StateSpace::gain(out.K);
+  out.continuous.assign(n_specs, kNaN);
+  out.sampled.assign(n_specs, kNaN);
+  out.meets.assign(n_specs, false);
+  out.sampled_meets.assign(n_specs, false);
+  const auto meets = [&](std::size_t k, double v) {
+    return v <= spec.specs[k].max * (1.0 + kSpecTolerance);
+  };
+  const ClosedLoop cl = closed_loop(P, Ks);
+  out.stable = cl.internally_stable;
+  SampledLoop sl;
+  try {
+    sl = sampled_closed_loop(P, Ks, 1.0 / spec.servo_rate_hz);
+  } catch (const NumericalError& e) {
+    sl.stable = false;
+    sl.spectral_radius = kNaN;
+    out.message += e.what();
+  }
+  out.sampled_stable = sl.stable;
+  out.sampled_spectral_radius = sl.spectral_radius;
+  for (std::size_t k = 0; k < n_specs; ++k) {
+    try {
+      if (out.stable) out.continuous[k] = evaluate_spec(spec.specs[k], cl.H).value;
+      if (out.sampled_stable) out.sampled[k] = evaluate_spec_sampled(spec.specs[k], sl).value;
+    } catch (const NumericalError& e) {
+      out.message += fmt::format("{}: {}; ", spec.specs[k].name, e.what());
+    }
+    out.meets[k] = meets(k, out.continuous[k]);
+    out.sampled_meets[k] = meets(k, out.sampled[k]);
+  }
+  const bool sampled_domain = spec.domain == DesignDomain::kSampled;
+  const std::vector<double>& dv = sampled_domain ? out.sampled : out.continuous;
+  const std::vector<bool>& dm = sampled_domain ? out.sampled_meets : out.meets;
+  out.meets_all = (sampled_domain ? out.sampled_stable : out.stable) &&
+                  std::all_of(dm.begin(), dm.end(), [](bool b) { return b; });
+  out.sampled_meets_all =
+      out.sampled_stable &&
+      std::all_of(out.sampled_meets.begin(), out.sampled_meets.end(), [](bool b) { return b; });
+  out.worst_normalized = 0.0;
+  for (std::size_t k = 0; k < n_specs; ++k)
+    out.worst_normalized =
+        std::max(out.worst_normalized, std::isfinite(dv[k]) ? dv[k] / spec.specs[k].max : kInf);
+  return out;
+}
+
+}  // namespace ccs

@@ -1,0 +1,156 @@
+// The structured gain (synthesis/structured.h): it recovers a known static optimum (a scalar
+// plant built to have one, closed form), a diagonal PD gain meets every spec of the paper's
+// case with closed-form checks of its values, every reported value is what an independent
+// evaluation gives, and bad keys are refused.
+#include <catch2/catch.hpp>
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include "plant_models/errors.h"
+#include "specs/spec_file.h"
+#include "synthesis/design.h"
+#include "synthesis/structured.h"
+
+using namespace ccs;
+
+namespace {
+
+// x' = u + d, y = x, z = (x, u), u = K y = -k x: ||d -> x||_2 = 1 / sqrt(2k) and
+// ||d -> u||_2 = sqrt(k / 2). With thresholds a1, a2 the worst normalized value
+// max(1 / (a1 sqrt(2k)), sqrt(k / 2) / a2) is smallest at k = a2 / a1, where it is
+// 1 / sqrt(2 a1 a2): the static optimum is known.
+std::string scalar_spec(double k0, const std::string& form) {
+  return fmt::format(R"(
+[design]
+name = "scalar"
+servo_rate_hz = 1e6
+
+[plant]
+kind = "state_space"
+A = [[0]]
+B_w = [[1]]
+B_u = [[1]]
+C_z = [[1], [0]]
+D_zu = [[0], [1]]
+C_y = [[1]]
+w = ["d"]
+u = ["u"]
+z = ["x", "u_out"]
+y = ["x"]
+
+[[controllers]]
+name = "start"
+gain = [[{}]]
+
+[[specs]]
+name = "x_rms"
+measure = "h2"
+inputs = ["d"]
+outputs = ["x"]
+max = 0.5
+
+[[specs]]
+name = "u_rms"
+measure = "h2"
+inputs = ["d"]
+outputs = ["u_out"]
+max = 2.0
+
+[structured]
+form = "{}"
+evaluations = 300
+
+[outputs]
+figures = false
+)",
+                     -k0, form);
+}
+
+std::string slurp(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// Each spec of K on the continuous loop, evaluated here independently of the search.
+std::vector<double> independent_values(const SpecFile& spec, const GeneralizedPlant& P,
+                                       const Eigen::MatrixXd& K) {
+  const ClosedLoop cl = closed_loop(P, StateSpace::gain(K));
+  REQUIRE(cl.internally_stable);
+  std::vector<double> v;
+  for (const auto& m : spec.specs) v.push_back(evaluate_spec(m, cl.H).value);
+  return v;
+}
+
+}  // namespace
+
+TEST_CASE("the structured search recovers the known static optimum of a scalar plant",
+          "[synthesis][structured]") {
+  const SpecFile spec = parse_spec(scalar_spec(1.0, "static"), "scalar.toml");
+  const DesignResult r = run_design(spec);
+  REQUIRE(r.structured);
+  const StructuredResult& st = *r.structured;
+  REQUIRE(st.K.rows() == 1);
+  REQUIRE(st.K.cols() == 1);
+  // From k = 1 (worst normalized sqrt(2) = 1.414) to k = 4, F = 1 / sqrt(2) = 0.70711.
+  CHECK(-st.K(0, 0) == Approx(4.0).epsilon(2e-3));
+  CHECK(st.worst_normalized == Approx(1.0 / std::sqrt(2.0)).epsilon(1e-5));
+  CHECK(st.worst_normalized >= (1.0 / std::sqrt(2.0)) * (1.0 - 1e-9));  // never below
+  CHECK(st.meets_all);
+  // What it claims is what an independent evaluation gives.
+  const std::vector<double> v = independent_values(spec, r.plant, st.K);
+  for (std::size_t k = 0; k < v.size(); ++k) CHECK(st.continuous[k] == Approx(v[k]).epsilon(1e-9));
+}
+
+TEST_CASE("a diagonal PD gain meets every spec of the paper's case, checked in closed form",
+          "[synthesis][structured]") {
+  const std::string path = std::string(CCS_SOURCE_DIR) + "/examples/mmt_3pprs_generated.toml";
+  SpecFile spec = parse_spec(slurp(path), path);  // has [structured] form = "diagonal_pd"
+  REQUIRE(spec.structured.enabled);
+  REQUIRE(spec.structured.diagonal_pd);
+  spec.verification.reset();
+  const DesignResult r = run_design(spec);
+  REQUIRE(r.structured);
+  const StructuredResult& st = *r.structured;
+  REQUIRE(st.K.rows() == 3);
+  REQUIRE(st.K.cols() == 6);
+  // The structure: only the diagonals of the K_p and K_d blocks.
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 6; ++j)
+      if (j != i && j != i + 3) CHECK(st.K(i, j) == 0.0);
+  CHECK(st.meets_all);
+  CHECK(st.stable);
+  CHECK(st.sampled_stable);
+  CHECK(st.worst_normalized < 1.0);
+  // eps_ddot + k_d eps_dot + k_p eps = d per axis: with damping ratio >= 1/sqrt(2) the
+  // position map peaks at DC (1/k_p) and the velocity map at sqrt(k_p) (1/k_d).
+  auto spec_index = [&](const std::string& n) {
+    for (std::size_t k = 0; k < spec.specs.size(); ++k)
+      if (spec.specs[k].name == n) return k;
+    FAIL("no spec " << n);
+    return std::size_t{0};
+  };
+  for (int i = 0; i < 3; ++i) REQUIRE(st.K(i, i + 3) / (2.0 * std::sqrt(st.K(i, i))) > 0.71);
+  CHECK(st.continuous[spec_index("lag_position")] == Approx(1.0 / st.K(0, 0)).epsilon(1e-9));
+  CHECK(st.continuous[spec_index("lag_velocity")] == Approx(1.0 / st.K(0, 3)).epsilon(1e-9));
+  CHECK(st.continuous[spec_index("contour_position")] ==
+        Approx(1.0 / std::min(st.K(1, 1), st.K(2, 2))).epsilon(1e-9));
+  CHECK(st.continuous[spec_index("contour_velocity")] ==
+        Approx(1.0 / std::min(st.K(1, 4), st.K(2, 5))).epsilon(1e-9));
+  const std::vector<double> v = independent_values(spec, r.plant, st.K);
+  for (std::size_t k = 0; k < v.size(); ++k) CHECK(st.continuous[k] == Approx(v[k]).epsilon(1e-9));
+}
+
+TEST_CASE("structured keys are checked", "[synthesis][structured][spec]") {
+  CHECK_THROWS_WITH(parse_spec(scalar_spec(1.0, "pid"), "s.toml"),
+                    Catch::Contains("structured.form"));
+  // diagonal_pd needs y = [e; e_dot]: this plant measures one output for one input.
+  CHECK_THROWS_WITH(parse_spec(scalar_spec(1.0, "diagonal_pd"), "s.toml"),
+                    Catch::Contains("diagonal_pd needs"));
+}
