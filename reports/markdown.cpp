@@ -533,8 +533,11 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
           "under the LP's own prices (then it lowers the bound). A candidate's loop must be "
           "stable both continuous and sampled at the servo rate, and its H-infinity, robust and "
           "H2 values count as the worse of the two (a search on continuous values alone drives "
-          "the gains past what the servo holds). LP bound (worst normalized) on the given "
-          "samples: {}; with the generated ones: {}. Stopped: {} ({} evaluations, {:.2f} s).\n\n",
+          "the gains past what the servo holds). LP bound (worst normalized) during the "
+          "generation (given samples at their design-domain values, generated ones at the "
+          "search's values, certified to 1e-3; the LP above uses every sample's reported "
+          "values) on the given samples: {}; with the generated ones: {}. Stopped: {} ({} "
+          "evaluations, {:.2f} s).\n\n",
           val(g.lp_start, 6), val(g.lp_end, 6), g.stop_reason, g.evaluations, g.seconds);
       if (!g.samples.empty()) {
         s += "| sample | priced mostly on | score under the LP prices | LP bound before | LP "

@@ -9,7 +9,9 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <exception>
 #include <limits>
+#include <memory>
 #include <set>
 
 #include "lp/lambda_lp.h"
@@ -40,6 +42,8 @@ double priced_score(const std::vector<double>& v, const SpecFile& spec, const Ei
 }
 
 struct SearchData {
+  nlopt_opt opt = nullptr;
+  std::exception_ptr error;  // an exception of a callback, rethrown after nlopt_optimize
   const SpecFile* spec = nullptr;
   const GeneralizedPlant* P = nullptr;
   const Eigen::VectorXd* prices = nullptr;
@@ -61,8 +65,7 @@ ControllerSpec lqr_spec(const Eigen::VectorXd& theta, const Eigen::MatrixXd& r,
   return c;
 }
 
-double search_objective(unsigned n, const double* x, double* /*grad*/, void* data) {
-  auto* d = static_cast<SearchData*>(data);
+double search_objective_impl(unsigned n, const double* x, SearchData* d) {
   ++d->evaluations;
   const Eigen::VectorXd theta = Eigen::Map<const Eigen::VectorXd>(x, n);
   std::vector<double> v;
@@ -70,7 +73,8 @@ double search_objective(unsigned n, const double* x, double* /*grad*/, void* dat
     double partial = 0.0;
     v = scored_values(*d->spec, *d->P, lqr_spec(theta, d->r, "candidate"), kSearchRelTol, d->prices,
                       1.5 * d->best, &partial);
-    if (!v.empty() && std::isfinite(d->best) && partial > 1.5 * d->best) return partial;
+    if (!v.empty() && std::isfinite(d->best) && partial > 1.5 * d->best)
+      return std::min(partial, 1e30);
   } catch (const InputError&) {
     v.clear();  // e.g. a weight so small that (A, B, Q) loses detectability: not a sample
   } catch (const NumericalError&) {
@@ -84,6 +88,18 @@ double search_objective(unsigned n, const double* x, double* /*grad*/, void* dat
   }
   // Subplex needs finite values: an unusable candidate scores far above any usable one.
   return std::isfinite(f) ? f : 1e30;
+}
+
+// NLopt is C: no exception may unwind through it. One is kept and rethrown after the search.
+double search_objective(unsigned n, const double* x, double* /*grad*/, void* data) {
+  auto* d = static_cast<SearchData*>(data);
+  try {
+    return search_objective_impl(n, x, d);
+  } catch (...) {
+    d->error = std::current_exception();
+    nlopt_force_stop(d->opt);
+    return 1e30;
+  }
 }
 
 // Start weights for a given sample: its own Q (LQR), else diag(C_y' K' R K C_y) of its DC
@@ -106,7 +122,8 @@ Eigen::VectorXd start_theta(const SpecFile& spec, const GeneralizedPlant& P,
     q = (KC.transpose() * r * KC).diagonal();
   }
   (void)spec;
-  const double top = std::max(q.cwiseAbs().maxCoeff(), 1e-300);
+  const double top = q.cwiseAbs().maxCoeff();
+  if (!(top > 0.0) || !std::isfinite(top)) return Eigen::VectorXd::Zero(q.size());  // Q = I
   Eigen::VectorXd theta(q.size());
   for (Eigen::Index i = 0; i < q.size(); ++i) theta(i) = std::log10(std::max(q(i), 1e-8 * top));
   return theta;
@@ -261,8 +278,11 @@ SampleGenerationResult generate_samples(const SpecFile& spec, const GeneralizedP
     d.P = &P;
     d.prices = &search_prices;
     d.r = r;
-    nlopt_opt o = nlopt_create(NLOPT_LN_SBPLX, static_cast<unsigned>(n_x));
+    const std::unique_ptr<nlopt_opt_s, decltype(&nlopt_destroy)> owner(
+        nlopt_create(NLOPT_LN_SBPLX, static_cast<unsigned>(n_x)), &nlopt_destroy);
+    nlopt_opt o = owner.get();
     if (!o) throw NumericalError("samples.generate: NLopt could not create its Subplex optimizer");
+    d.opt = o;
     Eigen::VectorXd lo = theta0.array() - kDecades, hi = theta0.array() + kDecades;
     Eigen::VectorXd step = Eigen::VectorXd::Constant(n_x, 0.5);  // half a decade
     nlopt_set_lower_bounds(o, lo.data());
@@ -275,7 +295,7 @@ SampleGenerationResult generate_samples(const SpecFile& spec, const GeneralizedP
     Eigen::VectorXd x = theta0;
     double fmin = 0.0;
     const nlopt_result rc = nlopt_optimize(o, x.data(), &fmin);
-    nlopt_destroy(o);
+    if (d.error) std::rethrow_exception(d.error);
     out.evaluations += d.evaluations;
     if (rc < 0 && rc != NLOPT_ROUNDOFF_LIMITED && !std::isfinite(d.best))
       throw NumericalError(

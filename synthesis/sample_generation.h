@@ -15,11 +15,12 @@
 // The search: Q = diag(10^theta), theta in R^{n_x}, R fixed (the first LQR sample's R, else
 // I: scaling Q and R together does not change the gain), by NLopt's Subplex (LN_SBPLX, a
 // derivative-free local method: the spec values are certified numbers, not smooth functions
-// with gradients), within 6 decades of the start, from the given sample that scores best
+// with gradients), within 2 decades of the start, from the given sample that scores best
 // under y (an LQR sample's own Q; for any other sample diag(C_y' K' R K C_y), the weights
 // under which its own gain costs what an LQR gain of that size would). An unstable or
 // uncertifiable candidate scores +inf. Spec values in the search are certified to a relative
-// gap of 1e-6 (the reported ones, by run_design, to 1e-10).
+// gap of 1e-3 (the reported ones, by run_design, to 1e-10). The search prices are the LP's
+// with 10 % spread evenly (see sample_generation.cpp); acceptance uses the LP's own.
 //
 // Stops when the LP bound is <= 1 - target_margin on every spec, when the best sample found
 // does not score below t (reported; the search is local, so this is not a proof that no LQR

@@ -8,7 +8,10 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <exception>
 #include <limits>
+#include <memory>
+#include <stdexcept>
 
 #include "plant_models/errors.h"
 #include "synthesis/design.h"
@@ -40,6 +43,8 @@ std::vector<Entry> structure(bool diagonal_pd, Eigen::Index n_u, Eigen::Index n_
 }
 
 struct Search {
+  nlopt_opt opt = nullptr;
+  std::exception_ptr error;  // an exception of a callback, rethrown after nlopt_optimize
   const SpecFile* spec = nullptr;
   const GeneralizedPlant* P = nullptr;
   std::vector<Entry> entries;
@@ -94,12 +99,19 @@ double epigraph_objective(unsigned n, const double* x, double* grad, void* /*dat
   return x[n - 1];  // t
 }
 
+// NLopt is C: no exception may unwind through it. One is kept and rethrown after the search.
 void epigraph_constraints(unsigned m, double* result, unsigned n, const double* x, double* grad,
                           void* data) {
   auto* s = static_cast<Search*>(data);
-  const std::vector<double>& v = s->normalized(x);
-  for (unsigned k = 0; k < m; ++k) result[k] = v[k] - x[n - 1];
   if (grad) std::fill(grad, grad + m * n, 0.0);
+  try {
+    const std::vector<double>& v = s->normalized(x);
+    for (unsigned k = 0; k < m; ++k) result[k] = v[k] - x[n - 1];
+  } catch (...) {
+    s->error = std::current_exception();
+    nlopt_force_stop(s->opt);
+    for (unsigned k = 0; k < m; ++k) result[k] = kPenalty;
+  }
 }
 
 Eigen::MatrixXd scale_of(const Eigen::MatrixXd& K0) {
@@ -143,22 +155,24 @@ StructuredResult structured_gain(
     x[p] = f0;
     std::vector<double> lo(p + 1, -10.0), hi(p + 1, 10.0), step(p + 1, 0.05);
     lo[p] = 0.0;
-    hi[p] = 2.0 * kPenalty;
-    step[p] = 0.1 * f0;
-    nlopt_opt o = nlopt_create(NLOPT_LN_COBYLA, p + 1);
+    hi[p] = std::max(2.0 * kPenalty, 2.0 * f0);  // the start must lie inside the box
+    step[p] = std::max(0.1 * f0, 1e-3);
+    const std::unique_ptr<nlopt_opt_s, decltype(&nlopt_destroy)> owner(
+        nlopt_create(NLOPT_LN_COBYLA, p + 1), &nlopt_destroy);
+    nlopt_opt o = owner.get();
     if (!o) throw NumericalError("structured: NLopt could not create its COBYLA optimizer");
-    nlopt_set_lower_bounds(o, lo.data());
-    nlopt_set_upper_bounds(o, hi.data());
-    nlopt_set_initial_step(o, step.data());
-    nlopt_set_min_objective(o, epigraph_objective, nullptr);
+    s.opt = o;
     const std::vector<double> tol(n_specs, 1e-9);
-    nlopt_add_inequality_mconstraint(o, static_cast<unsigned>(n_specs), epigraph_constraints, &s,
-                                     tol.data());
-    nlopt_set_maxeval(o, per_start);
-    nlopt_set_xtol_rel(o, 1e-7);
+    if (nlopt_set_lower_bounds(o, lo.data()) < 0 || nlopt_set_upper_bounds(o, hi.data()) < 0 ||
+        nlopt_set_initial_step(o, step.data()) < 0 ||
+        nlopt_set_min_objective(o, epigraph_objective, nullptr) < 0 ||
+        nlopt_add_inequality_mconstraint(o, static_cast<unsigned>(n_specs), epigraph_constraints,
+                                         &s, tol.data()) < 0 ||
+        nlopt_set_maxeval(o, per_start) < 0 || nlopt_set_xtol_rel(o, 1e-7) < 0)
+      throw NumericalError("structured: NLopt refused the COBYLA problem's settings");
     double fmin = 0.0;
     const nlopt_result rc = nlopt_optimize(o, x.data(), &fmin);
-    nlopt_destroy(o);
+    if (s.error) std::rethrow_exception(s.error);
     out.evaluations += s.evaluations;
     if (rc < 0 && rc != NLOPT_ROUNDOFF_LIMITED)
       out.message +=
@@ -199,12 +213,19 @@ StructuredResult structured_gain(
   }
   out.sampled_stable = sl.stable;
   out.sampled_spectral_radius = sl.spectral_radius;
+  // A value that cannot be certified (NumericalError) or does not apply (InputError, e.g. a
+  // continuous H2 norm that a feedthrough makes infinite) is NaN with the reason: a result,
+  // and the spec is then not met.
   for (std::size_t k = 0; k < n_specs; ++k) {
     try {
       if (out.stable) out.continuous[k] = evaluate_spec(spec.specs[k], cl.H).value;
+    } catch (const std::runtime_error& e) {
+      out.message += fmt::format("{} (continuous): {}; ", spec.specs[k].name, e.what());
+    }
+    try {
       if (out.sampled_stable) out.sampled[k] = evaluate_spec_sampled(spec.specs[k], sl).value;
-    } catch (const NumericalError& e) {
-      out.message += fmt::format("{}: {}; ", spec.specs[k].name, e.what());
+    } catch (const std::runtime_error& e) {
+      out.message += fmt::format("{} (sampled): {}; ", spec.specs[k].name, e.what());
     }
     out.meets[k] = meets(k, out.continuous[k]);
     out.sampled_meets[k] = meets(k, out.sampled[k]);
@@ -212,7 +233,8 @@ StructuredResult structured_gain(
   const bool sampled_domain = spec.domain == DesignDomain::kSampled;
   const std::vector<double>& dv = sampled_domain ? out.sampled : out.continuous;
   const std::vector<bool>& dm = sampled_domain ? out.sampled_meets : out.meets;
-  out.meets_all = (sampled_domain ? out.sampled_stable : out.stable) &&
+  // As for K*: in the continuous domain the gain must also hold the sampled loop stable.
+  out.meets_all = out.sampled_stable && (sampled_domain || out.stable) &&
                   std::all_of(dm.begin(), dm.end(), [](bool b) { return b; });
   out.sampled_meets_all =
       out.sampled_stable &&
