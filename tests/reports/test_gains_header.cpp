@@ -249,3 +249,38 @@ TEST_CASE(
     check_header_compiles_and_runs(spec, result_of(which));
   }
 }
+
+TEST_CASE("gains.h exports the structured gain as a second controller that compiles and runs") {
+  DesignResult r = result_of("mix");
+  StructuredResult st;
+  st.form = "diagonal_pd";
+  st.K = Eigen::MatrixXd::Zero(3, 6);
+  for (int i = 0; i < 3; ++i) st.K(i, i) = 1.5e7 + 1e5 * i, st.K(i, i + 3) = 4.9e4 + 0.125 * i;
+  st.meets_all = true;
+  r.structured = st;
+  const std::string h = gains_header(spec_of("mix"), r);
+  check_row_major(parse_arrays(h).at("ccs_structured_K"), st.K, "structured K");
+  const std::string dir = make_temp_dir();
+  write_file(dir + "/gains.h", h);
+  write_file(dir + "/main.c",
+             "#include <stdio.h>\n#include \"gains.h\"\n"
+             "int main(void) {\n"
+             "  double y[CCS_KSTAR_NY], u[CCS_KSTAR_NU];\n"
+             "  int i;\n"
+             "  for (i = 0; i < CCS_KSTAR_NY; ++i) y[i] = 1e-7 * (i + 1);\n"
+             "  ccs_structured_step(y, u);\n"
+             "  for (i = 0; i < CCS_KSTAR_NU; ++i) printf(\"%.17g\\n\", u[i]);\n"
+             "  return 0;\n}\n");
+  const std::string flags = "cc -std=c99 -Wall -Wextra -Werror -pedantic -I" + dir;
+  REQUIRE(run(flags + " -o " + dir + "/prog " + dir + "/main.c 2> " + dir + "/cc.log") == 0);
+  REQUIRE(run(dir + "/prog > " + dir + "/out.txt") == 0);
+  std::stringstream out(read_file(dir + "/out.txt"));
+  Eigen::VectorXd y(6);
+  for (int i = 0; i < 6; ++i) y(i) = 1e-7 * (i + 1);
+  const Eigen::VectorXd want = st.K * y;
+  for (int i = 0; i < 3; ++i) {
+    double u = 0.0;
+    out >> u;
+    CHECK(std::abs(u - want(i)) <= 1e-14 * std::abs(want(i)));
+  }
+}
