@@ -1000,11 +1000,10 @@ DesignResult run_design(const SpecFile& spec) {
     if (w < best) best = w, best_sample = &s;
   }
   if (best_sample) {
-    const StateSpace& K = best_sample->K;
-    Eigen::MatrixXd G = K.D;
-    if (!K.is_static()) {
-      const Eigen::FullPivLU<Eigen::MatrixXd> lu(K.A);
-      if (lu.isInvertible()) G = K.D - K.C * lu.solve(K.B);
+    Eigen::MatrixXd G = best_sample->K.D;  // with a pole at s = 0, its feedthrough
+    try {
+      G = dc_gain(best_sample->K);
+    } catch (const NumericalError&) {
     }
     starts.emplace_back(fmt::format("sample {}", best_sample->name), G);
   }

@@ -104,24 +104,21 @@ double search_objective(unsigned n, const double* x, double* /*grad*/, void* dat
 
 // Start weights for a given sample: its own Q (LQR), else diag(C_y' K' R K C_y) of its DC
 // gain, floored so that every state has a weight (log10 of 0 is not a start).
-Eigen::VectorXd start_theta(const SpecFile& spec, const GeneralizedPlant& P,
-                            const ControllerSpec& c, const Eigen::MatrixXd& r) {
+Eigen::VectorXd start_theta(const GeneralizedPlant& P, const ControllerSpec& c,
+                            const Eigen::MatrixXd& r) {
   Eigen::VectorXd q;
   if (c.kind == ControllerKind::kLqr) {
     q = c.q.diagonal();
   } else {
-    Eigen::MatrixXd K;
-    if (c.kind == ControllerKind::kGain) {
-      K = c.gain;
-    } else {
-      const StateSpace& k = c.dynamic;
-      const Eigen::FullPivLU<Eigen::MatrixXd> lu(k.A);
-      K = lu.isInvertible() ? Eigen::MatrixXd(k.D - k.C * lu.solve(k.B)) : k.D;
+    const StateSpace k = c.kind == ControllerKind::kGain ? StateSpace::gain(c.gain) : c.dynamic;
+    Eigen::MatrixXd K = k.D;  // with a pole at s = 0, its feedthrough
+    try {
+      K = dc_gain(k);
+    } catch (const NumericalError&) {
     }
     const Eigen::MatrixXd KC = K * P.C_y;
     q = (KC.transpose() * r * KC).diagonal();
   }
-  (void)spec;
   const double top = q.cwiseAbs().maxCoeff();
   if (!(top > 0.0) || !std::isfinite(top)) return Eigen::VectorXd::Zero(q.size());  // Q = I
   Eigen::VectorXd theta(q.size());
@@ -234,7 +231,7 @@ SampleGenerationResult generate_samples(const SpecFile& spec, const GeneralizedP
   Eigen::MatrixXd phi = phi_given;
   std::vector<bool> usable = usable_given;
   std::vector<Eigen::VectorXd> starts;  // one per pool column
-  for (const auto& c : spec.controllers) starts.push_back(start_theta(spec, P, c, r));
+  for (const auto& c : spec.controllers) starts.push_back(start_theta(P, c, r));
 
   const bool any_usable = std::any_of(usable.begin(), usable.end(), [](bool b) { return b; });
   Eigen::VectorXd prices = Eigen::VectorXd::Constant(n_specs, 1.0 / static_cast<double>(n_specs));
