@@ -28,7 +28,8 @@
 #include <chrono>
 #include <optional>
 
-extern const char* const kEmbeddedDefaultSpec;  // examples/mmt_3pprs.toml, embedded at build time
+extern const char* const
+    kEmbeddedDefaultSpec;  // examples/mmt_3pprs_generated.toml, embedded at build time
 
 namespace {
 
@@ -104,7 +105,7 @@ int main(int argc, char** argv) {
   bool check_only = false, quiet = false, version = false, no_verify = false;
   app.add_option(
       "SPEC", spec_path,
-      "design spec file (TOML); without it the embedded default examples/mmt_3pprs.toml");
+      "design spec file (TOML); without it the embedded default examples/mmt_3pprs_generated.toml");
   app.add_option("-o,--output", out_dir,
                  "output folder (default: [outputs].directory, else out/<design name>)");
   app.add_flag("--check", check_only, "validate the spec file and exit (0 valid, 2 invalid)");
@@ -126,7 +127,7 @@ int main(int argc, char** argv) {
     if (!spec_path.empty()) check_spec_path(spec_path);
     const ccs::SpecFile spec =
         spec_path.empty()
-            ? ccs::parse_spec(kEmbeddedDefaultSpec, "examples/mmt_3pprs.toml (embedded)")
+            ? ccs::parse_spec(kEmbeddedDefaultSpec, "examples/mmt_3pprs_generated.toml (embedded)")
             : ccs::load_spec_file(spec_path);
     // Checked before the design runs, so that a bad folder fails at once and writes nothing.
     const std::string directory = output_directory(spec, out_dir);
@@ -139,20 +140,28 @@ int main(int argc, char** argv) {
       if (!quiet) std::printf("%s: valid spec '%s'\n", spec.path.c_str(), spec.design_name.c_str());
       return 0;
     }
-    const ccs::DesignResult result = ccs::run_design(spec);
-    std::optional<ccs::VerificationReport> verification;
-    if (spec.verification && !no_verify) {
-      // Progress on stderr only when a person watches it (a terminal).
-      const bool show = !quiet && ::isatty(2);
+    // Progress on stderr only when a person watches it (a terminal), for the searches of the
+    // design and for the verification; a line is redrawn at most every 0.1 s.
+    const bool show = !quiet && ::isatty(2);
+    const auto progress_line = [show](const char* stage) {
       const auto t0 = std::chrono::steady_clock::now();
-      verification = ccs::verify_design(spec, result, [&](double f, const std::string& what) {
+      return [show, stage, t0, last = -1.0](double f, const std::string& what) mutable {
         if (!show) return;
         const double s =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        std::fprintf(stderr, "\rverification: %3.0f %% %-40s (%.1f s)", 100.0 * f, what.c_str(), s);
+        if (f < 1.0 && s - last < 0.1) return;
+        last = s;
+        std::fprintf(stderr, "\r%s: %3.0f %% %-44s (%.1f s)", stage, 100.0 * f, what.c_str(), s);
         if (f >= 1.0) std::fprintf(stderr, "\n");
-      });
-    }
+      };
+    };
+    const bool searches = spec.generation.enabled || spec.structured.enabled;
+    const ccs::DesignResult result = ccs::run_design(
+        spec, searches && show ? ccs::ProgressFn(progress_line("design")) : ccs::ProgressFn());
+    if (searches && show) std::fprintf(stderr, "\n");
+    std::optional<ccs::VerificationReport> verification;
+    if (spec.verification && !no_verify)
+      verification = ccs::verify_design(spec, result, progress_line("verification"));
     ccs::OutputOptions options;
     options.directory = directory;
     options.figures = spec.figures;

@@ -415,6 +415,28 @@ json verification_json(const VerificationReport& v) {
         {{"name", l.name}, {"value", number(l.value)}, {"limit", number(l.limit)}, {"ok", l.ok}}));
   j["limits"] = std::move(lim);
   j["samples"] = named_runs_json(v.samples);
+  if (v.structured) {
+    const StructuredVerification& sv = *v.structured;
+    json slim = json::array();
+    for (const auto& l : sv.limits)
+      slim.push_back(json::object({{"name", l.name},
+                                   {"value", number(l.value)},
+                                   {"limit", number(l.limit)},
+                                   {"ok", l.ok}}));
+    j["structured"] = json::object(
+        {{"simulated", sv.simulated},
+         {"passed", sv.passed},
+         {"message", sv.message},
+         {"max_contour_error_true", number(sv.max_contour_error_true)},
+         {"max_lag_error_true", number(sv.max_lag_error_true)},
+         {"sampled_loop", json::object({{"stable", sv.loop.worst.stable},
+                                        {"spectral_radius", number(sv.loop.worst.spectral_radius)},
+                                        {"t_worst", number(sv.loop.t_worst)},
+                                        {"plant", sv.loop.variant},
+                                        {"poses_checked", sv.loop.poses}})},
+         {"limits", std::move(slim)},
+         {"runs", named_runs_json(sv.runs)}});
+  }
   json st = json::object();
   st["disturbance"] = v.study_disturbance;
   st["gyro_uncompensated"] = run_json(v.gyro_uncompensated);
@@ -537,6 +559,41 @@ std::string design_json(const SpecFile& spec, const DesignResult& result,
     j["structured"] = std::move(e);
   } else {
     j["structured"] = nullptr;
+  }
+  if (result.given) {
+    const GivenSamplesAnswer& g = *result.given;
+    json e = json::object();
+    json lambda = json::object();
+    for (Eigen::Index i = 0; i < g.lambda.size(); ++i)
+      lambda[result.samples[static_cast<std::size_t>(i)].name] = number(g.lambda(i));
+    e["samples"] = g.n_samples;
+    e["lambda"] = std::move(lambda);
+    e["lp_worst_normalized"] = number(g.lp.worst_normalized);
+    e["lp_dual_certificate"] = number(g.lp.certificate_bound);
+    e["worst_normalized"] = number(g.worst_normalized);
+    e["worst_normalized_is_exact"] = g.exact;
+    e["exact_lower_bound"] = g.exact_lambda ? number(g.exact_lambda->lower_bound) : json(nullptr);
+    j["given_samples"] = std::move(e);
+  } else {
+    j["given_samples"] = nullptr;
+  }
+  {
+    json arr = json::array();
+    for (const auto& a : design_answers(spec, result, verification))
+      arr.push_back(json::object(
+          {{"answer", a.name},
+           {"found_by", a.how},
+           {"weights", a.mix},
+           {"worst_normalized", number(a.worst)},
+           {"worst_normalized_is_exact", a.exact},
+           {"margin", number(1.0 - a.worst)},
+           {"meets_all", a.worst <= 1.0 + kSpecTolerance},
+           {"worst_normalized_other_domain", number(a.worst_other)},
+           {"lower_bound", a.certificate},
+           {"verification", a.verification.empty() ? json(nullptr) : json(a.verification)},
+           {"verification_passed",
+            a.verification_passed < 0 ? json(nullptr) : json(a.verification_passed == 1)}}));
+    j["answers"] = std::move(arr);
   }
   j["combined"] = has_kstar(result) ? combined_json(spec, result) : json(nullptr);
   j["meets_all"] = result.meets_all;

@@ -300,6 +300,68 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
                  "of the loop that runs are shown beside.\n\n",
                  spec.servo_rate_hz);
 
+  // ---- the answers side by side ([samples] generate, [structured])
+  if (const auto answers = design_answers(spec, r, verification); !answers.empty()) {
+    const char* dom = sampled_domain ? "sampled" : "continuous";
+    const char* other = sampled_domain ? "continuous" : "sampled";
+    s += "## The answers side by side\n\n";
+    s += fmt::format(
+        "Each answer's worst normalized spec value max_k value_k / threshold_k (below 1: every "
+        "spec met; the margin is 1 minus it), in the design's domain ({}, which decides) and on "
+        "the {} loop{}; the sections below give every value.\n\n",
+        dom, other, sampled_domain ? "" : fmt::format(" that runs at {} Hz", spec.servo_rate_hz));
+    s += fmt::format(
+        "| answer | found by | weights | worst normalized ({}) | margin | verdict ({}) | worst "
+        "normalized ({}) | on the nonlinear machine |\n| --- | --- | --- | --- | --- | --- | --- "
+        "| --- |\n",
+        dom, dom, other);
+    for (const auto& a : answers) {
+      const bool meets = a.worst <= 1.0 + kSpecTolerance;
+      const std::string verdict =
+          std::string(meets ? "meets every spec" : "fails a spec") + (a.exact ? "" : " (LP bound)");
+      const std::string other_cell =
+          std::isnan(a.worst_other)
+              ? std::string("not evaluated")
+              : val(a.worst_other, 6) + (a.worst_other <= 1.0 + kSpecTolerance ? " ✓" : " ✗");
+      std::string ver = "-";
+      if (!a.verification.empty())
+        ver = std::string(a.verification_passed == 1   ? "✓ "
+                          : a.verification_passed == 0 ? "✗ "
+                                                       : "") +
+              a.verification;
+      // A margin that rounds to zero prints as 0.00 %, not -0.00 %.
+      const double margin = std::abs(1.0 - a.worst) < 5e-5 ? 0.0 : 100.0 * (1.0 - a.worst);
+      s += fmt::format("| {} | {} | {} | {} | {:.2f} % | {} | {} | {} |\n", cell(a.name),
+                       cell(a.how), a.mix.empty() ? "-" : cell(a.mix), val(a.worst, 6), margin,
+                       verdict, other_cell, cell(ver));
+    }
+    s += "\nWhat bounds each answer from below:\n\n";
+    for (const auto& a : answers) s += fmt::format("- {}: {}\n", a.name, a.certificate);
+    s += "\n";
+    if (r.given && r.given->exact_lambda &&
+        r.given->exact_lambda->lower_bound >= r.given->worst_normalized * (1.0 - kExactLambdaTol))
+      s += fmt::format(
+          "On the given samples alone no mix does better than {} (worst normalized {}): the "
+          "exact optimum equals its certified lower bound{}.{}\n\n",
+          answers.front().mix, val(r.given->worst_normalized, 6),
+          std::abs(r.given->lp.certificate_bound - r.given->worst_normalized) <=
+                  1e-6 * std::max(1.0, std::abs(r.given->worst_normalized))
+              ? ", and the LP's dual certificate says the same of the bound"
+              : "",
+          answers.size() > 1 && answers[1].name == "K*" &&
+                  answers[1].worst < r.given->worst_normalized * (1.0 - 1e-6)
+              ? " The generated samples are what moves K* past it."
+              : "");
+    if (r.generation && has_kstar(r)) {
+      const double kstar_worst = answers.size() > 1 ? answers[1].worst : NAN;
+      if (!(kstar_worst <= 1.0 - spec.generation.target_margin))
+        s += fmt::format(
+            "The target margin of {:.3g} % ([samples] target_margin) is not reached: the "
+            "generation stopped because {}.\n\n",
+            100.0 * spec.generation.target_margin, r.generation->stop_reason);
+    }
+  }
+
   // ---- plant
   s += "## Plant\n\n";
   s += fmt::format(

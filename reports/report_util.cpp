@@ -6,6 +6,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 
 #include <nettle/sha2.h>
 
@@ -79,6 +80,122 @@ const char* verification_status_name(VerificationStatus s) {
   }
   // Only an out-of-range value (memory corruption) gets here; say so instead of guessing.
   return "invalid_status";
+}
+
+namespace {
+
+// max_k values_k / alpha_k; NaN if a value is missing.
+double worst_normalized(const SpecFile& spec, const std::vector<double>& values) {
+  if (values.size() != spec.specs.size() || values.empty())
+    return std::numeric_limits<double>::quiet_NaN();
+  double w = 0.0;
+  for (std::size_t k = 0; k < values.size(); ++k) {
+    if (std::isnan(values[k])) return std::numeric_limits<double>::quiet_NaN();
+    w = std::max(w, values[k] / spec.specs[k].max);
+  }
+  return w;
+}
+
+// "K1 = 0.7, gen2 = 0.3" for the positive weights of the first lambda.size() samples; the
+// index of the only one in *single (-1 if there are several).
+std::string mix_text(const DesignResult& r, const Eigen::VectorXd& lambda, int* single) {
+  std::string s;
+  int count = 0;
+  *single = -1;
+  for (Eigen::Index j = 0; j < lambda.size() && static_cast<std::size_t>(j) < r.samples.size();
+       ++j) {
+    if (!(lambda(j) > 0.0)) continue;
+    s += fmt::format("{}{} = {:.6g}", s.empty() ? "" : ", ",
+                     r.samples[static_cast<std::size_t>(j)].name, lambda(j));
+    *single = static_cast<int>(j);
+    ++count;
+  }
+  if (count != 1) *single = -1;
+  return s;
+}
+
+// 1 passed, 0 failed, -1 nothing checked (a stable loop and no limits set).
+int passed_flag(bool passed, bool no_limits) { return !passed ? 0 : (no_limits ? -1 : 1); }
+
+}  // namespace
+
+std::vector<Answer> design_answers(const SpecFile& spec, const DesignResult& r,
+                                   const VerificationReport* verification) {
+  std::vector<Answer> out;
+  if (!r.given && !r.structured) return out;
+  const bool sampled_domain = spec.domain == DesignDomain::kSampled;
+  constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+  if (r.given && r.given->lambda.size() > 0) {
+    const GivenSamplesAnswer& g = *r.given;
+    Answer a;
+    a.name = "given samples";
+    a.how = g.exact ? "LP, then exact lambda, on the given samples" : "LP on the given samples";
+    int single = -1;
+    a.mix = mix_text(r, g.lambda, &single);
+    a.worst = g.worst_normalized;
+    a.exact = g.exact;
+    a.worst_other = kNaN;
+    if (single >= 0) {
+      const SampleResult& smp = r.samples[static_cast<std::size_t>(single)];
+      a.worst_other = worst_normalized(spec, sampled_domain ? smp.continuous : smp.sampled);
+    }
+    a.certificate = fmt::format("LP dual certificate {:.6g}", g.lp.certificate_bound);
+    if (g.exact_lambda)
+      a.certificate += fmt::format(
+          "; exact lower bound {:.6g}: no mix of the given samples does "
+          "better",
+          g.exact_lambda->lower_bound);
+    if (verification && single >= 0)
+      for (const auto& run : verification->samples)
+        if (run.name == r.samples[static_cast<std::size_t>(single)].name)
+          a.verification =
+              fmt::format("run as sample {} (the plant only): max true contour error {:.3g} m",
+                          run.name, run.result.max_contour_error_true);
+    out.push_back(std::move(a));
+  }
+  if (has_kstar(r)) {
+    const CombinedResult& c = r.combined;
+    Answer a;
+    a.name = "K*";
+    a.how = r.generation ? (r.exact_lambda ? "LP, then exact lambda, on the given and generated "
+                                             "samples"
+                                           : "LP on the given and generated samples")
+                         : (r.exact_lambda ? "LP, then exact lambda" : "LP");
+    int single = -1;
+    a.mix = mix_text(r, c.lambda, &single);
+    a.worst = worst_normalized(spec, sampled_domain ? c.sampled : c.exact);
+    a.worst_other = c.has_continuous || !sampled_domain
+                        ? worst_normalized(spec, sampled_domain ? c.exact : c.sampled)
+                        : kNaN;
+    a.certificate =
+        r.exact_lambda
+            ? fmt::format("exact lower bound {:.6g} over these samples' mixes",
+                          r.exact_lambda->lower_bound)
+            : fmt::format("LP dual certificate {:.6g} (of the bound)", r.lp.certificate_bound);
+    if (verification) {
+      a.verification = verification->message;
+      a.verification_passed = passed_flag(verification->passed, verification->limits.empty());
+    }
+    out.push_back(std::move(a));
+  }
+  if (r.structured && r.structured->K.size() > 0) {
+    const StructuredResult& st = *r.structured;
+    Answer a;
+    a.name = fmt::format("structured gain ({})", st.form);
+    a.how = "NLopt COBYLA from K*'s DC gain and the best sample";
+    a.worst = st.worst_normalized;
+    a.worst_other = worst_normalized(spec, sampled_domain ? st.continuous : st.sampled);
+    a.certificate = "none: a local search of a nonconvex problem";
+    if (verification && verification->structured) {
+      const StructuredVerification& sv = *verification->structured;
+      a.verification = sv.message;
+      // Not simulated for its shape: not checked; a run that stopped: failed.
+      a.verification_passed =
+          sv.simulated ? passed_flag(sv.passed, sv.limits.empty()) : (sv.runs.empty() ? -1 : 0);
+    }
+    out.push_back(std::move(a));
+  }
+  return out;
 }
 
 }  // namespace ccs::reports_detail

@@ -41,4 +41,25 @@ namespace ccs::reports_detail {
 /// that the outputs would otherwise print as "?".
 [[nodiscard]] const char* verification_status_name(VerificationStatus s);
 
+/// One of the answers the report sets side by side (with [samples] generate or [structured]):
+/// the given samples' best mix, K*, the structured gain.
+struct Answer {
+  std::string name;  // "given samples", "K*", "structured gain (diagonal_pd)"
+  std::string how;   // how it was found, in a few words
+  std::string mix;   // the nonzero weights ("K1 = 1"), or "" (the structured gain)
+  // max_k value_k / alpha_k in the design's domain (exact, or the LP bound when `exact` is
+  // false) and on the other one (NaN when not evaluated)
+  double worst = 0.0;
+  bool exact = true;
+  double worst_other = 0.0;
+  std::string certificate;       // what bounds it from below, or why there is none
+  std::string verification;      // its run on the nonlinear machine, "" if none
+  int verification_passed = -1;  // 1 passed, 0 failed, -1 not checked (no limits / no run)
+};
+
+/// The answers of a design that has them (generation or a structured gain), else none.
+/// `verification` may be null.
+[[nodiscard]] std::vector<Answer> design_answers(const SpecFile& spec, const DesignResult& r,
+                                                 const VerificationReport* verification);
+
 }  // namespace ccs::reports_detail

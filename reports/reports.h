@@ -61,14 +61,17 @@ void check_output_directory(const std::string& directory);
                                                   const OutputOptions& options,
                                                   const VerificationReport* verification = nullptr);
 
-/// design.json: spec_file, plant, specs, samples, lp, combined, meets_all, verdict, notes,
-/// tool_version (see the file's keys for units). Deterministic, pretty-printed, ends in "\n".
+/// design.json: spec_file, plant, specs, samples, lp, exact_lambda, generation,
+/// given_samples, structured, answers (the answers side by side; empty without generation or
+/// a structured gain), combined, meets_all, verdict, notes, verification, tool_version (see
+/// the file's keys for units). Deterministic, pretty-printed, ends in "\n".
 /// lp and combined are null when the pipeline stopped before the LP (no usable sample).
 [[nodiscard]] std::string design_json(const SpecFile& spec, const DesignResult& result,
                                       const std::string& tool_version,
                                       const VerificationReport* verification = nullptr);
 
-/// report.md (GitHub Markdown): plant, samples, the spec table in the layout of the paper's
+/// report.md (GitHub Markdown): the answers side by side (with generation or a structured
+/// gain), plant, samples, the spec table in the layout of the paper's
 /// Table III, how each measure is computed, lambda and the LP outcome, K* and its exact check,
 /// the verdict, notes, figures (`figure_files` are names relative to the report, embedded as
 /// images), how to reproduce, the comparison with the paper's Table III (frenet_error plants)

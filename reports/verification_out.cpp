@@ -146,6 +146,26 @@ std::string verification_section(const SpecFile& spec, const VerificationReport&
                        l.ok ? "✓" : "✗");
     s += "\n";
   }
+  if (v.structured) {
+    const StructuredVerification& sv = *v.structured;
+    s += "### The structured gain on the machine\n\n";
+    s += "The structured gain (exported beside K*) runs the same path on the same machines, with "
+         "the same sampled-loop check and limits; its result is reported here and does not "
+         "decide the verification, which is K*'s.\n\n";
+    if (!sv.runs.empty()) {
+      s += kRunHeader;
+      for (const auto& r : sv.runs) s += run_row(r.name, r.result);
+      s += "\n";
+    }
+    if (!sv.limits.empty()) {
+      s += "| limit | value | max | met |\n| --- | --- | --- | --- |\n";
+      for (const auto& l : sv.limits)
+        s += fmt::format("| {} | {:.4g} | {:.4g} | {} |\n", l.name, l.value, l.limit,
+                         l.ok ? "✓" : "✗");
+      s += "\n";
+    }
+    s += fmt::format("Structured gain: {}.\n\n", sv.message);
+  }
   if (v.show_circular_vs_true) {
     s += fig(figures, "contour_error.svg", "true contour error against the circular approximation");
     s += "The circular approximation (Eqs. 30-37) is compared with the true contour error, the "

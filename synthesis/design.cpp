@@ -398,7 +398,7 @@ void prune_negligible_weights(const LambdaProblem& lp, DesignResult& result) {
 }  // namespace
 
 // Everything but the structured gain: samples (given and generated), LP, K*, its checks.
-static DesignResult run_design_combination(const SpecFile& spec) {
+static DesignResult run_design_combination(const SpecFile& spec, const ProgressFn& progress) {
   validate_design_inputs(spec);
   const auto n_specs = spec.specs.size();
   // The given samples, then (with [samples] generate) the generated ones.
@@ -526,6 +526,68 @@ static DesignResult run_design_combination(const SpecFile& spec) {
     sample_sampled_loops[idx] = std::move(sl);
   };
   for_each_index_parallel(n_samples, evaluate_sample);
+  // The LP for lambda (Eqs. 49-51) on the first n samples' values in the design's domain.
+  const auto make_lp = [&](std::size_t n) {
+    LambdaProblem p;
+    p.phi.resize(static_cast<Eigen::Index>(n_specs), static_cast<Eigen::Index>(n));
+    p.alpha.resize(static_cast<Eigen::Index>(n_specs));
+    for (std::size_t k = 0; k < n_specs; ++k) {
+      p.alpha(static_cast<Eigen::Index>(k)) = spec.specs[k].max;
+      p.spec_names.push_back(spec.specs[k].name);
+      for (std::size_t j = 0; j < n; ++j) {
+        const double v = result.samples[j].values[k];
+        p.phi(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(j)) =
+            std::isfinite(v) ? v : 0.0;
+      }
+    }
+    for (std::size_t j = 0; j < n; ++j) p.usable.push_back(result.samples[j].usable);
+    p.objective = spec.objective == LpObjectiveName::kFeasibility ? LpObjective::kFeasibility
+                                                                  : LpObjective::kMaxMargin;
+    p.tie_break =
+        spec.tie_break == LpTieBreakName::kNone ? LpTieBreak::kNone : LpTieBreak::kLeximin;
+    return p;
+  };
+  // The exact-lambda optimum over the first n samples' mixes, from lambda0.
+  const auto exact_on = [&](std::size_t n, const Eigen::VectorXd& lambda0) {
+    std::vector<const StateSpace*> loops(n, nullptr);
+    std::vector<const SampledLoop*> sampled_loops(n, nullptr);
+    for (std::size_t j = 0; j < n; ++j)
+      if (result.samples[j].usable) {
+        loops[j] = &result.samples[j].loop.H;
+        sampled_loops[j] = &sample_sampled_loops[j];
+      }
+    return sampled_domain ? optimize_exact_lambda_sampled(spec, sampled_loops, lambda0)
+                          : optimize_exact_lambda(spec, loops, lambda0);
+  };
+  if (spec.generation.enabled) {
+    // The given samples' own answer, before any is generated: the first of the answers the
+    // report sets side by side (on the paper's samples: LP bound 1 with its dual certificate,
+    // and the exact optimum's lower bound 1, so no mix beats K1).
+    GivenSamplesAnswer given;
+    given.n_samples = n_samples;
+    given.worst_normalized = std::numeric_limits<double>::infinity();
+    if (std::any_of(result.samples.begin(), result.samples.end(),
+                    [](const SampleResult& s) { return s.usable; })) {
+      given.lp = solve_lambda_lp(make_lp(n_samples));
+      given.lambda = given.lp.lambda;
+      given.worst_normalized = given.lp.worst_normalized;
+      if (spec.exact_lambda && given.lp.lambda.size() == static_cast<Eigen::Index>(n_samples)) {
+        try {
+          given.exact_lambda = exact_on(n_samples, given.lp.lambda);
+        } catch (const std::runtime_error& e) {
+          result.notes.push_back(
+              fmt::format("exact-lambda optimization on the given samples not done: {}", e.what()));
+        }
+        if (given.exact_lambda) {
+          given.exact = true;
+          given.worst_normalized = given.exact_lambda->best;
+          if (given.exact_lambda->best < given.exact_lambda->start * (1.0 - 1e-9))
+            given.lambda = given.exact_lambda->lambda;
+        }
+      }
+    }
+    result.given = std::move(given);
+  }
   if (spec.generation.enabled) {
     // Generated samples (synthesis/sample_generation.h), from the given ones' values; then
     // evaluated like every sample, at the reported accuracy.
@@ -539,7 +601,7 @@ static DesignResult run_design_combination(const SpecFile& spec) {
             std::isfinite(v) ? v : 0.0;
       }
     }
-    SampleGenerationResult gen = generate_samples(spec, P, phi, usable);
+    SampleGenerationResult gen = generate_samples(spec, P, phi, usable, progress);
     const std::size_t n_given = n_samples;
     for (const auto& g : gen.samples) controllers.push_back(g.controller);
     n_samples = controllers.size();
@@ -565,22 +627,7 @@ static DesignResult run_design_combination(const SpecFile& spec) {
   }
 
   // The LP for lambda (Eqs. 49-51), on the usable samples' values in the design's domain.
-  LambdaProblem lp;
-  lp.phi.resize(static_cast<Eigen::Index>(n_specs), static_cast<Eigen::Index>(n_samples));
-  lp.alpha.resize(static_cast<Eigen::Index>(n_specs));
-  for (std::size_t k = 0; k < n_specs; ++k) {
-    lp.alpha(static_cast<Eigen::Index>(k)) = spec.specs[k].max;
-    lp.spec_names.push_back(spec.specs[k].name);
-    for (std::size_t j = 0; j < n_samples; ++j) {
-      const double v = result.samples[j].values[k];
-      lp.phi(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(j)) =
-          std::isfinite(v) ? v : 0.0;
-    }
-  }
-  for (const auto& s : result.samples) lp.usable.push_back(s.usable);
-  lp.objective = spec.objective == LpObjectiveName::kFeasibility ? LpObjective::kFeasibility
-                                                                 : LpObjective::kMaxMargin;
-  lp.tie_break = spec.tie_break == LpTieBreakName::kNone ? LpTieBreak::kNone : LpTieBreak::kLeximin;
+  const LambdaProblem lp = make_lp(n_samples);
   result.lp = solve_lambda_lp(lp);
   prune_negligible_weights(lp, result);
 
@@ -590,17 +637,8 @@ static DesignResult run_design_combination(const SpecFile& spec) {
   cmb.domain = spec.domain;
   cmb.lambda = result.lp.lambda;
   if (spec.exact_lambda) {
-    std::vector<const StateSpace*> loops(n_samples, nullptr);
-    std::vector<const SampledLoop*> sampled_loops(n_samples, nullptr);
-    for (std::size_t j = 0; j < n_samples; ++j)
-      if (result.samples[j].usable) {
-        loops[j] = &result.samples[j].loop.H;
-        sampled_loops[j] = &sample_sampled_loops[j];
-      }
     try {
-      result.exact_lambda =
-          sampled_domain ? optimize_exact_lambda_sampled(spec, sampled_loops, result.lp.lambda)
-                         : optimize_exact_lambda(spec, loops, result.lp.lambda);
+      result.exact_lambda = exact_on(n_samples, result.lp.lambda);
     } catch (const std::runtime_error& e) {
       result.notes.push_back(
           fmt::format("exact-lambda optimization not done: {}; K* uses the LP's lambda", e.what()));
@@ -983,8 +1021,8 @@ static DesignResult run_design_combination(const SpecFile& spec) {
   return result;
 }
 
-DesignResult run_design(const SpecFile& spec) {
-  DesignResult result = run_design_combination(spec);
+DesignResult run_design(const SpecFile& spec, const ProgressFn& progress) {
+  DesignResult result = run_design_combination(spec, progress);
   if (!spec.structured.enabled) return result;
   // The structured gain ([structured], synthesis/structured.h), from K*'s DC gain and the best
   // usable sample's static (or DC) gain.
@@ -1007,7 +1045,7 @@ DesignResult run_design(const SpecFile& spec) {
     }
     starts.emplace_back(fmt::format("sample {}", best_sample->name), G);
   }
-  result.structured = structured_gain(spec, result.plant, starts);
+  result.structured = structured_gain(spec, result.plant, starts, progress);
   return result;
 }
 

@@ -20,6 +20,7 @@
 #include "plant_models/state_space.h"
 #include "specs/spec_file.h"
 #include "synthesis/exact_lambda.h"
+#include "synthesis/progress.h"
 #include "synthesis/sample_generation.h"
 #include "synthesis/structured.h"
 #include "verification/linearization.h"
@@ -123,6 +124,21 @@ struct LinearizationReport {
   double delta_D = -1.0;  // of the first robust spec, -1 if none
 };
 
+/// With [samples] generate: the answer of the given samples alone, before any sample is
+/// generated (the report's first of the answers side by side). The LP on their values in the
+/// design's domain (its dual certificate says no mix of them does better), and with
+/// [lp] exact_lambda the exact optimum over their mixes and its certified lower bound.
+struct GivenSamplesAnswer {
+  std::size_t n_samples = 0;                      // the first n_samples of DesignResult::samples
+  LambdaResult lp;                                // on those samples
+  std::optional<ExactLambdaResult> exact_lambda;  // on those samples
+  Eigen::VectorXd lambda;                         // the better of the two (n_samples weights)
+  // max_k phi_k / alpha_k at `lambda` in the design's domain: the exact value when the
+  // exact-lambda optimization ran, otherwise the LP bound (an upper bound of it)
+  double worst_normalized = 0.0;
+  bool exact = false;  // worst_normalized is an exact evaluation (not the LP bound)
+};
+
 struct DesignResult {
   GeneralizedPlant plant;  // the plant designed for (the linearized one for pkm_linearized)
   std::optional<LinearizationReport> linearization;
@@ -132,6 +148,7 @@ struct DesignResult {
   // its lambda when it is better than the LP's (combined.lambda says which was used).
   std::optional<ExactLambdaResult> exact_lambda;
   std::optional<SampleGenerationResult> generation;  // [samples] generate
+  std::optional<GivenSamplesAnswer> given;           // [samples] generate: before it
   std::optional<StructuredResult> structured;        // [structured]: reported beside K*
   CombinedResult combined;
   bool meets_all = false;          // the design (K*) meets every spec, exactly evaluated
@@ -247,7 +264,8 @@ struct SpecValue {
 void validate_design_inputs(const SpecFile& spec);
 
 /// Runs the whole pipeline. Legitimate outcomes (infeasible LP, unmet specs, unstable
-/// samples) are in the result; throws InputError / NumericalError otherwise.
-[[nodiscard]] DesignResult run_design(const SpecFile& spec);
+/// samples) are in the result; throws InputError / NumericalError otherwise. `progress`
+/// (synthesis/progress.h) reports the searches of [samples] generate and [structured].
+[[nodiscard]] DesignResult run_design(const SpecFile& spec, const ProgressFn& progress = {});
 
 }  // namespace ccs

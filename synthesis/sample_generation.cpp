@@ -49,6 +49,10 @@ struct SearchData {
   const Eigen::VectorXd* prices = nullptr;
   Eigen::MatrixXd r;
   int evaluations = 0;
+  const ProgressFn* progress = nullptr;
+  int evaluations_before = 0;  // of the earlier searches
+  int evaluations_total = 1;   // the whole budget
+  std::string what;            // "generating sample gen<i>"
   double best = kInf;
   Eigen::VectorXd best_theta;
   std::vector<double> best_values;
@@ -67,6 +71,10 @@ ControllerSpec lqr_spec(const Eigen::VectorXd& theta, const Eigen::MatrixXd& r,
 
 double search_objective_impl(unsigned n, const double* x, SearchData* d) {
   ++d->evaluations;
+  if (d->progress && *d->progress)
+    (*d->progress)(static_cast<double>(d->evaluations_before + d->evaluations) /
+                       static_cast<double>(d->evaluations_total),
+                   d->what);
   const Eigen::VectorXd theta = Eigen::Map<const Eigen::VectorXd>(x, n);
   std::vector<double> v;
   try {
@@ -206,7 +214,8 @@ std::vector<double> sample_spec_values(const SpecFile& spec, const GeneralizedPl
 
 SampleGenerationResult generate_samples(const SpecFile& spec, const GeneralizedPlant& P,
                                         const Eigen::MatrixXd& phi_given,
-                                        const std::vector<bool>& usable_given) {
+                                        const std::vector<bool>& usable_given,
+                                        const ProgressFn& progress) {
   const auto t0 = std::chrono::steady_clock::now();
   const auto& opt = spec.generation;
   const auto n_specs = static_cast<Eigen::Index>(spec.specs.size());
@@ -275,6 +284,10 @@ SampleGenerationResult generate_samples(const SpecFile& spec, const GeneralizedP
     d.P = &P;
     d.prices = &search_prices;
     d.r = r;
+    d.progress = &progress;
+    d.evaluations_before = out.evaluations;
+    d.evaluations_total = std::max(1, opt.budget * opt.evaluations);
+    d.what = fmt::format("generating sample {} of at most {}", g, opt.budget);
     const std::unique_ptr<nlopt_opt_s, decltype(&nlopt_destroy)> owner(
         nlopt_create(NLOPT_LN_SBPLX, static_cast<unsigned>(n_x)), &nlopt_destroy);
     nlopt_opt o = owner.get();

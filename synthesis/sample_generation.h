@@ -32,6 +32,7 @@
 #include <vector>
 
 #include "specs/spec_file.h"
+#include "synthesis/progress.h"
 
 namespace ccs {
 
@@ -86,10 +87,12 @@ struct SampleGenerationResult {
 
 /// Generates LQR samples as described above. phi: n_specs x n_given values of the given
 /// samples in the design's domain, usable: which of them the LP may use. The names avoid
-/// those of spec.controllers. @throws NumericalError if the LP fails its own check.
+/// those of spec.controllers. `progress` is told the share of the evaluation budget spent.
+/// @throws NumericalError if the LP fails its own check.
 [[nodiscard]] SampleGenerationResult generate_samples(const SpecFile& spec,
                                                       const GeneralizedPlant& P,
                                                       const Eigen::MatrixXd& phi,
-                                                      const std::vector<bool>& usable);
+                                                      const std::vector<bool>& usable,
+                                                      const ProgressFn& progress = {});
 
 }  // namespace ccs

@@ -50,6 +50,10 @@ struct Search {
   std::vector<Entry> entries;
   Eigen::MatrixXd K0, S;
   int evaluations = 0;
+  const ProgressFn* progress = nullptr;
+  int evaluations_before = 0;  // of the earlier starts
+  int evaluations_total = 1;
+  std::string what;
   double best = kInf;
   Eigen::MatrixXd best_K;
   // The last point's normalized values (COBYLA asks for the constraints once per point).
@@ -70,6 +74,10 @@ struct Search {
     const Eigen::Map<const Eigen::VectorXd> th(theta, p);
     if (last_theta.size() == p && last_theta == th) return last_values;
     ++evaluations;
+    if (progress && *progress)
+      (*progress)(std::min(1.0, static_cast<double>(evaluations_before + evaluations) /
+                                    static_cast<double>(evaluations_total)),
+                  what);
     const Eigen::MatrixXd K = gain(theta);
     std::vector<double> v;
     try {
@@ -126,9 +134,9 @@ Eigen::MatrixXd scale_of(const Eigen::MatrixXd& K0) {
 
 }  // namespace
 
-StructuredResult structured_gain(
-    const SpecFile& spec, const GeneralizedPlant& P,
-    const std::vector<std::pair<std::string, Eigen::MatrixXd>>& starts) {
+StructuredResult structured_gain(const SpecFile& spec, const GeneralizedPlant& P,
+                                 const std::vector<std::pair<std::string, Eigen::MatrixXd>>& starts,
+                                 const ProgressFn& progress) {
   const auto t0 = std::chrono::steady_clock::now();
   StructuredResult out;
   const bool pd = spec.structured.diagonal_pd;
@@ -146,6 +154,10 @@ StructuredResult structured_gain(
     s.spec = &spec;
     s.P = &P;
     s.entries = entries;
+    s.progress = &progress;
+    s.evaluations_before = out.evaluations;
+    s.evaluations_total = std::max(1, per_start * static_cast<int>(starts.size()));
+    s.what = fmt::format("structured gain from {}", name);
     s.K0 = Eigen::MatrixXd::Zero(P.n_u(), P.n_y());
     for (const Entry& e : entries) s.K0(e.row, e.col) = K_start(e.row, e.col);  // projected
     s.S = scale_of(s.K0);

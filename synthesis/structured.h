@@ -24,6 +24,7 @@
 
 #include "plant_models/generalized_plant.h"
 #include "specs/spec_file.h"
+#include "synthesis/progress.h"
 
 namespace ccs {
 
@@ -49,8 +50,10 @@ struct StructuredResult {
 /// Finds and certifies the structured gain as described above. starts: candidate gains
 /// (n_u x n_y, any structure; projected) with names. @throws NumericalError if NLopt cannot
 /// be set up; a search that finds no stable gain is a result (message), not an error.
+/// `progress` is told the share of the evaluation budget spent.
 [[nodiscard]] StructuredResult structured_gain(
     const SpecFile& spec, const GeneralizedPlant& P,
-    const std::vector<std::pair<std::string, Eigen::MatrixXd>>& starts);
+    const std::vector<std::pair<std::string, Eigen::MatrixXd>>& starts,
+    const ProgressFn& progress = {});
 
 }  // namespace ccs

@@ -79,6 +79,35 @@ SimulationResult run(const Machine& plant, const Machine& model, const ControlLa
 
 double frobenius(const Eigen::Vector3d& d) { return d.norm(); }
 
+// The worst value of a statistic over the runs on the simulated machines.
+double worst_of(const std::vector<const SimulationResult*>& runs,
+                double SimulationResult::*member) {
+  double w = 0.0;
+  for (const SimulationResult* r : runs) w = std::max(w, r->*member);
+  return w;
+}
+
+// [verification.limits] against the worst over the runs on the simulated machines.
+std::vector<LimitCheck> limit_checks(const VerificationSpec& v,
+                                     const std::vector<const SimulationResult*>& runs) {
+  std::vector<LimitCheck> out;
+  auto limit = [&](const char* name, double value, const std::optional<double>& lim) {
+    if (lim) out.push_back({name, value, *lim, value <= *lim});
+  };
+  double saturated = 0.0;
+  for (const SimulationResult* r : runs)
+    saturated = std::max(saturated, static_cast<double>(r->saturated_ticks));
+  limit("max_contour_error_m", worst_of(runs, &SimulationResult::max_contour_error_true),
+        v.max_contour_error_m);
+  limit("max_lag_error_true_m", worst_of(runs, &SimulationResult::max_lag_error_true),
+        v.max_lag_error_true_m);
+  limit("max_lag_error_estimated_m", worst_of(runs, &SimulationResult::max_lag_error),
+        v.max_lag_error_estimated_m);
+  if (v.max_saturated_ticks)
+    limit("max_saturated_ticks", saturated, static_cast<double>(*v.max_saturated_ticks));
+  return out;
+}
+
 // Runs independent simulations two at a time (the machines here have two cores), results in
 // the order of `jobs` so that the output does not depend on scheduling.
 std::vector<SimulationResult> run_pairwise(
@@ -278,6 +307,74 @@ void check_verification_budget(const SpecFile& spec) {
   (void)plant_variants(spec);  // an inadmissible scaled machine is a located input error
 }
 
+StructuredVerification verify_structured_gain(const SpecFile& spec, const Eigen::MatrixXd& K,
+                                              const std::vector<PlantVariant>& variants) {
+  if (!spec.verification)
+    throw InputError("verify_structured_gain: the spec has no [verification] table");
+  const VerificationSpec& v = *spec.verification;
+  StructuredVerification out;
+  if (K.rows() != 3 || K.cols() != 6 || !K.allFinite() || variants.empty()) {
+    out.message = fmt::format(
+        "not simulated: the machine's control law takes a 3 x 6 gain [K_p K_d] (this one is "
+        "{} x {}{})",
+        K.rows(), K.cols(), K.allFinite() ? "" : ", not finite");
+    return out;
+  }
+  const ReferencePath path = v.make_path();
+  const SimulationOptions opts = base_options(spec, v, path.duration());
+  const ControlLawConfig cfg =
+      law_config(v, DiscreteController::static_gain(Matrix36d(K)), v.gyro_compensation);
+  out.loop = sampled_loop_verdict(spec, cfg, variants);
+  std::vector<std::function<SimulationResult()>> jobs;
+  for (const PlantVariant& pv : variants)
+    jobs.push_back([&, pv] {
+      SimulationOptions o = opts;
+      o.imperfections = pv.imperfections;
+      return run(pv.machine, spec.machine, cfg, path, o);
+    });
+  std::vector<SimulationResult> results = run_pairwise(jobs);
+  std::vector<const SimulationResult*> runs;
+  for (std::size_t i = 0; i < results.size(); ++i) {
+    results[i].trace = SimulationTrace{};  // the statistics only
+    out.runs.push_back({"structured gain on the " + variants[i].name, std::move(results[i])});
+  }
+  for (const auto& r : out.runs) {
+    runs.push_back(&r.result);
+    if (r.result.status != SimulationStatus::completed) {
+      out.message = fmt::format("fails: the run of the {} stopped: {} ({}){}", r.name,
+                                to_string(r.result.status), r.result.message,
+                                out.loop.worst.stable ? "" : "; " + out.loop.worst.message);
+      return out;
+    }
+  }
+  out.simulated = true;
+  out.limits = limit_checks(v, runs);
+  out.max_contour_error_true = worst_of(runs, &SimulationResult::max_contour_error_true);
+  out.max_lag_error_true = worst_of(runs, &SimulationResult::max_lag_error_true);
+  const bool limits_ok =
+      std::all_of(out.limits.begin(), out.limits.end(), [](const LimitCheck& l) { return l.ok; });
+  out.passed = limits_ok && out.loop.worst.stable;
+  std::string failed;
+  for (const auto& l : out.limits)
+    if (!l.ok)
+      failed += fmt::format("{}{} = {:.4g} > {:.4g}", failed.empty() ? "" : ", ", l.name, l.value,
+                            l.limit);
+  const std::string over =
+      variants.size() > 1 ? fmt::format(" (worst of {} machines)", variants.size()) : "";
+  if (!out.loop.worst.stable)
+    out.message = fmt::format("fails: at t = {:.4g} s on the {}, {}", out.loop.t_worst,
+                              out.loop.variant, out.loop.worst.message);
+  else if (!limits_ok)
+    out.message = "fails its limits: " + failed;
+  else
+    out.message = fmt::format(
+        "{} on the nonlinear machine: max true contour error {:.3g} m, max true lag {:.3g} m{}, "
+        "sampled loop stable (spectral radius {:.6g})",
+        out.limits.empty() ? "simulated (no limits set)" : "verified", out.max_contour_error_true,
+        out.max_lag_error_true, over, out.loop.worst.spectral_radius);
+  return out;
+}
+
 VerificationReport verify_design(const SpecFile& spec, const DesignResult& design,
                                  const std::function<void(double, const std::string&)>& progress) {
   if (!spec.verification) throw InputError("verify_design: the spec has no [verification] table");
@@ -447,6 +544,14 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
     for (auto& r : rep.samples) r.result.trace = SimulationTrace{};  // keep only the statistics
   }
 
+  // 3b. The structured gain ([structured]), the second controller the outputs export: on every
+  // simulated machine, with the same loop check and limits as K*. Its verdict is reported
+  // beside K*'s and does not decide the verification (the design's verdict is K*'s).
+  if (design.structured && design.structured->K.size() > 0) {
+    say(0.3, "structured gain runs");
+    rep.structured = verify_structured_gain(spec, design.structured->K, rep.plants);
+  }
+
   // 4. Studies.
   if (!v.spindle_sweep_rpm.empty()) {
     say(0.4, "spindle-speed sweep");
@@ -495,27 +600,12 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
       rep.table_v.push_back({tv[i].first, results[i]});
   }
 
-  // 5. Limits.
-  auto limit = [&](const char* name, double value, const std::optional<double>& lim) {
-    if (lim) rep.limits.push_back({name, value, *lim, value <= *lim});
-  };
-  // The worst over the simulated machines.
-  auto worst = [&](auto member) {
-    double w = rep.kstar.*member;
-    for (const auto& o : rep.kstar_other_plants) w = std::max(w, o.result.*member);
-    return w;
-  };
-  const double max_contour = worst(&SimulationResult::max_contour_error_true);
-  const double max_lag_true = worst(&SimulationResult::max_lag_error_true);
-  const double max_lag_est = worst(&SimulationResult::max_lag_error);
-  double saturated = static_cast<double>(rep.kstar.saturated_ticks);
-  for (const auto& o : rep.kstar_other_plants)
-    saturated = std::max(saturated, static_cast<double>(o.result.saturated_ticks));
-  limit("max_contour_error_m", max_contour, v.max_contour_error_m);
-  limit("max_lag_error_true_m", max_lag_true, v.max_lag_error_true_m);
-  limit("max_lag_error_estimated_m", max_lag_est, v.max_lag_error_estimated_m);
-  if (v.max_saturated_ticks)
-    limit("max_saturated_ticks", saturated, static_cast<double>(*v.max_saturated_ticks));
+  // 5. Limits, the worst over the simulated machines.
+  std::vector<const SimulationResult*> kstar_runs = {&rep.kstar};
+  for (const auto& o : rep.kstar_other_plants) kstar_runs.push_back(&o.result);
+  rep.limits = limit_checks(v, kstar_runs);
+  const double max_contour = worst_of(kstar_runs, &SimulationResult::max_contour_error_true);
+  const double max_lag_true = worst_of(kstar_runs, &SimulationResult::max_lag_error_true);
   const bool limits_ok =
       std::all_of(rep.limits.begin(), rep.limits.end(), [](const LimitCheck& l) { return l.ok; });
   std::size_t search_failures = rep.kstar.contour_search_failures;

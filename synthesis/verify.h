@@ -7,6 +7,7 @@
 // exit code from VerificationReport::passed.
 
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -65,6 +66,26 @@ struct LoopVerdict {
                                                const std::vector<PlantVariant>& variants,
                                                int samples = 41);
 
+/// The structured gain ([structured], synthesis/structured.h) on the nonlinear machine: the
+/// same path, machines, loop check and limits as K*.
+struct StructuredVerification {
+  bool simulated = false;      // every run completed
+  bool passed = false;         // limits met and the sampled loop as simulated stable
+  std::vector<NamedRun> runs;  // one per simulated machine (statistics only, no traces)
+  LoopVerdict loop;
+  std::vector<LimitCheck> limits;
+  double max_contour_error_true = 0.0;  // m, worst over the machines
+  double max_lag_error_true = 0.0;      // m
+  std::string message;
+};
+
+/// Simulates the static gain K (3 x 6, u = K [eps; eps_dot] in the Frenet frame, the control
+/// law of K*) on each machine of `variants` as verify_design does K*. Precondition:
+/// spec.verification is set. A gain of another shape is a result (not simulated, message).
+/// @throws InputError for settings the simulation rejects; NumericalError from the simulation.
+[[nodiscard]] StructuredVerification verify_structured_gain(
+    const SpecFile& spec, const Eigen::MatrixXd& K, const std::vector<PlantVariant>& variants);
+
 struct VerificationReport {
   VerificationStatus status = VerificationStatus::kPassed;
   bool passed = false;
@@ -85,6 +106,7 @@ struct VerificationReport {
   double step_halving_change = 0.0;     // |max_e(h/2) - max_e(h)| / max_e(h) on the disturbed run
   double step_halving_max_error = 0.0;  // m, the disturbed run's max true contour error
   std::vector<NamedRun> samples;        // compare_samples
+  std::optional<StructuredVerification> structured;  // the structured gain, when the design has one
   std::vector<LimitCheck> limits;
   // studies
   std::vector<double> sweep_rpm, sweep_max_contour, sweep_max_lag;  // Fig. 8, compensation off

@@ -88,6 +88,36 @@ TEST_CASE(
   CHECK((r.code == 0) == j["combined"]["meets_all"].get<bool>());
 }
 
+TEST_CASE(
+    "the default spec (the paper's case taken further) sets its three answers side by side, "
+    "each with margin and verdict") {
+  const fs::path d = scratch("default_answers");
+  const Run r = run(
+      example("mmt_3pprs_generated.toml") + " -o " + (d / "out").string() + " --quiet --no-verify",
+      d);
+  INFO(r.err);
+  REQUIRE(r.code == 0);
+  const auto j = nlohmann::json::parse(slurp(d / "out" / "design.json"));
+  REQUIRE(j["answers"].size() == 3);
+  // The Table II samples: K1 alone, no margin, and nothing better among their mixes.
+  CHECK(j["answers"][0]["answer"] == "given samples");
+  CHECK(j["answers"][0]["weights"] == "K1 = 1");
+  CHECK(j["answers"][0]["worst_normalized"].get<double>() == Approx(1.0).epsilon(1e-6));
+  CHECK(j["given_samples"]["exact_lower_bound"].get<double>() >= 1.0 - 1e-6);
+  // K* from the generated samples and the diagonal PD gain: both meet every spec with margin.
+  CHECK(j["answers"][1]["answer"] == "K*");
+  CHECK(j["answers"][1]["meets_all"] == true);
+  CHECK(j["answers"][1]["margin"].get<double>() > 0.005);
+  CHECK(j["answers"][2]["answer"] == "structured gain (diagonal_pd)");
+  CHECK(j["answers"][2]["meets_all"] == true);
+  CHECK(j["answers"][2]["margin"].get<double>() > 0.0);
+  const std::string md = slurp(d / "out" / "report.md");
+  CHECK_THAT(md, Catch::Contains("## The answers side by side") &&
+                     Catch::Contains("On the given samples alone no mix does better than K1 = 1") &&
+                     Catch::Contains("The target margin of 5 % ([samples] target_margin) is not "
+                                     "reached"));
+}
+
 // The default spec with a short verification (0.5 s of machine time, two sweep points): the
 // full default takes ~20 s and runs once in CI's smoke check.
 std::string short_verification_spec() {
@@ -397,8 +427,9 @@ TEST_CASE(
   CHECK(j["samples"][0]["sampled"]["load_rms"].is_number());
 }
 
-TEST_CASE("the paper comparison is switched on by its key only, and refuses a spec without the "
-          "five Table II samples, located") {
+TEST_CASE(
+    "the paper comparison is switched on by its key only, and refuses a spec without the "
+    "five Table II samples, located") {
   const fs::path d = scratch("paper_key");
   // Without the key, no comparison (whatever the sample names).
   const std::string off = write_spec(d, slurp(example("mmt_3pprs.toml")),

@@ -135,6 +135,20 @@ TEST_CASE("generated samples lower the paper case's LP bound to a K* that meets 
   const SampleGenerationResult& g = *r.generation;
   // On the five Table II samples the LP bound is 1 (K1 alone, three specs on their thresholds).
   CHECK(g.lp_start == Approx(1.0).epsilon(1e-6));
+  // The given samples' own answer, kept for the report: K1 alone, and no mix of the five does
+  // better, by the LP's dual certificate and by the exact optimum's certified lower bound.
+  // Its exact value is K1's own worst normalized value (a mix of one sample is that sample).
+  REQUIRE(r.given);
+  CHECK(r.given->n_samples == 5);
+  CHECK(r.given->lp.certificate_bound == Approx(1.0).epsilon(1e-6));
+  REQUIRE(r.given->exact_lambda);
+  CHECK(r.given->exact_lambda->lower_bound >= 1.0 - 1e-6);
+  REQUIRE(r.given->lambda.size() == 5);
+  CHECK(r.given->lambda(0) == Approx(1.0).epsilon(1e-9));
+  double k1_worst = 0.0;
+  for (std::size_t k = 0; k < spec.specs.size(); ++k)
+    k1_worst = std::max(k1_worst, r.samples[0].values[k] / spec.specs[k].max);
+  CHECK(r.given->worst_normalized == Approx(k1_worst).epsilon(1e-9));
   REQUIRE_FALSE(g.samples.empty());
   CHECK(g.lp_end < 0.995);
   CHECK(r.lp.worst_normalized < 0.995);

@@ -4,6 +4,7 @@
 #include <catch2/catch.hpp>
 
 #include <Eigen/Eigenvalues>
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <random>
@@ -272,4 +273,65 @@ TEST_CASE(
   const SpecFile g = parse_spec(replace(base, "r_base = 0.9999992", "r_base = 1.05"), "g.toml");
   const LoopVerdict geometry = sampled_loop_verdict(g, cfg, plant_variants(g));
   CHECK(std::abs(geometry.worst.spectral_radius - measured.worst.spectral_radius) > 1e-6);
+}
+
+TEST_CASE(
+    "the structured gain is simulated with K*'s control law on every machine: given K1 it "
+    "reproduces K1's sample run, and a gain the servo cannot hold fails its loop check") {
+  // A short run without the studies; the samples are simulated for comparison.
+  std::string text = replace(default_spec_text(), "duration_s = 4.0", "duration_s = 0.3");
+  text = replace(text, "spindle_sweep_rpm = [0.0, 50000.0, 100000.0, 150000.0, 200000.0, 250000.0]",
+                 "spindle_sweep_rpm = []\ncontour_vs_axial = false\ntable_v = false");
+  const SpecFile spec = parse_spec(text, "short.toml");
+  DesignResult design = run_design(spec);
+  REQUIRE(design.samples.size() == 5);
+  StructuredResult st;
+  st.form = "diagonal_pd";
+  st.K = Eigen::MatrixXd(spec.controllers[0].gain);  // K1, a diagonal PD gain
+  design.structured = st;
+  const VerificationReport rep = verify_design(spec, design);
+  REQUIRE(rep.structured);
+  const StructuredVerification& sv = *rep.structured;
+  REQUIRE(sv.simulated);
+  REQUIRE(sv.runs.size() == 2);  // the plant and its mirror image
+  const NamedRun* k1 = nullptr;
+  for (const auto& r : rep.samples)
+    if (r.name == "K1") k1 = &r;
+  REQUIRE(k1);
+  // The samples run on the first machine, as the structured gain's first run: the same law,
+  // the same machine, the same path, so the same numbers to the last bit.
+  CHECK(sv.runs[0].result.max_contour_error_true == k1->result.max_contour_error_true);
+  CHECK(sv.runs[0].result.max_lag_error_true == k1->result.max_lag_error_true);
+  CHECK(sv.runs[0].result.peak_task_force == k1->result.peak_task_force);
+  CHECK(sv.max_contour_error_true == std::max(sv.runs[0].result.max_contour_error_true,
+                                              sv.runs[1].result.max_contour_error_true));
+  // Its loop check is the one K1 gets from sampled_loop_verdict directly.
+  ControlLawConfig cfg;
+  cfg.mode = ControlMode::contour_lag;
+  cfg.gyro_compensation = spec.verification->gyro_compensation;
+  cfg.linear = DiscreteController::static_gain(spec.controllers[0].gain);
+  cfg.kp_orientation = spec.verification->orientation_kp;
+  cfg.kd_orientation = spec.verification->orientation_kd;
+  const LoopVerdict direct = sampled_loop_verdict(spec, cfg, plant_variants(spec));
+  CHECK(sv.loop.worst.spectral_radius == direct.worst.spectral_radius);
+  CHECK(sv.loop.worst.stable);
+  REQUIRE(sv.limits.size() == 2);  // max_contour_error_m, max_saturated_ticks
+  CHECK(sv.passed == (sv.limits[0].ok && sv.limits[1].ok));
+  CHECK(rep.passed ==
+        (rep.loop.worst.stable && std::all_of(rep.limits.begin(), rep.limits.end(),
+                                              [](const LimitCheck& l) { return l.ok; })));
+
+  // K_d T = 2.5 on every axis at 50 kHz: the sampled PD loop is unstable (needs K_d T < 2).
+  const Matrix36d fast =
+      diagonal_pd_gain(Eigen::Vector3d::Constant(1e7), Eigen::Vector3d::Constant(1.25e5));
+  const StructuredVerification bad =
+      verify_structured_gain(spec, Eigen::MatrixXd(fast), plant_variants(spec));
+  CHECK_FALSE(bad.loop.worst.stable);
+  CHECK_FALSE(bad.passed);
+  CHECK_THAT(bad.message, Catch::Contains("fails"));
+  // A gain of another shape is not simulated, and says why.
+  const StructuredVerification wrong =
+      verify_structured_gain(spec, Eigen::MatrixXd::Ones(2, 4), plant_variants(spec));
+  CHECK_FALSE(wrong.simulated);
+  CHECK_THAT(wrong.message, Catch::Contains("3 x 6"));
 }
