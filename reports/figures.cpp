@@ -296,13 +296,25 @@ std::string step_figure(const SpecFile& spec, const DesignResult& result,
               .c_str());
     std::vector<PLFLT> tx(static_cast<std::size_t>(t.size())), yy(tx.size());
     for (Eigen::Index s = 0; s < t.size(); ++s) tx[static_cast<std::size_t>(s)] = t(s) * t_factor;
+    // Each curve drawn through the points a 1000-pixel-wide plot needs: every dropped sample
+    // within 2e-4 of the panel's height of the drawn line (0.04 px). Smooth step responses
+    // keep a few dozen of the 801 points, and the SVG (PLplot prints every vertex) shrinks
+    // from ~370 kB with it.
+    const double tol = 2e-4 * (hi - lo + 2.0 * margin) * y_factor;
+    std::vector<PLFLT> dx, dy;
     for (std::size_t c = 0; c < curves.size(); ++c) {
       for (Eigen::Index s = 0; s < t.size(); ++s)
         yy[static_cast<std::size_t>(s)] = y[i][c](s) * y_factor;
+      dx.clear();
+      dy.clear();
+      for (std::size_t s : decimate_polyline(tx, yy, tol)) {
+        dx.push_back(tx[s]);
+        dy.push_back(yy[s]);
+      }
       plcol0(curves[c].colour);
       plwidth(curves[c].width);
       pllsty(curves[c].style);
-      plline(static_cast<PLINT>(tx.size()), tx.data(), yy.data());
+      plline(static_cast<PLINT>(dx.size()), dx.data(), dy.data());
     }
     pllsty(1);
     plwidth(1.0);

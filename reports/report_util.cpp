@@ -82,6 +82,31 @@ const char* verification_status_name(VerificationStatus s) {
   return "invalid_status";
 }
 
+std::vector<std::size_t> decimate_polyline(const std::vector<double>& x,
+                                           const std::vector<double>& y, double tol) {
+  const std::size_t n = std::min(x.size(), y.size());
+  std::vector<std::size_t> keep;
+  if (n == 0) return keep;
+  keep.push_back(0);
+  // Does the chord from point a to point b pass within tol of every point between them?
+  const auto chord_ok = [&](std::size_t a, std::size_t b) {
+    const double dx = x[b] - x[a];
+    for (std::size_t i = a + 1; i < b; ++i) {
+      const double on_chord = dx != 0.0 ? y[a] + (y[b] - y[a]) * (x[i] - x[a]) / dx : y[a];
+      if (!(std::abs(y[i] - on_chord) <= tol)) return false;
+    }
+    return true;
+  };
+  std::size_t a = 0;
+  for (std::size_t b = 2; b < n; ++b)
+    if (!chord_ok(a, b)) {
+      a = b - 1;
+      keep.push_back(a);
+    }
+  if (n > 1) keep.push_back(n - 1);
+  return keep;
+}
+
 namespace {
 
 // max_k values_k / alpha_k; NaN if a value is missing.
@@ -128,8 +153,8 @@ std::vector<Answer> design_answers(const SpecFile& spec, const DesignResult& r,
   if (r.given && r.given->lambda.size() > 0) {
     const GivenSamplesAnswer& g = *r.given;
     Answer a;
-    a.name = "given samples";
-    a.how = g.exact ? "LP, then exact lambda, on the given samples" : "LP on the given samples";
+    a.name = fmt::format("given samples");
+    a.how = fmt::format("LP{}, on the given samples", g.exact ? ", then exact lambda" : "");
     int single = -1;
     a.mix = mix_text(r, g.lambda, &single);
     a.worst = g.worst_normalized;
@@ -155,12 +180,12 @@ std::vector<Answer> design_answers(const SpecFile& spec, const DesignResult& r,
   }
   if (has_kstar(r)) {
     const CombinedResult& c = r.combined;
+    // fmt::format, not string assignment from a literal: GCC 12 warns falsely (-Wrestrict,
+    // -Wmaybe-uninitialized) on the inlined short-string copies of the latter.
     Answer a;
-    a.name = "K*";
-    a.how = r.generation ? (r.exact_lambda ? "LP, then exact lambda, on the given and generated "
-                                             "samples"
-                                           : "LP on the given and generated samples")
-                         : (r.exact_lambda ? "LP, then exact lambda" : "LP");
+    a.name = fmt::format("K*");
+    a.how = fmt::format("LP{}{}", r.exact_lambda ? ", then exact lambda" : "",
+                        r.generation ? ", on the given and generated samples" : "");
     int single = -1;
     a.mix = mix_text(r, c.lambda, &single);
     a.worst = worst_normalized(spec, sampled_domain ? c.sampled : c.exact);
@@ -182,10 +207,10 @@ std::vector<Answer> design_answers(const SpecFile& spec, const DesignResult& r,
     const StructuredResult& st = *r.structured;
     Answer a;
     a.name = fmt::format("structured gain ({})", st.form);
-    a.how = "NLopt COBYLA from K*'s DC gain and the best sample";
+    a.how = fmt::format("NLopt COBYLA from K*'s DC gain and the best sample");
     a.worst = st.worst_normalized;
     a.worst_other = worst_normalized(spec, sampled_domain ? st.continuous : st.sampled);
-    a.certificate = "none: a local search of a nonconvex problem";
+    a.certificate = fmt::format("none: a local search of a nonconvex problem");
     if (verification && verification->structured) {
       const StructuredVerification& sv = *verification->structured;
       a.verification = sv.message;

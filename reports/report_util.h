@@ -41,6 +41,12 @@ namespace ccs::reports_detail {
 /// that the outputs would otherwise print as "?".
 [[nodiscard]] const char* verification_status_name(VerificationStatus s);
 
+/// The indices of the points of the polyline (x_i, y_i) (x increasing) that a plot needs: the
+/// first, the last, and enough between them that every dropped point lies within tol (in y)
+/// of the chord between the kept points around it. Greedy, O(n x longest chord).
+[[nodiscard]] std::vector<std::size_t> decimate_polyline(const std::vector<double>& x,
+                                                         const std::vector<double>& y, double tol);
+
 /// One of the answers the report sets side by side (with [samples] generate or [structured]):
 /// the given samples' best mix, K*, the structured gain.
 struct Answer {

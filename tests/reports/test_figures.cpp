@@ -7,10 +7,12 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <random>
 #include <string>
 
 #include "plant_models/errors.h"
 #include "reports/figures.h"
+#include "reports/report_util.h"
 #include "specs/spec_file.h"
 #include "synthesis/design.h"
 
@@ -223,4 +225,47 @@ TEST_CASE("line chart titles, axis labels and series labels are bounded too") {
   CHECK(svg.find(std::string(kFigureTextMax + 1, 't')) == std::string::npos);
   CHECK(svg.find(std::string(kFigureTextMax - 3, 't')) != std::string::npos);
   std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("the plotted polyline keeps every dropped point within its tolerance of the drawn line") {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  for (int trial = 0; trial < 200; ++trial) {
+    // Step-like responses: decaying modes, a lightly damped oscillation, and now and then a
+    // jump, on 801 points as the step figure draws them.
+    const std::size_t n = 801;
+    std::vector<double> x(n), y(n);
+    const double a = 1.0 + 50.0 * u(rng), w = 200.0 * u(rng), zeta = 0.01 + 0.5 * u(rng);
+    const double jump_at = u(rng) < 0.3 ? u(rng) : 2.0;
+    for (std::size_t i = 0; i < n; ++i) {
+      x[i] = static_cast<double>(i) / static_cast<double>(n - 1);
+      y[i] = 1.0 - std::exp(-a * x[i]) + 0.3 * std::exp(-zeta * w * x[i]) * std::sin(w * x[i]) +
+             (x[i] >= jump_at ? 0.5 : 0.0);
+    }
+    const double tol = 2e-4 * 2.0;
+    const std::vector<std::size_t> keep = decimate_polyline(x, y, tol);
+    INFO("trial " << trial);
+    REQUIRE(keep.size() >= 2);
+    CHECK(keep.front() == 0);
+    CHECK(keep.back() == n - 1);
+    CHECK(std::is_sorted(keep.begin(), keep.end()));
+    CHECK(std::adjacent_find(keep.begin(), keep.end()) == keep.end());
+    // Independently: the linear interpolation of the kept points at every original x.
+    double worst = 0.0;
+    for (std::size_t s = 0; s + 1 < keep.size(); ++s)
+      for (std::size_t i = keep[s]; i <= keep[s + 1]; ++i) {
+        const double f = (x[i] - x[keep[s]]) / (x[keep[s + 1]] - x[keep[s]]);
+        worst = std::max(worst, std::abs(y[i] - (y[keep[s]] + f * (y[keep[s + 1]] - y[keep[s]]))));
+      }
+    CHECK(worst <= tol);
+  }
+  // A straight line needs its two ends; a spike is kept.
+  std::vector<double> x(101), y(101);
+  for (std::size_t i = 0; i < x.size(); ++i) x[i] = static_cast<double>(i), y[i] = 2.0 * x[i];
+  CHECK(decimate_polyline(x, y, 1e-9).size() == 2);
+  y[50] += 1.0;
+  const auto keep = decimate_polyline(x, y, 1e-3);
+  CHECK(std::find(keep.begin(), keep.end(), std::size_t{50}) != keep.end());
+  CHECK(decimate_polyline({}, {}, 1.0).empty());
+  CHECK(decimate_polyline({1.0}, {2.0}, 1.0) == std::vector<std::size_t>{0});
 }
