@@ -188,12 +188,16 @@ json samples_json(const SpecFile& spec, const DesignResult& r) {
     else
       o["state_space"] = state_space_json(s.K, "A", "B", "C", "D");
     o["generated"] = s.generated;
-    if (s.kind == ControllerKind::kLqr && s.q.size() > 0) {
+    if ((s.kind == ControllerKind::kLqr || s.kind == ControllerKind::kLqg) && s.q.size() > 0) {
       json l = json::object();
       l["q"] = matrix_rows(s.q);
       l["r"] = matrix_rows(s.r);
-      l["care_residual"] = number(s.care_residual);
-      o["lqr"] = std::move(l);
+      if (s.kind == ControllerKind::kLqg) {
+        l["w"] = matrix_rows(s.w_noise);
+        l["v"] = matrix_rows(s.v_noise);
+      }
+      l["care_residual"] = number(s.care_residual);  // the larger of the two for LQG
+      o[s.kind == ControllerKind::kLqg ? "lqg" : "lqr"] = std::move(l);
     }
     o["values"] = per_spec_numbers(spec, s.values);  // in the design's domain (the LP's)
     o["meets"] = per_spec_bools(spec, s.meets);

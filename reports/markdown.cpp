@@ -431,6 +431,15 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
       s +=
           fmt::format("CARE relative residual: {}. Resulting gain:\n\n", val(smp.care_residual, 3));
     }
+    if (smp.kind == ControllerKind::kLqg && smp.q.size() > 0) {
+      s += "LQG weights (lqr/lqg.h: LQR u = -F xhat on a Kalman filter of process-noise "
+           "intensity W on w and measurement-noise intensity V on y):\n\n";
+      s += matrix_block(smp.q, "Q") + "\n" + matrix_block(smp.r, "R") + "\n" +
+           matrix_block(smp.w_noise, "W") + "\n" + matrix_block(smp.v_noise, "V") + "\n";
+      s += fmt::format(
+          "Largest CARE relative residual (control and filter): {}. Resulting controller:\n\n",
+          val(smp.care_residual, 3));
+    }
     if (sampled_domain && smp.kind == ControllerKind::kLqr) {
       s += fmt::format(
           "Continuous LQR gain above (for the continuous column); the gain that runs is the "
@@ -588,7 +597,9 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
       const SampleGenerationResult& g = *r.generation;
       s += "### Generated samples ([samples] generate)\n\n";
       s += fmt::format(
-          "LQR samples made by column generation on this LP (synthesis/sample_generation.h): "
+          "LQR samples (LQG output feedback, lqr/lqg.h, where the plant does not measure its "
+          "whole state; then the Kalman filter's measurement-noise weights are searched too) "
+          "made by column generation on this LP (synthesis/sample_generation.h): "
           "each minimizes the specs weighted by the LP's dual prices (10 % spread evenly, so "
           "that no spec is free) over a diagonal Q on a log scale, by NLopt's Subplex within two "
           "decades of the best-scoring sample, and is kept only if it scores below the LP bound "

@@ -25,6 +25,8 @@ const char* to_string(ControllerKind k) {
       return "gain";
     case ControllerKind::kLqr:
       return "lqr";
+    case ControllerKind::kLqg:
+      return "lqg";
     case ControllerKind::kStateSpace:
       return "state_space";
   }
@@ -204,7 +206,7 @@ void parse_controllers(const toml::table& root, const Where& w, SpecFile& s) {
   for (std::size_t i = 0; i < arr->size(); ++i) {
     const toml::table& t = *arr->get(i)->as_table();
     const Where iw = cw.index(i);
-    toml_util::check_known_keys(t, iw, {"name", "gain", "lqr", "state_space"});
+    toml_util::check_known_keys(t, iw, {"name", "gain", "lqr", "lqg", "state_space"});
     ControllerSpec c;
     c.key_path = iw.key_path;
     c.name = toml_util::get_string(t, "name", iw);
@@ -212,9 +214,10 @@ void parse_controllers(const toml::table& root, const Where& w, SpecFile& s) {
     if (!names.insert(c.name).second)
       toml_util::fail(t.get("name"), iw.child("name"),
                       fmt::format("controller name '{}' is used twice", c.name));
-    const int given =
-        (t.get("gain") ? 1 : 0) + (t.get("lqr") ? 1 : 0) + (t.get("state_space") ? 1 : 0);
-    if (given != 1) toml_util::fail(&t, iw, "give exactly one of 'gain', 'lqr' or 'state_space'");
+    const int given = (t.get("gain") ? 1 : 0) + (t.get("lqr") ? 1 : 0) + (t.get("lqg") ? 1 : 0) +
+                      (t.get("state_space") ? 1 : 0);
+    if (given != 1)
+      toml_util::fail(&t, iw, "give exactly one of 'gain', 'lqr', 'lqg' or 'state_space'");
     if (const toml::node* gn = t.get("gain")) {
       c.kind = ControllerKind::kGain;
       c.gain = toml_util::as_matrix(*gn, iw.child("gain"), g.n_u(), g.n_y());
@@ -239,6 +242,32 @@ void parse_controllers(const toml::table& root, const Where& w, SpecFile& s) {
         toml_util::fail(
             l, lw,
             "an LQR sample needs full-state measurement: C_y square and invertible, D_yu = 0");
+    } else if (t.get("lqg")) {
+      c.kind = ControllerKind::kLqg;
+      const toml::table* l = toml_util::get_table(t, "lqg", iw, true);
+      const Where lw = iw.child("lqg");
+      toml_util::check_known_keys(*l, lw, {"q", "r", "w", "v"});
+      c.q = weight(require_node(*l, "q", lw), lw.child("q"), g.n_x(), "Q");
+      c.r = weight(require_node(*l, "r", lw), lw.child("r"), g.n_u(), "R");
+      c.w_noise = l->get("w") ? weight(*l->get("w"), lw.child("w"), g.n_w(), "W")
+                              : Eigen::MatrixXd::Identity(g.n_w(), g.n_w());
+      c.v_noise = weight(require_node(*l, "v", lw), lw.child("v"), g.n_y(), "V");
+      const auto psd = [&](const Eigen::MatrixXd& m, const char* key, const char* what) {
+        Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> e(m);
+        if (e.eigenvalues().minCoeff() <
+            -1e-12 * std::max(1.0, e.eigenvalues().cwiseAbs().maxCoeff()))
+          toml_util::fail(
+              l->get(key), lw.child(key),
+              fmt::format("{} must be positive semidefinite (smallest eigenvalue {:.6g})", what,
+                          e.eigenvalues().minCoeff()));
+      };
+      psd(c.q, "q", "Q");
+      if (l->get("w")) psd(c.w_noise, "w", "W");
+      if (Eigen::LLT<Eigen::MatrixXd>(c.r).info() != Eigen::Success)
+        toml_util::fail(l->get("r"), lw.child("r"), "R must be positive definite");
+      if (Eigen::LLT<Eigen::MatrixXd>(c.v_noise).info() != Eigen::Success)
+        toml_util::fail(l->get("v"), lw.child("v"),
+                        "V (the measurement-noise intensity) must be positive definite");
     } else {
       c.kind = ControllerKind::kStateSpace;
       const toml::table* ss = toml_util::get_table(t, "state_space", iw, true);
@@ -450,13 +479,6 @@ SpecFile parse_spec(const std::string& text, const std::string& path) {
       toml_util::fail(smp->get("target_margin"), sw.child("target_margin"),
                       fmt::format("must be in [0, 1) (a fraction of each threshold); found {}",
                                   g.target_margin));
-    const GeneralizedPlant& gp = s.plant;
-    Eigen::FullPivLU<Eigen::MatrixXd> cy(gp.C_y);
-    if (g.enabled && (gp.C_y.rows() != gp.C_y.cols() || !cy.isInvertible() || !gp.D_yu.isZero(0.0)))
-      toml_util::fail(smp->get("generate"), sw.child("generate"),
-                      "generated samples are LQR state feedback, which needs C_y square and "
-                      "invertible and D_yu = 0; this plant measures y otherwise (output-feedback "
-                      "samples are not generated yet)");
   }
   if (const toml::table* st = toml_util::get_table(root, "structured", w, false)) {
     const Where sw = w.child("structured");

@@ -18,6 +18,11 @@
 //                 gain = [[...]]                       (static u = K y, n_u x n_y)
 //                 lqr = { q = ..., r = ... }           (diagonal as a list or full as rows;
 //                                                      needs C_y invertible and D_yu = 0)
+//                 lqg = { q, r, w, v }                 (output feedback, lqr/lqg.h: LQR on
+//                                                      a Kalman filter; w the process-noise
+//                                                      intensity on the plant's w, default I;
+//                                                      v the measurement-noise intensity on y;
+//                                                      in the sampled domain by ZOH)
 //                 state_space = { A, B, C, D }         (dynamic u = K y)
 //   [[specs]]     name, measure ("h2" | "hinf" | "step_peak" | "peak_to_peak" | "robust"),
 //                 inputs (w names), outputs (z names), max (> 0 threshold, the paper's alpha_k),
@@ -64,7 +69,7 @@
 
 namespace ccs {
 
-enum class ControllerKind { kGain, kLqr, kStateSpace };
+enum class ControllerKind { kGain, kLqr, kLqg, kStateSpace };
 enum class MeasureKind { kH2, kHinf, kStepPeak, kPeakToPeak, kRobust };
 enum class LpObjectiveName { kFeasibility, kMaxMargin };
 enum class LpTieBreakName { kNone, kLeximin };
@@ -79,8 +84,11 @@ struct ControllerSpec {
   std::string key_path;  // "controllers[2]", for messages
   ControllerKind kind;
   Eigen::MatrixXd gain;  // kGain: n_u x n_y
-  Eigen::MatrixXd q, r;  // kLqr: n_x x n_x and n_u x n_u (symmetric; r positive definite)
-  StateSpace dynamic;    // kStateSpace
+  Eigen::MatrixXd q, r;  // kLqr, kLqg: n_x x n_x and n_u x n_u (symmetric; r positive definite)
+  // kLqg (lqr/lqg.h): the Kalman filter's process-noise intensity on the plant's w (n_w x n_w,
+  // PSD; default I) and measurement-noise intensity (n_y x n_y, positive definite)
+  Eigen::MatrixXd w_noise, v_noise;
+  StateSpace dynamic;  // kStateSpace
 };
 
 struct MeasureSpec {

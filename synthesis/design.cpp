@@ -12,6 +12,7 @@
 #include <thread>
 
 #include "lqr/dare.h"
+#include "lqr/lqg.h"
 #include "lqr/lqr.h"
 #include "plant_models/errors.h"
 #include "specs/measures.h"
@@ -284,6 +285,21 @@ StateSpace sample_controller(const SpecFile& spec, const GeneralizedPlant& P,
       const Eigen::MatrixXd K = -sol.K * Eigen::FullPivLU<Eigen::MatrixXd>(P.C_y).inverse();
       return StateSpace::gain(K);
     }
+    case ControllerKind::kLqg: {
+      // Output feedback (lqr/lqg.h): LQR on a Kalman filter's estimate, already in the paper's
+      // u = K y convention.
+      LqgSolution sol;
+      try {
+        sol = lqg(P.A, P.B_w, P.B_u, P.C_y, P.D_yu, c.q, c.r, c.w_noise, c.v_noise);
+      } catch (const InputError& e) {
+        throw InputError(fmt::format("{}: {}", spec.where(c.key_path + ".lqg"), e.what()));
+      } catch (const NumericalError& e) {
+        throw NumericalError(fmt::format("{}: {}", spec.where(c.key_path + ".lqg"), e.what()));
+      }
+      if (care_residual)
+        *care_residual = std::max(sol.control.relative_residual, sol.filter.relative_residual);
+      return sol.K;
+    }
   }
   throw InputError("unknown controller kind");
 }
@@ -292,8 +308,10 @@ StateSpace sample_controller_discrete(const SpecFile& spec, const GeneralizedPla
                                       const ControllerSpec& c, const StateSpace& K,
                                       double* dare_residual) {
   const double T = 1.0 / spec.servo_rate_hz;
+  // A static gain stays static; a dynamic sample (given, or an LQG controller: its filter is
+  // a continuous design) is held by ZOH like every dynamic sample.
   if (spec.domain == DesignDomain::kContinuous || c.kind != ControllerKind::kLqr)
-    return discretize_zoh(K, T);  // a static gain stays static
+    return discretize_zoh(K, T);
   // The sampled-cost LQR (lqrd): the spec's continuous cost, integrated exactly over each held
   // period, so the gain is optimal for the loop that runs, not the ZOH of a continuous optimum.
   DareSolution sol;
@@ -456,7 +474,8 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     SampleResult& s = result.samples[idx];
     s.name = c.name;
     s.kind = c.kind;
-    if (c.kind == ControllerKind::kLqr) s.q = c.q, s.r = c.r;
+    if (c.kind == ControllerKind::kLqr || c.kind == ControllerKind::kLqg) s.q = c.q, s.r = c.r;
+    if (c.kind == ControllerKind::kLqg) s.w_noise = c.w_noise, s.v_noise = c.v_noise;
     s.K = sample_controller(spec, P, c, &s.care_residual);
     s.K_discrete = sample_controller_discrete(spec, P, c, s.K, &s.dare_residual);
     s.loop = closed_loop(P, s.K);

@@ -41,7 +41,8 @@ struct SampleResult {
   bool usable = false;                   // stable and every spec certified in the design's domain
   std::string message;                   // why not usable
   bool generated = false;                // made by [samples] generate (result.generation)
-  Eigen::MatrixXd q, r;                  // LQR samples: the weights
+  Eigen::MatrixXd q, r;                  // LQR and LQG samples: the weights
+  Eigen::MatrixXd w_noise, v_noise;      // LQG samples: the filter's noise intensities
   double care_residual = 0.0;            // LQR samples: relative CARE residual
   double dare_residual = 0.0;  // LQR samples in the sampled domain: relative DARE residual
   std::vector<double> values;  // phi_k(H_j) in the design's domain, certified upper bound, one

@@ -25,6 +25,26 @@ namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kSearchRelTol = 1e-3;  // certified gap of the values inside a search
 constexpr double kDecades = 2.0;        // search box: start +- this many decades per weight
+// The measurement-noise weights of LQG samples move the filter's bandwidth only as their
+// fourth root on a double integrator (omega_f ~ (W/V)^(1/4)), so their box is wider.
+constexpr double kNoiseDecades = 4.0;
+
+// The family the generation searches: LQR state feedback where the plant measures the whole
+// state (C_y square and invertible, D_yu = 0), else LQG output feedback (lqr/lqg.h) with the
+// measurement-noise intensity V searched beside Q.
+struct Family {
+  bool output_feedback = false;
+  Eigen::MatrixXd r;     // R, fixed
+  Eigen::MatrixXd w;     // LQG: W, fixed (the first LQG sample's, else I)
+  Eigen::VectorXd v0;    // LQG: diag V of the default start
+  Eigen::Index n_q = 0;  // theta = [log10 diag Q; log10 diag V (LQG)]
+  Eigen::Index n_theta() const { return n_q + (output_feedback ? v0.size() : 0); }
+};
+
+bool measures_full_state(const GeneralizedPlant& P) {
+  Eigen::FullPivLU<Eigen::MatrixXd> cy(P.C_y);
+  return P.C_y.rows() == P.C_y.cols() && cy.isInvertible() && P.D_yu.isZero(0.0);
+}
 
 std::vector<double> scored_values(const SpecFile& spec, const GeneralizedPlant& P,
                                   const ControllerSpec& c, double rel_tol,
@@ -47,7 +67,7 @@ struct SearchData {
   const SpecFile* spec = nullptr;
   const GeneralizedPlant* P = nullptr;
   const Eigen::VectorXd* prices = nullptr;
-  Eigen::MatrixXd r;
+  const Family* family = nullptr;
   int evaluations = 0;
   const ProgressFn* progress = nullptr;
   int evaluations_before = 0;  // of the earlier searches
@@ -58,14 +78,18 @@ struct SearchData {
   std::vector<double> best_values;
 };
 
-ControllerSpec lqr_spec(const Eigen::VectorXd& theta, const Eigen::MatrixXd& r,
-                        const std::string& name) {
+ControllerSpec family_spec(const Eigen::VectorXd& theta, const Family& f, const std::string& name) {
   ControllerSpec c;
   c.name = name;
   c.key_path = "samples.generate";
-  c.kind = ControllerKind::kLqr;
-  c.q = theta.unaryExpr([](double t) { return std::pow(10.0, t); }).asDiagonal();
-  c.r = r;
+  c.kind = f.output_feedback ? ControllerKind::kLqg : ControllerKind::kLqr;
+  const auto pow10 = [](double t) { return std::pow(10.0, t); };
+  c.q = theta.head(f.n_q).unaryExpr(pow10).asDiagonal();
+  c.r = f.r;
+  if (f.output_feedback) {
+    c.w_noise = f.w;
+    c.v_noise = theta.tail(theta.size() - f.n_q).unaryExpr(pow10).asDiagonal();
+  }
   return c;
 }
 
@@ -79,8 +103,8 @@ double search_objective_impl(unsigned n, const double* x, SearchData* d) {
   std::vector<double> v;
   try {
     double partial = 0.0;
-    v = scored_values(*d->spec, *d->P, lqr_spec(theta, d->r, "candidate"), kSearchRelTol, d->prices,
-                      1.5 * d->best, &partial);
+    v = scored_values(*d->spec, *d->P, family_spec(theta, *d->family, "candidate"), kSearchRelTol,
+                      d->prices, 1.5 * d->best, &partial);
     if (!v.empty() && std::isfinite(d->best) && partial > 1.5 * d->best)
       return std::min(partial, 1e30);
   } catch (const InputError&) {
@@ -110,12 +134,22 @@ double search_objective(unsigned n, const double* x, double* /*grad*/, void* dat
   }
 }
 
-// Start weights for a given sample: its own Q (LQR), else diag(C_y' K' R K C_y) of its DC
-// gain, floored so that every state has a weight (log10 of 0 is not a start).
-Eigen::VectorXd start_theta(const GeneralizedPlant& P, const ControllerSpec& c,
-                            const Eigen::MatrixXd& r) {
+// log10 of the positive entries of d, each floored at 1e-8 of the largest (log10 of 0 is not
+// a start); zeros where d has no positive entry (weights of 1).
+Eigen::VectorXd log_weights(const Eigen::VectorXd& d) {
+  const double top = d.size() > 0 ? d.cwiseAbs().maxCoeff() : 0.0;
+  if (!(top > 0.0) || !std::isfinite(top)) return Eigen::VectorXd::Zero(d.size());
+  Eigen::VectorXd theta(d.size());
+  for (Eigen::Index i = 0; i < d.size(); ++i) theta(i) = std::log10(std::max(d(i), 1e-8 * top));
+  return theta;
+}
+
+// Start weights for a given sample: its own Q (LQR, LQG), else diag(C_y' K' R K C_y) of its DC
+// gain; for the LQG family its own V, else the family's default.
+Eigen::VectorXd start_theta(const GeneralizedPlant& P, const ControllerSpec& c, const Family& f) {
+  const Eigen::MatrixXd& r = f.r;
   Eigen::VectorXd q;
-  if (c.kind == ControllerKind::kLqr) {
+  if (c.kind == ControllerKind::kLqr || c.kind == ControllerKind::kLqg) {
     q = c.q.diagonal();
   } else {
     const StateSpace k = c.kind == ControllerKind::kGain ? StateSpace::gain(c.gain) : c.dynamic;
@@ -127,10 +161,11 @@ Eigen::VectorXd start_theta(const GeneralizedPlant& P, const ControllerSpec& c,
     const Eigen::MatrixXd KC = K * P.C_y;
     q = (KC.transpose() * r * KC).diagonal();
   }
-  const double top = q.cwiseAbs().maxCoeff();
-  if (!(top > 0.0) || !std::isfinite(top)) return Eigen::VectorXd::Zero(q.size());  // Q = I
-  Eigen::VectorXd theta(q.size());
-  for (Eigen::Index i = 0; i < q.size(); ++i) theta(i) = std::log10(std::max(q(i), 1e-8 * top));
+  if (!f.output_feedback) return log_weights(q);
+  Eigen::VectorXd theta(f.n_theta());
+  theta.head(f.n_q) = log_weights(q);
+  theta.tail(f.v0.size()) =
+      log_weights(c.kind == ControllerKind::kLqg ? Eigen::VectorXd(c.v_noise.diagonal()) : f.v0);
   return theta;
 }
 
@@ -222,12 +257,31 @@ SampleGenerationResult generate_samples(const SpecFile& spec, const GeneralizedP
   const Eigen::Index n_x = P.n_x();
   SampleGenerationResult out;
 
-  Eigen::MatrixXd r = Eigen::MatrixXd::Identity(P.n_u(), P.n_u());
+  Family family;
+  family.output_feedback = !measures_full_state(P);
+  family.n_q = n_x;
+  family.r = Eigen::MatrixXd::Identity(P.n_u(), P.n_u());
   for (const auto& c : spec.controllers)
-    if (c.kind == ControllerKind::kLqr) {
-      r = c.r;
+    if (c.kind == ControllerKind::kLqr || c.kind == ControllerKind::kLqg) {
+      family.r = c.r;
       break;
     }
+  if (family.output_feedback) {
+    family.w = Eigen::MatrixXd::Identity(P.n_w(), P.n_w());
+    for (const auto& c : spec.controllers)
+      if (c.kind == ControllerKind::kLqg) {
+        family.w = c.w_noise;
+        break;
+      }
+    // The default V: the measurement noise the plant itself models through D_yw (the intensity
+    // W of its w channels reaching y directly), floored at 1e-8 of its largest entry; I where
+    // the plant models none.
+    const Eigen::VectorXd dv = (P.D_yw * family.w * P.D_yw.transpose()).diagonal();
+    const double top = dv.size() > 0 ? dv.maxCoeff() : 0.0;
+    family.v0 =
+        top > 0.0 ? Eigen::VectorXd(dv.cwiseMax(1e-8 * top)) : Eigen::VectorXd::Ones(P.n_y());
+  }
+  const Eigen::Index n_theta = family.n_theta();
   std::set<std::string> names;
   for (const auto& c : spec.controllers) names.insert(c.name);
   auto fresh_name = [&](int i) {
@@ -240,7 +294,7 @@ SampleGenerationResult generate_samples(const SpecFile& spec, const GeneralizedP
   Eigen::MatrixXd phi = phi_given;
   std::vector<bool> usable = usable_given;
   std::vector<Eigen::VectorXd> starts;  // one per pool column
-  for (const auto& c : spec.controllers) starts.push_back(start_theta(P, c, r));
+  for (const auto& c : spec.controllers) starts.push_back(start_theta(P, c, family));
 
   const bool any_usable = std::any_of(usable.begin(), usable.end(), [](bool b) { return b; });
   Eigen::VectorXd prices = Eigen::VectorXd::Constant(n_specs, 1.0 / static_cast<double>(n_specs));
@@ -262,7 +316,8 @@ SampleGenerationResult generate_samples(const SpecFile& spec, const GeneralizedP
     }
     // The start: the pool member (given or generated) that scores best under the prices; with
     // no usable member, unit weights.
-    Eigen::VectorXd theta0 = Eigen::VectorXd::Zero(n_x);
+    Eigen::VectorXd theta0 = Eigen::VectorXd::Zero(n_theta);  // Q = I (and V = the default)
+    if (family.output_feedback) theta0.tail(family.v0.size()) = log_weights(family.v0);
     double s0 = kInf;
     for (std::size_t j = 0; j < starts.size(); ++j) {
       if (!usable[j]) continue;
@@ -283,18 +338,20 @@ SampleGenerationResult generate_samples(const SpecFile& spec, const GeneralizedP
     d.spec = &spec;
     d.P = &P;
     d.prices = &search_prices;
-    d.r = r;
+    d.family = &family;
     d.progress = &progress;
     d.evaluations_before = out.evaluations;
     d.evaluations_total = std::max(1, opt.budget * opt.evaluations);
     d.what = fmt::format("generating sample {} of at most {}", g, opt.budget);
     const std::unique_ptr<nlopt_opt_s, decltype(&nlopt_destroy)> owner(
-        nlopt_create(NLOPT_LN_SBPLX, static_cast<unsigned>(n_x)), &nlopt_destroy);
+        nlopt_create(NLOPT_LN_SBPLX, static_cast<unsigned>(n_theta)), &nlopt_destroy);
     nlopt_opt o = owner.get();
     if (!o) throw NumericalError("samples.generate: NLopt could not create its Subplex optimizer");
     d.opt = o;
-    Eigen::VectorXd lo = theta0.array() - kDecades, hi = theta0.array() + kDecades;
-    Eigen::VectorXd step = Eigen::VectorXd::Constant(n_x, 0.5);  // half a decade
+    Eigen::VectorXd box = Eigen::VectorXd::Constant(n_theta, kDecades);
+    box.tail(n_theta - n_x).setConstant(kNoiseDecades);
+    Eigen::VectorXd lo = theta0 - box, hi = theta0 + box;
+    Eigen::VectorXd step = Eigen::VectorXd::Constant(n_theta, 0.5);  // half a decade
     nlopt_set_lower_bounds(o, lo.data());
     nlopt_set_upper_bounds(o, hi.data());
     nlopt_set_initial_step(o, step.data());
@@ -315,14 +372,14 @@ SampleGenerationResult generate_samples(const SpecFile& spec, const GeneralizedP
     const double priced = priced_score(d.best_values, spec, prices);
     if (!(priced < t * (1.0 - 1e-6))) {
       out.stop_reason = fmt::format(
-          "the search found no LQR sample that scores below the LP bound {:.6g} under its dual "
+          "the search found no {} sample that scores below the LP bound {:.6g} under its dual "
           "prices (best {:.6g} after {} evaluations), so none that lowers it (a local search: "
           "not a proof that none exists)",
-          t, priced, d.evaluations);
+          family.output_feedback ? "LQG" : "LQR", t, priced, d.evaluations);
       break;
     }
     GeneratedSample gs;
-    gs.controller = lqr_spec(d.best_theta, r, fresh_name(g));
+    gs.controller = family_spec(d.best_theta, family, fresh_name(g));
     gs.controller.key_path = fmt::format("samples.generate[{}]", g - 1);
     gs.prices = prices;
     prices.maxCoeff(&gs.target_spec);

@@ -1,6 +1,12 @@
 #pragma once
 // Generated samples ([samples] generate, specs/spec_file.h): LQR sample controllers made from
-// the plant and the specs alone, by column generation on the lambda LP (lp/lambda_lp.h).
+// the plant and the specs alone, by column generation on the lambda LP (lp/lambda_lp.h). Where
+// the plant does not measure its whole state (C_y not square and invertible, or D_yu != 0) the
+// samples are output-feedback LQG controllers instead (lqr/lqg.h): the same search over
+// log10 diag Q, and beside it over log10 diag V, the measurement-noise intensity of the
+// Kalman filter (+- 4 decades: the filter's bandwidth moves with its fourth root), with W and R
+// fixed (the first LQG sample's, else I). V starts at the measurement noise the plant models
+// through D_yw (diag(D_yw W D_yw^T)), or at a given LQG sample's V.
 //
 // Why column generation: at the LP's max-margin optimum t the dual prices y (y >= 0, sum 1;
 // LambdaResult::spec_weights) certify that no mix of the current samples does better than t,

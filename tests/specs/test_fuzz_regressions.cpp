@@ -16,6 +16,8 @@
 // (toml++ itself is then the uninstrumented shared library: the fuzz build compiles it in).
 #include <catch2/catch.hpp>
 
+#include <fmt/format.h>
+
 #include <string>
 #include <vector>
 
@@ -398,7 +400,7 @@ TEST_CASE(
     "fuzz regressions: keys nested deeper than kMaxTomlDepth tables are a located "
     "InputError, not a stack overflow") {
   using toml_util::kMaxTomlDepth;
-  const auto dotted = [](std::size_t n) { return "a" + repeat(".a", n - 1); };
+  const auto dotted = [](std::size_t n) { return fmt::format("a{}", repeat(".a", n - 1)); };
   // At the limit toml++ reads the file (and the unknown key is refused); one more is refused
   // before toml++ sees it, at the '=' or ']' that ends the key.
   CHECK(outcome(dotted(kMaxTomlDepth) + " = 1\n").find("unknown key") != std::string::npos);

@@ -305,12 +305,14 @@ namespace {
 // A coupled 6-state, 2-input, 3-output closed loop: the 2-axis double integrator under a
 // coupled PD law with gains ~1e6-1e7 and outputs in m (small), velocity and force.
 StateSpace coupled_loop() {
+  // Entry by entry: GCC 12 warns falsely (-Wmaybe-uninitialized) on a vectorized block copy
+  // of a comma-initialized matrix.
+  const double k[2][4] = {{4e6, 1e6, 4e3, 5e2}, {-5e5, 9e6, -2e2, 3e3}};
   MatrixXd K(2, 4);
-  K << 4e6, 1e6, 4e3, 5e2,  //
-      -5e5, 9e6, -2e2, 3e3;
   MatrixXd A = MatrixXd::Zero(6, 6);
   A.block(0, 2, 2, 2).setIdentity();
-  A.block(2, 0, 2, 4) = -K;
+  for (int i = 0; i < 2; ++i)
+    for (int j = 0; j < 4; ++j) K(i, j) = k[i][j], A(2 + i, j) = -k[i][j];
   A(4, 4) = -800.0;  // a measurement filter state
   A(5, 5) = -2500.0;
   A(4, 0) = 800.0;

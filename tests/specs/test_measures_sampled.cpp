@@ -7,6 +7,8 @@
 // Lyapunov equation.
 #include <catch2/catch.hpp>
 
+#include <fmt/format.h>
+
 #include <Eigen/Dense>
 #include <cmath>
 #include <complex>
@@ -96,10 +98,11 @@ Case random_case(std::mt19937& g) {
   P.B_u = Si * P.B_u;
   P.C_z = P.C_z * S;
   P.C_y = P.C_y * S;
-  for (int i = 0; i < nw; ++i) P.w_names.push_back("w" + std::to_string(i));
-  for (int i = 0; i < nu; ++i) P.u_names.push_back("u" + std::to_string(i));
-  for (int i = 0; i < nz; ++i) P.z_names.push_back("z" + std::to_string(i));
-  for (int i = 0; i < n; ++i) P.y_names.push_back("y" + std::to_string(i));
+  // fmt::format, not "w" + std::to_string(i): GCC 12 warns falsely (-Wrestrict) on the latter.
+  for (int i = 0; i < nw; ++i) P.w_names.push_back(fmt::format("w{}", i));
+  for (int i = 0; i < nu; ++i) P.u_names.push_back(fmt::format("u{}", i));
+  for (int i = 0; i < nz; ++i) P.z_names.push_back(fmt::format("z{}", i));
+  for (int i = 0; i < n; ++i) P.y_names.push_back(fmt::format("y{}", i));
   return c;
 }
 

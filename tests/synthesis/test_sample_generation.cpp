@@ -10,6 +10,7 @@
 #include <sstream>
 #include <string>
 
+#include "lqr/lqg.h"
 #include "plant_models/errors.h"
 #include "specs/spec_file.h"
 #include "synthesis/design.h"
@@ -196,9 +197,95 @@ TEST_CASE("sample generation keys are checked", "[synthesis][generation][spec]")
                     Catch::Contains("samples.evaluations"));
   CHECK_THROWS_WITH(parse_spec(with("budget = 4", "budgett = 4"), "s.toml"),
                     Catch::Contains("budgett"));
-  // An output-feedback plant (y = x + u: D_yu != 0) has no LQR samples to generate.
+  // An output-feedback plant (y = x + u: D_yu != 0) is given LQG samples instead of LQR ones.
   std::string of = with("y = [\"x\"]", "y = [\"x\"]\nD_yu = [[0.5]]");
   const std::string lqr = "lqr = { q = [1], r = [1] }";
   of.replace(of.find(lqr), lqr.size(), "gain = [[-1]]");
-  CHECK_THROWS_WITH(parse_spec(of, "s.toml"), Catch::Contains("samples.generate"));
+  CHECK_NOTHROW(parse_spec(of, "s.toml"));
+  // An LQG sample's measurement noise must be positive definite, and named keys are checked.
+  std::string bad = ok;
+  bad.replace(bad.find(lqr), lqr.size(), "lqg = { q = [1], r = [1], v = [0] }");
+  CHECK_THROWS_WITH(parse_spec(bad, "s.toml"), Catch::Contains("controllers[0].lqg.v") &&
+                                                   Catch::Contains("positive definite"));
+  bad = ok;
+  bad.replace(bad.find(lqr), lqr.size(), "lqg = { q = [1], r = [1], v = [1], vv = [1] }");
+  CHECK_THROWS_WITH(parse_spec(bad, "s.toml"), Catch::Contains("vv"));
+}
+
+TEST_CASE(
+    "generated LQG samples of an output-feedback plant reach its H2-optimal controller, never "
+    "below",
+    "[synthesis][generation]") {
+  // A double integrator measured in position only, with measurement noise of intensity v on
+  // the w channel n and the H2 spec on z = [sqrt(q1) p; sqrt(q2) v; u]: the H2-optimal
+  // controller is the LQG one of Q = diag(q1, q2), R = 1, W = I, V = v (separation principle;
+  // tests/lqr/test_lqg.cpp checks its cost and optimality independently), which the LQG family
+  // the generation searches contains. It starts from Q = I, V = 1.
+  const double q1 = 100.0, q2 = 1.0, v = 1e-2;
+  const std::string text = fmt::format(R"(
+[design]
+name = "lqg_generation"
+servo_rate_hz = 1e6
+
+[plant]
+kind = "state_space"
+A = [[0, 1], [0, 0]]
+B_w = [[0, 0], [1, 0]]
+B_u = [[0], [1]]
+C_z = [[{}, 0], [0, {}], [0, 0]]
+D_zu = [[0], [0], [1]]
+C_y = [[1, 0]]
+D_yw = [[0, {}]]
+w = ["d", "n"]
+u = ["u"]
+z = ["p_w", "v_w", "u_w"]
+y = ["p"]
+
+[[controllers]]
+name = "start"
+lqg = {{ q = [1, 1], r = [1], v = [1] }}
+
+[[specs]]
+name = "h2_cost"
+measure = "h2"
+inputs = ["d", "n"]
+outputs = ["p_w", "v_w", "u_w"]
+max = 10.0
+
+[samples]
+generate = true
+budget = 4
+target_margin = 0.9
+evaluations = 300
+
+[outputs]
+figures = false
+)",
+                                       std::sqrt(q1), std::sqrt(q2), std::sqrt(v));
+  const SpecFile spec = parse_spec(text, "lqg_generation.toml");
+  const Eigen::MatrixXd A = spec.plant.A, Bw = spec.plant.B_w, Bu = spec.plant.B_u;
+  const LqgSolution opt = lqg(A, Bw, Bu, spec.plant.C_y, spec.plant.D_yu,
+                              Eigen::Vector2d(q1, q2).asDiagonal(), Eigen::MatrixXd::Identity(1, 1),
+                              Eigen::MatrixXd::Identity(2, 2), Eigen::MatrixXd::Constant(1, 1, v));
+  const double t_star = std::sqrt(opt.h2_cost_squared) / 10.0;
+  const DesignResult r = run_design(spec);
+  REQUIRE(r.generation);
+  const SampleGenerationResult& g = *r.generation;
+  REQUIRE_FALSE(g.samples.empty());
+  CHECK(g.lp_start > t_star * 1.05);  // the start is well off the optimum
+  for (const auto& gs : g.samples) {
+    CHECK(gs.controller.kind == ControllerKind::kLqg);
+    CHECK(gs.lp_after < gs.lp_before);
+  }
+  CHECK(g.lp_end >= t_star * (1.0 - 1e-6));
+  CHECK(g.lp_end <= t_star * (1.0 + 2e-3));
+  // The pipeline's own values, certified at 1e-10: never below the optimum, and at it.
+  double best = 1e300;
+  for (const auto& s : r.samples) {
+    CHECK(s.usable);
+    best = std::min(best, s.values[0] / 10.0);
+  }
+  CHECK(best >= t_star * (1.0 - 1e-9));
+  CHECK(best <= t_star * (1.0 + 2e-3));
+  CHECK(r.combined.exact[0] / 10.0 >= t_star * (1.0 - 1e-9));
 }
