@@ -8,6 +8,8 @@ set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+# The libraries are static and also linked into the Python module (python/), a shared object.
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
@@ -50,6 +52,13 @@ pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot)
 pkg_check_modules(NETTLE REQUIRED IMPORTED_TARGET nettle)
 # NLopt (Subplex): the weight searches of generated samples ([samples] generate).
 find_package(NLopt REQUIRED)
+# The Python module ccsynth (python/): pybind11 and numpy from Debian, for Debian's python3
+# (a python3 earlier on PATH, e.g. pyenv's, has no Debian numpy).
+if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python3_EXECUTABLE /usr/bin/python3)
+endif()
+find_package(Python3 REQUIRED COMPONENTS Interpreter Development.Module)
+find_package(pybind11 CONFIG REQUIRED)
 
 add_library(ccs_slicot INTERFACE)
 target_link_libraries(ccs_slicot INTERFACE ${SLICOT_LIBRARY} LAPACK::LAPACK)
@@ -64,6 +73,7 @@ add_subdirectory(lp)
 add_subdirectory(synthesis)
 add_subdirectory(reports)
 add_subdirectory(apps)
+add_subdirectory(python)
 
 if(CCS_BUILD_TESTS)
   enable_testing()

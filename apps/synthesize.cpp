@@ -17,6 +17,8 @@
 #include <filesystem>
 #include <string>
 
+#include <nlohmann/json.hpp>
+
 #include "plant_models/errors.h"
 #include "reports/reports.h"
 #include "specs/spec_file.h"
@@ -81,6 +83,11 @@ namespace {
 // in sched_yield and doubled the CPU time of a design (measured in review: 118 ms CPU on a 70 ms
 // wall, 64 ms with OPENBLAS_NUM_THREADS=1); the matrices here are far too small for threads.
 // Looked up at run time, so no BLAS is linked for it; the reference BLAS has no such symbol.
+// --json: an error as the summary a script reads (the message also went to stderr).
+void print_json_error(int code, const char* what) {
+  std::printf("%s\n", nlohmann::json{{"exit_code", code}, {"error", what}}.dump(2).c_str());
+}
+
 void use_one_blas_thread() {
   using SetThreads = void (*)(int);
   if (void* f = dlsym(RTLD_DEFAULT, "openblas_set_num_threads")) reinterpret_cast<SetThreads>(f)(1);
@@ -103,6 +110,7 @@ int main(int argc, char** argv) {
   std::string spec_path;
   std::string out_dir;
   bool check_only = false, quiet = false, version = false, no_verify = false;
+  bool progress = false, json_summary = false;
   app.add_option(
       "SPEC", spec_path,
       "design spec file (TOML); without it the embedded default examples/mmt_3pprs_generated.toml");
@@ -110,6 +118,12 @@ int main(int argc, char** argv) {
                  "output folder (default: [outputs].directory, else out/<design name>)");
   app.add_flag("--check", check_only, "validate the spec file and exit (0 valid, 2 invalid)");
   app.add_flag("--quiet", quiet, "print nothing but errors");
+  app.add_flag("--progress", progress,
+               "report progress on stderr even when it is not a terminal (plain lines, every 5 "
+               "%, for logs); on a terminal it is shown anyway; nothing with --quiet");
+  app.add_flag("--json", json_summary,
+               "print a JSON summary (verdict, exit code, lambda, verification, output paths) on "
+               "stdout instead of the text lines; errors too, as {\"exit_code\", \"error\"}");
   app.add_flag("--no-verify", no_verify,
                "skip the nonlinear verification even if the spec has [verification]");
   app.add_flag("--version", version, "print the version and exit");
@@ -140,25 +154,38 @@ int main(int argc, char** argv) {
       if (!quiet) std::printf("%s: valid spec '%s'\n", spec.path.c_str(), spec.design_name.c_str());
       return 0;
     }
-    // Progress on stderr only when a person watches it (a terminal), for the searches of the
-    // design and for the verification; a line is redrawn at most every 0.1 s.
-    const bool show = !quiet && ::isatty(2);
-    const auto progress_line = [show](const char* stage) {
+    // Progress on stderr, for the searches of the design and for the verification: on a
+    // terminal one line redrawn at most every 0.1 s; with --progress elsewhere (a log), a
+    // plain line at every 5 % and at the end; nothing with --quiet.
+    const bool terminal = !quiet && ::isatty(2);
+    const bool show = terminal || (progress && !quiet);
+    const auto progress_line = [show, terminal](const char* stage) {
       const auto t0 = std::chrono::steady_clock::now();
-      return [show, stage, t0, last = -1.0](double f, const std::string& what) mutable {
+      return [show, terminal, stage, t0, last = -1.0, last_step = -1, last_f = 0.0](
+                 double f, const std::string& what) mutable {
         if (!show) return;
+        if (f < last_f) last_step = -1;  // a new phase (the structured search after generation)
+        last_f = f;
         const double s =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        if (f < 1.0 && s - last < 0.1) return;
-        last = s;
-        std::fprintf(stderr, "\r%s: %3.0f %% %-44s (%.1f s)", stage, 100.0 * f, what.c_str(), s);
-        if (f >= 1.0) std::fprintf(stderr, "\n");
+        if (terminal) {
+          if (f < 1.0 && s - last < 0.1) return;
+          last = s;
+          std::fprintf(stderr, "\r%s: %3.0f %% %-44s (%.1f s)", stage, 100.0 * f, what.c_str(), s);
+          if (f >= 1.0) std::fprintf(stderr, "\n");
+          return;
+        }
+        const int step = f >= 1.0 ? 20 : static_cast<int>(20.0 * f);
+        if (step <= last_step) return;
+        last_step = step;
+        std::fprintf(stderr, "%s: %3.0f %% %s (%.1f s)\n", stage, 100.0 * f, what.c_str(), s);
+        std::fflush(stderr);
       };
     };
     const bool searches = spec.generation.enabled || spec.structured.enabled;
     const ccs::DesignResult result = ccs::run_design(
         spec, searches && show ? ccs::ProgressFn(progress_line("design")) : ccs::ProgressFn());
-    if (searches && show) std::fprintf(stderr, "\n");
+    if (searches && terminal) std::fprintf(stderr, "\n");
     std::optional<ccs::VerificationReport> verification;
     if (spec.verification && !no_verify)
       verification = ccs::verify_design(spec, result, progress_line("verification"));
@@ -171,21 +198,45 @@ int main(int argc, char** argv) {
     options.command_line = cmd;
     const ccs::WrittenOutputs written =
         ccs::write_design_outputs(spec, result, options, verification ? &*verification : nullptr);
-    if (!quiet) {
+    const bool verified = !verification || verification->passed;
+    const int code = result.meets_all && verified ? kExitMeets : kExitUnmet;
+    if (json_summary) {
+      nlohmann::json j;
+      j["exit_code"] = code;
+      j["design"] = spec.design_name;
+      j["spec_file"] = spec.path;
+      j["domain"] = ccs::to_string(spec.domain);
+      j["meets_all"] = result.meets_all;
+      j["verdict"] = result.verdict;
+      nlohmann::json lambda = nlohmann::json::object();
+      for (std::size_t i = 0; i < result.samples.size(); ++i)
+        if (static_cast<Eigen::Index>(i) < result.combined.lambda.size())
+          lambda[result.samples[i].name] = result.combined.lambda(static_cast<Eigen::Index>(i));
+      j["lambda"] = std::move(lambda);
+      j["verification"] = verification ? nlohmann::json{{"passed", verification->passed},
+                                                        {"message", verification->message}}
+                                       : nlohmann::json(nullptr);
+      j["notes"] = result.notes;
+      j["output_directory"] = written.directory;
+      j["files"] = written.files;
+      std::printf("%s\n", j.dump(2).c_str());
+    } else if (!quiet) {
       std::printf("%s\n", result.verdict.c_str());
       if (verification) std::printf("verification: %s\n", verification->message.c_str());
       std::printf("report: %s/report.md\n", written.directory.c_str());
     }
-    const bool verified = !verification || verification->passed;
-    return result.meets_all && verified ? kExitMeets : kExitUnmet;
+    return code;
   } catch (const ccs::InputError& e) {
     std::fprintf(stderr, "synthesize: error: %s\n", e.what());
+    if (json_summary) print_json_error(kExitBadInput, e.what());
     return kExitBadInput;
   } catch (const ccs::NumericalError& e) {
     std::fprintf(stderr, "synthesize: numerical failure: %s\n", e.what());
+    if (json_summary) print_json_error(kExitNumerical, e.what());
     return kExitNumerical;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "synthesize: internal error: %s\n", e.what());
+    if (json_summary) print_json_error(kExitNumerical, e.what());
     return kExitNumerical;
   }
 }

@@ -11,6 +11,7 @@ packages=(
   libtomlplusplus-dev libcli11-dev nlohmann-json3-dev
   libplplot-dev nettle-dev libnlopt-dev
   catch2 libbenchmark-dev
+  pybind11-dev python3-dev python3-numpy python3-matplotlib python3-tomli-w
 )
 if [ "${1:-}" = "--fuzz" ]; then packages+=(clang libclang-rt-14-dev); fi
 if [ "$(id -u)" -ne 0 ]; then SUDO=sudo; else SUDO=; fi

@@ -366,7 +366,7 @@ class PairL1 {
   void march() {
     VectorXd x = b_;
     double t = 0.0, acc = 0.0;
-    double hv = c_.dot(x), Fv = cAi_.dot(x);
+    double hv = c_.dot(x), Fv = cAi_.dot(x), mv = magnitude(x);
     for (long k = 0;; ++k) {
       const double xP = mt_.norm(x) + acc;
       const double tail = 2.0 * kC_ * xP / mt_.decay;
@@ -379,18 +379,20 @@ class PairL1 {
       const double rate = std::sqrt(mt_.norm(A2_ * x) / std::max(mt_.norm(x), 1e-300));
       const int j = dyadic_floor(rate > 0.0 ? 0.5 / rate : kInf, h0_);
       const VectorXd xn = steps_->phi(j) * x;
-      const double hn = c_.dot(xn), Fn = cAi_.dot(xn);
-      add_piece(Piece{x, j, hv, hn, Fv, Fn, acc, 0.0});
+      const double hn = c_.dot(xn), Fn = cAi_.dot(xn), mn = magnitude(xn);
+      add_piece(Piece{x, j, hv, hn, Fv, Fn, acc, 0.0, mv, mn});
       acc = acc * std::exp(-0.5 * mt_.decay * steps_->h(j)) + steps_->step_error(j, xP);
       x = xn;
       hv = hn;
       Fv = Fn;
+      mv = mn;
       t += steps_->h(j);
     }
     // Tail after the last sample: int_T^inf h = -c A^-1 x(T); |.| <= 2 kappa ||x(T)||_P / r.
     const double xP = mt_.norm(x) + acc;
     res_.lo += std::abs(Fv);
-    res_.up += std::max(std::abs(Fv), 2.0 * kC_ * xP / mt_.decay);
+    res_.up += std::max(std::abs(Fv) + 2.0 * static_cast<double>(A_.rows() + 2) * kEps * mv,
+                        2.0 * kC_ * xP / mt_.decay);
     acc_end_ = acc;
   }
 
@@ -404,6 +406,8 @@ class PairL1 {
       slack_ -= pc.slack;
       res_.lo -= std::abs(pc.Fb - pc.Fa);
       res_.up -= std::abs(pc.Fb - pc.Fa) + pc.slack;
+      rounding_ -= piece_rounding(pc);
+      --pieces_;
       if (pc.j - 1 < kMinStep) {  // cannot halve: keep its bound
         add_piece(pc, /*refinable=*/false);
         continue;
@@ -411,9 +415,9 @@ class PairL1 {
       const int jm = pc.j - 1;
       const VectorXd xm = steps_->phi(jm) * pc.xa;
       const double acc_m = pc.acc + steps_->step_error(jm, mt_.norm(pc.xa) + pc.acc);
-      const double hm = c_.dot(xm), Fm = cAi_.dot(xm);
-      add_piece(Piece{pc.xa, jm, pc.ha, hm, pc.Fa, Fm, pc.acc, 0.0});
-      add_piece(Piece{xm, jm, hm, pc.hb, Fm, pc.Fb, acc_m, 0.0});
+      const double hm = c_.dot(xm), Fm = cAi_.dot(xm), mm = magnitude(xm);
+      add_piece(Piece{pc.xa, jm, pc.ha, hm, pc.Fa, Fm, pc.acc, 0.0, pc.ma, mm});
+      add_piece(Piece{xm, jm, hm, pc.hb, Fm, pc.Fb, acc_m, 0.0, mm, pc.mb});
       ++work;
     }
   }
@@ -422,6 +426,10 @@ class PairL1 {
     L1Pair r = res_;
     // Antiderivative values carry the propagation error once per sign run.
     r.up += 2.0 * kF_ * acc_end_ * static_cast<double>(uncertified_ + 1);
+    // The rounding of every piece, and of their sum (pieces_ additions of terms >= 0, each at
+    // most one ulp of the partial sum): without it an exactly summed 0.5 came out 1 ulp low.
+    r.up += std::max(rounding_, 0.0);
+    r.up *= 1.0 + static_cast<double>(pieces_ + 4) * kEps;
     r.up = std::max(r.up, r.lo);
     return r;
   }
@@ -432,13 +440,26 @@ class PairL1 {
     VectorXd xa;
     int j;
     double ha, hb, Fa, Fb, acc, slack;
+    double ma = 0.0, mb = 0.0;  // |c A^-1| |x| at both ends: the scale of F's rounding
     bool operator<(const Piece& o) const { return slack < o.slack; }
   };
+  // |c A^-1| |x|, bounding the rounding of F = c A^-1 x (a dot product of n terms).
+  [[nodiscard]] double magnitude(const VectorXd& x) const {
+    return cAi_.cwiseAbs().dot(x.cwiseAbs());
+  }
+  // Rounding of the exact pieces |F(b) - F(a)|: each F carries at most gamma_{n+1} |c A^-1||x|
+  // (the dot product, and c A^-1 itself to first order), the difference one more ulp.
+  [[nodiscard]] double piece_rounding(const Piece& pc) const {
+    const double g = static_cast<double>(A_.rows() + 2) * kEps;
+    return g * (pc.ma + pc.mb) + kEps * std::abs(pc.Fb - pc.Fa);
+  }
   static constexpr long kMaxRefinements = 200'000;
 
   // Sums one interval: exact where h cannot change sign (|h(a)|, |h(b)| above the
   // interpolation bound), else bounded: |int h| <= int |h| <= h (max(|h(a)|, |h(b)|) + delta).
   void add_piece(Piece pc, bool refinable = true) {
+    rounding_ += piece_rounding(pc);
+    ++pieces_;
     const double h = steps_->h(pc.j);
     const double wa = mt_.norm(A2_ * pc.xa) + kA2_ * pc.acc;
     const double delta = h * h / 8.0 * kC_ * wa + kC_ * pc.acc;
@@ -469,6 +490,8 @@ class PairL1 {
   std::priority_queue<Piece> queue_;
   L1Pair res_;
   long uncertified_ = 0;
+  double rounding_ = 0.0;  // sum of piece_rounding over the current pieces
+  long pieces_ = 0;
 };
 
 }  // namespace
@@ -507,7 +530,8 @@ PeakToPeak peak_to_peak(const StateSpace& H, double rel_tol) {
       }
   const VectorXd rows_lo = lo.rowwise().sum(), rows_up = up.rowwise().sum();
   out.norm = rows_lo.maxCoeff(&out.output);
-  out.upper = std::max(rows_up.maxCoeff(), out.norm);
+  // The row sums' own rounding (m terms >= 0).
+  out.upper = std::max(rows_up.maxCoeff() * (1.0 + static_cast<double>(s.m + 1) * kEps), out.norm);
   return out;
 }
 

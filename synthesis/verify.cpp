@@ -307,6 +307,24 @@ void check_verification_budget(const SpecFile& spec) {
   (void)plant_variants(spec);  // an inadmissible scaled machine is a located input error
 }
 
+SimulationResult simulate_design_path(const SpecFile& spec, const DiscreteController& linear,
+                                      double duration_s, std::size_t variant) {
+  if (!spec.verification)
+    throw InputError("simulate: the spec has no [verification] table (the path to simulate)");
+  check_verification_budget(spec);
+  const VerificationSpec& v = *spec.verification;
+  const std::vector<PlantVariant> variants = plant_variants(spec);
+  if (variant >= variants.size())
+    throw InputError(fmt::format("simulate: machine {} requested, the spec simulates {} (0..{})",
+                                 variant, variants.size(), variants.size() - 1));
+  const ReferencePath path = v.make_path();
+  const double duration = duration_s > 0.0 ? std::min(duration_s, path.duration()) : path.duration();
+  SimulationOptions o = base_options(spec, v, duration);
+  o.imperfections = variants[variant].imperfections;
+  return run(variants[variant].machine, spec.machine, law_config(v, linear, v.gyro_compensation),
+             path, o);
+}
+
 StructuredVerification verify_structured_gain(const SpecFile& spec, const Eigen::MatrixXd& K,
                                               const std::vector<PlantVariant>& variants) {
   if (!spec.verification)

@@ -86,6 +86,19 @@ struct StructuredVerification {
 [[nodiscard]] StructuredVerification verify_structured_gain(
     const SpecFile& spec, const Eigen::MatrixXd& K, const std::vector<PlantVariant>& variants);
 
+/// One run of the verification's path (spec.verification) with the control law `linear`
+/// (u = K [eps; eps_dot] in the Frenet frame, at the servo rate: a static gain or a dynamic
+/// discrete controller, as K* runs) on the simulated machine `variant` of plant_variants(spec)
+/// (0: the plant), for duration_s of machine time (<= 0: the path's duration), with the
+/// verification's sensors, delay, limits, spindle and gyroscopic compensation. The trace is
+/// recorded at 1 kHz. Precondition: spec.verification is set.
+/// @throws InputError for settings the simulation rejects or a variant out of range;
+///         NumericalError from the simulation.
+[[nodiscard]] SimulationResult simulate_design_path(const SpecFile& spec,
+                                                    const DiscreteController& linear,
+                                                    double duration_s = 0.0,
+                                                    std::size_t variant = 0);
+
 struct VerificationReport {
   VerificationStatus status = VerificationStatus::kPassed;
   bool passed = false;

@@ -37,3 +37,20 @@ foreach(folder plant_models lqr specs lp synthesis reports apps trajectories con
     catch_discover_tests(test_${folder} TEST_PREFIX "${folder}: " EXTRA_ARGS -w NoTests)
   endif()
 endforeach()
+
+# The Python module (python/), with Debian's python3 and numpy: one CTest entry per unittest
+# class, and the notebook-style example script (matplotlib without a display).
+set(ccs_python_env "PYTHONPATH=${PROJECT_BINARY_DIR}/python" "CCS_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
+                   "MPLBACKEND=Agg" "OPENBLAS_NUM_THREADS=1")
+foreach(cls Measures Synthesize MachineAndSimulation)
+  add_test(NAME "python: ${cls}"
+           COMMAND ${Python3_EXECUTABLE} -m unittest -v test_ccsynth.${cls}
+           WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/python)
+  set_tests_properties("python: ${cls}" PROPERTIES ENVIRONMENT "${ccs_python_env}")
+endforeach()
+add_test(NAME "python: examples/python/design_and_simulate.py runs headless"
+         COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/examples/python/design_and_simulate.py
+                 --output ${CMAKE_CURRENT_BINARY_DIR}/python_example
+         WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties("python: examples/python/design_and_simulate.py runs headless"
+                     PROPERTIES ENVIRONMENT "${ccs_python_env}")

@@ -557,3 +557,35 @@ TEST_CASE(
   CHECK_THAT(j["verification"]["message"].get<std::string>(),
              Catch::Contains("euler_deg") && !Catch::Contains("sigma centre"));
 }
+
+TEST_CASE(
+    "synthesize --json prints the verdict summary a script reads, --progress writes plain "
+    "progress lines to "
+    "a log, and --quiet silences both") {
+  const fs::path d = scratch("json_progress");
+  { std::ofstream(d / "spec.toml") << short_verification_spec(); }
+  const std::string spec = (d / "spec.toml").string();
+  const Run r = run(spec + " -o " + (d / "out").string() + " --json --progress", d);
+  INFO(r.err);
+  REQUIRE((r.code == 0 || r.code == 1));
+  const auto j = nlohmann::json::parse(r.out);  // stdout is the JSON and nothing else
+  CHECK(j["exit_code"] == r.code);
+  const auto design = nlohmann::json::parse(slurp(d / "out" / "design.json"));
+  CHECK(j["meets_all"] == design["meets_all"]);
+  CHECK(j["verdict"] == design["verdict"]);
+  CHECK(j["verification"]["passed"] == design["verification"]["passed"]);
+  CHECK(j["lambda"]["K1"].get<double>() == design["combined"]["lambda"]["K1"].get<double>());
+  CHECK(j["files"].size() >= 4);
+  // stderr is not a terminal here: --progress gives plain lines with percentages, ending at 100.
+  CHECK_THAT(r.err, Catch::Contains("verification:   0 %") &&
+                        Catch::Contains("verification: 100 % done") && !Catch::Contains("\r"));
+  // --quiet: nothing on stderr, even with --progress; an error under --json is JSON too.
+  const Run q = run(spec + " -o " + (d / "q").string() + " --quiet --progress --no-verify", d);
+  CHECK(q.err.empty());
+  CHECK(q.out.empty());
+  const Run bad = run((d / "missing.toml").string() + " --json", d);
+  CHECK(bad.code == 2);
+  const auto e = nlohmann::json::parse(bad.out);
+  CHECK(e["exit_code"] == 2);
+  CHECK_THAT(e["error"].get<std::string>(), Catch::Contains("missing.toml"));
+}
