@@ -36,7 +36,9 @@ constexpr PLINT kRed[kNumColours] = {255, 0, 31, 255, 44, 214, 148, 140, 227, 23
 constexpr PLINT kGreen[kNumColours] = {255, 0, 119, 127, 160, 39, 103, 86, 119, 190};
 constexpr PLINT kBlue[kNumColours] = {255, 0, 180, 14, 44, 40, 189, 75, 194, 207};
 // Plain letters: "#" is PLplot's escape character, "o" and "*" are kept for K*.
-constexpr const char* kMarkers[] = {"x", "+", "s", "d", "v", "^", "a", "w"};
+// Open geometric markers (UTF-8; PLplot's SVG driver writes them as text centred on the point)
+// for the samples; K* gets filled ones (spec_value_figure).
+constexpr const char* kMarkers[] = {"○", "□", "△", "▽", "◇", "☆", "⊕", "⊗"};
 
 // One well-formed UTF-8 sequence at s[i]: its length (1 to 4) with the code point in `cp`, or 0
 // for a stray continuation byte, a truncated or overlong sequence, a surrogate or a value above
@@ -337,6 +339,29 @@ std::string step_figure(const SpecFile& spec, const DesignResult& result,
   return file;
 }
 
+// A label split at its underscores into lines of at most ~8 characters (words joined back
+// while they fit), so that six names side by side on a 1000-pixel figure do not touch.
+std::vector<std::string> wrap_label(const std::string& name) {
+  std::vector<std::string> words, lines;
+  std::string w;
+  for (char c : name) {
+    if (c == '_' || c == ' ') {
+      if (!w.empty()) words.push_back(w), w.clear();
+    } else {
+      w += c;
+    }
+  }
+  if (!w.empty()) words.push_back(w);
+  for (const std::string& word : words) {
+    if (!lines.empty() && lines.back().size() + 1 + word.size() <= 8)
+      lines.back() += "_" + word;
+    else
+      lines.push_back(word);
+  }
+  if (lines.empty()) lines.push_back(name);
+  return lines;
+}
+
 std::string spec_value_figure(const SpecFile& spec, const DesignResult& result,
                               const std::string& directory) {
   const std::size_t n_specs = spec.specs.size();
@@ -367,9 +392,9 @@ std::string spec_value_figure(const SpecFile& spec, const DesignResult& result,
     if (result.samples[j].usable)
       add(result.samples[j].name, result.samples[j].values, sample_colour(j), sample_marker(j));
   if (has_kstar(result)) {
-    add("K* bound", result.combined.bound, 1, "o");
-    add("K* exact", result.combined.exact, 1, "*");
-    add("K* sampled", result.combined.sampled, 9, "x");
+    add("K* bound", result.combined.bound, 1, "+");
+    add("K* exact", result.combined.exact, 1, "●");
+    add("K* sampled", result.combined.sampled, 9, "■");
   }
   if (series.empty() || n_specs == 0) return "";
 
@@ -385,19 +410,27 @@ std::string spec_value_figure(const SpecFile& spec, const DesignResult& result,
   const double y1 = log_axis ? std::log10(hi) + 0.1 : 1.1 * hi;
 
   const std::string file = "spec_values.svg";
-  Figure fig(directory + "/" + file, 1000, 520, 1, 1);
+  Figure fig(directory + "/" + file, 1000, 560, 1, 1);
   pladv(0);
-  plvpor(0.09, 0.80, 0.20, 0.88);
+  plvpor(0.09, 0.80, 0.26, 0.88);
   plcol0(1);
   const double x0 = 0.5, x1 = static_cast<double>(n_specs) + 0.5;
   plwind(x0, x1, y0, y1);
   plbox("bc", 0.0, 0, log_axis ? "bcnstvlg" : "bcnstvg", 0.0, 0);
   pllab("", log_axis ? "value / threshold (log scale)" : "value / threshold",
         "Spec values normalized by their thresholds (<= 1 meets the spec)");
+  // Each name wrapped at its underscores (contour_position -> contour / position), one word
+  // per line, and the measure below in parentheses: long names side by side ran into each
+  // other on one line.
   for (std::size_t k = 0; k < n_specs; ++k) {
     const double pos = (static_cast<double>(k + 1) - x0) / (x1 - x0);
-    plmtex("b", 1.5, pos, 0.5, plot_text(figure_name(spec.specs[k].name)).c_str());
-    plmtex("b", 2.8, pos, 0.5, to_string(spec.specs[k].measure));
+    const std::vector<std::string> lines = wrap_label(figure_name(spec.specs[k].name));
+    double disp = 1.5;
+    for (const std::string& line : lines) {
+      plmtex("b", disp, pos, 0.5, plot_text(line).c_str());
+      disp += 1.1;
+    }
+    plmtex("b", disp, pos, 0.5, fmt::format("({})", to_string(spec.specs[k].measure)).c_str());
   }
   // The threshold line, value / max = 1.
   const PLFLT tx[2] = {x0, x1}, ty[2] = {ymap(1.0), ymap(1.0)};
@@ -559,6 +592,86 @@ std::string write_servo_sweep_figure(const SpecFile& spec, const DesignResult& r
   const std::string file = "servo_sweep.svg";
   write_line_chart(directory + "/" + file, panels);
   return file;
+}
+
+void write_path_3d(const std::string& path, const std::string& title,
+                   const std::vector<Curve3>& curves) {
+  double lo[3] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
+                  std::numeric_limits<double>::infinity()},
+         hi[3] = {-std::numeric_limits<double>::infinity(),
+                  -std::numeric_limits<double>::infinity(),
+                  -std::numeric_limits<double>::infinity()};
+  for (const Curve3& c : curves) {
+    if (c.x.size() != c.y.size() || c.x.size() != c.z.size())
+      throw InputError("write_path_3d: x, y and z sizes differ");
+    for (std::size_t i = 0; i < c.x.size(); ++i) {
+      const double p[3] = {c.x[i], c.y[i], c.z[i]};
+      if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2])) continue;
+      for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], p[a]), hi[a] = std::max(hi[a], p[a]);
+    }
+  }
+  if (!(hi[0] >= lo[0])) throw InputError("write_path_3d: no finite point");
+  // Equal scales: every axis spans the largest extent (mm), centred on the data.
+  double span = 0.0;
+  for (int a = 0; a < 3; ++a) span = std::max(span, hi[a] - lo[a]);
+  span = std::max(span, 1e-9) * 1e3 * 1.05;
+  double c0[3];
+  for (int a = 0; a < 3; ++a) c0[a] = 0.5 * (lo[a] + hi[a]) * 1e3;
+  const std::lock_guard<std::mutex> lock(g_plplot_mutex);
+  Figure fig(path, 800, 700, 1, 1);
+  pladv(0);
+  plvpor(0.12, 0.78, 0.0, 0.92);
+  plwind(-1.0, 1.0, -0.9, 1.5);
+  plcol0(1);
+  plw3d(1.0, 1.0, 1.0, c0[0] - 0.5 * span, c0[0] + 0.5 * span, c0[1] - 0.5 * span,
+        c0[1] + 0.5 * span, c0[2] - 0.5 * span, c0[2] + 0.5 * span, 30.0, -60.0);
+  plbox3("bnstu", "x (mm)", 0.0, 0, "bnstu", "y (mm)", 0.0, 0, "bnst", "", 0.0, 0);
+  plmtex("l", 4.0, 0.55, 0.5, "z (mm)");  // plbox3's own z label lands on both sides
+  plmtex("t", 1.0, 0.5, 0.5, plot_text(title).c_str());
+  std::vector<std::string> labels;
+  std::vector<PLINT> colours, opts, styles;
+  std::vector<PLFLT> widths;
+  std::vector<const char*> symbols;
+  for (std::size_t k = 0; k < curves.size(); ++k) {
+    const Curve3& c = curves[k];
+    std::vector<PLFLT> xf, yf, zf;
+    for (std::size_t i = 0; i < c.x.size(); ++i)
+      if (std::isfinite(c.x[i]) && std::isfinite(c.y[i]) && std::isfinite(c.z[i])) {
+        xf.push_back(c.x[i] * 1e3);
+        yf.push_back(c.y[i] * 1e3);
+        zf.push_back(c.z[i] * 1e3);
+      }
+    // plline3 writes one SVG element per segment: keep the points the drawing needs. Each
+    // coordinate decimated along the sample index to 1e-4 of the box, the union of the kept
+    // points stays within 2e-4 of the box per coordinate (0.1 px).
+    std::vector<double> index(xf.size());
+    for (std::size_t i = 0; i < index.size(); ++i) index[i] = static_cast<double>(i);
+    std::vector<std::size_t> keep;
+    for (const auto* coord : {&xf, &yf, &zf}) {
+      const auto kk = decimate_polyline(index, *coord, 1e-4 * span);
+      keep.insert(keep.end(), kk.begin(), kk.end());
+    }
+    std::sort(keep.begin(), keep.end());
+    keep.erase(std::unique(keep.begin(), keep.end()), keep.end());
+    std::vector<PLFLT> x, y, z;
+    for (std::size_t i : keep) x.push_back(xf[i]), y.push_back(yf[i]), z.push_back(zf[i]);
+    const PLINT colour = k == 0 ? 1 : sample_colour(k - 1);
+    plcol0(colour);
+    pllsty(c.style);
+    plwidth(k == 0 ? 2.0 : 1.2);
+    plline3(static_cast<PLINT>(x.size()), x.data(), y.data(), z.data());
+    labels.push_back(c.label);
+    colours.push_back(colour);
+    opts.push_back(PL_LEGEND_LINE);
+    widths.push_back(k == 0 ? 2.0 : 1.2);
+    styles.push_back(c.style);
+    symbols.push_back("");
+  }
+  pllsty(1);
+  plwidth(1.0);
+  plcol0(1);
+  draw_legend(labels, colours, opts, widths, styles, symbols);
+  fig.finish(path);
 }
 
 void write_line_chart(const std::string& path, const std::vector<ChartPanel>& panels) {

@@ -79,6 +79,20 @@ struct ChartPanel {
   std::vector<double> hlines;  // dashed horizontal reference lines (e.g. a threshold), y units
 };
 
+/// One curve in 3-D (m), drawn in mm.
+struct Curve3 {
+  std::string label;
+  std::vector<double> x, y, z;
+  int style = 1;  // PLplot line style: 1 solid, 2 dashed, ...
+};
+
+/// Writes an SVG of the curves in 3-D to `path` (the tool path as in the paper's Fig. 6a,
+/// PLplot plw3d/plline3, equal scales on the three axes, viewed from above at an angle).
+/// @throws InputError for a curve without finite points; NumericalError if PLplot reports an
+///         error.
+void write_path_3d(const std::string& path, const std::string& title,
+                   const std::vector<Curve3>& curves);
+
 /// Writes an SVG of the panels stacked vertically to `path` (PLplot svg driver).
 /// @throws InputError for a panel without data; NumericalError if PLplot reports an error.
 void write_line_chart(const std::string& path, const std::vector<ChartPanel>& panels);

@@ -114,7 +114,10 @@ std::string verification_section(const SpecFile& spec, const VerificationReport&
       "{:.4g} at t = {:.4g} s (warning threshold {:.4g}; {} interval(s) below it)\n\n",
       v.singularity.min_sigma, v.singularity.t_at_min, v.singularity.warn_threshold,
       v.singularity.near_singular.size());
-  if (v.show_path) s += fig(figures, "path.svg", "tool path, speed and singularity margin");
+  if (v.show_path) {
+    s += fig(figures, "path_3d.svg", "the tool path in 3-D (paper Fig. 6a)");
+    s += fig(figures, "path.svg", "tool-tip speed and singularity margin along the path");
+  }
   if (v.status == VerificationStatus::kRefusedSingular) return s;
 
   s += "### K* on the machine\n\n";
@@ -252,10 +255,16 @@ std::vector<std::string> write_verification_figures(const VerificationReport& v,
   if (v.show_path) {
     std::vector<ChartPanel> panels;
     if (!tr.t.empty()) {
-      ChartPanel top{"tool path, top view", "x", "m", "y", "m", {}, false, {}};
-      top.series.push_back({"reference", map(tr, [&](std::size_t i) { return tr.x_ref[i](0); }),
-                            map(tr, [&](std::size_t i) { return tr.x_ref[i](1); }), false});
-      panels.push_back(top);
+      // The path in 3-D (the paper's Fig. 6a): the reference and the tool tip under K*.
+      const auto coord = [&](const std::vector<Vector6d>& pose, int a) {
+        return map(tr, [&](std::size_t i) { return pose[i](a); });
+      };
+      // Both solid: a dashed line is written as one SVG element per dash (1 MB), and the tool
+      // tip's micrometre deviations do not show at this scale (contour_error.svg shows them).
+      write_path_3d(path("path_3d.svg"), "tool path: reference and the tool tip under K*",
+                    {{"reference", coord(tr.x_ref, 0), coord(tr.x_ref, 1), coord(tr.x_ref, 2), 1},
+                     {"tool tip, K*", coord(tr.x, 0), coord(tr.x, 1), coord(tr.x, 2), 1}});
+      out.push_back("path_3d.svg");
       ChartPanel spd{"tool-tip speed", "t", "s", "speed", "m/s", {}, false, {4.17e-3, 25e-3}};
       std::vector<double> sp(tr.t.size(), 0.0);
       for (std::size_t i = 1; i + 1 < tr.t.size(); ++i)

@@ -12,6 +12,7 @@ packages=(
   libplplot-dev nettle-dev libnlopt-dev
   catch2 libbenchmark-dev
   pybind11-dev python3-dev python3-numpy python3-matplotlib python3-tomli-w
+  librsvg2-bin
 )
 if [ "${1:-}" = "--fuzz" ]; then packages+=(clang libclang-rt-14-dev); fi
 if [ "$(id -u)" -ne 0 ]; then SUDO=sudo; else SUDO=; fi

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -15,6 +16,8 @@
 #include "reports/report_util.h"
 #include "specs/spec_file.h"
 #include "synthesis/design.h"
+
+#include <unistd.h>
 
 namespace reports_test {
 const ccs::SpecFile& spec_of(const std::string& which);
@@ -268,4 +271,123 @@ TEST_CASE("the plotted polyline keeps every dropped point within its tolerance o
   CHECK(std::find(keep.begin(), keep.end(), std::size_t{50}) != keep.end());
   CHECK(decimate_polyline({}, {}, 1.0).empty());
   CHECK(decimate_polyline({1.0}, {2.0}, 1.0) == std::vector<std::size_t>{0});
+}
+
+namespace {
+
+struct SvgText {
+  std::string text;
+  double x = 0.0, y = 0.0, size = 0.0;
+  bool upright = true;  // no rotation
+  std::string anchor;
+};
+
+// The <text> elements PLplot's svg driver writes: position from the transform matrix(a b c d
+// x y), font-size, text-anchor, and the tspans' characters.
+std::vector<SvgText> svg_texts(const std::string& svg) {
+  std::vector<SvgText> out;
+  std::size_t at = 0;
+  while ((at = svg.find("<text", at)) != std::string::npos) {
+    const std::size_t end = svg.find("</text>", at);
+    REQUIRE(end != std::string::npos);
+    const std::string el = svg.substr(at, end - at);
+    at = end;
+    SvgText t;
+    const auto attr = [&](const std::string& name) {
+      const std::size_t p = el.find(name + "=\"");
+      if (p == std::string::npos) return std::string();
+      const std::size_t q = el.find('"', p + name.size() + 2);
+      return el.substr(p + name.size() + 2, q - p - name.size() - 2);
+    };
+    t.size = std::atof(attr("font-size").c_str());
+    t.anchor = attr("text-anchor");
+    const std::string m = attr("transform");
+    double a = 1, b = 0, c = 0, d = 1;
+    if (std::sscanf(m.c_str(), "matrix(%lf %lf %lf %lf %lf %lf)", &a, &b, &c, &d, &t.x, &t.y) != 6)
+      continue;
+    t.upright = std::abs(b) < 1e-6 && std::abs(a - 1.0) < 1e-6;
+    for (std::size_t s = el.find("<tspan"); s != std::string::npos; s = el.find("<tspan", s + 1)) {
+      const std::size_t open = el.find('>', s), close = el.find("</tspan>", s);
+      if (open != std::string::npos && close != std::string::npos)
+        t.text += decode_entities(el.substr(open + 1, close - open - 1));
+    }
+    out.push_back(t);
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE(
+    "the spec-value figure renders to PNG, names every spec, marks every series, and no two of "
+    "its labels overlap") {
+  const std::string path = std::string(CCS_SOURCE_DIR) + "/examples/mmt_3pprs.toml";
+  SpecFile spec = load_spec_file(path);
+  spec.verification.reset();
+  const DesignResult r = run_design(spec);
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("ccs_fig_render_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const auto files = write_figures(spec, r, dir.string());
+  REQUIRE(std::find(files.begin(), files.end(), "spec_values.svg") != files.end());
+  std::ifstream in(dir / "spec_values.svg");
+  const std::string svg((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::vector<SvgText> texts = svg_texts(svg);
+  REQUIRE(texts.size() > 10);
+  std::string all;
+  for (const auto& t : texts) all += t.text + "\n";
+  // Every word of every spec name, each measure, and every series of the legend.
+  for (const auto& m : spec.specs) {
+    std::size_t from = 0;
+    while (from <= m.name.size()) {
+      const std::size_t to = std::min(m.name.find('_', from), m.name.size());
+      CHECK_THAT(all, Catch::Contains(m.name.substr(from, to - from)));
+      from = to + 1;
+    }
+    CHECK_THAT(all, Catch::Contains(fmt::format("({})", to_string(m.measure))));
+  }
+  for (const char* label : {"K1", "K5", "K* exact", "K* sampled", "threshold"})
+    CHECK_THAT(all, Catch::Contains(label));
+  // Markers are shapes, not letters (the issue: "x, +, s, d, v" read as text).
+  CHECK(svg.find("&#x25cb;") != std::string::npos);  // U+25CB white circle
+  // No two upright labels on one line overlap. The SVG states position, anchor and size but not
+  // the width: a DejaVu Sans character is at most ~0.6 em wide on average, so 0.55 em per
+  // character (a label "contour_position" beside "contour_velocity", 16 characters each 150 px
+  // apart at 20 px, failed this before the names were wrapped).
+  for (std::size_t i = 0; i < texts.size(); ++i)
+    for (std::size_t j = i + 1; j < texts.size(); ++j) {
+      const SvgText &a = texts[i], &b = texts[j];
+      // Labels only: a marker is a one-glyph text placed on its data point, where points may
+      // legitimately crowd.
+      const auto label = [](const SvgText& t) {
+        return t.upright && t.text.size() > 1 &&
+               std::all_of(t.text.begin(), t.text.end(),
+                           [](char ch) { return static_cast<unsigned char>(ch) < 0x80; });
+      };
+      if (!label(a) || !label(b)) continue;
+      if (std::abs(a.y - b.y) > 0.5 * std::max(a.size, b.size)) continue;
+      const auto extent = [](const SvgText& t) {
+        const double w = 0.55 * t.size * static_cast<double>(t.text.size());
+        const double left = t.anchor == "middle" ? t.x - 0.5 * w
+                            : t.anchor == "end"  ? t.x - w
+                                                 : t.x;
+        return std::pair{left, left + w};
+      };
+      const auto [a0, a1] = extent(a);
+      const auto [b0, b1] = extent(b);
+      INFO("'" << a.text << "' and '" << b.text << "'");
+      CHECK((a1 <= b0 || b1 <= a0));
+    }
+  // Rendered as a person would look at it: rsvg-convert (librsvg2-bin, scripts/install-deps.sh).
+  const std::filesystem::path png = dir / "spec_values.png";
+  const std::string cmd =
+      fmt::format("rsvg-convert '{}' -o '{}'", (dir / "spec_values.svg").string(), png.string());
+  REQUIRE(std::system(cmd.c_str()) == 0);
+  std::ifstream pin(png, std::ios::binary);
+  std::string head(8, '\0');
+  pin.read(head.data(), 8);
+  CHECK(head == "\x89PNG\r\n\x1a\n");
+  CHECK(std::filesystem::file_size(png) > 20000);
+  std::filesystem::remove_all(dir);
 }
