@@ -73,8 +73,13 @@ Cut hinf_cut(const std::vector<StateSpace>& sel, const VectorXd& lambda) {
 // of the stacked (block-diagonal) realization. Continuous (strictly proper): tr(C_i W_ij C_j').
 // Discrete (T > 0): (tr(D_i D_j') + tr(C_i W_ij C_j')) / T, W the discrete Gramian, the inner
 // product of sqrt(sum_k ||h[k]||^2 / T) (specs/measures_sampled.h).
-MatrixXd h2_gram(const std::vector<StateSpace>& sel, double T = 0.0) {
+MatrixXd h2_gram(const std::vector<StateSpace>& sel_raw, double T = 0.0) {
   const bool discrete = T > 0.0;
+  // Each loop state-balanced first (a diagonal similarity: the inner products do not change):
+  // on a badly scaled loop the stacked Lyapunov solve was 7.9e-8 off the measure's own norm,
+  // and a cut that high is not a minorant (tests/synthesis/test_search_random.cpp, trial 107).
+  std::vector<StateSpace> sel;
+  for (const auto& s : sel_raw) sel.push_back(balanced(s));
   Index n = 0;
   for (const auto& s : sel) n += s.n_states();
   const Index m = sel.front().n_inputs();

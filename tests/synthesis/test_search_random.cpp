@@ -536,15 +536,14 @@ bool run_case(unsigned seed, int trial, int kind, bool output_feedback, bool sam
 
 // Trials of the output-feedback batch (seed 31415926) that fail on open library bugs found by
 // this test (2026-12-18), run on their own in the [!mayfail] case below until they are fixed:
-//   107 (sampled domain, badly scaled): the exact-lambda lower bound 1.1240266239 is above the
-//       best value 1.1240265364: the discrete H2 Gram minorant at lambda = (1, 0) is 7.9e-8
-//       above h2_norm_sampled's value, so the cut is not a valid minorant at that level;
 //   141 (continuous, unstable plant): hinf_norm cannot certify two specs on K*'s realization
 //       (poles -5.9e6 .. -0.98) although the mix they equal to 5e-9 is certified below the
 //       thresholds: the verdict says no design meets every spec;
 //   142 (continuous, badly scaled): h2_norm's Gramians disagree on K*'s loop (5.723e-15 vs
 //       5.683e-15) where lambda = (0, 1) and the sample's own loop certifies.
-const std::vector<int> kKnownBugTrials = {107, 141, 142};
+// (Trial 107, an exact-lambda H2 cut 7.9e-8 above the measure in the sampled domain, was fixed
+// by balancing each loop before the Gram matrix: synthesis/exact_lambda.cpp h2_gram.)
+const std::vector<int> kKnownBugTrials = {141, 142};
 
 void run_batch(unsigned seed, int n_trials, bool output_feedback, int sampled_every, int min_ran,
                const std::vector<int>& only = {}, const std::vector<int>& skip = {}) {
@@ -582,7 +581,7 @@ TEST_CASE(
   // 150 cases, one in four in the sampled domain; at least 90 % must run (skipped: a case whose
   // random spec subset keeps fewer than two specs, or whose LQG problem parse_spec or
   // run_design refuses as unsolvable).
-  run_batch(31415926u, 150, true, 4, 132, {}, kKnownBugTrials);
+  run_batch(31415926u, 150, true, 4, 133, {}, kKnownBugTrials);
 }
 
 TEST_CASE(
