@@ -589,4 +589,8 @@ TEST_CASE(
     "cannot be certified (reported, not gating, until fixed)",
     "[synthesis][search_random][!mayfail]") {
   run_batch(31415926u, 150, true, 4, 0, kKnownBugTrials);
+  // Trial 266 of the same seed's 300-case sequence: the exact-lambda lower bound 0.9746498085
+  // comes out 1.3e-9 relative above the best value 0.9746498072 (continuous domain). Not yet
+  // explained: the master LP's certificate, or a cut above its measure at that level.
+  run_batch(31415926u, 300, true, 4, 0, {266});
 }
