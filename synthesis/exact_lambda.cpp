@@ -44,6 +44,13 @@ Eigen::MatrixXcd response(const StateSpace& s, double w) {
 
 // One spec's value at lambda (certified upper bound) and its minorant c (c . lambda' <=
 // phi(lambda') for every lambda' in the simplex, equality to the measure's accuracy at lambda).
+// The H2 cuts come from a Gram matrix (one Lyapunov solve of the stacked loops), the H2 values
+// from h2_norm's own Gramians, which only have to agree to 1e-8 (specs/measures.h): a cut as
+// computed can sit that far above the measure and the lower bound above the best value (random
+// trial 266, 1.3e-9). Scaled down by that accuracy the cut is a minorant again; the bound gives
+// away 1e-8 of an H2 value, far inside kExactLambdaTol.
+constexpr double kH2CutAccuracy = 1e-8;
+
 struct Cut {
   double value = 0.0;
   VectorXd c;
@@ -116,6 +123,7 @@ Cut h2_cut(const std::vector<StateSpace>& sel, const MatrixXd& G, const VectorXd
   out.value = h2_norm(mix_of(sel, lambda));
   const double q = lambda.dot(G * lambda);
   out.c = q > 0.0 ? VectorXd(G * lambda / std::sqrt(q)) : VectorXd::Zero(lambda.size());
+  out.c *= 1.0 - kH2CutAccuracy;
   return out;
 }
 
@@ -596,6 +604,7 @@ ExactLambdaResult optimize_exact_lambda_sampled(const SpecFile& spec,
         c.value = h2_norm_sampled(mix, m.inputs, m.outputs);
         const double q = lu.dot(gram[k] * lu);
         c.c = q > 0.0 ? VectorXd(gram[k] * lu / std::sqrt(q)) : VectorXd::Zero(lu.size());
+        c.c *= 1.0 - kH2CutAccuracy;
         break;
       }
       case MeasureKind::kStepPeak:

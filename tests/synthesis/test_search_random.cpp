@@ -589,8 +589,14 @@ TEST_CASE(
     "cannot be certified (reported, not gating, until fixed)",
     "[synthesis][search_random][!mayfail]") {
   run_batch(31415926u, 150, true, 4, 0, kKnownBugTrials);
-  // Trial 266 of the same seed's 300-case sequence: the exact-lambda lower bound 0.9746498085
-  // comes out 1.3e-9 relative above the best value 0.9746498072 (continuous domain). Not yet
-  // explained: the master LP's certificate, or a cut above its measure at that level.
-  run_batch(31415926u, 300, true, 4, 0, {266});
+}
+
+TEST_CASE(
+    "random output-feedback trial 266 of the 300-case sequence: the exact-lambda lower bound "
+    "stays below its best value",
+    "[synthesis][search_random]") {
+  // It came out 1.3e-9 relative above (0.9746498085 against 0.9746498072): an H2 cut from the
+  // Gram matrix above h2_norm's value, which only has to agree with it to 1e-8. Fixed by
+  // scaling the H2 cuts by that accuracy (synthesis/exact_lambda.cpp, kH2CutAccuracy).
+  run_batch(31415926u, 300, true, 4, 1, {266});
 }
