@@ -90,7 +90,10 @@ TEST_CASE("the answers side by side carry each answer's closed-form value in rep
   CHECK(r.given->exact);
   CHECK(r.given->worst_normalized == Approx(std::sqrt(2.0)).epsilon(1e-9));
   REQUIRE(r.given->exact_lambda);
-  CHECK(r.given->exact_lambda->lower_bound == Approx(std::sqrt(2.0)).epsilon(1e-9));
+  // The certified lower bound: below the value, by at most the H2 cuts' stated accuracy (1e-8,
+  // synthesis/exact_lambda.cpp kH2CutAccuracy).
+  CHECK(r.given->exact_lambda->lower_bound <= std::sqrt(2.0) * (1.0 + 1e-12));
+  CHECK(r.given->exact_lambda->lower_bound >= std::sqrt(2.0) * (1.0 - 2e-8));
 
   const auto answers = reports_detail::design_answers(spec, r, nullptr);
   REQUIRE(answers.size() == 3);
