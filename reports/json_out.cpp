@@ -373,6 +373,15 @@ json named_runs_json(const std::vector<NamedRun>& runs) {
   return a;
 }
 
+// [verification.limits] checks, as K*'s and the structured gain's runs report them.
+json limits_json(const std::vector<LimitCheck>& limits) {
+  json lim = json::array();
+  for (const auto& l : limits)
+    lim.push_back(json::object(
+        {{"name", l.name}, {"value", number(l.value)}, {"limit", number(l.limit)}, {"ok", l.ok}}));
+  return lim;
+}
+
 json verification_json(const VerificationReport& v) {
   json j = json::object();
   j["status"] = verification_status_name(v.status);
@@ -413,20 +422,10 @@ json verification_json(const VerificationReport& v) {
   j["step_halving"] =
       json::object({{"relative_change_of_max_contour_error", number(v.step_halving_change)},
                     {"max_contour_error_true", number(v.step_halving_max_error)}});
-  json lim = json::array();
-  for (const auto& l : v.limits)
-    lim.push_back(json::object(
-        {{"name", l.name}, {"value", number(l.value)}, {"limit", number(l.limit)}, {"ok", l.ok}}));
-  j["limits"] = std::move(lim);
+  j["limits"] = limits_json(v.limits);
   j["samples"] = named_runs_json(v.samples);
   if (v.structured) {
     const StructuredVerification& sv = *v.structured;
-    json slim = json::array();
-    for (const auto& l : sv.limits)
-      slim.push_back(json::object({{"name", l.name},
-                                   {"value", number(l.value)},
-                                   {"limit", number(l.limit)},
-                                   {"ok", l.ok}}));
     j["structured"] = json::object(
         {{"simulated", sv.simulated},
          {"passed", sv.passed},
@@ -438,7 +437,7 @@ json verification_json(const VerificationReport& v) {
                                         {"t_worst", number(sv.loop.t_worst)},
                                         {"plant", sv.loop.variant},
                                         {"poses_checked", sv.loop.poses}})},
-         {"limits", std::move(slim)},
+         {"limits", limits_json(sv.limits)},
          {"runs", named_runs_json(sv.runs)}});
   }
   json st = json::object();

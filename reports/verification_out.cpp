@@ -40,6 +40,14 @@ std::string run_row(const std::string& name, const SimulationResult& r) {
                      r.peak_task_force, r.saturated_ticks);
 }
 
+// The [verification.limits] checks as a Markdown table (K*'s, and the structured gain's).
+std::string limits_table(const std::vector<LimitCheck>& limits) {
+  std::string s = "| limit | value | max | met |\n| --- | --- | --- | --- |\n";
+  for (const auto& l : limits)
+    s += fmt::format("| {} | {:.4g} | {:.4g} | {} |\n", l.name, l.value, l.limit, l.ok ? "✓" : "✗");
+  return s + "\n";
+}
+
 constexpr const char* kRunHeader =
     "| run | status | max true contour error (m) | rms true contour error (m) | max estimated "
     "contour error (m) | max true lag error (m) | max estimated lag error (m) | peak task force "
@@ -143,11 +151,7 @@ std::string verification_section(const SpecFile& spec, const VerificationReport&
       "disturbed run ({:.4g} m) by {:.3g} % (the check asks < 1 %)\n\n",
       v.step_halving_max_error, 100.0 * v.step_halving_change);
   if (!v.limits.empty()) {
-    s += "| limit | value | max | met |\n| --- | --- | --- | --- |\n";
-    for (const auto& l : v.limits)
-      s += fmt::format("| {} | {:.4g} | {:.4g} | {} |\n", l.name, l.value, l.limit,
-                       l.ok ? "✓" : "✗");
-    s += "\n";
+    s += limits_table(v.limits);
   }
   if (v.structured) {
     const StructuredVerification& sv = *v.structured;
@@ -161,11 +165,7 @@ std::string verification_section(const SpecFile& spec, const VerificationReport&
       s += "\n";
     }
     if (!sv.limits.empty()) {
-      s += "| limit | value | max | met |\n| --- | --- | --- | --- |\n";
-      for (const auto& l : sv.limits)
-        s += fmt::format("| {} | {:.4g} | {:.4g} | {} |\n", l.name, l.value, l.limit,
-                         l.ok ? "✓" : "✗");
-      s += "\n";
+      s += limits_table(sv.limits);
     }
     s += fmt::format("Structured gain: {}.\n\n", sv.message);
   }
