@@ -52,6 +52,9 @@ pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot)
 pkg_check_modules(NETTLE REQUIRED IMPORTED_TARGET nettle)
 # NLopt (Subplex): the weight searches of generated samples ([samples] generate).
 find_package(NLopt REQUIRED)
+# Open MPI: the campaign across ranks (apps/mpi_plugin.cpp, a plugin synthesize loads only
+# under mpirun; the library targets do not link it).
+find_package(MPI REQUIRED COMPONENTS C)
 # The Python module ccsynth (python/): pybind11 and numpy from Debian, for Debian's python3
 # (a python3 earlier on PATH, e.g. pyenv's, has no Debian numpy).
 if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)

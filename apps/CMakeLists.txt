@@ -6,8 +6,17 @@ endif()
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/examples/mmt_3pprs_generated.toml)
 file(READ ${PROJECT_SOURCE_DIR}/examples/mmt_3pprs_generated.toml CCS_DEFAULT_SPEC_TEXT)
 configure_file(embedded_spec.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/embedded_spec.cpp @ONLY)
-add_executable(synthesize synthesize.cpp ${CMAKE_CURRENT_BINARY_DIR}/embedded_spec.cpp)
-target_link_libraries(synthesize PRIVATE ccs_reports CLI11::CLI11)
+add_executable(synthesize synthesize.cpp mpi_runtime.cpp ${CMAKE_CURRENT_BINARY_DIR}/embedded_spec.cpp)
+target_link_libraries(synthesize PRIVATE ccs_reports CLI11::CLI11 ${CMAKE_DL_LIBS})
+
+# The MPI transport of `mpirun -n K synthesize --campaign N`, loaded by synthesize only under a
+# launcher (apps/mpi_runtime.h), so that a plain run links and starts no MPI.
+add_library(ccs_mpi MODULE mpi_plugin.cpp)
+target_link_libraries(ccs_mpi PRIVATE MPI::MPI_C)
+# The C API only: mpi.h would otherwise pull in Open MPI's C++ bindings (libmpi_cxx).
+target_compile_definitions(ccs_mpi PRIVATE OMPI_SKIP_MPICXX=1 MPICH_SKIP_MPICXX=1)
+set_target_properties(ccs_mpi PROPERTIES PREFIX "lib" OUTPUT_NAME "ccs_mpi")
+add_dependencies(synthesize ccs_mpi)
 target_compile_definitions(synthesize PRIVATE CCS_VERSION="${PROJECT_VERSION}"
                                               CCS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 

@@ -4,7 +4,8 @@
 //   0  a design (K*) meets every spec, by exact evaluation, its sampled loop at the servo rate
 //      is stable, and it passes the [verification] (if the spec has one)
 //   1  otherwise (no design meets the specs, K* too fast for the servo, verification failed or
-//      refused); the report is still written and says why
+//      refused, a [campaign] whose pass rate's lower confidence bound is below min_pass_rate);
+//      the report is still written and says why
 //   2  bad input (spec file, arguments); nothing is written
 //   3  numerical failure (a solver result failed its own check) or an internal error; nothing is
 //      written
@@ -19,16 +20,20 @@
 
 #include <nlohmann/json.hpp>
 
+#include "apps/mpi_runtime.h"
 #include "plant_models/errors.h"
 #include "reports/reports.h"
 #include "specs/spec_file.h"
+#include "synthesis/campaign.h"
 #include "synthesis/design.h"
 #include "synthesis/verify.h"
 
 #include <dlfcn.h>
 #include <unistd.h>
 #include <chrono>
+#include <cstring>
 #include <optional>
+#include <thread>
 
 extern const char* const
     kEmbeddedDefaultSpec;  // examples/mmt_3pprs_generated.toml, embedded at build time
@@ -93,6 +98,150 @@ void use_one_blas_thread() {
   if (void* f = dlsym(RTLD_DEFAULT, "openblas_set_num_threads")) reinterpret_cast<SetThreads>(f)(1);
 }
 
+// --campaign N: N draws of the spec's [campaign], or of the defaults (specs/campaign_spec.h)
+// when the spec has none.
+void apply_campaign_option(ccs::SpecFile& spec, int draws) {
+  if (draws <= 0) return;
+  if (!spec.verification)
+    throw ccs::InputError(fmt::format(
+        "{}: --campaign runs K* along the [verification] path; the spec has no [verification] "
+        "table",
+        spec.path));
+  if (!spec.campaign) spec.campaign = ccs::CampaignSpec{};
+  spec.campaign->draws = draws;
+}
+
+// What rank 0 sends every rank of an MPI campaign: the spec (text and path), the number of
+// draws and K* as it runs (row-major arrays; JSON numbers round-trip exactly). "none": no
+// campaign, the other ranks end at once.
+std::string campaign_message(const ccs::SpecFile& spec, const ccs::DiscreteController& k) {
+  const auto rows = [](const Eigen::MatrixXd& M) {
+    std::vector<double> v;
+    for (Eigen::Index i = 0; i < M.rows(); ++i)
+      for (Eigen::Index j = 0; j < M.cols(); ++j) v.push_back(M(i, j));
+    return v;
+  };
+  nlohmann::json j;
+  j["spec_text"] = spec.text;
+  j["spec_path"] = spec.path;
+  j["draws"] = spec.campaign->draws;
+  j["nx"] = k.n_states();
+  j["Ad"] = rows(k.Ad), j["Bd"] = rows(k.Bd), j["Cd"] = rows(k.Cd), j["Dd"] = rows(k.Dd);
+  j["sample_time"] = k.sample_time;
+  return j.dump();
+}
+
+struct CampaignJob {
+  ccs::SpecFile spec;
+  ccs::DiscreteController kstar;
+};
+
+CampaignJob decode_campaign(const std::string& msg) {
+  const nlohmann::json j = nlohmann::json::parse(msg);
+  CampaignJob job{
+      ccs::parse_spec(j.at("spec_text").get<std::string>(), j.at("spec_path").get<std::string>()),
+      {}};
+  apply_campaign_option(job.spec, j.at("draws").get<int>());
+  const auto v = [&](const char* key) { return j.at(key).get<std::vector<double>>(); };
+  const std::vector<double> A = v("Ad"), B = v("Bd"), C = v("Cd"), D = v("Dd");
+  job.kstar =
+      ccs::DiscreteController::from_arrays(j.at("nx").get<int>(), 3, 6, A.data(), B.data(),
+                                           C.data(), D.data(), j.at("sample_time").get<double>());
+  return job;
+}
+
+// This rank's share of the draws: i = rank, rank + size, ... (every rank knows the split).
+std::vector<std::int64_t> rank_indices(const ccs_app::MpiRuntime& mpi, int draws) {
+  std::vector<std::int64_t> idx;
+  for (std::int64_t i = mpi.rank(); i < draws; i += mpi.size()) idx.push_back(i);
+  return idx;
+}
+
+// Threads per rank: the spec's, else this node's cores shared by its ranks.
+int rank_threads(const ccs_app::MpiRuntime& mpi, const ccs::CampaignSpec& c) {
+  if (c.threads > 0) return c.threads;
+  const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  return std::max(1, cores / mpi.local_size());
+}
+
+// A rank's reply: "D" + its draws packed as doubles, or "E" + an error message.
+std::string draws_reply(const std::vector<ccs::CampaignDraw>& draws) {
+  const std::vector<double> b = ccs::pack(draws);
+  std::string s = "D";
+  s.append(reinterpret_cast<const char*>(b.data()), b.size() * sizeof(double));
+  return s;
+}
+
+// Ranks > 0: wait for rank 0's message, run this rank's draws, send them back. Errors go to
+// rank 0, which reports them; the exit code of the job is rank 0's.
+int campaign_worker(const ccs_app::MpiRuntime& mpi) {
+  std::string msg;
+  mpi.broadcast(msg);
+  if (msg == "none") return 0;
+  std::string reply;
+  try {
+    const CampaignJob job = decode_campaign(msg);
+    reply = draws_reply(ccs::run_campaign_draws(job.spec, job.kstar,
+                                                rank_indices(mpi, job.spec.campaign->draws),
+                                                rank_threads(mpi, *job.spec.campaign)));
+  } catch (const std::exception& e) {
+    reply = fmt::format("Erank {}: {}", mpi.rank(), e.what());
+  }
+  (void)mpi.gather(reply);
+  return 0;
+}
+
+// Rank 0: the campaign over every rank (one rank: this process alone), summarized.
+ccs::CampaignResult run_campaign_ranks(
+    const ccs_app::MpiRuntime& mpi, const std::string& msg,
+    const std::function<void(std::size_t, std::size_t)>& progress) {
+  // Rank 0 runs the decoded job too, so that every rank simulates the same numbers.
+  std::string reply;
+  std::exception_ptr local_error;
+  std::optional<CampaignJob> job;
+  try {
+    job = decode_campaign(msg);
+    reply = draws_reply(ccs::run_campaign_draws(job->spec, job->kstar,
+                                                rank_indices(mpi, job->spec.campaign->draws),
+                                                rank_threads(mpi, *job->spec.campaign), progress));
+  } catch (...) {
+    local_error = std::current_exception();
+  }
+  const std::vector<std::string> replies = mpi.gather(local_error ? std::string("E") : reply);
+  if (local_error) std::rethrow_exception(local_error);
+  std::vector<ccs::CampaignDraw> all;
+  const std::size_t n_values = ccs::campaign_parameters(job->spec).size();
+  for (const std::string& r : replies) {
+    if (r.empty() || r[0] != 'D')
+      throw ccs::NumericalError(
+          fmt::format("MPI campaign: {}", r.size() > 1 ? r.substr(1) : "a rank sent nothing"));
+    std::vector<double> b((r.size() - 1) / sizeof(double));
+    std::memcpy(b.data(), r.data() + 1, b.size() * sizeof(double));
+    const auto d = ccs::unpack(b, n_values);
+    all.insert(all.end(), d.begin(), d.end());
+  }
+  return ccs::summarize_campaign(job->spec, std::move(all));
+}
+
+// Rank 0 sends the campaign message exactly once, also when it stops early (then "none"), so
+// that no rank waits for ever.
+struct CampaignBroadcast {
+  const ccs_app::MpiRuntime& mpi;
+  bool sent = false;
+  void send(std::string& msg) {
+    sent = true;
+    mpi.broadcast(msg);
+  }
+  ~CampaignBroadcast() {
+    if (sent || mpi.size() == 1) return;
+    std::string none = "none";
+    try {
+      mpi.broadcast(none);
+    } catch (...) {
+    }
+  }
+};
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -111,6 +260,7 @@ int main(int argc, char** argv) {
   std::string out_dir;
   bool check_only = false, quiet = false, version = false, no_verify = false;
   bool progress = false, json_summary = false;
+  int campaign_draws = 0;
   app.add_option(
       "SPEC", spec_path,
       "design spec file (TOML); without it the embedded default examples/mmt_3pprs_generated.toml");
@@ -126,6 +276,11 @@ int main(int argc, char** argv) {
                "stdout instead of the text lines; errors too, as {\"exit_code\", \"error\"}");
   app.add_flag("--no-verify", no_verify,
                "skip the nonlinear verification even if the spec has [verification]");
+  app.add_option("--campaign", campaign_draws,
+                 "run a Monte-Carlo campaign of N drawn machines after the verification (the "
+                 "spec's [campaign], or its defaults); under mpirun -n K the draws are split over "
+                 "the K ranks and rank 0 writes the one report")
+      ->check(CLI::Range(1, ccs::kMaxCampaignDraws));
   app.add_flag("--version", version, "print the version and exit");
   try {
     app.parse(argc, argv);
@@ -137,12 +292,29 @@ int main(int argc, char** argv) {
     std::printf("synthesize %s\n", CCS_VERSION);
     return 0;
   }
+  std::optional<ccs_app::MpiRuntime> mpi;
+  try {
+    mpi.emplace(ccs_app::MpiRuntime::from_environment());
+  } catch (const ccs::InputError& e) {
+    std::fprintf(stderr, "synthesize: error: %s\n", e.what());
+    return kExitBadInput;
+  }
+  if (mpi->rank() > 0) {
+    try {
+      return campaign_worker(*mpi);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "synthesize (rank %d): %s\n", mpi->rank(), e.what());
+      return kExitNumerical;
+    }
+  }
+  CampaignBroadcast campaign_broadcast{*mpi};
   try {
     if (!spec_path.empty()) check_spec_path(spec_path);
-    const ccs::SpecFile spec =
+    ccs::SpecFile spec =
         spec_path.empty()
             ? ccs::parse_spec(kEmbeddedDefaultSpec, "examples/mmt_3pprs_generated.toml (embedded)")
             : ccs::load_spec_file(spec_path);
+    apply_campaign_option(spec, campaign_draws);
     // Checked before the design runs, so that a bad folder fails at once and writes nothing.
     const std::string directory = output_directory(spec, out_dir);
     ccs::check_output_directory(directory);
@@ -189,6 +361,19 @@ int main(int argc, char** argv) {
     std::optional<ccs::VerificationReport> verification;
     if (spec.verification && !no_verify)
       verification = ccs::verify_design(spec, result, progress_line("verification"));
+    // The campaign needs a simulated K*: not after a refused or impossible verification.
+    if (verification && spec.campaign &&
+        verification->status != ccs::VerificationStatus::kRefusedSingular &&
+        verification->status != ccs::VerificationStatus::kNotSimulated) {
+      std::string msg = campaign_message(spec, ccs::kstar_controller(result));
+      campaign_broadcast.send(msg);
+      auto line = progress_line("campaign");
+      verification->campaign =
+          run_campaign_ranks(*mpi, msg, [&](std::size_t done, std::size_t total) {
+            line(static_cast<double>(done) / static_cast<double>(total),
+                 fmt::format("draw {} of {}", done, total));
+          });
+    }
     ccs::OutputOptions options;
     options.directory = directory;
     options.figures = spec.figures;
@@ -198,7 +383,9 @@ int main(int argc, char** argv) {
     options.command_line = cmd;
     const ccs::WrittenOutputs written =
         ccs::write_design_outputs(spec, result, options, verification ? &*verification : nullptr);
-    const bool verified = !verification || verification->passed;
+    const bool verified =
+        !verification || (verification->passed &&
+                          (!verification->campaign || verification->campaign->meets_min_pass_rate));
     const int code = result.meets_all && verified ? kExitMeets : kExitUnmet;
     if (json_summary) {
       nlohmann::json j;
@@ -216,6 +403,16 @@ int main(int argc, char** argv) {
       j["verification"] = verification ? nlohmann::json{{"passed", verification->passed},
                                                         {"message", verification->message}}
                                        : nlohmann::json(nullptr);
+      j["campaign"] =
+          verification && verification->campaign
+              ? nlohmann::json{{"passed", verification->campaign->passed},
+                               {"draws", verification->campaign->draws.size()},
+                               {"pass_rate_interval",
+                                {verification->campaign->pass_rate.lower,
+                                 verification->campaign->pass_rate.upper}},
+                               {"meets_min_pass_rate", verification->campaign->meets_min_pass_rate},
+                               {"message", verification->campaign->message}}
+              : nlohmann::json(nullptr);
       j["notes"] = result.notes;
       j["output_directory"] = written.directory;
       j["files"] = written.files;
@@ -223,6 +420,8 @@ int main(int argc, char** argv) {
     } else if (!quiet) {
       std::printf("%s\n", result.verdict.c_str());
       if (verification) std::printf("verification: %s\n", verification->message.c_str());
+      if (verification && verification->campaign)
+        std::printf("campaign: %s\n", verification->campaign->message.c_str());
       std::printf("report: %s/report.md\n", written.directory.c_str());
     }
     return code;

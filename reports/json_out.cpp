@@ -382,6 +382,63 @@ json limits_json(const std::vector<LimitCheck>& limits) {
   return lim;
 }
 
+// [campaign]: the settings, every draw (its drawn values in the order of `parameters`) and
+// the statistics. A stopped run's quantile is null.
+json campaign_json(const CampaignResult& c) {
+  const CampaignSpec& cs = c.settings;
+  json params = json::array();
+  for (const CampaignParameter& p : c.parameters)
+    params.push_back(json::object({{"name", p.name},
+                                   {"unit", p.unit},
+                                   {"nominal", number(p.nominal)},
+                                   {"varies", p.varies},
+                                   {"distribution", p.distribution}}));
+  json draws = json::array();
+  for (const CampaignDraw& d : c.draws) {
+    json values = json::array();
+    for (double x : d.values) values.push_back(number(x));
+    draws.push_back(json::object({{"index", d.index},
+                                  {"outcome", to_string(d.outcome)},
+                                  {"near_singular", d.near_singular},
+                                  {"sigma_min", number(d.sigma_min)},
+                                  {"spectral_radius", number(d.spectral_radius)},
+                                  {"max_contour_error_true", number(d.max_contour_error_true)},
+                                  {"max_lag_error_true", number(d.max_lag_error_true)},
+                                  {"max_lag_error_estimated", number(d.max_lag_error_estimated)},
+                                  {"saturated_ticks", number(d.saturated_ticks)},
+                                  {"duration_s", number(d.duration_s)},
+                                  {"values", std::move(values)}}));
+  }
+  json q = json::array();
+  for (std::size_t i = 0; i < c.quantiles.q.size(); ++i)
+    q.push_back(json::object({{"q", c.quantiles.q[i]},
+                              {"max_contour_error_true", number(c.quantiles.contour[i])},
+                              {"max_lag_error_true", number(c.quantiles.lag[i])}}));
+  json sens = json::array();
+  for (const CampaignSensitivity& r : c.sensitivity)
+    sens.push_back(json::object({{"parameter", r.parameter},
+                                 {"spearman_contour", number(r.rho_contour)},
+                                 {"spearman_lag", number(r.rho_lag)}}));
+  return json::object(
+      {{"draws", c.draws.size()},
+       {"seed", cs.seed},
+       {"duration_s", number(cs.duration_s)},
+       {"confidence", number(cs.confidence)},
+       {"passed", c.passed},
+       {"pass_rate_interval", json::array({number(c.pass_rate.lower), number(c.pass_rate.upper)})},
+       {"min_pass_rate", number(cs.min_pass_rate)},
+       {"meets_min_pass_rate", c.meets_min_pass_rate},
+       {"stopped", c.stopped},
+       {"unstable_loop", c.unstable},
+       {"near_singular", c.near_singular},
+       {"message", c.message},
+       {"parameters", std::move(params)},
+       {"quantiles", std::move(q)},
+       {"sensitivity", std::move(sens)},
+       {"worst", c.worst},
+       {"results", std::move(draws)}});
+}
+
 json verification_json(const VerificationReport& v) {
   json j = json::object();
   j["status"] = verification_status_name(v.status);
@@ -454,6 +511,7 @@ json verification_json(const VerificationReport& v) {
   st["contour_vs_axial_kd_norm"] = number(v.contour_vs_axial_kd_norm);
   st["table_v"] = named_runs_json(v.table_v);
   j["studies"] = std::move(st);
+  if (v.campaign) j["campaign"] = campaign_json(*v.campaign);
   return j;
 }
 

@@ -243,6 +243,7 @@ std::string verification_section(const SpecFile& spec, const VerificationReport&
           100.0 * (c3 / c1 - 1.0), 100.0 * (l3 / l1 - 1.0));
     s += fig(figures, "table_v.svg", "contour and lag error of the Table V controllers");
   }
+  if (v.campaign) s += campaign_section(spec, *v.campaign, figures);
   return s;
 }
 

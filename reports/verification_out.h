@@ -19,4 +19,17 @@ namespace ccs::reports_detail {
 [[nodiscard]] std::vector<std::string> write_verification_figures(const VerificationReport& v,
                                                                   const std::string& directory);
 
+/// The campaign's Markdown section ("### Monte-Carlo campaign"): the distributions, the pass
+/// rate, outcomes, quantiles, worst draws, near-singular draws and sensitivity; `figures` as
+/// written by write_campaign_figures().
+[[nodiscard]] std::string campaign_section(const SpecFile& spec, const CampaignResult& c,
+                                           const std::vector<std::string>& figures);
+
+/// campaign_histogram.svg (the max true contour and lag errors of the completed draws, with
+/// the limits) and campaign_sensitivity.svg (the contour error against the two quantities of
+/// largest |rank correlation|). Returns the names written. @throws NumericalError from PLplot.
+[[nodiscard]] std::vector<std::string> write_campaign_figures(const SpecFile& spec,
+                                                              const CampaignResult& c,
+                                                              const std::string& directory);
+
 }  // namespace ccs::reports_detail

@@ -636,6 +636,10 @@ WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& re
     if (verification) {
       const auto more = write_verification_figures(*verification, tmp.string());
       figure_files.insert(figure_files.end(), more.begin(), more.end());
+      if (verification->campaign) {
+        const auto mc = write_campaign_figures(spec, *verification->campaign, tmp.string());
+        figure_files.insert(figure_files.end(), mc.begin(), mc.end());
+      }
     }
     for (const auto& f : figure_files) {
       call_hook("write", tmp / f);

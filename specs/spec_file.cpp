@@ -429,7 +429,7 @@ SpecFile parse_spec(const std::string& text, const std::string& path) {
   const Where w{path, ""};
   toml_util::check_known_keys(root, w,
                               {"design", "plant", "controllers", "specs", "lp", "samples",
-                               "structured", "outputs", "machine", "verification"});
+                               "structured", "outputs", "machine", "verification", "campaign"});
   SpecFile s;
   s.path = path;
   s.text = text;
@@ -525,6 +525,13 @@ SpecFile parse_spec(const std::string& text, const std::string& path) {
           v, w.child("verification"),
           "nonlinear verification needs the 3-PPRS error plant (plant.kind = \"frenet_error\")");
     s.verification = verification_from_toml(*v, path);
+  }
+  if (const toml::table* c = toml_util::get_table(root, "campaign", w, false)) {
+    if (!s.verification)
+      toml_util::fail(c, w.child("campaign"),
+                      "a Monte-Carlo campaign runs K* along the [verification] path; add a "
+                      "[verification] table");
+    s.campaign = campaign_from_toml(*c, path);
   }
   if (s.plant.kind == "pkm_linearized") {
     if (!s.verification)

@@ -55,6 +55,8 @@
 //                 outputs, never from names)
 //   [machine]     optional: the 3-PPRS machine parameters (see specs/machine_table.h)
 //   [verification] optional: nonlinear verification of K* (see specs/verification_spec.h)
+//   [campaign]    optional, with [verification]: a Monte-Carlo campaign of K* over drawn machines
+//                 (see specs/campaign_spec.h; `synthesize --campaign N` sets the draws)
 
 #include <Eigen/Core>
 #include <map>
@@ -65,6 +67,7 @@
 #include "plant_models/generalized_plant.h"
 #include "plant_models/machine.h"
 #include "plant_models/state_space.h"
+#include "specs/campaign_spec.h"
 #include "specs/verification_spec.h"
 
 namespace ccs {
@@ -143,6 +146,7 @@ struct SpecFile {
   Machine machine;                               // [machine], Table IV defaults when absent
   bool has_machine = false;                      // a [machine] table was given
   std::optional<VerificationSpec> verification;  // [verification], when given
+  std::optional<CampaignSpec> campaign;          // [campaign], when given (needs [verification])
   /// "file:line:col" of every key path in the file ("specs[2].max", "controllers[0].lqr").
   std::map<std::string, std::string> source_positions;
 

@@ -13,14 +13,12 @@
 #include "plant_models/errors.h"
 #include "plant_models/pkm_dynamics.h"
 #include "plant_models/pkm_kinematics.h"
+#include "synthesis/detail/verify_options.h"
 #include "trajectories/frenet.h"
 
 namespace ccs {
 
-namespace {
-
-constexpr double kStudyRpm =
-    200000.0;  // rpm: spindle speed of the comparison studies when the spec has none
+namespace verify_detail {
 
 SimulationOptions base_options(const SpecFile& spec, const VerificationSpec& v, double duration) {
   SimulationOptions o;
@@ -70,15 +68,6 @@ ControlLawConfig law_config(const VerificationSpec& v, const DiscreteController&
   return c;
 }
 
-SimulationResult run(const Machine& plant, const Machine& model, const ControlLawConfig& cfg,
-                     const ReferencePath& path, const SimulationOptions& o) {
-  ControlLaw law(model, cfg);
-  law.reset();
-  return simulate(plant, law, path, o);
-}
-
-double frobenius(const Eigen::Vector3d& d) { return d.norm(); }
-
 // The worst value of a statistic over the runs on the simulated machines.
 double worst_of(const std::vector<const SimulationResult*>& runs,
                 double SimulationResult::*member) {
@@ -107,6 +96,27 @@ std::vector<LimitCheck> limit_checks(const VerificationSpec& v,
     limit("max_saturated_ticks", saturated, static_cast<double>(*v.max_saturated_ticks));
   return out;
 }
+
+}  // namespace verify_detail
+
+namespace {
+
+using verify_detail::base_options;
+using verify_detail::law_config;
+using verify_detail::limit_checks;
+using verify_detail::worst_of;
+
+constexpr double kStudyRpm =
+    200000.0;  // rpm: spindle speed of the comparison studies when the spec has none
+
+SimulationResult run(const Machine& plant, const Machine& model, const ControlLawConfig& cfg,
+                     const ReferencePath& path, const SimulationOptions& o) {
+  ControlLaw law(model, cfg);
+  law.reset();
+  return simulate(plant, law, path, o);
+}
+
+double frobenius(const Eigen::Vector3d& d) { return d.norm(); }
 
 // Runs independent simulations two at a time (the machines here have two cores), results in
 // the order of `jobs` so that the output does not depend on scheduling.
@@ -318,7 +328,8 @@ SimulationResult simulate_design_path(const SpecFile& spec, const DiscreteContro
     throw InputError(fmt::format("simulate: machine {} requested, the spec simulates {} (0..{})",
                                  variant, variants.size(), variants.size() - 1));
   const ReferencePath path = v.make_path();
-  const double duration = duration_s > 0.0 ? std::min(duration_s, path.duration()) : path.duration();
+  const double duration =
+      duration_s > 0.0 ? std::min(duration_s, path.duration()) : path.duration();
   SimulationOptions o = base_options(spec, v, duration);
   o.imperfections = variants[variant].imperfections;
   return run(variants[variant].machine, spec.machine, law_config(v, linear, v.gyro_compensation),

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "specs/spec_file.h"
+#include "synthesis/campaign.h"
 #include "synthesis/design.h"
 #include "verification/simulation.h"
 
@@ -120,6 +121,7 @@ struct VerificationReport {
   double step_halving_max_error = 0.0;  // m, the disturbed run's max true contour error
   std::vector<NamedRun> samples;        // compare_samples
   std::optional<StructuredVerification> structured;  // the structured gain, when the design has one
+  std::optional<CampaignResult> campaign;            // [campaign]: set by the caller (run_campaign)
   std::vector<LimitCheck> limits;
   // studies
   std::vector<double> sweep_rpm, sweep_max_contour, sweep_max_lag;  // Fig. 8, compensation off

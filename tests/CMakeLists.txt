@@ -54,3 +54,9 @@ add_test(NAME "python: examples/python/design_and_simulate.py runs headless"
          WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 set_tests_properties("python: examples/python/design_and_simulate.py runs headless"
                      PROPERTIES ENVIRONMENT "${ccs_python_env}")
+
+# The MPI campaign (issue 11): `mpirun -n 2 synthesize --campaign 7` against the one-process
+# run, every output compared (apps/mpi_plugin.cpp carries the draws).
+add_test(NAME "apps: mpirun -n 2 synthesize --campaign writes what the one-process run writes"
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/apps/mpi_campaign.sh $<TARGET_FILE:synthesize>
+                 ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/mpi_campaign ${MPIEXEC_EXECUTABLE})

@@ -1,0 +1,53 @@
+// The Monte-Carlo campaign (issue 11): one draw of the default spec's [campaign] (0.5 s of the
+// path at 50 kHz, the drawn machine measured through the model's kinematics, friction, drive
+// lag, singularity scan and sampled-loop check included), and the default's 8 draws on 1 and 2
+// threads (the scaling the issue asks: >= 1.8x on 2 cores).
+// Run: build/bench/bench_campaign --benchmark_repetitions=3 --benchmark_report_aggregates_only=true
+#include <benchmark/benchmark.h>
+
+#include <fstream>
+#include <numeric>
+#include <sstream>
+#include <string>
+
+#include "specs/spec_file.h"
+#include "synthesis/campaign.h"
+#include "synthesis/verify.h"
+
+namespace {
+
+using namespace ccs;
+
+const SpecFile& default_spec() {
+  static const SpecFile s =
+      load_spec_file(std::string(CCS_SOURCE_DIR) + "/examples/mmt_3pprs_generated.toml");
+  return s;
+}
+
+// Table V controller 1: a static law of the same speed class as K* (K* itself needs the design,
+// whose searches take seconds and are not what is measured here).
+DiscreteController law() {
+  return DiscreteController::static_gain(table_v_controllers()[0].second);
+}
+
+void BM_CampaignDraw(benchmark::State& state) {
+  const SpecFile& spec = default_spec();
+  const DiscreteController k = law();
+  std::int64_t i = 0;
+  for (auto _ : state) benchmark::DoNotOptimize(run_campaign_draw(spec, k, i++ % 8));
+}
+BENCHMARK(BM_CampaignDraw)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_Campaign8(benchmark::State& state) {
+  const SpecFile& spec = default_spec();
+  const DiscreteController k = law();
+  std::vector<std::int64_t> idx(8);
+  std::iota(idx.begin(), idx.end(), std::int64_t{0});
+  for (auto _ : state)
+    benchmark::DoNotOptimize(run_campaign_draws(spec, k, idx, static_cast<int>(state.range(0))));
+}
+BENCHMARK(BM_Campaign8)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+}  // namespace
+
+BENCHMARK_MAIN();

@@ -1,0 +1,535 @@
+#include "synthesis/campaign.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <condition_variable>
+#include <exception>
+#include <limits>
+#include <mutex>
+#include <numeric>
+#include <random>
+#include <stdexcept>
+#include <thread>
+
+#include "plant_models/errors.h"
+#include "plant_models/pkm_kinematics.h"
+#include "synthesis/detail/verify_options.h"
+#include "synthesis/verify.h"
+#include "verification/simulation.h"
+
+namespace ccs {
+
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+// The machine parameters the campaign draws, by group (Machine field names).
+constexpr const char* kMassNames[] = {"m_carriage", "m_rail",     "m_slider",
+                                      "m_link",     "m_platform", "m_rotor"};
+constexpr const char* kInertiaNames[] = {"r_link", "t_platform", "r_rotor"};
+constexpr const char* kGeometryNames[] = {"r_pf", "l_tool", "l_link", "r_base"};
+constexpr std::size_t kMachineCount = 13;  // the three groups above
+// Positions of the non-machine quantities in the parameter list.
+constexpr std::size_t kSpindle = 13, kDelay = 14, kQuantM = 15, kQuantRad = 16, kNoiseM = 17,
+                      kNoiseRad = 18, kPayload = 19, kParameterCount = 20;
+
+double Machine::*member_of(const char* name) {
+  for (const MachineParameter& p : machine_parameters())
+    if (std::string_view(p.name) == name) return p.member;
+  throw std::logic_error(fmt::format("campaign: no machine parameter {}", name));
+}
+
+std::uint64_t splitmix64(std::uint64_t x) {
+  x += 0x9E3779B97F4A7C15ULL;
+  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  x = (x ^ (x >> 27)) * 0x94D049BB133111EBULL;
+  return x ^ (x >> 31);
+}
+
+// Draw i's generator: a function of (seed, i) only.
+std::mt19937_64 draw_generator(std::uint64_t seed, std::int64_t index) {
+  const std::uint64_t a = splitmix64(seed), b = splitmix64(a ^ static_cast<std::uint64_t>(index));
+  std::seed_seq seq{static_cast<std::uint32_t>(a), static_cast<std::uint32_t>(a >> 32),
+                    static_cast<std::uint32_t>(b), static_cast<std::uint32_t>(b >> 32)};
+  return std::mt19937_64(seq);
+}
+
+// A uniform number in [0, 1) from 53 bits: the same on every standard library (unlike
+// std::uniform_real_distribution, whose algorithm is unspecified).
+double uniform01(std::mt19937_64& g) { return static_cast<double>(g() >> 11) * 0x1.0p-53; }
+
+const CampaignSpec& campaign_of(const SpecFile& spec) {
+  if (!spec.campaign || !spec.verification)
+    throw InputError("campaign: the spec has no [campaign] and [verification] tables");
+  return *spec.campaign;
+}
+
+}  // namespace
+
+const char* to_string(CampaignOutcome o) {
+  switch (o) {
+    case CampaignOutcome::kPassed:
+      return "passed";
+    case CampaignOutcome::kFailedLimits:
+      return "failed_limits";
+    case CampaignOutcome::kUnstableLoop:
+      return "unstable_loop";
+    case CampaignOutcome::kDiverged:
+      return "diverged";
+    case CampaignOutcome::kControllerFailed:
+      return "controller_failed";
+  }
+  return "?";
+}
+
+std::vector<CampaignParameter> campaign_parameters(const SpecFile& spec) {
+  const CampaignSpec& c = campaign_of(spec);
+  const VerificationSpec& v = *spec.verification;
+  std::vector<CampaignParameter> out;
+  auto factor_group = [&](const auto& names, double s, const char* what) {
+    for (const char* n : names) {
+      CampaignParameter p{
+          n, "m", spec.machine.*member_of(n), s > 0.0,
+          s > 0.0 ? fmt::format("uniform, nominal x [1 - {0}, 1 + {0}] ({1})", s, what) : "fixed"};
+      if (n[0] == 'm' && n[1] == '_') p.unit = "kg";
+      out.push_back(std::move(p));
+    }
+  };
+  factor_group(kMassNames, c.mass_spread, "mass_spread");
+  factor_group(kInertiaNames, c.inertia_spread, "inertia_spread");
+  factor_group(kGeometryNames, c.geometry_spread, "geometry_spread");
+  auto ranged = [&](const char* name, const char* unit, const CampaignRange& r, double fallback) {
+    CampaignParameter p{name, unit, r.given ? r.lo : fallback, r.varies(), "fixed"};
+    if (r.varies()) {
+      p.nominal = 0.5 * (r.lo + r.hi);
+      p.distribution = fmt::format("uniform [{:.6g}, {:.6g}]", r.lo, r.hi);
+    }
+    out.push_back(std::move(p));
+  };
+  ranged("spindle_rpm", "rpm", c.spindle_rpm, v.spindle_rpm);
+  {
+    const bool varies = c.delay_given && c.delay_probability > 0.0 && c.delay_probability < 1.0;
+    CampaignParameter p{"delay_ticks", "",
+                        c.delay_given ? (c.delay_probability >= 1.0 ? 1.0 : 0.0)
+                                      : static_cast<double>(v.delay_ticks),
+                        varies, "fixed"};
+    if (varies) {
+      p.nominal = c.delay_probability;
+      p.distribution = fmt::format("Bernoulli, 1 with p = {:.6g}", c.delay_probability);
+    }
+    out.push_back(std::move(p));
+  }
+  ranged("quantization_m", "m", c.quantization_m, v.quantization_m);
+  ranged("quantization_rad", "rad", c.quantization_rad, v.quantization_rad);
+  ranged("noise_m", "m", c.noise_m, v.noise_m);
+  ranged("noise_rad", "rad", c.noise_rad, v.noise_rad);
+  ranged("payload_kg", "kg", c.payload_kg, v.plant.payload_kg);
+  return out;
+}
+
+std::vector<double> campaign_draw_values(const SpecFile& spec, std::int64_t index) {
+  const CampaignSpec& c = campaign_of(spec);
+  const std::vector<CampaignParameter> params = campaign_parameters(spec);
+  std::mt19937_64 g = draw_generator(c.seed, index);
+  std::vector<double> out(params.size());
+  for (std::size_t j = 0; j < params.size(); ++j) {
+    // One number per quantity whether it varies or not, so that the other quantities of a draw
+    // do not change when one more is made uncertain.
+    const double u = uniform01(g);
+    const CampaignParameter& p = params[j];
+    double x = p.nominal;
+    if (p.varies) {
+      if (j < kMachineCount) {
+        const double s = j < 6 ? c.mass_spread : j < 9 ? c.inertia_spread : c.geometry_spread;
+        x = p.nominal * (1.0 + s * (2.0 * u - 1.0));
+      } else if (j == kDelay) {
+        x = u < c.delay_probability ? 1.0 : 0.0;
+      } else {
+        const CampaignRange& r = j == kSpindle    ? c.spindle_rpm
+                                 : j == kQuantM   ? c.quantization_m
+                                 : j == kQuantRad ? c.quantization_rad
+                                 : j == kNoiseM   ? c.noise_m
+                                 : j == kNoiseRad ? c.noise_rad
+                                                  : c.payload_kg;
+        x = r.lo + u * (r.hi - r.lo);
+      }
+    }
+    out[j] = x;
+  }
+  return out;
+}
+
+CampaignDraw run_campaign_draw(const SpecFile& spec, const DiscreteController& linear,
+                               std::int64_t index) {
+  const CampaignSpec& c = campaign_of(spec);
+  static_assert(kParameterCount == 20);
+  CampaignDraw d;
+  d.index = index;
+  d.values = campaign_draw_values(spec, index);
+  const std::vector<double>& x = d.values;
+
+  PlantVariant pv;
+  pv.name = fmt::format("campaign draw {}", index);
+  pv.machine = spec.machine;
+  std::size_t j = 0;
+  for (const char* n : kMassNames) pv.machine.*member_of(n) = x[j++];
+  for (const char* n : kInertiaNames) pv.machine.*member_of(n) = x[j++];
+  for (const char* n : kGeometryNames) pv.machine.*member_of(n) = x[j++];
+  try {
+    pv.machine.validate(pv.name);
+  } catch (const InputError& e) {
+    throw InputError(fmt::format("{}: {} (a spread too wide for the machine's ranges)",
+                                 spec.where("campaign"), e.what()));
+  }
+  const VerificationSpec& v0 = *spec.verification;
+  const PlantMismatchSpec& pm = v0.plant;
+  PlantImperfections& im = pv.imperfections;
+  im.joint_offset = pm.joint_offset;
+  im.spindle_speed_factor = 1.0 + pm.spindle_speed_error;
+  im.viscous_friction = pm.viscous_friction;
+  im.coulomb_friction = pm.coulomb_friction;
+  im.actuator_lag_s = pm.actuator_lag_s;
+  im.payload_kg = x[kPayload];
+  if (c.geometry_spread > 0.0 || !im.joint_offset.isZero(0.0)) im.sensor_model = spec.machine;
+
+  // The draw's verification settings: the spec's, with the drawn quantities.
+  SpecFile s = spec;
+  VerificationSpec& v = *s.verification;
+  v.spindle_rpm = x[kSpindle];
+  v.delay_ticks = x[kDelay] > 0.5 ? 1 : 0;
+  v.quantization_m = x[kQuantM];
+  v.quantization_rad = x[kQuantRad];
+  v.noise_m = x[kNoiseM];
+  v.noise_rad = x[kNoiseRad];
+  // The sensor noise stream: also from (seed, index), after the quantities' numbers.
+  {
+    std::mt19937_64 g = draw_generator(c.seed, index);
+    g.discard(kParameterCount);
+    v.seed = static_cast<unsigned>(g() >> 32);
+  }
+  const ReferencePath path = v.make_path();
+  const double duration =
+      c.duration_s > 0.0 ? std::min(c.duration_s, path.duration()) : path.duration();
+
+  // The drawn machine against its singularity margin along the path: counted, not dropped.
+  const SingularityScan scan = scan_path_singularity(pv.machine, path, 1e-3, duration);
+  d.near_singular = !scan.ok();
+  d.sigma_min = scan.min_sigma;
+
+  const ControlLawConfig cfg = verify_detail::law_config(v, linear, v.gyro_compensation);
+  const LoopVerdict loop = sampled_loop_verdict(s, cfg, {pv});
+  d.spectral_radius = loop.worst.spectral_radius;
+
+  if (!check_pose(pv.machine, path.sample(0.0).pose()).ok()) {
+    d.outcome = CampaignOutcome::kDiverged;  // the drawn machine cannot reach the start pose
+    return d;
+  }
+  SimulationOptions o = verify_detail::base_options(s, v, duration);
+  o.imperfections = im;
+  o.record_every = std::numeric_limits<int>::max();  // statistics only, no traces
+  ControlLaw law(spec.machine, cfg);
+  law.reset();
+  const SimulationResult r = simulate(pv.machine, law, path, o);
+  d.max_contour_error_true = r.max_contour_error_true;
+  d.max_lag_error_true = r.max_lag_error_true;
+  d.max_lag_error_estimated = r.max_lag_error;
+  d.saturated_ticks = static_cast<double>(r.saturated_ticks);
+  d.duration_s = r.duration_s;
+  if (r.status == SimulationStatus::diverged) {
+    d.outcome = CampaignOutcome::kDiverged;
+  } else if (r.status == SimulationStatus::controller_failed) {
+    d.outcome = CampaignOutcome::kControllerFailed;
+  } else if (!loop.worst.stable) {
+    d.outcome = CampaignOutcome::kUnstableLoop;
+  } else {
+    const std::vector<LimitCheck> limits = verify_detail::limit_checks(v, {&r});
+    const bool ok =
+        std::all_of(limits.begin(), limits.end(), [](const LimitCheck& l) { return l.ok; });
+    d.outcome = ok ? CampaignOutcome::kPassed : CampaignOutcome::kFailedLimits;
+  }
+  return d;
+}
+
+std::vector<CampaignDraw> run_campaign_draws(
+    const SpecFile& spec, const DiscreteController& linear,
+    const std::vector<std::int64_t>& indices, int threads,
+    const std::function<void(std::size_t, std::size_t)>& progress) {
+  const std::size_t n = indices.size();
+  std::vector<CampaignDraw> out(n);
+  std::vector<std::exception_ptr> errors(n);
+  if (n == 0) return out;
+  std::size_t workers = threads > 0 ? static_cast<std::size_t>(threads)
+                                    : std::max(1u, std::thread::hardware_concurrency());
+  workers = std::min(workers, n);
+  std::atomic<std::size_t> next{0};
+  std::mutex m;
+  std::condition_variable cv;
+  std::size_t done = 0;
+  auto work = [&] {
+    for (std::size_t i = next++; i < n; i = next++) {
+      try {
+        out[i] = run_campaign_draw(spec, linear, indices[i]);
+      } catch (...) {
+        errors[i] = std::current_exception();
+      }
+      {
+        std::lock_guard<std::mutex> lock(m);
+        ++done;
+      }
+      cv.notify_one();
+    }
+  };
+  std::vector<std::thread> pool;
+  try {
+    for (std::size_t t = 0; t < workers; ++t) pool.emplace_back(work);
+  } catch (const std::system_error&) {
+    // Fewer threads than asked (thread creation failed): the ones started, or this thread,
+    // do the rest; the results do not depend on it.
+  }
+  if (pool.empty()) work();
+  {
+    std::unique_lock<std::mutex> lock(m);
+    std::size_t reported = 0;
+    while (reported < n) {
+      cv.wait(lock, [&] { return done > reported; });
+      const std::size_t now = done;
+      lock.unlock();
+      if (progress)
+        for (std::size_t k = reported + 1; k <= now; ++k) progress(k, n);
+      reported = now;
+      lock.lock();
+    }
+  }
+  for (std::thread& t : pool) t.join();
+  for (const std::exception_ptr& e : errors)
+    if (e) std::rethrow_exception(e);
+  return out;
+}
+
+namespace {
+constexpr std::size_t kPackedFields = 10;
+}
+
+std::vector<double> pack(const std::vector<CampaignDraw>& draws) {
+  std::vector<double> b;
+  for (const CampaignDraw& d : draws) {
+    b.insert(b.end(),
+             {static_cast<double>(d.index), static_cast<double>(d.outcome),
+              d.near_singular ? 1.0 : 0.0, d.sigma_min, d.spectral_radius, d.max_contour_error_true,
+              d.max_lag_error_true, d.max_lag_error_estimated, d.saturated_ticks, d.duration_s});
+    b.insert(b.end(), d.values.begin(), d.values.end());
+  }
+  return b;
+}
+
+std::vector<CampaignDraw> unpack(const std::vector<double>& b, std::size_t n_values) {
+  const std::size_t stride = kPackedFields + n_values;
+  if (b.size() % stride != 0)
+    throw std::invalid_argument(fmt::format(
+        "campaign: a buffer of {} numbers is not a whole number of draws of {}", b.size(), stride));
+  std::vector<CampaignDraw> out(b.size() / stride);
+  for (std::size_t i = 0; i < out.size(); ++i) {
+    const double* p = b.data() + i * stride;
+    CampaignDraw& d = out[i];
+    d.index = static_cast<std::int64_t>(p[0]);
+    const int o = static_cast<int>(p[1]);
+    if (o < 0 || o > static_cast<int>(CampaignOutcome::kControllerFailed))
+      throw std::invalid_argument(fmt::format("campaign: outcome code {} is not known", o));
+    d.outcome = static_cast<CampaignOutcome>(o);
+    d.near_singular = p[2] != 0.0;
+    d.sigma_min = p[3];
+    d.spectral_radius = p[4];
+    d.max_contour_error_true = p[5];
+    d.max_lag_error_true = p[6];
+    d.max_lag_error_estimated = p[7];
+    d.saturated_ticks = p[8];
+    d.duration_s = p[9];
+    d.values.assign(p + kPackedFields, p + stride);
+  }
+  return out;
+}
+
+namespace {
+
+// log of the binomial pmf, C(n, j) p^j (1 - p)^(n - j), for 0 < p < 1.
+double log_pmf(std::int64_t n, std::int64_t j, double p) {
+  const double dn = static_cast<double>(n), dj = static_cast<double>(j);
+  return std::lgamma(dn + 1.0) - std::lgamma(dj + 1.0) - std::lgamma(dn - dj + 1.0) +
+         dj * std::log(p) + (dn - dj) * std::log1p(-p);
+}
+
+// P(X <= k) for X ~ Binomial(n, p), 0 < p < 1.
+double binomial_cdf(std::int64_t k, std::int64_t n, double p) {
+  double s = 0.0;
+  for (std::int64_t j = 0; j <= k; ++j) s += std::exp(log_pmf(n, j, p));
+  return std::min(1.0, s);
+}
+
+// The p in (0, 1) where the decreasing function f(p) crosses `target`, to 1e-12.
+template <class F>
+double bisect_decreasing(F f, double target) {
+  double lo = 0.0, hi = 1.0;
+  while (hi - lo > 1e-13) {
+    const double mid = 0.5 * (lo + hi);
+    (f(mid) > target ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+}  // namespace
+
+Interval clopper_pearson(std::int64_t k, std::int64_t n, double confidence) {
+  if (n <= 0 || k < 0 || k > n)
+    throw std::invalid_argument(fmt::format("clopper_pearson: k = {} of n = {}", k, n));
+  if (!(confidence > 0.0 && confidence < 1.0))
+    throw std::invalid_argument(fmt::format("clopper_pearson: confidence {}", confidence));
+  const double a2 = 0.5 * (1.0 - confidence);
+  Interval r;
+  // lower: P(X >= k | p) = a2, i.e. P(X <= k - 1 | p) = 1 - a2 (decreasing in p)
+  if (k > 0)
+    r.lower = bisect_decreasing([&](double p) { return binomial_cdf(k - 1, n, p); }, 1.0 - a2);
+  // upper: P(X <= k | p) = a2
+  if (k < n) r.upper = bisect_decreasing([&](double p) { return binomial_cdf(k, n, p); }, a2);
+  return r;
+}
+
+namespace {
+
+std::vector<double> ranks(const std::vector<double>& x) {
+  const std::size_t n = x.size();
+  std::vector<std::size_t> order(n);
+  std::iota(order.begin(), order.end(), std::size_t{0});
+  auto key = [&](std::size_t i) { return std::isnan(x[i]) ? kInf : x[i]; };
+  std::stable_sort(order.begin(), order.end(),
+                   [&](std::size_t a, std::size_t b) { return key(a) < key(b); });
+  std::vector<double> r(n);
+  for (std::size_t i = 0; i < n;) {
+    std::size_t j = i;
+    while (j + 1 < n && key(order[j + 1]) == key(order[i])) ++j;
+    const double avg = 0.5 * static_cast<double>(i + j) + 1.0;
+    for (std::size_t k = i; k <= j; ++k) r[order[k]] = avg;
+    i = j + 1;
+  }
+  return r;
+}
+
+}  // namespace
+
+double spearman(const std::vector<double>& x, const std::vector<double>& y) {
+  if (x.size() != y.size())
+    throw std::invalid_argument("spearman: the two series differ in length");
+  const std::size_t n = x.size();
+  if (n < 3) return std::numeric_limits<double>::quiet_NaN();
+  const std::vector<double> rx = ranks(x), ry = ranks(y);
+  const double mean = 0.5 * static_cast<double>(n + 1);
+  double sxy = 0.0, sxx = 0.0, syy = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    sxy += (rx[i] - mean) * (ry[i] - mean);
+    sxx += (rx[i] - mean) * (rx[i] - mean);
+    syy += (ry[i] - mean) * (ry[i] - mean);
+  }
+  if (sxx == 0.0 || syy == 0.0) return std::numeric_limits<double>::quiet_NaN();
+  return sxy / std::sqrt(sxx * syy);
+}
+
+double quantile(std::vector<double> v, double q) {
+  if (v.empty()) throw std::invalid_argument("quantile: no values");
+  if (!(q >= 0.0 && q <= 1.0)) throw std::invalid_argument("quantile: q outside [0, 1]");
+  for (double& x : v)
+    if (std::isnan(x)) x = kInf;
+  std::sort(v.begin(), v.end());
+  const double h = static_cast<double>(v.size() - 1) * q;
+  const std::size_t lo = static_cast<std::size_t>(std::floor(h));
+  const double f = h - static_cast<double>(lo);
+  if (lo + 1 >= v.size() || f == 0.0) return v[lo];
+  if (std::isinf(v[lo + 1])) return kInf;
+  return v[lo] + f * (v[lo + 1] - v[lo]);
+}
+
+CampaignResult summarize_campaign(const SpecFile& spec, std::vector<CampaignDraw> draws) {
+  CampaignResult r;
+  r.settings = campaign_of(spec);
+  r.settings.draws = static_cast<int>(draws.size());
+  r.parameters = campaign_parameters(spec);
+  std::sort(draws.begin(), draws.end(),
+            [](const CampaignDraw& a, const CampaignDraw& b) { return a.index < b.index; });
+  for (std::size_t i = 0; i < draws.size(); ++i)
+    if (draws[i].index != static_cast<std::int64_t>(i) ||
+        draws[i].values.size() != r.parameters.size())
+      throw std::invalid_argument(
+          fmt::format("summarize_campaign: draw {} is missing, repeated or malformed", i));
+  if (draws.empty()) throw std::invalid_argument("summarize_campaign: no draws");
+  r.draws = std::move(draws);
+  const auto n = static_cast<std::int64_t>(r.draws.size());
+  std::vector<double> contour, lag;
+  for (const CampaignDraw& d : r.draws) {
+    if (d.passed()) ++r.passed;
+    if (d.near_singular) ++r.near_singular;
+    const bool stopped =
+        d.outcome == CampaignOutcome::kDiverged || d.outcome == CampaignOutcome::kControllerFailed;
+    if (stopped) ++r.stopped;
+    if (d.outcome == CampaignOutcome::kUnstableLoop) ++r.unstable;
+    // A run that stopped has no max error over the path: it counts as larger than any.
+    contour.push_back(stopped ? kInf : d.max_contour_error_true);
+    lag.push_back(stopped ? kInf : d.max_lag_error_true);
+  }
+  r.pass_rate = clopper_pearson(r.passed, n, r.settings.confidence);
+  r.meets_min_pass_rate = r.pass_rate.lower >= r.settings.min_pass_rate;
+  for (double q : r.quantiles.q) {
+    r.quantiles.contour.push_back(quantile(contour, q));
+    r.quantiles.lag.push_back(quantile(lag, q));
+  }
+  for (std::size_t j = 0; j < r.parameters.size(); ++j) {
+    if (!r.parameters[j].varies) continue;
+    std::vector<double> xj;
+    for (const CampaignDraw& d : r.draws) xj.push_back(d.values[j]);
+    r.sensitivity.push_back({r.parameters[j].name, spearman(xj, contour), spearman(xj, lag)});
+  }
+  std::stable_sort(r.sensitivity.begin(), r.sensitivity.end(),
+                   [](const CampaignSensitivity& a, const CampaignSensitivity& b) {
+                     const double x = std::isnan(a.rho_contour) ? -1.0 : std::abs(a.rho_contour);
+                     const double y = std::isnan(b.rho_contour) ? -1.0 : std::abs(b.rho_contour);
+                     return x > y;
+                   });
+  std::vector<std::int64_t> order(r.draws.size());
+  std::iota(order.begin(), order.end(), std::int64_t{0});
+  std::stable_sort(order.begin(), order.end(), [&](std::int64_t a, std::int64_t b) {
+    return contour[static_cast<std::size_t>(a)] > contour[static_cast<std::size_t>(b)];
+  });
+  order.resize(std::min<std::size_t>(order.size(), 5));
+  r.worst = order;
+  const double pct = 100.0 * r.settings.confidence;
+  r.message = fmt::format(
+      "K* held every limit on {} of {} drawn machines: pass rate {:.1f} % ({:.4g} % confidence "
+      "interval [{:.1f}, {:.1f}] %){}{}{}",
+      r.passed, n, 100.0 * static_cast<double>(r.passed) / static_cast<double>(n), pct,
+      100.0 * r.pass_rate.lower, 100.0 * r.pass_rate.upper,
+      r.stopped > 0 ? fmt::format("; {} run(s) stopped", r.stopped) : "",
+      r.near_singular > 0 ? fmt::format("; {} draw(s) near a singularity", r.near_singular) : "",
+      r.settings.min_pass_rate > 0.0 ? fmt::format("; the lower bound {} the required {:.1f} %",
+                                                   r.meets_min_pass_rate ? "reaches" : "is below",
+                                                   100.0 * r.settings.min_pass_rate)
+                                     : "");
+  return r;
+}
+
+DiscreteController kstar_controller(const DesignResult& design) {
+  if (design.combined.lambda.size() == 0)
+    throw InputError("campaign: the design has no combined controller K* to simulate");
+  return DiscreteController::from_state_space(design.combined.K_star_discrete,
+                                              design.combined.sample_time);
+}
+
+CampaignResult run_campaign(const SpecFile& spec, const DesignResult& design,
+                            const std::function<void(std::size_t, std::size_t)>& progress) {
+  const CampaignSpec& c = campaign_of(spec);
+  std::vector<std::int64_t> indices(static_cast<std::size_t>(c.draws));
+  std::iota(indices.begin(), indices.end(), std::int64_t{0});
+  return summarize_campaign(
+      spec, run_campaign_draws(spec, kstar_controller(design), indices, c.threads, progress));
+}
+
+}  // namespace ccs

@@ -1,0 +1,29 @@
+#pragma once
+// Internal to synthesis/: the simulation settings and control law that the nonlinear
+// verification (verify.cpp) and the Monte-Carlo campaign (campaign.cpp) both derive from the
+// spec, so that a campaign draw runs exactly what the verification runs.
+
+#include <vector>
+
+#include "control/control_law.h"
+#include "specs/spec_file.h"
+#include "synthesis/verify.h"
+#include "verification/simulation.h"
+
+namespace ccs::verify_detail {
+
+/// The verification's SimulationOptions for a run of `duration` s (servo rate, substeps, delay,
+/// actuator limits, sensors, spindle, 1 kHz traces; no singularity scan: done once up front).
+[[nodiscard]] SimulationOptions base_options(const SpecFile& spec, const VerificationSpec& v,
+                                             double duration);
+
+/// The machine's control law with the linear part `linear` and the verification's orientation
+/// gains and estimator.
+[[nodiscard]] ControlLawConfig law_config(const VerificationSpec& v,
+                                          const DiscreteController& linear, bool gyro);
+
+/// [verification.limits] against the worst over `runs`.
+[[nodiscard]] std::vector<LimitCheck> limit_checks(
+    const VerificationSpec& v, const std::vector<const SimulationResult*>& runs);
+
+}  // namespace ccs::verify_detail
