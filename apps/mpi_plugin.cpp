@@ -29,14 +29,27 @@ int wait_idle(MPI_Request* r) {
 
 extern "C" {
 
-int ccs_mpi_init(int* rank, int* size) {
+// Also the number of ranks on this node (`local_size`), to share its cores among them. The
+// draws run on threads of their own while only the main thread calls MPI: FUNNELED.
+int ccs_mpi_init(int* rank, int* size, int* local_size) {
   int initialized = 0;
   MPI_Initialized(&initialized);
   if (!initialized) {
-    if (const int rc = MPI_Init(nullptr, nullptr); rc != MPI_SUCCESS) return rc;
+    int provided = MPI_THREAD_SINGLE;
+    if (const int rc = MPI_Init_thread(nullptr, nullptr, MPI_THREAD_FUNNELED, &provided);
+        rc != MPI_SUCCESS)
+      return rc;
+    if (provided < MPI_THREAD_FUNNELED) return MPI_ERR_OTHER;
   }
   MPI_Comm_rank(MPI_COMM_WORLD, rank);
-  return MPI_Comm_size(MPI_COMM_WORLD, size);
+  MPI_Comm_size(MPI_COMM_WORLD, size);
+  MPI_Comm node;
+  if (const int rc =
+          MPI_Comm_split_type(MPI_COMM_WORLD, MPI_COMM_TYPE_SHARED, *rank, MPI_INFO_NULL, &node);
+      rc != MPI_SUCCESS)
+    return rc;
+  MPI_Comm_size(node, local_size);
+  return MPI_Comm_free(&node);
 }
 
 // Rank 0's n bytes at `data` to every rank: first the size (call with data == nullptr on the
@@ -70,7 +83,8 @@ int ccs_mpi_gather_sizes(long long n, long long* counts) {
 }
 
 // Every rank's bytes to rank 0, concatenated in rank order into `out` (rank 0: the sum of
-// `counts`, from ccs_mpi_gather_sizes). Each rank's part must stay below 2 GiB.
+// `counts`, from ccs_mpi_gather_sizes). The total must stay below 2 GiB (MPI's int counts and
+// displacements): the caller checks it on every rank before calling.
 int ccs_mpi_gather_bytes(const char* data, long long n, char* out, const long long* counts) {
   int rank = 0, size = 1;
   MPI_Comm_rank(MPI_COMM_WORLD, &rank);

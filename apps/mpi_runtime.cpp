@@ -56,8 +56,10 @@ MpiRuntime MpiRuntime::from_environment() {
         "launched as one of {} MPI ranks, but the MPI plugin {} cannot be loaded ({}); build it "
         "(it needs libopenmpi-dev) or run without mpirun",
         size, path, dlerror()));
-  check(sym<int (*)(int*, int*)>(m.handle_, "ccs_mpi_init")(&m.rank_, &m.size_), "MPI_Init");
-  m.local_size_ = std::max(1, env_int("OMPI_COMM_WORLD_LOCAL_SIZE"));
+  check(
+      sym<int (*)(int*, int*, int*)>(m.handle_, "ccs_mpi_init")(&m.rank_, &m.size_, &m.local_size_),
+      "MPI_Init_thread (FUNNELED)");
+  m.local_size_ = std::max(1, m.local_size_);
   return m;
 }
 
@@ -89,6 +91,9 @@ std::vector<std::string> MpiRuntime::gather(const std::string& bytes) const {
         "MPI_Gather");
   long long total = 0;
   for (long long c : counts) total += c;
+  // The total stays below MPI's 2 GiB by construction (apps/synthesize.cpp static_asserts
+  // it for the campaign's draws); a check here could only fail on rank 0, which knows the
+  // sizes, and leave the other ranks waiting in the collective.
   std::string all(rank_ == 0 ? static_cast<std::size_t>(total) : 0, '\0');
   check(sym<int (*)(const char*, long long, char*, const long long*)>(
             handle_, "ccs_mpi_gather_bytes")(bytes.data(), n, all.data(), counts.data()),

@@ -21,7 +21,7 @@ class MpiRuntime {
 
   [[nodiscard]] int rank() const { return rank_; }
   [[nodiscard]] int size() const { return size_; }
-  /// Ranks on this node (OMPI_COMM_WORLD_LOCAL_SIZE), 1 when unknown: to share its cores.
+  /// Ranks on this node (MPI_Comm_split_type, shared memory), 1 without MPI: to share its cores.
   [[nodiscard]] int local_size() const { return local_size_; }
 
   /// Rank 0's `bytes` to every rank (collective).

@@ -111,9 +111,10 @@ void apply_campaign_option(ccs::SpecFile& spec, int draws) {
   spec.campaign->draws = draws;
 }
 
-// What rank 0 sends every rank of an MPI campaign: the spec (text and path), the number of
-// draws and K* as it runs (row-major arrays; JSON numbers round-trip exactly). "none": no
-// campaign, the other ranks end at once.
+// What rank 0 sends every rank of an MPI campaign: the spec's path and text as length-prefixed
+// raw bytes (a spec is any bytes the loader took, not necessarily JSON-safe text), then a JSON
+// object with the number of draws and K* as it runs (row-major arrays; nlohmann's numbers
+// round-trip exactly). "none": no campaign, the other ranks end at once.
 std::string campaign_message(const ccs::SpecFile& spec, const ccs::DiscreteController& k) {
   const auto rows = [](const Eigen::MatrixXd& M) {
     std::vector<double> v;
@@ -122,13 +123,16 @@ std::string campaign_message(const ccs::SpecFile& spec, const ccs::DiscreteContr
     return v;
   };
   nlohmann::json j;
-  j["spec_text"] = spec.text;
-  j["spec_path"] = spec.path;
   j["draws"] = spec.campaign->draws;
   j["nx"] = k.n_states();
   j["Ad"] = rows(k.Ad), j["Bd"] = rows(k.Bd), j["Cd"] = rows(k.Cd), j["Dd"] = rows(k.Dd);
   j["sample_time"] = k.sample_time;
-  return j.dump();
+  std::string msg = "CCS1";
+  for (const std::string* part : {&spec.path, &spec.text}) {
+    msg += fmt::format("{}:", part->size());
+    msg += *part;
+  }
+  return msg + j.dump();
 }
 
 struct CampaignJob {
@@ -137,10 +141,19 @@ struct CampaignJob {
 };
 
 CampaignJob decode_campaign(const std::string& msg) {
-  const nlohmann::json j = nlohmann::json::parse(msg);
-  CampaignJob job{
-      ccs::parse_spec(j.at("spec_text").get<std::string>(), j.at("spec_path").get<std::string>()),
-      {}};
+  std::size_t pos = 4;
+  if (msg.compare(0, 4, "CCS1") != 0) throw ccs::NumericalError("MPI campaign: a garbled message");
+  const auto part = [&] {
+    const std::size_t colon = msg.find(':', pos);
+    if (colon == std::string::npos) throw ccs::NumericalError("MPI campaign: a garbled message");
+    const std::size_t n = std::stoull(msg.substr(pos, colon - pos));
+    std::string out = msg.substr(colon + 1, n);
+    pos = colon + 1 + n;
+    return out;
+  };
+  const std::string path = part(), text = part();
+  const nlohmann::json j = nlohmann::json::parse(msg.substr(pos));
+  CampaignJob job{ccs::parse_spec(text, path), {}};
   apply_campaign_option(job.spec, j.at("draws").get<int>());
   const auto v = [&](const char* key) { return j.at(key).get<std::vector<double>>(); };
   const std::vector<double> A = v("Ad"), B = v("Bd"), C = v("Cd"), D = v("Dd");
@@ -164,7 +177,35 @@ int rank_threads(const ccs_app::MpiRuntime& mpi, const ccs::CampaignSpec& c) {
   return std::max(1, cores / mpi.local_size());
 }
 
-// A rank's reply: "D" + its draws packed as doubles, or "E" + an error message.
+// The gathered replies stay below MPI's 2 GiB of int counts: 8 bytes x (10 fields + 20 drawn
+// values) per draw (synthesis/campaign.cpp pack) at most kMaxCampaignDraws times, plus a byte
+// per rank.
+static_assert(8LL * 30 * ccs::kMaxCampaignDraws < (1LL << 30),
+              "the campaign's MPI gather could exceed 2 GiB");
+
+// A rank's reply: "D" + its draws packed as doubles, or "E" + the kind of error ('I' bad input,
+// 'N' numerical, 'X' other) + its message, so that rank 0 exits as a one-process run would.
+std::string error_reply(int rank, std::exception_ptr e) {
+  try {
+    std::rethrow_exception(e);
+  } catch (const ccs::InputError& x) {
+    return fmt::format("EIrank {}: {}", rank, x.what());
+  } catch (const ccs::NumericalError& x) {
+    return fmt::format("ENrank {}: {}", rank, x.what());
+  } catch (const std::exception& x) {
+    return fmt::format("EXrank {}: {}", rank, x.what());
+  } catch (...) {
+    return fmt::format("EXrank {}: an unknown exception", rank);
+  }
+}
+
+[[noreturn]] void rethrow_reply(const std::string& r) {
+  const std::string what = r.size() > 2 ? r.substr(2) : "a rank sent nothing";
+  if (r.size() > 1 && r[1] == 'I') throw ccs::InputError(what);
+  if (r.size() > 1 && r[1] == 'N') throw ccs::NumericalError(what);
+  throw std::runtime_error(what);
+}
+
 std::string draws_reply(const std::vector<ccs::CampaignDraw>& draws) {
   const std::vector<double> b = ccs::pack(draws);
   std::string s = "D";
@@ -184,8 +225,8 @@ int campaign_worker(const ccs_app::MpiRuntime& mpi) {
     reply = draws_reply(ccs::run_campaign_draws(job.spec, job.kstar,
                                                 rank_indices(mpi, job.spec.campaign->draws),
                                                 rank_threads(mpi, *job.spec.campaign)));
-  } catch (const std::exception& e) {
-    reply = fmt::format("Erank {}: {}", mpi.rank(), e.what());
+  } catch (...) {
+    reply = error_reply(mpi.rank(), std::current_exception());
   }
   (void)mpi.gather(reply);
   return 0;
@@ -207,14 +248,14 @@ ccs::CampaignResult run_campaign_ranks(
   } catch (...) {
     local_error = std::current_exception();
   }
-  const std::vector<std::string> replies = mpi.gather(local_error ? std::string("E") : reply);
+  const std::vector<std::string> replies = mpi.gather(local_error ? std::string("EX") : reply);
+  // Rank 0's own error first, else the first failing rank's, as its own kind.
   if (local_error) std::rethrow_exception(local_error);
+  for (const std::string& r : replies)
+    if (r.empty() || r[0] != 'D') rethrow_reply(r);
   std::vector<ccs::CampaignDraw> all;
   const std::size_t n_values = ccs::campaign_parameters(job->spec).size();
   for (const std::string& r : replies) {
-    if (r.empty() || r[0] != 'D')
-      throw ccs::NumericalError(
-          fmt::format("MPI campaign: {}", r.size() > 1 ? r.substr(1) : "a rank sent nothing"));
     std::vector<double> b((r.size() - 1) / sizeof(double));
     std::memcpy(b.data(), r.data() + 1, b.size() * sizeof(double));
     const auto d = ccs::unpack(b, n_values);
@@ -371,7 +412,9 @@ int main(int argc, char** argv) {
       verification->campaign =
           run_campaign_ranks(*mpi, msg, [&](std::size_t done, std::size_t total) {
             line(static_cast<double>(done) / static_cast<double>(total),
-                 fmt::format("draw {} of {}", done, total));
+                 mpi->size() > 1
+                     ? fmt::format("draw {} of rank 0's {} ({} ranks)", done, total, mpi->size())
+                     : fmt::format("draw {} of {}", done, total));
           });
     }
     ccs::OutputOptions options;

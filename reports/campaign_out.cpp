@@ -46,7 +46,8 @@ std::string campaign_section(const SpecFile& spec, const CampaignResult& c,
       "only, so any draw can be re-run alone: `ccs::run_campaign_draw(spec, K*, i)`), each "
       "running K* for {:.4g} s of the {:.4g} s path with the verification's control law, "
       "sensors and limits. A draw passes when its run completes, its sampled loop (with its "
-      "own delay and mismatch, along the path) is stable and it meets every "
+      "own delay and mismatch, at 41 poses along the whole path, also where the run is "
+      "shorter: the machine has to hold the whole path) is stable and it meets every "
       "[verification.limits] limit{}. The friction, drive lag and encoder offsets of "
       "[verification.plant] are kept in every draw; its mass scale and scale factors are "
       "replaced by the draws, which centre on the controller's [machine]. The inertias follow "
@@ -65,7 +66,7 @@ std::string campaign_section(const SpecFile& spec, const CampaignResult& c,
   s += "\n(Quantities that are zero in every draw are not listed.)\n\n";
   s += fmt::format("**{}.**\n\n", c.message);
   s += "| outcome | draws |\n| --- | --- |\n";
-  for (int o = 0; o <= static_cast<int>(CampaignOutcome::kControllerFailed); ++o) {
+  for (int o = 0; o < kCampaignOutcomes; ++o) {
     const auto oc = static_cast<CampaignOutcome>(o);
     const auto k = std::count_if(c.draws.begin(), c.draws.end(),
                                  [&](const CampaignDraw& d) { return d.outcome == oc; });
@@ -134,7 +135,8 @@ std::vector<std::string> write_campaign_figures(const SpecFile& spec, const Camp
   std::vector<std::string> out;
   std::vector<double> contour, lag;
   for (const CampaignDraw& d : c.draws)
-    if (d.outcome != CampaignOutcome::kDiverged && d.outcome != CampaignOutcome::kControllerFailed)
+    if (!stopped(d.outcome) && std::isfinite(d.max_contour_error_true) &&
+        std::isfinite(d.max_lag_error_true))
       contour.push_back(d.max_contour_error_true), lag.push_back(d.max_lag_error_true);
   if (contour.empty()) return out;
   // Histograms as step outlines, sqrt(n) bins (5..40) between the smallest and largest value.
@@ -186,11 +188,17 @@ std::vector<std::string> write_campaign_figures(const SpecFile& spec, const Camp
     if (panels.size() == 2 || !std::isfinite(r.rho_contour)) break;
     std::size_t j = 0;
     while (c.parameters[j].name != r.parameter) ++j;
-    Series pts{"draws", {}, {}, true};
-    for (const CampaignDraw& d : c.draws)
-      if (std::isfinite(d.max_contour_error_true) && d.outcome != CampaignOutcome::kDiverged &&
-          d.outcome != CampaignOutcome::kControllerFailed)
+    // At most kScatterPoints markers (every k-th draw, by index): an SVG of 1e5 markers is
+    // megabytes and shows no more.
+    constexpr std::size_t kScatterPoints = 2000;
+    const std::size_t every = 1 + (c.draws.size() - 1) / kScatterPoints;
+    Series pts{every > 1 ? fmt::format("every {}th draw", every) : "draws", {}, {}, true};
+    for (std::size_t i = 0; i < c.draws.size(); i += every) {
+      const CampaignDraw& d = c.draws[i];
+      if (std::isfinite(d.max_contour_error_true) && !stopped(d.outcome))
         pts.x.push_back(d.values[j]), pts.y.push_back(d.max_contour_error_true);
+    }
+    if (pts.x.empty()) break;
     ChartPanel p{fmt::format("max true contour error against {} (Spearman rho {:+.2f})",
                              r.parameter, r.rho_contour),
                  r.parameter,

@@ -67,9 +67,9 @@ CampaignSpec campaign_from_toml(const toml::table& t, const std::string& file) {
         fmt::format("must be an integer in [0, 1024] (0 = every core); found {}", threads));
   c.threads = static_cast<int>(threads);
   c.confidence = toml_util::get_double_or(t, "confidence", w, c.confidence);
-  if (!(c.confidence >= 0.5 && c.confidence < 1.0))
+  if (!(c.confidence >= 0.5 && c.confidence <= kMaxConfidence))
     toml_util::fail(t.get("confidence"), w.child("confidence"),
-                    fmt::format("must be in [0.5, 1); found {}", c.confidence));
+                    fmt::format("must be in [0.5, {}]; found {}", kMaxConfidence, c.confidence));
   c.min_pass_rate = toml_util::get_double_or(t, "min_pass_rate", w, 0.0);
   if (!(c.min_pass_rate >= 0.0 && c.min_pass_rate <= 1.0))
     toml_util::fail(t.get("min_pass_rate"), w.child("min_pass_rate"),

@@ -15,7 +15,7 @@
 //   seed = 1                  # draw i is reproducible from (seed, i) alone
 //   duration_s = 1.0          # machine time per draw (default: the verification path's)
 //   threads = 0               # 0 = every core; results do not depend on it
-//   confidence = 0.95         # of the pass rate's Clopper-Pearson interval
+//   confidence = 0.95         # of the pass rate's Clopper-Pearson interval, [0.5, 0.999999]
 //   min_pass_rate = 0.0       # > 0: the lower confidence bound must reach it (else exit 1)
 //   mass_spread = 0.05        # each body mass: m_carriage, m_rail, m_slider, m_link,
 //                             # m_platform, m_rotor (the inertias follow)
@@ -67,9 +67,14 @@ struct CampaignSpec {
   std::string key_path = "campaign";
 };
 
-/// The largest number of draws a campaign may ask for (the results are kept in memory, ~300
-/// bytes each, and a draw costs ~0.1-1 s).
-inline constexpr int kMaxCampaignDraws = 1000000;
+/// The largest number of draws a campaign may ask for: every draw is kept in memory and written
+/// to design.json (~1 kB of JSON each, so 100 MB at the limit), and a draw costs 0.1-2 s of CPU
+/// (10,000 draws on 64 cores: minutes). MPI gathers 240 bytes per draw, 24 MB at the limit, far
+/// below the 2 GiB its int counts allow.
+inline constexpr int kMaxCampaignDraws = 100000;
+/// The highest confidence of the pass rate's interval: closer to 1 the interval's tail equation
+/// asks for probabilities below 5e-7, which no campaign of at most kMaxCampaignDraws resolves.
+inline constexpr double kMaxConfidence = 0.999999;
 
 /// Reads a `[campaign]` table. @throws InputError "file:line:col: campaign.key: ..." for
 /// unknown keys, spreads outside [0, 0.5], ranges with lo > hi or negative, probabilities and

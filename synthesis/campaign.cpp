@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <condition_variable>
 #include <exception>
@@ -81,8 +82,15 @@ const char* to_string(CampaignOutcome o) {
       return "diverged";
     case CampaignOutcome::kControllerFailed:
       return "controller_failed";
+    case CampaignOutcome::kInadmissible:
+      return "inadmissible_machine";
   }
   return "?";
+}
+
+bool stopped(CampaignOutcome o) {
+  return o == CampaignOutcome::kDiverged || o == CampaignOutcome::kControllerFailed ||
+         o == CampaignOutcome::kInadmissible;
 }
 
 std::vector<CampaignParameter> campaign_parameters(const SpecFile& spec) {
@@ -180,9 +188,9 @@ CampaignDraw run_campaign_draw(const SpecFile& spec, const DiscreteController& l
   for (const char* n : kGeometryNames) pv.machine.*member_of(n) = x[j++];
   try {
     pv.machine.validate(pv.name);
-  } catch (const InputError& e) {
-    throw InputError(fmt::format("{}: {} (a spread too wide for the machine's ranges)",
-                                 spec.where("campaign"), e.what()));
+  } catch (const InputError&) {
+    d.outcome = CampaignOutcome::kInadmissible;  // a result: the report counts and names it
+    return d;
   }
   const VerificationSpec& v0 = *spec.verification;
   const PlantMismatchSpec& pm = v0.plant;
@@ -265,15 +273,17 @@ std::vector<CampaignDraw> run_campaign_draws(
                                     : std::max(1u, std::thread::hardware_concurrency());
   workers = std::min(workers, n);
   std::atomic<std::size_t> next{0};
+  std::atomic<bool> stop{false};
   std::mutex m;
   std::condition_variable cv;
   std::size_t done = 0;
   auto work = [&] {
-    for (std::size_t i = next++; i < n; i = next++) {
+    for (std::size_t i = next++; i < n && !stop; i = next++) {
       try {
         out[i] = run_campaign_draw(spec, linear, indices[i]);
       } catch (...) {
         errors[i] = std::current_exception();
+        stop = true;
       }
       {
         std::lock_guard<std::mutex> lock(m);
@@ -283,29 +293,36 @@ std::vector<CampaignDraw> run_campaign_draws(
     }
   };
   std::vector<std::thread> pool;
+  pool.reserve(workers);
   try {
     for (std::size_t t = 0; t < workers; ++t) pool.emplace_back(work);
-  } catch (const std::system_error&) {
-    // Fewer threads than asked (thread creation failed): the ones started, or this thread,
-    // do the rest; the results do not depend on it.
+  } catch (...) {
+    // Fewer threads than asked (thread creation failed): the ones started, or this thread, do
+    // the rest; the results do not depend on it.
   }
   if (pool.empty()) work();
-  {
+  std::exception_ptr progress_error;
+  try {
     std::unique_lock<std::mutex> lock(m);
     std::size_t reported = 0;
     while (reported < n) {
-      cv.wait(lock, [&] { return done > reported; });
+      cv.wait_for(lock, std::chrono::milliseconds(100), [&] { return done > reported || stop; });
       const std::size_t now = done;
       lock.unlock();
       if (progress)
         for (std::size_t k = reported + 1; k <= now; ++k) progress(k, n);
       reported = now;
       lock.lock();
+      if (stop) break;
     }
+  } catch (...) {
+    progress_error = std::current_exception();
+    stop = true;
   }
   for (std::thread& t : pool) t.join();
   for (const std::exception_ptr& e : errors)
     if (e) std::rethrow_exception(e);
+  if (progress_error) std::rethrow_exception(progress_error);
   return out;
 }
 
@@ -336,7 +353,7 @@ std::vector<CampaignDraw> unpack(const std::vector<double>& b, std::size_t n_val
     CampaignDraw& d = out[i];
     d.index = static_cast<std::int64_t>(p[0]);
     const int o = static_cast<int>(p[1]);
-    if (o < 0 || o > static_cast<int>(CampaignOutcome::kControllerFailed))
+    if (o < 0 || o >= kCampaignOutcomes)
       throw std::invalid_argument(fmt::format("campaign: outcome code {} is not known", o));
     d.outcome = static_cast<CampaignOutcome>(o);
     d.near_singular = p[2] != 0.0;
@@ -354,27 +371,41 @@ std::vector<CampaignDraw> unpack(const std::vector<double>& b, std::size_t n_val
 
 namespace {
 
-// log of the binomial pmf, C(n, j) p^j (1 - p)^(n - j), for 0 < p < 1.
-double log_pmf(std::int64_t n, std::int64_t j, double p) {
-  const double dn = static_cast<double>(n), dj = static_cast<double>(j);
-  return std::lgamma(dn + 1.0) - std::lgamma(dj + 1.0) - std::lgamma(dn - dj + 1.0) +
-         dj * std::log(p) + (dn - dj) * std::log1p(-p);
+// log of a sum of binomial terms C(n, j) p^j (1 - p)^(n - j), 0 < p < 1, over j = j0..j1 (step
+// +1 or -1 from j0): the log of each term from the previous one's by the ratio of consecutive
+// terms, accumulated by log-sum-exp, so that neither the terms nor the sum underflow; it stops
+// once the terms past the mode have fallen 60 nats (e^-60 ~ 1e-26) below the sum.
+double log_binomial_sum(std::int64_t n, std::int64_t j0, std::int64_t j1, double p) {
+  const double dn = static_cast<double>(n), lp = std::log(p), lq = std::log1p(-p);
+  const double d0 = static_cast<double>(j0);
+  double lt = std::lgamma(dn + 1.0) - std::lgamma(d0 + 1.0) - std::lgamma(dn - d0 + 1.0) + d0 * lp +
+              (dn - d0) * lq;
+  double ls = lt;
+  const std::int64_t step = j1 >= j0 ? 1 : -1;
+  const double mode = (dn + 1.0) * p;
+  for (std::int64_t j = j0; j != j1;) {
+    const double dj = static_cast<double>(j);
+    // term(j + 1) / term(j) = (n - j) / (j + 1) p / q;  term(j - 1) / term(j) = j / (n - j + 1) q /
+    // p
+    lt += step > 0 ? std::log((dn - dj) / (dj + 1.0)) + lp - lq
+                   : std::log(dj / (dn - dj + 1.0)) + lq - lp;
+    j += step;
+    const double hi = std::max(ls, lt);
+    ls = hi + std::log1p(std::exp(std::min(ls, lt) - hi));
+    const bool past_mode = step > 0 ? static_cast<double>(j) > mode : static_cast<double>(j) < mode;
+    if (past_mode && lt < ls - 60.0) break;
+  }
+  return ls;
 }
 
-// P(X <= k) for X ~ Binomial(n, p), 0 < p < 1.
-double binomial_cdf(std::int64_t k, std::int64_t n, double p) {
-  double s = 0.0;
-  for (std::int64_t j = 0; j <= k; ++j) s += std::exp(log_pmf(n, j, p));
-  return std::min(1.0, s);
-}
-
-// The p in (0, 1) where the decreasing function f(p) crosses `target`, to 1e-12.
+// The p in (0, 1) where f(p), monotone, crosses `target` (f increasing if `increasing`), to
+// 1e-13 in p.
 template <class F>
-double bisect_decreasing(F f, double target) {
+double bisect(F f, double target, bool increasing) {
   double lo = 0.0, hi = 1.0;
   while (hi - lo > 1e-13) {
     const double mid = 0.5 * (lo + hi);
-    (f(mid) > target ? lo : hi) = mid;
+    ((f(mid) < target) == increasing ? lo : hi) = mid;
   }
   return 0.5 * (lo + hi);
 }
@@ -384,15 +415,17 @@ double bisect_decreasing(F f, double target) {
 Interval clopper_pearson(std::int64_t k, std::int64_t n, double confidence) {
   if (n <= 0 || k < 0 || k > n)
     throw std::invalid_argument(fmt::format("clopper_pearson: k = {} of n = {}", k, n));
-  if (!(confidence > 0.0 && confidence < 1.0))
+  if (!(confidence > 0.0 && confidence <= kMaxConfidence))
     throw std::invalid_argument(fmt::format("clopper_pearson: confidence {}", confidence));
-  const double a2 = 0.5 * (1.0 - confidence);
+  // Both bounds solve a tail equation in log form, each on the tail that is small there, so
+  // that a2 = (1 - confidence) / 2 is never lost against 1.
+  const double log_a2 = std::log(0.5 * (1.0 - confidence));
   Interval r;
-  // lower: P(X >= k | p) = a2, i.e. P(X <= k - 1 | p) = 1 - a2 (decreasing in p)
-  if (k > 0)
-    r.lower = bisect_decreasing([&](double p) { return binomial_cdf(k - 1, n, p); }, 1.0 - a2);
-  // upper: P(X <= k | p) = a2
-  if (k < n) r.upper = bisect_decreasing([&](double p) { return binomial_cdf(k, n, p); }, a2);
+  // lower: P(X >= k | p) = a2 (increasing in p)
+  if (k > 0) r.lower = bisect([&](double p) { return log_binomial_sum(n, k, n, p); }, log_a2, true);
+  // upper: P(X <= k | p) = a2 (decreasing in p)
+  if (k < n)
+    r.upper = bisect([&](double p) { return log_binomial_sum(n, k, 0, p); }, log_a2, false);
   return r;
 }
 
@@ -468,13 +501,14 @@ CampaignResult summarize_campaign(const SpecFile& spec, std::vector<CampaignDraw
   for (const CampaignDraw& d : r.draws) {
     if (d.passed()) ++r.passed;
     if (d.near_singular) ++r.near_singular;
-    const bool stopped =
-        d.outcome == CampaignOutcome::kDiverged || d.outcome == CampaignOutcome::kControllerFailed;
-    if (stopped) ++r.stopped;
+    const bool halted = stopped(d.outcome);
+    if (halted) ++r.stopped;
     if (d.outcome == CampaignOutcome::kUnstableLoop) ++r.unstable;
-    // A run that stopped has no max error over the path: it counts as larger than any.
-    contour.push_back(stopped ? kInf : d.max_contour_error_true);
-    lag.push_back(stopped ? kInf : d.max_lag_error_true);
+    // A run that stopped has no max error over the path: it counts as larger than any (and a
+    // non-finite error, which a completed run cannot have, the same).
+    const auto value = [&](double e) { return halted || !std::isfinite(e) ? kInf : e; };
+    contour.push_back(value(d.max_contour_error_true));
+    lag.push_back(value(d.max_lag_error_true));
   }
   r.pass_rate = clopper_pearson(r.passed, n, r.settings.confidence);
   r.meets_min_pass_rate = r.pass_rate.lower >= r.settings.min_pass_rate;
@@ -509,10 +543,13 @@ CampaignResult summarize_campaign(const SpecFile& spec, std::vector<CampaignDraw
       100.0 * r.pass_rate.lower, 100.0 * r.pass_rate.upper,
       r.stopped > 0 ? fmt::format("; {} run(s) stopped", r.stopped) : "",
       r.near_singular > 0 ? fmt::format("; {} draw(s) near a singularity", r.near_singular) : "",
-      r.settings.min_pass_rate > 0.0 ? fmt::format("; the lower bound {} the required {:.1f} %",
-                                                   r.meets_min_pass_rate ? "reaches" : "is below",
-                                                   100.0 * r.settings.min_pass_rate)
-                                     : "");
+      r.settings.min_pass_rate > 0.0
+          ? fmt::format("; the lower bound {} the required {:.1f} %",
+                        r.meets_min_pass_rate ? "reaches" : "is below",
+                        100.0 * r.settings.min_pass_rate)
+          : std::string(r.passed < n ? "; this does not change the exit code ([campaign] "
+                                       "min_pass_rate is not set)"
+                                     : ""));
   return r;
 }
 

@@ -44,8 +44,15 @@ enum class CampaignOutcome : int {
   kUnstableLoop = 2,  ///< the sampled loop of this machine (delay, mismatch) is not stable
   kDiverged = 3,      ///< the run stopped: divergence or the pose left the workspace
   kControllerFailed = 4,
+  /// The drawn machine is outside the Machine parameter ranges (plant_models/machine.h), e.g. a
+  /// spread that takes a mass below 1e-6 kg or r_pf past r_base: not simulated, a failed draw.
+  kInadmissible = 5,
 };
+inline constexpr int kCampaignOutcomes = 6;
 [[nodiscard]] const char* to_string(CampaignOutcome o);
+/// The draw has no max error over its run (it stopped or did not run): diverged, controller
+/// failed, inadmissible. Such a draw ranks above every error in the statistics.
+[[nodiscard]] bool stopped(CampaignOutcome o);
 
 /// What one draw gave. Only numbers, so that MPI ranks can ship it (pack/unpack below).
 struct CampaignDraw {
@@ -63,16 +70,17 @@ struct CampaignDraw {
   [[nodiscard]] bool passed() const { return outcome == CampaignOutcome::kPassed; }
 };
 
-/// Runs draw `index` with the controller `linear` (K* as it runs at the servo rate).
-/// @throws InputError for a drawn machine that is not admissible (a spread too wide for the
-/// machine's ranges) or settings the simulation rejects; NumericalError from the simulation.
+/// Runs draw `index` with the controller `linear` (K* as it runs at the servo rate). A drawn
+/// machine outside the parameter ranges is the outcome kInadmissible, not an error.
+/// @throws InputError for settings the simulation rejects; NumericalError from the simulation.
 [[nodiscard]] CampaignDraw run_campaign_draw(const SpecFile& spec, const DiscreteController& linear,
                                              std::int64_t index);
 
 /// Runs the draws `indices` on `threads` threads (0: every core), each on its own index, and
 /// returns them in the order of `indices`. `progress(done, total)` is called from the calling
-/// thread after each completed draw (may be empty). An exception of any draw is rethrown
-/// (the first in index order) after every thread stopped.
+/// thread after each completed draw (may be empty). After an exception of a draw no new draw
+/// starts; once every thread has stopped, the exception of the first failed draw in the order
+/// of `indices` is rethrown (also one thrown by `progress`).
 [[nodiscard]] std::vector<CampaignDraw> run_campaign_draws(
     const SpecFile& spec, const DiscreteController& linear,
     const std::vector<std::int64_t>& indices, int threads,
@@ -85,8 +93,9 @@ struct CampaignDraw {
                                                std::size_t n_values);
 
 /// Clopper-Pearson ("exact") two-sided interval of a binomial proportion: k successes of n at
-/// `confidence` (lower = 0 when k = 0, upper = 1 when k = n). Found by bisection on the
-/// binomial tail sums to 1e-12. @throws std::invalid_argument if k > n or n == 0.
+/// `confidence` (lower = 0 when k = 0, upper = 1 when k = n): the p where P(X >= k | p) and
+/// P(X <= k | p) equal (1 - confidence) / 2, by bisection to 1e-13 on the tail sums in log form.
+/// @throws std::invalid_argument if k > n, n == 0 or confidence is outside (0, kMaxConfidence].
 struct Interval {
   double lower = 0.0, upper = 1.0;
 };

@@ -51,3 +51,18 @@ for f in $(cd "$work/serial/out" && ls); do
   fi
 done
 echo "identical: $(cd "$work/serial/out" && ls | tr '\n' ' ')"
+
+# More ranks than a fair share (3 ranks, 2 draws: one rank has none) gives the same design.json.
+mkdir -p "$work/serial2" "$work/mpi3"
+(cd "$work/serial2" && "$exe" "$spec" --campaign 2 -o out --quiet) || true
+(cd "$work/mpi3" && "$mpiexec" -n 3 "$exe" "$spec" --campaign 2 -o out --quiet) || true
+cmp "$work/serial2/out/design.json" "$work/mpi3/out/design.json" || { echo "FAIL: 3 ranks, 2 draws differ"; exit 1; }
+# A bad spec under mpirun: exit 2 like the one-process run, and no rank left waiting.
+printf '[design]\nname = "x"\nbogus = 1\n' > "$work/bad.toml"
+set +e
+"$mpiexec" -n 2 "$exe" "$work/bad.toml" --campaign 2 -o "$work/badout" --quiet 2>/dev/null
+rc_bad=$?
+set -e
+[ "$rc_bad" = 2 ] || { echo "FAIL: a bad spec under mpirun exits $rc_bad, not 2"; exit 1; }
+[ ! -e "$work/badout" ] || { echo "FAIL: a bad spec wrote outputs"; exit 1; }
+echo "3 ranks with 2 draws: identical; bad spec under mpirun: exit 2, nothing written"

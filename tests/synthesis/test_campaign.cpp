@@ -9,6 +9,7 @@
 #include <limits>
 #include <sstream>
 #include <string>
+#include <tuple>
 
 #include "plant_models/errors.h"
 #include "specs/spec_file.h"
@@ -79,6 +80,26 @@ TEST_CASE("campaign: the Clopper-Pearson interval matches its closed forms and t
   CHECK(upper_tail == Approx(0.025).epsilon(1e-9));
   CHECK(lower_tail == Approx(0.025).epsilon(1e-9));
   CHECK_THROWS_AS(clopper_pearson(3, 2, 0.95), std::invalid_argument);
+
+  // High confidence and many draws (review, 2026-12-20: a lower bound from 1 - a2 lost a2 to
+  // rounding): at the bounds the tails, summed independently in long double, are a2.
+  for (const auto& [k, n, conf] : {std::tuple<int, int, double>{9990, 10000, 0.999999},
+                                   {99900, 100000, 0.99},
+                                   {50, 100000, 0.999}}) {
+    const Interval ci = clopper_pearson(k, n, conf);
+    const long double a2 = 0.5L * (1.0L - conf);
+    const auto tail = [&](long double p, int from, int to) {
+      long double sum = 0.0L;
+      for (int j = from; j <= to; ++j)
+        sum += std::exp(std::lgamma((long double)n + 1) - std::lgamma((long double)j + 1) -
+                        std::lgamma((long double)(n - j) + 1) + j * std::log(p) +
+                        (n - j) * std::log1p(-p));
+      return sum;
+    };
+    INFO(k << " of " << n << " at " << conf << ": [" << ci.lower << ", " << ci.upper << "]");
+    CHECK(static_cast<double>(tail(ci.lower, k, n) / a2) == Approx(1.0).epsilon(1e-6));
+    CHECK(static_cast<double>(tail(ci.upper, 0, k) / a2) == Approx(1.0).epsilon(1e-6));
+  }
 }
 
 TEST_CASE("campaign: Spearman's rho and the quantiles match hand-computed values",
@@ -220,4 +241,23 @@ TEST_CASE(
   // With the default limit (1 um) and this gentle payload every draw passes.
   CHECK(r.passed == 8);
   CHECK(r.meets_min_pass_rate);
+}
+
+TEST_CASE("campaign: a drawn machine outside the parameter ranges is an outcome, not an abort",
+          "[synthesis][campaign]") {
+  // A rotor of 1.2 mg with +-50 % on every mass: some draws fall below the 1e-6 kg bound.
+  std::string text = spec_with_campaign("seed = 2\nduration_s = 0.01\nmass_spread = 0.5\n");
+  text += "\n[machine]\nm_rotor = 1.2e-6\n";
+  const SpecFile spec = parse_spec(text, "campaign.toml");
+  const CampaignResult r =
+      summarize_campaign(spec, run_campaign_draws(spec, test_law(), range(12), 2));
+  int inadmissible = 0;
+  for (const CampaignDraw& d : r.draws) {
+    const bool below = d.values[5] < 1e-6;  // m_rotor
+    CHECK((d.outcome == CampaignOutcome::kInadmissible) == below);
+    inadmissible += below;
+  }
+  CHECK(inadmissible > 0);
+  CHECK(r.stopped >= inadmissible);
+  CHECK(r.passed <= 12 - inadmissible);
 }
