@@ -22,5 +22,5 @@ target_compile_definitions(synthesize PRIVATE CCS_VERSION="${PROJECT_VERSION}"
 
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/pkm_model.cpp)
   add_executable(pkm-model pkm_model.cpp)
-  target_link_libraries(pkm-model PRIVATE ccs_specs ccs_plant_models CLI11::CLI11 nlohmann_json::nlohmann_json)
+  target_link_libraries(pkm-model PRIVATE ccs_specs ccs_plant_models ccs_cross_check CLI11::CLI11 nlohmann_json::nlohmann_json)
 endif()

@@ -5,6 +5,8 @@
 //
 //   pkm-model --x=0.0212,0,-0.0588,0,0.785,0 [--xdot=...] [--spindle-rpm N] [--spindle-accel A]
 //             [--machine FILE]
+//   pkm-model --cross-check SPEC   the model against MuJoCo along SPEC's [verification] path,
+//             a Markdown report on stdout (exit 0 agreement within the stated tolerances, 1 not)
 // Units: x in m and rad (ZYZ Euler angles), xdot in m/s and rad/s, rpm, A in rad/s^2.
 
 #include <CLI/CLI.hpp>
@@ -16,9 +18,11 @@
 #include <sstream>
 #include <string>
 
+#include "cross_check/mujoco_pkm.h"
 #include "plant_models/errors.h"
 #include "plant_models/pkm_dynamics.h"
 #include "specs/machine_table.h"
+#include "specs/spec_file.h"
 
 namespace {
 
@@ -126,6 +130,51 @@ json to_json_vec(const Eigen::Ref<const Eigen::VectorXd>& v) {
   return out;
 }
 
+// --cross-check: the tolerances are those of tests/cross_check/test_mujoco_pkm.cpp.
+int cross_check_report(const std::string& spec_path) {
+  const ccs::SpecFile spec = ccs::load_spec_file(spec_path);
+  if (!spec.verification)
+    throw ccs::InputError(spec_path + ": --cross-check needs a [verification] table (its path)");
+  const ccs::ReferencePath path = spec.verification->make_path();
+  std::ostringstream o;
+  o << "# The machine model against MuJoCo\n\n"
+    << "Spec: `" << spec_path << "` ([machine] and the [verification] path, " << path.duration()
+    << " s). MuJoCo " << ccs::mujoco_version()
+    << " builds the same 3-PPRS machine from the same parameters (cross_check/mujoco_pkm.h: "
+       "the open tree of carriages, sliders, links, the platform and the rotor with MuJoCo's "
+       "own inertias from its geometry, the closed chains as connect constraints, imposed "
+       "exactly). Along 21 poses of the path: inverse dynamics (tau_qa for the path's "
+       "acceleration), forward dynamics (x_ddot for those forces + 10 %), and a 0.2 s open-loop "
+       "run under the path's feedforward forces, RK4 at 0.1 ms on both.\n\n"
+    << "| spindle (rpm) | inverse dynamics | forward dynamics | forward, in force space | "
+       "MuJoCo connect residual (m) | 0.2 s run: difference / travel |\n"
+    << "| --- | --- | --- | --- | --- | --- |\n";
+  bool ok = true;
+  for (double rpm : {0.0, 200000.0}) {
+    const ccs::CrossCheckResult r = ccs::cross_check_path(spec.machine, path, rpm);
+    ok = ok && r.max_rel_inverse < 1e-10 && r.max_rel_forward < 1e-7 &&
+         r.max_rel_forward_backward < 1e-10 && r.max_connect_residual < 1e-12 && r.run_rel() < 2e-6;
+    char line[400];
+    std::snprintf(line, sizeof line, "| %.0f | %.3g | %.3g | %.3g | %.3g | %.3g (%.3g of %.3g) |\n",
+                  rpm, r.max_rel_inverse, r.max_rel_forward, r.max_rel_forward_backward,
+                  r.max_connect_residual, r.run_rel(), r.run_difference, r.run_travel);
+    o << line;
+  }
+  o << "\nRelative differences |ours - MuJoCo| / |MuJoCo| (max over the poses). Tolerances: "
+       "1e-10 (inverse, and forward in force space: our inverse dynamics of MuJoCo's "
+       "accelerations against the applied forces), 1e-7 (forward in x_ddot, which stacks m/s^2 "
+       "and rad/s^2 through the machine's badly conditioned task-space mass matrix), 1e-12 m "
+       "(MuJoCo's own constraint residual), 2e-6 (the run). Where the models differ by "
+       "construction: MuJoCo needs an inertia for every body, so the point masses (carriage, "
+       "rail, slider) are spheres of 10 um radius, 4e-9 of m r_base^2; the rest (link "
+       "cylinders rotating with the carriage and about t_i, the platform disk, the rotor's "
+       "spin relative to the platform) is the same model written twice.\n\n"
+    << (ok ? "Verdict: the two models agree within the tolerances.\n"
+           : "Verdict: the models DISAGREE beyond the tolerances.\n");
+  std::cout << o.str();
+  return ok ? 0 : 1;
+}
+
 int run(int argc, char** argv) {
   CLI::App app{
       "Print the 3-PPRS machine model (IK, J^-1, J, M, C, h, g, tau_gyro) at one state "
@@ -138,10 +187,12 @@ int run(int argc, char** argv) {
       "in (0, 1), r_pf < r_base.\n"
       "Exit codes: 0 ok (also near a singularity, with a warning), 2 bad arguments, pose outside "
       "the workspace or bad machine file, 3 numerical failure or internal error.");
-  std::string x_text, xdot_text = "0,0,0,0,0,0", machine_file;
+  std::string x_text, xdot_text = "0,0,0,0,0,0", machine_file, cross_spec;
   double rpm = 0.0, accel = 0.0;
-  app.add_option("--x", x_text, "pose x,y,z,alpha,beta,gamma (m, rad); use --x=... for negatives")
-      ->required();
+  app.add_option("--x", x_text, "pose x,y,z,alpha,beta,gamma (m, rad); use --x=... for negatives");
+  app.add_option("--cross-check", cross_spec,
+                 "compare the model with MuJoCo along this spec's [verification] path (its "
+                 "[machine]); prints a Markdown report; exit 0 if within tolerance, 1 if not");
   app.add_option("--xdot", xdot_text, "task velocity (m/s, rad/s), default 0");
   app.add_option("--spindle-rpm", rpm, "spindle speed xi_dot in rpm (about the tool axis)");
   app.add_option("--spindle-accel", accel, "spindle acceleration xi_ddot in rad/s^2");
@@ -153,6 +204,8 @@ int run(int argc, char** argv) {
     return code == 0 ? 0 : 2;
   }
 
+  if (!cross_spec.empty()) return cross_check_report(cross_spec);
+  if (x_text.empty()) throw ccs::InputError("--x is required (or --cross-check SPEC); see --help");
   const Vector6d x = parse_six(x_text, "--x", kPoseBounds);
   const Vector6d xdot = parse_six(xdot_text, "--xdot", kRateBounds);
   if (!(std::abs(rpm) <= kMaxRpm)) {

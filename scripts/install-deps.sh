@@ -10,7 +10,7 @@ packages=(
   coinor-libclp-dev
   libtomlplusplus-dev libcli11-dev nlohmann-json3-dev
   libplplot-dev nettle-dev libnlopt-dev
-  libopenmpi-dev openmpi-bin
+  libopenmpi-dev openmpi-bin libmujoco-dev
   catch2 libbenchmark-dev
   pybind11-dev python3-dev python3-numpy python3-matplotlib python3-tomli-w
   librsvg2-bin

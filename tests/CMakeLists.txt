@@ -14,8 +14,9 @@ set(ccs_test_deps_apps ccs_reports nlohmann_json::nlohmann_json)
 set(ccs_test_deps_trajectories ccs_trajectories)
 set(ccs_test_deps_control ccs_control)
 set(ccs_test_deps_verification ccs_verification)
+set(ccs_test_deps_cross_check ccs_cross_check ccs_specs)
 
-foreach(folder plant_models lqr specs lp synthesis reports apps trajectories control verification)
+foreach(folder plant_models lqr specs lp synthesis reports apps trajectories control verification cross_check)
   file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/*.cpp)
   if(sources)
     add_executable(test_${folder} ${sources})
@@ -60,3 +61,10 @@ set_tests_properties("python: examples/python/design_and_simulate.py runs headle
 add_test(NAME "apps: mpirun -n 2 synthesize --campaign writes what the one-process run writes"
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/apps/mpi_campaign.sh $<TARGET_FILE:synthesize>
                  ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/mpi_campaign ${MPIEXEC_EXECUTABLE})
+
+# pkm-model --cross-check: the model against MuJoCo along the default path, as a report.
+add_test(NAME "apps: pkm-model --cross-check reports agreement with MuJoCo on the default path"
+         COMMAND $<TARGET_FILE_DIR:synthesize>/pkm-model --cross-check
+                 ${PROJECT_SOURCE_DIR}/examples/mmt_3pprs_generated.toml)
+set_tests_properties("apps: pkm-model --cross-check reports agreement with MuJoCo on the default path"
+                     PROPERTIES PASS_REGULAR_EXPRESSION "Verdict: the two models agree")
