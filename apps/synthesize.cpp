@@ -355,6 +355,10 @@ int main(int argc, char** argv) {
         spec_path.empty()
             ? ccs::parse_spec(kEmbeddedDefaultSpec, "examples/mmt_3pprs_generated.toml (embedded)")
             : ccs::load_spec_file(spec_path);
+    if (campaign_draws > 0 && no_verify)
+      throw ccs::InputError(
+          "--campaign runs K* on the nonlinear machine after the verification; it cannot run "
+          "with --no-verify (drop one of them)");
     apply_campaign_option(spec, campaign_draws);
     // Checked before the design runs, so that a bad folder fails at once and writes nothing.
     const std::string directory = output_directory(spec, out_dir);

@@ -38,6 +38,17 @@ void BM_CampaignDraw(benchmark::State& state) {
 }
 BENCHMARK(BM_CampaignDraw)->Unit(benchmark::kMillisecond)->UseRealTime();
 
+// The same draw with the plant integrated by RK4 on the model evaluated once per step
+// ([verification] integrator = "rk4_frozen_model").
+void BM_CampaignDrawFrozenModel(benchmark::State& state) {
+  SpecFile spec = default_spec();
+  spec.verification->frozen_model = true;
+  const DiscreteController k = law();
+  std::int64_t i = 0;
+  for (auto _ : state) benchmark::DoNotOptimize(run_campaign_draw(spec, k, i++ % 8));
+}
+BENCHMARK(BM_CampaignDrawFrozenModel)->Unit(benchmark::kMillisecond)->UseRealTime();
+
 void BM_Campaign8(benchmark::State& state) {
   const SpecFile& spec = default_spec();
   const DiscreteController k = law();

@@ -154,6 +154,7 @@ VerificationSpec verification_from_toml(const toml::table& t, const std::string&
                               {"path",
                                "duration_s",
                                "substeps",
+                               "integrator",
                                "delay_ticks",
                                "spindle_rpm",
                                "spindle_ramp_s",
@@ -215,6 +216,14 @@ VerificationSpec verification_from_toml(const toml::table& t, const std::string&
   if (substeps < 1 || substeps > 64)
     toml_util::fail(t.get("substeps"), w.child("substeps"), "must be between 1 and 64");
   v.substeps = static_cast<int>(substeps);
+  const std::string integ = toml_util::get_string_or(t, "integrator", w, "rk4");
+  if (integ == "rk4")
+    v.frozen_model = false;
+  else if (integ == "rk4_frozen_model")
+    v.frozen_model = true;
+  else
+    toml_util::fail(t.get("integrator"), w.child("integrator"),
+                    fmt::format("unknown integrator '{}' (known: rk4, rk4_frozen_model)", integ));
   const long long delay = toml_util::get_integer_or(t, "delay_ticks", w, 0);
   if (delay != 0 && delay != 1)
     toml_util::fail(t.get("delay_ticks"), w.child("delay_ticks"), "must be 0 or 1");

@@ -8,6 +8,8 @@
 //   path = "hemisphere"          # hemisphere | line | circle | helix | figure_eight
 //   duration_s = 20.0            # default: the path's own duration
 //   substeps = 1                 # RK4 steps per servo tick
+//   integrator = "rk4"           # rk4 | rk4_frozen_model (the model once per step; see
+//                                # verification/simulation.h PlantIntegrator)
 //   delay_ticks = 0              # 0 or 1: one-tick computation delay
 //   spindle_rpm = 0.0            # rotor speed (rpm); spindle_ramp_s > 0 ramps up from 0
 //   gyro_compensation = true     # the control law compensates the rotor's gyroscopic force
@@ -94,6 +96,7 @@ struct VerificationSpec {
   FigureEightPathParams figure_eight;
   std::optional<double> duration_s;
   int substeps = 1;
+  bool frozen_model = false;  // integrator = "rk4_frozen_model"
   int delay_ticks = 0;
   double spindle_rpm = 0.0;
   double spindle_ramp_s = 0.0;

@@ -24,6 +24,7 @@ SimulationOptions base_options(const SpecFile& spec, const VerificationSpec& v, 
   SimulationOptions o;
   o.servo_rate_hz = spec.servo_rate_hz;
   o.substeps = v.substeps;
+  o.integrator = v.frozen_model ? PlantIntegrator::rk4_frozen_model : PlantIntegrator::rk4;
   o.duration = duration;
   o.computation_delay = v.delay_ticks == 1;
   // joints 0-2 are the carriages (torque about z, N m), 3-5 the sliders (force, N)

@@ -337,10 +337,17 @@ struct PlantRhs {
       data.M.topLeftCorner<3, 3>().diagonal().array() += im.payload_kg;
       data.g(2) += im.payload_kg * plant.gravity;
     }
-    const Eigen::LLT<Matrix6d> llt(data.M);
+    llt.compute(data.M);
     if (llt.info() != Eigen::Success) {
       throw NumericalError("simulate: the plant's M is not positive definite (Cholesky failed)");
     }
+    return frozen_accel(t, xd);
+  }
+
+  // x_ddot at (t, xd) with M, h, g, tau_gyro and J^-1 of the last accel() (the pose and velocity
+  // of that evaluation): the applied force, friction and disturbance at (t, xd) exactly.
+  Vector6d frozen_accel(double t, const Vector6d& xd) {
+    const PlantImperfections& im = opt.imperfections;
     Vector6d tau_qa = applied(t);
     if (has_friction) {
       const Vector6d qd = data.kin.Jinv * xd;
@@ -360,6 +367,7 @@ struct PlantRhs {
   }
 
   bool has_friction = false;
+  Eigen::LLT<Matrix6d> llt{};
 };
 
 }  // namespace
@@ -584,6 +592,18 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
       for (int s = 0; s < opt.substeps; ++s) {
         const double ts = t + s * h;
         const Vector6d a1 = s == 0 ? rhs.accel(ts, xd) : rhs.eval_accel(ts, x, xd);
+        if (opt.integrator == PlantIntegrator::rk4_frozen_model) {
+          // The model's coefficients from the step's start, the force's time course exact.
+          const Vector6d v2 = xd + 0.5 * h * a1;
+          const Vector6d a2 = rhs.frozen_accel(ts + 0.5 * h, v2);
+          const Vector6d v3 = xd + 0.5 * h * a2;
+          const Vector6d a3 = rhs.frozen_accel(ts + 0.5 * h, v3);
+          const Vector6d v4 = xd + h * a3;
+          const Vector6d a4 = rhs.frozen_accel(ts + h, v4);
+          x += (h / 6.0) * (xd + 2.0 * v2 + 2.0 * v3 + v4);
+          xd += (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
+          continue;
+        }
         const Vector6d x2 = x + 0.5 * h * xd, v2 = xd + 0.5 * h * a1;
         const Vector6d a2 = rhs.eval_accel(ts + 0.5 * h, x2, v2);
         const Vector6d x3 = x + 0.5 * h * v2, v3 = xd + 0.5 * h * a2;

@@ -120,9 +120,20 @@ struct PlantImperfections {
   [[nodiscard]] bool ideal() const;
 };
 
+/// How the plant is integrated over a step (the applied force's time course is exact in both).
+enum class PlantIntegrator {
+  rk4,  ///< classical RK4, the model evaluated at every stage (4 evaluations per step)
+  /// RK4 with the model's coefficients (M, h, g, tau_gyro, J^-1) from the step's start and the
+  /// force, friction and disturbance at each stage (1 evaluation per step). Over a 20 us tick
+  /// the pose moves ~1e-6 of the link length, so the frozen coefficients are off by ~1e-6
+  /// relative for part of a tick; the step-halving check measures what it changes.
+  rk4_frozen_model,
+};
+
 struct SimulationOptions {
   double servo_rate_hz = 10000.0;  ///< Hz
   int substeps = 1;                ///< RK4 steps per servo tick (>= 1)
+  PlantIntegrator integrator = PlantIntegrator::rk4;
   double duration = 0.0;           ///< s; 0 = the path's duration()
   bool computation_delay = false;  ///< apply each command one tick late
   /// |tau_qa_i| limit: theta_i torques (N m), d_i forces (N). +inf = no limit.

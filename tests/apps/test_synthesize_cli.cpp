@@ -589,3 +589,19 @@ TEST_CASE(
   CHECK(e["exit_code"] == 2);
   CHECK_THAT(e["error"].get<std::string>(), Catch::Contains("missing.toml"));
 }
+
+TEST_CASE("synthesize --campaign refuses what it cannot run: no [verification], --no-verify, N < 1; exit 2 "
+          "and nothing written") {
+  const fs::path d = scratch("campaign_args");
+  const std::string out = " -o " + (d / "out").string();
+  // examples/two_mass_servo.toml is a state_space plant: no [verification] path to run.
+  const Run a = run(example("two_mass_servo.toml") + " --campaign 3" + out, d);
+  CHECK(a.code == 2);
+  CHECK_THAT(a.err, Catch::Contains("--campaign") && Catch::Contains("[verification]"));
+  const Run b = run(example("mmt_3pprs.toml") + " --campaign 3 --no-verify" + out, d);
+  CHECK(b.code == 2);
+  CHECK_THAT(b.err, Catch::Contains("--no-verify"));
+  const Run c = run(example("mmt_3pprs.toml") + " --campaign 0" + out, d);
+  CHECK(c.code == 2);
+  CHECK_FALSE(fs::exists(d / "out"));
+}
