@@ -590,8 +590,10 @@ TEST_CASE(
   CHECK_THAT(e["error"].get<std::string>(), Catch::Contains("missing.toml"));
 }
 
-TEST_CASE("synthesize --campaign refuses what it cannot run: no [verification], --no-verify, N < 1; exit 2 "
-          "and nothing written") {
+TEST_CASE(
+    "synthesize --campaign refuses what it cannot run (no verification table, --no-verify, N < 1): "
+    "exit 2 "
+    "and nothing written") {
   const fs::path d = scratch("campaign_args");
   const std::string out = " -o " + (d / "out").string();
   // examples/two_mass_servo.toml is a state_space plant: no [verification] path to run.
