@@ -416,10 +416,33 @@ PYBIND11_MODULE(_ccsynth, m) {
              return ccs::report_markdown(s.spec, s.design, o, {},
                                          s.verification ? &*s.verification : nullptr);
            })
-      .def_property_readonly("verified",
+      .def_property_readonly(
+          "verified",
+          [](const DesignSession& s) -> py::object {
+            if (!s.verification) return py::none();
+            // As the CLI's exit code: a campaign with min_pass_rate gates too.
+            const auto& c = s.verification->campaign;
+            return py::cast(s.verification->passed && (!c || c->meets_min_pass_rate));
+          })
+      .def_property_readonly("campaign",
                              [](const DesignSession& s) -> py::object {
-                               if (!s.verification) return py::none();
-                               return py::cast(s.verification->passed);
+                               if (!s.verification || !s.verification->campaign) return py::none();
+                               const ccs::CampaignResult& c = *s.verification->campaign;
+                               py::dict d;
+                               d["draws"] = c.draws.size();
+                               d["passed"] = c.passed;
+                               d["pass_rate_interval"] =
+                                   py::make_tuple(c.pass_rate.lower, c.pass_rate.upper);
+                               d["meets_min_pass_rate"] = c.meets_min_pass_rate;
+                               d["message"] = c.message;
+                               py::list contour, lag;
+                               for (const auto& dr : c.draws) {
+                                 contour.append(dr.max_contour_error_true);
+                                 lag.append(dr.max_lag_error_true);
+                               }
+                               d["max_contour_error_true"] = contour;
+                               d["max_lag_error_true"] = lag;
+                               return d;
                              })
       .def_property_readonly("verification_message",
                              [](const DesignSession& s) -> py::object {
@@ -441,16 +464,30 @@ PYBIND11_MODULE(_ccsynth, m) {
   m.def(
       "_synthesize",
       [](const std::string& text, const std::string& name, bool is_path, bool verify,
-         const std::string& output_dir, bool figures) {
+         const std::string& output_dir, bool figures, int campaign) {
         auto s = std::make_shared<DesignSession>();
         {
           py::gil_scoped_release release;
           s->spec = load(text, name, is_path);
+          if (campaign > 0) {  // as synthesize --campaign N
+            if (!s->spec.verification)
+              throw ccs::InputError(s->spec.path +
+                                    ": campaign= runs K* along the [verification] path; the "
+                                    "spec has no [verification] table");
+            if (!verify)
+              throw ccs::InputError("campaign= runs after the verification: not with verify=False");
+            if (!s->spec.campaign) s->spec.campaign = ccs::CampaignSpec{};
+            s->spec.campaign->draws = std::min(campaign, ccs::kMaxCampaignDraws);
+          }
           ccs::validate_design_inputs(s->spec);
           if (!output_dir.empty()) ccs::check_output_directory(output_dir);
           s->design = ccs::run_design(s->spec);
           if (verify && s->spec.verification)
             s->verification = ccs::verify_design(s->spec, s->design);
+          if (s->verification && s->spec.campaign &&
+              s->verification->status != ccs::VerificationStatus::kRefusedSingular &&
+              s->verification->status != ccs::VerificationStatus::kNotSimulated)
+            s->verification->campaign = ccs::run_campaign(s->spec, s->design);
           if (!output_dir.empty()) {
             ccs::OutputOptions o;
             o.directory = output_dir;
@@ -465,7 +502,7 @@ PYBIND11_MODULE(_ccsynth, m) {
         return s;
       },
       py::arg("text"), py::arg("name"), py::arg("is_path"), py::arg("verify"),
-      py::arg("output_dir"), py::arg("figures"));
+      py::arg("output_dir"), py::arg("figures"), py::arg("campaign"));
 
   m.def(
       "_simulate",

@@ -53,14 +53,18 @@ def _spec_source(spec):
         f"spec must be a path, a TOML string or a dict, not {type(spec).__name__}")
 
 
-def synthesize(spec, *, verify=True, output_dir=None, figures=True):
+def synthesize(spec, *, verify=True, output_dir=None, figures=True, campaign=None):
     """Run the whole pipeline on a design spec and return a :class:`Design`.
 
     spec: a path (str or pathlib.Path) to a TOML spec file, a TOML text, or a dict with the
     spec file's tables (see specs/spec_file.h for the schema). verify: run the spec's
     [verification] on the nonlinear machine (as ``synthesize`` does without --no-verify).
     output_dir: also write report.md, design.json, gains.json, gains.h (and the figures
-    when ``figures``) there, atomically, as the CLI does; None writes nothing.
+    when ``figures``) there, atomically, as the CLI does; None writes nothing. campaign: N
+    runs a Monte-Carlo campaign of N drawn machines after the verification (as ``synthesize
+    --campaign N``; a spec's [campaign] table runs anyway); ``result.campaign`` is its summary
+    (a dict: draws, passed, pass_rate_interval, meets_min_pass_rate, message and every draw's
+    max_contour_error_true and max_lag_error_true in m), None without one.
 
     The result's ``verdict`` and ``meets_all`` are the design's (K* on the loop of the
     design's domain); ``verified`` is the nonlinear verification's (None when not run).
@@ -69,9 +73,11 @@ def synthesize(spec, *, verify=True, output_dir=None, figures=True):
     when a solver fails its own check. The GIL is released while the design runs.
     """
     text, name, is_path = _spec_source(spec)
+    if campaign is not None and (isinstance(campaign, bool) or int(campaign) < 1):
+        raise InputError(f"campaign: a number of draws >= 1, not {campaign!r}")
     return _ccsynth._synthesize(text, name, is_path, bool(verify),
                                 "" if output_dir is None else os.fspath(output_dir),
-                                bool(figures))
+                                bool(figures), 0 if campaign is None else int(campaign))
 
 
 def simulate(spec=None, *, gain=None, design=None, duration_s=0.0, machine=0):

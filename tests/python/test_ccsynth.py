@@ -232,6 +232,25 @@ class MachineAndSimulation(unittest.TestCase):
         with self.assertRaises(ccsynth.InputError):
             ccsynth.simulate(text, gain=np.ones((2, 6)))
 
+    def test_a_campaign_runs_as_the_clis_and_its_numbers_are_the_draws(self):
+        text = short_verification_text()
+        d = ccsynth.synthesize(text, verify=True, campaign=3)
+        c = d.campaign
+        self.assertIsNotNone(c)
+        self.assertEqual(c["draws"], 3)
+        self.assertEqual(len(c["max_contour_error_true"]), 3)
+        self.assertTrue(0 <= c["passed"] <= 3)
+        lo, hi = c["pass_rate_interval"]
+        self.assertTrue(0.0 <= lo <= c["passed"] / 3 <= hi <= 1.0)
+        # design.json holds the same draws
+        j = json.loads(d.design_json())["verification"]["campaign"]
+        self.assertEqual([r["max_contour_error_true"] for r in j["results"]],
+                         c["max_contour_error_true"])
+        with self.assertRaises(ccsynth.InputError):
+            ccsynth.synthesize(text, verify=False, campaign=3)
+        with self.assertRaises(ccsynth.InputError):
+            ccsynth.synthesize(text, campaign=0)
+
     def test_a_view_outlives_its_run_object(self):
         arr = ccsynth.simulate(short_verification_text(), gain=np.array(
             tomllib.loads(PAPER.read_text())["controllers"][0]["gain"], dtype=float),
