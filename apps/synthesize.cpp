@@ -115,7 +115,8 @@ void apply_campaign_option(ccs::SpecFile& spec, int draws) {
 // raw bytes (a spec is any bytes the loader took, not necessarily JSON-safe text), then a JSON
 // object with the number of draws and K* as it runs (row-major arrays; nlohmann's numbers
 // round-trip exactly). "none": no campaign, the other ranks end at once.
-std::string campaign_message(const ccs::SpecFile& spec, const ccs::DiscreteController& k) {
+std::string campaign_message(const ccs::SpecFile& spec,
+                             const std::vector<ccs::CampaignController>& controllers) {
   const auto rows = [](const Eigen::MatrixXd& M) {
     std::vector<double> v;
     for (Eigen::Index i = 0; i < M.rows(); ++i)
@@ -124,20 +125,32 @@ std::string campaign_message(const ccs::SpecFile& spec, const ccs::DiscreteContr
   };
   nlohmann::json j;
   j["draws"] = spec.campaign->draws;
-  j["nx"] = k.n_states();
-  j["Ad"] = rows(k.Ad), j["Bd"] = rows(k.Bd), j["Cd"] = rows(k.Cd), j["Dd"] = rows(k.Dd);
-  j["sample_time"] = k.sample_time;
+  nlohmann::json laws = nlohmann::json::array();
+  for (const ccs::CampaignController& c : controllers) {
+    const ccs::DiscreteController& k = c.law;
+    laws.push_back({{"nx", k.n_states()},
+                    {"Ad", rows(k.Ad)},
+                    {"Bd", rows(k.Bd)},
+                    {"Cd", rows(k.Cd)},
+                    {"Dd", rows(k.Dd)},
+                    {"sample_time", k.sample_time}});
+  }
+  j["laws"] = std::move(laws);
   std::string msg = "CCS1";
-  for (const std::string* part : {&spec.path, &spec.text}) {
-    msg += fmt::format("{}:", part->size());
-    msg += *part;
+  std::vector<std::string> parts = {spec.path, spec.text};
+  for (const ccs::CampaignController& c : controllers) parts.push_back(c.name);
+  j["names"] = controllers.size();
+  for (const std::string& part : parts) {
+    msg += fmt::format("{}:", part.size());
+    msg += part;
   }
   return msg + j.dump();
 }
 
 struct CampaignJob {
   ccs::SpecFile spec;
-  ccs::DiscreteController kstar;
+  std::vector<ccs::DiscreteController> laws;  // K* first
+  std::vector<std::string> compared_names;    // the others' names
 };
 
 CampaignJob decode_campaign(const std::string& msg) {
@@ -152,14 +165,25 @@ CampaignJob decode_campaign(const std::string& msg) {
     return out;
   };
   const std::string path = part(), text = part();
+  // The controllers' names come before the JSON; their count is in it, so read names lazily:
+  // every name is "<len>:<bytes>", and the JSON starts with '{'.
+  std::vector<std::string> names;
+  while (pos < msg.size() && msg[pos] != '{') names.push_back(part());
   const nlohmann::json j = nlohmann::json::parse(msg.substr(pos));
-  CampaignJob job{ccs::parse_spec(text, path), {}};
+  if (j.at("names").get<std::size_t>() != names.size() || names.empty())
+    throw ccs::NumericalError("MPI campaign: a garbled message (controller names)");
+  CampaignJob job{ccs::parse_spec(text, path), {}, {}};
   apply_campaign_option(job.spec, j.at("draws").get<int>());
-  const auto v = [&](const char* key) { return j.at(key).get<std::vector<double>>(); };
-  const std::vector<double> A = v("Ad"), B = v("Bd"), C = v("Cd"), D = v("Dd");
-  job.kstar =
-      ccs::DiscreteController::from_arrays(j.at("nx").get<int>(), 3, 6, A.data(), B.data(),
-                                           C.data(), D.data(), j.at("sample_time").get<double>());
+  for (const auto& l : j.at("laws")) {
+    const auto v = [&](const char* key) { return l.at(key).get<std::vector<double>>(); };
+    const std::vector<double> A = v("Ad"), B = v("Bd"), C = v("Cd"), D = v("Dd");
+    job.laws.push_back(ccs::DiscreteController::from_arrays(l.at("nx").get<int>(), 3, 6, A.data(),
+                                                            B.data(), C.data(), D.data(),
+                                                            l.at("sample_time").get<double>()));
+  }
+  if (job.laws.size() != names.size())
+    throw ccs::NumericalError("MPI campaign: a garbled message (controllers)");
+  job.compared_names.assign(names.begin() + 1, names.end());
   return job;
 }
 
@@ -222,7 +246,7 @@ int campaign_worker(const ccs_app::MpiRuntime& mpi) {
   std::string reply;
   try {
     const CampaignJob job = decode_campaign(msg);
-    reply = draws_reply(ccs::run_campaign_draws(job.spec, job.kstar,
+    reply = draws_reply(ccs::run_campaign_draws(job.spec, job.laws,
                                                 rank_indices(mpi, job.spec.campaign->draws),
                                                 rank_threads(mpi, *job.spec.campaign)));
   } catch (...) {
@@ -242,7 +266,7 @@ ccs::CampaignResult run_campaign_ranks(
   std::optional<CampaignJob> job;
   try {
     job = decode_campaign(msg);
-    reply = draws_reply(ccs::run_campaign_draws(job->spec, job->kstar,
+    reply = draws_reply(ccs::run_campaign_draws(job->spec, job->laws,
                                                 rank_indices(mpi, job->spec.campaign->draws),
                                                 rank_threads(mpi, *job->spec.campaign), progress));
   } catch (...) {
@@ -258,10 +282,10 @@ ccs::CampaignResult run_campaign_ranks(
   for (const std::string& r : replies) {
     std::vector<double> b((r.size() - 1) / sizeof(double));
     std::memcpy(b.data(), r.data() + 1, b.size() * sizeof(double));
-    const auto d = ccs::unpack(b, n_values);
+    const auto d = ccs::unpack(b, n_values, job->compared_names.size());
     all.insert(all.end(), d.begin(), d.end());
   }
-  return ccs::summarize_campaign(job->spec, std::move(all));
+  return ccs::summarize_campaign(job->spec, std::move(all), job->compared_names);
 }
 
 // Rank 0 sends the campaign message exactly once, also when it stops early (then "none"), so
@@ -410,7 +434,7 @@ int main(int argc, char** argv) {
     if (verification && spec.campaign &&
         verification->status != ccs::VerificationStatus::kRefusedSingular &&
         verification->status != ccs::VerificationStatus::kNotSimulated) {
-      std::string msg = campaign_message(spec, ccs::kstar_controller(result));
+      std::string msg = campaign_message(spec, ccs::campaign_controllers(spec, result));
       campaign_broadcast.send(msg);
       auto line = progress_line("campaign");
       verification->campaign =

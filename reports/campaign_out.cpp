@@ -82,6 +82,25 @@ std::string campaign_section(const SpecFile& spec, const CampaignResult& c,
                      num(c.quantiles.contour[i]), num(c.quantiles.lag[i]));
   s += "\n(Linear interpolation between order statistics; a run that stopped counts as larger "
        "than any error, so a quantile that falls on one says \"stopped\".)\n\n";
+  if (!c.compared.empty()) {
+    const double pct = 100.0 * cs.confidence;
+    s += fmt::format(
+        "**Compared on the same drawn machines** ([campaign] compare: the same draws, sensors "
+        "and limits; K*'s row decides):\n\n| controller | passed | pass rate ({:.4g} % "
+        "interval) | median max true contour error (m) | 95 % | max | runs stopped |\n| --- | "
+        "--- | --- | --- | --- | --- | --- |\n",
+        pct);
+    const auto row = [&](const std::string& name, std::int64_t passed, const Interval& ci,
+                         const CampaignQuantiles& q, std::int64_t halted) {
+      s += fmt::format("| {} | {} of {} | [{:.1f}, {:.1f}] % | {} | {} | {} | {} |\n", name, passed,
+                       c.draws.size(), 100.0 * ci.lower, 100.0 * ci.upper, num(q.contour[0]),
+                       num(q.contour[2]), num(q.contour[4]), halted);
+    };
+    row("K*", c.passed, c.pass_rate, c.quantiles, c.stopped);
+    for (const CampaignCompared& cc : c.compared)
+      row(cc.name, cc.passed, cc.pass_rate, cc.quantiles, cc.stopped);
+    s += "\n";
+  }
   s += "**The worst draws** (by max true contour error):\n\n| draw | outcome | max true contour "
        "error (m) | max true lag error (m) | spectral radius | sigma_min | drawn values |\n| --- "
        "| --- | --- | --- | --- | --- | --- |\n";

@@ -397,6 +397,13 @@ json campaign_json(const CampaignResult& c) {
   for (const CampaignDraw& d : c.draws) {
     json values = json::array();
     for (double x : d.values) values.push_back(number(x));
+    json compared = json::array();
+    for (std::size_t k = 0; k < c.compared.size(); ++k)
+      compared.push_back(json::object({{"controller", c.compared[k].name},
+                                       {"outcome", to_string(static_cast<CampaignOutcome>(
+                                                       static_cast<int>(d.compared[3 * k])))},
+                                       {"max_contour_error_true", number(d.compared[3 * k + 1])},
+                                       {"max_lag_error_true", number(d.compared[3 * k + 2])}}));
     draws.push_back(json::object({{"index", d.index},
                                   {"outcome", to_string(d.outcome)},
                                   {"near_singular", d.near_singular},
@@ -407,13 +414,28 @@ json campaign_json(const CampaignResult& c) {
                                   {"max_lag_error_estimated", number(d.max_lag_error_estimated)},
                                   {"saturated_ticks", number(d.saturated_ticks)},
                                   {"duration_s", number(d.duration_s)},
-                                  {"values", std::move(values)}}));
+                                  {"values", std::move(values)},
+                                  {"compared", std::move(compared)}}));
   }
   json q = json::array();
   for (std::size_t i = 0; i < c.quantiles.q.size(); ++i)
     q.push_back(json::object({{"q", c.quantiles.q[i]},
                               {"max_contour_error_true", number(c.quantiles.contour[i])},
                               {"max_lag_error_true", number(c.quantiles.lag[i])}}));
+  json cmp = json::array();
+  for (const CampaignCompared& cc : c.compared) {
+    json cq = json::array();
+    for (std::size_t i = 0; i < cc.quantiles.q.size(); ++i)
+      cq.push_back(json::object({{"q", cc.quantiles.q[i]},
+                                 {"max_contour_error_true", number(cc.quantiles.contour[i])},
+                                 {"max_lag_error_true", number(cc.quantiles.lag[i])}}));
+    cmp.push_back(json::object({{"controller", cc.name},
+                                {"passed", cc.passed},
+                                {"stopped", cc.stopped},
+                                {"pass_rate_interval", json::array({number(cc.pass_rate.lower),
+                                                                    number(cc.pass_rate.upper)})},
+                                {"quantiles", std::move(cq)}}));
+  }
   json sens = json::array();
   for (const CampaignSensitivity& r : c.sensitivity)
     sens.push_back(json::object({{"parameter", r.parameter},
@@ -436,6 +458,7 @@ json campaign_json(const CampaignResult& c) {
        {"quantiles", std::move(q)},
        {"sensitivity", std::move(sens)},
        {"worst", c.worst},
+       {"compared", std::move(cmp)},
        {"results", std::move(draws)}});
 }
 

@@ -46,9 +46,9 @@ CampaignSpec campaign_from_toml(const toml::table& t, const std::string& file) {
   const Where w{file, "campaign"};
   toml_util::check_known_keys(
       t, w,
-      {"draws", "seed", "duration_s", "threads", "confidence", "min_pass_rate", "mass_spread",
-       "inertia_spread", "geometry_spread", "spindle_rpm", "delay_probability", "quantization_m",
-       "quantization_rad", "noise_m", "noise_rad", "payload_kg"});
+      {"draws", "seed", "duration_s", "threads", "confidence", "min_pass_rate", "compare",
+       "mass_spread", "inertia_spread", "geometry_spread", "spindle_rpm", "delay_probability",
+       "quantization_m", "quantization_rad", "noise_m", "noise_rad", "payload_kg"});
   CampaignSpec c;
   const long long draws = toml_util::get_integer_or(t, "draws", w, c.draws);
   if (draws < 1 || draws > kMaxCampaignDraws)
@@ -74,6 +74,7 @@ CampaignSpec campaign_from_toml(const toml::table& t, const std::string& file) {
   if (!(c.min_pass_rate >= 0.0 && c.min_pass_rate <= 1.0))
     toml_util::fail(t.get("min_pass_rate"), w.child("min_pass_rate"),
                     fmt::format("must be a fraction in [0, 1]; found {}", c.min_pass_rate));
+  c.compare = toml_util::get_bool_or(t, "compare", w, false);
   c.mass_spread = spread(t, "mass_spread", w, c.mass_spread);
   c.inertia_spread = spread(t, "inertia_spread", w, 0.0);
   c.geometry_spread = spread(t, "geometry_spread", w, 0.0);

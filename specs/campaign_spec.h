@@ -17,6 +17,8 @@
 //   threads = 0               # 0 = every core; results do not depend on it
 //   confidence = 0.95         # of the pass rate's Clopper-Pearson interval, [0.5, 0.999999]
 //   min_pass_rate = 0.0       # > 0: the lower confidence bound must reach it (else exit 1)
+//   compare = false           # also run the structured gain and every sample on each drawn
+//                             # machine (their pass rates beside K*'s; K*'s decides)
 //   mass_spread = 0.05        # each body mass: m_carriage, m_rail, m_slider, m_link,
 //                             # m_platform, m_rotor (the inertias follow)
 //   inertia_spread = 0.0      # the inertia-only dimensions r_link, t_platform, r_rotor
@@ -58,6 +60,7 @@ struct CampaignSpec {
   int threads = 0;          ///< 0: std::thread::hardware_concurrency()
   double confidence = 0.95;
   double min_pass_rate = 0.0;
+  bool compare = false;
   double mass_spread = 0.05, inertia_spread = 0.0, geometry_spread = 0.0;
   CampaignRange spindle_rpm;  ///< rpm
   bool delay_given = false;   ///< delay_probability was given (else the verification's delay)

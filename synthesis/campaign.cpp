@@ -172,12 +172,25 @@ std::vector<double> campaign_draw_values(const SpecFile& spec, std::int64_t inde
 
 CampaignDraw run_campaign_draw(const SpecFile& spec, const DiscreteController& linear,
                                std::int64_t index) {
+  return run_campaign_draw(spec, std::vector<DiscreteController>{linear}, index);
+}
+
+CampaignDraw run_campaign_draw(const SpecFile& spec, const std::vector<DiscreteController>& laws,
+                               std::int64_t index) {
+  if (laws.empty()) throw std::invalid_argument("run_campaign_draw: no controller");
   const CampaignSpec& c = campaign_of(spec);
   static_assert(kParameterCount == 20);
   CampaignDraw d;
   d.index = index;
   d.values = campaign_draw_values(spec, index);
   const std::vector<double>& x = d.values;
+  // The compared controllers' (outcome, max true contour error, max true lag error); a machine
+  // that is not admissible or cannot reach the start is the same outcome for every controller.
+  const auto set_all_compared = [&](CampaignOutcome o) {
+    d.compared.clear();
+    for (std::size_t k = 1; k < laws.size(); ++k)
+      d.compared.insert(d.compared.end(), {static_cast<double>(o), 0.0, 0.0});
+  };
 
   PlantVariant pv;
   pv.name = fmt::format("campaign draw {}", index);
@@ -190,6 +203,7 @@ CampaignDraw run_campaign_draw(const SpecFile& spec, const DiscreteController& l
     pv.machine.validate(pv.name);
   } catch (const InputError&) {
     d.outcome = CampaignOutcome::kInadmissible;  // a result: the report counts and names it
+    set_all_compared(d.outcome);
     return d;
   }
   const VerificationSpec& v0 = *spec.verification;
@@ -227,42 +241,72 @@ CampaignDraw run_campaign_draw(const SpecFile& spec, const DiscreteController& l
   d.near_singular = !scan.ok();
   d.sigma_min = scan.min_sigma;
 
-  const ControlLawConfig cfg = verify_detail::law_config(v, linear, v.gyro_compensation);
-  const LoopVerdict loop = sampled_loop_verdict(s, cfg, {pv});
-  d.spectral_radius = loop.worst.spectral_radius;
-
   if (!check_pose(pv.machine, path.sample(0.0).pose()).ok()) {
     d.outcome = CampaignOutcome::kDiverged;  // the drawn machine cannot reach the start pose
+    set_all_compared(d.outcome);
     return d;
   }
   SimulationOptions o = verify_detail::base_options(s, v, duration);
   o.imperfections = im;
   o.record_every = std::numeric_limits<int>::max();  // statistics only, no traces
-  ControlLaw law(spec.machine, cfg);
-  law.reset();
-  const SimulationResult r = simulate(pv.machine, law, path, o);
+
+  // One controller on this machine: its sampled loop along the path, its run, its outcome.
+  struct LawRun {
+    SimulationResult result;
+    double spectral_radius = 0.0;
+    CampaignOutcome outcome = CampaignOutcome::kPassed;
+  };
+  const auto run_law = [&](const DiscreteController& linear) {
+    LawRun out;
+    const ControlLawConfig cfg = verify_detail::law_config(v, linear, v.gyro_compensation);
+    const LoopVerdict loop = sampled_loop_verdict(s, cfg, {pv});
+    out.spectral_radius = loop.worst.spectral_radius;
+    ControlLaw law(spec.machine, cfg);
+    law.reset();
+    out.result = simulate(pv.machine, law, path, o);
+    const SimulationResult& r = out.result;
+    if (r.status == SimulationStatus::diverged) {
+      out.outcome = CampaignOutcome::kDiverged;
+    } else if (r.status == SimulationStatus::controller_failed) {
+      out.outcome = CampaignOutcome::kControllerFailed;
+    } else if (!loop.worst.stable) {
+      out.outcome = CampaignOutcome::kUnstableLoop;
+    } else {
+      const std::vector<LimitCheck> limits = verify_detail::limit_checks(v, {&r});
+      const bool ok =
+          std::all_of(limits.begin(), limits.end(), [](const LimitCheck& l) { return l.ok; });
+      out.outcome = ok ? CampaignOutcome::kPassed : CampaignOutcome::kFailedLimits;
+    }
+    return out;
+  };
+  const LawRun main = run_law(laws.front());
+  const SimulationResult& r = main.result;
+  d.spectral_radius = main.spectral_radius;
   d.max_contour_error_true = r.max_contour_error_true;
   d.max_lag_error_true = r.max_lag_error_true;
   d.max_lag_error_estimated = r.max_lag_error;
   d.saturated_ticks = static_cast<double>(r.saturated_ticks);
   d.duration_s = r.duration_s;
-  if (r.status == SimulationStatus::diverged) {
-    d.outcome = CampaignOutcome::kDiverged;
-  } else if (r.status == SimulationStatus::controller_failed) {
-    d.outcome = CampaignOutcome::kControllerFailed;
-  } else if (!loop.worst.stable) {
-    d.outcome = CampaignOutcome::kUnstableLoop;
-  } else {
-    const std::vector<LimitCheck> limits = verify_detail::limit_checks(v, {&r});
-    const bool ok =
-        std::all_of(limits.begin(), limits.end(), [](const LimitCheck& l) { return l.ok; });
-    d.outcome = ok ? CampaignOutcome::kPassed : CampaignOutcome::kFailedLimits;
+  d.outcome = main.outcome;
+  for (std::size_t k = 1; k < laws.size(); ++k) {
+    const LawRun other = run_law(laws[k]);
+    d.compared.insert(d.compared.end(),
+                      {static_cast<double>(other.outcome), other.result.max_contour_error_true,
+                       other.result.max_lag_error_true});
   }
   return d;
 }
 
 std::vector<CampaignDraw> run_campaign_draws(
     const SpecFile& spec, const DiscreteController& linear,
+    const std::vector<std::int64_t>& indices, int threads,
+    const std::function<void(std::size_t, std::size_t)>& progress) {
+  return run_campaign_draws(spec, std::vector<DiscreteController>{linear}, indices, threads,
+                            progress);
+}
+
+std::vector<CampaignDraw> run_campaign_draws(
+    const SpecFile& spec, const std::vector<DiscreteController>& laws,
     const std::vector<std::int64_t>& indices, int threads,
     const std::function<void(std::size_t, std::size_t)>& progress) {
   const std::size_t n = indices.size();
@@ -280,7 +324,7 @@ std::vector<CampaignDraw> run_campaign_draws(
   auto work = [&] {
     for (std::size_t i = next++; i < n && !stop; i = next++) {
       try {
-        out[i] = run_campaign_draw(spec, linear, indices[i]);
+        out[i] = run_campaign_draw(spec, laws, indices[i]);
       } catch (...) {
         errors[i] = std::current_exception();
         stop = true;
@@ -338,12 +382,14 @@ std::vector<double> pack(const std::vector<CampaignDraw>& draws) {
               d.near_singular ? 1.0 : 0.0, d.sigma_min, d.spectral_radius, d.max_contour_error_true,
               d.max_lag_error_true, d.max_lag_error_estimated, d.saturated_ticks, d.duration_s});
     b.insert(b.end(), d.values.begin(), d.values.end());
+    b.insert(b.end(), d.compared.begin(), d.compared.end());
   }
   return b;
 }
 
-std::vector<CampaignDraw> unpack(const std::vector<double>& b, std::size_t n_values) {
-  const std::size_t stride = kPackedFields + n_values;
+std::vector<CampaignDraw> unpack(const std::vector<double>& b, std::size_t n_values,
+                                 std::size_t n_compared) {
+  const std::size_t stride = kPackedFields + n_values + 3 * n_compared;
   if (b.size() % stride != 0)
     throw std::invalid_argument(fmt::format(
         "campaign: a buffer of {} numbers is not a whole number of draws of {}", b.size(), stride));
@@ -364,7 +410,13 @@ std::vector<CampaignDraw> unpack(const std::vector<double>& b, std::size_t n_val
     d.max_lag_error_estimated = p[7];
     d.saturated_ticks = p[8];
     d.duration_s = p[9];
-    d.values.assign(p + kPackedFields, p + stride);
+    d.values.assign(p + kPackedFields, p + kPackedFields + n_values);
+    d.compared.assign(p + kPackedFields + n_values, p + stride);
+    for (std::size_t k = 0; k < n_compared; ++k) {
+      const double oc = d.compared[3 * k];
+      if (!(oc >= 0.0 && oc < kCampaignOutcomes))
+        throw std::invalid_argument(fmt::format("campaign: outcome code {} is not known", oc));
+    }
   }
   return out;
 }
@@ -482,7 +534,22 @@ double quantile(std::vector<double> v, double q) {
   return v[lo] + f * (v[lo + 1] - v[lo]);
 }
 
-CampaignResult summarize_campaign(const SpecFile& spec, std::vector<CampaignDraw> draws) {
+namespace {
+
+// Quantiles of max errors where a stopped run counts as +inf.
+CampaignQuantiles quantiles_of(const std::vector<double>& contour, const std::vector<double>& lag) {
+  CampaignQuantiles q;
+  for (double p : q.q) {
+    q.contour.push_back(quantile(contour, p));
+    q.lag.push_back(quantile(lag, p));
+  }
+  return q;
+}
+
+}  // namespace
+
+CampaignResult summarize_campaign(const SpecFile& spec, std::vector<CampaignDraw> draws,
+                                  const std::vector<std::string>& compared_names) {
   CampaignResult r;
   r.settings = campaign_of(spec);
   r.settings.draws = static_cast<int>(draws.size());
@@ -491,7 +558,8 @@ CampaignResult summarize_campaign(const SpecFile& spec, std::vector<CampaignDraw
             [](const CampaignDraw& a, const CampaignDraw& b) { return a.index < b.index; });
   for (std::size_t i = 0; i < draws.size(); ++i)
     if (draws[i].index != static_cast<std::int64_t>(i) ||
-        draws[i].values.size() != r.parameters.size())
+        draws[i].values.size() != r.parameters.size() ||
+        draws[i].compared.size() != 3 * compared_names.size())
       throw std::invalid_argument(
           fmt::format("summarize_campaign: draw {} is missing, repeated or malformed", i));
   if (draws.empty()) throw std::invalid_argument("summarize_campaign: no draws");
@@ -512,9 +580,23 @@ CampaignResult summarize_campaign(const SpecFile& spec, std::vector<CampaignDraw
   }
   r.pass_rate = clopper_pearson(r.passed, n, r.settings.confidence);
   r.meets_min_pass_rate = r.pass_rate.lower >= r.settings.min_pass_rate;
-  for (double q : r.quantiles.q) {
-    r.quantiles.contour.push_back(quantile(contour, q));
-    r.quantiles.lag.push_back(quantile(lag, q));
+  r.quantiles = quantiles_of(contour, lag);
+  for (std::size_t k = 0; k < compared_names.size(); ++k) {
+    CampaignCompared cc;
+    cc.name = compared_names[k];
+    std::vector<double> ck, lk;
+    for (const CampaignDraw& d : r.draws) {
+      const auto o = static_cast<CampaignOutcome>(static_cast<int>(d.compared[3 * k]));
+      const bool halted = stopped(o);
+      cc.passed += o == CampaignOutcome::kPassed;
+      cc.stopped += halted;
+      const auto value = [&](double e) { return halted || !std::isfinite(e) ? kInf : e; };
+      ck.push_back(value(d.compared[3 * k + 1]));
+      lk.push_back(value(d.compared[3 * k + 2]));
+    }
+    cc.pass_rate = clopper_pearson(cc.passed, n, r.settings.confidence);
+    cc.quantiles = quantiles_of(ck, lk);
+    r.compared.push_back(std::move(cc));
   }
   for (std::size_t j = 0; j < r.parameters.size(); ++j) {
     if (!r.parameters[j].varies) continue;
@@ -560,13 +642,35 @@ DiscreteController kstar_controller(const DesignResult& design) {
                                               design.combined.sample_time);
 }
 
+std::vector<CampaignController> campaign_controllers(const SpecFile& spec,
+                                                     const DesignResult& design) {
+  std::vector<CampaignController> out{{"K*", kstar_controller(design)}};
+  if (!campaign_of(spec).compare) return out;
+  if (design.structured && design.structured->K.rows() == 3 && design.structured->K.cols() == 6 &&
+      design.structured->K.allFinite())
+    out.push_back(
+        {"structured gain", DiscreteController::static_gain(Matrix36d(design.structured->K))});
+  for (const SampleResult& smp : design.samples)
+    if (smp.usable && smp.K_discrete.n_outputs() == 3 && smp.K_discrete.n_inputs() == 6)
+      out.push_back({smp.name, DiscreteController::from_state_space(smp.K_discrete,
+                                                                    1.0 / spec.servo_rate_hz)});
+  return out;
+}
+
 CampaignResult run_campaign(const SpecFile& spec, const DesignResult& design,
                             const std::function<void(std::size_t, std::size_t)>& progress) {
   const CampaignSpec& c = campaign_of(spec);
   std::vector<std::int64_t> indices(static_cast<std::size_t>(c.draws));
   std::iota(indices.begin(), indices.end(), std::int64_t{0});
-  return summarize_campaign(
-      spec, run_campaign_draws(spec, kstar_controller(design), indices, c.threads, progress));
+  const std::vector<CampaignController> ctl = campaign_controllers(spec, design);
+  std::vector<DiscreteController> laws;
+  std::vector<std::string> names;
+  for (std::size_t k = 0; k < ctl.size(); ++k) {
+    laws.push_back(ctl[k].law);
+    if (k > 0) names.push_back(ctl[k].name);
+  }
+  return summarize_campaign(spec, run_campaign_draws(spec, laws, indices, c.threads, progress),
+                            names);
 }
 
 }  // namespace ccs

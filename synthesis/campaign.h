@@ -67,6 +67,9 @@ struct CampaignDraw {
   double max_lag_error_estimated = 0.0;  ///< m
   double saturated_ticks = 0.0;
   double duration_s = 0.0;  ///< simulated machine time (t at the stop)
+  /// The compared controllers on the same machine ([campaign] compare), 3 numbers each:
+  /// outcome code, max true contour error (m), max true lag error (m).
+  std::vector<double> compared;
   [[nodiscard]] bool passed() const { return outcome == CampaignOutcome::kPassed; }
 };
 
@@ -74,6 +77,11 @@ struct CampaignDraw {
 /// machine outside the parameter ranges is the outcome kInadmissible, not an error.
 /// @throws InputError for settings the simulation rejects; NumericalError from the simulation.
 [[nodiscard]] CampaignDraw run_campaign_draw(const SpecFile& spec, const DiscreteController& linear,
+                                             std::int64_t index);
+/// The same with several controllers on the same drawn machine: laws[0] (K*) gives the draw's
+/// record, the others its `compared` entries (in order).
+[[nodiscard]] CampaignDraw run_campaign_draw(const SpecFile& spec,
+                                             const std::vector<DiscreteController>& laws,
                                              std::int64_t index);
 
 /// Runs the draws `indices` on `threads` threads (0: every core), each on its own index, and
@@ -85,12 +93,16 @@ struct CampaignDraw {
     const SpecFile& spec, const DiscreteController& linear,
     const std::vector<std::int64_t>& indices, int threads,
     const std::function<void(std::size_t, std::size_t)>& progress = {});
+[[nodiscard]] std::vector<CampaignDraw> run_campaign_draws(
+    const SpecFile& spec, const std::vector<DiscreteController>& laws,
+    const std::vector<std::int64_t>& indices, int threads,
+    const std::function<void(std::size_t, std::size_t)>& progress = {});
 
 /// A draw as doubles (MPI's unit of transfer) and back; unpack throws std::invalid_argument on a
 /// buffer of the wrong length.
 [[nodiscard]] std::vector<double> pack(const std::vector<CampaignDraw>& draws);
 [[nodiscard]] std::vector<CampaignDraw> unpack(const std::vector<double>& buffer,
-                                               std::size_t n_values);
+                                               std::size_t n_values, std::size_t n_compared = 0);
 
 /// Clopper-Pearson ("exact") two-sided interval of a binomial proportion: k successes of n at
 /// `confidence` (lower = 0 when k = 0, upper = 1 when k = n): the p where P(X >= k | p) and
@@ -120,6 +132,14 @@ struct CampaignSensitivity {
   double rho_contour = 0.0, rho_lag = 0.0;  ///< Spearman, over every draw
 };
 
+/// A compared controller's statistics over the same draws.
+struct CampaignCompared {
+  std::string name;
+  std::int64_t passed = 0, stopped = 0;
+  Interval pass_rate;
+  CampaignQuantiles quantiles;
+};
+
 struct CampaignResult {
   CampaignSpec settings;  ///< as run (draws may come from --campaign N)
   std::vector<CampaignParameter> parameters;
@@ -132,16 +152,30 @@ struct CampaignResult {
   std::vector<CampaignSensitivity> sensitivity;  ///< varied parameters, by |rho_contour| desc.
   std::vector<std::int64_t> worst;  ///< indices of the (up to 5) largest max true contour errors
   std::string message;              ///< one sentence for the verdict
+  std::vector<CampaignCompared> compared;  ///< [campaign] compare: the other controllers
 };
 
-/// The statistics of a complete set of draws (any order; sorted here by index).
-/// @throws std::invalid_argument if the indices are not exactly 0..n-1.
-[[nodiscard]] CampaignResult summarize_campaign(const SpecFile& spec,
-                                                std::vector<CampaignDraw> draws);
+/// The statistics of a complete set of draws (any order; sorted here by index);
+/// `compared_names` names the draws' compared controllers, in order.
+/// @throws std::invalid_argument if the indices are not exactly 0..n-1 or a draw's compared
+/// entries do not match the names.
+[[nodiscard]] CampaignResult summarize_campaign(
+    const SpecFile& spec, std::vector<CampaignDraw> draws,
+    const std::vector<std::string>& compared_names = {});
 
 /// K* as it runs at the servo rate (the design's discrete K*, a static gain or a dynamic
 /// controller). @throws InputError if the design has no K*.
 [[nodiscard]] DiscreteController kstar_controller(const DesignResult& design);
+
+/// The controllers a campaign runs: K* first, then with [campaign] compare the structured gain
+/// (if the design has one) and every usable sample of the machine's 3 x 6 shape, each as it
+/// runs at the servo rate. @throws InputError if the design has no K*.
+struct CampaignController {
+  std::string name;
+  DiscreteController law;
+};
+[[nodiscard]] std::vector<CampaignController> campaign_controllers(const SpecFile& spec,
+                                                                   const DesignResult& design);
 
 /// The whole campaign in this process: draws 0..spec.campaign->draws-1 of K* on
 /// spec.campaign->threads threads, summarized. Preconditions: [campaign] and [verification].

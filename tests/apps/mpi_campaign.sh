@@ -22,6 +22,7 @@ mass_spread = 0.05
 spindle_rpm = [150000, 250000]
 delay_probability = 0.3
 payload_kg = [0.0, 0.02]
+compare = true
 TOML
 # Root in a container: Open MPI refuses to run as root unless told that it is meant.
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1

@@ -261,3 +261,31 @@ TEST_CASE("campaign: a drawn machine outside the parameter ranges is an outcome,
   CHECK(r.stopped >= inadmissible);
   CHECK(r.passed <= 12 - inadmissible);
 }
+
+TEST_CASE(
+    "campaign compare: the samples run on the same machines, and K1 (which K* equals on "
+    "the paper's case) gives K*'s numbers",
+    "[synthesis][campaign]") {
+  const SpecFile spec =
+      parse_spec(spec_with_campaign("seed = 9\ndraws = 4\nduration_s = 0.05\ncompare = true\n"
+                                    "payload_kg = [0.0, 0.02]\n"),
+                 "campaign.toml");
+  const DesignResult design = run_design(spec);
+  REQUIRE(design.combined.lambda.size() == 5);
+  REQUIRE(design.combined.lambda(0) == Approx(1.0));  // the paper's case: K* = K1
+  const std::vector<CampaignController> ctl = campaign_controllers(spec, design);
+  REQUIRE(ctl.size() >= 2);
+  CHECK(ctl[0].name == "K*");
+  CHECK(ctl[1].name == design.samples[0].name);
+  const CampaignResult r = run_campaign(spec, design);
+  REQUIRE(r.compared.size() == ctl.size() - 1);
+  for (const CampaignDraw& d : r.draws) {
+    REQUIRE(d.compared.size() == 3 * r.compared.size());
+    CHECK(static_cast<int>(d.compared[0]) == static_cast<int>(d.outcome));
+    CHECK(d.compared[1] == Approx(d.max_contour_error_true).epsilon(1e-9));
+    CHECK(d.compared[2] == Approx(d.max_lag_error_true).epsilon(1e-9));
+  }
+  CHECK(r.compared[0].passed == r.passed);
+  // The packed form carries the compared controllers.
+  CHECK(pack(unpack(pack(r.draws), r.parameters.size(), r.compared.size())) == pack(r.draws));
+}
