@@ -684,7 +684,20 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
   // Eq. (53). With D_yu = 0 the structured realization drops K*'s internal plant model and the
   // common mode exactly; otherwise the literal loop around R* = sum lambda_j R_j (Eqs. 48, 52) is
   // realized and reduced numerically.
+  // At a vertex of the simplex (one weight 1, the others 0) R* = R_j, so K* = K_j exactly: the
+  // sample itself, in its own realization, without the round trip through Eq. (48) and the
+  // reduction, whose realization can be too badly conditioned to certify (random trial 142:
+  // H2 Gramians 0.7 % apart on K*'s loop where the sample's own loop certifies).
+  const auto vertex_sample = [&]() -> std::optional<std::size_t> {
+    Eigen::Index vertex = -1, positive = 0;
+    for (Eigen::Index j = 0; j < cmb.lambda.size(); ++j)
+      if (cmb.lambda(j) > 0.0) ++positive, vertex = j;
+    if (positive == 1 && std::abs(cmb.lambda(vertex) - 1.0) <= 1e-12)
+      return static_cast<std::size_t>(vertex);
+    return std::nullopt;
+  };
   const auto recover = [&](const GeneralizedPlant& plant, const std::vector<StateSpace>& Ks) {
+    if (const auto j = vertex_sample()) return Ks[*j];
     if (plant.D_yu.isZero(0.0)) return combined_controller(plant, Ks, cmb.lambda);
     StateSpace R_star;
     bool first = true;
@@ -711,7 +724,7 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     for (const auto& smp : result.samples) Ks.push_back(smp.K);
     const StateSpace K_full = recover(P, Ks);
     if (!sampled_domain) cmb.order_before_reduction = K_full.n_states();
-    cmb.K_star = minimal_realization(K_full);
+    cmb.K_star = vertex_sample() ? K_full : minimal_realization(K_full);
     cmb.loop = closed_loop(P, cmb.K_star);
     if (!cmb.loop.internally_stable) {
       ClosedLoop unreduced = closed_loop(P, K_full);
@@ -758,7 +771,7 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     for (const auto& smp : result.samples) Kds.push_back(smp.K_discrete);
     const StateSpace K_full = recover(Pd, Kds);
     cmb.order_before_reduction = K_full.n_states();
-    cmb.K_star_discrete = minimal_realization(K_full);
+    cmb.K_star_discrete = vertex_sample() ? K_full : minimal_realization(K_full);
     SampledLoop sl = sampled_closed_loop(P, cmb.K_star_discrete, T);
     if (!sl.stable) {
       SampledLoop unreduced = sampled_closed_loop(P, K_full, T);

@@ -539,11 +539,12 @@ bool run_case(unsigned seed, int trial, int kind, bool output_feedback, bool sam
 //   141 (continuous, unstable plant): hinf_norm cannot certify two specs on K*'s realization
 //       (poles -5.9e6 .. -0.98) although the mix they equal to 5e-9 is certified below the
 //       thresholds: the verdict says no design meets every spec;
-//   142 (continuous, badly scaled): h2_norm's Gramians disagree on K*'s loop (5.723e-15 vs
-//       5.683e-15) where lambda = (0, 1) and the sample's own loop certifies.
+// (Trial 142, h2_norm's Gramians 0.7 % apart on K*'s loop where lambda = (0, 1) and the
+// sample's own loop certifies, was fixed by taking K* = K_j itself at a vertex of the simplex:
+// synthesis/design.cpp vertex_sample; the trial now gates.)
 // (Trial 107, an exact-lambda H2 cut 7.9e-8 above the measure in the sampled domain, was fixed
 // by balancing each loop before the Gram matrix: synthesis/exact_lambda.cpp h2_gram.)
-const std::vector<int> kKnownBugTrials = {141, 142};
+const std::vector<int> kKnownBugTrials = {141};
 
 void run_batch(unsigned seed, int n_trials, bool output_feedback, int sampled_every, int min_ran,
                const std::vector<int>& only = {}, const std::vector<int>& skip = {}) {
