@@ -362,8 +362,13 @@ void kinematic_rates(const Machine& machine, const Vector6d& xdot, PkmKinematics
 
 FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a, const Vector6d& x_guess,
                             const FkOptions& options) {
-  if (!q_a.allFinite()) throw InputError("forward_kinematics: q_a holds NaN or inf");
   PkmKinematics k;
+  return forward_kinematics(machine, q_a, x_guess, options, k);
+}
+
+FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a, const Vector6d& x_guess,
+                            const FkOptions& options, PkmKinematics& k) {
+  if (!q_a.allFinite()) throw InputError("forward_kinematics: q_a holds NaN or inf");
   inverse_kinematics(machine, x_guess, k);  // throws InputError for a guess outside the workspace
   FkResult out;
   Vector6d x = x_guess;

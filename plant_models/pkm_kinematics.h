@@ -153,5 +153,10 @@ struct FkResult {
 /// tolerances or J^-1 becomes singular on the way. Never returns an unconverged pose.
 [[nodiscard]] FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a,
                                           const Vector6d& x_guess, const FkOptions& options = {});
+/// The same, also giving the pose level of inverse_kinematics() at the returned pose (what the
+/// last Newton iteration computed there), so that a caller needing J^-1 there saves that call.
+[[nodiscard]] FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a,
+                                          const Vector6d& x_guess, const FkOptions& options,
+                                          PkmKinematics& kinematics_at_x);
 
 }  // namespace ccs

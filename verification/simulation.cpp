@@ -467,7 +467,8 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
         }
         const Vector6d qd = rhs.data.kin.Jinv * xd;
         try {
-          x_meas = forward_kinematics(*sensor_model, q, x_fk).x;
+          // model_kin: the model's pose level at x_meas, from the last Newton iteration.
+          x_meas = forward_kinematics(*sensor_model, q, x_fk, FkOptions{}, model_kin).x;
         } catch (const std::exception& e) {  // NumericalError, or InputError (guess outside)
           r.status = SimulationStatus::controller_failed;
           r.message = fmt::format(
@@ -477,7 +478,6 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
           break;
         }
         x_fk = x_meas;
-        inverse_kinematics(*sensor_model, x_meas, model_kin);
         xd_meas = Eigen::PartialPivLU<Matrix6d>(model_kin.Jinv).solve(qd);
       } else if (quantize) {
         Vector6d dq = Vector6d::Zero();
