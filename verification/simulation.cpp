@@ -446,6 +446,7 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
   double sum_sq = 0.0;
   std::size_t n_stats = 0;  // ticks whose contour error entered the statistics
   const double h = T / opt.substeps;
+  const bool frozen = opt.integrator == PlantIntegrator::rk4_frozen_model;
 
   std::size_t k = 0;
   try {
@@ -592,24 +593,17 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
       for (int s = 0; s < opt.substeps; ++s) {
         const double ts = t + s * h;
         const Vector6d a1 = s == 0 ? rhs.accel(ts, xd) : rhs.eval_accel(ts, x, xd);
-        if (opt.integrator == PlantIntegrator::rk4_frozen_model) {
-          // The model's coefficients from the step's start, the force's time course exact.
-          const Vector6d v2 = xd + 0.5 * h * a1;
-          const Vector6d a2 = rhs.frozen_accel(ts + 0.5 * h, v2);
-          const Vector6d v3 = xd + 0.5 * h * a2;
-          const Vector6d a3 = rhs.frozen_accel(ts + 0.5 * h, v3);
-          const Vector6d v4 = xd + h * a3;
-          const Vector6d a4 = rhs.frozen_accel(ts + h, v4);
-          x += (h / 6.0) * (xd + 2.0 * v2 + 2.0 * v3 + v4);
-          xd += (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
-          continue;
-        }
+        // rk4_frozen_model: the model's coefficients from the step's start at every stage, the
+        // force's time course exact (see PlantIntegrator).
+        const auto stage = [&](double ti, const Vector6d& xi, const Vector6d& vi) {
+          return frozen ? rhs.frozen_accel(ti, vi) : rhs.eval_accel(ti, xi, vi);
+        };
         const Vector6d x2 = x + 0.5 * h * xd, v2 = xd + 0.5 * h * a1;
-        const Vector6d a2 = rhs.eval_accel(ts + 0.5 * h, x2, v2);
+        const Vector6d a2 = stage(ts + 0.5 * h, x2, v2);
         const Vector6d x3 = x + 0.5 * h * v2, v3 = xd + 0.5 * h * a2;
-        const Vector6d a3 = rhs.eval_accel(ts + 0.5 * h, x3, v3);
+        const Vector6d a3 = stage(ts + 0.5 * h, x3, v3);
         const Vector6d x4 = x + h * v3, v4 = xd + h * a3;
-        const Vector6d a4 = rhs.eval_accel(ts + h, x4, v4);
+        const Vector6d a4 = stage(ts + h, x4, v4);
         x += (h / 6.0) * (xd + 2.0 * v2 + 2.0 * v3 + v4);
         xd += (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
       }
