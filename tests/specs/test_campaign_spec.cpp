@@ -8,17 +8,13 @@
 
 #include "plant_models/errors.h"
 #include "specs/spec_file.h"
+#include "tests/common/example_text.h"
 
 using namespace ccs;
 
 namespace {
 
-std::string base() {
-  std::ifstream in(std::string(CCS_SOURCE_DIR) + "/examples/mmt_3pprs.toml");
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
+std::string base() { return ccs_test::example_text("mmt_3pprs.toml"); }
 
 std::string error_of(const std::string& text) {
   try {

@@ -15,6 +15,7 @@
 #include "specs/spec_file.h"
 #include "synthesis/campaign.h"
 #include "synthesis/verify.h"
+#include "tests/common/example_text.h"
 
 using namespace ccs;
 
@@ -23,10 +24,7 @@ namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
 std::string spec_with_campaign(const std::string& campaign, const std::string& limits = "") {
-  std::ifstream in(std::string(CCS_SOURCE_DIR) + "/examples/mmt_3pprs.toml");
-  std::ostringstream s;
-  s << in.rdbuf();
-  std::string text = s.str();
+  std::string text = ccs_test::example_text("mmt_3pprs.toml");
   if (!limits.empty()) {
     const auto pos = text.find("max_contour_error_m = 1e-6");
     REQUIRE(pos != std::string::npos);

@@ -9,21 +9,13 @@
 #include "specs/spec_file.h"
 #include "synthesis/campaign.h"
 #include "synthesis/verify.h"
+#include "tests/common/example_text.h"
 
 using namespace ccs;
 
-namespace {
-std::string default_text() {
-  std::ifstream in(std::string(CCS_SOURCE_DIR) + "/examples/mmt_3pprs_generated.toml");
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-}  // namespace
-
 TEST_CASE("frozen-model RK4 gives classical RK4's errors on the default machine and path",
           "[synthesis][integrator]") {
-  const std::string base = default_text();
+  const std::string base = ccs_test::example_text("mmt_3pprs_generated.toml");
   const auto with = [&](const std::string& extra) {
     std::string t = base;
     const auto pos = t.find("path = \"hemisphere\"");
