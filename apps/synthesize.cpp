@@ -98,17 +98,13 @@ void use_one_blas_thread() {
   if (void* f = dlsym(RTLD_DEFAULT, "openblas_set_num_threads")) reinterpret_cast<SetThreads>(f)(1);
 }
 
-// --campaign N: N draws of the spec's [campaign], or of the defaults (specs/campaign_spec.h)
-// when the spec has none.
+// --campaign N (ccs::set_campaign_draws), its errors named after the option.
 void apply_campaign_option(ccs::SpecFile& spec, int draws) {
-  if (draws <= 0) return;
-  if (!spec.verification)
-    throw ccs::InputError(fmt::format(
-        "{}: --campaign runs K* along the [verification] path; the spec has no [verification] "
-        "table",
-        spec.path));
-  if (!spec.campaign) spec.campaign = ccs::CampaignSpec{};
-  spec.campaign->draws = draws;
+  try {
+    ccs::set_campaign_draws(spec, draws);
+  } catch (const ccs::InputError& e) {
+    throw ccs::InputError(fmt::format("--campaign: {}", e.what()));
+  }
 }
 
 // What rank 0 sends every rank of an MPI campaign: the spec's path and text as length-prefixed
@@ -383,7 +379,7 @@ int main(int argc, char** argv) {
       throw ccs::InputError(
           "--campaign runs K* on the nonlinear machine after the verification; it cannot run "
           "with --no-verify (drop one of them)");
-    apply_campaign_option(spec, campaign_draws);
+    if (campaign_draws > 0) apply_campaign_option(spec, campaign_draws);
     // Checked before the design runs, so that a bad folder fails at once and writes nothing.
     const std::string directory = output_directory(spec, out_dir);
     ccs::check_output_directory(directory);
@@ -431,9 +427,7 @@ int main(int argc, char** argv) {
     if (spec.verification && !no_verify)
       verification = ccs::verify_design(spec, result, progress_line("verification"));
     // The campaign needs a simulated K*: not after a refused or impossible verification.
-    if (verification && spec.campaign &&
-        verification->status != ccs::VerificationStatus::kRefusedSingular &&
-        verification->status != ccs::VerificationStatus::kNotSimulated) {
+    if (verification && ccs::campaign_follows(spec, *verification)) {
       std::string msg = campaign_message(spec, ccs::campaign_controllers(spec, result));
       campaign_broadcast.send(msg);
       auto line = progress_line("campaign");

@@ -131,6 +131,14 @@ struct MujocoPkm::Impl {
     return {theta[0], dd[0], phi[0], theta[1], dd[1], phi[1], theta[2], dd[2], phi[2]};
   }
 
+  // G's columns of the chains' dofs (9 x 9): the closure solved for the chains' joints.
+  Eigen::Matrix<double, 9, 9> chain_columns(const MatX& G) const {
+    const std::array<int, 9> cd = chain_dofs();
+    Eigen::Matrix<double, 9, 9> Gc;
+    for (int j = 0; j < 9; ++j) Gc.col(j) = G.col(cd[j]);
+    return Gc;
+  }
+
   Eigen::Vector3d link_end(int i) const {
     const double* xp = d->xpos + 3 * link_body[i];
     const double* xm = d->xmat + 9 * link_body[i];
@@ -272,9 +280,7 @@ void MujocoPkm::set_state(const Vector6d& x, const Vector6d& xdot, double xi_dot
     res = r.lpNorm<Eigen::Infinity>();
     if (res < 1e-13) break;
     const MatX G = s.closure_jacobian();
-    Eigen::Matrix<double, 9, 9> Gc;
-    for (int j = 0; j < 9; ++j) Gc.col(j) = G.col(cd[j]);
-    const Eigen::Matrix<double, 9, 1> step = Gc.partialPivLu().solve(r);
+    const Eigen::Matrix<double, 9, 1> step = s.chain_columns(G).partialPivLu().solve(r);
     for (int j = 0; j < 9; ++j) d->qpos[cq[j]] -= step(j);
   }
   if (!(res < 1e-12))
@@ -285,9 +291,7 @@ void MujocoPkm::set_state(const Vector6d& x, const Vector6d& xdot, double xi_dot
   v.segment<3>(s.platform_dof + 3) = R.transpose() * (euler_h(x) * xdot.tail<3>());
   v(s.rotor_dof) = xi_dot;
   const MatX G = s.closure_jacobian();
-  Eigen::Matrix<double, 9, 9> Gc;
-  for (int j = 0; j < 9; ++j) Gc.col(j) = G.col(cd[j]);
-  const Eigen::Matrix<double, 9, 1> vc = Gc.partialPivLu().solve(-(G * v));
+  const Eigen::Matrix<double, 9, 1> vc = s.chain_columns(G).partialPivLu().solve(-(G * v));
   for (int j = 0; j < 9; ++j) v(cd[j]) = vc(j);
   std::memcpy(d->qvel, v.data(), sizeof(double) * static_cast<std::size_t>(s.nv));
   mj_forward(s.m, d);
@@ -312,9 +316,7 @@ Vector6d MujocoPkm::inverse_dynamics(const Vector6d& xddot, double xi_ddot) {
   VecX a = VecX::Zero(nv);
   a.segment<6>(s.platform_dof) = s.platform_acc(xddot);
   a(s.rotor_dof) = xi_ddot;
-  Eigen::Matrix<double, 9, 9> Gc;
-  for (int j = 0; j < 9; ++j) Gc.col(j) = G.col(cd[j]);
-  const Eigen::Matrix<double, 9, 1> ac = Gc.partialPivLu().solve(-(G * a) - bias);
+  const Eigen::Matrix<double, 9, 1> ac = s.chain_columns(G).partialPivLu().solve(-(G * a) - bias);
   for (int j = 0; j < 9; ++j) a(cd[j]) = ac(j);
   VecX f(nv);
   std::memcpy(s.d->qacc, a.data(), sizeof(double) * static_cast<std::size_t>(nv));

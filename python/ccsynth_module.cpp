@@ -470,23 +470,20 @@ PYBIND11_MODULE(_ccsynth, m) {
           py::gil_scoped_release release;
           s->spec = load(text, name, is_path);
           if (campaign > 0) {  // as synthesize --campaign N
-            if (!s->spec.verification)
-              throw ccs::InputError(s->spec.path +
-                                    ": campaign= runs K* along the [verification] path; the "
-                                    "spec has no [verification] table");
             if (!verify)
               throw ccs::InputError("campaign= runs after the verification: not with verify=False");
-            if (!s->spec.campaign) s->spec.campaign = ccs::CampaignSpec{};
-            s->spec.campaign->draws = std::min(campaign, ccs::kMaxCampaignDraws);
+            try {
+              ccs::set_campaign_draws(s->spec, campaign);
+            } catch (const ccs::InputError& e) {
+              throw ccs::InputError(std::string("campaign=: ") + e.what());
+            }
           }
           ccs::validate_design_inputs(s->spec);
           if (!output_dir.empty()) ccs::check_output_directory(output_dir);
           s->design = ccs::run_design(s->spec);
           if (verify && s->spec.verification)
             s->verification = ccs::verify_design(s->spec, s->design);
-          if (s->verification && s->spec.campaign &&
-              s->verification->status != ccs::VerificationStatus::kRefusedSingular &&
-              s->verification->status != ccs::VerificationStatus::kNotSimulated)
+          if (s->verification && ccs::campaign_follows(s->spec, *s->verification))
             s->verification->campaign = ccs::run_campaign(s->spec, s->design);
           if (!output_dir.empty()) {
             ccs::OutputOptions o;

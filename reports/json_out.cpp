@@ -382,6 +382,16 @@ json limits_json(const std::vector<LimitCheck>& limits) {
   return lim;
 }
 
+// A campaign's quantiles of the max errors (null where the quantile falls on a stopped run).
+json quantiles_json(const CampaignQuantiles& cq) {
+  json q = json::array();
+  for (std::size_t i = 0; i < cq.q.size(); ++i)
+    q.push_back(json::object({{"q", cq.q[i]},
+                              {"max_contour_error_true", number(cq.contour[i])},
+                              {"max_lag_error_true", number(cq.lag[i])}}));
+  return q;
+}
+
 // [campaign]: the settings, every draw (its drawn values in the order of `parameters`) and
 // the statistics. A stopped run's quantile is null.
 json campaign_json(const CampaignResult& c) {
@@ -417,18 +427,10 @@ json campaign_json(const CampaignResult& c) {
                                   {"values", std::move(values)},
                                   {"compared", std::move(compared)}}));
   }
-  json q = json::array();
-  for (std::size_t i = 0; i < c.quantiles.q.size(); ++i)
-    q.push_back(json::object({{"q", c.quantiles.q[i]},
-                              {"max_contour_error_true", number(c.quantiles.contour[i])},
-                              {"max_lag_error_true", number(c.quantiles.lag[i])}}));
+  json q = quantiles_json(c.quantiles);
   json cmp = json::array();
   for (const CampaignCompared& cc : c.compared) {
-    json cq = json::array();
-    for (std::size_t i = 0; i < cc.quantiles.q.size(); ++i)
-      cq.push_back(json::object({{"q", cc.quantiles.q[i]},
-                                 {"max_contour_error_true", number(cc.quantiles.contour[i])},
-                                 {"max_lag_error_true", number(cc.quantiles.lag[i])}}));
+    json cq = quantiles_json(cc.quantiles);
     cmp.push_back(json::object({{"controller", cc.name},
                                 {"passed", cc.passed},
                                 {"stopped", cc.stopped},

@@ -206,14 +206,8 @@ CampaignDraw run_campaign_draw(const SpecFile& spec, const std::vector<DiscreteC
     set_all_compared(d.outcome);
     return d;
   }
-  const VerificationSpec& v0 = *spec.verification;
-  const PlantMismatchSpec& pm = v0.plant;
+  pv.imperfections = verify_detail::imperfections_of(spec.verification->plant, +1);
   PlantImperfections& im = pv.imperfections;
-  im.joint_offset = pm.joint_offset;
-  im.spindle_speed_factor = 1.0 + pm.spindle_speed_error;
-  im.viscous_friction = pm.viscous_friction;
-  im.coulomb_friction = pm.coulomb_friction;
-  im.actuator_lag_s = pm.actuator_lag_s;
   im.payload_kg = x[kPayload];
   if (c.geometry_spread > 0.0 || !im.joint_offset.isZero(0.0)) im.sensor_model = spec.machine;
 
@@ -633,6 +627,24 @@ CampaignResult summarize_campaign(const SpecFile& spec, std::vector<CampaignDraw
                                        "min_pass_rate is not set)"
                                      : ""));
   return r;
+}
+
+void set_campaign_draws(SpecFile& spec, int draws) {
+  if (!spec.verification)
+    throw InputError(fmt::format(
+        "{}: a campaign runs K* along the [verification] path; the spec has no [verification] "
+        "table",
+        spec.path));
+  if (draws < 1 || draws > kMaxCampaignDraws)
+    throw InputError(fmt::format("{}: a campaign of {} draws; it takes 1 to {}", spec.path, draws,
+                                 kMaxCampaignDraws));
+  if (!spec.campaign) spec.campaign = CampaignSpec{};
+  spec.campaign->draws = draws;
+}
+
+bool campaign_follows(const SpecFile& spec, const VerificationReport& v) {
+  return spec.campaign && v.status != VerificationStatus::kRefusedSingular &&
+         v.status != VerificationStatus::kNotSimulated;
 }
 
 DiscreteController kstar_controller(const DesignResult& design) {

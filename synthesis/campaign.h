@@ -163,6 +163,12 @@ struct CampaignResult {
     const SpecFile& spec, std::vector<CampaignDraw> draws,
     const std::vector<std::string>& compared_names = {});
 
+/// `synthesize --campaign N` and `ccsynth.synthesize(campaign=N)`: N draws of the spec's
+/// [campaign], or of the defaults (specs/campaign_spec.h) when the spec has none.
+/// @throws InputError naming the spec without [verification] (no path to run), or N outside
+/// [1, kMaxCampaignDraws].
+void set_campaign_draws(SpecFile& spec, int draws);
+
 /// K* as it runs at the servo rate (the design's discrete K*, a static gain or a dynamic
 /// controller). @throws InputError if the design has no K*.
 [[nodiscard]] DiscreteController kstar_controller(const DesignResult& design);

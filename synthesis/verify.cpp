@@ -69,6 +69,17 @@ ControlLawConfig law_config(const VerificationSpec& v, const DiscreteController&
   return c;
 }
 
+PlantImperfections imperfections_of(const PlantMismatchSpec& pm, int direction) {
+  PlantImperfections im;
+  im.joint_offset = direction * pm.joint_offset;
+  im.spindle_speed_factor = 1.0 + direction * pm.spindle_speed_error;
+  im.viscous_friction = pm.viscous_friction;
+  im.coulomb_friction = pm.coulomb_friction;
+  im.actuator_lag_s = pm.actuator_lag_s;
+  im.payload_kg = pm.payload_kg;
+  return im;
+}
+
 // The worst value of a statistic over the runs on the simulated machines.
 double worst_of(const std::vector<const SimulationResult*>& runs,
                 double SimulationResult::*member) {
@@ -189,13 +200,8 @@ PlantVariant make_variant(const SpecFile& spec, int direction) {
     throw InputError(
         fmt::format("{}: {} ({})", spec.where("verification.plant.scale"), e.what(), pv.name));
   }
+  pv.imperfections = verify_detail::imperfections_of(pm, direction);
   PlantImperfections& im = pv.imperfections;
-  im.joint_offset = direction * pm.joint_offset;
-  im.spindle_speed_factor = 1.0 + direction * pm.spindle_speed_error;
-  im.viscous_friction = pm.viscous_friction;
-  im.coulomb_friction = pm.coulomb_friction;
-  im.actuator_lag_s = pm.actuator_lag_s;
-  im.payload_kg = pm.payload_kg;
   if (geometry || !im.joint_offset.isZero(0.0)) im.sensor_model = spec.machine;
   if (!im.joint_offset.isZero(0.0))
     parts.push_back("encoder offsets " + vec6_text(im.joint_offset) + " rad/m");

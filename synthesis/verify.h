@@ -153,6 +153,10 @@ void check_verification_budget(const SpecFile& spec);
     const SpecFile& spec, const DesignResult& design,
     const std::function<void(double, const std::string&)>& progress = {});
 
+/// Whether the spec's [campaign] runs after this verification: only when the verification
+/// simulated K* (not after a path refused near a singularity, nor without a K*).
+[[nodiscard]] bool campaign_follows(const SpecFile& spec, const VerificationReport& v);
+
 /// The paper's Table V controllers (K_p, K_d diagonal): 1 = (1e6, 9e3) on every axis, 2 =
 /// (0.6e6, 1.15e6, 1.15e6; 6.5e3, 10e3, 10e3), 3 = (0.3e6, 1.21e6, 1.21e6; 4.5e3, 10.5e3, 10.5e3).
 /// K_p2 is illegible in the text; ours matches its printed Frobenius norm 1.734e6.

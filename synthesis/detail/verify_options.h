@@ -22,6 +22,11 @@ namespace ccs::verify_detail {
 [[nodiscard]] ControlLawConfig law_config(const VerificationSpec& v,
                                           const DiscreteController& linear, bool gyro);
 
+/// The imperfections of [verification.plant] (sensor_model left unset: the caller decides): the
+/// encoder offsets and the spindle speed error times `direction` (+1, or -1 for the mirrored
+/// plant); friction, drive lag and payload as they are.
+[[nodiscard]] PlantImperfections imperfections_of(const PlantMismatchSpec& pm, int direction);
+
 /// [verification.limits] against the worst over `runs`.
 [[nodiscard]] std::vector<LimitCheck> limit_checks(
     const VerificationSpec& v, const std::vector<const SimulationResult*>& runs);
