@@ -10,6 +10,7 @@
 #include <sstream>
 #include <string>
 
+#include "specs/hinf_norm.h"
 #include "specs/spec_file.h"
 #include "synthesis/campaign.h"
 #include "synthesis/verify.h"
@@ -34,7 +35,10 @@ void BM_CampaignDraw(benchmark::State& state) {
   const SpecFile& spec = default_spec();
   const DiscreteController k = law();
   std::int64_t i = 0;
-  for (auto _ : state) benchmark::DoNotOptimize(run_campaign_draw(spec, k, i++ % 8));
+  for (auto _ : state) {
+    ccs::clear_hinf_memo();  // cold, as a draw of a new machine is
+    benchmark::DoNotOptimize(run_campaign_draw(spec, k, i++ % 8));
+  }
 }
 BENCHMARK(BM_CampaignDraw)->Unit(benchmark::kMillisecond)->UseRealTime();
 
@@ -45,7 +49,10 @@ void BM_CampaignDrawFrozenModel(benchmark::State& state) {
   spec.verification->frozen_model = true;
   const DiscreteController k = law();
   std::int64_t i = 0;
-  for (auto _ : state) benchmark::DoNotOptimize(run_campaign_draw(spec, k, i++ % 8));
+  for (auto _ : state) {
+    ccs::clear_hinf_memo();  // cold, as a draw of a new machine is
+    benchmark::DoNotOptimize(run_campaign_draw(spec, k, i++ % 8));
+  }
 }
 BENCHMARK(BM_CampaignDrawFrozenModel)->Unit(benchmark::kMillisecond)->UseRealTime();
 
@@ -54,8 +61,10 @@ void BM_Campaign8(benchmark::State& state) {
   const DiscreteController k = law();
   std::vector<std::int64_t> idx(8);
   std::iota(idx.begin(), idx.end(), std::int64_t{0});
-  for (auto _ : state)
+  for (auto _ : state) {
+    ccs::clear_hinf_memo();
     benchmark::DoNotOptimize(run_campaign_draws(spec, k, idx, static_cast<int>(state.range(0))));
+  }
 }
 BENCHMARK(BM_Campaign8)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 

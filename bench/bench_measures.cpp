@@ -46,7 +46,10 @@ void BM_H2(benchmark::State& state) {
 }
 void BM_Hinf(benchmark::State& state) {
   const ccs::StateSpace h = paper_loop(static_cast<int>(state.range(0)));
-  for (auto _ : state) benchmark::DoNotOptimize(ccs::hinf_norm(h).upper);
+  for (auto _ : state) {
+    ccs::clear_hinf_memo();  // measure the computation, not the memo's lookup
+    benchmark::DoNotOptimize(ccs::hinf_norm(h).upper);
+  }
 }
 void BM_StepPeak(benchmark::State& state) {
   const ccs::StateSpace h = paper_loop(static_cast<int>(state.range(0)));
@@ -58,7 +61,10 @@ void BM_PeakToPeak(benchmark::State& state) {
 }
 void BM_Robust(benchmark::State& state) {
   const ccs::StateSpace h = paper_loop(static_cast<int>(state.range(0)));
-  for (auto _ : state) benchmark::DoNotOptimize(ccs::robust_measure(h, h, 0.1, 0.1).value);
+  for (auto _ : state) {
+    ccs::clear_hinf_memo();
+    benchmark::DoNotOptimize(ccs::robust_measure(h, h, 0.1, 0.1).value);
+  }
 }
 BENCHMARK(BM_H2)->Arg(6)->Arg(12)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Hinf)->Arg(6)->Arg(12)->Unit(benchmark::kMicrosecond);

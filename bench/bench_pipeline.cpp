@@ -10,6 +10,7 @@
 #include <string>
 
 #include "reports/reports.h"
+#include "specs/hinf_norm.h"
 #include "specs/spec_file.h"
 #include "synthesis/design.h"
 
@@ -26,7 +27,10 @@ BENCHMARK(BM_LoadSpec)->Unit(benchmark::kMillisecond);
 
 void BM_RunDesign(benchmark::State& state) {
   const ccs::SpecFile spec = ccs::load_spec_file(kSpec);
-  for (auto _ : state) benchmark::DoNotOptimize(ccs::run_design(spec));
+  for (auto _ : state) {
+    ccs::clear_hinf_memo();  // every run cold, as in a new process
+    benchmark::DoNotOptimize(ccs::run_design(spec));
+  }
 }
 BENCHMARK(BM_RunDesign)->Unit(benchmark::kMillisecond);
 
@@ -36,8 +40,10 @@ void BM_ExactLambdaDefault(benchmark::State& state) {
   const ccs::DesignResult r = ccs::run_design(spec);
   std::vector<const ccs::StateSpace*> loops;
   for (const auto& s : r.samples) loops.push_back(s.usable ? &s.loop.H : nullptr);
-  for (auto _ : state)
+  for (auto _ : state) {
+    ccs::clear_hinf_memo();
     benchmark::DoNotOptimize(ccs::optimize_exact_lambda(spec, loops, r.lp.lambda));
+  }
 }
 BENCHMARK(BM_ExactLambdaDefault)->Unit(benchmark::kMillisecond);
 
@@ -48,8 +54,10 @@ void BM_ExactLambdaLqrMix(benchmark::State& state) {
   const ccs::DesignResult r = ccs::run_design(spec);
   std::vector<const ccs::StateSpace*> loops;
   for (const auto& s : r.samples) loops.push_back(s.usable ? &s.loop.H : nullptr);
-  for (auto _ : state)
+  for (auto _ : state) {
+    ccs::clear_hinf_memo();
     benchmark::DoNotOptimize(ccs::optimize_exact_lambda(spec, loops, r.lp.lambda));
+  }
 }
 BENCHMARK(BM_ExactLambdaLqrMix)->Unit(benchmark::kMillisecond);
 
@@ -61,13 +69,17 @@ void BM_GeneratedAndStructured(benchmark::State& state) {
   ccs::SpecFile spec =
       ccs::load_spec_file(std::string(CCS_SOURCE_DIR) + "/examples/mmt_3pprs_generated.toml");
   spec.verification.reset();
-  for (auto _ : state) benchmark::DoNotOptimize(ccs::run_design(spec));
+  for (auto _ : state) {
+    ccs::clear_hinf_memo();
+    benchmark::DoNotOptimize(ccs::run_design(spec));
+  }
 }
 BENCHMARK(BM_GeneratedAndStructured)->Unit(benchmark::kMillisecond)->Iterations(1)->UseRealTime();
 
 void BM_RunDesignAndWrite(benchmark::State& state) {
   const std::string dir = (std::filesystem::temp_directory_path() / "ccs_bench_pipeline").string();
   for (auto _ : state) {
+    ccs::clear_hinf_memo();
     const ccs::SpecFile spec = ccs::load_spec_file(kSpec);
     const ccs::DesignResult r = ccs::run_design(spec);
     ccs::OutputOptions o;

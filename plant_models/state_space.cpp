@@ -75,6 +75,58 @@ Eigen::MatrixXcd freq_response(const StateSpace& sys, double w) {
          sys.D.cast<std::complex<double>>();
 }
 
+FrequencyResponse::FrequencyResponse(const StateSpace& sys)
+    : A_(sys.A), B_(sys.B), C_(sys.C), D_(sys.D),
+      M_(sys.n_states(), sys.n_states()), X_(sys.n_states(), sys.n_inputs()) {}
+
+Eigen::MatrixXcd FrequencyResponse::at(std::complex<double> s) const {
+  using cd = std::complex<double>;
+  const Eigen::Index n = A_.rows(), m = D_.cols(), p = D_.rows();
+  // Complex products written out: std::complex's operator* handles inf/NaN operands through a
+  // library call (C99 Annex G) that costs more than the arithmetic.
+  const auto mul = [](cd a, cd b) {
+    return cd(a.real() * b.real() - a.imag() * b.imag(), a.real() * b.imag() + a.imag() * b.real());
+  };
+  for (Eigen::Index j = 0; j < n; ++j)
+    for (Eigen::Index i = 0; i < n; ++i) M_(i, j) = cd(-A_(i, j), 0.0);
+  for (Eigen::Index i = 0; i < n; ++i) M_(i, i) += s;
+  for (Eigen::Index j = 0; j < m; ++j)
+    for (Eigen::Index i = 0; i < n; ++i) X_(i, j) = cd(B_(i, j), 0.0);
+  for (Eigen::Index k = 0; k < n; ++k) {
+    Eigen::Index piv = k;
+    double best = std::abs(M_(k, k));
+    for (Eigen::Index i = k + 1; i < n; ++i)
+      if (const double a = std::abs(M_(i, k)); a > best) best = a, piv = i;
+    if (piv != k) {
+      M_.row(k).swap(M_.row(piv));
+      X_.row(k).swap(X_.row(piv));
+    }
+    const cd inv = cd(1.0, 0.0) / M_(k, k);
+    for (Eigen::Index i = k + 1; i < n; ++i) {
+      const cd l = mul(M_(i, k), inv);
+      if (l == cd(0.0, 0.0)) continue;
+      for (Eigen::Index j = k + 1; j < n; ++j) M_(i, j) -= mul(l, M_(k, j));
+      for (Eigen::Index j = 0; j < m; ++j) X_(i, j) -= mul(l, X_(k, j));
+    }
+  }
+  for (Eigen::Index k = n - 1; k >= 0; --k) {
+    const cd inv = cd(1.0, 0.0) / M_(k, k);
+    for (Eigen::Index j = 0; j < m; ++j) {
+      cd acc = X_(k, j);
+      for (Eigen::Index i = k + 1; i < n; ++i) acc -= mul(M_(k, i), X_(i, j));
+      X_(k, j) = mul(acc, inv);
+    }
+  }
+  Eigen::MatrixXcd G(p, m);
+  for (Eigen::Index j = 0; j < m; ++j)
+    for (Eigen::Index i = 0; i < p; ++i) {
+      cd acc(D_(i, j), 0.0);
+      for (Eigen::Index k = 0; k < n; ++k) acc += C_(i, k) * X_(k, j);
+      G(i, j) = acc;
+    }
+  return G;
+}
+
 StateSpace series(const StateSpace& g1, const StateSpace& g2) {
   if (g2.n_inputs() != g1.n_outputs())
     throw InputError(fmt::format("series: g1 has {} outputs but g2 has {} inputs", g1.n_outputs(),
@@ -192,6 +244,62 @@ bool apply_scaling(const StateSpace& sys, const Eigen::VectorXi& e, StateSpace& 
 }
 
 }  // namespace
+
+std::vector<DecoupledBlock> decoupled_blocks(const StateSpace& sys) {
+  using Eigen::Index;
+  const Index n = sys.n_states(), m = sys.n_inputs(), p = sys.n_outputs();
+  // Union-find over the nodes 0..n-1 (states), n..n+m-1 (inputs), n+m..n+m+p-1 (outputs).
+  std::vector<Index> parent(static_cast<std::size_t>(n + m + p));
+  for (std::size_t i = 0; i < parent.size(); ++i) parent[i] = static_cast<Index>(i);
+  auto root = [&](Index a) {
+    while (parent[static_cast<std::size_t>(a)] != a) {
+      auto& pa = parent[static_cast<std::size_t>(a)];
+      pa = parent[static_cast<std::size_t>(pa)];
+      a = pa;
+    }
+    return a;
+  };
+  auto join = [&](Index a, Index b) {
+    a = root(a), b = root(b);
+    if (a != b) parent[static_cast<std::size_t>(std::max(a, b))] = std::min(a, b);
+  };
+  auto link = [&](const Eigen::MatrixXd& M, Index row0, Index col0) {
+    for (Index j = 0; j < M.cols(); ++j)
+      for (Index i = 0; i < M.rows(); ++i)
+        if (M(i, j) != 0.0) join(row0 + i, col0 + j);
+  };
+  link(sys.A, 0, 0);
+  link(sys.B, 0, n);
+  link(sys.C, n + m, 0);
+  link(sys.D, n + m, n);
+  // The smaller root wins every join, so a part's root is its smallest node: parts come out
+  // in the documented order.
+  std::vector<DecoupledBlock> blocks;
+  std::vector<Index> block_of(parent.size(), -1);
+  for (Index v = 0; v < n + m + p; ++v) {
+    const Index r = root(v);
+    Index& b = block_of[static_cast<std::size_t>(r)];
+    if (b < 0) {
+      b = static_cast<Index>(blocks.size());
+      blocks.emplace_back();
+    }
+    DecoupledBlock& blk = blocks[static_cast<std::size_t>(b)];
+    if (v < n) {
+      blk.states.push_back(v);
+    } else if (v < n + m) {
+      blk.inputs.push_back(v - n);
+    } else {
+      blk.outputs.push_back(v - n - m);
+    }
+  }
+  for (DecoupledBlock& blk : blocks) {
+    blk.sys.A = sys.A(blk.states, blk.states);
+    blk.sys.B = sys.B(blk.states, blk.inputs);
+    blk.sys.C = sys.C(blk.outputs, blk.states);
+    blk.sys.D = sys.D(blk.outputs, blk.inputs);
+  }
+  return blocks;
+}
 
 StateSpace balanced(const StateSpace& sys) {
   if (sys.n_states() == 0) return sys;

@@ -4,7 +4,9 @@
 // is a StateSpace with n_x = 0 and D = the gain. Units are those of the signals.
 
 #include <Eigen/Core>
+#include <complex>
 #include <string>
+#include <vector>
 
 namespace ccs {
 
@@ -39,6 +41,25 @@ struct StateSpace {
 /// Frequency response C (jw I - A)^-1 B + D at w rad/s.
 [[nodiscard]] Eigen::MatrixXcd freq_response(const StateSpace& sys, double w);
 
+/// The frequency response of one system at many points: the same evaluation as freq_response
+/// (Gaussian elimination with partial pivoting on s I - A, the most accurate on the graded,
+/// badly scaled loops of this project; an orthogonal Hessenberg reduction loses up to 1e-8
+/// relative there), with the matrices converted once and the elimination written out for the
+/// small orders met here, so that a point costs no library-call or allocation overhead beyond
+/// the returned matrix. Not thread-safe (it keeps its scratch): one object per thread.
+class FrequencyResponse {
+ public:
+  explicit FrequencyResponse(const StateSpace& sys);
+  /// C (s I - A)^-1 B + D at the complex point s: s = j w gives the continuous response at w
+  /// rad/s, s = e^{j theta} the discrete one at theta rad/sample. Non-finite entries if s is a
+  /// pole (as freq_response).
+  [[nodiscard]] Eigen::MatrixXcd at(std::complex<double> s) const;
+
+ private:
+  Eigen::MatrixXd A_, B_, C_, D_;
+  mutable Eigen::MatrixXcd M_, X_;  // scratch: s I - A and the solution
+};
+
 /// Series connection: y = g2(g1(u)).
 [[nodiscard]] StateSpace series(const StateSpace& g1, const StateSpace& g2);
 
@@ -59,6 +80,24 @@ struct StateSpace {
 /// The diagonal S (powers of two, one per state) of that balancing: balanced(sys) has
 /// A -> S^-1 A S, B -> S^-1 B, C -> C S. Ones when the system is static or cannot be scaled.
 [[nodiscard]] Eigen::VectorXd balancing_scaling(const StateSpace& sys);
+
+/// One structurally decoupled part of a system (see decoupled_blocks): the indices it owns in
+/// the original system and its subsystem A(states, states), B(states, inputs),
+/// C(outputs, states), D(outputs, inputs), entries copied exactly.
+struct DecoupledBlock {
+  std::vector<Eigen::Index> states, inputs, outputs;  // ascending
+  StateSpace sys;
+};
+
+/// The structurally decoupled parts of sys: the connected components of the graph whose nodes
+/// are the states, inputs and outputs and whose edges are the nonzero entries of A, B, C and D
+/// (exact zeros only, no tolerance). Every entry coupling two components is an exact zero, so
+/// after permuting inputs and outputs H(s) = blockdiag(H_k(s)) exactly, e.g. the three
+/// decoupled axes of a diagonal gain on the Frenet-frame error plant. A part with no input or
+/// no output contributes nothing to the map (its states are uncontrollable or unobservable).
+/// Every state, input and output is in exactly one part; parts are ordered by their smallest
+/// node (states first, then inputs, then outputs). One part when nothing decouples.
+[[nodiscard]] std::vector<DecoupledBlock> decoupled_blocks(const StateSpace& sys);
 
 /// Zero-order-hold discretization with sample time T (s): x[k+1] = Ad x[k] + Bd u[k],
 /// y[k] = C x[k] + D u[k], with [Ad Bd; 0 I] = expm([A B; 0 0] T). Exact for inputs held

@@ -11,6 +11,10 @@
 #include <complex>
 #include <cstddef>
 #include <limits>
+#include <mutex>
+#include <string>
+#include <unordered_map>
+#include <utility>
 #include <vector>
 
 #include "plant_models/errors.h"
@@ -240,16 +244,27 @@ void dense_search(const Sys& s, Peak& best) {
   polish(s, best);
 }
 
-Sys make_sys(const StateSpace& H, bool discrete, const char* fn) {
-  H.validate(fn);
+void require_stable(const StateSpace& H, bool discrete, const char* fn, Eigen::VectorXcd* poles) {
   const Stability st = discrete ? discrete_stability(H.A) : continuous_stability(H.A);
   if (!st.stable())
     throw InputError(fmt::format(
         "{}: the map is not stable ({}); the H-infinity norm is only defined for a stable map", fn,
         st.message));
+  if (poles != nullptr) *poles = st.poles;
+}
+
+// The balanced realization of a map already validated and judged stable, with its poles.
+Sys balanced_sys(const StateSpace& H, bool discrete, Eigen::VectorXcd poles) {
   const StateSpace b = balanced(H);
-  Sys s{b.A, b.B, b.C, b.D, b.n_states(), b.n_inputs(), b.n_outputs(), discrete, st.poles};
-  return s;
+  return Sys{b.A, b.B, b.C, b.D, b.n_states(), b.n_inputs(), b.n_outputs(), discrete,
+             std::move(poles)};
+}
+
+Sys make_sys(const StateSpace& H, bool discrete, const char* fn) {
+  H.validate(fn);
+  Eigen::VectorXcd poles;
+  require_stable(H, discrete, fn, &poles);
+  return balanced_sys(H, discrete, std::move(poles));
 }
 
 // Elementwise |M|.
@@ -869,10 +884,107 @@ double sigma_max_at(const StateSpace& H, double w, double T) {
   return sigma_at(s, T > 0.0 ? w * T : w);
 }
 
+namespace {
+
+// Certified norms memoized by the exact content of the realization (its sizes and the bytes of
+// A, B, C, D, with the domain and rel_tol): hinf_core is a pure function of these, so a hit
+// returns what the computation would. One design meets the same decoupled part many times (an
+// axis's loop appears in the contour-velocity, lag-velocity and robust specs of every sample
+// and in the servo sweep), and computes each once. Bounded: cleared when full.
+class HinfMemo {
+ public:
+  static std::string key(const StateSpace& H, bool discrete, double rel_tol) {
+    const Eigen::Index dims[3] = {H.n_states(), H.n_inputs(), H.n_outputs()};
+    std::string k;
+    k.reserve(sizeof dims + sizeof rel_tol + 1 +
+              sizeof(double) * static_cast<std::size_t>(H.A.size() + H.B.size() + H.C.size() +
+                                                        H.D.size()));
+    k.append(reinterpret_cast<const char*>(dims), sizeof dims);
+    k.append(reinterpret_cast<const char*>(&rel_tol), sizeof rel_tol);
+    k.push_back(discrete ? 'd' : 'c');
+    for (const MatrixXd* M : {&H.A, &H.B, &H.C, &H.D})
+      k.append(reinterpret_cast<const char*>(M->data()),
+               sizeof(double) * static_cast<std::size_t>(M->size()));
+    return k;
+  }
+  bool find(const std::string& k, HinfNorm& out) {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    const auto it = map_.find(k);
+    if (it == map_.end()) return false;
+    out = it->second;
+    return true;
+  }
+  void clear() {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    map_.clear();
+  }
+  void store(std::string k, const HinfNorm& v) {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    if (map_.size() >= kCapacity) map_.clear();
+    map_.emplace(std::move(k), v);
+  }
+
+ private:
+  static constexpr std::size_t kCapacity = 4096;
+  std::mutex mutex_;
+  std::unordered_map<std::string, HinfNorm> map_;
+};
+
+HinfMemo& hinf_memo() {
+  static HinfMemo memo;
+  return memo;
+}
+
+// ||H||_inf of a map whose parts decouple exactly (decoupled_blocks: every coupling entry an
+// exact zero) is max_k ||H_k||_inf, and gamma bounds H iff it bounds every part, so each part
+// is measured and certified on its own, smaller, realization: the upper bound is the largest
+// part's certified bound, the lower the largest attained value, and the gap is no wider than
+// that of the part attaining the bound. Stability stays judged on the whole A, by the
+// project's rule (its rounding margin scales with the whole spectral radius).
+HinfNorm hinf_decoupled(const StateSpace& H, bool discrete, double rel_tol, const char* fn) {
+  H.validate(fn);
+  std::vector<DecoupledBlock> blocks = decoupled_blocks(H);
+  HinfMemo& memo = hinf_memo();
+  if (blocks.size() == 1) {
+    std::string k = HinfMemo::key(H, discrete, rel_tol);
+    HinfNorm out;
+    if (memo.find(k, out)) return out;
+    out = hinf_core(make_sys(H, discrete, fn), rel_tol, fn);
+    memo.store(std::move(k), out);
+    return out;
+  }
+  require_stable(H, discrete, fn, nullptr);
+  HinfNorm out;
+  bool any = false;
+  for (DecoupledBlock& b : blocks) {
+    if (b.inputs.empty() || b.outputs.empty()) continue;  // no part of the map
+    std::string k = HinfMemo::key(b.sys, discrete, rel_tol);
+    HinfNorm part;
+    if (!memo.find(k, part)) {
+      Eigen::VectorXcd poles =
+          b.sys.n_states() > 0 ? eigenvalues_balanced(b.sys.A) : Eigen::VectorXcd();
+      part = hinf_core(balanced_sys(b.sys, discrete, std::move(poles)), rel_tol, fn);
+      memo.store(std::move(k), part);
+    }
+    out.certificate_tries += part.certificate_tries;
+    out.upper = std::max(out.upper, part.upper);
+    if (!any || part.lower > out.lower) {
+      out.lower = part.lower;
+      out.peak_frequency = part.peak_frequency;
+    }
+    any = true;
+  }
+  return out;
+}
+
+}  // namespace
+
+void clear_hinf_memo() { hinf_memo().clear(); }
+
 HinfNorm hinf_norm(const StateSpace& H, double rel_tol) {
   if (!(rel_tol >= 1e-14 && rel_tol <= 1e-2))
     throw InputError(fmt::format("hinf_norm: rel_tol must be in [1e-14, 1e-2]; found {}", rel_tol));
-  return hinf_core(make_sys(H, false, "hinf_norm"), rel_tol, "hinf_norm");
+  return hinf_decoupled(H, false, rel_tol, "hinf_norm");
 }
 
 HinfNorm hinf_norm_discrete(const StateSpace& H, double T, double rel_tol) {
@@ -881,7 +993,7 @@ HinfNorm hinf_norm_discrete(const StateSpace& H, double T, double rel_tol) {
         fmt::format("hinf_norm_discrete: rel_tol must be in [1e-14, 1e-2]; found {}", rel_tol));
   if (!(T > 0.0) || !std::isfinite(T))
     throw InputError(fmt::format("hinf_norm_discrete: sample time must be > 0 s, found {}", T));
-  HinfNorm out = hinf_core(make_sys(H, true, "hinf_norm_discrete"), rel_tol, "hinf_norm_discrete");
+  HinfNorm out = hinf_decoupled(H, true, rel_tol, "hinf_norm_discrete");
   out.peak_frequency /= T;
   return out;
 }

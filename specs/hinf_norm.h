@@ -17,6 +17,13 @@
 //          so the norm is < upper. The certificate does not trust the eigenvalue heuristics
 //          that found w*: a missed peak makes the certificate fail, and the search continues.
 //
+// A map whose parts decouple exactly (plant_models/state_space.h decoupled_blocks, e.g. the
+// three axes of a diagonal gain) is measured part by part: ||H||_inf = max_k ||H_k||_inf, each
+// part certified on its own realization. Certified parts are memoized by the exact bytes of
+// their realization (with the domain and rel_tol), so the same axis loop met again in another
+// spec or at another servo rate costs a lookup; the memo is process-wide, thread-safe, bounded
+// (4096 parts, then cleared) and returns exactly what the computation would.
+//
 // Verdicts use `upper`. The relative gap upper/lower - 1 is rel_tol when the certificate
 // holds at the first try; badly conditioned (very lightly damped) maps may need a wider gap,
 // which is reported. Units: those of the map (output unit per input unit); frequencies rad/s.
@@ -59,6 +66,10 @@ struct HinfCertificate {
 };
 [[nodiscard]] HinfCertificate certify_hinf_bound(const StateSpace& H, double gamma,
                                                  bool discrete = false);
+
+/// Empties the memo of certified parts (benchmarks call it so that every run starts cold, as
+/// a new process does).
+void clear_hinf_memo();
 
 /// sigma_max(H(j w)) (continuous) or sigma_max(H(e^{j w T})) (discrete, T > 0), w in rad/s;
 /// w = +inf gives sigma_max(D) (continuous only).
