@@ -590,6 +590,7 @@ std::string design_json(const SpecFile& spec, const DesignResult& result,
     e["lower_bound"] = number(ex.lower_bound);
     e["exact"] = per_spec_numbers(spec, ex.exact);
     e["converged"] = ex.converged;
+    e["stalled"] = ex.stalled;
     e["iterations"] = ex.iterations;
     e["message"] = ex.message;
     j["exact_lambda"] = std::move(e);

@@ -642,7 +642,11 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
           "| certified lower bound (no lambda does better) | {} |\n\n"
           "{} ({} evaluations, {:.3f} s). K* uses the {} lambda:",
           val(ex.start, 9), val(ex.best, 9), val(ex.lower_bound, 9),
-          ex.converged ? "Converged" : "Not converged", ex.iterations, ex.seconds,
+          ex.converged ? "Converged"
+          : ex.stalled ? "Stopped at the measures' certification gap: the master LP proposed a "
+                         "point already evaluated, whose cuts it has"
+                       : "Not converged",
+          ex.iterations, ex.seconds,
           ex.best < ex.start * (1.0 - 1e-9) ? "exact-optimal" : "LP's");
       for (std::size_t j = 0; j < r.samples.size(); ++j)
         s += fmt::format("{} {} = {}", j == 0 ? "" : ",", r.samples[j].name,

@@ -281,6 +281,7 @@ ExactLambdaResult kelley(const SpecFile& spec, std::size_t n_total,
   for (Index i = 0; i < nu; ++i) lu(i) = std::max(0.0, lambda0(static_cast<Index>(used[i])));
   if (!(lu.sum() > 0.0)) throw InputError("optimize_exact_lambda: the start weights sum to 0");
   lu /= lu.sum();
+  std::vector<VectorXd> evaluated{lu};
   {
     auto [f, v] = evaluate(lu);
     out.start = out.best = f;
@@ -311,6 +312,18 @@ ExactLambdaResult kelley(const SpecFile& spec, std::size_t n_total,
     }
     VectorXd next = lp.lambda.cwiseMax(0.0);
     next /= next.sum();
+    // The master proposes a point already evaluated: its cuts are in the master already, so
+    // every further iteration would return this point again. What is left of the gap is the
+    // measures' own certification gap (a cut is tight at the attained value, the best is the
+    // certified upper value), which more evaluations cannot close.
+    const bool seen = std::any_of(evaluated.begin(), evaluated.end(), [&](const VectorXd& p) {
+      return (p - next).cwiseAbs().maxCoeff() <= 1e-12;
+    });
+    if (seen) {
+      out.stalled = true;
+      break;
+    }
+    evaluated.push_back(next);
     try {
       auto [f, v] = evaluate(next);
       if (f < out.best) {
@@ -336,6 +349,12 @@ ExactLambdaResult kelley(const SpecFile& spec, std::size_t n_total,
                 "converged: worst normalized exact value {:.9g}, lower bound {:.9g}, {} "
                 "evaluations",
                 out.best, out.lower_bound, out.iterations)
+      : out.stalled
+          ? fmt::format(
+                "stopped after {} evaluations at the certification gap of the measures: the "
+                "master LP proposes a point already evaluated; worst normalized exact value "
+                "{:.9g}, lower bound {:.9g} (gap {:.3g})",
+                out.iterations, out.best, out.lower_bound, out.best - out.lower_bound)
           : fmt::format(
                 "stopped after {} evaluations: worst normalized exact value {:.9g}, lower "
                 "bound {:.9g} (gap {:.3g})",

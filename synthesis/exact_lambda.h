@@ -36,6 +36,8 @@ inline constexpr int kExactLambdaMaxIter = 80;
 
 struct ExactLambdaResult {
   bool converged = false;     // best - lower_bound <= kExactLambdaTol max(1, best)
+  bool stalled = false;       // stopped because the master LP proposed a point already
+                              // evaluated: the gap left is the measures' certification gap
   Eigen::VectorXd lambda;     // n_samples weights (0 for unusable samples), the best point
   double best = 0.0;          // F(lambda): worst normalized exact spec value, certified upper
   double lower_bound = 0.0;   // no lambda in the simplex has F below it (master LP value)

@@ -2,6 +2,8 @@
 // writes nothing.
 #include <catch2/catch.hpp>
 
+#include "synthesis/exact_lambda.h"
+
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -364,6 +366,11 @@ TEST_CASE(
   const auto& k1 = j["samples"][0];
   CHECK(k1["name"] == "K1");
   CHECK(k1["usable"].get<bool>());
+  // The exact-lambda search ends by itself (converged, or stalled at the measures' own
+  // certification gap), not by its evaluation cap: it used to propose the same point 80 times.
+  const auto& ex = j["exact_lambda"];
+  CHECK((ex["converged"].get<bool>() || ex["stalled"].get<bool>()));
+  CHECK(ex["iterations"].get<int>() < ccs::kExactLambdaMaxIter);
 }
 
 TEST_CASE(
