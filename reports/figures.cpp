@@ -510,23 +510,42 @@ Eigen::MatrixXd step_response(const StateSpace& sys, int input, double amplitude
   for (Eigen::Index s = 1; s < n_t; ++s)
     if (!(std::abs((t(s) - t(s - 1)) - dt) <= 1e-9 * std::max(dt, std::abs(t(s)))))
       throw InputError(fmt::format("step_response: the time grid is not uniform at index {}", s));
-  const Eigen::Index nx = sys.n_states();
+  // Only the states of the parts that connect the input to an output move y
+  // (decoupled_blocks): a part without the input stays at rest, one without an output is not
+  // seen. On a loop of decoupled axes that is one axis's states, not all of them.
+  std::vector<Eigen::Index> moving;
+  for (const DecoupledBlock& b :
+       decoupled_blocks(StateSpace{sys.A, sys.B.col(input), sys.C, sys.D.col(input)}))
+    if (!b.inputs.empty() && !b.outputs.empty())
+      moving.insert(moving.end(), b.states.begin(), b.states.end());
+  std::sort(moving.begin(), moving.end());
+  const Eigen::Index nx = static_cast<Eigen::Index>(moving.size());
+  const Eigen::MatrixXd Cm = sys.C(Eigen::all, moving);
   Eigen::MatrixXd M = Eigen::MatrixXd::Zero(nx + 1, nx + 1);
-  M.topLeftCorner(nx, nx) = sys.A * dt;
-  M.topRightCorner(nx, 1) = sys.B.col(input) * dt;
+  M.topLeftCorner(nx, nx) = sys.A(moving, moving) * dt;
+  M.topRightCorner(nx, 1) = sys.B(moving, Eigen::seqN(input, 1)) * dt;
   const Eigen::MatrixXd E = M.exp();
   const Eigen::MatrixXd Phi = E.topLeftCorner(nx, nx);
   const Eigen::VectorXd gamma = amplitude * E.topRightCorner(nx, 1);
   if (!Phi.allFinite() || !gamma.allFinite())
     throw NumericalError(
         "step_response: the matrix exponential of the step-response grid is not finite");
-  // Two state buffers and no temporaries: one gemv per output and per state update.
+  // Two state buffers and no temporaries. The loops are written out: the moving part is a few
+  // states, where a library product's call costs more than its arithmetic.
   Eigen::VectorXd x = Eigen::VectorXd::Zero(nx), x_next(nx);
+  const Eigen::Index ny = y.rows();
   for (Eigen::Index s = 0; s < n_t; ++s) {
-    y.col(s).noalias() = sys.C * x;
-    y.col(s) += u_col;
-    x_next.noalias() = Phi * x;
-    x = x_next + gamma;  // same size: no allocation
+    for (Eigen::Index r = 0; r < ny; ++r) {
+      double acc = u_col(r);
+      for (Eigen::Index j = 0; j < nx; ++j) acc += Cm(r, j) * x(j);
+      y(r, s) = acc;
+    }
+    for (Eigen::Index i = 0; i < nx; ++i) {
+      double acc = gamma(i);
+      for (Eigen::Index j = 0; j < nx; ++j) acc += Phi(i, j) * x(j);
+      x_next(i) = acc;
+    }
+    x.swap(x_next);
   }
   return y;
 }

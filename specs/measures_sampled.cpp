@@ -134,9 +134,14 @@ DiscreteMetric make_metric(const MatrixXd& A, const char* fn) {
   return mt;
 }
 
-// The P-norm of the rounding error of one product A e.
-double step_error(const MatrixXd& absA, const VectorXd& e, const DiscreteMetric& mt) {
-  return mt.sqrt_pmax * kEps * static_cast<double>(absA.rows() + 2) * (absA * e.cwiseAbs()).norm();
+// The P-norm of the rounding error of one product A e. abs_e and prod: scratch vectors of
+// A's size, so that a march step does not allocate.
+template <typename Vec>
+double step_error(const MatrixXd& absA, const Vec& e, const DiscreteMetric& mt, VectorXd& abs_e,
+                  VectorXd& prod) {
+  abs_e = e.cwiseAbs();
+  prod.noalias() = absA * abs_e;
+  return mt.sqrt_pmax * kEps * static_cast<double>(absA.rows() + 2) * prod.norm();
 }
 
 }  // namespace
@@ -255,10 +260,16 @@ StepPeak step_peak_sampled(const SampledLoop& loop, const std::vector<int>& inpu
   };
   std::vector<Pending> pending;
   double unresolved = 0.0;
-  VectorXd e = -zeta_inf, en(n), v(N0 + 1), zk(c.size()), rk(cr.size());
+  // Every product of a period in one: [Lt; Y; Cr; A] e (the P-norm of e, the march's points,
+  // the curvature and the next e), so a period costs two small products and no allocation.
+  const Index ny = Y.rows(), nr = Cr.rows();
+  MatrixXd W(n + ny + nr + n, n);
+  W << mt.Lt, Y, Cr, hp.A;
+  VectorXd e = -zeta_inf, we(W.rows()), abs_e(n), ae(n), v(N0 + 1), zk(ny), rk(nr);
   double acc = 0.0;
   for (long k = 0;; ++k) {
-    const double eP = mt.norm(e);
+    we.noalias() = W * e;
+    const double eP = we.head(n).norm();
     const double tail =
         c_max + curv0 * cr.norm() + (kY + curv0 * kR) * (eP + acc) + eval_tol * (c_max + kY * eP);
     if (tail <= target()) break;
@@ -267,16 +278,14 @@ StepPeak step_peak_sampled(const SampledLoop& loop, const std::vector<int>& inpu
           "step_peak_sampled: more than {:.0e} periods needed to bound the response (t = {:.6g} "
           "s, remaining envelope {:.3g} of the best value {:.6g})",
           double(kMaxPeriods), k * T, tail / L, L));
-    zk = c;
-    zk.noalias() += Y * e;
+    zk = c + we.segment(n, ny);
     // tau_N is the left limit at (k+1)T: approached, not attained, when u changes there, and
     // still a lower bound of the sup (z is continuous inside the period).
     for (int i = 0; i <= N0; ++i) {
       v(i) = zk.segment(i * pz, pz).norm();
       note(v(i), static_cast<double>(k) * T + T * i / N0);
     }
-    rk = cr;
-    rk.noalias() += Cr * e;
+    rk = cr + we.segment(n + ny, nr);
     const double bound =
         v.maxCoeff() + curv0 * rk.norm() + (kY + curv0 * kR) * acc + eval_tol * (c_max + kY * eP);
     if (bound > target()) {
@@ -285,9 +294,8 @@ StepPeak step_peak_sampled(const SampledLoop& loop, const std::vector<int>& inpu
       else
         unresolved = std::max(unresolved, bound);
     }
-    en.noalias() = hp.A * e;
-    acc = mt.rho * acc + step_error(absA, e, mt);
-    e.swap(en);
+    acc = mt.rho * acc + step_error(absA, e, mt, abs_e, ae);
+    e = we.tail(n);
   }
 
   // Periods whose bound is above the best value: re-evaluated from p[k] with N doubled, each
@@ -348,22 +356,25 @@ PeakToPeak peak_to_peak_sampled(const SampledLoop& loop, const std::vector<int>&
     VectorXd kap(p);
     for (Index i = 0; i < p; ++i) kap(i) = mt.kappa(s.C.row(i));
     const MatrixXd absA = s.A.cwiseAbs();
-    MatrixXd X = s.B, Xn(n, m);  // h[k] = C A^{k-1} B
-    VectorXd acc = VectorXd::Zero(m), colP(m);
+    MatrixXd X = s.B, Xn(n, m), LX(n, m), CX(p, m);  // h[k] = C A^{k-1} B
+    VectorXd acc = VectorXd::Zero(m), colP(m), row_sums(p), buf(n), buf2(n);
     for (long k = 1;; ++k) {
-      for (Index j = 0; j < m; ++j) colP(j) = mt.norm(X.col(j)) + acc(j);
+      LX.noalias() = mt.Lt * X;  // the P-norms of the columns
+      for (Index j = 0; j < m; ++j) colP(j) = LX.col(j).norm() + acc(j);
       tail = kap * (colP.sum() / mt.one_minus_rho);
-      const double best = lo.rowwise().sum().maxCoeff();
+      row_sums = lo.rowwise().sum();
+      const double best = row_sums.maxCoeff();
       if (colP.sum() == 0.0 || (best > 0.0 && tail.maxCoeff() <= 0.25 * rel_tol * best)) break;
       if (k > kMaxPeriods)
         throw NumericalError(fmt::format(
             "peak_to_peak_sampled: more than {:.0e} samples needed to bound the pulse response "
             "(remaining tail bound {:.3g} of the value so far {:.6g})",
             double(kMaxPeriods), tail.maxCoeff() / best, best));
-      lo += (s.C * X).cwiseAbs();
+      CX.noalias() = s.C * X;
+      lo += CX.cwiseAbs();
       err += kap * acc.sum();
       Xn.noalias() = s.A * X;
-      for (Index j = 0; j < m; ++j) acc(j) = mt.rho * acc(j) + step_error(absA, X.col(j), mt);
+      for (Index j = 0; j < m; ++j) acc(j) = mt.rho * acc(j) + step_error(absA, X.col(j), mt, buf, buf2);
       X.swap(Xn);
     }
   }

@@ -60,9 +60,11 @@ namespace {
 // ~1/x^2 high tail; a quadrature error of a few percent in the *size* of a difference that is
 // ~1e-12 of the reference does not affect the verdict. `full` includes the D terms in the
 // integrand (discrete: D is the first sample of the pulse response).
-template <class Response>
+// point(x) maps the quadrature variable to the complex point of the response (j x, or e^{jx}).
+// Each system's response is evaluated by a FrequencyResponse (its matrices converted once).
+template <class Point>
 double mix_error(const StateSpace& H, const std::vector<std::pair<double, const StateSpace*>>& mix,
-                 const Eigen::MatrixXd& D_mix, Response&& response, double x_lo, double x_hi,
+                 const Eigen::MatrixXd& D_mix, Point&& point, double x_lo, double x_hi,
                  bool upper_tail, bool full) {
   const double lo = std::log10(x_lo), hi = std::log10(x_hi);
   const int panels = std::max(1, static_cast<int>(std::ceil((hi - lo) * 20.0)));
@@ -72,10 +74,15 @@ double mix_error(const StateSpace& H, const std::vector<std::pair<double, const 
                                    0.4786286704993665, 0.2369268850561891};
   const Eigen::MatrixXcd dm = D_mix.cast<std::complex<double>>();
   const Eigen::MatrixXcd dd = (H.D - D_mix).cast<std::complex<double>>();
+  const FrequencyResponse h_response(H);
+  std::vector<FrequencyResponse> mix_responses;
+  mix_responses.reserve(mix.size());
+  for (const auto& term : mix) mix_responses.emplace_back(*term.second);
   auto integrand = [&](double x, double& diff2, double& ref2) {
+    const std::complex<double> s = point(x);
     Eigen::MatrixXcd g_mix = Eigen::MatrixXcd::Zero(H.n_outputs(), H.n_inputs());
-    for (const auto& [l, sys] : mix) g_mix += l * response(*sys, x);
-    const Eigen::MatrixXcd g = response(H, x);
+    for (std::size_t k = 0; k < mix.size(); ++k) g_mix += mix[k].first * mix_responses[k].at(s);
+    const Eigen::MatrixXcd g = h_response.at(s);
     diff2 = (full ? (g - g_mix).eval() : (g - g_mix - dd).eval()).squaredNorm();
     ref2 = (full ? g_mix : (g_mix - dm).eval()).squaredNorm();
   };
@@ -138,8 +145,8 @@ CombinationError combination_error(const StateSpace& H,
   for (const auto& [l, sys] : mix) span(*sys);
   if (!(w_max > 0.0)) return out;  // all static: only the D terms matter
   out.h2_relative = mix_error(
-      H, mix, D_mix, [](const StateSpace& sys, double w) { return freq_response(sys, w); },
-      w_min * 1e-3, w_max * 1e3, true, false);
+      H, mix, D_mix, [](double w) { return std::complex<double>(0.0, w); }, w_min * 1e-3,
+      w_max * 1e3, true, false);
   return out;
 }
 
@@ -162,17 +169,9 @@ CombinationError combination_error_discrete(
   };
   span(H);
   for (const auto& [l, sys] : mix) span(*sys);
-  const auto response = [](const StateSpace& sys, double theta) -> Eigen::MatrixXcd {
-    if (sys.is_static()) return sys.D.cast<std::complex<double>>();
-    const std::complex<double> z = std::polar(1.0, theta);
-    Eigen::MatrixXcd M = -sys.A.cast<std::complex<double>>();
-    M.diagonal().array() += z;
-    return sys.C.cast<std::complex<double>>() *
-               Eigen::PartialPivLU<Eigen::MatrixXcd>(M).solve(sys.B.cast<std::complex<double>>()) +
-           sys.D.cast<std::complex<double>>();
-  };
   out.h2_relative =
-      mix_error(H, mix, D_mix, response, std::min(t_min, 1.0) * 1e-3, kPi, false, true);
+      mix_error(H, mix, D_mix, [](double theta) { return std::polar(1.0, theta); },
+                std::min(t_min, 1.0) * 1e-3, kPi, false, true);
   return out;
 }
 
