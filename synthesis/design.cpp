@@ -169,9 +169,9 @@ CombinationError combination_error_discrete(
   };
   span(H);
   for (const auto& [l, sys] : mix) span(*sys);
-  out.h2_relative =
-      mix_error(H, mix, D_mix, [](double theta) { return std::polar(1.0, theta); },
-                std::min(t_min, 1.0) * 1e-3, kPi, false, true);
+  out.h2_relative = mix_error(
+      H, mix, D_mix, [](double theta) { return std::polar(1.0, theta); },
+      std::min(t_min, 1.0) * 1e-3, kPi, false, true);
   return out;
 }
 
@@ -468,7 +468,10 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
   std::vector<SampledLoop> sample_sampled_loops(n_samples);
   result.samples.resize(n_samples);
   std::vector<std::string> sample_notes(n_samples);
-  const auto evaluate_sample = [&](std::size_t idx) {
+  // First each sample's controller and loops, then every (sample, domain, spec) evaluation as
+  // its own task: the step peaks dominate and differ in cost from sample to sample, and fine
+  // tasks keep every core busy. Results are kept by index, so the outcome is the serial one.
+  const auto build_sample = [&](std::size_t idx) {
     const ControllerSpec& c = controllers[idx];
     SampleResult& s = result.samples[idx];
     s.name = c.name;
@@ -488,62 +491,82 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     }
     s.sampled_spectral_radius = sl.spectral_radius;
     s.sampled_stable = sl.stable;
-    s.continuous.assign(n_specs, kNaN);
-    s.sampled.assign(n_specs, kNaN);
-    std::vector<double> c_lower(n_specs, kNaN), s_lower(n_specs, kNaN);
-    std::string c_fail, s_fail;  // specs that cannot be certified, per domain
-    const auto evaluate_all = [&](bool in_sampled, std::vector<double>& val,
-                                  std::vector<double>& low, std::string& fail) {
-      const bool design_domain = in_sampled == sampled_domain;
-      for (std::size_t k = 0; k < n_specs; ++k) {
-        const MeasureSpec& m = spec.specs[k];
-        try {
-          const SpecValue v =
-              in_sampled ? evaluate_spec_sampled(m, sl) : evaluate_spec(m, s.loop.H);
-          val[k] = v.value;
-          low[k] = v.lower;
-        } catch (const NumericalError& e) {
-          fail += fmt::format("{}spec '{}' cannot be evaluated on {} ({}): {}",
-                              fail.empty() ? "" : "; ", m.name, c.name,
-                              in_sampled ? "sampled" : "continuous", e.what());
-        } catch (const InputError& e) {
-          // In the design's domain a spec that does not apply is an input error; in the other
-          // (e.g. a continuous H2 norm that a feedthrough makes infinite) it is only not shown.
-          if (design_domain)
-            throw InputError(fmt::format("{}: on sample '{}': {}",
-                                         spec.where(m.key_path + ".measure"), c.name, e.what()));
-        }
-      }
-    };
-    if (s.loop.internally_stable) evaluate_all(false, s.continuous, c_lower, c_fail);
-    if (sl.stable) evaluate_all(true, s.sampled, s_lower, s_fail);
-    const bool stable = sampled_domain ? sl.stable : s.loop.internally_stable;
-    const std::string& fail = sampled_domain ? s_fail : c_fail;
-    s.usable = stable && fail.empty();
-    s.values.assign(n_specs, std::numeric_limits<double>::infinity());
-    s.lower.assign(n_specs, kNaN);
-    s.meets.assign(n_specs, false);
-    if (stable) {
-      s.values = sampled_domain ? s.sampled : s.continuous;
-      s.lower = sampled_domain ? s_lower : c_lower;
-      for (std::size_t k = 0; k < n_specs; ++k) s.meets[k] = meets_max(k, s.values[k]);
-    }
-    if (!stable) {
-      s.message =
-          sampled_domain
-              ? fmt::format(
-                    "{}: the sampled loop at {} Hz is not stable ({}); it is left "
-                    "out of the combination",
-                    c.name, spec.servo_rate_hz, sl.message)
-              : fmt::format("{}: {}; it is left out of the combination", c.name, s.loop.message);
-      sample_notes[idx] = s.message;
-    } else if (!fail.empty()) {
-      s.message = fail + "; it is left out of the combination";
-      sample_notes[idx] = s.message;
-    }
     sample_sampled_loops[idx] = std::move(sl);
   };
-  for_each_index_parallel(n_samples, evaluate_sample);
+  struct SpecEvaluation {
+    double value = kNaN, lower = kNaN;
+    std::string fail;  // why the spec cannot be certified there
+  };
+  // Samples first .. first + count - 1. Task t: sample first + t / (2 n_specs), domain
+  // (t / n_specs) % 2 (0 continuous, 1 sampled), spec t % n_specs: the order of the serial
+  // loops, so the first error by index is theirs.
+  const auto evaluate_samples = [&](std::size_t first, std::size_t count) {
+    for_each_index_parallel(count, [&](std::size_t i) { build_sample(first + i); });
+    std::vector<SpecEvaluation> evaluations(count * 2 * n_specs);
+    for_each_index_parallel(evaluations.size(), [&](std::size_t t) {
+      const std::size_t k = t % n_specs, idx = first + t / (2 * n_specs);
+      const bool in_sampled = (t / n_specs) % 2 == 1;
+      const SampleResult& s = result.samples[idx];
+      const SampledLoop& sl = sample_sampled_loops[idx];
+      if (in_sampled ? !sl.stable : !s.loop.internally_stable) return;
+      const MeasureSpec& m = spec.specs[k];
+      try {
+        const SpecValue v = in_sampled ? evaluate_spec_sampled(m, sl) : evaluate_spec(m, s.loop.H);
+        evaluations[t].value = v.value;
+        evaluations[t].lower = v.lower;
+      } catch (const NumericalError& e) {
+        evaluations[t].fail = fmt::format("spec '{}' cannot be evaluated on {} ({}): {}", m.name,
+                                          s.name, in_sampled ? "sampled" : "continuous", e.what());
+      } catch (const InputError& e) {
+        // In the design's domain a spec that does not apply is an input error; in the other
+        // (e.g. a continuous H2 norm that a feedthrough makes infinite) it is only not shown.
+        if (in_sampled == sampled_domain)
+          throw InputError(fmt::format("{}: on sample '{}': {}",
+                                       spec.where(m.key_path + ".measure"), s.name, e.what()));
+      }
+    });
+    for (std::size_t idx = first; idx < first + count; ++idx) {
+      SampleResult& s = result.samples[idx];
+      const SampledLoop& sl = sample_sampled_loops[idx];
+      s.continuous.assign(n_specs, kNaN);
+      s.sampled.assign(n_specs, kNaN);
+      std::vector<double> c_lower(n_specs, kNaN), s_lower(n_specs, kNaN);
+      std::string c_fail, s_fail;  // specs that cannot be certified, per domain
+      for (std::size_t k = 0; k < n_specs; ++k) {
+        const SpecEvaluation& ec = evaluations[(2 * (idx - first)) * n_specs + k];
+        const SpecEvaluation& es = evaluations[(2 * (idx - first) + 1) * n_specs + k];
+        s.continuous[k] = ec.value, c_lower[k] = ec.lower;
+        s.sampled[k] = es.value, s_lower[k] = es.lower;
+        if (!ec.fail.empty()) c_fail += (c_fail.empty() ? "" : "; ") + ec.fail;
+        if (!es.fail.empty()) s_fail += (s_fail.empty() ? "" : "; ") + es.fail;
+      }
+      const bool stable = sampled_domain ? sl.stable : s.loop.internally_stable;
+      const std::string& fail = sampled_domain ? s_fail : c_fail;
+      s.usable = stable && fail.empty();
+      s.values.assign(n_specs, std::numeric_limits<double>::infinity());
+      s.lower.assign(n_specs, kNaN);
+      s.meets.assign(n_specs, false);
+      if (stable) {
+        s.values = sampled_domain ? s.sampled : s.continuous;
+        s.lower = sampled_domain ? s_lower : c_lower;
+        for (std::size_t k = 0; k < n_specs; ++k) s.meets[k] = meets_max(k, s.values[k]);
+      }
+      if (!stable) {
+        s.message =
+            sampled_domain
+                ? fmt::format(
+                      "{}: the sampled loop at {} Hz is not stable ({}); it is left "
+                      "out of the combination",
+                      s.name, spec.servo_rate_hz, sl.message)
+                : fmt::format("{}: {}; it is left out of the combination", s.name, s.loop.message);
+        sample_notes[idx] = s.message;
+      } else if (!fail.empty()) {
+        s.message = fail + "; it is left out of the combination";
+        sample_notes[idx] = s.message;
+      }
+    }
+  };
+  evaluate_samples(0, n_samples);
   // The LP for lambda (Eqs. 49-51) on the first n samples' values in the design's domain.
   const auto make_lp = [&](std::size_t n) {
     LambdaProblem p;
@@ -626,8 +649,7 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     sample_sampled_loops.resize(n_samples);
     result.samples.resize(n_samples);
     sample_notes.resize(n_samples);
-    for_each_index_parallel(n_samples - n_given,
-                            [&](std::size_t i) { evaluate_sample(n_given + i); });
+    evaluate_samples(n_given, n_samples - n_given);
     for (std::size_t i = 0; i < gen.samples.size(); ++i)
       result.samples[n_given + i].generated = true;
     result.generation = std::move(gen);
