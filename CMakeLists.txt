@@ -63,8 +63,39 @@ endif()
 find_package(Python3 REQUIRED COMPONENTS Interpreter Development.Module)
 find_package(pybind11 CONFIG REQUIRED)
 
+# Start-up of the command-line programs (issue 8 measures the whole process): executables link
+# the static archives of SLICOT, LAPACK, BLAS, Clp, CoinUtils and Nettle that Debian's -dev
+# packages ship, which saves the dynamic loading and relocation of six libraries per run
+# (BENCHMARKS.md); the Python module, a shared object, links the shared libraries. The choice
+# is made per linking target ($<TARGET_PROPERTY:TYPE> of the target being linked).
+option(CCS_STATIC_SOLVERS "Link the solver libraries' static archives into executables" ON)
+set(ccs_static_archives TRUE)
+foreach(lib slicot lapack blas ClpSolver Clp CoinUtils nettle)
+  find_library(CCS_${lib}_ARCHIVE NAMES lib${lib}.a)
+  if(NOT CCS_${lib}_ARCHIVE)
+    set(ccs_static_archives FALSE)
+  endif()
+endforeach()
+if(CCS_STATIC_SOLVERS AND ccs_static_archives)
+  set(ccs_static_link "$<STREQUAL:$<TARGET_PROPERTY:TYPE>,EXECUTABLE>")
+else()
+  set(ccs_static_link "0")
+endif()
+# SLICOT with LAPACK and BLAS (the Fortran runtime stays shared).
 add_library(ccs_slicot INTERFACE)
-target_link_libraries(ccs_slicot INTERFACE ${SLICOT_LIBRARY} LAPACK::LAPACK)
+target_link_libraries(ccs_slicot INTERFACE
+  "$<IF:${ccs_static_link},${CCS_slicot_ARCHIVE};${CCS_lapack_ARCHIVE};${CCS_blas_ARCHIVE};gfortran,${SLICOT_LIBRARY};LAPACK::LAPACK>")
+# Clp (its headers from pkg-config either way); LAPACK and BLAS through ccs_slicot, so that
+# they follow Clp on the link line.
+add_library(ccs_clp INTERFACE)
+target_include_directories(ccs_clp INTERFACE ${CLP_INCLUDE_DIRS})
+target_link_libraries(ccs_clp INTERFACE
+  "$<IF:${ccs_static_link},${CCS_ClpSolver_ARCHIVE};${CCS_Clp_ARCHIVE};${CCS_CoinUtils_ARCHIVE};bz2;z;m,PkgConfig::CLP>"
+  ccs_slicot)
+add_library(ccs_nettle INTERFACE)
+target_include_directories(ccs_nettle INTERFACE ${NETTLE_INCLUDE_DIRS})
+target_link_libraries(ccs_nettle INTERFACE
+  "$<IF:${ccs_static_link},${CCS_nettle_ARCHIVE},PkgConfig::NETTLE>")
 
 add_subdirectory(plant_models)
 add_subdirectory(trajectories)
