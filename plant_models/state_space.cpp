@@ -1,5 +1,7 @@
 #include "plant_models/state_space.h"
 
+#include "plant_models/frequency_response.h"
+
 #include <fmt/format.h>
 
 #include <Eigen/LU>
@@ -76,54 +78,22 @@ Eigen::MatrixXcd freq_response(const StateSpace& sys, double w) {
 }
 
 FrequencyResponse::FrequencyResponse(const StateSpace& sys)
-    : A_(sys.A), B_(sys.B), C_(sys.C), D_(sys.D),
-      M_(sys.n_states(), sys.n_states()), X_(sys.n_states(), sys.n_inputs()) {}
+    : A_(-sys.A.cast<std::complex<double>>()),
+      B_(sys.B.cast<std::complex<double>>()),
+      C_(sys.C.cast<std::complex<double>>()),
+      D_(sys.D.cast<std::complex<double>>()),
+      M_(sys.n_states(), sys.n_states()),
+      X_(sys.n_states(), sys.n_inputs()),
+      lu_(sys.n_states()) {}
 
 Eigen::MatrixXcd FrequencyResponse::at(std::complex<double> s) const {
-  using cd = std::complex<double>;
-  const Eigen::Index n = A_.rows(), m = D_.cols(), p = D_.rows();
-  // Complex products written out: std::complex's operator* handles inf/NaN operands through a
-  // library call (C99 Annex G) that costs more than the arithmetic.
-  const auto mul = [](cd a, cd b) {
-    return cd(a.real() * b.real() - a.imag() * b.imag(), a.real() * b.imag() + a.imag() * b.real());
-  };
-  for (Eigen::Index j = 0; j < n; ++j)
-    for (Eigen::Index i = 0; i < n; ++i) M_(i, j) = cd(-A_(i, j), 0.0);
-  for (Eigen::Index i = 0; i < n; ++i) M_(i, i) += s;
-  for (Eigen::Index j = 0; j < m; ++j)
-    for (Eigen::Index i = 0; i < n; ++i) X_(i, j) = cd(B_(i, j), 0.0);
-  for (Eigen::Index k = 0; k < n; ++k) {
-    Eigen::Index piv = k;
-    double best = std::abs(M_(k, k));
-    for (Eigen::Index i = k + 1; i < n; ++i)
-      if (const double a = std::abs(M_(i, k)); a > best) best = a, piv = i;
-    if (piv != k) {
-      M_.row(k).swap(M_.row(piv));
-      X_.row(k).swap(X_.row(piv));
-    }
-    const cd inv = cd(1.0, 0.0) / M_(k, k);
-    for (Eigen::Index i = k + 1; i < n; ++i) {
-      const cd l = mul(M_(i, k), inv);
-      if (l == cd(0.0, 0.0)) continue;
-      for (Eigen::Index j = k + 1; j < n; ++j) M_(i, j) -= mul(l, M_(k, j));
-      for (Eigen::Index j = 0; j < m; ++j) X_(i, j) -= mul(l, X_(k, j));
-    }
-  }
-  for (Eigen::Index k = n - 1; k >= 0; --k) {
-    const cd inv = cd(1.0, 0.0) / M_(k, k);
-    for (Eigen::Index j = 0; j < m; ++j) {
-      cd acc = X_(k, j);
-      for (Eigen::Index i = k + 1; i < n; ++i) acc -= mul(M_(k, i), X_(i, j));
-      X_(k, j) = mul(acc, inv);
-    }
-  }
-  Eigen::MatrixXcd G(p, m);
-  for (Eigen::Index j = 0; j < m; ++j)
-    for (Eigen::Index i = 0; i < p; ++i) {
-      cd acc(D_(i, j), 0.0);
-      for (Eigen::Index k = 0; k < n; ++k) acc += C_(i, k) * X_(k, j);
-      G(i, j) = acc;
-    }
+  if (A_.rows() == 0) return D_;
+  M_ = A_;
+  M_.diagonal().array() += s;
+  lu_.compute(M_);
+  X_.noalias() = lu_.solve(B_);
+  Eigen::MatrixXcd G = D_;
+  G.noalias() += C_ * X_;
   return G;
 }
 

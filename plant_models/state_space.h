@@ -4,7 +4,6 @@
 // is a StateSpace with n_x = 0 and D = the gain. Units are those of the signals.
 
 #include <Eigen/Core>
-#include <complex>
 #include <string>
 #include <vector>
 
@@ -40,25 +39,6 @@ struct StateSpace {
 
 /// Frequency response C (jw I - A)^-1 B + D at w rad/s.
 [[nodiscard]] Eigen::MatrixXcd freq_response(const StateSpace& sys, double w);
-
-/// The frequency response of one system at many points: the same evaluation as freq_response
-/// (Gaussian elimination with partial pivoting on s I - A, the most accurate on the graded,
-/// badly scaled loops of this project; an orthogonal Hessenberg reduction loses up to 1e-8
-/// relative there), with the matrices converted once and the elimination written out for the
-/// small orders met here, so that a point costs no library-call or allocation overhead beyond
-/// the returned matrix. Not thread-safe (it keeps its scratch): one object per thread.
-class FrequencyResponse {
- public:
-  explicit FrequencyResponse(const StateSpace& sys);
-  /// C (s I - A)^-1 B + D at the complex point s: s = j w gives the continuous response at w
-  /// rad/s, s = e^{j theta} the discrete one at theta rad/sample. Non-finite entries if s is a
-  /// pole (as freq_response).
-  [[nodiscard]] Eigen::MatrixXcd at(std::complex<double> s) const;
-
- private:
-  Eigen::MatrixXd A_, B_, C_, D_;
-  mutable Eigen::MatrixXcd M_, X_;  // scratch: s I - A and the solution
-};
 
 /// Series connection: y = g2(g1(u)).
 [[nodiscard]] StateSpace series(const StateSpace& g1, const StateSpace& g2);

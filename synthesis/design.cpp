@@ -15,6 +15,7 @@
 #include "lqr/lqg.h"
 #include "lqr/lqr.h"
 #include "plant_models/errors.h"
+#include "plant_models/frequency_response.h"
 #include "specs/measures.h"
 #include "synthesis/sample_generation.h"
 #include "synthesis/structured.h"

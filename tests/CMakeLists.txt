@@ -4,7 +4,7 @@ include(Catch)
 add_library(ccs_catch_main STATIC catch_main.cpp)
 target_link_libraries(ccs_catch_main PUBLIC Catch2::Catch2)
 
-set(ccs_test_deps_plant_models ccs_plant_models ccs_specs)
+set(ccs_test_deps_plant_models ccs_plant_models ccs_specs ccs_lqr)
 set(ccs_test_deps_lqr ccs_lqr)
 set(ccs_test_deps_specs ccs_specs ccs_lqr quadmath)
 set(ccs_test_deps_lp ccs_lp)

@@ -1,6 +1,8 @@
-// FrequencyResponse (plant_models/state_space.h), the written-out elimination, against a
-// long-double reference and Eigen's LU (freq_response) on random badly scaled MIMO systems,
-// continuous and discrete points, and against the closed form of a lightly damped mode.
+// FrequencyResponse (plant_models/frequency_response.h), its storage reused from point to
+// point, against a long-double reference and Eigen's LU (freq_response) on the project's
+// random hard systems (tests/specs/random_systems.h: lightly damped, badly scaled, MIMO, LQR
+// loops of unstable plants), at continuous and discrete points, and against the closed form
+// of a lightly damped mode.
 #include <catch2/catch.hpp>
 
 #include <Eigen/Dense>
@@ -8,46 +10,13 @@
 #include <complex>
 #include <random>
 
+#include "../specs/random_systems.h"
+#include "plant_models/frequency_response.h"
 #include "plant_models/state_space.h"
 
 using Eigen::MatrixXd;
 
 namespace {
-
-// A random stable system of order 1..16 with modes over 1e-2..1e4 rad/s (damping ratio down
-// to 1e-3), a dense similarity with a diagonal scaling over 1e-3..1e3, and inputs and outputs
-// scaled over 1e-6..1e6.
-ccs::StateSpace random_scaled_system(std::mt19937& g) {
-  std::uniform_real_distribution<double> U(0.0, 1.0);
-  std::uniform_int_distribution<int> nd(1, 16), md(1, 3);
-  const int n = nd(g), m = md(g), p = md(g);
-  auto rnd = [&](int r, int c) {
-    MatrixXd M(r, c);
-    for (int j = 0; j < c; ++j)
-      for (int i = 0; i < r; ++i) M(i, j) = 2.0 * U(g) - 1.0;
-    return M;
-  };
-  MatrixXd A = MatrixXd::Zero(n, n);
-  for (int i = 0; i < n;) {
-    const double w = std::pow(10.0, -2.0 + 6.0 * U(g)), zeta = std::pow(10.0, -3.0 + 3.0 * U(g));
-    if (i + 1 < n) {
-      const double re = -zeta * w, im = w * std::sqrt(std::max(1.0 - zeta * zeta, 0.0));
-      A(i, i) = A(i + 1, i + 1) = re;
-      A(i, i + 1) = im;
-      A(i + 1, i) = -im;
-      i += 2;
-    } else {
-      A(i, i) = -w;
-      i += 1;
-    }
-  }
-  Eigen::VectorXd dsc(n);
-  for (int k = 0; k < n; ++k) dsc(k) = std::pow(10.0, -3.0 + 6.0 * U(g));
-  const MatrixXd S = dsc.asDiagonal() * (MatrixXd::Identity(n, n) + 0.3 * rnd(n, n) / n);
-  A = S * A * S.inverse();
-  const double sb = std::pow(10.0, -6.0 + 12.0 * U(g)), sc = std::pow(10.0, -6.0 + 12.0 * U(g));
-  return ccs::StateSpace{A, sb * rnd(n, m), sc * rnd(p, n), sb * sc * rnd(p, m)};
-}
 
 // C (s I - A)^-1 B + D in long double (Gaussian elimination with partial pivoting): the
 // reference, ~2000 times finer than double, independent of the code under test.
@@ -92,15 +61,16 @@ Eigen::MatrixXcd reference_response(const ccs::StateSpace& h, std::complex<doubl
 
 }  // namespace
 
-// Accuracy: within 1e-12 of the long-double reference, or no worse than 16 times Eigen's LU
-// where the point itself is that ill-conditioned. (An orthogonal Hessenberg reduction, tried
-// first, failed this with errors up to 1e-8 at low frequencies of multi-scale systems.)
+// Accuracy: within 1e-12 of the long-double reference, or no worse than twice freq_response's
+// LU where the point itself is that ill-conditioned. (Two faster evaluations failed this: an
+// orthogonal Hessenberg reduction, up to 1e-8 relative at low frequencies of multi-scale
+// systems, and an elimination written out by hand, up to 55 times the LU's error.)
 TEST_CASE("FrequencyResponse is as accurate as the LU evaluation on random badly scaled systems",
           "[frequency_response][randomized]") {
   std::mt19937 g(1215);
   std::uniform_real_distribution<double> U(0.0, 1.0);
   for (int trial = 0; trial < 300; ++trial) {
-    const ccs::StateSpace sys = random_scaled_system(g);
+    const ccs::StateSpace sys = ccs_test::random_system(g).H;
     const ccs::StateSpace bal = ccs::balanced(sys);
     const ccs::FrequencyResponse fr(bal);
     for (int k = 0; k < 20; ++k) {
@@ -111,7 +81,7 @@ TEST_CASE("FrequencyResponse is as accurate as the LU evaluation on random badly
       INFO("trial " << trial << ", n = " << sys.n_states() << ", w = " << w);
       REQUIRE(got.rows() == ref.rows());
       REQUIRE(got.cols() == ref.cols());
-      CHECK((got - ref).norm() <= std::max(1e-12 * ref.norm(), 16.0 * (lu - ref).norm()));
+      CHECK((got - ref).norm() <= std::max(1e-12 * ref.norm(), 2.0 * (lu - ref).norm()));
     }
     // A discrete point e^{j theta} of the same matrices (as a discrete system would be read).
     const ccs::StateSpace dsys = ccs::discretize_zoh(sys, 1e-4);
@@ -124,7 +94,7 @@ TEST_CASE("FrequencyResponse is as accurate as the LU evaluation on random badly
                                      M.partialPivLu().solve(dsys.B.cast<std::complex<double>>()) +
                                  dsys.D.cast<std::complex<double>>();
     const Eigen::MatrixXcd dref = reference_response(dsys, z);
-    CHECK((dfr.at(z) - dref).norm() <= std::max(1e-12 * dref.norm(), 16.0 * (dlu - dref).norm()));
+    CHECK((dfr.at(z) - dref).norm() <= std::max(1e-12 * dref.norm(), 2.0 * (dlu - dref).norm()));
   }
 }
 
