@@ -23,8 +23,11 @@ def main() -> int:
         for _ in range(runs):
             for b in binaries:
                 t = time.perf_counter()
-                subprocess.run([b, spec, "-o", out + "/o", "--quiet", "--no-verify"], check=False)
+                rc = subprocess.run([b, spec, "-o", out + "/o", "--quiet", "--no-verify"]).returncode
                 times[b].append(time.perf_counter() - t)
+                if rc not in (0, 1):  # 0 meets, 1 does not: both wrote the outputs
+                    print(f"{b} exited with {rc}: not a timing", file=sys.stderr)
+                    return 1
     for b in binaries:
         ts = sorted(times[b])
         print(f"{b}: wall median {1e3 * statistics.median(ts):.1f} ms, "

@@ -643,8 +643,9 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
           "{} ({} evaluations, {:.3f} s). K* uses the {} lambda:",
           val(ex.start, 9), val(ex.best, 9), val(ex.lower_bound, 9),
           ex.converged ? "Converged"
-          : ex.stalled ? "Stopped at the measures' certification gap: the master LP proposed a "
-                         "point already evaluated, whose cuts it has"
+          : ex.stalled ? "Stopped: the master LP proposed a point already evaluated, whose cuts it "
+                         "has, so no new cut can arise (the gap left is the measures' "
+                         "certification gap plus the minorants' slack there)"
                        : "Not converged",
           ex.iterations, ex.seconds,
           ex.best < ex.start * (1.0 - 1e-9) ? "exact-optimal" : "LP's");

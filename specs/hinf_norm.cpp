@@ -890,7 +890,8 @@ namespace {
 // A, B, C, D, with the domain and rel_tol): hinf_core is a pure function of these, so a hit
 // returns what the computation would. One design meets the same decoupled part many times (an
 // axis's loop appears in the contour-velocity, lag-velocity and robust specs of every sample
-// and in the servo sweep), and computes each once. Bounded: cleared when full.
+// and in the servo sweep), and computes each once. Bounded: cleared when full (4096 entries
+// or 16 MB of keys).
 class HinfMemo {
  public:
   static std::string key(const StateSpace& H, bool discrete, double rel_tol) {
@@ -917,15 +918,23 @@ class HinfMemo {
   void clear() {
     const std::lock_guard<std::mutex> lock(mutex_);
     map_.clear();
+    bytes_ = 0;
   }
   void store(std::string k, const HinfNorm& v) {
     const std::lock_guard<std::mutex> lock(mutex_);
-    if (map_.size() >= kCapacity) map_.clear();
+    if (map_.size() >= kCapacity || bytes_ + k.size() > kCapacityBytes) {
+      map_.clear();
+      bytes_ = 0;
+    }
+    bytes_ += k.size();
     map_.emplace(std::move(k), v);
   }
 
  private:
+  // Bounded in entries and in key bytes (a 50-state mixed loop's key is 25 kB).
   static constexpr std::size_t kCapacity = 4096;
+  static constexpr std::size_t kCapacityBytes = std::size_t{16} << 20;
+  std::size_t bytes_ = 0;
   std::mutex mutex_;
   std::unordered_map<std::string, HinfNorm> map_;
 };
@@ -946,10 +955,14 @@ HinfNorm hinf_decoupled(const StateSpace& H, bool discrete, double rel_tol, cons
   std::vector<DecoupledBlock> blocks = decoupled_blocks(H);
   HinfMemo& memo = hinf_memo();
   if (blocks.size() == 1) {
+    // Judged on its own before the lookup: a part stored from a larger map was judged only
+    // as part of that map's A.
+    Eigen::VectorXcd poles;
+    require_stable(H, discrete, fn, &poles);
     std::string k = HinfMemo::key(H, discrete, rel_tol);
     HinfNorm out;
     if (memo.find(k, out)) return out;
-    out = hinf_core(make_sys(H, discrete, fn), rel_tol, fn);
+    out = hinf_core(balanced_sys(H, discrete, std::move(poles)), rel_tol, fn);
     memo.store(std::move(k), out);
     return out;
   }

@@ -22,7 +22,8 @@
 // part certified on its own realization. Certified parts are memoized by the exact bytes of
 // their realization (with the domain and rel_tol), so the same axis loop met again in another
 // spec or at another servo rate costs a lookup; the memo is process-wide, thread-safe, bounded
-// (4096 parts, then cleared) and returns exactly what the computation would.
+// (4096 entries or 16 MB of keys, then cleared) and returns what the computation returned for
+// those bytes. Stability is judged on every call, on the whole map.
 //
 // Verdicts use `upper`. The relative gap upper/lower - 1 is rel_tol when the certificate
 // holds at the first try; badly conditioned (very lightly damped) maps may need a wider gap,
@@ -38,7 +39,9 @@ struct HinfNorm {
   double lower = 0.0;           // attained: sigma_max at peak_frequency
   double upper = 0.0;           // certified: ||H||_inf < upper (== lower only for H = 0)
   double peak_frequency = 0.0;  // rad/s; +inf if the peak is the w -> inf limit sigma_max(D)
-  int certificate_tries = 0;    // bounded-real-lemma checks performed
+  int certificate_tries = 0;    // bounded-real-lemma checks the computation of this value
+                                // made (summed over the parts; a memo hit reports the count of
+                                // the computation it returns)
   [[nodiscard]] double gap() const { return lower > 0.0 ? upper / lower - 1.0 : 0.0; }
 };
 

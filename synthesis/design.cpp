@@ -502,30 +502,51 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
   // (t / n_specs) % 2 (0 continuous, 1 sampled), spec t % n_specs: the order of the serial
   // loops, so the first error by index is theirs.
   const auto evaluate_samples = [&](std::size_t first, std::size_t count) {
-    for_each_index_parallel(count, [&](std::size_t i) { build_sample(first + i); });
-    std::vector<SpecEvaluation> evaluations(count * 2 * n_specs);
-    for_each_index_parallel(evaluations.size(), [&](std::size_t t) {
-      const std::size_t k = t % n_specs, idx = first + t / (2 * n_specs);
-      const bool in_sampled = (t / n_specs) % 2 == 1;
-      const SampleResult& s = result.samples[idx];
-      const SampledLoop& sl = sample_sampled_loops[idx];
-      if (in_sampled ? !sl.stable : !s.loop.internally_stable) return;
-      const MeasureSpec& m = spec.specs[k];
+    // The error reported is the serial loops' first: sample by sample, a sample's build before
+    // its evaluations, whichever thread met one first.
+    std::vector<std::exception_ptr> build_errors(count), task_errors(count * 2 * n_specs);
+    for_each_index_parallel(count, [&](std::size_t i) {
       try {
-        const SpecValue v = in_sampled ? evaluate_spec_sampled(m, sl) : evaluate_spec(m, s.loop.H);
-        evaluations[t].value = v.value;
-        evaluations[t].lower = v.lower;
-      } catch (const NumericalError& e) {
-        evaluations[t].fail = fmt::format("spec '{}' cannot be evaluated on {} ({}): {}", m.name,
-                                          s.name, in_sampled ? "sampled" : "continuous", e.what());
-      } catch (const InputError& e) {
-        // In the design's domain a spec that does not apply is an input error; in the other
-        // (e.g. a continuous H2 norm that a feedthrough makes infinite) it is only not shown.
-        if (in_sampled == sampled_domain)
-          throw InputError(fmt::format("{}: on sample '{}': {}",
-                                       spec.where(m.key_path + ".measure"), s.name, e.what()));
+        build_sample(first + i);
+      } catch (...) {
+        build_errors[i] = std::current_exception();
       }
     });
+    std::vector<SpecEvaluation> evaluations(count * 2 * n_specs);
+    for_each_index_parallel(evaluations.size(), [&](std::size_t t) {
+      if (build_errors[t / (2 * n_specs)]) return;
+      try {
+        const std::size_t k = t % n_specs, idx = first + t / (2 * n_specs);
+        const bool in_sampled = (t / n_specs) % 2 == 1;
+        const SampleResult& s = result.samples[idx];
+        const SampledLoop& sl = sample_sampled_loops[idx];
+        if (in_sampled ? !sl.stable : !s.loop.internally_stable) return;
+        const MeasureSpec& m = spec.specs[k];
+        try {
+          const SpecValue v =
+              in_sampled ? evaluate_spec_sampled(m, sl) : evaluate_spec(m, s.loop.H);
+          evaluations[t].value = v.value;
+          evaluations[t].lower = v.lower;
+        } catch (const NumericalError& e) {
+          evaluations[t].fail =
+              fmt::format("spec '{}' cannot be evaluated on {} ({}): {}", m.name, s.name,
+                          in_sampled ? "sampled" : "continuous", e.what());
+        } catch (const InputError& e) {
+          // In the design's domain a spec that does not apply is an input error; in the other
+          // (e.g. a continuous H2 norm that a feedthrough makes infinite) it is only not shown.
+          if (in_sampled == sampled_domain)
+            throw InputError(fmt::format("{}: on sample '{}': {}",
+                                         spec.where(m.key_path + ".measure"), s.name, e.what()));
+        }
+      } catch (...) {
+        task_errors[t] = std::current_exception();
+      }
+    });
+    for (std::size_t i = 0; i < count; ++i) {
+      if (build_errors[i]) std::rethrow_exception(build_errors[i]);
+      for (std::size_t t = 2 * n_specs * i; t < 2 * n_specs * (i + 1); ++t)
+        if (task_errors[t]) std::rethrow_exception(task_errors[t]);
+    }
     for (std::size_t idx = first; idx < first + count; ++idx) {
       SampleResult& s = result.samples[idx];
       const SampledLoop& sl = sample_sampled_loops[idx];

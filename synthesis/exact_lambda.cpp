@@ -313,9 +313,9 @@ ExactLambdaResult kelley(const SpecFile& spec, std::size_t n_total,
     VectorXd next = lp.lambda.cwiseMax(0.0);
     next /= next.sum();
     // The master proposes a point already evaluated: its cuts are in the master already, so
-    // every further iteration would return this point again. What is left of the gap is the
-    // measures' own certification gap (a cut is tight at the attained value, the best is the
-    // certified upper value), which more evaluations cannot close.
+    // every further iteration would return this point again. What is left of the gap is what
+    // the cuts there leave: the measures' certification gap (a cut is tight at most at the
+    // attained value, the best is the certified upper value) plus the minorants' slack.
     const bool seen = std::any_of(evaluated.begin(), evaluated.end(), [&](const VectorXd& p) {
       return (p - next).cwiseAbs().maxCoeff() <= 1e-12;
     });
@@ -351,8 +351,8 @@ ExactLambdaResult kelley(const SpecFile& spec, std::size_t n_total,
                 out.best, out.lower_bound, out.iterations)
       : out.stalled
           ? fmt::format(
-                "stopped after {} evaluations at the certification gap of the measures: the "
-                "master LP proposes a point already evaluated; worst normalized exact value "
+                "stopped after {} evaluations: the master LP proposes a point already "
+                "evaluated, so no new cut can arise; worst normalized exact value "
                 "{:.9g}, lower bound {:.9g} (gap {:.3g})",
                 out.iterations, out.best, out.lower_bound, out.best - out.lower_bound)
           : fmt::format(

@@ -17,8 +17,10 @@
 //       robust:       delta_D and delta_x times the two H-infinity minorants;
 //   - the master problem, min over the simplex of the largest minorant, is an LP solved by the
 //     project's LP solver (lp/lambda_lp.h); its value is a certified lower bound on min F.
-// It stops when the best evaluated F and the lower bound agree to kExactLambdaTol (relative), or
-// after kExactLambdaMaxIter evaluations. The answer is never worse than the LP's lambda (that is
+// It stops when the best evaluated F and the lower bound agree to kExactLambdaTol (relative),
+// when the master LP proposes a point already evaluated (stalled: no new cut can arise, and the
+// gap left is what the cuts at that point leave: the measures' certification gap plus the
+// minorants' slack there), or after kExactLambdaMaxIter evaluations. The answer is never worse than the LP's lambda (that is
 // the first point evaluated).
 
 #include <Eigen/Core>
@@ -37,7 +39,7 @@ inline constexpr int kExactLambdaMaxIter = 80;
 struct ExactLambdaResult {
   bool converged = false;     // best - lower_bound <= kExactLambdaTol max(1, best)
   bool stalled = false;       // stopped because the master LP proposed a point already
-                              // evaluated: the gap left is the measures' certification gap
+                              // evaluated (no new cut can arise; see above)
   Eigen::VectorXd lambda;     // n_samples weights (0 for unusable samples), the best point
   double best = 0.0;          // F(lambda): worst normalized exact spec value, certified upper
   double lower_bound = 0.0;   // no lambda in the simplex has F below it (master LP value)
