@@ -53,8 +53,8 @@ Eigen::MatrixXcd reference_response(const ccs::StateSpace& h, std::complex<doubl
     for (Eigen::Index j = 0; j < m; ++j) {
       CL acc = CL(static_cast<L>(h.D(i, j)));
       for (Eigen::Index k = 0; k < n; ++k) acc += static_cast<L>(h.C(i, k)) * X(k, j);
-      G(i, j) = std::complex<double>(static_cast<double>(acc.real()),
-                                     static_cast<double>(acc.imag()));
+      G(i, j) =
+          std::complex<double>(static_cast<double>(acc.real()), static_cast<double>(acc.imag()));
     }
   return G;
 }

@@ -43,8 +43,7 @@ Composed compose(std::mt19937& g, int count, double T) {
   Index n = 0, m = 0, p = 0;
   for (int k = 0; k < count; ++k) {
     c.parts.push_back(ccs_test::random_system(g, T).H);
-    n += c.parts.back().n_states(), m += c.parts.back().n_inputs(),
-        p += c.parts.back().n_outputs();
+    n += c.parts.back().n_states(), m += c.parts.back().n_inputs(), p += c.parts.back().n_outputs();
   }
   const std::vector<Index> ps = shuffled(n, g), pm = shuffled(m, g), pp = shuffled(p, g);
   c.H = ccs::StateSpace{MatrixXd::Zero(n, n), MatrixXd::Zero(n, m), MatrixXd::Zero(p, n),
@@ -151,8 +150,7 @@ TEST_CASE("Hinf part by part agrees with the whole realization and the quad-prec
   CHECK(compared >= 100);
 }
 
-TEST_CASE("The Hinf memo returns exactly what the computation returns",
-          "[hinf][decoupled]") {
+TEST_CASE("The Hinf memo returns exactly what the computation returns", "[hinf][decoupled]") {
   std::mt19937 g(99);
   for (int trial = 0; trial < 20; ++trial) {
     const Composed c = compose(g, 3, 0.0);
