@@ -31,8 +31,8 @@ DiscreteController law() {
   return DiscreteController::static_gain(table_v_controllers()[0].second);
 }
 
-void BM_CampaignDraw(benchmark::State& state) {
-  const SpecFile& spec = default_spec();
+// One draw per iteration, cycling through the first 8 of spec's campaign.
+void time_draws(benchmark::State& state, const SpecFile& spec) {
   const DiscreteController k = law();
   std::int64_t i = 0;
   for (auto _ : state) {
@@ -40,6 +40,8 @@ void BM_CampaignDraw(benchmark::State& state) {
     benchmark::DoNotOptimize(run_campaign_draw(spec, k, i++ % 8));
   }
 }
+
+void BM_CampaignDraw(benchmark::State& state) { time_draws(state, default_spec()); }
 BENCHMARK(BM_CampaignDraw)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // The same draw with the plant integrated by RK4 on the model evaluated once per step
@@ -47,12 +49,7 @@ BENCHMARK(BM_CampaignDraw)->Unit(benchmark::kMillisecond)->UseRealTime();
 void BM_CampaignDrawFrozenModel(benchmark::State& state) {
   SpecFile spec = default_spec();
   spec.verification->frozen_model = true;
-  const DiscreteController k = law();
-  std::int64_t i = 0;
-  for (auto _ : state) {
-    ccs::clear_hinf_memo();  // cold, as a draw of a new machine is
-    benchmark::DoNotOptimize(run_campaign_draw(spec, k, i++ % 8));
-  }
+  time_draws(state, spec);
 }
 BENCHMARK(BM_CampaignDrawFrozenModel)->Unit(benchmark::kMillisecond)->UseRealTime();
 

@@ -11,11 +11,12 @@
 
 namespace ccs {
 
-/// The frequency response of one system at many points: the evaluation of freq_response (LU
-/// with partial pivoting of s I - A, the most accurate on the graded, badly scaled loops here;
-/// an orthogonal Hessenberg reduction loses up to 1e-8 relative on them), with the matrices
-/// converted to complex once and the factorization's storage reused from point to point. Not
-/// thread-safe (it keeps that storage): one object per thread.
+/// The frequency response of one system at many points, and the project's one evaluation of it
+/// (freq_response is one point of it): LU with partial pivoting of s I - A, the most accurate
+/// on the graded, badly scaled loops here (an orthogonal Hessenberg reduction loses up to 1e-8
+/// relative on them), with the matrices converted to complex once and the factorization's
+/// storage reused from point to point. Not thread-safe (it keeps that storage): one object per
+/// thread.
 class FrequencyResponse {
  public:
   explicit FrequencyResponse(const StateSpace& sys);

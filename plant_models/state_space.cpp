@@ -68,13 +68,7 @@ Eigen::MatrixXd dc_gain(const StateSpace& sys) {
 }
 
 Eigen::MatrixXcd freq_response(const StateSpace& sys, double w) {
-  if (sys.is_static()) return sys.D.cast<std::complex<double>>();
-  const auto n = sys.n_states();
-  Eigen::MatrixXcd M = std::complex<double>(0.0, w) * Eigen::MatrixXcd::Identity(n, n) -
-                       sys.A.cast<std::complex<double>>();
-  return sys.C.cast<std::complex<double>>() *
-             Eigen::PartialPivLU<Eigen::MatrixXcd>(M).solve(sys.B.cast<std::complex<double>>()) +
-         sys.D.cast<std::complex<double>>();
+  return FrequencyResponse(sys).at(std::complex<double>(0.0, w));
 }
 
 FrequencyResponse::FrequencyResponse(const StateSpace& sys)

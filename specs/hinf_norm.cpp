@@ -952,31 +952,24 @@ HinfMemo& hinf_memo() {
 // project's rule (its rounding margin scales with the whole spectral radius).
 HinfNorm hinf_decoupled(const StateSpace& H, bool discrete, double rel_tol, const char* fn) {
   H.validate(fn);
-  std::vector<DecoupledBlock> blocks = decoupled_blocks(H);
+  // Judged on every call, before any lookup: a part stored from a larger map was judged only
+  // as part of that map's A.
+  Eigen::VectorXcd poles;
+  require_stable(H, discrete, fn, &poles);
+  const std::vector<DecoupledBlock> blocks = decoupled_blocks(H);
   HinfMemo& memo = hinf_memo();
-  if (blocks.size() == 1) {
-    // Judged on its own before the lookup: a part stored from a larger map was judged only
-    // as part of that map's A.
-    Eigen::VectorXcd poles;
-    require_stable(H, discrete, fn, &poles);
-    std::string k = HinfMemo::key(H, discrete, rel_tol);
-    HinfNorm out;
-    if (memo.find(k, out)) return out;
-    out = hinf_core(balanced_sys(H, discrete, std::move(poles)), rel_tol, fn);
-    memo.store(std::move(k), out);
-    return out;
-  }
-  require_stable(H, discrete, fn, nullptr);
   HinfNorm out;
   bool any = false;
-  for (DecoupledBlock& b : blocks) {
+  for (const DecoupledBlock& b : blocks) {
     if (b.inputs.empty() || b.outputs.empty()) continue;  // no part of the map
     std::string k = HinfMemo::key(b.sys, discrete, rel_tol);
     HinfNorm part;
     if (!memo.find(k, part)) {
-      Eigen::VectorXcd poles =
-          b.sys.n_states() > 0 ? eigenvalues_balanced(b.sys.A) : Eigen::VectorXcd();
-      part = hinf_core(balanced_sys(b.sys, discrete, std::move(poles)), rel_tol, fn);
+      // One part is the whole map (in its own order), whose poles are known already.
+      Eigen::VectorXcd part_poles = blocks.size() == 1 ? poles
+                                    : b.sys.n_states() > 0 ? eigenvalues_balanced(b.sys.A)
+                                                           : Eigen::VectorXcd();
+      part = hinf_core(balanced_sys(b.sys, discrete, std::move(part_poles)), rel_tol, fn);
       memo.store(std::move(k), part);
     }
     out.certificate_tries += part.certificate_tries;

@@ -83,7 +83,6 @@ struct DiscreteMetric {
   double rho = 0.0;            // ||A e||_P <= rho ||e||_P
   double one_minus_rho = 1.0;  // 1 - rho, without cancellation
   double sqrt_pmax = 1.0;      // ||e||_P <= sqrt_pmax ||e||_2
-  [[nodiscard]] double norm(const VectorXd& e) const { return (Lt * e).norm(); }
   // sup ||C e||_2 over e'Pe <= 1, rounded up.
   [[nodiscard]] double kappa(const MatrixXd& C) const {
     if (C.size() == 0) return 0.0;
@@ -374,7 +373,8 @@ PeakToPeak peak_to_peak_sampled(const SampledLoop& loop, const std::vector<int>&
       lo += CX.cwiseAbs();
       err += kap * acc.sum();
       Xn.noalias() = s.A * X;
-      for (Index j = 0; j < m; ++j) acc(j) = mt.rho * acc(j) + step_error(absA, X.col(j), mt, buf, buf2);
+      for (Index j = 0; j < m; ++j)
+        acc(j) = mt.rho * acc(j) + step_error(absA, X.col(j), mt, buf, buf2);
       X.swap(Xn);
     }
   }

@@ -15,6 +15,7 @@
 
 #include "lp/lambda_lp.h"
 #include "plant_models/errors.h"
+#include "plant_models/frequency_response.h"
 #include "plant_models/generalized_plant.h"
 #include "plant_models/lyapunov.h"
 #include "specs/measures.h"
@@ -418,10 +419,7 @@ namespace {
 
 // C (zI - A)^-1 B + D at z = e^{j theta} of a discrete system.
 Eigen::MatrixXcd response_discrete(const StateSpace& s, double theta) {
-  if (s.is_static()) return s.D.cast<cd>();
-  Eigen::MatrixXcd M = -s.A.cast<cd>();
-  M.diagonal().array() += std::polar(1.0, theta);
-  return s.C.cast<cd>() * M.partialPivLu().solve(s.B.cast<cd>()) + s.D.cast<cd>();
+  return FrequencyResponse(s).at(std::polar(1.0, theta));
 }
 
 Cut hinf_cut_sampled(const SampledLoop& mix, const std::vector<StateSpace>& sel,

@@ -1,5 +1,5 @@
 // FrequencyResponse (plant_models/frequency_response.h), its storage reused from point to
-// point, against a long-double reference and Eigen's LU (freq_response) on the project's
+// point, against a long-double reference and a one-point Eigen LU on the project's
 // random hard systems (tests/specs/random_systems.h: lightly damped, badly scaled, MIMO, LQR
 // loops of unstable plants), at continuous and discrete points, and against the closed form
 // of a lightly damped mode.
@@ -59,11 +59,21 @@ Eigen::MatrixXcd reference_response(const ccs::StateSpace& h, std::complex<doubl
   return G;
 }
 
+// C (s I - A)^-1 B + D by Eigen's LU written here, one point at a time (the baseline accuracy
+// of a double-precision LU at that point).
+Eigen::MatrixXcd lu_response(const ccs::StateSpace& h, std::complex<double> s) {
+  Eigen::MatrixXcd M = -h.A.cast<std::complex<double>>();
+  M.diagonal().array() += s;
+  return h.C.cast<std::complex<double>>() *
+             M.partialPivLu().solve(h.B.cast<std::complex<double>>()) +
+         h.D.cast<std::complex<double>>();
+}
+
 }  // namespace
 
-// Accuracy: within 1e-12 of the long-double reference, or no worse than twice freq_response's
-// LU where the point itself is that ill-conditioned. (Two faster evaluations failed this: an
-// orthogonal Hessenberg reduction, up to 1e-8 relative at low frequencies of multi-scale
+// Accuracy: within 1e-12 of the long-double reference, or no worse than twice a one-point
+// Eigen LU's error where the point itself is that ill-conditioned. (Two faster evaluations failed
+// this: an orthogonal Hessenberg reduction, up to 1e-8 relative at low frequencies of multi-scale
 // systems, and an elimination written out by hand, up to 55 times the LU's error.)
 TEST_CASE("FrequencyResponse is as accurate as the LU evaluation on random badly scaled systems",
           "[frequency_response][randomized]") {
@@ -76,7 +86,7 @@ TEST_CASE("FrequencyResponse is as accurate as the LU evaluation on random badly
     for (int k = 0; k < 20; ++k) {
       const double w = std::pow(10.0, -3.0 + 8.0 * U(g));
       const Eigen::MatrixXcd ref = reference_response(bal, {0.0, w});
-      const Eigen::MatrixXcd lu = ccs::freq_response(bal, w);
+      const Eigen::MatrixXcd lu = lu_response(bal, {0.0, w});
       const Eigen::MatrixXcd got = fr.at(std::complex<double>(0.0, w));
       INFO("trial " << trial << ", n = " << sys.n_states() << ", w = " << w);
       REQUIRE(got.rows() == ref.rows());
@@ -88,11 +98,7 @@ TEST_CASE("FrequencyResponse is as accurate as the LU evaluation on random badly
     const ccs::FrequencyResponse dfr(dsys);
     const double theta = 0.3 * (1.0 + U(g));
     const std::complex<double> z = std::polar(1.0, theta);
-    Eigen::MatrixXcd M = -dsys.A.cast<std::complex<double>>();
-    M.diagonal().array() += z;
-    const Eigen::MatrixXcd dlu = dsys.C.cast<std::complex<double>>() *
-                                     M.partialPivLu().solve(dsys.B.cast<std::complex<double>>()) +
-                                 dsys.D.cast<std::complex<double>>();
+    const Eigen::MatrixXcd dlu = lu_response(dsys, z);
     const Eigen::MatrixXcd dref = reference_response(dsys, z);
     CHECK((dfr.at(z) - dref).norm() <= std::max(1e-12 * dref.norm(), 2.0 * (dlu - dref).norm()));
   }
