@@ -3,11 +3,17 @@
 
 #include "reports/figures.h"
 
+#include <fcntl.h>
 #include <fmt/format.h>
 #include <plplot.h>
+#include <stdio_ext.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
+#include <cstdio>
+#include <cstring>
 #include <limits>
 #include <mutex>
 #include <string_view>
@@ -141,14 +147,50 @@ std::pair<double, std::string> axis_scale(double max_abs, const std::string& uni
   return {1.0, unit};
 }
 
+// PLplot's svg driver writes into memory through this stream (plsfile), and the figure goes to
+// disk in one write when it is finished: the driver prints every attribute with its own fprintf
+// and indents with fputc, which on a file stream locks it each time (the figures are drawn
+// beside other work, so the process has threads) and flushes every 4 kB.
+class SvgSink {
+ public:
+  SvgSink() {
+    const cookie_io_functions_t io{nullptr, &SvgSink::write, nullptr, &SvgSink::close};
+    file_ = fopencookie(this, "w", io);
+    if (!file_) throw NumericalError("figure: cannot open PLplot's output stream");
+    __fsetlocking(file_, FSETLOCKING_BYCALLER);  // one thread writes it
+    std::setvbuf(file_, nullptr, _IOFBF, std::size_t{1} << 16);
+  }
+  SvgSink(const SvgSink&) = delete;
+  SvgSink& operator=(const SvgSink&) = delete;
+  ~SvgSink() {
+    if (!closed_) std::fclose(file_);  // PLplot never took it (plinit failed)
+  }
+  FILE* file() const { return file_; }
+  bool closed() const { return closed_; }
+  const std::string& bytes() const { return bytes_; }
+
+ private:
+  static ssize_t write(void* self, const char* buf, size_t n) {
+    static_cast<SvgSink*>(self)->bytes_.append(buf, n);
+    return static_cast<ssize_t>(n);
+  }
+  static int close(void* self) {
+    static_cast<SvgSink*>(self)->closed_ = true;
+    return 0;
+  }
+  FILE* file_ = nullptr;
+  std::string bytes_;
+  bool closed_ = false;
+};
+
 class Figure {
  public:
-  Figure(const std::string& path, int width, int height, int nx_sub, int ny_sub) {
+  Figure(const std::string& path, int width, int height, int nx_sub, int ny_sub) : path_(path) {
     g_plplot_errors.clear();
     plsabort(on_plplot_abort);
     plsexit(on_plplot_exit);
     plsdev("svg");
-    plsfnam(path.c_str());
+    plsfile(sink_.file());  // the svg driver closes it at plend1
     plspage(90.0, 90.0, width, height, 0, 0);
     plscmap0(kRed, kGreen, kBlue, kNumColours);
     plssub(nx_sub, ny_sub);
@@ -168,13 +210,37 @@ class Figure {
     plsexit(nullptr);
   }
 
+  // Closes the figure and writes it to its path (created or truncated, as PLplot would).
+  // @throws NumericalError if PLplot reported an error; InputError if the file cannot be written.
   void finish(const std::string& what) {
     close();
     if (!g_plplot_errors.empty())
       throw NumericalError(fmt::format("figure {}: PLplot reported: {}", what, g_plplot_errors));
+    if (!sink_.closed())
+      throw NumericalError(fmt::format("figure {}: PLplot did not finish its output", what));
+    const std::string& bytes = sink_.bytes();
+    const int fd = ::open(path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
+    if (fd < 0) throw_io("create", errno);
+    for (std::size_t done = 0; done < bytes.size();) {
+      const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
+      if (n < 0 && errno == EINTR) continue;
+      if (n < 0) {
+        const int err = errno;
+        ::close(fd);
+        throw_io("write", err);
+      }
+      done += static_cast<std::size_t>(n);
+    }
+    if (::close(fd) != 0) throw_io("close", errno);
   }
 
  private:
+  [[noreturn]] void throw_io(const char* what, int err) const {
+    throw InputError(
+        fmt::format("output folder: cannot {} '{}': {}", what, path_, std::strerror(err)));
+  }
+  std::string path_;
+  SvgSink sink_;  // destroyed after the destructor body, so plend1 in close() still has it
   bool open_ = false;
 };
 

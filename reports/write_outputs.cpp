@@ -29,6 +29,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <future>
 #include <mutex>
 #include <optional>
 #include <set>
@@ -494,7 +495,34 @@ struct Entry {
   std::string name;
   std::string text;  // empty for figures (written by PLplot)
   bool is_figure = false;
+  std::string sha256;  // figures: of the bytes read back after the sync
 };
+
+// Draws every figure into `tmp` (PLplot), syncs each and hashes the bytes it reads back. Runs on
+// a thread of its own while the text outputs are written: PLplot is used by that one thread
+// only (figures.cpp also holds its mutex), and the two share nothing but the folder.
+std::vector<Entry> draw_figures(const SpecFile& spec, const DesignResult& result,
+                                const VerificationReport* verification, const fs::path& tmp) {
+  std::vector<std::string> files = write_figures(spec, result, tmp.string());
+  if (std::string f = write_servo_sweep_figure(spec, result, tmp.string()); !f.empty())
+    files.push_back(f);
+  if (verification) {
+    const auto more = write_verification_figures(*verification, tmp.string());
+    files.insert(files.end(), more.begin(), more.end());
+    if (verification->campaign) {
+      const auto mc = write_campaign_figures(spec, *verification->campaign, tmp.string());
+      files.insert(files.end(), mc.begin(), mc.end());
+    }
+  }
+  std::vector<Entry> out;
+  for (const auto& f : files) {
+    fsync_path(tmp / f, false);
+    const auto bytes = read_regular_file(tmp / f, std::size_t{1} << 30);
+    if (!bytes) fail("read back the figure", tmp / f, EIO);
+    out.push_back({f, "", true, sha256_hex(*bytes)});
+  }
+  return out;
+}
 
 // Keeps the old version of `dst` as `keep` (a hard link, else a copy). False if there is none.
 bool keep_old_version(const fs::path& dst, const fs::path& keep) {
@@ -597,10 +625,11 @@ WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& re
 
   // Every text that can fail to build is built before anything touches the disk.
   std::vector<Entry> entries;
-  entries.push_back({"design.json", design_json(spec, result, options.tool_version, verification)});
+  entries.push_back(
+      {"design.json", design_json(spec, result, options.tool_version, verification), false, {}});
   if (has_kstar(result)) {
-    entries.push_back({"gains.json", gains_json(spec, result)});
-    entries.push_back({"gains.h", gains_header(spec, result)});
+    entries.push_back({"gains.json", gains_json(spec, result), false, {}});
+    entries.push_back({"gains.h", gains_header(spec, result), false, {}});
   }
 
   const bool existed = existing_folder(target);
@@ -627,40 +656,37 @@ WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& re
     scratch.set_tmp(tmp);
   }
 
+  // The figures are drawn beside the text files' writes and syncs. Declared after `scratch`:
+  // on an exception the future's destructor waits for the drawing thread before the temporary
+  // folder is removed.
+  std::future<std::vector<Entry>> drawn;
+  if (options.figures) {
+    const auto draw = [&spec, &result, verification, &tmp] {
+      return draw_figures(spec, result, verification, tmp);
+    };
+    try {
+      drawn = std::async(std::launch::async, draw);
+    } catch (const std::system_error&) {
+      drawn = std::async(std::launch::deferred, draw);  // no thread: drawn below, on this one
+    }
+  }
   for (const Entry& e : entries) write_new_file(tmp / e.name, e.text);
   std::vector<std::string> figure_files;
-  if (options.figures) {
-    figure_files = write_figures(spec, result, tmp.string());
-    if (std::string f = write_servo_sweep_figure(spec, result, tmp.string()); !f.empty())
-      figure_files.push_back(f);
-    if (verification) {
-      const auto more = write_verification_figures(*verification, tmp.string());
-      figure_files.insert(figure_files.end(), more.begin(), more.end());
-      if (verification->campaign) {
-        const auto mc = write_campaign_figures(spec, *verification->campaign, tmp.string());
-        figure_files.insert(figure_files.end(), mc.begin(), mc.end());
-      }
-    }
-    for (const auto& f : figure_files) {
-      call_hook("write", tmp / f);
-      fsync_path(tmp / f, false);
-      entries.push_back({f, "", true});
+  if (drawn.valid()) {
+    for (Entry& f : drawn.get()) {
+      call_hook("write", tmp / f.name);
+      figure_files.push_back(f.name);
+      entries.push_back(std::move(f));
     }
   }
   entries.push_back(
-      {"report.md", report_markdown(spec, result, options, figure_files, verification)});
+      {"report.md", report_markdown(spec, result, options, figure_files, verification), false, {}});
   write_new_file(tmp / "report.md", entries.back().text);
 
   // The manifest, written last and moved into place last: it names this run's files only.
   std::vector<ManifestEntry> manifest;
   for (const Entry& e : entries) {
-    if (!e.is_figure) {
-      manifest.push_back({e.name, sha256_hex(e.text)});
-      continue;
-    }
-    const auto bytes = read_regular_file(tmp / e.name, std::size_t{1} << 30);
-    if (!bytes) fail("read back the figure", tmp / e.name, EIO);
-    manifest.push_back({e.name, sha256_hex(*bytes)});
+    manifest.push_back({e.name, e.is_figure ? e.sha256 : sha256_hex(e.text)});
   }
   write_new_file(tmp / kManifestName, manifest_text(manifest));
   fsync_path(tmp, true);
