@@ -760,9 +760,27 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     return dc_gain(shifted);
   };
 
+  // The exact check of Eq. (53)'s K*: H(P, K*) = sum lambda_j H_j on the continuous loop. The
+  // message of a failed check, empty if it holds.
+  const auto check_combination = [&]() -> std::string {
+    const CombinationError e = combination_error(
+        cmb.loop.H, weights_on([&](std::size_t j) { return &result.samples[j].loop.H; }));
+    // In the sampled domain these fields hold the designed K*'s unit-circle check (set before).
+    if (!sampled_domain) {
+      cmb.combination_error = e.h2_relative;
+      cmb.feedthrough_error = e.d_relative;
+    }
+    if (e.h2_relative <= kCombinationTol && e.d_relative <= kCombinationTol) return {};
+    return fmt::format(
+        "K* recovery: H(P, K*) differs from sum lambda_j H_j by {:.3g} (relative H2; D terms "
+        "{:.3g}), above the tolerance {:.0e}",
+        e.h2_relative, e.d_relative, kCombinationTol);
+  };
   // The continuous K*: the design in the continuous domain; in the sampled domain the
   // counterpart for the continuous column (the same lambda on the samples' continuous forms).
-  const auto continuous_kstar = [&]() -> bool {
+  // check = false leaves the exact check to the caller (the continuous domain runs it beside
+  // the spec evaluations).
+  const auto continuous_kstar = [&](bool check) -> bool {
     std::vector<StateSpace> Ks;
     for (const auto& smp : result.samples) Ks.push_back(smp.K);
     const StateSpace K_full = recover(P, Ks);
@@ -786,18 +804,8 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
           "round trip lost accuracy",
           cmb.loop.message));
     }
-    const CombinationError e = combination_error(
-        cmb.loop.H, weights_on([&](std::size_t j) { return &result.samples[j].loop.H; }));
-    // In the sampled domain these fields hold the designed K*'s unit-circle check (set before).
-    if (!sampled_domain) {
-      cmb.combination_error = e.h2_relative;
-      cmb.feedthrough_error = e.d_relative;
-    }
-    if (!(e.h2_relative <= kCombinationTol) || !(e.d_relative <= kCombinationTol)) {
-      const std::string msg = fmt::format(
-          "K* recovery: H(P, K*) differs from sum lambda_j H_j by {:.3g} (relative H2; D terms "
-          "{:.3g}), above the tolerance {:.0e}",
-          e.h2_relative, e.d_relative, kCombinationTol);
+    if (!check) return true;
+    if (const std::string msg = check_combination(); !msg.empty()) {
       if (sampled_domain) {
         result.notes.push_back("the continuous counterpart of K* is not shown: " + msg);
         return false;
@@ -862,7 +870,7 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
           !result.samples[j].loop.internally_stable)
         counterpart_possible = false;
     try {
-      cmb.has_continuous = counterpart_possible && continuous_kstar();
+      cmb.has_continuous = counterpart_possible && continuous_kstar(true);
     } catch (const std::runtime_error& e) {
       cmb.has_continuous = false;
       result.notes.push_back(
@@ -873,7 +881,7 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
       cmb.loop = ClosedLoop{};
     }
   } else {
-    continuous_kstar();
+    continuous_kstar(false);  // checked below, beside the spec evaluations
     cmb.is_static = cmb.K_star.is_static();
     cmb.poles = poles(cmb.K_star);
     try {
@@ -915,12 +923,64 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
   cmb.sampled_lower.assign(n_specs, kNaN);
   cmb.sampled_meets.assign(n_specs, false);
 
-  // Every spec on both loops of K*, on all cores: task k < n_specs is spec k on the continuous
-  // loop, task n_specs + k spec k on the sampled loop; notes kept in that order.
+  // One pool on all cores for everything that needs only K*: task 0 the exact check of the
+  // continuous K* (continuous domain), tasks 1 .. 2 n_specs every spec on both loops (1 + k
+  // spec k on the continuous loop, 1 + n_specs + k on the sampled one), then the servo sweep's
+  // rates and the stability boundary in the servo rate. Results are kept by task, and errors
+  // rethrown by index, so the outcome is the serial one: a failed check before any spec.
+  constexpr std::size_t n_rates = std::size(kServoSweepFactors);
+  const bool sweep = cmb.has_continuous;
+  const std::size_t first_rate = 1 + 2 * n_specs, boundary_task = first_rate + n_rates;
+  const std::size_t n_tasks = sweep ? boundary_task + 1 : first_rate;
+  std::string combination_failure;
   std::vector<std::string> spec_notes(2 * n_specs);
   // Per-task flags as char: std::vector<bool> packs bits, and tasks write different k at once.
   std::vector<char> meets_c(n_specs, 0), sampled_meets_c(n_specs, 0);
-  for_each_index_parallel(2 * n_specs, [&](std::size_t task) {
+  if (sweep) cmb.servo_sweep.resize(n_rates);
+  // The servo sweep and the stability boundary are of the continuous K* (in the sampled domain
+  // its counterpart: the designed K* exists for its own period only).
+  const auto stable_at = [&](double rate) {
+    const double Ts = 1.0 / rate;
+    return sampled_closed_loop(P, discretize_zoh(cmb.K_star, Ts), Ts).stable;
+  };
+  const auto sweep_rate = [&](std::size_t r) {
+    const double f = kServoSweepFactors[r];
+    ServoSweepPoint& pt = cmb.servo_sweep[r];
+    pt.rate_hz = f * spec.servo_rate_hz;
+    if (f == 1.0 && !sampled_domain) return;  // the servo rate itself: the spec tasks' values
+    const double Ts = 1.0 / pt.rate_hz;
+    const SampledLoop sl = sampled_closed_loop(P, discretize_zoh(cmb.K_star, Ts), Ts);
+    pt.spectral_radius = sl.spectral_radius;
+    pt.stable = sl.stable;
+    pt.sampled.assign(n_specs, kNaN);
+    pt.meets.assign(n_specs, false);
+    for (std::size_t k = 0; k < n_specs && sl.stable; ++k) {
+      try {
+        pt.sampled[k] = evaluate_spec_sampled(spec.specs[k], sl).value;
+        pt.meets[k] = meets_max(k, pt.sampled[k]);
+      } catch (const NumericalError&) {
+        // not certified at this rate: NaN, not met
+      }
+    }
+  };
+  const auto stability_boundary = [&] {
+    double lo = 1e-3 * spec.servo_rate_hz, hi = 4.0 * spec.servo_rate_hz;
+    if (stable_at(lo)) {
+      cmb.min_stable_rate_hz = kNaN;
+    } else if (!stable_at(hi)) {
+      cmb.min_stable_rate_hz = std::numeric_limits<double>::infinity();
+    } else {
+      // Bisection in log(rate) between an unstable and a stable rate: the result is stable and
+      // a rate 0.1 % below it is not (stability can in principle change more than once in the
+      // range; the sweep table shows the rates actually evaluated).
+      while (hi / lo > 1.001) {
+        const double mid = std::sqrt(lo * hi);
+        (stable_at(mid) ? hi : lo) = mid;
+      }
+      cmb.min_stable_rate_hz = hi;
+    }
+  };
+  const auto spec_task = [&](std::size_t task) {
     const std::size_t k = task % n_specs;
     if (task < n_specs) {
       if (!cmb.has_continuous) return;
@@ -951,7 +1011,19 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
           "there",
           spec.specs[k].name, spec.servo_rate_hz, e.what());
     }
+  };
+  for_each_index_parallel(n_tasks, [&](std::size_t task) {
+    if (task == 0) {
+      if (!sampled_domain) combination_failure = check_combination();
+    } else if (task < first_rate) {
+      spec_task(task - 1);
+    } else if (task < boundary_task) {
+      sweep_rate(task - first_rate);
+    } else {
+      stability_boundary();
+    }
   });
+  if (!combination_failure.empty()) throw NumericalError(combination_failure);
   for (auto& note : spec_notes)
     if (!note.empty()) result.notes.push_back(std::move(note));
   cmb.meets_all = cmb.has_continuous;
@@ -962,6 +1034,17 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     cmb.meets_all = cmb.meets_all && cmb.meets[k];
     cmb.sampled_meets_all = cmb.sampled_meets_all && cmb.sampled_meets[k];
   }
+  if (sweep && !sampled_domain) {
+    for (std::size_t r = 0; r < n_rates; ++r) {
+      if (kServoSweepFactors[r] != 1.0) continue;
+      ServoSweepPoint& pt = cmb.servo_sweep[r];  // the servo rate itself: evaluated above
+      pt.spectral_radius = cmb.sampled_spectral_radius;
+      pt.stable = sampled_ok;
+      pt.sampled = cmb.sampled;
+      pt.meets = cmb.sampled_meets;
+    }
+  }
+  if (!sweep) cmb.min_stable_rate_hz = kNaN;
   if (!sampled_ok)
     result.notes.push_back(fmt::format(
         "K* is too fast for the servo rate: the sampled loop (plant by zero-order hold at {} Hz, "
@@ -970,60 +1053,6 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
         "or use slower samples.",
         spec.servo_rate_hz, cmb.sampled_spectral_radius));
   result.meets_all = sampled_domain ? cmb.sampled_meets_all : cmb.meets_all && sampled_ok;
-
-  // The servo sweep and the stability boundary in the servo rate, of the continuous K* (in the
-  // sampled domain its counterpart: the designed K* exists for its own period only).
-  if (cmb.has_continuous) {
-    constexpr std::size_t n_rates = std::size(kServoSweepFactors);
-    cmb.servo_sweep.resize(n_rates);
-    for_each_index_parallel(n_rates, [&](std::size_t r) {
-      const double f = kServoSweepFactors[r];
-      ServoSweepPoint& pt = cmb.servo_sweep[r];
-      pt.rate_hz = f * spec.servo_rate_hz;
-      if (f == 1.0 && !sampled_domain) {  // the servo rate itself: evaluated above
-        pt.spectral_radius = cmb.sampled_spectral_radius;
-        pt.stable = sampled_ok;
-        pt.sampled = cmb.sampled;
-        pt.meets = cmb.sampled_meets;
-        return;
-      }
-      const double Ts = 1.0 / pt.rate_hz;
-      const SampledLoop sl = sampled_closed_loop(P, discretize_zoh(cmb.K_star, Ts), Ts);
-      pt.spectral_radius = sl.spectral_radius;
-      pt.stable = sl.stable;
-      pt.sampled.assign(n_specs, kNaN);
-      pt.meets.assign(n_specs, false);
-      for (std::size_t k = 0; k < n_specs && sl.stable; ++k) {
-        try {
-          pt.sampled[k] = evaluate_spec_sampled(spec.specs[k], sl).value;
-          pt.meets[k] = meets_max(k, pt.sampled[k]);
-        } catch (const NumericalError&) {
-          // not certified at this rate: NaN, not met
-        }
-      }
-    });
-    const auto stable_at = [&](double rate) {
-      const double Ts = 1.0 / rate;
-      return sampled_closed_loop(P, discretize_zoh(cmb.K_star, Ts), Ts).stable;
-    };
-    double lo = 1e-3 * spec.servo_rate_hz, hi = 4.0 * spec.servo_rate_hz;
-    if (stable_at(lo)) {
-      cmb.min_stable_rate_hz = kNaN;
-    } else if (!stable_at(hi)) {
-      cmb.min_stable_rate_hz = std::numeric_limits<double>::infinity();
-    } else {
-      // Bisection in log(rate) between an unstable and a stable rate: the result is stable and
-      // a rate 0.1 % below it is not (stability can in principle change more than once in the
-      // range; the sweep table shows the rates actually evaluated).
-      while (hi / lo > 1.001) {
-        const double mid = std::sqrt(lo * hi);
-        (stable_at(mid) ? hi : lo) = mid;
-      }
-      cmb.min_stable_rate_hz = hi;
-    }
-  } else {
-    cmb.min_stable_rate_hz = kNaN;
-  }
 
   const auto list_failed = [&](const std::vector<bool>& meets, const std::vector<double>& vals) {
     std::string out;
