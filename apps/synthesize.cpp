@@ -33,6 +33,7 @@
 #include <chrono>
 #include <cstring>
 #include <optional>
+#include <system_error>
 #include <thread>
 
 extern const char* const
@@ -419,6 +420,21 @@ int main(int argc, char** argv) {
         std::fflush(stderr);
       };
     };
+    // PLplot's start-up on the other core while the design runs (the figures come last).
+    // Joined on every way out of this block (a joinable std::thread would terminate).
+    struct JoinedThread {
+      std::thread t;
+      ~JoinedThread() {
+        if (t.joinable()) t.join();
+      }
+    } figure_warm_up;
+    if (spec.figures) {
+      try {
+        figure_warm_up.t = std::thread(ccs::warm_up_figures);
+      } catch (const std::system_error&) {
+        // no thread: the first figure does the start-up itself
+      }
+    }
     const bool searches = spec.generation.enabled || spec.structured.enabled;
     const ccs::DesignResult result = ccs::run_design(
         spec, searches && show ? ccs::ProgressFn(progress_line("design")) : ccs::ProgressFn());

@@ -14,6 +14,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <limits>
 #include <mutex>
 #include <string_view>
@@ -183,6 +184,9 @@ class SvgSink {
   bool closed_ = false;
 };
 
+// The capture of this thread (figures.h FigureCapture), if one is alive.
+thread_local FigureCapture* t_capture = nullptr;
+
 class Figure {
  public:
   Figure(const std::string& path, int width, int height, int nx_sub, int ny_sub) : path_(path) {
@@ -219,6 +223,10 @@ class Figure {
     if (!sink_.closed())
       throw NumericalError(fmt::format("figure {}: PLplot did not finish its output", what));
     const std::string& bytes = sink_.bytes();
+    if (t_capture) {
+      t_capture->add(std::filesystem::path(path_).filename().string(), bytes);
+      return;
+    }
     const int fd = ::open(path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
     if (fd < 0) throw_io("create", errno);
     for (std::size_t done = 0; done < bytes.size();) {
@@ -626,6 +634,19 @@ int first_position_spec(const SpecFile& spec) {
     if (all_m) return static_cast<int>(k);
   }
   return -1;
+}
+
+FigureCapture::FigureCapture() : outer_(t_capture) { t_capture = this; }
+FigureCapture::~FigureCapture() { t_capture = outer_; }
+void FigureCapture::add(std::string name, std::string bytes) {
+  figures_.emplace_back(std::move(name), std::move(bytes));
+}
+
+void warm_up_plplot() {
+  const std::lock_guard<std::mutex> lock(g_plplot_mutex);
+  FigureCapture discard;  // a 1 x 1 page, kept in memory and dropped
+  Figure fig("warm-up.svg", 1, 1, 1, 1);
+  fig.finish("warm-up");
 }
 
 std::vector<std::string> write_figures(const SpecFile& spec, const DesignResult& result,

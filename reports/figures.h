@@ -6,6 +6,7 @@
 #include <cstddef>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "plant_models/state_space.h"
@@ -48,6 +49,28 @@ inline constexpr std::size_t kFigureTextMax = 240;
 /// Index of the first spec whose outputs are all position channels (z unit "m"), skipping robust
 /// specs; -1 if there is none.
 [[nodiscard]] int first_position_spec(const SpecFile& spec);
+
+/// While one is alive, the figures this thread draws are kept in memory, in the order drawn
+/// (file name = the last component of the path the figure function was given, and the SVG
+/// bytes), and nothing is written to disk. Captures nest; the innermost one collects.
+class FigureCapture {
+ public:
+  FigureCapture();
+  ~FigureCapture();
+  FigureCapture(const FigureCapture&) = delete;
+  FigureCapture& operator=(const FigureCapture&) = delete;
+  void add(std::string name, std::string bytes);
+  [[nodiscard]] std::vector<std::pair<std::string, std::string>>& figures() { return figures_; }
+
+ private:
+  FigureCapture* outer_;
+  std::vector<std::pair<std::string, std::string>> figures_;
+};
+
+/// Does PLplot's one-time start-up (loading the svg driver and its tables, 1-3 ms) so that the
+/// first figure does not wait for it: a 1 x 1 page drawn into memory and dropped. Thread-safe
+/// (under the figures' PLplot mutex). @throws NumericalError if PLplot reports an error.
+void warm_up_plplot();
 
 /// Writes the figures into `directory` (which must exist) and returns their file names:
 /// step_response.svg (every usable sample and K* on the first position spec's outputs, a unit

@@ -61,6 +61,12 @@ void check_output_directory(const std::string& directory);
                                                   const OutputOptions& options,
                                                   const VerificationReport* verification = nullptr);
 
+/// Does the figures' one-time start-up (PLplot loading its svg driver and tables, 1-3 ms) so
+/// that write_design_outputs does not wait for it: call it on a spare thread while the design
+/// runs. Thread-safe; calling it again costs a few microseconds. Never throws: a PLplot that
+/// fails here fails again, and is reported, when the figures are drawn.
+void warm_up_figures() noexcept;
+
 /// design.json: spec_file, plant, specs, samples, lp, exact_lambda, generation,
 /// given_samples, structured, answers (the answers side by side; empty without generation or
 /// a structured gain), combined, meets_all, verdict, notes, verification, tool_version (see

@@ -493,34 +493,34 @@ std::vector<std::string> stale_outputs(const fs::path& folder, const std::set<st
 
 struct Entry {
   std::string name;
-  std::string text;  // empty for figures (written by PLplot)
-  bool is_figure = false;
-  std::string sha256;  // figures: of the bytes read back after the sync
+  std::string text;  // the file's bytes (for a figure, the SVG PLplot drew)
 };
 
-// Draws every figure into `tmp` (PLplot), syncs each and hashes the bytes it reads back. Runs on
-// a thread of its own while the text outputs are written: PLplot is used by that one thread
-// only (figures.cpp also holds its mutex), and the two share nothing but the folder.
+// Draws every figure in memory (PLplot) and returns them, in the order drawn. Runs on a thread
+// of its own while the text outputs are built and written: it touches no file, PLplot is used
+// by that one thread (figures.cpp also holds its mutex), and the two share only const inputs.
 std::vector<Entry> draw_figures(const SpecFile& spec, const DesignResult& result,
-                                const VerificationReport* verification, const fs::path& tmp) {
-  std::vector<std::string> files = write_figures(spec, result, tmp.string());
-  if (std::string f = write_servo_sweep_figure(spec, result, tmp.string()); !f.empty())
-    files.push_back(f);
+                                const VerificationReport* verification) {
+  FigureCapture capture;
+  const std::string dir = ".";  // a placeholder: the capture keeps the file names only
+  std::vector<std::string> files = write_figures(spec, result, dir);
+  if (std::string f = write_servo_sweep_figure(spec, result, dir); !f.empty()) files.push_back(f);
   if (verification) {
-    const auto more = write_verification_figures(*verification, tmp.string());
+    const auto more = write_verification_figures(*verification, dir);
     files.insert(files.end(), more.begin(), more.end());
     if (verification->campaign) {
-      const auto mc = write_campaign_figures(spec, *verification->campaign, tmp.string());
+      const auto mc = write_campaign_figures(spec, *verification->campaign, dir);
       files.insert(files.end(), mc.begin(), mc.end());
     }
   }
   std::vector<Entry> out;
-  for (const auto& f : files) {
-    fsync_path(tmp / f, false);
-    const auto bytes = read_regular_file(tmp / f, std::size_t{1} << 30);
-    if (!bytes) fail("read back the figure", tmp / f, EIO);
-    out.push_back({f, "", true, sha256_hex(*bytes)});
-  }
+  for (auto& [name, bytes] : capture.figures()) out.push_back({name, std::move(bytes)});
+  // The functions name what they drew; a figure named but not drawn (or drawn twice) is a bug.
+  std::vector<std::string> drawn;
+  for (const Entry& e : out) drawn.push_back(e.name);
+  if (drawn != files)
+    throw NumericalError(
+        fmt::format("figures: drew {} files but named {}", drawn.size(), files.size()));
   return out;
 }
 
@@ -600,6 +600,13 @@ bool existing_folder(const fs::path& target) {
 
 }  // namespace
 
+void warm_up_figures() noexcept {
+  try {
+    warm_up_plplot();
+  } catch (...) {
+  }
+}
+
 void check_output_directory(const std::string& directory) {
   if (directory.empty()) throw InputError("output folder: the path is empty");
   std::error_code ec;
@@ -623,13 +630,27 @@ WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& re
   const fs::path dir = fs::path(options.directory).lexically_normal();
   const fs::path target = dir.has_filename() ? dir : dir.parent_path();  // "out/x/" -> "out/x"
 
+  // The figures are drawn in memory beside everything else here, from the start. `drawn` is
+  // declared before `scratch`, so on an exception the temporary folder is removed first and
+  // the future's destructor then waits for the drawing thread (which touches no file).
+  std::future<std::vector<Entry>> drawn;
+  if (options.figures) {
+    const auto draw = [&spec, &result, verification] {
+      return draw_figures(spec, result, verification);
+    };
+    try {
+      drawn = std::async(std::launch::async, draw);
+    } catch (const std::system_error&) {
+      drawn = std::async(std::launch::deferred, draw);  // no thread: drawn below, on this one
+    }
+  }
+
   // Every text that can fail to build is built before anything touches the disk.
   std::vector<Entry> entries;
-  entries.push_back(
-      {"design.json", design_json(spec, result, options.tool_version, verification), false, {}});
+  entries.push_back({"design.json", design_json(spec, result, options.tool_version, verification)});
   if (has_kstar(result)) {
-    entries.push_back({"gains.json", gains_json(spec, result), false, {}});
-    entries.push_back({"gains.h", gains_header(spec, result), false, {}});
+    entries.push_back({"gains.json", gains_json(spec, result)});
+    entries.push_back({"gains.h", gains_header(spec, result)});
   }
 
   const bool existed = existing_folder(target);
@@ -656,37 +677,23 @@ WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& re
     scratch.set_tmp(tmp);
   }
 
-  // The figures are drawn beside the text files' writes and syncs. Declared after `scratch`:
-  // on an exception the future's destructor waits for the drawing thread before the temporary
-  // folder is removed.
-  std::future<std::vector<Entry>> drawn;
-  if (options.figures) {
-    const auto draw = [&spec, &result, verification, &tmp] {
-      return draw_figures(spec, result, verification, tmp);
-    };
-    try {
-      drawn = std::async(std::launch::async, draw);
-    } catch (const std::system_error&) {
-      drawn = std::async(std::launch::deferred, draw);  // no thread: drawn below, on this one
-    }
-  }
   for (const Entry& e : entries) write_new_file(tmp / e.name, e.text);
   std::vector<std::string> figure_files;
   if (drawn.valid()) {
     for (Entry& f : drawn.get()) {
-      call_hook("write", tmp / f.name);
+      write_new_file(tmp / f.name, f.text);
       figure_files.push_back(f.name);
       entries.push_back(std::move(f));
     }
   }
   entries.push_back(
-      {"report.md", report_markdown(spec, result, options, figure_files, verification), false, {}});
+      {"report.md", report_markdown(spec, result, options, figure_files, verification)});
   write_new_file(tmp / "report.md", entries.back().text);
 
   // The manifest, written last and moved into place last: it names this run's files only.
   std::vector<ManifestEntry> manifest;
   for (const Entry& e : entries) {
-    manifest.push_back({e.name, e.is_figure ? e.sha256 : sha256_hex(e.text)});
+    manifest.push_back({e.name, sha256_hex(e.text)});
   }
   write_new_file(tmp / kManifestName, manifest_text(manifest));
   fsync_path(tmp, true);

@@ -120,6 +120,39 @@ TEST_CASE("write_figures draws both figures as SVG with the controllers' names")
   if (!std::getenv("CCS_KEEP")) std::filesystem::remove_all(dir);
 }
 
+TEST_CASE(
+    "a FigureCapture keeps the figures in memory, byte-identical to the files, and writes none") {
+  const std::string dir = reports_test::make_temp_dir();
+  const auto& spec = reports_test::spec_of("mix");
+  const auto& result = reports_test::result_of("mix");
+  const auto files = write_figures(spec, result, dir);
+  const std::string elsewhere = reports_test::make_temp_dir();
+  std::vector<std::pair<std::string, std::string>> captured;
+  {
+    warm_up_plplot();  // draws into memory too, and must not reach the capture below
+    FigureCapture capture;
+    {
+      FigureCapture inner;  // the innermost capture collects
+      const auto again = write_figures(spec, result, elsewhere);
+      CHECK(again == files);
+      CHECK(inner.figures().size() == files.size());
+    }
+    CHECK(capture.figures().empty());
+    CHECK(write_figures(spec, result, elsewhere) == files);
+    captured = capture.figures();
+  }
+  CHECK(std::filesystem::is_empty(elsewhere));
+  REQUIRE(captured.size() == files.size());
+  for (std::size_t i = 0; i < files.size(); ++i) {
+    CHECK(captured[i].first == files[i]);
+    CHECK(captured[i].second == reports_test::read_file(dir + "/" + files[i]));
+  }
+  if (!std::getenv("CCS_KEEP")) {
+    std::filesystem::remove_all(dir);
+    std::filesystem::remove_all(elsewhere);
+  }
+}
+
 TEST_CASE("a line chart is written as SVG with its series labels, and an empty panel is refused") {
   const std::filesystem::path dir = std::filesystem::temp_directory_path() / "ccs_line_chart_test";
   std::filesystem::remove_all(dir);
