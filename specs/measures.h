@@ -34,6 +34,7 @@ struct StepPeak {
   double upper = 0.0;        // certified: ||y(t)||_2 <= upper for every t >= 0
   double time = 0.0;         // s; +inf if the peak is the final value (approached, not attained)
   double final_value = 0.0;  // ||y(inf)||_2 = ||(D - C A^-1 B) u||_2
+  long periods = 0;  // step_peak_sampled: sampling periods marched before the tail bound closed
   [[nodiscard]] double gap() const { return peak > 0.0 ? upper / peak - 1.0 : 0.0; }
 };
 

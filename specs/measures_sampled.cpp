@@ -1,8 +1,9 @@
 // The measures of Table I on the sampled-data loop (see measures_sampled.h). The time-domain
-// bounds use the discrete Lyapunov metric ||e||_P = sqrt(e'Pe), A'PA - r^2 P = -r^2 I with
-// r = sqrt(rho(A)): along e[k+1] = A e[k] it contracts by rho_P < 1 each step, so the envelope of
-// the remaining response is known at every sample, and the march can stop with a proof instead of a
-// guess.
+// bounds use a metric ||e||_P = sqrt(e'Pe) in which e[k+1] = A e[k] provably contracts by
+// rho_P < 1 each step (the discrete Lyapunov metric A'PA - r^2 P = -r^2 I with r = sqrt(rho(A)),
+// or, when A's eigenvectors are well-conditioned, the metric of its real eigenbasis, which
+// contracts at nearly rho(A)), so the envelope of the remaining response is known at every
+// sample, and the march can stop with a proof instead of a guess.
 #include "specs/measures_sampled.h"
 
 #include <fmt/format.h>
@@ -12,6 +13,7 @@
 #include <cmath>
 #include <limits>
 #include <map>
+#include <optional>
 #include <unsupported/Eigen/MatrixFunctions>
 #include <vector>
 
@@ -83,6 +85,7 @@ struct DiscreteMetric {
   double rho = 0.0;            // ||A e||_P <= rho ||e||_P
   double one_minus_rho = 1.0;  // 1 - rho, without cancellation
   double sqrt_pmax = 1.0;      // ||e||_P <= sqrt_pmax ||e||_2
+  double sqrt_pmin = 1.0;      // ||e||_P >= sqrt_pmin ||e||_2
   // sup ||C e||_2 over e'Pe <= 1, rounded up.
   [[nodiscard]] double kappa(const MatrixXd& C) const {
     if (C.size() == 0) return 0.0;
@@ -91,10 +94,75 @@ struct DiscreteMetric {
   }
 };
 
-DiscreteMetric make_metric(const MatrixXd& A, const char* fn) {
+// The metric of the SPD matrix P, if it proves a contraction: with N = A'PA - r^2 P and its
+// largest eigenvalue bounded above by nmax + err (err: the rounding of N's evaluation),
+// ||A e||_P^2 = r^2 ||e||_P^2 + e'Ne <= (r^2 - a) ||e||_P^2 with a = -(nmax + err) / pmax.
+std::optional<DiscreteMetric> metric_of(const MatrixXd& A, MatrixXd P, double r) {
   const Index n = A.rows();
+  P = (0.5 * (P + P.transpose())).eval();
+  MatrixXd N = A.transpose() * P * A - (r * r) * P;
+  N = (0.5 * (N + N.transpose())).eval();
+  const MatrixXd aPa = A.cwiseAbs().transpose() * P.cwiseAbs() * A.cwiseAbs();
+  const double err = 4.0 * kEps * static_cast<double>(2 * n + 4) * (aPa.norm() + P.norm()) +
+                     8.0 * kEps * static_cast<double>(n) * N.norm();
+  const double nmax = sym_lambda_max(N);
+  if (!(nmax + err < 0.0)) return std::nullopt;
   DiscreteMetric mt;
-  // The metric of A / r with r = sqrt(rho(A)) between the spectral radius and 1:
+  mt.llt.compute(P);
+  if (mt.llt.info() != Eigen::Success) return std::nullopt;
+  mt.Lt = mt.llt.matrixU();
+  const Eigen::SelfAdjointEigenSolver<MatrixXd> ep(P, Eigen::EigenvaluesOnly);
+  const double pmin = ep.eigenvalues()(0), pmax = ep.eigenvalues()(n - 1);
+  if (!(pmin > 0.0)) return std::nullopt;
+  const double a = std::min(r * r, -(nmax + err) / pmax);
+  mt.rho = std::sqrt(r * r - a);
+  mt.one_minus_rho = ((1.0 - r) * (1.0 + r) + a) / (1.0 + mt.rho);
+  mt.sqrt_pmax = std::sqrt(pmax);
+  mt.sqrt_pmin = std::sqrt(pmin);
+  return mt;
+}
+
+// The metric of A's real eigenbasis, P = W'W with W = V^-1 (V: the real and imaginary parts of
+// the eigenvectors, a complex pair a +- ib as the block [a b; -b a]): in it A acts blockwise
+// with norms |lambda_i|, so it contracts at nearly the spectral radius itself, where the
+// Lyapunov metric of A / sqrt(rho) contracts at sqrt(rho (1 - 1/lambda_max(P))), between rho
+// and sqrt(rho) by how far A is from normal. Measured: on the paper's case the sampled step
+// peaks march 21,507 periods instead of 29,168. None when the eigenvectors are too
+// ill-conditioned (near-defective A) or the proof of the contraction fails; the proof
+// (metric_of) never rests on the eigensolver.
+std::optional<DiscreteMetric> eigenbasis_metric(const MatrixXd& A, double spectral) {
+  const Index n = A.rows();
+  if (n == 0 || !(spectral > 0.0)) return std::nullopt;
+  const Eigen::EigenSolver<MatrixXd> es(A);
+  if (es.info() != Eigen::Success) return std::nullopt;
+  const auto& lam = es.eigenvalues();
+  const auto& Vc = es.eigenvectors();
+  MatrixXd V(n, n);
+  for (Index j = 0; j < n;) {
+    if (lam(j).imag() == 0.0 || j + 1 == n) {
+      V.col(j) = Vc.col(j).real();
+      ++j;
+    } else {  // a pair: Eigen stores the conjugates next to each other
+      V.col(j) = Vc.col(j).real();
+      V.col(j + 1) = Vc.col(j).imag();
+      j += 2;
+    }
+  }
+  const Eigen::FullPivLU<MatrixXd> lu(V);
+  if (!lu.isInvertible() || !(lu.rcond() > 1e-8)) return std::nullopt;
+  const MatrixXd Wv = lu.inverse();
+  const MatrixXd P = Wv.transpose() * Wv;
+  // r a little above the spectral radius, so that N is definite by a margin rounding cannot eat.
+  for (const double f : {0.1, 0.3})
+    if (auto mt = metric_of(A, P, spectral + f * (1.0 - spectral))) return mt;
+  return std::nullopt;
+}
+
+// The metrics a march may use, the Lyapunov metric first (it always exists for a stable A, or
+// this throws), then the eigenbasis one if it exists. The caller picks by its own cost.
+std::vector<DiscreteMetric> make_metrics(const MatrixXd& A, const char* fn) {
+  const Index n = A.rows();
+  // The metric of A / r with r = sqrt(rho) between the spectral radius and 1:
   // A'PA - r^2 P = -r^2 I, so ||A e||_P <= ~r ||e||_P. With P from A'PA - P = -I (r = 1) the
   // contraction would be sqrt(1 - 1/lambda_max(P)), which for a lightly damped loop is so close
   // to 1 that a bound on the remaining response needs millions of samples.
@@ -104,33 +172,25 @@ DiscreteMetric make_metric(const MatrixXd& A, const char* fn) {
     throw NumericalError(
         fmt::format("{}: the sampled loop is not stable (spectral radius {:.12g})", fn, spectral));
   const MatrixXd As = A / r;
-  MatrixXd P = solve_discrete_lyapunov(As.transpose(), MatrixXd::Identity(n, n)).X;
-  P = (0.5 * (P + P.transpose())).eval();
-  MatrixXd N = A.transpose() * P * A - (r * r) * P;
-  N = (0.5 * (N + N.transpose())).eval();
-  const MatrixXd aPa = A.cwiseAbs().transpose() * P.cwiseAbs() * A.cwiseAbs();
-  const double err = 4.0 * kEps * static_cast<double>(2 * n + 4) * (aPa.norm() + P.norm()) +
-                     8.0 * kEps * static_cast<double>(n) * N.norm();
-  const double nmax = sym_lambda_max(N);
-  if (!(nmax + err < 0.0))
+  const MatrixXd P = solve_discrete_lyapunov(As.transpose(), MatrixXd::Identity(n, n)).X;
+  std::vector<DiscreteMetric> out;
+  if (auto mt = metric_of(A, P, r)) {
+    out.push_back(std::move(*mt));
+  } else {
     throw NumericalError(fmt::format(
-        "{}: the discrete Lyapunov metric failed its check (A'PA - r^2 P has eigenvalue {:.3g}, "
-        "rounding bound {:.3g}); the sampled loop is too ill-conditioned to bound its response",
-        fn, nmax, err));
-  mt.llt.compute(P);
-  if (mt.llt.info() != Eigen::Success)
-    throw NumericalError(fmt::format("{}: the Lyapunov solution P is not positive definite", fn));
-  mt.Lt = mt.llt.matrixU();
-  const Eigen::SelfAdjointEigenSolver<MatrixXd> ep(P, Eigen::EigenvaluesOnly);
-  const double pmin = ep.eigenvalues()(0), pmax = ep.eigenvalues()(n - 1);
-  if (!(pmin > 0.0))
-    throw NumericalError(fmt::format("{}: the Lyapunov solution P is not positive definite", fn));
-  // ||A e||_P^2 = r^2 ||e||_P^2 + e'Ne <= (r^2 - a) ||e||_P^2, a = -(nmax + err) / pmax.
-  const double a = std::min(r * r, -(nmax + err) / pmax);
-  mt.rho = std::sqrt(r * r - a);
-  mt.one_minus_rho = ((1.0 - r) * (1.0 + r) + a) / (1.0 + mt.rho);
-  mt.sqrt_pmax = std::sqrt(pmax);
-  return mt;
+        "{}: the discrete Lyapunov metric failed its check (A'PA - r^2 P is not negative "
+        "definite beyond its rounding bound); the sampled loop is too ill-conditioned to bound "
+        "its response",
+        fn));
+  }
+  if (auto mt = eigenbasis_metric(A, spectral)) out.push_back(std::move(*mt));
+  return out;
+}
+
+// Periods a march needs until an envelope kappa ||e||_P shrinks by `ratio`, at the metric's
+// contraction: how the marches choose between metrics (any of them gives a proof).
+double predicted_periods(double ratio, const DiscreteMetric& mt) {
+  return std::max(std::log(std::max(ratio, 1.0)), 1.0) / mt.one_minus_rho;
 }
 
 // The P-norm of the rounding error of one product A e. abs_e and prod: scratch vectors of
@@ -247,7 +307,21 @@ StepPeak step_peak_sampled(const SampledLoop& loop, const std::vector<int>& inpu
     out.time = kInf;
     return out;
   }
-  const DiscreteMetric mt = make_metric(hp.A, "step_peak_sampled");
+  // The metric whose envelope kY ||e||_P reaches the stopping gap (about rel_tol of the value)
+  // in the fewest periods.
+  const VectorXd e0 = -zeta_inf;
+  const double scale = std::max({out.final_value, (c + Y * e0).cwiseAbs().maxCoeff(), 1e-300});
+  std::vector<DiscreteMetric> metrics = make_metrics(hp.A, "step_peak_sampled");
+  std::size_t pick = 0;
+  double best_cost = kInf;
+  for (std::size_t i = 0; i < metrics.size(); ++i) {
+    double k = 0.0;
+    for (int j = 0; j <= N0; ++j) k = std::max(k, metrics[i].kappa(Y.middleRows(j * pz, pz)));
+    const double cost = predicted_periods(
+        k * (metrics[i].Lt * e0).norm() / (std::max(rel_tol, 1e-12) * scale), metrics[i]);
+    if (cost < best_cost) best_cost = cost, pick = i;
+  }
+  const DiscreteMetric mt = std::move(metrics[pick]);
   for (int i = 0; i <= N0; ++i) kY = std::max(kY, mt.kappa(Y.middleRows(i * pz, pz)));
   const double kR = mt.kappa(Cr), kP = mt.kappa(hp.C);
   const MatrixXd absA = hp.A.cwiseAbs();
@@ -264,36 +338,74 @@ StepPeak step_peak_sampled(const SampledLoop& loop, const std::vector<int>& inpu
   const Index ny = Y.rows(), nr = Cr.rows();
   MatrixXd W(n + ny + nr + n, n);
   W << mt.Lt, Y, Cr, hp.A;
-  VectorXd e = -zeta_inf, we(W.rows()), abs_e(n), ae(n), v(N0 + 1), zk(ny), rk(nr);
+  VectorXd e = -zeta_inf, we(W.rows()), abs_e(n), ae(n);
   double acc = 0.0;
+  const double curv_c = curv0 * cr.norm();
+  // The rounding of A e in the P-norm: step_error's ||P^1/2|| eps (n + 2) || |A| |e| ||_2, or,
+  // from ||e||_2 <= ||e||_P / sqrt(pmin), the constant gain below times ||e||_P, which saves a
+  // product per period where it is negligible against the contraction's margin (1 - rho).
+  const double err_gain =
+      mt.sqrt_pmax / mt.sqrt_pmin * kEps * static_cast<double>(n + 2) * norm2(absA) * (1.0 + 1e-10);
+  const bool gain_bound = err_gain <= 1e-8 * mt.one_minus_rho;
+  // The period's products written out: the matrices are a few dozen rows by a few columns,
+  // where the call and blocking of a library product cost more than its arithmetic.
+  const Index n_rows = W.rows();
+  const auto march_product = [&] {
+    double* out = we.data();
+    const double* col = W.data();
+    for (Index r = 0; r < n_rows; ++r) out[r] = col[r] * e(0);
+    for (Index j = 1; j < n; ++j) {
+      col += n_rows;
+      const double ej = e(j);
+      for (Index r = 0; r < n_rows; ++r) out[r] += col[r] * ej;
+    }
+  };
+  // sum_i (a_i + b_i)^2 over m entries.
+  const auto sum_sq = [](const double* a, const double* b, Index m) {
+    double acc2 = 0.0;
+    for (Index i = 0; i < m; ++i) {
+      const double x = a[i] + b[i];
+      acc2 += x * x;
+    }
+    return acc2;
+  };
   for (long k = 0;; ++k) {
-    we.noalias() = W * e;
+    march_product();
     const double eP = we.head(n).norm();
     const double tail =
-        c_max + curv0 * cr.norm() + (kY + curv0 * kR) * (eP + acc) + eval_tol * (c_max + kY * eP);
-    if (tail <= target()) break;
+        c_max + curv_c + (kY + curv0 * kR) * (eP + acc) + eval_tol * (c_max + kY * eP);
+    if (tail <= target()) {
+      out.periods = k;
+      break;
+    }
     if (k >= kMaxPeriods)
       throw NumericalError(fmt::format(
           "step_peak_sampled: more than {:.0e} periods needed to bound the response (t = {:.6g} "
           "s, remaining envelope {:.3g} of the best value {:.6g})",
           double(kMaxPeriods), k * T, tail / L, L));
-    zk = c + we.segment(n, ny);
-    // tau_N is the left limit at (k+1)T: approached, not attained, when u changes there, and
-    // still a lower bound of the sup (z is continuous inside the period).
-    for (int i = 0; i <= N0; ++i) {
-      v(i) = zk.segment(i * pz, pz).norm();
-      note(v(i), static_cast<double>(k) * T + T * i / N0);
+    // z at the period's points: c + Y e. tau_N is the left limit at (k+1)T: approached, not
+    // attained, when u changes there, and still a lower bound of the sup (z is continuous
+    // inside the period). The largest point is noted (the first of equals, as noting each in
+    // turn would).
+    const double* ye = we.data() + n;
+    int i_max = 0;
+    double v2_max = sum_sq(c.data(), ye, pz);
+    for (int i = 1; i <= N0; ++i) {
+      const double v2 = sum_sq(c.data() + i * pz, ye + i * pz, pz);
+      if (v2 > v2_max) v2_max = v2, i_max = i;
     }
-    rk = cr + we.segment(n + ny, nr);
+    const double v_max = std::sqrt(v2_max);
+    note(v_max, static_cast<double>(k) * T + T * i_max / N0);
+    const double r_norm = std::sqrt(sum_sq(cr.data(), we.data() + n + ny, nr));
     const double bound =
-        v.maxCoeff() + curv0 * rk.norm() + (kY + curv0 * kR) * acc + eval_tol * (c_max + kY * eP);
+        v_max + curv0 * r_norm + (kY + curv0 * kR) * acc + eval_tol * (c_max + kY * eP);
     if (bound > target()) {
       if (static_cast<long>(pending.size()) < kMaxPending)
         pending.push_back({k, e, acc, bound});
       else
         unresolved = std::max(unresolved, bound);
     }
-    acc = mt.rho * acc + step_error(absA, e, mt, abs_e, ae);
+    acc = mt.rho * acc + (gain_bound ? err_gain * eP : step_error(absA, e, mt, abs_e, ae));
     e = we.tail(n);
   }
 
@@ -351,7 +463,21 @@ PeakToPeak peak_to_peak_sampled(const SampledLoop& loop, const std::vector<int>&
   MatrixXd lo = s.D.cwiseAbs();  // |D_ij| + sum_k |h_ij[k]| so far
   VectorXd err = VectorXd::Zero(p), tail = VectorXd::Zero(p);
   if (n > 0) {
-    const DiscreteMetric mt = make_metric(s.A, "peak_to_peak_sampled");
+    // The metric whose tail bound kap sum_j ||x_j||_P / (1 - rho) reaches rel_tol of the
+    // first pulse's size in the fewest samples.
+    std::vector<DiscreteMetric> metrics = make_metrics(s.A, "peak_to_peak_sampled");
+    const double scale = std::max({lo.maxCoeff(), (s.C * s.B).cwiseAbs().maxCoeff(), 1e-300});
+    std::size_t pick = 0;
+    double best_cost = kInf;
+    for (std::size_t i = 0; i < metrics.size(); ++i) {
+      double k = 0.0, x0 = 0.0;
+      for (Index r = 0; r < p; ++r) k = std::max(k, metrics[i].kappa(s.C.row(r)));
+      for (Index j = 0; j < m; ++j) x0 += (metrics[i].Lt * s.B.col(j)).norm();
+      const double cost = predicted_periods(
+          k * x0 / (metrics[i].one_minus_rho * std::max(rel_tol, 1e-12) * scale), metrics[i]);
+      if (cost < best_cost) best_cost = cost, pick = i;
+    }
+    const DiscreteMetric mt = std::move(metrics[pick]);
     VectorXd kap(p);
     for (Index i = 0; i < p; ++i) kap(i) = mt.kappa(s.C.row(i));
     const MatrixXd absA = s.A.cwiseAbs();

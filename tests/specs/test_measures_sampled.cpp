@@ -306,6 +306,48 @@ TEST_CASE(
   CHECK(dynamic >= 30);
 }
 
+TEST_CASE(
+    "the sampled step peak's march contracts at nearly the spectral radius, not its square "
+    "root: an overdamped PD loop needs within 4 % of ln(2 / rel_tol) / (1 - rho) periods",
+    "[sampled]") {
+  // A double integrator x'' = u + w under u = -kp x - kd x' (the paper's axis loop, at 50 kHz):
+  // poles near -kp / kd (slow) and -kd (fast), an overdamped step response that rises
+  // monotonically to w / kp, so the march runs until the envelope of the remaining response is
+  // below rel_tol / 2 of it. The loop matrix is not normal: with the Lyapunov metric of A /
+  // sqrt(rho) alone the march takes 3-14 % more periods than ln(2 / rel_tol) / (1 - rho)
+  // (measured; the 4 % check fails on four of the six cases), with the eigenbasis metric,
+  // which contracts at nearly rho, 0.2-2 % more.
+  const double T = 2e-5;
+  for (const auto& [kp, kd] : {std::pair{1e5, 2e3}, std::pair{2e6, 1e4}, std::pair{1e4, 1.5e3}}) {
+    GeneralizedPlant P;
+    P.kind = "state_space";
+    P.A = (MatrixXd(2, 2) << 0.0, 1.0, 0.0, 0.0).finished();
+    P.B_w = (MatrixXd(2, 1) << 0.0, 1.0).finished();
+    P.B_u = P.B_w;
+    P.C_z = (MatrixXd(1, 2) << 1.0, 0.0).finished();
+    P.D_zw = MatrixXd::Zero(1, 1);
+    P.D_zu = MatrixXd::Zero(1, 1);
+    P.C_y = MatrixXd::Identity(2, 2);
+    P.D_yw = MatrixXd::Zero(2, 1);
+    P.D_yu = MatrixXd::Zero(2, 1);
+    const StateSpace K{MatrixXd::Zero(0, 0), MatrixXd::Zero(0, 2), MatrixXd::Zero(1, 0),
+                       (MatrixXd(1, 2) << -kp, -kd).finished()};
+    const SampledLoop L = ccs::sampled_closed_loop(P, K, T);
+    REQUIRE(L.stable);
+    for (const double tol : {1e-6, 1e-9}) {
+      const ccs::StepPeak sp = ccs::step_peak_sampled(L, {0}, {0}, VectorXd(), tol);
+      const double needed = std::log(2.0 / tol) / (1.0 - L.spectral_radius);
+      INFO("kp = " << kp << ", kd = " << kd << ", rho = " << L.spectral_radius << ", rel_tol = "
+                   << tol << ": " << sp.periods << " periods, " << needed << " needed");
+      CHECK(std::abs(sp.final_value - 1.0 / kp) <= 1e-9 / kp);
+      CHECK(sp.upper >= sp.final_value);
+      CHECK(sp.gap() <= tol);
+      CHECK(sp.periods >= static_cast<long>(0.5 * needed));
+      CHECK(sp.periods <= static_cast<long>(1.04 * needed));
+    }
+  }
+}
+
 TEST_CASE("a sampled loop that is not stable has no sampled measure", "[sampled]") {
   // A double integrator under PD with K_d T = 2.5 (> 2): the hold makes the loop unstable.
   GeneralizedPlant P;
