@@ -125,12 +125,24 @@ double relative_d_error(const StateSpace& H, const Eigen::MatrixXd& D_mix) {
   return d_ref > 0.0 ? d_diff / d_ref : d_diff;
 }
 
+// One system at weight 1 in H's own realization: H - sum l_j H_j is identically zero.
+bool is_own_vertex(const StateSpace& H,
+                   const std::vector<std::pair<double, const StateSpace*>>& mix) {
+  if (mix.size() != 1 || mix[0].first != 1.0) return false;
+  const StateSpace& S = *mix[0].second;
+  const auto same = [](const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
+    return a.rows() == b.rows() && a.cols() == b.cols() && a == b;
+  };
+  return same(H.A, S.A) && same(H.B, S.B) && same(H.C, S.C) && same(H.D, S.D);
+}
+
 }  // namespace
 
 CombinationError combination_error(const StateSpace& H,
                                    const std::vector<std::pair<double, const StateSpace*>>& mix) {
   // ||G||_2^2 = (1/pi) int_0^inf ||G(jw)||_F^2 dw, panels spanning the poles by three decades.
   CombinationError out;
+  if (is_own_vertex(H, mix)) return out;
   const Eigen::MatrixXd D_mix = mixed_feedthrough(H, mix);
   out.d_relative = relative_d_error(H, D_mix);
   double w_min = std::numeric_limits<double>::infinity(), w_max = 0.0;
@@ -156,6 +168,7 @@ CombinationError combination_error_discrete(
   // ||G||_2^2 = (1/pi) int_0^pi ||G(e^{j theta})||_F^2 d theta, D included (h[0] = D). Panels
   // log-spaced from three decades below the slowest pole's angle |log z| up to pi.
   CombinationError out;
+  if (is_own_vertex(H, mix)) return out;
   const Eigen::MatrixXd D_mix = mixed_feedthrough(H, mix);
   out.d_relative = relative_d_error(H, D_mix);
   constexpr double kPi = 3.14159265358979323846;

@@ -180,7 +180,10 @@ struct CombinationError {
 
 /// How far H is from the convex mix sum_j l_j H_j (all stable), in the H2 norm, computed by
 /// quadrature of each system's own frequency response (no cancellation inside a stacked
-/// realization, so differences down to ~1e-14 relative are measurable).
+/// realization, so differences down to ~1e-14 relative are measurable). A mix of one system at
+/// weight exactly 1 in H's own realization (every matrix equal, entry for entry: K* at a vertex
+/// of the simplex is that sample) differs from H by nothing: both errors are exactly 0, without
+/// a quadrature.
 [[nodiscard]] CombinationError combination_error(
     const StateSpace& H, const std::vector<std::pair<double, const StateSpace*>>& mix);
 

@@ -2,8 +2,10 @@
 
 #include <Eigen/LU>
 #include <cmath>
+#include <random>
 #include <string>
 
+#include "../specs/random_systems.h"
 #include "plant_models/errors.h"
 #include "plant_models/generalized_plant.h"
 #include "specs/spec_file.h"
@@ -286,4 +288,43 @@ max = 1e-6
   const DesignResult ok = run_design(parse_spec(fast, "fast.toml"));
   CHECK(ok.combined.sampled_spectral_radius < 1.0);
   CHECK(ok.meets_all);
+}
+
+TEST_CASE(
+    "combination_error is exactly 0 for a system mixed with itself at weight 1, and measures "
+    "any other realization or a perturbed copy by quadrature",
+    "[design]") {
+  std::mt19937 g(808);
+  for (int trial = 0; trial < 40; ++trial) {
+    const bool discrete = trial % 2 == 1;
+    const StateSpace H = ccs_test::random_system(g, discrete ? 1e-3 : 0.0).H;
+    INFO("trial " << trial << (discrete ? " (discrete)" : " (continuous)")
+                  << ", n = " << H.n_states());
+    const auto error = [&](const StateSpace& S, double weight) {
+      return discrete ? combination_error_discrete(H, {{weight, &S}})
+                      : combination_error(H, {{weight, &S}});
+    };
+    // The same realization: identically equal, exactly 0.
+    const CombinationError same = error(H, 1.0);
+    CHECK(same.h2_relative == 0.0);
+    CHECK(same.d_relative == 0.0);
+    if (H.is_static()) continue;
+    // Another realization of the same transfer function (a diagonal similarity with entries
+    // 2^k, exact in binary): the quadrature runs, and what it finds is the rounding of the two
+    // frequency responses (up to 7e-8 on the hardest of these systems, measured), far below
+    // the perturbation below.
+    Eigen::VectorXd s(H.n_states());
+    for (Eigen::Index i = 0; i < s.size(); ++i) s(i) = std::ldexp(1.0, static_cast<int>(i % 5) - 2);
+    StateSpace T = H;
+    T.A = s.asDiagonal().inverse() * H.A * s.asDiagonal();
+    T.B = s.asDiagonal().inverse() * H.B;
+    T.C = H.C * s.asDiagonal();
+    CHECK(error(T, 1.0).h2_relative <= 1e-7);
+    // A copy 1e-6 larger (C and D scaled), and H at weight 1 - 1e-6: both differ.
+    StateSpace P = H;
+    P.C *= 1.0 + 1e-6;
+    P.D *= 1.0 + 1e-6;
+    CHECK(error(P, 1.0).h2_relative == Approx(1e-6).epsilon(0.05));
+    CHECK(error(H, 1.0 - 1e-6).h2_relative > 5e-7);
+  }
 }
