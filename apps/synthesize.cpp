@@ -455,6 +455,8 @@ int main(int argc, char** argv) {
                      : fmt::format("draw {} of {}", done, total));
           });
     }
+    // Done by now; joined before the outputs, so that no helper thread outlives the commit.
+    if (figure_warm_up.t.joinable()) figure_warm_up.t.join();
     ccs::OutputOptions options;
     options.directory = directory;
     options.figures = spec.figures;

@@ -6,7 +6,6 @@
 #include <fcntl.h>
 #include <fmt/format.h>
 #include <plplot.h>
-#include <stdio_ext.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -16,12 +15,14 @@
 #include <cstring>
 #include <filesystem>
 #include <limits>
+#include <memory>
 #include <mutex>
 #include <string_view>
 #include <unsupported/Eigen/MatrixFunctions>
 
 #include "plant_models/errors.h"
 #include "reports/report_util.h"
+#include "reports/write_hook.h"
 
 namespace ccs::reports_detail {
 
@@ -125,11 +126,13 @@ std::string figure_unit(std::string_view unit) {
   return unit.empty() ? std::string() : figure_name(unit);
 }
 
-// PLplot calls exit() on a fatal error (after its own message on stderr). Exit status 3, the
-// documented "internal error", instead of PLplot's 1, which `synthesize` uses for "no design
-// meets the specs"; the temporary output folder is removed by the atexit cleanup of
-// write_design_outputs.
-int on_plplot_exit(PLCHAR_VECTOR) { return 3; }
+// PLplot ends the process on a fatal error (after its own message on stderr), with the exit
+// status its handler returns. Here the handler ends it itself, with status 3, the documented
+// "internal error" (PLplot's own 1 is what `synthesize` uses for "no design meets the specs"):
+// by _exit, after removing the temporary output folder, because the figures are drawn on a
+// helper thread and exit() would run its handlers and static destructors while the others
+// still work.
+int on_plplot_exit(PLCHAR_VECTOR) { exit_now(3); }
 
 PLINT sample_colour(std::size_t j) { return static_cast<PLINT>(2 + j % (kNumColours - 2)); }
 const char* sample_marker(std::size_t j) { return kMarkers[j % std::size(kMarkers)]; }
@@ -148,18 +151,16 @@ std::pair<double, std::string> axis_scale(double max_abs, const std::string& uni
   return {1.0, unit};
 }
 
-// PLplot's svg driver writes into memory through this stream (plsfile), and the figure goes to
-// disk in one write when it is finished: the driver prints every attribute with its own fprintf
-// and indents with fputc, which on a file stream locks it each time (the figures are drawn
-// beside other work, so the process has threads) and flushes every 4 kB.
+// PLplot's svg driver writes into memory through this stream (plsfile), and the figure is
+// kept (FigureCapture) or goes to disk in one write when it is finished: the driver prints
+// every attribute with its own fprintf, which on a file stream flushes every 4 kB.
 class SvgSink {
  public:
-  SvgSink() {
+  SvgSink() : buffer_(new char[kBufferBytes]) {
     const cookie_io_functions_t io{nullptr, &SvgSink::write, nullptr, &SvgSink::close};
     file_ = fopencookie(this, "w", io);
     if (!file_) throw NumericalError("figure: cannot open PLplot's output stream");
-    __fsetlocking(file_, FSETLOCKING_BYCALLER);  // one thread writes it
-    std::setvbuf(file_, nullptr, _IOFBF, std::size_t{1} << 16);
+    std::setvbuf(file_, buffer_.get(), _IOFBF, kBufferBytes);
   }
   SvgSink(const SvgSink&) = delete;
   SvgSink& operator=(const SvgSink&) = delete;
@@ -168,20 +169,31 @@ class SvgSink {
   }
   FILE* file() const { return file_; }
   bool closed() const { return closed_; }
+  bool failed() const { return failed_; }
   const std::string& bytes() const { return bytes_; }
 
  private:
-  static ssize_t write(void* self, const char* buf, size_t n) {
-    static_cast<SvgSink*>(self)->bytes_.append(buf, n);
+  static constexpr std::size_t kBufferBytes = std::size_t{1} << 16;
+  // Called by glibc (C frames): no exception may leave it. A write that cannot be kept fails
+  // the stream (PLplot goes on; finish() reports it).
+  static ssize_t write(void* self, const char* buf, size_t n) noexcept {
+    auto* sink = static_cast<SvgSink*>(self);
+    try {
+      sink->bytes_.append(buf, n);
+    } catch (...) {
+      sink->failed_ = true;
+      return -1;
+    }
     return static_cast<ssize_t>(n);
   }
-  static int close(void* self) {
+  static int close(void* self) noexcept {
     static_cast<SvgSink*>(self)->closed_ = true;
     return 0;
   }
+  std::unique_ptr<char[]> buffer_;  // the stream's buffer: alive until the stream is closed
   FILE* file_ = nullptr;
   std::string bytes_;
-  bool closed_ = false;
+  bool closed_ = false, failed_ = false;
 };
 
 // The capture of this thread (figures.h FigureCapture), if one is alive.
@@ -222,6 +234,8 @@ class Figure {
       throw NumericalError(fmt::format("figure {}: PLplot reported: {}", what, g_plplot_errors));
     if (!sink_.closed())
       throw NumericalError(fmt::format("figure {}: PLplot did not finish its output", what));
+    if (sink_.failed())
+      throw NumericalError(fmt::format("figure {}: out of memory for its SVG", what));
     const std::string& bytes = sink_.bytes();
     if (t_capture) {
       t_capture->add(std::filesystem::path(path_).filename().string(), bytes);

@@ -63,8 +63,9 @@ void check_output_directory(const std::string& directory);
 
 /// Does the figures' one-time start-up (PLplot loading its svg driver and tables, 1-3 ms) so
 /// that write_design_outputs does not wait for it: call it on a spare thread while the design
-/// runs. Thread-safe; calling it again costs a few microseconds. Never throws: a PLplot that
-/// fails here fails again, and is reported, when the figures are drawn.
+/// runs. Thread-safe; calling it again costs a few microseconds. Never throws: a PLplot error
+/// here is reported again when the figures are drawn; a fatal one (PLplot cannot go on) ends
+/// the process with status 3, as it would at the first figure.
 void warm_up_figures() noexcept;
 
 /// design.json: spec_file, plant, specs, samples, lp, exact_lambda, generation,

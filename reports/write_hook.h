@@ -19,4 +19,13 @@ using WriteHook = std::function<void(std::string_view stage, const std::string& 
 /// Installs `hook` (an empty function removes it).
 void set_write_hook(WriteHook hook);
 
+/// Removes what a running write_design_outputs has created (what exit() would remove) and ends
+/// the process with `status` by _exit(), from any thread: PLplot's fatal errors end the process
+/// this way, so that no exit() handler or static destructor runs while other threads work.
+[[noreturn]] void exit_now(int status) noexcept;
+
+/// Blocks SIGINT, SIGTERM, SIGHUP and SIGQUIT on the calling thread (a helper thread), so that
+/// the thread that writes the outputs, which installed the cleanup handlers, receives them.
+void block_async_signals() noexcept;
+
 }  // namespace ccs::reports_detail

@@ -17,7 +17,9 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <limits.h>
+#include <pthread.h>
 #include <signal.h>
 #include <sys/file.h>
 #include <sys/stat.h>
@@ -184,6 +186,22 @@ void on_signal(int sig) {
 void on_exit_cleanup() {
   if (g_emergency_in_use.load()) emergency_cleanup(false);
 }
+
+}  // namespace
+
+void reports_detail::exit_now(int status) noexcept {
+  on_exit_cleanup();
+  ::_exit(status);
+}
+
+void reports_detail::block_async_signals() noexcept {
+  sigset_t set;
+  ::sigemptyset(&set);
+  for (int sig : kAsyncSignals) ::sigaddset(&set, sig);
+  ::pthread_sigmask(SIG_BLOCK, &set, nullptr);
+}
+
+namespace {
 
 // Installs the handlers for the duration of one write, only over signals left at their default
 // action (an ignored SIGHUP under nohup stays ignored; a handler of the program stays its own),
@@ -499,6 +517,9 @@ struct Entry {
 // Draws every figure in memory (PLplot) and returns them, in the order drawn. Runs on a thread
 // of its own while the text outputs are built and written: it touches no file, PLplot is used
 // by that one thread (figures.cpp also holds its mutex), and the two share only const inputs.
+// PLplot sets LC_NUMERIC to "C" around its driver calls (setlocale, process-wide); with the
+// process already in "C" for numbers (synthesize never changes it; Python keeps it) glibc
+// leaves the locale untouched, so the other thread's number formatting cannot change.
 std::vector<Entry> draw_figures(const SpecFile& spec, const DesignResult& result,
                                 const VerificationReport* verification) {
   FigureCapture capture;
@@ -519,8 +540,8 @@ std::vector<Entry> draw_figures(const SpecFile& spec, const DesignResult& result
   std::vector<std::string> drawn;
   for (const Entry& e : out) drawn.push_back(e.name);
   if (drawn != files)
-    throw NumericalError(
-        fmt::format("figures: drew {} files but named {}", drawn.size(), files.size()));
+    throw NumericalError(fmt::format("figures: drew [{}] but named [{}]", fmt::join(drawn, ", "),
+                                     fmt::join(files, ", ")));
   return out;
 }
 
@@ -601,6 +622,8 @@ bool existing_folder(const fs::path& target) {
 }  // namespace
 
 void warm_up_figures() noexcept {
+  // On a helper thread: the signals stay with the thread that writes the outputs.
+  block_async_signals();
   try {
     warm_up_plplot();
   } catch (...) {
@@ -639,7 +662,10 @@ WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& re
       return draw_figures(spec, result, verification);
     };
     try {
-      drawn = std::async(std::launch::async, draw);
+      drawn = std::async(std::launch::async, [draw] {
+        block_async_signals();  // they go to this thread, whose handlers clean the folder
+        return draw();
+      });
     } catch (const std::system_error&) {
       drawn = std::async(std::launch::deferred, draw);  // no thread: drawn below, on this one
     }

@@ -1,8 +1,8 @@
 // The measures of Table I on the sampled-data loop (see measures_sampled.h). The time-domain
 // bounds use a metric ||e||_P = sqrt(e'Pe) in which e[k+1] = A e[k] provably contracts by
 // rho_P < 1 each step (the discrete Lyapunov metric A'PA - r^2 P = -r^2 I with r = sqrt(rho(A)),
-// or, when A's eigenvectors are well-conditioned, the metric of its real eigenbasis, which
-// contracts at nearly rho(A)), so the envelope of the remaining response is known at every
+// or, when A's eigenvectors are well-conditioned, the metric of its real eigenbasis, whose
+// envelope follows the modes), so the envelope of the remaining response is known at every
 // sample, and the march can stop with a proof instead of a guess.
 #include "specs/measures_sampled.h"
 
@@ -97,7 +97,10 @@ struct DiscreteMetric {
 // The metric of the SPD matrix P, if it proves a contraction: with N = A'PA - r^2 P and its
 // largest eigenvalue bounded above by nmax + err (err: the rounding of N's evaluation),
 // ||A e||_P^2 = r^2 ||e||_P^2 + e'Ne <= (r^2 - a) ||e||_P^2 with a = -(nmax + err) / pmax.
-std::optional<DiscreteMetric> metric_of(const MatrixXd& A, MatrixXd P, double r) {
+// P's extreme eigenvalues are widened by their rounding (2 (n + 1) eps pmax). `nmax_out` and
+// `err_out`, if given, receive nmax and err (for the message of a failed check).
+std::optional<DiscreteMetric> metric_of(const MatrixXd& A, MatrixXd P, double r,
+                                        double* nmax_out = nullptr, double* err_out = nullptr) {
   const Index n = A.rows();
   P = (0.5 * (P + P.transpose())).eval();
   MatrixXd N = A.transpose() * P * A - (r * r) * P;
@@ -106,55 +109,64 @@ std::optional<DiscreteMetric> metric_of(const MatrixXd& A, MatrixXd P, double r)
   const double err = 4.0 * kEps * static_cast<double>(2 * n + 4) * (aPa.norm() + P.norm()) +
                      8.0 * kEps * static_cast<double>(n) * N.norm();
   const double nmax = sym_lambda_max(N);
+  if (nmax_out) *nmax_out = nmax;
+  if (err_out) *err_out = err;
   if (!(nmax + err < 0.0)) return std::nullopt;
   DiscreteMetric mt;
   mt.llt.compute(P);
   if (mt.llt.info() != Eigen::Success) return std::nullopt;
   mt.Lt = mt.llt.matrixU();
   const Eigen::SelfAdjointEigenSolver<MatrixXd> ep(P, Eigen::EigenvaluesOnly);
-  const double pmin = ep.eigenvalues()(0), pmax = ep.eigenvalues()(n - 1);
-  if (!(pmin > 0.0)) return std::nullopt;
+  if (ep.info() != Eigen::Success) return std::nullopt;
+  const double widen = 2.0 * static_cast<double>(n + 1) * kEps * ep.eigenvalues()(n - 1);
+  const double pmin = ep.eigenvalues()(0) - widen, pmax = ep.eigenvalues()(n - 1) + widen;
+  if (!(ep.eigenvalues()(0) > 0.0)) return std::nullopt;
   const double a = std::min(r * r, -(nmax + err) / pmax);
   mt.rho = std::sqrt(r * r - a);
   mt.one_minus_rho = ((1.0 - r) * (1.0 + r) + a) / (1.0 + mt.rho);
   mt.sqrt_pmax = std::sqrt(pmax);
-  mt.sqrt_pmin = std::sqrt(pmin);
+  mt.sqrt_pmin = pmin > 0.0 ? std::sqrt(pmin) : 0.0;  // 0: no lower bound of ||e||_P usable
   return mt;
 }
 
 // The metric of A's real eigenbasis, P = W'W with W = V^-1 (V: the real and imaginary parts of
 // the eigenvectors, a complex pair a +- ib as the block [a b; -b a]): in it A acts blockwise
-// with norms |lambda_i|, so it contracts at nearly the spectral radius itself, where the
-// Lyapunov metric of A / sqrt(rho) contracts at sqrt(rho (1 - 1/lambda_max(P))), between rho
-// and sqrt(rho) by how far A is from normal. Measured: on the paper's case the sampled step
-// peaks march 21,507 periods instead of 29,168. None when the eigenvectors are too
-// ill-conditioned (near-defective A) or the proof of the contraction fails; the proof
-// (metric_of) never rests on the eigensolver.
-std::optional<DiscreteMetric> eigenbasis_metric(const MatrixXd& A, double spectral) {
-  const Index n = A.rows();
-  if (n == 0 || !(spectral > 0.0)) return std::nullopt;
-  const Eigen::EigenSolver<MatrixXd> es(A);
-  if (es.info() != Eigen::Success) return std::nullopt;
-  const auto& lam = es.eigenvalues();
-  const auto& Vc = es.eigenvectors();
-  MatrixXd V(n, n);
-  for (Index j = 0; j < n;) {
-    if (lam(j).imag() == 0.0 || j + 1 == n) {
-      V.col(j) = Vc.col(j).real();
-      ++j;
-    } else {  // a pair: Eigen stores the conjugates next to each other
-      V.col(j) = Vc.col(j).real();
-      V.col(j + 1) = Vc.col(j).imag();
-      j += 2;
+// with norms |lambda_i|, so ||e||_P follows the modes themselves and kappa ||e||_P is close to
+// the response it bounds, where the Lyapunov metric of A / sqrt(rho) can overstate it by
+// orders of magnitude on a loop far from normal (the paper's PD axes). Measured: on the paper's
+// case the sampled step peaks march 21,507 periods instead of 29,168. None when the
+// eigenvectors are too ill-conditioned (near-defective A), anything fails, or the proof of the
+// contraction fails; the proof (metric_of) never rests on the eigensolver.
+std::optional<DiscreteMetric> eigenbasis_metric(const MatrixXd& A, double spectral) noexcept {
+  try {
+    const Index n = A.rows();
+    if (n == 0 || !(spectral > 0.0)) return std::nullopt;
+    const Eigen::EigenSolver<MatrixXd> es(A);
+    if (es.info() != Eigen::Success) return std::nullopt;
+    const auto& lam = es.eigenvalues();
+    const auto& Vc = es.eigenvectors();
+    MatrixXd V(n, n);
+    for (Index j = 0; j < n;) {
+      if (lam(j).imag() == 0.0 || j + 1 == n) {
+        V.col(j) = Vc.col(j).real();
+        ++j;
+      } else {  // a pair: Eigen stores the conjugates next to each other
+        V.col(j) = Vc.col(j).real();
+        V.col(j + 1) = Vc.col(j).imag();
+        j += 2;
+      }
     }
+    const Eigen::FullPivLU<MatrixXd> lu(V);
+    if (!lu.isInvertible() || !(lu.rcond() > 1e-8)) return std::nullopt;
+    const MatrixXd Wv = lu.inverse();
+    const MatrixXd P = Wv.transpose() * Wv;
+    // r a little above the spectral radius, so that N is definite by a margin rounding cannot
+    // eat.
+    for (const double f : {0.1, 0.3})
+      if (auto mt = metric_of(A, P, spectral + f * (1.0 - spectral))) return mt;
+  } catch (...) {
+    // an optional metric: none
   }
-  const Eigen::FullPivLU<MatrixXd> lu(V);
-  if (!lu.isInvertible() || !(lu.rcond() > 1e-8)) return std::nullopt;
-  const MatrixXd Wv = lu.inverse();
-  const MatrixXd P = Wv.transpose() * Wv;
-  // r a little above the spectral radius, so that N is definite by a margin rounding cannot eat.
-  for (const double f : {0.1, 0.3})
-    if (auto mt = metric_of(A, P, spectral + f * (1.0 - spectral))) return mt;
   return std::nullopt;
 }
 
@@ -174,23 +186,37 @@ std::vector<DiscreteMetric> make_metrics(const MatrixXd& A, const char* fn) {
   const MatrixXd As = A / r;
   const MatrixXd P = solve_discrete_lyapunov(As.transpose(), MatrixXd::Identity(n, n)).X;
   std::vector<DiscreteMetric> out;
-  if (auto mt = metric_of(A, P, r)) {
+  double nmax = 0.0, err = 0.0;
+  if (auto mt = metric_of(A, P, r, &nmax, &err)) {
     out.push_back(std::move(*mt));
   } else {
     throw NumericalError(fmt::format(
-        "{}: the discrete Lyapunov metric failed its check (A'PA - r^2 P is not negative "
-        "definite beyond its rounding bound); the sampled loop is too ill-conditioned to bound "
-        "its response",
-        fn));
+        "{}: the discrete Lyapunov metric failed its check (A'PA - r^2 P has eigenvalue {:.3g}, "
+        "rounding bound {:.3g}, or P is not positive definite); the sampled loop is too "
+        "ill-conditioned to bound its response",
+        fn, nmax, err));
   }
   if (auto mt = eigenbasis_metric(A, spectral)) out.push_back(std::move(*mt));
   return out;
 }
 
-// Periods a march needs until an envelope kappa ||e||_P shrinks by `ratio`, at the metric's
-// contraction: how the marches choose between metrics (any of them gives a proof).
-double predicted_periods(double ratio, const DiscreteMetric& mt) {
-  return std::max(std::log(std::max(ratio, 1.0)), 1.0) / mt.one_minus_rho;
+// Of the metrics, the one whose envelope constant `cost(metric)` is smallest; a metric after
+// the first whose cost cannot be computed is dropped. ||e_k||_P decays at the loop's own rate
+// rho(A) in every metric, so the march closes first in the one whose envelope starts closest
+// to the response it bounds (any of them gives a proof).
+template <class Cost>
+DiscreteMetric pick_metric(std::vector<DiscreteMetric> metrics, Cost&& cost) {
+  std::size_t pick = 0;
+  double best = cost(metrics[0]);
+  for (std::size_t i = 1; i < metrics.size(); ++i) {
+    try {
+      const double c = cost(metrics[i]);
+      if (c < best) best = c, pick = i;
+    } catch (const std::exception&) {
+      // an optional metric: not used
+    }
+  }
+  return std::move(metrics[pick]);
 }
 
 // The P-norm of the rounding error of one product A e. abs_e and prod: scratch vectors of
@@ -307,21 +333,14 @@ StepPeak step_peak_sampled(const SampledLoop& loop, const std::vector<int>& inpu
     out.time = kInf;
     return out;
   }
-  // The metric whose envelope kY ||e||_P reaches the stopping gap (about rel_tol of the value)
-  // in the fewest periods.
+  // The metric whose envelope kY ||e||_P starts smallest.
   const VectorXd e0 = -zeta_inf;
-  const double scale = std::max({out.final_value, (c + Y * e0).cwiseAbs().maxCoeff(), 1e-300});
-  std::vector<DiscreteMetric> metrics = make_metrics(hp.A, "step_peak_sampled");
-  std::size_t pick = 0;
-  double best_cost = kInf;
-  for (std::size_t i = 0; i < metrics.size(); ++i) {
-    double k = 0.0;
-    for (int j = 0; j <= N0; ++j) k = std::max(k, metrics[i].kappa(Y.middleRows(j * pz, pz)));
-    const double cost = predicted_periods(
-        k * (metrics[i].Lt * e0).norm() / (std::max(rel_tol, 1e-12) * scale), metrics[i]);
-    if (cost < best_cost) best_cost = cost, pick = i;
-  }
-  const DiscreteMetric mt = std::move(metrics[pick]);
+  const DiscreteMetric mt =
+      pick_metric(make_metrics(hp.A, "step_peak_sampled"), [&](const DiscreteMetric& m) {
+        double k = 0.0;
+        for (int j = 0; j <= N0; ++j) k = std::max(k, m.kappa(Y.middleRows(j * pz, pz)));
+        return k * (m.Lt * e0).norm();
+      });
   for (int i = 0; i <= N0; ++i) kY = std::max(kY, mt.kappa(Y.middleRows(i * pz, pz)));
   const double kR = mt.kappa(Cr), kP = mt.kappa(hp.C);
   const MatrixXd absA = hp.A.cwiseAbs();
@@ -346,7 +365,7 @@ StepPeak step_peak_sampled(const SampledLoop& loop, const std::vector<int>& inpu
   // product per period where it is negligible against the contraction's margin (1 - rho).
   const double err_gain =
       mt.sqrt_pmax / mt.sqrt_pmin * kEps * static_cast<double>(n + 2) * norm2(absA) * (1.0 + 1e-10);
-  const bool gain_bound = err_gain <= 1e-8 * mt.one_minus_rho;
+  const bool gain_bound = mt.sqrt_pmin > 0.0 && err_gain <= 1e-8 * mt.one_minus_rho;
   // The period's products written out: the matrices are a few dozen rows by a few columns,
   // where the call and blocking of a library product cost more than its arithmetic.
   const Index n_rows = W.rows();
@@ -385,8 +404,8 @@ StepPeak step_peak_sampled(const SampledLoop& loop, const std::vector<int>& inpu
           double(kMaxPeriods), k * T, tail / L, L));
     // z at the period's points: c + Y e. tau_N is the left limit at (k+1)T: approached, not
     // attained, when u changes there, and still a lower bound of the sup (z is continuous
-    // inside the period). The largest point is noted (the first of equals, as noting each in
-    // turn would).
+    // inside the period). The largest point is noted: noting each in turn keeps the largest
+    // too (up to the rounding of the norms, which eval_tol covers).
     const double* ye = we.data() + n;
     int i_max = 0;
     double v2_max = sum_sq(c.data(), ye, pz);
@@ -463,21 +482,14 @@ PeakToPeak peak_to_peak_sampled(const SampledLoop& loop, const std::vector<int>&
   MatrixXd lo = s.D.cwiseAbs();  // |D_ij| + sum_k |h_ij[k]| so far
   VectorXd err = VectorXd::Zero(p), tail = VectorXd::Zero(p);
   if (n > 0) {
-    // The metric whose tail bound kap sum_j ||x_j||_P / (1 - rho) reaches rel_tol of the
-    // first pulse's size in the fewest samples.
-    std::vector<DiscreteMetric> metrics = make_metrics(s.A, "peak_to_peak_sampled");
-    const double scale = std::max({lo.maxCoeff(), (s.C * s.B).cwiseAbs().maxCoeff(), 1e-300});
-    std::size_t pick = 0;
-    double best_cost = kInf;
-    for (std::size_t i = 0; i < metrics.size(); ++i) {
-      double k = 0.0, x0 = 0.0;
-      for (Index r = 0; r < p; ++r) k = std::max(k, metrics[i].kappa(s.C.row(r)));
-      for (Index j = 0; j < m; ++j) x0 += (metrics[i].Lt * s.B.col(j)).norm();
-      const double cost = predicted_periods(
-          k * x0 / (metrics[i].one_minus_rho * std::max(rel_tol, 1e-12) * scale), metrics[i]);
-      if (cost < best_cost) best_cost = cost, pick = i;
-    }
-    const DiscreteMetric mt = std::move(metrics[pick]);
+    // The metric whose tail bound kap sum_j ||x_j||_P / (1 - rho) starts smallest.
+    const DiscreteMetric mt =
+        pick_metric(make_metrics(s.A, "peak_to_peak_sampled"), [&](const DiscreteMetric& mm) {
+          double k = 0.0, x0 = 0.0;
+          for (Index r = 0; r < p; ++r) k = std::max(k, mm.kappa(s.C.row(r)));
+          for (Index j = 0; j < m; ++j) x0 += (mm.Lt * s.B.col(j)).norm();
+          return k * x0 / mm.one_minus_rho;
+        });
     VectorXd kap(p);
     for (Index i = 0; i < p; ++i) kap(i) = mt.kappa(s.C.row(i));
     const MatrixXd absA = s.A.cwiseAbs();

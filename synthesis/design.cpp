@@ -828,6 +828,19 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     return true;
   };
 
+  // In the continuous domain the exact check runs in the pool below; a step before it that
+  // fails on a K* that would fail the check reports the check's failure, as the serial order
+  // (check first) would.
+  const auto check_first = [&](auto&& step) {
+    try {
+      return step();
+    } catch (const std::exception&) {
+      if (!sampled_domain)
+        if (const std::string msg = check_combination(); !msg.empty()) throw NumericalError(msg);
+      throw;
+    }
+  };
+
   std::optional<SampledLoop> designed_loop;  // sampled domain: the loop K* was designed for
   if (sampled_domain) {
     const GeneralizedPlant Pd = discretized_plant(P, T);
@@ -896,7 +909,7 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
   } else {
     continuous_kstar(false);  // checked below, beside the spec evaluations
     cmb.is_static = cmb.K_star.is_static();
-    cmb.poles = poles(cmb.K_star);
+    cmb.poles = check_first([&] { return poles(cmb.K_star); });
     try {
       cmb.dc_gain = dc_gain(cmb.K_star);
     } catch (const NumericalError&) {
@@ -924,11 +937,13 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
   const bool bound_ok = bound_worst <= 1.0 + kSpecTolerance;
 
   // The loop that runs: K* discretized by ZOH (continuous domain) or as designed (sampled).
-  if (!sampled_domain) cmb.K_star_discrete = discretize_zoh(cmb.K_star, T);
+  if (!sampled_domain)
+    cmb.K_star_discrete = check_first([&] { return discretize_zoh(cmb.K_star, T); });
   // The project's stability rule (plant_models/stability.h), in its discrete form: a loop
   // within the damping margin of the unit circle is marginal, not stable.
   const SampledLoop sampled_loop =
-      designed_loop ? std::move(*designed_loop) : sampled_closed_loop(P, cmb.K_star_discrete, T);
+      designed_loop ? std::move(*designed_loop)
+                    : check_first([&] { return sampled_closed_loop(P, cmb.K_star_discrete, T); });
   cmb.sampled_spectral_radius = sampled_loop.spectral_radius;
   const bool sampled_ok = sampled_loop.stable;
   cmb.sampled_stable = sampled_ok;
@@ -940,12 +955,11 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
   // continuous K* (continuous domain), tasks 1 .. 2 n_specs every spec on both loops (1 + k
   // spec k on the continuous loop, 1 + n_specs + k on the sampled one), then the servo sweep's
   // rates and the stability boundary in the servo rate. Results are kept by task, and errors
-  // rethrown by index, so the outcome is the serial one: a failed check before any spec.
+  // rethrown by index, so the outcome is the serial one: a failed check before anything else.
   constexpr std::size_t n_rates = std::size(kServoSweepFactors);
   const bool sweep = cmb.has_continuous;
   const std::size_t first_rate = 1 + 2 * n_specs, boundary_task = first_rate + n_rates;
   const std::size_t n_tasks = sweep ? boundary_task + 1 : first_rate;
-  std::string combination_failure;
   std::vector<std::string> spec_notes(2 * n_specs);
   // Per-task flags as char: std::vector<bool> packs bits, and tasks write different k at once.
   std::vector<char> meets_c(n_specs, 0), sampled_meets_c(n_specs, 0);
@@ -1027,7 +1041,10 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
   };
   for_each_index_parallel(n_tasks, [&](std::size_t task) {
     if (task == 0) {
-      if (!sampled_domain) combination_failure = check_combination();
+      // Thrown, not returned: the pool rethrows the lowest task's exception, so the check's
+      // failure comes before any spec's, sweep's or boundary's.
+      if (!sampled_domain)
+        if (const std::string msg = check_combination(); !msg.empty()) throw NumericalError(msg);
     } else if (task < first_rate) {
       spec_task(task - 1);
     } else if (task < boundary_task) {
@@ -1036,7 +1053,6 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
       stability_boundary();
     }
   });
-  if (!combination_failure.empty()) throw NumericalError(combination_failure);
   for (auto& note : spec_notes)
     if (!note.empty()) result.notes.push_back(std::move(note));
   cmb.meets_all = cmb.has_continuous;

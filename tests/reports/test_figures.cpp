@@ -10,6 +10,7 @@
 #include <iterator>
 #include <random>
 #include <string>
+#include <thread>
 
 #include "plant_models/errors.h"
 #include "reports/figures.h"
@@ -129,8 +130,17 @@ TEST_CASE(
   const std::string elsewhere = reports_test::make_temp_dir();
   std::vector<std::pair<std::string, std::string>> captured;
   {
-    warm_up_plplot();  // draws into memory too, and must not reach the capture below
     FigureCapture capture;
+    warm_up_plplot();  // draws into a capture of its own, which it drops
+    CHECK(capture.figures().empty());
+    // A capture collects its own thread's figures only: another thread writes its files.
+    const std::string other_thread = reports_test::make_temp_dir();
+    std::thread([&] { CHECK(write_figures(spec, result, other_thread) == files); }).join();
+    CHECK(capture.figures().empty());
+    for (const auto& f : files)
+      CHECK(reports_test::read_file(other_thread + "/" + f) ==
+            reports_test::read_file(dir + "/" + f));
+    if (!std::getenv("CCS_KEEP")) std::filesystem::remove_all(other_thread);
     {
       FigureCapture inner;  // the innermost capture collects
       const auto again = write_figures(spec, result, elsewhere);

@@ -307,16 +307,16 @@ TEST_CASE(
 }
 
 TEST_CASE(
-    "the sampled step peak's march contracts at nearly the spectral radius, not its square "
-    "root: an overdamped PD loop needs within 4 % of ln(2 / rel_tol) / (1 - rho) periods",
+    "the sampled step peak's march closes within 4 % of ln(2 / rel_tol) / (1 - rho) periods on "
+    "an overdamped PD loop, its envelope starting at the response it bounds",
     "[sampled]") {
   // A double integrator x'' = u + w under u = -kp x - kd x' (the paper's axis loop, at 50 kHz):
   // poles near -kp / kd (slow) and -kd (fast), an overdamped step response that rises
   // monotonically to w / kp, so the march runs until the envelope of the remaining response is
   // below rel_tol / 2 of it. The loop matrix is not normal: with the Lyapunov metric of A /
   // sqrt(rho) alone the march takes 3-14 % more periods than ln(2 / rel_tol) / (1 - rho)
-  // (measured; the 4 % check fails on four of the six cases), with the eigenbasis metric,
-  // which contracts at nearly rho, 0.2-2 % more.
+  // (measured; the 4 % check fails on four of the six cases: its envelope kappa ||e||_P starts
+  // far above the response), with the eigenbasis metric 0.2-2 % more.
   const double T = 2e-5;
   for (const auto& [kp, kd] : {std::pair{1e5, 2e3}, std::pair{2e6, 1e4}, std::pair{1e4, 1.5e3}}) {
     GeneralizedPlant P;
@@ -340,7 +340,9 @@ TEST_CASE(
       INFO("kp = " << kp << ", kd = " << kd << ", rho = " << L.spectral_radius << ", rel_tol = "
                    << tol << ": " << sp.periods << " periods, " << needed << " needed");
       CHECK(std::abs(sp.final_value - 1.0 / kp) <= 1e-9 / kp);
-      CHECK(sp.upper >= sp.final_value);
+      // Overdamped: the response rises monotonically, so nothing the march attains may exceed
+      // the final value (which the march starts from).
+      CHECK(sp.peak <= sp.final_value * (1.0 + 1e-12));
       CHECK(sp.gap() <= tol);
       CHECK(sp.periods >= static_cast<long>(0.5 * needed));
       CHECK(sp.periods <= static_cast<long>(1.04 * needed));
