@@ -375,7 +375,7 @@ std::string step_figure(const SpecFile& spec, const DesignResult& result,
     plwidth(1.0);
     pllsty(1);
     plwind(0.0, t_max * t_factor, (lo - margin) * y_factor, (hi + margin) * y_factor);
-    plbox("bcnstg", 0.0, 0, "bcnstvg", 0.0, 0);
+    plbox("bcntg", 0.0, 0, "bcntvg", 0.0, 0);
     const std::string& raw_in = m.input_names[paired ? i : 0];
     const std::string in_name = figure_name(raw_in);
     const std::string in_unit = figure_unit(channel_unit(spec.plant, raw_in));
@@ -504,7 +504,7 @@ std::string spec_value_figure(const SpecFile& spec, const DesignResult& result,
   plcol0(1);
   const double x0 = 0.5, x1 = static_cast<double>(n_specs) + 0.5;
   plwind(x0, x1, y0, y1);
-  plbox("bc", 0.0, 0, log_axis ? "bcnstvlg" : "bcnstvg", 0.0, 0);
+  plbox("bc", 0.0, 0, log_axis ? "bcnstvlg" : "bcntvg", 0.0, 0);
   pllab("", log_axis ? "value / threshold (log scale)" : "value / threshold",
         "Spec values normalized by their thresholds (<= 1 meets the spec)");
   // Each name wrapped at its underscores (contour_position -> contour / position), one word
@@ -841,7 +841,7 @@ void write_line_chart(const std::string& path, const std::vector<ChartPanel>& pa
     plvpor(0.09, 0.66, 0.16, 0.88);  // room on the right for the legend
     plcol0(1);
     plwind(x_lo * xf, x_hi * xf, ylo, yhi);
-    plbox("bcnstg", 0.0, 0, panel.log_y ? "bcnstvlg" : "bcnstvg", 0.0, 0);
+    plbox("bcntg", 0.0, 0, panel.log_y ? "bcnstvlg" : "bcntvg", 0.0, 0);
     const std::string xl = xu.empty() ? panel.x_label : fmt::format("{} ({})", panel.x_label, xu);
     const std::string yl = yu.empty() ? panel.y_label : fmt::format("{} ({})", panel.y_label, yu);
     pllab(plot_text(xl).c_str(), plot_text(yl).c_str(), plot_text(panel.title).c_str());
