@@ -286,43 +286,39 @@ void draw_legend(const std::vector<std::string>& labels, const std::vector<PLINT
            colours.data(), symbol_scales.data(), symbol_numbers.data(), symbols.data());
 }
 
-struct Curve {
-  std::string label;
-  const StateSpace* H;
-  PLINT colour;
-  PLFLT width;
-  PLINT style;
-};
+}  // namespace
 
-std::string step_figure(const SpecFile& spec, const DesignResult& result,
-                        const std::string& directory) {
+StepFigureData step_figure_data(const SpecFile& spec, const DesignResult& result) {
+  StepFigureData d;
   const int k = first_position_spec(spec);
-  if (k < 0) return "";
+  if (k < 0) return d;
   const MeasureSpec& m = spec.specs[static_cast<std::size_t>(k)];
-  std::vector<Curve> curves;
-  for (std::size_t j = 0; j < result.samples.size(); ++j)
-    if (result.samples[j].usable && result.samples[j].loop.internally_stable)
-      curves.push_back(
-          {result.samples[j].name, &result.samples[j].loop.H, sample_colour(j), 1.2, 1});
-  // Continuous step responses; in the sampled domain K*'s continuous counterpart, when it exists.
-  if (has_kstar(result) && result.combined.has_continuous)
-    curves.push_back({result.combined.domain == DesignDomain::kSampled ? "K* (cont.)" : "K*",
-                      &result.combined.loop.H, 1, 2.4, 2});
-  if (curves.empty()) return "";
   std::vector<const StateSpace*> systems;
-  for (const auto& c : curves) systems.push_back(c.H);
+  for (std::size_t j = 0; j < result.samples.size(); ++j)
+    if (result.samples[j].usable && result.samples[j].loop.internally_stable) {
+      d.curves.push_back({result.samples[j].name, sample_colour(j), 1.2, 1});
+      systems.push_back(&result.samples[j].loop.H);
+    }
+  // Continuous step responses; in the sampled domain K*'s continuous counterpart, when it exists.
+  if (has_kstar(result) && result.combined.has_continuous) {
+    d.curves.push_back(
+        {result.combined.domain == DesignDomain::kSampled ? "K* (cont.)" : "K*", 1, 2.4, 2});
+    systems.push_back(&result.combined.loop.H);
+  }
+  if (d.curves.empty()) return d;
+  d.spec_index = k;
 
   // Output i is plotted for a step on input i when the spec pairs them (same count, e.g.
   // d_n -> eps_n, d_b -> eps_b), else for a step on the spec's first input.
-  const std::size_t n_out = std::min<std::size_t>(m.outputs.size(), 4);
-  const bool paired = m.inputs.size() == m.outputs.size();
+  d.n_out = std::min<std::size_t>(m.outputs.size(), 4);
+  d.paired = m.inputs.size() == m.outputs.size();
   auto responses = [&](const Eigen::VectorXd& grid) {
-    std::vector<std::vector<Eigen::VectorXd>> y(n_out);  // [output][curve]
-    for (std::size_t i = 0; i < n_out; ++i) {
-      const int in = m.inputs[paired ? i : 0];
-      for (const auto& c : curves) {
+    std::vector<std::vector<Eigen::VectorXd>> y(d.n_out);  // [output][curve]
+    for (std::size_t i = 0; i < d.n_out; ++i) {
+      const int in = m.inputs[d.paired ? i : 0];
+      for (const StateSpace* H : systems) {
         // Only the plotted output row of the loop: the step response of (A, B_in, c_i, d_i).
-        const StateSpace row{c.H->A, c.H->B, c.H->C.row(m.outputs[i]), c.H->D.row(m.outputs[i])};
+        const StateSpace row{H->A, H->B, H->C.row(m.outputs[i]), H->D.row(m.outputs[i])};
         y[i].push_back(step_response(row, in, 1.0, grid).row(0).transpose());
       }
     }
@@ -348,8 +344,22 @@ std::string step_figure(const SpecFile& spec, const DesignResult& result,
         std::min(t(t.size() - 1), 1.5 * t(std::min<Eigen::Index>(settle, t.size() - 1)));
     t = Eigen::VectorXd::LinSpaced(801, 0.0, t_plot);
   }
-  const auto y = responses(t);
+  d.y = responses(t);
+  d.t = std::move(t);
+  return d;
+}
 
+namespace {
+
+std::string step_figure(const SpecFile& spec, const StepFigureData& d,
+                        const std::string& directory) {
+  if (d.spec_index < 0) return "";
+  const MeasureSpec& m = spec.specs[static_cast<std::size_t>(d.spec_index)];
+  const auto& curves = d.curves;
+  const Eigen::VectorXd& t = d.t;
+  const auto& y = d.y;
+  const std::size_t n_out = d.n_out;
+  const bool paired = d.paired;
   const double t_max = t(t.size() - 1);
   const auto [t_factor, t_unit] = axis_scale(t_max, "s");
   const std::string file = "step_response.svg";
@@ -665,9 +675,14 @@ void warm_up_plplot() {
 
 std::vector<std::string> write_figures(const SpecFile& spec, const DesignResult& result,
                                        const std::string& directory) {
+  return write_figures(spec, result, directory, step_figure_data(spec, result));
+}
+
+std::vector<std::string> write_figures(const SpecFile& spec, const DesignResult& result,
+                                       const std::string& directory, const StepFigureData& step) {
   const std::lock_guard<std::mutex> lock(g_plplot_mutex);
   std::vector<std::string> files;
-  if (std::string f = step_figure(spec, result, directory); !f.empty()) files.push_back(f);
+  if (std::string f = step_figure(spec, step, directory); !f.empty()) files.push_back(f);
   if (std::string f = spec_value_figure(spec, result, directory); !f.empty()) files.push_back(f);
   return files;
 }

@@ -72,6 +72,30 @@ class FigureCapture {
 /// (under the figures' PLplot mutex). @throws NumericalError if PLplot reports an error.
 void warm_up_plplot();
 
+/// One curve of the step figure: its legend label and PLplot colour, width and line style.
+struct StepCurve {
+  std::string label;
+  int colour = 1;
+  double width = 1.0;
+  int style = 1;
+};
+
+/// The step figure's data: its curves and their step responses, computed without PLplot (so on
+/// any thread, beside other figures being drawn). spec_index < 0: no step figure (no position
+/// spec, no usable sample).
+struct StepFigureData {
+  int spec_index = -1;  // the spec whose outputs are plotted (first_position_spec)
+  std::vector<StepCurve> curves;
+  std::size_t n_out = 0;  // outputs plotted (one panel each)
+  bool paired = false;    // output i for a step on input i (else on the spec's first input)
+  Eigen::VectorXd t;      // s, uniform from 0
+  std::vector<std::vector<Eigen::VectorXd>> y;  // [output][curve], on t
+};
+
+/// The data write_figures' step figure shows, for `spec` and `result`.
+/// @throws InputError or NumericalError as step_time_grid and step_response do.
+[[nodiscard]] StepFigureData step_figure_data(const SpecFile& spec, const DesignResult& result);
+
 /// Writes the figures into `directory` (which must exist) and returns their file names:
 /// step_response.svg (every usable sample and K* on the first position spec's outputs, a unit
 /// step on the matching input) and spec_values.svg (each controller's spec values divided by
@@ -80,6 +104,13 @@ void warm_up_plplot();
 [[nodiscard]] std::vector<std::string> write_figures(const SpecFile& spec,
                                                      const DesignResult& result,
                                                      const std::string& directory);
+
+/// The same with the step figure's data computed beforehand (step_figure_data of the same spec
+/// and result).
+[[nodiscard]] std::vector<std::string> write_figures(const SpecFile& spec,
+                                                     const DesignResult& result,
+                                                     const std::string& directory,
+                                                     const StepFigureData& step);
 
 /// servo_sweep.svg: K*'s sampled loop at the sweep's servo rates (synthesis/design.h,
 /// kServoSweepFactors), its spectral radius and each spec's sampled value / threshold. Returns

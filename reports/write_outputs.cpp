@@ -520,18 +520,22 @@ struct Entry {
   std::string text;  // the file's bytes (for a figure, the SVG PLplot drew)
 };
 
-// Draws every figure in memory (PLplot) and returns them, in the order drawn. Runs on a thread
-// of its own while the text outputs are built and written: it touches no file, PLplot is used
-// by that one thread (figures.cpp also holds its mutex), and the two share only const inputs.
+// Draws every figure in memory (PLplot) and returns them in the order the figure functions name
+// them. Runs on a thread of its own while the text outputs are built and written: it touches no
+// file, PLplot is used by that one thread (figures.cpp also holds its mutex), and the threads
+// share only const inputs. The step figure's responses (`step`) are computed on a third thread
+// meanwhile, so the servo sweep, whose data is the design's, is drawn first.
 // PLplot sets LC_NUMERIC to "C" around its driver calls (setlocale, process-wide); with the
 // process already in "C" for numbers (synthesize never changes it; Python keeps it) glibc
 // leaves the locale untouched, so the other thread's number formatting cannot change.
 std::vector<Entry> draw_figures(const SpecFile& spec, const DesignResult& result,
-                                const VerificationReport* verification) {
+                                const VerificationReport* verification,
+                                const std::shared_future<StepFigureData>& step) {
   FigureCapture capture;
   const std::string dir = ".";  // a placeholder: the capture keeps the file names only
-  std::vector<std::string> files = write_figures(spec, result, dir);
-  if (std::string f = write_servo_sweep_figure(spec, result, dir); !f.empty()) files.push_back(f);
+  const std::string sweep = write_servo_sweep_figure(spec, result, dir);
+  std::vector<std::string> files = write_figures(spec, result, dir, step.get());
+  if (!sweep.empty()) files.push_back(sweep);
   if (verification) {
     const auto more = write_verification_figures(*verification, dir);
     files.insert(files.end(), more.begin(), more.end());
@@ -540,14 +544,19 @@ std::vector<Entry> draw_figures(const SpecFile& spec, const DesignResult& result
       files.insert(files.end(), mc.begin(), mc.end());
     }
   }
-  std::vector<Entry> out;
-  for (auto& [name, bytes] : capture.figures()) out.push_back({name, std::move(bytes)});
   // The functions name what they drew; a figure named but not drawn (or drawn twice) is a bug.
-  std::vector<std::string> drawn;
-  for (const Entry& e : out) drawn.push_back(e.name);
-  if (drawn != files)
-    throw NumericalError(fmt::format("figures: drew [{}] but named [{}]", fmt::join(drawn, ", "),
+  auto& drawn = capture.figures();
+  std::vector<std::string> named = files, made;
+  for (const auto& d : drawn) made.push_back(d.first);
+  std::sort(named.begin(), named.end());
+  std::sort(made.begin(), made.end());
+  if (made != named || std::adjacent_find(made.begin(), made.end()) != made.end())
+    throw NumericalError(fmt::format("figures: drew [{}] but named [{}]", fmt::join(made, ", "),
                                      fmt::join(files, ", ")));
+  std::vector<Entry> out;
+  for (const auto& f : files)
+    for (auto& d : drawn)
+      if (d.first == f) out.push_back({f, std::move(d.second)});
   return out;
 }
 
@@ -662,10 +671,20 @@ WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& re
   // The figures are drawn in memory beside everything else here, from the start. `drawn` is
   // declared before `scratch`, so on an exception the temporary folder is removed first and
   // the future's destructor then waits for the drawing thread (which touches no file).
+  std::shared_future<StepFigureData> step;  // destroyed after `drawn`, which uses it
   std::future<std::vector<Entry>> drawn;
   if (options.figures) {
-    const auto draw = [&spec, &result, verification] {
-      return draw_figures(spec, result, verification);
+    const auto responses = [&spec, &result] { return step_figure_data(spec, result); };
+    try {
+      step = std::async(std::launch::async, [responses] {
+               block_async_signals();
+               return responses();
+             }).share();
+    } catch (const std::system_error&) {
+      step = std::async(std::launch::deferred, responses).share();
+    }
+    const auto draw = [&spec, &result, verification, &step] {
+      return draw_figures(spec, result, verification, step);
     };
     try {
       drawn = std::async(std::launch::async, [draw] {
