@@ -177,6 +177,26 @@ double brute_value_at(const Case& c, const VectorXd& w, double t, bool left_limi
   return (P.C_z * q.head(n) + P.D_zw * w + P.D_zu * u).norm();
 }
 
+// A double integrator x'' = b_u u + w, z = x, y = (x, x'): the paper's axis error plant.
+GeneralizedPlant double_integrator(double b_u) {
+  GeneralizedPlant P;
+  P.kind = "state_space";
+  P.A = (MatrixXd(2, 2) << 0.0, 1.0, 0.0, 0.0).finished();
+  P.B_w = (MatrixXd(2, 1) << 0.0, 1.0).finished();
+  P.B_u = (MatrixXd(2, 1) << 0.0, b_u).finished();
+  P.C_z = (MatrixXd(1, 2) << 1.0, 0.0).finished();
+  P.D_zw = MatrixXd::Zero(1, 1);
+  P.D_zu = MatrixXd::Zero(1, 1);
+  P.C_y = MatrixXd::Identity(2, 2);
+  P.D_yw = MatrixXd::Zero(2, 1);
+  P.D_yu = MatrixXd::Zero(2, 1);
+  P.w_names = {"d"};
+  P.u_names = {"u"};
+  P.z_names = {"e"};
+  P.y_names = {"e", "e_dot"};
+  return P;
+}
+
 }  // namespace
 
 TEST_CASE("solve_discrete_lyapunov agrees with a Kronecker solve on random stable matrices",
@@ -319,17 +339,7 @@ TEST_CASE(
   // far above the response), with the eigenbasis metric 0.2-2 % more.
   const double T = 2e-5;
   for (const auto& [kp, kd] : {std::pair{1e5, 2e3}, std::pair{2e6, 1e4}, std::pair{1e4, 1.5e3}}) {
-    GeneralizedPlant P;
-    P.kind = "state_space";
-    P.A = (MatrixXd(2, 2) << 0.0, 1.0, 0.0, 0.0).finished();
-    P.B_w = (MatrixXd(2, 1) << 0.0, 1.0).finished();
-    P.B_u = P.B_w;
-    P.C_z = (MatrixXd(1, 2) << 1.0, 0.0).finished();
-    P.D_zw = MatrixXd::Zero(1, 1);
-    P.D_zu = MatrixXd::Zero(1, 1);
-    P.C_y = MatrixXd::Identity(2, 2);
-    P.D_yw = MatrixXd::Zero(2, 1);
-    P.D_yu = MatrixXd::Zero(2, 1);
+    const GeneralizedPlant P = double_integrator(1.0);
     const StateSpace K{MatrixXd::Zero(0, 0), MatrixXd::Zero(0, 2), MatrixXd::Zero(1, 0),
                        (MatrixXd(1, 2) << -kp, -kd).finished()};
     const SampledLoop L = ccs::sampled_closed_loop(P, K, T);
@@ -352,20 +362,7 @@ TEST_CASE(
 
 TEST_CASE("a sampled loop that is not stable has no sampled measure", "[sampled]") {
   // A double integrator under PD with K_d T = 2.5 (> 2): the hold makes the loop unstable.
-  GeneralizedPlant P;
-  P.A = (MatrixXd(2, 2) << 0, 1, 0, 0).finished();
-  P.B_w = (MatrixXd(2, 1) << 0, 1).finished();
-  P.B_u = (MatrixXd(2, 1) << 0, -1).finished();
-  P.C_z = (MatrixXd(1, 2) << 1, 0).finished();
-  P.D_zw = MatrixXd::Zero(1, 1);
-  P.D_zu = MatrixXd::Zero(1, 1);
-  P.C_y = MatrixXd::Identity(2, 2);
-  P.D_yw = MatrixXd::Zero(2, 1);
-  P.D_yu = MatrixXd::Zero(2, 1);
-  P.w_names = {"d"};
-  P.u_names = {"u"};
-  P.z_names = {"e"};
-  P.y_names = {"e", "e_dot"};
+  const GeneralizedPlant P = double_integrator(-1.0);
   const double Kd = 5e4, Kp = 1e8;
   const StateSpace K = StateSpace::gain((MatrixXd(1, 2) << Kp, Kd).finished());
   const SampledLoop slow = ccs::sampled_closed_loop(P, K, 2.5 / Kd);
