@@ -163,7 +163,10 @@ class Synthesize(unittest.TestCase):
             ccsynth.synthesize(12)
 
     def test_the_gil_is_released_while_a_design_runs(self):
-        # A Python thread keeps counting while two designs run in other threads.
+        # A Python thread keeps counting while designs run in two other threads, one after the
+        # other for 0.2 s each (a design of the paper's case takes about 10 ms). With the GIL
+        # released the spinner runs about 5 times a millisecond (about 1000 times here); with
+        # it held through each design it could run only between designs (a few times each).
         count = [0]
         stop = threading.Event()
 
@@ -173,10 +176,17 @@ class Synthesize(unittest.TestCase):
                 time.sleep(0)
 
         results = []
+
+        def work():
+            start = time.perf_counter()
+            while True:
+                results.append(ccsynth.synthesize(PAPER, verify=False))
+                if time.perf_counter() - start >= 0.2:
+                    return
+
         spinner = threading.Thread(target=spin)
         spinner.start()
-        workers = [threading.Thread(target=lambda: results.append(
-            ccsynth.synthesize(PAPER, verify=False))) for _ in range(2)]
+        workers = [threading.Thread(target=work) for _ in range(2)]
         t0 = time.perf_counter()
         for w in workers:
             w.start()
@@ -185,10 +195,12 @@ class Synthesize(unittest.TestCase):
         elapsed = time.perf_counter() - t0
         stop.set()
         spinner.join()
-        self.assertEqual(len(results), 2)
+        self.assertGreaterEqual(len(results), 2)
         for r in results:
             np.testing.assert_array_equal(r.exact, self.design.exact)
-        self.assertGreater(count[0], 100, f"the spinner ran {count[0]} times in {elapsed:.3f} s")
+        self.assertGreater(count[0], 300,
+                           f"the spinner ran {count[0]} times in {elapsed:.3f} s "
+                           f"({len(results)} designs)")
 
 
 class MachineAndSimulation(unittest.TestCase):
