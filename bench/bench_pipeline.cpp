@@ -34,9 +34,10 @@ void BM_RunDesign(benchmark::State& state) {
 }
 BENCHMARK(BM_RunDesign)->Unit(benchmark::kMillisecond);
 
-// Exact-lambda optimization alone on the default case (its samples' loops, from the LP's lambda).
-void BM_ExactLambdaDefault(benchmark::State& state) {
-  const ccs::SpecFile spec = ccs::load_spec_file(kSpec);
+// Exact-lambda optimization alone on `spec_path`'s design (its samples' loops, from the LP's
+// lambda), every run with a cold memo.
+void time_exact_lambda(benchmark::State& state, const std::string& spec_path) {
+  const ccs::SpecFile spec = ccs::load_spec_file(spec_path);
   const ccs::DesignResult r = ccs::run_design(spec);
   std::vector<const ccs::StateSpace*> loops;
   for (const auto& s : r.samples) loops.push_back(s.usable ? &s.loop.H : nullptr);
@@ -45,19 +46,14 @@ void BM_ExactLambdaDefault(benchmark::State& state) {
     benchmark::DoNotOptimize(ccs::optimize_exact_lambda(spec, loops, r.lp.lambda));
   }
 }
+
+// On the default case.
+void BM_ExactLambdaDefault(benchmark::State& state) { time_exact_lambda(state, kSpec); }
 BENCHMARK(BM_ExactLambdaDefault)->Unit(benchmark::kMillisecond);
 
-// The same on examples/lqr_contour_mix.toml, where the optimum moves off the LP's lambda.
+// On examples/lqr_contour_mix.toml, where the optimum moves off the LP's lambda.
 void BM_ExactLambdaLqrMix(benchmark::State& state) {
-  ccs::SpecFile spec =
-      ccs::load_spec_file(std::string(CCS_SOURCE_DIR) + "/examples/lqr_contour_mix.toml");
-  const ccs::DesignResult r = ccs::run_design(spec);
-  std::vector<const ccs::StateSpace*> loops;
-  for (const auto& s : r.samples) loops.push_back(s.usable ? &s.loop.H : nullptr);
-  for (auto _ : state) {
-    ccs::clear_hinf_memo();
-    benchmark::DoNotOptimize(ccs::optimize_exact_lambda(spec, loops, r.lp.lambda));
-  }
+  time_exact_lambda(state, std::string(CCS_SOURCE_DIR) + "/examples/lqr_contour_mix.toml");
 }
 BENCHMARK(BM_ExactLambdaLqrMix)->Unit(benchmark::kMillisecond);
 

@@ -12,7 +12,6 @@
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <filesystem>
 #include <limits>
 #include <memory>
@@ -242,25 +241,15 @@ class Figure {
       return;
     }
     const int fd = ::open(path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
-    if (fd < 0) throw_io("create", errno);
-    for (std::size_t done = 0; done < bytes.size();) {
-      const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
-      if (n < 0 && errno == EINTR) continue;
-      if (n < 0) {
-        const int err = errno;
-        ::close(fd);
-        throw_io("write", err);
-      }
-      done += static_cast<std::size_t>(n);
+    if (fd < 0) throw_output_error("create", path_, errno);
+    if (const int err = write_all(fd, bytes); err != 0) {
+      ::close(fd);
+      throw_output_error("write", path_, err);
     }
-    if (::close(fd) != 0) throw_io("close", errno);
+    if (::close(fd) != 0) throw_output_error("close", path_, errno);
   }
 
  private:
-  [[noreturn]] void throw_io(const char* what, int err) const {
-    throw InputError(
-        fmt::format("output folder: cannot {} '{}': {}", what, path_, std::strerror(err)));
-  }
   std::string path_;
   SvgSink sink_;  // destroyed after the destructor body, so plend1 in close() still has it
   bool open_ = false;

@@ -1,14 +1,19 @@
 #include "reports/report_util.h"
 
 #include <fmt/format.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <array>
+#include <cerrno>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 
 #include <nettle/sha2.h>
+
+#include "plant_models/errors.h"
 
 namespace ccs::reports_detail {
 
@@ -28,6 +33,21 @@ std::string channel_unit(const GeneralizedPlant& p, const std::string& name) {
 }
 
 std::string num17(double v) { return std::isfinite(v) ? fmt::format("{:.17g}", v) : "null"; }
+
+int write_all(int fd, std::string_view bytes) noexcept {
+  for (std::size_t done = 0; done < bytes.size();) {
+    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) return errno;
+    done += static_cast<std::size_t>(n);
+  }
+  return 0;
+}
+
+void throw_output_error(std::string_view what, const std::string& path, int err) {
+  throw InputError(
+      fmt::format("output folder: cannot {} '{}': {}", what, path, std::strerror(err)));
+}
 
 std::string sha256_hex(std::string_view bytes) {
   // Nettle's SHA-256 (with the CPU's SHA extensions where it has them).

@@ -25,6 +25,14 @@ namespace ccs::reports_detail {
 /// %.17g (round-trip) for finite values, "null" otherwise.
 [[nodiscard]] std::string num17(double v);
 
+/// Writes all of `bytes` to the open file descriptor `fd`, again after EINTR. Returns 0, or the
+/// errno of the write that failed.
+[[nodiscard]] int write_all(int fd, std::string_view bytes) noexcept;
+
+/// @throws InputError "output folder: cannot <what> '<path>': <strerror(err)>", the outputs'
+/// message for a file operation that failed.
+[[noreturn]] void throw_output_error(std::string_view what, const std::string& path, int err);
+
 /// SHA-256 of the bytes (Nettle), as 64 lowercase hex digits (FIPS 180-4).
 [[nodiscard]] std::string sha256_hex(std::string_view bytes);
 

@@ -36,6 +36,7 @@
 #include <optional>
 #include <set>
 #include <system_error>
+#include <type_traits>
 
 #include "plant_models/errors.h"
 #include "reports/figures.h"
@@ -69,8 +70,7 @@ void call_hook(std::string_view stage, const fs::path& p) {
 }
 
 [[noreturn]] void fail(const std::string& what, const fs::path& p, int err) {
-  throw InputError(
-      fmt::format("output folder: cannot {} '{}': {}", what, p.string(), std::strerror(err)));
+  throw_output_error(what, p.string(), err);
 }
 
 // ---- Cleanup on signals and exit() --------------------------------------------------------
@@ -316,16 +316,9 @@ void write_new_file(const fs::path& p, const std::string& text, bool sync = true
   call_hook("write", p);
   const int fd = ::open(p.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
   if (fd < 0) fail("create", p, errno);
-  std::size_t done = 0;
-  while (done < text.size()) {
-    const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      const int err = errno;
-      ::close(fd);
-      fail("write", p, err);
-    }
-    done += static_cast<std::size_t>(n);
+  if (const int err = write_all(fd, text); err != 0) {
+    ::close(fd);
+    fail("write", p, err);
   }
   if (!sync) {
     ::sync_file_range(fd, 0, 0, SYNC_FILE_RANGE_WRITE);  // a hint: fsync_path is what counts
@@ -560,6 +553,21 @@ std::vector<Entry> draw_figures(const SpecFile& spec, const DesignResult& result
   return out;
 }
 
+// f() on a helper thread of its own, with the asynchronous signals blocked there (they go to
+// the calling thread, whose handlers clean the folder); if no thread can be started, deferred to
+// whoever waits for the result, on that thread.
+template <class F>
+std::future<std::invoke_result_t<F>> on_helper_thread(F f) {
+  try {
+    return std::async(std::launch::async, [f] {
+      block_async_signals();
+      return f();
+    });
+  } catch (const std::system_error&) {
+    return std::async(std::launch::deferred, f);
+  }
+}
+
 // Keeps the old version of `dst` as `keep` (a hard link, else a copy). False if there is none.
 bool keep_old_version(const fs::path& dst, const fs::path& keep) {
   std::error_code ec;
@@ -674,26 +682,10 @@ WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& re
   std::shared_future<StepFigureData> step;  // destroyed after `drawn`, which uses it
   std::future<std::vector<Entry>> drawn;
   if (options.figures) {
-    const auto responses = [&spec, &result] { return step_figure_data(spec, result); };
-    try {
-      step = std::async(std::launch::async, [responses] {
-               block_async_signals();
-               return responses();
-             }).share();
-    } catch (const std::system_error&) {
-      step = std::async(std::launch::deferred, responses).share();
-    }
-    const auto draw = [&spec, &result, verification, &step] {
+    step = on_helper_thread([&spec, &result] { return step_figure_data(spec, result); }).share();
+    drawn = on_helper_thread([&spec, &result, verification, &step] {
       return draw_figures(spec, result, verification, step);
-    };
-    try {
-      drawn = std::async(std::launch::async, [draw] {
-        block_async_signals();  // they go to this thread, whose handlers clean the folder
-        return draw();
-      });
-    } catch (const std::system_error&) {
-      drawn = std::async(std::launch::deferred, draw);  // no thread: drawn below, on this one
-    }
+    });
   }
 
   // Every text that can fail to build is built before anything touches the disk.

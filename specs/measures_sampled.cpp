@@ -333,15 +333,18 @@ StepPeak step_peak_sampled(const SampledLoop& loop, const std::vector<int>& inpu
     out.time = kInf;
     return out;
   }
+  // sup over the march's points of ||Y_i e||_2 on e'Pe <= 1.
+  const auto kappa_points = [&](const DiscreteMetric& m) {
+    double k = 0.0;
+    for (int i = 0; i <= N0; ++i) k = std::max(k, m.kappa(Y.middleRows(i * pz, pz)));
+    return k;
+  };
   // The metric whose envelope kY ||e||_P starts smallest.
   const VectorXd e0 = -zeta_inf;
   const DiscreteMetric mt =
-      pick_metric(make_metrics(hp.A, "step_peak_sampled"), [&](const DiscreteMetric& m) {
-        double k = 0.0;
-        for (int j = 0; j <= N0; ++j) k = std::max(k, m.kappa(Y.middleRows(j * pz, pz)));
-        return k * (m.Lt * e0).norm();
-      });
-  for (int i = 0; i <= N0; ++i) kY = std::max(kY, mt.kappa(Y.middleRows(i * pz, pz)));
+      pick_metric(make_metrics(hp.A, "step_peak_sampled"),
+                  [&](const DiscreteMetric& m) { return kappa_points(m) * (m.Lt * e0).norm(); });
+  kY = kappa_points(mt);
   const double kR = mt.kappa(Cr), kP = mt.kappa(hp.C);
   const MatrixXd absA = hp.A.cwiseAbs();
 

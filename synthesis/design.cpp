@@ -966,17 +966,17 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
   if (sweep) cmb.servo_sweep.resize(n_rates);
   // The servo sweep and the stability boundary are of the continuous K* (in the sampled domain
   // its counterpart: the designed K* exists for its own period only).
-  const auto stable_at = [&](double rate) {
+  const auto sampled_at = [&](double rate) {
     const double Ts = 1.0 / rate;
-    return sampled_closed_loop(P, discretize_zoh(cmb.K_star, Ts), Ts).stable;
+    return sampled_closed_loop(P, discretize_zoh(cmb.K_star, Ts), Ts);
   };
+  const auto stable_at = [&](double rate) { return sampled_at(rate).stable; };
   const auto sweep_rate = [&](std::size_t r) {
     const double f = kServoSweepFactors[r];
     ServoSweepPoint& pt = cmb.servo_sweep[r];
     pt.rate_hz = f * spec.servo_rate_hz;
     if (f == 1.0 && !sampled_domain) return;  // the servo rate itself: the spec tasks' values
-    const double Ts = 1.0 / pt.rate_hz;
-    const SampledLoop sl = sampled_closed_loop(P, discretize_zoh(cmb.K_star, Ts), Ts);
+    const SampledLoop sl = sampled_at(pt.rate_hz);
     pt.spectral_radius = sl.spectral_radius;
     pt.stable = sl.stable;
     pt.sampled.assign(n_specs, kNaN);
