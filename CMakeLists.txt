@@ -41,6 +41,18 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(fmt REQUIRED)
 find_package(LAPACK REQUIRED)
 find_package(tomlplusplus REQUIRED)
+# toml++ from Debian's headers with its implementation compiled once, in ccs_specs
+# (specs/toml_impl.cpp defines TOML_IMPLEMENTATION), instead of libtomlplusplus.so: see the
+# static runtime below. The same headers and configuration macros as the shared library.
+# fmt from Debian's headers with its compiled part built once (support/fmt_impl.cpp) instead of
+# libfmt.so, for the same reason.
+get_target_property(ccs_fmt_include fmt::fmt INTERFACE_INCLUDE_DIRECTORIES)
+add_library(ccs_fmt STATIC support/fmt_impl.cpp)
+target_include_directories(ccs_fmt SYSTEM PUBLIC ${ccs_fmt_include})
+get_target_property(ccs_toml_include tomlplusplus::tomlplusplus INTERFACE_INCLUDE_DIRECTORIES)
+add_library(ccs_toml INTERFACE)
+target_include_directories(ccs_toml SYSTEM INTERFACE ${ccs_toml_include})
+target_compile_definitions(ccs_toml INTERFACE TOML_HEADER_ONLY=0)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(PkgConfig REQUIRED)
@@ -81,10 +93,34 @@ if(CCS_STATIC_SOLVERS AND ccs_static_archives)
 else()
   set(ccs_static_link "0")
 endif()
-# SLICOT with LAPACK and BLAS (the Fortran runtime stays shared).
+# The C++ runtime and the Fortran runtime statically too: with fmt header-only and toml++'s
+# implementation compiled into ccs_specs (specs/toml_impl.cpp, toml++'s own "compiled library"
+# mode), no shared library the programs load is C++ or Fortran, so libstdc++, libgcc_s,
+# libgfortran and libquadmath need not be loaded and relocated at every start (2 ms of the
+# paper's case, BENCHMARKS.md). Only for synthesize (ccs_static_runtime_programs below): the
+# tests, the benchmarks and pkm-model link C++ shared libraries (Google Benchmark, MuJoCo), and
+# two copies of the C++ runtime in one process must not meet, so they keep the shared one.
+execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libgfortran.a
+                OUTPUT_VARIABLE CCS_gfortran_ARCHIVE OUTPUT_STRIP_TRAILING_WHITESPACE)
+execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libquadmath.a
+                OUTPUT_VARIABLE CCS_quadmath_ARCHIVE OUTPUT_STRIP_TRAILING_WHITESPACE)
+if(IS_ABSOLUTE "${CCS_gfortran_ARCHIVE}" AND EXISTS "${CCS_gfortran_ARCHIVE}"
+   AND IS_ABSOLUTE "${CCS_quadmath_ARCHIVE}" AND EXISTS "${CCS_quadmath_ARCHIVE}")
+  set(ccs_fortran_runtime "${CCS_gfortran_ARCHIVE};${CCS_quadmath_ARCHIVE}")
+else()
+  set(ccs_fortran_runtime gfortran)
+endif()
+function(ccs_static_runtime_programs)
+  if(CCS_STATIC_SOLVERS AND ccs_static_archives AND NOT CCS_SANITIZE)
+    foreach(t ${ARGN})
+      target_link_options(${t} PRIVATE -static-libstdc++ -static-libgcc)
+    endforeach()
+  endif()
+endfunction()
+# SLICOT with LAPACK and BLAS.
 add_library(ccs_slicot INTERFACE)
 target_link_libraries(ccs_slicot INTERFACE
-  "$<IF:${ccs_static_link},${CCS_slicot_ARCHIVE};${CCS_lapack_ARCHIVE};${CCS_blas_ARCHIVE};gfortran,${SLICOT_LIBRARY};LAPACK::LAPACK>")
+  "$<IF:${ccs_static_link},${CCS_slicot_ARCHIVE};${CCS_lapack_ARCHIVE};${CCS_blas_ARCHIVE};${ccs_fortran_runtime},${SLICOT_LIBRARY};LAPACK::LAPACK>")
 # Clp (its headers from pkg-config either way); LAPACK and BLAS through ccs_slicot, so that
 # they follow Clp on the link line.
 add_library(ccs_clp INTERFACE)

@@ -8,6 +8,7 @@ file(READ ${PROJECT_SOURCE_DIR}/examples/mmt_3pprs_generated.toml CCS_DEFAULT_SP
 configure_file(embedded_spec.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/embedded_spec.cpp @ONLY)
 add_executable(synthesize synthesize.cpp mpi_runtime.cpp ${CMAKE_CURRENT_BINARY_DIR}/embedded_spec.cpp)
 target_link_libraries(synthesize PRIVATE ccs_reports CLI11::CLI11 ${CMAKE_DL_LIBS})
+ccs_static_runtime_programs(synthesize)
 
 # The MPI transport of `mpirun -n K synthesize --campaign N`, loaded by synthesize only under a
 # launcher (apps/mpi_runtime.h), so that a plain run links and starts no MPI.
