@@ -9,7 +9,7 @@
 #include <fmt/format-inl.h>
 
 #if FMT_VERSION / 10000 != 9
-#error "support/fmt_impl.cpp instantiates fmt 9's compiled part; check it against this fmt's src/format.cc"
+#error "fmt_impl.cpp instantiates the compiled part of fmt 9: compare with src/format.cc"
 #endif
 
 FMT_BEGIN_NAMESPACE
