@@ -3,9 +3,12 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <functional>
-#include <future>
+#include <mutex>
+#include <optional>
+#include <thread>
 
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
@@ -130,18 +133,144 @@ SimulationResult run(const Machine& plant, const Machine& model, const ControlLa
 
 double frobenius(const Eigen::Vector3d& d) { return d.norm(); }
 
-// Runs independent simulations two at a time (the machines here have two cores), results in
-// the order of `jobs` so that the output does not depend on scheduling.
-std::vector<SimulationResult> run_pairwise(
-    const std::vector<std::function<SimulationResult()>>& jobs) {
-  std::vector<SimulationResult> out(jobs.size());
-  for (std::size_t i = 0; i < jobs.size(); i += 2) {
-    std::future<SimulationResult> second;
-    if (i + 1 < jobs.size()) second = std::async(std::launch::async, jobs[i + 1]);
-    out[i] = jobs[i]();
-    if (second.valid()) out[i + 1] = second.get();
+// The verification's independent simulations, run together on every core: all of them are
+// known before the first starts (K*'s, the step-halving run, the samples', the structured
+// gain's and the studies'), so one queue keeps both cores busy to the end, where running them
+// stage by stage two at a time left a core idle after every odd stage and during the serial
+// step-halving run (the default spec: about 15.5 run lengths of wall time for 25 runs of work).
+// Longest first (cost: integration steps per tick; every run covers the same path), so that
+// the step-halving run does not start last. Results are kept in the order the runs were added
+// and the first error by that order is rethrown, so the outcome does not depend on scheduling.
+class RunBatch {
+ public:
+  std::size_t add(std::function<SimulationResult()> job, double cost) {
+    jobs_.push_back(std::move(job));
+    cost_.push_back(cost);
+    return jobs_.size() - 1;
   }
-  return out;
+  // `on_done(done, total)` after each run, under a lock (from the thread that ran it).
+  void run(const std::function<void(std::size_t, std::size_t)>& on_done) {
+    const std::size_t n = jobs_.size();
+    results_.assign(n, SimulationResult{});
+    std::vector<std::exception_ptr> errors(n);
+    std::vector<std::size_t> order(n);
+    for (std::size_t i = 0; i < n; ++i) order[i] = i;
+    std::stable_sort(order.begin(), order.end(),
+                     [&](std::size_t a, std::size_t b) { return cost_[a] > cost_[b]; });
+    std::atomic<std::size_t> next{0};
+    std::mutex done_lock;
+    std::size_t done = 0;
+    const auto work = [&] {
+      for (std::size_t k = next++; k < n; k = next++) {
+        const std::size_t i = order[k];
+        try {
+          results_[i] = jobs_[i]();
+        } catch (...) {
+          errors[i] = std::current_exception();
+        }
+        const std::lock_guard<std::mutex> hold(done_lock);
+        ++done;
+        if (on_done) on_done(done, n);
+      }
+    };
+    const std::size_t workers =
+        std::min<std::size_t>(n, std::max(1u, std::thread::hardware_concurrency()));
+    std::vector<std::thread> pool;
+    try {
+      for (std::size_t w = 1; w < workers; ++w) pool.emplace_back(work);
+    } catch (const std::system_error&) {
+      // no more threads: the ones started and this one share the queue
+    }
+    work();
+    for (auto& t : pool) t.join();
+    for (const auto& e : errors)
+      if (e) std::rethrow_exception(e);
+  }
+  SimulationResult take(std::size_t i) { return std::move(results_[i]); }
+
+ private:
+  std::vector<std::function<SimulationResult()>> jobs_;
+  std::vector<double> cost_;
+  std::vector<SimulationResult> results_;
+};
+
+// The structured gain's runs, one per machine, added to `batch`; `out` gets the message and
+// the loop verdict now if K cannot be simulated (then no run is added). Returns the runs'
+// indices in `batch`. `path` must outlive the batch's run.
+std::vector<std::size_t> add_structured_runs(const SpecFile& spec, const Eigen::MatrixXd& K,
+                                             const std::vector<PlantVariant>& variants,
+                                             const ReferencePath& path, RunBatch& batch,
+                                             StructuredVerification& out) {
+  const VerificationSpec& v = *spec.verification;
+  if (K.rows() != 3 || K.cols() != 6 || !K.allFinite() || variants.empty()) {
+    out.message = fmt::format(
+        "not simulated: the machine's control law takes a 3 x 6 gain [K_p K_d] (this one is "
+        "{} x {}{})",
+        K.rows(), K.cols(), K.allFinite() ? "" : ", not finite");
+    return {};
+  }
+  const SimulationOptions opts = base_options(spec, v, path.duration());
+  const ControlLawConfig cfg =
+      law_config(v, DiscreteController::static_gain(Matrix36d(K)), v.gyro_compensation);
+  out.loop = sampled_loop_verdict(spec, cfg, variants);
+  std::vector<std::size_t> runs;
+  for (const PlantVariant& pv : variants)
+    runs.push_back(batch.add(
+        [&spec, &path, cfg, opts, pv] {
+          SimulationOptions o = opts;
+          o.imperfections = pv.imperfections;
+          return run(pv.machine, spec.machine, cfg, path, o);
+        },
+        opts.substeps));
+  return runs;
+}
+
+// The structured gain's verdict from its runs (add_structured_runs, after the batch ran).
+void finish_structured(const SpecFile& spec, const std::vector<PlantVariant>& variants,
+                       const std::vector<std::size_t>& run_indices, RunBatch& batch,
+                       StructuredVerification& out) {
+  if (run_indices.empty()) return;  // not simulated: the message is set
+  const VerificationSpec& v = *spec.verification;
+  for (std::size_t i = 0; i < run_indices.size(); ++i) {
+    SimulationResult r = batch.take(run_indices[i]);
+    r.trace = SimulationTrace{};  // the statistics only
+    out.runs.push_back({"structured gain on the " + variants[i].name, std::move(r)});
+  }
+  std::vector<const SimulationResult*> runs;
+  for (const auto& r : out.runs) {
+    runs.push_back(&r.result);
+    if (r.result.status != SimulationStatus::completed) {
+      out.message = fmt::format("fails: the run of the {} stopped: {} ({}){}", r.name,
+                                to_string(r.result.status), r.result.message,
+                                out.loop.worst.stable ? "" : "; " + out.loop.worst.message);
+      return;
+    }
+  }
+  out.simulated = true;
+  out.limits = limit_checks(v, runs);
+  out.max_contour_error_true = worst_of(runs, &SimulationResult::max_contour_error_true);
+  out.max_lag_error_true = worst_of(runs, &SimulationResult::max_lag_error_true);
+  const bool limits_ok =
+      std::all_of(out.limits.begin(), out.limits.end(), [](const LimitCheck& l) { return l.ok; });
+  out.passed = limits_ok && out.loop.worst.stable;
+  std::string failed;
+  for (const auto& l : out.limits)
+    if (!l.ok)
+      failed += fmt::format("{}{} = {:.4g} > {:.4g}", failed.empty() ? "" : ", ", l.name, l.value,
+                            l.limit);
+  const std::string over =
+      variants.size() > 1 ? fmt::format(" (worst of {} machines)", variants.size()) : "";
+  if (!out.loop.worst.stable)
+    out.message = fmt::format("fails: at t = {:.4g} s on the {}, {}", out.loop.t_worst,
+                              out.loop.variant, out.loop.worst.message);
+  else if (!limits_ok)
+    out.message = "fails its limits: " + failed;
+  else
+    out.message = fmt::format(
+        "{} on the nonlinear machine: max true contour error {:.3g} m, max true lag {:.3g} m{}, "
+        "sampled loop stable (spectral radius {:.6g})",
+        out.limits.empty() ? "simulated (no limits set)" : "verified", out.max_contour_error_true,
+        out.max_lag_error_true, over, out.loop.worst.spectral_radius);
 }
 
 }  // namespace
@@ -347,67 +476,12 @@ StructuredVerification verify_structured_gain(const SpecFile& spec, const Eigen:
                                               const std::vector<PlantVariant>& variants) {
   if (!spec.verification)
     throw InputError("verify_structured_gain: the spec has no [verification] table");
-  const VerificationSpec& v = *spec.verification;
   StructuredVerification out;
-  if (K.rows() != 3 || K.cols() != 6 || !K.allFinite() || variants.empty()) {
-    out.message = fmt::format(
-        "not simulated: the machine's control law takes a 3 x 6 gain [K_p K_d] (this one is "
-        "{} x {}{})",
-        K.rows(), K.cols(), K.allFinite() ? "" : ", not finite");
-    return out;
-  }
-  const ReferencePath path = v.make_path();
-  const SimulationOptions opts = base_options(spec, v, path.duration());
-  const ControlLawConfig cfg =
-      law_config(v, DiscreteController::static_gain(Matrix36d(K)), v.gyro_compensation);
-  out.loop = sampled_loop_verdict(spec, cfg, variants);
-  std::vector<std::function<SimulationResult()>> jobs;
-  for (const PlantVariant& pv : variants)
-    jobs.push_back([&, pv] {
-      SimulationOptions o = opts;
-      o.imperfections = pv.imperfections;
-      return run(pv.machine, spec.machine, cfg, path, o);
-    });
-  std::vector<SimulationResult> results = run_pairwise(jobs);
-  std::vector<const SimulationResult*> runs;
-  for (std::size_t i = 0; i < results.size(); ++i) {
-    results[i].trace = SimulationTrace{};  // the statistics only
-    out.runs.push_back({"structured gain on the " + variants[i].name, std::move(results[i])});
-  }
-  for (const auto& r : out.runs) {
-    runs.push_back(&r.result);
-    if (r.result.status != SimulationStatus::completed) {
-      out.message = fmt::format("fails: the run of the {} stopped: {} ({}){}", r.name,
-                                to_string(r.result.status), r.result.message,
-                                out.loop.worst.stable ? "" : "; " + out.loop.worst.message);
-      return out;
-    }
-  }
-  out.simulated = true;
-  out.limits = limit_checks(v, runs);
-  out.max_contour_error_true = worst_of(runs, &SimulationResult::max_contour_error_true);
-  out.max_lag_error_true = worst_of(runs, &SimulationResult::max_lag_error_true);
-  const bool limits_ok =
-      std::all_of(out.limits.begin(), out.limits.end(), [](const LimitCheck& l) { return l.ok; });
-  out.passed = limits_ok && out.loop.worst.stable;
-  std::string failed;
-  for (const auto& l : out.limits)
-    if (!l.ok)
-      failed += fmt::format("{}{} = {:.4g} > {:.4g}", failed.empty() ? "" : ", ", l.name, l.value,
-                            l.limit);
-  const std::string over =
-      variants.size() > 1 ? fmt::format(" (worst of {} machines)", variants.size()) : "";
-  if (!out.loop.worst.stable)
-    out.message = fmt::format("fails: at t = {:.4g} s on the {}, {}", out.loop.t_worst,
-                              out.loop.variant, out.loop.worst.message);
-  else if (!limits_ok)
-    out.message = "fails its limits: " + failed;
-  else
-    out.message = fmt::format(
-        "{} on the nonlinear machine: max true contour error {:.3g} m, max true lag {:.3g} m{}, "
-        "sampled loop stable (spectral radius {:.6g})",
-        out.limits.empty() ? "simulated (no limits set)" : "verified", out.max_contour_error_true,
-        out.max_lag_error_true, over, out.loop.worst.spectral_radius);
+  const ReferencePath path = spec.verification->make_path();
+  RunBatch batch;
+  const auto runs = add_structured_runs(spec, K, variants, path, batch, out);
+  batch.run({});
+  finish_structured(spec, variants, runs, batch, out);
   return out;
 }
 
@@ -506,8 +580,9 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
   say(0.02, "sampled-loop check");
   rep.loop = sampled_loop_verdict(spec, kcfg, rep.plants);
 
-  // 2. K*, with the study disturbance for the step-halving check, in parallel on two cores.
-  say(0.05, "K* run");
+  // 2. Every run, in one batch on all cores (RunBatch): K* on each machine, K* with the study
+  // disturbance and again with half the integration step (the step-halving check), the samples
+  // for comparison, the structured gain and the studies.
   ControlLawConfig disturbed = kcfg;
   disturbed.gyro_compensation = false;
   SimulationOptions dist_opts = opts;
@@ -521,23 +596,88 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
                                       : dist_opts.spindle.xi_dot0 * 60.0 / (2.0 * M_PI));
   SimulationOptions half = dist_opts;
   half.substeps = 2 * dist_opts.substeps;
-  {
-    std::vector<std::function<SimulationResult()>> jobs = {
-        [&] { return run(plant, model, kcfg, path, opts); },
-        [&] { return run(plant, model, disturbed, path, dist_opts); }};
-    for (std::size_t i = 1; i < rep.plants.size(); ++i)
-      jobs.push_back([&, i] {
-        SimulationOptions o = opts;
-        o.imperfections = rep.plants[i].imperfections;
-        return run(rep.plants[i].machine, model, kcfg, path, o);
-      });
-    auto runs = run_pairwise(jobs);
-    rep.kstar = std::move(runs[0]);
-    rep.gyro_uncompensated = std::move(runs[1]);
-    for (std::size_t i = 1; i < rep.plants.size(); ++i)
-      rep.kstar_other_plants.push_back({"K* on the " + rep.plants[i].name, std::move(runs[i + 1])});
+  RunBatch batch;
+  // Every job below captures by value what is local to a loop or block, and by reference only
+  // what lives to the end of this function.
+  const auto add = [&](const ControlLawConfig& cfg, const SimulationOptions& o,
+                       const Machine* on = nullptr) {
+    const Machine& m = on ? *on : plant;
+    return batch.add([&m, &model, &path, cfg, o] { return run(m, model, cfg, path, o); },
+                     o.substeps);
+  };
+  const std::size_t kstar_run = add(kcfg, opts);
+  const std::size_t disturbed_run = add(disturbed, dist_opts);
+  const std::size_t halved_run = add(disturbed, half);
+  std::vector<std::size_t> other_plant_runs;
+  for (std::size_t i = 1; i < rep.plants.size(); ++i) {
+    SimulationOptions o = opts;
+    o.imperfections = rep.plants[i].imperfections;
+    other_plant_runs.push_back(add(kcfg, o, &rep.plants[i].machine));
   }
-  const SimulationResult halved = run(plant, model, disturbed, path, half);
+  // The samples, for comparison.
+  std::vector<std::pair<std::string, std::size_t>> sample_runs;
+  if (v.compare_samples)
+    for (const auto& s : design.samples) {
+      if (!s.usable) continue;
+      const DiscreteController dc =
+          DiscreteController::from_state_space(s.K_discrete, 1.0 / spec.servo_rate_hz);
+      sample_runs.emplace_back(s.name, add(law_config(v, dc, v.gyro_compensation), opts));
+    }
+  // The structured gain ([structured]), the second controller the outputs export: on every
+  // simulated machine, with the same loop check and limits as K*. Its verdict is reported
+  // beside K*'s and does not decide the verification (the design's verdict is K*'s).
+  std::optional<StructuredVerification> structured;
+  std::vector<std::size_t> structured_runs;
+  if (design.structured && design.structured->K.size() > 0) {
+    structured.emplace();
+    structured_runs =
+        add_structured_runs(spec, design.structured->K, rep.plants, path, batch, *structured);
+  }
+  // Studies.
+  std::vector<std::size_t> sweep_runs;
+  for (double rpm : v.spindle_sweep_rpm) {
+    SimulationOptions o = dist_opts;
+    o.spindle = SpindleProfile{rpm_to_rad_per_s(rpm), 0.0};
+    sweep_runs.push_back(add(disturbed, o));
+    rep.sweep_rpm.push_back(rpm);
+  }
+  const auto tv = table_v_controllers();
+  std::size_t contour_run = 0, axial_run = 0;
+  if (v.study_contour_vs_axial) {
+    // Equal Frobenius norms of K_p and K_d (paper Fig. 10): Table V controller 3 in the Frenet
+    // frame against uniform Cartesian gains with the same norms.
+    const Matrix36d& K3 = tv[2].second;
+    const Eigen::Vector3d kp = K3.leftCols<3>().diagonal(), kd = K3.rightCols<3>().diagonal();
+    rep.contour_vs_axial_kp_norm = frobenius(kp);
+    rep.contour_vs_axial_kd_norm = frobenius(kd);
+    ControlLawConfig axial = disturbed;
+    axial.mode = ControlMode::axial;
+    axial.kp_axial = Eigen::Vector3d::Constant(frobenius(kp) / std::sqrt(3.0));
+    axial.kd_axial = Eigen::Vector3d::Constant(frobenius(kd) / std::sqrt(3.0));
+    ControlLawConfig contour = disturbed;
+    contour.linear = DiscreteController::static_gain(K3);
+    contour_run = add(contour, dist_opts);
+    axial_run = add(axial, dist_opts);
+  }
+  std::vector<std::size_t> table_v_runs;
+  if (v.study_table_v)
+    for (const auto& [name, K] : tv) {
+      ControlLawConfig c = disturbed;
+      c.linear = DiscreteController::static_gain(K);
+      table_v_runs.push_back(add(c, dist_opts));
+    }
+  say(0.05, "simulations");
+  batch.run([&](std::size_t done, std::size_t total) {
+    say(0.05 + 0.94 * static_cast<double>(done) / static_cast<double>(total),
+        fmt::format("run {} of {}", done, total));
+  });
+
+  rep.kstar = batch.take(kstar_run);
+  rep.gyro_uncompensated = batch.take(disturbed_run);
+  for (std::size_t i = 1; i < rep.plants.size(); ++i)
+    rep.kstar_other_plants.push_back(
+        {"K* on the " + rep.plants[i].name, batch.take(other_plant_runs[i - 1])});
+  const SimulationResult halved = batch.take(halved_run);
   rep.step_halving_max_error = rep.gyro_uncompensated.max_contour_error_true;
   rep.step_halving_change =
       std::abs(halved.max_contour_error_true - rep.gyro_uncompensated.max_contour_error_true) /
@@ -561,80 +701,25 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
         fmt::format("the K* run stopped: {} ({})", to_string(rep.kstar.status), rep.kstar.message);
     return rep;
   }
-
-  // 3. The samples, for comparison.
-  if (v.compare_samples) {
-    say(0.2, "sample runs");
-    std::vector<std::function<SimulationResult()>> jobs;
-    std::vector<std::string> names;
-    for (const auto& s : design.samples) {
-      if (!s.usable) continue;
-      const DiscreteController dc =
-          DiscreteController::from_state_space(s.K_discrete, 1.0 / spec.servo_rate_hz);
-      const ControlLawConfig cfg = law_config(v, dc, v.gyro_compensation);
-      jobs.push_back([&, cfg] { return run(plant, model, cfg, path, opts); });
-      names.push_back(s.name);
-    }
-    const auto results = run_pairwise(jobs);
-    for (std::size_t i = 0; i < results.size(); ++i) rep.samples.push_back({names[i], results[i]});
-    for (auto& r : rep.samples) r.result.trace = SimulationTrace{};  // keep only the statistics
+  for (const auto& [name, index] : sample_runs) {
+    rep.samples.push_back({name, batch.take(index)});
+    rep.samples.back().result.trace = SimulationTrace{};  // keep only the statistics
   }
-
-  // 3b. The structured gain ([structured]), the second controller the outputs export: on every
-  // simulated machine, with the same loop check and limits as K*. Its verdict is reported
-  // beside K*'s and does not decide the verification (the design's verdict is K*'s).
-  if (design.structured && design.structured->K.size() > 0) {
-    say(0.3, "structured gain runs");
-    rep.structured = verify_structured_gain(spec, design.structured->K, rep.plants);
+  if (structured) {
+    finish_structured(spec, rep.plants, structured_runs, batch, *structured);
+    rep.structured = std::move(*structured);
   }
-
-  // 4. Studies.
-  if (!v.spindle_sweep_rpm.empty()) {
-    say(0.4, "spindle-speed sweep");
-    std::vector<std::function<SimulationResult()>> jobs;
-    for (double rpm : v.spindle_sweep_rpm) {
-      SimulationOptions o = dist_opts;
-      o.spindle = SpindleProfile{rpm_to_rad_per_s(rpm), 0.0};
-      jobs.push_back([&, o] { return run(plant, model, disturbed, path, o); });
-      rep.sweep_rpm.push_back(rpm);
-    }
-    for (const SimulationResult& r : run_pairwise(jobs)) {
-      rep.sweep_max_contour.push_back(r.max_contour_error_true);
-      rep.sweep_max_lag.push_back(r.max_lag_error);
-    }
+  for (const std::size_t i : sweep_runs) {
+    const SimulationResult r = batch.take(i);
+    rep.sweep_max_contour.push_back(r.max_contour_error_true);
+    rep.sweep_max_lag.push_back(r.max_lag_error);
   }
-  const auto tv = table_v_controllers();
   if (v.study_contour_vs_axial) {
-    say(0.6, "contour/lag against axial control");
-    // Equal Frobenius norms of K_p and K_d (paper Fig. 10): Table V controller 3 in the Frenet
-    // frame against uniform Cartesian gains with the same norms.
-    const Matrix36d& K3 = tv[2].second;
-    const Eigen::Vector3d kp = K3.leftCols<3>().diagonal(), kd = K3.rightCols<3>().diagonal();
-    rep.contour_vs_axial_kp_norm = frobenius(kp);
-    rep.contour_vs_axial_kd_norm = frobenius(kd);
-    ControlLawConfig axial = disturbed;
-    axial.mode = ControlMode::axial;
-    axial.kp_axial = Eigen::Vector3d::Constant(frobenius(kp) / std::sqrt(3.0));
-    axial.kd_axial = Eigen::Vector3d::Constant(frobenius(kd) / std::sqrt(3.0));
-    ControlLawConfig contour = disturbed;
-    contour.linear = DiscreteController::static_gain(K3);
-    auto runs = run_pairwise({[&] { return run(plant, model, contour, path, dist_opts); },
-                              [&] { return run(plant, model, axial, path, dist_opts); }});
-    rep.contour_vs_axial.push_back({"contour/lag (Table V-3)", std::move(runs[0])});
-    rep.contour_vs_axial.push_back({"axial (equal norms)", std::move(runs[1])});
+    rep.contour_vs_axial.push_back({"contour/lag (Table V-3)", batch.take(contour_run)});
+    rep.contour_vs_axial.push_back({"axial (equal norms)", batch.take(axial_run)});
   }
-  if (v.study_table_v) {
-    say(0.8, "Table V reweighting");
-    std::vector<std::function<SimulationResult()>> jobs;
-    for (const auto& [name, K] : tv) {
-      ControlLawConfig c = disturbed;
-      c.linear = DiscreteController::static_gain(K);
-      jobs.push_back([&, c] { return run(plant, model, c, path, dist_opts); });
-    }
-    const auto results = run_pairwise(jobs);
-    for (std::size_t i = 0; i < results.size(); ++i)
-      rep.table_v.push_back({tv[i].first, results[i]});
-  }
+  for (std::size_t i = 0; i < table_v_runs.size(); ++i)
+    rep.table_v.push_back({tv[i].first, batch.take(table_v_runs[i])});
 
   // 5. Limits, the worst over the simulated machines.
   std::vector<const SimulationResult*> kstar_runs = {&rep.kstar};
