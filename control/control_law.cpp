@@ -275,9 +275,12 @@ const ControlOutput& ControlLaw::update(const PathSample& ref, const Vector6d& x
   o.tau_x += data_.h + data_.g;
   if (config_.gyro_compensation) o.tau_x += data_.tau_gyro;
 
-  // J^-T tau_qa = tau_x (the model's convention), by an LU of J^-T: tau_qa = J^T tau_x.
-  const Eigen::PartialPivLU<Matrix6d> lu(data_.kin.Jinv.transpose());
-  o.tau_qa = lu.solve(o.tau_x);
+  // J^-T tau_qa = tau_x (the model's convention): tau_qa = J^T tau_x, with the J the
+  // conditioning check has just computed (not singular there), else by an LU of J^-T.
+  if (config_.conditioning_check)
+    o.tau_qa.noalias() = data_.kin.J.transpose() * o.tau_x;
+  else
+    o.tau_qa = Eigen::PartialPivLU<Matrix6d>(data_.kin.Jinv.transpose()).solve(o.tau_x);
   if (!o.tau_qa.allFinite()) {
     fail(ControlStatus::singular);
     return o;

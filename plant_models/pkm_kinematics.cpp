@@ -281,6 +281,13 @@ double gauss_jordan_inverse(const Matrix6d& A, Matrix6d& inv) {
   return det;
 }
 
+// J = S_x^-1 Js S_q from the inverse Js of the dimensionless J^-1 (scaled_inverse_jacobian).
+Matrix6d unscaled_jacobian(const Machine& machine, Matrix6d Js) {
+  Js.bottomRows<3>() /= machine.r_pf;
+  Js.leftCols<3>() *= machine.r_base;
+  return Js;
+}
+
 }  // namespace
 
 void jacobian_and_conditioning(const Machine& machine, PkmKinematics& k) {
@@ -301,9 +308,7 @@ void jacobian_and_conditioning(const Machine& machine, PkmKinematics& k) {
     return;
   }
   k.cond = k.sigma_max / k.sigma_min;
-  Js.bottomRows<3>() /= machine.r_pf;  // undo the scaling: J = S_x^-1 Js S_q
-  Js.leftCols<3>() *= machine.r_base;
-  k.J = Js;
+  k.J = unscaled_jacobian(machine, Js);
   k.status = k.sigma_min < machine.singular_sigma_warn ? SingularityStatus::near_singular
                                                        : SingularityStatus::ok;
 }
@@ -366,12 +371,40 @@ FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a, const V
   return forward_kinematics(machine, q_a, x_guess, options, k);
 }
 
+// The iteration of both forward_kinematics() overloads; chord may be null (no warm start).
+static FkResult forward_kinematics_from(const Machine& machine, const Vector6d& q_a,
+                                        const Vector6d& x_guess, const FkOptions& options,
+                                        PkmKinematics& k, FkChord* chord);
+
 FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a, const Vector6d& x_guess,
                             const FkOptions& options, PkmKinematics& k) {
+  return forward_kinematics_from(machine, q_a, x_guess, options, k, nullptr);
+}
+
+FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a, const Vector6d& x_guess,
+                            const FkOptions& options, PkmKinematics& k, FkChord& chord) {
+  return forward_kinematics_from(machine, q_a, x_guess, options, k, &chord);
+}
+
+namespace {
+
+// J = (J^-1)^-1 at k's pose, through the dimensionless J^-1 as jacobian_and_conditioning
+// computes it; false (chord invalid) if that is exactly singular.
+bool refresh_chord(const Machine& machine, const PkmKinematics& k, FkChord& chord) {
+  Matrix6d Js;  // = S_x J S_q^-1
+  chord.valid = gauss_jordan_inverse(scaled_inverse_jacobian(machine, k.Jinv), Js) != 0.0;
+  if (!chord.valid) return false;
+  chord.J = unscaled_jacobian(machine, Js);
+  return true;
+}
+
+}  // namespace
+
+static FkResult forward_kinematics_from(const Machine& machine, const Vector6d& q_a,
+                                        const Vector6d& x_guess, const FkOptions& options,
+                                        PkmKinematics& k, FkChord* chord) {
   if (!q_a.allFinite()) throw InputError("forward_kinematics: q_a holds NaN or inf");
   inverse_kinematics(machine, x_guess, k);  // throws InputError for a guess outside the workspace
-  FkResult out;
-  Vector6d x = x_guess;
   auto residual = [&](const PkmKinematics& kk) {
     Vector6d r = kk.q_a - q_a;
     for (int i = 0; i < 3; ++i) r[i] = wrap_angle(r[i]);
@@ -381,8 +414,41 @@ FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a, const V
     return (machine.r_base * res.head<3>()).squaredNorm() + res.tail<3>().squaredNorm();
   };
   Vector6d r = residual(k);
+  const auto converged = [&](const Vector6d& res) {
+    return res.head<3>().cwiseAbs().maxCoeff() <= options.tol_angle &&
+           res.tail<3>().cwiseAbs().maxCoeff() <= options.tol_length;
+  };
+  FkResult out;
+  Vector6d x = x_guess;
+  if (chord && chord->valid) {
+    constexpr int kChordSteps = 4;
+    for (int it = 1; it <= kChordSteps; ++it) {
+      const Vector6d step = -(chord->J * r);
+      if (!step.allFinite()) break;
+      const Vector6d trial = x + step;
+      if (!check_pose(machine, trial).ok()) break;
+      PkmKinematics k_trial;
+      inverse_kinematics(machine, trial, k_trial);
+      const Vector6d r_trial = residual(k_trial);
+      const bool done = converged(r_trial);
+      if (!(merit(r_trial) <= 1e-2 * merit(r)) && !done) break;  // < tenfold: Newton goes on
+      x = trial;
+      k = k_trial;
+      r = r_trial;
+      out.iterations = it;
+      if (done && step.head<3>().cwiseAbs().maxCoeff() <= options.tol_length &&
+          step.tail<3>().cwiseAbs().maxCoeff() <= options.tol_angle) {
+        out.x = x;
+        out.residual_angle = r.head<3>().cwiseAbs().maxCoeff();
+        out.residual_length = r.tail<3>().cwiseAbs().maxCoeff();
+        refresh_chord(machine, k, *chord);
+        return out;
+      }
+    }
+  }
   double last_step_len = 0.0, last_step_ang = 0.0;
-  for (int it = 1; it <= options.max_iterations; ++it) {
+  const int chord_steps = out.iterations;  // Newton's own budget is max_iterations
+  for (int it = chord_steps + 1; it <= chord_steps + options.max_iterations; ++it) {
     const Eigen::PartialPivLU<Matrix6d> lu(k.Jinv);
     const double rcond_proxy = std::abs(lu.determinant());
     if (!(rcond_proxy > 0.0) || !std::isfinite(rcond_proxy)) {
@@ -435,6 +501,7 @@ FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a, const V
       out.x = x;
       out.residual_angle = res_ang;
       out.residual_length = res_len;
+      if (chord) refresh_chord(machine, k, *chord);
       return out;
     }
   }

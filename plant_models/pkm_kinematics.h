@@ -159,4 +159,22 @@ struct FkResult {
                                           const Vector6d& x_guess, const FkOptions& options,
                                           PkmKinematics& kinematics_at_x);
 
+/// Warm start of forward_kinematics() from one call to the next along a trajectory (the drive
+/// reads the pose through the model every servo tick): J = (J^-1)^-1 at the previous call's
+/// pose. With it the iteration first takes chord steps x -= J r, with no factorization (between
+/// poses one tick apart J changes by about 1e-6 relative, so each step gains about six digits),
+/// and goes on with the damped Newton iteration above if a step leaves the workspace or reduces
+/// the residual less than tenfold. Converged means the same as for Newton (the last step and the
+/// residual within the tolerances; with a tenfold contraction the distance to the solution is at
+/// most 0.11 times the last step). On return J is the Jacobian at the returned pose, so a caller
+/// can map joint rates to pose rates there; valid is false until a call has succeeded, or when
+/// J^-1 was exactly singular there.
+struct FkChord {
+  Matrix6d J = Matrix6d::Zero();
+  bool valid = false;
+};
+[[nodiscard]] FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a,
+                                          const Vector6d& x_guess, const FkOptions& options,
+                                          PkmKinematics& kinematics_at_x, FkChord& chord);
+
 }  // namespace ccs

@@ -431,7 +431,11 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
   // The drive's own view of the machine: the pose from the joints by the model's kinematics.
   const Machine* sensor_model = im.sensor_model ? &*im.sensor_model : nullptr;
   PkmKinematics model_kin;
-  Vector6d x_fk = x;  // warm start of the forward kinematics: the previous tick's measured pose
+  FkChord fk_chord;  // J at the last pose read, for the next read and the pose rates
+  // Warm start of the forward kinematics: the previous tick's measured pose extrapolated along
+  // the last tick's motion (about a dt^2 from the answer instead of v dt, which saves one of the
+  // three iterations of a tick), or the pose itself where that leaves the workspace.
+  Vector6d x_fk = x, x_fk_prev = x;
   std::mt19937_64 rng(opt.sensors.seed);
   std::normal_distribution<double> normal(0.0, 1.0);
   const SensorModel& sen = opt.sensors;
@@ -469,7 +473,9 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
         const Vector6d qd = rhs.data.kin.Jinv * xd;
         try {
           // model_kin: the model's pose level at x_meas, from the last Newton iteration.
-          x_meas = forward_kinematics(*sensor_model, q, x_fk, FkOptions{}, model_kin).x;
+          Vector6d guess = 2.0 * x_fk - x_fk_prev;
+          if (!check_pose(*sensor_model, guess).ok()) guess = x_fk;
+          x_meas = forward_kinematics(*sensor_model, q, guess, FkOptions{}, model_kin, fk_chord).x;
         } catch (const std::exception& e) {  // NumericalError, or InputError (guess outside)
           r.status = SimulationStatus::controller_failed;
           r.message = fmt::format(
@@ -478,8 +484,11 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
               t, e.what());
           break;
         }
+        x_fk_prev = x_fk;
         x_fk = x_meas;
-        xd_meas = Eigen::PartialPivLU<Matrix6d>(model_kin.Jinv).solve(qd);
+        xd_meas = fk_chord.valid
+                      ? Vector6d(fk_chord.J * qd)
+                      : Vector6d(Eigen::PartialPivLU<Matrix6d>(model_kin.Jinv).solve(qd));
       } else if (quantize) {
         Vector6d dq = Vector6d::Zero();
         for (int i = 0; i < 6; ++i) {

@@ -186,7 +186,13 @@ TEST_CASE("The paper's path near sigma = 35.25 deg is reported near_singular by 
   const ControlOutput& o2 = law2.update(s, s.pose(), s.pose_dot(), {}, 1e-4);
   CHECK(o2.status == ControlStatus::ok);  // not checked, but the forces agree
   CHECK(std::isnan(o2.sigma_min));
-  CHECK(rel(o2.tau_qa, o.tau_qa) == 0.0);
+  // The checked law maps the forces with the J its check computed (tau_qa = J^T tau_x), the
+  // unchecked one by an LU of J^-T: the same to rounding, amplified by J^-1's conditioning.
+  PkmKinematics k;
+  inverse_kinematics(m, s.pose(), k);
+  jacobian_and_conditioning(m, k);
+  INFO("rel " << rel(o2.tau_qa, o.tau_qa) << ", cond " << k.cond);
+  CHECK(rel(o2.tau_qa, o.tau_qa) <= 10.0 * k.cond * std::numeric_limits<double>::epsilon());
 }
 
 TEST_CASE("The gains.h array constructor gives the same controller as the Eigen one") {

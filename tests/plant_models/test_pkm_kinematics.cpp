@@ -176,6 +176,55 @@ TEST_CASE("FK fails loudly instead of returning a wrong pose") {
                     Catch::Contains("no convergence in 1 Newton iterations"));
 }
 
+TEST_CASE("FK warm-started by the chord gives Newton's pose along a path, with J at that pose") {
+  // The drive's use: one read per 50 kHz tick along the paper's hemisphere path, each from the
+  // previous tick's pose, through a model whose geometry differs from the machine that moved.
+  const Machine m;
+  Machine model = m;
+  model.r_pf *= 1.001;
+  FkChord chord;
+  PkmKinematics k_chord, k_newton;
+  Vector6d x_prev = hemisphere_at_time(0.0);
+  int chord_iterations = 0, newton_iterations = 0, ticks = 0;
+  for (double t = 2e-5; t < 0.02; t += 2e-5, ++ticks) {
+    const Vector6d q = ik(m, hemisphere_at_time(t));
+    const FkResult a = forward_kinematics(model, q, x_prev, FkOptions{}, k_chord, chord);
+    const FkResult b = forward_kinematics(model, q, x_prev, FkOptions{}, k_newton);
+    // Both meet the tolerances, so they agree to about the tolerance (1e-12 m and rad).
+    REQUIRE((a.x - b.x).cwiseAbs().maxCoeff() <= 2e-12);
+    REQUIRE(a.residual_length <= 1e-12);
+    REQUIRE(a.residual_angle <= 1e-12);
+    REQUIRE(chord.valid);
+    REQUIRE((chord.J * k_chord.Jinv - Matrix6d::Identity()).cwiseAbs().maxCoeff() <= 1e-10);
+    chord_iterations += a.iterations;
+    newton_iterations += b.iterations;
+    x_prev = a.x;
+  }
+  // The chord needs no factorization and no more iterations than Newton.
+  INFO("chord " << chord_iterations << ", Newton " << newton_iterations << " over " << ticks);
+  CHECK(chord_iterations <= newton_iterations);
+}
+
+TEST_CASE("FK with a chord from a distant pose falls back to Newton and finds the same pose") {
+  const Machine m;
+  FkChord chord;
+  PkmKinematics k;
+  // J of a pose 10 deg away in inclination and 60 deg in azimuth: too far for a tenfold
+  // contraction.
+  const Vector6d far = hemisphere_pose(55 * kDeg, kPi / 3);
+  (void)forward_kinematics(m, ik(m, far), far, FkOptions{}, k, chord);
+  REQUIRE(chord.valid);
+  const Vector6d guess = hemisphere_pose(45 * kDeg, 0.0);
+  const Vector6d target = hemisphere_pose(46 * kDeg, 0.2);
+  const FkResult a = forward_kinematics(m, ik(m, target), guess, FkOptions{}, k, chord);
+  CHECK((a.x - target).cwiseAbs().maxCoeff() <= 1e-11);
+  CHECK((chord.J * k.Jinv - Matrix6d::Identity()).cwiseAbs().maxCoeff() <= 1e-10);
+  // And a failure is still loud with a chord.
+  Vector6d q = ik(m, guess);
+  q[3] += 0.5;
+  CHECK_THROWS_AS(forward_kinematics(m, q, guess, FkOptions{}, k, chord), NumericalError);
+}
+
 TEST_CASE("Poses outside the workspace are rejected with the reason and the chain") {
   const Machine m;
   Vector6d far = hemisphere_pose(45 * kDeg, 0.0);
