@@ -522,9 +522,10 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
       v.velocity_differentiated ? ", velocity by backward difference" : ", velocity measured";
   rep.conditions = fmt::format(
       "spindle {:.0f} rpm{}, gyroscopic compensation {}, {} kHz servo, {} RK4 step(s) per "
-      "tick{}{}{}; {} simulated machine{} (below)",
+      "tick{}{}{}{}; {} simulated machine{} (below)",
       v.spindle_rpm, v.spindle_ramp_s > 0.0 ? " (ramped from 0)" : "",
       v.gyro_compensation ? "on" : "off", spec.servo_rate_hz / 1e3, v.substeps,
+      v.frozen_model ? " with the plant's model evaluated once per step" : "",
       v.delay_ticks ? ", one-tick computation delay" : "",
       (v.force_limit_N > 0.0 || v.torque_limit_Nm > 0.0) ? ", actuator limits" : "", sensing,
       rep.plants.size(), rep.plants.size() > 1 ? "s" : "");

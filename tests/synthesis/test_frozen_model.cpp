@@ -16,14 +16,18 @@ using namespace ccs;
 TEST_CASE("frozen-model RK4 gives classical RK4's errors on the default machine and path",
           "[synthesis][integrator]") {
   const std::string base = ccs_test::example_text("mmt_3pprs_generated.toml");
-  const auto with = [&](const std::string& extra) {
+  // The shipped default runs the frozen model; the same spec with classical RK4 is the reference.
+  const std::string key = "integrator = \"rk4_frozen_model\"";
+  const auto with = [&](const std::string& integrator) {
     std::string t = base;
-    const auto pos = t.find("path = \"hemisphere\"");
+    const auto pos = t.find(key);
     REQUIRE(pos != std::string::npos);
-    t.insert(pos, extra + "\n");
+    t.replace(pos, key.size(), "integrator = \"" + integrator + "\"");
     return parse_spec(t, "integrator.toml");
   };
-  const SpecFile rk4 = with(""), frozen = with("integrator = \"rk4_frozen_model\"");
+  const SpecFile rk4 = with("rk4"), frozen = with("rk4_frozen_model");
+  REQUIRE(!rk4.verification->frozen_model);
+  REQUIRE(frozen.verification->frozen_model);
   const DiscreteController k = DiscreteController::static_gain(table_v_controllers()[0].second);
   for (std::size_t variant : {0u, 1u}) {
     const SimulationResult a = simulate_design_path(rk4, k, 0.5, variant);
