@@ -41,11 +41,16 @@ void time_draws(benchmark::State& state, const SpecFile& spec) {
   }
 }
 
-void BM_CampaignDraw(benchmark::State& state) { time_draws(state, default_spec()); }
+// The draw with the plant integrated by classical RK4 ([verification] integrator = "rk4").
+void BM_CampaignDraw(benchmark::State& state) {
+  SpecFile spec = default_spec();
+  spec.verification->frozen_model = false;
+  time_draws(state, spec);
+}
 BENCHMARK(BM_CampaignDraw)->Unit(benchmark::kMillisecond)->UseRealTime();
 
-// The same draw with the plant integrated by RK4 on the model evaluated once per step
-// ([verification] integrator = "rk4_frozen_model").
+// The same draw with RK4 on the model evaluated once per step (integrator =
+// "rk4_frozen_model"), as the default spec ships.
 void BM_CampaignDrawFrozenModel(benchmark::State& state) {
   SpecFile spec = default_spec();
   spec.verification->frozen_model = true;
