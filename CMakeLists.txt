@@ -93,13 +93,16 @@ if(CCS_STATIC_SOLVERS AND ccs_static_archives)
 else()
   set(ccs_static_link "0")
 endif()
-# The C++ runtime and the Fortran runtime statically too: with fmt header-only and toml++'s
-# implementation compiled into ccs_specs (specs/toml_impl.cpp, toml++'s own "compiled library"
-# mode), no shared library the programs load is C++ or Fortran, so libstdc++, libgcc_s,
-# libgfortran and libquadmath need not be loaded and relocated at every start (2 ms of the
-# paper's case, BENCHMARKS.md). Only for synthesize (ccs_static_runtime_programs below): the
-# tests, the benchmarks and pkm-model link C++ shared libraries (Google Benchmark, MuJoCo), and
-# two copies of the C++ runtime in one process must not meet, so they keep the shared one.
+# The C++ runtime statically too: with fmt's compiled part (support/fmt_impl.cpp, ccs_fmt) and
+# toml++'s implementation (specs/toml_impl.cpp, toml++'s own "compiled library" mode) built in,
+# no shared library synthesize loads on a plain run is C++ (NLopt, PLplot and its dependencies
+# are C), so libstdc++ and libgcc_s need not be loaded and relocated at every start (with the
+# Fortran runtime, ~3 ms of the paper's case, BENCHMARKS.md). Only for synthesize
+# (ccs_static_runtime_programs below): the tests, the benchmarks and pkm-model link C++ shared
+# libraries (Google Benchmark, MuJoCo), and two copies of the C++ runtime in one process must
+# not meet, so they keep the shared one. The MPI plugin synthesize loads under mpirun uses no
+# C++ runtime (apps/CMakeLists.txt). The Fortran runtime (libgfortran, libquadmath: C ABI) is
+# linked statically into every executable that links the static solver archives.
 execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libgfortran.a
                 OUTPUT_VARIABLE CCS_gfortran_ARCHIVE OUTPUT_STRIP_TRAILING_WHITESPACE)
 execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libquadmath.a

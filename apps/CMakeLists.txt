@@ -16,6 +16,10 @@ add_library(ccs_mpi MODULE mpi_plugin.cpp)
 target_link_libraries(ccs_mpi PRIVATE MPI::MPI_C)
 # The C API only: mpi.h would otherwise pull in Open MPI's C++ bindings (libmpi_cxx).
 target_compile_definitions(ccs_mpi PRIVATE OMPI_SKIP_MPICXX=1 MPICH_SKIP_MPICXX=1)
+# No C++ runtime in the plugin (synthesize has its own, static): no exceptions, no RTTI, and the
+# linker drops libstdc++ when nothing uses it.
+target_compile_options(ccs_mpi PRIVATE -fno-exceptions -fno-rtti)
+target_link_options(ccs_mpi PRIVATE -Wl,--as-needed)
 set_target_properties(ccs_mpi PROPERTIES PREFIX "lib" OUTPUT_NAME "ccs_mpi")
 add_dependencies(synthesize ccs_mpi)
 target_compile_definitions(synthesize PRIVATE CCS_VERSION="${PROJECT_VERSION}"

@@ -8,7 +8,8 @@
 
 #include <time.h>
 
-#include <vector>
+#include <cstddef>
+#include <cstdlib>
 
 namespace {
 
@@ -89,19 +90,30 @@ int ccs_mpi_gather_bytes(const char* data, long long n, char* out, const long lo
   int rank = 0, size = 1;
   MPI_Comm_rank(MPI_COMM_WORLD, &rank);
   MPI_Comm_size(MPI_COMM_WORLD, &size);
-  std::vector<int> c, displ;
+  // malloc, not std::vector: the plugin needs no C++ runtime (synthesize links its own
+  // statically, and no exception may cross this C interface).
+  int* c = nullptr;
+  int* displ = nullptr;
   if (rank == 0) {
-    c.resize(static_cast<std::size_t>(size));
-    displ.resize(static_cast<std::size_t>(size));
+    c = static_cast<int*>(std::malloc(sizeof(int) * static_cast<std::size_t>(size)));
+    displ = static_cast<int*>(std::malloc(sizeof(int) * static_cast<std::size_t>(size)));
+    if (!c || !displ) {
+      std::free(c);
+      std::free(displ);
+      return MPI_ERR_NO_MEM;
+    }
     long long off = 0;
     for (int r = 0; r < size; ++r) {
-      c[static_cast<std::size_t>(r)] = static_cast<int>(counts[r]);
-      displ[static_cast<std::size_t>(r)] = static_cast<int>(off);
+      c[r] = static_cast<int>(counts[r]);
+      displ[r] = static_cast<int>(off);
       off += counts[r];
     }
   }
-  return MPI_Gatherv(data, static_cast<int>(n), MPI_BYTE, out, c.data(), displ.data(), MPI_BYTE, 0,
-                     MPI_COMM_WORLD);
+  const int rc =
+      MPI_Gatherv(data, static_cast<int>(n), MPI_BYTE, out, c, displ, MPI_BYTE, 0, MPI_COMM_WORLD);
+  std::free(c);
+  std::free(displ);
+  return rc;
 }
 
 int ccs_mpi_finalize() {

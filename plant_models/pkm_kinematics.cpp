@@ -389,10 +389,12 @@ FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a, const V
 namespace {
 
 // J = (J^-1)^-1 at k's pose, through the dimensionless J^-1 as jacobian_and_conditioning
-// computes it; false (chord invalid) if that is exactly singular.
+// computes it (a 6 x 6 Gauss-Jordan inverse); false (chord invalid) if that is exactly singular
+// or not finite.
 bool refresh_chord(const Machine& machine, const PkmKinematics& k, FkChord& chord) {
   Matrix6d Js;  // = S_x J S_q^-1
-  chord.valid = gauss_jordan_inverse(scaled_inverse_jacobian(machine, k.Jinv), Js) != 0.0;
+  const double det = gauss_jordan_inverse(scaled_inverse_jacobian(machine, k.Jinv), Js);
+  chord.valid = det != 0.0 && std::isfinite(det) && Js.allFinite();
   if (!chord.valid) return false;
   chord.J = unscaled_jacobian(machine, Js);
   return true;
@@ -475,9 +477,7 @@ static FkResult forward_kinematics_from(const Machine& machine, const Vector6d& 
       if (!check_pose(machine, trial).ok()) continue;
       inverse_kinematics(machine, trial, k_trial);
       r_trial = residual(k_trial);
-      const bool converged = r_trial.head<3>().cwiseAbs().maxCoeff() <= options.tol_angle &&
-                             r_trial.tail<3>().cwiseAbs().maxCoeff() <= options.tol_length;
-      if (merit(r_trial) < merit0 || converged || halving == 29) {
+      if (merit(r_trial) < merit0 || converged(r_trial) || halving == 29) {
         x = trial;
         moved = true;
         break;

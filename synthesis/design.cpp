@@ -17,6 +17,7 @@
 #include "plant_models/errors.h"
 #include "plant_models/frequency_response.h"
 #include "specs/measures.h"
+#include "synthesis/detail/parallel.h"
 #include "synthesis/sample_generation.h"
 #include "synthesis/structured.h"
 
@@ -358,34 +359,7 @@ double sampled_spectral_radius(const GeneralizedPlant& P, const StateSpace& Kd, 
 
 namespace {
 
-// Runs fn(0..n-1) on up to hardware_concurrency() threads. Each index writes only its own
-// results, so the outcome is the serial one; the first exception by index is rethrown.
-template <class F>
-void for_each_index_parallel(std::size_t n, F&& fn) {
-  const std::size_t workers =
-      std::min<std::size_t>(n, std::max(1u, std::thread::hardware_concurrency()));
-  std::vector<std::exception_ptr> errors(n);
-  std::atomic<std::size_t> next{0};
-  auto work = [&] {
-    for (std::size_t i = next++; i < n; i = next++) {
-      try {
-        fn(i);
-      } catch (...) {
-        errors[i] = std::current_exception();
-      }
-    }
-  };
-  std::vector<std::thread> pool;
-  try {
-    for (std::size_t w = 1; w < workers; ++w) pool.emplace_back(work);
-  } catch (const std::system_error&) {
-    // No thread available: the threads started and this one share the remaining indices.
-  }
-  work();
-  for (auto& t : pool) t.join();
-  for (const auto& e : errors)
-    if (e) std::rethrow_exception(e);
-}
+using synthesis_detail::for_each_index_parallel;
 
 void prune_negligible_weights(const LambdaProblem& lp, DesignResult& result) {
   // A weight of 1e-8 on a sample is LP rounding, not a design decision, but it makes K* carry

@@ -20,6 +20,7 @@
 #include "plant_models/lyapunov.h"
 #include "specs/measures.h"
 #include "specs/measures_sampled.h"
+#include "synthesis/detail/parallel.h"
 
 namespace ccs {
 
@@ -246,9 +247,12 @@ namespace {
 
 // Kelley's method over the simplex of `used` (indices into n_total samples); cut(k, lu) gives
 // spec k's certified value and minorant at the weights lu over the used samples.
+// `cut(k, lu)` is called for every spec k of an evaluation at once, on all cores (the specs of a
+// mix are independent), after `prepare(lu)` (if set) has made what they share.
 ExactLambdaResult kelley(const SpecFile& spec, std::size_t n_total,
                          const std::vector<std::size_t>& used, const VectorXd& lambda0,
-                         const std::function<Cut(std::size_t, const VectorXd&)>& cut) {
+                         const std::function<Cut(std::size_t, const VectorXd&)>& cut,
+                         const std::function<void(const VectorXd&)>& prepare = {}) {
   const auto t_start = std::chrono::steady_clock::now();
   const std::size_t n_specs = spec.specs.size();
   const auto nu = static_cast<Index>(used.size());
@@ -259,9 +263,13 @@ ExactLambdaResult kelley(const SpecFile& spec, std::size_t n_total,
   auto evaluate = [&](const VectorXd& lu) {
     double worst = 0.0;
     std::vector<double> values(n_specs);
+    if (prepare) prepare(lu);
+    std::vector<Cut> spec_cuts(n_specs);
+    synthesis_detail::for_each_index_parallel(n_specs,
+                                              [&](std::size_t k) { spec_cuts[k] = cut(k, lu); });
     for (std::size_t k = 0; k < n_specs; ++k) {
       const MeasureSpec& m = spec.specs[k];
-      const Cut c = cut(k, lu);
+      const Cut& c = spec_cuts[k];
       if (!std::isfinite(c.value) || !c.c.allFinite())
         throw NumericalError(fmt::format(
             "exact lambda: spec '{}' gave a non-finite value or minorant on a mixed loop", m.name));
@@ -345,11 +353,10 @@ ExactLambdaResult kelley(const SpecFile& spec, std::size_t n_total,
   }
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   out.message =
-      out.converged
-          ? fmt::format(
-                "converged: worst normalized exact value {:.9g}, lower bound {:.9g}, {} "
-                "evaluations",
-                out.best, out.lower_bound, out.iterations)
+      out.converged ? fmt::format(
+                          "converged: worst normalized exact value {:.9g}, lower bound {:.9g}, {} "
+                          "evaluations",
+                          out.best, out.lower_bound, out.iterations)
       : out.stalled
           ? fmt::format(
                 "stopped after {} evaluations: the master LP proposes a point already "
@@ -376,7 +383,7 @@ ExactLambdaResult optimize_exact_lambda(const SpecFile& spec,
   // Per spec, the samples' selected channels (balanced: the transfer functions are unchanged).
   std::vector<std::vector<StateSpace>> sel(n_specs), sel2(n_specs);
   std::vector<MatrixXd> gram(n_specs);
-  for (std::size_t k = 0; k < n_specs; ++k) {
+  synthesis_detail::for_each_index_parallel(n_specs, [&](std::size_t k) {
     const MeasureSpec& m = spec.specs[k];
     for (const std::size_t j : used) {
       if (m.measure == MeasureKind::kRobust) {
@@ -387,7 +394,7 @@ ExactLambdaResult optimize_exact_lambda(const SpecFile& spec,
       }
     }
     if (m.measure == MeasureKind::kH2) gram[k] = h2_gram(sel[k]);
-  }
+  });
   return kelley(spec, loops.size(), used, lambda0, [&](std::size_t k, const VectorXd& lu) {
     const MeasureSpec& m = spec.specs[k];
     Cut c;
@@ -602,44 +609,43 @@ ExactLambdaResult optimize_exact_lambda_sampled(const SpecFile& spec,
     }
     if (m.measure == MeasureKind::kH2) gram[k] = h2_gram(sel[k], used_loops.front()->T);
   }
-  // One mixed loop per evaluation (kelley asks for every spec at the same weights in turn).
-  VectorXd mix_weights;
+  // One mixed loop per evaluation, made before its specs' cuts run (in parallel).
   std::optional<SampledLoop> mix_cache;
-  return kelley(spec, loops.size(), used, lambda0, [&](std::size_t k, const VectorXd& lu) {
-    const MeasureSpec& m = spec.specs[k];
-    if (!mix_cache || mix_weights.size() != lu.size() || mix_weights != lu) {
-      mix_cache = mixed_sampled_loop(used_loops, lu);
-      mix_weights = lu;
-    }
-    const SampledLoop& mix = *mix_cache;
-    Cut c;
-    switch (m.measure) {
-      case MeasureKind::kHinf:
-        c = hinf_cut_sampled(mix, sel[k], m.inputs, m.outputs);
-        break;
-      case MeasureKind::kH2: {
-        c.value = h2_norm_sampled(mix, m.inputs, m.outputs);
-        const double q = lu.dot(gram[k] * lu);
-        c.c = q > 0.0 ? VectorXd(gram[k] * lu / std::sqrt(q)) : VectorXd::Zero(lu.size());
-        c.c *= 1.0 - kH2CutAccuracy;
-        break;
-      }
-      case MeasureKind::kStepPeak:
-        c = step_cut_sampled(mix, used_loops, m, lu);
-        break;
-      case MeasureKind::kPeakToPeak:
-        c = p2p_cut_sampled(mix, sel[k], m, lu);
-        break;
-      case MeasureKind::kRobust: {
-        const Cut a = hinf_cut_sampled(mix, sel[k], m.inputs, m.effort_outputs);
-        const Cut b = hinf_cut_sampled(mix, sel2[k], m.inputs, m.error_outputs);
-        c.value = m.delta_D * a.value + m.delta_x * b.value;
-        c.c = m.delta_D * a.c + m.delta_x * b.c;
-        break;
-      }
-    }
-    return c;
-  });
+  const auto prepare = [&](const VectorXd& lu) { mix_cache = mixed_sampled_loop(used_loops, lu); };
+  return kelley(
+      spec, loops.size(), used, lambda0,
+      [&](std::size_t k, const VectorXd& lu) {
+        const MeasureSpec& m = spec.specs[k];
+        const SampledLoop& mix = *mix_cache;
+        Cut c;
+        switch (m.measure) {
+          case MeasureKind::kHinf:
+            c = hinf_cut_sampled(mix, sel[k], m.inputs, m.outputs);
+            break;
+          case MeasureKind::kH2: {
+            c.value = h2_norm_sampled(mix, m.inputs, m.outputs);
+            const double q = lu.dot(gram[k] * lu);
+            c.c = q > 0.0 ? VectorXd(gram[k] * lu / std::sqrt(q)) : VectorXd::Zero(lu.size());
+            c.c *= 1.0 - kH2CutAccuracy;
+            break;
+          }
+          case MeasureKind::kStepPeak:
+            c = step_cut_sampled(mix, used_loops, m, lu);
+            break;
+          case MeasureKind::kPeakToPeak:
+            c = p2p_cut_sampled(mix, sel[k], m, lu);
+            break;
+          case MeasureKind::kRobust: {
+            const Cut a = hinf_cut_sampled(mix, sel[k], m.inputs, m.effort_outputs);
+            const Cut b = hinf_cut_sampled(mix, sel2[k], m.inputs, m.error_outputs);
+            c.value = m.delta_D * a.value + m.delta_x * b.value;
+            c.c = m.delta_D * a.c + m.delta_x * b.c;
+            break;
+          }
+        }
+        return c;
+      },
+      prepare);
 }
 
 }  // namespace ccs

@@ -16,6 +16,7 @@
 #include "plant_models/errors.h"
 #include "plant_models/pkm_dynamics.h"
 #include "plant_models/pkm_kinematics.h"
+#include "synthesis/detail/parallel.h"
 #include "synthesis/detail/verify_options.h"
 #include "trajectories/frenet.h"
 
@@ -137,61 +138,59 @@ double frobenius(const Eigen::Vector3d& d) { return d.norm(); }
 // known before the first starts (K*'s, the step-halving run, the samples', the structured
 // gain's and the studies'), so one queue keeps both cores busy to the end, where running them
 // stage by stage two at a time left a core idle after every odd stage and during the serial
-// step-halving run (the default spec: about 15.5 run lengths of wall time for 25 runs of work).
-// Longest first (cost: integration steps per tick; every run covers the same path), so that
-// the step-halving run does not start last. Results are kept in the order the runs were added
-// and the first error by that order is rethrown, so the outcome does not depend on scheduling.
+// step-halving run (the default spec: 24 runs, 25 run lengths of work with the step-halving
+// run's two, took 15.5 run lengths of wall time on 2 cores; now 12.5). Longest first (cost:
+// integration steps per tick; every run covers the same path), so that the step-halving run
+// does not start last. Each run's result, or its exception, is kept by the index it was added
+// with and handed out (or rethrown) by take(), so the caller reads them in its own order and the
+// outcome does not depend on scheduling: a failed K* run is reported as before even if a study
+// then threw.
 class RunBatch {
  public:
-  std::size_t add(std::function<SimulationResult()> job, double cost) {
+  // keep_trace = false: the run's trace is dropped as soon as it ends (only its statistics are
+  // read), so that the batch holds no more traces than the stages did.
+  std::size_t add(std::function<SimulationResult()> job, double cost, bool keep_trace) {
     jobs_.push_back(std::move(job));
     cost_.push_back(cost);
+    keep_trace_.push_back(keep_trace);
     return jobs_.size() - 1;
   }
-  // `on_done(done, total)` after each run, under a lock (from the thread that ran it).
+  // `on_done(done, total)` after each run, serialized by a lock, from the thread that ran it.
   void run(const std::function<void(std::size_t, std::size_t)>& on_done) {
     const std::size_t n = jobs_.size();
     results_.assign(n, SimulationResult{});
-    std::vector<std::exception_ptr> errors(n);
+    errors_.assign(n, nullptr);
     std::vector<std::size_t> order(n);
     for (std::size_t i = 0; i < n; ++i) order[i] = i;
     std::stable_sort(order.begin(), order.end(),
                      [&](std::size_t a, std::size_t b) { return cost_[a] > cost_[b]; });
-    std::atomic<std::size_t> next{0};
     std::mutex done_lock;
     std::size_t done = 0;
-    const auto work = [&] {
-      for (std::size_t k = next++; k < n; k = next++) {
-        const std::size_t i = order[k];
-        try {
-          results_[i] = jobs_[i]();
-        } catch (...) {
-          errors[i] = std::current_exception();
-        }
-        const std::lock_guard<std::mutex> hold(done_lock);
-        ++done;
-        if (on_done) on_done(done, n);
+    synthesis_detail::for_each_index_parallel(n, [&](std::size_t k) {
+      const std::size_t i = order[k];
+      try {
+        results_[i] = jobs_[i]();
+        if (!keep_trace_[i]) results_[i].trace = SimulationTrace{};
+      } catch (...) {
+        errors_[i] = std::current_exception();
       }
-    };
-    const std::size_t workers =
-        std::min<std::size_t>(n, std::max(1u, std::thread::hardware_concurrency()));
-    std::vector<std::thread> pool;
-    try {
-      for (std::size_t w = 1; w < workers; ++w) pool.emplace_back(work);
-    } catch (const std::system_error&) {
-      // no more threads: the ones started and this one share the queue
-    }
-    work();
-    for (auto& t : pool) t.join();
-    for (const auto& e : errors)
-      if (e) std::rethrow_exception(e);
+      const std::lock_guard<std::mutex> hold(done_lock);
+      ++done;
+      if (on_done) on_done(done, n);
+    });
   }
-  SimulationResult take(std::size_t i) { return std::move(results_[i]); }
+  // Run i's result; rethrows its exception if it threw.
+  SimulationResult take(std::size_t i) {
+    if (errors_[i]) std::rethrow_exception(errors_[i]);
+    return std::move(results_[i]);
+  }
 
  private:
   std::vector<std::function<SimulationResult()>> jobs_;
   std::vector<double> cost_;
+  std::vector<bool> keep_trace_;
   std::vector<SimulationResult> results_;
+  std::vector<std::exception_ptr> errors_;
 };
 
 // The structured gain's runs, one per machine, added to `batch`; `out` gets the message and
@@ -221,7 +220,7 @@ std::vector<std::size_t> add_structured_runs(const SpecFile& spec, const Eigen::
           o.imperfections = pv.imperfections;
           return run(pv.machine, spec.machine, cfg, path, o);
         },
-        opts.substeps));
+        opts.substeps, false));
   return runs;
 }
 
@@ -232,8 +231,7 @@ void finish_structured(const SpecFile& spec, const std::vector<PlantVariant>& va
   if (run_indices.empty()) return;  // not simulated: the message is set
   const VerificationSpec& v = *spec.verification;
   for (std::size_t i = 0; i < run_indices.size(); ++i) {
-    SimulationResult r = batch.take(run_indices[i]);
-    r.trace = SimulationTrace{};  // the statistics only
+    SimulationResult r = batch.take(run_indices[i]);  // the statistics only (no trace)
     out.runs.push_back({"structured gain on the " + variants[i].name, std::move(r)});
   }
   std::vector<const SimulationResult*> runs;
@@ -600,20 +598,21 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
   RunBatch batch;
   // Every job below captures by value what is local to a loop or block, and by reference only
   // what lives to the end of this function.
-  const auto add = [&](const ControlLawConfig& cfg, const SimulationOptions& o,
+  // Runs whose trace the outputs draw keep it (keep_trace); the rest keep their statistics.
+  const auto add = [&](const ControlLawConfig& cfg, const SimulationOptions& o, bool keep_trace,
                        const Machine* on = nullptr) {
     const Machine& m = on ? *on : plant;
     return batch.add([&m, &model, &path, cfg, o] { return run(m, model, cfg, path, o); },
-                     o.substeps);
+                     o.substeps, keep_trace);
   };
-  const std::size_t kstar_run = add(kcfg, opts);
-  const std::size_t disturbed_run = add(disturbed, dist_opts);
-  const std::size_t halved_run = add(disturbed, half);
+  const std::size_t kstar_run = add(kcfg, opts, true);
+  const std::size_t disturbed_run = add(disturbed, dist_opts, true);
+  const std::size_t halved_run = add(disturbed, half, false);
   std::vector<std::size_t> other_plant_runs;
   for (std::size_t i = 1; i < rep.plants.size(); ++i) {
     SimulationOptions o = opts;
     o.imperfections = rep.plants[i].imperfections;
-    other_plant_runs.push_back(add(kcfg, o, &rep.plants[i].machine));
+    other_plant_runs.push_back(add(kcfg, o, true, &rep.plants[i].machine));
   }
   // The samples, for comparison.
   std::vector<std::pair<std::string, std::size_t>> sample_runs;
@@ -622,7 +621,7 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
       if (!s.usable) continue;
       const DiscreteController dc =
           DiscreteController::from_state_space(s.K_discrete, 1.0 / spec.servo_rate_hz);
-      sample_runs.emplace_back(s.name, add(law_config(v, dc, v.gyro_compensation), opts));
+      sample_runs.emplace_back(s.name, add(law_config(v, dc, v.gyro_compensation), opts, false));
     }
   // The structured gain ([structured]), the second controller the outputs export: on every
   // simulated machine, with the same loop check and limits as K*. Its verdict is reported
@@ -639,33 +638,32 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
   for (double rpm : v.spindle_sweep_rpm) {
     SimulationOptions o = dist_opts;
     o.spindle = SpindleProfile{rpm_to_rad_per_s(rpm), 0.0};
-    sweep_runs.push_back(add(disturbed, o));
-    rep.sweep_rpm.push_back(rpm);
+    sweep_runs.push_back(add(disturbed, o, false));
   }
   const auto tv = table_v_controllers();
   std::size_t contour_run = 0, axial_run = 0;
+  // Equal Frobenius norms of K_p and K_d (paper Fig. 10): Table V controller 3 in the Frenet
+  // frame against uniform Cartesian gains with the same norms.
+  const Matrix36d& K3 = tv[2].second;
+  const Eigen::Vector3d kp3 = K3.leftCols<3>().diagonal(), kd3 = K3.rightCols<3>().diagonal();
   if (v.study_contour_vs_axial) {
-    // Equal Frobenius norms of K_p and K_d (paper Fig. 10): Table V controller 3 in the Frenet
-    // frame against uniform Cartesian gains with the same norms.
-    const Matrix36d& K3 = tv[2].second;
-    const Eigen::Vector3d kp = K3.leftCols<3>().diagonal(), kd = K3.rightCols<3>().diagonal();
-    rep.contour_vs_axial_kp_norm = frobenius(kp);
-    rep.contour_vs_axial_kd_norm = frobenius(kd);
+    const Eigen::Vector3d& kp = kp3;
+    const Eigen::Vector3d& kd = kd3;
     ControlLawConfig axial = disturbed;
     axial.mode = ControlMode::axial;
     axial.kp_axial = Eigen::Vector3d::Constant(frobenius(kp) / std::sqrt(3.0));
     axial.kd_axial = Eigen::Vector3d::Constant(frobenius(kd) / std::sqrt(3.0));
     ControlLawConfig contour = disturbed;
     contour.linear = DiscreteController::static_gain(K3);
-    contour_run = add(contour, dist_opts);
-    axial_run = add(axial, dist_opts);
+    contour_run = add(contour, dist_opts, true);
+    axial_run = add(axial, dist_opts, true);
   }
   std::vector<std::size_t> table_v_runs;
   if (v.study_table_v)
     for (const auto& [name, K] : tv) {
       ControlLawConfig c = disturbed;
       c.linear = DiscreteController::static_gain(K);
-      table_v_runs.push_back(add(c, dist_opts));
+      table_v_runs.push_back(add(c, dist_opts, true));
     }
   say(0.05, "simulations");
   batch.run([&](std::size_t done, std::size_t total) {
@@ -702,20 +700,21 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
         fmt::format("the K* run stopped: {} ({})", to_string(rep.kstar.status), rep.kstar.message);
     return rep;
   }
-  for (const auto& [name, index] : sample_runs) {
-    rep.samples.push_back({name, batch.take(index)});
-    rep.samples.back().result.trace = SimulationTrace{};  // keep only the statistics
-  }
+  for (const auto& [name, index] : sample_runs)
+    rep.samples.push_back({name, batch.take(index)});  // the statistics only (no trace)
   if (structured) {
     finish_structured(spec, rep.plants, structured_runs, batch, *structured);
     rep.structured = std::move(*structured);
   }
-  for (const std::size_t i : sweep_runs) {
-    const SimulationResult r = batch.take(i);
+  for (std::size_t i = 0; i < sweep_runs.size(); ++i) {
+    const SimulationResult r = batch.take(sweep_runs[i]);
+    rep.sweep_rpm.push_back(v.spindle_sweep_rpm[i]);
     rep.sweep_max_contour.push_back(r.max_contour_error_true);
     rep.sweep_max_lag.push_back(r.max_lag_error);
   }
   if (v.study_contour_vs_axial) {
+    rep.contour_vs_axial_kp_norm = frobenius(kp3);
+    rep.contour_vs_axial_kd_norm = frobenius(kd3);
     rep.contour_vs_axial.push_back({"contour/lag (Table V-3)", batch.take(contour_run)});
     rep.contour_vs_axial.push_back({"axial (equal norms)", batch.take(axial_run)});
   }

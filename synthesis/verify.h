@@ -146,7 +146,8 @@ inline constexpr double kMaxVerificationRecords = 4e6;
 void check_verification_budget(const SpecFile& spec);
 
 /// Runs the verification that `spec.verification` describes on `design` (its K*).
-/// `progress(fraction, what)` is called between runs (may be empty).
+/// `progress(fraction, what)` (may be empty) is called after the scans and after each run; the
+/// runs share all cores, so it is called from their threads, one call at a time.
 /// Preconditions: spec.verification is set; design has a K*.
 /// @throws InputError for settings the simulation rejects; NumericalError from the simulation.
 [[nodiscard]] VerificationReport verify_design(

@@ -217,8 +217,19 @@ TEST_CASE("FK with a chord from a distant pose falls back to Newton and finds th
   const Vector6d guess = hemisphere_pose(45 * kDeg, 0.0);
   const Vector6d target = hemisphere_pose(46 * kDeg, 0.2);
   const FkResult a = forward_kinematics(m, ik(m, target), guess, FkOptions{}, k, chord);
+  const FkResult newton = forward_kinematics(m, ik(m, target), guess);
   CHECK((a.x - target).cwiseAbs().maxCoeff() <= 1e-11);
   CHECK((chord.J * k.Jinv - Matrix6d::Identity()).cwiseAbs().maxCoeff() <= 1e-10);
+  // The first chord step already fails the tenfold contraction, so Newton does all the work:
+  // the same iterations and the same pose as Newton alone.
+  CHECK(a.iterations == newton.iterations);
+  CHECK(a.x == newton.x);
+  // An invalid chord is not used at all.
+  FkChord invalid;
+  invalid.J.setConstant(std::nan(""));
+  const FkResult c = forward_kinematics(m, ik(m, target), guess, FkOptions{}, k, invalid);
+  CHECK(c.x == newton.x);
+  CHECK(invalid.valid);  // refreshed at the returned pose
   // And a failure is still loud with a chord.
   Vector6d q = ik(m, guess);
   q[3] += 0.5;

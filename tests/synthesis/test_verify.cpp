@@ -335,3 +335,30 @@ TEST_CASE(
   CHECK_FALSE(wrong.simulated);
   CHECK_THAT(wrong.message, Catch::Contains("3 x 6"));
 }
+
+TEST_CASE(
+    "a K* run that stops gives a simulation_failed report with nothing half-filled, though "
+    "the other runs of the batch ran") {
+  // K1's lag axis has K_d T = 1 at 50 kHz; at 10 kHz (K_d T = 5) the sampled loop is unstable
+  // and the K* run leaves the workspace within milliseconds.
+  std::string text =
+      replace(default_spec_text(), "servo_rate_hz = 50000.0", "servo_rate_hz = 10000.0");
+  text = replace(text, "duration_s = 4.0", "duration_s = 0.3");
+  const SpecFile spec = parse_spec(text, "slow_servo.toml");
+  REQUIRE(!spec.verification->spindle_sweep_rpm.empty());
+  const DesignResult design = run_design(spec);
+  REQUIRE(design.combined.lambda.size() > 0);
+  const VerificationReport rep = verify_design(spec, design);
+  CHECK(rep.status == VerificationStatus::kSimulationFailed);
+  CHECK(rep.kstar.status != SimulationStatus::completed);
+  INFO(rep.message);
+  CHECK_THAT(rep.message, Catch::Contains("stopped"));
+  // The studies ran in the batch but are not reported: every table is empty, not partial.
+  CHECK(rep.sweep_rpm.empty());
+  CHECK(rep.sweep_max_contour.empty());
+  CHECK(rep.sweep_max_lag.empty());
+  CHECK(rep.samples.empty());
+  CHECK(rep.table_v.empty());
+  CHECK(rep.contour_vs_axial.empty());
+  CHECK(rep.contour_vs_axial_kp_norm == 0.0);
+}
