@@ -420,8 +420,20 @@ static FkResult forward_kinematics_from(const Machine& machine, const Vector6d& 
     return res.head<3>().cwiseAbs().maxCoeff() <= options.tol_angle &&
            res.tail<3>().cwiseAbs().maxCoeff() <= options.tol_length;
   };
+  const auto step_within = [&](const Vector6d& step) {
+    return step.head<3>().cwiseAbs().maxCoeff() <= options.tol_length &&
+           step.tail<3>().cwiseAbs().maxCoeff() <= options.tol_angle;
+  };
   FkResult out;
   Vector6d x = x_guess;
+  // The converged answer: the pose x, its residual r, and the chord refreshed there.
+  const auto answer = [&] {
+    out.x = x;
+    out.residual_angle = r.head<3>().cwiseAbs().maxCoeff();
+    out.residual_length = r.tail<3>().cwiseAbs().maxCoeff();
+    if (chord) refresh_chord(machine, k, *chord);
+    return out;
+  };
   if (chord && chord->valid) {
     constexpr int kChordSteps = 4;
     for (int it = 1; it <= kChordSteps; ++it) {
@@ -438,14 +450,7 @@ static FkResult forward_kinematics_from(const Machine& machine, const Vector6d& 
       k = k_trial;
       r = r_trial;
       out.iterations = it;
-      if (done && step.head<3>().cwiseAbs().maxCoeff() <= options.tol_length &&
-          step.tail<3>().cwiseAbs().maxCoeff() <= options.tol_angle) {
-        out.x = x;
-        out.residual_angle = r.head<3>().cwiseAbs().maxCoeff();
-        out.residual_length = r.tail<3>().cwiseAbs().maxCoeff();
-        refresh_chord(machine, k, *chord);
-        return out;
-      }
+      if (done && step_within(step)) return answer();
     }
   }
   double last_step_len = 0.0, last_step_ang = 0.0;
@@ -490,20 +495,9 @@ static FkResult forward_kinematics_from(const Machine& machine, const Vector6d& 
     k = k_trial;
     r = r_trial;
     out.iterations = it;
-    const double step_len = (t * step).head<3>().cwiseAbs().maxCoeff();
-    const double step_ang = (t * step).tail<3>().cwiseAbs().maxCoeff();
-    last_step_len = step_len;
-    last_step_ang = step_ang;
-    const double res_ang = r.head<3>().cwiseAbs().maxCoeff();
-    const double res_len = r.tail<3>().cwiseAbs().maxCoeff();
-    if (t == 1.0 && step_len <= options.tol_length && step_ang <= options.tol_angle &&
-        res_len <= options.tol_length && res_ang <= options.tol_angle) {
-      out.x = x;
-      out.residual_angle = res_ang;
-      out.residual_length = res_len;
-      if (chord) refresh_chord(machine, k, *chord);
-      return out;
-    }
+    last_step_len = (t * step).head<3>().cwiseAbs().maxCoeff();
+    last_step_ang = (t * step).tail<3>().cwiseAbs().maxCoeff();
+    if (t == 1.0 && step_within(t * step) && converged(r)) return answer();
   }
   jacobian_and_conditioning(machine, k);
   throw NumericalError(fmt::format(

@@ -4,12 +4,9 @@
 
 #include <Eigen/LU>
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <exception>
 #include <limits>
-#include <system_error>
-#include <thread>
 
 #include "lqr/dare.h"
 #include "lqr/lqg.h"

@@ -3,12 +3,10 @@
 #include <fmt/format.h>
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <functional>
 #include <mutex>
 #include <optional>
-#include <thread>
 
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
@@ -647,12 +645,10 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
   const Matrix36d& K3 = tv[2].second;
   const Eigen::Vector3d kp3 = K3.leftCols<3>().diagonal(), kd3 = K3.rightCols<3>().diagonal();
   if (v.study_contour_vs_axial) {
-    const Eigen::Vector3d& kp = kp3;
-    const Eigen::Vector3d& kd = kd3;
     ControlLawConfig axial = disturbed;
     axial.mode = ControlMode::axial;
-    axial.kp_axial = Eigen::Vector3d::Constant(frobenius(kp) / std::sqrt(3.0));
-    axial.kd_axial = Eigen::Vector3d::Constant(frobenius(kd) / std::sqrt(3.0));
+    axial.kp_axial = Eigen::Vector3d::Constant(frobenius(kp3) / std::sqrt(3.0));
+    axial.kd_axial = Eigen::Vector3d::Constant(frobenius(kd3) / std::sqrt(3.0));
     ControlLawConfig contour = disturbed;
     contour.linear = DiscreteController::static_gain(K3);
     contour_run = add(contour, dist_opts, true);
