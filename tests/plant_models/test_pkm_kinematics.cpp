@@ -6,6 +6,7 @@
 #include <Eigen/SVD>
 #include <cmath>
 #include <numbers>
+#include <random>
 
 #include "plant_models/errors.h"
 #include "plant_models/pkm_kinematics.h"
@@ -203,6 +204,60 @@ TEST_CASE("FK warm-started by the chord gives Newton's pose along a path, with J
   // The chord needs no factorization and no more iterations than Newton.
   INFO("chord " << chord_iterations << ", Newton " << newton_iterations << " over " << ticks);
   CHECK(chord_iterations <= newton_iterations);
+}
+
+TEST_CASE(
+    "FK with the chord agrees with Newton at random poses of the workspace, near-singular ones "
+    "included, from warm starts 1 nm to 1 mm away") {
+  // The chord's J comes from a pose a random distance away (a stale warm start), the guess is
+  // that pose: every answer must meet the tolerances and match plain Newton's to the joint
+  // tolerance amplified by the conditioning.
+  const Machine m;
+  std::mt19937_64 rng(20261220);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const auto pick = [&](double lo, double hi) { return lo + (hi - lo) * u(rng); };
+  int tested = 0, near_singular = 0, chord_used = 0;
+  for (int trial = 0; trial < 400; ++trial) {
+    Vector6d x;
+    x << pick(-0.02, 0.02), pick(-0.02, 0.02), pick(-0.08, -0.05), pick(-3.0, 3.0),
+        pick(36 * kDeg, 60 * kDeg), pick(-0.5, 0.5);
+    if (!check_pose(m, x).ok()) continue;
+    PkmKinematics k;
+    inverse_kinematics(m, x, k);
+    jacobian_and_conditioning(m, k);
+    if (k.status == SingularityStatus::singular) continue;
+    const double d = std::pow(10.0, pick(-9.0, -3.0));  // m; the angles move d / 0.01 m rad
+    Vector6d dir;
+    for (int i = 0; i < 6; ++i) dir[i] = pick(-1.0, 1.0);
+    Vector6d x0 = x;
+    x0.head<3>() += d * dir.head<3>();
+    x0.tail<3>() += (d / 0.01) * dir.tail<3>();
+    if (!check_pose(m, x0).ok()) continue;
+    FkChord chord;
+    PkmKinematics k0;
+    (void)forward_kinematics(m, ik(m, x0), x0, FkOptions{}, k0, chord);
+    REQUIRE(chord.valid);
+    PkmKinematics ka;
+    FkResult a, b;
+    try {
+      b = forward_kinematics(m, k.q_a, x0);
+    } catch (const NumericalError&) {
+      continue;  // Newton itself does not converge from there (near the singularity)
+    }
+    a = forward_kinematics(m, k.q_a, x0, FkOptions{}, ka, chord);
+    INFO("x = " << x.transpose() << ", warm start " << d << " m away, cond " << k.cond);
+    CHECK(a.residual_length <= 1e-12);
+    CHECK(a.residual_angle <= 1e-12);
+    CHECK((a.x - b.x).cwiseAbs().maxCoeff() <= 4e-12 * k.cond);
+    CHECK((a.x - x).cwiseAbs().maxCoeff() <= 4e-12 * k.cond);
+    CHECK((chord.J * ka.Jinv - Matrix6d::Identity()).cwiseAbs().maxCoeff() <= 1e-9 * k.cond);
+    if (k.status == SingularityStatus::near_singular) ++near_singular;
+    if (a.iterations < b.iterations || a.x != b.x) ++chord_used;
+    ++tested;
+  }
+  CHECK(tested >= 200);
+  CHECK(near_singular >= 5);
+  CHECK(chord_used >= tested / 4);
 }
 
 TEST_CASE("FK with a chord from a distant pose falls back to Newton and finds the same pose") {
