@@ -108,21 +108,50 @@ std::vector<std::size_t> decimate_polyline(const std::vector<double>& x,
   std::vector<std::size_t> keep;
   if (n == 0) return keep;
   keep.push_back(0);
-  // Does the chord from point a to point b pass within tol of every point between them?
-  const auto chord_ok = [&](std::size_t a, std::size_t b) {
-    const double dx = x[b] - x[a];
-    for (std::size_t i = a + 1; i < b; ++i) {
-      const double on_chord = dx != 0.0 ? y[a] + (y[b] - y[a]) * (x[i] - x[a]) / dx : y[a];
-      if (!(std::abs(y[i] - on_chord) <= tol)) return false;
-    }
-    return true;
-  };
+  // The chord from a to b passes within tol of every point between them iff its slope lies in
+  // every interval [(y_i - y_a - tol) / (x_i - x_a), (y_i - y_a + tol) / (x_i - x_a)], a < i < b:
+  // their intersection, kept as the chord grows, makes the test O(1) per point. The slopes
+  // round differently from the chord's own values at the points, so the intervals use tol less
+  // a rounding margin (a point within it is within tol by either formula); where x is not
+  // strictly increasing, or tol is below the margin, every chord is checked point by point.
+  double y_max = 0.0;
+  bool increasing = true;
+  for (std::size_t i = 0; i < n; ++i) {
+    y_max = std::max(y_max, std::abs(y[i]));
+    if (i > 0 && !(x[i] > x[i - 1])) increasing = false;
+  }
+  const double tol_cone = tol - 64.0 * std::numeric_limits<double>::epsilon() * y_max;
   std::size_t a = 0;
-  for (std::size_t b = 2; b < n; ++b)
-    if (!chord_ok(a, b)) {
-      a = b - 1;
-      keep.push_back(a);
+  if (increasing && tol_cone > 0.0 && std::isfinite(y_max)) {
+    double lo = -std::numeric_limits<double>::infinity(), hi = -lo;
+    for (std::size_t b = 2; b < n; ++b) {
+      const std::size_t i = b - 1;  // the newest point between a and b
+      const double dxi = x[i] - x[a];
+      lo = std::max(lo, (y[i] - y[a] - tol_cone) / dxi);
+      hi = std::min(hi, (y[i] - y[a] + tol_cone) / dxi);
+      const double slope = (y[b] - y[a]) / (x[b] - x[a]);
+      if (!(slope >= lo && slope <= hi)) {
+        a = b - 1;
+        keep.push_back(a);
+        lo = -std::numeric_limits<double>::infinity(), hi = -lo;
+      }
     }
+  } else {
+    const auto chord_ok = [&](std::size_t from, std::size_t to) {
+      const double dx = x[to] - x[from];
+      for (std::size_t i = from + 1; i < to; ++i) {
+        const double on_chord =
+            dx != 0.0 ? y[from] + (y[to] - y[from]) * (x[i] - x[from]) / dx : y[from];
+        if (!(std::abs(y[i] - on_chord) <= tol)) return false;
+      }
+      return true;
+    };
+    for (std::size_t b = 2; b < n; ++b)
+      if (!chord_ok(a, b)) {
+        a = b - 1;
+        keep.push_back(a);
+      }
+  }
   if (n > 1) keep.push_back(n - 1);
   return keep;
 }

@@ -304,6 +304,23 @@ TEST_CASE("the plotted polyline keeps every dropped point within its tolerance o
         worst = std::max(worst, std::abs(y[i] - (y[keep[s]] + f * (y[keep[s + 1]] - y[keep[s]]))));
       }
     CHECK(worst <= tol);
+    // The same greedy choice as testing every chord point by point (the O(n) slope intervals
+    // decide like the chord's own values, away from rounding-level ties).
+    std::vector<std::size_t> greedy{0};
+    for (std::size_t a = 0, b = 2; b < n; ++b) {
+      bool ok = true;
+      for (std::size_t i = a + 1; i < b && ok; ++i)
+        ok = std::abs(y[i] - (y[a] + (y[b] - y[a]) * (x[i] - x[a]) / (x[b] - x[a]))) <= tol;
+      if (!ok) greedy.push_back(a = b - 1);
+    }
+    greedy.push_back(n - 1);
+    CHECK(keep == greedy);
+  }
+  // Not strictly increasing x (a repeated abscissa): the point-by-point test, same property.
+  {
+    std::vector<double> x{0.0, 1.0, 1.0, 2.0, 3.0}, y{0.0, 1.0, 3.0, 2.0, 3.0};
+    const auto keep = decimate_polyline(x, y, 0.1);
+    CHECK(keep == std::vector<std::size_t>{0, 1, 2, 3, 4});
   }
   // A straight line needs its two ends; a spike is kept.
   std::vector<double> x(101), y(101);
