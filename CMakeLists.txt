@@ -60,6 +60,17 @@ pkg_check_modules(CLP REQUIRED IMPORTED_TARGET clp)
 find_library(SLICOT_LIBRARY NAMES slicot REQUIRED)
 # PLplot's own CMake package references Tcl/Tk files Debian ships separately; pkg-config is reliable.
 pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot)
+# The figures load PLplot with dlopen on first use (reports/plplot_api.h), by its SONAME: read
+# here from the library pkg-config found, so that the headers and the loaded library match.
+find_library(CCS_PLPLOT_LIBRARY NAMES plplot HINTS ${PLPLOT_LIBRARY_DIRS} REQUIRED)
+execute_process(COMMAND ${CMAKE_OBJDUMP} -p ${CCS_PLPLOT_LIBRARY} OUTPUT_VARIABLE ccs_plplot_dyn
+                RESULT_VARIABLE ccs_objdump_rc ERROR_QUIET)
+string(REGEX MATCH "SONAME[ \t]+([^ \t\r\n]+)" ccs_plplot_soname_line "${ccs_plplot_dyn}")
+if(NOT ccs_objdump_rc EQUAL 0 OR NOT CMAKE_MATCH_1)
+  message(FATAL_ERROR "cannot read the SONAME of ${CCS_PLPLOT_LIBRARY} with ${CMAKE_OBJDUMP}")
+endif()
+set(CCS_PLPLOT_SONAME "${CMAKE_MATCH_1}")
+message(STATUS "PLplot for the figures: ${CCS_PLPLOT_SONAME} (loaded on first use)")
 # SHA-256 of the spec and of every output (design.json, the output manifest): Nettle.
 pkg_check_modules(NETTLE REQUIRED IMPORTED_TARGET nettle)
 # NLopt (Subplex): the weight searches of generated samples ([samples] generate).

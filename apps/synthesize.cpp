@@ -369,6 +369,15 @@ int main(int argc, char** argv) {
       return kExitNumerical;
     }
   }
+  // PLplot's start-up (loading the library, its svg driver and tables) on the other core while
+  // the spec is checked and the design runs (the figures come last). Joined on every way out
+  // (a joinable std::thread would terminate).
+  struct JoinedThread {
+    std::thread t;
+    ~JoinedThread() {
+      if (t.joinable()) t.join();
+    }
+  } figure_warm_up;
   CampaignBroadcast campaign_broadcast{*mpi};
   try {
     if (!spec_path.empty()) check_spec_path(spec_path);
@@ -376,6 +385,13 @@ int main(int argc, char** argv) {
         spec_path.empty()
             ? ccs::parse_spec(kEmbeddedDefaultSpec, "examples/mmt_3pprs_generated.toml (embedded)")
             : ccs::load_spec_file(spec_path);
+    if (spec.figures && !check_only) {
+      try {
+        figure_warm_up.t = std::thread(ccs::warm_up_figures);
+      } catch (const std::system_error&) {
+        // no thread: the first figure does the start-up itself
+      }
+    }
     if (campaign_draws > 0 && no_verify)
       throw ccs::InputError(
           "--campaign runs K* on the nonlinear machine after the verification; it cannot run "
@@ -420,21 +436,6 @@ int main(int argc, char** argv) {
         std::fflush(stderr);
       };
     };
-    // PLplot's start-up on the other core while the design runs (the figures come last).
-    // Joined on every way out of this block (a joinable std::thread would terminate).
-    struct JoinedThread {
-      std::thread t;
-      ~JoinedThread() {
-        if (t.joinable()) t.join();
-      }
-    } figure_warm_up;
-    if (spec.figures) {
-      try {
-        figure_warm_up.t = std::thread(ccs::warm_up_figures);
-      } catch (const std::system_error&) {
-        // no thread: the first figure does the start-up itself
-      }
-    }
     const bool searches = spec.generation.enabled || spec.structured.enabled;
     const ccs::DesignResult result = ccs::run_design(
         spec, searches && show ? ccs::ProgressFn(progress_line("design")) : ccs::ProgressFn());

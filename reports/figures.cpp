@@ -5,7 +5,6 @@
 
 #include <fcntl.h>
 #include <fmt/format.h>
-#include <plplot.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -22,6 +21,8 @@
 #include "plant_models/errors.h"
 #include "reports/report_util.h"
 #include "reports/write_hook.h"
+// Last: it redirects PLplot's names (plline, plbox, ...) to the loaded library.
+#include "reports/plplot_names.h"
 
 namespace ccs::reports_detail {
 
