@@ -191,6 +191,12 @@ void ControlLaw::fail(ControlStatus s) noexcept {
 const ControlOutput& ControlLaw::update(const PathSample& ref, const Vector6d& x,
                                         const Vector6d& xdot, const SpindleState& spindle,
                                         double dt) noexcept {
+  return update(ref, x, xdot, spindle, dt, ModelKinematicsAtPose{});
+}
+
+const ControlOutput& ControlLaw::update(const PathSample& ref, const Vector6d& x,
+                                        const Vector6d& xdot, const SpindleState& spindle,
+                                        double dt, const ModelKinematicsAtPose& known) noexcept {
   ControlOutput& o = out_;
   o.status = ControlStatus::ok;
   const DiscreteController& lin = config_.linear;
@@ -203,14 +209,27 @@ const ControlOutput& ControlLaw::update(const PathSample& ref, const Vector6d& x
     fail(ControlStatus::invalid_measurement);
     return o;
   }
-  if (!check_pose(model_, x).ok()) {  // evaluate() would throw: report instead
+  // The model's pose level at x from the caller (its inverse kinematics succeeded there, so x
+  // is inside the workspace), or computed here.
+  const bool known_pose = known.model != nullptr && known.pose != nullptr &&
+                          known.chord != nullptr && known.chord->valid && *known.model == model_ &&
+                          known.pose->x == x;
+  if (!known_pose && !check_pose(model_, x).ok()) {  // evaluate() would throw: report instead
     fail(ControlStatus::outside_workspace);
     return o;
   }
 
   // The controller's model at the measured state (cannot throw after the checks above).
-  if (config_.conditioning_check) {
+  if (known_pose) {
+    data_.kin = *known.pose;
+    dynamics_at_pose(model_, xdot, spindle, data_);
+    if (config_.conditioning_check) conditioning_from_chord(model_, *known.chord, data_.kin);
+  } else if (config_.conditioning_check) {
     evaluate(model_, x, xdot, spindle, data_);
+  } else {
+    evaluate_dynamics(model_, x, xdot, spindle, data_);
+  }
+  if (config_.conditioning_check) {
     o.sigma_min = data_.kin.sigma_min;
     if (data_.kin.status == SingularityStatus::singular) {
       fail(ControlStatus::singular);
@@ -219,7 +238,6 @@ const ControlOutput& ControlLaw::update(const PathSample& ref, const Vector6d& x
     if (data_.kin.status == SingularityStatus::near_singular)
       o.status = ControlStatus::near_singular;
   } else {
-    evaluate_dynamics(model_, x, xdot, spindle, data_);
     o.sigma_min = std::numeric_limits<double>::quiet_NaN();
   }
 

@@ -197,6 +197,17 @@ struct ControlOutput {
   bool timing_mismatch = false;
 };
 
+/// The controller's model's kinematics at the measured pose, as the drive's own reading of the
+/// pose through that model has just computed them (forward_kinematics()'s kinematics_at_x and
+/// chord): handed to update() so that it does not repeat them. Used only if `model` equals the
+/// law's model, `pose->x` is the measured x and the chord is valid; otherwise update() computes
+/// everything itself. The results are the same bit for bit either way.
+struct ModelKinematicsAtPose {
+  const Machine* model = nullptr;
+  const PkmKinematics* pose = nullptr;
+  const FkChord* chord = nullptr;
+};
+
 class ControlLaw {
  public:
   /// `model` is the controller's own copy of the machine (may differ from the real one).
@@ -221,6 +232,10 @@ class ControlLaw {
   /// (a reference to an internal buffer, valid until the next update()). noexcept, no heap.
   const ControlOutput& update(const PathSample& ref, const Vector6d& x, const Vector6d& xdot,
                               const SpindleState& spindle, double dt) noexcept;
+  /// The same, with the model's kinematics at x already known (see ModelKinematicsAtPose).
+  const ControlOutput& update(const PathSample& ref, const Vector6d& x, const Vector6d& xdot,
+                              const SpindleState& spindle, double dt,
+                              const ModelKinematicsAtPose& known) noexcept;
 
   [[nodiscard]] const ControlOutput& last() const noexcept { return out_; }
   [[nodiscard]] const ControlLawConfig& config() const noexcept { return config_; }

@@ -62,6 +62,10 @@ struct Machine {
   /// "machine: l_link must be a length in [1e-6, 10] m, found -1".
   void validate(const std::string& what = "machine") const;
 
+  /// Every field equal (so two machines with the same parameters model the same machine; a NaN
+  /// field makes them unequal).
+  [[nodiscard]] bool operator==(const Machine&) const = default;
+
   /// Principal inertias (kg m^2) of the homogeneous bodies, from the dimensions above.
   [[nodiscard]] double link_inertia_axial() const;  // 0.5 m r^2
   [[nodiscard]] double link_inertia_perp() const;   // m (3 r^2 + L^2) / 12 about the centre

@@ -203,14 +203,34 @@ void evaluate(const Machine& machine, const Vector6d& x, const Vector6d& xdot,
   jacobian_and_conditioning(machine, data.kin);
 }
 
+static void dynamics_at_pose_checked(const Machine& machine, const Vector6d& xdot,
+                                     const SpindleState& spindle, PkmData& data);
+
 void evaluate_dynamics(const Machine& machine, const Vector6d& x, const Vector6d& xdot,
                        const SpindleState& spindle, PkmData& data) {
   if (!xdot.allFinite()) throw InputError("evaluate: x_dot holds NaN or inf");
   if (!std::isfinite(spindle.xi_dot) || !std::isfinite(spindle.xi_ddot)) {
     throw InputError("evaluate: spindle xi_dot / xi_ddot is not finite");
   }
+  inverse_kinematics(machine, x, data.kin);
+  dynamics_at_pose_checked(machine, xdot, spindle, data);
+}
+
+void dynamics_at_pose(const Machine& machine, const Vector6d& xdot, const SpindleState& spindle,
+                      PkmData& data) {
+  if (!xdot.allFinite()) throw InputError("evaluate: x_dot holds NaN or inf");
+  if (!std::isfinite(spindle.xi_dot) || !std::isfinite(spindle.xi_ddot)) {
+    throw InputError("evaluate: spindle xi_dot / xi_ddot is not finite");
+  }
+  dynamics_at_pose_checked(machine, xdot, spindle, data);
+}
+
+// After the checks of x_dot and the spindle state: the velocity level, M, h, g, tau_gyro and the
+// energies at data.kin's pose.
+static void dynamics_at_pose_checked(const Machine& machine, const Vector6d& xdot,
+                                     const SpindleState& spindle, PkmData& data) {
   PkmKinematics& k = data.kin;
-  inverse_kinematics(machine, x, k);
+  const Vector6d& x = k.x;
   kinematic_rates(machine, xdot, k);
 
   {

@@ -57,6 +57,13 @@ void evaluate(const Machine& machine, const Vector6d& x, const Vector6d& xdot,
 void evaluate_dynamics(const Machine& machine, const Vector6d& x, const Vector6d& xdot,
                        const SpindleState& spindle, PkmData& data);
 
+/// evaluate_dynamics() at the pose whose pose level data.kin already holds (inverse_kinematics()
+/// at data.kin.x, or forward_kinematics()'s kinematics_at_x): everything evaluate_dynamics()
+/// computes after its inverse kinematics, bit for bit the same. No heap allocation.
+/// @throws InputError when x_dot or the spindle state is not finite.
+void dynamics_at_pose(const Machine& machine, const Vector6d& xdot, const SpindleState& spindle,
+                      PkmData& data);
+
 /// M(x) alone, computed from x (used for checks and by christoffel()). @throws as evaluate().
 [[nodiscard]] Matrix6d mass_matrix(const Machine& machine, const Vector6d& x);
 

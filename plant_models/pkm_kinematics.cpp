@@ -290,10 +290,13 @@ Matrix6d unscaled_jacobian(const Machine& machine, Matrix6d Js) {
 
 }  // namespace
 
-void jacobian_and_conditioning(const Machine& machine, PkmKinematics& k) {
-  const Matrix6d A = scaled_inverse_jacobian(machine, k.Jinv);
-  Matrix6d Js;  // = S_x J S_q^-1 = A^-1
-  k.det_Jinv_scaled = gauss_jordan_inverse(A, Js);
+namespace {
+
+// The conditioning and the status from A = S_q J^-1 S_x^-1, its inverse Js and det A (Js and
+// det from gauss_jordan_inverse(A)).
+void finish_conditioning(const Machine& machine, const Matrix6d& A, Matrix6d Js, double det,
+                         PkmKinematics& k) {
+  k.det_Jinv_scaled = det;
   if (k.det_Jinv_scaled == 0.0) Js.setConstant(std::numeric_limits<double>::quiet_NaN());
   const double lam_A = lambda_max_psd(gram(A));
   const double lam_J = Js.allFinite() ? lambda_max_psd(gram(Js)) : 0.0;
@@ -311,6 +314,20 @@ void jacobian_and_conditioning(const Machine& machine, PkmKinematics& k) {
   k.J = unscaled_jacobian(machine, Js);
   k.status = k.sigma_min < machine.singular_sigma_warn ? SingularityStatus::near_singular
                                                        : SingularityStatus::ok;
+}
+
+}  // namespace
+
+void jacobian_and_conditioning(const Machine& machine, PkmKinematics& k) {
+  const Matrix6d A = scaled_inverse_jacobian(machine, k.Jinv);
+  Matrix6d Js;  // = S_x J S_q^-1 = A^-1
+  const double det = gauss_jordan_inverse(A, Js);
+  finish_conditioning(machine, A, Js, det, k);
+}
+
+void conditioning_from_chord(const Machine& machine, const FkChord& chord, PkmKinematics& k) {
+  finish_conditioning(machine, scaled_inverse_jacobian(machine, k.Jinv), chord.J_scaled,
+                      chord.det_Jinv_scaled, k);
 }
 
 Conditioning exact_conditioning(const Machine& machine, const PkmKinematics& k) {
@@ -392,8 +409,9 @@ namespace {
 // computes it (a 6 x 6 Gauss-Jordan inverse); false (chord invalid) if that is exactly singular
 // or not finite.
 bool refresh_chord(const Machine& machine, const PkmKinematics& k, FkChord& chord) {
-  Matrix6d Js;  // = S_x J S_q^-1
+  Matrix6d& Js = chord.J_scaled;  // = S_x J S_q^-1
   const double det = gauss_jordan_inverse(scaled_inverse_jacobian(machine, k.Jinv), Js);
+  chord.det_Jinv_scaled = det;
   chord.valid = det != 0.0 && std::isfinite(det) && Js.allFinite();
   if (!chord.valid) return false;
   chord.J = unscaled_jacobian(machine, Js);

@@ -172,9 +172,19 @@ struct FkResult {
 struct FkChord {
   Matrix6d J = Matrix6d::Zero();
   bool valid = false;
+  /// What J was made from: the Gauss-Jordan inverse S_x J S_q^-1 of the dimensionless
+  /// S_q J^-1 S_x^-1, and that matrix's determinant (for conditioning_from_chord()).
+  Matrix6d J_scaled = Matrix6d::Zero();
+  double det_Jinv_scaled = 0.0;
 };
 [[nodiscard]] FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a,
                                           const Vector6d& x_guess, const FkOptions& options,
                                           PkmKinematics& kinematics_at_x, FkChord& chord);
+
+/// jacobian_and_conditioning() from the inverse that forward_kinematics() has just computed at
+/// the pose it returned: `k` is that call's kinematics_at_x and `chord` its chord, valid. The
+/// same results bit for bit, without a second Gauss-Jordan inverse (what a controller reading
+/// the pose through the same model needs every tick). Never throws; @pre chord.valid.
+void conditioning_from_chord(const Machine& machine, const FkChord& chord, PkmKinematics& k);
 
 }  // namespace ccs

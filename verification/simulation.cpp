@@ -514,7 +514,11 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
 
       // 3. The control law.
       const PathSample ref = path.sample(t);
-      const ControlOutput& out = controller.update(ref, x_meas, xd_meas, spin, T);
+      // The drive has just evaluated the model's kinematics at x_meas (unless noise moved it):
+      // the control law uses them if its model is that sensor model (it checks).
+      ModelKinematicsAtPose known;
+      if (sensor_model) known = {sensor_model, &model_kin, &fk_chord};
+      const ControlOutput& out = controller.update(ref, x_meas, xd_meas, spin, T, known);
       if (out.status != ControlStatus::ok && out.status != ControlStatus::near_singular) {
         r.status = SimulationStatus::controller_failed;
         r.message =

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <random>
 
 #include "control/control_law.h"
 #include "plant_models/errors.h"
@@ -437,5 +438,93 @@ TEST_CASE("circular estimate: eps_dot is the time derivative of eps up to the he
     // rounding (|x| ~ 0.06 m: ~1e-17 m / 2h).
     CHECK((fd - mid.eps_dot).norm() <= 1.01 * std::abs(theta_dot) * mid.err + 1e-10);
     CHECK((fd - mid.eps_dot).norm() <= 1e-6);
+  }
+}
+
+namespace {
+
+// Every field of two outputs equal bit for bit (NaN sigma_min equal to NaN).
+void check_same_output(const ControlOutput& a, const ControlOutput& b) {
+  CHECK(a.status == b.status);
+  CHECK(a.tau_qa == b.tau_qa);
+  CHECK(a.tau_x == b.tau_x);
+  CHECK(a.tau_gyro == b.tau_gyro);
+  CHECK(a.x_ddot_cmd == b.x_ddot_cmd);
+  CHECK(a.u_x == b.u_x);
+  CHECK(a.v == b.v);
+  CHECK(a.eps == b.eps);
+  CHECK(a.eps_dot == b.eps_dot);
+  CHECK(a.frame == b.frame);
+  CHECK(a.contour_estimate == b.contour_estimate);
+  CHECK(a.lag_estimate == b.lag_estimate);
+  CHECK((a.sigma_min == b.sigma_min || (std::isnan(a.sigma_min) && std::isnan(b.sigma_min))));
+}
+
+}  // namespace
+
+TEST_CASE(
+    "update() with the model's kinematics from the drive's forward kinematics gives the same "
+    "output bit for bit, and ignores them for another model, another pose or an invalid chord") {
+  const Machine m;
+  const ReferencePath path = margin_path();
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (const bool check : {true, false}) {
+    ControlLawConfig cfg;
+    cfg.conditioning_check = check;
+    ControlLaw plain(m, cfg), with_known(m, cfg);
+    FkChord chord;
+    PkmKinematics kin;
+    Vector6d x_prev = path.sample(0.0).pose();
+    for (int i = 0; i < 200; ++i) {
+      INFO("conditioning_check " << check << ", tick " << i);
+      const double t = 1e-4 * i;
+      Probe p = probe(t);
+      p.x.head<3>() += 1e-6 * Eigen::Vector3d(u(rng), u(rng), u(rng));
+      // The drive's reading: the joints of the pose, back through the model (chord after the
+      // first tick), as the simulation does it.
+      PkmKinematics at_x;
+      inverse_kinematics(m, p.x, at_x);
+      const FkResult fk = forward_kinematics(m, at_x.q_a, x_prev, FkOptions{}, kin, chord);
+      x_prev = fk.x;
+      REQUIRE(chord.valid);
+      const ControlOutput& a = plain.update(p.ref, fk.x, p.xd, {}, 1e-4);
+      const ControlOutput& b =
+          with_known.update(p.ref, fk.x, p.xd, {}, 1e-4, ModelKinematicsAtPose{&m, &kin, &chord});
+      REQUIRE(a.status == ControlStatus::ok);
+      check_same_output(a, b);
+    }
+    // Known kinematics of another machine, at another pose, or with an invalid chord: not used
+    // (if they were, the output would differ by the model's or the pose's difference).
+    Machine other = m;
+    other.l_link *= 1.01;
+    const Probe p = probe(0.05);
+    PkmKinematics kin_other;
+    FkChord chord_other;
+    PkmKinematics at_x;
+    inverse_kinematics(other, p.x, at_x);
+    (void)forward_kinematics(other, at_x.q_a, p.x, FkOptions{}, kin_other, chord_other);
+    REQUIRE(chord_other.valid);
+    PkmKinematics kin_shifted;
+    FkChord chord_shifted;
+    Vector6d x_shifted = p.x;
+    x_shifted[0] += 1e-7;
+    inverse_kinematics(m, x_shifted, at_x);
+    (void)forward_kinematics(m, at_x.q_a, x_shifted, FkOptions{}, kin_shifted, chord_shifted);
+    FkChord invalid = chord_shifted;
+    invalid.valid = false;
+    const ModelKinematicsAtPose wrong[] = {
+        {&other, &kin_other, &chord_other},  // claims another model
+        {&m, &kin_shifted, &chord_shifted},  // another pose
+        {&m, &kin_shifted, &invalid},
+        {&m, nullptr, &chord_shifted},
+    };
+    for (std::size_t w = 0; w < std::size(wrong); ++w) {
+      INFO("conditioning_check " << check << ", wrong hint " << w);
+      ControlLaw l1(m, cfg), l2(m, cfg);
+      const ControlOutput& a = l1.update(p.ref, p.x, p.xd, {}, 1e-4);
+      const ControlOutput& b = l2.update(p.ref, p.x, p.xd, {}, 1e-4, wrong[w]);
+      check_same_output(a, b);
+    }
   }
 }
