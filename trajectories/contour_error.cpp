@@ -160,7 +160,7 @@ ClosestPoint closest_point(const ReferencePath& path, const Eigen::Vector3d& x_E
   double best_f = std::numeric_limits<double>::infinity();
   for (int i = 0; i < n; ++i) {
     const double s = (i == n - 1) ? hi : lo + i * h;
-    const double f = (x_E - path.sample(s).p).squaredNorm();
+    const double f = (x_E - path.position(s)).squaredNorm();
     if (f < best_f) {
       best_f = f;
       best = i;

@@ -109,6 +109,19 @@ double HemispherePath::sigma(double t) const noexcept {
          params_.sigma_amplitude * std::sin(params_.sigma_rate * t + params_.sigma_phase);
 }
 
+Eigen::Vector3d HemispherePath::position(double t) const noexcept {
+  const HemispherePathParams& q = params_;
+  // sample()'s p with its roundings: x = 0 + C_0 u_x,0 (the k = 0 term of its sum), ...
+  const double phi = q.sigma_rate * t + q.sigma_phase;
+  const double s0 = q.sigma_centre + q.sigma_amplitude * std::sin(phi);
+  const double om = q.omega_start + q.omega_rate * t;
+  const double ss = std::sin(s0), cs = std::cos(s0);
+  const double so = std::sin(om), co = std::cos(om);
+  const double x = 0.0 + 1.0 * cs * (1.0 * co);
+  const double y = 0.0 + 1.0 * cs * (1.0 * so);
+  return q.centre + q.radius * Eigen::Vector3d(x, y, ss);
+}
+
 PathSample HemispherePath::sample(double t) const noexcept {
   const HemispherePathParams& q = params_;
   // Eq. 57 and its derivatives: sigma^(k), k = 0..4; omega is linear in t.
@@ -363,6 +376,11 @@ ReferencePath::ReferencePath(const FigureEightPathParams& params)
 
 PathSample ReferencePath::sample(double t) const noexcept {
   return std::visit([t](const auto& path) { return path.sample(t); }, impl_);
+}
+
+Eigen::Vector3d ReferencePath::position(double t) const noexcept {
+  if (const auto* h = std::get_if<HemispherePath>(&impl_)) return h->position(t);
+  return sample(t).p;
 }
 
 double ReferencePath::duration() const noexcept {

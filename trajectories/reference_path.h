@@ -115,6 +115,8 @@ class HemispherePath {
   /// hemisphere).
   explicit HemispherePath(const HemispherePathParams& params);
   [[nodiscard]] PathSample sample(double t) const noexcept;
+  /// sample(t).p alone (bit for bit the same), for searches that need only the position.
+  [[nodiscard]] Eigen::Vector3d position(double t) const noexcept;
   [[nodiscard]] double duration() const noexcept { return params_.duration; }
   [[nodiscard]] const HemispherePathParams& params() const noexcept { return params_; }
   /// sigma(t) (Eq. 57), rad.
@@ -270,6 +272,9 @@ class ReferencePath {
 
   /// Position, derivatives up to the fourth and pose at time t (s). Non-allocating.
   [[nodiscard]] PathSample sample(double t) const noexcept;
+  /// sample(t).p, bit for bit, at a fraction of the cost where the path has a cheaper form
+  /// (the hemisphere's position needs none of the derivatives), m.
+  [[nodiscard]] Eigen::Vector3d position(double t) const noexcept;
   /// The path is the image of [0, duration()], s.
   [[nodiscard]] double duration() const noexcept;
   [[nodiscard]] PathKind kind() const noexcept { return kind_; }

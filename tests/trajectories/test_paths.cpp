@@ -403,3 +403,23 @@ TEST_CASE("bad path parameters throw InputError naming the parameter", "[paths]"
                     Contains("major_direction (0, 0, -2) is parallel to the normal"));
   CHECK_THROWS_AS(eight([](auto& q) { q.size = -1.0; }), InputError);
 }
+
+TEST_CASE("position(t) is sample(t).p bit for bit on every path") {
+  for (const auto& [name, path] : all_paths()) {
+    INFO(name);
+    const double T = path.duration();
+    int differ = 0;
+    for (int i = 0; i <= 20000; ++i) {
+      // Uniform over the path, plus points a few ulps apart near t = 0 and t = T.
+      const double t =
+          i <= 10000 ? T * i / 10000.0 : (i % 2 ? std::nextafter(T, 0.0) : 1e-300 * (i - 10000));
+      const Eigen::Vector3d p = path.position(t), q = path.sample(t).p;
+      if (!(p == q)) {
+        ++differ;
+        UNSCOPED_INFO("t = " << t << ": position " << p.transpose() << ", sample "
+                             << q.transpose());
+      }
+    }
+    CHECK(differ == 0);
+  }
+}
