@@ -220,14 +220,16 @@ const ControlOutput& ControlLaw::update(const PathSample& ref, const Vector6d& x
   }
 
   // The controller's model at the measured state (cannot throw after the checks above).
+  const ConditioningDetail detail =
+      config_.conditioning_values ? ConditioningDetail::estimates : ConditioningDetail::status;
   if (known_pose) {
     data_.kin = *known.pose;
     dynamics_at_pose(model_, xdot, spindle, data_);
-    if (config_.conditioning_check) conditioning_from_chord(model_, *known.chord, data_.kin);
-  } else if (config_.conditioning_check) {
-    evaluate(model_, x, xdot, spindle, data_);
+    if (config_.conditioning_check)
+      conditioning_from_chord(model_, *known.chord, data_.kin, detail);
   } else {
-    evaluate_dynamics(model_, x, xdot, spindle, data_);
+    evaluate_dynamics(model_, x, xdot, spindle, data_);  // evaluate() = this + the conditioning
+    if (config_.conditioning_check) jacobian_and_conditioning(model_, data_.kin, detail);
   }
   if (config_.conditioning_check) {
     o.sigma_min = data_.kin.sigma_min;

@@ -137,6 +137,11 @@ struct ControlLawConfig {
   /// status in the diagnostics, +1 us). Off: only M, h, g, tau_gyro, J^-1 (evaluate_dynamics());
   /// a singular J^-1 is still detected by the force mapping (non-finite or status singular).
   bool conditioning_check = true;
+  /// With the check on: compute the sigma_min estimate every tick (ControlOutput::sigma_min).
+  /// Off: only the status it decides, the same status, from a cheaper bound where that suffices
+  /// (ConditioningDetail::status; sigma_min is then NaN on most ticks). The simulation uses it
+  /// off: it needs only the status.
+  bool conditioning_values = true;
   /// Linear contour/lag controller (contour_lag mode). Default: Table II K1, static.
   DiscreteController linear = DiscreteController::static_gain(table_ii_k1());
   /// Euler-angle PD: u_x,o = kp_o e_o + kd_o e_o_dot, e_o = x_ref,o - x_o (1/s^2, 1/s).
@@ -190,7 +195,8 @@ struct ControlOutput {
   Vector6d x_ddot_cmd = Vector6d::Zero();       ///< x_ddot_ref + u_x
   Vector6d tau_x = Vector6d::Zero();            ///< Eq. 39 task force (N) / torque (N m)
   Vector6d tau_gyro = Vector6d::Zero();  ///< model gyro torque (compensated or not), N m rows 4-6
-  /// sigma_min of the dimensionless J^-1 at the measured pose (NaN when conditioning_check off).
+  /// sigma_min of the dimensionless J^-1 at the measured pose (NaN when conditioning_check is
+  /// off, and with conditioning_values off where the status was decided without it).
   double sigma_min = 0.0;
   /// A dynamic linear controller was called with dt differing from its sample_time by more than
   /// 1e-6 relative (its discrete matrices are then used anyway).

@@ -295,9 +295,26 @@ namespace {
 // The conditioning and the status from A = S_q J^-1 S_x^-1, its inverse Js and det A (Js and
 // det from gauss_jordan_inverse(A)).
 void finish_conditioning(const Machine& machine, const Matrix6d& A, Matrix6d Js, double det,
-                         PkmKinematics& k) {
+                         PkmKinematics& k, ConditioningDetail detail) {
   k.det_Jinv_scaled = det;
   if (k.det_Jinv_scaled == 0.0) Js.setConstant(std::numeric_limits<double>::quiet_NaN());
+  if (detail == ConditioningDetail::status && k.det_Jinv_scaled != 0.0 && Js.allFinite()) {
+    // The estimates lambda of lambda_max_psd are Rayleigh quotients, so lambda <= lambda_max <=
+    // trace of each Gram matrix = the squared Frobenius norm; kMargin covers the rounding of the
+    // traces, of the quotients and of 1 / sqrt(lambda). Then the estimate sigma_min = 1 /
+    // sqrt(lambda_J) >= 1 / sqrt(tr_J) and sigma_max = sqrt(lambda_A) <= sqrt(tr_A), and the
+    // tests below, where they hold, give the status the estimates would: ok.
+    constexpr double kMargin = 1.0 + 1e-10;
+    const double tr_A = A.squaredNorm() * kMargin, tr_J = Js.squaredNorm() * kMargin;
+    const double warn = machine.singular_sigma_warn;
+    const double lost = 1e3 * std::numeric_limits<double>::epsilon();
+    if (tr_J * warn * warn < 1.0 && tr_J * tr_A * lost * lost < 1.0) {
+      k.sigma_min = k.sigma_max = k.cond = std::numeric_limits<double>::quiet_NaN();
+      k.J = unscaled_jacobian(machine, Js);
+      k.status = SingularityStatus::ok;
+      return;
+    }
+  }
   const double lam_A = lambda_max_psd(gram(A));
   const double lam_J = Js.allFinite() ? lambda_max_psd(gram(Js)) : 0.0;
   k.sigma_max = std::sqrt(lam_A);
@@ -318,16 +335,18 @@ void finish_conditioning(const Machine& machine, const Matrix6d& A, Matrix6d Js,
 
 }  // namespace
 
-void jacobian_and_conditioning(const Machine& machine, PkmKinematics& k) {
+void jacobian_and_conditioning(const Machine& machine, PkmKinematics& k,
+                               ConditioningDetail detail) {
   const Matrix6d A = scaled_inverse_jacobian(machine, k.Jinv);
   Matrix6d Js;  // = S_x J S_q^-1 = A^-1
   const double det = gauss_jordan_inverse(A, Js);
-  finish_conditioning(machine, A, Js, det, k);
+  finish_conditioning(machine, A, Js, det, k, detail);
 }
 
-void conditioning_from_chord(const Machine& machine, const FkChord& chord, PkmKinematics& k) {
+void conditioning_from_chord(const Machine& machine, const FkChord& chord, PkmKinematics& k,
+                             ConditioningDetail detail) {
   finish_conditioning(machine, scaled_inverse_jacobian(machine, k.Jinv), chord.J_scaled,
-                      chord.det_Jinv_scaled, k);
+                      chord.det_Jinv_scaled, k, detail);
 }
 
 Conditioning exact_conditioning(const Machine& machine, const PkmKinematics& k) {

@@ -86,7 +86,7 @@ struct PkmKinematics {
   /// motion (m) per platform motion (m). The raw J^-1 mixes rad/m, m/rad, ... and its condition
   /// number mostly measures the units (see exact_conditioning()). sigma_min -> 0 at a parallel
   /// singularity. Fast estimates, relative error < 1.5e-3 (see the .cpp); sigma_min is estimated
-  /// from above.
+  /// from above. NaN where ConditioningDetail::status decided the status without them.
   double sigma_min = 0.0, sigma_max = 0.0, cond = 0.0;
   double det_Jinv_scaled = 0.0;  ///< det(S_q J^-1 S_x^-1); changes sign across the singularity
   SingularityStatus status = SingularityStatus::ok;
@@ -110,10 +110,22 @@ struct PkmKinematics {
 /// check_pose(machine, x) reports an issue. Machine is assumed validated.
 void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics& k);
 
+/// What jacobian_and_conditioning() works out beside J.
+enum class ConditioningDetail {
+  estimates,  ///< the estimates sigma_min, sigma_max, cond and the status from them
+  /// The status alone, the same as with `estimates`: where the Frobenius norms of the
+  /// dimensionless J^-1 and of its inverse decide it (sigma_min >= 1 / ||S_x J S_q^-1||_F is
+  /// above the warning threshold and far from singular, the usual case: one pass over each
+  /// matrix instead of the estimates' matrix powers) sigma_min, sigma_max and cond are NaN;
+  /// elsewhere the estimates are computed and decide, as with `estimates`.
+  status,
+};
+
 /// J = (J^-1)^-1 (Gauss-Jordan, partial pivoting), the (dimensionless) sigma_min, sigma_max, cond
-/// of J^-1 and the singularity status. Requires inverse_kinematics(). Never throws: a singular J^-1
-/// is a result (status == singular, J = NaN).
-void jacobian_and_conditioning(const Machine& machine, PkmKinematics& k);
+/// of J^-1 and the singularity status (see ConditioningDetail). Requires inverse_kinematics().
+/// Never throws: a singular J^-1 is a result (status == singular, J = NaN).
+void jacobian_and_conditioning(const Machine& machine, PkmKinematics& k,
+                               ConditioningDetail detail = ConditioningDetail::estimates);
 
 /// Exact singular values (JacobiSVD, descending) of the raw and the dimensionless J^-1, for
 /// reports; ~10 us, not for the servo tick.
@@ -185,6 +197,7 @@ struct FkChord {
 /// the pose it returned: `k` is that call's kinematics_at_x and `chord` its chord, valid. The
 /// same results bit for bit, without a second Gauss-Jordan inverse (what a controller reading
 /// the pose through the same model needs every tick). Never throws; @pre chord.valid.
-void conditioning_from_chord(const Machine& machine, const FkChord& chord, PkmKinematics& k);
+void conditioning_from_chord(const Machine& machine, const FkChord& chord, PkmKinematics& k,
+                             ConditioningDetail detail = ConditioningDetail::estimates);
 
 }  // namespace ccs

@@ -68,6 +68,8 @@ ControlLawConfig law_config(const VerificationSpec& v, const DiscreteController&
   c.linear = linear;
   c.kp_orientation = v.orientation_kp;
   c.kd_orientation = v.orientation_kd;
+  // The runs need the singularity status of each tick, not the sigma_min value.
+  c.conditioning_values = false;
   return c;
 }
 

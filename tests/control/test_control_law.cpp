@@ -528,3 +528,32 @@ TEST_CASE(
     }
   }
 }
+
+TEST_CASE(
+    "conditioning_values off gives the same status and forces along the paper's path, through "
+    "its near-singular stretch, with sigma_min NaN where the bound decided") {
+  const Machine m;
+  const ReferencePath path(HemispherePathParams{});  // sigma 35..55 deg: near-singular at 35
+  ControlLawConfig values_off;
+  values_off.conditioning_values = false;
+  ControlLaw with_values(m, ControlLawConfig{}), without(m, values_off);
+  int near = 0, decided_by_bound = 0;
+  for (int i = 0; i <= 4000; ++i) {
+    const double t = 2.0 * i / 4000.0;  // through sigma = 35 deg at t = 1 s
+    const PathSample s = path.sample(t);
+    Vector6d x = s.pose();
+    x.head<3>() += Eigen::Vector3d(1e-6, -1e-6, 0.5e-6);
+    const ControlOutput& a = with_values.update(s, x, s.pose_dot(), {}, 1e-4);
+    const ControlOutput& b = without.update(s, x, s.pose_dot(), {}, 1e-4);
+    INFO("t = " << t << ", sigma_min " << a.sigma_min);
+    REQUIRE(a.status == b.status);
+    CHECK(a.tau_qa == b.tau_qa);
+    if (a.status == ControlStatus::near_singular) ++near;
+    if (std::isnan(b.sigma_min))
+      ++decided_by_bound;
+    else
+      CHECK(b.sigma_min == a.sigma_min);
+  }
+  CHECK(near >= 50);
+  CHECK(decided_by_bound >= 2000);
+}

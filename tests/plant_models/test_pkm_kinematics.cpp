@@ -349,3 +349,63 @@ TEST_CASE("The hemisphere path crosses a parallel singularity near sigma = 35.25
   jacobian_and_conditioning(m, k);
   CHECK(k.status == SingularityStatus::near_singular);
 }
+
+TEST_CASE(
+    "ConditioningDetail::status gives the estimates' status and J at random poses, near-singular "
+    "and singular ones included, and decides most of them by the Frobenius bound alone") {
+  const Machine m;
+  std::mt19937_64 rng(20261221);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const auto pick = [&](double lo, double hi) { return lo + (hi - lo) * u(rng); };
+  int tested = 0, by_bound = 0, near = 0;
+  const auto compare = [&](const Vector6d& x) {
+    if (!check_pose(m, x).ok()) return;
+    PkmKinematics a, b;
+    inverse_kinematics(m, x, a);
+    b = a;
+    jacobian_and_conditioning(m, a);
+    jacobian_and_conditioning(m, b, ConditioningDetail::status);
+    INFO("x = " << x.transpose() << ", sigma_min " << a.sigma_min);
+    CHECK(a.status == b.status);
+    CHECK(a.det_Jinv_scaled == b.det_Jinv_scaled);
+    if (a.status != SingularityStatus::singular) CHECK(a.J == b.J);
+    if (std::isnan(b.sigma_min)) {
+      ++by_bound;
+      CHECK(a.status == SingularityStatus::ok);
+    } else {
+      CHECK(b.sigma_min == a.sigma_min);  // the estimates themselves where the bound cannot decide
+    }
+    if (a.status == SingularityStatus::near_singular) ++near;
+    // The same through the chord of the forward kinematics at x.
+    FkChord chord;
+    PkmKinematics at_x;
+    try {
+      (void)forward_kinematics(m, a.q_a, x, FkOptions{}, at_x, chord);
+    } catch (const NumericalError&) {
+      return;  // singular there
+    }
+    if (!chord.valid) return;
+    PkmKinematics c = at_x, d = at_x;
+    jacobian_and_conditioning(m, c);
+    conditioning_from_chord(m, chord, d, ConditioningDetail::status);
+    CHECK(c.status == d.status);
+    if (c.status != SingularityStatus::singular) CHECK(c.J == d.J);
+    ++tested;
+  };
+  for (int trial = 0; trial < 400; ++trial) {
+    Vector6d x;
+    x << pick(-0.02, 0.02), pick(-0.02, 0.02), pick(-0.08, -0.05), pick(-3.0, 3.0),
+        pick(30 * kDeg, 60 * kDeg), pick(-0.5, 0.5);
+    compare(x);
+  }
+  // Over the workspace the bound decides most poses.
+  INFO(by_bound << " of " << tested << " random poses decided by the bound");
+  CHECK(tested >= 300);
+  CHECK(by_bound >= tested / 2);
+  // The paper's path through its parallel singularity at sigma = 35.25 deg, finely: there the
+  // estimates decide (near_singular, singular).
+  const int by_bound_random = by_bound;
+  for (int i = 0; i <= 400; ++i) compare(hemisphere_pose((34.5 + 1.5 * i / 400.0) * kDeg, 0.3));
+  CHECK(near >= 10);
+  CHECK(by_bound - by_bound_random < 400);
+}
