@@ -432,10 +432,13 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
   const Machine* sensor_model = im.sensor_model ? &*im.sensor_model : nullptr;
   PkmKinematics model_kin;
   FkChord fk_chord;  // J at the last pose read, for the next read and the pose rates
-  // Warm start of the forward kinematics: the previous tick's measured pose extrapolated along
-  // the last tick's motion (about a dt^2 from the answer instead of v dt, which saves one of the
-  // three iterations of a tick), or the pose itself where that leaves the workspace.
-  Vector6d x_fk = x, x_fk_prev = x;
+  // Warm start of the forward kinematics: the last three measured poses extrapolated by the
+  // parabola through them, about jerk dt^3 from the answer, so that the first chord step is
+  // mostly within the 1e-12 m tolerance and ends the iteration (the line through the last two
+  // is about a dt^2 ~ 4e-10 m away and needs a second step: on a short run of the paper's spec
+  // 1.94 instead of 2.8 inverse kinematics per reading, measured with callgrind), or the pose
+  // itself where that leaves the workspace. The start pose stands for the missing earlier ones.
+  Vector6d x_fk = x, x_fk_prev = x, x_fk_prev2 = x;
   std::mt19937_64 rng(opt.sensors.seed);
   std::normal_distribution<double> normal(0.0, 1.0);
   const SensorModel& sen = opt.sensors;
@@ -473,7 +476,7 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
         const Vector6d qd = rhs.data.kin.Jinv * xd;
         try {
           // model_kin: the model's pose level at x_meas, from the last Newton iteration.
-          Vector6d guess = 2.0 * x_fk - x_fk_prev;
+          Vector6d guess = 3.0 * (x_fk - x_fk_prev) + x_fk_prev2;
           if (!check_pose(*sensor_model, guess).ok()) guess = x_fk;
           x_meas = forward_kinematics(*sensor_model, q, guess, FkOptions{}, model_kin, fk_chord).x;
         } catch (const std::exception& e) {  // NumericalError, or InputError (guess outside)
@@ -484,6 +487,7 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
               t, e.what());
           break;
         }
+        x_fk_prev2 = x_fk_prev;
         x_fk_prev = x_fk;
         x_fk = x_meas;
         xd_meas = fk_chord.valid
