@@ -138,7 +138,48 @@ PoseCheck check_pose(const Machine& machine, const Vector6d& x) {
   return classify_pose(machine, trig.sb, rho);
 }
 
+// The pose level of inverse_kinematics() without its throw: the workspace check of x, and if it
+// passes k filled as inverse_kinematics() fills it (else k is partly written).
+static PoseCheck pose_level(const Machine& machine, const Vector6d& x, PkmKinematics& k);
+
 void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics& k) {
+  const PoseCheck check = pose_level(machine, x, k);
+  if (!check.ok()) {
+    throw InputError(fmt::format(
+        "pose [{:.6g}, {:.6g}, {:.6g} m, {:.6g}, {:.6g}, {:.6g} rad] is outside the workspace: "
+        "{}{} "
+        "(reach margin l_link - |r_b - rho_i| = {:.6g} m; |sin beta| must be >= sin({:.4g} rad))",
+        x[0], x[1], x[2], x[3], x[4], x[5], issue_text(check.issue),
+        check.chain >= 0 ? fmt::format(" (chain {})", check.chain + 1) : std::string(),
+        check.reach_margin, machine.beta_min));
+  }
+}
+
+// q_a at x alone, the same arithmetic as pose_level() (so the same bits), for the forward
+// kinematics' residual at its guess; false, q unset, when x is outside the workspace.
+static bool joint_positions(const Machine& machine, const Vector6d& x, Vector6d& q) {
+  if (!x.allFinite()) return false;
+  const EulerTrig trig(x[3], x[4], x[5]);
+  const Eigen::Matrix3d R = rotation_zyz(trig);
+  std::array<Eigen::Vector3d, 3> C;
+  Eigen::Vector3d rho;
+  for (int i = 0; i < 3; ++i) {
+    const Eigen::Vector3d s = R * joint_offset(machine, i);
+    C[i] = x.head<3>() + s;
+    rho[i] = std::sqrt(C[i].x() * C[i].x() + C[i].y() * C[i].y());
+  }
+  if (!classify_pose(machine, trig.sb, rho).ok()) return false;
+  const double l = machine.l_link;
+  for (int i = 0; i < 3; ++i) {
+    const double cphi = (machine.r_base - rho[i]) / l;
+    const double sphi = std::sqrt((1.0 - cphi) * (1.0 + cphi));
+    q[i] = std::atan2(C[i].y(), C[i].x());
+    q[3 + i] = C[i].z() - l * sphi;
+  }
+  return true;
+}
+
+static PoseCheck pose_level(const Machine& machine, const Vector6d& x, PkmKinematics& k) {
   PoseCheck check;
   if (!x.allFinite()) {
     check.issue = PoseIssue::not_finite;
@@ -154,15 +195,7 @@ void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics
     }
     check = classify_pose(machine, trig.sb, k.rho);
   }
-  if (!check.ok()) {
-    throw InputError(fmt::format(
-        "pose [{:.6g}, {:.6g}, {:.6g} m, {:.6g}, {:.6g}, {:.6g} rad] is outside the workspace: "
-        "{}{} "
-        "(reach margin l_link - |r_b - rho_i| = {:.6g} m; |sin beta| must be >= sin({:.4g} rad))",
-        x[0], x[1], x[2], x[3], x[4], x[5], issue_text(check.issue),
-        check.chain >= 0 ? fmt::format(" (chain {})", check.chain + 1) : std::string(),
-        check.reach_margin, machine.beta_min));
-  }
+  if (!check.ok()) return check;
   k.x = x;
   k.axis = k.R.col(2);
   k.reach_margin = check.reach_margin;
@@ -198,6 +231,7 @@ void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics
     k.Jphi.row(i) = a_rho / (l * sphi);
     k.Jinv.row(3 + i) = G.row(2) - (cphi / sphi) * a_rho;
   }
+  return check;
 }
 
 namespace {
@@ -443,16 +477,26 @@ static FkResult forward_kinematics_from(const Machine& machine, const Vector6d& 
                                         const Vector6d& x_guess, const FkOptions& options,
                                         PkmKinematics& k, FkChord* chord) {
   if (!q_a.allFinite()) throw InputError("forward_kinematics: q_a holds NaN or inf");
-  inverse_kinematics(machine, x_guess, k);  // throws InputError for a guess outside the workspace
-  auto residual = [&](const PkmKinematics& kk) {
-    Vector6d r = kk.q_a - q_a;
+  auto residual_of = [&](const Vector6d& q) {
+    Vector6d r = q - q_a;
     for (int i = 0; i < 3; ++i) r[i] = wrap_angle(r[i]);
     return r;
   };
+  auto residual = [&](const PkmKinematics& kk) { return residual_of(kk.q_a); };
+  // With a chord the guess needs only its joints (the residual for the first chord step); k
+  // gets the full pose level there only if the chord steps give up before moving.
+  const bool try_chord = chord != nullptr && chord->valid;
+  Vector6d q_guess;
+  bool k_at_x = false;
+  if (!try_chord || !joint_positions(machine, x_guess, q_guess)) {
+    inverse_kinematics(machine, x_guess, k);  // throws InputError for a guess outside
+    q_guess = k.q_a;
+    k_at_x = true;
+  }
   auto merit = [&](const Vector6d& res) {
     return (machine.r_base * res.head<3>()).squaredNorm() + res.tail<3>().squaredNorm();
   };
-  Vector6d r = residual(k);
+  Vector6d r = residual_of(q_guess);
   const auto converged = [&](const Vector6d& res) {
     return res.head<3>().cwiseAbs().maxCoeff() <= options.tol_angle &&
            res.tail<3>().cwiseAbs().maxCoeff() <= options.tol_length;
@@ -471,24 +515,25 @@ static FkResult forward_kinematics_from(const Machine& machine, const Vector6d& 
     if (chord) refresh_chord(machine, k, *chord);
     return out;
   };
-  if (chord && chord->valid) {
+  if (try_chord) {
     constexpr int kChordSteps = 4;
     for (int it = 1; it <= kChordSteps; ++it) {
       const Vector6d step = -(chord->J * r);
       if (!step.allFinite()) break;
       const Vector6d trial = x + step;
-      if (!check_pose(machine, trial).ok()) break;
       PkmKinematics k_trial;
-      inverse_kinematics(machine, trial, k_trial);
+      if (!pose_level(machine, trial, k_trial).ok()) break;  // left the workspace
       const Vector6d r_trial = residual(k_trial);
       const bool done = converged(r_trial);
       if (!(merit(r_trial) <= 1e-2 * merit(r)) && !done) break;  // < tenfold: Newton goes on
       x = trial;
       k = k_trial;
+      k_at_x = true;
       r = r_trial;
       out.iterations = it;
       if (done && step_within(step)) return answer();
     }
+    if (!k_at_x) inverse_kinematics(machine, x, k);  // Newton needs J^-1 at x (the guess)
   }
   double last_step_len = 0.0, last_step_ang = 0.0;
   const int chord_steps = out.iterations;  // Newton's own budget is max_iterations
