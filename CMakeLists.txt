@@ -61,7 +61,8 @@ find_library(SLICOT_LIBRARY NAMES slicot REQUIRED)
 # PLplot's own CMake package references Tcl/Tk files Debian ships separately; pkg-config is reliable.
 pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot)
 # The figures load PLplot with dlopen on first use (reports/plplot_api.h), by its SONAME: read
-# here from the library pkg-config found, so that the headers and the loaded library match.
+# here from the library pkg-config found; the figures load that file, else the SONAME wherever
+# the dynamic loader finds it.
 find_library(CCS_PLPLOT_LIBRARY NAMES plplot HINTS ${PLPLOT_LIBRARY_DIRS} REQUIRED)
 execute_process(COMMAND ${CMAKE_OBJDUMP} -p ${CCS_PLPLOT_LIBRARY} OUTPUT_VARIABLE ccs_plplot_dyn
                 RESULT_VARIABLE ccs_objdump_rc ERROR_QUIET)

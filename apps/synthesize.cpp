@@ -370,8 +370,8 @@ int main(int argc, char** argv) {
     }
   }
   // PLplot's start-up (loading the library, its svg driver and tables) on the other core while
-  // the spec is checked and the design runs (the figures come last). Joined on every way out
-  // (a joinable std::thread would terminate).
+  // the design runs (the figures come last). Joined on every way out (a joinable std::thread
+  // would terminate).
   struct JoinedThread {
     std::thread t;
     ~JoinedThread() {
@@ -385,13 +385,6 @@ int main(int argc, char** argv) {
         spec_path.empty()
             ? ccs::parse_spec(kEmbeddedDefaultSpec, "examples/mmt_3pprs_generated.toml (embedded)")
             : ccs::load_spec_file(spec_path);
-    if (spec.figures && !check_only) {
-      try {
-        figure_warm_up.t = std::thread(ccs::warm_up_figures);
-      } catch (const std::system_error&) {
-        // no thread: the first figure does the start-up itself
-      }
-    }
     if (campaign_draws > 0 && no_verify)
       throw ccs::InputError(
           "--campaign runs K* on the nonlinear machine after the verification; it cannot run "
@@ -436,10 +429,21 @@ int main(int argc, char** argv) {
         std::fflush(stderr);
       };
     };
+    // After every check of the spec, so that a bad one exits at once (and PLplot's own fatal
+    // errors cannot come before the spec's).
+    if (spec.figures) {
+      try {
+        figure_warm_up.t = std::thread(ccs::warm_up_figures);
+      } catch (const std::system_error&) {
+        // no thread: the first figure does the start-up itself
+      }
+    }
     const bool searches = spec.generation.enabled || spec.structured.enabled;
     const ccs::DesignResult result = ccs::run_design(
         spec, searches && show ? ccs::ProgressFn(progress_line("design")) : ccs::ProgressFn());
     if (searches && terminal) std::fprintf(stderr, "\n");
+    // PLplot missing from the installation is found before the long verification, not after.
+    if (spec.figures && spec.verification && !no_verify) ccs::require_figures();
     std::optional<ccs::VerificationReport> verification;
     if (spec.verification && !no_verify)
       verification = ccs::verify_design(spec, result, progress_line("verification"));

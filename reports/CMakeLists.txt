@@ -8,6 +8,8 @@ target_include_directories(ccs_reports PUBLIC ${PROJECT_SOURCE_DIR})
 # PLplot: its headers only; the library is loaded on first use (plplot_api.h), not linked.
 target_include_directories(ccs_reports PRIVATE ${PLPLOT_INCLUDE_DIRS})
 target_compile_options(ccs_reports PRIVATE ${PLPLOT_CFLAGS_OTHER})
-target_compile_definitions(ccs_reports PRIVATE CCS_PLPLOT_SONAME="${CCS_PLPLOT_SONAME}")
+get_filename_component(ccs_plplot_dir "${CCS_PLPLOT_LIBRARY}" DIRECTORY)
+target_compile_definitions(ccs_reports PRIVATE CCS_PLPLOT_SONAME="${CCS_PLPLOT_SONAME}"
+                                               CCS_PLPLOT_PATH="${ccs_plplot_dir}/${CCS_PLPLOT_SONAME}")
 target_link_libraries(ccs_reports PUBLIC ccs_synthesis nlohmann_json::nlohmann_json
                       PRIVATE ccs_nettle ${CMAKE_DL_LIBS})

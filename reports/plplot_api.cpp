@@ -9,8 +9,9 @@
 #include <string>
 
 #include "plant_models/errors.h"
+#include "reports/reports.h"
 
-#ifndef CCS_PLPLOT_SONAME
+#if !defined(CCS_PLPLOT_SONAME) || !defined(CCS_PLPLOT_PATH)
 #error \
     "CCS_PLPLOT_SONAME (PLplot's shared library, e.g. libplplot.so.17) is set by reports/CMakeLists.txt"
 #endif
@@ -26,12 +27,17 @@ struct Loaded {
 
 Loaded load() {
   Loaded out;
-  // RTLD_LOCAL: PLplot's drivers (svg.so) list the library as a dependency themselves.
-  void* lib = ::dlopen(CCS_PLPLOT_SONAME, RTLD_NOW | RTLD_LOCAL);
+  // The copy the build found (its folder, as a linked library's RPATH would give it), else the
+  // SONAME wherever the dynamic loader finds it. RTLD_LOCAL: PLplot's drivers (svg.so) list the
+  // library as a dependency themselves.
+  void* lib = ::dlopen(CCS_PLPLOT_PATH, RTLD_NOW | RTLD_LOCAL);
+  if (lib == nullptr) lib = ::dlopen(CCS_PLPLOT_SONAME, RTLD_NOW | RTLD_LOCAL);
   if (lib == nullptr) {
     const char* why = ::dlerror();
-    out.error = fmt::format("figures: PLplot ({}) cannot be loaded: {}", CCS_PLPLOT_SONAME,
-                            why ? why : "no message");
+    out.error = fmt::format(
+        "figures: PLplot ({}) cannot be loaded: {}; install it (scripts/install-deps.sh) or set "
+        "[outputs] figures = false",
+        CCS_PLPLOT_SONAME, why ? why : "no message");
     return out;
   }
   // Kept loaded for the life of the process: PLplot's drivers and state stay valid.
@@ -56,3 +62,9 @@ const PlplotApi& plplot() {
 }
 
 }  // namespace ccs::reports_detail
+
+namespace ccs {
+
+void require_figures() { (void)reports_detail::plplot(); }
+
+}  // namespace ccs

@@ -112,17 +112,20 @@ std::vector<std::size_t> decimate_polyline(const std::vector<double>& x,
   // every interval [(y_i - y_a - tol) / (x_i - x_a), (y_i - y_a + tol) / (x_i - x_a)], a < i < b:
   // their intersection, kept as the chord grows, makes the test O(1) per point. The slopes
   // round differently from the chord's own values at the points, so the intervals use tol less
-  // a rounding margin (a point within it is within tol by either formula); where x is not
-  // strictly increasing, or tol is below the margin, every chord is checked point by point.
+  // a rounding margin (a point within it is within tol by either formula, so a point closer
+  // to tol than the margin may be kept where the point-by-point test drops it); where x is not
+  // strictly increasing, a value is not finite, or tol is below the margin, every chord is
+  // checked point by point.
   double y_max = 0.0;
-  bool increasing = true;
+  bool regular = true;  // x strictly increasing, x and y finite
   for (std::size_t i = 0; i < n; ++i) {
     y_max = std::max(y_max, std::abs(y[i]));
-    if (i > 0 && !(x[i] > x[i - 1])) increasing = false;
+    if (!std::isfinite(x[i]) || !std::isfinite(y[i]) || (i > 0 && !(x[i] > x[i - 1])))
+      regular = false;
   }
   const double tol_cone = tol - 64.0 * std::numeric_limits<double>::epsilon() * y_max;
   std::size_t a = 0;
-  if (increasing && tol_cone > 0.0 && std::isfinite(y_max)) {
+  if (regular && tol_cone > 0.0) {
     double lo = -std::numeric_limits<double>::infinity(), hi = -lo;
     for (std::size_t b = 2; b < n; ++b) {
       const std::size_t i = b - 1;  // the newest point between a and b

@@ -51,8 +51,8 @@ namespace ccs::reports_detail {
 
 /// The indices of the points of the polyline (x_i, y_i) (x increasing) that a plot needs: the
 /// first, the last, and enough between them that every dropped point lies within tol (in y)
-/// of the chord between the kept points around it. Greedy, O(n) for strictly increasing x (the
-/// chord's admissible slopes narrowed point by point), else O(n x longest chord).
+/// of the chord between the kept points around it. Greedy, O(n) for strictly increasing, finite
+/// data (the chord's admissible slopes narrowed point by point), else O(n x longest chord).
 [[nodiscard]] std::vector<std::size_t> decimate_polyline(const std::vector<double>& x,
                                                          const std::vector<double>& y, double tol);
 

@@ -68,6 +68,11 @@ void check_output_directory(const std::string& directory);
 /// the process with status 3, as it would at the first figure.
 void warm_up_figures() noexcept;
 
+/// @throws NumericalError naming the library if PLplot cannot be loaded (a broken installation),
+/// so that a caller can stop before long work whose figures could not be drawn. Waits for a
+/// warm_up_figures() in progress; afterwards it costs a few microseconds.
+void require_figures();
+
 /// design.json: spec_file, plant, specs, samples, lp, exact_lambda, generation,
 /// given_samples, structured, answers (the answers side by side; empty without generation or
 /// a structured gain), combined, meets_all, verdict, notes, verification, tool_version (see

@@ -511,12 +511,16 @@ TEST_CASE(
     x_shifted[0] += 1e-7;
     inverse_kinematics(m, x_shifted, at_x);
     (void)forward_kinematics(m, at_x.q_a, x_shifted, FkOptions{}, kin_shifted, chord_shifted);
+    // Kinematics at p.x itself (as the law's own inverse kinematics gives them), with a chord
+    // marked invalid.
+    PkmKinematics kin_here;
+    inverse_kinematics(m, p.x, kin_here);
     FkChord invalid = chord_shifted;
     invalid.valid = false;
     const ModelKinematicsAtPose wrong[] = {
         {&other, &kin_other, &chord_other},  // claims another model
         {&m, &kin_shifted, &chord_shifted},  // another pose
-        {&m, &kin_shifted, &invalid},
+        {&m, &kin_here, &invalid},           // the right pose, an invalid chord
         {&m, nullptr, &chord_shifted},
     };
     for (std::size_t w = 0; w < std::size(wrong); ++w) {
@@ -556,4 +560,27 @@ TEST_CASE(
   }
   CHECK(near >= 50);
   CHECK(decided_by_bound >= 2000);
+}
+
+TEST_CASE("update() uses the model's kinematics it is given when its checks pass") {
+  // White box: with the chord's inverse J scaled by 1/2, the law's forces tau_qa = J^T tau_x
+  // halve exactly if and only if it took the hint (a law that ignored every hint would pass the
+  // bit-for-bit test above unnoticed).
+  const Machine m;
+  const Probe p = probe(0.2);
+  PkmKinematics at_x, kin;
+  inverse_kinematics(m, p.x, at_x);
+  FkChord chord;
+  const FkResult fk = forward_kinematics(m, at_x.q_a, p.x, FkOptions{}, kin, chord);
+  REQUIRE(chord.valid);
+  ControlLaw plain(m, ControlLawConfig{}), hinted(m, ControlLawConfig{});
+  const ControlOutput a = plain.update(p.ref, fk.x, p.xd, {}, 1e-4);
+  FkChord tampered_chord = chord;
+  tampered_chord.J_scaled *= 0.5;
+  tampered_chord.J *= 0.5;
+  const ControlOutput& b =
+      hinted.update(p.ref, fk.x, p.xd, {}, 1e-4, ModelKinematicsAtPose{&m, &kin, &tampered_chord});
+  REQUIRE(a.status == ControlStatus::ok);
+  CHECK(b.tau_x == a.tau_x);
+  CHECK(b.tau_qa == 0.5 * a.tau_qa);
 }

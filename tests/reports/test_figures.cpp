@@ -316,11 +316,15 @@ TEST_CASE("the plotted polyline keeps every dropped point within its tolerance o
     greedy.push_back(n - 1);
     CHECK(keep == greedy);
   }
-  // Not strictly increasing x (a repeated abscissa): the point-by-point test, same property.
+  // A repeated abscissa, and a NaN right after a kept point: every point that is not on a
+  // drawn chord is kept (a NaN is never dropped as "within tol").
   {
     std::vector<double> x{0.0, 1.0, 1.0, 2.0, 3.0}, y{0.0, 1.0, 3.0, 2.0, 3.0};
     const auto keep = decimate_polyline(x, y, 0.1);
     CHECK(keep == std::vector<std::size_t>{0, 1, 2, 3, 4});
+    std::vector<double> xn{0.0, 1.0, 2.0, 3.0, 4.0, 5.0}, yn{0.0, 1.0, 0.0, NAN, 0.0, 0.0};
+    const auto kn = decimate_polyline(xn, yn, 0.1);
+    CHECK(std::find(kn.begin(), kn.end(), std::size_t{3}) != kn.end());
   }
   // A straight line needs its two ends; a spike is kept.
   std::vector<double> x(101), y(101);
