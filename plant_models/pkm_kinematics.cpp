@@ -521,19 +521,20 @@ static FkResult forward_kinematics_from(const Machine& machine, const Vector6d& 
       const Vector6d step = -(chord->J * r);
       if (!step.allFinite()) break;
       const Vector6d trial = x + step;
-      PkmKinematics k_trial;
-      if (!pose_level(machine, trial, k_trial).ok()) break;  // left the workspace
-      const Vector6d r_trial = residual(k_trial);
+      // Evaluated in k itself (no copy of an accepted trial, the usual case); a rejected trial
+      // leaves k to be recomputed at x below.
+      k_at_x = false;
+      if (!pose_level(machine, trial, k).ok()) break;  // left the workspace
+      const Vector6d r_trial = residual(k);
       const bool done = converged(r_trial);
       if (!(merit(r_trial) <= 1e-2 * merit(r)) && !done) break;  // < tenfold: Newton goes on
       x = trial;
-      k = k_trial;
       k_at_x = true;
       r = r_trial;
       out.iterations = it;
       if (done && step_within(step)) return answer();
     }
-    if (!k_at_x) inverse_kinematics(machine, x, k);  // Newton needs J^-1 at x (the guess)
+    if (!k_at_x) inverse_kinematics(machine, x, k);  // Newton needs J^-1 at x
   }
   double last_step_len = 0.0, last_step_ang = 0.0;
   const int chord_steps = out.iterations;  // Newton's own budget is max_iterations

@@ -190,7 +190,7 @@ ClosestPoint closest_point(const ReferencePath& path, const Eigen::Vector3d& x_E
         step = mid - s;
         s = mid;
       }
-      ps = path.sample(s);
+      ps = path.sample_to_acceleration(s);
       ++out.evaluations;
       e = eval_g(ps, x_E);
       if (e.g < 0.0)
@@ -203,7 +203,7 @@ ClosestPoint closest_point(const ReferencePath& path, const Eigen::Vector3d& x_E
   };
 
   double s_best = param(best);
-  PathSample sb = path.sample(s_best);
+  PathSample sb = path.sample_to_acceleration(s_best);
   ++out.evaluations;
   bool stationary = false;
   if (n > 1) {
@@ -215,12 +215,12 @@ ClosestPoint closest_point(const ReferencePath& path, const Eigen::Vector3d& x_E
       a = param(std::max(best - 1, 0));
       b = s_best;
       gb = eb.g;
-      ga = (a < s_best) ? eval_g(path.sample(a), x_E).g : eb.g;
+      ga = (a < s_best) ? eval_g(path.sample_to_acceleration(a), x_E).g : eb.g;
     } else {
       a = s_best;
       b = param(std::min(best + 1, n - 1));
       ga = eb.g;
-      gb = (b > s_best) ? eval_g(path.sample(b), x_E).g : eb.g;
+      gb = (b > s_best) ? eval_g(path.sample_to_acceleration(b), x_E).g : eb.g;
     }
     ++out.evaluations;
     if (eb.g == 0.0) {
@@ -233,16 +233,17 @@ ClosestPoint closest_point(const ReferencePath& path, const Eigen::Vector3d& x_E
       // Derivative-free Brent on the full bracket (f there is below both ends), then rtsafe on
       // a small bracket around its answer when g changes sign there.
       const detail::MinimumResult m =
-          detail::brent_minimize([&](double s) { return (x_E - path.sample(s).p).squaredNorm(); },
+          detail::brent_minimize([&](double s) { return (x_E - path.position(s)).squaredNorm(); },
                                  param(best - 1), param(best + 1), tol);
       out.evaluations += m.evaluations;
       if (m.value <= best_f) {
         s_best = m.x;
-        sb = path.sample(s_best);
+        sb = path.sample_to_acceleration(s_best);
         const double w = 1e-6 * h;
         const double a2 = std::max(param(best - 1), s_best - w);
         const double b2 = std::min(param(best + 1), s_best + w);
-        const double ga2 = eval_g(path.sample(a2), x_E).g, gb2 = eval_g(path.sample(b2), x_E).g;
+        const double ga2 = eval_g(path.sample_to_acceleration(a2), x_E).g,
+                     gb2 = eval_g(path.sample_to_acceleration(b2), x_E).g;
         out.evaluations += 3;
         if (ga2 <= 0.0 && gb2 >= 0.0) s_best = rtsafe(a2, b2, s_best, eval_g(sb, x_E), sb);
       }

@@ -122,9 +122,15 @@ Eigen::Vector3d HemispherePath::position(double t) const noexcept {
   return q.centre + q.radius * Eigen::Vector3d(x, y, ss);
 }
 
-PathSample HemispherePath::sample(double t) const noexcept {
-  const HemispherePathParams& q = params_;
-  // Eq. 57 and its derivatives: sigma^(k), k = 0..4; omega is linear in t.
+namespace {
+
+// Eqs. 56-57 and the derivatives of p up to order N (2: p, v, a for the closest-point search; 4:
+// everything sample() gives). The terms of orders <= N are computed by the same operations for
+// every N, so p, v and a are the same bits for N = 2 and N = 4.
+template <int N>
+PathSample hemisphere_sample(const HemispherePathParams& q, double t) noexcept {
+  static_assert(N == 2 || N == 4);
+  // Eq. 57 and its derivatives: sigma^(k), k = 0..N; omega is linear in t.
   const double phi = q.sigma_rate * t + q.sigma_phase;
   const double sphi = std::sin(phi), cphi = std::cos(phi);
   const double A = q.sigma_amplitude, W = q.sigma_rate;
@@ -144,9 +150,13 @@ PathSample HemispherePath::sample(double t) const noexcept {
     out[0] = f0;
     out[1] = f1 * s1;
     out[2] = f2 * s1 * s1 + f1 * s2;
-    out[3] = f3 * s1 * s1 * s1 + 3.0 * f2 * s1 * s2 + f1 * s3;
-    out[4] = f4 * s1 * s1 * s1 * s1 + 6.0 * f3 * s1 * s1 * s2 +
-             f2 * (3.0 * s2 * s2 + 4.0 * s1 * s3) + f1 * s4;
+    if constexpr (N >= 3) {
+      out[3] = f3 * s1 * s1 * s1 + 3.0 * f2 * s1 * s2 + f1 * s3;
+      out[4] = f4 * s1 * s1 * s1 * s1 + 6.0 * f3 * s1 * s1 * s2 +
+               f2 * (3.0 * s2 * s2 + 4.0 * s1 * s3) + f1 * s4;
+    } else {
+      (void)f3, (void)f4;
+    }
   };
   double C[5], S[5];
   chain(-ss, -cs, ss, cs, C, cs);  // cos(sigma(t))
@@ -156,7 +166,7 @@ PathSample HemispherePath::sample(double t) const noexcept {
   double ux[5], uy[5];
   {
     double px = co, py = so, scale = 1.0;
-    for (int k = 0; k < 5; ++k) {
+    for (int k = 0; k <= N; ++k) {
       ux[k] = scale * px;
       uy[k] = scale * py;
       const double nx = -py, ny = px;
@@ -168,7 +178,7 @@ PathSample HemispherePath::sample(double t) const noexcept {
   static constexpr double binom[5][5] = {
       {1, 0, 0, 0, 0}, {1, 1, 0, 0, 0}, {1, 2, 1, 0, 0}, {1, 3, 3, 1, 0}, {1, 4, 6, 4, 1}};
   Eigen::Vector3d d[5];
-  for (int k = 0; k < 5; ++k) {
+  for (int k = 0; k <= N; ++k) {
     double x = 0.0, y = 0.0;
     for (int i = 0; i <= k; ++i) {
       x += binom[k][i] * C[i] * ux[k - i];
@@ -182,13 +192,25 @@ PathSample HemispherePath::sample(double t) const noexcept {
   s.p = q.centre + d[0];  // Eq. 56
   s.v = d[1];
   s.a = d[2];
-  s.j = d[3];
-  s.snap = d[4];
-  s.euler = Eigen::Vector3d(om, kPi / 2 - s0, q.gamma);  // Eq. 56: alpha, beta, gamma
-  s.euler_dot = Eigen::Vector3d(Om, -s1, 0.0);
-  s.euler_ddot = Eigen::Vector3d(0.0, -s2, 0.0);
   s.frame_rule = FrameRule::frenet;  // curvature >= 1 / radius > kFrenetMinCurvature
+  if constexpr (N >= 4) {
+    s.j = d[3];
+    s.snap = d[4];
+    s.euler = Eigen::Vector3d(om, kPi / 2 - s0, q.gamma);  // Eq. 56: alpha, beta, gamma
+    s.euler_dot = Eigen::Vector3d(Om, -s1, 0.0);
+    s.euler_ddot = Eigen::Vector3d(0.0, -s2, 0.0);
+  }
   return s;
+}
+
+}  // namespace
+
+PathSample HemispherePath::sample(double t) const noexcept {
+  return hemisphere_sample<4>(params_, t);
+}
+
+PathSample HemispherePath::sample_to_acceleration(double t) const noexcept {
+  return hemisphere_sample<2>(params_, t);
 }
 
 // ---------------------------------------------------------------------------- line
@@ -376,6 +398,11 @@ ReferencePath::ReferencePath(const FigureEightPathParams& params)
 
 PathSample ReferencePath::sample(double t) const noexcept {
   return std::visit([t](const auto& path) { return path.sample(t); }, impl_);
+}
+
+PathSample ReferencePath::sample_to_acceleration(double t) const noexcept {
+  if (const auto* h = std::get_if<HemispherePath>(&impl_)) return h->sample_to_acceleration(t);
+  return sample(t);
 }
 
 Eigen::Vector3d ReferencePath::position(double t) const noexcept {

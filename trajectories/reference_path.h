@@ -117,6 +117,8 @@ class HemispherePath {
   [[nodiscard]] PathSample sample(double t) const noexcept;
   /// sample(t).p alone (bit for bit the same), for searches that need only the position.
   [[nodiscard]] Eigen::Vector3d position(double t) const noexcept;
+  /// sample(t) with only t, p, v, a and frame_rule set (bit for bit sample()'s; the rest zero).
+  [[nodiscard]] PathSample sample_to_acceleration(double t) const noexcept;
   [[nodiscard]] double duration() const noexcept { return params_.duration; }
   [[nodiscard]] const HemispherePathParams& params() const noexcept { return params_; }
   /// sigma(t) (Eq. 57), rad.
@@ -275,6 +277,9 @@ class ReferencePath {
   /// sample(t).p, bit for bit, at a fraction of the cost where the path has a cheaper form
   /// (the hemisphere's position needs none of the derivatives), m.
   [[nodiscard]] Eigen::Vector3d position(double t) const noexcept;
+  /// sample(t)'s t, p, v and a (bit for bit; the other fields may be left zero), for searches
+  /// that need no higher derivative (closest_point()).
+  [[nodiscard]] PathSample sample_to_acceleration(double t) const noexcept;
   /// The path is the image of [0, duration()], s.
   [[nodiscard]] double duration() const noexcept;
   [[nodiscard]] PathKind kind() const noexcept { return kind_; }

@@ -404,7 +404,8 @@ TEST_CASE("bad path parameters throw InputError naming the parameter", "[paths]"
   CHECK_THROWS_AS(eight([](auto& q) { q.size = -1.0; }), InputError);
 }
 
-TEST_CASE("position(t) is sample(t).p bit for bit on every path") {
+TEST_CASE(
+    "position(t) and sample_to_acceleration(t) are sample(t)'s p, v, a bit for bit on every path") {
   for (const auto& [name, path] : all_paths()) {
     INFO(name);
     const double T = path.duration();
@@ -413,8 +414,10 @@ TEST_CASE("position(t) is sample(t).p bit for bit on every path") {
       // Uniform over the path, plus points a few ulps apart near t = 0 and t = T.
       const double t =
           i <= 10000 ? T * i / 10000.0 : (i % 2 ? std::nextafter(T, 0.0) : 1e-300 * (i - 10000));
-      const Eigen::Vector3d p = path.position(t), q = path.sample(t).p;
-      if (!(p == q)) {
+      const PathSample full = path.sample(t), pva = path.sample_to_acceleration(t);
+      const Eigen::Vector3d p = path.position(t), q = full.p;
+      if (!(p == q) || !(pva.p == full.p) || !(pva.v == full.v) || !(pva.a == full.a) ||
+          pva.t != full.t) {
         ++differ;
         UNSCOPED_INFO("t = " << t << ": position " << p.transpose() << ", sample "
                              << q.transpose());
