@@ -435,9 +435,9 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
   // Warm start of the forward kinematics: the last three measured poses extrapolated by the
   // parabola through them, about jerk dt^3 from the answer, so that the first chord step is
   // mostly within the 1e-12 m tolerance and ends the iteration (the line through the last two
-  // is about a dt^2 ~ 4e-10 m away and needs a second step: on a short run of the paper's spec
-  // 1.94 instead of 2.8 inverse kinematics per reading, measured with callgrind), or the pose
-  // itself where that leaves the workspace. The start pose stands for the missing earlier ones.
+  // is about a dt^2 ~ 4e-10 m away and needs a second step: on bench/short_verification.toml
+  // 1.08 instead of 2.0 chord steps per reading, callgrind's call counts), or the pose itself
+  // where that leaves the workspace. The start pose stands for the missing earlier ones.
   Vector6d x_fk = x, x_fk_prev = x, x_fk_prev2 = x;
   std::mt19937_64 rng(opt.sensors.seed);
   std::normal_distribution<double> normal(0.0, 1.0);
