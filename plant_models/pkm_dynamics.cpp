@@ -206,22 +206,24 @@ void evaluate(const Machine& machine, const Vector6d& x, const Vector6d& xdot,
 static void dynamics_at_pose_checked(const Machine& machine, const Vector6d& xdot,
                                      const SpindleState& spindle, PkmData& data);
 
-void evaluate_dynamics(const Machine& machine, const Vector6d& x, const Vector6d& xdot,
-                       const SpindleState& spindle, PkmData& data) {
+// The checks of evaluate_dynamics() and dynamics_at_pose() on the rates, before any work.
+static void check_rates(const Vector6d& xdot, const SpindleState& spindle) {
   if (!xdot.allFinite()) throw InputError("evaluate: x_dot holds NaN or inf");
   if (!std::isfinite(spindle.xi_dot) || !std::isfinite(spindle.xi_ddot)) {
     throw InputError("evaluate: spindle xi_dot / xi_ddot is not finite");
   }
+}
+
+void evaluate_dynamics(const Machine& machine, const Vector6d& x, const Vector6d& xdot,
+                       const SpindleState& spindle, PkmData& data) {
+  check_rates(xdot, spindle);
   inverse_kinematics(machine, x, data.kin);
   dynamics_at_pose_checked(machine, xdot, spindle, data);
 }
 
 void dynamics_at_pose(const Machine& machine, const Vector6d& xdot, const SpindleState& spindle,
                       PkmData& data) {
-  if (!xdot.allFinite()) throw InputError("evaluate: x_dot holds NaN or inf");
-  if (!std::isfinite(spindle.xi_dot) || !std::isfinite(spindle.xi_ddot)) {
-    throw InputError("evaluate: spindle xi_dot / xi_ddot is not finite");
-  }
+  check_rates(xdot, spindle);
   dynamics_at_pose_checked(machine, xdot, spindle, data);
 }
 

@@ -120,6 +120,37 @@ PoseCheck classify_pose(const Machine& machine, double sin_beta, const Eigen::Ve
   return out;
 }
 
+// The spherical joints at the finite pose x: R (from trig), s_i = R c_i, C_i = p + s_i, rho_i =
+// |C_i,xy|, and the workspace check on them. One computation for check_pose(),
+// inverse_kinematics() and the forward kinematics' joints at its guess, so that all three see
+// the same bits.
+PoseCheck chain_centres(const Machine& machine, const Vector6d& x, const EulerTrig& trig,
+                        Eigen::Matrix3d& R, std::array<Eigen::Vector3d, 3>& s,
+                        std::array<Eigen::Vector3d, 3>& C, Eigen::Vector3d& rho) {
+  R = rotation_zyz(trig);
+  for (int i = 0; i < 3; ++i) {
+    s[i] = R * joint_offset(machine, i);
+    C[i] = x.head<3>() + s[i];
+    // |C_i,xy|; coordinates are O(0.1 m), so hypot's overflow protection is not needed.
+    rho[i] = std::sqrt(C[i].x() * C[i].x() + C[i].y() * C[i].y());
+  }
+  return classify_pose(machine, trig.sb, rho);
+}
+
+// Eq. 2 for chain i from C_i and rho_i: theta_i, d_i and the passive angle's cosine and sine.
+struct ChainJoints {
+  double theta, d, cphi, sphi;
+};
+ChainJoints chain_joints(const Machine& machine, const Eigen::Vector3d& C, double rho) {
+  ChainJoints j;
+  j.theta = std::atan2(C.y(), C.x());  // Eq. 2
+  j.cphi = (machine.r_base - rho) / machine.l_link;
+  // sin(phi) > 0 without a second transcendental call; (1 - c)(1 + c) is accurate for all c.
+  j.sphi = std::sqrt((1.0 - j.cphi) * (1.0 + j.cphi));
+  j.d = C.z() - machine.l_link * j.sphi;  // Eq. 2
+  return j;
+}
+
 }  // namespace
 
 PoseCheck check_pose(const Machine& machine, const Vector6d& x) {
@@ -128,14 +159,10 @@ PoseCheck check_pose(const Machine& machine, const Vector6d& x) {
     out.issue = PoseIssue::not_finite;
     return out;
   }
-  const EulerTrig trig(x[3], x[4], x[5]);
-  const Eigen::Matrix3d R = rotation_zyz(trig);
+  Eigen::Matrix3d R;
+  std::array<Eigen::Vector3d, 3> s, C;
   Eigen::Vector3d rho;
-  for (int i = 0; i < 3; ++i) {
-    const Eigen::Vector3d C = x.head<3>() + R * joint_offset(machine, i);
-    rho[i] = std::sqrt(C.x() * C.x() + C.y() * C.y());
-  }
-  return classify_pose(machine, trig.sb, rho);
+  return chain_centres(machine, x, EulerTrig(x[3], x[4], x[5]), R, s, C, rho);
 }
 
 // The pose level of inverse_kinematics() without its throw: the workspace check of x, and if it
@@ -155,26 +182,19 @@ void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics
   }
 }
 
-// q_a at x alone, the same arithmetic as pose_level() (so the same bits), for the forward
-// kinematics' residual at its guess; false, q unset, when x is outside the workspace.
+// q_a at x alone, through the same chain_centres() and chain_joints() as pose_level() (so the
+// same bits), for the forward kinematics' residual at its guess; false, q unset, when x is
+// outside the workspace.
 static bool joint_positions(const Machine& machine, const Vector6d& x, Vector6d& q) {
   if (!x.allFinite()) return false;
-  const EulerTrig trig(x[3], x[4], x[5]);
-  const Eigen::Matrix3d R = rotation_zyz(trig);
-  std::array<Eigen::Vector3d, 3> C;
+  Eigen::Matrix3d R;
+  std::array<Eigen::Vector3d, 3> s, C;
   Eigen::Vector3d rho;
+  if (!chain_centres(machine, x, EulerTrig(x[3], x[4], x[5]), R, s, C, rho).ok()) return false;
   for (int i = 0; i < 3; ++i) {
-    const Eigen::Vector3d s = R * joint_offset(machine, i);
-    C[i] = x.head<3>() + s;
-    rho[i] = std::sqrt(C[i].x() * C[i].x() + C[i].y() * C[i].y());
-  }
-  if (!classify_pose(machine, trig.sb, rho).ok()) return false;
-  const double l = machine.l_link;
-  for (int i = 0; i < 3; ++i) {
-    const double cphi = (machine.r_base - rho[i]) / l;
-    const double sphi = std::sqrt((1.0 - cphi) * (1.0 + cphi));
-    q[i] = std::atan2(C[i].y(), C[i].x());
-    q[3 + i] = C[i].z() - l * sphi;
+    const ChainJoints j = chain_joints(machine, C[i], rho[i]);
+    q[i] = j.theta;
+    q[3 + i] = j.d;
   }
   return true;
 }
@@ -185,15 +205,8 @@ static PoseCheck pose_level(const Machine& machine, const Vector6d& x, PkmKinema
     check.issue = PoseIssue::not_finite;
   } else {
     const EulerTrig trig(x[3], x[4], x[5]);
-    k.R = rotation_zyz(trig);
+    check = chain_centres(machine, x, trig, k.R, k.s, k.C, k.rho);
     k.H = euler_rate_matrix_zyz(trig);
-    for (int i = 0; i < 3; ++i) {
-      k.s[i] = k.R * joint_offset(machine, i);
-      k.C[i] = x.head<3>() + k.s[i];
-      // |C_i,xy|; coordinates are O(0.1 m), so hypot's overflow protection is not needed.
-      k.rho[i] = std::sqrt(k.C[i].x() * k.C[i].x() + k.C[i].y() * k.C[i].y());
-    }
-    check = classify_pose(machine, trig.sb, k.rho);
   }
   if (!check.ok()) return check;
   k.x = x;
@@ -204,12 +217,8 @@ static PoseCheck pose_level(const Machine& machine, const Vector6d& x, PkmKinema
     const Eigen::Vector3d& s = k.s[i];
     const Eigen::Vector3d& C = k.C[i];
     const double rho = k.rho[i];
-    const double theta = std::atan2(C.y(), C.x());  // Eq. 2
-    const double cphi = (machine.r_base - rho) / l;
+    const auto [theta, d, cphi, sphi] = chain_joints(machine, C, rho);
     const double phi = std::acos(cphi);  // Eq. 2, in (0, pi)
-    // sin(phi) > 0 without a second transcendental call; (1 - c)(1 + c) is accurate for all c.
-    const double sphi = std::sqrt((1.0 - cphi) * (1.0 + cphi));
-    const double d = C.z() - l * sphi;  // Eq. 2
     k.u[i] = Eigen::Vector3d(C.x() / rho, C.y() / rho, 0.0);
     k.e[i] = Eigen::Vector3d(-C.y() / rho, C.x() / rho, 0.0);
     k.B[i] = Eigen::Vector3d(machine.r_base * k.u[i].x(), machine.r_base * k.u[i].y(), d);
@@ -562,8 +571,7 @@ static FkResult forward_kinematics_from(const Machine& machine, const Vector6d& 
     PkmKinematics k_trial;
     for (int halving = 0; halving < 30; ++halving, t *= 0.5) {
       const Vector6d trial = x + t * step;
-      if (!check_pose(machine, trial).ok()) continue;
-      inverse_kinematics(machine, trial, k_trial);
+      if (!pose_level(machine, trial, k_trial).ok()) continue;
       r_trial = residual(k_trial);
       if (merit(r_trial) < merit0 || converged(r_trial) || halving == 29) {
         x = trial;
