@@ -153,6 +153,7 @@ class RunBatch {
     jobs_.push_back(std::move(job));
     cost_.push_back(cost);
     keep_trace_.push_back(keep_trace);
+    readers_.push_back(1);
     return jobs_.size() - 1;
   }
   // `on_done(done, total)` after each run, serialized by a lock, from the thread that ran it.
@@ -179,16 +180,26 @@ class RunBatch {
       if (on_done) on_done(done, n);
     });
   }
-  // Run i's result; rethrows its exception if it threw.
+  // Run i's result; rethrows its exception if it threw. A run that stands for several
+  // (alias()) is copied for all but its last reader.
   SimulationResult take(std::size_t i) {
     if (errors_[i]) std::rethrow_exception(errors_[i]);
+    if (--readers_[i] > 0) return results_[i];
     return std::move(results_[i]);
+  }
+  // Run i once more for another reader: two entries that would run the same machine, controller
+  // and options give the same result bit for bit (every run is deterministic, its noise seeded),
+  // so the second is read from the first instead of being run again.
+  std::size_t alias(std::size_t i) {
+    ++readers_[i];
+    return i;
   }
 
  private:
   std::vector<std::function<SimulationResult()>> jobs_;
   std::vector<double> cost_;
   std::vector<bool> keep_trace_;
+  std::vector<int> readers_;  // take() calls still to come
   std::vector<SimulationResult> results_;
   std::vector<std::exception_ptr> errors_;
 };
@@ -638,7 +649,11 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
   for (double rpm : v.spindle_sweep_rpm) {
     SimulationOptions o = dist_opts;
     o.spindle = SpindleProfile{rpm_to_rad_per_s(rpm), 0.0};
-    sweep_runs.push_back(add(disturbed, o, false));
+    // The sweep's point at the studies' own constant speed is the disturbed run itself.
+    const SpindleProfile& d = dist_opts.spindle;
+    const bool same = o.spindle.xi_dot0 == d.xi_dot0 && o.spindle.xi_ddot == d.xi_ddot &&
+                      o.spindle.ramp_end == d.ramp_end;
+    sweep_runs.push_back(same ? batch.alias(disturbed_run) : add(disturbed, o, false));
   }
   const auto tv = table_v_controllers();
   std::size_t contour_run = 0, axial_run = 0;
@@ -651,9 +666,6 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
     axial.mode = ControlMode::axial;
     axial.kp_axial = Eigen::Vector3d::Constant(frobenius(kp3) / std::sqrt(3.0));
     axial.kd_axial = Eigen::Vector3d::Constant(frobenius(kd3) / std::sqrt(3.0));
-    ControlLawConfig contour = disturbed;
-    contour.linear = DiscreteController::static_gain(K3);
-    contour_run = add(contour, dist_opts, true);
     axial_run = add(axial, dist_opts, true);
   }
   std::vector<std::size_t> table_v_runs;
@@ -663,6 +675,13 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
       c.linear = DiscreteController::static_gain(K);
       table_v_runs.push_back(add(c, dist_opts, true));
     }
+  if (v.study_contour_vs_axial) {
+    // The contour/lag side is Table V controller 3 on the same machine and options: with the
+    // Table V study on, that run is read twice instead of run twice.
+    ControlLawConfig contour = disturbed;
+    contour.linear = DiscreteController::static_gain(K3);
+    contour_run = v.study_table_v ? batch.alias(table_v_runs[2]) : add(contour, dist_opts, true);
+  }
   say(0.05, "simulations");
   batch.run([&](std::size_t done, std::size_t total) {
     say(0.05 + 0.94 * static_cast<double>(done) / static_cast<double>(total),

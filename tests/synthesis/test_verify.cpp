@@ -362,3 +362,63 @@ TEST_CASE(
   CHECK(rep.contour_vs_axial.empty());
   CHECK(rep.contour_vs_axial_kp_norm == 0.0);
 }
+
+TEST_CASE(
+    "a study run that repeats another run is read from it, with the numbers a run of its own "
+    "gives: the sweep at the studies' speed is the disturbed run, Table V-3 the contour side") {
+  // A short path with compensation off in the studies at 200,000 rpm, the samples left out.
+  const std::string base = replace(default_spec_text(), "duration_s = 4.0", "duration_s = 0.05");
+  const std::string sweep =
+      "spindle_sweep_rpm = [0.0, 50000.0, 100000.0, 150000.0, 200000.0, 250000.0]";
+  const auto count_runs = [](const SpecFile& spec, const DesignResult& design,
+                             VerificationReport& rep) {
+    std::size_t total = 0;
+    rep = verify_design(spec, design, [&](double, const std::string& what) {
+      const auto of = what.find(" of ");
+      if (what.rfind("run ", 0) == 0 && of != std::string::npos)
+        total = std::stoul(what.substr(of + 4));
+    });
+    return total;
+  };
+  const SpecFile both =
+      parse_spec(replace(base, sweep, "spindle_sweep_rpm = [100000.0, 200000.0]"), "both.toml");
+  REQUIRE(both.verification->compare_samples);
+  const DesignResult design = run_design(both);
+  VerificationReport rep;
+  const std::size_t runs = count_runs(both, design, rep);
+  REQUIRE(rep.status == VerificationStatus::kPassed);
+  // The runs: K* on 2 machines, the disturbed run and its step-halving twin, the 5 samples, the
+  // sweep's 100,000 rpm, the axial side, Table V's 3 (the sweep's 200,000 rpm and the contour
+  // side are read from the disturbed run and Table V-3). Without a structured gain in this spec.
+  REQUIRE_FALSE(design.structured);
+  CHECK(runs == 2 + 2 + design.samples.size() + 1 + 1 + 3);
+  REQUIRE(rep.sweep_rpm.size() == 2);
+  CHECK(rep.sweep_max_contour[1] == rep.gyro_uncompensated.max_contour_error_true);
+  CHECK(rep.sweep_max_lag[1] == rep.gyro_uncompensated.max_lag_error);
+  CHECK(rep.sweep_max_contour[0] != rep.sweep_max_contour[1]);
+  REQUIRE(rep.table_v.size() == 3);
+  REQUIRE(rep.contour_vs_axial.size() == 2);
+  const SimulationResult& shared = rep.contour_vs_axial[0].result;
+  CHECK(shared.max_contour_error_true == rep.table_v[2].result.max_contour_error_true);
+  CHECK(shared.trace.contour_true.size() == rep.table_v[2].result.trace.contour_true.size());
+  CHECK_FALSE(shared.trace.contour_true.empty());
+
+  // Without the Table V study the contour side runs on its own; without the 200,000 rpm point
+  // the sweep does not touch the disturbed run: the same numbers to the last bit.
+  const SpecFile alone =
+      parse_spec(replace(replace(base, sweep, "spindle_sweep_rpm = [100000.0]"),
+                         "[verification.studies]", "[verification.studies]\ntable_v = false"),
+                 "alone.toml");
+  VerificationReport own;
+  const std::size_t own_runs = count_runs(alone, design, own);
+  CHECK(own_runs == 2 + 2 + design.samples.size() + 1 + 2);
+  REQUIRE(own.contour_vs_axial.size() == 2);
+  const SimulationResult& c = own.contour_vs_axial[0].result;
+  CHECK(c.max_contour_error_true == shared.max_contour_error_true);
+  CHECK(c.max_lag_error_true == shared.max_lag_error_true);
+  CHECK(c.rms_contour_error_true == shared.rms_contour_error_true);
+  CHECK(c.trace.contour_true == shared.trace.contour_true);
+  CHECK(own.gyro_uncompensated.max_contour_error_true ==
+        rep.gyro_uncompensated.max_contour_error_true);
+  CHECK(own.sweep_max_contour[0] == rep.sweep_max_contour[0]);
+}
