@@ -58,6 +58,16 @@ void BM_CampaignDrawFrozenModel(benchmark::State& state) {
 }
 BENCHMARK(BM_CampaignDrawFrozenModel)->Unit(benchmark::kMillisecond)->UseRealTime();
 
+// Issue 11's unit: one draw over the whole 4 s path (200,000 ticks at 50 kHz), as the default
+// spec ships it otherwise, so that the per-draw work (the drawn machine's singularity scan and
+// its sampled-loop check at 41 poses) counts once and not eight times.
+void BM_CampaignDraw4s(benchmark::State& state) {
+  SpecFile spec = default_spec();
+  spec.campaign->duration_s = 4.0;
+  time_draws(state, spec);
+}
+BENCHMARK(BM_CampaignDraw4s)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime();
+
 void BM_Campaign8(benchmark::State& state) {
   const SpecFile& spec = default_spec();
   const DiscreteController k = law();

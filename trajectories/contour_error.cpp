@@ -280,3 +280,70 @@ ClosestPoint closest_point(const ReferencePath& path, const Eigen::Vector3d& x_E
 }
 
 }  // namespace ccs
+
+namespace ccs {
+
+std::optional<ClosestPoint> track_closest_point(const ReferencePath& path,
+                                                const Eigen::Vector3d& x_E, double t_guess,
+                                                double window, int max_iterations) {
+  if (!x_E.allFinite())
+    throw InputError(fmt::format("track_closest_point: x_E must be finite, found ({}, {}, {}) m",
+                                 x_E.x(), x_E.y(), x_E.z()));
+  if (!std::isfinite(t_guess))
+    throw InputError(
+        fmt::format("track_closest_point: t_guess must be finite, found {} s", t_guess));
+  if (!std::isfinite(window) || !(window > 0.0))
+    throw InputError(
+        fmt::format("track_closest_point: window must be a finite number > 0, found {} s", window));
+  if (max_iterations < 1)
+    throw InputError(
+        fmt::format("track_closest_point: max_iterations must be >= 1, found {}", max_iterations));
+  const double T = path.duration();
+  const double lo = std::max(t_guess - window, 0.0), hi = std::min(t_guess + window, T);
+  if (!(t_guess >= lo && t_guess <= hi)) return std::nullopt;
+  // The resolution of s and the iteration as closest_point()'s rtsafe takes them, so that
+  // from the same start both end on the same iterate.
+  const double tol = 4.0 * std::numeric_limits<double>::epsilon() * std::max(T, 1.0);
+  double s = t_guess;
+  PathSample ps = path.sample_to_acceleration(s);
+  Eval e = eval_g(ps, x_E);
+  int evaluations = 1;
+  bool converged = false;
+  for (int it = 0; it < max_iterations; ++it) {
+    // g' <= 0: no strict minimum here (a maximum, or f too flat): the scan decides.
+    if (!(e.g_dot > 0.0)) return std::nullopt;
+    if (e.g == 0.0 || std::abs(e.g) <= tol * e.g_dot) {
+      converged = true;
+      break;
+    }
+    const double s_newton = s - e.g / e.g_dot;
+    if (!(s_newton >= lo && s_newton <= hi)) return std::nullopt;
+    const double step = s_newton - s;
+    s = s_newton;
+    ps = path.sample_to_acceleration(s);
+    ++evaluations;
+    e = eval_g(ps, x_E);
+    if (std::abs(step) <= tol) {
+      converged = e.g_dot > 0.0;
+      break;
+    }
+  }
+  if (!converged) return std::nullopt;
+  ClosestPoint out;
+  out.t = s;
+  out.point = ps.p;
+  out.vector = x_E - ps.p;
+  out.distance = out.vector.norm();
+  out.evaluations = evaluations;
+  const double speed = ps.v.norm();
+  const double tangential = speed > 0.0 ? std::abs(out.vector.dot(ps.v)) / speed : 0.0;
+  out.orthogonality = out.distance > 0.0 ? tangential / out.distance : 0.0;
+  // closest_point()'s check of an interior result; failing it here only means "search".
+  const double floor = 64.0 * std::numeric_limits<double>::epsilon() *
+                       std::max(ps.p.cwiseAbs().maxCoeff(), x_E.cwiseAbs().maxCoeff());
+  if (tangential > 1e-6 * out.distance + floor) return std::nullopt;
+  out.status = ClosestPointStatus::interior;
+  return out;
+}
+
+}  // namespace ccs

@@ -39,6 +39,7 @@
 //   it by O(|e|^3 / rho^2) on other smooth paths.
 
 #include <Eigen/Core>
+#include <optional>
 
 #include "trajectories/frenet.h"
 #include "trajectories/reference_path.h"
@@ -137,5 +138,20 @@ struct ClosestPoint {
 /// distance plus 64 eps |p|), which a bracketed root cannot produce.
 [[nodiscard]] ClosestPoint closest_point(const ReferencePath& path, const Eigen::Vector3d& x_E,
                                          double t_guess, const ClosestPointOptions& options = {});
+
+/// The closest point followed from a known one, as a simulation does from tick to tick: Newton's
+/// iteration on g(s) (above) from s = t_guess, with no scan and no bracket, which is how
+/// closest_point() itself ends when its best sample is t_guess. Accepted only if it converges
+/// (the Newton correction below the resolution of s) within `window` of t_guess and inside the
+/// path, with g' > 0 at every iterate (a strict local minimum of the distance) and the
+/// stationarity check of closest_point(); status interior. Otherwise std::nullopt: take
+/// closest_point(). The answer is the local minimum next to t_guess, so t_guess must be closer
+/// to it than the path's other branches are (the previous tick's parameter plus a tick is).
+/// Allocation-free; about 2-3 path samples where closest_point() takes its scan's samples more.
+/// @throws InputError for a non-finite x_E or t_guess, window <= 0 or max_iterations < 1.
+[[nodiscard]] std::optional<ClosestPoint> track_closest_point(const ReferencePath& path,
+                                                              const Eigen::Vector3d& x_E,
+                                                              double t_guess, double window,
+                                                              int max_iterations = 8);
 
 }  // namespace ccs

@@ -546,10 +546,14 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
       }
       if (clipped) ++r.saturated_ticks;
 
-      // True contour error (from the previous closest parameter, advanced by one tick).
+      // True contour error (from the previous closest parameter, advanced by one tick): Newton
+      // from there when it converges inside the window (closest_point() ends the same way when
+      // its best sample is that parameter, as it is tick after tick), else the windowed search.
       const Eigen::Vector3d p = x.head<3>();
-      ClosestPoint cp =
-          closest_point(path, p, std::min(t_closest + T, duration), opt.contour_search);
+      const double t_track = std::min(t_closest + T, duration);
+      const std::optional<ClosestPoint> tracked =
+          track_closest_point(path, p, t_track, opt.contour_search.window);
+      ClosestPoint cp = tracked ? *tracked : closest_point(path, p, t_track, opt.contour_search);
       if (cp.status == ClosestPointStatus::window_edge) {
         ++r.contour_search_retries;
         cp = closest_point(path, p, t);

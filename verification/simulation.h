@@ -19,10 +19,11 @@
 //   5. the applied tau_qa is held (zero-order hold) while the plant is integrated to t_k+1;
 //      the spindle speed xi_dot(t) = xi_dot0 + xi_ddot t and the task-space disturbance
 //      tau_ext(t) are evaluated at each RK4 stage time.
-// Per tick it computes the true contour error (closest_point() on the reference path, started
-// from the previous tick's parameter + T) and the statistics; every record_every-th tick it stores
-// the time series (preallocated; no heap allocation inside the tick loop).
-// The machine starts on the path: x(0) = x_ref(0) (+ initial_offset), x_dot(0) = x_ref_dot(0).
+// Per tick it computes the true contour error (track_closest_point(), else closest_point(), on
+// the reference path, started from the previous tick's parameter + T) and the statistics; every
+// record_every-th tick it stores the time series (preallocated; no heap allocation inside the tick
+// loop). The machine starts on the path: x(0) = x_ref(0) (+ initial_offset), x_dot(0) =
+// x_ref_dot(0).
 //
 // Integration accuracy: with forces held over the tick, the plant is a smooth open-loop
 // rigid-body motion inside each tick (time scale ~ path, not loop), so one RK4 step per tick has
@@ -149,8 +150,10 @@ struct SimulationOptions {
   /// per call if the run is to stay allocation-free).
   std::function<Vector6d(double)> disturbance_fn;
   int record_every = 1;  ///< time-series decimation (>= 1); statistics use every tick
-  /// Per-tick true-contour search: a narrow window around the previous parameter; a result at
-  /// the window edge is retried with the default (wide) ClosestPointOptions and counted.
+  /// Per-tick true-contour search: Newton from the previous parameter plus a tick
+  /// (track_closest_point(), within `window` of it); where that does not converge, the scan of
+  /// this narrow window around it; a result at the window edge is retried with the default
+  /// (wide) ClosestPointOptions and counted.
   ClosestPointOptions contour_search{0.005, 5, 60};
   /// The run stops with status diverged when the true contour error exceeds this (m).
   double divergence_limit = 1e-3;

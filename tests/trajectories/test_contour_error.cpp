@@ -399,3 +399,117 @@ TEST_CASE(
       eight.sample(0.0), ccs::frenet_frame(eight.sample(0.0)), eight.sample(0.0).p + offset);
   CHECK(std::abs(at.theta) <= 1e-12);
 }
+
+TEST_CASE(
+    "track_closest_point from a tick-near guess finds closest_point()'s answer on every path "
+    "kind, with fewer path samples",
+    "[contour]") {
+  ccs::HelixPathParams hx;
+  hx.radius = 0.005;
+  hx.pitch = 2e-3;
+  hx.speed = 0.02;
+  hx.duration = 4.0;
+  ccs::LinePathParams ln;
+  const std::vector<std::pair<const char*, ReferencePath>> paths = {
+      {"hemisphere", ReferencePath(ccs::HemispherePathParams{})},
+      {"circle", tilted_circle()},
+      {"line", ReferencePath(ln)},
+      {"helix", ReferencePath(hx)},
+      {"figure eight", ReferencePath(ccs::FigureEightPathParams{})}};
+  const ccs::ClosestPointOptions narrow{0.005, 5, 60};  // the simulation's search
+  std::mt19937 rng(11);
+  // Tool errors from 1 nm to 10 um (the simulated ones are ~1 um), well inside the smallest
+  // radius of curvature (0.2 mm on the hemisphere).
+  std::uniform_real_distribution<double> ulog(-9.0, -5.0), ulag(-1e-4, 1e-4), u01(0.0, 1.0);
+  std::normal_distribution<double> nd;
+  for (const auto& [name, path] : paths) {
+    int tracked = 0, fewer = 0, track_evaluations = 0, full_evaluations = 0;
+    for (int i = 0; i < 200; ++i) {
+      const double t_true = (0.05 + 0.9 * u01(rng)) * path.duration();
+      const double dist = std::pow(10.0, ulog(rng));
+      const Eigen::Vector3d dir = Eigen::Vector3d(nd(rng), nd(rng), nd(rng)).normalized();
+      const Eigen::Vector3d x_E = path.sample(t_true).p + dist * dir;
+      // A guess up to 0.1 ms off: a tick of 20 us plus what the tool moves meanwhile.
+      const double t_guess = t_true + ulag(rng);
+      const ClosestPoint full = ccs::closest_point(path, x_E, t_guess, narrow);
+      const std::optional<ClosestPoint> track =
+          ccs::track_closest_point(path, x_E, t_guess, narrow.window);
+      INFO(name << " i " << i << " t_true " << t_true << " distance " << dist);
+      REQUIRE(full.status == ClosestPointStatus::interior);
+      if (!track) continue;
+      ++tracked;
+      if (track->evaluations < full.evaluations) ++fewer;
+      track_evaluations += track->evaluations;
+      full_evaluations += full.evaluations;
+      CHECK(track->status == ClosestPointStatus::interior);
+      // The same root of g, to the resolution of s, and the same distance to its rounding.
+      const double tol_t = 4.0 * kEps * std::max(path.duration(), 1.0);
+      CHECK(std::abs(track->t - full.t) <= 4.0 * tol_t);
+      CHECK(std::abs(track->distance - full.distance) <=
+            1e-12 * full.distance + position_floor(x_E));
+      CHECK(track->orthogonality <= 1e-6);
+      CHECK((track->vector - (x_E - track->point)).norm() == 0.0);
+    }
+    INFO(name);
+    // On smooth paths from so near a guess, Newton converges every time.
+    CHECK(tracked == 200);
+    CHECK(fewer == tracked);
+    INFO("path samples: tracking " << track_evaluations << ", closest_point() "
+                                    << full_evaluations);
+    CHECK(2 * track_evaluations <= full_evaluations);
+  }
+}
+
+TEST_CASE(
+    "track_closest_point declines (std::nullopt) where no strict minimum is near the guess, "
+    "stays on the guess's branch, and rejects bad input",
+    "[contour]") {
+  SECTION("beyond the centre of a circle: the guess's point is the farthest, g' < 0") {
+    ccs::CirclePathParams cp;
+    cp.centre = {0.0, 0.0, 0.0};
+    cp.normal = {0.0, 0.0, 1.0};
+    cp.radius = 0.01;
+    cp.speed = 0.02;
+    cp.duration = 5.0;
+    const ReferencePath circle(cp);
+    const Eigen::Vector3d far = -0.5 * circle.sample(1.0).p;
+    CHECK_FALSE(ccs::track_closest_point(circle, far, 1.0, 0.005));
+  }
+  SECTION("before the start of the path: the minimum is at s = 0, not a root of g") {
+    const ReferencePath path(ccs::HemispherePathParams{});
+    const PathSample s = path.sample(0.0);
+    const FrenetFrame f = ccs::frenet_frame(s);
+    const Eigen::Vector3d x_E = s.p - 2e-5 * f.t() + 1e-6 * f.n();
+    CHECK_FALSE(ccs::track_closest_point(path, x_E, 0.0, 0.005));
+    CHECK(ccs::closest_point(path, x_E, 0.0).status == ClosestPointStatus::path_start);
+  }
+  SECTION("a guess far from the point's root: Newton would leave the window") {
+    const ReferencePath path(ccs::HemispherePathParams{});
+    const Eigen::Vector3d x_E = path.sample(5.2).p;
+    CHECK_FALSE(ccs::track_closest_point(path, x_E, 5.2 + 0.004, 1e-4));
+  }
+  SECTION("fine-pitch helix: the next turn is nearer, the tracker keeps this one") {
+    ccs::HelixPathParams xp;
+    xp.radius = 0.005;
+    xp.pitch = 2e-4;
+    xp.speed = 0.02;
+    xp.duration = 10.0;
+    const ReferencePath helix(xp);
+    const double t0 = 3.0;
+    const Eigen::Vector3d x_E = helix.sample(t0).p + 0.6 * xp.pitch * Eigen::Vector3d::UnitZ();
+    const std::optional<ClosestPoint> local = ccs::track_closest_point(helix, x_E, t0, 0.005);
+    REQUIRE(local);
+    CHECK(std::abs(local->t - t0) < 0.01);
+    CHECK(std::abs(local->distance - 0.6 * xp.pitch) <= 1e-4 * xp.pitch);
+  }
+  SECTION("bad input") {
+    const ReferencePath path(ccs::HemispherePathParams{});
+    const Eigen::Vector3d x = path.sample(1.0).p;
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    CHECK_THROWS_AS(ccs::track_closest_point(path, Eigen::Vector3d(nan, 0, 0), 1.0, 0.005),
+                    ccs::InputError);
+    CHECK_THROWS_AS(ccs::track_closest_point(path, x, nan, 0.005), ccs::InputError);
+    CHECK_THROWS_AS(ccs::track_closest_point(path, x, 1.0, 0.0), ccs::InputError);
+    CHECK_THROWS_AS(ccs::track_closest_point(path, x, 1.0, 0.005, 0), ccs::InputError);
+  }
+}
