@@ -453,7 +453,8 @@ FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a, const V
 // The iteration of both forward_kinematics() overloads; chord may be null (no warm start).
 static FkResult forward_kinematics_from(const Machine& machine, const Vector6d& q_a,
                                         const Vector6d& x_guess, const FkOptions& options,
-                                        PkmKinematics& k, FkChord* chord);
+                                        PkmKinematics& k, FkChord* chord,
+                                        const Vector6d* x_fallback = nullptr);
 
 FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a, const Vector6d& x_guess,
                             const FkOptions& options, PkmKinematics& k) {
@@ -463,6 +464,12 @@ FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a, const V
 FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a, const Vector6d& x_guess,
                             const FkOptions& options, PkmKinematics& k, FkChord& chord) {
   return forward_kinematics_from(machine, q_a, x_guess, options, k, &chord);
+}
+
+FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a, const Vector6d& x_guess,
+                            const Vector6d& x_fallback, const FkOptions& options, PkmKinematics& k,
+                            FkChord& chord) {
+  return forward_kinematics_from(machine, q_a, x_guess, options, k, &chord, &x_fallback);
 }
 
 namespace {
@@ -483,8 +490,9 @@ bool refresh_chord(const Machine& machine, const PkmKinematics& k, FkChord& chor
 }  // namespace
 
 static FkResult forward_kinematics_from(const Machine& machine, const Vector6d& q_a,
-                                        const Vector6d& x_guess, const FkOptions& options,
-                                        PkmKinematics& k, FkChord* chord) {
+                                        const Vector6d& x_guess_in, const FkOptions& options,
+                                        PkmKinematics& k, FkChord* chord,
+                                        const Vector6d* x_fallback) {
   if (!q_a.allFinite()) throw InputError("forward_kinematics: q_a holds NaN or inf");
   auto residual_of = [&](const Vector6d& q) {
     Vector6d r = q - q_a;
@@ -497,7 +505,16 @@ static FkResult forward_kinematics_from(const Machine& machine, const Vector6d& 
   const bool try_chord = chord != nullptr && chord->valid;
   Vector6d q_guess;
   bool k_at_x = false;
-  if (!try_chord || !joint_positions(machine, x_guess, q_guess)) {
+  // The fallback replaces a guess outside the workspace; the guess's own workspace check is
+  // the one its joints need anyway (joint_positions() fails exactly where check_pose() does).
+  const Vector6d* guess = &x_guess_in;
+  bool have_joints = try_chord && joint_positions(machine, *guess, q_guess);
+  if (!have_joints && x_fallback && (try_chord || !check_pose(machine, *guess).ok())) {
+    guess = x_fallback;
+    have_joints = try_chord && joint_positions(machine, *guess, q_guess);
+  }
+  const Vector6d& x_guess = *guess;
+  if (!have_joints) {
     inverse_kinematics(machine, x_guess, k);  // throws InputError for a guess outside
     q_guess = k.q_a;
     k_at_x = true;

@@ -192,6 +192,14 @@ struct FkChord {
 [[nodiscard]] FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a,
                                           const Vector6d& x_guess, const FkOptions& options,
                                           PkmKinematics& kinematics_at_x, FkChord& chord);
+/// The same from `x_guess`, or from `x_fallback` where x_guess is outside the workspace (a guess
+/// extrapolated along the trajectory, and the last pose as the fallback): the result of the call
+/// above with whichever of the two is inside, without a workspace check of its own first.
+/// @throws InputError if both are outside (then as the call above from x_fallback).
+[[nodiscard]] FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a,
+                                          const Vector6d& x_guess, const Vector6d& x_fallback,
+                                          const FkOptions& options, PkmKinematics& kinematics_at_x,
+                                          FkChord& chord);
 
 /// jacobian_and_conditioning() from the inverse that forward_kinematics() has just computed at
 /// the pose it returned: `k` is that call's kinematics_at_x and `chord` its chord, valid. The

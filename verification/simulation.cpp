@@ -476,9 +476,9 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
         const Vector6d qd = rhs.data.kin.Jinv * xd;
         try {
           // model_kin: the model's pose level at x_meas, from the last Newton iteration.
-          Vector6d guess = 3.0 * (x_fk - x_fk_prev) + x_fk_prev2;
-          if (!check_pose(*sensor_model, guess).ok()) guess = x_fk;
-          x_meas = forward_kinematics(*sensor_model, q, guess, FkOptions{}, model_kin, fk_chord).x;
+          const Vector6d guess = 3.0 * (x_fk - x_fk_prev) + x_fk_prev2;
+          x_meas =
+              forward_kinematics(*sensor_model, q, guess, x_fk, FkOptions{}, model_kin, fk_chord).x;
         } catch (const std::exception& e) {  // NumericalError, or InputError (guess outside)
           r.status = SimulationStatus::controller_failed;
           r.message = fmt::format(

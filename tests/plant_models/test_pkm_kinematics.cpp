@@ -291,6 +291,52 @@ TEST_CASE("FK with a chord from a distant pose falls back to Newton and finds th
   CHECK_THROWS_AS(forward_kinematics(m, q, guess, FkOptions{}, k, chord), NumericalError);
 }
 
+TEST_CASE(
+    "FK with a fallback guess: the guess where it is inside the workspace, the fallback where "
+    "it is not, the same bits as the call from that one, and an error if both are outside") {
+  const Machine m;
+  Machine model = m;
+  model.r_pf *= 1.001;
+  const Vector6d x_prev = hemisphere_pose(45 * kDeg, 0.0);
+  const Vector6d target = hemisphere_pose(45 * kDeg, 1e-4);
+  Vector6d outside = target;
+  outside[0] = 0.4;  // beyond the links' reach
+  REQUIRE_FALSE(check_pose(model, outside).ok());
+  const Vector6d q = ik(m, target);
+  for (const bool with_chord : {true, false}) {
+    INFO((with_chord ? "with a valid chord" : "without one"));
+    const auto fresh_chord = [&] {
+      FkChord c;
+      PkmKinematics k0;
+      if (with_chord)
+        (void)forward_kinematics(model, ik(model, x_prev), x_prev, FkOptions{}, k0, c);
+      return c;
+    };
+    // Inside: the guess is used, not the fallback.
+    FkChord c1 = fresh_chord(), c2 = fresh_chord();
+    PkmKinematics k1, k2;
+    const FkResult a = forward_kinematics(model, q, target, x_prev, FkOptions{}, k1, c1);
+    const FkResult b = forward_kinematics(model, q, target, FkOptions{}, k2, c2);
+    CHECK(a.x == b.x);
+    CHECK(a.iterations == b.iterations);
+    CHECK(c1.J == c2.J);
+    CHECK(k1.Jinv == k2.Jinv);
+    // Outside: the fallback, as the call from the fallback.
+    FkChord c3 = fresh_chord(), c4 = fresh_chord();
+    PkmKinematics k3, k4;
+    const FkResult c = forward_kinematics(model, q, outside, x_prev, FkOptions{}, k3, c3);
+    const FkResult d = forward_kinematics(model, q, x_prev, FkOptions{}, k4, c4);
+    CHECK(c.x == d.x);
+    CHECK(c.iterations == d.iterations);
+    CHECK(c3.J == c4.J);
+    // Both outside: the workspace error.
+    FkChord c5 = fresh_chord();
+    PkmKinematics k5;
+    CHECK_THROWS_AS(forward_kinematics(model, q, outside, outside, FkOptions{}, k5, c5),
+                    InputError);
+  }
+}
+
 TEST_CASE("Poses outside the workspace are rejected with the reason and the chain") {
   const Machine m;
   Vector6d far = hemisphere_pose(45 * kDeg, 0.0);
