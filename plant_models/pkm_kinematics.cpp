@@ -507,9 +507,16 @@ static FkResult forward_kinematics_from(const Machine& machine, const Vector6d& 
   bool k_at_x = false;
   // The fallback replaces a guess outside the workspace; the guess's own workspace check is
   // the one its joints need anyway (joint_positions() fails exactly where check_pose() does).
+  // Without a chord the guess's whole pose level is needed: pose_level() is that and the check.
   const Vector6d* guess = &x_guess_in;
-  bool have_joints = try_chord && joint_positions(machine, *guess, q_guess);
-  if (!have_joints && x_fallback && (try_chord || !check_pose(machine, *guess).ok())) {
+  bool have_joints = try_chord    ? joint_positions(machine, *guess, q_guess)
+                     : x_fallback ? pose_level(machine, *guess, k).ok()
+                                  : false;
+  if (!try_chord && have_joints) {
+    q_guess = k.q_a;
+    k_at_x = true;
+  }
+  if (!have_joints && x_fallback) {
     guess = x_fallback;
     have_joints = try_chord && joint_positions(machine, *guess, q_guess);
   }

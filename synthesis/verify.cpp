@@ -138,8 +138,9 @@ double frobenius(const Eigen::Vector3d& d) { return d.norm(); }
 // known before the first starts (K*'s, the step-halving run, the samples', the structured
 // gain's and the studies'), so one queue keeps both cores busy to the end, where running them
 // stage by stage two at a time left a core idle after every odd stage and during the serial
-// step-halving run (the default spec: 24 runs, 25 run lengths of work with the step-halving
-// run's two, took 15.5 run lengths of wall time on 2 cores; now 12.5). Longest first (cost:
+// step-halving run (the default spec then: 24 runs, 25 run lengths of work with the step-halving
+// run's two, took 15.5 run lengths of wall time on 2 cores, one batch 12.5; 22 runs since
+// alias()). Longest first (cost:
 // integration steps per tick; every run covers the same path), so that the step-halving run
 // does not start last. Each run's result, or its exception, is kept by the index it was added
 // with and handed out (or rethrown) by take(), so the caller reads them in its own order and the
@@ -189,9 +190,11 @@ class RunBatch {
   }
   // Run i once more for another reader: two entries that would run the same machine, controller
   // and options give the same result bit for bit (every run is deterministic, its noise seeded),
-  // so the second is read from the first instead of being run again.
-  std::size_t alias(std::size_t i) {
+  // so the second is read from the first instead of being run again. keep_trace as for add():
+  // the run keeps its trace if any of its readers needs it.
+  std::size_t alias(std::size_t i, bool keep_trace) {
     ++readers_[i];
+    if (keep_trace) keep_trace_[i] = true;
     return i;
   }
 
@@ -650,10 +653,8 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
     SimulationOptions o = dist_opts;
     o.spindle = SpindleProfile{rpm_to_rad_per_s(rpm), 0.0};
     // The sweep's point at the studies' own constant speed is the disturbed run itself.
-    const SpindleProfile& d = dist_opts.spindle;
-    const bool same = o.spindle.xi_dot0 == d.xi_dot0 && o.spindle.xi_ddot == d.xi_ddot &&
-                      o.spindle.ramp_end == d.ramp_end;
-    sweep_runs.push_back(same ? batch.alias(disturbed_run) : add(disturbed, o, false));
+    sweep_runs.push_back(o.spindle == dist_opts.spindle ? batch.alias(disturbed_run, false)
+                                                        : add(disturbed, o, false));
   }
   const auto tv = table_v_controllers();
   std::size_t contour_run = 0, axial_run = 0;
@@ -680,7 +681,8 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
     // Table V study on, that run is read twice instead of run twice.
     ControlLawConfig contour = disturbed;
     contour.linear = DiscreteController::static_gain(K3);
-    contour_run = v.study_table_v ? batch.alias(table_v_runs[2]) : add(contour, dist_opts, true);
+    contour_run =
+        v.study_table_v ? batch.alias(table_v_runs[2], true) : add(contour, dist_opts, true);
   }
   say(0.05, "simulations");
   batch.run([&](std::size_t done, std::size_t total) {

@@ -329,6 +329,11 @@ std::optional<ClosestPoint> track_closest_point(const ReferencePath& path,
     }
   }
   if (!converged) return std::nullopt;
+  // g' = |v|^2 - (x_E - p) . a >= |v|^2 / 2: the tool within about half the path's radius of
+  // curvature, where the distance has one minimum this near. Farther out (errors of a large
+  // fraction of a millimetre on the hemisphere) another one inside the window can be nearer:
+  // the scan decides there, and a window edge is reported as such.
+  if (!(e.g_dot >= 0.5 * ps.v.squaredNorm())) return std::nullopt;
   ClosestPoint out;
   out.t = s;
   out.point = ps.p;

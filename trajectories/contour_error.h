@@ -143,11 +143,12 @@ struct ClosestPoint {
 /// iteration on g(s) (above) from s = t_guess, with no scan and no bracket, which is how
 /// closest_point() itself ends when its best sample is t_guess. Accepted only if it converges
 /// (the Newton correction below the resolution of s) within `window` of t_guess and inside the
-/// path, with g' > 0 at every iterate (a strict local minimum of the distance) and the
-/// stationarity check of closest_point(); status interior. Otherwise std::nullopt: take
-/// closest_point(). The answer is the local minimum next to t_guess, so t_guess must be closer
-/// to it than the path's other branches are (the previous tick's parameter plus a tick is).
-/// Allocation-free; about 2-3 path samples where closest_point() takes its scan's samples more.
+/// path, with g' > 0 at every iterate, g' >= |v|^2 / 2 at the answer (x_E within about half the
+/// radius of curvature: a strict local minimum, the only one that near) and the stationarity
+/// check of closest_point(); status interior. Otherwise std::nullopt: take closest_point(). The
+/// answer is the minimum Newton reaches from t_guess, not a search of the window, so t_guess must
+/// be nearer to it than to the path's other branches (the previous tick's parameter plus a tick
+/// is). At most max_iterations + 1 path samples (2-3 from a tick-near guess), allocation-free.
 /// @throws InputError for a non-finite x_E or t_guess, window <= 0 or max_iterations < 1.
 [[nodiscard]] std::optional<ClosestPoint> track_closest_point(const ReferencePath& path,
                                                               const Eigen::Vector3d& x_E,

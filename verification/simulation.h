@@ -64,6 +64,7 @@ struct SpindleProfile {
   double xi_ddot = 0.0;  ///< rad/s^2, until ramp_end
   /// s: from here on the speed holds at xi_dot0 + xi_ddot ramp_end (a ramp up to a set speed).
   double ramp_end = std::numeric_limits<double>::infinity();
+  bool operator==(const SpindleProfile&) const = default;
   [[nodiscard]] SpindleState at(double t) const {
     return t < ramp_end ? SpindleState{xi_dot0 + xi_ddot * t, xi_ddot}
                         : SpindleState{xi_dot0 + xi_ddot * ramp_end, 0.0};
@@ -151,9 +152,9 @@ struct SimulationOptions {
   std::function<Vector6d(double)> disturbance_fn;
   int record_every = 1;  ///< time-series decimation (>= 1); statistics use every tick
   /// Per-tick true-contour search: Newton from the previous parameter plus a tick
-  /// (track_closest_point(), within `window` of it); where that does not converge, the scan of
-  /// this narrow window around it; a result at the window edge is retried with the default
-  /// (wide) ClosestPointOptions and counted.
+  /// (track_closest_point(), within `window` of it, its own 8 iterations); where that declines,
+  /// the scan of this narrow window around it; a result at the window edge is retried with the
+  /// default (wide) ClosestPointOptions and counted.
   ClosestPointOptions contour_search{0.005, 5, 60};
   /// The run stops with status diverged when the true contour error exceeds this (m).
   double divergence_limit = 1e-3;

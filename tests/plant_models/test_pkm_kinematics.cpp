@@ -297,8 +297,10 @@ TEST_CASE(
   const Machine m;
   Machine model = m;
   model.r_pf *= 1.001;
-  const Vector6d x_prev = hemisphere_pose(45 * kDeg, 0.0);
+  const Vector6d x_prev = hemisphere_pose(45 * kDeg, 0.0);  // the chord's pose
   const Vector6d target = hemisphere_pose(45 * kDeg, 1e-4);
+  // A fallback inside the workspace but far enough that the iteration from it differs.
+  const Vector6d fallback = hemisphere_pose(47 * kDeg, 0.3);
   Vector6d outside = target;
   outside[0] = 0.4;  // beyond the links' reach
   REQUIRE_FALSE(check_pose(model, outside).ok());
@@ -312,27 +314,34 @@ TEST_CASE(
         (void)forward_kinematics(model, ik(model, x_prev), x_prev, FkOptions{}, k0, c);
       return c;
     };
+    const auto from = [&](const Vector6d& guess, PkmKinematics& k, FkChord& c) {
+      return forward_kinematics(model, q, guess, FkOptions{}, k, c);
+    };
+    FkChord cg = fresh_chord(), cf = fresh_chord();
+    PkmKinematics kg, kf;
+    const FkResult from_guess = from(target, kg, cg), from_fallback = from(fallback, kf, cf);
+    // The two starts are told apart by their iterations.
+    REQUIRE(from_guess.iterations != from_fallback.iterations);
     // Inside: the guess is used, not the fallback.
-    FkChord c1 = fresh_chord(), c2 = fresh_chord();
-    PkmKinematics k1, k2;
-    const FkResult a = forward_kinematics(model, q, target, x_prev, FkOptions{}, k1, c1);
-    const FkResult b = forward_kinematics(model, q, target, FkOptions{}, k2, c2);
-    CHECK(a.x == b.x);
-    CHECK(a.iterations == b.iterations);
-    CHECK(c1.J == c2.J);
-    CHECK(k1.Jinv == k2.Jinv);
+    FkChord c1 = fresh_chord();
+    PkmKinematics k1;
+    const FkResult a = forward_kinematics(model, q, target, fallback, FkOptions{}, k1, c1);
+    CHECK(a.x == from_guess.x);
+    CHECK(a.iterations == from_guess.iterations);
+    CHECK(c1.J == cg.J);
+    CHECK(k1.Jinv == kg.Jinv);
     // Outside: the fallback, as the call from the fallback.
-    FkChord c3 = fresh_chord(), c4 = fresh_chord();
-    PkmKinematics k3, k4;
-    const FkResult c = forward_kinematics(model, q, outside, x_prev, FkOptions{}, k3, c3);
-    const FkResult d = forward_kinematics(model, q, x_prev, FkOptions{}, k4, c4);
-    CHECK(c.x == d.x);
-    CHECK(c.iterations == d.iterations);
-    CHECK(c3.J == c4.J);
+    FkChord c2 = fresh_chord();
+    PkmKinematics k2;
+    const FkResult b = forward_kinematics(model, q, outside, fallback, FkOptions{}, k2, c2);
+    CHECK(b.x == from_fallback.x);
+    CHECK(b.iterations == from_fallback.iterations);
+    CHECK(c2.J == cf.J);
+    CHECK(k2.Jinv == kf.Jinv);
     // Both outside: the workspace error.
-    FkChord c5 = fresh_chord();
-    PkmKinematics k5;
-    CHECK_THROWS_AS(forward_kinematics(model, q, outside, outside, FkOptions{}, k5, c5),
+    FkChord c3 = fresh_chord();
+    PkmKinematics k3;
+    CHECK_THROWS_AS(forward_kinematics(model, q, outside, outside, FkOptions{}, k3, c3),
                     InputError);
   }
 }

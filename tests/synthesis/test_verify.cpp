@@ -403,8 +403,8 @@ TEST_CASE(
   CHECK(shared.trace.contour_true.size() == rep.table_v[2].result.trace.contour_true.size());
   CHECK_FALSE(shared.trace.contour_true.empty());
 
-  // Without the Table V study the contour side runs on its own; without the 200,000 rpm point
-  // the sweep does not touch the disturbed run: the same numbers to the last bit.
+  // Without the Table V study the contour side runs on its own: the same numbers to the last
+  // bit.
   const SpecFile alone =
       parse_spec(replace(replace(base, sweep, "spindle_sweep_rpm = [100000.0]"),
                          "[verification.studies]", "[verification.studies]\ntable_v = false"),
@@ -421,4 +421,17 @@ TEST_CASE(
   CHECK(own.gyro_uncompensated.max_contour_error_true ==
         rep.gyro_uncompensated.max_contour_error_true);
   CHECK(own.sweep_max_contour[0] == rep.sweep_max_contour[0]);
+
+  // With the verification's rotor at 100,000 rpm (the studies run at that speed) the sweep's
+  // 200,000 rpm point is a run of its own: the numbers read from the disturbed run above.
+  const SpecFile slower = parse_spec(replace(replace(base, sweep, "spindle_sweep_rpm = [200000.0]"),
+                                             "spindle_rpm = 200000.0", "spindle_rpm = 100000.0"),
+                                     "slower.toml");
+  VerificationReport sep;
+  (void)count_runs(slower, design, sep);
+  REQUIRE(sep.sweep_rpm.size() == 1);
+  CHECK(sep.gyro_uncompensated.max_contour_error_true !=
+        rep.gyro_uncompensated.max_contour_error_true);  // another speed: another run
+  CHECK(sep.sweep_max_contour[0] == rep.sweep_max_contour[1]);
+  CHECK(sep.sweep_max_lag[0] == rep.sweep_max_lag[1]);
 }

@@ -455,7 +455,7 @@ TEST_CASE(
     CHECK(tracked == 200);
     CHECK(fewer == tracked);
     INFO("path samples: tracking " << track_evaluations << ", closest_point() "
-                                    << full_evaluations);
+                                   << full_evaluations);
     CHECK(2 * track_evaluations <= full_evaluations);
   }
 }
@@ -495,12 +495,45 @@ TEST_CASE(
     xp.speed = 0.02;
     xp.duration = 10.0;
     const ReferencePath helix(xp);
+    const double turn = 2 * kPi / std::get<ccs::HelixPath>(helix.impl()).angular_rate();
     const double t0 = 3.0;
     const Eigen::Vector3d x_E = helix.sample(t0).p + 0.6 * xp.pitch * Eigen::Vector3d::UnitZ();
-    const std::optional<ClosestPoint> local = ccs::track_closest_point(helix, x_E, t0, 0.005);
+    // A window over the next turn too: only the tracking keeps the branch.
+    const double window = 1.5 * turn;
+    const std::optional<ClosestPoint> local = ccs::track_closest_point(helix, x_E, t0, window);
     REQUIRE(local);
     CHECK(std::abs(local->t - t0) < 0.01);
     CHECK(std::abs(local->distance - 0.6 * xp.pitch) <= 1e-4 * xp.pitch);
+    // The search of that window finds the nearer turn.
+    const ClosestPoint scan = ccs::closest_point(helix, x_E, t0, {window, 2001, 60});
+    CHECK(scan.distance < 0.5 * xp.pitch);
+  }
+  SECTION("beyond the end of the path: the minimum is at s = duration") {
+    const ReferencePath path(ccs::HemispherePathParams{});
+    const double T = path.duration();
+    const PathSample s = path.sample(T);
+    const FrenetFrame f = ccs::frenet_frame(s);
+    const Eigen::Vector3d x_E = s.p + 2e-5 * f.t() + 1e-6 * f.n();
+    CHECK_FALSE(ccs::track_closest_point(path, x_E, T, 0.005));
+    CHECK(ccs::closest_point(path, x_E, T).status == ClosestPointStatus::path_end);
+  }
+  SECTION("out of iterations, or the tool beyond half the radius of curvature") {
+    const ReferencePath path(ccs::HemispherePathParams{});
+    const PathSample s = path.sample(3.0);
+    const FrenetFrame f = ccs::frenet_frame(s);
+    const Eigen::Vector3d near = s.p + 1e-6 * f.n();
+    // From 1 ms away Newton needs more than one step.
+    REQUIRE(ccs::track_closest_point(path, near, 3.001, 0.005));
+    CHECK_FALSE(ccs::track_closest_point(path, near, 3.001, 0.005, 1));
+    // Towards the centre of curvature, 0.6 rho off the path: g' = |v|^2 (1 - 0.6) < |v|^2 / 2.
+    REQUIRE(std::isfinite(f.rho));
+    const Eigen::Vector3d inside = s.p + (0.6 * f.rho) * f.n();
+    CHECK_FALSE(ccs::track_closest_point(path, inside, 3.0, 0.005));
+    // At 0.4 rho, g' = 0.6 |v|^2: accepted (n points to the centre of curvature here).
+    const std::optional<ClosestPoint> nearer =
+        ccs::track_closest_point(path, s.p + (0.4 * f.rho) * f.n(), 3.0, 0.005);
+    REQUIRE(nearer);
+    CHECK(std::abs(nearer->distance - 0.4 * f.rho) <= 1e-3 * f.rho);
   }
   SECTION("bad input") {
     const ReferencePath path(ccs::HemispherePathParams{});
