@@ -5,6 +5,7 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 #include "plant_models/errors.h"
@@ -357,4 +358,39 @@ TEST_CASE("Bad simulation settings are InputErrors that name the setting") {
   o.duration = 1e-6;
   CHECK(message(o).find("shorter than one servo tick") != std::string::npos);
   CHECK_THROWS_AS(scaled_masses(m, 0.0), InputError);
+}
+
+TEST_CASE(
+    "The per-tick true contour error (tracked from tick to tick) equals a wide closest-point "
+    "search at every recorded tick, from a 20 um initial error down to the loop's 50 nm") {
+  // A 5 % heavier plant and an initial offset: the error spans two and a half decades, and the
+  // first ticks move the closest point by more than a tick's worth of path.
+  const Machine model;
+  const Machine plant = scaled_masses(model, 1.05);
+  SimulationOptions o = short_run(50000.0, 0.3);
+  o.initial_offset << 2e-5, -1e-5, 5e-6, 0.0, 0.0, 0.0;
+  o.spindle = SpindleProfile{rpm_to_rad_per_s(200000.0), 0.0};
+  const ReferencePath path = margin_path();
+  ControlLaw law(model, config_with(table_v_k3()));
+  const SimulationResult r = simulate(plant, law, path, o);
+  REQUIRE(r.status == SimulationStatus::completed);
+  REQUIRE(r.trace.t.size() > 1000);
+  double largest = 0.0, smallest = 1.0;
+  for (std::size_t i = 0; i < r.trace.t.size(); ++i) {
+    const Eigen::Vector3d p = r.trace.x[i].head<3>();
+    // The default options: a 0.05 s window with 33 samples, independent of the tick's search.
+    const ClosestPoint wide = closest_point(path, p, r.trace.t[i]);
+    INFO("t = " << r.trace.t[i] << " s, tracked " << r.trace.contour_true[i] << " m, wide "
+                << wide.distance << " m");
+    // At the first ticks the offset puts the tool behind the path's start.
+    REQUIRE((wide.status == ClosestPointStatus::interior ||
+             wide.status == ClosestPointStatus::path_start));
+    CHECK(std::abs(r.trace.contour_true[i] - wide.distance) <=
+          1e-12 * wide.distance + 64 * std::numeric_limits<double>::epsilon() * 0.1);
+    largest = std::max(largest, wide.distance);
+    smallest = std::min(smallest, wide.distance);
+  }
+  CHECK(largest > 1e-5);
+  CHECK(smallest < 1e-7);  // the loop's error on the heavier plant, about 50 nm
+  CHECK(r.contour_search_failures == 0);
 }
