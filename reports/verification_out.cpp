@@ -172,9 +172,10 @@ std::string verification_section(const SpecFile& spec, const VerificationReport&
   if (v.show_circular_vs_true) {
     s += fig(figures, "contour_error.svg", "true contour error against the circular approximation");
     s += "The circular approximation (Eqs. 30-37) is compared with the true contour error, the "
-         "shortest distance from the tool tip to the reference path found by a bracketed, "
-         "safeguarded "
-         "Newton search on the path parameter near the current reference time (paper Fig. 9).";
+         "shortest distance from the tool tip to the reference path (paper Fig. 9): Newton's "
+         "iteration on the path parameter from the previous tick's closest point, and where it "
+         "does not converge nearby, a scan of the path near it with a bracketed, safeguarded "
+         "Newton search.";
     {
       const SimulationTrace& tr = v.kstar.trace;
       double worst = 0.0, at = 0.0;

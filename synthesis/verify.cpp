@@ -138,14 +138,13 @@ double frobenius(const Eigen::Vector3d& d) { return d.norm(); }
 // known before the first starts (K*'s, the step-halving run, the samples', the structured
 // gain's and the studies'), so one queue keeps both cores busy to the end, where running them
 // stage by stage two at a time left a core idle after every odd stage and during the serial
-// step-halving run (the default spec then: 24 runs, 25 run lengths of work with the step-halving
-// run's two, took 15.5 run lengths of wall time on 2 cores, one batch 12.5; 22 runs since
-// alias()). Longest first (cost:
-// integration steps per tick; every run covers the same path), so that the step-halving run
-// does not start last. Each run's result, or its exception, is kept by the index it was added
-// with and handed out (or rethrown) by take(), so the caller reads them in its own order and the
-// outcome does not depend on scheduling: a failed K* run is reported as before even if a study
-// then threw.
+// step-halving run (the default spec then: 24 runs, 25 run lengths of work with the
+// step-halving run's two, took 15.5 run lengths of wall time on 2 cores, one batch 12.5; 22 runs
+// since alias()). Longest first (cost: integration steps per tick; every run covers the same
+// path), so that the step-halving run does not start last. Each run's result, or its exception, is
+// kept by the index it was added with and handed out (or rethrown) by take(), so the caller reads
+// them in its own order and the outcome does not depend on scheduling: a failed K* run is reported
+// as before even if a study then threw.
 class RunBatch {
  public:
   // keep_trace = false: the run's trace is dropped as soon as it ends (only its statistics are

@@ -322,22 +322,19 @@ TEST_CASE(
     const FkResult from_guess = from(target, kg, cg), from_fallback = from(fallback, kf, cf);
     // The two starts are told apart by their iterations.
     REQUIRE(from_guess.iterations != from_fallback.iterations);
-    // Inside: the guess is used, not the fallback.
-    FkChord c1 = fresh_chord();
-    PkmKinematics k1;
-    const FkResult a = forward_kinematics(model, q, target, fallback, FkOptions{}, k1, c1);
-    CHECK(a.x == from_guess.x);
-    CHECK(a.iterations == from_guess.iterations);
-    CHECK(c1.J == cg.J);
-    CHECK(k1.Jinv == kg.Jinv);
-    // Outside: the fallback, as the call from the fallback.
-    FkChord c2 = fresh_chord();
-    PkmKinematics k2;
-    const FkResult b = forward_kinematics(model, q, outside, fallback, FkOptions{}, k2, c2);
-    CHECK(b.x == from_fallback.x);
-    CHECK(b.iterations == from_fallback.iterations);
-    CHECK(c2.J == cf.J);
-    CHECK(k2.Jinv == kf.Jinv);
+    // The call with both guesses is the call from `used`, bit for bit.
+    const auto same_as = [&](const Vector6d& guess, const FkResult& used, const PkmKinematics& ku,
+                             const FkChord& cu) {
+      FkChord c = fresh_chord();
+      PkmKinematics k;
+      const FkResult r = forward_kinematics(model, q, guess, fallback, FkOptions{}, k, c);
+      CHECK(r.x == used.x);
+      CHECK(r.iterations == used.iterations);
+      CHECK(c.J == cu.J);
+      CHECK(k.Jinv == ku.Jinv);
+    };
+    same_as(target, from_guess, kg, cg);      // inside: the guess, not the fallback
+    same_as(outside, from_fallback, kf, cf);  // outside: the fallback
     // Both outside: the workspace error.
     FkChord c3 = fresh_chord();
     PkmKinematics k3;

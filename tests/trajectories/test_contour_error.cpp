@@ -46,6 +46,16 @@ std::vector<Eigen::Vector3d> frenet_directions() {
 // Rounding floor of a distance between points stored in double: a few ulps of the coordinates.
 double position_floor(const Eigen::Vector3d& p) { return 4.0 * kEps * p.cwiseAbs().maxCoeff(); }
 
+// A helix whose turns are 0.2 mm apart: from 0.6 pitch above a point the next turn is nearer.
+ccs::HelixPathParams fine_pitch_helix() {
+  ccs::HelixPathParams xp;
+  xp.radius = 0.005;
+  xp.pitch = 2e-4;
+  xp.speed = 0.02;
+  xp.duration = 10.0;
+  return xp;
+}
+
 }  // namespace
 
 TEST_CASE("on a circle the circular approximation equals the true contour error", "[contour]") {
@@ -236,11 +246,7 @@ TEST_CASE("closest-point search on the hemisphere matches a brute-force dense se
 TEST_CASE("closest-point search stays on its branch where the path comes back near itself",
           "[contour]") {
   SECTION("fine-pitch helix: the next turn is nearer than the current one") {
-    ccs::HelixPathParams xp;
-    xp.radius = 0.005;
-    xp.pitch = 2e-4;
-    xp.speed = 0.02;
-    xp.duration = 10.0;
+    const ccs::HelixPathParams xp = fine_pitch_helix();
     const ccs::ReferencePath helix(xp);
     const double turn = 2 * kPi / std::get<ccs::HelixPath>(helix.impl()).angular_rate();
     const double t0 = 3.0;
@@ -489,11 +495,7 @@ TEST_CASE(
     CHECK_FALSE(ccs::track_closest_point(path, x_E, 5.2 + 0.004, 1e-4));
   }
   SECTION("fine-pitch helix: the next turn is nearer, the tracker keeps this one") {
-    ccs::HelixPathParams xp;
-    xp.radius = 0.005;
-    xp.pitch = 2e-4;
-    xp.speed = 0.02;
-    xp.duration = 10.0;
+    const ccs::HelixPathParams xp = fine_pitch_helix();
     const ReferencePath helix(xp);
     const double turn = 2 * kPi / std::get<ccs::HelixPath>(helix.impl()).angular_rate();
     const double t0 = 3.0;
