@@ -123,15 +123,50 @@ Eval eval_g(const PathSample& s, const Eigen::Vector3d& x_E) {
   return {-r.dot(s.v), s.v.squaredNorm() - r.dot(s.a)};
 }
 
+// The checks both searches make of the point and the guess; `who` names the function.
+void check_point_and_guess(const char* who, const Eigen::Vector3d& x_E, double t_guess) {
+  if (!x_E.allFinite())
+    throw InputError(fmt::format("{}: x_E must be finite, found ({}, {}, {}) m", who, x_E.x(),
+                                 x_E.y(), x_E.z()));
+  if (!std::isfinite(t_guess))
+    throw InputError(fmt::format("{}: t_guess must be finite, found {} s", who, t_guess));
+}
+
+// The resolution of the path parameter on a path of duration T (s): a Newton correction below
+// it ends both searches.
+double parameter_resolution(double T) {
+  return 4.0 * std::numeric_limits<double>::epsilon() * std::max(T, 1.0);
+}
+
+// Writes the result at parameter s with its sample ps into out (t, point, vector, distance,
+// orthogonality) and returns what the stationarity check of an interior result needs.
+struct Tangential {
+  double component, floor;  // of x_E - p along the tangent, and its rounding floor, m
+  // At a root of g the tangential component of x_E - p is rounding of p(s) only.
+  [[nodiscard]] bool stationary(double distance) const {
+    return !(component > 1e-6 * distance + floor);
+  }
+};
+Tangential fill_result(ClosestPoint& out, double s, const PathSample& ps,
+                       const Eigen::Vector3d& x_E) {
+  out.t = s;
+  out.point = ps.p;
+  out.vector = x_E - ps.p;
+  out.distance = out.vector.norm();
+  const double speed = ps.v.norm();
+  Tangential tg;
+  tg.component = speed > 0.0 ? std::abs(out.vector.dot(ps.v)) / speed : 0.0;
+  out.orthogonality = out.distance > 0.0 ? tg.component / out.distance : 0.0;
+  tg.floor = 64.0 * std::numeric_limits<double>::epsilon() *
+             std::max(ps.p.cwiseAbs().maxCoeff(), x_E.cwiseAbs().maxCoeff());
+  return tg;
+}
+
 }  // namespace
 
 ClosestPoint closest_point(const ReferencePath& path, const Eigen::Vector3d& x_E, double t_guess,
                            const ClosestPointOptions& options) {
-  if (!x_E.allFinite())
-    throw InputError(fmt::format("closest_point: x_E must be finite, found ({}, {}, {}) m", x_E.x(),
-                                 x_E.y(), x_E.z()));
-  if (!std::isfinite(t_guess))
-    throw InputError(fmt::format("closest_point: t_guess must be finite, found {} s", t_guess));
+  check_point_and_guess("closest_point", x_E, t_guess);
   if (!std::isfinite(options.window) || !(options.window > 0.0))
     throw InputError(
         fmt::format("closest_point: options.window must be a finite number > 0, "
@@ -169,7 +204,7 @@ ClosestPoint closest_point(const ReferencePath& path, const Eigen::Vector3d& x_E
   out.evaluations = n;
   auto param = [&](int i) { return (i == n - 1) ? hi : lo + i * h; };
 
-  const double tol = 4.0 * std::numeric_limits<double>::epsilon() * std::max(T, 1.0);
+  const double tol = parameter_resolution(T);
 
   // Safeguarded Newton (rtsafe) on g over [a, b] with g(a) <= 0 <= g(b), from s in [a, b]
   // where g = e. The last iterate is the answer: the root of g is resolved to ~eps |p| / |v|,
@@ -251,24 +286,15 @@ ClosestPoint closest_point(const ReferencePath& path, const Eigen::Vector3d& x_E
     }
   }
 
-  out.t = s_best;
-  out.point = sb.p;
-  out.vector = x_E - sb.p;
-  out.distance = out.vector.norm();
-  const double speed = sb.v.norm();
-  const double tangential = speed > 0.0 ? std::abs(out.vector.dot(sb.v)) / speed : 0.0;
-  out.orthogonality = out.distance > 0.0 ? tangential / out.distance : 0.0;
+  const Tangential tg = fill_result(out, s_best, sb, x_E);
   if (stationary) {
     out.status = ClosestPointStatus::interior;
-    // At a root of g the tangential component of x_E - p is rounding of p(s) only.
-    const double floor = 64.0 * std::numeric_limits<double>::epsilon() *
-                         std::max(sb.p.cwiseAbs().maxCoeff(), x_E.cwiseAbs().maxCoeff());
-    if (tangential > 1e-6 * out.distance + floor)
+    if (!tg.stationary(out.distance))
       throw NumericalError(fmt::format(
           "closest_point: the refined point at t = {} s is not a stationary point of the "
           "distance (tangential component {:.3g} m of the error vector {:.6g} m exceeds "
           "1e-6 of it plus the rounding floor {:.3g} m)",
-          out.t, tangential, out.distance, floor));
+          out.t, tg.component, out.distance, tg.floor));
   } else if (s_best <= 0.0) {
     out.status = ClosestPointStatus::path_start;
   } else if (s_best >= T) {
@@ -279,19 +305,10 @@ ClosestPoint closest_point(const ReferencePath& path, const Eigen::Vector3d& x_E
   return out;
 }
 
-}  // namespace ccs
-
-namespace ccs {
-
 std::optional<ClosestPoint> track_closest_point(const ReferencePath& path,
                                                 const Eigen::Vector3d& x_E, double t_guess,
                                                 double window, int max_iterations) {
-  if (!x_E.allFinite())
-    throw InputError(fmt::format("track_closest_point: x_E must be finite, found ({}, {}, {}) m",
-                                 x_E.x(), x_E.y(), x_E.z()));
-  if (!std::isfinite(t_guess))
-    throw InputError(
-        fmt::format("track_closest_point: t_guess must be finite, found {} s", t_guess));
+  check_point_and_guess("track_closest_point", x_E, t_guess);
   if (!std::isfinite(window) || !(window > 0.0))
     throw InputError(
         fmt::format("track_closest_point: window must be a finite number > 0, found {} s", window));
@@ -303,7 +320,7 @@ std::optional<ClosestPoint> track_closest_point(const ReferencePath& path,
   if (!(t_guess >= lo && t_guess <= hi)) return std::nullopt;
   // The resolution of s and the iteration as closest_point()'s rtsafe takes them, so that
   // from the same start both end on the same iterate.
-  const double tol = 4.0 * std::numeric_limits<double>::epsilon() * std::max(T, 1.0);
+  const double tol = parameter_resolution(T);
   double s = t_guess;
   PathSample ps = path.sample_to_acceleration(s);
   Eval e = eval_g(ps, x_E);
@@ -335,18 +352,10 @@ std::optional<ClosestPoint> track_closest_point(const ReferencePath& path,
   // the scan decides there, and a window edge is reported as such.
   if (!(e.g_dot >= 0.5 * ps.v.squaredNorm())) return std::nullopt;
   ClosestPoint out;
-  out.t = s;
-  out.point = ps.p;
-  out.vector = x_E - ps.p;
-  out.distance = out.vector.norm();
   out.evaluations = evaluations;
-  const double speed = ps.v.norm();
-  const double tangential = speed > 0.0 ? std::abs(out.vector.dot(ps.v)) / speed : 0.0;
-  out.orthogonality = out.distance > 0.0 ? tangential / out.distance : 0.0;
   // closest_point()'s check of an interior result; failing it here only means "search".
-  const double floor = 64.0 * std::numeric_limits<double>::epsilon() *
-                       std::max(ps.p.cwiseAbs().maxCoeff(), x_E.cwiseAbs().maxCoeff());
-  if (tangential > 1e-6 * out.distance + floor) return std::nullopt;
+  const Tangential tg = fill_result(out, s, ps, x_E);
+  if (!tg.stationary(out.distance)) return std::nullopt;
   out.status = ClosestPointStatus::interior;
   return out;
 }
