@@ -505,27 +505,22 @@ static FkResult forward_kinematics_from(const Machine& machine, const Vector6d& 
   const bool try_chord = chord != nullptr && chord->valid;
   Vector6d q_guess;
   bool k_at_x = false;
-  // The fallback replaces a guess outside the workspace; the guess's own workspace check is
-  // the one its joints need anyway (joint_positions() fails exactly where check_pose() does).
-  // Without a chord the guess's whole pose level is needed: pose_level() is that and the check.
+  // The iteration starts at the first of x_guess and x_fallback inside the workspace; the
+  // workspace check is the one its joints need anyway (joint_positions() and pose_level() fail
+  // exactly where check_pose() does). With a chord the start needs its joints only, without
+  // one its whole pose level (in k).
+  const auto start_at = [&](const Vector6d& g) {
+    if (try_chord) return joint_positions(machine, g, q_guess);
+    if (!pose_level(machine, g, k).ok()) return false;
+    q_guess = k.q_a;
+    k_at_x = true;
+    return true;
+  };
   const Vector6d* guess = &x_guess_in;
-  bool have_joints = try_chord    ? joint_positions(machine, *guess, q_guess)
-                     : x_fallback ? pose_level(machine, *guess, k).ok()
-                                  : false;
-  if (!try_chord && have_joints) {
-    q_guess = k.q_a;
-    k_at_x = true;
-  }
-  if (!have_joints && x_fallback) {
-    guess = x_fallback;
-    have_joints = try_chord && joint_positions(machine, *guess, q_guess);
-  }
+  bool started = start_at(*guess);
+  if (!started && x_fallback) started = start_at(*(guess = x_fallback));
   const Vector6d& x_guess = *guess;
-  if (!have_joints) {
-    inverse_kinematics(machine, x_guess, k);  // throws InputError for a guess outside
-    q_guess = k.q_a;
-    k_at_x = true;
-  }
+  if (!started) inverse_kinematics(machine, x_guess, k);  // outside: throws the InputError
   auto merit = [&](const Vector6d& res) {
     return (machine.r_base * res.head<3>()).squaredNorm() + res.tail<3>().squaredNorm();
   };
