@@ -5,6 +5,7 @@
 
 #include <Eigen/SVD>
 #include <cmath>
+#include <cstdint>
 #include <numbers>
 #include <random>
 
@@ -36,6 +37,26 @@ Vector6d ik(const Machine& m, const Vector6d& x) {
   PkmKinematics k;
   inverse_kinematics(m, x, k);
   return k.q_a;
+}
+
+// Uniform draws from a seeded generator, for the tests at random poses.
+class Uniform {
+ public:
+  explicit Uniform(std::uint64_t seed) : rng_(seed) {}
+  double operator()(double lo, double hi) { return lo + (hi - lo) * u_(rng_); }
+
+ private:
+  std::mt19937_64 rng_;
+  std::uniform_real_distribution<double> u_{0.0, 1.0};
+};
+
+// A pose from the box the random tests draw: p in [-0.02, 0.02]^2 x [-0.08, -0.05] m, alpha in
+// [-3, 3] rad, beta in [beta_lo, 60 deg], gamma in [-0.5, 0.5] rad (not all in the workspace).
+Vector6d random_box_pose(Uniform& pick, double beta_lo) {
+  Vector6d x;
+  x << pick(-0.02, 0.02), pick(-0.02, 0.02), pick(-0.08, -0.05), pick(-3.0, 3.0),
+      pick(beta_lo, 60 * kDeg), pick(-0.5, 0.5);
+  return x;
 }
 
 }  // namespace
@@ -213,14 +234,10 @@ TEST_CASE(
   // that pose: every answer must meet the tolerances and match plain Newton's to the joint
   // tolerance amplified by the conditioning.
   const Machine m;
-  std::mt19937_64 rng(20261220);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  const auto pick = [&](double lo, double hi) { return lo + (hi - lo) * u(rng); };
+  Uniform pick(20261220);
   int tested = 0, near_singular = 0, chord_used = 0;
   for (int trial = 0; trial < 400; ++trial) {
-    Vector6d x;
-    x << pick(-0.02, 0.02), pick(-0.02, 0.02), pick(-0.08, -0.05), pick(-3.0, 3.0),
-        pick(36 * kDeg, 60 * kDeg), pick(-0.5, 0.5);
+    const Vector6d x = random_box_pose(pick, 36 * kDeg);
     if (!check_pose(m, x).ok()) continue;
     PkmKinematics k;
     inverse_kinematics(m, x, k);
@@ -406,9 +423,7 @@ TEST_CASE(
     "ConditioningDetail::status gives the estimates' status and J at random poses, near-singular "
     "and singular ones included, and decides most of them by the Frobenius bound alone") {
   const Machine m;
-  std::mt19937_64 rng(20261221);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  const auto pick = [&](double lo, double hi) { return lo + (hi - lo) * u(rng); };
+  Uniform pick(20261221);
   int tested = 0, by_bound = 0, near = 0;
   const auto compare = [&](const Vector6d& x) {
     if (!check_pose(m, x).ok()) return;
@@ -444,12 +459,7 @@ TEST_CASE(
     if (c.status != SingularityStatus::singular) CHECK(c.J == d.J);
     ++tested;
   };
-  for (int trial = 0; trial < 400; ++trial) {
-    Vector6d x;
-    x << pick(-0.02, 0.02), pick(-0.02, 0.02), pick(-0.08, -0.05), pick(-3.0, 3.0),
-        pick(30 * kDeg, 60 * kDeg), pick(-0.5, 0.5);
-    compare(x);
-  }
+  for (int trial = 0; trial < 400; ++trial) compare(random_box_pose(pick, 30 * kDeg));
   // Over the workspace the bound decides most poses.
   INFO(by_bound << " of " << tested << " random poses decided by the bound");
   CHECK(tested >= 300);
