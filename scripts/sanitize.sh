@@ -15,4 +15,4 @@ cmake --build build-asan -j "$(nproc)"
 # Leaks are errors; a UBSan report stops the test (and fails it) with its stack.
 export ASAN_OPTIONS="detect_leaks=1${ASAN_OPTIONS:+:$ASAN_OPTIONS}"
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1${UBSAN_OPTIONS:+:$UBSAN_OPTIONS}"
-ctest --test-dir build-asan --output-on-failure -j "$(nproc)" "$@"
+ctest --test-dir build-asan --output-on-failure --no-tests=error -j "$(nproc)" "$@"
