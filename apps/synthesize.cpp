@@ -432,6 +432,7 @@ int main(int argc, char** argv) {
     // After every check of the spec, so that a bad one exits at once (and PLplot's own fatal
     // errors cannot come before the spec's).
     if (spec.figures) {
+      ccs::start_worker_threads();  // first: a thread started during PLplot's dlopen() waits
       try {
         figure_warm_up.t = std::thread(ccs::warm_up_figures);
       } catch (const std::system_error&) {

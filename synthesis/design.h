@@ -272,4 +272,11 @@ void validate_design_inputs(const SpecFile& spec);
 /// (synthesis/progress.h) reports the searches of [samples] generate and [structured].
 [[nodiscard]] DesignResult run_design(const SpecFile& spec, const ProgressFn& progress = {});
 
+/// Starts now the worker threads that the design's and the verification's parallel parts share
+/// (hardware_concurrency() - 1 of them; otherwise started at the first parallel part). Call it
+/// before another thread loads a shared library: creating a thread waits for the dynamic
+/// loader's lock, which dlopen() holds while it loads. Idempotent; the workers take no SIGINT,
+/// SIGTERM, SIGHUP or SIGQUIT. Without threads (none could be started) the parts run as before.
+void start_worker_threads() noexcept;
+
 }  // namespace ccs
