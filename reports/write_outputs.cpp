@@ -720,8 +720,14 @@ WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& re
     scratch.set_tmp(tmp);
   }
 
-  // Every file written with its write-back started, and synced once all are written.
+  // Every file written with its write-back started, and synced once all are written. The
+  // text files are synced while the figures are still being drawn (this thread would only
+  // wait): the syncs that remain at the end are the figures' and the report's.
   for (const Entry& e : entries) write_new_file(tmp / e.name, e.text, false);
+  std::size_t synced = 0;
+  if (drawn.valid()) {
+    for (; synced < entries.size(); ++synced) fsync_path(tmp / entries[synced].name, false);
+  }
   std::vector<std::string> figure_files;
   if (drawn.valid()) {
     for (Entry& f : drawn.get()) {
@@ -733,7 +739,7 @@ WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& re
   entries.push_back(
       {"report.md", report_markdown(spec, result, options, figure_files, verification)});
   write_new_file(tmp / "report.md", entries.back().text, false);
-  for (const Entry& e : entries) fsync_path(tmp / e.name, false);
+  for (; synced < entries.size(); ++synced) fsync_path(tmp / entries[synced].name, false);
 
   // The manifest, written last and moved into place last: it names this run's files only.
   std::vector<ManifestEntry> manifest;
