@@ -355,31 +355,41 @@ StepPeak step_peak_sampled(const SampledLoop& loop, const std::vector<int>& inpu
   };
   std::vector<Pending> pending;
   double unresolved = 0.0;
-  // Every product of a period in one: [Lt; Y; Cr; A] e (the P-norm of e, the march's points,
-  // the curvature and the next e), so a period costs two small products and no allocation.
-  const Index ny = Y.rows(), nr = Cr.rows();
-  MatrixXd W(n + ny + nr + n, n);
-  W << mt.Lt, Y, Cr, hp.A;
-  VectorXd e = -zeta_inf, we(W.rows()), abs_e(n), ae(n);
+  // The products of a period in two: first [Lt; Y_0; Y_N; Cr; A] e (the P-norm of e, the
+  // period's two ends, the curvature and the next e), then, only where the ends cannot settle
+  // the period, the interior points Y_1 .. Y_{N-1} e. A period settles from its ends when even
+  // the bound through them, with the curvature over the whole period (h = T, N^2 times the
+  // points' curvature term) and the rounding of the interior points' evaluation counted twice
+  // more, stays at or below the best value so far: then no interior point can exceed that value
+  // and the period's bound from all its points is at most it, so skipping the interior changes
+  // neither the peak found nor the periods left for refinement (the same numbers to the bit).
+  // A period costs two small products, or one, and no allocation.
+  const Index nr = Cr.rows();
+  const Index n_mid = (N0 - 1) * pz;
+  MatrixXd W(n + 2 * pz + nr + n, n), W_mid(n_mid, n);
+  W << mt.Lt, Y.topRows(pz), Y.bottomRows(pz), Cr, hp.A;
+  W_mid = Y.middleRows(pz, n_mid);
+  VectorXd e = -zeta_inf, we(W.rows()), y_mid(n_mid), abs_e(n), ae(n);
   double acc = 0.0;
   const double curv_c = curv0 * cr.norm();
+  const double curv_period = static_cast<double>(N0) * static_cast<double>(N0) * curv0;
   // The rounding of A e in the P-norm: step_error's ||P^1/2|| eps (n + 2) || |A| |e| ||_2, or,
   // from ||e||_2 <= ||e||_P / sqrt(pmin), the constant gain below times ||e||_P, which saves a
   // product per period where it is negligible against the contraction's margin (1 - rho).
   const double err_gain =
       mt.sqrt_pmax / mt.sqrt_pmin * kEps * static_cast<double>(n + 2) * norm2(absA) * (1.0 + 1e-10);
   const bool gain_bound = mt.sqrt_pmin > 0.0 && err_gain <= 1e-8 * mt.one_minus_rho;
-  // The period's products written out: the matrices are a few dozen rows by a few columns,
-  // where the call and blocking of a library product cost more than its arithmetic.
-  const Index n_rows = W.rows();
-  const auto march_product = [&] {
-    double* out = we.data();
-    const double* col = W.data();
-    for (Index r = 0; r < n_rows; ++r) out[r] = col[r] * e(0);
+  // out = M e, written out: the matrices are a few dozen rows by a few columns, where the call
+  // and blocking of a library product cost more than its arithmetic.
+  const auto product = [&](const MatrixXd& Mat, VectorXd& out_v) {
+    const Index rows = Mat.rows();
+    double* out = out_v.data();
+    const double* col = Mat.data();
+    for (Index r = 0; r < rows; ++r) out[r] = col[r] * e(0);
     for (Index j = 1; j < n; ++j) {
-      col += n_rows;
+      col += rows;
       const double ej = e(j);
-      for (Index r = 0; r < n_rows; ++r) out[r] += col[r] * ej;
+      for (Index r = 0; r < rows; ++r) out[r] += col[r] * ej;
     }
   };
   // sum_i (a_i + b_i)^2 over m entries.
@@ -391,8 +401,11 @@ StepPeak step_peak_sampled(const SampledLoop& loop, const std::vector<int>& inpu
     }
     return acc2;
   };
+  const double* y_first = we.data() + n;
+  const double* y_last = y_first + pz;
+  const double* r_rows = y_last + pz;
   for (long k = 0;; ++k) {
-    march_product();
+    product(W, we);
     const double eP = we.head(n).norm();
     const double tail =
         c_max + curv_c + (kY + curv0 * kR) * (eP + acc) + eval_tol * (c_max + kY * eP);
@@ -405,27 +418,36 @@ StepPeak step_peak_sampled(const SampledLoop& loop, const std::vector<int>& inpu
           "step_peak_sampled: more than {:.0e} periods needed to bound the response (t = {:.6g} "
           "s, remaining envelope {:.3g} of the best value {:.6g})",
           double(kMaxPeriods), k * T, tail / L, L));
-    // z at the period's points: c + Y e. tau_N is the left limit at (k+1)T: approached, not
-    // attained, when u changes there, and still a lower bound of the sup (z is continuous
-    // inside the period). The largest point is noted: noting each in turn keeps the largest
-    // too (up to the rounding of the norms, which eval_tol covers).
-    const double* ye = we.data() + n;
-    int i_max = 0;
-    double v2_max = sum_sq(c.data(), ye, pz);
-    for (int i = 1; i <= N0; ++i) {
-      const double v2 = sum_sq(c.data() + i * pz, ye + i * pz, pz);
-      if (v2 > v2_max) v2_max = v2, i_max = i;
-    }
-    const double v_max = std::sqrt(v2_max);
-    note(v_max, static_cast<double>(k) * T + T * i_max / N0);
-    const double r_norm = std::sqrt(sum_sq(cr.data(), we.data() + n + ny, nr));
-    const double bound =
-        v_max + curv0 * r_norm + (kY + curv0 * kR) * acc + eval_tol * (c_max + kY * eP);
-    if (bound > target()) {
-      if (static_cast<long>(pending.size()) < kMaxPending)
-        pending.push_back({k, e, acc, bound});
-      else
-        unresolved = std::max(unresolved, bound);
+    const double rounding = eval_tol * (c_max + kY * eP);
+    const double r_norm = std::sqrt(sum_sq(cr.data(), r_rows, nr));
+    const double v2_first = sum_sq(c.data(), y_first, pz);
+    const double v2_last = sum_sq(c.data() + N0 * pz, y_last, pz);
+    const double ends = std::sqrt(std::max(v2_first, v2_last));
+    const bool settled = ends + (curv_period + curv0) * r_norm * (1.0 + 1e-6) +
+                             (kY + curv0 * kR) * acc + 3.0 * rounding <=
+                         L;
+    if (!settled) {
+      // z at the period's points: c + Y e. tau_N is the left limit at (k+1)T: approached, not
+      // attained, when u changes there, and still a lower bound of the sup (z is continuous
+      // inside the period). The largest point is noted: noting each in turn keeps the largest
+      // too (up to the rounding of the norms, which eval_tol covers).
+      product(W_mid, y_mid);
+      int i_max = 0;
+      double v2_max = v2_first;
+      for (int i = 1; i <= N0; ++i) {
+        const double v2 =
+            i == N0 ? v2_last : sum_sq(c.data() + i * pz, y_mid.data() + (i - 1) * pz, pz);
+        if (v2 > v2_max) v2_max = v2, i_max = i;
+      }
+      const double v_max = std::sqrt(v2_max);
+      note(v_max, static_cast<double>(k) * T + T * i_max / N0);
+      const double bound = v_max + curv0 * r_norm + (kY + curv0 * kR) * acc + rounding;
+      if (bound > target()) {
+        if (static_cast<long>(pending.size()) < kMaxPending)
+          pending.push_back({k, e, acc, bound});
+        else
+          unresolved = std::max(unresolved, bound);
+      }
     }
     acc = mt.rho * acc + (gain_bound ? err_gain * eP : step_error(absA, e, mt, abs_e, ae));
     e = we.tail(n);
