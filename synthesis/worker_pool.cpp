@@ -13,6 +13,7 @@
 #include <condition_variable>
 #include <cstdint>
 #include <mutex>
+#include <new>
 #include <thread>
 #include <vector>
 
@@ -103,16 +104,18 @@ class WorkerPool {
 
 // Never destroyed: its threads wait on its members until the process ends (a static object's
 // destructor would run at exit() while they still wait on them).
-WorkerPool& pool() {
-  static WorkerPool* const p = new WorkerPool;
-  return *p;
+// Null when there is no memory for it: the calls then share their work as before.
+WorkerPool* pool() noexcept {
+  static WorkerPool* const p = new (std::nothrow) WorkerPool;
+  return p;
 }
 
 }  // namespace
 
 namespace synthesis_detail {
 bool run_on_worker_pool(std::size_t n, void (*call)(void*, std::size_t), void* context) noexcept {
-  return pool().run(n, call, context);
+  WorkerPool* const p = pool();
+  return p != nullptr && p->run(n, call, context);
 }
 }  // namespace synthesis_detail
 

@@ -24,8 +24,20 @@ using ccs::synthesis_detail::for_each_index_parallel;
 
 namespace {
 
-// Long enough that the calling thread cannot take every index before a woken worker does.
 void short_work() { std::this_thread::sleep_for(std::chrono::microseconds(200)); }
+
+// For the tests that need the work shared: the calling thread's tasks wait (up to 10 s) until
+// another thread has taken an index, so that on a loaded host the caller cannot take them all
+// before a woken worker runs. `others` counts the indices taken by other threads.
+void wait_for_another(std::thread::id caller, std::atomic<int>& others) {
+  if (std::this_thread::get_id() != caller) {
+    ++others;
+    return;
+  }
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  while (others.load() == 0 && std::chrono::steady_clock::now() < give_up)
+    std::this_thread::sleep_for(std::chrono::microseconds(50));
+}
 
 bool two_cores() { return std::thread::hardware_concurrency() >= 2; }
 
@@ -67,23 +79,24 @@ TEST_CASE("worker pool: successive calls run on the same threads, not new ones")
   }
   ccs::start_worker_threads();
   // Kernel thread ids: unlike std::thread::id (a pthread_t, reused with a cached stack), a new
-  // thread gets a new one.
-  const pid_t caller = ::gettid();
-  std::vector<std::set<pid_t>> others(3);
-  for (auto& ids : others) {
+  // thread gets a new one. Threads started per call would give every call its own.
+  const std::thread::id caller = std::this_thread::get_id();
+  const pid_t caller_tid = ::gettid();
+  std::set<pid_t> all;
+  for (int call = 0; call < 3; ++call) {
     std::mutex m;
+    std::set<pid_t> ids;
+    std::atomic<int> others{0};
     for_each_index_parallel(64, [&](std::size_t) {
+      wait_for_another(caller, others);
       short_work();
       const std::lock_guard<std::mutex> lock(m);
-      if (::gettid() != caller) ids.insert(::gettid());
+      if (::gettid() != caller_tid) ids.insert(::gettid());
     });
-  }
-  for (const auto& ids : others) {
     REQUIRE_FALSE(ids.empty());  // the work was shared
-    CHECK(ids.size() <= std::thread::hardware_concurrency() - 1);
+    all.insert(ids.begin(), ids.end());
   }
-  for (std::size_t c = 1; c < others.size(); ++c)
-    for (const pid_t id : others[c]) CHECK(others[0].count(id) == 1);
+  CHECK(all.size() <= std::thread::hardware_concurrency() - 1);
 }
 
 TEST_CASE("worker pool: the workers take no SIGINT, SIGTERM, SIGHUP or SIGQUIT") {
@@ -94,9 +107,9 @@ TEST_CASE("worker pool: the workers take no SIGINT, SIGTERM, SIGHUP or SIGQUIT")
   const std::thread::id caller = std::this_thread::get_id();
   std::atomic<int> on_workers{0}, unblocked{0};
   for_each_index_parallel(64, [&](std::size_t) {
+    wait_for_another(caller, on_workers);
     short_work();
     if (std::this_thread::get_id() == caller) return;
-    ++on_workers;
     sigset_t mask;
     ::pthread_sigmask(SIG_BLOCK, nullptr, &mask);
     for (int sig : {SIGINT, SIGTERM, SIGHUP, SIGQUIT})
@@ -111,6 +124,7 @@ TEST_CASE("worker pool: the workers take no SIGINT, SIGTERM, SIGHUP or SIGQUIT")
 }
 
 TEST_CASE("worker pool: a nested call and two callers at once complete with every index") {
+  ::alarm(60);  // a broken busy check hangs instead of failing: end the test process then
   // Nested: the inner calls find the pool busy and share their work with threads of their own.
   std::vector<std::atomic<int>> inner(16 * 16);
   for_each_index_parallel(16, [&](std::size_t i) {
@@ -135,12 +149,18 @@ TEST_CASE("worker pool: a nested call and two callers at once complete with ever
     CHECK(a[i].load() == 1);
     CHECK(b[i].load() == 1);
   }
+  ::alarm(0);
 }
 
 TEST_CASE(
     "worker pool: a forked child, which has none of the pool's threads, still runs every "
     "index") {
-#if defined(__SANITIZE_THREAD__)
+#if defined(__has_feature)
+#if __has_feature(thread_sanitizer)
+#define CCS_TEST_UNDER_TSAN 1
+#endif
+#endif
+#if defined(__SANITIZE_THREAD__) || defined(CCS_TEST_UNDER_TSAN)
   WARN("ThreadSanitizer does not support new threads in the child of a multi-threaded fork");
   return;
 #endif
