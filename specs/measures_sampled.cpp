@@ -5,6 +5,7 @@
 // envelope follows the modes), so the envelope of the remaining response is known at every
 // sample, and the march can stop with a proof instead of a guess.
 #include "specs/measures_sampled.h"
+#include "specs/detail/step_peak_sampled_march.h"
 
 #include <fmt/format.h>
 
@@ -274,6 +275,14 @@ RobustMeasure robust_measure_sampled(const SampledLoop& loop, const std::vector<
 StepPeak step_peak_sampled(const SampledLoop& loop, const std::vector<int>& inputs,
                            const std::vector<int>& outputs, const VectorXd& input_scale,
                            double rel_tol) {
+  return specs_detail::step_peak_sampled_march(loop, inputs, outputs, input_scale, rel_tol, true);
+}
+
+StepPeak specs_detail::step_peak_sampled_march(const SampledLoop& loop,
+                                               const std::vector<int>& inputs,
+                                               const std::vector<int>& outputs,
+                                               const VectorXd& input_scale, double rel_tol,
+                                               bool settle_from_ends) {
   check_rel_tol(rel_tol, "step_peak_sampled");
   require_stable(loop, "step_peak_sampled");
   const Index m_in = static_cast<Index>(inputs.size());
@@ -423,9 +432,12 @@ StepPeak step_peak_sampled(const SampledLoop& loop, const std::vector<int>& inpu
     const double v2_first = sum_sq(c.data(), y_first, pz);
     const double v2_last = sum_sq(c.data() + N0 * pz, y_last, pz);
     const double ends = std::sqrt(std::max(v2_first, v2_last));
-    const bool settled = ends + (curv_period + curv0) * r_norm * (1.0 + 1e-6) +
-                             (kY + curv0 * kR) * acc + 3.0 * rounding <=
-                         L;
+    // r_norm with its own rounding: cr is rounding noise once the loop is at rest, so a
+    // relative margin alone would not cover it.
+    const double r_bound = r_norm * (1.0 + 1e-6) + eval_tol * (cr.norm() + kR * eP);
+    const bool settled =
+        settle_from_ends &&
+        ends + (curv_period + curv0) * r_bound + (kY + curv0 * kR) * acc + 3.0 * rounding <= L;
     if (!settled) {
       // z at the period's points: c + Y e. tau_N is the left limit at (k+1)T: approached, not
       // attained, when u changes there, and still a lower bound of the sup (z is continuous

@@ -20,6 +20,7 @@
 #include "plant_models/errors.h"
 #include "plant_models/generalized_plant.h"
 #include "plant_models/lyapunov.h"
+#include "specs/detail/step_peak_sampled_march.h"
 #include "specs/measures_sampled.h"
 
 using ccs::GeneralizedPlant;
@@ -290,6 +291,15 @@ TEST_CASE(
     VectorXd w(c.P.n_w());
     for (Eigen::Index i = 0; i < w.size(); ++i) w(i) = 0.5 + 0.25 * static_cast<double>(i);
     const ccs::StepPeak sp = ccs::step_peak_sampled(L, in, out, w);
+    // The periods settled from their two ends give the results of the march through every
+    // point, to the bit.
+    const ccs::StepPeak every =
+        ccs::specs_detail::step_peak_sampled_march(L, in, out, w, 1e-10, false);
+    CHECK(sp.peak == every.peak);
+    CHECK(sp.upper == every.upper);
+    CHECK(sp.final_value == every.final_value);
+    CHECK((sp.time == every.time || (std::isinf(sp.time) && std::isinf(every.time))));
+    CHECK(sp.periods == every.periods);
     const long periods = std::min<long>(200'000, static_cast<long>(40.0 / (1.0 - rho)) + 50);
     const Brute b = brute_step(c, w, periods, 64);
     REQUIRE(std::isfinite(b.max_norm));
@@ -346,6 +356,12 @@ TEST_CASE(
     REQUIRE(L.stable);
     for (const double tol : {1e-6, 1e-9}) {
       const ccs::StepPeak sp = ccs::step_peak_sampled(L, {0}, {0}, VectorXd(), tol);
+      const ccs::StepPeak every =
+          ccs::specs_detail::step_peak_sampled_march(L, {0}, {0}, VectorXd(), tol, false);
+      CHECK(sp.peak == every.peak);
+      CHECK(sp.upper == every.upper);
+      CHECK(sp.time == every.time);
+      CHECK(sp.periods == every.periods);
       const double needed = std::log(2.0 / tol) / (1.0 - L.spectral_radius);
       INFO("kp = " << kp << ", kd = " << kd << ", rho = " << L.spectral_radius << ", rel_tol = "
                    << tol << ": " << sp.periods << " periods, " << needed << " needed");
