@@ -720,9 +720,10 @@ WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& re
     scratch.set_tmp(tmp);
   }
 
-  // Every file written with its write-back started, and synced once all are written. The
-  // text files are synced while the figures are still being drawn (this thread would only
-  // wait): the syncs that remain at the end are the figures' and the report's.
+  // Every file written with its write-back started and synced later, each once, all before the
+  // manifest: the text files while the figures are still being drawn (this thread would only
+  // wait), the figures and the report once they are written (all of them there when no figure
+  // is drawn).
   for (const Entry& e : entries) write_new_file(tmp / e.name, e.text, false);
   std::size_t synced = 0;
   if (drawn.valid()) {
