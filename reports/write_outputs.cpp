@@ -44,6 +44,7 @@
 #include "reports/reports.h"
 #include "reports/verification_out.h"
 #include "reports/write_hook.h"
+#include "support/async_signals.h"
 
 namespace ccs {
 
@@ -81,7 +82,6 @@ void call_hook(std::string_view stage, const fs::path& p) {
 // is held. A path too long for the arrays is simply not cleaned on a signal (best effort).
 
 constexpr int kMaxTreeDepth = 4;  // the temporary folder, its ".old", and some slack
-constexpr int kAsyncSignals[] = {SIGINT, SIGTERM, SIGHUP, SIGQUIT};
 constexpr int kCrashSignals[] = {SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT};
 
 struct EmergencyState {
@@ -195,9 +195,7 @@ void reports_detail::exit_now(int status) noexcept {
 }
 
 void reports_detail::block_async_signals() noexcept {
-  sigset_t set;
-  ::sigemptyset(&set);
-  for (int sig : kAsyncSignals) ::sigaddset(&set, sig);
+  const sigset_t set = async_signal_set();
   ::pthread_sigmask(SIG_BLOCK, &set, nullptr);
 }
 
@@ -726,11 +724,9 @@ WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& re
   // is drawn).
   for (const Entry& e : entries) write_new_file(tmp / e.name, e.text, false);
   std::size_t synced = 0;
-  if (drawn.valid()) {
-    for (; synced < entries.size(); ++synced) fsync_path(tmp / entries[synced].name, false);
-  }
   std::vector<std::string> figure_files;
   if (drawn.valid()) {
+    for (; synced < entries.size(); ++synced) fsync_path(tmp / entries[synced].name, false);
     for (Entry& f : drawn.get()) {
       write_new_file(tmp / f.name, f.text, false);
       figure_files.push_back(f.name);

@@ -17,6 +17,7 @@
 #include <thread>
 #include <vector>
 
+#include "support/async_signals.h"
 #include "synthesis/design.h"
 #include "synthesis/detail/parallel.h"
 
@@ -27,12 +28,11 @@ class WorkerPool {
  public:
   WorkerPool() : pid_(::getpid()) {
     const unsigned cores = std::max(1u, std::thread::hardware_concurrency());
-    // The workers take no asynchronous signal (SIGINT, SIGTERM, SIGHUP, SIGQUIT): those go to
-    // the threads that write the outputs and clean them up (reports/write_outputs.cpp). The mask
-    // is inherited, so it is set around the creation and restored.
-    sigset_t block, old;
-    ::sigemptyset(&block);
-    for (int sig : {SIGINT, SIGTERM, SIGHUP, SIGQUIT}) ::sigaddset(&block, sig);
+    // The workers take no asynchronous signal (support/async_signals.h): those go to the
+    // threads that write the outputs and clean them up. The mask is inherited, so it is set
+    // around the creation and restored.
+    const sigset_t block = async_signal_set();
+    sigset_t old;
     ::pthread_sigmask(SIG_BLOCK, &block, &old);
     try {
       for (unsigned w = 1; w < cores; ++w) threads_.emplace_back([this] { serve(); });
