@@ -24,6 +24,7 @@
 #include "plant_models/errors.h"
 #include "reports/reports.h"
 #include "specs/spec_file.h"
+#include "support/heap_pages.h"
 #include "synthesis/campaign.h"
 #include "synthesis/design.h"
 #include "synthesis/verify.h"
@@ -308,6 +309,7 @@ struct CampaignBroadcast {
 
 int main(int argc, char** argv) {
   use_one_blas_thread();
+  ccs::use_huge_page_heaps();  // before any thread: support/heap_pages.h
   CLI::App app{
       "synthesize: convex-combination controller synthesis (Le, Mills, Benhabib, Robotica).\n"
       "Reads a TOML design spec, builds the generalized plant, the sample controllers, the six\n"

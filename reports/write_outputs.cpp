@@ -45,6 +45,7 @@
 #include "reports/verification_out.h"
 #include "reports/write_hook.h"
 #include "support/async_signals.h"
+#include "support/heap_pages.h"
 
 namespace ccs {
 
@@ -559,6 +560,7 @@ std::future<std::invoke_result_t<F>> on_helper_thread(F f) {
   try {
     return std::async(std::launch::async, [f] {
       block_async_signals();
+      back_thread_heap_with_huge_page();
       return f();
     });
   } catch (const std::system_error&) {
@@ -645,6 +647,7 @@ bool existing_folder(const fs::path& target) {
 void warm_up_figures() noexcept {
   // On a helper thread: the signals stay with the thread that writes the outputs.
   block_async_signals();
+  back_thread_heap_with_huge_page();
   try {
     warm_up_plplot();
   } catch (...) {

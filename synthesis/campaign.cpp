@@ -17,6 +17,7 @@
 
 #include "plant_models/errors.h"
 #include "plant_models/pkm_kinematics.h"
+#include "support/heap_pages.h"
 #include "synthesis/detail/verify_options.h"
 #include "synthesis/verify.h"
 #include "verification/simulation.h"
@@ -333,7 +334,11 @@ std::vector<CampaignDraw> run_campaign_draws(
   std::vector<std::thread> pool;
   pool.reserve(workers);
   try {
-    for (std::size_t t = 0; t < workers; ++t) pool.emplace_back(work);
+    for (std::size_t t = 0; t < workers; ++t)
+      pool.emplace_back([&work] {
+        back_thread_heap_with_huge_page();
+        work();
+      });
   } catch (...) {
     // Fewer threads than asked (thread creation failed): the ones started, or this thread, do
     // the rest; the results do not depend on it.

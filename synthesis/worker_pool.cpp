@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "support/async_signals.h"
+#include "support/heap_pages.h"
 #include "synthesis/design.h"
 #include "synthesis/detail/parallel.h"
 
@@ -74,6 +75,7 @@ class WorkerPool {
   };
 
   [[noreturn]] void serve() noexcept {
+    back_thread_heap_with_huge_page();
     std::uint64_t seen = 0;
     for (;;) {
       Job* job = nullptr;

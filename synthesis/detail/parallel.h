@@ -9,6 +9,8 @@
 #include <thread>
 #include <vector>
 
+#include "support/heap_pages.h"
+
 namespace ccs::synthesis_detail {
 
 /// Runs call(context, i) for every i in 0..n-1 on the process's worker threads and the calling
@@ -49,7 +51,11 @@ void for_each_index_parallel(std::size_t n, F&& fn) {
     std::vector<std::thread> pool;
     try {
       pool.reserve(workers);
-      for (std::size_t w = 1; w < workers; ++w) pool.emplace_back(work);
+      for (std::size_t w = 1; w < workers; ++w)
+        pool.emplace_back([&work] {
+          back_thread_heap_with_huge_page();
+          work();
+        });
     } catch (...) {
       // No thread (std::system_error) or no memory for one: the started ones and this one
       // share the work; the started threads must be joined before anything unwinds.
