@@ -9,6 +9,7 @@
 #include <regex>
 #include <sstream>
 #include <string>
+#include <system_error>
 #include <vector>
 
 #include "reports/reports.h"
@@ -25,6 +26,16 @@ using namespace ccs;
 using namespace reports_test;
 
 namespace {
+
+// Removes a test's temporary folder on every way out of the test (a failed REQUIRE included),
+// unless CCS_KEEP is set (to look at what the compiler was given).
+struct RemovedAtExit {
+  std::string dir;
+  ~RemovedAtExit() {
+    std::error_code ec;
+    if (!std::getenv("CCS_KEEP")) std::filesystem::remove_all(dir, ec);
+  }
+};
 
 // Every "static const double name[...] ... = { ... };" of the header, parsed back.
 std::map<std::string, std::vector<double>> parse_arrays(const std::string& header) {
@@ -105,6 +116,7 @@ int main(void) {
 void check_header_compiles_and_runs(const SpecFile& spec, const DesignResult& r) {
   const std::string h = gains_header(spec, r);
   const std::string dir = make_temp_dir();
+  const RemovedAtExit cleanup{dir};
   write_file(dir + "/gains.h", h);
   write_file(dir + "/main.c", kUseEverything);
   write_file(dir + "/unused.c", "#include \"gains.h\"\nint main(void) { return 0; }\n");
@@ -261,6 +273,7 @@ TEST_CASE("gains.h exports the structured gain as a second controller that compi
   const std::string h = gains_header(spec_of("mix"), r);
   check_row_major(parse_arrays(h).at("ccs_structured_K"), st.K, "structured K");
   const std::string dir = make_temp_dir();
+  const RemovedAtExit cleanup{dir};
   write_file(dir + "/gains.h", h);
   write_file(dir + "/main.c",
              "#include <stdio.h>\n#include \"gains.h\"\n"
