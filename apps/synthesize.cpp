@@ -309,7 +309,7 @@ struct CampaignBroadcast {
 
 int main(int argc, char** argv) {
   use_one_blas_thread();
-  ccs::use_huge_page_heaps();  // before any thread: support/heap_pages.h
+  (void)ccs::use_huge_page_heaps();  // before any thread: support/heap_pages.h
   CLI::App app{
       "synthesize: convex-combination controller synthesis (Le, Mills, Benhabib, Robotica).\n"
       "Reads a TOML design spec, builds the generalized plant, the sample controllers, the six\n"

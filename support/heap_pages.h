@@ -41,10 +41,12 @@ inline constexpr int kMadvCollapse = 25;  // Linux 6.1's value; older kernels re
 /// act. As with glibc's own tunable, setting the top pad also fixes malloc's mmap and trim
 /// thresholds at their defaults (128 kB) instead of letting them grow; the whole default spec,
 /// with its 200,000-tick runs, takes the same CPU time either way (BENCHMARKS.md).
-/// Call once at the start of main(), before any thread is started. Never throws.
-inline void use_huge_page_heaps() noexcept {
-  if (::mallopt(M_TOP_PAD, support_detail::kTopPad) == 1)
-    support_detail::huge_page_heaps.store(true, std::memory_order_relaxed);
+/// Call once at the start of main(), before any thread is started. False (and nothing changed)
+/// where malloc is not glibc's and refuses the setting, e.g. under a sanitizer. Never throws.
+inline bool use_huge_page_heaps() noexcept {
+  if (::mallopt(M_TOP_PAD, support_detail::kTopPad) != 1) return false;
+  support_detail::huge_page_heaps.store(true, std::memory_order_relaxed);
+  return true;
 }
 
 /// On a thread the program starts, as its first action: asks the kernel for a huge page under

@@ -85,10 +85,14 @@ TEST_CASE("heap pages: an opted-in program's new thread has its arena backed by 
     return;
   }
   const int status = in_child([] {
-    ccs::use_huge_page_heaps();
+    if (!ccs::use_huge_page_heaps()) return 3;
     const long kb = huge_kb_of_new_threads_arena();
     return kb >= 2048 ? 0 : kb < 0 ? 2 : 1;
   });
+  if (status == 3) {
+    WARN("malloc refused the top pad (not glibc's malloc, e.g. a sanitizer's): skipped");
+    return;
+  }
   CHECK(status == 0);  // 1: the arena has no huge page; 2: no mapping found
 }
 
