@@ -28,12 +28,15 @@ struct Extent {
   ~Extent() { ::munmap(map, 2 * kTwoMb); }
 };
 
-// Each 4 kB page of 2 MB written once: one page fault per page (the kernel zeroes it).
-void BM_FirstTouchSmallPages(benchmark::State& state) {
+// Times `before(p)` on a fresh extent p and then one write to each of its 4 kB pages; the
+// mapping and unmapping are not timed.
+template <class Before>
+void time_first_touch(benchmark::State& state, Before before) {
   for (auto _ : state) {
     state.PauseTiming();
     auto* e = new Extent;
     state.ResumeTiming();
+    before(e->p);
     for (std::size_t off = 0; off < kTwoMb; off += kPage) e->p[off] = 1;
     benchmark::ClobberMemory();
     state.PauseTiming();
@@ -42,25 +45,21 @@ void BM_FirstTouchSmallPages(benchmark::State& state) {
   }
   state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations() * (kTwoMb / kPage)));
 }
+
+// Each 4 kB page of 2 MB written once: one page fault per page (the kernel zeroes it).
+void BM_FirstTouchSmallPages(benchmark::State& state) {
+  time_first_touch(state, [](char*) {});
+}
 BENCHMARK(BM_FirstTouchSmallPages)->Unit(benchmark::kMicrosecond);
 
 // The same 2 MB as back_thread_heap_with_huge_page() treats a new arena: one page touched (the
 // arena's header), MADV_HUGEPAGE and MADV_COLLAPSE, then every page written (no fault left).
 void BM_FirstTouchAfterCollapse(benchmark::State& state) {
-  for (auto _ : state) {
-    state.PauseTiming();
-    auto* e = new Extent;
-    state.ResumeTiming();
-    e->p[0] = 1;
-    (void)::madvise(e->p, kTwoMb, MADV_HUGEPAGE);
-    (void)::madvise(e->p, kTwoMb, ccs::support_detail::kMadvCollapse);
-    for (std::size_t off = 0; off < kTwoMb; off += kPage) e->p[off] = 1;
-    benchmark::ClobberMemory();
-    state.PauseTiming();
-    delete e;
-    state.ResumeTiming();
-  }
-  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations() * (kTwoMb / kPage)));
+  time_first_touch(state, [](char* p) {
+    p[0] = 1;
+    (void)::madvise(p, kTwoMb, MADV_HUGEPAGE);
+    (void)::madvise(p, kTwoMb, ccs::support_detail::kMadvCollapse);
+  });
 }
 BENCHMARK(BM_FirstTouchAfterCollapse)->Unit(benchmark::kMicrosecond);
 
