@@ -25,7 +25,9 @@ struct Extent {
       ::mmap(nullptr, 2 * kTwoMb, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
   char* p =
       reinterpret_cast<char*>((reinterpret_cast<std::uintptr_t>(map) + kTwoMb - 1) & ~(kTwoMb - 1));
-  ~Extent() { ::munmap(map, 2 * kTwoMb); }
+  ~Extent() {
+    if (map != MAP_FAILED) ::munmap(map, 2 * kTwoMb);
+  }
 };
 
 // Times `before(p)` on a fresh extent p and then one write to each of its 4 kB pages; the
@@ -35,6 +37,11 @@ void time_first_touch(benchmark::State& state, Before before) {
   for (auto _ : state) {
     state.PauseTiming();
     auto* e = new Extent;
+    if (e->map == MAP_FAILED) {
+      delete e;
+      state.SkipWithError("mmap of 4 MB failed");
+      break;
+    }
     state.ResumeTiming();
     before(e->p);
     for (std::size_t off = 0; off < kTwoMb; off += kPage) e->p[off] = 1;
@@ -46,9 +53,10 @@ void time_first_touch(benchmark::State& state, Before before) {
   state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations() * (kTwoMb / kPage)));
 }
 
-// Each 4 kB page of 2 MB written once: one page fault per page (the kernel zeroes it).
+// Each 4 kB page of 2 MB written once: one page fault per page (the kernel zeroes it). Marked
+// MADV_NOHUGEPAGE, so that a host in "always" mode measures the same thing.
 void BM_FirstTouchSmallPages(benchmark::State& state) {
-  time_first_touch(state, [](char*) {});
+  time_first_touch(state, [](char* p) { (void)::madvise(p, kTwoMb, MADV_NOHUGEPAGE); });
 }
 BENCHMARK(BM_FirstTouchSmallPages)->Unit(benchmark::kMicrosecond);
 

@@ -5,14 +5,19 @@
 //
 // Why: glibc's malloc gives each thread its own arena, a fresh mapping that the thread then
 // faults in page by page: about 330 faults in the paper's case, a tenth of its wall time. glibc
-// can back its heaps with huge pages itself, but only through an environment variable read at
-// start-up (GLIBC_TUNABLES=glibc.malloc.hugetlb=1), which a program cannot set for itself. The
-// two calls below do the same for the arenas from inside the program, with public interfaces:
-// mallopt(M_TOP_PAD) so that a new arena starts with 4 MB of usable memory (glibc sizes a new
-// heap by the top pad), and on each thread madvise(MADV_HUGEPAGE) on that memory and
-// MADV_COLLAPSE of its first 2 MB (Linux >= 6.1), which gives the arena one huge page at once
-// instead of hundreds of faults. Both are hints: where the kernel has no transparent huge pages,
-// or the range is not one mapping, madvise fails and nothing changes. No result depends on them.
+// can back its heaps with huge pages itself, but only through environment variables read at
+// start-up (GLIBC_TUNABLES=glibc.malloc.hugetlb=1:glibc.malloc.top_pad=4194304: the top pad
+// makes a new arena's heap at least one huge page, the size below which glibc does not advise
+// it), which a program cannot set for itself. The two calls below do the same for the arenas
+// from inside the program, with public interfaces: mallopt(M_TOP_PAD) so that a new arena
+// starts with 4 MB of usable memory (glibc sizes a new heap as the request plus the top pad),
+// and on each thread madvise(MADV_HUGEPAGE) on that memory and MADV_COLLAPSE of its first 2 MB
+// (Linux >= 6.1), which gives the arena one huge page at once instead of hundreds of faults.
+//
+// Both are hints, and no result depends on them. They act only where the administrator lets
+// programs ask for huge pages (transparent_hugepage/enabled "madvise" or "always", read once):
+// MADV_COLLAPSE would otherwise override a "never". Under a sanitizer, whose allocator replaces
+// malloc, nothing is done.
 //
 // Only programs opt in (use_huge_page_heaps() in main): a library user, e.g. the Python module,
 // keeps the C library's defaults, and its threads call nothing.
@@ -22,48 +27,95 @@
 
 #include <atomic>
 #include <cstdint>
+#include <cstdio>
 #include <cstdlib>
+#include <cstring>
 
 namespace ccs {
 
 namespace support_detail {
-inline std::atomic<bool> huge_page_heaps{false};
-inline constexpr std::uintptr_t kHugePage = std::uintptr_t{2} << 20;  // x86-64's PMD size
-inline constexpr int kTopPad = 4 << 20;  // two huge pages: glibc's hugetlb tunable uses 4 MB too
+// The huge page size (the kernel's PMD size, 2 MB on x86-64); 0 until the program opts in.
+inline std::atomic<std::uintptr_t> heap_huge_page{0};
+inline constexpr int kTopPad = 4 << 20;  // two of x86-64's huge pages, as in the tunables above
 #ifdef MADV_COLLAPSE
 inline constexpr int kMadvCollapse = MADV_COLLAPSE;
 #else
 inline constexpr int kMadvCollapse = 25;  // Linux 6.1's value; older kernels reject it (EINVAL)
 #endif
+
+// Whether this build's malloc is a sanitizer's (which may or may not honour mallopt).
+inline constexpr bool kSanitizerMalloc =
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+    true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer) || \
+    __has_feature(memory_sanitizer)
+    true;
+#else
+    false;
+#endif
+#else
+    false;
+#endif
+
+// The first line of a sysfs file, "" if it cannot be read.
+inline void read_first_line(const char* path, char* buf, std::size_t size) {
+  buf[0] = '\0';
+  if (std::FILE* f = std::fopen(path, "r")) {
+    if (std::fgets(buf, static_cast<int>(size), f) == nullptr) buf[0] = '\0';
+    std::fclose(f);
+  }
+}
+
+// The transparent huge page size programs may ask for, 0 if none: the administrator's mode
+// "always" or "madvise" (not "never"), and the PMD size the kernel reports.
+inline std::uintptr_t transparent_huge_page_size() {
+  char line[128];
+  read_first_line("/sys/kernel/mm/transparent_hugepage/enabled", line, sizeof line);
+  if (std::strstr(line, "[always]") == nullptr && std::strstr(line, "[madvise]") == nullptr)
+    return 0;
+  read_first_line("/sys/kernel/mm/transparent_hugepage/hpage_pmd_size", line, sizeof line);
+  const unsigned long long size = std::strtoull(line, nullptr, 10);
+  // A power of two that the 4 MB top pad holds twice, else the arithmetic below does not apply.
+  if (size < 4096 || (size & (size - 1)) != 0 || 2 * size > kTopPad) return 0;
+  return static_cast<std::uintptr_t>(size);
+}
 }  // namespace support_detail
 
 /// Opts the program in: sets malloc's top pad to 4 MB and lets back_thread_heap_with_huge_page()
-/// act. As with glibc's own tunable, setting the top pad also fixes malloc's mmap and trim
-/// thresholds at their defaults (128 kB) instead of letting them grow; the whole default spec,
-/// with its 200,000-tick runs, takes the same CPU time either way (BENCHMARKS.md).
-/// Call once at the start of main(), before any thread is started. False (and nothing changed)
-/// where malloc is not glibc's and refuses the setting, e.g. under a sanitizer. Never throws.
+/// act. Setting the top pad (like glibc.malloc.top_pad) also freezes malloc's mmap and trim
+/// thresholds at their values then, which at the start of main() are the 128 kB defaults,
+/// instead of letting them grow; the whole default spec, with its 200,000-tick runs, takes the
+/// same CPU time either way (BENCHMARKS.md). Call once at the start of main(), before any thread
+/// is started. False, with nothing changed, where the kernel lets programs ask for no huge pages,
+/// under a sanitizer, or where malloc refuses the setting. Never throws.
 inline bool use_huge_page_heaps() noexcept {
-  if (::mallopt(M_TOP_PAD, support_detail::kTopPad) != 1) return false;
-  support_detail::huge_page_heaps.store(true, std::memory_order_relaxed);
+  using namespace support_detail;
+  if (kSanitizerMalloc) return false;
+  const std::uintptr_t page = transparent_huge_page_size();
+  if (page == 0 || ::mallopt(M_TOP_PAD, kTopPad) != 1) return false;
+  heap_huge_page.store(page, std::memory_order_relaxed);
   return true;
 }
 
 /// On a thread the program starts, as its first action: asks the kernel for a huge page under
-/// the first 2 MB of the thread's malloc arena (where its first allocation lands) and marks the
-/// arena's first 4 MB for huge pages. Does nothing unless use_huge_page_heaps() was called.
-/// Costs one 2 MB allocation of the kernel's per new arena (an arena reused from a thread that
-/// ended is already backed: the collapse is then a no-op). Never throws; errors are ignored.
+/// the first huge-page extent of the thread's malloc arena (where its first allocation lands)
+/// and marks the arena's first two extents (its first 4 MB, inside the top pad) for huge pages.
+/// A new arena then costs the kernel up to two huge pages (4 MB) instead of page-by-page faults;
+/// an arena reused from a thread that ended is already backed (the collapse is then a no-op).
+/// MADV_COLLAPSE is synchronous: on a host whose memory is fragmented it may compact memory
+/// first. Does nothing unless use_huge_page_heaps() returned true. Never throws; errors (no
+/// MADV_COLLAPSE before Linux 6.1, a range that is not one mapping) are ignored.
 inline void back_thread_heap_with_huge_page() noexcept {
   using namespace support_detail;
-  if (!huge_page_heaps.load(std::memory_order_relaxed)) return;
+  const std::uintptr_t page = heap_huge_page.load(std::memory_order_relaxed);
+  if (page == 0) return;
   void* probe = std::malloc(64);
   if (probe == nullptr) return;
-  const std::uintptr_t extent = reinterpret_cast<std::uintptr_t>(probe) & ~(kHugePage - 1);
+  void* start = reinterpret_cast<void*>(reinterpret_cast<std::uintptr_t>(probe) & ~(page - 1));
+  (void)::madvise(start, 2 * page, MADV_HUGEPAGE);
+  (void)::madvise(start, page, kMadvCollapse);
   std::free(probe);
-  void* start = reinterpret_cast<void*>(extent);
-  (void)::madvise(start, 2 * kHugePage, MADV_HUGEPAGE);
-  (void)::madvise(start, kHugePage, kMadvCollapse);
 }
 
 }  // namespace ccs

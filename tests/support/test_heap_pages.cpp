@@ -8,6 +8,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <cstdint>
 #include <cstdlib>
 #include <fstream>
@@ -38,28 +39,43 @@ long anon_huge_kb_at(const void* address) {
   return -1;
 }
 
-// Whether this kernel collapses an anonymous 2 MB extent into a huge page on request
-// (transparent huge pages not "never", Linux >= 6.1): else the property cannot be observed.
-bool kernel_collapses_on_request() {
-  const std::size_t two_mb = std::size_t{2} << 20;
-  void* m = ::mmap(nullptr, 2 * two_mb, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+// Whether huge pages can be observed here: the administrator lets programs ask for them
+// (transparent_hugepage/enabled "always" or "madvise"), the build's malloc is glibc's, and the
+// kernel collapses an anonymous 2 MB extent into one on request (Linux >= 6.1).
+bool huge_pages_observable() {
+  if (ccs::support_detail::kSanitizerMalloc) return false;
+  const std::uintptr_t page = ccs::support_detail::transparent_huge_page_size();
+  if (page == 0) return false;
+  void* m = ::mmap(nullptr, 2 * page, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
   if (m == MAP_FAILED) return false;
-  const auto aligned = (reinterpret_cast<std::uintptr_t>(m) + two_mb - 1) & ~(two_mb - 1);
-  auto* p = reinterpret_cast<char*>(aligned);
+  auto* p = reinterpret_cast<char*>((reinterpret_cast<std::uintptr_t>(m) + page - 1) & ~(page - 1));
   p[0] = 1;
-  const bool ok =
-      ::madvise(p, two_mb, ccs::support_detail::kMadvCollapse) == 0 && anon_huge_kb_at(p) >= 2048;
-  ::munmap(m, 2 * two_mb);
+  const bool ok = ::madvise(p, page, ccs::support_detail::kMadvCollapse) == 0 &&
+                  anon_huge_kb_at(p) >= static_cast<long>(page / 1024);
+  ::munmap(m, 2 * page);
   return ok;
 }
 
-// Runs `child` in a forked child and returns its exit status (its return value).
+// Runs `child` in a forked child and returns its exit status (its return value; 4 if it threw,
+// 100 if it did not exit normally). A failed fork or wait fails the test.
 template <class F>
 int in_child(F child) {
   const pid_t pid = ::fork();
-  if (pid == 0) ::_exit(child());
+  REQUIRE(pid >= 0);
+  if (pid == 0) {
+    int code = 4;
+    try {
+      code = child();
+    } catch (...) {
+    }
+    ::_exit(code);  // never back into Catch2 in the child
+  }
   int status = 0;
-  ::waitpid(pid, &status, 0);
+  pid_t waited = -1;
+  do {
+    waited = ::waitpid(pid, &status, 0);
+  } while (waited < 0 && errno == EINTR);
+  REQUIRE(waited == pid);
   return WIFEXITED(status) ? WEXITSTATUS(status) : 100;
 }
 
@@ -80,25 +96,30 @@ long huge_kb_of_new_threads_arena() {
 }  // namespace
 
 TEST_CASE("heap pages: an opted-in program's new thread has its arena backed by a huge page") {
-  if (!kernel_collapses_on_request()) {
-    WARN("this kernel does not collapse anonymous memory into huge pages on request: skipped");
+  if (!huge_pages_observable()) {
+    WARN(
+        "no transparent huge pages to observe here (the administrator's mode, a sanitizer's "
+        "malloc, or no MADV_COLLAPSE): skipped");
     return;
   }
+  // In madvise mode only the collapse gives the arena its huge page (without it the test fails:
+  // checked); in "always" mode the 4 MB top pad alone lets the first fault take one. A collapse
+  // can fail for a moment on a busy host (the kernel's own tests retry it): three threads, each
+  // on the arena the one before left, before the property counts as false.
   const int status = in_child([] {
     if (!ccs::use_huge_page_heaps()) return 3;
-    const long kb = huge_kb_of_new_threads_arena();
+    long kb = -2;
+    for (int attempt = 0; attempt < 3 && kb < 2048; ++attempt) kb = huge_kb_of_new_threads_arena();
     return kb >= 2048 ? 0 : kb < 0 ? 2 : 1;
   });
-  if (status == 3) {
-    WARN("malloc refused the top pad (not glibc's malloc, e.g. a sanitizer's): skipped");
-    return;
-  }
-  CHECK(status == 0);  // 1: the arena has no huge page; 2: no mapping found
+  CHECK(status == 0);  // 1: the arena has no huge page; 2: no mapping found; 3: not opted in
 }
 
 TEST_CASE("heap pages: without the program's opt-in a thread's arena keeps the C library's pages") {
-  if (!kernel_collapses_on_request()) {
-    WARN("this kernel does not collapse anonymous memory into huge pages on request: skipped");
+  if (!huge_pages_observable()) {
+    WARN(
+        "no transparent huge pages to observe here (the administrator's mode, a sanitizer's "
+        "malloc, or no MADV_COLLAPSE): skipped");
     return;
   }
   const int status = in_child([] {
