@@ -6,6 +6,7 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <algorithm>
+#include <charconv>
 #include <filesystem>
 #include <fstream>
 #include <set>
@@ -384,41 +385,57 @@ void parse_specs(const toml::table& root, const Where& w, SpecFile& s) {
 
 }  // namespace
 
+struct SpecSource {
+  toml::table root;
+};
+
 namespace {
 
-// Records the source position of every node under its key path.
-void record_positions(const toml::node& node, const std::string& key_path, const std::string& file,
-                      std::map<std::string, std::string>& out) {
-  if (node.source().begin && !key_path.empty())
-    out[key_path] =
-        fmt::format("{}:{}:{}", file, node.source().begin.line, node.source().begin.column);
-  if (const toml::table* t = node.as_table()) {
-    for (auto&& [k, v] : *t)
-      record_positions(
-          v, key_path.empty() ? std::string(k.str()) : key_path + "." + std::string(k.str()), file,
-          out);
-  } else if (const toml::array* a = node.as_array()) {
-    for (std::size_t i = 0; i < a->size(); ++i)
-      record_positions(*a->get(i), fmt::format("{}[{}]", key_path, i), file, out);
+// The node at `key_path` ("specs[2].max", "controllers[0].lqr": table keys joined by '.', array
+// indices in brackets) or, if it is not in the file (a default), its deepest parent that is:
+// the deepest node on the path that toml++ gave a source position. Null if there is none.
+const toml::node* located_node(const toml::table& root, std::string_view key_path) {
+  const toml::node* found = nullptr;
+  const toml::node* node = &root;
+  std::size_t i = 0;
+  while (i < key_path.size()) {
+    if (key_path[i] == '[') {
+      const std::size_t close = key_path.find(']', i);
+      const toml::array* a = node->as_array();
+      std::size_t index = 0;
+      const auto [end, ec] = std::from_chars(
+          key_path.data() + i + 1, key_path.data() + std::min(close, key_path.size()), index);
+      if (close == std::string_view::npos || a == nullptr || ec != std::errc() ||
+          end != key_path.data() + close || index >= a->size())
+        break;
+      node = a->get(index);
+      i = close + 1;
+    } else {
+      if (key_path[i] == '.') ++i;
+      const std::size_t end = std::min(key_path.find_first_of(".[", i), key_path.size());
+      const toml::table* t = node->as_table();
+      node = t == nullptr ? nullptr : t->get(key_path.substr(i, end - i));
+      if (node == nullptr) break;
+      i = end;
+    }
+    if (node->source().begin) found = node;
   }
+  return found;
 }
 
 }  // namespace
 
 std::string SpecFile::where(const std::string& key_path) const {
-  std::string k = key_path;
-  while (!k.empty()) {
-    const auto it = source_positions.find(k);
-    if (it != source_positions.end()) return fmt::format("{}: {}", it->second, key_path);
-    const auto cut = k.find_last_of(".[");
-    if (cut == std::string::npos) break;
-    k = k.substr(0, cut);
-  }
+  if (source != nullptr)
+    if (const toml::node* node = located_node(source->root, key_path))
+      return fmt::format("{}:{}:{}: {}", path, node->source().begin.line,
+                         node->source().begin.column, key_path);
   return fmt::format("{}: {}", path, key_path);
 }
 
 SpecFile parse_spec(const std::string& text, const std::string& path) {
-  toml::table root;
+  auto source = std::make_shared<SpecSource>();
+  toml::table& root = source->root;
   toml_util::check_toml_text(text, path);  // what toml++ 3.3.0 cannot read without UB
   try {
     root = toml::parse(text, path);
@@ -433,7 +450,7 @@ SpecFile parse_spec(const std::string& text, const std::string& path) {
   SpecFile s;
   s.path = path;
   s.text = text;
-  record_positions(root, "", path, s.source_positions);
+  s.source = source;
   parse_design(root, w, s);
   parse_plant(root, w, s);
   parse_controllers(root, w, s);

@@ -60,6 +60,7 @@
 
 #include <Eigen/Core>
 #include <map>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -110,6 +111,8 @@ struct MeasureSpec {
   double delta_D = 0.0, delta_x = 0.0;
 };
 
+struct SpecSource;  // the parsed TOML document (spec_file.cpp)
+
 struct SpecFile {
   std::string path;  // as given on the command line
   std::string text;  // the file's bytes (for hashing and the report)
@@ -147,8 +150,9 @@ struct SpecFile {
   bool has_machine = false;                      // a [machine] table was given
   std::optional<VerificationSpec> verification;  // [verification], when given
   std::optional<CampaignSpec> campaign;          // [campaign], when given (needs [verification])
-  /// "file:line:col" of every key path in the file ("specs[2].max", "controllers[0].lqr").
-  std::map<std::string, std::string> source_positions;
+  /// The parsed file, kept for where(), which finds a key path's line and column in it when a
+  /// message needs them (null for a SpecFile built in code).
+  std::shared_ptr<const SpecSource> source;
 
   /// "file:line:col: key.path" for a message about `key_path`, located at the key itself or,
   /// if it is not in the file (a default), at its nearest parent that is; "file: key.path"
