@@ -1,5 +1,6 @@
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <string>
 
 #include "plant_models/errors.h"
@@ -178,4 +179,47 @@ max = 1
 TEST_CASE("a missing spec file is an InputError naming it") {
   CHECK_THROWS_WITH(load_spec_file("/nonexistent/spec.toml"),
                     Catch::Contains("/nonexistent/spec.toml") && Catch::Contains("cannot open"));
+}
+
+namespace {
+
+// "LINE:COL" (1-based) of the first occurrence of `what` after the first occurrence of `after`.
+std::string line_col_of(const std::string& text, const std::string& what,
+                        const std::string& after = "") {
+  const std::size_t from = after.empty() ? 0 : text.find(after);
+  REQUIRE(from != std::string::npos);
+  const std::size_t at = text.find(what, from);
+  REQUIRE(at != std::string::npos);
+  const std::size_t line =
+      1 + static_cast<std::size_t>(std::count(text.begin(), text.begin() + at, '\n'));
+  const std::size_t line_start = text.rfind('\n', at == 0 ? 0 : at - 1);
+  const std::size_t col = line_start == std::string::npos ? at + 1 : at - line_start;
+  return std::to_string(line) + ":" + std::to_string(col);
+}
+
+}  // namespace
+
+TEST_CASE("where() names the line and column of a key path, else of its nearest parent") {
+  const SpecFile s = parse_spec(kValid, "t.toml");
+  // A value, an element of a matrix and one of an inline table's arrays: where the value starts.
+  CHECK(s.where("design.servo_rate_hz") ==
+        "t.toml:" + line_col_of(kValid, "10000") + ": design.servo_rate_hz");
+  CHECK(s.where("controllers[0].gain[1][1]") ==
+        "t.toml:" + line_col_of(kValid, "10e6") + ": controllers[0].gain[1][1]");
+  CHECK(s.where("controllers[1].lqr.r[2]") ==
+        "t.toml:" + line_col_of(kValid, "1]", "r = [1, 1, ") + ": controllers[1].lqr.r[2]");
+  CHECK(s.where("specs[0].max") == "t.toml:" + line_col_of(kValid, "1e-7") + ": specs[0].max");
+  // Not in the file (a default, an index past the end, a malformed path): the nearest parent
+  // that is, with the path as asked.
+  CHECK(s.where("controllers[1].lqr.missing") ==
+        "t.toml:" + line_col_of(kValid, "{ q") + ": controllers[1].lqr.missing");
+  CHECK(s.where("controllers[0].gain[7][0]") ==
+        "t.toml:" + line_col_of(kValid, "[[2e6") + ": controllers[0].gain[7][0]");
+  CHECK(s.where("controllers[0].gain[x]") ==
+        "t.toml:" + line_col_of(kValid, "[[2e6") + ": controllers[0].gain[x]");
+  // Nothing of it in the file, or no parsed file at all: the file and the path only.
+  CHECK(s.where("campaign.draws") == "t.toml: campaign.draws");
+  SpecFile built;
+  built.path = "built-in";
+  CHECK(built.where("specs[0].max") == "built-in: specs[0].max");
 }
