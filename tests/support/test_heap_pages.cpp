@@ -93,13 +93,15 @@ long huge_kb_of_new_threads_arena() {
   return kb;
 }
 
+constexpr const char* kNotObservable =
+    "no transparent huge pages to observe here (the administrator's mode, a sanitizer's malloc, "
+    "or no MADV_COLLAPSE): skipped";
+
 }  // namespace
 
 TEST_CASE("heap pages: an opted-in program's new thread has its arena backed by a huge page") {
   if (!huge_pages_observable()) {
-    WARN(
-        "no transparent huge pages to observe here (the administrator's mode, a sanitizer's "
-        "malloc, or no MADV_COLLAPSE): skipped");
+    WARN(kNotObservable);
     return;
   }
   // In madvise mode only the collapse gives the arena its huge page (without it the test fails:
@@ -108,18 +110,19 @@ TEST_CASE("heap pages: an opted-in program's new thread has its arena backed by 
   // on the arena the one before left, before the property counts as false.
   const int status = in_child([] {
     if (!ccs::use_huge_page_heaps()) return 3;
+    const long huge_kb =
+        static_cast<long>(ccs::support_detail::transparent_huge_page_size() / 1024);
     long kb = -2;
-    for (int attempt = 0; attempt < 3 && kb < 2048; ++attempt) kb = huge_kb_of_new_threads_arena();
-    return kb >= 2048 ? 0 : kb < 0 ? 2 : 1;
+    for (int attempt = 0; attempt < 3 && kb < huge_kb; ++attempt)
+      kb = huge_kb_of_new_threads_arena();
+    return kb >= huge_kb ? 0 : kb < 0 ? 2 : 1;
   });
   CHECK(status == 0);  // 1: the arena has no huge page; 2: no mapping found; 3: not opted in
 }
 
 TEST_CASE("heap pages: without the program's opt-in a thread's arena keeps the C library's pages") {
   if (!huge_pages_observable()) {
-    WARN(
-        "no transparent huge pages to observe here (the administrator's mode, a sanitizer's "
-        "malloc, or no MADV_COLLAPSE): skipped");
+    WARN(kNotObservable);
     return;
   }
   const int status = in_child([] {
