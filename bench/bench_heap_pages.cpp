@@ -9,7 +9,6 @@
 #include <sys/mman.h>
 
 #include <cstddef>
-
 #include <cstdint>
 
 #include "support/heap_pages.h"

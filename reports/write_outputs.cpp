@@ -552,15 +552,21 @@ std::vector<Entry> draw_figures(const SpecFile& spec, const DesignResult& result
   return out;
 }
 
-// f() on a helper thread of its own, with the asynchronous signals blocked there (they go to
-// the calling thread, whose handlers clean the folder); if no thread can be started, deferred to
-// whoever waits for the result, on that thread.
+// The first action of each helper thread this file starts: the asynchronous signals blocked
+// (they go to the thread that writes the outputs, whose handlers clean the folder) and the
+// thread's heap on a huge page (support/heap_pages.h).
+void enter_helper_thread() noexcept {
+  block_async_signals();
+  back_thread_heap_with_huge_page();
+}
+
+// f() on a helper thread of its own (enter_helper_thread()); if no thread can be started,
+// deferred to whoever waits for the result, on that thread.
 template <class F>
 std::future<std::invoke_result_t<F>> on_helper_thread(F f) {
   try {
     return std::async(std::launch::async, [f] {
-      block_async_signals();
-      back_thread_heap_with_huge_page();
+      enter_helper_thread();
       return f();
     });
   } catch (const std::system_error&) {
@@ -645,9 +651,7 @@ bool existing_folder(const fs::path& target) {
 }  // namespace
 
 void warm_up_figures() noexcept {
-  // On a helper thread: the signals stay with the thread that writes the outputs.
-  block_async_signals();
-  back_thread_heap_with_huge_page();
+  enter_helper_thread();  // it runs on a helper thread of the program's
   try {
     warm_up_plplot();
   } catch (...) {

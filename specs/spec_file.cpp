@@ -402,12 +402,11 @@ const toml::node* located_node(const toml::table& root, std::string_view key_pat
     if (key_path[i] == '[') {
       const std::size_t close = key_path.find(']', i);
       const toml::array* a = node->as_array();
+      if (close == std::string_view::npos || a == nullptr) break;
       std::size_t index = 0;
-      const auto [end, ec] = std::from_chars(
-          key_path.data() + i + 1, key_path.data() + std::min(close, key_path.size()), index);
-      if (close == std::string_view::npos || a == nullptr || ec != std::errc() ||
-          end != key_path.data() + close || index >= a->size())
-        break;
+      const char* digits_end = key_path.data() + close;
+      const auto [end, ec] = std::from_chars(key_path.data() + i + 1, digits_end, index);
+      if (ec != std::errc() || end != digits_end || index >= a->size()) break;
       node = a->get(index);
       i = close + 1;
     } else {

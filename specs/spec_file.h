@@ -59,7 +59,6 @@
 //                 (see specs/campaign_spec.h; `synthesize --campaign N` sets the draws)
 
 #include <Eigen/Core>
-#include <map>
 #include <memory>
 #include <optional>
 #include <string>

@@ -15,14 +15,13 @@ set(ccs_test_deps_trajectories ccs_trajectories)
 set(ccs_test_deps_control ccs_control)
 set(ccs_test_deps_verification ccs_verification)
 set(ccs_test_deps_cross_check ccs_cross_check ccs_specs)
-set(ccs_test_deps_support "")  # header-only (support/)
+set(ccs_test_deps_support ccs_support)
 
 foreach(folder support plant_models lqr specs lp synthesis reports apps trajectories control verification cross_check)
   file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/*.cpp)
   if(sources)
     add_executable(test_${folder} ${sources})
     target_link_libraries(test_${folder} PRIVATE ccs_catch_main ${ccs_test_deps_${folder}})
-    target_include_directories(test_${folder} PRIVATE ${PROJECT_SOURCE_DIR})
     target_compile_definitions(test_${folder} PRIVATE
       CCS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
       CCS_SYNTHESIZE_EXE="$<TARGET_FILE:synthesize>"
