@@ -17,6 +17,7 @@
 #include "lp/lambda_lp.h"
 #include "plant_models/errors.h"
 #include "synthesis/design.h"
+#include "synthesis/detail/parallel.h"
 
 namespace ccs {
 
@@ -222,14 +223,46 @@ std::vector<double> search_values(const SpecFile& spec, const GeneralizedPlant& 
     if (frequency_domain(k)) order.push_back(k);
   for (std::size_t k = 0; k < n; ++k)
     if (!frequency_domain(k)) order.push_back(k);
+  // The frequency-domain values, which every candidate needs before it can be abandoned, on
+  // all cores: one task per value (the sampled one first, it costs more), so the walk below
+  // sees the serial evaluation's values and abandons at the same spec. A value past that spec
+  // is computed in vain and dropped, with its exception: the result is the serial one.
+  struct Task {
+    std::size_t k;
+    bool sampled;
+  };
+  std::vector<Task> tasks;
+  std::vector<std::size_t> first_task(n);  // the spec's sampled task; its continuous one next
+  for (const std::size_t k : order)
+    if (frequency_domain(k)) {
+      first_task[k] = tasks.size();
+      tasks.push_back({k, true});
+      if (!sampled_domain) tasks.push_back({k, false});
+    }
+  std::vector<double> task_value(tasks.size(), kInf);
+  std::vector<std::exception_ptr> task_error(tasks.size());
+  synthesis_detail::for_each_index_parallel(
+      tasks.size(),
+      [&](std::size_t i) {
+        const MeasureSpec& m = spec.specs[tasks[i].k];
+        try {
+          task_value[i] = tasks[i].sampled ? evaluate_spec_sampled(m, sl, rel_tol).value
+                                           : evaluate_spec(m, cl.H, rel_tol).value;
+        } catch (...) {
+          task_error[i] = std::current_exception();
+        }
+      },
+      synthesis_detail::WhenPoolBusy::kThisThread);
   double sum = 0.0;
   for (const std::size_t k : order) {
     const MeasureSpec& m = spec.specs[k];
-    if (sampled_domain) {
+    if (frequency_domain(k)) {
+      const std::size_t i = first_task[k];
+      for (std::size_t j = i; j < i + (sampled_domain ? 1 : 2); ++j)
+        if (task_error[j]) std::rethrow_exception(task_error[j]);
+      v[k] = sampled_domain ? task_value[i] : std::max(task_value[i + 1], task_value[i]);
+    } else if (sampled_domain) {
       v[k] = evaluate_spec_sampled(m, sl, rel_tol).value;
-    } else if (frequency_domain(k)) {
-      v[k] = std::max(evaluate_spec(m, cl.H, rel_tol).value,
-                      evaluate_spec_sampled(m, sl, rel_tol).value);
     } else {
       v[k] = evaluate_spec(m, cl.H, rel_tol).value;
     }

@@ -82,8 +82,10 @@ struct SampleGenerationResult {
 /// at the servo period (a static gain: both the same). With prices, the evaluation goes
 /// frequency-domain specs first and stops once the priced partial sum exceeds abandon_above
 /// (the remaining values are +inf, the partial sum in *partial): the searches' shortcut past
-/// candidates already worse than their best. @throws NumericalError if a value cannot be
-/// certified.
+/// candidates already worse than their best. The frequency-domain values are computed side by
+/// side on the worker pool (one after the other when called inside a pool task); the values,
+/// the abandoned specs and the partial sum are those of the serial evaluation.
+/// @throws NumericalError if a value cannot be certified.
 [[nodiscard]] std::vector<double> search_values(const SpecFile& spec, const GeneralizedPlant& P,
                                                 const StateSpace& K, const StateSpace& Kd,
                                                 double rel_tol,

@@ -11,10 +11,12 @@
 #include <exception>
 #include <limits>
 #include <memory>
+#include <mutex>
 #include <stdexcept>
 
 #include "plant_models/errors.h"
 #include "synthesis/design.h"
+#include "synthesis/detail/parallel.h"
 #include "synthesis/sample_generation.h"
 
 namespace ccs {
@@ -51,7 +53,8 @@ struct Search {
   Eigen::MatrixXd K0, S;
   int evaluations = 0;
   const ProgressFn* progress = nullptr;
-  int evaluations_before = 0;  // of the earlier starts
+  std::mutex* progress_mutex = nullptr;  // the starts' searches run side by side
+  int* evaluations_all = nullptr;        // every start's, under progress_mutex
   int evaluations_total = 1;
   std::string what;
   double best = kInf;
@@ -74,10 +77,12 @@ struct Search {
     const Eigen::Map<const Eigen::VectorXd> th(theta, p);
     if (last_theta.size() == p && last_theta == th) return last_values;
     ++evaluations;
-    if (progress && *progress)
-      (*progress)(std::min(1.0, static_cast<double>(evaluations_before + evaluations) /
-                                    static_cast<double>(evaluations_total)),
+    if (progress && *progress) {
+      const std::lock_guard<std::mutex> lock(*progress_mutex);  // in order, one at a time
+      const int all = ++*evaluations_all;
+      (*progress)(std::min(1.0, static_cast<double>(all) / static_cast<double>(evaluations_total)),
                   what);
+    }
     const Eigen::MatrixXd K = gain(theta);
     std::vector<double> v;
     try {
@@ -147,28 +152,47 @@ StructuredResult structured_gain(const SpecFile& spec, const GeneralizedPlant& P
   const int per_start =
       std::max(10, spec.structured.evaluations / std::max<int>(1, static_cast<int>(starts.size())));
 
-  double best = kInf;
-  for (const auto& [name, K_start] : starts) {
-    if (K_start.rows() != P.n_u() || K_start.cols() != P.n_y() || !K_start.allFinite()) continue;
+  // The starts' searches are independent: one per core, each serial inside (its spec
+  // evaluations find the pool busy), combined below in the order of the starts, so the result
+  // is the serial one.
+  struct StartRun {
+    std::string name;
+    Eigen::MatrixXd K_start;
     Search s;
+    double f0 = kInf;
+    nlopt_result rc = NLOPT_SUCCESS;
+  };
+  std::vector<StartRun> runs;
+  for (const auto& [name, K_start] : starts)
+    if (K_start.rows() == P.n_u() && K_start.cols() == P.n_y() && K_start.allFinite())
+      runs.push_back({name, K_start, {}, kInf, NLOPT_SUCCESS});
+  int evaluations_all = 0;
+  std::mutex progress_mutex;
+  const int evaluations_total = std::max(1, per_start * static_cast<int>(starts.size()));
+  synthesis_detail::for_each_index_parallel(runs.size(), [&](std::size_t r) {
+    StartRun& run = runs[r];
+    Search& s = run.s;
     s.spec = &spec;
     s.P = &P;
     s.entries = entries;
     s.progress = &progress;
-    s.evaluations_before = out.evaluations;
-    s.evaluations_total = std::max(1, per_start * static_cast<int>(starts.size()));
-    s.what = fmt::format("structured gain from {}", name);
+    s.progress_mutex = &progress_mutex;
+    s.evaluations_all = &evaluations_all;
+    s.evaluations_total = evaluations_total;
+    s.what = fmt::format("structured gain from {}", run.name);
     s.K0 = Eigen::MatrixXd::Zero(P.n_u(), P.n_y());
-    for (const Entry& e : entries) s.K0(e.row, e.col) = K_start(e.row, e.col);  // projected
+    for (const Entry& e : entries) s.K0(e.row, e.col) = run.K_start(e.row, e.col);  // projected
     s.S = scale_of(s.K0);
     std::vector<double> x(p + 1, 0.0);
     const std::vector<double>& v0 = s.normalized(x.data());
     const double f0 = *std::max_element(v0.begin(), v0.end());
+    run.f0 = f0;
     x[p] = f0;
     std::vector<double> lo(p + 1, -10.0), hi(p + 1, 10.0), step(p + 1, 0.05);
     lo[p] = 0.0;
     hi[p] = std::max(2.0 * kPenalty, 2.0 * f0);  // the start must lie inside the box
     step[p] = std::max(0.1 * f0, 1e-3);
+    // NLopt is reentrant for separate nlopt_opt objects (COBYLA draws no random numbers).
     const std::unique_ptr<nlopt_opt_s, decltype(&nlopt_destroy)> owner(
         nlopt_create(NLOPT_LN_COBYLA, p + 1), &nlopt_destroy);
     nlopt_opt o = owner.get();
@@ -183,19 +207,22 @@ StructuredResult structured_gain(const SpecFile& spec, const GeneralizedPlant& P
         nlopt_set_maxeval(o, per_start) < 0 || nlopt_set_xtol_rel(o, 1e-7) < 0)
       throw NumericalError("structured: NLopt refused the COBYLA problem's settings");
     double fmin = 0.0;
-    const nlopt_result rc = nlopt_optimize(o, x.data(), &fmin);
+    run.rc = nlopt_optimize(o, x.data(), &fmin);
     if (s.error) std::rethrow_exception(s.error);
-    out.evaluations += s.evaluations;
-    if (rc < 0 && rc != NLOPT_ROUNDOFF_LIMITED)
-      out.message +=
-          fmt::format("COBYLA from {} ended with NLopt code {}; ", name, static_cast<int>(rc));
+  });
+  double best = kInf;
+  for (const StartRun& run : runs) {
+    out.evaluations += run.s.evaluations;
+    if (run.rc < 0 && run.rc != NLOPT_ROUNDOFF_LIMITED)
+      out.message += fmt::format("COBYLA from {} ended with NLopt code {}; ", run.name,
+                                 static_cast<int>(run.rc));
     // The best point evaluated, whatever COBYLA's own iterate (it may end slightly infeasible).
-    if (s.best < best) {
-      best = s.best;
-      out.K = s.best_K;
-      out.start = name;
-      out.start_value = f0;
-      out.search_value = s.best;
+    if (run.s.best < best) {
+      best = run.s.best;
+      out.K = run.s.best_K;
+      out.start = run.name;
+      out.start_value = run.f0;
+      out.search_value = run.s.best;
     }
   }
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -26,9 +26,12 @@ bool run_on_worker_pool(std::size_t n, void (*call)(void*, std::size_t), void* c
 /// is the serial one; the exception of the lowest index that threw is rethrown after all have
 /// run. The threads are the process's worker pool (started once, so that no thread is created
 /// per call: on Linux a new thread waits for the dynamic loader's lock while another thread is
-/// in dlopen()); when the pool is busy, threads of this call's own.
+/// in dlopen()); when the pool is busy, threads of this call's own, or with kThisThread this
+/// thread alone (for tasks of a millisecond, which a new thread would cost more than it
+/// gains, as in a call nested in a pool task).
+enum class WhenPoolBusy { kOwnThreads, kThisThread };
 template <class F>
-void for_each_index_parallel(std::size_t n, F&& fn) {
+void for_each_index_parallel(std::size_t n, F&& fn, WhenPoolBusy busy = WhenPoolBusy::kOwnThreads) {
   std::vector<std::exception_ptr> errors(n);
   auto one = [&](std::size_t i) {
     try {
@@ -39,9 +42,12 @@ void for_each_index_parallel(std::size_t n, F&& fn) {
   };
   using One = decltype(one);
   const auto call = [](void* context, std::size_t i) { (*static_cast<One*>(context))(i); };
+  const bool pool_ran = n > 1 && run_on_worker_pool(n, call, &one);
   if (n == 1) {
     one(0);
-  } else if (n > 1 && !run_on_worker_pool(n, call, &one)) {
+  } else if (n > 1 && !pool_ran && busy == WhenPoolBusy::kThisThread) {
+    for (std::size_t i = 0; i < n; ++i) one(i);
+  } else if (n > 1 && !pool_ran) {
     const std::size_t workers =
         std::min<std::size_t>(n, std::max(1u, std::thread::hardware_concurrency()));
     std::atomic<std::size_t> next{0};

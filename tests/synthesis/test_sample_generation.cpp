@@ -1,19 +1,23 @@
 // Generated samples (synthesis/sample_generation.h): the column generation reaches the known
 // optimum of the LQR family on a scalar plant (closed form), lowers the LP bound on the
-// paper's case to a K* that meets every spec by exact evaluation, and bad keys are refused.
+// paper's case to a K* that meets every spec by exact evaluation, a candidate's values are the
+// same bits whether its evaluation shares the cores or not, and bad keys are refused.
 #include <catch2/catch.hpp>
 
 #include <fmt/format.h>
 
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <sstream>
 #include <string>
 
 #include "lqr/lqg.h"
 #include "plant_models/errors.h"
+#include "specs/hinf_norm.h"
 #include "specs/spec_file.h"
 #include "synthesis/design.h"
+#include "synthesis/detail/parallel.h"
 #include "synthesis/sample_generation.h"
 
 using namespace ccs;
@@ -288,4 +292,79 @@ figures = false
   CHECK(best >= t_star * (1.0 - 1e-9));
   CHECK(best <= t_star * (1.0 + 2e-3));
   CHECK(r.combined.exact[0] / 10.0 >= t_star * (1.0 - 1e-9));
+}
+
+TEST_CASE("search values are the serial ones when shared across the cores, abandoned or not",
+          "[synthesis][generation][parallel]") {
+  // search_values evaluates a candidate's frequency-domain values side by side on the worker
+  // pool; nested in a pool task (the pool busy) it runs them one after the other. Both must give
+  // the same bits, with the same abandoned specs and the same partial sum, in either domain.
+  const std::string path = std::string(CCS_SOURCE_DIR) + "/examples/mmt_3pprs.toml";
+  for (const bool sampled : {false, true}) {
+    SpecFile spec = parse_spec(slurp(path), path);
+    if (sampled) spec.domain = DesignDomain::kSampled;
+    const auto n = static_cast<Eigen::Index>(spec.specs.size());
+    Eigen::VectorXd prices(n);
+    for (Eigen::Index k = 0; k < n; ++k) prices(k) = 1.0 + static_cast<double>(k);
+    for (const auto& c : spec.controllers) {
+      INFO((sampled ? "sampled, " : "continuous, ") << c.name);
+      const StateSpace K = StateSpace::gain(c.gain);
+      const std::vector<double> full = search_values(spec, spec.plant, K, K, 1e-6);
+      REQUIRE(full.size() == spec.specs.size());
+      // Thresholds that abandon the candidate after each spec of the evaluation's order, and
+      // none.
+      std::vector<double> levels = {1e300};
+      double sum = 0.0;
+      for (Eigen::Index k = 0; k < n; ++k) {
+        sum += prices(k) * full[static_cast<std::size_t>(k)] / spec.specs[k].max;
+        levels.push_back(0.999 * sum);
+      }
+      for (const double level : levels) {
+        // Without the memo of certified norms, so that both evaluations compute every value.
+        double partial_here = -1.0, partial_nested = -2.0;
+        clear_hinf_memo();
+        const std::vector<double> here =
+            search_values(spec, spec.plant, K, K, 1e-6, &prices, level, &partial_here);
+        std::vector<double> nested;
+        clear_hinf_memo();
+        synthesis_detail::for_each_index_parallel(2, [&](std::size_t i) {
+          if (i == 0)
+            nested = search_values(spec, spec.plant, K, K, 1e-6, &prices, level, &partial_nested);
+        });
+        CHECK(here == nested);
+        CHECK(partial_here == partial_nested);
+        if (level == 1e300) CHECK(here == full);
+        // What the header says, evaluated here one value at a time: the frequency-domain specs
+        // first, in the continuous domain the worse of the two loops' values, +inf after the
+        // spec at which the priced sum passes the level.
+        clear_hinf_memo();
+        const SampledLoop sl = sampled_closed_loop(spec.plant, K, 1.0 / spec.servo_rate_hz);
+        const ClosedLoop cl = closed_loop(spec.plant, K);
+        std::vector<std::size_t> order;
+        for (int pass = 0; pass < 2; ++pass)
+          for (std::size_t k = 0; k < spec.specs.size(); ++k) {
+            const MeasureKind m = spec.specs[k].measure;
+            const bool fd =
+                m == MeasureKind::kHinf || m == MeasureKind::kRobust || m == MeasureKind::kH2;
+            if (fd == (pass == 0)) order.push_back(k);
+          }
+        std::vector<double> expected(spec.specs.size(), std::numeric_limits<double>::infinity());
+        double expected_sum = 0.0;
+        for (const std::size_t k : order) {
+          const MeasureSpec& m = spec.specs[k];
+          const MeasureKind kind = m.measure;
+          const bool fd = kind == MeasureKind::kHinf || kind == MeasureKind::kRobust ||
+                          kind == MeasureKind::kH2;
+          const double vs = evaluate_spec_sampled(m, sl, 1e-6).value;
+          expected[k] = sampled ? vs
+                        : fd    ? std::max(evaluate_spec(m, cl.H, 1e-6).value, vs)
+                                : evaluate_spec(m, cl.H, 1e-6).value;
+          expected_sum += prices(static_cast<Eigen::Index>(k)) * expected[k] / m.max;
+          if (expected_sum > level) break;
+        }
+        CHECK(here == expected);
+        CHECK(partial_here == expected_sum);
+      }
+    }
+  }
 }

@@ -1,7 +1,8 @@
 // The structured gain (synthesis/structured.h): it recovers a known static optimum (a scalar
 // plant built to have one, closed form), a diagonal PD gain meets every spec of the paper's
 // case with closed-form checks of its values, every reported value is what an independent
-// evaluation gives, and bad keys are refused.
+// evaluation gives, its starts' searches side by side give the serial answer, and bad keys
+// are refused.
 #include <catch2/catch.hpp>
 
 #include <fmt/format.h>
@@ -14,6 +15,7 @@
 #include "plant_models/errors.h"
 #include "specs/spec_file.h"
 #include "synthesis/design.h"
+#include "synthesis/detail/parallel.h"
 #include "synthesis/structured.h"
 
 using namespace ccs;
@@ -153,4 +155,28 @@ TEST_CASE("structured keys are checked", "[synthesis][structured][spec]") {
   // diagonal_pd needs y = [e; e_dot]: this plant measures one output for one input.
   CHECK_THROWS_WITH(parse_spec(scalar_spec(1.0, "diagonal_pd"), "s.toml"),
                     Catch::Contains("diagonal_pd needs"));
+}
+
+TEST_CASE("the structured search gives the serial answer when its starts share the cores",
+          "[synthesis][structured][parallel]") {
+  // structured_gain runs its starts' searches side by side on the worker pool; nested in a pool
+  // task (the pool busy) it runs them one after the other. The answer must be the same bits.
+  const std::string path = std::string(CCS_SOURCE_DIR) + "/examples/mmt_3pprs_generated.toml";
+  SpecFile spec = parse_spec(slurp(path), path);
+  spec.structured.evaluations = 60;
+  const std::vector<std::pair<std::string, Eigen::MatrixXd>> starts = {
+      {"K1", spec.controllers[0].gain}, {"K5", spec.controllers[4].gain}};
+  const StructuredResult here = structured_gain(spec, spec.plant, starts);
+  StructuredResult nested;
+  synthesis_detail::for_each_index_parallel(2, [&](std::size_t i) {
+    if (i == 0) nested = structured_gain(spec, spec.plant, starts);
+  });
+  CHECK(here.evaluations == 60);
+  CHECK(nested.evaluations == here.evaluations);
+  CHECK(nested.K == here.K);
+  CHECK(nested.start == here.start);
+  CHECK(nested.start_value == here.start_value);
+  CHECK(nested.search_value == here.search_value);
+  CHECK(nested.message == here.message);
+  CHECK(nested.worst_normalized == here.worst_normalized);
 }
