@@ -926,7 +926,7 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
   // continuous K* (continuous domain), tasks 1 .. 2 n_specs every spec on both loops (1 + k
   // spec k on the continuous loop, 1 + n_specs + k on the sampled one), then the servo sweep's
   // rates and the stability boundary in the servo rate. Results are kept by task, and errors
-  // rethrown by index, so the outcome is the serial one: a failed check before anything else.
+  // rethrown by task, so the outcome is the serial one: a failed check before anything else.
   constexpr std::size_t n_rates = std::size(kServoSweepFactors);
   const bool sweep = cmb.has_continuous;
   const std::size_t first_rate = 1 + 2 * n_specs, boundary_task = first_rate + n_rates;
@@ -1010,20 +1010,37 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
           spec.specs[k].name, spec.servo_rate_hz, e.what());
     }
   };
-  for_each_index_parallel(n_tasks, [&](std::size_t task) {
-    if (task == 0) {
-      // Thrown, not returned: the pool rethrows the lowest task's exception, so the check's
-      // failure comes before any spec's, sweep's or boundary's.
-      if (!sampled_domain)
-        if (const std::string msg = check_combination(); !msg.empty()) throw NumericalError(msg);
-    } else if (task < first_rate) {
-      spec_task(task - 1);
-    } else if (task < boundary_task) {
-      sweep_rate(task - first_rate);
-    } else {
-      stability_boundary();
+  // The cores take the tasks longest first: a servo-sweep rate evaluates every spec on its own
+  // loop (on the default spec the one at twice the servo rate was half the work of this stage,
+  // and as the last task taken it kept one core alone for 0.2 s), then the sampled values, then
+  // the rest. Errors are kept by task and rethrown in the task order above.
+  std::vector<std::size_t> run_order;
+  for (std::size_t t = first_rate; t < boundary_task && sweep; ++t) run_order.push_back(t);
+  for (std::size_t t = 1 + n_specs; t < first_rate; ++t) run_order.push_back(t);
+  for (std::size_t t = 0; t <= n_specs; ++t) run_order.push_back(t);
+  if (sweep) run_order.push_back(boundary_task);
+  std::vector<std::exception_ptr> task_errors(n_tasks);
+  for_each_index_parallel(n_tasks, [&](std::size_t slot) {
+    const std::size_t task = run_order[slot];
+    try {
+      if (task == 0) {
+        // Thrown, not returned, so that the check's failure comes before any spec's, sweep's
+        // or boundary's.
+        if (!sampled_domain)
+          if (const std::string msg = check_combination(); !msg.empty()) throw NumericalError(msg);
+      } else if (task < first_rate) {
+        spec_task(task - 1);
+      } else if (task < boundary_task) {
+        sweep_rate(task - first_rate);
+      } else {
+        stability_boundary();
+      }
+    } catch (...) {
+      task_errors[task] = std::current_exception();
     }
   });
+  for (const auto& e : task_errors)
+    if (e) std::rethrow_exception(e);
   for (auto& note : spec_notes)
     if (!note.empty()) result.notes.push_back(std::move(note));
   cmb.meets_all = cmb.has_continuous;
