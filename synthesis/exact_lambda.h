@@ -20,8 +20,8 @@
 // It stops when the best evaluated F and the lower bound agree to kExactLambdaTol (relative),
 // when the master LP proposes a point already evaluated (stalled: no new cut can arise, and the
 // gap left is what the cuts at that point leave: the measures' certification gap plus the
-// minorants' slack there), or after kExactLambdaMaxIter evaluations. The answer is never worse than the LP's lambda (that is
-// the first point evaluated).
+// minorants' slack there), or after kExactLambdaMaxIter evaluations. The answer is never worse than
+// the LP's lambda (that is the first point evaluated).
 
 #include <Eigen/Core>
 #include <string>

@@ -257,7 +257,7 @@ std::vector<double> search_values(const SpecFile& spec, const GeneralizedPlant& 
   for (const std::size_t k : order) {
     const MeasureSpec& m = spec.specs[k];
     if (frequency_domain(k)) {
-      const std::size_t i = first_task[k];
+      const std::size_t i = first_task[k];  // the sampled value's exception first (header)
       for (std::size_t j = i; j < i + (sampled_domain ? 1 : 2); ++j)
         if (task_error[j]) std::rethrow_exception(task_error[j]);
       v[k] = sampled_domain ? task_value[i] : std::max(task_value[i + 1], task_value[i]);

@@ -83,8 +83,10 @@ struct SampleGenerationResult {
 /// frequency-domain specs first and stops once the priced partial sum exceeds abandon_above
 /// (the remaining values are +inf, the partial sum in *partial): the searches' shortcut past
 /// candidates already worse than their best. The frequency-domain values are computed side by
-/// side on the worker pool (one after the other when called inside a pool task); the values,
-/// the abandoned specs and the partial sum are those of the serial evaluation.
+/// side on the worker pool (one after the other on this thread when the pool is busy, e.g.
+/// inside a pool task, or cannot be used); the values, the abandoned specs and the partial sum
+/// are those of the serial evaluation. Of a spec whose two values both fail, the sampled one's
+/// exception is thrown.
 /// @throws NumericalError if a value cannot be certified.
 [[nodiscard]] std::vector<double> search_values(const SpecFile& spec, const GeneralizedPlant& P,
                                                 const StateSpace& K, const StateSpace& Kd,

@@ -6,13 +6,14 @@
 #include <nlopt.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <exception>
 #include <limits>
 #include <memory>
-#include <mutex>
 #include <stdexcept>
+#include <thread>
 
 #include "plant_models/errors.h"
 #include "synthesis/design.h"
@@ -53,8 +54,11 @@ struct Search {
   Eigen::MatrixXd K0, S;
   int evaluations = 0;
   const ProgressFn* progress = nullptr;
-  std::mutex* progress_mutex = nullptr;  // the starts' searches run side by side
-  int* evaluations_all = nullptr;        // every start's, under progress_mutex
+  // The starts' searches run side by side: all of them count here, and only the search on
+  // the calling thread reports (progress.h: progress is told from the calling thread).
+  std::atomic<int>* evaluations_all = nullptr;
+  std::thread::id reporter;
+  double* reported = nullptr;  // the last fraction told, written by the reporter only
   int evaluations_total = 1;
   std::string what;
   double best = kInf;
@@ -77,11 +81,10 @@ struct Search {
     const Eigen::Map<const Eigen::VectorXd> th(theta, p);
     if (last_theta.size() == p && last_theta == th) return last_values;
     ++evaluations;
-    if (progress && *progress) {
-      const std::lock_guard<std::mutex> lock(*progress_mutex);  // in order, one at a time
-      const int all = ++*evaluations_all;
-      (*progress)(std::min(1.0, static_cast<double>(all) / static_cast<double>(evaluations_total)),
-                  what);
+    const int all = ++*evaluations_all;
+    if (progress && *progress && std::this_thread::get_id() == reporter) {
+      *reported = std::min(1.0, static_cast<double>(all) / static_cast<double>(evaluations_total));
+      (*progress)(*reported, what);
     }
     const Eigen::MatrixXd K = gain(theta);
     std::vector<double> v;
@@ -166,9 +169,10 @@ StructuredResult structured_gain(const SpecFile& spec, const GeneralizedPlant& P
   for (const auto& [name, K_start] : starts)
     if (K_start.rows() == P.n_u() && K_start.cols() == P.n_y() && K_start.allFinite())
       runs.push_back({name, K_start, {}, kInf, NLOPT_SUCCESS});
-  int evaluations_all = 0;
-  std::mutex progress_mutex;
+  std::atomic<int> evaluations_all{0};
   const int evaluations_total = std::max(1, per_start * static_cast<int>(starts.size()));
+  const std::thread::id caller = std::this_thread::get_id();
+  double reported = 0.0;
   synthesis_detail::for_each_index_parallel(runs.size(), [&](std::size_t r) {
     StartRun& run = runs[r];
     Search& s = run.s;
@@ -176,8 +180,9 @@ StructuredResult structured_gain(const SpecFile& spec, const GeneralizedPlant& P
     s.P = &P;
     s.entries = entries;
     s.progress = &progress;
-    s.progress_mutex = &progress_mutex;
     s.evaluations_all = &evaluations_all;
+    s.reporter = caller;
+    s.reported = &reported;
     s.evaluations_total = evaluations_total;
     s.what = fmt::format("structured gain from {}", run.name);
     s.K0 = Eigen::MatrixXd::Zero(P.n_u(), P.n_y());
@@ -210,6 +215,10 @@ StructuredResult structured_gain(const SpecFile& spec, const GeneralizedPlant& P
     run.rc = nlopt_optimize(o, x.data(), &fmin);
     if (s.error) std::rethrow_exception(s.error);
   });
+  // The calling thread's search may end first: the share spent, once all have ended.
+  const double spent = std::min(
+      1.0, static_cast<double>(evaluations_all.load()) / static_cast<double>(evaluations_total));
+  if (progress && spent > reported) progress(spent, "structured gain");
   double best = kInf;
   for (const StartRun& run : runs) {
     out.evaluations += run.s.evaluations;

@@ -9,8 +9,9 @@
 // (derivative-free, handles the nonsmooth max as the epigraph "minimize t subject to
 // phi_k / alpha_k <= t") over scaled coordinates K = K0 + S theta (S = |K0| entrywise, or
 // the row's scale where K0 is 0), from two starts: K*'s DC gain and the best usable sample's
-// static (or DC) gain, each projected onto the structure, searched side by side on the worker
-// pool; the better end wins (the earlier start on a tie, as in a serial run). The values
+// static (or DC) gain, each projected onto the structure, searched side by side (on the worker
+// pool, or on threads of their own when it is busy); the better end wins (the earlier start on
+// a tie, as in a serial run). The values
 // scored in the search are those of the generated samples (synthesis/sample_generation.h:
 // search_values; both loops must be stable), certified to a relative gap of 1e-6. The answer
 // is then certified like K*: every spec on the continuous loop and on the sampled loop at the

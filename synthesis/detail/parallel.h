@@ -21,6 +21,9 @@ namespace ccs::synthesis_detail {
 /// Defined in synthesis/worker_pool.cpp.
 bool run_on_worker_pool(std::size_t n, void (*call)(void*, std::size_t), void* context) noexcept;
 
+/// Where for_each_index_parallel runs when the worker pool is busy or cannot be used.
+enum class WhenPoolBusy { kOwnThreads, kThisThread };
+
 /// Runs fn(0..n-1) on up to hardware_concurrency() threads (this one included), each index
 /// once, taken in increasing order. Each index must write only its own results, so the outcome
 /// is the serial one; the exception of the lowest index that threw is rethrown after all have
@@ -29,7 +32,6 @@ bool run_on_worker_pool(std::size_t n, void (*call)(void*, std::size_t), void* c
 /// in dlopen()); when the pool is busy, threads of this call's own, or with kThisThread this
 /// thread alone (for tasks of a millisecond, which a new thread would cost more than it
 /// gains, as in a call nested in a pool task).
-enum class WhenPoolBusy { kOwnThreads, kThisThread };
 template <class F>
 void for_each_index_parallel(std::size_t n, F&& fn, WhenPoolBusy busy = WhenPoolBusy::kOwnThreads) {
   std::vector<std::exception_ptr> errors(n);

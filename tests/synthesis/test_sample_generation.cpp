@@ -6,6 +6,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -297,8 +298,11 @@ figures = false
 TEST_CASE("search values are the serial ones when shared across the cores, abandoned or not",
           "[synthesis][generation][parallel]") {
   // search_values evaluates a candidate's frequency-domain values side by side on the worker
-  // pool; nested in a pool task (the pool busy) it runs them one after the other. Both must give
-  // the same bits, with the same abandoned specs and the same partial sum, in either domain.
+  // pool; nested in a pool task (the pool busy) it runs them one after the other on that
+  // thread. Both must give the bits of the header's semantics, evaluated here one value at a
+  // time: the frequency-domain specs first, in the continuous domain the worse of the two
+  // loops' values, +inf after the spec at which the priced sum passes the level; the same
+  // partial sum; in either domain, at every level that abandons the candidate.
   const std::string path = std::string(CCS_SOURCE_DIR) + "/examples/mmt_3pprs.toml";
   for (const bool sampled : {false, true}) {
     SpecFile spec = parse_spec(slurp(path), path);
@@ -306,21 +310,50 @@ TEST_CASE("search values are the serial ones when shared across the cores, aband
     const auto n = static_cast<Eigen::Index>(spec.specs.size());
     Eigen::VectorXd prices(n);
     for (Eigen::Index k = 0; k < n; ++k) prices(k) = 1.0 + static_cast<double>(k);
+    const auto frequency_domain = [&](std::size_t k) {
+      const MeasureKind m = spec.specs[k].measure;
+      return m == MeasureKind::kHinf || m == MeasureKind::kRobust || m == MeasureKind::kH2;
+    };
+    std::vector<std::size_t> order;  // the evaluation's order
+    for (const bool pass : {true, false})
+      for (std::size_t k = 0; k < spec.specs.size(); ++k)
+        if (frequency_domain(k) == pass) order.push_back(k);
+    REQUIRE(order.front() != 0);  // the paper's effort spec (a step peak) is evaluated last
     for (const auto& c : spec.controllers) {
       INFO((sampled ? "sampled, " : "continuous, ") << c.name);
       const StateSpace K = StateSpace::gain(c.gain);
-      const std::vector<double> full = search_values(spec, spec.plant, K, K, 1e-6);
-      REQUIRE(full.size() == spec.specs.size());
-      // Thresholds that abandon the candidate after each spec of the evaluation's order, and
-      // none.
+      clear_hinf_memo();
+      const SampledLoop sl = sampled_closed_loop(spec.plant, K, 1.0 / spec.servo_rate_hz);
+      const ClosedLoop cl = closed_loop(spec.plant, K);
+      std::vector<double> reference(spec.specs.size());
+      for (const std::size_t k : order) {
+        const MeasureSpec& m = spec.specs[k];
+        reference[k] = sampled               ? evaluate_spec_sampled(m, sl, 1e-6).value
+                       : frequency_domain(k) ? std::max(evaluate_spec(m, cl.H, 1e-6).value,
+                                                        evaluate_spec_sampled(m, sl, 1e-6).value)
+                                             : evaluate_spec(m, cl.H, 1e-6).value;
+      }
+      // Levels that abandon the candidate after each spec of the evaluation's order (between
+      // two consecutive priced sums), and none.
       std::vector<double> levels = {1e300};
       double sum = 0.0;
-      for (Eigen::Index k = 0; k < n; ++k) {
-        sum += prices(k) * full[static_cast<std::size_t>(k)] / spec.specs[k].max;
-        levels.push_back(0.999 * sum);
+      for (const std::size_t k : order) {
+        const double before = sum;
+        sum += prices(static_cast<Eigen::Index>(k)) * reference[k] / spec.specs[k].max;
+        REQUIRE(sum > before);
+        levels.push_back(0.5 * (before + sum));
       }
-      for (const double level : levels) {
-        // Without the memo of certified norms, so that both evaluations compute every value.
+      for (std::size_t l = 0; l < levels.size(); ++l) {
+        const double level = levels[l];
+        // What the header says: after the l-th spec of the order (none for l = 0), +inf.
+        std::vector<double> expected(spec.specs.size(), std::numeric_limits<double>::infinity());
+        double expected_sum = 0.0;
+        for (const std::size_t k : order) {
+          expected[k] = reference[k];
+          expected_sum += prices(static_cast<Eigen::Index>(k)) * reference[k] / spec.specs[k].max;
+          if (expected_sum > level) break;
+        }
+        // Without the memo of certified norms, so that each evaluation computes every value.
         double partial_here = -1.0, partial_nested = -2.0;
         clear_hinf_memo();
         const std::vector<double> here =
@@ -331,40 +364,16 @@ TEST_CASE("search values are the serial ones when shared across the cores, aband
           if (i == 0)
             nested = search_values(spec, spec.plant, K, K, 1e-6, &prices, level, &partial_nested);
         });
-        CHECK(here == nested);
-        CHECK(partial_here == partial_nested);
-        if (level == 1e300) CHECK(here == full);
-        // What the header says, evaluated here one value at a time: the frequency-domain specs
-        // first, in the continuous domain the worse of the two loops' values, +inf after the
-        // spec at which the priced sum passes the level.
-        clear_hinf_memo();
-        const SampledLoop sl = sampled_closed_loop(spec.plant, K, 1.0 / spec.servo_rate_hz);
-        const ClosedLoop cl = closed_loop(spec.plant, K);
-        std::vector<std::size_t> order;
-        for (int pass = 0; pass < 2; ++pass)
-          for (std::size_t k = 0; k < spec.specs.size(); ++k) {
-            const MeasureKind m = spec.specs[k].measure;
-            const bool fd =
-                m == MeasureKind::kHinf || m == MeasureKind::kRobust || m == MeasureKind::kH2;
-            if (fd == (pass == 0)) order.push_back(k);
-          }
-        std::vector<double> expected(spec.specs.size(), std::numeric_limits<double>::infinity());
-        double expected_sum = 0.0;
-        for (const std::size_t k : order) {
-          const MeasureSpec& m = spec.specs[k];
-          const MeasureKind kind = m.measure;
-          const bool fd = kind == MeasureKind::kHinf || kind == MeasureKind::kRobust ||
-                          kind == MeasureKind::kH2;
-          const double vs = evaluate_spec_sampled(m, sl, 1e-6).value;
-          expected[k] = sampled ? vs
-                        : fd    ? std::max(evaluate_spec(m, cl.H, 1e-6).value, vs)
-                                : evaluate_spec(m, cl.H, 1e-6).value;
-          expected_sum += prices(static_cast<Eigen::Index>(k)) * expected[k] / m.max;
-          if (expected_sum > level) break;
-        }
         CHECK(here == expected);
+        CHECK(nested == expected);
         CHECK(partial_here == expected_sum);
+        CHECK(partial_nested == expected_sum);
+        const auto evaluated =
+            std::count_if(here.begin(), here.end(), [](double x) { return std::isfinite(x); });
+        CHECK(static_cast<std::size_t>(evaluated) == (l == 0 ? order.size() : l));
       }
+      clear_hinf_memo();
+      CHECK(search_values(spec, spec.plant, K, K, 1e-6) == reference);
     }
   }
 }

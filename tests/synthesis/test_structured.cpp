@@ -159,24 +159,37 @@ TEST_CASE("structured keys are checked", "[synthesis][structured][spec]") {
 
 TEST_CASE("the structured search gives the serial answer when its starts share the cores",
           "[synthesis][structured][parallel]") {
-  // structured_gain runs its starts' searches side by side on the worker pool; nested in a pool
-  // task (the pool busy) it runs them one after the other. The answer must be the same bits.
+  // structured_gain runs its starts' searches side by side. The reference is each start
+  // searched alone (a search of one start runs on the calling thread) with the same budget:
+  // the answer is the better one's, the earlier start's on a tie, with the evaluations summed.
   const std::string path = std::string(CCS_SOURCE_DIR) + "/examples/mmt_3pprs_generated.toml";
   SpecFile spec = parse_spec(slurp(path), path);
-  spec.structured.evaluations = 60;
   const std::vector<std::pair<std::string, Eigen::MatrixXd>> starts = {
       {"K1", spec.controllers[0].gain}, {"K5", spec.controllers[4].gain}};
-  const StructuredResult here = structured_gain(spec, spec.plant, starts);
+  spec.structured.evaluations = 30;  // per start when searched alone
+  std::vector<StructuredResult> alone;
+  for (const auto& start : starts) alone.push_back(structured_gain(spec, spec.plant, {start}));
+  spec.structured.evaluations = 60;  // 30 per start
+  const StructuredResult both = structured_gain(spec, spec.plant, starts);
+  const std::size_t winner = alone[1].search_value < alone[0].search_value ? 1 : 0;
+  CHECK(alone[0].evaluations == 30);
+  CHECK(alone[1].evaluations == 30);
+  CHECK(both.evaluations == alone[0].evaluations + alone[1].evaluations);
+  CHECK(both.start == starts[winner].first);
+  CHECK(both.K == alone[winner].K);
+  CHECK(both.start_value == alone[winner].start_value);
+  CHECK(both.search_value == alone[winner].search_value);
+  CHECK(both.continuous == alone[winner].continuous);
+  CHECK(both.sampled == alone[winner].sampled);
+  CHECK(both.worst_normalized == alone[winner].worst_normalized);
+  // And the same when the pool is busy (nested in a pool task: the starts on threads of their
+  // own).
   StructuredResult nested;
   synthesis_detail::for_each_index_parallel(2, [&](std::size_t i) {
     if (i == 0) nested = structured_gain(spec, spec.plant, starts);
   });
-  CHECK(here.evaluations == 60);
-  CHECK(nested.evaluations == here.evaluations);
-  CHECK(nested.K == here.K);
-  CHECK(nested.start == here.start);
-  CHECK(nested.start_value == here.start_value);
-  CHECK(nested.search_value == here.search_value);
-  CHECK(nested.message == here.message);
-  CHECK(nested.worst_normalized == here.worst_normalized);
+  CHECK(nested.K == both.K);
+  CHECK(nested.start == both.start);
+  CHECK(nested.search_value == both.search_value);
+  CHECK(nested.evaluations == both.evaluations);
 }
