@@ -19,6 +19,7 @@
 
 #include "plant_models/errors.h"
 #include "plant_models/stability.h"
+#include "specs/detail/double_double.h"
 
 extern "C" {
 // Fortran prototypes; the trailing size_t are gfortran's hidden CHARACTER lengths.
@@ -256,8 +257,8 @@ void require_stable(const StateSpace& H, bool discrete, const char* fn, Eigen::V
 // The balanced realization of a map already validated and judged stable, with its poles.
 Sys balanced_sys(const StateSpace& H, bool discrete, Eigen::VectorXcd poles) {
   const StateSpace b = balanced(H);
-  return Sys{b.A, b.B, b.C, b.D, b.n_states(), b.n_inputs(), b.n_outputs(), discrete,
-             std::move(poles)};
+  return Sys{
+      b.A, b.B, b.C, b.D, b.n_states(), b.n_inputs(), b.n_outputs(), discrete, std::move(poles)};
 }
 
 Sys make_sys(const StateSpace& H, bool discrete, const char* fn) {
@@ -395,21 +396,9 @@ inline void two_sum(double a, double b, double& s, double& e) {
   e = (a - (s - bb)) + (b - bb);
 }
 
-// C += sign * A B (sign = +1 or -1, exact).
+// C += sign * A B (sign = +1 or -1, exact to the Dot2 bound; specs/detail/double_double.h).
 void dd_gemm(DD& C, const MatrixXd& A, const MatrixXd& B, double sign = 1.0) {
-  for (Index j = 0; j < B.cols(); ++j)
-    for (Index i = 0; i < A.rows(); ++i) {
-      double sum = C.hi(i, j), c = C.lo(i, j);
-      for (Index k = 0; k < A.cols(); ++k) {
-        const double a = sign * A(i, k);
-        const double p = a * B(k, j);
-        const double ep = std::fma(a, B(k, j), -p);
-        double e;
-        two_sum(sum, p, sum, e);
-        c += e + ep;
-      }
-      two_sum(sum, c, C.hi(i, j), C.lo(i, j));
-    }
+  specs_detail::dd_gemm(C.hi, C.lo, A, B, sign);
 }
 void dd_gemm(DD& C, const MatrixXd& A, const DD& B, double sign = 1.0) {
   dd_gemm(C, A, B.hi, sign);
@@ -532,7 +521,8 @@ bool schur_complement(const DD& M11, const DD& M21, const DD& M22, Schur& out) {
     DD E(m, m);
     E.hi.setIdentity();
     dd_gemm(E, negM22, out.Z, -1.0);
-    dd_gemm(out.Z, out.Z.hi, E.value());
+    const MatrixXd z_hi = out.Z.hi;  // dd_gemm's A must not be its C
+    dd_gemm(out.Z, z_hi, E.value());
   }
   DD E(m, m);
   E.hi.setIdentity();
@@ -898,8 +888,8 @@ class HinfMemo {
     const Eigen::Index dims[3] = {H.n_states(), H.n_inputs(), H.n_outputs()};
     std::string k;
     k.reserve(sizeof dims + sizeof rel_tol + 1 +
-              sizeof(double) * static_cast<std::size_t>(H.A.size() + H.B.size() + H.C.size() +
-                                                        H.D.size()));
+              sizeof(double) *
+                  static_cast<std::size_t>(H.A.size() + H.B.size() + H.C.size() + H.D.size()));
     k.append(reinterpret_cast<const char*>(dims), sizeof dims);
     k.append(reinterpret_cast<const char*>(&rel_tol), sizeof rel_tol);
     k.push_back(discrete ? 'd' : 'c');
@@ -966,7 +956,7 @@ HinfNorm hinf_decoupled(const StateSpace& H, bool discrete, double rel_tol, cons
     HinfNorm part;
     if (!memo.find(k, part)) {
       // One part is the whole map (in its own order), whose poles are known already.
-      Eigen::VectorXcd part_poles = blocks.size() == 1 ? poles
+      Eigen::VectorXcd part_poles = blocks.size() == 1     ? poles
                                     : b.sys.n_states() > 0 ? eigenvalues_balanced(b.sys.A)
                                                            : Eigen::VectorXcd();
       part = hinf_core(balanced_sys(b.sys, discrete, std::move(part_poles)), rel_tol, fn);
