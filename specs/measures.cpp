@@ -184,7 +184,8 @@ double h2_norm(const StateSpace& H) {
   return std::sqrt(std::max(0.5 * (tc + to), 0.0));
 }
 
-StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_tol) {
+StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_tol,
+                   bool polish_peak) {
   check_rel_tol(rel_tol, "step_peak");
   const System s = prepare(H, "step_peak");
   const VectorXd u = input_scale.size() == 0 ? VectorXd::Ones(s.m) : input_scale;
@@ -320,6 +321,11 @@ StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_
     auto exact = [&](double tt) { return (yinf + s.C * ((s.A * tt).exp() * z0)).norm(); };
     double a = std::max(0.0, best_t - best_h), b = best_t + best_h;
     out.peak = exact(best_t);
+    if (!polish_peak) {
+      if (out.final_value > out.peak) out.peak = out.final_value, out.time = kInf;
+      out.upper = std::max(out.upper, out.peak);
+      return out;
+    }
     const double g = 0.5 * (std::sqrt(5.0) - 1.0);
     double x1 = b - g * (b - a), x2 = a + g * (b - a), f1 = exact(x1), f2 = exact(x2);
     for (int it = 0; it < 80 && b - a > 1e-15 * std::max(1.0, b); ++it) {

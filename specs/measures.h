@@ -58,12 +58,18 @@ struct StepPeak {
 /// sample, halving stops once the curvature term is below it, and the interval's bound is
 /// reported as it is. That floor, not rel_tol, then sets the gap: up to ~2e-6 relative on the
 /// randomized tests (lightly damped modes, states scaled over 1e-5..1e5), ~1e-9 on Table II.
+/// The attained value `peak` is the local maximum of ||y|| around the best sample (a golden-
+/// section search on e^{At}, about 50 matrix exponentials); with polish_peak = false it is
+/// ||y|| at the best sample itself (one exponential), for a caller that uses `upper` alone (a
+/// search): `upper` is the same number either way, because the polished peak stays below the
+/// march's bound, which lies rel_tol / 2 above the best sample (tests/specs compare the two on
+/// random hard loops).
 /// @throws InputError if H is invalid or not stable, or input_scale has the wrong size.
 /// @throws NumericalError if the Lyapunov metric fails its check, or more than 5e6 samples
 ///         would be needed (the measure cannot be computed for this loop).
 [[nodiscard]] StepPeak step_peak(const StateSpace& H,
                                  const Eigen::VectorXd& input_scale = Eigen::VectorXd(),
-                                 double rel_tol = 1e-10);
+                                 double rel_tol = 1e-10, bool polish_peak = true);
 
 struct PeakToPeak {
   double norm = 0.0;        // attained lower bound: max_i sum_j (|D_ij| + ||h_ij||_1)

@@ -204,11 +204,13 @@ struct SpecValue {
 };
 
 /// Evaluates one spec on a closed loop H (w -> z of the plant), certified to the relative gap
-/// rel_tol (1e-10 for every reported value; a search may ask for less). Throws InputError if
-/// H is not stable (the measures are defined for stable H only), NumericalError if the
-/// measure cannot certify its value.
+/// rel_tol (1e-10 for every reported value; a search may ask for less). With need_lower =
+/// false the caller uses `value` alone (a search): it is the same number, and `lower` is then
+/// a cruder witness where polishing it costs work (the step peak's at its best sample, not at
+/// the local maximum; specs/measures.h). Throws InputError if H is not stable (the measures are
+/// defined for stable H only), NumericalError if the measure cannot certify its value.
 [[nodiscard]] SpecValue evaluate_spec(const MeasureSpec& spec, const StateSpace& H,
-                                      double rel_tol = 1e-10);
+                                      double rel_tol = 1e-10, bool need_lower = true);
 
 /// The same spec on a sampled-data loop (specs/measures_sampled.h), in the same unit. Throws
 /// InputError if the loop is not stable, NumericalError if the measure cannot certify.

@@ -8,7 +8,8 @@
 
 namespace ccs {
 
-SpecValue evaluate_spec(const MeasureSpec& spec, const StateSpace& H, double rel_tol) {
+SpecValue evaluate_spec(const MeasureSpec& spec, const StateSpace& H, double rel_tol,
+                        bool need_lower) {
   // Every measure returns a certified interval; the relative gap is rel_tol unless the loop is
   // so ill-conditioned that its certificate needs more (then the wider gap is what it is).
   switch (spec.measure) {
@@ -22,7 +23,8 @@ SpecValue evaluate_spec(const MeasureSpec& spec, const StateSpace& H, double rel
     }
     case MeasureKind::kStepPeak: {
       const StepPeak r =
-          step_peak(select_channels(H, spec.inputs, spec.outputs), spec.input_scale, rel_tol);
+          step_peak(select_channels(H, spec.inputs, spec.outputs), spec.input_scale, rel_tol,
+                    /*polish_peak=*/need_lower);
       return {r.upper, r.peak};
     }
     case MeasureKind::kPeakToPeak: {

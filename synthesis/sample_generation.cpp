@@ -247,7 +247,7 @@ std::vector<double> search_values(const SpecFile& spec, const GeneralizedPlant& 
         const MeasureSpec& m = spec.specs[tasks[i].k];
         try {
           task_value[i] = tasks[i].sampled ? evaluate_spec_sampled(m, sl, rel_tol).value
-                                           : evaluate_spec(m, cl.H, rel_tol).value;
+                                           : evaluate_spec(m, cl.H, rel_tol, false).value;
         } catch (...) {
           task_error[i] = std::current_exception();
         }
@@ -264,7 +264,7 @@ std::vector<double> search_values(const SpecFile& spec, const GeneralizedPlant& 
     } else if (sampled_domain) {
       v[k] = evaluate_spec_sampled(m, sl, rel_tol).value;
     } else {
-      v[k] = evaluate_spec(m, cl.H, rel_tol).value;
+      v[k] = evaluate_spec(m, cl.H, rel_tol, /*need_lower=*/false).value;
     }
     if (prices) {
       sum += (*prices)(static_cast<Eigen::Index>(k)) * v[k] / m.max;

@@ -10,6 +10,7 @@
 #include <unsupported/Eigen/MatrixFunctions>
 
 #include "plant_models/state_space.h"
+#include "random_systems.h"
 #include "specs/measures.h"
 
 using Eigen::MatrixXd;
@@ -110,4 +111,44 @@ TEST_CASE(
     // The floor of the march's rounding bound sets the gap here (measured up to 2.1e-6).
     CHECK(sp.upper <= brute * (1.0 + 1e-5));
   }
+}
+
+TEST_CASE(
+    "step_peak without the polish of the attained value gives the same upper bound to the bit "
+    "on random hard loops, at the search's gap and the reports' gap",
+    "[measures][step_peak]") {
+  std::mt19937 g(20261223);
+  int compared = 0, polished_higher = 0;
+  for (int trial = 0; compared < 200 && trial < 3000; ++trial) {
+    const ccs_test::RandomSystem rs = ccs_test::random_system(g);
+    // Small orders and damping ratios above 1e-3 keep the march short (the lightest damping
+    // of the generator needs millions of samples, and this property does not depend on it).
+    if (rs.H.A.rows() > 6) continue;
+    const Eigen::VectorXcd poles = rs.H.A.eigenvalues();
+    bool light = false;
+    for (const auto& q : poles) light = light || -q.real() < 1e-3 * std::abs(q);
+    if (light) continue;
+    const VectorXd u = VectorXd::LinSpaced(rs.H.B.cols(), 0.5, 1.5);
+    for (const double rel_tol : {1e-3, 1e-10}) {
+      ccs::StepPeak polished, plain;
+      try {
+        polished = ccs::step_peak(rs.H, u, rel_tol);
+      } catch (const std::exception&) {
+        continue;  // a loop the measure declines (too many samples): not this property
+      }
+      plain = ccs::step_peak(rs.H, u, rel_tol, /*polish_peak=*/false);
+      INFO("trial " << trial << " rel_tol " << rel_tol << " n = " << rs.H.A.rows());
+      CHECK(plain.upper == polished.upper);
+      CHECK(plain.final_value == polished.final_value);
+      // The unpolished witness is attained too (y at the best sample), so never above the
+      // polished local maximum around that sample, and inside the certified interval.
+      CHECK(plain.peak <= polished.peak);
+      CHECK(plain.peak <= plain.upper);
+      if (polished.peak > plain.peak) ++polished_higher;
+      ++compared;
+    }
+  }
+  INFO(compared << " comparisons, the polish raised the witness in " << polished_higher);
+  CHECK(compared >= 200);
+  CHECK(polished_higher > 0);  // the polish does something, so the comparison means something
 }
