@@ -12,6 +12,7 @@
 #include <cstddef>
 #include <limits>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <unordered_map>
 #include <utility>
@@ -562,11 +563,16 @@ bool schur_complement(const DD& M11, const DD& M21, const DD& M22, Schur& out) {
 // i.e. further steps may still help. (Newton steps in plain double precision first were
 // tried and dropped: on one of the 1000 random discrete systems of the certified-norm test
 // they led to an X that the double-double steps could not refine, and they saved nothing.)
-bool newton_refine(const Sys& s, double gamma, const VectorXd& reg, DD& X, bool fast) {
+// *blocks_at_x gets brl_blocks(s, X, gamma) of the X it leaves (computed for its residual
+// anyway, so that check_brl need not repeat them), or stays empty if none was computed.
+bool newton_refine(const Sys& s, double gamma, const VectorXd& reg, DD& X, bool fast,
+                   std::optional<BrlBlocks>& blocks_at_x) {
   const double stop_below = fast ? 1e-3 * reg.minCoeff() : 0.0;
   const int N = static_cast<int>(s.n);
-  auto residual = [&](const DD& Xc, MatrixXd& Ac, MatrixXd& R) {
-    const BrlBlocks b = brl_blocks(s, Xc, gamma);
+  blocks_at_x.reset();
+  auto residual = [&](const DD& Xc, MatrixXd& Ac, MatrixXd& R, std::optional<BrlBlocks>& out) {
+    out.emplace(brl_blocks(s, Xc, gamma));
+    const BrlBlocks& b = *out;
     Schur sc(s.m);
     if (!schur_complement(b.M11, b.M21, b.M22, sc)) return false;
     R = sc.S;
@@ -592,7 +598,7 @@ bool newton_refine(const Sys& s, double gamma, const VectorXd& reg, DD& X, bool 
     return true;
   };
   MatrixXd Ac, R, dX;
-  if (!residual(X, Ac, R)) return false;
+  if (!residual(X, Ac, R, blocks_at_x)) return false;
   double rn = R.norm();
   for (int it = 0; it < 30 && rn > 0.0; ++it) {
     if (rn < stop_below) return true;
@@ -601,18 +607,22 @@ bool newton_refine(const Sys& s, double gamma, const VectorXd& reg, DD& X, bool 
     // overshoot; halve it until the residual decreases.
     DD Xn = X;
     MatrixXd Acn, Rn;
+    std::optional<BrlBlocks> bn;
     double rnn = kInf;
     for (double t = 1.0; t >= 1.0 / 64.0; t *= 0.5) {
       DD Xt = X;
       dd_add(Xt, MatrixXd(t * dX));
       MatrixXd Act, Rt;
-      if (!residual(Xt, Act, Rt)) continue;
+      std::optional<BrlBlocks> bt;
+      if (!residual(Xt, Act, Rt, bt)) continue;
       const double r = Rt.norm();
-      if (r < rnn) Xn = std::move(Xt), Acn = std::move(Act), Rn = std::move(Rt), rnn = r;
+      if (r < rnn)
+        Xn = std::move(Xt), Acn = std::move(Act), Rn = std::move(Rt), bn = std::move(bt), rnn = r;
       if (rnn < rn) break;
     }
     if (!(rnn < rn)) return false;  // no progress: keep the better one
     X = std::move(Xn);
+    blocks_at_x = std::move(bn);
     Ac = std::move(Acn);
     R = std::move(Rn);
     if (!(rnn < 0.9 * rn)) return false;
@@ -637,10 +647,12 @@ struct BrlCheck {
   std::string reason;
 };
 
-BrlCheck check_brl(const Sys& s, const DD& X, double gamma) {
+// blocks: brl_blocks(s, X, gamma) if the caller has them (newton_refine), else computed here.
+BrlCheck check_brl(const Sys& s, const DD& X, double gamma,
+                   std::optional<BrlBlocks> blocks = std::nullopt) {
   BrlCheck r;
   const Index n = s.n, m = s.m;
-  BrlBlocks b = brl_blocks(s, X, gamma);
+  BrlBlocks b = blocks ? std::move(*blocks) : brl_blocks(s, X, gamma);
   if (!b.M11.hi.allFinite() || !b.M21.hi.allFinite() || !b.M22.hi.allFinite()) {
     r.reason = "the certificate matrix overflowed";
     return r;
@@ -757,11 +769,12 @@ HinfCertificate certify(const Sys& s, double gamma, double lower) {
     // The fast refinement first; if it ended early and its X fails the check, refine on.
     DD X(X0);
     BrlCheck c;
-    if (newton_refine(sn, gn, reg, X, true)) {
-      c = check_brl(sn, X, gn);
-      if (!c.ok) newton_refine(sn, gn, reg, X, false);
+    std::optional<BrlBlocks> blocks;  // brl_blocks at X, from the refinement
+    if (newton_refine(sn, gn, reg, X, true, blocks)) {
+      c = check_brl(sn, X, gn, std::move(blocks));
+      if (!c.ok) newton_refine(sn, gn, reg, X, false, blocks);
     }
-    if (!c.ok) c = check_brl(sn, X, gn);
+    if (!c.ok) c = check_brl(sn, X, gn, std::move(blocks));
     cert.margin = c.margin;
     cert.error_bound = c.floor;
     if (c.ok) {
