@@ -341,6 +341,8 @@ struct PlantRhs {
     if (llt.info() != Eigen::Success) {
       throw NumericalError("simulate: the plant's M is not positive definite (Cholesky failed)");
     }
+    l_factor = llt.matrixLLT();
+    l_diag_inv = l_factor.diagonal().cwiseInverse();
     return frozen_accel(t, xd);
   }
 
@@ -358,7 +360,26 @@ struct PlantRhs {
     }
     Vector6d rhs = tau_ext(t) - data.h - data.g - data.tau_gyro;
     rhs.noalias() += data.kin.Jinv.transpose() * tau_qa;
-    return llt.solve(rhs);
+    return solve_m(rhs);
+  }
+
+  // M^-1 b by the two triangular solves of M = L L^T, each division by L's diagonal a product
+  // with its reciprocal (computed once per factorization). A division's latency sat in the
+  // solves' dependency chains: Eigen's LLT solve, four per tick, was 10.6 % of the default
+  // spec's run time (perf). The reciprocal adds at most one rounding per element (relative
+  // 1.1e-16), far below the integration error the step-halving check measures.
+  Vector6d solve_m(Vector6d b) const {
+    for (int i = 0; i < 6; ++i) {
+      double v = b[i];
+      for (int k = 0; k < i; ++k) v -= l_factor(i, k) * b[k];
+      b[i] = v * l_diag_inv[i];
+    }
+    for (int i = 5; i >= 0; --i) {
+      double v = b[i];
+      for (int k = i + 1; k < 6; ++k) v -= l_factor(k, i) * b[k];
+      b[i] = v * l_diag_inv[i];
+    }
+    return b;
   }
 
   Vector6d eval_accel(double t, const Vector6d& x, const Vector6d& xd) {
@@ -368,6 +389,8 @@ struct PlantRhs {
 
   bool has_friction = false;
   Eigen::LLT<Matrix6d> llt{};
+  Matrix6d l_factor = Matrix6d::Identity();  // llt's L (lower triangle; the rest unused)
+  Vector6d l_diag_inv = Vector6d::Ones();    // 1 / diag(L)
 };
 
 }  // namespace
