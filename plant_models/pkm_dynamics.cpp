@@ -28,6 +28,34 @@ struct Geometry {
   V3 rho, cphi, sphi;
 };
 
+// The fields of a Geometry that M needs, by reference: either a Geometry's own or those of a
+// PkmKinematics (dynamics_at_pose), which are then not copied.
+template <class T>
+struct GeometryView {
+  using V3 = Eigen::Matrix<T, 3, 1>;
+  const Eigen::Matrix<T, 3, 3>& H;
+  const V3& axis;
+  T cos_beta;
+  const std::array<Eigen::Matrix<T, 3, 6>, 3>& G;
+  const std::array<V3, 3>& u;
+  const std::array<V3, 3>& e;
+  const V3& rho;
+  const V3& cphi;
+  const V3& sphi;
+};
+
+template <class T>
+GeometryView<T> view_of(const Geometry<T>& g) {
+  return {g.H, g.axis, g.cos_beta, g.G, g.u, g.e, g.rho, g.cphi, g.sphi};
+}
+
+// Chain i's joint rates per unit C_i_dot (differentiated Eq. 2): theta_dot = c_th^T C_dot,
+// phi_dot = c_phi^T C_dot, d_dot = c_d^T C_dot. M and h both need them.
+template <class T>
+struct ChainRates {
+  std::array<Eigen::Matrix<T, 3, 1>, 3> c_th, c_phi, c_d;
+};
+
 // The same formulas as inverse_kinematics(), but only algebraic functions of C_i and sin/cos of
 // the Euler angles (no atan2/acos), so that automatic differentiation is exact to rounding.
 template <class T>
@@ -67,8 +95,10 @@ Geometry<T> geometry_t(const Machine& m, const Eigen::Matrix<T, 6, 1>& x) {
 // linear function of C_i_dot = G_i x_dot (theta_i, rho_i, phi_i and d_i depend on C_i alone), so
 // the chain contributes G_i^T Q_i G_i with a 3x3 apparent inertia Q_i at C_i; with G_i = [I, B_i]
 // that is [Q, Q B; B^T Q, B^T Q B] (3x3 blocks instead of 6x6 outer products).
+// rates, if given, gets each chain's c_th, c_phi and c_d as computed here.
 template <class T>
-Eigen::Matrix<T, 6, 6> accumulate_mass(const Machine& m, const Geometry<T>& g) {
+Eigen::Matrix<T, 6, 6> accumulate_mass(const Machine& m, const GeometryView<T>& g,
+                                       ChainRates<T>* rates = nullptr) {
   using V3 = Eigen::Matrix<T, 3, 1>;
   using M3 = Eigen::Matrix<T, 3, 3>;
   const T l(m.l_link), rb(m.r_base);
@@ -85,6 +115,11 @@ Eigen::Matrix<T, 6, 6> accumulate_mass(const Machine& m, const Geometry<T>& g) {
     const V3 c_th = e / g.rho[i];
     const V3 c_phi = u / (l * sphi);
     const V3 c_d = z - (cphi / sphi) * u;
+    if (rates) {
+      rates->c_th[static_cast<std::size_t>(i)] = c_th;
+      rates->c_phi[static_cast<std::size_t>(i)] = c_phi;
+      rates->c_d[static_cast<std::size_t>(i)] = c_d;
+    }
     // Carriage + rail + slider move on the circle r_b (speed r_b theta_dot); slider also at d_dot:
     // m_circ r_b^2 c_th c_th^T + m_sl c_d c_d^T.
     // Link: centre (B_i + C_i)/2 with velocity Cv C_dot, Cv = 0.5 (I + r_b e c_th^T + z c_d^T);
@@ -142,7 +177,8 @@ Eigen::Matrix<T, 6, 6> accumulate_mass(const Machine& m, const Geometry<T>& g) {
 
 template <class T>
 Eigen::Matrix<T, 6, 6> mass_matrix_t(const Machine& m, const Eigen::Matrix<T, 6, 1>& x) {
-  return accumulate_mass<T>(m, geometry_t<T>(m, x));
+  const Geometry<T> g = geometry_t<T>(m, x);
+  return accumulate_mass<T>(m, view_of(g));
 }
 
 using Ad6 = Eigen::AutoDiffScalar<Eigen::Matrix<double, 6, 1>>;
@@ -235,18 +271,11 @@ static void dynamics_at_pose_checked(const Machine& machine, const Vector6d& xdo
   const Vector6d& x = k.x;
   kinematic_rates(machine, xdot, k);
 
+  ChainRates<double> rates;
   {
-    Geometry<double> geo;
-    geo.H = k.H;
-    geo.axis = k.axis;
-    geo.cos_beta = k.R(2, 2);  // cos(beta)
-    geo.G = k.G;
-    geo.u = k.u;
-    geo.e = k.e;
-    geo.rho = k.rho;
-    geo.cphi = k.cos_phi;
-    geo.sphi = k.sin_phi;
-    data.M = accumulate_mass<double>(machine, geo);
+    const GeometryView<double> geo{
+        k.H, k.axis, k.R(2, 2) /* cos(beta) */, k.G, k.u, k.e, k.rho, k.cos_phi, k.sin_phi};
+    data.M = accumulate_mass<double>(machine, geo, &rates);
   }
   data.kinetic_energy = 0.5 * xdot.dot(data.M * xdot);
 
@@ -256,7 +285,7 @@ static void dynamics_at_pose_checked(const Machine& machine, const Vector6d& xdo
   // G_i^T F_i with a force F_i at C_i; G_i^T F = [F; H^T (s_i x F)] (a force at the point s_i of
   // the platform), summed over the chains and bodies before the one product with H^T.
   const double g0 = machine.gravity;
-  const double rb = machine.r_base, l = machine.l_link;
+  const double rb = machine.r_base;
   const double m_circ = machine.m_carriage + machine.m_rail + machine.m_slider;
   const double m_sl = machine.m_slider, m_l = machine.m_link;
   const double Ia_l = machine.link_inertia_axial(), Ip_l = machine.link_inertia_perp();
@@ -268,10 +297,10 @@ static void dynamics_at_pose_checked(const Machine& machine, const Vector6d& xdo
     const Eigen::Vector3d& u = k.u[i];
     const Eigen::Vector3d& e = k.e[i];
     const double cphi = k.cos_phi[i], sphi = k.sin_phi[i];
-    // theta_dot = c_th^T C_dot, phi_dot = c_phi^T C_dot, d_dot = c_d^T C_dot (as in M).
-    const Eigen::Vector3d c_th = e / k.rho[i];
-    const Eigen::Vector3d c_phi = u / (l * sphi);
-    const Eigen::Vector3d c_d = z - (cphi / sphi) * u;
+    // theta_dot = c_th^T C_dot, phi_dot = c_phi^T C_dot, d_dot = c_d^T C_dot (M's).
+    const Eigen::Vector3d& c_th = rates.c_th[static_cast<std::size_t>(i)];
+    const Eigen::Vector3d& c_phi = rates.c_phi[static_cast<std::size_t>(i)];
+    const Eigen::Vector3d& c_d = rates.c_d[static_cast<std::size_t>(i)];
     const double thd = k.qdot_a[i], phd = k.phidot[i];
     const double thdd = k.qddot_bias[i], ddd = k.qddot_bias[3 + i], phdd = k.phiddot_bias[i];
     // Carriage + rail + slider (r_b theta) and slider (d).
