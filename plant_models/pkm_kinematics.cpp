@@ -40,7 +40,12 @@ const char* issue_text(PoseIssue issue) {
   return "?";
 }
 
-double wrap_angle(double a) { return std::remainder(a, 2.0 * std::numbers::pi); }
+// IEEE remainder returns a itself when |a| <= pi (the nearest multiple of 2 pi is 0, and a tie at
+// pi rounds to the even 0): the comparison gives the same bits and skips libm's call, which the
+// forward kinematics' residual made three times per chord step.
+double wrap_angle(double a) {
+  return std::abs(a) <= std::numbers::pi ? a : std::remainder(a, 2.0 * std::numbers::pi);
+}
 
 }  // namespace
 

@@ -6,6 +6,8 @@
 #include <Eigen/SVD>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
+#include <limits>
 #include <numbers>
 #include <random>
 
@@ -470,4 +472,26 @@ TEST_CASE(
   for (int i = 0; i <= 400; ++i) compare(hemisphere_pose((34.5 + 1.5 * i / 400.0) * kDeg, 0.3));
   CHECK(near >= 10);
   CHECK(by_bound - by_bound_random < 400);
+}
+
+TEST_CASE(
+    "the angle wrap's shortcut is exact: IEEE remainder(a, 2 pi) returns a itself for every "
+    "|a| <= pi and differs just above",
+    "[kinematics]") {
+  // wrap_angle (pkm_kinematics.cpp) returns a without calling remainder when |a| <= pi; this is
+  // the property of libm's remainder that makes that the same bits.
+  const double two_pi = 2.0 * kPi;
+  auto same_bits = [](double x, double y) { return std::memcmp(&x, &y, sizeof x) == 0; };
+  std::mt19937_64 rng(43);
+  std::uniform_real_distribution<double> u(-kPi, kPi);
+  std::uniform_int_distribution<int> e(-1074, 1);
+  for (int i = 0; i < 200000; ++i) {
+    const double a = i % 2 == 0 ? u(rng) : std::ldexp(u(rng) / kPi, e(rng));  // tiny ones too
+    REQUIRE(same_bits(std::remainder(a, two_pi), a));
+  }
+  for (const double a :
+       {kPi, -kPi, 0.0, -0.0, std::nextafter(kPi, 0.0), std::numeric_limits<double>::denorm_min()})
+    CHECK(same_bits(std::remainder(a, two_pi), a));
+  const double above = std::nextafter(kPi, 4.0);
+  CHECK_FALSE(same_bits(std::remainder(above, two_pi), above));
 }
