@@ -341,8 +341,20 @@ struct PlantRhs {
     if (llt.info() != Eigen::Success) {
       throw NumericalError("simulate: the plant's M is not positive definite (Cholesky failed)");
     }
-    l_factor = llt.matrixLLT();
-    l_diag_inv = l_factor.diagonal().cwiseInverse();
+    {
+      const Matrix6d& L = llt.matrixLLT();  // lower triangle
+      Matrix6d l_inv = Matrix6d::Zero();
+      for (int j = 0; j < 6; ++j) {
+        // Column j of L^-1: L y = e_j, y_i = 0 for i < j.
+        l_inv(j, j) = 1.0 / L(j, j);
+        for (int i = j + 1; i < 6; ++i) {
+          double v = 0.0;
+          for (int k = j; k < i; ++k) v -= L(i, k) * l_inv(k, j);
+          l_inv(i, j) = v / L(i, i);
+        }
+      }
+      m_inv.noalias() = l_inv.transpose() * l_inv;
+    }
     return frozen_accel(t, xd);
   }
 
@@ -363,24 +375,14 @@ struct PlantRhs {
     return solve_m(rhs);
   }
 
-  // M^-1 b by the two triangular solves of M = L L^T, each division by L's diagonal a product
-  // with its reciprocal (computed once per factorization). A division's latency sat in the
-  // solves' dependency chains: Eigen's LLT solve, four per tick, was 10.6 % of the default
-  // spec's run time (perf). The reciprocal adds at most one rounding per element (relative
-  // 1.1e-16), far below the integration error the step-halving check measures.
-  Vector6d solve_m(Vector6d b) const {
-    for (int i = 0; i < 6; ++i) {
-      double v = b[i];
-      for (int k = 0; k < i; ++k) v -= l_factor(i, k) * b[k];
-      b[i] = v * l_diag_inv[i];
-    }
-    for (int i = 5; i >= 0; --i) {
-      double v = b[i];
-      for (int k = i + 1; k < 6; ++k) v -= l_factor(k, i) * b[k];
-      b[i] = v * l_diag_inv[i];
-    }
-    return b;
-  }
+  // M^-1 b with M^-1 formed once per factorization (M = L L^T, L^-1 by forward substitution,
+  // M^-1 = L^-T L^-1): the four RK4 stages of a tick then each take a 6 x 6 product, whose rows
+  // are independent, instead of two triangular solves, whose every element waits on the one
+  // before (Eigen's LLT solve, four per tick, was 10.6 % of the default spec's run time by
+  // perf). M is symmetric positive definite with a condition number of ~1e5 here: the explicit
+  // inverse costs ~cond eps relative, far below the integration error the step-halving check
+  // measures.
+  Vector6d solve_m(const Vector6d& b) const { return m_inv * b; }
 
   Vector6d eval_accel(double t, const Vector6d& x, const Vector6d& xd) {
     evaluate_dynamics(plant, x, xd, spindle(t), data);
@@ -389,8 +391,7 @@ struct PlantRhs {
 
   bool has_friction = false;
   Eigen::LLT<Matrix6d> llt{};
-  Matrix6d l_factor = Matrix6d::Identity();  // llt's L (lower triangle; the rest unused)
-  Vector6d l_diag_inv = Vector6d::Ones();    // 1 / diag(L)
+  Matrix6d m_inv = Matrix6d::Identity();  // M^-1 of the last factorization
 };
 
 }  // namespace
