@@ -223,7 +223,7 @@ const ControlOutput& ControlLaw::update(const PathSample& ref, const Vector6d& x
   const ConditioningDetail detail =
       config_.conditioning_values ? ConditioningDetail::estimates : ConditioningDetail::status;
   if (known_pose) {
-    data_.kin = *known.pose;
+    if (known.pose != &data_.kin) data_.kin = *known.pose;  // kinematics_workspace(): in place
     dynamics_at_pose(model_, xdot, spindle, data_);
     if (config_.conditioning_check)
       conditioning_from_chord(model_, *known.chord, data_.kin, detail);

@@ -248,6 +248,12 @@ class ControlLaw {
   [[nodiscard]] const Machine& model() const noexcept { return model_; }
   /// Current state of the linear controller (n_x entries).
   [[nodiscard]] const Eigen::VectorXd& controller_state() const noexcept { return xk_; }
+  /// The law's own kinematics of its model. A drive that computes the model's pose level at
+  /// the pose it measures (forward_kinematics' output) may compute it here and pass this as
+  /// ModelKinematicsAtPose::pose: update() then uses it in place instead of copying 2.3 kB per
+  /// tick. update() overwrites the rest (velocity level, J and the conditioning) and, without
+  /// a known pose, the whole.
+  [[nodiscard]] PkmKinematics& kinematics_workspace() noexcept { return data_.kin; }
 
  private:
   void fail(ControlStatus s) noexcept;

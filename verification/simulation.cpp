@@ -454,7 +454,10 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
   rhs.has_friction = im.viscous_friction.any() || im.coulomb_friction.any();
   // The drive's own view of the machine: the pose from the joints by the model's kinematics.
   const Machine* sensor_model = im.sensor_model ? &*im.sensor_model : nullptr;
-  PkmKinematics model_kin;
+  // The model's pose level at the measured pose, computed by the FK in the control law's own
+  // workspace, which the law then uses in place (ControlLaw::kinematics_workspace()). The FK
+  // only writes it, and nothing reads it after the law in the same tick.
+  PkmKinematics& model_kin = controller.kinematics_workspace();
   FkChord fk_chord;  // J at the last pose read, for the next read and the pose rates
   // Warm start of the forward kinematics: the last three measured poses extrapolated by the
   // parabola through them, about jerk dt^3 from the answer, so that the first chord step is

@@ -463,8 +463,9 @@ void check_same_output(const ControlOutput& a, const ControlOutput& b) {
 }  // namespace
 
 TEST_CASE(
-    "update() with the model's kinematics from the drive's forward kinematics gives the same "
-    "output bit for bit, and ignores them for another model, another pose or an invalid chord") {
+    "update() with the model's kinematics from the drive's forward kinematics, copied or computed "
+    "in the law's own workspace, gives the same output bit for bit, and ignores them for another "
+    "model, another pose or an invalid chord") {
   const Machine m;
   const ReferencePath path = margin_path();
   std::mt19937 rng(5);
@@ -472,10 +473,10 @@ TEST_CASE(
   for (const bool check : {true, false}) {
     ControlLawConfig cfg;
     cfg.conditioning_check = check;
-    ControlLaw plain(m, cfg), with_known(m, cfg);
-    FkChord chord;
+    ControlLaw plain(m, cfg), with_known(m, cfg), in_place(m, cfg);
+    FkChord chord, chord_in_place;
     PkmKinematics kin;
-    Vector6d x_prev = path.sample(0.0).pose();
+    Vector6d x_prev = path.sample(0.0).pose(), x_prev_in_place = x_prev;
     for (int i = 0; i < 200; ++i) {
       INFO("conditioning_check " << check << ", tick " << i);
       const double t = 1e-4 * i;
@@ -493,6 +494,14 @@ TEST_CASE(
           with_known.update(p.ref, fk.x, p.xd, {}, 1e-4, ModelKinematicsAtPose{&m, &kin, &chord});
       REQUIRE(a.status == ControlStatus::ok);
       check_same_output(a, b);
+      // The same reading computed in the law's own workspace, used there in place.
+      PkmKinematics& ws = in_place.kinematics_workspace();
+      const FkResult fk_ws =
+          forward_kinematics(m, at_x.q_a, x_prev_in_place, FkOptions{}, ws, chord_in_place);
+      x_prev_in_place = fk_ws.x;
+      const ControlOutput& c = in_place.update(p.ref, fk_ws.x, p.xd, {}, 1e-4,
+                                               ModelKinematicsAtPose{&m, &ws, &chord_in_place});
+      check_same_output(a, c);
     }
     // Known kinematics of another machine, at another pose, or with an invalid chord: not used
     // (if they were, the output would differ by the model's or the pose's difference).
