@@ -62,7 +62,10 @@ void dd_gemm_portable(MatrixXd& hi, MatrixXd& lo, const MatrixXd& A, const Matri
 }
 
 #ifdef CCS_DD_GEMM_FMA
-bool dd_gemm_fma_available() { return __builtin_cpu_supports("fma"); }
+bool dd_gemm_fma_available() {
+  __builtin_cpu_init();  // needed only before constructors have run; harmless after
+  return __builtin_cpu_supports("fma");
+}
 
 __attribute__((target("fma"))) void dd_gemm_fma(MatrixXd& hi, MatrixXd& lo, const MatrixXd& A,
                                                 const MatrixXd& B, double sign) {
