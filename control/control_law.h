@@ -251,8 +251,9 @@ class ControlLaw {
   /// The law's own kinematics of its model. A drive that computes the model's pose level at
   /// the pose it measures (forward_kinematics' output) may compute it here and pass this as
   /// ModelKinematicsAtPose::pose: update() then uses it in place instead of copying 2.3 kB per
-  /// tick. update() overwrites the rest (velocity level, J and the conditioning) and, without
-  /// a known pose, the whole.
+  /// tick. update() rewrites the velocity level, and J and the conditioning when
+  /// conditioning_check is on (otherwise they are stale and unused); without a known pose it
+  /// rewrites the whole.
   [[nodiscard]] PkmKinematics& kinematics_workspace() noexcept { return data_.kin; }
 
  private:

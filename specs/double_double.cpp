@@ -28,8 +28,11 @@ inline __attribute__((always_inline)) void dd_gemm_kernel(MatrixXd& hi, MatrixXd
                                                           double sign) {
   assert(hi.rows() == A.rows() && hi.cols() == B.cols() && lo.rows() == A.rows() &&
          lo.cols() == B.cols() && A.cols() == B.rows());
-  assert(A.data() != hi.data() && A.data() != lo.data() && B.data() != hi.data() &&
-         B.data() != lo.data());
+  assert(sign == 1.0 || sign == -1.0);  // the products are exact only for these
+  // No operand may be hi or lo (empty matrices share the null pointer: nothing to alias).
+  assert(hi.size() == 0 ||
+         (hi.data() != lo.data() && A.data() != hi.data() && A.data() != lo.data() &&
+          B.data() != hi.data() && B.data() != lo.data()));
   const Index rows = A.rows(), inner = A.cols();
   for (Index j = 0; j < B.cols(); ++j) {
     double* const h = hi.col(j).data();
@@ -50,11 +53,11 @@ inline __attribute__((always_inline)) void dd_gemm_kernel(MatrixXd& hi, MatrixXd
   }
 }
 
+}  // namespace
+
 #if defined(__x86_64__) && defined(__GNUC__)
 #define CCS_DD_GEMM_FMA 1
 #endif
-
-}  // namespace
 
 void dd_gemm_portable(MatrixXd& hi, MatrixXd& lo, const MatrixXd& A, const MatrixXd& B,
                       double sign) {

@@ -563,8 +563,8 @@ bool schur_complement(const DD& M11, const DD& M21, const DD& M22, Schur& out) {
 // i.e. further steps may still help. (Newton steps in plain double precision first were
 // tried and dropped: on one of the 1000 random discrete systems of the certified-norm test
 // they led to an X that the double-double steps could not refine, and they saved nothing.)
-// *blocks_at_x gets brl_blocks(s, X, gamma) of the X it leaves (computed for its residual
-// anyway, so that check_brl need not repeat them), or stays empty if none was computed.
+// blocks_at_x gets brl_blocks(s, X, gamma) of the X it leaves (computed for its residual
+// anyway, so that check_brl need not repeat them); it is empty only if brl_blocks threw.
 bool newton_refine(const Sys& s, double gamma, const VectorXd& reg, DD& X, bool fast,
                    std::optional<BrlBlocks>& blocks_at_x) {
   const double stop_below = fast ? 1e-3 * reg.minCoeff() : 0.0;
@@ -771,10 +771,10 @@ HinfCertificate certify(const Sys& s, double gamma, double lower) {
     BrlCheck c;
     std::optional<BrlBlocks> blocks;  // brl_blocks at X, from the refinement
     if (newton_refine(sn, gn, reg, X, true, blocks)) {
-      c = check_brl(sn, X, gn, std::move(blocks));
+      c = check_brl(sn, X, gn, std::exchange(blocks, std::nullopt));
       if (!c.ok) newton_refine(sn, gn, reg, X, false, blocks);
     }
-    if (!c.ok) c = check_brl(sn, X, gn, std::move(blocks));
+    if (!c.ok) c = check_brl(sn, X, gn, std::exchange(blocks, std::nullopt));
     cert.margin = c.margin;
     cert.error_bound = c.floor;
     if (c.ok) {

@@ -61,9 +61,10 @@ struct StepPeak {
 /// The attained value `peak` is the local maximum of ||y|| around the best sample (a golden-
 /// section search on e^{At}, about 50 matrix exponentials); with polish_peak = false it is
 /// ||y|| at the best sample itself (one exponential), for a caller that uses `upper` alone (a
-/// search): `upper` is the same number either way, because the polished peak stays below the
-/// march's bound, which lies rel_tol / 2 above the best sample (tests/specs compare the two on
-/// random hard loops).
+/// search). `upper` is then the same number unless the polished peak, recomputed from e^{At}
+/// rather than taken from the march, exceeds the march's bound, which lies rel_tol / 2 above
+/// the best sample: only the exponential's rounding could do that (tests/specs compare the two
+/// modes bit for bit on random loops at both gaps the design uses).
 /// @throws InputError if H is invalid or not stable, or input_scale has the wrong size.
 /// @throws NumericalError if the Lyapunov metric fails its check, or more than 5e6 samples
 ///         would be needed (the measure cannot be computed for this loop).

@@ -247,7 +247,9 @@ std::vector<double> search_values(const SpecFile& spec, const GeneralizedPlant& 
         const MeasureSpec& m = spec.specs[tasks[i].k];
         try {
           task_value[i] = tasks[i].sampled ? evaluate_spec_sampled(m, sl, rel_tol).value
-                                           : evaluate_spec(m, cl.H, rel_tol, false).value;
+                                           : evaluate_spec(m, cl.H, rel_tol,
+                                                           /*need_lower=*/false)
+                                                 .value;
         } catch (...) {
           task_error[i] = std::current_exception();
         }

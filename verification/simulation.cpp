@@ -6,6 +6,7 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include "plant_models/errors.h"
@@ -391,7 +392,8 @@ struct PlantRhs {
 
   bool has_friction = false;
   Eigen::LLT<Matrix6d> llt{};
-  Matrix6d m_inv = Matrix6d::Identity();  // M^-1 of the last factorization
+  // M^-1 of the last factorization (NaN before the first: a stage without one shows at once).
+  Matrix6d m_inv = Matrix6d::Constant(std::numeric_limits<double>::quiet_NaN());
 };
 
 }  // namespace

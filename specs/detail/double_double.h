@@ -12,13 +12,14 @@ namespace ccs::specs_detail {
 /// ascending; one TwoSum at the end renormalizes hi + lo), so |error| <= (K eps)^2 sum |a||b|
 /// for K terms. Chooses dd_gemm_fma() where the CPU has FMA, else dd_gemm_portable(); both
 /// give the same bits.
-/// Preconditions: hi and lo are A.rows() x B.cols(), A.cols() == B.rows(), and neither A nor B
-/// is hi or lo (checked by assert).
+/// Preconditions: hi and lo are A.rows() x B.cols(), A.cols() == B.rows(), sign is +1 or -1,
+/// and hi, lo, A and B are four different matrices (checked by assert; empty ones may share
+/// Eigen's null pointer).
 void dd_gemm(Eigen::MatrixXd& hi, Eigen::MatrixXd& lo, const Eigen::MatrixXd& A,
              const Eigen::MatrixXd& B, double sign);
 
-/// The kernel for any x86-64 CPU (std::fma is then libm's, correctly rounded in software or by
-/// the instruction).
+/// The kernel for any CPU (std::fma is then libm's, correctly rounded in software or by the
+/// instruction).
 void dd_gemm_portable(Eigen::MatrixXd& hi, Eigen::MatrixXd& lo, const Eigen::MatrixXd& A,
                       const Eigen::MatrixXd& B, double sign);
 

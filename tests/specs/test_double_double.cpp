@@ -64,10 +64,10 @@ MatrixXd random_matrix(Index r, Index c, double decades, std::mt19937_64& rng) {
 TEST_CASE("the double-double product's kernels give the textbook loop's bits",
           "[hinf][double_double]") {
   std::mt19937_64 rng(20261223);
-  std::uniform_int_distribution<int> dim(1, 14);
+  // Sizes from 0 (empty operands: the certificate has systems without inputs or states).
+  std::uniform_int_distribution<int> dim(0, 14);
   const bool fma = ccs::specs_detail::dd_gemm_fma_available();
   INFO("FMA kernel available: " << fma);
-  int cases = 0;
   for (int trial = 0; trial < 3000; ++trial) {
     const Index r = dim(rng), k = dim(rng), c = dim(rng);
     const double decades = trial % 3 == 0 ? 0.5 : trial % 3 == 1 ? 4.0 : 8.0;
@@ -93,9 +93,7 @@ TEST_CASE("the double-double product's kernels give the textbook loop's bits",
     ccs::specs_detail::dd_gemm(d_hi, d_lo, A, B, sign);
     REQUIRE(same_bits(d_hi, ref_hi));
     REQUIRE(same_bits(d_lo, ref_lo));
-    ++cases;
   }
-  CHECK(cases == 3000);
 }
 
 TEST_CASE("the double-double product is the exact sum of products within the Dot2 bound",
