@@ -43,7 +43,9 @@ void textbook(MatrixXd& hi, MatrixXd& lo, const MatrixXd& A, const MatrixXd& B, 
 }
 
 bool same_bits(const MatrixXd& x, const MatrixXd& y) {
-  return x.rows() == y.rows() && x.cols() == y.cols() &&
+  if (x.rows() != y.rows() || x.cols() != y.cols()) return false;
+  // memcmp must not see the null pointer of an empty matrix, even with length 0.
+  return x.size() == 0 ||
          std::memcmp(x.data(), y.data(), sizeof(double) * static_cast<std::size_t>(x.size())) == 0;
 }
 
