@@ -13,12 +13,6 @@ namespace {
 using Eigen::Index;
 using Eigen::MatrixXd;
 
-inline __attribute__((always_inline)) void two_sum(double a, double b, double& s, double& e) {
-  s = a + b;
-  const double bb = s - a;
-  e = (a - (s - bb)) + (b - bb);
-}
-
 // Every element sees the operations of the textbook loop (for i, j: for k ascending) in the
 // same order; the loop over a column of A runs innermost so that the elements of a column of
 // C are independent and their TwoSum chains interleave (the k-innermost loop waited on each

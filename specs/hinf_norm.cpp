@@ -391,11 +391,7 @@ struct DD {
   [[nodiscard]] MatrixXd abs() const { return hi.cwiseAbs() + lo.cwiseAbs(); }
 };
 
-inline void two_sum(double a, double b, double& s, double& e) {
-  s = a + b;
-  const double bb = s - a;
-  e = (a - (s - bb)) + (b - bb);
-}
+using specs_detail::two_sum;
 
 // C += sign * A B (sign = +1 or -1, exact to the Dot2 bound; specs/detail/double_double.h).
 void dd_gemm(DD& C, const MatrixXd& A, const MatrixXd& B, double sign = 1.0) {

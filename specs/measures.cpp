@@ -319,24 +319,21 @@ StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_
     // The attained value, recomputed from e^{A t} directly (not from the march), at the best
     // sample and at the local maximum around it (golden section on the exact response).
     auto exact = [&](double tt) { return (yinf + s.C * ((s.A * tt).exp() * z0)).norm(); };
-    double a = std::max(0.0, best_t - best_h), b = best_t + best_h;
     out.peak = exact(best_t);
-    if (!polish_peak) {
-      if (out.final_value > out.peak) out.peak = out.final_value, out.time = kInf;
-      out.upper = std::max(out.upper, out.peak);
-      return out;
-    }
-    const double g = 0.5 * (std::sqrt(5.0) - 1.0);
-    double x1 = b - g * (b - a), x2 = a + g * (b - a), f1 = exact(x1), f2 = exact(x2);
-    for (int it = 0; it < 80 && b - a > 1e-15 * std::max(1.0, b); ++it) {
-      if (f1 > f2) {
-        b = x2, x2 = x1, f2 = f1, x1 = b - g * (b - a), f1 = exact(x1);
-      } else {
-        a = x1, x1 = x2, f1 = f2, x2 = a + g * (b - a), f2 = exact(x2);
+    if (polish_peak) {
+      double a = std::max(0.0, best_t - best_h), b = best_t + best_h;
+      const double g = 0.5 * (std::sqrt(5.0) - 1.0);
+      double x1 = b - g * (b - a), x2 = a + g * (b - a), f1 = exact(x1), f2 = exact(x2);
+      for (int it = 0; it < 80 && b - a > 1e-15 * std::max(1.0, b); ++it) {
+        if (f1 > f2) {
+          b = x2, x2 = x1, f2 = f1, x1 = b - g * (b - a), f1 = exact(x1);
+        } else {
+          a = x1, x1 = x2, f1 = f2, x2 = a + g * (b - a), f2 = exact(x2);
+        }
       }
+      if (f1 > out.peak) out.peak = f1, out.time = x1;
+      if (f2 > out.peak) out.peak = f2, out.time = x2;
     }
-    if (f1 > out.peak) out.peak = f1, out.time = x1;
-    if (f2 > out.peak) out.peak = f2, out.time = x2;
     if (out.final_value > out.peak) out.peak = out.final_value, out.time = kInf;
   }
   out.upper = std::max(out.upper, out.peak);

@@ -343,6 +343,8 @@ struct PlantRhs {
       throw NumericalError("simulate: the plant's M is not positive definite (Cholesky failed)");
     }
     {
+      // By hand: Eigen's llt.solve(Matrix6d::Identity()) took the whole default spec from 13.1
+      // to 13.9 s of CPU (its triangular solve with a matrix right-hand side is the general one).
       const Matrix6d& L = llt.matrixLLT();  // lower triangle
       Matrix6d l_inv = Matrix6d::Zero();
       for (int j = 0; j < 6; ++j) {

@@ -7,6 +7,14 @@
 
 namespace ccs::specs_detail {
 
+/// TwoSum (Knuth): s = fl(a + b) and e with s + e = a + b exactly (no overflow). Shared by the
+/// product below and hinf_norm.cpp's double-double sums.
+inline __attribute__((always_inline)) void two_sum(double a, double b, double& s, double& e) {
+  s = a + b;
+  const double bb = s - a;
+  e = (a - (s - bb)) + (b - bb);
+}
+
 /// hi + lo += sign * A B for sign = +1 or -1, every element accumulated by Dot2 (each product
 /// a b split exactly into p + e by fma, p added by TwoSum, the errors summed into lo, k
 /// ascending; one TwoSum at the end renormalizes hi + lo), so |error| <= (K eps)^2 sum |a||b|
