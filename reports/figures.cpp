@@ -5,6 +5,7 @@
 
 #include <fcntl.h>
 #include <fmt/format.h>
+#include <stdio_ext.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -161,6 +162,9 @@ class SvgSink {
     file_ = fopencookie(this, "w", io);
     if (!file_) throw NumericalError("figure: cannot open PLplot's output stream");
     std::setvbuf(file_, buffer_.get(), _IOFBF, kBufferBytes);
+    // One thread at a time draws (g_plplot_mutex), so the stream needs no lock of its own: the
+    // driver's many fputc/fprintf calls then skip glibc's per-call stream lock.
+    __fsetlocking(file_, FSETLOCKING_BYCALLER);
   }
   SvgSink(const SvgSink&) = delete;
   SvgSink& operator=(const SvgSink&) = delete;
