@@ -103,6 +103,16 @@ foreach(lib slicot lapack blas ClpSolver Clp CoinUtils nettle)
     set(ccs_static_archives FALSE)
   endif()
 endforeach()
+# CoinUtils' compression libraries (bzip2, zlib) statically too where their archives exist: two
+# shared libraries fewer to load at every start; otherwise the shared ones.
+foreach(lib bz2 z)
+  find_library(CCS_${lib}_ARCHIVE NAMES lib${lib}.a)
+  if(CCS_${lib}_ARCHIVE)
+    set(ccs_${lib}_link "${CCS_${lib}_ARCHIVE}")
+  else()
+    set(ccs_${lib}_link ${lib})
+  endif()
+endforeach()
 if(CCS_STATIC_SOLVERS AND ccs_static_archives)
   set(ccs_static_link "$<STREQUAL:$<TARGET_PROPERTY:TYPE>,EXECUTABLE>")
 else()
@@ -144,7 +154,7 @@ target_link_libraries(ccs_slicot INTERFACE
 add_library(ccs_clp INTERFACE)
 target_include_directories(ccs_clp INTERFACE ${CLP_INCLUDE_DIRS})
 target_link_libraries(ccs_clp INTERFACE
-  "$<IF:${ccs_static_link},${CCS_ClpSolver_ARCHIVE};${CCS_Clp_ARCHIVE};${CCS_CoinUtils_ARCHIVE};bz2;z;m,PkgConfig::CLP>"
+  "$<IF:${ccs_static_link},${CCS_ClpSolver_ARCHIVE};${CCS_Clp_ARCHIVE};${CCS_CoinUtils_ARCHIVE};${ccs_bz2_link};${ccs_z_link};m,PkgConfig::CLP>"
   ccs_slicot)
 add_library(ccs_nettle INTERFACE)
 target_include_directories(ccs_nettle INTERFACE ${NETTLE_INCLUDE_DIRS})

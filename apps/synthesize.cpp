@@ -32,7 +32,9 @@
 #include <dlfcn.h>
 #include <unistd.h>
 #include <chrono>
+#include <condition_variable>
 #include <cstring>
+#include <mutex>
 #include <optional>
 #include <system_error>
 #include <thread>
@@ -305,6 +307,52 @@ struct CampaignBroadcast {
   }
 };
 
+// PLplot's start-up in its two parts on one helper thread (reports.h): begin() loads the library
+// at once, decide() lets the thread go on to the driver's warm-up (figures) or end, and join(),
+// also on every way out, waits for it. One thread for both parts, so that no thread is created
+// while the library loads. Without a thread, the first figure does the start-up itself.
+class FigureStartUp {
+ public:
+  FigureStartUp() = default;
+  FigureStartUp(const FigureStartUp&) = delete;
+  FigureStartUp& operator=(const FigureStartUp&) = delete;
+  ~FigureStartUp() { join(); }
+
+  void begin() noexcept {
+    try {
+      thread_ = std::thread([this] {
+        ccs::preload_figures();
+        std::unique_lock<std::mutex> lock(mutex_);
+        decided_cv_.wait(lock, [this] { return decided_; });
+        const bool warm = figures_;
+        lock.unlock();
+        if (warm) ccs::warm_up_figures();
+      });
+    } catch (const std::system_error&) {
+    }
+  }
+  // The first call decides; later ones change nothing.
+  void decide(bool figures) noexcept {
+    {
+      const std::lock_guard<std::mutex> lock(mutex_);
+      if (decided_) return;
+      decided_ = true;
+      figures_ = figures;
+    }
+    decided_cv_.notify_one();
+  }
+  void join() noexcept {
+    decide(false);
+    if (thread_.joinable()) thread_.join();
+  }
+
+ private:
+  std::mutex mutex_;
+  std::condition_variable decided_cv_;
+  bool decided_ = false, figures_ = false;  // guarded by mutex_
+  std::thread thread_;
+};
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -371,15 +419,16 @@ int main(int argc, char** argv) {
       return kExitNumerical;
     }
   }
-  // PLplot's start-up (loading the library, its svg driver and tables) on the other core while
-  // the design runs (the figures come last). Joined on every way out (a joinable std::thread
-  // would terminate).
-  struct JoinedThread {
-    std::thread t;
-    ~JoinedThread() {
-      if (t.joinable()) t.join();
-    }
-  } figure_warm_up;
+  // PLplot's start-up on the other core, which is idle while the spec is read and checked (about
+  // 2 ms: BENCHMARKS.md), then while the design runs: the library loads at once, and once the
+  // spec is checked and asks for figures the same thread warms up the driver and its tables.
+  // The worker pool starts first, since a thread created during the library's dlopen() waits
+  // for it (synthesis/worker_pool.cpp).
+  FigureStartUp figure_start_up;
+  if (!check_only) {
+    ccs::start_worker_threads();
+    figure_start_up.begin();
+  }
   CampaignBroadcast campaign_broadcast{*mpi};
   try {
     if (!spec_path.empty()) check_spec_path(spec_path);
@@ -433,14 +482,7 @@ int main(int argc, char** argv) {
     };
     // After every check of the spec, so that a bad one exits at once (and PLplot's own fatal
     // errors cannot come before the spec's).
-    if (spec.figures) {
-      ccs::start_worker_threads();  // first: a thread started during PLplot's dlopen() waits
-      try {
-        figure_warm_up.t = std::thread(ccs::warm_up_figures);
-      } catch (const std::system_error&) {
-        // no thread: the first figure does the start-up itself
-      }
-    }
+    figure_start_up.decide(spec.figures);
     const bool searches = spec.generation.enabled || spec.structured.enabled;
     const ccs::DesignResult result = ccs::run_design(
         spec, searches && show ? ccs::ProgressFn(progress_line("design")) : ccs::ProgressFn());
@@ -464,7 +506,7 @@ int main(int argc, char** argv) {
           });
     }
     // Done by now; joined before the outputs, so that no helper thread outlives the commit.
-    if (figure_warm_up.t.joinable()) figure_warm_up.t.join();
+    figure_start_up.join();
     ccs::OutputOptions options;
     options.directory = directory;
     options.figures = spec.figures;

@@ -61,11 +61,21 @@ void check_output_directory(const std::string& directory);
                                                   const OutputOptions& options,
                                                   const VerificationReport* verification = nullptr);
 
-/// Does the figures' one-time start-up (PLplot loading its svg driver and tables, 1-3 ms) so
-/// that write_design_outputs does not wait for it: call it on a spare thread while the design
-/// runs. Thread-safe; calling it again costs a few microseconds. Never throws: a PLplot error
-/// here is reported again when the figures are drawn; a fatal one (PLplot cannot go on) ends
-/// the process with status 3, as it would at the first figure.
+/// The first part of the figures' start-up: loads PLplot's library (dlopen, with its eleven
+/// dependencies: about 2 ms of the 3) and makes no PLplot call, so no PLplot error can end the
+/// process here and a program may call it before its input is checked. For a spare thread of
+/// the program, started before anything else needs that core; no other thread should be
+/// created meanwhile (a thread's creation waits for the dynamic loader's lock that dlopen()
+/// holds). Thread-safe. Never throws: a library that cannot be loaded is reported by
+/// require_figures() and by the first figure.
+void preload_figures() noexcept;
+
+/// Does the figures' one-time start-up (PLplot loading, if preload_figures() has not, then its
+/// svg driver and tables, 1-3 ms) so that write_design_outputs does not wait for it: call it on
+/// a spare thread while the design runs. Thread-safe; calling it again costs a few
+/// microseconds. Never throws: a PLplot error here is reported again when the figures are
+/// drawn; a fatal one (PLplot cannot go on) ends the process with status 3, as it would at the
+/// first figure.
 void warm_up_figures() noexcept;
 
 /// @throws NumericalError naming the library if PLplot cannot be loaded (a broken installation),

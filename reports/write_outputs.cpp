@@ -554,8 +554,11 @@ std::vector<Entry> draw_figures(const SpecFile& spec, const DesignResult& result
 
 // The first action of each helper thread this file starts: the asynchronous signals blocked
 // (they go to the thread that writes the outputs, whose handlers clean the folder) and the
-// thread's heap on a huge page (support/heap_pages.h).
+// thread's heap on a huge page (support/heap_pages.h). Once per thread.
 void enter_helper_thread() noexcept {
+  thread_local bool entered = false;
+  if (entered) return;
+  entered = true;
   block_async_signals();
   back_thread_heap_with_huge_page();
 }
@@ -649,6 +652,14 @@ bool existing_folder(const fs::path& target) {
 }
 
 }  // namespace
+
+void preload_figures() noexcept {
+  enter_helper_thread();  // it runs on a helper thread of the program's
+  try {
+    require_figures();
+  } catch (...) {
+  }
+}
 
 void warm_up_figures() noexcept {
   enter_helper_thread();  // it runs on a helper thread of the program's

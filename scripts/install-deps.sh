@@ -7,7 +7,7 @@ packages=(
   build-essential cmake ninja-build pkg-config
   libeigen3-dev libfmt-dev
   liblapack-dev libblas-dev libslicot-dev gfortran
-  coinor-libclp-dev
+  coinor-libclp-dev libbz2-dev zlib1g-dev
   libtomlplusplus-dev libcli11-dev nlohmann-json3-dev
   libplplot-dev nettle-dev libnlopt-dev
   libopenmpi-dev openmpi-bin libmujoco-dev
