@@ -32,9 +32,7 @@
 #include <dlfcn.h>
 #include <unistd.h>
 #include <chrono>
-#include <condition_variable>
 #include <cstring>
-#include <mutex>
 #include <optional>
 #include <system_error>
 #include <thread>
@@ -307,52 +305,6 @@ struct CampaignBroadcast {
   }
 };
 
-// PLplot's start-up in its two parts on one helper thread (reports.h): begin() loads the library
-// at once, decide() lets the thread go on to the driver's warm-up (figures) or end, and join(),
-// also on every way out, waits for it. One thread for both parts, so that no thread is created
-// while the library loads. Without a thread, the first figure does the start-up itself.
-class FigureStartUp {
- public:
-  FigureStartUp() = default;
-  FigureStartUp(const FigureStartUp&) = delete;
-  FigureStartUp& operator=(const FigureStartUp&) = delete;
-  ~FigureStartUp() { join(); }
-
-  void begin() noexcept {
-    try {
-      thread_ = std::thread([this] {
-        ccs::preload_figures();
-        std::unique_lock<std::mutex> lock(mutex_);
-        decided_cv_.wait(lock, [this] { return decided_; });
-        const bool warm = figures_;
-        lock.unlock();
-        if (warm) ccs::warm_up_figures();
-      });
-    } catch (const std::system_error&) {
-    }
-  }
-  // The first call decides; later ones change nothing.
-  void decide(bool figures) noexcept {
-    {
-      const std::lock_guard<std::mutex> lock(mutex_);
-      if (decided_) return;
-      decided_ = true;
-      figures_ = figures;
-    }
-    decided_cv_.notify_one();
-  }
-  void join() noexcept {
-    decide(false);
-    if (thread_.joinable()) thread_.join();
-  }
-
- private:
-  std::mutex mutex_;
-  std::condition_variable decided_cv_;
-  bool decided_ = false, figures_ = false;  // guarded by mutex_
-  std::thread thread_;
-};
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -420,14 +372,17 @@ int main(int argc, char** argv) {
     }
   }
   // PLplot's start-up on the other core, which is idle while the spec is read and checked (about
-  // 2 ms: BENCHMARKS.md), then while the design runs: the library loads at once, and once the
-  // spec is checked and asks for figures the same thread warms up the driver and its tables.
-  // The worker pool starts first, since a thread created during the library's dlopen() waits
-  // for it (synthesis/worker_pool.cpp).
-  FigureStartUp figure_start_up;
+  // 2 ms: BENCHMARKS.md), then while the design runs: the figures' thread loads the library at
+  // once, and once the spec is checked and asks for figures it warms up the driver and its
+  // tables; it then draws the figures. The worker pool starts first, since a thread created
+  // during the library's dlopen() waits for it (synthesis/worker_pool.cpp). The thread is idle
+  // on every way out of main, so that nothing runs on it while static objects are destroyed.
+  struct FiguresIdleAtExit {
+    ~FiguresIdleAtExit() { ccs::wait_for_figure_thread(); }
+  } figures_idle_at_exit;
   if (!check_only) {
     ccs::start_worker_threads();
-    figure_start_up.begin();
+    ccs::start_figure_thread();
   }
   CampaignBroadcast campaign_broadcast{*mpi};
   try {
@@ -482,7 +437,7 @@ int main(int argc, char** argv) {
     };
     // After every check of the spec, so that a bad one exits at once (and PLplot's own fatal
     // errors cannot come before the spec's).
-    figure_start_up.decide(spec.figures);
+    if (spec.figures) ccs::warm_up_figures();
     const bool searches = spec.generation.enabled || spec.structured.enabled;
     const ccs::DesignResult result = ccs::run_design(
         spec, searches && show ? ccs::ProgressFn(progress_line("design")) : ccs::ProgressFn());
@@ -505,8 +460,6 @@ int main(int argc, char** argv) {
                      : fmt::format("draw {} of {}", done, total));
           });
     }
-    // Done by now; joined before the outputs, so that no helper thread outlives the commit.
-    figure_start_up.join();
     ccs::OutputOptions options;
     options.directory = directory;
     options.figures = spec.figures;

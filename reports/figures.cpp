@@ -681,6 +681,17 @@ std::vector<std::string> write_figures(const SpecFile& spec, const DesignResult&
   return files;
 }
 
+std::vector<std::string> write_figures(const SpecFile& spec, const DesignResult& result,
+                                       const std::string& directory,
+                                       const std::shared_future<StepFigureData>& step) {
+  const std::lock_guard<std::mutex> lock(g_plplot_mutex);
+  const std::string values = spec_value_figure(spec, result, directory);
+  std::vector<std::string> files;
+  if (std::string f = step_figure(spec, step.get(), directory); !f.empty()) files.push_back(f);
+  if (!values.empty()) files.push_back(values);
+  return files;
+}
+
 std::string write_servo_sweep_figure(const SpecFile& spec, const DesignResult& result,
                                      const std::string& directory) {
   const CombinedResult& c = result.combined;

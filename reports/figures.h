@@ -4,6 +4,7 @@
 
 #include <Eigen/Core>
 #include <cstddef>
+#include <future>
 #include <string>
 #include <string_view>
 #include <utility>
@@ -111,6 +112,13 @@ struct StepFigureData {
                                                      const DesignResult& result,
                                                      const std::string& directory,
                                                      const StepFigureData& step);
+
+/// The same with the step figure's data still being computed elsewhere: spec_values.svg is
+/// drawn first, then step_response.svg once `step` is ready (the names in the order above).
+/// @throws what step.get() rethrows, or NumericalError as above.
+[[nodiscard]] std::vector<std::string> write_figures(
+    const SpecFile& spec, const DesignResult& result, const std::string& directory,
+    const std::shared_future<StepFigureData>& step);
 
 /// servo_sweep.svg: K*'s sampled loop at the sweep's servo rates (synthesis/design.h,
 /// kServoSweepFactors), its spectral radius and each spec's sampled value / threshold. Returns

@@ -61,22 +61,29 @@ void check_output_directory(const std::string& directory);
                                                   const OutputOptions& options,
                                                   const VerificationReport* verification = nullptr);
 
-/// The first part of the figures' start-up: loads PLplot's library (dlopen, with its eleven
-/// dependencies: about 2 ms of the 3) and makes no PLplot call, so no PLplot error can end the
-/// process here and a program may call it before its input is checked. For a spare thread of
-/// the program, started before anything else needs that core; no other thread should be
-/// created meanwhile (a thread's creation waits for the dynamic loader's lock that dlopen()
-/// holds). Thread-safe. Never throws: a library that cannot be loaded is reported by
-/// require_figures() and by the first figure.
-void preload_figures() noexcept;
+/// For programs: starts the figures' own thread, which loads PLplot's library at once (dlopen,
+/// with its eleven dependencies: about 2 ms of the 3 the start-up takes) and then draws the
+/// figures of every write_design_outputs on the thread that has PLplot loaded. It makes no
+/// PLplot call until warm_up_figures(), so no PLplot error can end the process before the
+/// program has checked its input. Call once, early in main() and after the worker pool
+/// (start_worker_threads(): a thread created while the library loads waits for the dynamic
+/// loader's lock). Before main() returns or calls exit(), call wait_for_figure_thread(). Never
+/// throws: without a thread, the figures are drawn as if it had not been called; a library that
+/// cannot be loaded is reported by require_figures() and by the first figure.
+void start_figure_thread() noexcept;
 
-/// Does the figures' one-time start-up (PLplot loading, if preload_figures() has not, then its
-/// svg driver and tables, 1-3 ms) so that write_design_outputs does not wait for it: call it on
-/// a spare thread while the design runs. Thread-safe; calling it again costs a few
+/// Does the figures' one-time start-up (PLplot's library if it is not loaded yet, then its svg
+/// driver and tables, 1-3 ms) so that write_design_outputs does not wait for it: on the
+/// figures' thread if start_figure_thread() started it (the call returns at once), else here
+/// (call it on a spare thread while the design runs). Thread-safe; calling it again costs a few
 /// microseconds. Never throws: a PLplot error here is reported again when the figures are
 /// drawn; a fatal one (PLplot cannot go on) ends the process with status 3, as it would at the
 /// first figure.
 void warm_up_figures() noexcept;
+
+/// Waits until the figures' thread (start_figure_thread()) has done everything it was given,
+/// the library's loading included; returns at once if it was not started. Never throws.
+void wait_for_figure_thread() noexcept;
 
 /// @throws NumericalError naming the library if PLplot cannot be loaded (a broken installation),
 /// so that a caller can stop before long work whose figures could not be drawn. Waits for a

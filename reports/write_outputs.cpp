@@ -27,15 +27,21 @@
 
 #include <algorithm>
 #include <atomic>
+#include <condition_variable>
 #include <cstddef>
 #include <cstdlib>
 #include <cstring>
+#include <deque>
 #include <filesystem>
+#include <functional>
 #include <future>
+#include <memory>
 #include <mutex>
+#include <new>
 #include <optional>
 #include <set>
 #include <system_error>
+#include <thread>
 #include <type_traits>
 
 #include "plant_models/errors.h"
@@ -513,10 +519,11 @@ struct Entry {
 };
 
 // Draws every figure in memory (PLplot) and returns them in the order the figure functions name
-// them. Runs on a thread of its own while the text outputs are built and written: it touches no
-// file, PLplot is used by that one thread (figures.cpp also holds its mutex), and the threads
-// share only const inputs. The step figure's responses (`step`) are computed on a third thread
-// meanwhile, so the servo sweep, whose data is the design's, is drawn first.
+// them. Runs on the figures' thread (or a thread of its own) while the text outputs are built
+// and written: it touches no file, PLplot is used by that one thread (figures.cpp also holds its
+// mutex), and the threads share only const inputs. The step figure's responses (`step`) are
+// computed by the thread that writes the outputs meanwhile, so the servo sweep and the spec
+// values, whose data are the design's, are drawn first.
 // PLplot sets LC_NUMERIC to "C" around its driver calls (setlocale, process-wide); with the
 // process already in "C" for numbers (synthesize never changes it; Python keeps it) glibc
 // leaves the locale untouched, so the other thread's number formatting cannot change.
@@ -526,7 +533,7 @@ std::vector<Entry> draw_figures(const SpecFile& spec, const DesignResult& result
   FigureCapture capture;
   const std::string dir = ".";  // a placeholder: the capture keeps the file names only
   const std::string sweep = write_servo_sweep_figure(spec, result, dir);
-  std::vector<std::string> files = write_figures(spec, result, dir, step.get());
+  std::vector<std::string> files = write_figures(spec, result, dir, step);
   if (!sweep.empty()) files.push_back(sweep);
   if (verification) {
     const auto more = write_verification_figures(*verification, dir);
@@ -576,6 +583,109 @@ std::future<std::invoke_result_t<F>> on_helper_thread(F f) {
     return std::async(std::launch::deferred, f);
   }
 }
+
+// The figures' own thread (start_figure_thread()): it loads PLplot's library at once, then runs
+// the jobs it is given in order (the driver's warm-up, then each write_design_outputs' drawing),
+// so that the drawing starts on a thread that has PLplot loaded and its heap backed, without a
+// thread's creation and a new heap's first huge page on the way (0.4 + 0.75 ms of the paper's
+// case: BENCHMARKS.md). Never destroyed: like the worker pool's threads it waits on its members
+// until the process ends; wait_idle() is what a program does before it exits, so that no job
+// runs while static objects are destroyed.
+class FigureThread {
+ public:
+  FigureThread() = default;
+  FigureThread(const FigureThread&) = delete;
+  FigureThread& operator=(const FigureThread&) = delete;
+
+  // Null if no thread can be started.
+  static FigureThread* start() noexcept {
+    auto* t = new (std::nothrow) FigureThread;
+    if (t == nullptr) return nullptr;
+    // Created with the asynchronous signals blocked (the mask is inherited), as the worker
+    // pool's threads are: they go to the thread that writes the outputs.
+    const sigset_t block = async_signal_set();
+    sigset_t old;
+    ::pthread_sigmask(SIG_BLOCK, &block, &old);
+    bool started = true;
+    try {
+      std::thread(&FigureThread::serve, t).detach();
+    } catch (...) {
+      started = false;
+    }
+    ::pthread_sigmask(SIG_SETMASK, &old, nullptr);
+    if (!started) {
+      delete t;
+      return nullptr;
+    }
+    return t;
+  }
+  // Runs job() on the thread after the jobs posted before it. job must not throw.
+  void post(std::function<void()> job) {
+    {
+      const std::lock_guard<std::mutex> lock(mutex_);
+      jobs_.push_back(std::move(job));
+    }
+    work_cv_.notify_one();
+  }
+  void wait_idle() noexcept {
+    std::unique_lock<std::mutex> lock(mutex_);
+    idle_cv_.wait(lock, [this] { return !busy_ && jobs_.empty(); });
+  }
+
+ private:
+  [[noreturn]] void serve() noexcept {
+    enter_helper_thread();
+    // The library only: no PLplot call, so no PLplot error can end the process here.
+    try {
+      require_figures();
+    } catch (...) {
+      // reported by require_figures() and the first figure
+    }
+    std::unique_lock<std::mutex> lock(mutex_);
+    for (;;) {
+      busy_ = false;
+      idle_cv_.notify_all();
+      work_cv_.wait(lock, [this] { return !jobs_.empty(); });
+      std::function<void()> job = std::move(jobs_.front());
+      jobs_.pop_front();
+      busy_ = true;
+      lock.unlock();
+      job();
+      job = nullptr;  // its captures go before the thread says it is idle
+      lock.lock();
+    }
+  }
+
+  std::mutex mutex_;
+  std::condition_variable work_cv_, idle_cv_;
+  std::deque<std::function<void()>> jobs_;  // guarded by mutex_
+  bool busy_ = true;                        // guarded by mutex_; true while loading PLplot
+};
+
+// Set once by start_figure_thread(), before the program starts other threads that write.
+std::atomic<FigureThread*> g_figure_thread{nullptr};
+
+// f() on the figures' thread if the program started it, else on a helper thread of its own.
+// The result's future does not wait in its destructor: the caller waits (FinishedBeforeReturn).
+template <class F>
+std::future<std::invoke_result_t<F>> on_figure_thread(F f) {
+  FigureThread* const t = g_figure_thread.load(std::memory_order_acquire);
+  if (t == nullptr) return on_helper_thread(std::move(f));
+  auto task = std::make_shared<std::packaged_task<std::invoke_result_t<F>()>>(std::move(f));
+  std::future<std::invoke_result_t<F>> out = task->get_future();
+  t->post([task] { (*task)(); });
+  return out;
+}
+
+// Waits for a future on every way out of a scope, so that a job that reads the scope's objects
+// is done before they are destroyed.
+template <class T>
+struct FinishedBeforeReturn {
+  std::future<T>& f;
+  ~FinishedBeforeReturn() {
+    if (f.valid()) f.wait();
+  }
+};
 
 // Keeps the old version of `dst` as `keep` (a hard link, else a copy). False if there is none.
 bool keep_old_version(const fs::path& dst, const fs::path& keep) {
@@ -653,20 +763,32 @@ bool existing_folder(const fs::path& target) {
 
 }  // namespace
 
-void preload_figures() noexcept {
-  enter_helper_thread();  // it runs on a helper thread of the program's
-  try {
-    require_figures();
-  } catch (...) {
-  }
+void start_figure_thread() noexcept {
+  if (g_figure_thread.load(std::memory_order_acquire) != nullptr) return;
+  g_figure_thread.store(FigureThread::start(), std::memory_order_release);
 }
 
 void warm_up_figures() noexcept {
-  enter_helper_thread();  // it runs on a helper thread of the program's
-  try {
-    warm_up_plplot();
-  } catch (...) {
+  const auto warm_up = [] {
+    enter_helper_thread();  // on a helper thread of the program's
+    try {
+      warm_up_plplot();
+    } catch (...) {
+    }
+  };
+  if (FigureThread* const t = g_figure_thread.load(std::memory_order_acquire)) {
+    try {
+      t->post(warm_up);
+    } catch (...) {
+      // no memory for the job: the first figure does the warm-up itself
+    }
+  } else {
+    warm_up();
   }
+}
+
+void wait_for_figure_thread() noexcept {
+  if (FigureThread* const t = g_figure_thread.load(std::memory_order_acquire)) t->wait_idle();
 }
 
 void check_output_directory(const std::string& directory) {
@@ -692,16 +814,27 @@ WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& re
   const fs::path dir = fs::path(options.directory).lexically_normal();
   const fs::path target = dir.has_filename() ? dir : dir.parent_path();  // "out/x/" -> "out/x"
 
-  // The figures are drawn in memory beside everything else here, from the start. `drawn` is
-  // declared before `scratch`, so on an exception the temporary folder is removed first and
-  // the future's destructor then waits for the drawing thread (which touches no file).
+  // The figures are drawn in memory beside everything else here, from the start, on the
+  // figures' thread (start_figure_thread()) or a helper thread. `drawn_done` is declared before
+  // `scratch`, so on an exception the temporary folder is removed first and then the drawing,
+  // which touches no file, is waited for. The step figure's responses are this thread's first
+  // work, while the drawing thread draws the servo sweep and the spec values (on a helper
+  // thread of their own they came 1-2 ms later: a new thread's heap and a core shared with
+  // the texts below).
+  std::promise<StepFigureData> step_data;
   std::shared_future<StepFigureData> step;  // destroyed after `drawn`, which uses it
   std::future<std::vector<Entry>> drawn;
+  const FinishedBeforeReturn<std::vector<Entry>> drawn_done{drawn};
   if (options.figures) {
-    step = on_helper_thread([&spec, &result] { return step_figure_data(spec, result); }).share();
-    drawn = on_helper_thread([&spec, &result, verification, &step] {
+    step = step_data.get_future().share();
+    drawn = on_figure_thread([&spec, &result, verification, &step] {
       return draw_figures(spec, result, verification, step);
     });
+    try {
+      step_data.set_value(step_figure_data(spec, result));
+    } catch (...) {
+      step_data.set_exception(std::current_exception());
+    }
   }
 
   // Every text that can fail to build is built before anything touches the disk.
