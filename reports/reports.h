@@ -68,8 +68,9 @@ void check_output_directory(const std::string& directory);
 /// program has checked its input. Call once, early in main() and after the worker pool
 /// (start_worker_threads(): a thread created while the library loads waits for the dynamic
 /// loader's lock). Before main() returns or calls exit(), call wait_for_figure_thread(). Never
-/// throws: without a thread, the figures are drawn as if it had not been called; a library that
-/// cannot be loaded is reported by require_figures() and by the first figure.
+/// throws: without a thread, and in a fork of the process, the figures are drawn as if it had
+/// not been called; a library that cannot be loaded is reported by require_figures() and by the
+/// first figure. Not thread-safe: one call, from one thread.
 void start_figure_thread() noexcept;
 
 /// Does the figures' one-time start-up (PLplot's library if it is not loaded yet, then its svg

@@ -593,7 +593,7 @@ std::future<std::invoke_result_t<F>> on_helper_thread(F f) {
 // runs while static objects are destroyed.
 class FigureThread {
  public:
-  FigureThread() = default;
+  FigureThread() : pid_(::getpid()) {}
   FigureThread(const FigureThread&) = delete;
   FigureThread& operator=(const FigureThread&) = delete;
 
@@ -631,6 +631,8 @@ class FigureThread {
     std::unique_lock<std::mutex> lock(mutex_);
     idle_cv_.wait(lock, [this] { return !busy_ && jobs_.empty(); });
   }
+  // False in a fork of the process that started it: the fork has its memory but not its thread.
+  bool usable() const noexcept { return ::getpid() == pid_; }
 
  private:
   [[noreturn]] void serve() noexcept {
@@ -656,6 +658,7 @@ class FigureThread {
     }
   }
 
+  const pid_t pid_;
   std::mutex mutex_;
   std::condition_variable work_cv_, idle_cv_;
   std::deque<std::function<void()>> jobs_;  // guarded by mutex_
@@ -665,11 +668,17 @@ class FigureThread {
 // Set once by start_figure_thread(), before the program starts other threads that write.
 std::atomic<FigureThread*> g_figure_thread{nullptr};
 
+// The figures' thread, if this process started it (null in a fork, and before the start).
+FigureThread* figure_thread() noexcept {
+  FigureThread* const t = g_figure_thread.load(std::memory_order_acquire);
+  return t != nullptr && t->usable() ? t : nullptr;
+}
+
 // f() on the figures' thread if the program started it, else on a helper thread of its own.
 // The result's future does not wait in its destructor: the caller waits (FinishedBeforeReturn).
 template <class F>
 std::future<std::invoke_result_t<F>> on_figure_thread(F f) {
-  FigureThread* const t = g_figure_thread.load(std::memory_order_acquire);
+  FigureThread* const t = figure_thread();
   if (t == nullptr) return on_helper_thread(std::move(f));
   auto task = std::make_shared<std::packaged_task<std::invoke_result_t<F>()>>(std::move(f));
   std::future<std::invoke_result_t<F>> out = task->get_future();
@@ -776,7 +785,7 @@ void warm_up_figures() noexcept {
     } catch (...) {
     }
   };
-  if (FigureThread* const t = g_figure_thread.load(std::memory_order_acquire)) {
+  if (FigureThread* const t = figure_thread()) {
     try {
       t->post(warm_up);
     } catch (...) {
@@ -788,7 +797,7 @@ void warm_up_figures() noexcept {
 }
 
 void wait_for_figure_thread() noexcept {
-  if (FigureThread* const t = g_figure_thread.load(std::memory_order_acquire)) t->wait_idle();
+  if (FigureThread* const t = figure_thread()) t->wait_idle();
 }
 
 void check_output_directory(const std::string& directory) {

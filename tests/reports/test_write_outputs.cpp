@@ -494,3 +494,71 @@ TEST_CASE("exit() while writing (PLplot exits on a fatal error) removes the temp
   CHECK(entries(root).empty());
   fs::remove_all(root);
 }
+
+// The figures' thread (start_figure_thread()) is the process's from its start to its end, so
+// each of these runs in a child process of its own (in_child) and reports by its exit status.
+TEST_CASE(
+    "on the figures' thread write_design_outputs writes the same bytes as on helper threads, and "
+    "a failed write leaves no folder and the thread drawing on") {
+  const std::string root = make_temp_dir();
+  OutputOptions a = options_for(root + "/a", true), b = options_for(root + "/b", true),
+                c = options_for(root + "/c", true), d = options_for(root + "/d", true);
+  b.command_line = c.command_line = d.command_line = a.command_line;
+  const int status = in_child([&] {
+    (void)write_design_outputs(spec_of("mix"), result_of("mix"), a);  // helper threads
+    ccs::start_figure_thread();
+    ccs::warm_up_figures();
+    (void)write_design_outputs(spec_of("mix"), result_of("mix"), b);
+    {
+      FailAt fail("write", 2);  // while the figures are being drawn on the figures' thread
+      bool threw = false;
+      try {
+        (void)write_design_outputs(spec_of("mix"), result_of("mix"), c);
+      } catch (const InjectedFailure&) {
+        threw = true;
+      }
+      if (!threw) ::_exit(11);
+    }
+    (void)write_design_outputs(spec_of("mix"), result_of("mix"), d);
+    ccs::wait_for_figure_thread();
+  });
+  REQUIRE(WIFEXITED(status));
+  REQUIRE(WEXITSTATUS(status) == 0);
+  const auto sa = snapshot(root + "/a"), sb = snapshot(root + "/b"), sd = snapshot(root + "/d");
+  CHECK(sa.size() == 8);  // 3 figures, report, design.json, gains.json, gains.h, manifest
+  CHECK(sb == sa);
+  CHECK(sd == sa);
+  CHECK(entries(root) == std::vector<std::string>{"a", "b", "d"});  // c: nothing, no temporary
+  fs::remove_all(root);
+}
+
+TEST_CASE("in a fork of the process that started the figures' thread the figures are still drawn") {
+  const std::string root = make_temp_dir();
+  const OutputOptions a = options_for(root + "/a", true);
+  const int status = in_child([&] {
+    ccs::start_figure_thread();
+    ccs::warm_up_figures();
+    ccs::wait_for_figure_thread();
+    // The grandchild has the figures' thread's memory but not the thread: it must not wait for
+    // it (a wait would never end) and draws on helper threads instead.
+    std::fflush(nullptr);
+    const pid_t pid = ::fork();
+    if (pid < 0) ::_exit(12);
+    if (pid == 0) {
+      try {
+        (void)write_design_outputs(spec_of("mix"), result_of("mix"), a);
+        ccs::wait_for_figure_thread();
+      } catch (...) {
+        ::_exit(13);
+      }
+      ::_exit(0);
+    }
+    int st = 0;
+    if (::waitpid(pid, &st, 0) != pid || !WIFEXITED(st)) ::_exit(14);
+    ::_exit(WEXITSTATUS(st));
+  });
+  REQUIRE(WIFEXITED(status));
+  CHECK(WEXITSTATUS(status) == 0);
+  CHECK(entries(root + "/a").size() == 8);
+  fs::remove_all(root);
+}
