@@ -8,6 +8,7 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <utility>
 
 #include "plant_models/errors.h"
 
@@ -297,35 +298,54 @@ Matrix6d scaled_inverse_jacobian(const Machine& machine, const Matrix6d& Jinv) {
 // step is whole-row operations of fixed length), the same pivots as the LU with partial pivoting
 // and as accurate for the inverse (Higham, Accuracy and Stability of Numerical Algorithms,
 // Sec. 14.4). Written out because Eigen's PartialPivLU::inverse() of a fixed 6x6 runs through its
-// dynamic-size blocked triangular solvers (about 2.5x the time). Returns det A; when it is 0 (an
-// exactly zero pivot), inv is not computed.
-double gauss_jordan_inverse(const Matrix6d& A, Matrix6d& inv) {
-  Eigen::Matrix<double, 6, 12, Eigen::RowMajor> W;
-  W.leftCols<6>() = A;
-  W.rightCols<6>().setIdentity();
-  double det = 1.0;
-  for (int k = 0; k < 6; ++k) {
-    int p = k;
-    double biggest = std::abs(W(k, k));
-    for (int i = k + 1; i < 6; ++i) {
-      if (std::abs(W(i, k)) > biggest) {
-        biggest = std::abs(W(i, k));
-        p = i;
-      }
-    }
-    if (p != k) {
-      W.row(k).swap(W.row(p));
-      det = -det;
-    }
-    const double pivot = W(k, k);
-    det *= pivot;
-    if (pivot == 0.0) return 0.0;
-    W.row(k) *= 1.0 / pivot;
-    for (int i = 0; i < 6; ++i) {
-      if (i != k) W.row(i) -= W(i, k) * W.row(k);
+// dynamic-size blocked triangular solvers (about 2.5x the time). Step k updates only the columns
+// right of k: the pivot searches, multipliers and the inverse read no column <= k again, so
+// every number that is read is computed as by whole-row operations, to the bit, with 29 % fewer
+// operations. Returns det A; when it is 0 (an exactly zero pivot), inv is not computed.
+// Step k of gauss_jordan_inverse on W = [A | I] (row-major 6 x 12): pivot, swap, scale, eliminate,
+// on the columns right of k only. A template, so that every row operation has a length known at
+// compile time (unrolled and vectorized). False for an exactly zero pivot.
+template <int k>
+bool gauss_jordan_step(double (&W)[6][12], double& det) {
+  int p = k;
+  double biggest = std::abs(W[k][k]);
+  for (int i = k + 1; i < 6; ++i) {
+    if (std::abs(W[i][k]) > biggest) {
+      biggest = std::abs(W[i][k]);
+      p = i;
     }
   }
-  inv = W.rightCols<6>();
+  if (p != k) {
+    for (int j = k; j < 12; ++j) std::swap(W[k][j], W[p][j]);
+    det = -det;
+  }
+  const double pivot = W[k][k];
+  det *= pivot;
+  if (pivot == 0.0) return false;
+  const double r = 1.0 / pivot;
+  for (int j = k + 1; j < 12; ++j) W[k][j] *= r;
+  for (int i = 0; i < 6; ++i) {
+    if (i == k) continue;
+    const double m = W[i][k];
+    for (int j = k + 1; j < 12; ++j) W[i][j] -= m * W[k][j];
+  }
+  return true;
+}
+
+double gauss_jordan_inverse(const Matrix6d& A, Matrix6d& inv) {
+  double W[6][12];
+  for (int i = 0; i < 6; ++i)
+    for (int j = 0; j < 6; ++j) {
+      W[i][j] = A(i, j);
+      W[i][6 + j] = i == j ? 1.0 : 0.0;
+    }
+  double det = 1.0;
+  if (!gauss_jordan_step<0>(W, det) || !gauss_jordan_step<1>(W, det) ||
+      !gauss_jordan_step<2>(W, det) || !gauss_jordan_step<3>(W, det) ||
+      !gauss_jordan_step<4>(W, det) || !gauss_jordan_step<5>(W, det))
+    return 0.0;
+  for (int i = 0; i < 6; ++i)
+    for (int j = 0; j < 6; ++j) inv(i, j) = W[i][6 + j];
   return det;
 }
 
