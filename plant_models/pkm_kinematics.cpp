@@ -294,17 +294,9 @@ Matrix6d scaled_inverse_jacobian(const Machine& machine, const Matrix6d& Jinv) {
   return A;
 }
 
-// A^-1 and det A by Gauss-Jordan elimination with partial pivoting on [A | I] (row-major, so every
-// step is whole-row operations of fixed length), the same pivots as the LU with partial pivoting
-// and as accurate for the inverse (Higham, Accuracy and Stability of Numerical Algorithms,
-// Sec. 14.4). Written out because Eigen's PartialPivLU::inverse() of a fixed 6x6 runs through its
-// dynamic-size blocked triangular solvers (about 2.5x the time). Step k updates only the columns
-// right of k: the pivot searches, multipliers and the inverse read no column <= k again, so
-// every number that is read is computed as by whole-row operations, to the bit, with 29 % fewer
-// operations. Returns det A; when it is 0 (an exactly zero pivot), inv is not computed.
-// Step k of gauss_jordan_inverse on W = [A | I] (row-major 6 x 12): pivot, swap, scale, eliminate,
-// on the columns right of k only. A template, so that every row operation has a length known at
-// compile time (unrolled and vectorized). False for an exactly zero pivot.
+// Step k of gauss_jordan_inverse on W = [A | I] (row-major 6 x 12): pivot, swap, scale and
+// eliminate, on the columns right of k only. A template, so that every row operation has a
+// length known at compile time (unrolled and vectorized). False for an exactly zero pivot.
 template <int k>
 bool gauss_jordan_step(double (&W)[6][12], double& det) {
   int p = k;
@@ -332,6 +324,15 @@ bool gauss_jordan_step(double (&W)[6][12], double& det) {
   return true;
 }
 
+// A^-1 and det A by Gauss-Jordan elimination with partial pivoting on [A | I] (row-major, so every
+// step is whole-row operations of fixed length), the same pivots as the LU with partial pivoting
+// and as accurate for the inverse (Higham, Accuracy and Stability of Numerical Algorithms,
+// Sec. 14.4). Written out because Eigen's PartialPivLU::inverse() of a fixed 6x6 runs through its
+// dynamic-size blocked triangular solvers (about 2.5x the time). Step k updates only the columns
+// right of k: the pivot searches, multipliers and the inverse read no column <= k again, so
+// every number that is read is computed as by whole-row operations, to the bit (but for the
+// sign or payload of a NaN, whose propagation order differs), with 29 % fewer operations.
+// Returns det A; when it is 0 (an exactly zero pivot), inv is not computed.
 double gauss_jordan_inverse(const Matrix6d& A, Matrix6d& inv) {
   double W[6][12];
   for (int i = 0; i < 6; ++i)

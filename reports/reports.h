@@ -67,7 +67,9 @@ void check_output_directory(const std::string& directory);
 /// PLplot call until warm_up_figures(), so no PLplot error can end the process before the
 /// program has checked its input. Call once, early in main() and after the worker pool
 /// (start_worker_threads(): a thread created while the library loads waits for the dynamic
-/// loader's lock). Before main() returns or calls exit(), call wait_for_figure_thread(). Never
+/// loader's lock). Before main() returns or calls exit(), call wait_for_figure_thread(); fork
+/// only after it too (a fork taken while the thread loads PLplot or draws may hang at its first
+/// figure: the load's one-time guard and PLplot's lock belong to the parent's thread). Never
 /// throws: without a thread, and in a fork of the process, the figures are drawn as if it had
 /// not been called; a library that cannot be loaded is reported by require_figures() and by the
 /// first figure. Not thread-safe: one call, from one thread.
@@ -75,11 +77,11 @@ void start_figure_thread() noexcept;
 
 /// Does the figures' one-time start-up (PLplot's library if it is not loaded yet, then its svg
 /// driver and tables, 1-3 ms) so that write_design_outputs does not wait for it: on the
-/// figures' thread if start_figure_thread() started it (the call returns at once), else here
-/// (call it on a spare thread while the design runs). Thread-safe; calling it again costs a few
-/// microseconds. Never throws: a PLplot error here is reported again when the figures are
-/// drawn; a fatal one (PLplot cannot go on) ends the process with status 3, as it would at the
-/// first figure.
+/// figures' thread if start_figure_thread() started it (the call returns at once), else here on
+/// the calling thread (call it on a spare thread while the design runs). Thread-safe; calling it
+/// again costs a few microseconds. Never throws: a PLplot error here is reported again when the
+/// figures are drawn; a fatal one (PLplot cannot go on) ends the process with status 3, as it would
+/// at the first figure.
 void warm_up_figures() noexcept;
 
 /// Waits until the figures' thread (start_figure_thread()) has done everything it was given,

@@ -27,6 +27,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <cstddef>
 #include <cstdlib>
@@ -599,8 +600,12 @@ class FigureThread {
 
   // Null if no thread can be started.
   static FigureThread* start() noexcept {
-    auto* t = new (std::nothrow) FigureThread;
-    if (t == nullptr) return nullptr;
+    FigureThread* t = nullptr;
+    try {
+      t = new FigureThread;  // its queue allocates too
+    } catch (...) {
+      return nullptr;
+    }
     // Created with the asynchronous signals blocked (the mask is inherited), as the worker
     // pool's threads are: they go to the thread that writes the outputs.
     const sigset_t block = async_signal_set();
@@ -687,12 +692,13 @@ std::future<std::invoke_result_t<F>> on_figure_thread(F f) {
 }
 
 // Waits for a future on every way out of a scope, so that a job that reads the scope's objects
-// is done before they are destroyed.
+// is done before they are destroyed. A deferred one (no thread could be started) has not run
+// and will not: nothing to wait for.
 template <class T>
 struct FinishedBeforeReturn {
   std::future<T>& f;
   ~FinishedBeforeReturn() {
-    if (f.valid()) f.wait();
+    if (f.valid() && f.wait_for(std::chrono::seconds(0)) != std::future_status::deferred) f.wait();
   }
 };
 
@@ -778,8 +784,9 @@ void start_figure_thread() noexcept {
 }
 
 void warm_up_figures() noexcept {
+  // Not enter_helper_thread(): without the figures' thread this runs on the caller's thread,
+  // which may be the one that takes the asynchronous signals (the figures' thread has entered).
   const auto warm_up = [] {
-    enter_helper_thread();  // on a helper thread of the program's
     try {
       warm_up_plplot();
     } catch (...) {
@@ -830,10 +837,12 @@ WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& re
   // work, while the drawing thread draws the servo sweep and the spec values (on a helper
   // thread of their own they came 1-2 ms later: a new thread's heap and a core shared with
   // the texts below).
-  std::promise<StepFigureData> step_data;
   std::shared_future<StepFigureData> step;  // destroyed after `drawn`, which uses it
   std::future<std::vector<Entry>> drawn;
   const FinishedBeforeReturn<std::vector<Entry>> drawn_done{drawn};
+  // Destroyed before the wait above: unsatisfied (it never is), it would release the drawing
+  // with broken_promise instead of leaving it waiting.
+  std::promise<StepFigureData> step_data;
   if (options.figures) {
     step = step_data.get_future().share();
     drawn = on_figure_thread([&spec, &result, verification, &step] {

@@ -504,7 +504,9 @@ TEST_CASE(
   OutputOptions a = options_for(root + "/a", true), b = options_for(root + "/b", true),
                 c = options_for(root + "/c", true), d = options_for(root + "/d", true);
   b.command_line = c.command_line = d.command_line = a.command_line;
+  (void)spec_of("mix"), (void)result_of("mix");  // designed before the fork (see above)
   const int status = in_child([&] {
+    ::alarm(120);  // a job that never runs hangs instead of failing: end the child then
     (void)write_design_outputs(spec_of("mix"), result_of("mix"), a);  // helper threads
     ccs::start_figure_thread();
     ccs::warm_up_figures();
@@ -533,9 +535,20 @@ TEST_CASE(
 }
 
 TEST_CASE("in a fork of the process that started the figures' thread the figures are still drawn") {
+#if defined(__has_feature)
+#if __has_feature(thread_sanitizer)
+#define CCS_TEST_UNDER_TSAN 1
+#endif
+#endif
+#if defined(__SANITIZE_THREAD__) || defined(CCS_TEST_UNDER_TSAN)
+  WARN("ThreadSanitizer does not support new threads in the child of a multi-threaded fork");
+  return;
+#endif
   const std::string root = make_temp_dir();
   const OutputOptions a = options_for(root + "/a", true);
+  (void)spec_of("mix"), (void)result_of("mix");  // designed before the fork (see above)
   const int status = in_child([&] {
+    ::alarm(120);  // without the fork check the grandchild waits for a thread it does not have
     ccs::start_figure_thread();
     ccs::warm_up_figures();
     ccs::wait_for_figure_thread();
@@ -561,4 +574,19 @@ TEST_CASE("in a fork of the process that started the figures' thread the figures
   CHECK(WEXITSTATUS(status) == 0);
   CHECK(entries(root + "/a").size() == 8);
   fs::remove_all(root);
+}
+
+TEST_CASE(
+    "warm_up_figures without the figures' thread leaves the calling thread's signal mask alone") {
+  // The thread that calls it may be the one that takes SIGINT and SIGTERM (synthesize's main
+  // thread when no thread could be started): blocking them there would lose them for the run.
+  const int status = in_child([] {
+    ccs::warm_up_figures();
+    sigset_t now;
+    if (::pthread_sigmask(SIG_BLOCK, nullptr, &now) != 0) ::_exit(21);
+    for (int sig : {SIGINT, SIGTERM, SIGHUP, SIGQUIT})
+      if (sigismember(&now, sig) == 1) ::_exit(22);
+  });
+  REQUIRE(WIFEXITED(status));
+  CHECK(WEXITSTATUS(status) == 0);
 }
