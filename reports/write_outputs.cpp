@@ -562,11 +562,8 @@ std::vector<Entry> draw_figures(const SpecFile& spec, const DesignResult& result
 
 // The first action of each helper thread this file starts: the asynchronous signals blocked
 // (they go to the thread that writes the outputs, whose handlers clean the folder) and the
-// thread's heap on a huge page (support/heap_pages.h). Once per thread.
+// thread's heap on a huge page (support/heap_pages.h).
 void enter_helper_thread() noexcept {
-  thread_local bool entered = false;
-  if (entered) return;
-  entered = true;
   block_async_signals();
   back_thread_heap_with_huge_page();
 }
@@ -606,19 +603,12 @@ class FigureThread {
     } catch (...) {
       return nullptr;
     }
-    // Created with the asynchronous signals blocked (the mask is inherited), as the worker
-    // pool's threads are: they go to the thread that writes the outputs.
-    const sigset_t block = async_signal_set();
-    sigset_t old;
-    ::pthread_sigmask(SIG_BLOCK, &block, &old);
-    bool started = true;
     try {
+      // Created with the asynchronous signals blocked, as the worker pool's threads are: they
+      // go to the thread that writes the outputs.
+      const AsyncSignalsBlockedHere blocked;
       std::thread(&FigureThread::serve, t).detach();
     } catch (...) {
-      started = false;
-    }
-    ::pthread_sigmask(SIG_SETMASK, &old, nullptr);
-    if (!started) {
       delete t;
       return nullptr;
     }

@@ -30,18 +30,14 @@ class WorkerPool {
   WorkerPool() : pid_(::getpid()) {
     const unsigned cores = std::max(1u, std::thread::hardware_concurrency());
     // The workers take no asynchronous signal (support/async_signals.h): those go to the
-    // threads that write the outputs and clean them up. The mask is inherited, so it is set
-    // around the creation and restored.
-    const sigset_t block = async_signal_set();
-    sigset_t old;
-    ::pthread_sigmask(SIG_BLOCK, &block, &old);
+    // threads that write the outputs and clean them up.
+    const AsyncSignalsBlockedHere blocked;
     try {
       for (unsigned w = 1; w < cores; ++w) threads_.emplace_back([this] { serve(); });
     } catch (...) {
       // Fewer workers (no thread or no memory): the ones started serve; none, and the calls
       // share the work with threads of their own as before.
     }
-    ::pthread_sigmask(SIG_SETMASK, &old, nullptr);
   }
 
   bool run(std::size_t n, void (*call)(void*, std::size_t), void* context) noexcept {
