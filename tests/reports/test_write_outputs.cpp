@@ -24,6 +24,7 @@
 #include "reports/report_util.h"
 #include "reports/reports.h"
 #include "reports/write_hook.h"
+#include "tests/common/sanitizers.h"
 
 namespace reports_test {
 const ccs::SpecFile& spec_of(const std::string& which);
@@ -535,15 +536,10 @@ TEST_CASE(
 }
 
 TEST_CASE("in a fork of the process that started the figures' thread the figures are still drawn") {
-#if defined(__has_feature)
-#if __has_feature(thread_sanitizer)
-#define CCS_TEST_UNDER_TSAN 1
-#endif
-#endif
-#if defined(__SANITIZE_THREAD__) || defined(CCS_TEST_UNDER_TSAN)
-  WARN("ThreadSanitizer does not support new threads in the child of a multi-threaded fork");
-  return;
-#endif
+  if (ccs_test::kUnderThreadSanitizer) {
+    WARN("ThreadSanitizer does not support new threads in the child of a multi-threaded fork");
+    return;
+  }
   const std::string root = make_temp_dir();
   const OutputOptions a = options_for(root + "/a", true);
   (void)spec_of("mix"), (void)result_of("mix");  // designed before the fork (see above)

@@ -19,6 +19,7 @@
 
 #include "synthesis/design.h"
 #include "synthesis/detail/parallel.h"
+#include "tests/common/sanitizers.h"
 
 using ccs::synthesis_detail::for_each_index_parallel;
 
@@ -155,15 +156,10 @@ TEST_CASE("worker pool: a nested call and two callers at once complete with ever
 TEST_CASE(
     "worker pool: a forked child, which has none of the pool's threads, still runs every "
     "index") {
-#if defined(__has_feature)
-#if __has_feature(thread_sanitizer)
-#define CCS_TEST_UNDER_TSAN 1
-#endif
-#endif
-#if defined(__SANITIZE_THREAD__) || defined(CCS_TEST_UNDER_TSAN)
-  WARN("ThreadSanitizer does not support new threads in the child of a multi-threaded fork");
-  return;
-#endif
+  if (ccs_test::kUnderThreadSanitizer) {
+    WARN("ThreadSanitizer does not support new threads in the child of a multi-threaded fork");
+    return;
+  }
   ccs::start_worker_threads();
   for_each_index_parallel(4, [](std::size_t) {});  // the pool exists and has served
   const pid_t child = ::fork();
