@@ -495,3 +495,68 @@ TEST_CASE(
   const double above = std::nextafter(kPi, 4.0);
   CHECK_FALSE(same_bits(std::remainder(above, two_pi), above));
 }
+
+TEST_CASE(
+    "J from jacobian_and_conditioning is, bit for bit, the inverse by Gauss-Jordan on whole rows "
+    "of the dimensionless J^-1, on random badly scaled, rank-deficient and singular matrices",
+    "[kinematics]") {
+  // The reference: the textbook Gauss-Jordan with partial pivoting on [A | I], every step on
+  // whole rows (what pkm_kinematics.cpp's inverse updated before it skipped the columns that are
+  // not read again). The scalings are those of PkmKinematics::J's documentation: A = S_q J^-1
+  // S_x^-1 with S_q = diag(r_b I, I), S_x = diag(I, r_pf I), and J = S_x^-1 A^-1 S_q.
+  const auto reference = [](const Matrix6d& A, Matrix6d& inv) {
+    Eigen::Matrix<double, 6, 12, Eigen::RowMajor> W;
+    W.leftCols<6>() = A;
+    W.rightCols<6>().setIdentity();
+    double det = 1.0;
+    for (int k = 0; k < 6; ++k) {
+      int p = k;
+      for (int i = k + 1; i < 6; ++i)
+        if (std::abs(W(i, k)) > std::abs(W(p, k))) p = i;
+      if (p != k) W.row(k).swap(W.row(p)), det = -det;
+      const double pivot = W(k, k);
+      det *= pivot;
+      if (pivot == 0.0) return 0.0;
+      W.row(k) *= 1.0 / pivot;
+      for (int i = 0; i < 6; ++i)
+        if (i != k) W.row(i) -= W(i, k) * W.row(k);
+    }
+    inv = W.rightCols<6>();
+    return det;
+  };
+  const auto same_bits = [](const auto& a, const auto& b) {
+    return std::memcmp(&a, &b, sizeof a) == 0;
+  };
+  const Machine m;
+  std::mt19937_64 rng(47);
+  std::normal_distribution<double> n(0.0, 1.0);
+  std::uniform_real_distribution<double> e(-12.0, 12.0);
+  int singular = 0, compared = 0;
+  for (int t = 0; t < 20000; ++t) {
+    PkmKinematics k;
+    for (int i = 0; i < 36; ++i)
+      k.Jinv.data()[i] = n(rng) * std::pow(10.0, t % 3 == 0 ? e(rng) : 0);
+    if (t % 7 == 0) k.Jinv.row(t % 6).setZero();               // exactly singular
+    if (t % 11 == 0) k.Jinv.col(t % 5) = 3.0 * k.Jinv.col(5);  // rank-deficient
+    if (t % 13 == 0) k.Jinv.row(1) = k.Jinv.row(0);            // ties in the pivot search
+    Matrix6d A = k.Jinv;
+    A.topRows<3>() *= m.r_base;
+    A.rightCols<3>() /= m.r_pf;
+    Matrix6d Js;
+    const double det = reference(A, Js);
+    jacobian_and_conditioning(
+        m, k, t % 2 == 0 ? ConditioningDetail::status : ConditioningDetail::estimates);
+    INFO("trial " << t);
+    REQUIRE(same_bits(k.det_Jinv_scaled, det));
+    if (k.status == SingularityStatus::singular) {
+      ++singular;
+      continue;
+    }
+    Js.bottomRows<3>() /= m.r_pf;
+    Js.leftCols<3>() *= m.r_base;
+    REQUIRE(same_bits(k.J, Js));
+    ++compared;
+  }
+  CHECK(singular > 2000);
+  CHECK(compared > 10000);
+}
