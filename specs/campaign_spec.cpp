@@ -48,7 +48,8 @@ CampaignSpec campaign_from_toml(const toml::table& t, const std::string& file) {
       t, w,
       {"draws", "seed", "duration_s", "threads", "confidence", "min_pass_rate", "compare",
        "mass_spread", "inertia_spread", "geometry_spread", "spindle_rpm", "delay_probability",
-       "quantization_m", "quantization_rad", "noise_m", "noise_rad", "payload_kg"});
+       "quantization_m", "quantization_rad", "noise_m", "noise_rad", "encoder_noise_m",
+       "encoder_noise_rad", "payload_kg"});
   CampaignSpec c;
   const long long draws = toml_util::get_integer_or(t, "draws", w, c.draws);
   if (draws < 1 || draws > kMaxCampaignDraws)
@@ -91,6 +92,8 @@ CampaignSpec campaign_from_toml(const toml::table& t, const std::string& file) {
   c.quantization_rad = range(t, "quantization_rad", w);
   c.noise_m = range(t, "noise_m", w);
   c.noise_rad = range(t, "noise_rad", w);
+  c.encoder_noise_m = range(t, "encoder_noise_m", w);
+  c.encoder_noise_rad = range(t, "encoder_noise_rad", w);
   c.payload_kg = range(t, "payload_kg", w);
   if (c.payload_kg.hi > 1e4)
     toml_util::fail(t.get("payload_kg"), w.child("payload_kg"),

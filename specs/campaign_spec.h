@@ -30,10 +30,12 @@
 //   quantization_rad = 0.0    # range: carriage encoder resolution (rad)
 //   noise_m = [0, 1e-8]       # range: std dev of the pose noise (m)
 //   noise_rad = 0.0           # range: ... of the angle noise (rad)
+//   encoder_noise_m = [0, 2e-9]      # range: std dev of the slider encoders' noise (m)
+//   encoder_noise_rad = [0, 1.6e-8]  # range: ... of the carriage encoders' noise (rad)
 //   payload_kg = [0, 0.01]    # range: point mass at the tool tip
 // A key that is not given keeps the verification's value ([verification] spindle_rpm,
-// delay_ticks, quantization_*, noise_*; [verification.plant] payload_kg) in every draw. The
-// sensor noise of draw i is seeded from (seed, i) too.
+// delay_ticks, quantization_*, noise_*, encoder_noise_*; [verification.plant] payload_kg) in
+// every draw. The sensor noise of draw i is seeded from (seed, i) too.
 // clang-format on
 
 #include <string>
@@ -66,6 +68,7 @@ struct CampaignSpec {
   bool delay_given = false;   ///< delay_probability was given (else the verification's delay)
   double delay_probability = 0.0;
   CampaignRange quantization_m, quantization_rad, noise_m, noise_rad;  ///< m, rad
+  CampaignRange encoder_noise_m, encoder_noise_rad;                    ///< m, rad
   CampaignRange payload_kg;  ///< not given: [verification.plant] payload_kg
   std::string key_path = "campaign";
 };

@@ -166,6 +166,8 @@ VerificationSpec verification_from_toml(const toml::table& t, const std::string&
                                "torque_limit_Nm",
                                "quantization_m",
                                "quantization_rad",
+                               "encoder_noise_m",
+                               "encoder_noise_rad",
                                "noise_m",
                                "noise_rad",
                                "noise_velocity",
@@ -247,6 +249,8 @@ VerificationSpec verification_from_toml(const toml::table& t, const std::string&
   v.torque_limit_Nm = nonneg_or(t, "torque_limit_Nm", w, 0.0);
   v.quantization_m = nonneg_or(t, "quantization_m", w, 0.0);
   v.quantization_rad = nonneg_or(t, "quantization_rad", w, 0.0);
+  v.encoder_noise_m = nonneg_or(t, "encoder_noise_m", w, 0.0);
+  v.encoder_noise_rad = nonneg_or(t, "encoder_noise_rad", w, 0.0);
   v.noise_m = nonneg_or(t, "noise_m", w, 0.0);
   v.noise_rad = nonneg_or(t, "noise_rad", w, 0.0);
   v.noise_velocity = nonneg_or(t, "noise_velocity", w, 0.0);

@@ -21,6 +21,9 @@
 //   torque_limit_Nm = 0
 //   quantization_m = 0           # encoder resolution of the sliders (m) and carriages (rad)
 //   quantization_rad = 0
+//   encoder_noise_m = 0          # white noise (std dev) on the slider (m) and carriage (rad)
+//   encoder_noise_rad = 0        # encoder readings, before their quantization: it reaches the
+//                                # pose through the kinematics (J), as a real drive's does
 //   noise_m = 0                  # white measurement noise (std dev) on p (m), the angles (rad),
 //   noise_rad = 0                # p_dot (m/s) and the angle rates (rad/s)
 //   noise_velocity = 0
@@ -108,6 +111,7 @@ struct VerificationSpec {
   double torque_limit_Nm = 0.0;
   double quantization_m = 0.0, quantization_rad = 0.0, noise_m = 0.0, noise_rad = 0.0;
   double noise_velocity = 0.0, noise_angular_velocity = 0.0;  // m/s, rad/s
+  double encoder_noise_m = 0.0, encoder_noise_rad = 0.0;      // m, rad
   bool velocity_differentiated = false;  // velocity = "differentiated": backward difference
   PlantMismatchSpec plant;
   unsigned seed = 1;

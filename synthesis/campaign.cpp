@@ -36,7 +36,13 @@ constexpr const char* kGeometryNames[] = {"r_pf", "l_tool", "l_link", "r_base"};
 constexpr std::size_t kMachineCount = 13;  // the three groups above
 // Positions of the non-machine quantities in the parameter list.
 constexpr std::size_t kSpindle = 13, kDelay = 14, kQuantM = 15, kQuantRad = 16, kNoiseM = 17,
-                      kNoiseRad = 18, kPayload = 19, kParameterCount = 20;
+                      kNoiseRad = 18, kPayload = 19, kEncoderNoiseM = 20, kEncoderNoiseRad = 21,
+                      kParameterCount = 22;
+// A draw's stream: numbers 0-19 the quantities kMassNames[0] .. kPayload, number 20 the sensor
+// noise's seed, then the quantities added later (the encoder noise, numbers 21 and 22). A
+// quantity appended to the list takes numbers after the seed, so that a spec that does not use
+// it draws every machine and every noise sequence as before it existed.
+constexpr std::size_t kSeedNumber = 20;
 
 double Machine::*member_of(const char* name) {
   for (const MachineParameter& p : machine_parameters())
@@ -136,6 +142,8 @@ std::vector<CampaignParameter> campaign_parameters(const SpecFile& spec) {
   ranged("noise_m", "m", c.noise_m, v.noise_m);
   ranged("noise_rad", "rad", c.noise_rad, v.noise_rad);
   ranged("payload_kg", "kg", c.payload_kg, v.plant.payload_kg);
+  ranged("encoder_noise_m", "m", c.encoder_noise_m, v.encoder_noise_m);
+  ranged("encoder_noise_rad", "rad", c.encoder_noise_rad, v.encoder_noise_rad);
   return out;
 }
 
@@ -145,6 +153,7 @@ std::vector<double> campaign_draw_values(const SpecFile& spec, std::int64_t inde
   std::mt19937_64 g = draw_generator(c.seed, index);
   std::vector<double> out(params.size());
   for (std::size_t j = 0; j < params.size(); ++j) {
+    if (j == kSeedNumber) g.discard(1);  // the sensor noise's seed (run_campaign_draw)
     // One number per quantity whether it varies or not, so that the other quantities of a draw
     // do not change when one more is made uncertain.
     const double u = uniform01(g);
@@ -157,12 +166,14 @@ std::vector<double> campaign_draw_values(const SpecFile& spec, std::int64_t inde
       } else if (j == kDelay) {
         x = u < c.delay_probability ? 1.0 : 0.0;
       } else {
-        const CampaignRange& r = j == kSpindle    ? c.spindle_rpm
-                                 : j == kQuantM   ? c.quantization_m
-                                 : j == kQuantRad ? c.quantization_rad
-                                 : j == kNoiseM   ? c.noise_m
-                                 : j == kNoiseRad ? c.noise_rad
-                                                  : c.payload_kg;
+        const CampaignRange& r = j == kSpindle         ? c.spindle_rpm
+                                 : j == kQuantM        ? c.quantization_m
+                                 : j == kQuantRad      ? c.quantization_rad
+                                 : j == kNoiseM        ? c.noise_m
+                                 : j == kNoiseRad      ? c.noise_rad
+                                 : j == kPayload       ? c.payload_kg
+                                 : j == kEncoderNoiseM ? c.encoder_noise_m
+                                                       : c.encoder_noise_rad;
         x = r.lo + u * (r.hi - r.lo);
       }
     }
@@ -180,7 +191,7 @@ CampaignDraw run_campaign_draw(const SpecFile& spec, const std::vector<DiscreteC
                                std::int64_t index) {
   if (laws.empty()) throw std::invalid_argument("run_campaign_draw: no controller");
   const CampaignSpec& c = campaign_of(spec);
-  static_assert(kParameterCount == 20);
+  static_assert(kParameterCount == 22);
   CampaignDraw d;
   d.index = index;
   d.values = campaign_draw_values(spec, index);
@@ -221,10 +232,12 @@ CampaignDraw run_campaign_draw(const SpecFile& spec, const std::vector<DiscreteC
   v.quantization_rad = x[kQuantRad];
   v.noise_m = x[kNoiseM];
   v.noise_rad = x[kNoiseRad];
-  // The sensor noise stream: also from (seed, index), after the quantities' numbers.
+  v.encoder_noise_m = x[kEncoderNoiseM];
+  v.encoder_noise_rad = x[kEncoderNoiseRad];
+  // The sensor noise stream: also from (seed, index), number kSeedNumber of the draw's stream.
   {
     std::mt19937_64 g = draw_generator(c.seed, index);
-    g.discard(kParameterCount);
+    g.discard(kSeedNumber);
     v.seed = static_cast<unsigned>(g() >> 32);
   }
   const ReferencePath path = v.make_path();

@@ -36,6 +36,8 @@ SimulationOptions base_options(const SpecFile& spec, const VerificationSpec& v, 
   }
   o.sensors.encoder_resolution_theta = v.quantization_rad;
   o.sensors.encoder_resolution_d = v.quantization_m;
+  o.sensors.encoder_noise_theta = v.encoder_noise_rad;
+  o.sensors.encoder_noise_d = v.encoder_noise_m;
   o.sensors.noise_position = v.noise_m;
   o.sensors.noise_angle = v.noise_rad;
   o.sensors.noise_velocity = v.noise_velocity;
@@ -528,6 +530,7 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
   std::string sensing;
   if (v.noise_m > 0.0 || v.noise_rad > 0.0) sensing += ", pose noise";
   if (v.noise_velocity > 0.0 || v.noise_angular_velocity > 0.0) sensing += ", velocity noise";
+  if (v.encoder_noise_m > 0.0 || v.encoder_noise_rad > 0.0) sensing += ", encoder noise";
   if (v.quantization_m > 0.0 || v.quantization_rad > 0.0) sensing += ", encoder quantization";
   sensing +=
       v.velocity_differentiated ? ", velocity by backward difference" : ", velocity measured";

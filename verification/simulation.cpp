@@ -160,6 +160,8 @@ void SimulationOptions::validate() const {
   }
   check_nonneg(sensors.encoder_resolution_theta, "sensors.encoder_resolution_theta");
   check_nonneg(sensors.encoder_resolution_d, "sensors.encoder_resolution_d");
+  check_nonneg(sensors.encoder_noise_theta, "sensors.encoder_noise_theta");
+  check_nonneg(sensors.encoder_noise_d, "sensors.encoder_noise_d");
   check_nonneg(sensors.noise_position, "sensors.noise_position");
   check_nonneg(sensors.noise_angle, "sensors.noise_angle");
   check_nonneg(sensors.noise_velocity, "sensors.noise_velocity");
@@ -469,11 +471,30 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
   // is about a dt^2 ~ 4e-10 m away and needs a second step: on bench/short_verification.toml
   // 1.08 instead of 2.0 chord steps per reading, callgrind's call counts), or the pose itself
   // where that leaves the workspace. The start pose stands for the missing earlier ones.
+  // With encoder noise or quantization the measured poses jump by J dq from tick to tick
+  // (~50 nm for 2 nm of noise where J^-1 is badly conditioned), and the parabola through them
+  // would carry about 4.4 times that: so it runs through the poses without their encoder error,
+  // x_meas - J dq (smooth to O(dq^2)), and the guess adds this tick's J dq, which the simulation
+  // knows. The guess only decides how many chord steps the FK takes, not where it converges.
   Vector6d x_fk = x, x_fk_prev = x, x_fk_prev2 = x;
   std::mt19937_64 rng(opt.sensors.seed);
   std::normal_distribution<double> normal(0.0, 1.0);
   const SensorModel& sen = opt.sensors;
+  const bool encoder_noise = sen.encoder_noise_theta > 0.0 || sen.encoder_noise_d > 0.0;
   const bool quantize = sen.encoder_resolution_theta > 0.0 || sen.encoder_resolution_d > 0.0;
+  // The encoder reading's error q_meas - q_a - joint_offset: noise, then the counts.
+  const auto add_encoder_error = [&](Vector6d& q) {
+    if (encoder_noise) {
+      for (int i = 0; i < 6; ++i) {
+        const double sd = i < 3 ? sen.encoder_noise_theta : sen.encoder_noise_d;
+        if (sd > 0.0) q[i] += sd * normal(rng);
+      }
+    }
+    for (int i = 0; i < 6; ++i) {
+      const double res = i < 3 ? sen.encoder_resolution_theta : sen.encoder_resolution_d;
+      if (res > 0.0) q[i] = res * std::round(q[i] / res);
+    }
+  };
   const bool noisy = sen.noise_position > 0.0 || sen.noise_angle > 0.0 ||
                      sen.noise_velocity > 0.0 || sen.noise_angular_velocity > 0.0;
 
@@ -497,17 +518,18 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
       // 2. Sensors.
       Vector6d x_meas = x, xd_meas = xd;
       if (sensor_model) {
-        // q_meas = q_a + offset (+ quantization); x_meas = FK_model(q_meas), and the velocity
-        // the model's Jacobian gives for the true joint rates.
-        Vector6d q = rhs.data.kin.q_a + im.joint_offset;
-        for (int i = 0; i < 6; ++i) {
-          const double res = i < 3 ? sen.encoder_resolution_theta : sen.encoder_resolution_d;
-          if (res > 0.0) q[i] = res * std::round(q[i] / res);
-        }
+        // q_meas = q_a + offset (+ noise, quantization); x_meas = FK_model(q_meas), and the
+        // velocity the model's Jacobian gives for the true joint rates.
+        const Vector6d q_exact = rhs.data.kin.q_a + im.joint_offset;
+        Vector6d q = q_exact;
+        add_encoder_error(q);
+        const Vector6d dq = q - q_exact;
+        const bool denoise = (quantize || encoder_noise) && fk_chord.valid;
         const Vector6d qd = rhs.data.kin.Jinv * xd;
         try {
           // model_kin: the model's pose level at x_meas, from the last Newton iteration.
-          const Vector6d guess = 3.0 * (x_fk - x_fk_prev) + x_fk_prev2;
+          Vector6d guess = 3.0 * (x_fk - x_fk_prev) + x_fk_prev2;
+          if (denoise) guess.noalias() += fk_chord.J * dq;  // J at the last pose read
           x_meas =
               forward_kinematics(*sensor_model, q, guess, x_fk, FkOptions{}, model_kin, fk_chord).x;
         } catch (const std::exception& e) {  // NumericalError, or InputError (guess outside)
@@ -521,15 +543,14 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
         x_fk_prev2 = x_fk_prev;
         x_fk_prev = x_fk;
         x_fk = x_meas;
+        if (denoise && fk_chord.valid) x_fk.noalias() -= fk_chord.J * dq;  // J at x_meas
         xd_meas = fk_chord.valid
                       ? Vector6d(fk_chord.J * qd)
                       : Vector6d(Eigen::PartialPivLU<Matrix6d>(model_kin.Jinv).solve(qd));
-      } else if (quantize) {
-        Vector6d dq = Vector6d::Zero();
-        for (int i = 0; i < 6; ++i) {
-          const double res = i < 3 ? sen.encoder_resolution_theta : sen.encoder_resolution_d;
-          if (res > 0.0) dq[i] = res * std::round(rhs.data.kin.q_a[i] / res) - rhs.data.kin.q_a[i];
-        }
+      } else if (quantize || encoder_noise) {
+        Vector6d q = rhs.data.kin.q_a;
+        add_encoder_error(q);
+        const Vector6d dq = q - rhs.data.kin.q_a;
         // q_meas = q_a + dq  =>  x_meas = x + J dq to first order (J^-1 dx = dq).
         const Eigen::PartialPivLU<Matrix6d> lu(rhs.data.kin.Jinv);
         x_meas += lu.solve(dq);

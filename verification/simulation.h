@@ -8,7 +8,8 @@
 // the 12-dim state [x; x_dot] by classical fixed-step RK4, `substeps` steps per servo tick.
 // Servo loop, per tick k at t_k = k T (T = 1 / servo_rate_hz):
 //   1. the plant is evaluated at (x_k, x_dot_k) (this is also RK4's first stage);
-//   2. sensors: encoder quantization of q_a (mapped to the pose to first order by J, error
+//   2. sensors: encoder noise and quantization of q_a (through the sensor model's forward
+//      kinematics when there is one, else mapped to the pose to first order by J, error
 //      O(resolution^2)), Gaussian noise on x and x_dot (seeded std::mt19937_64: deterministic),
 //      optional backward-difference velocity;
 //   3. the ControlLaw (exactly the deployable component) computes tau_qa from the reference
@@ -80,10 +81,18 @@ enum class VelocityMeasurement {
 struct SensorModel {
   double encoder_resolution_theta = 0.0;  ///< carriage encoders, rad per count (0 = off)
   double encoder_resolution_d = 0.0;      ///< slider encoders, m per count (0 = off)
-  double noise_position = 0.0;            ///< std dev of white noise on p, m
-  double noise_angle = 0.0;               ///< ... on the Euler angles, rad
-  double noise_velocity = 0.0;            ///< ... on p_dot, m/s
-  double noise_angular_velocity = 0.0;    ///< ... on the Euler rates, rad/s
+  /// White noise on the encoder readings (std dev), added before the quantization: a real
+  /// drive's noise is in its joints, so it reaches the pose through J (amplified where J^-1 is
+  /// badly conditioned), unlike noise_position. The joint velocities are not affected (the
+  /// velocity is exact unless `velocity` differentiates the noisy pose). Per tick the normal
+  /// deviates are drawn carriage 1..3 (if encoder_noise_theta > 0), slider 1..3 (if
+  /// encoder_noise_d > 0), then the pose noise's.
+  double encoder_noise_theta = 0.0;     ///< carriage encoders, rad
+  double encoder_noise_d = 0.0;         ///< slider encoders, m
+  double noise_position = 0.0;          ///< std dev of white noise on p, m
+  double noise_angle = 0.0;             ///< ... on the Euler angles, rad
+  double noise_velocity = 0.0;          ///< ... on p_dot, m/s
+  double noise_angular_velocity = 0.0;  ///< ... on the Euler rates, rad/s
   VelocityMeasurement velocity = VelocityMeasurement::exact;
   std::uint64_t seed = 1;  ///< std::mt19937_64 seed (runs are deterministic)
 };

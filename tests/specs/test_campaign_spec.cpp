@@ -34,6 +34,7 @@ TEST_CASE("campaign spec: the keys read as documented", "[specs][campaign]") {
                                     "mass_spread = 0.02\ninertia_spread = 0.03\n"
                                     "geometry_spread = 1e-6\nspindle_rpm = [1e5, 2e5]\n"
                                     "delay_probability = 0.5\nnoise_m = 1e-9\n"
+                                    "encoder_noise_m = [0, 2e-9]\nencoder_noise_rad = 3e-9\n"
                                     "payload_kg = [0, 0.01]\n",
                                 "c.toml");
   REQUIRE(s.campaign);
@@ -54,6 +55,11 @@ TEST_CASE("campaign spec: the keys read as documented", "[specs][campaign]") {
   CHECK(c.noise_m.given);
   CHECK_FALSE(c.noise_m.varies());
   CHECK_FALSE(c.noise_rad.given);
+  CHECK(c.encoder_noise_m.varies());
+  CHECK(c.encoder_noise_m.hi == 2e-9);
+  CHECK(c.encoder_noise_rad.given);
+  CHECK_FALSE(c.encoder_noise_rad.varies());
+  CHECK(c.encoder_noise_rad.lo == 3e-9);
 }
 
 TEST_CASE("campaign spec: bad values are refused with the file, line and key",
@@ -70,6 +76,8 @@ TEST_CASE("campaign spec: bad values are refused with the file, line and key",
   CHECK_THAT(error_of(b + "spindle_rpm = [2e5, 1e5]\n"),
              Catch::Contains("campaign.spindle_rpm") && Catch::Contains("lo <= hi"));
   CHECK_THAT(error_of(b + "payload_kg = [0, 1, 2]\n"), Catch::Contains("campaign.payload_kg"));
+  CHECK_THAT(error_of(b + "encoder_noise_m = -1e-9\n"),
+             Catch::Contains(at("encoder_noise_m")) && Catch::Contains(">= 0"));
   CHECK_THAT(error_of(b + "draws = 0\n"), Catch::Contains(at("draws")));
   CHECK_THAT(error_of(b + "draws = 1.5\n"), Catch::Contains("campaign.draws"));
   CHECK_THAT(error_of(b + "delay_probability = 2\n"),

@@ -124,7 +124,7 @@ TEST_CASE("campaign: draws follow their stated distributions and depend on (seed
                                     "spindle_rpm = [100000, 200000]\ndelay_probability = 0.25\n"),
                  "campaign.toml");
   const std::vector<CampaignParameter> params = campaign_parameters(spec);
-  REQUIRE(params.size() == 20);
+  REQUIRE(params.size() == 22);
   const int n = 4000;
   std::vector<double> sum(params.size(), 0.0);
   int delays = 0;
@@ -156,19 +156,44 @@ TEST_CASE("campaign: draws follow their stated distributions and depend on (seed
   CHECK(std::abs(delays / double(n) - 0.25) < 4.0 * std::sqrt(0.25 * 0.75 / n));
 
   // The same (seed, index) gives the same draw; another seed another; and making one more
-  // quantity uncertain leaves the others' values as they were.
+  // quantity uncertain leaves the others' values as they were (also the encoder noise, which
+  // draws after the sensor noise's seed: a spec without it draws as before it existed).
   const SpecFile more =
       parse_spec(spec_with_campaign("seed = 11\nmass_spread = 0.1\ngeometry_spread = 1e-6\n"
                                     "spindle_rpm = [100000, 200000]\ndelay_probability = 0.25\n"
                                     "payload_kg = [0, 0.02]\n"),
                  "campaign.toml");
+  const SpecFile encoders =
+      parse_spec(spec_with_campaign("seed = 11\nmass_spread = 0.1\ngeometry_spread = 1e-6\n"
+                                    "spindle_rpm = [100000, 200000]\ndelay_probability = 0.25\n"
+                                    "encoder_noise_m = [0, 2e-9]\nencoder_noise_rad = [0, 1e-8]\n"),
+                 "campaign.toml");
   const SpecFile other =
       parse_spec(spec_with_campaign("seed = 12\nmass_spread = 0.1\n"), "campaign.toml");
+  const auto index_of = [&](const char* name) {
+    for (std::size_t j = 0; j < params.size(); ++j)
+      if (params[j].name == name) return j;
+    FAIL("no campaign parameter " << name);
+    return params.size();
+  };
+  const std::size_t payload = index_of("payload_kg"), enc_m = index_of("encoder_noise_m"),
+                    enc_rad = index_of("encoder_noise_rad");
+  CHECK(enc_m == 20);  // appended, after payload_kg (19)
+  CHECK(enc_rad == 21);
   for (int i : {0, 1, 17, 3999}) {
     const std::vector<double> a = campaign_draw_values(spec, i), b = campaign_draw_values(more, i);
+    const std::vector<double> e = campaign_draw_values(encoders, i);
     CHECK(a == campaign_draw_values(spec, i));
-    for (std::size_t j = 0; j + 1 < a.size(); ++j) CHECK(a[j] == b[j]);
-    CHECK(b.back() != a.back());
+    for (std::size_t j = 0; j < a.size(); ++j) {
+      if (j != payload) CHECK(a[j] == b[j]);
+      if (j != enc_m && j != enc_rad) CHECK(a[j] == e[j]);
+    }
+    CHECK(b[payload] != a[payload]);
+    CHECK(e[enc_m] > 0.0);
+    CHECK(e[enc_m] < 2e-9);
+    CHECK(e[enc_rad] > 0.0);
+    CHECK(e[enc_rad] < 1e-8);
+    CHECK(e[enc_m] / 2e-9 != e[enc_rad] / 1e-8);  // two numbers of the stream, not one
     CHECK(campaign_draw_values(other, i)[0] != a[0]);
   }
 }

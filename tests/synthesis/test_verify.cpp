@@ -214,12 +214,20 @@ TEST_CASE("bad [verification.plant] entries and an unnamed lag limit are located
                                  "max_saturated_ticks = 0\nmax_lag_error_true_m = 2e-6\n"
                                  "max_lag_error_estimated_m = 3e-6"),
                          "singularity = \"refuse\"",
-                         "singularity = \"refuse\"\nvelocity = \"differentiated\"\nnoise_m = 1e-9"),
+                         "singularity = \"refuse\"\nvelocity = \"differentiated\"\nnoise_m = 1e-9\n"
+                         "encoder_noise_m = 2e-9\nencoder_noise_rad = 3e-9"),
                  "p.toml");
   CHECK(*s.verification->max_lag_error_true_m == 2e-6);
   CHECK(*s.verification->max_lag_error_estimated_m == 3e-6);
   CHECK(s.verification->velocity_differentiated);
   CHECK(s.verification->noise_m == 1e-9);
+  CHECK(s.verification->encoder_noise_m == 2e-9);
+  CHECK(s.verification->encoder_noise_rad == 3e-9);
+  CHECK_THROWS_WITH(
+      parse_spec(replace(base, "singularity = \"refuse\"",
+                         "singularity = \"refuse\"\nencoder_noise_rad = -1e-9"),
+                 "p.toml"),
+      Catch::StartsWith("p.toml:") && Catch::Contains("verification.encoder_noise_rad"));
   // Velocity noise with a differentiated velocity would be silently dropped: refused.
   CHECK_THROWS_WITH(
       parse_spec(

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <random>
 
 #include "plant_models/errors.h"
 #include "verification/simulation.h"
@@ -274,6 +275,46 @@ TEST_CASE("Encoder quantization and noise: deterministic for a seed, error above
   o.sensors.velocity = VelocityMeasurement::backward_difference;
   const SimulationResult d = run(m, m, config_with(table_v_k3()), o);
   CHECK(d.status == SimulationStatus::completed);
+}
+
+TEST_CASE(
+    "Encoder noise moves the measured pose by J n, the joints' noise through the kinematics") {
+  // At the first tick the plant is at the path's start in both runs, so the controller's error
+  // estimates differ only by the measurement: eps_noisy - eps_exact = F'^T dp with the frame F'
+  // orthonormal, i.e. |dp|, where dp = (J n)_p for encoder noise n, and would be |n_p| for noise
+  // on the pose. Both are first order: the kinematics' second order is ~1e-7 relative at
+  // |dp| ~ 3e-8 m, the circular estimate's curvature terms ~|dp| / R ~ 1e-5. The noise
+  // n is regenerated from the seed in the order simulation.h documents (carriages, sliders).
+  const Machine m;
+  const ReferencePath path = margin_path();
+  SimulationOptions o = short_run(10000.0, 3e-4);
+  o.record_every = 1;
+  PkmKinematics k;
+  inverse_kinematics(m, path.sample(0.0).pose(), k);
+  jacobian_and_conditioning(m, k);
+  for (const bool through_fk : {true, false}) {
+    INFO((through_fk ? "the drive's forward kinematics" : "the first-order mapping by J"));
+    if (through_fk) o.imperfections.sensor_model = m;
+    o.sensors = SensorModel{};
+    const SimulationResult exact = run(m, m, config_with(table_v_k3()), o);
+    o.sensors.encoder_noise_theta = 4e-8;  // rad: 5 nm at r_base
+    o.sensors.encoder_noise_d = 2e-9;      // m
+    o.sensors.seed = 7;
+    const SimulationResult noisy = run(m, m, config_with(table_v_k3()), o);
+    REQUIRE(exact.status == SimulationStatus::completed);
+    REQUIRE(noisy.status == SimulationStatus::completed);
+    std::mt19937_64 rng(7);
+    std::normal_distribution<double> normal(0.0, 1.0);
+    Vector6d n;
+    for (int i = 0; i < 6; ++i) n[i] = (i < 3 ? 4e-8 : 2e-9) * normal(rng);
+    const Eigen::Vector3d dp = (k.J * n).head<3>();
+    const double moved = (noisy.trace.eps[0] - exact.trace.eps[0]).norm();
+    CHECK(moved == Approx(dp.norm()).epsilon(1e-4));
+    CHECK(std::abs(moved - n.tail<3>().norm()) > 0.1 * moved);  // not the joints' own size
+    CHECK(noisy.trace.x[2] != exact.trace.x[2]);                // and the plant feels it
+  }
+  o.sensors.encoder_noise_d = -1e-9;
+  CHECK_THROWS_AS(run(m, m, config_with(table_v_k3()), o), InputError);
 }
 
 TEST_CASE("A spindle ramp drives the plant's gyroscopic torque with xi_dot(t)") {
