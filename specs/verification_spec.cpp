@@ -261,10 +261,12 @@ VerificationSpec verification_from_toml(const toml::table& t, const std::string&
                     fmt::format("unknown value '{}' (known: measured, differentiated)", vel));
   v.velocity_differentiated = vel == "differentiated";
   if (v.velocity_differentiated && (v.noise_velocity > 0.0 || v.noise_angular_velocity > 0.0))
-    toml_util::fail(t.get(v.noise_velocity > 0.0 ? "noise_velocity" : "noise_angular_velocity"),
-                    w.child(v.noise_velocity > 0.0 ? "noise_velocity" : "noise_angular_velocity"),
-                    "has no effect with velocity = \"differentiated\": the backward difference of "
-                    "the noisy pose carries the noise (set noise_m / noise_rad instead)");
+    toml_util::fail(
+        t.get(v.noise_velocity > 0.0 ? "noise_velocity" : "noise_angular_velocity"),
+        w.child(v.noise_velocity > 0.0 ? "noise_velocity" : "noise_angular_velocity"),
+        "has no effect with velocity = \"differentiated\": the backward difference of "
+        "the noisy pose carries the noise (set noise_m / noise_rad or encoder_noise_m / "
+        "encoder_noise_rad instead)");
   if (const toml::table* pt = toml_util::get_table(t, "plant", w, false))
     v.plant = plant_mismatch_from_toml(*pt, w.child("plant"));
   const long long seed = toml_util::get_integer_or(t, "seed", w, 1);

@@ -43,6 +43,8 @@ constexpr std::size_t kSpindle = 13, kDelay = 14, kQuantM = 15, kQuantRad = 16, 
 // quantity appended to the list takes numbers after the seed, so that a spec that does not use
 // it draws every machine and every noise sequence as before it existed.
 constexpr std::size_t kSeedNumber = 20;
+static_assert(kSeedNumber == kEncoderNoiseM,
+              "campaign_draw_values skips the seed's number before the first appended quantity");
 
 double Machine::*member_of(const char* name) {
   for (const MachineParameter& p : machine_parameters())
@@ -182,6 +184,12 @@ std::vector<double> campaign_draw_values(const SpecFile& spec, std::int64_t inde
   return out;
 }
 
+unsigned campaign_sensor_seed(const SpecFile& spec, std::int64_t index) {
+  std::mt19937_64 g = draw_generator(campaign_of(spec).seed, index);
+  g.discard(kSeedNumber);
+  return static_cast<unsigned>(g() >> 32);
+}
+
 CampaignDraw run_campaign_draw(const SpecFile& spec, const DiscreteController& linear,
                                std::int64_t index) {
   return run_campaign_draw(spec, std::vector<DiscreteController>{linear}, index);
@@ -234,12 +242,7 @@ CampaignDraw run_campaign_draw(const SpecFile& spec, const std::vector<DiscreteC
   v.noise_rad = x[kNoiseRad];
   v.encoder_noise_m = x[kEncoderNoiseM];
   v.encoder_noise_rad = x[kEncoderNoiseRad];
-  // The sensor noise stream: also from (seed, index), number kSeedNumber of the draw's stream.
-  {
-    std::mt19937_64 g = draw_generator(c.seed, index);
-    g.discard(kSeedNumber);
-    v.seed = static_cast<unsigned>(g() >> 32);
-  }
+  v.seed = campaign_sensor_seed(spec, index);  // the sensor noise: from (seed, index) too
   const ReferencePath path = v.make_path();
   const double duration =
       c.duration_s > 0.0 ? std::min(c.duration_s, path.duration()) : path.duration();

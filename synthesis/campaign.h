@@ -38,6 +38,12 @@ struct CampaignParameter {
 /// (spec.campaign->seed, index) only.
 [[nodiscard]] std::vector<double> campaign_draw_values(const SpecFile& spec, std::int64_t index);
 
+/// The seed of draw `index`'s sensor noise ([verification] seed of its run): number 20 of the
+/// draw's random stream, after the 20 quantities that existed when it was introduced and before
+/// those appended later (the encoder noise), so that a campaign that does not use them draws
+/// every noise sequence as before they existed. A function of (spec.campaign->seed, index) only.
+[[nodiscard]] unsigned campaign_sensor_seed(const SpecFile& spec, std::int64_t index);
+
 enum class CampaignOutcome : int {
   kPassed = 0,        ///< completed, limits met, sampled loop stable
   kFailedLimits = 1,  ///< completed, a [verification.limits] limit exceeded

@@ -475,7 +475,9 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
   // (~50 nm for 2 nm of noise where J^-1 is badly conditioned), and the parabola through them
   // would carry about 4.4 times that: so it runs through the poses without their encoder error,
   // x_meas - J dq (smooth to O(dq^2)), and the guess adds this tick's J dq, which the simulation
-  // knows. The guess only decides how many chord steps the FK takes, not where it converges.
+  // knows. The guess decides how many chord steps the FK takes, and where it converges only
+  // within the FK's 1e-12 tolerance (which, under quantization, can flip a count a few ticks
+  // later: a 2 s run's max contour error moved by 6e-4 relative).
   Vector6d x_fk = x, x_fk_prev = x, x_fk_prev2 = x;
   std::mt19937_64 rng(opt.sensors.seed);
   std::normal_distribution<double> normal(0.0, 1.0);
@@ -543,7 +545,8 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
         x_fk_prev2 = x_fk_prev;
         x_fk_prev = x_fk;
         x_fk = x_meas;
-        if (denoise && fk_chord.valid) x_fk.noalias() -= fk_chord.J * dq;  // J at x_meas
+        if ((quantize || encoder_noise) && fk_chord.valid)
+          x_fk.noalias() -= fk_chord.J * dq;  // J at x_meas (also on the first tick)
         xd_meas = fk_chord.valid
                       ? Vector6d(fk_chord.J * qd)
                       : Vector6d(Eigen::PartialPivLU<Matrix6d>(model_kin.Jinv).solve(qd));

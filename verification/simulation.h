@@ -10,7 +10,7 @@
 //   1. the plant is evaluated at (x_k, x_dot_k) (this is also RK4's first stage);
 //   2. sensors: encoder noise and quantization of q_a (through the sensor model's forward
 //      kinematics when there is one, else mapped to the pose to first order by J, error
-//      O(resolution^2)), Gaussian noise on x and x_dot (seeded std::mt19937_64: deterministic),
+//      O(|dq|^2)), Gaussian noise on x and x_dot (seeded std::mt19937_64: deterministic),
 //      optional backward-difference velocity;
 //   3. the ControlLaw (exactly the deployable component) computes tau_qa from the reference
 //      sample at t_k and the measurement;
@@ -119,8 +119,9 @@ struct PlantImperfections {
   double payload_kg = 0.0;
   /// When set, the drive measures as a real one does: the pose is the forward kinematics of
   /// this machine (the controller's model) from the plant's joint positions q_a (+ offsets,
-  /// + quantization), and the velocity is J_model q_a_dot. Needed when the plant's geometry
-  /// differs from the model's; unset, the sensors see the plant's pose directly.
+  /// + encoder noise, + quantization), and the velocity is J_model q_a_dot. Needed when the
+  /// plant's geometry differs from the model's; unset, the sensors see the plant's pose
+  /// directly.
   std::optional<Machine> sensor_model;
 
   /// Slip velocity below which Coulomb friction is smoothed (rad/s, m/s): the tanh keeps the

@@ -5,11 +5,14 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <cstdint>
 #include <fstream>
 #include <limits>
 #include <sstream>
 #include <string>
 #include <tuple>
+#include <utility>
+#include <vector>
 
 #include "plant_models/errors.h"
 #include "specs/spec_file.h"
@@ -195,6 +198,27 @@ TEST_CASE("campaign: draws follow their stated distributions and depend on (seed
     CHECK(e[enc_rad] < 1e-8);
     CHECK(e[enc_m] / 2e-9 != e[enc_rad] / 1e-8);  // two numbers of the stream, not one
     CHECK(campaign_draw_values(other, i)[0] != a[0]);
+    CHECK(campaign_sensor_seed(encoders, i) == campaign_sensor_seed(spec, i));
+  }
+  // The sensor noise's seeds as they were before the encoder noise existed (ddf7182's
+  // draw_generator and discard(20), compiled on their own): a moved seed would change every
+  // old campaign's noise.
+  const std::vector<std::pair<int, unsigned>> recorded = {
+      {0, 2188352942u}, {1, 768597808u}, {17, 1740967368u}, {3999, 3666291130u}};
+  for (const auto& [i, seed] : recorded) CHECK(campaign_sensor_seed(spec, i) == seed);
+  // The encoder noise's two numbers are not the seed's: with ranges [0, 1] a value is its
+  // number's top 53 bits / 2^53, whose top 32 bits would be the seed.
+  const SpecFile unit =
+      parse_spec(spec_with_campaign("seed = 11\nmass_spread = 0.1\nencoder_noise_m = [0, 1]\n"
+                                    "encoder_noise_rad = [0, 1]\n"),
+                 "campaign.toml");
+  for (int i : {0, 1, 17, 3999}) {
+    const std::vector<double> u = campaign_draw_values(unit, i);
+    const unsigned seed = campaign_sensor_seed(unit, i);
+    for (std::size_t j : {enc_m, enc_rad}) {
+      const auto bits = static_cast<std::uint64_t>(std::ldexp(u[j], 53));
+      CHECK(static_cast<unsigned>(bits >> 21) != seed);
+    }
   }
 }
 

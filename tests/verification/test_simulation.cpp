@@ -4,6 +4,7 @@
 // at 35.25 deg).
 #include <catch2/catch.hpp>
 
+#include <array>
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -282,9 +283,13 @@ TEST_CASE(
   // At the first tick the plant is at the path's start in both runs, so the controller's error
   // estimates differ only by the measurement: eps_noisy - eps_exact = F'^T dp with the frame F'
   // orthonormal, i.e. |dp|, where dp = (J n)_p for encoder noise n, and would be |n_p| for noise
-  // on the pose. Both are first order: the kinematics' second order is ~1e-7 relative at
-  // |dp| ~ 3e-8 m, the circular estimate's curvature terms ~|dp| / R ~ 1e-5. The noise
-  // n is regenerated from the seed in the order simulation.h documents (carriages, sliders).
+  // on the pose. The noise n is regenerated from the seed in the order simulation.h documents
+  // (carriages, then sliders, per tick). Measured relative differences from |(J n)_p|: through
+  // the drive's forward kinematics 8.4e-6 (the kinematics' second order, amplified by the
+  // conditioning: it scales with the noise and changes sign with it); through the first-order
+  // mapping by J, which is linear, 1e-10 to 5e-8 over seeds and noise scales. At the second tick
+  // the plants themselves differ too (one tick of the first tick's force difference, ~1 % of
+  // the measurement's), which the check adds to J n.
   const Machine m;
   const ReferencePath path = margin_path();
   SimulationOptions o = short_run(10000.0, 3e-4);
@@ -292,8 +297,9 @@ TEST_CASE(
   PkmKinematics k;
   inverse_kinematics(m, path.sample(0.0).pose(), k);
   jacobian_and_conditioning(m, k);
-  for (const bool through_fk : {true, false}) {
+  for (const bool through_fk : {false, true}) {
     INFO((through_fk ? "the drive's forward kinematics" : "the first-order mapping by J"));
+    o.imperfections.sensor_model.reset();
     if (through_fk) o.imperfections.sensor_model = m;
     o.sensors = SensorModel{};
     const SimulationResult exact = run(m, m, config_with(table_v_k3()), o);
@@ -305,16 +311,70 @@ TEST_CASE(
     REQUIRE(noisy.status == SimulationStatus::completed);
     std::mt19937_64 rng(7);
     std::normal_distribution<double> normal(0.0, 1.0);
-    Vector6d n;
-    for (int i = 0; i < 6; ++i) n[i] = (i < 3 ? 4e-8 : 2e-9) * normal(rng);
-    const Eigen::Vector3d dp = (k.J * n).head<3>();
+    std::array<Vector6d, 2> n;
+    for (Vector6d& nk : n)
+      for (int i = 0; i < 6; ++i) nk[i] = (i < 3 ? 4e-8 : 2e-9) * normal(rng);
+    const Eigen::Vector3d dp = (k.J * n[0]).head<3>();
     const double moved = (noisy.trace.eps[0] - exact.trace.eps[0]).norm();
-    CHECK(moved == Approx(dp.norm()).epsilon(1e-4));
-    CHECK(std::abs(moved - n.tail<3>().norm()) > 0.1 * moved);  // not the joints' own size
-    CHECK(noisy.trace.x[2] != exact.trace.x[2]);                // and the plant feels it
+    CHECK(moved == Approx(dp.norm()).epsilon(through_fk ? 1e-4 : 1e-6));
+    CHECK(std::abs(moved - n[0].tail<3>().norm()) > 0.1 * moved);  // not the joints' own size
+    // The second tick's reading carries the next six deviates (white noise, not one draw).
+    PkmKinematics k1;
+    inverse_kinematics(m, exact.trace.x[1], k1);
+    jacobian_and_conditioning(m, k1);
+    const double moved1 = (noisy.trace.eps[1] - exact.trace.eps[1]).norm();
+    const Eigen::Vector3d plant_moved = (noisy.trace.x[1] - exact.trace.x[1]).head<3>();
+    const double dp1 = (plant_moved + (k1.J * n[1]).head<3>()).norm();
+    CHECK(moved1 == Approx(dp1).epsilon(through_fk ? 1e-4 : 1e-6));
+    // The plants have moved apart by ~1 % of that, and a repeated draw would be far off:
+    CHECK(plant_moved.norm() > 1e-3 * dp1);
+    CHECK(std::abs((plant_moved + (k1.J * n[0]).head<3>()).norm() - dp1) > 0.1 * dp1);
+    CHECK(noisy.trace.x[2] != exact.trace.x[2]);  // and the plant feels it
   }
   o.sensors.encoder_noise_d = -1e-9;
   CHECK_THROWS_AS(run(m, m, config_with(table_v_k3()), o), InputError);
+}
+
+TEST_CASE(
+    "Encoder noise is added before the quantization: below half a count from the reading, "
+    "it rounds away") {
+  // Resolutions for which each start reading lies more than 20 standard deviations from a
+  // rounding boundary: the noisy and the exact run then read the same counts at the first tick,
+  // so their first error estimates are equal. Noise added after the counts would move them.
+  const Machine m;
+  const ReferencePath path = margin_path();
+  PkmKinematics k;
+  inverse_kinematics(m, path.sample(0.0).pose(), k);
+  const double sd_theta = 1e-9, sd_d = 1e-10;  // rad, m
+  const auto far_from_boundary = [&](int first, double res, double sd) {
+    for (int i = first; i < first + 3; ++i) {
+      const double f = k.q_a[i] / res - std::floor(k.q_a[i] / res);
+      if (!(std::abs(f - 0.5) * res > 20.0 * sd)) return false;
+    }
+    return true;
+  };
+  double res_theta = 0.0, res_d = 0.0;
+  for (double r = 1e-6; r < 2e-6 && res_theta == 0.0; r *= 1.01)
+    if (far_from_boundary(0, r, sd_theta)) res_theta = r;
+  for (double r = 1e-7; r < 2e-7 && res_d == 0.0; r *= 1.01)
+    if (far_from_boundary(3, r, sd_d)) res_d = r;
+  REQUIRE(res_theta > 0.0);
+  REQUIRE(res_d > 0.0);
+  for (const bool through_fk : {false, true}) {
+    INFO((through_fk ? "the drive's forward kinematics" : "the first-order mapping by J"));
+    SimulationOptions o = short_run(10000.0, 3e-4);
+    o.record_every = 1;
+    if (through_fk) o.imperfections.sensor_model = m;
+    o.sensors.encoder_resolution_theta = res_theta;
+    o.sensors.encoder_resolution_d = res_d;
+    const SimulationResult exact = run(m, m, config_with(table_v_k3()), o);
+    o.sensors.encoder_noise_theta = sd_theta;
+    o.sensors.encoder_noise_d = sd_d;
+    o.sensors.seed = 7;
+    const SimulationResult noisy = run(m, m, config_with(table_v_k3()), o);
+    REQUIRE(noisy.status == SimulationStatus::completed);
+    CHECK(noisy.trace.eps[0] == exact.trace.eps[0]);
+  }
 }
 
 TEST_CASE("A spindle ramp drives the plant's gyroscopic torque with xi_dot(t)") {
