@@ -587,6 +587,14 @@ static FkResult forward_kinematics_from(const Machine& machine, const Vector6d& 
       r = r_trial;
       out.iterations = it;
       if (done && step_within(step)) return answer();
+      // The next chord step within half the tolerances: it estimates this pose's own error
+      // (with a tenfold contraction the distance to the solution is at most 1.11 times it, so
+      // 0.56 times the tolerances, to first order), and the loop would take it and stop. Where the
+      // guess was off by more than the tolerances but by little (the encoder noise's second order,
+      // ~1e-10 m), that saves a second step and its inverse kinematics per reading. Half, not a
+      // tenth: at some poses the residual's rounding alone makes J r ~1.4e-13 rad (the
+      // conditioning times eps), which a second step would not improve on.
+      if (done && step_within(2.0 * (chord->J * r))) return answer();
     }
     if (!k_at_x) inverse_kinematics(machine, x, k);  // Newton needs J^-1 at x
   }

@@ -178,9 +178,12 @@ struct FkResult {
 /// and goes on with the damped Newton iteration above if a step leaves the workspace or reduces
 /// the residual less than tenfold. Converged means the same as for Newton (the last step and the
 /// residual within the tolerances; with a tenfold contraction the distance to the solution is at
-/// most 0.11 times the last step). On return J is the Jacobian at the returned pose, so a caller
-/// can map joint rates to pose rates there; valid is false until a call has succeeded, or when
-/// J^-1 was exactly singular there.
+/// most 0.11 times the last step), or the residual within the tolerances and the next chord step
+/// J r within half of them (the distance is then at most 1.11 times that step, 0.56 times the
+/// tolerances; all these bounds are to first order, above the floor that the residual's rounding
+/// sets, the conditioning times eps, ~1e-12 at the worst poses of the paper's path). On return J is
+/// the Jacobian at the returned pose, so a caller can map joint rates to pose rates there; valid is
+/// false until a call has succeeded, or when J^-1 was exactly singular there.
 struct FkChord {
   Matrix6d J = Matrix6d::Zero();
   bool valid = false;

@@ -279,6 +279,56 @@ TEST_CASE(
   CHECK(chord_used >= tested / 4);
 }
 
+TEST_CASE(
+    "FK with the chord stops after one step when the next step would be within half the "
+    "tolerances, as accurate as the second step") {
+  // The drive's reading with encoder noise: J from the last tick, a guess up to 1e-10 m and rad
+  // off (the noise's second order: 1.15e-10 at most over a 4 s draw of the default campaign).
+  // One chord step gains about five digits (J changes by ~1e-5 relative over the tick), down to
+  // the floor the residual's rounding sets (the conditioning times eps: up to ~1e-12 rad in
+  // alpha on this path, where Newton from the same guess is 0.93e-12 off too). That step is
+  // larger than the 1e-12 tolerances; the next one, J r, mostly is not. Without the next-step
+  // test the loop took a second step and a second pose level every time.
+  const Machine m;
+  Uniform pick(20261224);
+  int tested = 0, one_step = 0;
+  for (double t = 0.1; t < 4.0; t += 0.1) {
+    const Vector6d x = hemisphere_at_time(t);
+    const Vector6d x_last = hemisphere_at_time(t - 2e-5);  // the tick before
+    FkChord chord;
+    PkmKinematics k;
+    (void)forward_kinematics(m, ik(m, x_last), x_last, FkOptions{}, k, chord);
+    REQUIRE(chord.valid);
+    Vector6d guess = x;
+    for (int i = 0; i < 6; ++i) guess[i] += 1e-10 * pick(-1.0, 1.0);
+    const Vector6d q = ik(m, x);
+    const FkResult a = forward_kinematics(m, q, guess, FkOptions{}, k, chord);
+    const FkResult newton = forward_kinematics(m, q, guess);
+    CHECK(a.residual_length <= 1e-12);
+    CHECK(a.residual_angle <= 1e-12);
+    // As close to the pose whose joints were given as Newton's answer is, within the floor.
+    CHECK((a.x - x).cwiseAbs().maxCoeff() <= 2e-12);
+    CHECK((a.x - newton.x).cwiseAbs().maxCoeff() <= 2e-12);
+    // J and the pose level are those of the returned pose.
+    CHECK((chord.J * k.Jinv - Matrix6d::Identity()).cwiseAbs().maxCoeff() <= 1e-10);
+    CHECK(k.x == a.x);
+    if (a.iterations == 1) {
+      ++one_step;
+      // It stopped because the step it would take next is within half the tolerances.
+      PkmKinematics kx;
+      inverse_kinematics(m, a.x, kx);
+      Vector6d r = kx.q_a - q;
+      const Vector6d next = chord.J * r;
+      CHECK(next.head<3>().cwiseAbs().maxCoeff() <= 0.5e-12);
+      CHECK(next.tail<3>().cwiseAbs().maxCoeff() <= 0.5e-12);
+    }
+    ++tested;
+  }
+  CHECK(tested == 39);
+  INFO(one_step << " of " << tested << " readings in one step");
+  CHECK(one_step >= 35);
+}
+
 TEST_CASE("FK with a chord from a distant pose falls back to Newton and finds the same pose") {
   const Machine m;
   FkChord chord;
