@@ -306,39 +306,42 @@ StepFigureData step_figure_data(const SpecFile& spec, const DesignResult& result
   // d_n -> eps_n, d_b -> eps_b), else for a step on the spec's first input.
   d.n_out = std::min<std::size_t>(m.outputs.size(), 4);
   d.paired = m.inputs.size() == m.outputs.size();
-  auto responses = [&](const Eigen::VectorXd& grid) {
-    std::vector<std::vector<Eigen::VectorXd>> y(d.n_out);  // [output][curve]
+  // Each plotted response, output by output and curve by curve, to `use(i, response)`.
+  auto for_each_response = [&](const Eigen::VectorXd& grid, const auto& use) {
     for (std::size_t i = 0; i < d.n_out; ++i) {
       const int in = m.inputs[d.paired ? i : 0];
       for (const StateSpace* H : systems) {
         // Only the plotted output row of the loop: the step response of (A, B_in, c_i, d_i).
         const StateSpace row{H->A, H->B, H->C.row(m.outputs[i]), H->D.row(m.outputs[i])};
-        y[i].push_back(step_response(row, in, 1.0, grid).row(0).transpose());
+        use(i, step_response(row, in, 1.0, grid));
       }
     }
-    return y;
   };
   // The grid from the slowest pole of all loops is long enough for every mode, but the plotted
   // channels often settle much sooner (the slow pole may be on another axis): plot 1.5 times
   // the time after which every curve stays within 1 % of its final value.
+  // The long responses are read once each and not kept: 4,001 points per curve and output, about
+  // 0.9 MB in all on the paper's case, is memory a new process pays for page by page (~8 us a
+  // page on this host), while one response at a time reuses the same 32 kB.
   Eigen::VectorXd t = step_time_grid(systems, 4001);
   {
-    const auto y_long = responses(t);
     Eigen::Index settle = 1;
-    for (const auto& per_output : y_long)
-      for (const Eigen::VectorXd& v : per_output) {
-        const double final_value = v(v.size() - 1);
-        const double band = 0.01 * std::max(std::abs(final_value), v.cwiseAbs().maxCoeff());
-        Eigen::Index last_out = 0;
-        for (Eigen::Index s = 0; s < v.size(); ++s)
-          if (std::abs(v(s) - final_value) > band) last_out = s;
-        settle = std::max(settle, last_out + 1);
-      }
+    for_each_response(t, [&](std::size_t, const Eigen::MatrixXd& y) {
+      const auto v = y.row(0);
+      const double final_value = v(v.size() - 1);
+      const double band = 0.01 * std::max(std::abs(final_value), v.cwiseAbs().maxCoeff());
+      Eigen::Index last_out = 0;
+      for (Eigen::Index s = 0; s < v.size(); ++s)
+        if (std::abs(v(s) - final_value) > band) last_out = s;
+      settle = std::max(settle, last_out + 1);
+    });
     const double t_plot =
         std::min(t(t.size() - 1), 1.5 * t(std::min<Eigen::Index>(settle, t.size() - 1)));
     t = Eigen::VectorXd::LinSpaced(801, 0.0, t_plot);
   }
-  d.y = responses(t);
+  d.y.assign(d.n_out, {});  // [output][curve]
+  for_each_response(
+      t, [&](std::size_t i, const Eigen::MatrixXd& y) { d.y[i].push_back(y.row(0).transpose()); });
   d.t = std::move(t);
   return d;
 }
