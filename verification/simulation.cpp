@@ -471,8 +471,9 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
   // is about a dt^2 ~ 4e-10 m away and needs a second step: on bench/short_verification.toml
   // 1.08 instead of 2.0 chord steps per reading, callgrind's call counts), or the pose itself
   // where that leaves the workspace. The start pose stands for the missing earlier ones.
-  // With encoder noise or quantization the measured poses jump by J dq from tick to tick
-  // (~50 nm for 2 nm of noise where J^-1 is badly conditioned), and the parabola through them
+  // With encoder noise or quantization the measured poses jump by J dq from tick to tick (up to
+  // 1.3 urad of the platform's angles for the default campaign's 2 nm and 16 nrad, J^-1 being
+  // badly conditioned), and the parabola through them
   // would carry about 4.4 times that: so it runs through the poses without their encoder error,
   // x_meas - J dq (smooth to O(dq^2)), and the guess adds this tick's J dq, which the simulation
   // knows. The guess decides how many chord steps the FK takes, and where it converges only
