@@ -355,7 +355,7 @@ static void dynamics_at_pose_checked(const Machine& machine, const Vector6d& xdo
   // Spindle spin: L_spin = I_zz xi_dot (cos(beta) alpha_dot + gamma_dot); Lagrange's equations
   // give Eqs. 24 (xi_dot terms) and 26 (xi_ddot terms), on the left-hand side of the EoM.
   const double Izz = machine.rotor_inertia_axial();
-  const double sbeta = std::sin(x[4]), cbeta = k.R(2, 2);
+  const double sbeta = k.sin_beta, cbeta = k.R(2, 2);
   data.tau_gyro.setZero();
   data.tau_gyro[3] = Izz * (spindle.xi_ddot * cbeta - spindle.xi_dot * xdot[4] * sbeta);
   data.tau_gyro[4] = Izz * spindle.xi_dot * xdot[3] * sbeta;

@@ -213,6 +213,7 @@ static PoseCheck pose_level(const Machine& machine, const Vector6d& x, PkmKinema
     const EulerTrig trig(x[3], x[4], x[5]);
     check = chain_centres(machine, x, trig, k.R, k.s, k.C, k.rho);
     k.H = euler_rate_matrix_zyz(trig);
+    k.sin_beta = trig.sb;
   }
   if (!check.ok()) return check;
   k.x = x;

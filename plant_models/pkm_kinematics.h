@@ -64,6 +64,7 @@ struct PkmKinematics {
   Eigen::Matrix3d R = Eigen::Matrix3d::Identity();  ///< platform orientation
   Eigen::Matrix3d H = Eigen::Matrix3d::Zero();      ///< Eq. 19
   Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();  ///< tool axis R e_z
+  double sin_beta = 0.0;                            ///< sin(beta); cos(beta) is R(2, 2)
   std::array<Eigen::Vector3d, 3> s{};               ///< R c_i (m)
   std::array<Eigen::Vector3d, 3> C{};               ///< spherical joints C_i (m)
   std::array<Eigen::Vector3d, 3> B{};               ///< revolute joints B_i (m)
