@@ -112,13 +112,10 @@ Eigen::Matrix<T, 6, 6> accumulate_mass(const Machine& m, const GeometryView<T>& 
     const T cphi = g.cphi[i], sphi = g.sphi[i];
     // Differentiated Eq. 2 (as in inverse_kinematics()): theta_dot = c_th^T C_dot, phi_dot =
     // c_phi^T C_dot, d_dot = c_d^T C_dot.
-    const V3 c_th = e / g.rho[i];
-    const V3 c_phi = u / (l * sphi);
-    const V3 c_d = z - (cphi / sphi) * u;
     if (rates) {
-      rates->c_th[static_cast<std::size_t>(i)] = c_th;
-      rates->c_phi[static_cast<std::size_t>(i)] = c_phi;
-      rates->c_d[static_cast<std::size_t>(i)] = c_d;
+      rates->c_th[static_cast<std::size_t>(i)] = e / g.rho[i];
+      rates->c_phi[static_cast<std::size_t>(i)] = u / (l * sphi);
+      rates->c_d[static_cast<std::size_t>(i)] = z - (cphi / sphi) * u;
     }
     // Carriage + rail + slider move on the circle r_b (speed r_b theta_dot); slider also at d_dot:
     // m_circ r_b^2 c_th c_th^T + m_sl c_d c_d^T.
@@ -126,21 +123,46 @@ Eigen::Matrix<T, 6, 6> accumulate_mass(const Machine& m, const GeometryView<T>& 
     // angular velocity theta_dot z + phi_dot e = Cw C_dot, Cw = e c_phi^T + z c_th^T, whose
     // component along the link direction w is Cw^T w = sin(phi) c_th (e is horizontal and
     // orthogonal to u). With e.e = z.z = 1 and e.z = 0, m_l Cv^T Cv + Ip Cw^T Cw +
-    // (Ia - Ip) (Cw^T w)(Cw^T w)^T expands to the terms below.
+    // (Ia - Ip) (Cw^T w)(Cw^T w)^T expands to
+    //   Q = k_th c_th c_th^T + k_d c_d c_d^T + Ip c_phi c_phi^T + S + S^T + m_l / 4 I,
+    //   S = (m_l r_b / 4) c_th e^T + (m_l / 4) c_d z^T.
+    // In the chain's frame (u, e, z), c_th = (0, 1/rho, 0), c_phi = (1 / (l sin phi), 0, 0) and
+    // c_d = (-a, 0, 1) with a = cos phi / sin phi, so Q has four distinct entries there:
+    // q_uu, q_ee, q_zz and q_uz. Q B and B^T Q B are formed from the rows of B in that frame
+    // (B' = [u e z]^T B) instead of as 3 x 3 products.
     const T k_th = m_circ * rb * rb + T(0.25) * m_l * rb * rb + Ip_l + (Ia_l - Ip_l) * sphi * sphi;
     const T k_d = m_sl + T(0.25) * m_l;
-    M3 Q = k_th * (c_th * c_th.transpose());
-    Q.noalias() += k_d * (c_d * c_d.transpose());
-    Q.noalias() += Ip_l * (c_phi * c_phi.transpose());
-    M3 S = (T(0.25) * m_l * rb) * (c_th * e.transpose());
-    S.noalias() += (T(0.25) * m_l) * (c_d * z.transpose());
-    Q += S + S.transpose();
-    Q.diagonal().array() += T(0.25) * m_l;
-    const M3 B = g.G[i].template rightCols<3>();
-    const M3 QB = Q * B;
-    Mpp += Q;
-    Mpe += QB;
-    Mee.noalias() += B.transpose() * QB;
+    const T a = cphi / sphi, inv_rho = T(1.0) / g.rho[i], inv_ls = T(1.0) / (l * sphi);
+    const T q_uu = k_d * a * a + Ip_l * inv_ls * inv_ls + T(0.25) * m_l;
+    const T q_ee = k_th * inv_rho * inv_rho + T(0.5) * m_l * rb * inv_rho + T(0.25) * m_l;
+    const T q_zz = k_d + T(0.75) * m_l;
+    const T q_uz = -(k_d + T(0.25) * m_l) * a;
+    const T cu = u.x(), su = u.y();  // u = (cos theta, sin theta, 0), e = (-sin, cos, 0)
+    const auto B = g.G[i].template rightCols<3>();
+    const Eigen::Matrix<T, 1, 3> b_u = cu * B.row(0) + su * B.row(1);
+    const Eigen::Matrix<T, 1, 3> b_e = cu * B.row(1) - su * B.row(0);
+    const Eigen::Matrix<T, 1, 3> b_z = B.row(2);
+    // Q B = [u e z] (Qc B'), with the rows of Qc B':
+    const Eigen::Matrix<T, 1, 3> w_u = q_uu * b_u + q_uz * b_z;
+    const Eigen::Matrix<T, 1, 3> w_e = q_ee * b_e;
+    const Eigen::Matrix<T, 1, 3> w_z = q_uz * b_u + q_zz * b_z;
+    const T q_xx = q_uu * cu * cu + q_ee * su * su, q_yy = q_uu * su * su + q_ee * cu * cu;
+    const T q_xy = (q_uu - q_ee) * cu * su;
+    Mpp(0, 0) += q_xx;
+    Mpp(1, 1) += q_yy;
+    Mpp(2, 2) += q_zz;
+    Mpp(0, 1) += q_xy;
+    Mpp(1, 0) += q_xy;
+    Mpp(0, 2) += q_uz * cu;
+    Mpp(2, 0) += q_uz * cu;
+    Mpp(1, 2) += q_uz * su;
+    Mpp(2, 1) += q_uz * su;
+    Mpe.row(0) += cu * w_u - su * w_e;
+    Mpe.row(1) += su * w_u + cu * w_e;
+    Mpe.row(2) += w_z;
+    Mee.noalias() += b_u.transpose() * w_u;
+    Mee.noalias() += b_e.transpose() * w_e;
+    Mee.noalias() += b_z.transpose() * w_z;
   }
   // Platform disk at p + l_tool a and rotor at p + (l_tool/2) a (Eq. 17); omega = H eta_dot. A
   // point s = l_b a moves at p_dot + B_b eta_dot with B_b = l_b B_a, (B_a)_j = H_j x a.
