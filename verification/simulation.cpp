@@ -485,6 +485,7 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
   const SensorModel& sen = opt.sensors;
   const bool encoder_noise = sen.encoder_noise_theta > 0.0 || sen.encoder_noise_d > 0.0;
   const bool quantize = sen.encoder_resolution_theta > 0.0 || sen.encoder_resolution_d > 0.0;
+  const bool encoder_error = quantize || encoder_noise;  // the readings are not q_a + offset
   // The encoder reading's error q_meas - q_a - joint_offset: noise, then the counts.
   const auto add_encoder_error = [&](Vector6d& q) {
     if (encoder_noise) {
@@ -527,12 +528,12 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
         Vector6d q = q_exact;
         add_encoder_error(q);
         const Vector6d dq = q - q_exact;
-        const bool denoise = (quantize || encoder_noise) && fk_chord.valid;
         const Vector6d qd = rhs.data.kin.Jinv * xd;
         try {
           // model_kin: the model's pose level at x_meas, from the last Newton iteration.
           Vector6d guess = 3.0 * (x_fk - x_fk_prev) + x_fk_prev2;
-          if (denoise) guess.noalias() += fk_chord.J * dq;  // J at the last pose read
+          if (encoder_error && fk_chord.valid)
+            guess.noalias() += fk_chord.J * dq;  // J at the last pose read
           x_meas =
               forward_kinematics(*sensor_model, q, guess, x_fk, FkOptions{}, model_kin, fk_chord).x;
         } catch (const std::exception& e) {  // NumericalError, or InputError (guess outside)
@@ -546,12 +547,12 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
         x_fk_prev2 = x_fk_prev;
         x_fk_prev = x_fk;
         x_fk = x_meas;
-        if ((quantize || encoder_noise) && fk_chord.valid)
+        if (encoder_error && fk_chord.valid)
           x_fk.noalias() -= fk_chord.J * dq;  // J at x_meas (also on the first tick)
         xd_meas = fk_chord.valid
                       ? Vector6d(fk_chord.J * qd)
                       : Vector6d(Eigen::PartialPivLU<Matrix6d>(model_kin.Jinv).solve(qd));
-      } else if (quantize || encoder_noise) {
+      } else if (encoder_error) {
         Vector6d q = rhs.data.kin.q_a;
         add_encoder_error(q);
         const Vector6d dq = q - rhs.data.kin.q_a;
