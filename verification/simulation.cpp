@@ -2,7 +2,6 @@
 
 #include <fmt/format.h>
 
-#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <cmath>
@@ -340,25 +339,8 @@ struct PlantRhs {
       data.M.topLeftCorner<3, 3>().diagonal().array() += im.payload_kg;
       data.g(2) += im.payload_kg * plant.gravity;
     }
-    llt.compute(data.M);
-    if (llt.info() != Eigen::Success) {
+    if (!spd_inverse(data.M, m_inv)) {
       throw NumericalError("simulate: the plant's M is not positive definite (Cholesky failed)");
-    }
-    {
-      // By hand: Eigen's llt.solve(Matrix6d::Identity()) took the whole default spec from 13.1
-      // to 13.9 s of CPU (its triangular solve with a matrix right-hand side is the general one).
-      const Matrix6d& L = llt.matrixLLT();  // lower triangle
-      Matrix6d l_inv = Matrix6d::Zero();
-      for (int j = 0; j < 6; ++j) {
-        // Column j of L^-1: L y = e_j, y_i = 0 for i < j.
-        l_inv(j, j) = 1.0 / L(j, j);
-        for (int i = j + 1; i < 6; ++i) {
-          double v = 0.0;
-          for (int k = j; k < i; ++k) v -= L(i, k) * l_inv(k, j);
-          l_inv(i, j) = v / L(i, i);
-        }
-      }
-      m_inv.noalias() = l_inv.transpose() * l_inv;
     }
     return frozen_accel(t, xd);
   }
@@ -380,8 +362,8 @@ struct PlantRhs {
     return solve_m(rhs);
   }
 
-  // M^-1 b with M^-1 formed once per factorization (M = L L^T, L^-1 by forward substitution,
-  // M^-1 = L^-T L^-1): the four RK4 stages of a tick then each take a 6 x 6 product, whose rows
+  // M^-1 b with M^-1 formed once per evaluation of M (spd_inverse(): M = L L^T, M^-1 = L^-T
+  // L^-1): the four RK4 stages of a tick then each take a 6 x 6 product, whose rows
   // are independent, instead of two triangular solves, whose every element waits on the one
   // before (Eigen's LLT solve, four per tick, was 10.6 % of the default spec's run time by
   // perf). M is symmetric positive definite with a condition number of ~1e5 here: the explicit
@@ -395,7 +377,6 @@ struct PlantRhs {
   }
 
   bool has_friction = false;
-  Eigen::LLT<Matrix6d> llt{};
   // M^-1 of the last factorization (NaN before the first: a stage without one shows at once).
   Matrix6d m_inv = Matrix6d::Constant(std::numeric_limits<double>::quiet_NaN());
 };

@@ -7,8 +7,10 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
+#include <Eigen/QR>
 #include <cmath>
 #include <numbers>
+#include <random>
 
 #include "plant_models/errors.h"
 #include "plant_models/pkm_dynamics.h"
@@ -356,4 +358,72 @@ TEST_CASE("Bad evaluation inputs are InputErrors") {
   far[0] = 0.4;
   CHECK_THROWS_AS(evaluate(m, far, Vector6d::Zero(), {}, data), InputError);
   CHECK_THROWS_AS(mass_matrix(m, far), InputError);
+}
+
+TEST_CASE("spd_inverse matches Eigen's LLT inverse to cond eps on random SPD matrices") {
+  // Independent method: Eigen's LLT solve with the identity, on Q diag(s) Q^T with a random
+  // orthogonal Q and eigenvalues spread over up to 12 decades, then badly scaled by a diagonal
+  // D (D A D: entries from 1e-6 to 1e6, as M mixes kg and kg m^2). Also the mass matrix itself.
+  std::mt19937_64 rng(20261224);
+  std::uniform_real_distribution<double> u(-1.0, 1.0), decades(0.0, 12.0), scale(-6.0, 6.0);
+  double worst = 0.0;
+  for (int trial = 0; trial < 2000; ++trial) {
+    Matrix6d G;
+    for (int i = 0; i < 36; ++i) G.data()[i] = u(rng);
+    const Matrix6d Q = Eigen::HouseholderQR<Matrix6d>(G).householderQ();
+    const double span = decades(rng);
+    Vector6d s, d;
+    for (int i = 0; i < 6; ++i) {
+      s[i] = std::pow(10.0, span * (i / 5.0));
+      d[i] = std::pow(10.0, trial % 2 == 0 ? 0.0 : scale(rng));
+    }
+    Matrix6d A = d.asDiagonal() * (Q * s.asDiagonal() * Q.transpose()) * d.asDiagonal();
+    A = 0.5 * (A + A.transpose()).eval();
+    Matrix6d inv;
+    REQUIRE(spd_inverse(A, inv));
+    CHECK((inv - inv.transpose()).cwiseAbs().maxCoeff() == 0.0);
+    const Matrix6d ref = Eigen::LLT<Matrix6d>(A).solve(Matrix6d::Identity());
+    // Relative to the row and column scales the inverse has (D^-1 (.) D^-1), so that the
+    // comparison measures each entry against its own size class.
+    const Matrix6d rel = d.asDiagonal() * (inv - ref) * d.asDiagonal();
+    const Matrix6d ref_scaled = d.asDiagonal() * ref * d.asDiagonal();
+    const double cond = std::pow(10.0, span);
+    const double err = rel.norm() / ref_scaled.norm() / (cond * 1e-16);
+    worst = std::max(worst, err);
+  }
+  INFO("worst error in units of cond(A) * 1e-16: " << worst);
+  CHECK(worst < 20.0);
+
+  const Machine m;
+  for (double t : {0.0, 0.7, 1.9, 3.3}) {
+    const Matrix6d M = mass_matrix(m, hemisphere_at_time(t));
+    Matrix6d inv;
+    REQUIRE(spd_inverse(M, inv));
+    CHECK((M * inv - Matrix6d::Identity()).cwiseAbs().maxCoeff() < 1e-9);
+  }
+}
+
+TEST_CASE("spd_inverse refuses matrices that are not positive definite, as Eigen's LLT does") {
+  Matrix6d inv;
+  Matrix6d A = Matrix6d::Identity();
+  A(3, 3) = -1e-3;
+  CHECK_FALSE(spd_inverse(A, inv));
+  CHECK(Eigen::LLT<Matrix6d>(A).info() != Eigen::Success);
+  A = Matrix6d::Identity();
+  A(5, 5) = 0.0;
+  CHECK_FALSE(spd_inverse(A, inv));
+  // Rank one plus a zero pivot further down: positive leading entries, singular overall.
+  Vector6d v;
+  v << 1, 2, 3, 4, 5, 6;
+  A = v * v.transpose();
+  CHECK_FALSE(spd_inverse(A, inv));
+  CHECK(Eigen::LLT<Matrix6d>(A).info() != Eigen::Success);
+  // Only the lower triangle is read: garbage above the diagonal changes nothing.
+  Matrix6d B = Matrix6d::Identity() * 2.0;
+  B(1, 0) = 0.5;
+  B(0, 1) = 1e300;
+  REQUIRE(spd_inverse(B, inv));
+  Matrix6d Bs = B;
+  Bs(0, 1) = 0.5;
+  CHECK((Bs * inv - Matrix6d::Identity()).cwiseAbs().maxCoeff() < 1e-15);
 }
