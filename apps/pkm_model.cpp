@@ -228,7 +228,7 @@ int run(int argc, char** argv) {
   const ccs::PkmKinematics& k = data.kin;
   require_finite("q_a", k.q_a);
   require_finite("qdot_a", k.qdot_a);
-  require_finite("phi", k.phi);
+  require_finite("phi", k.phi());
   require_finite("M", data.M);
   require_finite("C", C);
   require_finite("h", data.h);
@@ -263,7 +263,7 @@ int run(int argc, char** argv) {
   out["spindle"] = {{"xi_dot_rad_s", spindle.xi_dot}, {"xi_ddot_rad_s2", spindle.xi_ddot}};
   out["q_a"] = to_json_vec(k.q_a);
   out["qdot_a"] = to_json_vec(k.qdot_a);
-  out["phi"] = to_json_vec(k.phi);
+  out["phi"] = to_json_vec(k.phi());
   out["M"] = to_json(data.M);
   out["C"] = to_json(C);
   out["h"] = to_json_vec(data.h);

@@ -225,12 +225,10 @@ static PoseCheck pose_level(const Machine& machine, const Vector6d& x, PkmKinema
     const Eigen::Vector3d& C = k.C[i];
     const double rho = k.rho[i];
     const auto [theta, d, cphi, sphi] = chain_joints(machine, C, rho);
-    const double phi = std::acos(cphi);  // Eq. 2, in (0, pi)
     k.u[i] = Eigen::Vector3d(C.x() / rho, C.y() / rho, 0.0);
     k.e[i] = Eigen::Vector3d(-C.y() / rho, C.x() / rho, 0.0);
     k.B[i] = Eigen::Vector3d(machine.r_base * k.u[i].x(), machine.r_base * k.u[i].y(), d);
     k.rho[i] = rho;
-    k.phi[i] = phi;
     k.cos_phi[i] = cphi;
     k.sin_phi[i] = sphi;
     k.q_a[i] = theta;

@@ -10,6 +10,7 @@
 
 #include <Eigen/Core>
 #include <array>
+#include <cmath>
 
 #include "plant_models/machine.h"
 
@@ -72,7 +73,11 @@ struct PkmKinematics {
   std::array<Eigen::Vector3d, 3> e{};  ///< tangential unit vector = revolute axis t_i
   std::array<Matrix36d, 3> G{};        ///< dC_i/dx = [I, -[s_i]x H]
   Eigen::Vector3d rho = Eigen::Vector3d::Zero();  ///< hypot(C_ix, C_iy) (m)
-  Eigen::Vector3d phi = Eigen::Vector3d::Zero();  ///< passive revolute angles (rad), Eq. 2
+  /// The passive revolute angles phi_i = acos(cos_phi_i) in (0, pi) (rad), Eq. 2, on demand:
+  /// the model needs only their cosines and sines (three acos less per pose level).
+  [[nodiscard]] Eigen::Vector3d phi() const {
+    return {std::acos(cos_phi[0]), std::acos(cos_phi[1]), std::acos(cos_phi[2])};
+  }
   Eigen::Vector3d cos_phi = Eigen::Vector3d::Zero(), sin_phi = Eigen::Vector3d::Zero();
   Vector6d q_a = Vector6d::Zero();     ///< [theta_1..3 (rad), d_1..3 (m)], Eq. 2
   Matrix6d Jinv = Matrix6d::Zero();    ///< dq_a/dx (Eq. 3), analytic

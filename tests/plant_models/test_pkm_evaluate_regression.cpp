@@ -119,7 +119,7 @@ std::vector<Field> outputs(const PkmData& d) {
     f.push_back(field("Cddot_bias" + c, k.Cddot_bias[i], 3, 1));
   }
   f.push_back(field("rho", k.rho, 1, 1));
-  f.push_back(field("phi", k.phi, 1, 1));
+  f.push_back(field("phi", k.phi(), 1, 1));
   f.push_back(field("cos_phi", k.cos_phi, 1, 1));
   f.push_back(field("sin_phi", k.sin_phi, 1, 1));
   f.push_back(field("q_a", k.q_a, 3, 1));

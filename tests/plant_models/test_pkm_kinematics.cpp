@@ -75,7 +75,7 @@ TEST_CASE("IK matches a hand-computed pose (tool horizontal, beta = 90 deg)") {
   CHECK(k.C[1].isApprox(Eigen::Vector3d(0.01, 0.005 * std::sqrt(3.0), -0.075), 1e-14));
   // Chain 1: rho = 0.01, cos phi = (0.125 - 0.01)/0.15 = 23/30, sin phi = sqrt(371)/30.
   CHECK(k.q_a[0] == Approx(0.0).margin(1e-15));
-  CHECK(k.phi[0] == Approx(std::acos(23.0 / 30.0)).epsilon(1e-14));
+  CHECK(k.phi()[0] == Approx(std::acos(23.0 / 30.0)).epsilon(1e-14));
   CHECK(k.q_a[3] == Approx(-0.09 - 0.005 * std::sqrt(371.0)).epsilon(1e-14));
   // Chains 2, 3: theta = +-atan(sqrt(3)/2), rho = 0.005 sqrt(7).
   const double rho2 = 0.005 * std::sqrt(7.0);
@@ -104,7 +104,7 @@ TEST_CASE("Analytic J^-1 and dphi/dx agree with central differences to 1e-7 rela
       inverse_kinematics(m, xp, kp);
       inverse_kinematics(m, xm, km);
       const Vector6d fd_q = (kp.q_a - km.q_a) / (2 * h);
-      const Eigen::Vector3d fd_phi = (kp.phi - km.phi) / (2 * h);
+      const Eigen::Vector3d fd_phi = (kp.phi() - km.phi()) / (2 * h);
       INFO("t = " << t << ", column " << j);
       CHECK((k.Jinv.col(j) - fd_q).norm() <= 1e-7 * k.Jinv.col(j).norm());
       CHECK((k.Jphi.col(j) - fd_phi).norm() <= 1e-7 * std::max(k.Jphi.col(j).norm(), 1e-3));

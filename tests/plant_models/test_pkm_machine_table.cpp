@@ -219,7 +219,7 @@ TEST_CASE("Admissible machines at admissible states evaluate to finite numbers")
     INFO("trial " << trial);
     const bool finite = d.M.allFinite() && d.h.allFinite() && d.g.allFinite() &&
                         d.tau_gyro.allFinite() && d.kin.q_a.allFinite() &&
-                        d.kin.qdot_a.allFinite() && d.kin.phi.allFinite() &&
+                        d.kin.qdot_a.allFinite() && d.kin.phi().allFinite() &&
                         d.kin.Jinv.allFinite() && std::isfinite(d.kinetic_energy) &&
                         std::isfinite(d.potential_energy) && C.allFinite() &&
                         cond.singular_values.allFinite() && cond.singular_values_raw.allFinite() &&
