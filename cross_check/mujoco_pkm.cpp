@@ -67,8 +67,9 @@ std::string build_xml(const Machine& m, const PkmKinematics& k) {
       "  </option>\n"
       "  <worldbody>\n",
       num(-m.gravity));
+  const Eigen::Vector3d phis = k.phi();
   for (int i = 0; i < 3; ++i) {
-    const double theta = k.q_a(i), d = k.q_a(3 + i), phi = k.phi()(i);
+    const double theta = k.q_a(i), d = k.q_a(3 + i), phi = phis(i);
     s += fmt::format(
         "    <body name=\"carriage{0}\" pos=\"0 0 0\" quat=\"{1}\">\n"
         "      <joint name=\"theta{0}\" type=\"hinge\" axis=\"0 0 1\"/>\n"

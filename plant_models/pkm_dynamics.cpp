@@ -412,7 +412,7 @@ Vector6d forward_dynamics(const PkmData& data, const Vector6d& tau_qa, const Vec
   return llt.solve(rhs);
 }
 
-bool spd_inverse(const Matrix6d& M, Matrix6d& inverse) {
+bool spd_inverse(const Matrix6d& M, Matrix6d& inverse) noexcept {
   // Local arrays and fully unrolled loops: 614 instructions a call (callgrind), against about
   // 2,000 for Eigen's LLT of a fixed 6 x 6 (its dynamic-size unblocked loop with a gemv per
   // column) and the inverse from it. The simulation forms M^-1 once per plant step.

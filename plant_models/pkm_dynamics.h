@@ -99,12 +99,13 @@ struct JointSpaceDynamics {
                                         const Vector6d& tau_ext);
 
 /// M^-1 of a symmetric positive definite 6 x 6 matrix (the mass matrix) by Cholesky, M = L L^T,
-/// M^-1 = L^-T L^-1, reading M's lower triangle only; `inverse` exactly symmetric. Accurate to
-/// about cond(M) eps relative (tests/plant_models/test_pkm_dynamics.cpp against Eigen's LLT on
-/// random matrices up to cond 1e12). Returns false, `inverse` unspecified, where a pivot is <= 0
-/// (M not positive definite: the test Eigen's LLT makes, so NaN entries pass through as NaN).
-/// No heap allocation, no throw.
-[[nodiscard]] bool spd_inverse(const Matrix6d& M, Matrix6d& inverse);
+/// M^-1 = L^-T L^-1, reading M's lower triangle only; `inverse` exactly symmetric. Accurate to a
+/// few cond(M) eps (tests/plant_models/test_pkm_dynamics.cpp, against a long double inverse on
+/// random matrices up to cond 1e12, badly scaled). Returns false, `inverse` unspecified, where a
+/// pivot is <= 0: Eigen's LLT test, so NaN entries pass through as NaN, and near cond 1/eps
+/// either may accept or refuse where the other does not (their rounding differs).
+/// No heap allocation.
+[[nodiscard]] bool spd_inverse(const Matrix6d& M, Matrix6d& inverse) noexcept;
 
 /// Inverse dynamics: tau_qa = J^T (M x_ddot + h + g + tau_gyro - tau_ext).
 /// @throws NumericalError if data.kin.status == singular.

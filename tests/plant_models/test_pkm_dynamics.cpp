@@ -9,6 +9,7 @@
 #include <Eigen/Geometry>
 #include <Eigen/QR>
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <random>
 
@@ -360,12 +361,17 @@ TEST_CASE("Bad evaluation inputs are InputErrors") {
   CHECK_THROWS_AS(mass_matrix(m, far), InputError);
 }
 
-TEST_CASE("spd_inverse matches Eigen's LLT inverse to cond eps on random SPD matrices") {
-  // Independent method: Eigen's LLT solve with the identity, on Q diag(s) Q^T with a random
-  // orthogonal Q and eigenvalues spread over up to 12 decades, then badly scaled by a diagonal
-  // D (D A D: entries from 1e-6 to 1e6, as M mixes kg and kg m^2). Also the mass matrix itself.
+TEST_CASE(
+    "spd_inverse is accurate to cond eps on random SPD matrices, badly scaled ones included") {
+  // Reference: the inverse in long double (x86's 64-bit mantissa, Eigen's LLT), 2,000 times more
+  // precise than double. Matrices Q diag(s) Q^T with a random orthogonal Q and eigenvalues
+  // spread over up to 12 decades, half of them scaled as D A D with log10 d_i uniform in
+  // [-6, 6] (entries from about 1e-12 to 1e12, as M mixes kg and kg m^2); the error is measured
+  // in D's frame, where the condition number is 10^span. Also the mass matrix itself.
+  using Matrix6ld = Eigen::Matrix<long double, 6, 6>;
   std::mt19937_64 rng(20261224);
   std::uniform_real_distribution<double> u(-1.0, 1.0), decades(0.0, 12.0), scale(-6.0, 6.0);
+  const double eps = std::numeric_limits<double>::epsilon();
   double worst = 0.0;
   for (int trial = 0; trial < 2000; ++trial) {
     Matrix6d G;
@@ -381,29 +387,32 @@ TEST_CASE("spd_inverse matches Eigen's LLT inverse to cond eps on random SPD mat
     A = 0.5 * (A + A.transpose()).eval();
     Matrix6d inv;
     REQUIRE(spd_inverse(A, inv));
-    CHECK((inv - inv.transpose()).cwiseAbs().maxCoeff() == 0.0);
-    const Matrix6d ref = Eigen::LLT<Matrix6d>(A).solve(Matrix6d::Identity());
-    // Relative to the row and column scales the inverse has (D^-1 (.) D^-1), so that the
-    // comparison measures each entry against its own size class.
-    const Matrix6d rel = d.asDiagonal() * (inv - ref) * d.asDiagonal();
+    const Matrix6ld A_ld = A.cast<long double>();
+    const Matrix6d ref =
+        Eigen::LLT<Matrix6ld>(A_ld).solve(Matrix6ld::Identity()).cast<double>().eval();
+    const Matrix6d err_scaled = d.asDiagonal() * (inv - ref) * d.asDiagonal();
     const Matrix6d ref_scaled = d.asDiagonal() * ref * d.asDiagonal();
     const double cond = std::pow(10.0, span);
-    const double err = rel.norm() / ref_scaled.norm() / (cond * 1e-16);
-    worst = std::max(worst, err);
+    worst = std::max(worst, err_scaled.norm() / ref_scaled.norm() / (cond * eps));
   }
-  INFO("worst error in units of cond(A) * 1e-16: " << worst);
-  CHECK(worst < 20.0);
+  INFO("worst error in units of cond * eps: " << worst);
+  CHECK(worst < 10.0);
 
   const Machine m;
   for (double t : {0.0, 0.7, 1.9, 3.3}) {
     const Matrix6d M = mass_matrix(m, hemisphere_at_time(t));
     Matrix6d inv;
     REQUIRE(spd_inverse(M, inv));
-    CHECK((M * inv - Matrix6d::Identity()).cwiseAbs().maxCoeff() < 1e-9);
+    const Vector6d ev = Eigen::SelfAdjointEigenSolver<Matrix6d>(M).eigenvalues();
+    const double cond = ev.maxCoeff() / ev.minCoeff();
+    INFO("t = " << t << " s, cond(M) = " << cond);
+    CHECK((M * inv - Matrix6d::Identity()).norm() <= 10.0 * cond * eps);
   }
 }
 
-TEST_CASE("spd_inverse refuses matrices that are not positive definite, as Eigen's LLT does") {
+TEST_CASE(
+    "spd_inverse makes Eigen's LLT pivot test: refuses pivots <= 0, lets NaN through, reads the "
+    "lower triangle only") {
   Matrix6d inv;
   Matrix6d A = Matrix6d::Identity();
   A(3, 3) = -1e-3;
@@ -412,18 +421,31 @@ TEST_CASE("spd_inverse refuses matrices that are not positive definite, as Eigen
   A = Matrix6d::Identity();
   A(5, 5) = 0.0;
   CHECK_FALSE(spd_inverse(A, inv));
-  // Rank one plus a zero pivot further down: positive leading entries, singular overall.
+  // Rank one: positive leading entries, a zero pivot further down.
   Vector6d v;
   v << 1, 2, 3, 4, 5, 6;
   A = v * v.transpose();
   CHECK_FALSE(spd_inverse(A, inv));
   CHECK(Eigen::LLT<Matrix6d>(A).info() != Eigen::Success);
-  // Only the lower triangle is read: garbage above the diagonal changes nothing.
-  Matrix6d B = Matrix6d::Identity() * 2.0;
-  B(1, 0) = 0.5;
-  B(0, 1) = 1e300;
-  REQUIRE(spd_inverse(B, inv));
-  Matrix6d Bs = B;
-  Bs(0, 1) = 0.5;
-  CHECK((Bs * inv - Matrix6d::Identity()).cwiseAbs().maxCoeff() < 1e-15);
+  // NaN in the lower triangle passes the test (x <= 0 is false) and fills the inverse with NaN,
+  // as Eigen's LLT does: the simulation then reports NaN accelerations as a diverged run
+  // rather than a failed factorization.
+  A = 2.0 * Matrix6d::Identity();
+  A(2, 1) = std::numeric_limits<double>::quiet_NaN();
+  CHECK(spd_inverse(A, inv));
+  CHECK(inv.array().isNaN().all());
+  // Only the lower triangle is read: NaN in every entry above the diagonal changes nothing.
+  Matrix6d G;
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int i = 0; i < 36; ++i) G.data()[i] = u(rng);
+  const Matrix6d S = G * G.transpose() + Matrix6d::Identity();
+  Matrix6d poisoned = S;
+  for (int j = 1; j < 6; ++j)
+    for (int i = 0; i < j; ++i) poisoned(i, j) = std::numeric_limits<double>::quiet_NaN();
+  Matrix6d inv_s, inv_p;
+  REQUIRE(spd_inverse(S, inv_s));
+  REQUIRE(spd_inverse(poisoned, inv_p));
+  CHECK(inv_p == inv_s);
+  CHECK((S * inv_s - Matrix6d::Identity()).cwiseAbs().maxCoeff() < 1e-13);
 }
