@@ -219,16 +219,16 @@ const ControlOutput& ControlLaw::update(const PathSample& ref, const Vector6d& x
     return o;
   }
 
-  // The controller's model at the measured state (cannot throw after the checks above).
+  // The controller's model's pose level at the measured pose (cannot throw after the checks
+  // above); its dynamics come at the end, as inverse dynamics at the commanded acceleration.
   const ConditioningDetail detail =
       config_.conditioning_values ? ConditioningDetail::estimates : ConditioningDetail::status;
   if (known_pose) {
     if (known.pose != &data_.kin) data_.kin = *known.pose;  // kinematics_workspace(): in place
-    dynamics_at_pose(model_, xdot, spindle, data_);
     if (config_.conditioning_check)
       conditioning_from_chord(model_, *known.chord, data_.kin, detail);
   } else {
-    evaluate_dynamics(model_, x, xdot, spindle, data_);  // evaluate() = this + the conditioning
+    inverse_kinematics(model_, x, data_.kin);
     if (config_.conditioning_check) jacobian_and_conditioning(model_, data_.kin, detail);
   }
   if (config_.conditioning_check) {
@@ -290,9 +290,10 @@ const ControlOutput& ControlLaw::update(const PathSample& ref, const Vector6d& x
   // Eq. 39: tau_x = M (x_ddot_ref + u_x) + C x_dot + g + tau_C.
   o.x_ddot_cmd.head<3>() = ref.a + o.u_x.head<3>();
   o.x_ddot_cmd.tail<3>() = ref.euler_ddot + o.u_x.tail<3>();
+  // M x_ddot_cmd + C x_dot + g by inverse dynamics (M is not formed; x_dot and the spindle
+  // state were checked above, so it cannot throw).
+  o.tau_x = inverse_dynamics_at_pose(model_, xdot, o.x_ddot_cmd, spindle, data_);
   o.tau_gyro = data_.tau_gyro;
-  o.tau_x.noalias() = data_.M * o.x_ddot_cmd;
-  o.tau_x += data_.h + data_.g;
   if (config_.gyro_compensation) o.tau_x += data_.tau_gyro;
 
   // J^-T tau_qa = tau_x (the model's convention): tau_qa = J^T tau_x, with the J the

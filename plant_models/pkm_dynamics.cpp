@@ -285,27 +285,38 @@ void dynamics_at_pose(const Machine& machine, const Vector6d& xdot, const Spindl
   dynamics_at_pose_checked(machine, xdot, spindle, data);
 }
 
-// After the checks of x_dot and the spindle state: the velocity level, M, h, g, tau_gyro and the
-// energies at data.kin's pose.
-static void dynamics_at_pose_checked(const Machine& machine, const Vector6d& xdot,
-                                     const SpindleState& spindle, PkmData& data) {
-  PkmKinematics& k = data.kin;
-  const Vector6d& x = k.x;
-  kinematic_rates(machine, xdot, k);
+namespace {
 
-  ChainRates<double> rates;
-  {
-    const GeometryView<double> geo{
-        k.H, k.axis, k.R(2, 2) /* cos(beta) */, k.G, k.u, k.e, k.rho, k.cos_phi, k.sin_phi};
-    data.M = accumulate_mass<double>(machine, geo, &rates);
-  }
-  data.kinetic_energy = 0.5 * xdot.dot(data.M * xdot);
+// The bodies' accelerations at data.kin's pose and velocity level, in joint and chain terms:
+// the bias accelerations (x_ddot = 0: h) or the whole ones (x_ddot's share added: M x_ddot + h).
+// References, so that h reads data.kin's bias accelerations where they are.
+struct BodyAccelerations {
+  const double* thdd;                         // theta_i_ddot, 3 entries
+  const double* ddd;                          // d_i_ddot, 3 entries
+  const double* phdd;                         // phi_i_ddot, 3 entries
+  const std::array<Eigen::Vector3d, 3>& Cdd;  // C_i_ddot
+  const Eigen::Vector3d& omd;                 // omega_dot
+  const Eigen::Vector3d& pdd;                 // p_ddot
+};
 
-  // h = sum J_v^T m a_bias + J_w^T (I w_dot_bias + w x I w) with the analytic bias accelerations;
-  // this equals C x_dot for the Christoffel C (checked in the tests against christoffel()).
-  // As for M, every Jacobian row of chain i is c^T G_i, so the chain's share of h (and of g) is
-  // G_i^T F_i with a force F_i at C_i; G_i^T F = [F; H^T (s_i x F)] (a force at the point s_i of
-  // the platform), summed over the chains and bodies before the one product with H^T.
+struct GeneralizedForces {
+  Vector6d inertial, gravity;
+  double potential_energy = 0.0;
+};
+
+// sum J_v^T m a + J_w^T (I w_dot + w x I w) over the bodies for the accelerations `acc`, and the
+// gravity force dU/dx and U. With the bias accelerations this is h = C x_dot; with the whole
+// ones it is M x_ddot + h (every body's velocity is its Jacobian times x_dot, so its acceleration
+// is that Jacobian times x_ddot plus its bias, and M = sum J^T m J). As for M, every Jacobian row
+// of chain i is c^T G_i, so the chain's share is G_i^T F_i with a force F_i at C_i;
+// G_i^T F = [F; H^T (s_i x F)] (a force at the point s_i of the platform), summed over the chains
+// and bodies before the one product with H^T.
+// Not inlined: inlined into both callers, a 0.5 s campaign draw took 677 M instructions against
+// 672 M (callgrind).
+[[gnu::noinline]] GeneralizedForces generalized_forces(const Machine& machine,
+                                                       const PkmKinematics& k,
+                                                       const ChainRates<double>& rates,
+                                                       const BodyAccelerations& acc) {
   const double g0 = machine.gravity;
   const double rb = machine.r_base;
   const double m_circ = machine.m_carriage + machine.m_rail + machine.m_slider;
@@ -324,12 +335,12 @@ static void dynamics_at_pose_checked(const Machine& machine, const Vector6d& xdo
     const Eigen::Vector3d& c_phi = rates.c_phi[static_cast<std::size_t>(i)];
     const Eigen::Vector3d& c_d = rates.c_d[static_cast<std::size_t>(i)];
     const double thd = k.qdot_a[i], phd = k.phidot[i];
-    const double thdd = k.qddot_bias[i], ddd = k.qddot_bias[3 + i], phdd = k.phiddot_bias[i];
+    const double thdd = acc.thdd[i], ddd = acc.ddd[i], phdd = acc.phdd[i];
     // Carriage + rail + slider (r_b theta) and slider (d).
     double f_th = m_circ * rb * rb * thdd, f_d = m_sl * ddd;
     // Link translation: centre (B_i + C_i)/2.
     const Eigen::Vector3d aB = (rb * thdd) * e - (rb * thd * thd) * u + ddd * z;
-    const Eigen::Vector3d f = (0.5 * m_l) * (aB + k.Cddot_bias[i]);
+    const Eigen::Vector3d f = (0.5 * m_l) * (aB + acc.Cdd[static_cast<std::size_t>(i)]);
     f_th += 0.5 * rb * e.dot(f);
     f_d += 0.5 * f.z();
     // Link rotation: w = theta_dot z + phi_dot e, w_dot = theta_dd z + phi_dd e - phi_d theta_d u.
@@ -358,30 +369,91 @@ static void dynamics_at_pose_checked(const Machine& machine, const Vector6d& xdo
   for (const auto& b : bodies) {
     const double mb = b[0], Ia = b[2], Ip = b[3];
     const Eigen::Vector3d sp = b[1] * a;
-    const Eigen::Vector3d acc = k.omegadot_bias.cross(sp) + om.cross(om.cross(sp));
-    h_force += mb * acc;
+    const Eigen::Vector3d body_acc = acc.pdd + acc.omd.cross(sp) + om.cross(om.cross(sp));
+    h_force += mb * body_acc;
     const Eigen::Vector3d Iom = Ip * om + ((Ia - Ip) * a.dot(om)) * a;
-    const Eigen::Vector3d Iomd = Ip * k.omegadot_bias + ((Ia - Ip) * a.dot(k.omegadot_bias)) * a;
-    h_moment += sp.cross(mb * acc) + Iomd + om.cross(Iom);
+    const Eigen::Vector3d Iomd = Ip * acc.omd + ((Ia - Ip) * a.dot(acc.omd)) * a;
+    h_moment += sp.cross(mb * body_acc) + Iomd + om.cross(Iom);
     g_force += (mb * g0) * z;
     g_moment += sp.cross((mb * g0) * z);
-    U += mb * g0 * (x[2] + sp.z());
+    U += mb * g0 * (k.x[2] + sp.z());
   }
-  Vector6d h, g;
-  h << h_force, k.H.transpose() * h_moment;
-  g << g_force, k.H.transpose() * g_moment;
-  data.h = h;
-  data.g = g;
-  data.potential_energy = U;
+  GeneralizedForces out;
+  out.inertial << h_force, k.H.transpose() * h_moment;
+  out.gravity << g_force, k.H.transpose() * g_moment;
+  out.potential_energy = U;
+  return out;
+}
 
-  // Spindle spin: L_spin = I_zz xi_dot (cos(beta) alpha_dot + gamma_dot); Lagrange's equations
-  // give Eqs. 24 (xi_dot terms) and 26 (xi_ddot terms), on the left-hand side of the EoM.
+// Spindle spin: L_spin = I_zz xi_dot (cos(beta) alpha_dot + gamma_dot); Lagrange's equations
+// give Eqs. 24 (xi_dot terms) and 26 (xi_ddot terms), on the left-hand side of the EoM.
+Vector6d gyroscopic_force(const Machine& machine, const PkmKinematics& k, const Vector6d& xdot,
+                          const SpindleState& spindle) {
   const double Izz = machine.rotor_inertia_axial();
   const double sbeta = k.sin_beta, cbeta = k.R(2, 2);
-  data.tau_gyro.setZero();
-  data.tau_gyro[3] = Izz * (spindle.xi_ddot * cbeta - spindle.xi_dot * xdot[4] * sbeta);
-  data.tau_gyro[4] = Izz * spindle.xi_dot * xdot[3] * sbeta;
-  data.tau_gyro[5] = Izz * spindle.xi_ddot;
+  Vector6d tau = Vector6d::Zero();
+  tau[3] = Izz * (spindle.xi_ddot * cbeta - spindle.xi_dot * xdot[4] * sbeta);
+  tau[4] = Izz * spindle.xi_dot * xdot[3] * sbeta;
+  tau[5] = Izz * spindle.xi_ddot;
+  return tau;
+}
+
+}  // namespace
+
+// After the checks of x_dot and the spindle state: the velocity level, M, h, g, tau_gyro and the
+// energies at data.kin's pose.
+static void dynamics_at_pose_checked(const Machine& machine, const Vector6d& xdot,
+                                     const SpindleState& spindle, PkmData& data) {
+  PkmKinematics& k = data.kin;
+  kinematic_rates(machine, xdot, k);
+
+  ChainRates<double> rates;
+  {
+    const GeometryView<double> geo{
+        k.H, k.axis, k.R(2, 2) /* cos(beta) */, k.G, k.u, k.e, k.rho, k.cos_phi, k.sin_phi};
+    data.M = accumulate_mass<double>(machine, geo, &rates);
+  }
+  data.kinetic_energy = 0.5 * xdot.dot(data.M * xdot);
+
+  const Eigen::Vector3d zero = Eigen::Vector3d::Zero();
+  const BodyAccelerations bias{k.qddot_bias.data(), k.qddot_bias.data() + 3, k.phiddot_bias.data(),
+                               k.Cddot_bias,        k.omegadot_bias,         zero};
+  const GeneralizedForces f = generalized_forces(machine, k, rates, bias);
+  data.h = f.inertial;
+  data.g = f.gravity;
+  data.potential_energy = f.potential_energy;
+  data.tau_gyro = gyroscopic_force(machine, k, xdot, spindle);
+}
+
+Vector6d inverse_dynamics_at_pose(const Machine& machine, const Vector6d& xdot,
+                                  const Vector6d& xddot, const SpindleState& spindle,
+                                  PkmData& data) {
+  check_rates(xdot, spindle);
+  PkmKinematics& k = data.kin;
+  kinematic_rates(machine, xdot, k);
+  // Each body's acceleration = its bias + its Jacobian times x_ddot: the joints' rows of J^-1
+  // and J_phi, C_i_ddot = p_ddot + omega_dot x s_i, omega_dot = H eta_ddot + bias.
+  const Eigen::Vector3d pdd = xddot.head<3>();
+  const Eigen::Vector3d omd_x = k.H * xddot.tail<3>();
+  const Vector6d qdd = k.qddot_bias + k.Jinv * xddot;
+  const Eigen::Vector3d phdd = k.phiddot_bias + k.Jphi * xddot;
+  std::array<Eigen::Vector3d, 3> Cdd;
+  for (std::size_t i = 0; i < 3; ++i) Cdd[i] = k.Cddot_bias[i] + pdd + omd_x.cross(k.s[i]);
+  const Eigen::Vector3d omd = k.omegadot_bias + omd_x;
+  const BodyAccelerations whole{qdd.data(), qdd.data() + 3, phdd.data(), Cdd, omd, pdd};
+  // M's joint rates per unit C_i_dot (accumulate_mass()'s, without M).
+  ChainRates<double> rates;
+  const Eigen::Vector3d z = Eigen::Vector3d::UnitZ();
+  for (std::size_t i = 0; i < 3; ++i) {
+    const double sphi = k.sin_phi[static_cast<Eigen::Index>(i)];
+    rates.c_th[i] = k.e[i] / k.rho[static_cast<Eigen::Index>(i)];
+    rates.c_phi[i] = k.u[i] / (machine.l_link * sphi);
+    rates.c_d[i] = z - (k.cos_phi[static_cast<Eigen::Index>(i)] / sphi) * k.u[i];
+  }
+  const GeneralizedForces f = generalized_forces(machine, k, rates, whole);
+  data.g = f.gravity;
+  data.tau_gyro = gyroscopic_force(machine, k, xdot, spindle);
+  return f.inertial + f.gravity;
 }
 
 JointSpaceDynamics joint_space_dynamics(const PkmData& data) {

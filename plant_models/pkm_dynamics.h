@@ -64,6 +64,20 @@ void evaluate_dynamics(const Machine& machine, const Vector6d& x, const Vector6d
 void dynamics_at_pose(const Machine& machine, const Vector6d& xdot, const SpindleState& spindle,
                       PkmData& data);
 
+/// Inverse dynamics in task space at the pose whose pose level data.kin holds (as for
+/// dynamics_at_pose()): returns M(x) x_ddot + h(x, x_dot) + g(x) (N, N m), Eq. 39 without the
+/// gyroscopic and external forces, without forming M. The body forces of h are evaluated with
+/// each body's whole acceleration (its Jacobian times x_ddot added to its bias), which sums to
+/// M x_ddot + h; equal to data.M * x_ddot + data.h + data.g from dynamics_at_pose() to rounding
+/// (tests/plant_models/test_pkm_dynamics.cpp). About half of dynamics_at_pose()'s cost. Fills
+/// data.kin's velocity level, data.g and data.tau_gyro as dynamics_at_pose() does; leaves data.M,
+/// data.h and the energies as they were. x_ddot is not checked: a non-finite one gives a
+/// non-finite result. No heap allocation.
+/// @throws InputError when x_dot or the spindle state is not finite.
+[[nodiscard]] Vector6d inverse_dynamics_at_pose(const Machine& machine, const Vector6d& xdot,
+                                                const Vector6d& xddot, const SpindleState& spindle,
+                                                PkmData& data);
+
 /// M(x) alone, computed from x (used for checks and by christoffel()). @throws as evaluate().
 [[nodiscard]] Matrix6d mass_matrix(const Machine& machine, const Vector6d& x);
 

@@ -349,6 +349,86 @@ TEST_CASE("Joint-space form (Eq. 4) agrees with the task-space model through the
   CHECK((forward_dynamics(data, tau2, f_ext) - xdd).norm() <= 1e-9 * xdd.norm());
 }
 
+TEST_CASE(
+    "inverse_dynamics_at_pose equals M x_ddot + h + g on random states, badly scaled ones "
+    "included, without writing M, h or the energies") {
+  // Random poses around the path (+-5 mm, +-0.15 rad), velocities and accelerations of random
+  // signs over 8 decades per component (1e-5 to 1e3 m/s^2, rad/s^2), machines with every mass
+  // scaled by up to 100x either way and the tool by up to 10x, spindle states up to 300,000 rpm.
+  // The error is measured against the size of the terms both sides sum (below): 17 eps at worst
+  // when written.
+  std::mt19937_64 rng(20261225);
+  std::uniform_real_distribution<double> u(-1.0, 1.0), decade(-5.0, 3.0), mscale(-2.0, 2.0);
+  const double eps = std::numeric_limits<double>::epsilon();
+  double worst = 0.0;
+  int tried = 0;
+  for (int trial = 0; trial < 4000; ++trial) {
+    Machine m;
+    if (trial % 2 == 1) {
+      for (double Machine::*mass : {&Machine::m_carriage, &Machine::m_rail, &Machine::m_slider,
+                                    &Machine::m_link, &Machine::m_platform, &Machine::m_rotor})
+        m.*mass *= std::pow(10.0, mscale(rng));
+      m.l_tool *= std::pow(10.0, 0.5 * mscale(rng));
+    }
+    Vector6d x = hemisphere_at_time(20.0 * (0.5 + 0.5 * u(rng)));
+    for (int i = 0; i < 3; ++i) {
+      x[i] += 0.005 * u(rng);
+      x[3 + i] += 0.15 * u(rng);
+    }
+    if (!check_pose(m, x).ok()) continue;
+    Vector6d xd, xdd;
+    for (int i = 0; i < 6; ++i) {
+      xd[i] = u(rng) * std::pow(10.0, decade(rng) - 2.0);
+      xdd[i] = u(rng) * std::pow(10.0, decade(rng));
+    }
+    const SpindleState spin{3e5 * 2.0 * kPi / 60.0 * u(rng), 1e3 * u(rng)};
+    PkmData full;
+    evaluate_dynamics(m, x, xd, spin, full);
+    const Vector6d expected = full.M * xdd + full.h + full.g;
+    Vector6d scale = full.M.cwiseAbs() * xdd.cwiseAbs() + full.h.cwiseAbs() + full.g.cwiseAbs();
+    PkmData id;
+    inverse_kinematics(m, x, id.kin);
+    id.M.setConstant(7.0);
+    id.h.setConstant(7.0);
+    id.kinetic_energy = id.potential_energy = 7.0;
+    const Vector6d tau = inverse_dynamics_at_pose(m, xd, xdd, spin, id);
+    ++tried;
+    // Both forms sum the chains' forces F_i (each along its own u_i, e_i, z at 120 degrees) and
+    // their moments at s_i, and those sums can cancel: the force rows share one scale, the
+    // largest of theirs, and the moment rows (4-6) add max |s_i| times it (the three chains'
+    // moments about the tool axis cancel where the pose is near symmetric).
+    double s_max = 0.0;
+    for (const auto& si : full.kin.s) s_max = std::max(s_max, si.norm());
+    const double force_scale = scale.head<3>().maxCoeff();
+    scale.head<3>().setConstant(force_scale);
+    for (int i = 3; i < 6; ++i) scale[i] += s_max * force_scale;
+    for (int i = 0; i < 6; ++i) {
+      const double r = std::abs(tau[i] - expected[i]) / scale[i];
+      worst = std::max(worst, r);
+    }
+    // The fields it fills are dynamics_at_pose()'s bit for bit; the others are untouched.
+    CHECK(id.g == full.g);
+    CHECK(id.tau_gyro == full.tau_gyro);
+    CHECK(id.kin.qddot_bias == full.kin.qddot_bias);
+    CHECK(id.M == Matrix6d::Constant(7.0));
+    CHECK(id.h == Vector6d::Constant(7.0));
+    CHECK(id.kinetic_energy == 7.0);
+    CHECK(id.potential_energy == 7.0);
+  }
+  INFO(tried << " states; worst error in units of eps times the terms' size: " << worst / eps);
+  CHECK(tried > 2000);
+  CHECK(worst < 100.0 * eps);
+  // x_dot and the spindle state are checked as in dynamics_at_pose().
+  PkmData data;
+  inverse_kinematics(Machine{}, hemisphere_at_time(0.0), data.kin);
+  Vector6d bad = Vector6d::Zero();
+  bad[2] = std::nan("");
+  CHECK_THROWS_AS(inverse_dynamics_at_pose(Machine{}, bad, Vector6d::Zero(), {}, data), InputError);
+  CHECK_THROWS_AS(inverse_dynamics_at_pose(Machine{}, Vector6d::Zero(), Vector6d::Zero(),
+                                           {std::numeric_limits<double>::infinity(), 0.0}, data),
+                  InputError);
+}
+
 TEST_CASE("Bad evaluation inputs are InputErrors") {
   const Machine m;
   PkmData data;
