@@ -49,13 +49,6 @@ GeometryView<T> view_of(const Geometry<T>& g) {
   return {g.H, g.axis, g.cos_beta, g.G, g.u, g.e, g.rho, g.cphi, g.sphi};
 }
 
-// Chain i's joint rates per unit C_i_dot (differentiated Eq. 2): theta_dot = c_th^T C_dot,
-// phi_dot = c_phi^T C_dot, d_dot = c_d^T C_dot. M and h both need them.
-template <class T>
-struct ChainRates {
-  std::array<Eigen::Matrix<T, 3, 1>, 3> c_th, c_phi, c_d;
-};
-
 // The same formulas as inverse_kinematics(), but only algebraic functions of C_i and sin/cos of
 // the Euler angles (no atan2/acos), so that automatic differentiation is exact to rounding.
 template <class T>
@@ -95,28 +88,19 @@ Geometry<T> geometry_t(const Machine& m, const Eigen::Matrix<T, 6, 1>& x) {
 // linear function of C_i_dot = G_i x_dot (theta_i, rho_i, phi_i and d_i depend on C_i alone), so
 // the chain contributes G_i^T Q_i G_i with a 3x3 apparent inertia Q_i at C_i; with G_i = [I, B_i]
 // that is [Q, Q B; B^T Q, B^T Q B] (3x3 blocks instead of 6x6 outer products).
-// rates, if given, gets each chain's c_th, c_phi and c_d as computed here.
 template <class T>
-Eigen::Matrix<T, 6, 6> accumulate_mass(const Machine& m, const GeometryView<T>& g,
-                                       ChainRates<T>* rates = nullptr) {
+Eigen::Matrix<T, 6, 6> accumulate_mass(const Machine& m, const GeometryView<T>& g) {
   using V3 = Eigen::Matrix<T, 3, 1>;
   using M3 = Eigen::Matrix<T, 3, 3>;
   const T l(m.l_link), rb(m.r_base);
   const T m_circ(m.m_carriage + m.m_rail + m.m_slider), m_sl(m.m_slider), m_l(m.m_link);
   const T Ia_l(m.link_inertia_axial()), Ip_l(m.link_inertia_perp());
-  const V3 z(T(0.0), T(0.0), T(1.0));
   M3 Mpp = M3::Zero(), Mpe = M3::Zero(), Mee = M3::Zero();  // blocks p-p, p-eta, eta-eta
   for (int i = 0; i < 3; ++i) {
     const V3& u = g.u[i];
-    const V3& e = g.e[i];
     const T cphi = g.cphi[i], sphi = g.sphi[i];
     // Differentiated Eq. 2 (as in inverse_kinematics()): theta_dot = c_th^T C_dot, phi_dot =
     // c_phi^T C_dot, d_dot = c_d^T C_dot.
-    if (rates) {
-      rates->c_th[static_cast<std::size_t>(i)] = e / g.rho[i];
-      rates->c_phi[static_cast<std::size_t>(i)] = u / (l * sphi);
-      rates->c_d[static_cast<std::size_t>(i)] = z - (cphi / sphi) * u;
-    }
     // Carriage + rail + slider move on the circle r_b (speed r_b theta_dot); slider also at d_dot:
     // m_circ r_b^2 c_th c_th^T + m_sl c_d c_d^T.
     // Link: centre (B_i + C_i)/2 with velocity Cv C_dot, Cv = 0.5 (I + r_b e c_th^T + z c_d^T);
@@ -311,73 +295,91 @@ struct GeneralizedForces {
 // of chain i is c^T G_i, so the chain's share is G_i^T F_i with a force F_i at C_i;
 // G_i^T F = [F; H^T (s_i x F)] (a force at the point s_i of the platform), summed over the chains
 // and bodies before the one product with H^T.
-// Not inlined: inlined into both callers, a 0.5 s campaign draw took 677 M instructions against
-// 672 M (callgrind).
+// Not inlined: inlined into both callers, a 0.5 s campaign draw took more instructions
+// (callgrind).
 [[gnu::noinline]] GeneralizedForces generalized_forces(const Machine& machine,
                                                        const PkmKinematics& k,
-                                                       const ChainRates<double>& rates,
                                                        const BodyAccelerations& acc) {
   const double g0 = machine.gravity;
-  const double rb = machine.r_base;
+  const double rb = machine.r_base, l = machine.l_link;
   const double m_circ = machine.m_carriage + machine.m_rail + machine.m_slider;
   const double m_sl = machine.m_slider, m_l = machine.m_link;
   const double Ia_l = machine.link_inertia_axial(), Ip_l = machine.link_inertia_perp();
-  const Eigen::Vector3d z = Eigen::Vector3d::UnitZ();
+  const double dI_l = Ia_l - Ip_l;
   Eigen::Vector3d h_force = Eigen::Vector3d::Zero(), h_moment = Eigen::Vector3d::Zero();
   Eigen::Vector3d g_force = Eigen::Vector3d::Zero(), g_moment = Eigen::Vector3d::Zero();
   double U = 0.0;
   for (int i = 0; i < 3; ++i) {
-    const Eigen::Vector3d& u = k.u[i];
-    const Eigen::Vector3d& e = k.e[i];
+    // Every vector of the chain in its own frame (u, e, z), u = (cos theta, sin theta, 0),
+    // e = (-sin theta, cos theta, 0) (u x e = z): there the rates are c_th = (0, 1/rho, 0),
+    // c_phi = (1/(l sin phi), 0, 0) and c_d = (-a, 0, 1) with a = cos phi / sin phi (M's), and
+    // the link's axis w = (-cos phi, 0, sin phi), so most products have zeros to skip.
+    const double cu = k.u[i].x(), su = k.u[i].y();
     const double cphi = k.cos_phi[i], sphi = k.sin_phi[i];
-    // theta_dot = c_th^T C_dot, phi_dot = c_phi^T C_dot, d_dot = c_d^T C_dot (M's).
-    const Eigen::Vector3d& c_th = rates.c_th[static_cast<std::size_t>(i)];
-    const Eigen::Vector3d& c_phi = rates.c_phi[static_cast<std::size_t>(i)];
-    const Eigen::Vector3d& c_d = rates.c_d[static_cast<std::size_t>(i)];
+    const double a = cphi / sphi, inv_rho = 1.0 / k.rho[i], inv_ls = 1.0 / (l * sphi);
     const double thd = k.qdot_a[i], phd = k.phidot[i];
     const double thdd = acc.thdd[i], ddd = acc.ddd[i], phdd = acc.phdd[i];
-    // Carriage + rail + slider (r_b theta) and slider (d).
-    double f_th = m_circ * rb * rb * thdd, f_d = m_sl * ddd;
-    // Link translation: centre (B_i + C_i)/2.
-    const Eigen::Vector3d aB = (rb * thdd) * e - (rb * thd * thd) * u + ddd * z;
-    const Eigen::Vector3d f = (0.5 * m_l) * (aB + acc.Cdd[static_cast<std::size_t>(i)]);
-    f_th += 0.5 * rb * e.dot(f);
-    f_d += 0.5 * f.z();
-    // Link rotation: w = theta_dot z + phi_dot e, w_dot = theta_dd z + phi_dd e - phi_d theta_d u.
-    const Eigen::Vector3d w(-cphi * u.x(), -cphi * u.y(), sphi);
-    const Eigen::Vector3d om = thd * z + phd * e;
-    const Eigen::Vector3d omd = thdd * z + phdd * e - (phd * thd) * u;
-    const Eigen::Vector3d Iom = Ip_l * om + ((Ia_l - Ip_l) * w.dot(om)) * w;
-    const Eigen::Vector3d Iomd = Ip_l * omd + ((Ia_l - Ip_l) * w.dot(omd)) * w;
-    const Eigen::Vector3d tau = Iomd + om.cross(Iom);
-    f_th += tau.z();
-    const Eigen::Vector3d F = f_th * c_th + f_d * c_d + 0.5 * f + e.dot(tau) * c_phi;
+    const Eigen::Vector3d& Cdd = acc.Cdd[static_cast<std::size_t>(i)];
+    // Link translation: centre (B_i + C_i)/2, B_i's acceleration
+    // r_b theta_dd e - r_b theta_d^2 u + d_dd z.
+    const double f_u = 0.5 * m_l * (-rb * thd * thd + (cu * Cdd.x() + su * Cdd.y()));
+    const double f_e = 0.5 * m_l * (rb * thdd + (cu * Cdd.y() - su * Cdd.x()));
+    const double f_z = 0.5 * m_l * (ddd + Cdd.z());
+    // Carriage + rail + slider (r_b theta) and slider (d), and the link's share.
+    double f_th = m_circ * rb * rb * thdd + 0.5 * rb * f_e;
+    const double f_d = m_sl * ddd + 0.5 * f_z;
+    // Link rotation: omega = (0, phi_d, theta_d), omega_dot = (-phi_d theta_d, phi_dd, theta_dd);
+    // I v = Ip v + (Ia - Ip) (w.v) w; tau = I omega_dot + omega x I omega.
+    const double w_om = sphi * thd, w_omd = cphi * phd * thd + sphi * thdd;
+    // Only tau's e and z components are needed (F takes e.tau, f_th tau_z), and of I omega
+    // only its u component enters them: (omega x I omega)_e = theta_d (I omega)_u and
+    // (omega x I omega)_z = -phi_d (I omega)_u.
+    const double Iom_u = -dI_l * w_om * cphi;
+    const double tau_e = Ip_l * phdd + thd * Iom_u;
+    const double tau_z = Ip_l * thdd + dI_l * w_omd * sphi - phd * Iom_u;
+    f_th += tau_z;
+    // F = f_th c_th + f_d c_d + f / 2 + tau_e c_phi, in the chain's frame, then in the world's.
+    const double F_u = -a * f_d + 0.5 * f_u + tau_e * inv_ls;
+    const double F_e = f_th * inv_rho + 0.5 * f_e;
+    const double F_z = f_d + 0.5 * f_z;
+    const Eigen::Vector3d F(cu * F_u - su * F_e, su * F_u + cu * F_e, F_z);
     h_force += F;
     h_moment += k.s[i].cross(F);
-    // Gravity: slider at d_i, link centre at (d_i + C_iz)/2.
-    const Eigen::Vector3d Fg = ((m_sl + 0.5 * m_l) * g0) * c_d + (0.5 * m_l * g0) * z;
+    // Gravity: slider at d_i, link centre at (d_i + C_iz)/2: (m_sl + m_l / 2) g0 c_d + m_l / 2 g0
+    // z.
+    const double Fg_u = -(m_sl + 0.5 * m_l) * g0 * a;
+    const Eigen::Vector3d Fg(cu * Fg_u, su * Fg_u, (m_sl + m_l) * g0);
     g_force += Fg;
     g_moment += k.s[i].cross(Fg);
     U += g0 * (m_sl * k.q_a[3 + i] + 0.5 * m_l * (k.q_a[3 + i] + k.C[i].z()));
   }
+  // Platform disk at p + l_tool a and rotor at p + (l_tool/2) a (Eq. 17), both symmetric about
+  // the axis a: a point l_b a accelerates at p_dd + l_b v with v = omega_dot x a +
+  // omega x (omega x a), so the two bodies enter through their sums m, m l, m l^2, Ip and
+  // Ia - Ip (as in accumulate_mass()); I omega = Ip omega + (Ia - Ip) (a.omega) a, and
+  // omega x I omega = (Ia - Ip) (a.omega) omega x a.
   const double bodies[2][4] = {{machine.m_platform, machine.l_tool,
                                 machine.platform_inertia_axial(), machine.platform_inertia_perp()},
                                {machine.m_rotor, 0.5 * machine.l_tool,
                                 machine.rotor_inertia_axial(), machine.rotor_inertia_perp()}};
-  const Eigen::Vector3d& om = k.omega;
-  const Eigen::Vector3d& a = k.axis;
+  double m_b = 0.0, ml_b = 0.0, mll_b = 0.0, Ip_b = 0.0, dI_b = 0.0;
   for (const auto& b : bodies) {
-    const double mb = b[0], Ia = b[2], Ip = b[3];
-    const Eigen::Vector3d sp = b[1] * a;
-    const Eigen::Vector3d body_acc = acc.pdd + acc.omd.cross(sp) + om.cross(om.cross(sp));
-    h_force += mb * body_acc;
-    const Eigen::Vector3d Iom = Ip * om + ((Ia - Ip) * a.dot(om)) * a;
-    const Eigen::Vector3d Iomd = Ip * acc.omd + ((Ia - Ip) * a.dot(acc.omd)) * a;
-    h_moment += sp.cross(mb * body_acc) + Iomd + om.cross(Iom);
-    g_force += (mb * g0) * z;
-    g_moment += sp.cross((mb * g0) * z);
-    U += mb * g0 * (k.x[2] + sp.z());
+    m_b += b[0];
+    ml_b += b[0] * b[1];
+    mll_b += b[0] * b[1] * b[1];
+    Ip_b += b[3];
+    dI_b += b[2] - b[3];
   }
+  const Eigen::Vector3d& om = k.omega;
+  const Eigen::Vector3d& ax = k.axis;
+  const Eigen::Vector3d om_x_a = om.cross(ax);
+  const Eigen::Vector3d v = acc.omd.cross(ax) + om.cross(om_x_a);
+  h_force += m_b * acc.pdd + ml_b * v;
+  h_moment += ax.cross(ml_b * acc.pdd + mll_b * v) + Ip_b * acc.omd +
+              (dI_b * ax.dot(acc.omd)) * ax + (dI_b * ax.dot(om)) * om_x_a;
+  g_force.z() += m_b * g0;
+  g_moment += (ml_b * g0) * Eigen::Vector3d(ax.y(), -ax.x(), 0.0);  // a x z
+  U += g0 * (m_b * k.x[2] + ml_b * ax.z());
   GeneralizedForces out;
   out.inertial << h_force, k.H.transpose() * h_moment;
   out.gravity << g_force, k.H.transpose() * g_moment;
@@ -407,18 +409,17 @@ static void dynamics_at_pose_checked(const Machine& machine, const Vector6d& xdo
   PkmKinematics& k = data.kin;
   kinematic_rates(machine, xdot, k);
 
-  ChainRates<double> rates;
   {
     const GeometryView<double> geo{
         k.H, k.axis, k.R(2, 2) /* cos(beta) */, k.G, k.u, k.e, k.rho, k.cos_phi, k.sin_phi};
-    data.M = accumulate_mass<double>(machine, geo, &rates);
+    data.M = accumulate_mass<double>(machine, geo);
   }
   data.kinetic_energy = 0.5 * xdot.dot(data.M * xdot);
 
   const Eigen::Vector3d zero = Eigen::Vector3d::Zero();
   const BodyAccelerations bias{k.qddot_bias.data(), k.qddot_bias.data() + 3, k.phiddot_bias.data(),
                                k.Cddot_bias,        k.omegadot_bias,         zero};
-  const GeneralizedForces f = generalized_forces(machine, k, rates, bias);
+  const GeneralizedForces f = generalized_forces(machine, k, bias);
   data.h = f.inertial;
   data.g = f.gravity;
   data.potential_energy = f.potential_energy;
@@ -441,16 +442,7 @@ Vector6d inverse_dynamics_at_pose(const Machine& machine, const Vector6d& xdot,
   for (std::size_t i = 0; i < 3; ++i) Cdd[i] = k.Cddot_bias[i] + pdd + omd_x.cross(k.s[i]);
   const Eigen::Vector3d omd = k.omegadot_bias + omd_x;
   const BodyAccelerations whole{qdd.data(), qdd.data() + 3, phdd.data(), Cdd, omd, pdd};
-  // M's joint rates per unit C_i_dot (accumulate_mass()'s, without M).
-  ChainRates<double> rates;
-  const Eigen::Vector3d z = Eigen::Vector3d::UnitZ();
-  for (std::size_t i = 0; i < 3; ++i) {
-    const double sphi = k.sin_phi[static_cast<Eigen::Index>(i)];
-    rates.c_th[i] = k.e[i] / k.rho[static_cast<Eigen::Index>(i)];
-    rates.c_phi[i] = k.u[i] / (machine.l_link * sphi);
-    rates.c_d[i] = z - (k.cos_phi[static_cast<Eigen::Index>(i)] / sphi) * k.u[i];
-  }
-  const GeneralizedForces f = generalized_forces(machine, k, rates, whole);
+  const GeneralizedForces f = generalized_forces(machine, k, whole);
   data.g = f.gravity;
   data.tau_gyro = gyroscopic_force(machine, k, xdot, spindle);
   return f.inertial + f.gravity;

@@ -360,7 +360,7 @@ TEST_CASE(
   std::mt19937_64 rng(20261225);
   std::uniform_real_distribution<double> u(-1.0, 1.0), decade(-5.0, 3.0), mscale(-2.0, 2.0);
   const double eps = std::numeric_limits<double>::epsilon();
-  double worst = 0.0;
+  double worst = 0.0, worst_h = 0.0;
   int tried = 0;
   for (int trial = 0; trial < 4000; ++trial) {
     Machine m;
@@ -406,6 +406,26 @@ TEST_CASE(
       const double r = std::abs(tau[i] - expected[i]) / scale[i];
       worst = std::max(worst, r);
     }
+    // h itself against the Christoffel form from M's automatic derivatives (C x_dot = h), on
+    // every tenth state, measured against the size of the terms the Christoffel sum adds,
+    // sum_jk (|dM_ij/dx_k| + |dM_ik/dx_j| + |dM_jk/dx_i|) |xd_j| |xd_k| / 2 (with the blocks'
+    // shared scales as above).
+    if (trial % 10 == 0) {
+      const Matrix6d C = christoffel(m, x, xd);
+      const std::array<Matrix6d, 6> dM = mass_matrix_derivatives(m, x);
+      Vector6d h_scale = Vector6d::Zero();
+      for (int i = 0; i < 6; ++i)
+        for (int j = 0; j < 6; ++j)
+          for (int q = 0; q < 6; ++q)
+            h_scale[i] += 0.5 *
+                          (std::abs(dM[q](i, j)) + std::abs(dM[j](i, q)) + std::abs(dM[i](j, q))) *
+                          std::abs(xd[j] * xd[q]);
+      const double h_force_scale = h_scale.head<3>().maxCoeff();
+      h_scale.head<3>().setConstant(h_force_scale);
+      for (int i = 3; i < 6; ++i) h_scale[i] += s_max * h_force_scale;
+      for (int i = 0; i < 6; ++i)
+        worst_h = std::max(worst_h, std::abs((C * xd)[i] - full.h[i]) / h_scale[i]);
+    }
     // The fields it fills are dynamics_at_pose()'s bit for bit; the others are untouched.
     CHECK(id.g == full.g);
     CHECK(id.tau_gyro == full.tau_gyro);
@@ -416,8 +436,10 @@ TEST_CASE(
     CHECK(id.potential_energy == 7.0);
   }
   INFO(tried << " states; worst error in units of eps times the terms' size: " << worst / eps);
+  INFO("h against C x_dot: worst " << worst_h / eps << " eps times the terms' size");
   CHECK(tried > 2000);
   CHECK(worst < 100.0 * eps);
+  CHECK(worst_h < 100.0 * eps);
   // x_dot and the spindle state are checked as in dynamics_at_pose().
   PkmData data;
   inverse_kinematics(Machine{}, hemisphere_at_time(0.0), data.kin);
