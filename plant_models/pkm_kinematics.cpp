@@ -105,6 +105,19 @@ const char* to_string(SingularityStatus s) {
 
 namespace {
 
+// sin(beta_min), kept for the last beta_min seen on this thread: every pose level asks for it
+// (two or three a servo tick), nearly always of the same machine, and a sin call cost about 1 %
+// of a campaign draw's time (perf). The same bits as calling std::sin.
+double sin_beta_min(double beta_min) noexcept {
+  thread_local double last_beta = std::numeric_limits<double>::quiet_NaN();
+  thread_local double last_sin = std::numeric_limits<double>::quiet_NaN();
+  if (!(beta_min == last_beta)) {
+    last_sin = std::sin(beta_min);
+    last_beta = beta_min;
+  }
+  return last_sin;
+}
+
 // Shared by check_pose() and inverse_kinematics(): the workspace tests on precomputed R and C_i.
 PoseCheck classify_pose(const Machine& machine, double sin_beta, const Eigen::Vector3d& rho) {
   PoseCheck out;
@@ -120,7 +133,7 @@ PoseCheck classify_pose(const Machine& machine, double sin_beta, const Eigen::Ve
       out.chain = i;
     }
   }
-  if (out.ok() && std::abs(sin_beta) < std::sin(machine.beta_min)) {
+  if (out.ok() && std::abs(sin_beta) < sin_beta_min(machine.beta_min)) {
     out.issue = PoseIssue::euler_singular;
   }
   return out;
@@ -239,11 +252,20 @@ static PoseCheck pose_level(const Machine& machine, const Vector6d& x, PkmKinema
     G.leftCols<3>().setIdentity();
     for (int j = 0; j < 3; ++j) G.col(3 + j) = k.H.col(j).cross(s);
     // Differentiating Eq. 2: d theta = e.dC / rho, d rho = u.dC, d phi = d rho / (l sin phi),
-    // d d = dC_z - l cos phi d phi.
-    const Eigen::Matrix<double, 1, 6> a_rho = k.u[i].transpose() * G;
-    k.Jinv.row(i) = k.e[i].transpose() * G / rho;
-    k.Jphi.row(i) = a_rho / (l * sphi);
-    k.Jinv.row(3 + i) = G.row(2) - (cphi / sphi) * a_rho;
+    // d d = dC_z - l cos phi d phi. With u = (cu, su, 0) and e = (-su, cu, 0), u^T G and e^T G
+    // are [u^T, u^T B] and [e^T, e^T B] (B = G's right block), written out.
+    const double cu = k.u[i].x(), su = k.u[i].y();
+    const double inv_rho = 1.0 / rho, inv_ls = 1.0 / (l * sphi), a = cphi / sphi;
+    Eigen::Matrix<double, 1, 6> a_rho, a_theta;
+    a_rho << cu, su, 0.0, 0.0, 0.0, 0.0;
+    a_theta << -su, cu, 0.0, 0.0, 0.0, 0.0;
+    for (int j = 3; j < 6; ++j) {
+      a_rho[j] = cu * G(0, j) + su * G(1, j);
+      a_theta[j] = cu * G(1, j) - su * G(0, j);
+    }
+    k.Jinv.row(i) = inv_rho * a_theta;
+    k.Jphi.row(i) = inv_ls * a_rho;
+    k.Jinv.row(3 + i) = G.row(2) - a * a_rho;
   }
   return check;
 }
