@@ -8,6 +8,7 @@
 
 #include "plant_models/errors.h"
 #include "plant_models/pkm_dynamics.h"
+#include "support/hypot.h"
 #include "trajectories/contour_error.h"
 
 namespace ccs {
@@ -265,7 +266,7 @@ const ControlOutput& ControlLaw::update(const PathSample& ref, const Vector6d& x
   Eigen::Vector3d eps_dot_F = frame.F.transpose() * o.e_dot;  // Eq. 41, in F
   eps_dot_F.noalias() += frame.F_dot.transpose() * o.e;
   o.eps_dot.noalias() = R_theta.transpose() * eps_dot_F;  // F'^T e_dot + F'_dot^T e
-  o.contour_estimate = std::hypot(o.eps[1], o.eps[2]);    // Eq. 37
+  o.contour_estimate = hypot2(o.eps[1], o.eps[2]);        // Eq. 37
   o.lag_estimate = std::abs(o.eps[0]);
 
   Vector6d y;

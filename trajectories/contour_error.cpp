@@ -7,6 +7,7 @@
 #include <limits>
 
 #include "plant_models/errors.h"
+#include "support/hypot.h"
 #include "trajectories/detail_minimize.h"
 
 namespace ccs {
@@ -56,14 +57,14 @@ CircularContourError circular_contour_error(const PathSample& ref, const FrenetF
   const Eigen::Vector3d d_frame = frame.F.transpose() * d_world;  // (d_t, d_n, d_b) in F
   // Curvature in the frame's normal plane: F^T kappa = (~0, kappa_n, kappa_b).
   const double k_n = frame.F.col(1).dot(frame.kappa), k_b = frame.F.col(2).dot(frame.kappa);
-  const double kappa = std::hypot(k_n, k_b);
+  const double kappa = hypot2(k_n, k_b);
   if (!(kappa >= 1e-200)) {
     // kappa -> 0: the circle becomes the tangent line, theta -> 0, F' = F.
     r.theta = 0.0;
     r.p_circ.setConstant(std::numeric_limits<double>::quiet_NaN());
     r.eps = -d_frame;
     r.eps_circle = r.eps;
-    r.contour = r.contour_circle = std::hypot(d_frame.y(), d_frame.z());
+    r.contour = r.contour_circle = hypot2(d_frame.y(), d_frame.z());
     r.lag = std::abs(d_frame.x());
     r.F_rot = frame.F;
     r.status = CircularStatus::straight;
@@ -81,8 +82,8 @@ CircularContourError circular_contour_error(const PathSample& ref, const FrenetF
   // In-plane vector from proj(x_E) to p_circ in osculating (t, k^) coordinates: (-d_t, rho -
   // d_n), the projection of v_XC (Eq. 32) on the t-k^ plane, of length d_in; times kappa:
   const double ct = -dt * kappa, cn = 1.0 - dn * kappa;
-  const double D = std::hypot(ct, cn);  // d_in kappa
-  double c = 1.0, sn = 0.0;             // cos, sin of theta
+  const double D = hypot2(ct, cn);  // d_in kappa
+  double c = 1.0, sn = 0.0;         // cos, sin of theta
   if (D > 0.0) {
     r.theta = std::atan2(ct, cn);  // Eq. 33, signed: atan2(-d_t, rho - d_n)
     c = cn / D;
@@ -95,7 +96,7 @@ CircularContourError circular_contour_error(const PathSample& ref, const FrenetF
   // d_in - rho without cancellation: (d_in^2 - rho^2) / (d_in + rho).
   const double in_plane = (kappa * (dt * dt + dn * dn) - 2.0 * dn) / (D + 1.0);
   r.eps_circle = P * Eigen::Vector3d(r.theta / kappa, in_plane, -db);
-  r.contour_circle = std::hypot(in_plane, db);
+  r.contour_circle = hypot2(in_plane, db);
   // Eq. 34: R = [[cos(-th), -sin(-th), 0], [sin(-th), cos(-th), 0], [0, 0, 1]] in osculating
   // coordinates; in the frame's: R_theta = P R P^T, F' = F R_theta (Eq. 35).
   Eigen::Matrix3d R;
@@ -104,7 +105,7 @@ CircularContourError circular_contour_error(const PathSample& ref, const FrenetF
   r.F_rot = frame.F * r.R_theta;
   // Eq. 36: eps = F'^T e = -P R^T (dt, dn, db).
   r.eps = P * Eigen::Vector3d(-(c * dt - sn * dn), -(sn * dt + c * dn), -db);
-  r.contour = std::hypot(r.eps.y(), r.eps.z());  // Eq. 37
+  r.contour = hypot2(r.eps.y(), r.eps.z());  // Eq. 37
   r.lag = std::abs(r.eps.x());
   return r;
 }
