@@ -309,9 +309,19 @@ struct PlantRhs {
   const Machine& plant;
   const SimulationOptions& opt;
   PkmData data;
-  // The drive's force over the current tick: command + (start - command) exp(-(t - t_k) / lag).
+  // The drive's force over the current tick: command + (start - command) exp(-(t - t_k) / lag),
+  // at the stage times t = t_k + j h / 2 (j = 0 .. 2 substeps), whose decay factors
+  // exp(-j h / (2 lag)) are the same every tick: computed once (set_lag_decay()), which saves
+  // a tick five exp calls (about 2 % of a campaign draw's time, perf).
   Vector6d command = Vector6d::Zero(), start = Vector6d::Zero();
-  double t_tick = 0.0;
+  std::vector<double> lag_decay{};  // by half-step j; empty without a lag
+
+  void set_lag_decay(double h, int substeps) {
+    const double lag = opt.imperfections.actuator_lag_s;
+    lag_decay.clear();
+    if (lag <= 0.0) return;
+    for (int j = 0; j <= 2 * substeps; ++j) lag_decay.push_back(std::exp(-(j * (0.5 * h)) / lag));
+  }
 
   Vector6d tau_ext(double t) const {
     Vector6d d = opt.disturbance;
@@ -326,14 +336,14 @@ struct PlantRhs {
     return s;
   }
 
-  Vector6d applied(double t) const {
-    const double lag = opt.imperfections.actuator_lag_s;
-    if (lag <= 0.0) return command;
-    return command + (start - command) * std::exp(-(t - t_tick) / lag);
+  // The force at the stage time t_k + j h / 2.
+  Vector6d applied(int j) const {
+    if (lag_decay.empty()) return command;
+    return command + (start - command) * lag_decay[static_cast<std::size_t>(j)];
   }
 
-  // Requires `data` evaluated at (x, xd) and time t.
-  Vector6d accel(double t, const Vector6d& xd) {
+  // Requires `data` evaluated at (x, xd) and time t = t_k + j h / 2.
+  Vector6d accel(double t, int j, const Vector6d& xd) {
     const PlantImperfections& im = opt.imperfections;
     if (im.payload_kg > 0.0) {
       data.M.topLeftCorner<3, 3>().diagonal().array() += im.payload_kg;
@@ -342,14 +352,15 @@ struct PlantRhs {
     if (!spd_inverse(data.M, m_inv)) {
       throw NumericalError("simulate: the plant's M is not positive definite (Cholesky failed)");
     }
-    return frozen_accel(t, xd);
+    return frozen_accel(t, j, xd);
   }
 
-  // x_ddot at (t, xd) with M, h, g, tau_gyro and J^-1 of the last accel() (the pose and velocity
-  // of that evaluation): the applied force, friction and disturbance at (t, xd) exactly.
-  Vector6d frozen_accel(double t, const Vector6d& xd) {
+  // x_ddot at (t, xd), t = t_k + j h / 2, with M, h, g, tau_gyro and J^-1 of the last accel()
+  // (the pose and velocity of that evaluation): the applied force, friction and disturbance at
+  // (t, xd) exactly.
+  Vector6d frozen_accel(double t, int j, const Vector6d& xd) {
     const PlantImperfections& im = opt.imperfections;
-    Vector6d tau_qa = applied(t);
+    Vector6d tau_qa = applied(j);
     if (has_friction) {
       const Vector6d qd = data.kin.Jinv * xd;
       for (int i = 0; i < 6; ++i)
@@ -371,9 +382,9 @@ struct PlantRhs {
   // measures.
   Vector6d solve_m(const Vector6d& b) const { return m_inv * b; }
 
-  Vector6d eval_accel(double t, const Vector6d& x, const Vector6d& xd) {
+  Vector6d eval_accel(double t, int j, const Vector6d& x, const Vector6d& xd) {
     evaluate_dynamics(plant, x, xd, spindle(t), data);
-    return accel(t, xd);
+    return accel(t, j, xd);
   }
 
   bool has_friction = false;
@@ -491,6 +502,7 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
   std::size_t n_stats = 0;  // ticks whose contour error entered the statistics
   const double h = T / opt.substeps;
   const bool frozen = opt.integrator == PlantIntegrator::rk4_frozen_model;
+  rhs.set_lag_decay(h, opt.substeps);
 
   std::size_t k = 0;
   try {
@@ -647,26 +659,25 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
 
       // 5. RK4 with the held command (through the drive's lag, if any).
       rhs.command = tau;
-      rhs.t_tick = t;
       if (k == 0) rhs.start = tau;  // the drives hold the machine on the path at t = 0
       for (int s = 0; s < opt.substeps; ++s) {
         const double ts = t + s * h;
-        const Vector6d a1 = s == 0 ? rhs.accel(ts, xd) : rhs.eval_accel(ts, x, xd);
+        const Vector6d a1 = s == 0 ? rhs.accel(ts, 0, xd) : rhs.eval_accel(ts, 2 * s, x, xd);
         // rk4_frozen_model: the model's coefficients from the step's start at every stage, the
-        // force's time course exact (see PlantIntegrator).
-        const auto stage = [&](double ti, const Vector6d& xi, const Vector6d& vi) {
-          return frozen ? rhs.frozen_accel(ti, vi) : rhs.eval_accel(ti, xi, vi);
+        // force's time course exact (see PlantIntegrator). j: the stage time in half-steps.
+        const auto stage = [&](double ti, int j, const Vector6d& xi, const Vector6d& vi) {
+          return frozen ? rhs.frozen_accel(ti, j, vi) : rhs.eval_accel(ti, j, xi, vi);
         };
         const Vector6d x2 = x + 0.5 * h * xd, v2 = xd + 0.5 * h * a1;
-        const Vector6d a2 = stage(ts + 0.5 * h, x2, v2);
+        const Vector6d a2 = stage(ts + 0.5 * h, 2 * s + 1, x2, v2);
         const Vector6d x3 = x + 0.5 * h * v2, v3 = xd + 0.5 * h * a2;
-        const Vector6d a3 = stage(ts + 0.5 * h, x3, v3);
+        const Vector6d a3 = stage(ts + 0.5 * h, 2 * s + 1, x3, v3);
         const Vector6d x4 = x + h * v3, v4 = xd + h * a3;
-        const Vector6d a4 = stage(ts + h, x4, v4);
+        const Vector6d a4 = stage(ts + h, 2 * s + 2, x4, v4);
         x += (h / 6.0) * (xd + 2.0 * v2 + 2.0 * v3 + v4);
         xd += (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
       }
-      rhs.start = rhs.applied(t + T);
+      rhs.start = rhs.applied(2 * opt.substeps);
       if (!x.allFinite() || !xd.allFinite()) {
         r.status = SimulationStatus::diverged;
         r.message = fmt::format("the plant state became NaN/inf at t = {} s", t + T);
