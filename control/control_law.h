@@ -207,7 +207,10 @@ struct ControlOutput {
 /// pose through that model has just computed them (forward_kinematics()'s kinematics_at_x and
 /// chord): handed to update() so that it does not repeat them. Used only if `model` equals the
 /// law's model, `pose->x` is the measured x and the chord is valid; otherwise update() computes
-/// everything itself. The results are the same bit for bit either way.
+/// everything itself. The results are the same to rounding either way: forward_kinematics()'s
+/// kinematics at x are inverse_kinematics()' to an ulp (its chord steps start from the guess's
+/// trig), which moves the task-space outputs by a few eps and tau_qa = J^T tau_x by a few eps
+/// times cond(J^-1) (tests/control/test_control_law.cpp).
 struct ModelKinematicsAtPose {
   const Machine* model = nullptr;
   const PkmKinematics* pose = nullptr;

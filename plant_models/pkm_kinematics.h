@@ -173,6 +173,11 @@ struct FkResult {
                                           const Vector6d& x_guess, const FkOptions& options = {});
 /// The same, also giving the pose level of inverse_kinematics() at the returned pose (what the
 /// last Newton iteration computed there), so that a caller needing J^-1 there saves that call.
+/// Where the iteration took chord steps (the overloads with an FkChord below), their pose levels
+/// take the Euler angles' sin and cos and the joint angles theta_i from the guess's (the angle
+/// sum, and the small angle from the guess's C_i) where the step is below 1e-3 rad: the pose
+/// level is then inverse_kinematics()' to an ulp, the joint angles and the rows of J^-1 to a few
+/// eps times |C_i| / rho_i (tests/plant_models/test_pkm_kinematics.cpp), not bit for bit.
 [[nodiscard]] FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a,
                                           const Vector6d& x_guess, const FkOptions& options,
                                           PkmKinematics& kinematics_at_x);

@@ -3,10 +3,12 @@
 // state and the gains.h array constructor.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <numbers>
 #include <random>
+#include <utility>
 
 #include "control/control_law.h"
 #include "plant_models/errors.h"
@@ -460,12 +462,41 @@ void check_same_output(const ControlOutput& a, const ControlOutput& b) {
   CHECK((a.sigma_min == b.sigma_min || (std::isnan(a.sigma_min) && std::isnan(b.sigma_min))));
 }
 
+// The same output to rounding (the drive's kinematics are inverse_kinematics' to an ulp:
+// forward_kinematics()'s chord steps start from the guess's trig, pkm_kinematics.h): each
+// task-space vector within `rel_task` of its size, the actuator forces tau_qa = J^T tau_x within
+// `rel_joint` (J's rounding is J^-1's times its condition number). Returns the largest relative
+// differences seen, task space and joints.
+std::pair<double, double> check_close_output(const ControlOutput& a, const ControlOutput& b,
+                                             double rel_task, double rel_joint) {
+  const auto rel_diff = [](const auto& u, const auto& v) {
+    const double scale = std::max(u.cwiseAbs().maxCoeff(), v.cwiseAbs().maxCoeff());
+    const double d = (u - v).cwiseAbs().maxCoeff();
+    return scale > 0.0 ? d / scale : d;
+  };
+  CHECK(a.status == b.status);
+  const double task = std::max({rel_diff(a.tau_x, b.tau_x), rel_diff(a.tau_gyro, b.tau_gyro),
+                                rel_diff(a.x_ddot_cmd, b.x_ddot_cmd), rel_diff(a.u_x, b.u_x),
+                                rel_diff(a.eps, b.eps), rel_diff(a.eps_dot, b.eps_dot)});
+  const double joint = rel_diff(a.tau_qa, b.tau_qa);
+  CHECK(task <= rel_task);
+  CHECK(joint <= rel_joint);
+  CHECK(a.contour_estimate == b.contour_estimate);
+  CHECK(a.lag_estimate == b.lag_estimate);
+  if (std::isnan(a.sigma_min)) {
+    CHECK(std::isnan(b.sigma_min));
+  } else {
+    CHECK(std::abs(a.sigma_min - b.sigma_min) <= rel_joint * a.sigma_min);
+  }
+  return {task, joint};
+}
+
 }  // namespace
 
 TEST_CASE(
     "update() with the model's kinematics from the drive's forward kinematics, copied or computed "
-    "in the law's own workspace, gives the same output bit for bit, and ignores them for another "
-    "model, another pose or an invalid chord") {
+    "in the law's own workspace, gives the same output to rounding (bit for bit between the two), "
+    "and ignores them for another model, another pose or an invalid chord") {
   const Machine m;
   const ReferencePath path = margin_path();
   std::mt19937 rng(5);
@@ -475,6 +506,7 @@ TEST_CASE(
     cfg.conditioning_check = check;
     ControlLaw plain(m, cfg), with_known(m, cfg), in_place(m, cfg);
     FkChord chord, chord_in_place;
+    double worst_task = 0.0, worst_joint = 0.0;
     PkmKinematics kin;
     Vector6d x_prev = path.sample(0.0).pose(), x_prev_in_place = x_prev;
     for (int i = 0; i < 200; ++i) {
@@ -493,7 +525,12 @@ TEST_CASE(
       const ControlOutput& b =
           with_known.update(p.ref, fk.x, p.xd, {}, 1e-4, ModelKinematicsAtPose{&m, &kin, &chord});
       REQUIRE(a.status == ControlStatus::ok);
-      check_same_output(a, b);
+      PkmKinematics cond_at_x = at_x;
+      jacobian_and_conditioning(m, cond_at_x);
+      const double eps = std::numeric_limits<double>::epsilon();
+      const auto [task, joint] = check_close_output(a, b, 16.0 * eps, 64.0 * eps * cond_at_x.cond);
+      worst_task = std::max(worst_task, task);
+      worst_joint = std::max(worst_joint, joint / (eps * cond_at_x.cond));
       // The same reading computed in the law's own workspace, used there in place.
       PkmKinematics& ws = in_place.kinematics_workspace();
       const FkResult fk_ws =
@@ -501,8 +538,11 @@ TEST_CASE(
       x_prev_in_place = fk_ws.x;
       const ControlOutput& c = in_place.update(p.ref, fk_ws.x, p.xd, {}, 1e-4,
                                                ModelKinematicsAtPose{&m, &ws, &chord_in_place});
-      check_same_output(a, c);
+      check_same_output(b, c);
     }
+    INFO("worst relative difference from the law's own kinematics: task space "
+         << worst_task << ", tau_qa " << worst_joint << " eps times cond(J^-1)");
+    CHECK(worst_task + worst_joint > 0.0);  // the drive's kinematics are not the law's bits
     // Known kinematics of another machine, at another pose, or with an invalid chord: not used
     // (if they were, the output would differ by the model's or the pose's difference).
     Machine other = m;

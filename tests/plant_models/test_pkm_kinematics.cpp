@@ -280,6 +280,98 @@ TEST_CASE(
 }
 
 TEST_CASE(
+    "FK's chord steps leave the pose level of inverse_kinematics at their answer, to an ulp, "
+    "though they take the guess's trig and joint angles, and the same bits from a guess far off") {
+  // The chord steps' pose levels start from the guess (sin and cos by the angle sum, theta_i by
+  // the small angle from the guess's C_i, NearbyPose in pkm_kinematics.cpp). The kinematics at
+  // the answer must still be the pose level at that answer: R and H to a few eps entry by entry,
+  // the joint angles and the rows of J^-1 and J_phi to a few eps times chain i's amplification
+  // of rounding, |C_i| / rho_i. Guesses off by
+  // 1e-10 to 1e-5 m (the angles 100 times that in rad), random poses over the workspace, all
+  // azimuths (theta_i across +-pi included).
+  const Machine m;
+  Uniform pick(20261226);
+  const double eps = std::numeric_limits<double>::epsilon();
+  int tested = 0;
+  double worst_q = 0.0, worst_R = 0.0, worst_J = 0.0;
+  for (int trial = 0; trial < 1500; ++trial) {
+    const Vector6d x = random_box_pose(pick, 36 * kDeg);
+    if (!check_pose(m, x).ok()) continue;
+    PkmKinematics k;
+    inverse_kinematics(m, x, k);
+    jacobian_and_conditioning(m, k);
+    if (k.status != SingularityStatus::ok) continue;
+    const double d = std::pow(10.0, pick(-10.0, -5.0));
+    Vector6d guess = x;
+    for (int i = 0; i < 3; ++i) {
+      guess[i] += d * pick(-1.0, 1.0);
+      guess[3 + i] += 100.0 * d * pick(-1.0, 1.0);
+    }
+    if (!check_pose(m, guess).ok()) continue;
+    FkChord chord;
+    PkmKinematics k_guess;
+    (void)forward_kinematics(m, ik(m, guess), guess, FkOptions{}, k_guess, chord);
+    REQUIRE(chord.valid);
+    PkmKinematics at;
+    FkResult r;
+    try {
+      r = forward_kinematics(m, k.q_a, guess, FkOptions{}, at, chord);
+    } catch (const NumericalError&) {
+      continue;
+    }
+    PkmKinematics ref;
+    inverse_kinematics(m, r.x, ref);
+    // Chain i's joint angle and Jacobian rows depend on C_i's direction in the base plane,
+    // u_i = C_i,xy / rho_i, whose rounding is amplified by |C_i| / rho_i (rho_i is down to 1 mm
+    // and less on these poses, near the base axis): both pose levels carry that much.
+    worst_R = std::max(
+        {worst_R, (at.R - ref.R).cwiseAbs().maxCoeff(), (at.H - ref.H).cwiseAbs().maxCoeff()});
+    const auto rel_row = [](const auto& a, const auto& b) {
+      return (a - b).cwiseAbs().maxCoeff() / b.cwiseAbs().maxCoeff();
+    };
+    for (int i = 0; i < 3; ++i) {
+      const double amp = 1.0 + ref.C[i].norm() / ref.rho[i];
+      worst_q = std::max({worst_q, std::abs(at.q_a[i] - ref.q_a[i]) / amp,
+                          std::abs(at.q_a[3 + i] - ref.q_a[3 + i]) / amp});
+      worst_J = std::max({worst_J, rel_row(at.Jinv.row(i), ref.Jinv.row(i)) / amp,
+                          rel_row(at.Jinv.row(3 + i), ref.Jinv.row(3 + i)) / amp,
+                          rel_row(at.Jphi.row(i), ref.Jphi.row(i)) / amp});
+    }
+    ++tested;
+  }
+  INFO(tested << " poses; worst |q_a - IK's|: " << worst_q / eps << " eps times |C_i| / rho_i, R "
+              << "and H: " << worst_R / eps << " eps, J^-1 and J_phi rows: " << worst_J / eps
+              << " eps times |C_i| / rho_i");
+  CHECK(tested >= 500);
+  CHECK(worst_q <= 8.0 * eps);
+  CHECK(worst_R <= 4.0 * eps);
+  CHECK(worst_J <= 8.0 * eps);
+  // A guess 0.01 rad away: the steps' angles are farther than 1e-3 rad from the guess's, so the
+  // pose level is libm's, the same bits as inverse_kinematics.
+  for (int trial = 0; trial < 50; ++trial) {
+    const Vector6d x = random_box_pose(pick, 40 * kDeg);
+    if (!check_pose(m, x).ok()) continue;
+    Vector6d guess = x;
+    guess.tail<3>() += Eigen::Vector3d::Constant(0.01);
+    guess.head<3>() += Eigen::Vector3d::Constant(1e-4);
+    if (!check_pose(m, guess).ok()) continue;
+    FkChord chord;
+    PkmKinematics k_guess, at, ref;
+    (void)forward_kinematics(m, ik(m, guess), guess, FkOptions{}, k_guess, chord);
+    FkResult r;
+    try {
+      r = forward_kinematics(m, ik(m, x), guess, FkOptions{}, at, chord);
+    } catch (const NumericalError&) {
+      continue;
+    }
+    inverse_kinematics(m, r.x, ref);
+    CHECK(at.q_a == ref.q_a);
+    CHECK(at.R == ref.R);
+    CHECK(at.Jinv == ref.Jinv);
+  }
+}
+
+TEST_CASE(
     "FK with the chord stops after one step when the next step would be within half the "
     "tolerances, as accurate as the second step") {
   // The drive's reading with encoder noise: J from the last tick, a guess up to 1e-10 m and rad
