@@ -71,14 +71,15 @@ CircularContourError circular_contour_error(const PathSample& ref, const FrenetF
     return r;
   }
   // P: osculating coordinates -> frame coordinates (rotation about t by phi).
-  const double cp = k_n / kappa, sp = k_b / kappa;
+  const double rho = 1.0 / kappa;
+  const double cp = k_n * rho, sp = k_b * rho;
   Eigen::Matrix3d P;
   P << 1.0, 0.0, 0.0, 0.0, cp, -sp, 0.0, sp, cp;
   const double dt = d_frame.x();
   const double dn = cp * d_frame.y() + sp * d_frame.z();   // towards the centre of curvature
   const double db = -sp * d_frame.y() + cp * d_frame.z();  // along the osculating binormal
-  const double rho = 1.0 / kappa;
-  r.p_circ = ref.p + (rho * rho) * frame.kappa;  // Eq. 31: x_ref + rho k^
+  // Eq. 31: x_ref + rho k^, as rho (rho k): rho^2 overflows below kappa = 1e-154.
+  r.p_circ = ref.p + rho * (rho * frame.kappa);
   // In-plane vector from proj(x_E) to p_circ in osculating (t, k^) coordinates: (-d_t, rho -
   // d_n), the projection of v_XC (Eq. 32) on the t-k^ plane, of length d_in; times kappa:
   const double ct = -dt * kappa, cn = 1.0 - dn * kappa;
@@ -86,8 +87,9 @@ CircularContourError circular_contour_error(const PathSample& ref, const FrenetF
   double c = 1.0, sn = 0.0;         // cos, sin of theta
   if (D > 0.0) {
     r.theta = std::atan2(ct, cn);  // Eq. 33, signed: atan2(-d_t, rho - d_n)
-    c = cn / D;
-    sn = ct / D;
+    const double inv_D = 1.0 / D;
+    c = cn * inv_D;
+    sn = ct * inv_D;
     r.status = CircularStatus::ok;
   } else {
     r.theta = 0.0;
@@ -95,7 +97,7 @@ CircularContourError circular_contour_error(const PathSample& ref, const FrenetF
   }
   // d_in - rho without cancellation: (d_in^2 - rho^2) / (d_in + rho).
   const double in_plane = (kappa * (dt * dt + dn * dn) - 2.0 * dn) / (D + 1.0);
-  r.eps_circle = P * Eigen::Vector3d(r.theta / kappa, in_plane, -db);
+  r.eps_circle = P * Eigen::Vector3d(r.theta * rho, in_plane, -db);
   r.contour_circle = hypot2(in_plane, db);
   // Eq. 34: R = [[cos(-th), -sin(-th), 0], [sin(-th), cos(-th), 0], [0, 0, 1]] in osculating
   // coordinates; in the frame's: R_theta = P R P^T, F' = F R_theta (Eq. 35).

@@ -31,13 +31,15 @@ struct UnitDerivatives {
 
 UnitDerivatives normalize_with_derivatives(const Eigen::Vector3d& w, const Eigen::Vector3d& w_dot,
                                            const Eigen::Vector3d& w_ddot) {
-  const double r = w.norm();
+  // One division by |w| and nine products: the control law's frame takes two of these every servo
+  // tick, whose eighteen divisions were about 1 % of a campaign draw's time (perf).
+  const double inv_r = 1.0 / w.norm();
   UnitDerivatives d;
-  d.u = w / r;
+  d.u = w * inv_r;
   const double r_dot = d.u.dot(w_dot);
-  d.u_dot = (w_dot - d.u * r_dot) / r;
+  d.u_dot = (w_dot - d.u * r_dot) * inv_r;
   const double r_ddot = d.u_dot.dot(w_dot) + d.u.dot(w_ddot);
-  d.u_ddot = (w_ddot - 2.0 * r_dot * d.u_dot - r_ddot * d.u) / r;
+  d.u_ddot = (w_ddot - 2.0 * r_dot * d.u_dot - r_ddot * d.u) * inv_r;
   return d;
 }
 
