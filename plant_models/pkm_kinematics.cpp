@@ -78,9 +78,10 @@ struct EulerTrig {
         sb(std::sin(beta)),
         cg(std::cos(gamma)),
         sg(std::sin(gamma)) {}
-  // At eta = eta_ref + d from the trig of eta_ref: each angle within kNearAngle of its
-  // reference by the angle sum, the others by libm.
-  EulerTrig(const EulerTrig& ref, const Eigen::Vector3d& eta_ref, const Eigen::Vector3d& eta) {
+  // At eta from the trig (ca, sa, cb, sb, cg, sg) of eta_ref: each angle within kNearAngle of
+  // its reference by the angle sum, the others by libm.
+  EulerTrig(const std::array<double, 6>& ref, const Eigen::Vector3d& eta_ref,
+            const Eigen::Vector3d& eta) {
     const auto one = [](double c, double s, double a_ref, double a, double& c_out, double& s_out) {
       const double d = a - a_ref;
       if (std::abs(d) <= kNearAngle) {
@@ -90,20 +91,22 @@ struct EulerTrig {
         s_out = std::sin(a);
       }
     };
-    one(ref.ca, ref.sa, eta_ref[0], eta[0], ca, sa);
-    one(ref.cb, ref.sb, eta_ref[1], eta[1], cb, sb);
-    one(ref.cg, ref.sg, eta_ref[2], eta[2], cg, sg);
+    one(ref[0], ref[1], eta_ref[0], eta[0], ca, sa);
+    one(ref[2], ref[3], eta_ref[1], eta[1], cb, sb);
+    one(ref[4], ref[5], eta_ref[2], eta[2], cg, sg);
   }
+  std::array<double, 6> values() const { return {ca, sa, cb, sb, cg, sg}; }
 };
 
-// A pose whose trig and joint angles are known (the forward kinematics' guess), for pose levels
-// near it: the Euler angles' sin and cos by the angle sum, and theta_i = theta_i,ref + the small
-// angle from C_i,ref to C_i (atan by its series), instead of three sincos and three atan2.
-struct NearbyPose {
-  Eigen::Vector3d eta = Eigen::Vector3d::Zero();
-  EulerTrig trig{0.0, 0.0, 0.0};
-  std::array<double, 3> cx{}, cy{}, theta{};
-};
+// A pose whose trig and joint angles libm computed (FkChord::Anchor), for pose levels near it:
+// the Euler angles' sin and cos by the angle sum, and theta_i = theta_i,ref + the small angle
+// from C_i,ref to C_i (atan by its series), instead of three sincos and three atan2. Every such
+// value is one step from libm's, so their errors do not add up from one to the next.
+using NearbyPose = FkChord::Anchor;
+
+bool angles_near(const NearbyPose& near, const Vector6d& x) {
+  return near.valid && (x.tail<3>() - near.eta).cwiseAbs().maxCoeff() <= kNearAngle;
+}
 
 Eigen::Matrix3d rotation_zyz(const EulerTrig& t) {
   Eigen::Matrix3d R;
@@ -200,16 +203,20 @@ PoseCheck chain_centres(const Machine& machine, const Vector6d& x, const EulerTr
 // (C_x, C_y), atan(z) with z = cross / dot by its series where |z| <= kNearAngle (the first term
 // left out, z^7 / 7, below 1e-18 relative; theta's error about eps absolute, as atan2's), else
 // atan2. The reference's theta is atan2's, so the error does not add up over pose levels.
-double near_theta(const NearbyPose& near, int i, const Eigen::Vector3d& C) {
+// `was_near`, if given, is cleared where atan2 was needed.
+double near_theta(const NearbyPose& near, int i, const Eigen::Vector3d& C,
+                  bool* was_near = nullptr) {
   const auto ii = static_cast<std::size_t>(i);
   const double cross = near.cx[ii] * C.y() - near.cy[ii] * C.x();
   const double dot = near.cx[ii] * C.x() + near.cy[ii] * C.y();
-  if (!(dot > 0.0) || !(std::abs(cross) <= kNearAngle * dot)) return std::atan2(C.y(), C.x());
-  const double z = cross / dot, z2 = z * z;
-  const double theta = near.theta[ii] + z * (1.0 + z2 * (-1.0 / 3.0 + z2 * (1.0 / 5.0)));
-  // Across the branch cut at +-pi, atan2's range (-pi, pi] decides.
-  if (!(std::abs(theta) < 3.0)) return std::atan2(C.y(), C.x());
-  return theta;
+  if (dot > 0.0 && std::abs(cross) <= kNearAngle * dot) {
+    const double z = cross / dot, z2 = z * z;
+    const double theta = near.theta[ii] + z * (1.0 + z2 * (-1.0 / 3.0 + z2 * (1.0 / 5.0)));
+    // Across the branch cut at +-pi, atan2's range (-pi, pi] decides.
+    if (std::abs(theta) < 3.0) return theta;
+  }
+  if (was_near) *was_near = false;
+  return std::atan2(C.y(), C.x());
 }
 
 // Eq. 2 for chain i from C_i and rho_i: theta_i, d_i and the passive angle's cosine and sine.
@@ -217,9 +224,9 @@ struct ChainJoints {
   double theta, d, cphi, sphi;
 };
 ChainJoints chain_joints(const Machine& machine, const Eigen::Vector3d& C, double rho,
-                         const NearbyPose* near = nullptr, int i = 0) {
+                         const NearbyPose* near = nullptr, int i = 0, bool* was_near = nullptr) {
   ChainJoints j;
-  j.theta = near ? near_theta(*near, i, C) : std::atan2(C.y(), C.x());  // Eq. 2
+  j.theta = near ? near_theta(*near, i, C, was_near) : std::atan2(C.y(), C.x());  // Eq. 2
   j.cphi = (machine.r_base - rho) / machine.l_link;
   // sin(phi) > 0 without a second transcendental call; (1 - c)(1 + c) is accurate for all c.
   j.sphi = std::sqrt((1.0 - j.cphi) * (1.0 + j.cphi));
@@ -262,13 +269,25 @@ void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics
 
 // q_a at x alone, through the same chain_centres() and chain_joints() as pose_level() (so the
 // same bits), for the forward kinematics' residual at its guess; false, q unset, when x is
-// outside the workspace. `near`, if given, gets x as a NearbyPose for the pose levels near it.
+// outside the workspace. With `anchor`: from the anchor where x's angles and joint angles are
+// within kNearAngle of its (NearbyPose), else by libm, and x becomes the anchor.
 static bool joint_positions(const Machine& machine, const Vector6d& x, Vector6d& q,
-                            NearbyPose* near = nullptr) {
+                            NearbyPose* anchor = nullptr) {
   if (!x.allFinite()) return false;
   Eigen::Matrix3d R;
   std::array<Eigen::Vector3d, 3> s, C;
   Eigen::Vector3d rho;
+  if (anchor && angles_near(*anchor, x)) {
+    const EulerTrig trig(anchor->trig, anchor->eta, x.tail<3>());
+    if (!chain_centres(machine, x, trig, R, s, C, rho).ok()) return false;
+    bool near = true;
+    for (int i = 0; i < 3 && near; ++i) {
+      const ChainJoints j = chain_joints(machine, C[i], rho[i], anchor, i, &near);
+      q[i] = j.theta;
+      q[3 + i] = j.d;
+    }
+    if (near) return true;  // else a joint angle moved too far: libm, and a new anchor
+  }
   const EulerTrig trig(x[3], x[4], x[5]);
   if (!chain_centres(machine, x, trig, R, s, C, rho).ok()) return false;
   for (int i = 0; i < 3; ++i) {
@@ -276,14 +295,15 @@ static bool joint_positions(const Machine& machine, const Vector6d& x, Vector6d&
     q[i] = j.theta;
     q[3 + i] = j.d;
   }
-  if (near) {
-    near->eta = x.tail<3>();
-    near->trig = trig;
+  if (anchor) {
+    anchor->eta = x.tail<3>();
+    anchor->trig = trig.values();
     for (std::size_t i = 0; i < 3; ++i) {
-      near->cx[i] = C[i].x();
-      near->cy[i] = C[i].y();
-      near->theta[i] = q[static_cast<Eigen::Index>(i)];
+      anchor->cx[i] = C[i].x();
+      anchor->cy[i] = C[i].y();
+      anchor->theta[i] = q[static_cast<Eigen::Index>(i)];
     }
+    anchor->valid = true;
   }
   return true;
 }
@@ -294,8 +314,8 @@ static PoseCheck pose_level(const Machine& machine, const Vector6d& x, PkmKinema
   if (!x.allFinite()) {
     check.issue = PoseIssue::not_finite;
   } else {
-    const EulerTrig trig =
-        near ? EulerTrig(near->trig, near->eta, x.tail<3>()) : EulerTrig(x[3], x[4], x[5]);
+    const EulerTrig trig = near && near->valid ? EulerTrig(near->trig, near->eta, x.tail<3>())
+                                               : EulerTrig(x[3], x[4], x[5]);
     check = chain_centres(machine, x, trig, k.R, k.s, k.C, k.rho);
     k.H = euler_rate_matrix_zyz(trig);
     k.sin_beta = trig.sb;
@@ -309,7 +329,8 @@ static PoseCheck pose_level(const Machine& machine, const Vector6d& x, PkmKinema
     const Eigen::Vector3d& s = k.s[i];
     const Eigen::Vector3d& C = k.C[i];
     const double rho = k.rho[i];
-    const auto [theta, d, cphi, sphi] = chain_joints(machine, C, rho, near, i);
+    const auto [theta, d, cphi, sphi] =
+        chain_joints(machine, C, rho, near && near->valid ? near : nullptr, i);
     k.u[i] = Eigen::Vector3d(C.x() / rho, C.y() / rho, 0.0);
     k.e[i] = Eigen::Vector3d(-C.y() / rho, C.x() / rho, 0.0);
     k.B[i] = Eigen::Vector3d(machine.r_base * k.u[i].x(), machine.r_base * k.u[i].y(), d);
@@ -622,9 +643,9 @@ static FkResult forward_kinematics_from(const Machine& machine, const Vector6d& 
   // With a chord the guess needs only its joints (the residual for the first chord step); k
   // gets the full pose level there only if the chord steps give up before moving.
   const bool try_chord = chord != nullptr && chord->valid;
-  // The guess, whose trig and joint angles the chord steps' pose levels start from (they move
-  // the pose by about the encoder noise: NearbyPose).
-  NearbyPose near_guess;
+  // The pose whose trig and joint angles the guess's joints and the chord steps' pose levels
+  // start from (NearbyPose): the chord's anchor, kept from call to call.
+  NearbyPose* anchor = try_chord ? &chord->anchor : nullptr;
   Vector6d q_guess;
   bool k_at_x = false;
   // The iteration starts at the first of x_guess and x_fallback inside the workspace; the
@@ -632,7 +653,7 @@ static FkResult forward_kinematics_from(const Machine& machine, const Vector6d& 
   // exactly where check_pose() does). With a chord the start needs its joints only, without
   // one its whole pose level (in k).
   const auto start_at = [&](const Vector6d& g) {
-    if (try_chord) return joint_positions(machine, g, q_guess, &near_guess);
+    if (try_chord) return joint_positions(machine, g, q_guess, anchor);
     if (!pose_level(machine, g, k).ok()) return false;
     q_guess = k.q_a;
     k_at_x = true;
@@ -674,7 +695,7 @@ static FkResult forward_kinematics_from(const Machine& machine, const Vector6d& 
       // Evaluated in k itself (no copy of an accepted trial, the usual case); a rejected trial
       // leaves k to be recomputed at x below.
       k_at_x = false;
-      if (!pose_level(machine, trial, k, &near_guess).ok()) break;  // left the workspace
+      if (!pose_level(machine, trial, k, anchor).ok()) break;  // left the workspace
       const Vector6d r_trial = residual(k);
       const bool done = converged(r_trial);
       if (!(merit(r_trial) <= 1e-2 * merit(r)) && !done) break;  // < tenfold: Newton goes on

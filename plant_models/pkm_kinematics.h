@@ -173,11 +173,12 @@ struct FkResult {
                                           const Vector6d& x_guess, const FkOptions& options = {});
 /// The same, also giving the pose level of inverse_kinematics() at the returned pose (what the
 /// last Newton iteration computed there), so that a caller needing J^-1 there saves that call.
-/// Where the iteration took chord steps (the overloads with an FkChord below), their pose levels
-/// take the Euler angles' sin and cos and the joint angles theta_i from the guess's (the angle
-/// sum, and the small angle from the guess's C_i) where the step is below 1e-3 rad: the pose
-/// level is then inverse_kinematics()' to an ulp, the joint angles and the rows of J^-1 to a few
-/// eps times |C_i| / rho_i (tests/plant_models/test_pkm_kinematics.cpp), not bit for bit.
+/// With an FkChord (the overloads below), the guess's joints and the chord steps' pose levels
+/// take the Euler angles' sin and cos and the joint angles theta_i from the chord's anchor, a
+/// pose computed by libm, where they are within 1e-3 rad of it (the angle sum, and the small
+/// angle from the anchor's C_i; else libm, and the guess becomes the anchor): the pose level is
+/// then inverse_kinematics()' to an ulp, the joint angles and the rows of J^-1 to a few eps times
+/// |C_i| / rho_i (tests/plant_models/test_pkm_kinematics.cpp), not bit for bit.
 [[nodiscard]] FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a,
                                           const Vector6d& x_guess, const FkOptions& options,
                                           PkmKinematics& kinematics_at_x);
@@ -202,6 +203,17 @@ struct FkChord {
   /// S_q J^-1 S_x^-1, and that matrix's determinant (for conditioning_from_chord()).
   Matrix6d J_scaled = Matrix6d::Zero();
   double det_Jinv_scaled = 0.0;
+  /// The last pose whose Euler angles' cos and sin and joint angles theta_i (and C_i's base-plane
+  /// coordinates) the forward kinematics computed by libm: the chord steps' pose levels and the
+  /// next calls' guesses within 1e-3 rad of it take theirs from it, by the angle sum and the
+  /// small angle from C_i (see forward_kinematics() above). Set and used by forward_kinematics();
+  /// a new FkChord starts without one.
+  struct Anchor {
+    Eigen::Vector3d eta = Eigen::Vector3d::Zero();
+    std::array<double, 6> trig{};  ///< cos and sin of alpha, beta, gamma
+    std::array<double, 3> cx{}, cy{}, theta{};
+    bool valid = false;
+  } anchor;
 };
 [[nodiscard]] FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a,
                                           const Vector6d& x_guess, const FkOptions& options,

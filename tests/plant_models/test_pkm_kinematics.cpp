@@ -279,16 +279,46 @@ TEST_CASE(
   CHECK(chord_used >= tested / 4);
 }
 
+namespace {
+
+// The kinematics `at` that forward_kinematics() returned against inverse_kinematics() at its
+// answer x, in the measures of the test below; updates the worst values.
+void compare_with_ik(const Machine& m, const Vector6d& x, const PkmKinematics& at, double& worst_q,
+                     double& worst_R, double& worst_J) {
+  PkmKinematics ref;
+  inverse_kinematics(m, x, ref);
+  // Chain i's joint angle and Jacobian rows depend on C_i's direction in the base plane,
+  // u_i = C_i,xy / rho_i, whose rounding is amplified by |C_i| / rho_i (rho_i is down to 1 mm
+  // and less on random poses, near the base axis): both pose levels carry that much.
+  worst_R = std::max(
+      {worst_R, (at.R - ref.R).cwiseAbs().maxCoeff(), (at.H - ref.H).cwiseAbs().maxCoeff()});
+  const auto rel_row = [](const auto& a, const auto& b) {
+    return (a - b).cwiseAbs().maxCoeff() / b.cwiseAbs().maxCoeff();
+  };
+  for (int i = 0; i < 3; ++i) {
+    const double amp = 1.0 + ref.C[i].norm() / ref.rho[i];
+    worst_q = std::max({worst_q, std::abs(at.q_a[i] - ref.q_a[i]) / amp,
+                        std::abs(at.q_a[3 + i] - ref.q_a[3 + i]) / amp});
+    worst_J = std::max({worst_J, rel_row(at.Jinv.row(i), ref.Jinv.row(i)) / amp,
+                        rel_row(at.Jinv.row(3 + i), ref.Jinv.row(3 + i)) / amp,
+                        rel_row(at.Jphi.row(i), ref.Jphi.row(i)) / amp});
+  }
+}
+
+}  // namespace
+
 TEST_CASE(
     "FK's chord steps leave the pose level of inverse_kinematics at their answer, to an ulp, "
-    "though they take the guess's trig and joint angles, and the same bits from a guess far off") {
-  // The chord steps' pose levels start from the guess (sin and cos by the angle sum, theta_i by
-  // the small angle from the guess's C_i, NearbyPose in pkm_kinematics.cpp). The kinematics at
+    "though they take the anchor's trig and joint angles, and the same bits from a guess far off") {
+  // With a chord, the guess's joints and the chord steps' pose levels start from the chord's
+  // anchor, a pose libm computed up to 1e-3 rad away (sin and cos by the angle sum, theta_i by
+  // the small angle from the anchor's C_i: NearbyPose in pkm_kinematics.cpp). The kinematics at
   // the answer must still be the pose level at that answer: R and H to a few eps entry by entry,
   // the joint angles and the rows of J^-1 and J_phi to a few eps times chain i's amplification
-  // of rounding, |C_i| / rho_i. Guesses off by
-  // 1e-10 to 1e-5 m (the angles 100 times that in rad), random poses over the workspace, all
-  // azimuths (theta_i across +-pi included).
+  // of rounding, |C_i| / rho_i. First with a fresh chord (the guess becomes the anchor), guesses
+  // off by 1e-10 to 1e-5 m (the angles 100 times that in rad), random poses over the workspace,
+  // all azimuths (theta_i across +-pi included); then along the path with one chord, as the
+  // drive reads its pose every tick, where the anchor stays behind.
   const Machine m;
   Uniform pick(20261226);
   const double eps = std::numeric_limits<double>::epsilon();
@@ -319,24 +349,7 @@ TEST_CASE(
     } catch (const NumericalError&) {
       continue;
     }
-    PkmKinematics ref;
-    inverse_kinematics(m, r.x, ref);
-    // Chain i's joint angle and Jacobian rows depend on C_i's direction in the base plane,
-    // u_i = C_i,xy / rho_i, whose rounding is amplified by |C_i| / rho_i (rho_i is down to 1 mm
-    // and less on these poses, near the base axis): both pose levels carry that much.
-    worst_R = std::max(
-        {worst_R, (at.R - ref.R).cwiseAbs().maxCoeff(), (at.H - ref.H).cwiseAbs().maxCoeff()});
-    const auto rel_row = [](const auto& a, const auto& b) {
-      return (a - b).cwiseAbs().maxCoeff() / b.cwiseAbs().maxCoeff();
-    };
-    for (int i = 0; i < 3; ++i) {
-      const double amp = 1.0 + ref.C[i].norm() / ref.rho[i];
-      worst_q = std::max({worst_q, std::abs(at.q_a[i] - ref.q_a[i]) / amp,
-                          std::abs(at.q_a[3 + i] - ref.q_a[3 + i]) / amp});
-      worst_J = std::max({worst_J, rel_row(at.Jinv.row(i), ref.Jinv.row(i)) / amp,
-                          rel_row(at.Jinv.row(3 + i), ref.Jinv.row(3 + i)) / amp,
-                          rel_row(at.Jphi.row(i), ref.Jphi.row(i)) / amp});
-    }
+    compare_with_ik(m, r.x, at, worst_q, worst_R, worst_J);
     ++tested;
   }
   INFO(tested << " poses; worst |q_a - IK's|: " << worst_q / eps << " eps times |C_i| / rho_i, R "
@@ -346,6 +359,46 @@ TEST_CASE(
   CHECK(worst_q <= 8.0 * eps);
   CHECK(worst_R <= 4.0 * eps);
   CHECK(worst_J <= 8.0 * eps);
+  // Along the path, one chord: 20,000 ticks of 20 us with 2 nm and 16 nrad of encoder noise,
+  // the guess extrapolated from the last three answers as the simulation does.
+  {
+    FkChord chord;
+    PkmKinematics at;
+    Vector6d x1 = hemisphere_at_time(0.0), x2 = x1, x3 = x1;
+    std::normal_distribution<double> noise(0.0, 1.0);
+    std::mt19937_64 rng(7);
+    double q_path = 0.0, R_path = 0.0, J_path = 0.0, farthest = 0.0;
+    int anchors = 0;
+    Eigen::Vector3d last_anchor = Eigen::Vector3d::Constant(1e9);
+    for (int tick = 0; tick < 20000; ++tick) {
+      Vector6d q = ik(m, hemisphere_at_time(2e-5 * tick));
+      for (int i = 0; i < 3; ++i) {
+        q[i] += 1.6e-8 * noise(rng);
+        q[3 + i] += 2e-9 * noise(rng);
+      }
+      const Vector6d guess = 3.0 * (x1 - x2) + x3;
+      const FkResult r = forward_kinematics(m, q, guess, x1, FkOptions{}, at, chord);
+      x3 = x2;
+      x2 = x1;
+      x1 = r.x;
+      if (chord.anchor.valid && chord.anchor.eta != last_anchor) {
+        ++anchors;
+        last_anchor = chord.anchor.eta;
+      }
+      if (chord.anchor.valid)
+        farthest = std::max(farthest, (r.x.tail<3>() - chord.anchor.eta).cwiseAbs().maxCoeff());
+      if (tick % 10 == 0) compare_with_ik(m, r.x, at, q_path, R_path, J_path);
+    }
+    INFO(anchors << " anchors over the path, the answer up to " << farthest
+                 << " rad from its anchor; worst q_a " << q_path / eps << ", R and H "
+                 << R_path / eps << ", J rows " << J_path / eps << " eps");
+    CHECK(anchors >= 3);
+    CHECK(anchors <= 1000);  // most ticks start from an anchor, not from libm
+    CHECK(farthest > 1e-4);
+    CHECK(q_path <= 8.0 * eps);
+    CHECK(R_path <= 4.0 * eps);
+    CHECK(J_path <= 8.0 * eps);
+  }
   // A guess 0.01 rad away: the steps' angles are farther than 1e-3 rad from the guess's, so the
   // pose level is libm's, the same bits as inverse_kinematics.
   for (int trial = 0; trial < 50; ++trial) {
