@@ -263,6 +263,13 @@ void evaluate_dynamics(const Machine& machine, const Vector6d& x, const Vector6d
   dynamics_at_pose_checked(machine, xdot, spindle, data);
 }
 
+void evaluate_dynamics(const Machine& machine, const Vector6d& x, const Vector6d& xdot,
+                       const SpindleState& spindle, PkmData& data, KinematicsAnchor& anchor) {
+  check_rates(xdot, spindle);
+  inverse_kinematics(machine, x, data.kin, anchor);
+  dynamics_at_pose_checked(machine, xdot, spindle, data);
+}
+
 void dynamics_at_pose(const Machine& machine, const Vector6d& xdot, const SpindleState& spindle,
                       PkmData& data) {
   check_rates(xdot, spindle);

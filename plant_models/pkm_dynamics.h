@@ -56,6 +56,10 @@ void evaluate(const Machine& machine, const Vector6d& x, const Vector6d& xdot,
 /// No heap allocation. @throws as evaluate().
 void evaluate_dynamics(const Machine& machine, const Vector6d& x, const Vector6d& xdot,
                        const SpindleState& spindle, PkmData& data);
+/// The same along a trajectory, its inverse kinematics from `anchor` (KinematicsAnchor in
+/// pkm_kinematics.h: the pose level to an ulp of libm's, three sincos and three atan2 less).
+void evaluate_dynamics(const Machine& machine, const Vector6d& x, const Vector6d& xdot,
+                       const SpindleState& spindle, PkmData& data, KinematicsAnchor& anchor);
 
 /// evaluate_dynamics() at the pose whose pose level data.kin already holds (inverse_kinematics()
 /// at data.kin.x, or forward_kinematics()'s kinematics_at_x): everything evaluate_dynamics()

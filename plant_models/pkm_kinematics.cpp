@@ -98,11 +98,9 @@ struct EulerTrig {
   std::array<double, 6> values() const { return {ca, sa, cb, sb, cg, sg}; }
 };
 
-// A pose whose trig and joint angles libm computed (FkChord::Anchor), for pose levels near it:
-// the Euler angles' sin and cos by the angle sum, and theta_i = theta_i,ref + the small angle
-// from C_i,ref to C_i (atan by its series), instead of three sincos and three atan2. Every such
-// value is one step from libm's, so their errors do not add up from one to the next.
-using NearbyPose = FkChord::Anchor;
+// A pose whose trig and joint angles libm computed, for pose levels near it (the header's
+// KinematicsAnchor).
+using NearbyPose = KinematicsAnchor;
 
 bool angles_near(const NearbyPose& near, const Vector6d& x) {
   return near.valid && (x.tail<3>() - near.eta).cwiseAbs().maxCoeff() <= kNearAngle;
@@ -252,7 +250,7 @@ PoseCheck check_pose(const Machine& machine, const Vector6d& x) {
 // passes k filled as inverse_kinematics() fills it (else k is partly written). With `near`, the
 // Euler angles' trig and theta_i from that pose (NearbyPose): the same to an ulp.
 static PoseCheck pose_level(const Machine& machine, const Vector6d& x, PkmKinematics& k,
-                            const NearbyPose* near = nullptr);
+                            const NearbyPose* near = nullptr, bool* was_near = nullptr);
 
 void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics& k) {
   const PoseCheck check = pose_level(machine, x, k);
@@ -265,6 +263,29 @@ void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics
         check.chain >= 0 ? fmt::format(" (chain {})", check.chain + 1) : std::string(),
         check.reach_margin, machine.beta_min));
   }
+}
+
+// x as the anchor, from its pose level k computed by libm (the trig again: the same calls, the
+// same bits as pose_level()'s).
+static void set_anchor(const Vector6d& x, const PkmKinematics& k, NearbyPose& anchor) {
+  anchor.eta = x.tail<3>();
+  anchor.trig = EulerTrig(x[3], x[4], x[5]).values();
+  for (std::size_t i = 0; i < 3; ++i) {
+    anchor.cx[i] = k.C[i].x();
+    anchor.cy[i] = k.C[i].y();
+    anchor.theta[i] = k.q_a[static_cast<Eigen::Index>(i)];
+  }
+  anchor.valid = true;
+}
+
+void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics& k,
+                        KinematicsAnchor& anchor) {
+  if (x.allFinite() && angles_near(anchor, x)) {
+    bool near = true;
+    if (pose_level(machine, x, k, &anchor, &near).ok() && near) return;
+  }
+  inverse_kinematics(machine, x, k);  // libm, and its checks and messages
+  set_anchor(x, k, anchor);
 }
 
 // q_a at x alone, through the same chain_centres() and chain_joints() as pose_level() (so the
@@ -309,7 +330,7 @@ static bool joint_positions(const Machine& machine, const Vector6d& x, Vector6d&
 }
 
 static PoseCheck pose_level(const Machine& machine, const Vector6d& x, PkmKinematics& k,
-                            const NearbyPose* near) {
+                            const NearbyPose* near, bool* was_near) {
   PoseCheck check;
   if (!x.allFinite()) {
     check.issue = PoseIssue::not_finite;
@@ -330,7 +351,7 @@ static PoseCheck pose_level(const Machine& machine, const Vector6d& x, PkmKinema
     const Eigen::Vector3d& C = k.C[i];
     const double rho = k.rho[i];
     const auto [theta, d, cphi, sphi] =
-        chain_joints(machine, C, rho, near && near->valid ? near : nullptr, i);
+        chain_joints(machine, C, rho, near && near->valid ? near : nullptr, i, was_near);
     k.u[i] = Eigen::Vector3d(C.x() / rho, C.y() / rho, 0.0);
     k.e[i] = Eigen::Vector3d(-C.y() / rho, C.x() / rho, 0.0);
     k.B[i] = Eigen::Vector3d(machine.r_base * k.u[i].x(), machine.r_base * k.u[i].y(), d);

@@ -116,6 +116,28 @@ struct PkmKinematics {
 /// check_pose(machine, x) reports an issue. Machine is assumed validated.
 void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics& k);
 
+/// A pose whose Euler angles' cos and sin and joint angles theta_i (and C_i's base-plane
+/// coordinates) libm computed, from which pose levels within 1e-3 rad of it take theirs: sin and
+/// cos by the angle sum with the series of cos d - 1 and sin d, theta_i as the anchor's plus
+/// the small angle from its C_i (atan's series), instead of three sincos and three atan2. Each
+/// such value is one step from libm's, so errors do not add up from one pose level to the next;
+/// the pose level is inverse_kinematics()' to an ulp (the joint angles and the rows of J^-1 to a
+/// few eps times |C_i| / rho_i: tests/plant_models/test_pkm_kinematics.cpp), not bit for bit.
+/// For a trajectory's pose levels (the simulated plant's, the drive's forward kinematics); a new
+/// one starts invalid, and any pose can be given to it.
+struct KinematicsAnchor {
+  Eigen::Vector3d eta = Eigen::Vector3d::Zero();
+  std::array<double, 6> trig{};  ///< cos and sin of alpha, beta, gamma
+  std::array<double, 3> cx{}, cy{}, theta{};
+  bool valid = false;
+};
+
+/// inverse_kinematics() along a trajectory: from `anchor` where x's Euler angles and joint
+/// angles are within 1e-3 rad of its, else by libm, and x becomes the anchor (KinematicsAnchor).
+/// @throws as inverse_kinematics().
+void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics& k,
+                        KinematicsAnchor& anchor);
+
 /// What jacobian_and_conditioning() works out beside J.
 enum class ConditioningDetail {
   estimates,  ///< the estimates sigma_min, sigma_max, cond and the status from them
@@ -174,11 +196,8 @@ struct FkResult {
 /// The same, also giving the pose level of inverse_kinematics() at the returned pose (what the
 /// last Newton iteration computed there), so that a caller needing J^-1 there saves that call.
 /// With an FkChord (the overloads below), the guess's joints and the chord steps' pose levels
-/// take the Euler angles' sin and cos and the joint angles theta_i from the chord's anchor, a
-/// pose computed by libm, where they are within 1e-3 rad of it (the angle sum, and the small
-/// angle from the anchor's C_i; else libm, and the guess becomes the anchor): the pose level is
-/// then inverse_kinematics()' to an ulp, the joint angles and the rows of J^-1 to a few eps times
-/// |C_i| / rho_i (tests/plant_models/test_pkm_kinematics.cpp), not bit for bit.
+/// take the Euler angles' sin and cos and the joint angles theta_i from the chord's anchor
+/// (KinematicsAnchor): the pose level is then inverse_kinematics()' to an ulp, not bit for bit.
 [[nodiscard]] FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a,
                                           const Vector6d& x_guess, const FkOptions& options,
                                           PkmKinematics& kinematics_at_x);
@@ -203,17 +222,10 @@ struct FkChord {
   /// S_q J^-1 S_x^-1, and that matrix's determinant (for conditioning_from_chord()).
   Matrix6d J_scaled = Matrix6d::Zero();
   double det_Jinv_scaled = 0.0;
-  /// The last pose whose Euler angles' cos and sin and joint angles theta_i (and C_i's base-plane
-  /// coordinates) the forward kinematics computed by libm: the chord steps' pose levels and the
-  /// next calls' guesses within 1e-3 rad of it take theirs from it, by the angle sum and the
-  /// small angle from C_i (see forward_kinematics() above). Set and used by forward_kinematics();
-  /// a new FkChord starts without one.
-  struct Anchor {
-    Eigen::Vector3d eta = Eigen::Vector3d::Zero();
-    std::array<double, 6> trig{};  ///< cos and sin of alpha, beta, gamma
-    std::array<double, 3> cx{}, cy{}, theta{};
-    bool valid = false;
-  } anchor;
+  /// The forward kinematics' anchor (KinematicsAnchor): its guesses' joints and its chord
+  /// steps' pose levels within 1e-3 rad of it take their trig and joint angles from it. Set and
+  /// used by forward_kinematics(); a new FkChord starts without one.
+  KinematicsAnchor anchor;
 };
 [[nodiscard]] FkResult forward_kinematics(const Machine& machine, const Vector6d& q_a,
                                           const Vector6d& x_guess, const FkOptions& options,

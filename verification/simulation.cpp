@@ -383,9 +383,13 @@ struct PlantRhs {
   Vector6d solve_m(const Vector6d& b) const { return m_inv * b; }
 
   Vector6d eval_accel(double t, int j, const Vector6d& x, const Vector6d& xd) {
-    evaluate_dynamics(plant, x, xd, spindle(t), data);
+    evaluate_dynamics(plant, x, xd, spindle(t), data, anchor);
     return accel(t, j, xd);
   }
+
+  // The plant's pose levels along its trajectory take their trig and joint angles from here
+  // (KinematicsAnchor: to an ulp of libm's, three sincos and three atan2 less a tick).
+  KinematicsAnchor anchor{};
 
   bool has_friction = false;
   // M^-1 of the last factorization (NaN before the first: a stage without one shows at once).
@@ -510,7 +514,7 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
       const double t = static_cast<double>(k) * T;
       // 1. Plant at the tick start (RK4's first stage of the first substep).
       const SpindleState spin = opt.spindle.at(t);  // what the controller is told
-      evaluate_dynamics(plant, x, xd, rhs.spindle(t), rhs.data);
+      evaluate_dynamics(plant, x, xd, rhs.spindle(t), rhs.data, rhs.anchor);
 
       // 2. Sensors.
       Vector6d x_meas = x, xd_meas = xd;

@@ -309,7 +309,8 @@ void compare_with_ik(const Machine& m, const Vector6d& x, const PkmKinematics& a
 
 TEST_CASE(
     "FK's chord steps leave the pose level of inverse_kinematics at their answer, to an ulp, "
-    "though they take the anchor's trig and joint angles, and the same bits from a guess far off") {
+    "though they take the anchor's trig and joint angles, and the same bits from a guess far off, "
+    "and so does inverse_kinematics with an anchor") {
   // With a chord, the guess's joints and the chord steps' pose levels start from the chord's
   // anchor, a pose libm computed up to 1e-3 rad away (sin and cos by the angle sum, theta_i by
   // the small angle from the anchor's C_i: NearbyPose in pkm_kinematics.cpp). The kinematics at
@@ -398,6 +399,37 @@ TEST_CASE(
     CHECK(q_path <= 8.0 * eps);
     CHECK(R_path <= 4.0 * eps);
     CHECK(J_path <= 8.0 * eps);
+  }
+  // inverse_kinematics() with an anchor (the simulated plant's), along the path and across
+  // random jumps (which make new anchors), against the plain call.
+  {
+    KinematicsAnchor anchor;
+    PkmKinematics at;
+    double q_ik = 0.0, R_ik = 0.0, J_ik = 0.0;
+    int anchors = 0;
+    Eigen::Vector3d last_anchor = Eigen::Vector3d::Constant(1e9);
+    for (int tick = 0; tick < 20000; ++tick) {
+      const Vector6d x =
+          tick % 1000 == 999 ? random_box_pose(pick, 40 * kDeg) : hemisphere_at_time(2e-5 * tick);
+      if (!check_pose(m, x).ok()) continue;
+      inverse_kinematics(m, x, at, anchor);
+      if (anchor.eta != last_anchor) {
+        ++anchors;
+        last_anchor = anchor.eta;
+      }
+      compare_with_ik(m, x, at, q_ik, R_ik, J_ik);
+    }
+    INFO(anchors << " anchors; worst q_a " << q_ik / eps << ", R and H " << R_ik / eps
+                 << ", J rows " << J_ik / eps << " eps");
+    CHECK(anchors >= 20);
+    CHECK(anchors <= 1000);
+    CHECK(q_ik <= 8.0 * eps);
+    CHECK(R_ik <= 4.0 * eps);
+    CHECK(J_ik <= 8.0 * eps);
+    // Outside the workspace it throws as the plain call does, whatever the anchor.
+    Vector6d far = hemisphere_at_time(0.0);
+    far[0] = 0.4;
+    CHECK_THROWS_AS(inverse_kinematics(m, far, at, anchor), InputError);
   }
   // A guess 0.01 rad away: the steps' angles are farther than 1e-3 rad from the guess's, so the
   // pose level is libm's, the same bits as inverse_kinematics.
