@@ -265,15 +265,16 @@ void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics
   }
 }
 
-// x as the anchor, from its pose level k computed by libm (the trig again: the same calls, the
-// same bits as pose_level()'s).
-static void set_anchor(const Vector6d& x, const PkmKinematics& k, NearbyPose& anchor) {
+// x as the anchor, from libm's trig at x and the joints' C_i and q computed from it.
+static void set_anchor(const Vector6d& x, const EulerTrig& trig,
+                       const std::array<Eigen::Vector3d, 3>& C, const Vector6d& q,
+                       NearbyPose& anchor) {
   anchor.eta = x.tail<3>();
-  anchor.trig = EulerTrig(x[3], x[4], x[5]).values();
+  anchor.trig = trig.values();
   for (std::size_t i = 0; i < 3; ++i) {
-    anchor.cx[i] = k.C[i].x();
-    anchor.cy[i] = k.C[i].y();
-    anchor.theta[i] = k.q_a[static_cast<Eigen::Index>(i)];
+    anchor.cx[i] = C[i].x();
+    anchor.cy[i] = C[i].y();
+    anchor.theta[i] = q[static_cast<Eigen::Index>(i)];
   }
   anchor.valid = true;
 }
@@ -285,7 +286,8 @@ void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics
     if (pose_level(machine, x, k, &anchor, &near).ok() && near) return;
   }
   inverse_kinematics(machine, x, k);  // libm, and its checks and messages
-  set_anchor(x, k, anchor);
+  // The trig again: the same libm calls as pose_level()'s, the same bits.
+  set_anchor(x, EulerTrig(x[3], x[4], x[5]), k.C, k.q_a, anchor);
 }
 
 // q_a at x alone, through the same chain_centres() and chain_joints() as pose_level() (so the
@@ -316,16 +318,7 @@ static bool joint_positions(const Machine& machine, const Vector6d& x, Vector6d&
     q[i] = j.theta;
     q[3 + i] = j.d;
   }
-  if (anchor) {
-    anchor->eta = x.tail<3>();
-    anchor->trig = trig.values();
-    for (std::size_t i = 0; i < 3; ++i) {
-      anchor->cx[i] = C[i].x();
-      anchor->cy[i] = C[i].y();
-      anchor->theta[i] = q[static_cast<Eigen::Index>(i)];
-    }
-    anchor->valid = true;
-  }
+  if (anchor) set_anchor(x, trig, C, q, *anchor);
   return true;
 }
 
