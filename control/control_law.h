@@ -134,7 +134,8 @@ struct ControlLawConfig {
   /// Add the model's tau_gyro to tau_x (Eq. 39's tau_C).
   bool gyro_compensation = true;
   /// Evaluate the full model each tick (evaluate(): J, sigma_min of J^-1 and the singularity
-  /// status in the diagnostics, +1 us). Off: only M, h, g, tau_gyro, J^-1 (evaluate_dynamics());
+  /// status in the diagnostics, +1 us). Off: only J^-1 and the inverse dynamics
+  /// (inverse_dynamics_at_pose());
   /// a singular J^-1 is still detected by the force mapping (non-finite or status singular).
   bool conditioning_check = true;
   /// With the check on: compute the sigma_min estimate every tick (ControlOutput::sigma_min).

@@ -63,7 +63,9 @@ void evaluate_dynamics(const Machine& machine, const Vector6d& x, const Vector6d
 
 /// evaluate_dynamics() at the pose whose pose level data.kin already holds (inverse_kinematics()
 /// at data.kin.x, or forward_kinematics()'s kinematics_at_x): everything evaluate_dynamics()
-/// computes after its inverse kinematics, bit for bit the same. No heap allocation.
+/// computes after its inverse kinematics, bit for bit the same from inverse_kinematics()'s pose
+/// level (from the forward kinematics' with a chord, to rounding: KinematicsAnchor). No heap
+/// allocation.
 /// @throws InputError when x_dot or the spindle state is not finite.
 void dynamics_at_pose(const Machine& machine, const Vector6d& xdot, const SpindleState& spindle,
                       PkmData& data);

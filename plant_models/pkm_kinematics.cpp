@@ -56,8 +56,10 @@ namespace {
 // them).
 // Within this of a reference angle, sin and cos come from the reference's by the angle sum with
 // cos d - 1 and sin d from their Taylor series: at |d| <= 1e-3 rad the first terms left out
-// (d^6 / 720 and d^7 / 5040) are below 1e-21 relative, so the sum is as accurate as libm's sincos
-// to an ulp (tests/plant_models/test_pkm_kinematics.cpp).
+// (d^6 / 720 and d^7 / 5040) are at most 1.4e-21 relative, so the sum is within about an ulp
+// of 1 of libm's sincos, in absolute terms (not relative where a sine or cosine is near 0: from
+// a reference at 5e-4 rad, sin(1e-9) is eps off, 1.6e-11 relative). R, H and J^-1 need no
+// more (tests/plant_models/test_pkm_kinematics.cpp).
 constexpr double kNearAngle = 1e-3;
 
 // (cos(a + d), sin(a + d)) from (cos a, sin a), |d| <= kNearAngle.
@@ -197,10 +199,27 @@ PoseCheck chain_centres(const Machine& machine, const Vector6d& x, const EulerTr
   return classify_pose(machine, trig.sb, rho);
 }
 
+// Whether the workspace test at these values could decide otherwise with libm's trig: the
+// anchor's trig is libm's to an ulp or so, C_i and rho_i to about eps |s_i|, so within 1e-12
+// (relative; far above that) of a boundary the pose level is recomputed with libm, and it fails
+// exactly where check_pose() does.
+bool near_workspace_boundary(const Machine& machine, double sin_beta, const Eigen::Vector3d& rho) {
+  constexpr double kAmbiguous = 1e-12;
+  if (std::abs(std::abs(sin_beta) - sin_beta_min(machine.beta_min)) <= kAmbiguous) return true;
+  const double scale = machine.r_base + machine.l_link;
+  for (int i = 0; i < 3; ++i) {
+    const double reach = machine.l_link - std::abs(machine.r_base - rho[i]);
+    if (std::abs(reach) <= kAmbiguous * scale || std::abs(rho[i] - kRhoMin) <= kAmbiguous * scale)
+      return true;
+  }
+  return false;
+}
+
 // theta_i = atan2(C_y, C_x) from the nearby pose's theta_i: plus the angle from (cx, cy) to
 // (C_x, C_y), atan(z) with z = cross / dot by its series where |z| <= kNearAngle (the first term
-// left out, z^7 / 7, below 1e-18 relative; theta's error about eps absolute, as atan2's), else
-// atan2. The reference's theta is atan2's, so the error does not add up over pose levels.
+// left out, z^7 / 7, below 1e-18 relative), else atan2. theta's error is about eps absolute
+// (atan2's is relative, which only differs for theta near 0; the joint angle's users need it
+// absolute). The reference's theta is atan2's, so the error does not add up over pose levels.
 // `was_near`, if given, is cleared where atan2 was needed.
 double near_theta(const NearbyPose& near, int i, const Eigen::Vector3d& C,
                   bool* was_near = nullptr) {
@@ -302,14 +321,15 @@ static bool joint_positions(const Machine& machine, const Vector6d& x, Vector6d&
   Eigen::Vector3d rho;
   if (anchor && angles_near(*anchor, x)) {
     const EulerTrig trig(anchor->trig, anchor->eta, x.tail<3>());
-    if (!chain_centres(machine, x, trig, R, s, C, rho).ok()) return false;
-    bool near = true;
+    const bool ok = chain_centres(machine, x, trig, R, s, C, rho).ok();
+    bool near = !near_workspace_boundary(machine, trig.sb, rho);
+    if (near && !ok) return false;
     for (int i = 0; i < 3 && near; ++i) {
       const ChainJoints j = chain_joints(machine, C[i], rho[i], anchor, i, &near);
       q[i] = j.theta;
       q[3 + i] = j.d;
     }
-    if (near) return true;  // else a joint angle moved too far: libm, and a new anchor
+    if (near) return true;  // else a joint angle moved too far or x is at a workspace boundary
   }
   const EulerTrig trig(x[3], x[4], x[5]);
   if (!chain_centres(machine, x, trig, R, s, C, rho).ok()) return false;
@@ -331,6 +351,10 @@ static PoseCheck pose_level(const Machine& machine, const Vector6d& x, PkmKinema
     const EulerTrig trig = near && near->valid ? EulerTrig(near->trig, near->eta, x.tail<3>())
                                                : EulerTrig(x[3], x[4], x[5]);
     check = chain_centres(machine, x, trig, k.R, k.s, k.C, k.rho);
+    if (near && near->valid && near_workspace_boundary(machine, trig.sb, k.rho)) {
+      if (was_near) *was_near = false;
+      return pose_level(machine, x, k);
+    }
     k.H = euler_rate_matrix_zyz(trig);
     k.sin_beta = trig.sb;
   }

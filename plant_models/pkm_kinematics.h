@@ -123,8 +123,9 @@ void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics
 /// such value is one step from libm's, so errors do not add up from one pose level to the next;
 /// the pose level is inverse_kinematics()' to an ulp (the joint angles and the rows of J^-1 to a
 /// few eps times |C_i| / rho_i: tests/plant_models/test_pkm_kinematics.cpp), not bit for bit.
-/// For a trajectory's pose levels (the simulated plant's, the drive's forward kinematics); a new
-/// one starts invalid, and any pose can be given to it.
+/// Within 1e-12 (relative) of a workspace boundary the pose level is libm's, so that it fails
+/// exactly where check_pose() does. For a trajectory's pose levels (the simulated plant's, the
+/// drive's forward kinematics); a new one starts invalid, and any pose can be given to it.
 struct KinematicsAnchor {
   Eigen::Vector3d eta = Eigen::Vector3d::Zero();
   std::array<double, 6> trig{};  ///< cos and sin of alpha, beta, gamma

@@ -1,7 +1,8 @@
 #pragma once
 // sqrt(a^2 + b^2) for the servo tick's 2-vectors (the contour error's normal-plane components,
-// Eq. 37, and the circular approximation's in-plane lengths). glibc's std::hypot is correctly
-// rounded and guards against overflow and underflow at every call; it took about 4 % of a
+// Eq. 37, and the circular approximation's in-plane lengths). glibc's std::hypot is accurate to
+// within an ulp (not correctly rounded: 18,084 of 2e7 results 1 ulp off against __float128, in a
+// review) and guards against overflow and underflow at every call; it took about 4 % of a
 // campaign draw's time at five calls a tick (perf). Here the plain formula is used where its
 // squares can neither overflow nor lose the result to underflow, and std::hypot elsewhere.
 

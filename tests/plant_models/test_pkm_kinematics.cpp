@@ -431,8 +431,9 @@ TEST_CASE(
     far[0] = 0.4;
     CHECK_THROWS_AS(inverse_kinematics(m, far, at, anchor), InputError);
   }
-  // A guess 0.01 rad away: the steps' angles are farther than 1e-3 rad from the guess's, so the
-  // pose level is libm's, the same bits as inverse_kinematics.
+  // A guess 0.01 rad away: the chord steps do not converge from there (about 0.03 contraction in
+  // four steps), and the damped Newton iteration, with libm's pose levels, finishes: the same bits
+  // as inverse_kinematics.
   for (int trial = 0; trial < 50; ++trial) {
     const Vector6d x = random_box_pose(pick, 40 * kDeg);
     if (!check_pose(m, x).ok()) continue;
@@ -454,6 +455,65 @@ TEST_CASE(
     CHECK(at.R == ref.R);
     CHECK(at.Jinv == ref.Jinv);
   }
+}
+
+TEST_CASE(
+    "With an anchor, the workspace test decides as check_pose at the boundary: FK answers pass "
+    "check_pose, and the anchored inverse kinematics throws where the plain one does") {
+  // The anchor's trig is libm's to an ulp: at beta within a few ulp of beta_min the series'
+  // sin(beta) alone would put a pose on the other side (a review found 34 of 334,690 FK answers
+  // 1 ulp below beta_min, which inverse_kinematics refuses). Near a boundary the pose level is
+  // libm's (near_workspace_boundary in pkm_kinematics.cpp).
+  const Machine m;
+  Uniform pick(20261227);
+  int converged = 0, refused = 0;
+  for (int trial = 0; trial < 40000; ++trial) {
+    Vector6d x;
+    x << pick(-0.02, 0.02), pick(-0.02, 0.02), pick(-0.08, -0.05), pick(-3.0, 3.0), m.beta_min,
+        pick(-0.5, 0.5);
+    x[4] = std::nextafter(m.beta_min, 1.0);
+    for (int k = 0; k < trial % 4; ++k) x[4] = std::nextafter(x[4], 1.0);
+    if (!check_pose(m, x).ok()) continue;
+    const double d = std::pow(10.0, pick(-9.0, -6.0));
+    Vector6d guess = x;
+    for (int i = 0; i < 3; ++i) {
+      guess[i] += d * pick(-1.0, 1.0);
+      guess[3 + i] += 100.0 * d * pick(-1.0, 1.0);
+    }
+    guess[4] = x[4] + std::abs(guess[4] - x[4]);  // inside
+    if (!check_pose(m, guess).ok()) continue;
+    FkChord chord;
+    PkmKinematics k_guess, at;
+    FkResult r;
+    try {
+      (void)forward_kinematics(m, ik(m, guess), guess, FkOptions{}, k_guess, chord);
+      r = forward_kinematics(m, ik(m, x), guess, FkOptions{}, at, chord);
+    } catch (const std::exception&) {
+      ++refused;
+      continue;
+    }
+    ++converged;
+    INFO("beta = " << r.x[4] << " (beta_min " << m.beta_min << ")");
+    REQUIRE(check_pose(m, r.x).ok());
+    // The anchored inverse kinematics at poses around the boundary: the plain one's verdict.
+    Vector6d y = r.x;
+    y[4] = std::nextafter(m.beta_min, trial % 2 == 0 ? 0.0 : 1.0);
+    PkmKinematics plain, anchored;
+    bool plain_ok = true, anchored_ok = true;
+    try {
+      inverse_kinematics(m, y, plain);
+    } catch (const InputError&) {
+      plain_ok = false;
+    }
+    try {
+      inverse_kinematics(m, y, anchored, chord.anchor);
+    } catch (const InputError&) {
+      anchored_ok = false;
+    }
+    REQUIRE(plain_ok == anchored_ok);
+  }
+  INFO(converged << " converged, " << refused << " refused");
+  CHECK(converged > 20000);
 }
 
 TEST_CASE(
