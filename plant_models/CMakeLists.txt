@@ -5,7 +5,7 @@ if(NOT ccs_plant_models_sources)
 endif()
 add_library(ccs_plant_models STATIC ${ccs_plant_models_sources})
 target_include_directories(ccs_plant_models PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(ccs_plant_models PUBLIC Eigen3::Eigen ccs_fmt PRIVATE ccs_slicot)
+target_link_libraries(ccs_plant_models PUBLIC Eigen3::Eigen ccs_fmt PRIVATE ccs_slicot ccs_support)
 # XERBLA is the project's (lapack_errors.cpp, it throws InternalError): in every executable
 # that links this library, requested before any archive is searched, so that the linker takes it
 # from here and never pulls LAPACK's own (which ends the process with Fortran STOP, status 0).

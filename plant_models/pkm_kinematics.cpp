@@ -11,6 +11,7 @@
 #include <utility>
 
 #include "plant_models/errors.h"
+#include "support/near_trig.h"
 
 namespace ccs {
 
@@ -54,23 +55,7 @@ namespace {
 
 // sin and cos of the ZYZ Euler angles, computed once per pose (R, H and the workspace test share
 // them).
-// Within this of a reference angle, sin and cos come from the reference's by the angle sum with
-// cos d - 1 and sin d from their Taylor series: at |d| <= 1e-3 rad the first terms left out
-// (d^6 / 720 and d^7 / 5040) are at most 1.4e-21 relative, so the sum is within about an ulp
-// of 1 of libm's sincos, in absolute terms (not relative where a sine or cosine is near 0: from
-// a reference at 5e-4 rad, sin(1e-9) is eps off, 1.6e-11 relative). R, H and J^-1 need no
-// more (tests/plant_models/test_pkm_kinematics.cpp).
-constexpr double kNearAngle = 1e-3;
-
-// (cos(a + d), sin(a + d)) from (cos a, sin a), |d| <= kNearAngle.
-inline void rotate_near(double c, double s, double d, double& c_out, double& s_out) {
-  const double d2 = d * d;
-  const double cm1 = d2 * (-0.5 + d2 * (1.0 / 24.0));                    // cos d - 1
-  const double sd = d * (1.0 + d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0)));  // sin d
-  c_out = c + (c * cm1 - s * sd);
-  s_out = s + (s * cm1 + c * sd);
-}
-
+// The anchored trig (kNearAngle, rotate_near) is support/near_trig.h's.
 struct EulerTrig {
   double ca, sa, cb, sb, cg, sg;
   EulerTrig(double alpha, double beta, double gamma)

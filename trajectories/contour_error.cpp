@@ -310,7 +310,8 @@ ClosestPoint closest_point(const ReferencePath& path, const Eigen::Vector3d& x_E
 
 std::optional<ClosestPoint> track_closest_point(const ReferencePath& path,
                                                 const Eigen::Vector3d& x_E, double t_guess,
-                                                double window, int max_iterations) {
+                                                double window, int max_iterations,
+                                                PathAnchor* anchor) {
   check_point_and_guess("track_closest_point", x_E, t_guess);
   if (!std::isfinite(window) || !(window > 0.0))
     throw InputError(
@@ -325,7 +326,10 @@ std::optional<ClosestPoint> track_closest_point(const ReferencePath& path,
   // from the same start both end on the same iterate.
   const double tol = parameter_resolution(T);
   double s = t_guess;
-  PathSample ps = path.sample_to_acceleration(s);
+  const auto sample = [&](double at) {
+    return anchor ? path.sample_to_acceleration(at, *anchor) : path.sample_to_acceleration(at);
+  };
+  PathSample ps = sample(s);
   Eval e = eval_g(ps, x_E);
   int evaluations = 1;
   bool converged = false;
@@ -340,7 +344,7 @@ std::optional<ClosestPoint> track_closest_point(const ReferencePath& path,
     if (!(s_newton >= lo && s_newton <= hi)) return std::nullopt;
     const double step = s_newton - s;
     s = s_newton;
-    ps = path.sample_to_acceleration(s);
+    ps = sample(s);
     ++evaluations;
     e = eval_g(ps, x_E);
     if (std::abs(step) <= tol) {

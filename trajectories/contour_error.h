@@ -149,10 +149,13 @@ struct ClosestPoint {
 /// answer is the minimum Newton reaches from t_guess, not a search of the window, so t_guess must
 /// be nearer to it than to the path's other branches (the previous tick's parameter plus a tick
 /// is). At most max_iterations + 1 path samples (2-3 from a tick-near guess), allocation-free.
+/// With `anchor`, the path samples take their trig from it (PathAnchor, reference_path.h: to an
+/// ulp of libm's, as a simulation's tracking does tick after tick).
 /// @throws InputError for a non-finite x_E or t_guess, window <= 0 or max_iterations < 1.
 [[nodiscard]] std::optional<ClosestPoint> track_closest_point(const ReferencePath& path,
                                                               const Eigen::Vector3d& x_E,
                                                               double t_guess, double window,
-                                                              int max_iterations = 8);
+                                                              int max_iterations = 8,
+                                                              PathAnchor* anchor = nullptr);
 
 }  // namespace ccs

@@ -128,11 +128,22 @@ namespace {
 // everything sample() gives). The terms of orders <= N are computed by the same operations for
 // every N, so p, v and a are the same bits for N = 2 and N = 4.
 template <int N>
-PathSample hemisphere_sample(const HemispherePathParams& q, double t) noexcept {
+PathSample hemisphere_sample(const HemispherePathParams& q, double t,
+                             PathAnchor* anchor = nullptr) noexcept {
   static_assert(N == 2 || N == 4);
+  // sin and cos of a, by libm or from the anchor's angle.
+  const auto trig = [anchor](double a, AngleAnchor PathAnchor::*which, double& s, double& c) {
+    if (anchor) {
+      sincos_anchored(a, anchor->*which, s, c);
+    } else {
+      s = std::sin(a);
+      c = std::cos(a);
+    }
+  };
   // Eq. 57 and its derivatives: sigma^(k), k = 0..N; omega is linear in t.
   const double phi = q.sigma_rate * t + q.sigma_phase;
-  const double sphi = std::sin(phi), cphi = std::cos(phi);
+  double sphi, cphi;
+  trig(phi, &PathAnchor::phase, sphi, cphi);
   const double A = q.sigma_amplitude, W = q.sigma_rate;
   const double s0 = q.sigma_centre + A * sphi;
   const double s1 = A * W * cphi;
@@ -141,8 +152,9 @@ PathSample hemisphere_sample(const HemispherePathParams& q, double t) noexcept {
   const double s4 = A * W * W * W * W * sphi;
   const double om = q.omega_start + q.omega_rate * t;
   const double Om = q.omega_rate;
-  const double ss = std::sin(s0), cs = std::cos(s0);
-  const double so = std::sin(om), co = std::cos(om);
+  double ss, cs, so, co;
+  trig(s0, &PathAnchor::sigma, ss, cs);
+  trig(om, &PathAnchor::azimuth, so, co);
 
   // Faa di Bruno for f(sigma(t)), f = cos and sin: d^k f / d sigma^k = fk[k].
   auto chain = [&](const double f1, const double f2, const double f3, const double f4,
@@ -211,6 +223,14 @@ PathSample HemispherePath::sample(double t) const noexcept {
 
 PathSample HemispherePath::sample_to_acceleration(double t) const noexcept {
   return hemisphere_sample<2>(params_, t);
+}
+
+PathSample HemispherePath::sample(double t, PathAnchor& anchor) const noexcept {
+  return hemisphere_sample<4>(params_, t, &anchor);
+}
+
+PathSample HemispherePath::sample_to_acceleration(double t, PathAnchor& anchor) const noexcept {
+  return hemisphere_sample<2>(params_, t, &anchor);
 }
 
 // ---------------------------------------------------------------------------- line
@@ -402,6 +422,17 @@ PathSample ReferencePath::sample(double t) const noexcept {
 
 PathSample ReferencePath::sample_to_acceleration(double t) const noexcept {
   if (const auto* h = std::get_if<HemispherePath>(&impl_)) return h->sample_to_acceleration(t);
+  return sample(t);
+}
+
+PathSample ReferencePath::sample(double t, PathAnchor& anchor) const noexcept {
+  if (const auto* h = std::get_if<HemispherePath>(&impl_)) return h->sample(t, anchor);
+  return sample(t);
+}
+
+PathSample ReferencePath::sample_to_acceleration(double t, PathAnchor& anchor) const noexcept {
+  if (const auto* h = std::get_if<HemispherePath>(&impl_))
+    return h->sample_to_acceleration(t, anchor);
   return sample(t);
 }
 

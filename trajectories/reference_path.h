@@ -27,6 +27,8 @@
 #include <string_view>
 #include <variant>
 
+#include "support/near_trig.h"
+
 namespace ccs {
 
 using Vector6d = Eigen::Matrix<double, 6, 1>;
@@ -104,6 +106,15 @@ struct HemispherePathParams {
   double duration = 20.0;                      ///< s
 };
 
+/// The angles whose sin and cos a trajectory's path samples take from an anchor
+/// (support/near_trig.h): the hemisphere's sigma phase, sigma and azimuth. For samples along a
+/// trajectory (the servo tick's reference, the closest-point tracking): to an ulp of the
+/// samples without it in absolute terms, three sincos less a sample; one anchor per sequence of
+/// samples (and per thread). A new one starts invalid; any time can be given to it.
+struct PathAnchor {
+  AngleAnchor phase, sigma, azimuth;
+};
+
 class HemispherePath {
  public:
   /// @throws InputError when radius <= 0 or >= 1 / kFrenetMinCurvature = 1 m (the path uses the
@@ -119,6 +130,9 @@ class HemispherePath {
   [[nodiscard]] Eigen::Vector3d position(double t) const noexcept;
   /// sample(t) with only t, p, v, a and frame_rule set (bit for bit sample()'s; the rest zero).
   [[nodiscard]] PathSample sample_to_acceleration(double t) const noexcept;
+  /// sample() and sample_to_acceleration() with their trig from `anchor` (PathAnchor).
+  [[nodiscard]] PathSample sample(double t, PathAnchor& anchor) const noexcept;
+  [[nodiscard]] PathSample sample_to_acceleration(double t, PathAnchor& anchor) const noexcept;
   [[nodiscard]] double duration() const noexcept { return params_.duration; }
   [[nodiscard]] const HemispherePathParams& params() const noexcept { return params_; }
   /// sigma(t) (Eq. 57), rad.
@@ -280,6 +294,10 @@ class ReferencePath {
   /// sample(t)'s t, p, v and a (bit for bit; the other fields may be left zero), for searches
   /// that need no higher derivative (closest_point()).
   [[nodiscard]] PathSample sample_to_acceleration(double t) const noexcept;
+  /// sample() and sample_to_acceleration() along a trajectory, the hemisphere's trig from
+  /// `anchor` (PathAnchor; the other kinds have no trig to spare and ignore it).
+  [[nodiscard]] PathSample sample(double t, PathAnchor& anchor) const noexcept;
+  [[nodiscard]] PathSample sample_to_acceleration(double t, PathAnchor& anchor) const noexcept;
   /// The path is the image of [0, duration()], s.
   [[nodiscard]] double duration() const noexcept;
   [[nodiscard]] PathKind kind() const noexcept { return kind_; }

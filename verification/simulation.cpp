@@ -506,6 +506,9 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
   std::size_t n_stats = 0;  // ticks whose contour error entered the statistics
   const double h = T / opt.substeps;
   const bool frozen = opt.integrator == PlantIntegrator::rk4_frozen_model;
+  // The reference's and the closest-point tracking's path samples take their trig from anchors
+  // along the run (PathAnchor: to an ulp of libm's, three sincos less a sample).
+  PathAnchor reference_anchor, closest_anchor;
   rhs.set_lag_decay(h, opt.substeps);
 
   std::size_t k = 0;
@@ -571,7 +574,7 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
       x_meas_prev = x_meas;
 
       // 3. The control law.
-      const PathSample ref = path.sample(t);
+      const PathSample ref = path.sample(t, reference_anchor);
       // The drive has just evaluated the model's kinematics at x_meas (unless noise moved it):
       // the control law uses them if its model is that sensor model (it checks).
       ModelKinematicsAtPose known;
@@ -606,7 +609,7 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
       const Eigen::Vector3d p = x.head<3>();
       const double t_track = std::min(t_closest + T, duration);
       const std::optional<ClosestPoint> tracked =
-          track_closest_point(path, p, t_track, opt.contour_search.window);
+          track_closest_point(path, p, t_track, opt.contour_search.window, 8, &closest_anchor);
       ClosestPoint cp = tracked ? *tracked : closest_point(path, p, t_track, opt.contour_search);
       if (cp.status == ClosestPointStatus::window_edge) {
         ++r.contour_search_retries;

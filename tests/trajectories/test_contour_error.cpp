@@ -408,7 +408,7 @@ TEST_CASE(
 
 TEST_CASE(
     "track_closest_point from a tick-near guess finds closest_point()'s answer on every path "
-    "kind, with fewer path samples",
+    "kind, with fewer path samples, with a path anchor too",
     "[contour]") {
   ccs::HelixPathParams hx;
   hx.radius = 0.005;
@@ -430,6 +430,7 @@ TEST_CASE(
   std::normal_distribution<double> nd;
   for (const auto& [name, path] : paths) {
     int tracked = 0, fewer = 0, track_evaluations = 0, full_evaluations = 0;
+    ccs::PathAnchor anchor;  // kept over the queries, which jump along the path
     for (int i = 0; i < 200; ++i) {
       const double t_true = (0.05 + 0.9 * u01(rng)) * path.duration();
       const double dist = std::pow(10.0, ulog(rng));
@@ -455,6 +456,14 @@ TEST_CASE(
             1e-12 * full.distance + position_floor(x_E));
       CHECK(track->orthogonality <= 1e-6);
       CHECK((track->vector - (x_E - track->point)).norm() == 0.0);
+      // With the anchor (the simulation's): the same answer to the resolution of s and the
+      // distance to its rounding.
+      const std::optional<ClosestPoint> anchored =
+          ccs::track_closest_point(path, x_E, t_guess, narrow.window, 8, &anchor);
+      REQUIRE(anchored);
+      CHECK(std::abs(anchored->t - track->t) <= 4.0 * tol_t);
+      CHECK(std::abs(anchored->distance - track->distance) <=
+            1e-12 * track->distance + position_floor(x_E));
     }
     INFO(name);
     // On smooth paths from so near a guess, Newton converges every time.

@@ -426,3 +426,39 @@ TEST_CASE(
     CHECK(differ == 0);
   }
 }
+
+TEST_CASE(
+    "anchored path samples along a trajectory are the plain ones to a few eps of each "
+    "derivative's size",
+    "[paths]") {
+  // The servo tick's reference (sample) and the closest-point tracking (sample_to_acceleration)
+  // take the hemisphere's trig from a PathAnchor (support/near_trig.h); along the paper's path at
+  // 50 kHz and across jumps (new anchors), every field against the plain sample.
+  const ReferencePath path(ccs::HemispherePathParams{});
+  const double eps = std::numeric_limits<double>::epsilon();
+  ccs::PathAnchor a4, a2;
+  double worst = 0.0;
+  const auto rel = [](const Eigen::Vector3d& u, const Eigen::Vector3d& v) {
+    const double scale = std::max(v.norm(), 1e-300);
+    return (u - v).cwiseAbs().maxCoeff() / scale;
+  };
+  for (int k = 0; k < 100000; ++k) {
+    const double t = k % 5000 == 4999 ? 0.37 * (k / 5000) : 2e-5 * k;
+    const PathSample plain = path.sample(t), anchored = path.sample(t, a4);
+    const PathSample plain2 = path.sample_to_acceleration(t),
+                     anchored2 = path.sample_to_acceleration(t, a2);
+    const Eigen::Vector3d centre = ccs::HemispherePathParams{}.centre;
+    worst = std::max({worst, rel(anchored.p - centre, plain.p - centre), rel(anchored.v, plain.v),
+                      rel(anchored.a, plain.a), rel(anchored.j, plain.j),
+                      rel(anchored.snap, plain.snap), rel(anchored.euler, plain.euler),
+                      rel(anchored.euler_dot, plain.euler_dot), rel(anchored2.p, plain2.p),
+                      rel(anchored2.v, plain2.v), rel(anchored2.a, plain2.a)});
+  }
+  INFO("worst difference: " << worst / eps << " eps of the vector's size");
+  CHECK(worst <= 8.0 * eps);
+  // Other kinds ignore the anchor: the same bits.
+  ccs::PathAnchor unused;
+  const ReferencePath line(ccs::LinePathParams{});
+  CHECK(line.sample(0.3, unused).p == line.sample(0.3).p);
+  CHECK(!unused.phase.valid);
+}
