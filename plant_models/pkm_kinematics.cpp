@@ -85,11 +85,8 @@ struct EulerTrig {
   std::array<double, 6> values() const { return {ca, sa, cb, sb, cg, sg}; }
 };
 
-// A pose whose trig and joint angles libm computed, for pose levels near it (the header's
-// KinematicsAnchor).
-using NearbyPose = KinematicsAnchor;
-
-bool angles_near(const NearbyPose& near, const Vector6d& x) {
+// Whether x's Euler angles are within kNearAngle of the anchor's (KinematicsAnchor, the header).
+bool angles_near(const KinematicsAnchor& near, const Vector6d& x) {
   return near.valid && (x.tail<3>() - near.eta).cwiseAbs().maxCoeff() <= kNearAngle;
 }
 
@@ -206,7 +203,7 @@ bool near_workspace_boundary(const Machine& machine, double sin_beta, const Eige
 // (atan2's is relative, which only differs for theta near 0; the joint angle's users need it
 // absolute). The reference's theta is atan2's, so the error does not add up over pose levels.
 // `was_near`, if given, is cleared where atan2 was needed.
-double near_theta(const NearbyPose& near, int i, const Eigen::Vector3d& C,
+double near_theta(const KinematicsAnchor& near, int i, const Eigen::Vector3d& C,
                   bool* was_near = nullptr) {
   const auto ii = static_cast<std::size_t>(i);
   const double cross = near.cx[ii] * C.y() - near.cy[ii] * C.x();
@@ -226,7 +223,8 @@ struct ChainJoints {
   double theta, d, cphi, sphi;
 };
 ChainJoints chain_joints(const Machine& machine, const Eigen::Vector3d& C, double rho,
-                         const NearbyPose* near = nullptr, int i = 0, bool* was_near = nullptr) {
+                         const KinematicsAnchor* near = nullptr, int i = 0,
+                         bool* was_near = nullptr) {
   ChainJoints j;
   j.theta = near ? near_theta(*near, i, C, was_near) : std::atan2(C.y(), C.x());  // Eq. 2
   j.cphi = (machine.r_base - rho) / machine.l_link;
@@ -252,9 +250,9 @@ PoseCheck check_pose(const Machine& machine, const Vector6d& x) {
 
 // The pose level of inverse_kinematics() without its throw: the workspace check of x, and if it
 // passes k filled as inverse_kinematics() fills it (else k is partly written). With `near`, the
-// Euler angles' trig and theta_i from that pose (NearbyPose): the same to an ulp.
+// Euler angles' trig and theta_i from that pose (KinematicsAnchor): the same to an ulp.
 static PoseCheck pose_level(const Machine& machine, const Vector6d& x, PkmKinematics& k,
-                            const NearbyPose* near = nullptr, bool* was_near = nullptr);
+                            const KinematicsAnchor* near = nullptr, bool* was_near = nullptr);
 
 void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics& k) {
   const PoseCheck check = pose_level(machine, x, k);
@@ -272,7 +270,7 @@ void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics
 // x as the anchor, from libm's trig at x and the joints' C_i and q computed from it.
 static void set_anchor(const Vector6d& x, const EulerTrig& trig,
                        const std::array<Eigen::Vector3d, 3>& C, const Vector6d& q,
-                       NearbyPose& anchor) {
+                       KinematicsAnchor& anchor) {
   anchor.eta = x.tail<3>();
   anchor.trig = trig.values();
   for (std::size_t i = 0; i < 3; ++i) {
@@ -297,9 +295,9 @@ void inverse_kinematics(const Machine& machine, const Vector6d& x, PkmKinematics
 // q_a at x alone, through the same chain_centres() and chain_joints() as pose_level() (so the
 // same bits), for the forward kinematics' residual at its guess; false, q unset, when x is
 // outside the workspace. With `anchor`: from the anchor where x's angles and joint angles are
-// within kNearAngle of its (NearbyPose), else by libm, and x becomes the anchor.
+// within kNearAngle of its (KinematicsAnchor), else by libm, and x becomes the anchor.
 static bool joint_positions(const Machine& machine, const Vector6d& x, Vector6d& q,
-                            NearbyPose* anchor = nullptr) {
+                            KinematicsAnchor* anchor = nullptr) {
   if (!x.allFinite()) return false;
   Eigen::Matrix3d R;
   std::array<Eigen::Vector3d, 3> s, C;
@@ -328,7 +326,7 @@ static bool joint_positions(const Machine& machine, const Vector6d& x, Vector6d&
 }
 
 static PoseCheck pose_level(const Machine& machine, const Vector6d& x, PkmKinematics& k,
-                            const NearbyPose* near, bool* was_near) {
+                            const KinematicsAnchor* near, bool* was_near) {
   PoseCheck check;
   if (!x.allFinite()) {
     check.issue = PoseIssue::not_finite;
@@ -667,8 +665,8 @@ static FkResult forward_kinematics_from(const Machine& machine, const Vector6d& 
   // gets the full pose level there only if the chord steps give up before moving.
   const bool try_chord = chord != nullptr && chord->valid;
   // The pose whose trig and joint angles the guess's joints and the chord steps' pose levels
-  // start from (NearbyPose): the chord's anchor, kept from call to call.
-  NearbyPose* anchor = try_chord ? &chord->anchor : nullptr;
+  // start from (KinematicsAnchor): the chord's anchor, kept from call to call.
+  KinematicsAnchor* anchor = try_chord ? &chord->anchor : nullptr;
   Vector6d q_guess;
   bool k_at_x = false;
   // The iteration starts at the first of x_guess and x_fallback inside the workspace; the

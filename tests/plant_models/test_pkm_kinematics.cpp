@@ -313,7 +313,7 @@ TEST_CASE(
     "and so does inverse_kinematics with an anchor") {
   // With a chord, the guess's joints and the chord steps' pose levels start from the chord's
   // anchor, a pose libm computed up to 1e-3 rad away (sin and cos by the angle sum, theta_i by
-  // the small angle from the anchor's C_i: NearbyPose in pkm_kinematics.cpp). The kinematics at
+  // the small angle from the anchor's C_i: KinematicsAnchor in pkm_kinematics.h). The kinematics at
   // the answer must still be the pose level at that answer: R and H to a few eps entry by entry,
   // the joint angles and the rows of J^-1 and J_phi to a few eps times chain i's amplification
   // of rounding, |C_i| / rho_i. First with a fresh chord (the guess becomes the anchor), guesses
