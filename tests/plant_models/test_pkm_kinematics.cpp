@@ -789,8 +789,11 @@ TEST_CASE(
     "[kinematics]") {
   // The reference: the textbook Gauss-Jordan with partial pivoting on [A | I], every step on
   // whole rows (what pkm_kinematics.cpp's inverse updated before it skipped the columns that are
-  // not read again). The scalings are those of PkmKinematics::J's documentation: A = S_q J^-1
-  // S_x^-1 with S_q = diag(r_b I, I), S_x = diag(I, r_pf I), and J = S_x^-1 A^-1 S_q.
+  // not read again, and now works in place, without the identity's columns that have not been
+  // reached yet). The in-place version can differ from it only in the sign of an exact zero,
+  // where a multiplier is exactly 0; these matrices have none outside their singular rows, so
+  // the bits are compared. The scalings are those of PkmKinematics::J's documentation:
+  // A = S_q J^-1 S_x^-1 with S_q = diag(r_b I, I), S_x = diag(I, r_pf I), and J = S_x^-1 A^-1 S_q.
   const auto reference = [](const Matrix6d& A, Matrix6d& inv) {
     Eigen::Matrix<double, 6, 12, Eigen::RowMajor> W;
     W.leftCols<6>() = A;
