@@ -83,6 +83,27 @@ Geometry<T> geometry_t(const Machine& m, const Eigen::Matrix<T, 6, 1>& x) {
   return g;
 }
 
+// The platform disk at p + l_tool a and the rotor at p + (l_tool/2) a (Eq. 17), both symmetric
+// about the tool axis a, enter M and the body forces only through these sums over the two.
+struct AxisBodies {
+  double m = 0.0, ml = 0.0, mll = 0.0, Ip = 0.0, dI = 0.0;  // sum m, m l, m l^2, Ip, Ia - Ip
+};
+
+AxisBodies axis_bodies(const Machine& m) {
+  const double bodies[2][4] = {
+      {m.m_platform, m.l_tool, m.platform_inertia_axial(), m.platform_inertia_perp()},
+      {m.m_rotor, 0.5 * m.l_tool, m.rotor_inertia_axial(), m.rotor_inertia_perp()}};
+  AxisBodies s;
+  for (const auto& b : bodies) {
+    s.m += b[0];
+    s.ml += b[0] * b[1];
+    s.mll += b[0] * b[1] * b[1];
+    s.Ip += b[3];
+    s.dI += b[2] - b[3];
+  }
+  return s;
+}
+
 // M(x) by energy equivalence (Eqs. 7-13 in task coordinates): every body velocity is written as
 // a Jacobian times x_dot, M = sum J_v^T m J_v + J_w^T I J_w. Every velocity of chain i is a
 // linear function of C_i_dot = G_i x_dot (theta_i, rho_i, phi_i and d_i depend on C_i alone), so
@@ -148,19 +169,10 @@ Eigen::Matrix<T, 6, 6> accumulate_mass(const Machine& m, const GeometryView<T>& 
     Mee.noalias() += b_e.transpose() * w_e;
     Mee.noalias() += b_z.transpose() * w_z;
   }
-  // Platform disk at p + l_tool a and rotor at p + (l_tool/2) a (Eq. 17); omega = H eta_dot. A
-  // point s = l_b a moves at p_dot + B_b eta_dot with B_b = l_b B_a, (B_a)_j = H_j x a.
-  const double bodies[2][4] = {
-      {m.m_platform, m.l_tool, m.platform_inertia_axial(), m.platform_inertia_perp()},
-      {m.m_rotor, 0.5 * m.l_tool, m.rotor_inertia_axial(), m.rotor_inertia_perp()}};
-  T m_b(0.0), ml_b(0.0), mll_b(0.0), Ip_b(0.0), dI_b(0.0);  // sum m, m l, m l^2, Ip, Ia - Ip
-  for (const auto& b : bodies) {
-    m_b += T(b[0]);
-    ml_b += T(b[0] * b[1]);
-    mll_b += T(b[0] * b[1] * b[1]);
-    Ip_b += T(b[3]);
-    dI_b += T(b[2] - b[3]);
-  }
+  // Platform and rotor (AxisBodies); omega = H eta_dot. A point s = l_b a moves at
+  // p_dot + B_b eta_dot with B_b = l_b B_a, (B_a)_j = H_j x a.
+  const AxisBodies ab = axis_bodies(m);
+  const T m_b(ab.m), ml_b(ab.ml), mll_b(ab.mll), Ip_b(ab.Ip), dI_b(ab.dI);
   M3 Ba;
   for (int j = 0; j < 3; ++j) Ba.col(j) = g.H.col(j).cross(g.axis);
   Eigen::Matrix<T, 1, 3> aH;  // a^T H = [cos beta, 0, 1]
@@ -360,23 +372,11 @@ struct GeneralizedForces {
     g_moment += k.s[i].cross(Fg);
     U += g0 * (m_sl * k.q_a[3 + i] + 0.5 * m_l * (k.q_a[3 + i] + k.C[i].z()));
   }
-  // Platform disk at p + l_tool a and rotor at p + (l_tool/2) a (Eq. 17), both symmetric about
-  // the axis a: a point l_b a accelerates at p_dd + l_b v with v = omega_dot x a +
-  // omega x (omega x a), so the two bodies enter through their sums m, m l, m l^2, Ip and
-  // Ia - Ip (as in accumulate_mass()); I omega = Ip omega + (Ia - Ip) (a.omega) a, and
+  // Platform and rotor (AxisBodies): a point l_b a accelerates at p_dd + l_b v with
+  // v = omega_dot x a + omega x (omega x a); I omega = Ip omega + (Ia - Ip) (a.omega) a, and
   // omega x I omega = (Ia - Ip) (a.omega) omega x a.
-  const double bodies[2][4] = {{machine.m_platform, machine.l_tool,
-                                machine.platform_inertia_axial(), machine.platform_inertia_perp()},
-                               {machine.m_rotor, 0.5 * machine.l_tool,
-                                machine.rotor_inertia_axial(), machine.rotor_inertia_perp()}};
-  double m_b = 0.0, ml_b = 0.0, mll_b = 0.0, Ip_b = 0.0, dI_b = 0.0;
-  for (const auto& b : bodies) {
-    m_b += b[0];
-    ml_b += b[0] * b[1];
-    mll_b += b[0] * b[1] * b[1];
-    Ip_b += b[3];
-    dI_b += b[2] - b[3];
-  }
+  const AxisBodies ab = axis_bodies(machine);
+  const double m_b = ab.m, ml_b = ab.ml, mll_b = ab.mll, Ip_b = ab.Ip, dI_b = ab.dI;
   const Eigen::Vector3d& om = k.omega;
   const Eigen::Vector3d& ax = k.axis;
   const Eigen::Vector3d om_x_a = om.cross(ax);

@@ -55,7 +55,7 @@ namespace {
 
 // sin and cos of the ZYZ Euler angles, computed once per pose (R, H and the workspace test share
 // them).
-// The anchored trig (kNearAngle, rotate_near) is support/near_trig.h's.
+// The anchored trig (kNearAngle, sincos_near) is support/near_trig.h's.
 struct EulerTrig {
   double ca, sa, cb, sb, cg, sg;
   EulerTrig(double alpha, double beta, double gamma)
@@ -69,18 +69,9 @@ struct EulerTrig {
   // its reference by the angle sum, the others by libm.
   EulerTrig(const std::array<double, 6>& ref, const Eigen::Vector3d& eta_ref,
             const Eigen::Vector3d& eta) {
-    const auto one = [](double c, double s, double a_ref, double a, double& c_out, double& s_out) {
-      const double d = a - a_ref;
-      if (std::abs(d) <= kNearAngle) {
-        rotate_near(c, s, d, c_out, s_out);
-      } else {
-        c_out = std::cos(a);
-        s_out = std::sin(a);
-      }
-    };
-    one(ref[0], ref[1], eta_ref[0], eta[0], ca, sa);
-    one(ref[2], ref[3], eta_ref[1], eta[1], cb, sb);
-    one(ref[4], ref[5], eta_ref[2], eta[2], cg, sg);
+    sincos_near(eta[0], AngleAnchor{eta_ref[0], ref[0], ref[1], true}, sa, ca);
+    sincos_near(eta[1], AngleAnchor{eta_ref[1], ref[2], ref[3], true}, sb, cb);
+    sincos_near(eta[2], AngleAnchor{eta_ref[2], ref[4], ref[5], true}, sg, cg);
   }
   std::array<double, 6> values() const { return {ca, sa, cb, sb, cg, sg}; }
 };
@@ -327,14 +318,15 @@ static bool joint_positions(const Machine& machine, const Vector6d& x, Vector6d&
 
 static PoseCheck pose_level(const Machine& machine, const Vector6d& x, PkmKinematics& k,
                             const KinematicsAnchor* near, bool* was_near) {
+  if (near && !near->valid) near = nullptr;
   PoseCheck check;
   if (!x.allFinite()) {
     check.issue = PoseIssue::not_finite;
   } else {
-    const EulerTrig trig = near && near->valid ? EulerTrig(near->trig, near->eta, x.tail<3>())
-                                               : EulerTrig(x[3], x[4], x[5]);
+    const EulerTrig trig =
+        near ? EulerTrig(near->trig, near->eta, x.tail<3>()) : EulerTrig(x[3], x[4], x[5]);
     check = chain_centres(machine, x, trig, k.R, k.s, k.C, k.rho);
-    if (near && near->valid && near_workspace_boundary(machine, trig.sb, k.rho)) {
+    if (near && near_workspace_boundary(machine, trig.sb, k.rho)) {
       if (was_near) *was_near = false;
       return pose_level(machine, x, k);
     }
@@ -350,8 +342,7 @@ static PoseCheck pose_level(const Machine& machine, const Vector6d& x, PkmKinema
     const Eigen::Vector3d& s = k.s[i];
     const Eigen::Vector3d& C = k.C[i];
     const double rho = k.rho[i];
-    const auto [theta, d, cphi, sphi] =
-        chain_joints(machine, C, rho, near && near->valid ? near : nullptr, i, was_near);
+    const auto [theta, d, cphi, sphi] = chain_joints(machine, C, rho, near, i, was_near);
     k.u[i] = Eigen::Vector3d(C.x() / rho, C.y() / rho, 0.0);
     k.e[i] = Eigen::Vector3d(-C.y() / rho, C.x() / rho, 0.0);
     k.B[i] = Eigen::Vector3d(machine.r_base * k.u[i].x(), machine.r_base * k.u[i].y(), d);

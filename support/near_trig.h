@@ -30,17 +30,22 @@ struct AngleAnchor {
   bool valid = false;
 };
 
-/// sin and cos of a: from the anchor where a is within kNearAngle of it, else by libm, and a
-/// becomes the anchor (tests/support/test_near_trig.cpp).
-inline void sincos_anchored(double a, AngleAnchor& anchor, double& s, double& c) noexcept {
+/// sin and cos of a: from the anchor where it is valid and a is within kNearAngle of it (true),
+/// else by libm (false). The anchor is not changed.
+inline bool sincos_near(double a, const AngleAnchor& anchor, double& s, double& c) noexcept {
   const double d = a - anchor.angle;
   if (anchor.valid && std::abs(d) <= kNearAngle) {
     rotate_near(anchor.c, anchor.s, d, c, s);
-    return;
+    return true;
   }
   s = std::sin(a);
   c = std::cos(a);
-  anchor = {a, c, s, std::isfinite(a)};
+  return false;
+}
+
+/// sincos_near(), and where libm computed, a becomes the anchor (tests/support/test_near_trig.cpp).
+inline void sincos_anchored(double a, AngleAnchor& anchor, double& s, double& c) noexcept {
+  if (!sincos_near(a, anchor, s, c)) anchor = {a, c, s, std::isfinite(a)};
 }
 
 }  // namespace ccs
