@@ -647,8 +647,7 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
                          "has, so no new cut can arise (the gap left is the measures' "
                          "certification gap plus the minorants' slack there)"
                        : "Not converged",
-          ex.iterations, ex.seconds,
-          ex.best < ex.start * (1.0 - 1e-9) ? "exact-optimal" : "LP's");
+          ex.iterations, ex.seconds, ex.best < ex.start * (1.0 - 1e-9) ? "exact-optimal" : "LP's");
       for (std::size_t j = 0; j < r.samples.size(); ++j)
         s += fmt::format("{} {} = {}", j == 0 ? "" : ",", r.samples[j].name,
                          val(r.combined.lambda.size() > static_cast<Eigen::Index>(j)
@@ -678,7 +677,8 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
     } else {
       s += matrix_block(st.K, "K") + "\n";
       s += fmt::format(
-          "From {} (worst normalized {} there, search values); {} evaluations, {:.2f} s. "
+          "From {} (worst normalized {} there, search values: H-infinity estimated); {} "
+          "evaluations, {:.2f} s. "
           "Continuous loop {}, sampled loop at {} Hz {} (spectral radius {}).\n\n",
           st.start, val(st.start_value, 6), st.evaluations, st.seconds,
           st.stable ? "stable" : "not stable", spec.servo_rate_hz,

@@ -794,7 +794,7 @@ HinfCertificate certify(const Sys& s, double gamma, double lower) {
   return cert;
 }
 
-HinfNorm hinf_core(const Sys& s, double rel_tol, const char* fn) {
+HinfNorm hinf_core(const Sys& s, double rel_tol, const char* fn, HinfMode mode) {
   HinfNorm out;
   if (s.m == 0 || s.p == 0) return out;
   if (s.n == 0 || s.B.isZero(0.0) || s.C.isZero(0.0)) {
@@ -819,8 +819,17 @@ HinfNorm hinf_core(const Sys& s, double rel_tol, const char* fn) {
       }
     }
     Peak ab;
-    if (ab13dd_peak(s, std::clamp(0.1 * rel_tol, 1e-13, 1e-6), ab) && ab.value > best.value)
-      best = ab;
+    const bool ab_ok = ab13dd_peak(s, std::clamp(0.1 * rel_tol, 1e-13, 1e-6), ab);
+    if (ab_ok && ab.value > best.value) best = ab;
+    // The estimate: the gamma the certified loop below tries first, unproven. Without AB13DD's
+    // peak (or with a zero one, which the loop below treats) the certified computation runs.
+    if (mode == HinfMode::kEstimate && ab_ok && best.value > 0.0) {
+      out.lower = best.value;
+      out.upper = best.value * (1.0 + rel_tol);
+      out.peak_frequency = best.w;  // discrete: rad/sample, converted by the caller
+      out.certified = false;
+      return out;
+    }
   }
   if (best.value == 0.0) {
     // sigma_max exactly 0 at 2n+2 distinct frequencies: a rational map of order n with that
@@ -886,22 +895,24 @@ double sigma_max_at(const StateSpace& H, double w, double T) {
 namespace {
 
 // Certified norms memoized by the exact content of the realization (its sizes and the bytes of
-// A, B, C, D, with the domain and rel_tol): hinf_core is a pure function of these, so a hit
+// A, B, C, D, with the domain, rel_tol and the mode): hinf_core is a pure function of these, so
+// a hit
 // returns what the computation would. One design meets the same decoupled part many times (an
 // axis's loop appears in the contour-velocity, lag-velocity and robust specs of every sample
 // and in the servo sweep), and computes each once. Bounded: cleared when full (4096 entries
 // or 16 MB of keys).
 class HinfMemo {
  public:
-  static std::string key(const StateSpace& H, bool discrete, double rel_tol) {
+  static std::string key(const StateSpace& H, bool discrete, double rel_tol, HinfMode mode) {
     const Eigen::Index dims[3] = {H.n_states(), H.n_inputs(), H.n_outputs()};
     std::string k;
-    k.reserve(sizeof dims + sizeof rel_tol + 1 +
+    k.reserve(sizeof dims + sizeof rel_tol + 2 +
               sizeof(double) *
                   static_cast<std::size_t>(H.A.size() + H.B.size() + H.C.size() + H.D.size()));
     k.append(reinterpret_cast<const char*>(dims), sizeof dims);
     k.append(reinterpret_cast<const char*>(&rel_tol), sizeof rel_tol);
     k.push_back(discrete ? 'd' : 'c');
+    k.push_back(mode == HinfMode::kCertified ? 'C' : 'E');
     for (const MatrixXd* M : {&H.A, &H.B, &H.C, &H.D})
       k.append(reinterpret_cast<const char*>(M->data()),
                sizeof(double) * static_cast<std::size_t>(M->size()));
@@ -949,7 +960,8 @@ HinfMemo& hinf_memo() {
 // part's certified bound, the lower the largest attained value, and the gap is no wider than
 // that of the part attaining the bound. Stability stays judged on the whole A, by the
 // project's rule (its rounding margin scales with the whole spectral radius).
-HinfNorm hinf_decoupled(const StateSpace& H, bool discrete, double rel_tol, const char* fn) {
+HinfNorm hinf_decoupled(const StateSpace& H, bool discrete, double rel_tol, const char* fn,
+                        HinfMode mode) {
   H.validate(fn);
   // Judged on every call, before any lookup: a part stored from a larger map was judged only
   // as part of that map's A.
@@ -961,17 +973,18 @@ HinfNorm hinf_decoupled(const StateSpace& H, bool discrete, double rel_tol, cons
   bool any = false;
   for (const DecoupledBlock& b : blocks) {
     if (b.inputs.empty() || b.outputs.empty()) continue;  // no part of the map
-    std::string k = HinfMemo::key(b.sys, discrete, rel_tol);
+    std::string k = HinfMemo::key(b.sys, discrete, rel_tol, mode);
     HinfNorm part;
     if (!memo.find(k, part)) {
       // One part is the whole map (in its own order), whose poles are known already.
       Eigen::VectorXcd part_poles = blocks.size() == 1     ? poles
                                     : b.sys.n_states() > 0 ? eigenvalues_balanced(b.sys.A)
                                                            : Eigen::VectorXcd();
-      part = hinf_core(balanced_sys(b.sys, discrete, std::move(part_poles)), rel_tol, fn);
+      part = hinf_core(balanced_sys(b.sys, discrete, std::move(part_poles)), rel_tol, fn, mode);
       memo.store(std::move(k), part);
     }
     out.certificate_tries += part.certificate_tries;
+    out.certified = out.certified && part.certified;
     out.upper = std::max(out.upper, part.upper);
     if (!any || part.lower > out.lower) {
       out.lower = part.lower;
@@ -986,19 +999,19 @@ HinfNorm hinf_decoupled(const StateSpace& H, bool discrete, double rel_tol, cons
 
 void clear_hinf_memo() { hinf_memo().clear(); }
 
-HinfNorm hinf_norm(const StateSpace& H, double rel_tol) {
+HinfNorm hinf_norm(const StateSpace& H, double rel_tol, HinfMode mode) {
   if (!(rel_tol >= 1e-14 && rel_tol <= 1e-2))
     throw InputError(fmt::format("hinf_norm: rel_tol must be in [1e-14, 1e-2]; found {}", rel_tol));
-  return hinf_decoupled(H, false, rel_tol, "hinf_norm");
+  return hinf_decoupled(H, false, rel_tol, "hinf_norm", mode);
 }
 
-HinfNorm hinf_norm_discrete(const StateSpace& H, double T, double rel_tol) {
+HinfNorm hinf_norm_discrete(const StateSpace& H, double T, double rel_tol, HinfMode mode) {
   if (!(rel_tol >= 1e-14 && rel_tol <= 1e-2))
     throw InputError(
         fmt::format("hinf_norm_discrete: rel_tol must be in [1e-14, 1e-2]; found {}", rel_tol));
   if (!(T > 0.0) || !std::isfinite(T))
     throw InputError(fmt::format("hinf_norm_discrete: sample time must be > 0 s, found {}", T));
-  HinfNorm out = hinf_decoupled(H, true, rel_tol, "hinf_norm_discrete");
+  HinfNorm out = hinf_decoupled(H, true, rel_tol, "hinf_norm_discrete", mode);
   out.peak_frequency /= T;
   return out;
 }

@@ -35,9 +35,21 @@
 
 namespace ccs {
 
+/// What a caller needs of the norm. kCertified: the interval above. kEstimate: for a search
+/// that certifies what it keeps (synthesis/sample_generation.h, synthesis/structured.h): the
+/// same peak search (the DC value, the poles, AB13DD) and upper = lower (1 + rel_tol), without
+/// the bounded-real-lemma certificate, so `upper` is NOT a proven bound (certified = false).
+/// It is the number the certified computation returns whenever its first certificate holds
+/// (certificate_tries == 1, the common case; tests/specs/test_hinf_estimate.cpp), without the
+/// certificate's Riccati solution, Newton refinement and check. Where AB13DD fails, the
+/// certified computation runs instead.
+enum class HinfMode { kCertified, kEstimate };
+
 struct HinfNorm {
   double lower = 0.0;           // attained: sigma_max at peak_frequency
-  double upper = 0.0;           // certified: ||H||_inf < upper (== lower only for H = 0)
+  double upper = 0.0;           // certified: ||H||_inf < upper (== lower only for H = 0);
+                                // with HinfMode::kEstimate, lower (1 + rel_tol) unproven
+  bool certified = true;        // false: upper is an estimate (HinfMode::kEstimate)
   double peak_frequency = 0.0;  // rad/s; +inf if the peak is the w -> inf limit sigma_max(D)
   int certificate_tries = 0;    // bounded-real-lemma checks the computation of this value
                                 // made (summed over the parts; a memo hit reports the count of
@@ -51,12 +63,14 @@ struct HinfNorm {
 ///         out of range.
 /// @throws NumericalError if no certificate holds within a gap of 1e-3 (the norm cannot be
 ///         certified; message names the best interval).
-[[nodiscard]] HinfNorm hinf_norm(const StateSpace& H, double rel_tol = 1e-10);
+[[nodiscard]] HinfNorm hinf_norm(const StateSpace& H, double rel_tol = 1e-10,
+                                 HinfMode mode = HinfMode::kCertified);
 
 /// Discrete-time H-infinity norm of a stable x[k+1] = A x[k] + B u[k], y = C x + D u with
 /// sample time T (s): sup over theta in [0, pi] of sigma_max(H(e^{j theta})). The peak
 /// frequency is reported in rad/s (theta / T, at most pi / T). As hinf_norm otherwise.
-[[nodiscard]] HinfNorm hinf_norm_discrete(const StateSpace& H, double T, double rel_tol = 1e-10);
+[[nodiscard]] HinfNorm hinf_norm_discrete(const StateSpace& H, double T, double rel_tol = 1e-10,
+                                          HinfMode mode = HinfMode::kCertified);
 
 /// The bounded-real-lemma check alone: does the certificate prove ||H||_inf < gamma?
 /// `margin` is the smallest eigenvalue of -S M S (S a diagonal scaling by powers of two) and

@@ -539,15 +539,15 @@ PeakToPeak peak_to_peak(const StateSpace& H, double rel_tol) {
 }
 
 RobustMeasure robust_measure(const StateSpace& T_uw, const StateSpace& T_ew, double delta_D,
-                             double delta_x, double rel_tol) {
+                             double delta_x, double rel_tol, HinfMode mode) {
   if (!(delta_D >= 0.0) || !(delta_x >= 0.0) || std::isinf(delta_D) || std::isinf(delta_x)) {
     throw InputError(
         fmt::format("robust_measure: delta_D and delta_x must be finite and >= 0; found {} and {}",
                     delta_D, delta_x));
   }
   RobustMeasure out;
-  out.T_uw_norm = hinf_norm(T_uw, rel_tol);
-  out.T_ew_norm = hinf_norm(T_ew, rel_tol);
+  out.T_uw_norm = hinf_norm(T_uw, rel_tol, mode);
+  out.T_ew_norm = hinf_norm(T_ew, rel_tol, mode);
   out.value = delta_D * out.T_uw_norm.upper + delta_x * out.T_ew_norm.upper;  // phi_ROBUST
   out.lower = delta_D * out.T_uw_norm.lower + delta_x * out.T_ew_norm.lower;
   return out;

@@ -107,8 +107,10 @@ struct RobustMeasure {
 /// [Delta_D, Delta_x] [T_uw; T_ew], and its gain is at most the sum above, so value < 1
 /// guarantees robust stability (and the margin, robust performance). Both norms are convex in
 /// H, so the sum is a convex spec.
+/// mode: of both norms (specs/hinf_norm.h); with HinfMode::kEstimate `value` is not proven.
 /// @throws InputError if delta_D or delta_x is negative, or as hinf_norm.
 [[nodiscard]] RobustMeasure robust_measure(const StateSpace& T_uw, const StateSpace& T_ew,
-                                           double delta_D, double delta_x, double rel_tol = 1e-10);
+                                           double delta_D, double delta_x, double rel_tol = 1e-10,
+                                           HinfMode mode = HinfMode::kCertified);
 
 }  // namespace ccs

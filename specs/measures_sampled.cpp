@@ -251,22 +251,22 @@ double h2_norm_sampled(const SampledLoop& loop, const std::vector<int>& inputs,
 }
 
 HinfNorm hinf_norm_sampled(const SampledLoop& loop, const std::vector<int>& inputs,
-                           const std::vector<int>& outputs, double rel_tol) {
+                           const std::vector<int>& outputs, double rel_tol, HinfMode mode) {
   require_stable(loop, "hinf_norm_sampled");
-  return hinf_norm_discrete(select_channels(loop.H, inputs, outputs), loop.T, rel_tol);
+  return hinf_norm_discrete(select_channels(loop.H, inputs, outputs), loop.T, rel_tol, mode);
 }
 
 RobustMeasure robust_measure_sampled(const SampledLoop& loop, const std::vector<int>& inputs,
                                      const std::vector<int>& effort_outputs,
                                      const std::vector<int>& error_outputs, double delta_D,
-                                     double delta_x, double rel_tol) {
+                                     double delta_x, double rel_tol, HinfMode mode) {
   if (!(delta_D >= 0.0) || !(delta_x >= 0.0) || std::isinf(delta_D) || std::isinf(delta_x))
     throw InputError(fmt::format(
         "robust_measure_sampled: delta_D and delta_x must be finite and >= 0; found {} and {}",
         delta_D, delta_x));
   RobustMeasure out;
-  out.T_uw_norm = hinf_norm_sampled(loop, inputs, effort_outputs, rel_tol);
-  out.T_ew_norm = hinf_norm_sampled(loop, inputs, error_outputs, rel_tol);
+  out.T_uw_norm = hinf_norm_sampled(loop, inputs, effort_outputs, rel_tol, mode);
+  out.T_ew_norm = hinf_norm_sampled(loop, inputs, error_outputs, rel_tol, mode);
   out.value = delta_D * out.T_uw_norm.upper + delta_x * out.T_ew_norm.upper;
   out.lower = delta_D * out.T_uw_norm.lower + delta_x * out.T_ew_norm.lower;
   return out;

@@ -36,9 +36,10 @@ namespace ccs {
                                      const std::vector<int>& outputs);
 
 /// Discrete H-infinity norm of w[k] -> z[k] on the unit circle (hinf_norm_discrete; the peak
-/// frequency in rad/s, at most pi / T).
+/// frequency in rad/s, at most pi / T; mode as there).
 [[nodiscard]] HinfNorm hinf_norm_sampled(const SampledLoop& loop, const std::vector<int>& inputs,
-                                         const std::vector<int>& outputs, double rel_tol = 1e-10);
+                                         const std::vector<int>& outputs, double rel_tol = 1e-10,
+                                         HinfMode mode = HinfMode::kCertified);
 
 /// Peak of ||z(t)||_2 over all t >= 0 (between samples included) for the step w(t) =
 /// input_scale (empty = ones) applied from t = 0. Method: the discrete loop is marched sample
@@ -70,9 +71,11 @@ namespace ccs {
                                               const std::vector<int>& outputs,
                                               double rel_tol = 1e-10);
 
-/// phi_ROBUST on the sampled loop (discrete H-infinity norms of w -> effort and w -> error).
+/// phi_ROBUST on the sampled loop (discrete H-infinity norms of w -> effort and w -> error;
+/// mode as in robust_measure).
 [[nodiscard]] RobustMeasure robust_measure_sampled(
     const SampledLoop& loop, const std::vector<int>& inputs, const std::vector<int>& effort_outputs,
-    const std::vector<int>& error_outputs, double delta_D, double delta_x, double rel_tol = 1e-10);
+    const std::vector<int>& error_outputs, double delta_D, double delta_x, double rel_tol = 1e-10,
+    HinfMode mode = HinfMode::kCertified);
 
 }  // namespace ccs

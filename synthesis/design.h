@@ -18,6 +18,7 @@
 #include "lp/lambda_lp.h"
 #include "plant_models/generalized_plant.h"
 #include "plant_models/state_space.h"
+#include "specs/hinf_norm.h"
 #include "specs/spec_file.h"
 #include "synthesis/exact_lambda.h"
 #include "synthesis/progress.h"
@@ -199,23 +200,28 @@ struct CombinationError {
 
 /// A spec's value on one closed loop: a certified interval [lower, value].
 struct SpecValue {
-  double value = 0.0;  // certified upper bound; the verdict and the LP use this
-  double lower = 0.0;  // attained value (a witness: sigma_max at a frequency, y at a time)
+  double value = 0.0;     // certified upper bound; the verdict and the LP use this
+  double lower = 0.0;     // attained value (a witness: sigma_max at a frequency, y at a time)
+  bool certified = true;  // false: an H-infinity estimate inside a search (HinfMode::kEstimate)
 };
 
 /// Evaluates one spec on a closed loop H (w -> z of the plant), certified to the relative gap
 /// rel_tol (1e-10 for every reported value; a search may ask for less). With need_lower =
 /// false the caller uses `value` alone (a search): it is the same number, and `lower` is then
 /// a cruder witness where polishing it costs work (the step peak's at its best sample, not at
-/// the local maximum; specs/measures.h). Throws InputError if H is not stable (the measures are
-/// defined for stable H only), NumericalError if the measure cannot certify its value.
+/// the local maximum; specs/measures.h). hinf: HinfMode::kEstimate for a search that certifies
+/// what it keeps; the H-infinity and robust values are then not proven (certified = false;
+/// specs/hinf_norm.h). Throws InputError if H is not stable (the measures are defined for
+/// stable H only), NumericalError if the measure cannot certify its value.
 [[nodiscard]] SpecValue evaluate_spec(const MeasureSpec& spec, const StateSpace& H,
-                                      double rel_tol = 1e-10, bool need_lower = true);
+                                      double rel_tol = 1e-10, bool need_lower = true,
+                                      HinfMode hinf = HinfMode::kCertified);
 
 /// The same spec on a sampled-data loop (specs/measures_sampled.h), in the same unit. Throws
 /// InputError if the loop is not stable, NumericalError if the measure cannot certify.
 [[nodiscard]] SpecValue evaluate_spec_sampled(const MeasureSpec& spec, const SampledLoop& loop,
-                                              double rel_tol = 1e-10);
+                                              double rel_tol = 1e-10,
+                                              HinfMode hinf = HinfMode::kCertified);
 
 /// The sample controller of a spec entry as a state space u = K y. LQR samples are computed
 /// here (see the sign convention in plant_models/generalized_plant.h).

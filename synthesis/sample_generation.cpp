@@ -24,8 +24,12 @@ namespace ccs {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
-constexpr double kSearchRelTol = 1e-3;  // certified gap of the values inside a search
-constexpr double kDecades = 2.0;        // search box: start +- this many decades per weight
+// The gap of the values inside a search. Their H-infinity parts are estimates (HinfMode::
+// kEstimate: AB13DD's peak times 1 + the gap, the number the certificate proves whenever its
+// first try holds): a search visits ~150 candidates for each one it keeps, and the one it
+// keeps is certified before the pool takes it.
+constexpr double kSearchRelTol = 1e-3;
+constexpr double kDecades = 2.0;  // search box: start +- this many decades per weight
 // The measurement-noise weights of LQG samples move the filter's bandwidth only as their
 // fourth root on a double integrator (omega_f ~ (W/V)^(1/4)), so their box is wider.
 constexpr double kNoiseDecades = 4.0;
@@ -50,7 +54,7 @@ bool measures_full_state(const GeneralizedPlant& P) {
 std::vector<double> scored_values(const SpecFile& spec, const GeneralizedPlant& P,
                                   const ControllerSpec& c, double rel_tol,
                                   const Eigen::VectorXd* prices, double abandon_above,
-                                  double* partial = nullptr);
+                                  double* partial = nullptr, HinfMode hinf = HinfMode::kCertified);
 
 double priced_score(const std::vector<double>& v, const SpecFile& spec, const Eigen::VectorXd& y) {
   if (v.empty()) return kInf;
@@ -105,7 +109,7 @@ double search_objective_impl(unsigned n, const double* x, SearchData* d) {
   try {
     double partial = 0.0;
     v = scored_values(*d->spec, *d->P, family_spec(theta, *d->family, "candidate"), kSearchRelTol,
-                      d->prices, 1.5 * d->best, &partial);
+                      d->prices, 1.5 * d->best, &partial, HinfMode::kEstimate);
     if (!v.empty() && std::isfinite(d->best) && partial > 1.5 * d->best)
       return std::min(partial, 1e30);
   } catch (const InputError&) {
@@ -194,10 +198,10 @@ LambdaResult solve_pool(const SpecFile& spec, const Eigen::MatrixXd& phi,
 std::vector<double> scored_values(const SpecFile& spec, const GeneralizedPlant& P,
                                   const ControllerSpec& c, double rel_tol,
                                   const Eigen::VectorXd* prices, double abandon_above,
-                                  double* partial) {
+                                  double* partial, HinfMode hinf) {
   const StateSpace K = sample_controller(spec, P, c);
   const StateSpace Kd = sample_controller_discrete(spec, P, c, K);
-  return search_values(spec, P, K, Kd, rel_tol, prices, abandon_above, partial);
+  return search_values(spec, P, K, Kd, rel_tol, prices, abandon_above, partial, hinf);
 }
 
 }  // namespace
@@ -205,7 +209,7 @@ std::vector<double> scored_values(const SpecFile& spec, const GeneralizedPlant& 
 std::vector<double> search_values(const SpecFile& spec, const GeneralizedPlant& P,
                                   const StateSpace& K, const StateSpace& Kd, double rel_tol,
                                   const Eigen::VectorXd* prices, double abandon_above,
-                                  double* partial) {
+                                  double* partial, HinfMode hinf) {
   // The sampled loop first: it is the cheaper test and the one a fast gain fails.
   const SampledLoop sl = sampled_closed_loop(P, Kd, 1.0 / spec.servo_rate_hz);
   if (!sl.stable) return {};
@@ -246,9 +250,9 @@ std::vector<double> search_values(const SpecFile& spec, const GeneralizedPlant& 
       [&](std::size_t i) {
         const MeasureSpec& m = spec.specs[tasks[i].k];
         try {
-          task_value[i] = tasks[i].sampled ? evaluate_spec_sampled(m, sl, rel_tol).value
+          task_value[i] = tasks[i].sampled ? evaluate_spec_sampled(m, sl, rel_tol, hinf).value
                                            : evaluate_spec(m, cl.H, rel_tol,
-                                                           /*need_lower=*/false)
+                                                           /*need_lower=*/false, hinf)
                                                  .value;
         } catch (...) {
           task_error[i] = std::current_exception();
@@ -264,9 +268,9 @@ std::vector<double> search_values(const SpecFile& spec, const GeneralizedPlant& 
         if (task_error[j]) std::rethrow_exception(task_error[j]);
       v[k] = sampled_domain ? task_value[i] : std::max(task_value[i + 1], task_value[i]);
     } else if (sampled_domain) {
-      v[k] = evaluate_spec_sampled(m, sl, rel_tol).value;
+      v[k] = evaluate_spec_sampled(m, sl, rel_tol, hinf).value;
     } else {
-      v[k] = evaluate_spec(m, cl.H, rel_tol, /*need_lower=*/false).value;
+      v[k] = evaluate_spec(m, cl.H, rel_tol, /*need_lower=*/false, hinf).value;
     }
     if (prices) {
       sum += (*prices)(static_cast<Eigen::Index>(k)) * v[k] / m.max;
@@ -402,6 +406,20 @@ SampleGenerationResult generate_samples(const SpecFile& spec, const GeneralizedP
     if (rc < 0 && rc != NLOPT_ROUNDOFF_LIMITED && !std::isfinite(d.best))
       throw NumericalError(
           fmt::format("samples.generate: NLopt Subplex failed (code {})", static_cast<int>(rc)));
+    // The search scored its candidates with H-infinity estimates (kSearchRelTol): the one it
+    // keeps is certified before the acceptance below and the pool use its values. Where the
+    // certificate moves a value (an estimate that missed a peak), the certified one counts.
+    if (std::isfinite(d.best)) {
+      try {
+        d.best_values = scored_values(spec, P, family_spec(d.best_theta, family, "candidate"),
+                                      kSearchRelTol, nullptr, kInf);
+      } catch (const std::runtime_error& e) {  // NumericalError, InputError
+        out.stop_reason =
+            fmt::format("the search's best {} sample could not be certified ({}); no sample added",
+                        family.output_feedback ? "LQG" : "LQR", e.what());
+        break;
+      }
+    }
     // Improves the LP only if it scores below t under the LP's prices; 1e-6 relative keeps
     // rounding out.
     const double priced = priced_score(d.best_values, spec, prices);

@@ -24,9 +24,13 @@
 // with gradients), within 2 decades of the start, from the given sample that scores best
 // under y (an LQR sample's own Q; for any other sample diag(C_y' K' R K C_y), the weights
 // under which its own gain costs what an LQR gain of that size would). An unstable or
-// uncertifiable candidate scores +inf. Spec values in the search are certified to a relative
-// gap of 1e-3 (the reported ones, by run_design, to 1e-10). The search prices are the LP's
-// with 10 % spread evenly (see sample_generation.cpp); acceptance uses the LP's own.
+// uncertifiable candidate scores +inf. Spec values in the search have a relative gap of 1e-3,
+// their H-infinity parts estimated (specs/hinf_norm.h HinfMode::kEstimate: the certificate
+// proves the same number whenever its first try holds; on the default spec the searches'
+// certificates were a third of the design's CPU time), and the search's best candidate is
+// certified to that gap before it joins the pool (the reported values, by run_design, to
+// 1e-10). The search prices are the LP's with 10 % spread evenly (see sample_generation.cpp);
+// acceptance uses the LP's own.
 //
 // Stops when the LP bound is <= 1 - target_margin on every spec, when the best sample found
 // does not score below t (reported; the search is local, so this is not a proof that no LQR
@@ -37,6 +41,7 @@
 #include <string>
 #include <vector>
 
+#include "specs/hinf_norm.h"
 #include "specs/spec_file.h"
 #include "synthesis/progress.h"
 
@@ -86,14 +91,14 @@ struct SampleGenerationResult {
 /// side on the worker pool (one after the other on this thread when the pool is busy, e.g.
 /// inside a pool task, or cannot be used); the values, the abandoned specs and the partial sum
 /// are those of the serial evaluation. Of a spec whose two values both fail, the sampled one's
-/// exception is thrown.
+/// exception is thrown. hinf: HinfMode::kEstimate inside a search (the H-infinity and robust
+/// values AB13DD's estimates, not proven: specs/hinf_norm.h), whose caller certifies what it
+/// keeps.
 /// @throws NumericalError if a value cannot be certified.
-[[nodiscard]] std::vector<double> search_values(const SpecFile& spec, const GeneralizedPlant& P,
-                                                const StateSpace& K, const StateSpace& Kd,
-                                                double rel_tol,
-                                                const Eigen::VectorXd* prices = nullptr,
-                                                double abandon_above = 1e300,
-                                                double* partial = nullptr);
+[[nodiscard]] std::vector<double> search_values(
+    const SpecFile& spec, const GeneralizedPlant& P, const StateSpace& K, const StateSpace& Kd,
+    double rel_tol, const Eigen::VectorXd* prices = nullptr, double abandon_above = 1e300,
+    double* partial = nullptr, HinfMode hinf = HinfMode::kCertified);
 
 /// Generates LQR samples as described above. phi: n_specs x n_given values of the given
 /// samples in the design's domain, usable: which of them the LP may use. The names avoid

@@ -26,6 +26,8 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+// The gap of the search's values, whose H-infinity parts are estimates (HinfMode::kEstimate,
+// specs/hinf_norm.h): the gain the search keeps is certified below at the reported accuracy.
 constexpr double kSearchRelTol = 1e-6;
 constexpr double kPenalty = 1e6;  // normalized value of an unusable candidate
 
@@ -90,7 +92,8 @@ struct Search {
     std::vector<double> v;
     try {
       const StateSpace Ks = StateSpace::gain(K);
-      v = search_values(*spec, *P, Ks, Ks, kSearchRelTol);
+      v = search_values(*spec, *P, Ks, Ks, kSearchRelTol, nullptr, 1e300, nullptr,
+                        HinfMode::kEstimate);
     } catch (const NumericalError&) {
       v.clear();
     } catch (const InputError&) {

@@ -13,7 +13,8 @@
 // pool, or on threads of their own when it is busy); the better end wins (the earlier start on
 // a tie, as in a serial run). The values
 // scored in the search are those of the generated samples (synthesis/sample_generation.h:
-// search_values; both loops must be stable), certified to a relative gap of 1e-6. The answer
+// search_values; both loops must be stable) to a relative gap of 1e-6, their H-infinity parts
+// estimated, not certified (specs/hinf_norm.h HinfMode::kEstimate). The answer
 // is then certified like K*: every spec on the continuous loop and on the sampled loop at the
 // servo rate (a static gain runs unchanged), to 1e-10, with the project's stability rules.
 //
@@ -34,8 +35,9 @@ struct StructuredResult {
   std::string form;             // "static" | "diagonal_pd"
   Eigen::MatrixXd K;            // n_u x n_y, u = K y (continuous and at the servo rate)
   std::string start;            // the start the answer came from
-  double start_value = 0.0;     // F at that start, search values (+inf if unusable)
-  double search_value = 0.0;    // F at the answer, search values
+  double start_value = 0.0;     // F at that start, search values (H-infinity estimated;
+                                // +inf if unusable)
+  double search_value = 0.0;    // F at the answer, search values (the same)
   bool stable = false;          // continuous loop (project rule)
   bool sampled_stable = false;  // sampled loop at the servo rate
   double sampled_spectral_radius = 0.0;

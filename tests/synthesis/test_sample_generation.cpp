@@ -377,3 +377,38 @@ TEST_CASE("search values are the serial ones when shared across the cores, aband
     }
   }
 }
+
+TEST_CASE("a search's values with H-infinity estimates are the certified ones on the paper's case",
+          "[synthesis][generation][estimate]") {
+  // What lets the searches score candidates by estimates (HinfMode::kEstimate): where every
+  // certificate holds at its first try, the searches see the certified numbers to the bit, so
+  // they walk as they would with certified values. Checked on the paper's samples and on the
+  // gains a search around them visits (each gain scaled by 0.5 .. 2), at both searches' gaps,
+  // in both domains.
+  const std::string path = std::string(CCS_SOURCE_DIR) + "/examples/mmt_3pprs.toml";
+  int compared = 0;
+  for (const bool sampled : {false, true}) {
+    SpecFile spec = parse_spec(slurp(path), path);
+    if (sampled) spec.domain = DesignDomain::kSampled;
+    for (const auto& c : spec.controllers)
+      for (const double scale : {0.5, 0.8, 1.0, 1.25, 2.0})
+        for (const double rel_tol : {1e-3, 1e-6}) {
+          INFO((sampled ? "sampled, " : "continuous, ")
+               << c.name << " x " << scale << ", gap " << rel_tol);
+          const StateSpace K = StateSpace::gain(scale * c.gain);
+          clear_hinf_memo();
+          std::vector<double> certified;
+          try {
+            certified = search_values(spec, spec.plant, K, K, rel_tol);
+          } catch (const NumericalError&) {
+            continue;  // a gain whose values cannot be certified: no number to compare
+          }
+          clear_hinf_memo();
+          const std::vector<double> estimated = search_values(
+              spec, spec.plant, K, K, rel_tol, nullptr, 1e300, nullptr, HinfMode::kEstimate);
+          CHECK(estimated == certified);
+          if (!certified.empty()) ++compared;
+        }
+  }
+  CHECK(compared >= 60);  // of 100: the rest unstable at the servo rate
+}
