@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <complex>
 #include <cstddef>
@@ -183,6 +184,54 @@ Terms riccati_terms(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q, con
   return t;
 }
 
+// The parts of a CARE that no entry of A, B, Q, R or N couples: the connected components of
+// the graph on the n states and m inputs whose edges are the nonzero entries (exact zeros
+// only). Each part's states and inputs ascending; one part (all of them) when nothing
+// decouples or some part has no state or no input (no CARE of its own).
+struct CarePart {
+  std::vector<Index> states, inputs;
+};
+
+std::vector<CarePart> care_parts(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q,
+                                 const MatrixXd& R, const MatrixXd& N) {
+  const Index n = A.rows(), m = B.cols();
+  std::vector<Index> parent(static_cast<std::size_t>(n + m));
+  for (Index i = 0; i < n + m; ++i) parent[static_cast<std::size_t>(i)] = i;
+  const auto root = [&](Index i) {
+    while (parent[static_cast<std::size_t>(i)] != i)
+      i = parent[static_cast<std::size_t>(i)] =
+          parent[static_cast<std::size_t>(parent[static_cast<std::size_t>(i)])];
+    return i;
+  };
+  const auto join = [&](Index a, Index b) {
+    a = root(a), b = root(b);
+    if (a != b) parent[static_cast<std::size_t>(std::max(a, b))] = std::min(a, b);
+  };
+  for (Index j = 0; j < n; ++j)
+    for (Index i = 0; i < n; ++i)
+      if (A(i, j) != 0.0 || Q(i, j) != 0.0) join(i, j);
+  for (Index k = 0; k < m; ++k)
+    for (Index i = 0; i < n; ++i)
+      if (B(i, k) != 0.0 || N(i, k) != 0.0) join(i, n + k);
+  for (Index l = 0; l < m; ++l)
+    for (Index k = 0; k < m; ++k)
+      if (R(k, l) != 0.0) join(n + k, n + l);
+  std::vector<CarePart> parts;
+  std::vector<Index> part_of(static_cast<std::size_t>(n + m), -1);
+  for (Index i = 0; i < n + m; ++i) {
+    const Index r = root(i);
+    if (part_of[static_cast<std::size_t>(r)] < 0) {
+      part_of[static_cast<std::size_t>(r)] = static_cast<Index>(parts.size());
+      parts.emplace_back();
+    }
+    CarePart& part = parts[static_cast<std::size_t>(part_of[static_cast<std::size_t>(r)])];
+    (i < n ? part.states : part.inputs).push_back(i < n ? i : i - n);
+  }
+  for (const CarePart& part : parts)
+    if (part.states.empty() || part.inputs.empty()) return {};
+  return parts;
+}
+
 }  // namespace
 
 CareSolution solve_care(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q_in,
@@ -249,6 +298,44 @@ CareSolution solve_care(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q_
          es.eigenvectors().transpose();
   }
   check_stabilizable_detectable(A, B, Ahat, Qh);
+
+  // A problem that decouples exactly (care_parts: e.g. the three axes of the Frenet-frame error
+  // plant under diagonal weights) is solved part by part, so that P and K are block diagonal
+  // in exact zeros. The Schur form of the whole Hamiltonian mixes parts whose eigenvalues
+  // coincide (two identical axes) and leaves couplings of rounding size (~1e-22 against gains
+  // of 1e8), which the loops built from K then carry: the measures (specs/hinf_norm.h) and
+  // minimal realizations can no longer split them by axis. Each part is checked by its own
+  // solve; the whole solution's residual and closed loop are checked here.
+  if (const std::vector<CarePart> parts = care_parts(A, B, Q, R, N); parts.size() > 1) {
+    CareSolution sol;
+    sol.P = MatrixXd::Zero(n, n);
+    sol.K = MatrixXd::Zero(m, n);
+    for (const CarePart& part : parts) {
+      const CareSolution sub = solve_care(A(part.states, part.states), B(part.states, part.inputs),
+                                          Q(part.states, part.states), R(part.inputs, part.inputs),
+                                          N(part.states, part.inputs));
+      sol.P(part.states, part.states) = sub.P;
+      sol.K(part.inputs, part.states) = sub.K;
+      sol.newton_steps = std::max(sol.newton_steps, sub.newton_steps);
+    }
+    const MatrixXd PA = sol.P * A;
+    const MatrixXd KRK = sol.K.transpose() * R * sol.K;
+    const MatrixXd res = PA.transpose() + PA - KRK + Q;
+    const double denom = 2.0 * PA.norm() + KRK.norm() + Q.norm();
+    sol.relative_residual = denom > 0.0 ? res.norm() / denom : 0.0;
+    sol.closed_loop_poles = (A - B * sol.K).eigenvalues();
+    if (!(sol.relative_residual <= kCareResidualTol))
+      throw NumericalError(fmt::format(
+          "solve_care: residual check of the part-by-part solution failed: relative residual "
+          "{:.3e} > {:.1e}",
+          sol.relative_residual, kCareResidualTol));
+    if (!(sol.closed_loop_poles.real().maxCoeff() < 0.0))
+      throw NumericalError(fmt::format(
+          "solve_care: closed loop A - B K of the part-by-part solution is not stable (largest "
+          "real part of its poles {:.6g})",
+          sol.closed_loop_poles.real().maxCoeff()));
+    return sol;
+  }
 
   const MatrixXd P0 = hamiltonian_schur_solution(Ahat, G, Qhat);
 

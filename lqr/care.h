@@ -27,7 +27,9 @@ struct CareSolution {
 /// initial P; then a diagonal state scaling that brings diag(P) to one, and Newton steps in
 /// defect-correction form (A_c^T dP + dP A_c = -Ric(P), A_c = A - B K) until the correction
 /// stagnates at rounding level. The result is checked: residual, symmetry, P >= 0, A - B K
-/// Hurwitz.
+/// Hurwitz. A problem whose states and inputs split into parts that no nonzero entry of A, B,
+/// Q, R or N couples is solved part by part (P and K block diagonal in exact zeros), and the
+/// assembled solution's residual and closed loop are checked again.
 /// Preconditions: R = R^T > 0; [Q N; N^T R] >= 0; (A, B) stabilizable; (Q - N R^-1 N^T, A)
 /// detectable (every mode with Re >= 0 is seen by the cost).
 /// @throws InputError for wrong sizes (python-control style message), NaN/inf, Q or R not

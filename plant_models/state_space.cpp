@@ -126,8 +126,10 @@ StateSpace parallel(const StateSpace& g1, const StateSpace& g2, double a, double
   return s;
 }
 
-StateSpace minimal_realization(const StateSpace& sys, double tol) {
-  sys.validate("minimal_realization");
+namespace {
+
+// TB01PD on one (coupled) system.
+StateSpace minimal_realization_tb01pd(const StateSpace& sys, double tol) {
   const int n = static_cast<int>(sys.n_states());
   if (n == 0) return sys;
   const int m = static_cast<int>(sys.n_inputs());
@@ -159,6 +161,54 @@ StateSpace minimal_realization(const StateSpace& sys, double tol) {
   r.B = B.topLeftCorner(nr, m);
   r.C = C.topLeftCorner(p, nr);
   r.D = sys.D;
+  return r;
+}
+
+}  // namespace
+
+StateSpace minimal_realization(const StateSpace& sys, double tol) {
+  sys.validate("minimal_realization");
+  if (sys.n_states() == 0) return sys;
+  // Part by part where the system decouples exactly (decoupled_blocks): the McMillan degree
+  // adds up over the parts, so the reduced parts side by side are minimal, and the entries
+  // that couple no parts stay exact zeros. A staircase transformation of the whole would mix
+  // the parts' states, and the measures (specs/hinf_norm.h) could then no longer split the
+  // loops it closes (the combined K* of three decoupled axes became one coupled 18-state loop).
+  const std::vector<DecoupledBlock> blocks = decoupled_blocks(sys);
+  if (blocks.size() == 1) return minimal_realization_tb01pd(sys, tol);
+  // Each part with the rank tolerance TB01PD's default gives the whole system (N^2 eps for N
+  // states), not its own smaller one: a part keeps no state that the whole would drop (a
+  // coupling of 14 eps to an unobservable mode passed a 4-state part's 16 eps and not the
+  // whole 13-state system's 169 eps).
+  const double n_all = static_cast<double>(sys.n_states());
+  const double part_tol = tol > 0.0 ? tol : n_all * n_all * std::numeric_limits<double>::epsilon();
+  std::vector<StateSpace> reduced;
+  Eigen::Index nr = 0;
+  for (const DecoupledBlock& b : blocks) {
+    // A part without inputs or outputs is all uncontrollable or unobservable states.
+    reduced.push_back(
+        b.inputs.empty() || b.outputs.empty()
+            ? StateSpace{Eigen::MatrixXd(0, 0),
+                         Eigen::MatrixXd(0, static_cast<Eigen::Index>(b.inputs.size())),
+                         Eigen::MatrixXd(static_cast<Eigen::Index>(b.outputs.size()), 0), b.sys.D}
+            : minimal_realization_tb01pd(b.sys, part_tol));
+    nr += reduced.back().n_states();
+  }
+  StateSpace r;
+  r.A = Eigen::MatrixXd::Zero(nr, nr);
+  r.B = Eigen::MatrixXd::Zero(nr, sys.n_inputs());
+  r.C = Eigen::MatrixXd::Zero(sys.n_outputs(), nr);
+  r.D = sys.D;
+  Eigen::Index at = 0;
+  for (std::size_t k = 0; k < blocks.size(); ++k) {
+    const StateSpace& rk = reduced[k];
+    const Eigen::Index nk = rk.n_states();
+    if (nk == 0) continue;
+    r.A.block(at, at, nk, nk) = rk.A;
+    r.B(Eigen::seqN(at, nk), blocks[k].inputs) = rk.B;
+    r.C(blocks[k].outputs, Eigen::seqN(at, nk)) = rk.C;
+    at += nk;
+  }
   return r;
 }
 

@@ -48,7 +48,9 @@ struct StateSpace {
                                   double b = 1.0);
 
 /// Minimal realization: removes uncontrollable and unobservable states (SLICOT TB01PD,
-/// staircase form with balancing) with relative tolerance `tol` (0 = SLICOT default).
+/// staircase form with balancing) with relative tolerance `tol` (0 = SLICOT default). A system
+/// that decouples exactly (decoupled_blocks) is reduced part by part and keeps its exact zeros
+/// between the parts.
 [[nodiscard]] StateSpace minimal_realization(const StateSpace& sys, double tol = 0.0);
 
 /// The same system balanced: the diagonal similarity SLICOT TB01ID chooses to equalize the row

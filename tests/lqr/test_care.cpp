@@ -2,8 +2,11 @@
 #include <catch2/catch.hpp>
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
+#include <random>
 #include <string>
+#include <vector>
 
 #include "lqr/care.h"
 #include "lqr/lqr.h"
@@ -253,4 +256,79 @@ TEST_CASE("imaginary-axis unobservable mode is reported, not returned", "[care][
   B << 0, 1;
   const MatrixXd Q = MatrixXd::Zero(2, 2);
   CHECK_THROWS_AS(ccs::solve_care(A, B, Q, MatrixXd::Identity(1, 1)), ccs::InputError);
+}
+
+TEST_CASE("a CARE that decouples is solved part by part, with exact zeros between the parts",
+          "[care][parts]") {
+  // Three parts of random sizes (one a lightly damped oscillator, weights over 8 decades), the
+  // states and inputs interleaved by a random permutation. The reference is the same problem
+  // with one coupling entry of 1e-300 in Q, which the whole Hamiltonian's Schur form solves:
+  // the part-by-part gain must be its gain to rounding, with every cross-part entry an exact
+  // zero where the coupled solve leaves rounding there.
+  std::mt19937 g(1224u);
+  std::uniform_real_distribution<double> U(-1.0, 1.0);
+  for (int trial = 0; trial < 40; ++trial) {
+    INFO("trial " << trial);
+    const int parts = 2 + trial % 2;
+    std::vector<int> ns, ms;
+    int n = 0, m = 0;
+    for (int k = 0; k < parts; ++k) {
+      ns.push_back(1 + static_cast<int>(g() % 4));
+      ms.push_back(1 + static_cast<int>(g() % 2));
+      n += ns.back(), m += ms.back();
+    }
+    MatrixXd A = MatrixXd::Zero(n, n), B = MatrixXd::Zero(n, m), Q = MatrixXd::Zero(n, n),
+             R = MatrixXd::Zero(m, m);
+    std::vector<int> part_of_state, part_of_input;
+    for (int k = 0, i0 = 0, j0 = 0; k < parts; i0 += ns[k], j0 += ms[k], ++k) {
+      const int nk = ns[k], mk = ms[k];
+      MatrixXd Ak = MatrixXd::NullaryExpr(nk, nk, [&] { return U(g); });
+      if (k == 0 && nk >= 2) Ak.topLeftCorner(2, 2) << -1e-3, 50.0, -50.0, -1e-3;
+      A.block(i0, i0, nk, nk) = Ak;
+      B.block(i0, j0, nk, mk) = MatrixXd::NullaryExpr(nk, mk, [&] { return U(g); });
+      const MatrixXd Lq = MatrixXd::NullaryExpr(nk, nk, [&] { return U(g); });
+      Q.block(i0, i0, nk, nk) = std::pow(10.0, 8.0 * (0.5 + 0.5 * U(g))) *
+                                (Lq * Lq.transpose() + MatrixXd::Identity(nk, nk));
+      const MatrixXd Lr = MatrixXd::NullaryExpr(mk, mk, [&] { return U(g); });
+      R.block(j0, j0, mk, mk) = Lr * Lr.transpose() + MatrixXd::Identity(mk, mk);
+      for (int i = 0; i < nk; ++i) part_of_state.push_back(k);
+      for (int j = 0; j < mk; ++j) part_of_input.push_back(k);
+    }
+    // Interleave: a random permutation of the states and one of the inputs.
+    Eigen::PermutationMatrix<Eigen::Dynamic> ps(n), pi(m);
+    ps.setIdentity();
+    pi.setIdentity();
+    std::shuffle(ps.indices().data(), ps.indices().data() + n, g);
+    std::shuffle(pi.indices().data(), pi.indices().data() + m, g);
+    A = ps * A * ps.transpose();
+    Q = ps * Q * ps.transpose();
+    B = ps * B * pi.transpose();
+    R = pi * R * pi.transpose();
+    std::vector<int> state_part(n), input_part(m);
+    for (int i = 0; i < n; ++i) state_part[ps.indices()(i)] = part_of_state[i];
+    for (int j = 0; j < m; ++j) input_part[pi.indices()(j)] = part_of_input[j];
+
+    const ccs::CareSolution split = ccs::lqr(A, B, Q, R);
+    MatrixXd Qc = Q;
+    int a = 0, b = 0;
+    while (state_part[a] != 0) ++a;
+    while (state_part[b] != 1) ++b;
+    Qc(a, b) = Qc(b, a) = 1e-300;  // one part now: the coupled solve
+    const ccs::CareSolution coupled = ccs::lqr(A, B, Qc, R);
+    // The solver's own checks, recomputed here (check_solution_properties' 1e-13 on
+    // K = R^-1 B^T P is for well-scaled problems: these have P up to 1e8 and both solves miss
+    // it alike, by up to 5e-13).
+    CHECK(split.relative_residual <= ccs::kCareResidualTol);
+    CHECK(riccati_residual(A, B, Q, R, split.P) <= 1e-12);
+    CHECK((split.P - split.P.transpose()).norm() == 0.0);
+    CHECK((A - B * split.K).eigenvalues().real().maxCoeff() < 0.0);
+    CHECK((split.K - coupled.K).norm() <= 1e-9 * coupled.K.norm());
+    CHECK((split.P - coupled.P).norm() <= 1e-9 * coupled.P.norm());
+    for (int j = 0; j < m; ++j)
+      for (int i = 0; i < n; ++i)
+        if (input_part[j] != state_part[i]) CHECK(split.K(j, i) == 0.0);
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i)
+        if (state_part[i] != state_part[j]) CHECK(split.P(i, j) == 0.0);
+  }
 }

@@ -1,7 +1,9 @@
 #include <catch2/catch.hpp>
 
 #include <Eigen/Eigenvalues>
+#include <algorithm>
 #include <cmath>
+#include <random>
 
 #include "plant_models/errors.h"
 #include "plant_models/generalized_plant.h"
@@ -139,5 +141,60 @@ TEST_CASE("series and parallel connections compose frequency responses") {
     CHECK(std::abs(freq_response(series(a, b), w)(0, 0) - fa * fb) < 1e-14);
     CHECK(std::abs(freq_response(parallel(a, b, 0.3, 0.7), w)(0, 0) - (0.3 * fa + 0.7 * fb)) <
           1e-14);
+  }
+}
+
+TEST_CASE("a minimal realization of a decoupled system keeps its parts apart") {
+  // Three parts (each with an unobservable and an uncontrollable mode of its own) interleaved
+  // by a permutation of the states, plus a part without inputs or outputs. Reduced part by
+  // part: the same order as TB01PD on the same system made one part by a coupling entry of
+  // 1e-300, the same transfer function, and every entry between parts an exact zero
+  // (decoupled_blocks finds the three parts again).
+  std::mt19937 g(24u);
+  std::uniform_real_distribution<double> U(-1.0, 1.0);
+  for (int trial = 0; trial < 20; ++trial) {
+    INFO("trial " << trial);
+    const int parts = 3, per = 4, n = parts * per + 1;
+    Eigen::MatrixXd A = Eigen::MatrixXd::Zero(n, n), B = Eigen::MatrixXd::Zero(n, parts),
+                    C = Eigen::MatrixXd::Zero(parts, n);
+    for (int k = 0; k < parts; ++k) {
+      const int o = k * per;
+      A.block(o, o, per, per) = Eigen::MatrixXd::NullaryExpr(per, per, [&] { return U(g); });
+      A.block(o, o, per, per).diagonal().array() -= 3.0;
+      // State o + 2 unobservable (an input but no output, and no coupling to the others),
+      // state o + 3 uncontrollable (an output but no input or coupling).
+      for (const int s : {o + 2, o + 3}) {
+        A.block(o, s, per, 1).setZero();
+        A.block(s, o, 1, per).setZero();
+      }
+      A(o + 2, o + 2) = -2.0 - trial;
+      A(o + 3, o + 3) = -5.0;
+      B(o, k) = U(g), B(o + 1, k) = U(g), B(o + 2, k) = U(g);
+      C(k, o) = U(g), C(k, o + 1) = U(g), C(k, o + 3) = U(g);
+    }
+    A(n - 1, n - 1) = -1.0;  // a part of its own: no input, no output
+    Eigen::PermutationMatrix<Eigen::Dynamic> ps(n);
+    ps.setIdentity();
+    std::shuffle(ps.indices().data(), ps.indices().data() + n, g);
+    const StateSpace sys{ps * A * ps.transpose(), ps * B, C * ps.transpose(),
+                         Eigen::MatrixXd::Zero(parts, parts)};
+    // An explicit rank tolerance: at TB01PD's default (N^2 eps) its staircase keeps one of
+    // these exactly removable modes in some trials, whole or by parts alike (rounding of the
+    // orthogonal transformations at ~10 eps).
+    const double tol = 1e-10;
+    const StateSpace split = minimal_realization(sys, tol);
+    StateSpace one = sys;
+    // Part 0's first state driven by 1e-300 times part 1's first (permuted indices): the same
+    // map to 1e-300, two parts joined.
+    one.A(ps.indices()(0), ps.indices()(per)) = 1e-300;
+    REQUIRE(decoupled_blocks(one).size() < decoupled_blocks(sys).size());
+    const StateSpace coupled = minimal_realization(one, tol);
+    CHECK(split.n_states() == parts * 2);
+    CHECK(split.n_states() == coupled.n_states());
+    CHECK(decoupled_blocks(split).size() == static_cast<std::size_t>(parts));
+    for (const double w : {0.0, 0.3, 2.0, 40.0}) {
+      const Eigen::MatrixXcd h = freq_response(sys, w);
+      CHECK((freq_response(split, w) - h).norm() <= 1e-12 * h.norm());
+    }
   }
 }

@@ -2,7 +2,9 @@
 
 #include <Eigen/LU>
 #include <cmath>
+#include <fstream>
 #include <random>
+#include <sstream>
 #include <string>
 
 #include "../specs/random_systems.h"
@@ -326,5 +328,38 @@ TEST_CASE(
     P.D *= 1.0 + 1e-6;
     CHECK(error(P, 1.0).h2_relative == Approx(1e-6).epsilon(0.05));
     CHECK(error(H, 1.0 - 1e-6).h2_relative > 5e-7);
+  }
+}
+
+TEST_CASE("K* of axis-decoupled LQR and Table II samples keeps the axes apart and its values tight",
+          "[synthesis][design][parts]") {
+  // The default spec: the Frenet-frame plant's three axes, diagonal Table II gains and LQR
+  // samples from diagonal weights. The LQR solves part by part (exact zeros between the axes),
+  // the combined K* keeps them, and its minimal realization too, so both loops of K* split into
+  // the three axes and every H-infinity value is certified on a 6-state axis loop at the first
+  // try, to the 1e-10 gap. (Reduced as a whole, K* closed one 18-state loop whose sampled
+  // contour_position norm certified only to a gap of 3.2e-4 after 14 tries.)
+  const std::string path = std::string(CCS_SOURCE_DIR) + "/examples/mmt_3pprs_generated.toml";
+  std::ifstream in(path);
+  std::stringstream text;
+  text << in.rdbuf();
+  SpecFile spec = parse_spec(text.str(), path);
+  spec.verification.reset();
+  spec.campaign.reset();
+  const DesignResult r = run_design(spec);
+  REQUIRE(r.combined.has_continuous);
+  for (const SampleResult& s : r.samples) {
+    INFO(s.name);
+    CHECK(decoupled_blocks(s.loop.H).size() == 3);
+  }
+  CHECK(decoupled_blocks(r.combined.loop.H).size() == 3);
+  const SampledLoop sl =
+      sampled_closed_loop(spec.plant, r.combined.K_star_discrete, 1.0 / spec.servo_rate_hz);
+  CHECK(decoupled_blocks(sl.H).size() == 3);
+  for (std::size_t k = 0; k < spec.specs.size(); ++k) {
+    if (spec.specs[k].measure != MeasureKind::kHinf) continue;
+    INFO(spec.specs[k].name);
+    CHECK(r.combined.exact[k] <= r.combined.exact_lower[k] * (1.0 + 1.0001e-10));
+    CHECK(r.combined.sampled[k] <= r.combined.sampled_lower[k] * (1.0 + 1.0001e-10));
   }
 }
