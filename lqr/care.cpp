@@ -184,54 +184,6 @@ Terms riccati_terms(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q, con
   return t;
 }
 
-// The parts of a CARE that no entry of A, B, Q, R or N couples: the connected components of
-// the graph on the n states and m inputs whose edges are the nonzero entries (exact zeros
-// only). Each part's states and inputs ascending; one part (all of them) when nothing
-// decouples or some part has no state or no input (no CARE of its own).
-struct CarePart {
-  std::vector<Index> states, inputs;
-};
-
-std::vector<CarePart> care_parts(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q,
-                                 const MatrixXd& R, const MatrixXd& N) {
-  const Index n = A.rows(), m = B.cols();
-  std::vector<Index> parent(static_cast<std::size_t>(n + m));
-  for (Index i = 0; i < n + m; ++i) parent[static_cast<std::size_t>(i)] = i;
-  const auto root = [&](Index i) {
-    while (parent[static_cast<std::size_t>(i)] != i)
-      i = parent[static_cast<std::size_t>(i)] =
-          parent[static_cast<std::size_t>(parent[static_cast<std::size_t>(i)])];
-    return i;
-  };
-  const auto join = [&](Index a, Index b) {
-    a = root(a), b = root(b);
-    if (a != b) parent[static_cast<std::size_t>(std::max(a, b))] = std::min(a, b);
-  };
-  for (Index j = 0; j < n; ++j)
-    for (Index i = 0; i < n; ++i)
-      if (A(i, j) != 0.0 || Q(i, j) != 0.0) join(i, j);
-  for (Index k = 0; k < m; ++k)
-    for (Index i = 0; i < n; ++i)
-      if (B(i, k) != 0.0 || N(i, k) != 0.0) join(i, n + k);
-  for (Index l = 0; l < m; ++l)
-    for (Index k = 0; k < m; ++k)
-      if (R(k, l) != 0.0) join(n + k, n + l);
-  std::vector<CarePart> parts;
-  std::vector<Index> part_of(static_cast<std::size_t>(n + m), -1);
-  for (Index i = 0; i < n + m; ++i) {
-    const Index r = root(i);
-    if (part_of[static_cast<std::size_t>(r)] < 0) {
-      part_of[static_cast<std::size_t>(r)] = static_cast<Index>(parts.size());
-      parts.emplace_back();
-    }
-    CarePart& part = parts[static_cast<std::size_t>(part_of[static_cast<std::size_t>(r)])];
-    (i < n ? part.states : part.inputs).push_back(i < n ? i : i - n);
-  }
-  for (const CarePart& part : parts)
-    if (part.states.empty() || part.inputs.empty()) return {};
-  return parts;
-}
-
 }  // namespace
 
 CareSolution solve_care(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q_in,
@@ -306,11 +258,12 @@ CareSolution solve_care(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q_
   // of 1e8), which the loops built from K then carry: the measures (specs/hinf_norm.h) and
   // minimal realizations can no longer split them by axis. Each part is checked by its own
   // solve; the whole solution's residual and closed loop are checked here.
-  if (const std::vector<CarePart> parts = care_parts(A, B, Q, R, N); parts.size() > 1) {
+  if (const std::vector<detail::RiccatiPart> parts = detail::riccati_parts(A, B, Q, R, N);
+      parts.size() > 1) {
     CareSolution sol;
     sol.P = MatrixXd::Zero(n, n);
     sol.K = MatrixXd::Zero(m, n);
-    for (const CarePart& part : parts) {
+    for (const detail::RiccatiPart& part : parts) {
       const CareSolution sub = solve_care(A(part.states, part.states), B(part.states, part.inputs),
                                           Q(part.states, part.states), R(part.inputs, part.inputs),
                                           N(part.states, part.inputs));

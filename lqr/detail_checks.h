@@ -4,8 +4,11 @@
 #include <fmt/format.h>
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <limits>
+#include <vector>
 
 #include "plant_models/errors.h"
 
@@ -35,5 +38,54 @@ inline Eigen::MatrixXd symmetric_or_throw(const char* fn, const Eigen::MatrixXd&
 
 /// Nearest power of two, so that diagonal scalings by it are exact in floating point.
 inline double pow2(double x) { return std::exp2(std::round(std::log2(x))); }
+
+/// The parts of a Riccati equation (CARE or DARE) that no entry of A, B, Q, R or N couples:
+/// the connected components of the graph on the n states and m inputs whose edges are the
+/// nonzero entries (exact zeros only). Each part's states and inputs ascending; one part when
+/// nothing decouples, none when some part has no state or no input (no equation of its own).
+struct RiccatiPart {
+  std::vector<Eigen::Index> states, inputs;
+};
+
+inline std::vector<RiccatiPart> riccati_parts(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B,
+                                              const Eigen::MatrixXd& Q, const Eigen::MatrixXd& R,
+                                              const Eigen::MatrixXd& N) {
+  const Eigen::Index n = A.rows(), m = B.cols();
+  std::vector<Eigen::Index> parent(static_cast<std::size_t>(n + m));
+  for (Eigen::Index i = 0; i < n + m; ++i) parent[static_cast<std::size_t>(i)] = i;
+  const auto root = [&](Eigen::Index i) {
+    while (parent[static_cast<std::size_t>(i)] != i)
+      i = parent[static_cast<std::size_t>(i)] =
+          parent[static_cast<std::size_t>(parent[static_cast<std::size_t>(i)])];
+    return i;
+  };
+  const auto join = [&](Eigen::Index a, Eigen::Index b) {
+    a = root(a), b = root(b);
+    if (a != b) parent[static_cast<std::size_t>(std::max(a, b))] = std::min(a, b);
+  };
+  for (Eigen::Index j = 0; j < n; ++j)
+    for (Eigen::Index i = 0; i < n; ++i)
+      if (A(i, j) != 0.0 || Q(i, j) != 0.0) join(i, j);
+  for (Eigen::Index k = 0; k < m; ++k)
+    for (Eigen::Index i = 0; i < n; ++i)
+      if (B(i, k) != 0.0 || N(i, k) != 0.0) join(i, n + k);
+  for (Eigen::Index l = 0; l < m; ++l)
+    for (Eigen::Index k = 0; k < m; ++k)
+      if (R(k, l) != 0.0) join(n + k, n + l);
+  std::vector<RiccatiPart> parts;
+  std::vector<Eigen::Index> part_of(static_cast<std::size_t>(n + m), -1);
+  for (Eigen::Index i = 0; i < n + m; ++i) {
+    const Eigen::Index r = root(i);
+    if (part_of[static_cast<std::size_t>(r)] < 0) {
+      part_of[static_cast<std::size_t>(r)] = static_cast<Eigen::Index>(parts.size());
+      parts.emplace_back();
+    }
+    RiccatiPart& part = parts[static_cast<std::size_t>(part_of[static_cast<std::size_t>(r)])];
+    (i < n ? part.states : part.inputs).push_back(i < n ? i : i - n);
+  }
+  for (const RiccatiPart& part : parts)
+    if (part.states.empty() || part.inputs.empty()) return {};
+  return parts;
+}
 
 }  // namespace ccs::detail
