@@ -7,6 +7,7 @@
 #include <cmath>
 #include <complex>
 #include <cstddef>
+#include <exception>
 #include <limits>
 #include <vector>
 
@@ -251,43 +252,42 @@ CareSolution solve_care(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q_
   }
   check_stabilizable_detectable(A, B, Ahat, Qh);
 
-  // A problem that decouples exactly (care_parts: e.g. the three axes of the Frenet-frame error
-  // plant under diagonal weights) is solved part by part, so that P and K are block diagonal
-  // in exact zeros. The Schur form of the whole Hamiltonian mixes parts whose eigenvalues
-  // coincide (two identical axes) and leaves couplings of rounding size (~1e-22 against gains
-  // of 1e8), which the loops built from K then carry: the measures (specs/hinf_norm.h) and
-  // minimal realizations can no longer split them by axis. Each part is checked by its own
-  // solve; the whole solution's residual and closed loop are checked here.
+  // A problem that decouples exactly (detail::riccati_parts: e.g. the three axes of the
+  // Frenet-frame error plant under diagonal weights) is solved part by part, so that P and K are
+  // block diagonal in exact zeros. The Schur form of the whole Hamiltonian mixes parts whose
+  // eigenvalues coincide (two identical axes) and leaves couplings of rounding size (~1e-22 against
+  // gains of 1e8), which the loops built from K then carry: the measures (specs/hinf_norm.h) and
+  // minimal realizations can no longer split them by axis.
   if (const std::vector<detail::RiccatiPart> parts = detail::riccati_parts(A, B, Q, R, N);
       parts.size() > 1) {
-    CareSolution sol;
-    sol.P = MatrixXd::Zero(n, n);
-    sol.K = MatrixXd::Zero(m, n);
-    for (const detail::RiccatiPart& part : parts) {
-      const CareSolution sub = solve_care(A(part.states, part.states), B(part.states, part.inputs),
-                                          Q(part.states, part.states), R(part.inputs, part.inputs),
-                                          N(part.states, part.inputs));
-      sol.P(part.states, part.states) = sub.P;
-      sol.K(part.inputs, part.states) = sub.K;
-      sol.newton_steps = std::max(sol.newton_steps, sub.newton_steps);
+    // Each part is solved and checked with the whole problem's validation already passed: a
+    // part that fails a check of its own (whose thresholds are the part's, not the whole's),
+    // or an assembled solution that fails the whole's, falls back to the whole solve below,
+    // so that such inputs get what they got before (the same solution or the same error).
+    try {
+      CareSolution sol;
+      sol.P = MatrixXd::Zero(n, n);
+      sol.K = MatrixXd::Zero(m, n);
+      for (const detail::RiccatiPart& part : parts) {
+        const CareSolution sub = solve_care(
+            A(part.states, part.states), B(part.states, part.inputs), Q(part.states, part.states),
+            R(part.inputs, part.inputs), N(part.states, part.inputs));
+        sol.P(part.states, part.states) = sub.P;
+        sol.K(part.inputs, part.states) = sub.K;
+        sol.newton_steps = std::max(sol.newton_steps, sub.newton_steps);
+      }
+      const MatrixXd PA = sol.P * A;
+      const MatrixXd KRK = sol.K.transpose() * R * sol.K;
+      const MatrixXd res = PA.transpose() + PA - KRK + Q;
+      const double denom = 2.0 * PA.norm() + KRK.norm() + Q.norm();
+      sol.relative_residual = denom > 0.0 ? res.norm() / denom : 0.0;
+      sol.closed_loop_poles = (A - B * sol.K).eigenvalues();
+      if (sol.relative_residual <= kCareResidualTol &&
+          sol.closed_loop_poles.real().maxCoeff() < 0.0)
+        return sol;
+    } catch (const std::exception&) {
+      // a part's own check: the whole solve below
     }
-    const MatrixXd PA = sol.P * A;
-    const MatrixXd KRK = sol.K.transpose() * R * sol.K;
-    const MatrixXd res = PA.transpose() + PA - KRK + Q;
-    const double denom = 2.0 * PA.norm() + KRK.norm() + Q.norm();
-    sol.relative_residual = denom > 0.0 ? res.norm() / denom : 0.0;
-    sol.closed_loop_poles = (A - B * sol.K).eigenvalues();
-    if (!(sol.relative_residual <= kCareResidualTol))
-      throw NumericalError(fmt::format(
-          "solve_care: residual check of the part-by-part solution failed: relative residual "
-          "{:.3e} > {:.1e}",
-          sol.relative_residual, kCareResidualTol));
-    if (!(sol.closed_loop_poles.real().maxCoeff() < 0.0))
-      throw NumericalError(fmt::format(
-          "solve_care: closed loop A - B K of the part-by-part solution is not stable (largest "
-          "real part of its poles {:.6g})",
-          sol.closed_loop_poles.real().maxCoeff()));
-    return sol;
   }
 
   const MatrixXd P0 = hamiltonian_schur_solution(Ahat, G, Qhat);

@@ -28,8 +28,10 @@ struct CareSolution {
 /// defect-correction form (A_c^T dP + dP A_c = -Ric(P), A_c = A - B K) until the correction
 /// stagnates at rounding level. The result is checked: residual, symmetry, P >= 0, A - B K
 /// Hurwitz. A problem whose states and inputs split into parts that no nonzero entry of A, B,
-/// Q, R or N couples is solved part by part (P and K block diagonal in exact zeros), and the
-/// assembled solution's residual and closed loop are checked again.
+/// Q, R or N couples is solved part by part (P and K block diagonal in exact zeros), after the
+/// whole problem's validation; the assembled solution's residual and closed loop are checked
+/// again, and where a part fails a check of its own or the assembly fails these, the whole
+/// problem is solved as one (so that such an input gets what it did before).
 /// Preconditions: R = R^T > 0; [Q N; N^T R] >= 0; (A, B) stabilizable; (Q - N R^-1 N^T, A)
 /// detectable (every mode with Re >= 0 is seen by the cost).
 /// @throws InputError for wrong sizes (python-control style message), NaN/inf, Q or R not

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <exception>
 #include <limits>
 #include <vector>
 
@@ -124,35 +125,33 @@ DareSolution solve_dare(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q_
   }
 
   // A DARE that decouples exactly is solved part by part, as solve_care does (lqr/care.cpp):
-  // P and K block diagonal in exact zeros. Each part is checked by its own solve; the whole
-  // solution's residual and closed loop are checked here.
+  // P and K block diagonal in exact zeros.
   if (const std::vector<detail::RiccatiPart> parts = detail::riccati_parts(A, B, Q, R, N);
       parts.size() > 1) {
-    DareSolution sol;
-    sol.P = MatrixXd::Zero(n, n);
-    sol.K = MatrixXd::Zero(m, n);
-    for (const detail::RiccatiPart& part : parts) {
-      const DareSolution sub = solve_dare(A(part.states, part.states), B(part.states, part.inputs),
-                                          Q(part.states, part.states), R(part.inputs, part.inputs),
-                                          N(part.states, part.inputs));
-      sol.P(part.states, part.states) = sub.P;
-      sol.K(part.inputs, part.states) = sub.K;
-      sol.newton_steps = std::max(sol.newton_steps, sub.newton_steps);
+    // Each part is solved and checked with the whole problem's validation already passed: a
+    // part that fails a check of its own (whose thresholds are the part's, not the whole's),
+    // or an assembled solution that fails the whole's, falls back to the whole solve below,
+    // so that such inputs get what they got before (the same solution or the same error).
+    try {
+      DareSolution sol;
+      sol.P = MatrixXd::Zero(n, n);
+      sol.K = MatrixXd::Zero(m, n);
+      for (const detail::RiccatiPart& part : parts) {
+        const DareSolution sub = solve_dare(
+            A(part.states, part.states), B(part.states, part.inputs), Q(part.states, part.states),
+            R(part.inputs, part.inputs), N(part.states, part.inputs));
+        sol.P(part.states, part.states) = sub.P;
+        sol.K(part.inputs, part.states) = sub.K;
+        sol.newton_steps = std::max(sol.newton_steps, sub.newton_steps);
+      }
+      sol.relative_residual = dare_terms(A, B, Q, R, N, sol.P).rel;
+      sol.closed_loop_poles = (A - B * sol.K).eigenvalues();
+      if (sol.relative_residual <= kDareResidualTol &&
+          sol.closed_loop_poles.cwiseAbs().maxCoeff() < 1.0)
+        return sol;
+    } catch (const std::exception&) {
+      // a part's own check: the whole solve below
     }
-    sol.relative_residual = dare_terms(A, B, Q, R, N, sol.P).rel;
-    sol.closed_loop_poles = (A - B * sol.K).eigenvalues();
-    if (!(sol.relative_residual <= kDareResidualTol))
-      throw NumericalError(fmt::format(
-          "{}: residual check of the part-by-part solution failed: relative residual {:.3e} > "
-          "{:.1e}",
-          kFn, sol.relative_residual, kDareResidualTol));
-    const double rho = sol.closed_loop_poles.cwiseAbs().maxCoeff();
-    if (!(rho < 1.0))
-      throw NumericalError(fmt::format(
-          "{}: closed loop A - B K of the part-by-part solution is not stable (spectral radius "
-          "{:.12g})",
-          kFn, rho));
-    return sol;
   }
 
   // Input scaling u = E u_s, E = diag(2^k) ~ diag(R)^-1/2 (exact).

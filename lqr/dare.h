@@ -28,8 +28,9 @@ struct DareSolution {
 /// is fine) for an initial P; a diagonal state scaling that brings diag(P) to one; Newton steps
 /// in defect-correction form (A_c^T dP A_c - dP + Res(P) = 0, A_c = A - B K, by
 /// solve_discrete_lyapunov) until the correction stagnates. Checked: residual, P >= 0, A - B K
-/// Schur stable (spectral radius < 1). A DARE that decouples exactly is solved part by part
-/// (P and K block diagonal in exact zeros; the whole solution checked again).
+/// Schur stable (spectral radius < 1). A DARE that decouples exactly is solved part by part,
+/// as solve_care does (P and K block diagonal in exact zeros; the whole solution checked again,
+/// the whole solved as one where a part or the assembly fails a check).
 /// Preconditions: R = R^T > 0, [Q N; N^T R] >= 0, (A, B) stabilizable, (Q, A) detectable.
 /// @throws InputError for wrong sizes, NaN/inf, Q or R not symmetric, R not positive definite.
 /// @throws NumericalError if SB02OD fails (no stabilizing solution: a mode on the unit circle

@@ -177,9 +177,10 @@ StateSpace minimal_realization(const StateSpace& sys, double tol) {
   const std::vector<DecoupledBlock> blocks = decoupled_blocks(sys);
   if (blocks.size() == 1) return minimal_realization_tb01pd(sys, tol);
   // Each part with the rank tolerance TB01PD's default gives the whole system (N^2 eps for N
-  // states), not its own smaller one: a part keeps no state that the whole would drop (a
-  // coupling of 14 eps to an unobservable mode passed a 4-state part's 16 eps and not the
-  // whole 13-state system's 169 eps).
+  // states), not its own smaller one (a coupling of 14 eps to an unobservable mode passed a
+  // 4-state part's 16 eps, not the whole 13-state system's 169 eps). TB01PD still judges rank
+  // against each part's own norms, so parts of very different scales can keep a state that
+  // the whole would drop, or the other way round; the transfer function is the same.
   const double n_all = static_cast<double>(sys.n_states());
   const double part_tol = tol > 0.0 ? tol : n_all * n_all * std::numeric_limits<double>::epsilon();
   std::vector<StateSpace> reduced;

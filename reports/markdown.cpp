@@ -677,8 +677,7 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
     } else {
       s += matrix_block(st.K, "K") + "\n";
       s += fmt::format(
-          "From {} (worst normalized {} there, search values: H-infinity estimated); {} "
-          "evaluations, {:.2f} s. "
+          "From {} (worst normalized {} there, search values); {} evaluations, {:.2f} s. "
           "Continuous loop {}, sampled loop at {} Hz {} (spectral radius {}).\n\n",
           st.start, val(st.start_value, 6), st.evaluations, st.seconds,
           st.stable ? "stable" : "not stable", spec.servo_rate_hz,

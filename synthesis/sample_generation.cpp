@@ -75,9 +75,10 @@ struct SearchData {
   const Family* family = nullptr;
   int evaluations = 0;
   const ProgressFn* progress = nullptr;
-  int evaluations_before = 0;  // of the earlier searches
-  int evaluations_total = 1;   // the whole budget
-  std::string what;            // "generating sample gen<i>"
+  int evaluations_before = 0;           // of the earlier searches
+  int evaluations_total = 1;            // the whole budget
+  std::string what;                     // "generating sample gen<i>"
+  HinfMode hinf = HinfMode::kEstimate;  // of the candidates' H-infinity values
   double best = kInf;
   Eigen::VectorXd best_theta;
   std::vector<double> best_values;
@@ -109,7 +110,7 @@ double search_objective_impl(unsigned n, const double* x, SearchData* d) {
   try {
     double partial = 0.0;
     v = scored_values(*d->spec, *d->P, family_spec(theta, *d->family, "candidate"), kSearchRelTol,
-                      d->prices, 1.5 * d->best, &partial, HinfMode::kEstimate);
+                      d->prices, 1.5 * d->best, &partial, d->hinf);
     if (!v.empty() && std::isfinite(d->best) && partial > 1.5 * d->best)
       return std::min(partial, 1e30);
   } catch (const InputError&) {
@@ -289,7 +290,7 @@ std::vector<double> sample_spec_values(const SpecFile& spec, const GeneralizedPl
 SampleGenerationResult generate_samples(const SpecFile& spec, const GeneralizedPlant& P,
                                         const Eigen::MatrixXd& phi_given,
                                         const std::vector<bool>& usable_given,
-                                        const ProgressFn& progress) {
+                                        const ProgressFn& progress, HinfMode search_hinf) {
   const auto t0 = std::chrono::steady_clock::now();
   const auto& opt = spec.generation;
   const auto n_specs = static_cast<Eigen::Index>(spec.specs.size());
@@ -373,53 +374,62 @@ SampleGenerationResult generate_samples(const SpecFile& spec, const GeneralizedP
     // can use, and slow loops whose step peaks cost seconds. Acceptance below uses the LP's own.
     const Eigen::VectorXd search_prices =
         0.9 * prices + Eigen::VectorXd::Constant(n_specs, 0.1 / static_cast<double>(n_specs));
-    SearchData d;
-    d.spec = &spec;
-    d.P = &P;
-    d.prices = &search_prices;
-    d.family = &family;
-    d.progress = &progress;
-    d.evaluations_before = out.evaluations;
-    d.evaluations_total = std::max(1, opt.budget * opt.evaluations);
-    d.what = fmt::format("generating sample {} of at most {}", g, opt.budget);
-    const std::unique_ptr<nlopt_opt_s, decltype(&nlopt_destroy)> owner(
-        nlopt_create(NLOPT_LN_SBPLX, static_cast<unsigned>(n_theta)), &nlopt_destroy);
-    nlopt_opt o = owner.get();
-    if (!o) throw NumericalError("samples.generate: NLopt could not create its Subplex optimizer");
-    d.opt = o;
-    Eigen::VectorXd box = Eigen::VectorXd::Constant(n_theta, kDecades);
-    box.tail(n_theta - n_x).setConstant(kNoiseDecades);
-    Eigen::VectorXd lo = theta0 - box, hi = theta0 + box;
-    Eigen::VectorXd step = Eigen::VectorXd::Constant(n_theta, 0.5);  // half a decade
-    nlopt_set_lower_bounds(o, lo.data());
-    nlopt_set_upper_bounds(o, hi.data());
-    nlopt_set_initial_step(o, step.data());
-    nlopt_set_min_objective(o, search_objective, &d);
-    nlopt_set_maxeval(o, opt.evaluations);
-    nlopt_set_xtol_abs1(o, 1e-3);  // 0.2 % in a weight
-    nlopt_set_ftol_rel(o, 1e-7);
-    Eigen::VectorXd x = theta0;
-    double fmin = 0.0;
-    const nlopt_result rc = nlopt_optimize(o, x.data(), &fmin);
-    if (d.error) std::rethrow_exception(d.error);
-    out.evaluations += d.evaluations;
-    if (rc < 0 && rc != NLOPT_ROUNDOFF_LIMITED && !std::isfinite(d.best))
-      throw NumericalError(
-          fmt::format("samples.generate: NLopt Subplex failed (code {})", static_cast<int>(rc)));
-    // The search scored its candidates with H-infinity estimates (kSearchRelTol): the one it
-    // keeps is certified before the acceptance below and the pool use its values. Where the
-    // certificate moves a value (an estimate that missed a peak), the certified one counts.
-    if (std::isfinite(d.best)) {
+    // One Subplex search from theta0, its candidates' H-infinity values in the mode given.
+    const auto search = [&](HinfMode hinf) {
+      SearchData d;
+      d.hinf = hinf;
+      d.spec = &spec;
+      d.P = &P;
+      d.prices = &search_prices;
+      d.family = &family;
+      d.progress = &progress;
+      d.evaluations_before = out.evaluations;
+      d.evaluations_total = std::max(1, opt.budget * opt.evaluations);
+      d.what = fmt::format("generating sample {} of at most {}", g, opt.budget);
+      const std::unique_ptr<nlopt_opt_s, decltype(&nlopt_destroy)> owner(
+          nlopt_create(NLOPT_LN_SBPLX, static_cast<unsigned>(n_theta)), &nlopt_destroy);
+      nlopt_opt o = owner.get();
+      if (!o)
+        throw NumericalError("samples.generate: NLopt could not create its Subplex optimizer");
+      d.opt = o;
+      Eigen::VectorXd box = Eigen::VectorXd::Constant(n_theta, kDecades);
+      box.tail(n_theta - n_x).setConstant(kNoiseDecades);
+      Eigen::VectorXd lo = theta0 - box, hi = theta0 + box;
+      Eigen::VectorXd step = Eigen::VectorXd::Constant(n_theta, 0.5);  // half a decade
+      nlopt_set_lower_bounds(o, lo.data());
+      nlopt_set_upper_bounds(o, hi.data());
+      nlopt_set_initial_step(o, step.data());
+      nlopt_set_min_objective(o, search_objective, &d);
+      nlopt_set_maxeval(o, opt.evaluations);
+      nlopt_set_xtol_abs1(o, 1e-3);  // 0.2 % in a weight
+      nlopt_set_ftol_rel(o, 1e-7);
+      Eigen::VectorXd x = theta0;
+      double fmin = 0.0;
+      const nlopt_result rc = nlopt_optimize(o, x.data(), &fmin);
+      if (d.error) std::rethrow_exception(d.error);
+      if (rc < 0 && rc != NLOPT_ROUNDOFF_LIMITED && !std::isfinite(d.best))
+        throw NumericalError(
+            fmt::format("samples.generate: NLopt Subplex failed (code {})", static_cast<int>(rc)));
+      d.opt = nullptr;  // owner ends here
+      return d;
+    };
+    // With estimates (search_hinf, kSearchRelTol) the candidate the search keeps is certified
+    // before the acceptance below and the pool use its values; where the certificate moves a
+    // value (an estimate that missed a peak), the certified one counts. Where that candidate
+    // cannot be certified at all, the search runs again on certified values, in which such a
+    // candidate scores +inf (as every search did before estimates).
+    SearchData d = search(search_hinf);
+    if (search_hinf == HinfMode::kEstimate && std::isfinite(d.best)) {
       try {
         d.best_values = scored_values(spec, P, family_spec(d.best_theta, family, "candidate"),
                                       kSearchRelTol, nullptr, kInf);
-      } catch (const std::runtime_error& e) {  // NumericalError, InputError
-        out.stop_reason =
-            fmt::format("the search's best {} sample could not be certified ({}); no sample added",
-                        family.output_feedback ? "LQG" : "LQR", e.what());
-        break;
+      } catch (const std::runtime_error&) {  // NumericalError, InputError
+        const int spent = d.evaluations;
+        d = search(HinfMode::kCertified);
+        d.evaluations += spent;
       }
     }
+    out.evaluations += d.evaluations;
     // Improves the LP only if it scores below t under the LP's prices; 1e-6 relative keeps
     // rounding out.
     const double priced = priced_score(d.best_values, spec, prices);

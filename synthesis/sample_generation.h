@@ -23,14 +23,17 @@
 // derivative-free local method: the spec values are certified numbers, not smooth functions
 // with gradients), within 2 decades of the start, from the given sample that scores best
 // under y (an LQR sample's own Q; for any other sample diag(C_y' K' R K C_y), the weights
-// under which its own gain costs what an LQR gain of that size would). An unstable or
-// uncertifiable candidate scores +inf. Spec values in the search have a relative gap of 1e-3,
-// their H-infinity parts estimated (specs/hinf_norm.h HinfMode::kEstimate: the certificate
-// proves the same number whenever its first try holds; on the default spec the searches'
-// certificates were a third of the design's CPU time), and the search's best candidate is
-// certified to that gap before it joins the pool (the reported values, by run_design, to
-// 1e-10). The search prices are the LP's with 10 % spread evenly (see sample_generation.cpp);
-// acceptance uses the LP's own.
+// under which its own gain costs what an LQR gain of that size would). An unstable candidate
+// scores +inf. Spec values in the search have a relative gap of 1e-3, their H-infinity parts
+// estimated (specs/hinf_norm.h HinfMode::kEstimate: the certificate proves the same number
+// whenever its first try holds; on the default spec the searches' certificates were a third
+// of the design's CPU time), and the search's best candidate is certified to that gap before
+// it joins the pool (the reported values, by run_design, to 1e-10); where it cannot be
+// certified, the search runs again on certified values, in which an uncertifiable candidate
+// scores +inf. Where a candidate on the way cannot be certified, its estimate stands where a
+// certified search scores +inf, and the search may end elsewhere (1 of 265 random cases,
+// tests/synthesis/test_search_random.cpp). The search prices are the LP's with 10 % spread
+// evenly (see sample_generation.cpp); acceptance uses the LP's own.
 //
 // Stops when the LP bound is <= 1 - target_margin on every spec, when the best sample found
 // does not score below t (reported; the search is local, so this is not a proof that no LQR
@@ -103,11 +106,14 @@ struct SampleGenerationResult {
 /// Generates LQR samples as described above. phi: n_specs x n_given values of the given
 /// samples in the design's domain, usable: which of them the LP may use. The names avoid
 /// those of spec.controllers. `progress` is told the share of the evaluation budget spent.
+/// search_hinf: how the searches score their candidates' H-infinity values (kEstimate: see
+/// above; kCertified: every candidate certified, the slower search the estimates reproduce).
 /// @throws NumericalError if the LP fails its own check.
 [[nodiscard]] SampleGenerationResult generate_samples(const SpecFile& spec,
                                                       const GeneralizedPlant& P,
                                                       const Eigen::MatrixXd& phi,
                                                       const std::vector<bool>& usable,
-                                                      const ProgressFn& progress = {});
+                                                      const ProgressFn& progress = {},
+                                                      HinfMode search_hinf = HinfMode::kEstimate);
 
 }  // namespace ccs

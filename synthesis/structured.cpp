@@ -63,6 +63,7 @@ struct Search {
   double* reported = nullptr;  // the last fraction told, written by the reporter only
   int evaluations_total = 1;
   std::string what;
+  HinfMode hinf = HinfMode::kEstimate;  // of the candidates' H-infinity values
   double best = kInf;
   Eigen::MatrixXd best_K;
   // The last point's normalized values (COBYLA asks for the constraints once per point).
@@ -92,8 +93,7 @@ struct Search {
     std::vector<double> v;
     try {
       const StateSpace Ks = StateSpace::gain(K);
-      v = search_values(*spec, *P, Ks, Ks, kSearchRelTol, nullptr, 1e300, nullptr,
-                        HinfMode::kEstimate);
+      v = search_values(*spec, *P, Ks, Ks, kSearchRelTol, nullptr, 1e300, nullptr, hinf);
     } catch (const NumericalError&) {
       v.clear();
     } catch (const InputError&) {
@@ -145,9 +145,16 @@ Eigen::MatrixXd scale_of(const Eigen::MatrixXd& K0) {
 
 }  // namespace
 
-StructuredResult structured_gain(const SpecFile& spec, const GeneralizedPlant& P,
-                                 const std::vector<std::pair<std::string, Eigen::MatrixXd>>& starts,
-                                 const ProgressFn& progress) {
+namespace {
+
+// The search from every start and the certification of its answer (structured_gain); hinf:
+// of the candidates' H-infinity values. *uncertified: whether a value of the answer could not
+// be certified (NumericalError), which an estimate can hide from the search.
+StructuredResult structured_search(
+    const SpecFile& spec, const GeneralizedPlant& P,
+    const std::vector<std::pair<std::string, Eigen::MatrixXd>>& starts, const ProgressFn& progress,
+    HinfMode hinf, bool& uncertified) {
+  uncertified = false;
   const auto t0 = std::chrono::steady_clock::now();
   StructuredResult out;
   const bool pd = spec.structured.diagonal_pd;
@@ -192,7 +199,11 @@ StructuredResult structured_gain(const SpecFile& spec, const GeneralizedPlant& P
     for (const Entry& e : entries) s.K0(e.row, e.col) = run.K_start(e.row, e.col);  // projected
     s.S = scale_of(s.K0);
     std::vector<double> x(p + 1, 0.0);
+    // The start's value certified (it is reported, and seeds the epigraph's t); COBYLA's first
+    // evaluation, at the same point, reads it from the Search's last point.
+    s.hinf = HinfMode::kCertified;
     const std::vector<double>& v0 = s.normalized(x.data());
+    s.hinf = hinf;
     const double f0 = *std::max_element(v0.begin(), v0.end());
     run.f0 = f0;
     x[p] = f0;
@@ -271,11 +282,13 @@ StructuredResult structured_gain(const SpecFile& spec, const GeneralizedPlant& P
     try {
       if (out.stable) out.continuous[k] = evaluate_spec(spec.specs[k], cl.H).value;
     } catch (const std::runtime_error& e) {
+      uncertified = uncertified || dynamic_cast<const NumericalError*>(&e) != nullptr;
       out.message += fmt::format("{} (continuous): {}; ", spec.specs[k].name, e.what());
     }
     try {
       if (out.sampled_stable) out.sampled[k] = evaluate_spec_sampled(spec.specs[k], sl).value;
     } catch (const std::runtime_error& e) {
+      uncertified = uncertified || dynamic_cast<const NumericalError*>(&e) != nullptr;
       out.message += fmt::format("{} (sampled): {}; ", spec.specs[k].name, e.what());
     }
     out.meets[k] = meets(k, out.continuous[k]);
@@ -294,6 +307,26 @@ StructuredResult structured_gain(const SpecFile& spec, const GeneralizedPlant& P
   for (std::size_t k = 0; k < n_specs; ++k)
     out.worst_normalized =
         std::max(out.worst_normalized, std::isfinite(dv[k]) ? dv[k] / spec.specs[k].max : kInf);
+  return out;
+}
+
+}  // namespace
+
+StructuredResult structured_gain(const SpecFile& spec, const GeneralizedPlant& P,
+                                 const std::vector<std::pair<std::string, Eigen::MatrixXd>>& starts,
+                                 const ProgressFn& progress, HinfMode search_hinf) {
+  bool uncertified = false;
+  StructuredResult out = structured_search(spec, P, starts, progress, search_hinf, uncertified);
+  if (search_hinf == HinfMode::kEstimate && uncertified) {
+    // The estimates led the search to a gain with a value that cannot be certified: search
+    // again on certified values, in which such a gain scores as unusable (as every search did
+    // before estimates).
+    const int spent = out.evaluations;
+    const double seconds = out.seconds;
+    out = structured_search(spec, P, starts, progress, HinfMode::kCertified, uncertified);
+    out.evaluations += spent;
+    out.seconds += seconds;
+  }
   return out;
 }
 

@@ -26,6 +26,7 @@
 #include <vector>
 
 #include "plant_models/generalized_plant.h"
+#include "specs/hinf_norm.h"
 #include "specs/spec_file.h"
 #include "synthesis/progress.h"
 
@@ -35,9 +36,9 @@ struct StructuredResult {
   std::string form;             // "static" | "diagonal_pd"
   Eigen::MatrixXd K;            // n_u x n_y, u = K y (continuous and at the servo rate)
   std::string start;            // the start the answer came from
-  double start_value = 0.0;     // F at that start, search values (H-infinity estimated;
-                                // +inf if unusable)
-  double search_value = 0.0;    // F at the answer, search values (the same)
+  double start_value = 0.0;     // F at that start, search values, certified (+inf if
+                                // unusable)
+  double search_value = 0.0;    // F at the answer, search values (H-infinity estimated)
   bool stable = false;          // continuous loop (project rule)
   bool sampled_stable = false;  // sampled loop at the servo rate
   double sampled_spectral_radius = 0.0;
@@ -54,10 +55,13 @@ struct StructuredResult {
 /// Finds and certifies the structured gain as described above. starts: candidate gains
 /// (n_u x n_y, any structure; projected) with names. @throws NumericalError if NLopt cannot
 /// be set up; a search that finds no stable gain is a result (message), not an error.
-/// `progress` is told the share of the evaluation budget spent.
+/// `progress` is told the share of the evaluation budget spent. search_hinf: how the search
+/// scores its candidates' H-infinity values (kEstimate: estimates, and the search runs again on
+/// certified values if its answer has a value that cannot be certified; kCertified: every
+/// candidate certified, the slower search the estimates reproduce).
 [[nodiscard]] StructuredResult structured_gain(
     const SpecFile& spec, const GeneralizedPlant& P,
     const std::vector<std::pair<std::string, Eigen::MatrixXd>>& starts,
-    const ProgressFn& progress = {});
+    const ProgressFn& progress = {}, HinfMode search_hinf = HinfMode::kEstimate);
 
 }  // namespace ccs

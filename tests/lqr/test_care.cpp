@@ -332,3 +332,29 @@ TEST_CASE("a CARE that decouples is solved part by part, with exact zeros betwee
         if (state_part[i] != state_part[j]) CHECK(split.P(i, j) == 0.0);
   }
 }
+
+TEST_CASE("a decoupled CARE whose part fails a check of its own gets the whole solve's answer",
+          "[care][parts]") {
+  // Q = diag(1e6, q) with q a rounding-negative weight: the whole problem's validation accepts
+  // it (relative to ||Q|| = 1e6), the second part alone would not. Solved as one, as before the
+  // part-by-part solve: the same solution for q = -1e-26, the same error for q = -1e-9 (P not
+  // PSD), as the problem coupled by 1e-300.
+  const MatrixXd A = -MatrixXd::Identity(2, 2), B = MatrixXd::Identity(2, 2),
+                 R = MatrixXd::Identity(2, 2);
+  for (const double q : {-1e-26, -1e-9}) {
+    INFO("q = " << q);
+    MatrixXd Q = MatrixXd::Zero(2, 2);
+    Q(0, 0) = 1e6;
+    Q(1, 1) = q;
+    MatrixXd Qc = Q;
+    Qc(0, 1) = Qc(1, 0) = 1e-300;
+    if (q == -1e-26) {
+      const ccs::CareSolution split = ccs::lqr(A, B, Q, R), coupled = ccs::lqr(A, B, Qc, R);
+      CHECK((split.K - coupled.K).norm() <= 1e-14 * coupled.K.norm());
+      CHECK((split.P - coupled.P).norm() <= 1e-14 * coupled.P.norm());
+    } else {
+      CHECK_THROWS_AS(ccs::lqr(A, B, Qc, R), ccs::NumericalError);
+      CHECK_THROWS_AS(ccs::lqr(A, B, Q, R), ccs::NumericalError);
+    }
+  }
+}

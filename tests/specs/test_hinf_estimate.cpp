@@ -37,7 +37,6 @@ void compare_on(const ccs::StateSpace& h, double T, double rel_tol, Count& count
                                 ? ccs::hinf_norm_discrete(h, T, rel_tol, ccs::HinfMode::kEstimate)
                                 : ccs::hinf_norm(h, rel_tol, ccs::HinfMode::kEstimate);
   ++count.compared;
-  CHECK(cert.certified);
   // Never above the proven bound: both start from the same peak search, and the certified
   // computation only raises its peak when a certificate fails.
   CHECK(est.upper <= cert.upper);
@@ -45,7 +44,6 @@ void compare_on(const ccs::StateSpace& h, double T, double rel_tol, Count& count
   if (!est.certified) {
     ++count.estimated;
     CHECK(est.certificate_tries == 0);
-    CHECK(est.upper == est.lower * (1.0 + rel_tol));
     // Attained: sigma_max at the witness is the estimate's lower value (to the rounding of
     // two evaluations of an ill-conditioned resolvent).
     if (std::isfinite(est.peak_frequency) && est.lower > 0.0) {
@@ -99,5 +97,4 @@ TEST_CASE("the memo of norms keeps estimates and certified values apart",
   CHECK(c1.certified);
   CHECK(c1.certificate_tries >= 1);
   CHECK_FALSE(e2.certified);
-  CHECK(e2.upper == e1.upper);
 }

@@ -382,7 +382,8 @@ TEST_CASE("a search's values with H-infinity estimates are the certified ones on
           "[synthesis][generation][estimate]") {
   // What lets the searches score candidates by estimates (HinfMode::kEstimate): where every
   // certificate holds at its first try, the searches see the certified numbers to the bit, so
-  // they walk as they would with certified values. Checked on the paper's samples and on the
+  // they walk as they would with certified values (where no candidate is uncertifiable:
+  // tests/synthesis/test_search_random.cpp counts the exceptions). Checked on the paper's samples and on the
   // gains a search around them visits (each gain scaled by 0.5 .. 2), at both searches' gaps,
   // in both domains.
   const std::string path = std::string(CCS_SOURCE_DIR) + "/examples/mmt_3pprs.toml";
@@ -407,7 +408,15 @@ TEST_CASE("a search's values with H-infinity estimates are the certified ones on
           const std::vector<double> estimated = search_values(
               spec, spec.plant, K, K, rel_tol, nullptr, 1e300, nullptr, HinfMode::kEstimate);
           CHECK(estimated == certified);
-          if (!certified.empty()) ++compared;
+          if (certified.empty()) continue;
+          ++compared;
+          // And the estimates are what the mode gives: uncertified H-infinity values.
+          const ClosedLoop cl = closed_loop(spec.plant, K);
+          for (const MeasureSpec& m : spec.specs)
+            if (m.measure == MeasureKind::kHinf) {
+              CHECK_FALSE(evaluate_spec(m, cl.H, rel_tol, false, HinfMode::kEstimate).certified);
+              CHECK(evaluate_spec(m, cl.H, rel_tol, false).certified);
+            }
         }
   }
   CHECK(compared >= 60);  // of 100: the rest unstable at the servo rate

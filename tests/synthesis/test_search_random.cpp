@@ -33,6 +33,7 @@
 #include "plant_models/state_space.h"
 #include "specs/spec_file.h"
 #include "synthesis/design.h"
+#include "synthesis/sample_generation.h"
 
 using namespace ccs;
 
@@ -295,6 +296,7 @@ std::string list(const std::vector<double>& v) {
 struct Tally {
   int tried = 0, ran = 0, skipped = 0;
   int met = 0, generated = 0, structured_met = 0;
+  int generation_differs = 0;  // cases whose generation differs from the certified-values one
 };
 
 // One case: thresholds around the first given sample's own values, then run_design and every
@@ -428,6 +430,38 @@ bool run_case(unsigned seed, int trial, int kind, bool output_feedback, bool sam
   INFO("generation LP " << gen.lp_start << " -> " << gen.lp_end << " (" << gen.stop_reason << ")");
   CHECK(gen.lp_end <= gen.lp_start);
   if (!gen.samples.empty()) CHECK(gen.lp_end == gen.samples.back().lp_after);
+  // 2b. The searches score by H-infinity estimates (HinfMode::kEstimate), which are the
+  // certified numbers wherever the certificate holds at its first try: the generation is then
+  // the one on certified values, sample for sample, from the same given samples. Where a
+  // candidate's value cannot be certified, its estimate stands in the search where a certified
+  // search scores +inf, and the search may walk another way (trial 56 of seed 20240611: LP
+  // bound 1.29586 against 1.29611, both generations' samples certified): counted, and bounded
+  // in run_batch.
+  {
+    const std::size_t n_given = r.samples.size() - gen.samples.size();
+    Eigen::MatrixXd phi(static_cast<Eigen::Index>(n_specs), static_cast<Eigen::Index>(n_given));
+    std::vector<bool> usable(n_given);
+    for (std::size_t j = 0; j < n_given; ++j) {
+      usable[j] = r.samples[j].usable;
+      for (std::size_t k = 0; k < n_specs; ++k) {
+        const double v = r.samples[j].values[k];
+        phi(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(j)) =
+            std::isfinite(v) ? v : 0.0;
+      }
+    }
+    const SampleGenerationResult cert =
+        generate_samples(spec, P, phi, usable, {}, HinfMode::kCertified);
+    bool same_generation = cert.samples.size() == gen.samples.size() && cert.lp_end == gen.lp_end;
+    for (std::size_t i = 0; same_generation && i < gen.samples.size(); ++i)
+      same_generation = cert.samples[i].controller.q == gen.samples[i].controller.q &&
+                        cert.samples[i].priced == gen.samples[i].priced;
+    if (!same_generation) {
+      ++tally.generation_differs;
+      UNSCOPED_INFO("seed " << seed << ", trial " << trial
+                            << ": the generation by estimates ends at LP " << gen.lp_end
+                            << ", the one on certified values at " << cert.lp_end);
+    }
+  }
 
   // 3. K*: its values on its own loops, and the verdict that follows from them.
   const CombinedResult& cmb = r.combined;
@@ -561,10 +595,14 @@ void run_batch(unsigned seed, int n_trials, bool output_feedback, int sampled_ev
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   WARN(
       fmt::format("seed {}: {} cases, {} ran, {} skipped, {} met every spec, {} generated "
-                  "samples, {} structured gains met every spec, {:.1f} s",
+                  "samples, {} structured gains met every spec, {} generations differ from "
+                  "the certified-values one, {:.1f} s",
                   seed, tally.tried, tally.ran, tally.skipped, tally.met, tally.generated,
-                  tally.structured_met, s));
+                  tally.structured_met, tally.generation_differs, s));
   REQUIRE(tally.ran >= min_ran);
+  // Estimates that were wrong in general would make most generations differ; an uncertifiable
+  // candidate met on the way makes one differ now and then (1 of 120 and 0 of 145 cases).
+  CHECK(tally.generation_differs * 50 <= tally.ran);
 }
 
 }  // namespace
