@@ -185,6 +185,17 @@ Terms riccati_terms(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q, con
   return t;
 }
 
+// CareSolution::relative_residual of (P, K) in the original coordinates; K = R^-1 (B'P + N'),
+// so the cross term is inside K'RK.
+double relative_residual(const MatrixXd& A, const MatrixXd& Q, const MatrixXd& R, const MatrixXd& P,
+                         const MatrixXd& K) {
+  const MatrixXd PA = P * A;
+  const MatrixXd KRK = K.transpose() * R * K;
+  const MatrixXd res = PA.transpose() + PA - KRK + Q;
+  const double denom = 2.0 * PA.norm() + KRK.norm() + Q.norm();
+  return denom > 0.0 ? res.norm() / denom : 0.0;
+}
+
 }  // namespace
 
 CareSolution solve_care(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q_in,
@@ -265,22 +276,11 @@ CareSolution solve_care(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q_
     // or an assembled solution that fails the whole's, falls back to the whole solve below,
     // so that such inputs get what they got before (the same solution or the same error).
     try {
-      CareSolution sol;
-      sol.P = MatrixXd::Zero(n, n);
-      sol.K = MatrixXd::Zero(m, n);
-      for (const detail::RiccatiPart& part : parts) {
-        const CareSolution sub = solve_care(
-            A(part.states, part.states), B(part.states, part.inputs), Q(part.states, part.states),
-            R(part.inputs, part.inputs), N(part.states, part.inputs));
-        sol.P(part.states, part.states) = sub.P;
-        sol.K(part.inputs, part.states) = sub.K;
-        sol.newton_steps = std::max(sol.newton_steps, sub.newton_steps);
-      }
-      const MatrixXd PA = sol.P * A;
-      const MatrixXd KRK = sol.K.transpose() * R * sol.K;
-      const MatrixXd res = PA.transpose() + PA - KRK + Q;
-      const double denom = 2.0 * PA.norm() + KRK.norm() + Q.norm();
-      sol.relative_residual = denom > 0.0 ? res.norm() / denom : 0.0;
+      CareSolution sol = detail::assemble_parts<CareSolution>(
+          parts, A, B, Q, R, N,
+          [](const MatrixXd& Ap, const MatrixXd& Bp, const MatrixXd& Qp, const MatrixXd& Rp,
+             const MatrixXd& Np) { return solve_care(Ap, Bp, Qp, Rp, Np); });
+      sol.relative_residual = relative_residual(A, Q, R, sol.P, sol.K);
       sol.closed_loop_poles = (A - B * sol.K).eigenvalues();
       if (sol.relative_residual <= kCareResidualTol &&
           sol.closed_loop_poles.real().maxCoeff() < 0.0)
@@ -343,15 +343,9 @@ CareSolution solve_care(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q_
   sol.closed_loop_poles = Ac_t.eigenvalues();
   sol.P = dinv.asDiagonal() * best_P * dinv.asDiagonal();
   sol.K = e.asDiagonal() * best.K * dinv.asDiagonal();
-  {
-    const MatrixXd PA = sol.P * A;
-    const MatrixXd KRK = sol.K.transpose() * R * sol.K;
-    const MatrixXd res = PA.transpose() + PA - KRK + Q;
-    const double denom = 2.0 * PA.norm() + KRK.norm() + Q.norm();
-    // The residual is judged in the scaled coordinates, where rounding is uniform; the
-    // unscaled figure is reported (it is the same up to rounding in forming it).
-    sol.relative_residual = denom > 0.0 ? res.norm() / denom : 0.0;
-  }
+  // The residual is judged in the scaled coordinates, where rounding is uniform; the unscaled
+  // figure is reported (it is the same up to rounding in forming it).
+  sol.relative_residual = relative_residual(A, Q, R, sol.P, sol.K);
   if (!(best.rel <= kCareResidualTol) || !(sol.relative_residual <= kCareResidualTol)) {
     throw NumericalError(fmt::format(
         "solve_care: residual check failed after {} Newton steps: relative residual {:.3e} > "

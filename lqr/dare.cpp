@@ -133,17 +133,10 @@ DareSolution solve_dare(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q_
     // or an assembled solution that fails the whole's, falls back to the whole solve below,
     // so that such inputs get what they got before (the same solution or the same error).
     try {
-      DareSolution sol;
-      sol.P = MatrixXd::Zero(n, n);
-      sol.K = MatrixXd::Zero(m, n);
-      for (const detail::RiccatiPart& part : parts) {
-        const DareSolution sub = solve_dare(
-            A(part.states, part.states), B(part.states, part.inputs), Q(part.states, part.states),
-            R(part.inputs, part.inputs), N(part.states, part.inputs));
-        sol.P(part.states, part.states) = sub.P;
-        sol.K(part.inputs, part.states) = sub.K;
-        sol.newton_steps = std::max(sol.newton_steps, sub.newton_steps);
-      }
+      DareSolution sol = detail::assemble_parts<DareSolution>(
+          parts, A, B, Q, R, N,
+          [](const MatrixXd& Ap, const MatrixXd& Bp, const MatrixXd& Qp, const MatrixXd& Rp,
+             const MatrixXd& Np) { return solve_dare(Ap, Bp, Qp, Rp, Np); });
       sol.relative_residual = dare_terms(A, B, Q, R, N, sol.P).rel;
       sol.closed_loop_poles = (A - B * sol.K).eigenvalues();
       if (sol.relative_residual <= kDareResidualTol &&

@@ -88,4 +88,25 @@ inline std::vector<RiccatiPart> riccati_parts(const Eigen::MatrixXd& A, const Ei
   return parts;
 }
 
+/// P (n x n) and K (m x n) assembled from each part's solve(A_p, B_p, Q_p, R_p, N_p), block
+/// diagonal in exact zeros, newton_steps the largest of the parts'. An exception of a part's
+/// solve propagates (the solvers then solve the whole problem as one).
+template <class Solution, class Solve>
+Solution assemble_parts(const std::vector<RiccatiPart>& parts, const Eigen::MatrixXd& A,
+                        const Eigen::MatrixXd& B, const Eigen::MatrixXd& Q,
+                        const Eigen::MatrixXd& R, const Eigen::MatrixXd& N, Solve&& solve) {
+  Solution sol;
+  sol.P = Eigen::MatrixXd::Zero(A.rows(), A.rows());
+  sol.K = Eigen::MatrixXd::Zero(B.cols(), A.rows());
+  for (const RiccatiPart& part : parts) {
+    const Solution sub =
+        solve(A(part.states, part.states), B(part.states, part.inputs), Q(part.states, part.states),
+              R(part.inputs, part.inputs), N(part.states, part.inputs));
+    sol.P(part.states, part.states) = sub.P;
+    sol.K(part.inputs, part.states) = sub.K;
+    sol.newton_steps = std::max(sol.newton_steps, sub.newton_steps);
+  }
+  return sol;
+}
+
 }  // namespace ccs::detail

@@ -12,6 +12,7 @@
 #include "lqr/lqr.h"
 #include "plant_models/errors.h"
 #include "plant_models/lyapunov.h"
+#include "random_parts.h"
 
 using Eigen::MatrixXd;
 
@@ -267,69 +268,27 @@ TEST_CASE("a CARE that decouples is solved part by part, with exact zeros betwee
   // zero where the coupled solve leaves rounding there.
   std::mt19937 g(1224u);
   std::uniform_real_distribution<double> U(-1.0, 1.0);
+  const auto block_a = [&](std::mt19937& r, int k, int nk) {
+    MatrixXd Ak = MatrixXd::NullaryExpr(nk, nk, [&] { return U(r); });
+    if (k == 0 && nk >= 2) Ak.topLeftCorner(2, 2) << -1e-3, 50.0, -50.0, -1e-3;
+    return Ak;
+  };
   for (int trial = 0; trial < 40; ++trial) {
     INFO("trial " << trial);
-    const int parts = 2 + trial % 2;
-    std::vector<int> ns, ms;
-    int n = 0, m = 0;
-    for (int k = 0; k < parts; ++k) {
-      ns.push_back(1 + static_cast<int>(g() % 4));
-      ms.push_back(1 + static_cast<int>(g() % 2));
-      n += ns.back(), m += ms.back();
-    }
-    MatrixXd A = MatrixXd::Zero(n, n), B = MatrixXd::Zero(n, m), Q = MatrixXd::Zero(n, n),
-             R = MatrixXd::Zero(m, m);
-    std::vector<int> part_of_state, part_of_input;
-    for (int k = 0, i0 = 0, j0 = 0; k < parts; i0 += ns[k], j0 += ms[k], ++k) {
-      const int nk = ns[k], mk = ms[k];
-      MatrixXd Ak = MatrixXd::NullaryExpr(nk, nk, [&] { return U(g); });
-      if (k == 0 && nk >= 2) Ak.topLeftCorner(2, 2) << -1e-3, 50.0, -50.0, -1e-3;
-      A.block(i0, i0, nk, nk) = Ak;
-      B.block(i0, j0, nk, mk) = MatrixXd::NullaryExpr(nk, mk, [&] { return U(g); });
-      const MatrixXd Lq = MatrixXd::NullaryExpr(nk, nk, [&] { return U(g); });
-      Q.block(i0, i0, nk, nk) = std::pow(10.0, 8.0 * (0.5 + 0.5 * U(g))) *
-                                (Lq * Lq.transpose() + MatrixXd::Identity(nk, nk));
-      const MatrixXd Lr = MatrixXd::NullaryExpr(mk, mk, [&] { return U(g); });
-      R.block(j0, j0, mk, mk) = Lr * Lr.transpose() + MatrixXd::Identity(mk, mk);
-      for (int i = 0; i < nk; ++i) part_of_state.push_back(k);
-      for (int j = 0; j < mk; ++j) part_of_input.push_back(k);
-    }
-    // Interleave: a random permutation of the states and one of the inputs.
-    Eigen::PermutationMatrix<Eigen::Dynamic> ps(n), pi(m);
-    ps.setIdentity();
-    pi.setIdentity();
-    std::shuffle(ps.indices().data(), ps.indices().data() + n, g);
-    std::shuffle(pi.indices().data(), pi.indices().data() + m, g);
-    A = ps * A * ps.transpose();
-    Q = ps * Q * ps.transpose();
-    B = ps * B * pi.transpose();
-    R = pi * R * pi.transpose();
-    std::vector<int> state_part(n), input_part(m);
-    for (int i = 0; i < n; ++i) state_part[ps.indices()(i)] = part_of_state[i];
-    for (int j = 0; j < m; ++j) input_part[pi.indices()(j)] = part_of_input[j];
-
-    const ccs::CareSolution split = ccs::lqr(A, B, Q, R);
-    MatrixXd Qc = Q;
-    int a = 0, b = 0;
-    while (state_part[a] != 0) ++a;
-    while (state_part[b] != 1) ++b;
-    Qc(a, b) = Qc(b, a) = 1e-300;  // one part now: the coupled solve
-    const ccs::CareSolution coupled = ccs::lqr(A, B, Qc, R);
+    const ccs_test::DecoupledRiccati d =
+        ccs_test::random_decoupled_riccati(g, 2 + trial % 2, block_a);
+    const ccs::CareSolution split = ccs::lqr(d.A, d.B, d.Q, d.R);
+    const ccs::CareSolution coupled = ccs::lqr(d.A, d.B, d.coupled_q(), d.R);
     // The solver's own checks, recomputed here (check_solution_properties' 1e-13 on
     // K = R^-1 B^T P is for well-scaled problems: these have P up to 1e8 and both solves miss
     // it alike, by up to 5e-13).
     CHECK(split.relative_residual <= ccs::kCareResidualTol);
-    CHECK(riccati_residual(A, B, Q, R, split.P) <= 1e-12);
+    CHECK(riccati_residual(d.A, d.B, d.Q, d.R, split.P) <= 1e-12);
     CHECK((split.P - split.P.transpose()).norm() == 0.0);
-    CHECK((A - B * split.K).eigenvalues().real().maxCoeff() < 0.0);
+    CHECK((d.A - d.B * split.K).eigenvalues().real().maxCoeff() < 0.0);
     CHECK((split.K - coupled.K).norm() <= 1e-9 * coupled.K.norm());
     CHECK((split.P - coupled.P).norm() <= 1e-9 * coupled.P.norm());
-    for (int j = 0; j < m; ++j)
-      for (int i = 0; i < n; ++i)
-        if (input_part[j] != state_part[i]) CHECK(split.K(j, i) == 0.0);
-    for (int j = 0; j < n; ++j)
-      for (int i = 0; i < n; ++i)
-        if (state_part[i] != state_part[j]) CHECK(split.P(i, j) == 0.0);
+    d.check_block_diagonal(split.P, split.K);
   }
 }
 

@@ -12,6 +12,7 @@
 #include "lqr/care.h"
 #include "lqr/dare.h"
 #include "plant_models/errors.h"
+#include "random_parts.h"
 
 using Eigen::MatrixXd;
 using Eigen::VectorXd;
@@ -224,67 +225,25 @@ TEST_CASE("a DARE that decouples is solved part by part, with exact zeros betwee
   // decades, states and inputs interleaved; the reference is the same DARE with a 1e-300
   // coupling in Q, which SB02OD solves as one.
   std::mt19937 g(2412u);
-  std::uniform_real_distribution<double> U(-1.0, 1.0);
+  // Spectral radius up to 1.3: some parts open-loop unstable.
+  const auto block_a = [](std::mt19937& r, int, int nk) {
+    return MatrixXd(1.3 / std::sqrt(nk) * random_matrix(r, nk, nk) / 2.0);
+  };
   for (int trial = 0; trial < 40; ++trial) {
     INFO("trial " << trial);
-    const int parts = 2 + trial % 2;
-    std::vector<int> ns, ms;
-    int n = 0, m = 0;
-    for (int k = 0; k < parts; ++k) {
-      ns.push_back(1 + static_cast<int>(g() % 4));
-      ms.push_back(1 + static_cast<int>(g() % 2));
-      n += ns.back(), m += ms.back();
-    }
-    MatrixXd A = MatrixXd::Zero(n, n), B = MatrixXd::Zero(n, m), Q = MatrixXd::Zero(n, n),
-             R = MatrixXd::Zero(m, m);
-    std::vector<int> part_of_state, part_of_input;
-    for (int k = 0, i0 = 0, j0 = 0; k < parts; i0 += ns[k], j0 += ms[k], ++k) {
-      const int nk = ns[k], mk = ms[k];
-      // Spectral radius up to 1.3: some parts open-loop unstable.
-      A.block(i0, i0, nk, nk) = 1.3 / std::sqrt(nk) * random_matrix(g, nk, nk) / 2.0;
-      B.block(i0, j0, nk, mk) = random_matrix(g, nk, mk);
-      const MatrixXd Lq = random_matrix(g, nk, nk);
-      Q.block(i0, i0, nk, nk) = std::pow(10.0, 8.0 * (0.5 + 0.5 * U(g))) *
-                                (Lq * Lq.transpose() + MatrixXd::Identity(nk, nk));
-      const MatrixXd Lr = random_matrix(g, mk, mk);
-      R.block(j0, j0, mk, mk) = Lr * Lr.transpose() + MatrixXd::Identity(mk, mk);
-      for (int i = 0; i < nk; ++i) part_of_state.push_back(k);
-      for (int j = 0; j < mk; ++j) part_of_input.push_back(k);
-    }
-    Eigen::PermutationMatrix<Eigen::Dynamic> ps(n), pi(m);
-    ps.setIdentity();
-    pi.setIdentity();
-    std::shuffle(ps.indices().data(), ps.indices().data() + n, g);
-    std::shuffle(pi.indices().data(), pi.indices().data() + m, g);
-    A = ps * A * ps.transpose();
-    Q = ps * Q * ps.transpose();
-    B = ps * B * pi.transpose();
-    R = pi * R * pi.transpose();
-    std::vector<int> state_part(n), input_part(m);
-    for (int i = 0; i < n; ++i) state_part[ps.indices()(i)] = part_of_state[i];
-    for (int j = 0; j < m; ++j) input_part[pi.indices()(j)] = part_of_input[j];
-    const MatrixXd N = MatrixXd::Zero(n, m);
-
-    const ccs::DareSolution split = ccs::solve_dare(A, B, Q, R, N);
-    MatrixXd Qc = Q;
-    int a = 0, b = 0;
-    while (state_part[a] != 0) ++a;
-    while (state_part[b] != 1) ++b;
-    Qc(a, b) = Qc(b, a) = 1e-300;
-    const ccs::DareSolution coupled = ccs::solve_dare(A, B, Qc, R, N);
+    const ccs_test::DecoupledRiccati d =
+        ccs_test::random_decoupled_riccati(g, 2 + trial % 2, block_a);
+    const MatrixXd N = MatrixXd::Zero(d.B.rows(), d.B.cols());
+    const ccs::DareSolution split = ccs::solve_dare(d.A, d.B, d.Q, d.R, N);
+    const ccs::DareSolution coupled = ccs::solve_dare(d.A, d.B, d.coupled_q(), d.R, N);
     CHECK(split.relative_residual <= ccs::kDareResidualTol);
     // Recomputed here in the original coordinates, where forming it loses digits (up to
     // 1.1e-11 on these weights, the coupled solve's alike, against the solvers' own 1e-16):
     // the solver's acceptance bound.
-    CHECK(dare_residual(A, B, Q, R, N, split.P) <= ccs::kDareResidualTol);
+    CHECK(dare_residual(d.A, d.B, d.Q, d.R, N, split.P) <= ccs::kDareResidualTol);
     CHECK(split.closed_loop_poles.cwiseAbs().maxCoeff() < 1.0);
     CHECK((split.K - coupled.K).norm() <= 1e-9 * coupled.K.norm());
     CHECK((split.P - coupled.P).norm() <= 1e-9 * coupled.P.norm());
-    for (int j = 0; j < m; ++j)
-      for (int i = 0; i < n; ++i)
-        if (input_part[j] != state_part[i]) CHECK(split.K(j, i) == 0.0);
-    for (int j = 0; j < n; ++j)
-      for (int i = 0; i < n; ++i)
-        if (state_part[i] != state_part[j]) CHECK(split.P(i, j) == 0.0);
+    d.check_block_diagonal(split.P, split.K);
   }
 }
