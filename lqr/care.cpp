@@ -7,7 +7,6 @@
 #include <cmath>
 #include <complex>
 #include <cstddef>
-#include <exception>
 #include <limits>
 #include <vector>
 
@@ -269,26 +268,17 @@ CareSolution solve_care(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q_
   // eigenvalues coincide (two identical axes) and leaves couplings of rounding size (~1e-22 against
   // gains of 1e8), which the loops built from K then carry: the measures (specs/hinf_norm.h) and
   // minimal realizations can no longer split them by axis.
-  if (const std::vector<detail::RiccatiPart> parts = detail::riccati_parts(A, B, Q, R, N);
-      parts.size() > 1) {
-    // Each part is solved and checked with the whole problem's validation already passed: a
-    // part that fails a check of its own (whose thresholds are the part's, not the whole's),
-    // or an assembled solution that fails the whole's, falls back to the whole solve below,
-    // so that such inputs get what they got before (the same solution or the same error).
-    try {
-      CareSolution sol = detail::assemble_parts<CareSolution>(
-          parts, A, B, Q, R, N,
-          [](const MatrixXd& Ap, const MatrixXd& Bp, const MatrixXd& Qp, const MatrixXd& Rp,
-             const MatrixXd& Np) { return solve_care(Ap, Bp, Qp, Rp, Np); });
-      sol.relative_residual = relative_residual(A, Q, R, sol.P, sol.K);
-      sol.closed_loop_poles = (A - B * sol.K).eigenvalues();
-      if (sol.relative_residual <= kCareResidualTol &&
-          sol.closed_loop_poles.real().maxCoeff() < 0.0)
-        return sol;
-    } catch (const std::exception&) {
-      // a part's own check: the whole solve below
-    }
-  }
+  const auto solve_part = [](const MatrixXd& Ap, const MatrixXd& Bp, const MatrixXd& Qp,
+                             const MatrixXd& Rp,
+                             const MatrixXd& Np) { return solve_care(Ap, Bp, Qp, Rp, Np); };
+  const auto accept = [&](CareSolution& sol) {
+    sol.relative_residual = relative_residual(A, Q, R, sol.P, sol.K);
+    sol.closed_loop_poles = (A - B * sol.K).eigenvalues();
+    return sol.relative_residual <= kCareResidualTol &&
+           sol.closed_loop_poles.real().maxCoeff() < 0.0;
+  };
+  if (auto sol = detail::solve_by_parts<CareSolution>(A, B, Q, R, N, solve_part, accept))
+    return *sol;
 
   const MatrixXd P0 = hamiltonian_schur_solution(Ahat, G, Qhat);
 

@@ -6,7 +6,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
-#include <exception>
 #include <limits>
 #include <vector>
 
@@ -126,26 +125,17 @@ DareSolution solve_dare(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q_
 
   // A DARE that decouples exactly is solved part by part, as solve_care does (lqr/care.cpp):
   // P and K block diagonal in exact zeros.
-  if (const std::vector<detail::RiccatiPart> parts = detail::riccati_parts(A, B, Q, R, N);
-      parts.size() > 1) {
-    // Each part is solved and checked with the whole problem's validation already passed: a
-    // part that fails a check of its own (whose thresholds are the part's, not the whole's),
-    // or an assembled solution that fails the whole's, falls back to the whole solve below,
-    // so that such inputs get what they got before (the same solution or the same error).
-    try {
-      DareSolution sol = detail::assemble_parts<DareSolution>(
-          parts, A, B, Q, R, N,
-          [](const MatrixXd& Ap, const MatrixXd& Bp, const MatrixXd& Qp, const MatrixXd& Rp,
-             const MatrixXd& Np) { return solve_dare(Ap, Bp, Qp, Rp, Np); });
-      sol.relative_residual = dare_terms(A, B, Q, R, N, sol.P).rel;
-      sol.closed_loop_poles = (A - B * sol.K).eigenvalues();
-      if (sol.relative_residual <= kDareResidualTol &&
-          sol.closed_loop_poles.cwiseAbs().maxCoeff() < 1.0)
-        return sol;
-    } catch (const std::exception&) {
-      // a part's own check: the whole solve below
-    }
-  }
+  const auto solve_part = [](const MatrixXd& Ap, const MatrixXd& Bp, const MatrixXd& Qp,
+                             const MatrixXd& Rp,
+                             const MatrixXd& Np) { return solve_dare(Ap, Bp, Qp, Rp, Np); };
+  const auto accept = [&](DareSolution& sol) {
+    sol.relative_residual = dare_terms(A, B, Q, R, N, sol.P).rel;
+    sol.closed_loop_poles = (A - B * sol.K).eigenvalues();
+    return sol.relative_residual <= kDareResidualTol &&
+           sol.closed_loop_poles.cwiseAbs().maxCoeff() < 1.0;
+  };
+  if (auto sol = detail::solve_by_parts<DareSolution>(A, B, Q, R, N, solve_part, accept))
+    return *sol;
 
   // Input scaling u = E u_s, E = diag(2^k) ~ diag(R)^-1/2 (exact).
   Eigen::VectorXd e(m);

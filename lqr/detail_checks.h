@@ -7,10 +7,13 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <exception>
 #include <limits>
+#include <optional>
 #include <vector>
 
 #include "plant_models/errors.h"
+#include "plant_models/state_space.h"
 
 namespace ccs::detail {
 
@@ -50,62 +53,50 @@ struct RiccatiPart {
 inline std::vector<RiccatiPart> riccati_parts(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B,
                                               const Eigen::MatrixXd& Q, const Eigen::MatrixXd& R,
                                               const Eigen::MatrixXd& N) {
-  const Eigen::Index n = A.rows(), m = B.cols();
-  std::vector<Eigen::Index> parent(static_cast<std::size_t>(n + m));
-  for (Eigen::Index i = 0; i < n + m; ++i) parent[static_cast<std::size_t>(i)] = i;
-  const auto root = [&](Eigen::Index i) {
-    while (parent[static_cast<std::size_t>(i)] != i)
-      i = parent[static_cast<std::size_t>(i)] =
-          parent[static_cast<std::size_t>(parent[static_cast<std::size_t>(i)])];
-    return i;
-  };
-  const auto join = [&](Eigen::Index a, Eigen::Index b) {
-    a = root(a), b = root(b);
-    if (a != b) parent[static_cast<std::size_t>(std::max(a, b))] = std::min(a, b);
-  };
-  for (Eigen::Index j = 0; j < n; ++j)
-    for (Eigen::Index i = 0; i < n; ++i)
-      if (A(i, j) != 0.0 || Q(i, j) != 0.0) join(i, j);
-  for (Eigen::Index k = 0; k < m; ++k)
-    for (Eigen::Index i = 0; i < n; ++i)
-      if (B(i, k) != 0.0 || N(i, k) != 0.0) join(i, n + k);
-  for (Eigen::Index l = 0; l < m; ++l)
-    for (Eigen::Index k = 0; k < m; ++k)
-      if (R(k, l) != 0.0) join(n + k, n + l);
+  // decoupled_blocks' graph on a system with the equation's structure: A's and Q's entries
+  // between states, B's and N's between states and inputs, and R's between inputs through one
+  // auxiliary output per input (D = |R|, whose diagonal R > 0 fills). |x| + |y| is zero only
+  // where both are.
+  const StateSpace graph{A.cwiseAbs() + Q.cwiseAbs(), B.cwiseAbs() + N.cwiseAbs(),
+                         Eigen::MatrixXd::Zero(B.cols(), A.rows()), R.cwiseAbs()};
   std::vector<RiccatiPart> parts;
-  std::vector<Eigen::Index> part_of(static_cast<std::size_t>(n + m), -1);
-  for (Eigen::Index i = 0; i < n + m; ++i) {
-    const Eigen::Index r = root(i);
-    if (part_of[static_cast<std::size_t>(r)] < 0) {
-      part_of[static_cast<std::size_t>(r)] = static_cast<Eigen::Index>(parts.size());
-      parts.emplace_back();
-    }
-    RiccatiPart& part = parts[static_cast<std::size_t>(part_of[static_cast<std::size_t>(r)])];
-    (i < n ? part.states : part.inputs).push_back(i < n ? i : i - n);
+  for (const DecoupledBlock& b : decoupled_blocks(graph)) {
+    if (b.states.empty() || b.inputs.empty()) return {};
+    parts.push_back({b.states, b.inputs});
   }
-  for (const RiccatiPart& part : parts)
-    if (part.states.empty() || part.inputs.empty()) return {};
   return parts;
 }
 
-/// P (n x n) and K (m x n) assembled from each part's solve(A_p, B_p, Q_p, R_p, N_p), block
-/// diagonal in exact zeros, newton_steps the largest of the parts'. An exception of a part's
-/// solve propagates (the solvers then solve the whole problem as one).
-template <class Solution, class Solve>
-Solution assemble_parts(const std::vector<RiccatiPart>& parts, const Eigen::MatrixXd& A,
-                        const Eigen::MatrixXd& B, const Eigen::MatrixXd& Q,
-                        const Eigen::MatrixXd& R, const Eigen::MatrixXd& N, Solve&& solve) {
+/// The solution of an equation that decouples (riccati_parts), part by part: P and K block
+/// diagonal in exact zeros from each part's solve(A_p, B_p, Q_p, R_p, N_p), newton_steps the
+/// largest of the parts'; `accept(sol)` fills the whole solution's residual and closed-loop
+/// poles and says whether they pass the whole problem's checks. Empty when the equation does
+/// not decouple, when a part's solve throws (its thresholds are the part's, not the whole's)
+/// or when `accept` refuses: the caller then solves the whole problem as one, so that such an
+/// input gets the same solution or the same error as without the parts. Call it after the
+/// whole problem's validation.
+template <class Solution, class Solve, class Accept>
+std::optional<Solution> solve_by_parts(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B,
+                                       const Eigen::MatrixXd& Q, const Eigen::MatrixXd& R,
+                                       const Eigen::MatrixXd& N, Solve&& solve, Accept&& accept) {
+  const std::vector<RiccatiPart> parts = riccati_parts(A, B, Q, R, N);
+  if (parts.size() < 2) return std::nullopt;
   Solution sol;
   sol.P = Eigen::MatrixXd::Zero(A.rows(), A.rows());
   sol.K = Eigen::MatrixXd::Zero(B.cols(), A.rows());
-  for (const RiccatiPart& part : parts) {
-    const Solution sub =
-        solve(A(part.states, part.states), B(part.states, part.inputs), Q(part.states, part.states),
-              R(part.inputs, part.inputs), N(part.states, part.inputs));
-    sol.P(part.states, part.states) = sub.P;
-    sol.K(part.inputs, part.states) = sub.K;
-    sol.newton_steps = std::max(sol.newton_steps, sub.newton_steps);
+  try {
+    for (const RiccatiPart& part : parts) {
+      const Solution sub = solve(A(part.states, part.states), B(part.states, part.inputs),
+                                 Q(part.states, part.states), R(part.inputs, part.inputs),
+                                 N(part.states, part.inputs));
+      sol.P(part.states, part.states) = sub.P;
+      sol.K(part.inputs, part.states) = sub.K;
+      sol.newton_steps = std::max(sol.newton_steps, sub.newton_steps);
+    }
+  } catch (const std::exception&) {
+    return std::nullopt;
   }
+  if (!accept(sol)) return std::nullopt;
   return sol;
 }
 

@@ -186,13 +186,10 @@ StateSpace minimal_realization(const StateSpace& sys, double tol) {
   std::vector<StateSpace> reduced;
   Eigen::Index nr = 0;
   for (const DecoupledBlock& b : blocks) {
-    // A part without inputs or outputs is all uncontrollable or unobservable states.
-    reduced.push_back(
-        b.inputs.empty() || b.outputs.empty()
-            ? StateSpace{Eigen::MatrixXd(0, 0),
-                         Eigen::MatrixXd(0, static_cast<Eigen::Index>(b.inputs.size())),
-                         Eigen::MatrixXd(static_cast<Eigen::Index>(b.outputs.size()), 0), b.sys.D}
-            : minimal_realization_tb01pd(b.sys, part_tol));
+    // A part without inputs or outputs is all uncontrollable or unobservable states: none kept.
+    reduced.push_back(b.inputs.empty() || b.outputs.empty()
+                          ? StateSpace{}
+                          : minimal_realization_tb01pd(b.sys, part_tol));
     nr += reduced.back().n_states();
   }
   StateSpace r;

@@ -896,10 +896,9 @@ namespace {
 
 // Certified norms memoized by the exact content of the realization (its sizes and the bytes of
 // A, B, C, D, with the domain, rel_tol and the mode): hinf_core is a pure function of these, so
-// a hit
-// returns what the computation would. One design meets the same decoupled part many times (an
-// axis's loop appears in the contour-velocity, lag-velocity and robust specs of every sample
-// and in the servo sweep), and computes each once. Bounded: cleared when full (4096 entries
+// a hit returns what the computation would. One design meets the same decoupled part many
+// times (an axis's loop appears in the contour-velocity, lag-velocity and robust specs of every
+// sample and in the servo sweep), and computes each once. Bounded: cleared when full (4096 entries
 // or 16 MB of keys).
 class HinfMemo {
  public:

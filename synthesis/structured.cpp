@@ -143,12 +143,8 @@ Eigen::MatrixXd scale_of(const Eigen::MatrixXd& K0) {
   return S;
 }
 
-}  // namespace
-
-namespace {
-
 // The search from every start and the certification of its answer (structured_gain); hinf:
-// of the candidates' H-infinity values. *uncertified: whether a value of the answer could not
+// of the candidates' H-infinity values. uncertified: whether a value of the answer could not
 // be certified (NumericalError), which an estimate can hide from the search.
 StructuredResult structured_search(
     const SpecFile& spec, const GeneralizedPlant& P,
