@@ -7,6 +7,7 @@
 #include <cmath>
 #include <exception>
 #include <limits>
+#include <optional>
 
 #include "lqr/dare.h"
 #include "lqr/lqg.h"
@@ -937,21 +938,38 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
   if (sweep) cmb.servo_sweep.resize(n_rates);
   // The servo sweep and the stability boundary are of the continuous K* (in the sampled domain
   // its counterpart: the designed K* exists for its own period only).
-  const auto sampled_at = [&](double rate) {
+  // Empty where the loop cannot be formed at that rate: a plant growing by more than 1e308
+  // over one period (an open-loop pole a > 0 with a T > 709, met by the boundary's search down
+  // to 1e-3 x the servo rate) has no finite ZOH model, and no fixed K* keeps such a loop
+  // stable; it counts as not stable (a legal plant, not a solver failure).
+  const auto sampled_at = [&](double rate) -> std::optional<SampledLoop> {
     const double Ts = 1.0 / rate;
-    return sampled_closed_loop(P, discretize_zoh(cmb.K_star, Ts), Ts);
+    try {
+      return sampled_closed_loop(P, discretize_zoh(cmb.K_star, Ts), Ts);
+    } catch (const NumericalError&) {
+      return std::nullopt;
+    }
   };
-  const auto stable_at = [&](double rate) { return sampled_at(rate).stable; };
+  const auto stable_at = [&](double rate) {
+    const std::optional<SampledLoop> sl = sampled_at(rate);
+    return sl && sl->stable;
+  };
   const auto sweep_rate = [&](std::size_t r) {
     const double f = kServoSweepFactors[r];
     ServoSweepPoint& pt = cmb.servo_sweep[r];
     pt.rate_hz = f * spec.servo_rate_hz;
     if (f == 1.0 && !sampled_domain) return;  // the servo rate itself: the spec tasks' values
-    const SampledLoop sl = sampled_at(pt.rate_hz);
-    pt.spectral_radius = sl.spectral_radius;
-    pt.stable = sl.stable;
     pt.sampled.assign(n_specs, kNaN);
     pt.meets.assign(n_specs, false);
+    const std::optional<SampledLoop> formed = sampled_at(pt.rate_hz);
+    if (!formed) {
+      pt.spectral_radius = std::numeric_limits<double>::infinity();
+      pt.stable = false;
+      return;
+    }
+    const SampledLoop& sl = *formed;
+    pt.spectral_radius = sl.spectral_radius;
+    pt.stable = sl.stable;
     for (std::size_t k = 0; k < n_specs && sl.stable; ++k) {
       try {
         pt.sampled[k] = evaluate_spec_sampled(spec.specs[k], sl).value;

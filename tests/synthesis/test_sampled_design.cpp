@@ -2,13 +2,17 @@
 // (examples/mmt_3pprs.toml, 50 kHz, K* = K1): the numbers a review computed independently
 // (ZOH on u and d, the discrete loop's H-infinity norm on the unit circle: contour velocity
 // 2.008e-5 against 2e-5; K_d T = 2 marginal at 25 kHz), the hold's known stability limit, and
-// convergence to the continuous values as the servo rate grows.
+// convergence to the continuous values as the servo rate grows; and a legal plant whose ZOH model
+// overflows at the boundary search's low rates.
 #include <catch2/catch.hpp>
+#include <fmt/format.h>
 
 #include <cmath>
 #include <limits>
 #include <string>
 
+#include "plant_models/errors.h"
+#include "plant_models/generalized_plant.h"
 #include "specs/spec_file.h"
 #include "synthesis/design.h"
 
@@ -75,4 +79,81 @@ TEST_CASE(
   REQUIRE(at50.rate_hz == spec.servo_rate_hz);
   CHECK(at50.sampled[cv] == c.sampled[cv]);
   CHECK(std::abs(at100.sampled[cv] - c.exact[cv]) < std::abs(at50.sampled[cv] - c.exact[cv]));
+}
+
+TEST_CASE(
+    "an open-loop unstable plant whose zero-order-hold model overflows at the stability "
+    "boundary's lowest rates gives a design, not a numerical failure",
+    "[sampled]") {
+  // x' = a x + u + d with a = 400 rad/s (0.8 rad per period at 500 Hz, where both samples'
+  // sampled loops are stable). The boundary search evaluates K*'s continuous counterpart down
+  // to 1e-3 x the servo rate: at 0.5 Hz e^{a T} = e^800 has no double, so that loop cannot be
+  // formed and counts as not stable (a review's reproducer: it ended the run with exit 3).
+  for (const char* domain : {"sampled", "continuous"}) {
+    const double a = std::string(domain) == "sampled" ? 400.0 : 4000.0;
+    const double rate = std::string(domain) == "sampled" ? 500.0 : 5000.0;
+    const std::string text = fmt::format(R"([design]
+name = "unstable_pole"
+servo_rate_hz = {}
+domain = "{}"
+
+[plant]
+kind = "state_space"
+A = [[{}]]
+B_w = [[1.0]]
+B_u = [[1.0]]
+C_z = [[1.0], [0.0]]
+D_zu = [[0.0], [1.0]]
+C_y = [[1.0]]
+w = ["d"]
+u = ["u"]
+z = ["x", "u"]
+y = ["x"]
+
+[[controllers]]
+name = "lqr_a"
+lqr = {{ q = [1.0], r = [1] }}
+
+[[controllers]]
+name = "lqr_b"
+lqr = {{ q = [1e6], r = [1] }}
+
+[[specs]]
+name = "x_hinf"
+measure = "hinf"
+inputs = ["d"]
+outputs = ["x"]
+max = 1.0
+
+[[specs]]
+name = "u_step"
+measure = "step_peak"
+inputs = ["d"]
+outputs = ["u"]
+max = 1e5
+)",
+                                         rate, domain, a);
+    CAPTURE(domain);
+    const SpecFile spec = parse_spec(text, "unstable_pole.toml");
+    DesignResult r;
+    REQUIRE_NOTHROW(r = run_design(spec));
+    const CombinedResult& c = r.combined;
+    // The boundary lies between the overflowing low rates and the stable ones above it.
+    REQUIRE(std::isfinite(c.min_stable_rate_hz));
+    CHECK(c.min_stable_rate_hz > 1e-3 * rate);
+    CHECK(c.min_stable_rate_hz < 4.0 * rate);
+    // Stable at the boundary, and a rate 0.2 % below it is not (or cannot be formed).
+    const auto sampled_stable = [&](double f) {
+      try {
+        return sampled_closed_loop(r.plant, discretize_zoh(c.K_star, 1.0 / f), 1.0 / f).stable;
+      } catch (const NumericalError&) {
+        return false;
+      }
+    };
+    CHECK(sampled_stable(c.min_stable_rate_hz));
+    CHECK_FALSE(sampled_stable(c.min_stable_rate_hz / 1.002));
+    CHECK_FALSE(sampled_stable(1e-3 * rate));
+    for (const ServoSweepPoint& pt : c.servo_sweep)
+      if (!pt.stable) CHECK(std::isnan(pt.sampled[0]));
+  }
 }
