@@ -135,6 +135,8 @@ class DyadicSteps {
   }
   // Bound on the P-norm error added by one step from a state of P-norm zP.
   [[nodiscard]] double step_error(int j, double zP) const { return err_.at(j) * zP; }
+  // Upper bound on ||e^{A h(j)}||_P (induced): the computed Phi's, plus its error bound.
+  double contraction(int j) { return mt_.induced(phi(j)) + err_.at(j); }
 
  private:
   const MatrixXd& A_;
@@ -370,33 +372,56 @@ class PairL1 {
     VectorXd x = b_;
     double t = 0.0, acc = 0.0;
     double hv = c_.dot(x), Fv = cAi_.dot(x), mv = magnitude(x);
+    // The tail after time T is bounded by kC (||x(T)||_P + acc) times 2 / decay, the integral
+    // of e^{-decay s / 2}. The march ends once the state's own share of it is negligible; the
+    // propagation error's share is no reason to march on: it decays only at the metric's
+    // guaranteed rate, which on a badly conditioned metric is orders of magnitude below the
+    // true one, and marching turns it into pieces' slack of the same total instead of tail.
+    // (Marching on for it let the state underflow, and the step then jumped to h0 2^60 with a
+    // slack of 1e40: a "certified" bound of 1e32 for a norm of 2e3.) Steps longer than 2 /
+    // decay add nothing the tail bound does not already cover.
+    const double tail_factor = 2.0 / mt_.decay;
+    const int j_cap = dyadic_floor(tail_factor, h0_);
+    bool prev_exact = false;
     for (long k = 0;; ++k) {
-      const double xP = mt_.norm(x) + acc;
-      const double tail = 2.0 * kC_ * xP / mt_.decay;
-      if (tail <= 0.05 * rel_tol_ * res_.lo || xP == 0.0) break;
+      const double xn_P = mt_.norm(x);
+      const double xP = xn_P + acc;
+      const double tail_x = kC_ * xn_P * tail_factor;
+      // Once the state is below its own error bound, every further piece is uncertified at
+      // the floor h kC acc, which the tail bound covers in less: it integrates at the true
+      // decay (decay_integral()), the march at one piece per oscillation.
+      if (tail_x <= 0.05 * rel_tol_ * res_.lo || xn_P == 0.0 || xn_P <= acc) break;
       if (k >= kMaxSamples)
         throw NumericalError(fmt::format(
             "peak_to_peak: more than {:.0e} samples needed to bound the impulse response "
             "(t = {:.6g} s, remaining tail bound {:.3g} of the value so far {:.6g})",
-            double(kMaxSamples), t, tail / res_.lo, res_.lo));
-      const double rate = std::sqrt(mt_.norm(A2_ * x) / std::max(mt_.norm(x), 1e-300));
-      const int j = dyadic_floor(rate > 0.0 ? 0.5 / rate : kInf, h0_);
+            double(kMaxSamples), t, tail_x / res_.lo, res_.lo));
+      const double rate = std::sqrt(mt_.norm(A2_ * x) / xn_P);
+      if (!(rate > 0.0) || !std::isfinite(rate)) break;  // x at the underflow: the tail bounds it
+      const int j = std::min(dyadic_floor(0.5 / rate, h0_), j_cap);
       const VectorXd xn = steps_->phi(j) * x;
       const double hn = c_.dot(xn), Fn = cAi_.dot(xn), mn = magnitude(xn);
-      add_piece(Piece{x, j, hv, hn, Fv, Fn, acc, 0.0, mv, mn});
+      const bool exact = add_piece(Piece{x, j, hv, hn, Fv, Fn, acc, 0.0, mv, mn});
+      if (exact && !prev_exact) ++runs_;
+      prev_exact = exact;
       acc = acc * std::exp(-0.5 * mt_.decay * steps_->h(j)) + steps_->step_error(j, xP);
+      acc_max_ = std::max(acc_max_, acc);
       x = xn;
       hv = hn;
       Fv = Fn;
       mv = mn;
       t += steps_->h(j);
     }
-    // Tail after the last sample: int_T^inf h = -c A^-1 x(T); |.| <= 2 kappa ||x(T)||_P / r.
+    // Tail after the last sample: int_T^inf h = -c A^-1 x(T), and int_T^inf |h| <= kC xP
+    // int_0^inf ||e^{As}||_P ds. Where the propagation error makes that bound matter, the
+    // integral is bounded by the true decay rather than the metric's: with q = ||e^{AH}||_P < 1
+    // (||e^{As}||_P <= 1 for every s), it is at most H (1 + q + q^2 + ...) = H / (1 - q).
     const double xP = mt_.norm(x) + acc;
+    double factor = tail_factor;
+    if (kC_ * xP * factor > 0.05 * rel_tol_ * res_.lo) factor = std::min(factor, decay_integral());
     res_.lo += std::abs(Fv);
     res_.up += std::max(std::abs(Fv) + 2.0 * static_cast<double>(A_.rows() + 2) * kEps * mv,
-                        2.0 * kC_ * xP / mt_.decay);
-    acc_end_ = acc;
+                        kC_ * xP * factor);
   }
 
   // Pass 2: halve the interval with the largest slack until the total slack is below
@@ -411,24 +436,36 @@ class PairL1 {
       res_.up -= std::abs(pc.Fb - pc.Fa) + pc.slack;
       rounding_ -= piece_rounding(pc);
       --pieces_;
-      if (pc.j - 1 < kMinStep) {  // cannot halve: keep its bound
+      --uncertified_;  // every queued piece is an uncertified one; its halves count anew
+      // A piece whose slack is mostly the propagation error's floor h kC acc, which every
+      // half keeps, is not worth halving (the budget goes to pieces that can improve), nor is
+      // one at the shortest step.
+      if (pc.j - 1 < kMinStep || steps_->h(pc.j) * kC_ * pc.acc >= 0.5 * pc.slack) {
         add_piece(pc, /*refinable=*/false);
         continue;
       }
       const int jm = pc.j - 1;
       const VectorXd xm = steps_->phi(jm) * pc.xa;
       const double acc_m = pc.acc + steps_->step_error(jm, mt_.norm(pc.xa) + pc.acc);
+      acc_max_ = std::max(acc_max_, acc_m);
       const double hm = c_.dot(xm), Fm = cAi_.dot(xm), mm = magnitude(xm);
-      add_piece(Piece{pc.xa, jm, pc.ha, hm, pc.Fa, Fm, pc.acc, 0.0, pc.ma, mm});
-      add_piece(Piece{xm, jm, hm, pc.hb, Fm, pc.Fb, acc_m, 0.0, mm, pc.mb});
+      const bool left = add_piece(Piece{pc.xa, jm, pc.ha, hm, pc.Fa, Fm, pc.acc, 0.0, pc.ma, mm});
+      const bool right = add_piece(Piece{xm, jm, hm, pc.hb, Fm, pc.Fb, acc_m, 0.0, mm, pc.mb});
+      // An exact half starts at most one new run of exact pieces (it may also join or merge
+      // its neighbours' runs, which adds none).
+      if (left || right) ++runs_;
       ++work;
     }
   }
 
   [[nodiscard]] L1Pair result() const {
     L1Pair r = res_;
-    // Antiderivative values carry the propagation error once per sign run.
-    r.up += 2.0 * kF_ * acc_end_ * static_cast<double>(uncertified_ + 1);
+    // Antiderivative values carry the propagation error once per run of exactly summed pieces
+    // (a run telescopes to F at its two ends): at most the largest error bound of any sample
+    // (the bound decays, so the last one may be smaller). Every run but the first follows an
+    // uncertified piece, so there are at most uncertified_ + 1; runs_ counts them from above
+    // where long stretches of uncertified pieces hold none.
+    r.up += 2.0 * kF_ * acc_max_ * static_cast<double>(std::min(uncertified_ + 1, runs_));
     // The rounding of every piece, and of their sum (pieces_ additions of terms >= 0, each at
     // most one ulp of the partial sum): without it an exactly summed 0.5 came out 1 ulp low.
     r.up += std::max(rounding_, 0.0);
@@ -458,9 +495,22 @@ class PairL1 {
   }
   static constexpr long kMaxRefinements = 200'000;
 
+  // min over dyadic H of H / (1 - ||e^{AH}||_P), an upper bound on int_0^inf ||e^{As}||_P ds
+  // (kInf if no H contracts). Longer H past a contraction of 1e-2 only lengthen the bound.
+  double decay_integral() {
+    double best = kInf;
+    for (int j = 0; j <= kMaxStep; ++j) {
+      const double q = steps_->contraction(j);
+      if (q < 1.0) best = std::min(best, steps_->h(j) / (1.0 - q));
+      if (q < 1e-2) break;
+    }
+    return best;
+  }
+
   // Sums one interval: exact where h cannot change sign (|h(a)|, |h(b)| above the
   // interpolation bound), else bounded: |int h| <= int |h| <= h (max(|h(a)|, |h(b)|) + delta).
-  void add_piece(Piece pc, bool refinable = true) {
+  // Returns whether the piece was summed exactly.
+  bool add_piece(Piece pc, bool refinable = true) {
     rounding_ += piece_rounding(pc);
     ++pieces_;
     const double h = steps_->h(pc.j);
@@ -470,7 +520,7 @@ class PairL1 {
     res_.lo += exact;
     if ((pc.ha > delta && pc.hb > delta) || (pc.ha < -delta && pc.hb < -delta)) {
       res_.up += exact;
-      return;
+      return true;
     }
     const double cons = h * (std::max(std::abs(pc.ha), std::abs(pc.hb)) + delta);
     pc.slack = std::max(cons - exact, 0.0);
@@ -480,6 +530,7 @@ class PairL1 {
       slack_ += pc.slack;
       queue_.push(std::move(pc));
     }
+    return false;
   }
 
   MatrixXd A_;
@@ -487,12 +538,13 @@ class PairL1 {
   Eigen::RowVectorXd c_, cAi_;
   double rel_tol_;
   Metric mt_;
-  double kC_ = 0.0, kF_ = 0.0, kA2_ = 0.0, h0_ = 0.0, acc_end_ = 0.0, slack_ = 0.0;
+  double kC_ = 0.0, kF_ = 0.0, kA2_ = 0.0, h0_ = 0.0, acc_max_ = 0.0, slack_ = 0.0;
   MatrixXd A2_;
   std::unique_ptr<DyadicSteps> steps_;
   std::priority_queue<Piece> queue_;
   L1Pair res_;
-  long uncertified_ = 0;
+  long uncertified_ = 0;   // uncertified pieces in the sum
+  long runs_ = 0;          // upper bound on the runs of consecutive exact pieces
   double rounding_ = 0.0;  // sum of piece_rounding over the current pieces
   long pieces_ = 0;
 };

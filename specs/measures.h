@@ -86,7 +86,14 @@ struct PeakToPeak {
 /// interpolation bound h^2/8 kappa_i ||A^2 x(a)||_P -- the integral is exact, |s(b) - s(a)|
 /// with the step response s = C_i A^-1 x + const. Other intervals are halved (down to 2^-24
 /// of the step) and the few left are bounded from both sides. After the last sample the tail
-/// int_T^inf |h| lies in [|s(inf) - s(T)|, 2 kappa_i ||x(T)||_P / r] (r the decay rate of V).
+/// int_T^inf |h| lies in [|s(inf) - s(T)|, kappa_i ||x(T)||_P G], G an upper bound on
+/// int_0^inf ||e^{As}||_P ds: 2 / r (r the decay rate of V), or, where the propagation error
+/// makes the tail matter, min over dyadic H of H / (1 - ||e^{AH}||_P) (the true decay). The
+/// march ends when the state's share of that tail is below rel_tol / 20 of the value, or when
+/// the state is below its own propagation error bound. The propagation error is bounded to
+/// first order per piece; on lightly damped loops whose metric is badly conditioned that bound,
+/// not rel_tol, sets the gap upper / norm - 1: up to ~8e-2 on the randomized tests (damping
+/// 1e-4..3e-3 in realizations of condition ~1e3; tests/specs/test_peak_to_peak_certified.cpp).
 /// @throws InputError if H is invalid or not stable.
 /// @throws NumericalError as step_peak.
 [[nodiscard]] PeakToPeak peak_to_peak(const StateSpace& H, double rel_tol = 1e-10);

@@ -534,16 +534,27 @@ PeakToPeak peak_to_peak_sampled(const SampledLoop& loop, const std::vector<int>&
     VectorXd acc = VectorXd::Zero(m), colP(m), row_sums(p), buf(n), buf2(n);
     for (long k = 1;; ++k) {
       LX.noalias() = mt.Lt * X;  // the P-norms of the columns
-      for (Index j = 0; j < m; ++j) colP(j) = LX.col(j).norm() + acc(j);
+      double state_P = 0.0;
+      for (Index j = 0; j < m; ++j) {
+        const double c = LX.col(j).norm();
+        state_P += c;
+        colP(j) = c + acc(j);
+      }
       tail = kap * (colP.sum() / mt.one_minus_rho);
       row_sums = lo.rowwise().sum();
       const double best = row_sums.maxCoeff();
-      if (colP.sum() == 0.0 || (best > 0.0 && tail.maxCoeff() <= 0.25 * rel_tol * best)) break;
+      // The march ends once the state's own share of the tail is negligible. The propagation
+      // error's share decays only at the metric's guaranteed rate rho, which on a badly
+      // conditioned metric is far slower than the response: marching on for it would add its
+      // kap acc to err at every period (more than the tail's kap acc / (1 - rho) it replaces)
+      // until the period cap.
+      const double tail_state = kap.maxCoeff() * (state_P / mt.one_minus_rho);
+      if (state_P == 0.0 || (best > 0.0 && tail_state <= 0.25 * rel_tol * best)) break;
       if (k > kMaxPeriods)
         throw NumericalError(fmt::format(
             "peak_to_peak_sampled: more than {:.0e} samples needed to bound the pulse response "
             "(remaining tail bound {:.3g} of the value so far {:.6g})",
-            double(kMaxPeriods), tail.maxCoeff() / best, best));
+            double(kMaxPeriods), tail_state / best, best));
       CX.noalias() = s.C * X;
       lo += CX.cwiseAbs();
       err += kap * acc.sum();

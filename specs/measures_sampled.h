@@ -62,9 +62,11 @@ namespace ccs {
 
 /// l1 norm of the pulse response of w[k] -> z[k]: max over outputs i of
 /// sum_j (|D_ij| + sum_{k >= 1} |C_i A^{k-1} B_j|), the tail after the last sample bounded by
-/// kappa_i ||x_K||_P / (1 - rho_P) in the Lyapunov metric above. The interval is rel_tol wide
-/// plus the first-order rounding bound of the march (up to ~1e-5 relative on very lightly damped
-/// loops in the randomized tests).
+/// kappa_i (||x_K||_P + acc) / (1 - rho_P) in the Lyapunov metric above (acc the march's
+/// first-order rounding bound). The march ends when the state's share of that tail is below
+/// rel_tol / 4 of the value: the rounding's share decays only at rho_P and is part of the
+/// interval either way. The interval is rel_tol wide plus the rounding bound (up to ~1e-5
+/// relative on very lightly damped loops in the randomized tests).
 /// @throws NumericalError as step_peak_sampled.
 [[nodiscard]] PeakToPeak peak_to_peak_sampled(const SampledLoop& loop,
                                               const std::vector<int>& inputs,

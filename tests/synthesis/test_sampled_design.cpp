@@ -4,8 +4,8 @@
 // 2.008e-5 against 2e-5; K_d T = 2 marginal at 25 kHz), the hold's known stability limit, and
 // convergence to the continuous values as the servo rate grows; and a legal plant whose ZOH model
 // overflows at the boundary search's low rates.
-#include <catch2/catch.hpp>
 #include <fmt/format.h>
+#include <catch2/catch.hpp>
 
 #include <cmath>
 #include <limits>
