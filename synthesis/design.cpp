@@ -1089,12 +1089,19 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
         spec.servo_rate_hz, cmb.sampled_spectral_radius));
   result.meets_all = sampled_domain ? cmb.sampled_meets_all : cmb.meets_all && sampled_ok;
 
-  const auto list_failed = [&](const std::vector<bool>& meets, const std::vector<double>& vals) {
+  // The specs not met, each with its value; a value that could not be certified (NaN: it
+  // counts as not met, and the notes say why) is named as such, not as "nan > max". With
+  // missed_only, only those whose value exceeds the threshold.
+  const auto list_failed = [&](const std::vector<bool>& meets, const std::vector<double>& vals,
+                               bool missed_only = false) {
     std::string out;
-    for (std::size_t k = 0; k < n_specs; ++k)
-      if (!meets[k])
-        out += fmt::format("{}{} ({:.4g} > {:.4g})", out.empty() ? "" : ", ", spec.specs[k].name,
-                           vals[k], spec.specs[k].max);
+    for (std::size_t k = 0; k < n_specs; ++k) {
+      if (meets[k] || (missed_only && std::isnan(vals[k]))) continue;
+      out += out.empty() ? "" : ", ";
+      out += std::isnan(vals[k]) ? fmt::format("{} (not certified)", spec.specs[k].name)
+                                 : fmt::format("{} ({:.4g} > {:.4g})", spec.specs[k].name, vals[k],
+                                               spec.specs[k].max);
+    }
     return out;
   };
   if (sampled_domain) {
@@ -1151,11 +1158,15 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
         " On the sampled loop that runs ({} Hz, the plant with w and u held, K* as exported) it "
         "does not meet {}: the continuous values describe a loop that never runs.",
         spec.servo_rate_hz, sampled_failed);
-    result.notes.push_back(fmt::format(
-        "The sampled loop at {} Hz misses {}. The hold delays u by about T/2 (phase omega T / 2), "
-        "which a loop with gains near 1/T feels; raise [design].servo_rate_hz, use slower "
-        "samples, or design on the loop that runs with [design] domain = \"sampled\".",
-        spec.servo_rate_hz, sampled_failed));
+    // The hold's delay explains a value above its threshold, not one the measure could not
+    // certify (its note says why).
+    const std::string sampled_missed = list_failed(cmb.sampled_meets, cmb.sampled, true);
+    if (!sampled_missed.empty())
+      result.notes.push_back(fmt::format(
+          "The sampled loop at {} Hz misses {}. The hold delays u by about T/2 (phase omega T / "
+          "2), which a loop with gains near 1/T feels; raise [design].servo_rate_hz, use slower "
+          "samples, or design on the loop that runs with [design] domain = \"sampled\".",
+          spec.servo_rate_hz, sampled_missed));
   }
   return result;
 }

@@ -157,3 +157,53 @@ max = 1e5
       if (!pt.stable) CHECK(std::isnan(pt.sampled[0]));
   }
 }
+
+TEST_CASE(
+    "a sampled value that cannot be certified is named as such in the verdict, and the hold's "
+    "delay is not offered as its cause",
+    "[sampled]") {
+  // A review's loop: 15.3 rad/s at damping 8.5e-3 and 0.887 rad/s at 3.1e-4 under the zero
+  // controller. At 5 kHz its pulse response needs ~5e8 periods to decay, past the sampled
+  // peak-to-peak march's 5e6: that value is not certified (NaN, not met). The verdict said
+  // "does not meet e_peak_to_peak (nan > 1e+04)" with the advice to raise the servo rate.
+  const std::string text = R"([design]
+name = "l1_uncertified"
+servo_rate_hz = 5000.0
+domain = "continuous"
+
+[plant]
+kind = "state_space"
+A = [[-19.755034667436295, -60.310501155517976, 139.81800407058216, 65.784935548463224],
+     [15.627575999450713, 39.827681189093333, -90.532210893190552, -40.257294669374886],
+     [6.0619169828526918, 15.430679430241359, -33.019327150759004, -14.414658626930349],
+     [-8.0577441556161844, -15.709409928768499, 31.880375493927122, 12.684530083072231]]
+B_w = [[0.23879825148033734], [0.60680527422613861], [0.63663079725532767], [-0.55361611875680428]]
+B_u = [[0.23879825148033734], [0.60680527422613861], [0.63663079725532767], [-0.55361611875680428]]
+C_z = [[-1.6525829539806851, -5.2074545117108695, 14.606026888368563, 6.7629926820897159]]
+C_y = [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
+w = ["d"]
+u = ["u"]
+z = ["e"]
+y = ["x1", "x2", "x3", "x4"]
+
+[[controllers]]
+name = "open_loop"
+gain = [[0.0, 0.0, 0.0, 0.0]]
+
+[[specs]]
+name = "e_peak_to_peak"
+measure = "peak_to_peak"
+inputs = ["d"]
+outputs = ["e"]
+max = 1e4
+)";
+  const SpecFile spec = parse_spec(text, "l1_uncertified.toml");
+  const DesignResult r = run_design(spec);
+  const CombinedResult& c = r.combined;
+  REQUIRE(c.meets[0]);  // continuous: certified (2352 against 1e4)
+  REQUIRE(std::isnan(c.sampled[0]));
+  CHECK_FALSE(c.sampled_meets[0]);
+  CHECK(r.verdict.find("e_peak_to_peak (not certified)") != std::string::npos);
+  CHECK(r.verdict.find("nan") == std::string::npos);
+  for (const std::string& note : r.notes) CHECK(note.find("The hold delays") == std::string::npos);
+}
