@@ -316,13 +316,12 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
         "| --- |\n",
         dom, dom, other);
     for (const auto& a : answers) {
-      const bool meets = a.worst <= 1.0 + kSpecTolerance;
+      const bool meets = a.meets;
       const std::string verdict =
           std::string(meets ? "meets every spec" : "fails a spec") + (a.exact ? "" : " (LP bound)");
-      const std::string other_cell =
-          std::isnan(a.worst_other)
-              ? std::string("not evaluated")
-              : val(a.worst_other, 6) + (a.worst_other <= 1.0 + kSpecTolerance ? " ✓" : " ✗");
+      const std::string other_cell = std::isnan(a.worst_other)
+                                         ? std::string("not evaluated")
+                                         : val(a.worst_other, 6) + (a.meets_other ? " ✓" : " ✗");
       std::string ver = "-";
       if (!a.verification.empty())
         ver = std::string(a.verification_passed == 1   ? "✓ "
@@ -473,11 +472,13 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
       "({}; the LP's values) and a row in the other (marked; - where that loop is not stable). "
       "The K* bound row is the LP bound sum_j lambda_j phi_kj (Eq. 44); the K* rows are each spec "
       "evaluated on the closed loop with K*{}. A value meets its threshold when value <= "
-      "threshold (1 + {:.0e}) (the measures' accuracy; synthesis/design.h).\n\n",
+      "threshold (1 + {:.0e}) (the measures' accuracy; synthesis/design.h) and its attained "
+      "value (design.json's lower values) is not above threshold (1 + {:.0e}), which would be a "
+      "witness of a violation.\n\n",
       kYes, kNo, to_string(spec.domain),
       sampled_domain ? " as designed (sampled) and on its continuous counterpart"
                      : " (continuous, exact) and on the sampled loop with K* as exported",
-      kSpecTolerance);
+      kSpecTolerance, kWitnessTolerance);
   s += "| controller |";
   for (const auto& m : spec.specs) s += fmt::format(" {} |", cell(spec_header(m)));
   s += "\n| --- |";

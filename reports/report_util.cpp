@@ -191,6 +191,10 @@ std::string mix_text(const DesignResult& r, const Eigen::VectorXd& lambda, int* 
   return s;
 }
 
+bool all_true(const std::vector<bool>& v) {
+  return !v.empty() && std::all_of(v.begin(), v.end(), [](bool b) { return b; });
+}
+
 // 1 passed, 0 failed, -1 nothing checked (a stable loop and no limits set).
 int passed_flag(bool passed, bool no_limits) { return !passed ? 0 : (no_limits ? -1 : 1); }
 
@@ -212,10 +216,13 @@ std::vector<Answer> design_answers(const SpecFile& spec, const DesignResult& r,
     a.worst = g.worst_normalized;
     a.exact = g.exact;
     a.worst_other = kNaN;
+    a.meets = a.worst <= 1.0 + kSpecTolerance;
     if (single >= 0) {
       const SampleResult& smp = r.samples[static_cast<std::size_t>(single)];
       a.worst_other = worst_normalized(spec, sampled_domain ? smp.continuous : smp.sampled);
+      a.meets = a.meets && all_true(smp.meets);  // with the sample's attained values
     }
+    a.meets_other = a.worst_other <= 1.0 + kSpecTolerance;
     a.certificate = fmt::format("LP dual certificate {:.6g}", g.lp.certificate_bound);
     if (g.exact_lambda)
       a.certificate += fmt::format(
@@ -244,6 +251,8 @@ std::vector<Answer> design_answers(const SpecFile& spec, const DesignResult& r,
     a.worst_other = c.has_continuous || !sampled_domain
                         ? worst_normalized(spec, sampled_domain ? c.exact : c.sampled)
                         : kNaN;
+    a.meets = sampled_domain ? c.sampled_meets_all : c.has_continuous && all_true(c.meets);
+    a.meets_other = sampled_domain ? c.has_continuous && all_true(c.meets) : c.sampled_meets_all;
     a.certificate =
         r.exact_lambda
             ? fmt::format("exact lower bound {:.6g} over these samples' mixes",
@@ -262,6 +271,8 @@ std::vector<Answer> design_answers(const SpecFile& spec, const DesignResult& r,
     a.how = fmt::format("NLopt COBYLA from K*'s DC gain and the best sample");
     a.worst = st.worst_normalized;
     a.worst_other = worst_normalized(spec, sampled_domain ? st.continuous : st.sampled);
+    a.meets = all_true(sampled_domain ? st.sampled_meets : st.meets);
+    a.meets_other = all_true(sampled_domain ? st.meets : st.sampled_meets);
     a.certificate = fmt::format("none: a local search of a nonconvex problem");
     if (verification && verification->structured) {
       const StructuredVerification& sv = *verification->structured;

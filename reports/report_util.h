@@ -67,6 +67,10 @@ struct Answer {
   double worst = 0.0;
   bool exact = true;
   double worst_other = 0.0;
+  // Every spec met in the design's domain, and on the other one, by the design's rule
+  // (synthesis/design.h spec_met: the upper bounds and the attained values).
+  bool meets = false;
+  bool meets_other = false;
   std::string certificate;       // what bounds it from below, or why there is none
   std::string verification;      // its run on the nonlinear machine, "" if none
   int verification_passed = -1;  // 1 passed, 0 failed, -1 not checked (no limits / no run)

@@ -442,8 +442,8 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
   const bool sampled_domain = spec.domain == DesignDomain::kSampled;
   const char* domain_name = to_string(spec.domain);
   constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-  const auto meets_max = [&](std::size_t k, double v) {
-    return v <= spec.specs[k].max * (1.0 + kSpecTolerance);
+  const auto meets_max = [&](std::size_t k, double upper, double attained) {
+    return spec_met(upper, attained, spec.specs[k].max);
   };
 
   // Samples: closed loops (Eq. 47) and their spec values (the matrix phi of Eq. 50), in both
@@ -556,7 +556,8 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
       if (stable) {
         s.values = sampled_domain ? s.sampled : s.continuous;
         s.lower = sampled_domain ? s_lower : c_lower;
-        for (std::size_t k = 0; k < n_specs; ++k) s.meets[k] = meets_max(k, s.values[k]);
+        for (std::size_t k = 0; k < n_specs; ++k)
+          s.meets[k] = meets_max(k, s.values[k], s.lower[k]);
       }
       if (!stable) {
         s.message =
@@ -972,8 +973,9 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     pt.stable = sl.stable;
     for (std::size_t k = 0; k < n_specs && sl.stable; ++k) {
       try {
-        pt.sampled[k] = evaluate_spec_sampled(spec.specs[k], sl).value;
-        pt.meets[k] = meets_max(k, pt.sampled[k]);
+        const SpecValue v = evaluate_spec_sampled(spec.specs[k], sl);
+        pt.sampled[k] = v.value;
+        pt.meets[k] = meets_max(k, v.value, v.lower);
       } catch (const NumericalError&) {
         // not certified at this rate: NaN, not met
       }
@@ -1004,7 +1006,7 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
         const SpecValue v = evaluate_spec(spec.specs[k], cmb.loop.H);
         cmb.exact[k] = v.value;
         cmb.exact_lower[k] = v.lower;
-        meets_c[k] = meets_max(k, cmb.exact[k]);
+        meets_c[k] = meets_max(k, cmb.exact[k], cmb.exact_lower[k]);
       } catch (const std::runtime_error& e) {
         // Not certified is not met: the verdict never rests on an unproven value.
         if (!sampled_domain && dynamic_cast<const InputError*>(&e)) throw;
@@ -1020,7 +1022,7 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
       const SpecValue v = evaluate_spec_sampled(spec.specs[k], sampled_loop);
       cmb.sampled[k] = v.value;
       cmb.sampled_lower[k] = v.lower;
-      sampled_meets_c[k] = meets_max(k, v.value);
+      sampled_meets_c[k] = meets_max(k, v.value, v.lower);
     } catch (const NumericalError& e) {
       spec_notes[task] = fmt::format(
           "spec '{}' cannot be certified on the sampled loop at {} Hz: {}; it counts as not met "

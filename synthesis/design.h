@@ -158,11 +158,26 @@ struct DesignResult {
   std::vector<std::string> notes;  // warnings a designer should read
 };
 
-/// A spec is met when value <= max (1 + kSpecTolerance). The measures are accurate to ~1e-10
+/// A spec's upper bound meets it when value <= max (1 + kSpecTolerance) (see spec_met() for
+/// the whole rule). The measures are accurate to ~1e-10
 /// relative, so a finer comparison would judge rounding noise (1/1e7 evaluates to
 /// 1.0000000000000001e-07 against a threshold of 1e-07); it equals the LP's feasibility
 /// tolerance (lp/lambda_lp.h), so the bound and the exact verdict use one rule.
 inline constexpr double kSpecTolerance = 1e-9;
+
+/// A value attained (a frequency, a time, a sum of the response: the `lower` of a measure's
+/// interval) more than this far above the threshold is a witness that the spec is violated:
+/// the spec is then not met, though its upper bound be within kSpecTolerance (a review set two
+/// thresholds 6e-10 below K*'s attained values and got "meets every spec"). The witnesses are
+/// single evaluations, accurate to rounding (~1e-13 relative), far below this.
+inline constexpr double kWitnessTolerance = 1e-10;
+
+/// The verdict rule for one spec of maximum `max`: upper <= max (1 + kSpecTolerance) and not
+/// attained > max (1 + kWitnessTolerance). A NaN upper (not certified) is not met; a NaN
+/// attained value (none evaluated) does not count against it.
+[[nodiscard]] inline bool spec_met(double upper, double attained, double max) {
+  return upper <= max * (1.0 + kSpecTolerance) && !(attained > max * (1.0 + kWitnessTolerance));
+}
 
 /// Convex weights below this are negligible: a weight of 1e-5 moves no spec by more than 1e-5
 /// of a sample's value but makes K* carry that sample's states. They are pruned and the LP

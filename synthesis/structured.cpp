@@ -256,8 +256,9 @@ StructuredResult structured_search(
   out.sampled.assign(n_specs, kNaN);
   out.meets.assign(n_specs, false);
   out.sampled_meets.assign(n_specs, false);
-  const auto meets = [&](std::size_t k, double v) {
-    return v <= spec.specs[k].max * (1.0 + kSpecTolerance);
+  std::vector<double> continuous_lower(n_specs, kNaN), sampled_lower(n_specs, kNaN);
+  const auto meets = [&](std::size_t k, double upper, double attained) {
+    return spec_met(upper, attained, spec.specs[k].max);
   };
   const ClosedLoop cl = closed_loop(P, Ks);
   out.stable = cl.internally_stable;
@@ -276,19 +277,27 @@ StructuredResult structured_search(
   // and the spec is then not met.
   for (std::size_t k = 0; k < n_specs; ++k) {
     try {
-      if (out.stable) out.continuous[k] = evaluate_spec(spec.specs[k], cl.H).value;
+      if (out.stable) {
+        const SpecValue v = evaluate_spec(spec.specs[k], cl.H);
+        out.continuous[k] = v.value;
+        continuous_lower[k] = v.lower;
+      }
     } catch (const std::runtime_error& e) {
       uncertified = uncertified || dynamic_cast<const NumericalError*>(&e) != nullptr;
       out.message += fmt::format("{} (continuous): {}; ", spec.specs[k].name, e.what());
     }
     try {
-      if (out.sampled_stable) out.sampled[k] = evaluate_spec_sampled(spec.specs[k], sl).value;
+      if (out.sampled_stable) {
+        const SpecValue v = evaluate_spec_sampled(spec.specs[k], sl);
+        out.sampled[k] = v.value;
+        sampled_lower[k] = v.lower;
+      }
     } catch (const std::runtime_error& e) {
       uncertified = uncertified || dynamic_cast<const NumericalError*>(&e) != nullptr;
       out.message += fmt::format("{} (sampled): {}; ", spec.specs[k].name, e.what());
     }
-    out.meets[k] = meets(k, out.continuous[k]);
-    out.sampled_meets[k] = meets(k, out.sampled[k]);
+    out.meets[k] = meets(k, out.continuous[k], continuous_lower[k]);
+    out.sampled_meets[k] = meets(k, out.sampled[k], sampled_lower[k]);
   }
   const bool sampled_domain = spec.domain == DesignDomain::kSampled;
   const std::vector<double>& dv = sampled_domain ? out.sampled : out.continuous;

@@ -219,7 +219,7 @@ TEST_CASE("sampled domain on the pkm_linearized plant: designed and verdict on t
   for (std::size_t k = 0; k < spec.specs.size(); ++k) {
     INFO(spec.specs[k].name);
     CHECK(std::isfinite(c.sampled[k]));
-    CHECK(c.sampled_meets[k] == (c.sampled[k] <= spec.specs[k].max * (1.0 + kSpecTolerance)));
+    CHECK(c.sampled_meets[k] == spec_met(c.sampled[k], c.sampled_lower[k], spec.specs[k].max));
   }
 }
 
