@@ -50,10 +50,12 @@ namespace ccs {
 /// stops when the Lyapunov envelope of the remaining response (A'PA - r^2 P = -r^2 I, r =
 /// sqrt(rho(A)), checked) is below the best value. The rounding of the march is bounded to first
 /// order and added; on lightly damped loops (spectral radius near 1, P badly conditioned) that
-/// bound, not rel_tol, sets the gap upper / peak - 1 (up to ~1e-7 on the randomized tests), which
-/// is reported as it is. `time` is where the peak is attained or approached, t = kT + tau in s
-/// (+inf if it is the final value); at a sampling instant the peak may be the left limit there (the
-/// value just before u changes), which the sup includes.
+/// bound, not rel_tol, sets the gap upper / peak - 1 (up to ~1e-7 on the randomized tests; a
+/// review's 200 harder loops had the attained peak up to 8.5e-6 below a brute-force simulation
+/// on 3 of them, the upper bound holding), which is reported as it is. `time` is where the peak is
+/// attained or approached, t = kT + tau in s (+inf if it is the final value); at a sampling
+/// instant the peak may be the left limit there (the value just before u changes), which the sup
+/// includes.
 /// @throws NumericalError if the metric fails its check or more than 5e6 periods are needed.
 [[nodiscard]] StepPeak step_peak_sampled(const SampledLoop& loop, const std::vector<int>& inputs,
                                          const std::vector<int>& outputs,
