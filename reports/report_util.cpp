@@ -251,7 +251,7 @@ std::vector<Answer> design_answers(const SpecFile& spec, const DesignResult& r,
     a.worst_other = c.has_continuous || !sampled_domain
                         ? worst_normalized(spec, sampled_domain ? c.exact : c.sampled)
                         : kNaN;
-    a.meets = sampled_domain ? c.sampled_meets_all : c.has_continuous && all_true(c.meets);
+    a.meets = r.meets_all;  // the verdict's: in the continuous domain also a stable sampled loop
     a.meets_other = sampled_domain ? c.has_continuous && all_true(c.meets) : c.sampled_meets_all;
     a.certificate =
         r.exact_lambda
@@ -271,7 +271,7 @@ std::vector<Answer> design_answers(const SpecFile& spec, const DesignResult& r,
     a.how = fmt::format("NLopt COBYLA from K*'s DC gain and the best sample");
     a.worst = st.worst_normalized;
     a.worst_other = worst_normalized(spec, sampled_domain ? st.continuous : st.sampled);
-    a.meets = all_true(sampled_domain ? st.sampled_meets : st.meets);
+    a.meets = st.meets_all;  // as K*: in the continuous domain also a stable sampled loop
     a.meets_other = all_true(sampled_domain ? st.meets : st.sampled_meets);
     a.certificate = fmt::format("none: a local search of a nonconvex problem");
     if (verification && verification->structured) {

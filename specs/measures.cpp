@@ -136,7 +136,10 @@ class DyadicSteps {
   // Bound on the P-norm error added by one step from a state of P-norm zP.
   [[nodiscard]] double step_error(int j, double zP) const { return err_.at(j) * zP; }
   // Upper bound on ||e^{A h(j)}||_P (induced): the computed Phi's, plus its error bound.
-  double contraction(int j) { return mt_.induced(phi(j)) + err_.at(j); }
+  double contraction(int j) {
+    const MatrixXd& E = phi(j);  // fills err_[j]: sequenced before it is read
+    return mt_.induced(E) + err_.at(j);
+  }
 
  private:
   const MatrixXd& A_;

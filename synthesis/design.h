@@ -168,8 +168,10 @@ inline constexpr double kSpecTolerance = 1e-9;
 /// A value attained (a frequency, a time, a sum of the response: the `lower` of a measure's
 /// interval) more than this far above the threshold is a witness that the spec is violated:
 /// the spec is then not met, though its upper bound be within kSpecTolerance (a review set two
-/// thresholds 6e-10 below K*'s attained values and got "meets every spec"). The witnesses are
-/// single evaluations, accurate to rounding (~1e-13 relative), far below this.
+/// thresholds 6e-10 below K*'s attained values and got "meets every spec"). The H-infinity and
+/// step-peak witnesses are single evaluations at a frequency or a time, accurate to rounding
+/// (~1e-13 relative), and peak_to_peak's is a sum of exactly integrated pieces, a lower bound up
+/// to rounding; H2 has no interval, so for it the rule asks value <= max (1 + 1e-10).
 inline constexpr double kWitnessTolerance = 1e-10;
 
 /// The verdict rule for one spec of maximum `max`: upper <= max (1 + kSpecTolerance) and not

@@ -118,6 +118,10 @@ TEST_CASE("the answers side by side carry each answer's closed-form value in rep
   CHECK(answers[2].worst >= t_star * (1.0 - 1e-9));
   CHECK(answers[2].worst <= t_star * (1.0 + 2e-3));
   for (const auto& a : answers) CHECK(a.verification.empty());  // no [verification]
+  // Each answer's "meets every spec" is the design's own verdict for it (synthesis/design.h
+  // spec_met, and in the continuous domain a stable sampled loop too), not re-derived here.
+  CHECK(answers[1].meets == r.meets_all);
+  CHECK(answers[2].meets == r.structured->meets_all);
 
   // report.md sets them side by side; design.json holds the same numbers, exactly.
   const std::string md = report_markdown(spec, r, OutputOptions{}, {}, nullptr);
