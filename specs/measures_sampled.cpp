@@ -540,7 +540,6 @@ PeakToPeak peak_to_peak_sampled(const SampledLoop& loop, const std::vector<int>&
         state_P += c;
         colP(j) = c + acc(j);
       }
-      tail = kap * (colP.sum() / mt.one_minus_rho);
       row_sums = lo.rowwise().sum();
       const double best = row_sums.maxCoeff();
       // The march ends once the state's own share of the tail is negligible. The propagation
@@ -549,7 +548,10 @@ PeakToPeak peak_to_peak_sampled(const SampledLoop& loop, const std::vector<int>&
       // kap acc to err at every period (more than the tail's kap acc / (1 - rho) it replaces)
       // until the period cap.
       const double tail_state = kap.maxCoeff() * (state_P / mt.one_minus_rho);
-      if (state_P == 0.0 || (best > 0.0 && tail_state <= 0.25 * rel_tol * best)) break;
+      if (state_P == 0.0 || (best > 0.0 && tail_state <= 0.25 * rel_tol * best)) {
+        tail = kap * (colP.sum() / mt.one_minus_rho);  // the state's and the rounding's share
+        break;
+      }
       if (k > kMaxPeriods)
         throw NumericalError(fmt::format(
             "peak_to_peak_sampled: more than {:.0e} samples needed to bound the pulse response "

@@ -158,11 +158,11 @@ struct DesignResult {
   std::vector<std::string> notes;  // warnings a designer should read
 };
 
-/// A spec's upper bound meets it when value <= max (1 + kSpecTolerance) (see spec_met() for
-/// the whole rule). The measures are accurate to ~1e-10
-/// relative, so a finer comparison would judge rounding noise (1/1e7 evaluates to
-/// 1.0000000000000001e-07 against a threshold of 1e-07); it equals the LP's feasibility
-/// tolerance (lp/lambda_lp.h), so the bound and the exact verdict use one rule.
+/// A spec's upper bound meets it when value <= max (1 + kSpecTolerance) (spec_met() below has
+/// the whole rule). The measures are accurate to ~1e-10 relative, so a finer comparison would
+/// judge rounding noise (1/1e7 evaluates to 1.0000000000000001e-07 against a threshold of
+/// 1e-07); it equals the LP's feasibility tolerance (lp/lambda_lp.h), so the bound and the exact
+/// verdict use one rule.
 inline constexpr double kSpecTolerance = 1e-9;
 
 /// A value attained (a frequency, a time, a sum of the response: the `lower` of a measure's

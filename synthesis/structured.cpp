@@ -256,10 +256,6 @@ StructuredResult structured_search(
   out.sampled.assign(n_specs, kNaN);
   out.meets.assign(n_specs, false);
   out.sampled_meets.assign(n_specs, false);
-  std::vector<double> continuous_lower(n_specs, kNaN), sampled_lower(n_specs, kNaN);
-  const auto meets = [&](std::size_t k, double upper, double attained) {
-    return spec_met(upper, attained, spec.specs[k].max);
-  };
   const ClosedLoop cl = closed_loop(P, Ks);
   out.stable = cl.internally_stable;
   SampledLoop sl;
@@ -280,7 +276,7 @@ StructuredResult structured_search(
       if (out.stable) {
         const SpecValue v = evaluate_spec(spec.specs[k], cl.H);
         out.continuous[k] = v.value;
-        continuous_lower[k] = v.lower;
+        out.meets[k] = spec_met(v.value, v.lower, spec.specs[k].max);
       }
     } catch (const std::runtime_error& e) {
       uncertified = uncertified || dynamic_cast<const NumericalError*>(&e) != nullptr;
@@ -290,14 +286,12 @@ StructuredResult structured_search(
       if (out.sampled_stable) {
         const SpecValue v = evaluate_spec_sampled(spec.specs[k], sl);
         out.sampled[k] = v.value;
-        sampled_lower[k] = v.lower;
+        out.sampled_meets[k] = spec_met(v.value, v.lower, spec.specs[k].max);
       }
     } catch (const std::runtime_error& e) {
       uncertified = uncertified || dynamic_cast<const NumericalError*>(&e) != nullptr;
       out.message += fmt::format("{} (sampled): {}; ", spec.specs[k].name, e.what());
     }
-    out.meets[k] = meets(k, out.continuous[k], continuous_lower[k]);
-    out.sampled_meets[k] = meets(k, out.sampled[k], sampled_lower[k]);
   }
   const bool sampled_domain = spec.domain == DesignDomain::kSampled;
   const std::vector<double>& dv = sampled_domain ? out.sampled : out.continuous;
