@@ -762,24 +762,41 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
         "{:.3g}), above the tolerance {:.0e}",
         e.h2_relative, e.d_relative, kCombinationTol);
   };
-  // The continuous K*: the design in the continuous domain; in the sampled domain the
-  // counterpart for the continuous column (the same lambda on the samples' continuous forms).
-  // check = false leaves the exact check to the caller (the continuous domain runs it beside
-  // the spec evaluations).
-  const auto continuous_kstar = [&](bool check) -> bool {
-    std::vector<StateSpace> Ks;
-    for (const auto& smp : result.samples) Ks.push_back(smp.K);
-    const StateSpace K_full = recover(P, Ks);
-    if (!sampled_domain) cmb.order_before_reduction = K_full.n_states();
-    cmb.K_star = vertex_sample() ? K_full : minimal_realization(K_full);
+  // K*'s realization: the recovered one reduced by the staircase (minimal_realization), whose
+  // coordinates suit the measures best (an axis loop's H-infinity values certify at the first
+  // try). The exact check below runs on that realization, the one exported. Its orthogonal
+  // transformations round, though: on badly scaled random designs they moved K*'s closed loop
+  // by up to 5.5e-9 relative (H2) where they removed no state, beyond kCombinationTol, while the
+  // recovered realization met the check to 1.5e-11. Where the check fails on the reduced
+  // realization, the recovered one is taken instead, balanced exactly (powers of two, so the
+  // transfer function is the recovered one to the last bit), and checked again; it may keep
+  // uncontrollable or unobservable states, which the internal stability test still covers.
+  // The realization the fallback takes: the recovered one, balanced exactly.
+  StateSpace K_recovered;
+  bool kstar_recovered = false;  // K* is already that realization (no fallback left)
+  // Forms the continuous K* and its loop: from the recovered realization reduced, or with
+  // recovered = true from the one the last call recovered, balanced. False (sampled domain
+  // only; the continuous domain throws) where the loop is not internally stable.
+  const auto form_continuous_kstar = [&](bool recovered) -> bool {
+    if (!recovered) {
+      std::vector<StateSpace> Ks;
+      for (const auto& smp : result.samples) Ks.push_back(smp.K);
+      K_recovered = recover(P, Ks);
+      if (!sampled_domain) cmb.order_before_reduction = K_recovered.n_states();
+    }
+    kstar_recovered = recovered || vertex_sample();
+    cmb.K_star = vertex_sample() ? K_recovered
+                 : recovered     ? balanced(K_recovered)
+                                 : minimal_realization(K_recovered);
     cmb.loop = closed_loop(P, cmb.K_star);
-    if (!cmb.loop.internally_stable) {
-      ClosedLoop unreduced = closed_loop(P, K_full);
+    if (!cmb.loop.internally_stable && !kstar_recovered) {
+      ClosedLoop unreduced = closed_loop(P, balanced(K_recovered));
       if (unreduced.internally_stable) {
         // The staircase reduction cut a state it should have kept (badly scaled problem): keep
         // the unreduced realization, which the checks below still verify.
-        cmb.K_star = K_full;
+        cmb.K_star = balanced(K_recovered);
         cmb.loop = std::move(unreduced);
+        kstar_recovered = true;
         result.notes.push_back("minimal_realization changed the closed loop; K* is kept unreduced");
       }
     }
@@ -790,8 +807,29 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
           "round trip lost accuracy",
           cmb.loop.message));
     }
+    return true;
+  };
+  const auto recovered_note = [](const StateSpace& K, const std::string& failed) {
+    return fmt::format(
+        "K* is kept in its recovered realization ({} states, balanced exactly), not the "
+        "staircase's reduced one, on which the exact check failed ({})",
+        K.n_states(), failed);
+  };
+  // The continuous K*: the design in the continuous domain; in the sampled domain the
+  // counterpart for the continuous column (the same lambda on the samples' continuous forms).
+  // check = false leaves the exact check, and its fallback, to the caller (the continuous
+  // domain runs it beside the spec evaluations).
+  const auto continuous_kstar = [&](bool check) -> bool {
+    if (!form_continuous_kstar(false)) return false;
     if (!check) return true;
-    if (const std::string msg = check_combination(); !msg.empty()) {
+    std::string msg = check_combination();
+    if (!msg.empty() && !kstar_recovered) {
+      const std::string failed = msg;
+      if (!form_continuous_kstar(true)) return false;
+      msg = check_combination();
+      if (msg.empty()) result.notes.push_back(recovered_note(cmb.K_star, failed));
+    }
+    if (!msg.empty()) {
       if (sampled_domain) {
         result.notes.push_back("the continuous counterpart of K* is not shown: " + msg);
         return false;
@@ -821,12 +859,20 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     for (const auto& smp : result.samples) Kds.push_back(smp.K_discrete);
     const StateSpace K_full = recover(Pd, Kds);
     cmb.order_before_reduction = K_full.n_states();
-    cmb.K_star_discrete = vertex_sample() ? K_full : minimal_realization(K_full);
-    SampledLoop sl = sampled_closed_loop(P, cmb.K_star_discrete, T);
-    if (!sl.stable) {
-      SampledLoop unreduced = sampled_closed_loop(P, K_full, T);
+    // As for the continuous K* (form_continuous_kstar): reduced by the staircase, or, where
+    // that loop is unstable or fails the exact check, the recovered realization balanced.
+    const auto form = [&](bool recovered) {
+      cmb.K_star_discrete = vertex_sample() ? K_full
+                            : recovered     ? balanced(K_full)
+                                            : minimal_realization(K_full);
+      return sampled_closed_loop(P, cmb.K_star_discrete, T);
+    };
+    bool recovered = vertex_sample().has_value();
+    SampledLoop sl = form(recovered);
+    if (!sl.stable && !recovered) {
+      SampledLoop unreduced = form(true);
       if (unreduced.stable) {
-        cmb.K_star_discrete = K_full;
+        recovered = true;
         sl = std::move(unreduced);
         result.notes.push_back(
             "minimal_realization changed the sampled loop; K* is kept unreduced");
@@ -838,20 +884,33 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
           "stable; the R-parameterization round trip lost accuracy",
           sl.message));
     // The exact check in discrete time: both the sampled closed loop w -> z and the held vector
-    // p = [x; w; u] that the inter-sample measures start from are the convex mix.
-    const CombinationError eh = combination_error_discrete(
-        sl.H, weights_on([&](std::size_t j) { return &sample_sampled_loops[j].H; }));
-    const CombinationError ep = combination_error_discrete(
-        sl.hold, weights_on([&](std::size_t j) { return &sample_sampled_loops[j].hold; }));
-    cmb.sampled_combination_error = std::max(eh.h2_relative, ep.h2_relative);
-    const double d_err = std::max(eh.d_relative, ep.d_relative);
-    if (!(cmb.sampled_combination_error <= kCombinationTol) || !(d_err <= kCombinationTol))
-      throw NumericalError(fmt::format(
+    // p = [x; w; u] that the inter-sample measures start from are the convex mix. The message
+    // of a failed check, empty if it holds.
+    const auto check_sampled = [&](const SampledLoop& loop) -> std::string {
+      const CombinationError eh = combination_error_discrete(
+          loop.H, weights_on([&](std::size_t j) { return &sample_sampled_loops[j].H; }));
+      const CombinationError ep = combination_error_discrete(
+          loop.hold, weights_on([&](std::size_t j) { return &sample_sampled_loops[j].hold; }));
+      cmb.sampled_combination_error = std::max(eh.h2_relative, ep.h2_relative);
+      const double d = std::max(eh.d_relative, ep.d_relative);
+      cmb.feedthrough_error = d;
+      if (cmb.sampled_combination_error <= kCombinationTol && d <= kCombinationTol) return {};
+      return fmt::format(
           "K* recovery (sampled domain): H_d(P, K*) differs from sum lambda_j H_dj by {:.3g} "
           "(relative, on the unit circle; D terms {:.3g}), above the tolerance {:.0e}",
-          cmb.sampled_combination_error, d_err, kCombinationTol));
+          cmb.sampled_combination_error, d, kCombinationTol);
+    };
+    std::string failed = check_sampled(sl);
+    if (!failed.empty() && !recovered) {
+      SampledLoop unreduced = form(true);
+      if (unreduced.stable && check_sampled(unreduced).empty()) {
+        result.notes.push_back(recovered_note(cmb.K_star_discrete, failed));
+        sl = std::move(unreduced);
+        failed.clear();
+      }
+    }
+    if (!failed.empty()) throw NumericalError(failed);
     cmb.combination_error = cmb.sampled_combination_error;
-    cmb.feedthrough_error = d_err;
     designed_loop = std::move(sl);
     cmb.is_static = cmb.K_star_discrete.is_static();
     cmb.poles = poles(cmb.K_star_discrete);  // z-plane
@@ -914,11 +973,11 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     cmb.K_star_discrete = check_first([&] { return discretize_zoh(cmb.K_star, T); });
   // The project's stability rule (plant_models/stability.h), in its discrete form: a loop
   // within the damping margin of the unit circle is marginal, not stable.
-  const SampledLoop sampled_loop =
+  SampledLoop sampled_loop =
       designed_loop ? std::move(*designed_loop)
                     : check_first([&] { return sampled_closed_loop(P, cmb.K_star_discrete, T); });
   cmb.sampled_spectral_radius = sampled_loop.spectral_radius;
-  const bool sampled_ok = sampled_loop.stable;
+  bool sampled_ok = sampled_loop.stable;
   cmb.sampled_stable = sampled_ok;
   cmb.sampled.assign(n_specs, kNaN);
   cmb.sampled_lower.assign(n_specs, kNaN);
@@ -1040,25 +1099,62 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
   for (std::size_t t = 0; t <= n_specs; ++t) run_order.push_back(t);
   if (sweep) run_order.push_back(boundary_task);
   std::vector<std::exception_ptr> task_errors(n_tasks);
-  for_each_index_parallel(n_tasks, [&](std::size_t slot) {
-    const std::size_t task = run_order[slot];
-    try {
-      if (task == 0) {
-        // Thrown, not returned, so that the check's failure comes before any spec's, sweep's
-        // or boundary's.
-        if (!sampled_domain)
-          if (const std::string msg = check_combination(); !msg.empty()) throw NumericalError(msg);
-      } else if (task < first_rate) {
-        spec_task(task - 1);
-      } else if (task < boundary_task) {
-        sweep_rate(task - first_rate);
-      } else {
-        stability_boundary();
+  const auto run_tasks = [&] {
+    for_each_index_parallel(n_tasks, [&](std::size_t slot) {
+      const std::size_t task = run_order[slot];
+      try {
+        if (task == 0) {
+          // Thrown, not returned, so that the check's failure comes before any spec's, sweep's
+          // or boundary's.
+          if (!sampled_domain)
+            if (const std::string msg = check_combination(); !msg.empty())
+              throw NumericalError(msg);
+        } else if (task < first_rate) {
+          spec_task(task - 1);
+        } else if (task < boundary_task) {
+          sweep_rate(task - first_rate);
+        } else {
+          stability_boundary();
+        }
+      } catch (...) {
+        task_errors[task] = std::current_exception();
       }
-    } catch (...) {
-      task_errors[task] = std::current_exception();
+    });
+  };
+  run_tasks();
+  if (task_errors[0] && !kstar_recovered) {
+    // The exact check failed on the staircase's realization: the recovered one, checked again
+    // (form_continuous_kstar), with everything that was evaluated on K*'s realization.
+    std::string failed;
+    try {
+      std::rethrow_exception(task_errors[0]);
+    } catch (const std::exception& e) {
+      failed = e.what();
     }
-  });
+    form_continuous_kstar(true);
+    cmb.is_static = cmb.K_star.is_static();
+    cmb.poles = poles(cmb.K_star);
+    try {
+      cmb.dc_gain = dc_gain(cmb.K_star);
+    } catch (const NumericalError&) {
+      cmb.dc_gain.reset();  // the same transfer function: its note is there already
+    }
+    cmb.K_star_discrete = discretize_zoh(cmb.K_star, T);
+    sampled_loop = sampled_closed_loop(P, cmb.K_star_discrete, T);
+    cmb.sampled_spectral_radius = sampled_loop.spectral_radius;
+    sampled_ok = sampled_loop.stable;
+    cmb.sampled_stable = sampled_ok;
+    cmb.exact.assign(n_specs, kNaN);
+    cmb.exact_lower.assign(n_specs, kNaN);
+    cmb.sampled.assign(n_specs, kNaN);
+    cmb.sampled_lower.assign(n_specs, kNaN);
+    spec_notes.assign(2 * n_specs, std::string{});
+    meets_c.assign(n_specs, 0);
+    sampled_meets_c.assign(n_specs, 0);
+    task_errors.assign(n_tasks, nullptr);
+    run_tasks();
+    if (!task_errors[0]) result.notes.push_back(recovered_note(cmb.K_star, failed));
+  }
   for (const auto& e : task_errors)
     if (e) std::rethrow_exception(e);
   for (auto& note : spec_notes)

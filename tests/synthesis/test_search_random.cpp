@@ -17,6 +17,7 @@
 #include <catch2/catch.hpp>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <Eigen/Dense>
 #include <algorithm>
@@ -297,6 +298,7 @@ struct Tally {
   int tried = 0, ran = 0, skipped = 0;
   int met = 0, generated = 0, structured_met = 0;
   int generation_differs = 0;  // cases whose generation differs from the certified-values one
+  std::vector<int> recovered;  // trials whose K* kept its recovered realization (the fallback)
 };
 
 // One case: thresholds around the first given sample's own values, then run_design and every
@@ -390,6 +392,8 @@ bool run_case(unsigned seed, int trial, int kind, bool output_feedback, bool sam
   std::string notes;
   for (const auto& n : r.notes) notes += "\n  - " + n;
   INFO("notes:" << notes);
+  if (notes.find("kept in its recovered realization") != std::string::npos)
+    tally.recovered.push_back(trial);
   const std::size_t n_specs = spec.specs.size();
   const GeneralizedPlant& P = r.plant;
 
@@ -580,8 +584,8 @@ bool run_case(unsigned seed, int trial, int kind, bool output_feedback, bool sam
 // by balancing each loop before the Gram matrix: synthesis/exact_lambda.cpp h2_gram.)
 const std::vector<int> kKnownBugTrials = {141};
 
-void run_batch(unsigned seed, int n_trials, bool output_feedback, int sampled_every, int min_ran,
-               const std::vector<int>& only = {}, const std::vector<int>& skip = {}) {
+Tally run_batch(unsigned seed, int n_trials, bool output_feedback, int sampled_every, int min_ran,
+                const std::vector<int>& only = {}, const std::vector<int>& skip = {}) {
   Tally tally;
   const auto t0 = std::chrono::steady_clock::now();
   for (int trial = 0; trial < n_trials; ++trial) {
@@ -593,16 +597,18 @@ void run_batch(unsigned seed, int n_trials, bool output_feedback, int sampled_ev
     run_case(seed, trial, trial % 5, output_feedback, sampled, tally);
   }
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  WARN(
-      fmt::format("seed {}: {} cases, {} ran, {} skipped, {} met every spec, {} generated "
-                  "samples, {} structured gains met every spec, {} generations differ from "
-                  "the certified-values one, {:.1f} s",
-                  seed, tally.tried, tally.ran, tally.skipped, tally.met, tally.generated,
-                  tally.structured_met, tally.generation_differs, s));
+  WARN(fmt::format(
+      "seed {}: {} cases, {} ran, {} skipped, {} met every spec, {} generated "
+      "samples, {} structured gains met every spec, {} generations differ from "
+      "the certified-values one, K* kept its recovered realization in trials "
+      "[{}], {:.1f} s",
+      seed, tally.tried, tally.ran, tally.skipped, tally.met, tally.generated, tally.structured_met,
+      tally.generation_differs, fmt::join(tally.recovered, ", "), s));
   REQUIRE(tally.ran >= min_ran);
   // Estimates that were wrong in general would make most generations differ; an uncertifiable
   // candidate met on the way makes one differ now and then (1 of 120 and 0 of 145 cases).
   CHECK(tally.generation_differs * 50 <= tally.ran);
+  return tally;
 }
 
 }  // namespace
