@@ -20,6 +20,8 @@
 #include "plant_models/errors.h"
 #include "plant_models/lyapunov.h"
 #include "plant_models/stability.h"
+#include "specs/detail/double_double.h"
+#include "specs/detail/lyapunov_refine.h"
 
 namespace ccs {
 
@@ -165,6 +167,32 @@ void check_rel_tol(double rel_tol, const char* fn) {
 
 }  // namespace
 
+namespace specs_detail {
+
+double gramian_trace_correction(const MatrixXd& A, const MatrixXd& W, const MatrixXd& Q,
+                                const MatrixXd& W_dual, bool discrete) {
+  const Index n = A.rows();
+  MatrixXd hi = Q, lo = MatrixXd::Zero(n, n);
+  const MatrixXd At = A.transpose();
+  if (discrete) {
+    // A W A' - W + Q: A W in double-double, then both parts times A' (the low part's product
+    // is 1e-16 of the high one's, so plain double suffices for it).
+    MatrixXd aw_hi = MatrixXd::Zero(n, n), aw_lo = MatrixXd::Zero(n, n);
+    dd_gemm(aw_hi, aw_lo, A, W, 1.0);
+    dd_gemm(hi, lo, aw_hi, At, 1.0);
+    lo.noalias() += aw_lo * At;
+    const MatrixXd I = MatrixXd::Identity(n, n);
+    dd_gemm(hi, lo, W, I, -1.0);
+  } else {
+    dd_gemm(hi, lo, A, W, 1.0);
+    dd_gemm(hi, lo, W, At, 1.0);
+  }
+  const MatrixXd R = hi + lo;
+  return W_dual.cwiseProduct(R.transpose()).sum();  // trace(W_dual R)
+}
+
+}  // namespace specs_detail
+
 double h2_norm(const StateSpace& H) {
   const System s = prepare(H, "h2_norm");
   if (s.D.size() > 0 && s.D.cwiseAbs().maxCoeff() != 0.0) {
@@ -176,10 +204,15 @@ double h2_norm(const StateSpace& H) {
   if (s.n == 0 || s.m == 0 || s.p == 0) return 0.0;
   // Controllability and observability Gramians give the same trace; both are computed, as
   // an independent check of the Lyapunov solutions.
-  const MatrixXd Wc = solve_lyapunov(s.A, s.B * s.B.transpose()).X;
-  const MatrixXd Wo = solve_lyapunov(s.A.transpose(), s.C.transpose() * s.C).X;
-  const double tc = (s.C * Wc * s.C.transpose()).trace();
-  const double to = (s.B.transpose() * Wo * s.B).trace();
+  const MatrixXd BB = s.B * s.B.transpose(), CC = s.C.transpose() * s.C;
+  const MatrixXd Wc = solve_lyapunov(s.A, BB).X;
+  const MatrixXd Wo = solve_lyapunov(s.A.transpose(), CC).X;
+  // Each trace with the first-order correction through the other Gramian (specs_detail::
+  // gramian_trace_correction): the solver's own error is then squared.
+  const double tc = (s.C * Wc * s.C.transpose()).trace() +
+                    specs_detail::gramian_trace_correction(s.A, Wc, BB, Wo, false);
+  const double to = (s.B.transpose() * Wo * s.B).trace() +
+                    specs_detail::gramian_trace_correction(s.A.transpose(), Wo, CC, Wc, false);
   if (!(std::abs(tc - to) <= 1e-8 * std::max(std::abs(tc), std::abs(to)) + 1e-300)) {
     throw NumericalError(fmt::format(
         "h2_norm: controllability and observability Gramians disagree (trace {:.12e} vs "

@@ -24,7 +24,10 @@ namespace ccs {
 
 /// H2 norm sqrt(trace(C Wc C^T)), A Wc + Wc A^T + B B^T = 0 (controllability Gramian). The
 /// observability Gramian gives the same trace; both are computed and must agree to 1e-8
-/// relative (else NumericalError), and the returned value is their mean.
+/// relative (else NumericalError), and the returned value is their mean. Each trace carries
+/// the first-order correction through the other Gramian (residual in double-double), so the
+/// Lyapunov solver's error enters squared: within 1e-11 of a quadruple-precision Kronecker
+/// solve on random hard loops (tests/specs/test_h2_accuracy.cpp), 1.6e-9 low without it.
 /// @throws InputError if H does not validate, is not stable, or D != 0 (the H2 norm is then
 ///         infinite).
 [[nodiscard]] double h2_norm(const StateSpace& H);

@@ -645,3 +645,20 @@ TEST_CASE(
   // scaling the H2 cuts by that accuracy (synthesis/exact_lambda.cpp, kH2CutAccuracy).
   run_batch(31415926u, 300, true, 4, 1, {266});
 }
+
+TEST_CASE(
+    "random output-feedback trials 29, 66, 111 and 271: where the staircase's realization of K* "
+    "fails the exact check, the recovered realization passes it and the design runs",
+    "[synthesis][search_random][recovery]") {
+  // With h2_norm's trace correction these designs land on K*s whose minimal realization
+  // (SLICOT TB01PD) met H(P, K*) = sum lambda_j H_j only to 1.1e-9..5.9e-9 relative, above
+  // kCombinationTol: exit 3. Trials 29 and 66 (continuous domain; 20 and 12 states, none
+  // removed) and 111 (sampled domain, K*'s continuous counterpart; 6 -> 5 states) take the
+  // fallback of form_continuous_kstar, trial 271 (sampled domain, 20 states) that of the
+  // designed discrete K* (synthesis/design.cpp): the recovered realization, balanced exactly,
+  // meets the check. Each must run (run_case fails on a NumericalError) and take the fallback;
+  // should a change move them off it, this test needs new reproducers, not a looser check.
+  const std::vector<int> first = {29, 66, 111};
+  CHECK(run_batch(31415926u, 150, true, 4, 3, first).recovered == first);
+  CHECK(run_batch(31415926u, 300, true, 4, 1, {271}).recovered == std::vector<int>{271});
+}
