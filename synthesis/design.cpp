@@ -809,11 +809,11 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     }
     return true;
   };
-  const auto recovered_note = [](const StateSpace& K, const std::string& failed) {
+  const auto recovered_note = [](const StateSpace& K, const std::string& why) {
     return fmt::format(
         "K* is kept in its recovered realization ({} states, balanced exactly), not the "
-        "staircase's reduced one, on which the exact check failed ({})",
-        K.n_states(), failed);
+        "staircase's reduced one, on which {}",
+        K.n_states(), why);
   };
   // The continuous K*: the design in the continuous domain; in the sampled domain the
   // counterpart for the continuous column (the same lambda on the samples' continuous forms).
@@ -827,7 +827,9 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
       const std::string failed = msg;
       if (!form_continuous_kstar(true)) return false;
       msg = check_combination();
-      if (msg.empty()) result.notes.push_back(recovered_note(cmb.K_star, failed));
+      if (msg.empty())
+        result.notes.push_back(
+            recovered_note(cmb.K_star, fmt::format("the exact check failed ({})", failed)));
     }
     if (!msg.empty()) {
       if (sampled_domain) {
@@ -904,7 +906,8 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     if (!failed.empty() && !recovered) {
       SampledLoop unreduced = form(true);
       if (unreduced.stable && check_sampled(unreduced).empty()) {
-        result.notes.push_back(recovered_note(cmb.K_star_discrete, failed));
+        result.notes.push_back(recovered_note(cmb.K_star_discrete,
+                                              fmt::format("the exact check failed ({})", failed)));
         sl = std::move(unreduced);
         failed.clear();
       }
@@ -1122,15 +1125,40 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     });
   };
   run_tasks();
-  if (task_errors[0] && !kstar_recovered) {
-    // The exact check failed on the staircase's realization: the recovered one, checked again
-    // (form_continuous_kstar), with everything that was evaluated on K*'s realization.
-    std::string failed;
-    try {
-      std::rethrow_exception(task_errors[0]);
-    } catch (const std::exception& e) {
-      failed = e.what();
+  // Specs whose value on K*'s loops could not be certified (NaN without an error).
+  const auto n_uncertified = [&] {
+    int n = 0;
+    for (std::size_t k = 0; k < n_specs; ++k)
+      n += (cmb.has_continuous && std::isnan(cmb.exact[k])) +
+           (sampled_ok && std::isnan(cmb.sampled[k]));
+    return n;
+  };
+  // Continuous domain: where the exact check failed on the staircase's realization, or a spec
+  // could not be certified on it, the recovered realization (form_continuous_kstar), with
+  // everything evaluated on K*'s realization. It is kept if its check holds and it certifies
+  // more specs (a random design, trial 141 of test_search_random: two H-infinity norms that
+  // no certificate reached on the staircase's realization, poles -5.9e6 .. -0.98, certify on
+  // the recovered one); otherwise the first realization's results stand.
+  const bool check_failed = task_errors[0] != nullptr;
+  const int first_uncertified = check_failed ? 0 : n_uncertified();
+  if (!sampled_domain && !kstar_recovered && (check_failed || first_uncertified > 0)) {
+    std::string why;
+    if (check_failed) {
+      try {
+        std::rethrow_exception(task_errors[0]);
+      } catch (const std::exception& e) {
+        why = fmt::format("the exact check failed ({})", e.what());
+      }
+    } else {
+      why = fmt::format("{} spec value{} could not be certified", first_uncertified,
+                        first_uncertified == 1 ? "" : "s");
     }
+    const CombinedResult first_cmb = cmb;
+    const SampledLoop first_loop = sampled_loop;
+    const bool first_ok = sampled_ok;
+    const std::vector<std::string> first_notes = spec_notes;
+    const std::vector<char> first_meets = meets_c, first_sampled_meets = sampled_meets_c;
+    const std::vector<std::exception_ptr> first_errors = task_errors;
     form_continuous_kstar(true);
     cmb.is_static = cmb.K_star.is_static();
     cmb.poles = poles(cmb.K_star);
@@ -1153,7 +1181,18 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     sampled_meets_c.assign(n_specs, 0);
     task_errors.assign(n_tasks, nullptr);
     run_tasks();
-    if (!task_errors[0]) result.notes.push_back(recovered_note(cmb.K_star, failed));
+    const bool better = !task_errors[0] && (check_failed || n_uncertified() < first_uncertified);
+    if (better) {
+      result.notes.push_back(recovered_note(cmb.K_star, why));
+    } else if (!check_failed) {
+      cmb = first_cmb;
+      sampled_loop = first_loop;
+      sampled_ok = first_ok;
+      spec_notes = first_notes;
+      meets_c = first_meets;
+      sampled_meets_c = first_sampled_meets;
+      task_errors = first_errors;
+    }
   }
   for (const auto& e : task_errors)
     if (e) std::rethrow_exception(e);

@@ -572,17 +572,15 @@ bool run_case(unsigned seed, int trial, int kind, bool output_feedback, bool sam
   return true;
 }
 
-// Trials of the output-feedback batch (seed 31415926) that fail on open library bugs found by
-// this test (2026-12-18), run on their own in the [!mayfail] case below until they are fixed:
-//   141 (continuous, unstable plant): hinf_norm cannot certify two specs on K*'s realization
-//       (poles -5.9e6 .. -0.98) although the mix they equal to 5e-9 is certified below the
-//       thresholds: the verdict says no design meets every spec;
+// Fixed trials of the output-feedback batch (seed 31415926), which gate with the rest:
+// (Trial 141, two H-infinity norms no certificate reached on K*'s staircase realization, poles
+// -5.9e6 .. -0.98, so that the verdict said no design meets every spec: K* takes its recovered
+// realization where that certifies more specs, synthesis/design.cpp; a test below.)
 // (Trial 142, h2_norm's Gramians 0.7 % apart on K*'s loop where lambda = (0, 1) and the
 // sample's own loop certifies, was fixed by taking K* = K_j itself at a vertex of the simplex:
 // synthesis/design.cpp vertex_sample; the trial now gates.)
 // (Trial 107, an exact-lambda H2 cut 7.9e-8 above the measure in the sampled domain, was fixed
 // by balancing each loop before the Gram matrix: synthesis/exact_lambda.cpp h2_gram.)
-const std::vector<int> kKnownBugTrials = {141};
 
 Tally run_batch(unsigned seed, int n_trials, bool output_feedback, int sampled_every, int min_ran,
                 const std::vector<int>& only = {}, const std::vector<int>& skip = {}) {
@@ -626,14 +624,7 @@ TEST_CASE(
   // 150 cases, one in four in the sampled domain; at least 90 % must run (skipped: a case whose
   // random spec subset keeps fewer than two specs, or whose LQG problem parse_spec or
   // run_design refuses as unsolvable).
-  run_batch(31415926u, 150, true, 4, 133, {}, kKnownBugTrials);
-}
-
-TEST_CASE(
-    "known bugs: random output-feedback cases where an exact-lambda cut or K*'s realization "
-    "cannot be certified (reported, not gating, until fixed)",
-    "[synthesis][search_random][!mayfail]") {
-  run_batch(31415926u, 150, true, 4, 0, kKnownBugTrials);
+  run_batch(31415926u, 150, true, 4, 135);
 }
 
 TEST_CASE(
@@ -661,4 +652,19 @@ TEST_CASE(
   const std::vector<int> first = {29, 66, 111};
   CHECK(run_batch(31415926u, 150, true, 4, 3, first).recovered == first);
   CHECK(run_batch(31415926u, 300, true, 4, 1, {271}).recovered == std::vector<int>{271});
+}
+
+TEST_CASE(
+    "random output-feedback trials 81 and 141: where specs cannot be certified on the "
+    "staircase's realization of K*, the recovered realization certifies them",
+    "[synthesis][search_random][recovery]") {
+  // Trial 141 (unstable plant): e_hinf and f_hinf on the continuous loop and f_hinf on the
+  // sampled one had no bounded-real-lemma certificate within 1e-3 on the 9-state staircase
+  // realization (poles -5.9e6 .. -0.98), so they counted as not met and the verdict said no
+  // design meets every spec, although the mix they equal to 5e-9 is certified below the
+  // thresholds. Trial 81: one such spec. On the recovered realization, balanced exactly, all
+  // certify and the check holds (run_case checks every value against an independent
+  // evaluation of the exported K*).
+  const std::vector<int> trials = {81, 141};
+  CHECK(run_batch(31415926u, 150, true, 4, 2, trials).recovered == trials);
 }
