@@ -203,6 +203,7 @@ json samples_json(const SpecFile& spec, const DesignResult& r) {
     o["meets"] = per_spec_bools(spec, s.meets);
     o["continuous"] = per_spec_numbers(spec, s.continuous);
     o["sampled"] = per_spec_numbers(spec, s.sampled);
+    o["meets_other"] = per_spec_bools(spec, s.meets_other);  // the other domain's column
     o["sampled_spectral_radius"] = number(s.sampled_spectral_radius);
     if (s.K_discrete.is_static())
       o["K_discrete"] = matrix_rows(s.K_discrete.D);

@@ -500,9 +500,10 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
     const std::vector<double>& other = sampled_domain ? smp.continuous : smp.sampled;
     for (std::size_t k = 0; k < spec.specs.size(); ++k) {
       const double v = k < other.size() ? other[k] : NAN;
-      s += std::isfinite(v) ? fmt::format(" {} |", spec_cell(v, spec.specs[k].max,
-                                                             bound_meets(v, spec.specs[k].max)))
-                            : std::string(" - |");
+      s += std::isfinite(v)
+               ? fmt::format(" {} |", spec_cell(v, spec.specs[k].max,
+                                                k < smp.meets_other.size() && smp.meets_other[k]))
+               : std::string(" - |");
     }
     s += "\n";
   }

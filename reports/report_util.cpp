@@ -218,11 +218,12 @@ std::vector<Answer> design_answers(const SpecFile& spec, const DesignResult& r,
     a.worst_other = kNaN;
     a.meets = a.worst <= 1.0 + kSpecTolerance;
     if (single >= 0) {
+      // One sample: its own flags in both domains, with its attained values (spec_met).
       const SampleResult& smp = r.samples[static_cast<std::size_t>(single)];
       a.worst_other = worst_normalized(spec, sampled_domain ? smp.continuous : smp.sampled);
-      a.meets = a.meets && all_true(smp.meets);  // with the sample's attained values
+      a.meets = a.meets && all_true(smp.meets);
+      a.meets_other = a.worst_other <= 1.0 + kSpecTolerance && all_true(smp.meets_other);
     }
-    a.meets_other = a.worst_other <= 1.0 + kSpecTolerance;
     a.certificate = fmt::format("LP dual certificate {:.6g}", g.lp.certificate_bound);
     if (g.exact_lambda)
       a.certificate += fmt::format(

@@ -553,6 +553,11 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
       s.values.assign(n_specs, std::numeric_limits<double>::infinity());
       s.lower.assign(n_specs, kNaN);
       s.meets.assign(n_specs, false);
+      const std::vector<double>& other = sampled_domain ? s.continuous : s.sampled;
+      const std::vector<double>& other_lower = sampled_domain ? c_lower : s_lower;
+      s.meets_other.assign(n_specs, false);
+      for (std::size_t k = 0; k < n_specs; ++k)
+        s.meets_other[k] = meets_max(k, other[k], other_lower[k]);
       if (stable) {
         s.values = sampled_domain ? s.sampled : s.continuous;
         s.lower = sampled_domain ? s_lower : c_lower;

@@ -55,6 +55,9 @@ struct SampleResult {
   // and the sampled loop with K_discrete; NaN where that loop is not stable or the measure could
   // not be certified there.
   std::vector<double> continuous, sampled;
+  // The other domain's column (sampled in the continuous domain, continuous in the sampled
+  // one) by the verdict rule spec_met, with its attained values; false where not evaluated.
+  std::vector<bool> meets_other;
 };
 
 /// K* (continuous) discretized by ZOH at another servo rate, with its sampled spec values.

@@ -102,3 +102,28 @@ TEST_CASE(
   CHECK(edge.combined.sampled_meets[1]);
   CHECK(edge.meets_all);
 }
+
+TEST_CASE(
+    "a sample's other-domain column follows the same rule: a threshold 6e-10 below its attained "
+    "value is not met there",
+    "[verdict]") {
+  // Sampled domain: the sample's continuous column is the other domain. Its flags marked the
+  // report's rows by the upper bound alone, which a threshold 6e-10 below the attained value
+  // passes (the upper bound is within ~1e-10 of it).
+  const SpecFile loose_spec = parse_spec(two_mass(1.0, 1e3), "loose.toml");
+  const DesignResult loose = run_design(loose_spec);
+  REQUIRE(loose.samples.size() == 1);
+  const SampleResult& s = loose.samples[0];
+  REQUIRE(s.meets_other.size() == 2);
+  CHECK(s.meets_other[0]);
+  const SpecValue v = evaluate_spec(loose_spec.specs[0], s.loop.H);  // independently
+  REQUIRE(std::isfinite(v.lower));
+  CHECK(s.continuous[0] == v.value);
+
+  const double max = v.lower * (1.0 - 6e-10);
+  REQUIRE(v.value <= max * (1.0 + kSpecTolerance));  // the upper bound alone would pass it
+  const DesignResult tight = run_design(parse_spec(two_mass(max, 1e3), "tight.toml"));
+  CHECK_FALSE(tight.samples[0].meets_other[0]);
+  const DesignResult edge = run_design(parse_spec(two_mass(v.value, 1e3), "edge.toml"));
+  CHECK(edge.samples[0].meets_other[0]);
+}
