@@ -814,11 +814,12 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     }
     return true;
   };
-  const auto recovered_note = [](const StateSpace& K, const std::string& why) {
+  const auto recovered_note = [](const StateSpace& K, const std::string& why,
+                                 bool counterpart = false) {
     return fmt::format(
-        "K* is kept in its recovered realization ({} states, balanced exactly), not the "
+        "{} is kept in its recovered realization ({} states, balanced exactly), not the "
         "staircase's reduced one, on which {}",
-        K.n_states(), why);
+        counterpart ? "K*'s continuous counterpart" : "K*", K.n_states(), why);
   };
   // The continuous K*: the design in the continuous domain; in the sampled domain the
   // counterpart for the continuous column (the same lambda on the samples' continuous forms).
@@ -1130,23 +1131,26 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     });
   };
   run_tasks();
-  // Specs whose value on K*'s loops could not be certified (NaN without an error).
+  // Specs whose value on the continuous K*'s loops could not be certified (NaN without an
+  // error); in the sampled domain only the counterpart's continuous values are its.
   const auto n_uncertified = [&] {
     int n = 0;
     for (std::size_t k = 0; k < n_specs; ++k)
       n += (cmb.has_continuous && std::isnan(cmb.exact[k])) +
-           (sampled_ok && std::isnan(cmb.sampled[k]));
+           (!sampled_domain && sampled_ok && std::isnan(cmb.sampled[k]));
     return n;
   };
-  // Continuous domain: where the exact check failed on the staircase's realization, or a spec
-  // could not be certified on it, the recovered realization (form_continuous_kstar), with
-  // everything evaluated on K*'s realization. It is kept if its check holds and it certifies
-  // more specs (a random design, trial 141 of test_search_random: two H-infinity norms that
-  // no certificate reached on the staircase's realization, poles -5.9e6 .. -0.98, certify on
-  // the recovered one); otherwise the first realization's results stand.
+  // Where the exact check failed on the staircase's realization of the continuous K*, or a
+  // spec could not be certified on K*'s loops, the recovered realization of the continuous K*
+  // (form_continuous_kstar), with everything evaluated on it. It is kept if its exact check
+  // holds and it certifies more specs (a random design, trial 141 of test_search_random: two
+  // H-infinity norms that no certificate reached on the staircase's realization, poles
+  // -5.9e6 .. -0.98, certify on the recovered one); otherwise the first results stand. In the
+  // sampled domain this is the continuous counterpart (the designed K* took its own fallback
+  // above), whose exact check runs here, serially.
   const bool check_failed = task_errors[0] != nullptr;
   const int first_uncertified = check_failed ? 0 : n_uncertified();
-  if (!sampled_domain && !kstar_recovered && (check_failed || first_uncertified > 0)) {
+  if (cmb.has_continuous && !kstar_recovered && (check_failed || first_uncertified > 0)) {
     std::string why;
     if (check_failed) {
       try {
@@ -1164,31 +1168,37 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     const std::vector<std::string> first_notes = spec_notes;
     const std::vector<char> first_meets = meets_c, first_sampled_meets = sampled_meets_c;
     const std::vector<std::exception_ptr> first_errors = task_errors;
-    form_continuous_kstar(true);
-    cmb.is_static = cmb.K_star.is_static();
-    cmb.poles = poles(cmb.K_star);
-    try {
-      cmb.dc_gain = dc_gain(cmb.K_star);
-    } catch (const NumericalError&) {
-      cmb.dc_gain.reset();  // the same transfer function: its note is there already
+    bool better = false;
+    // The continuous domain throws where the recovered loop is unstable; the sampled domain's
+    // counterpart returns false (and its check must hold before anything is evaluated on it).
+    if (form_continuous_kstar(true) && (!sampled_domain || check_combination().empty())) {
+      if (!sampled_domain) {
+        cmb.is_static = cmb.K_star.is_static();
+        cmb.poles = poles(cmb.K_star);
+        try {
+          cmb.dc_gain = dc_gain(cmb.K_star);
+        } catch (const NumericalError&) {
+          cmb.dc_gain.reset();  // the same transfer function: its note is there already
+        }
+        cmb.K_star_discrete = discretize_zoh(cmb.K_star, T);
+        sampled_loop = sampled_closed_loop(P, cmb.K_star_discrete, T);
+        cmb.sampled_spectral_radius = sampled_loop.spectral_radius;
+        sampled_ok = sampled_loop.stable;
+        cmb.sampled_stable = sampled_ok;
+        cmb.sampled.assign(n_specs, kNaN);
+        cmb.sampled_lower.assign(n_specs, kNaN);
+        sampled_meets_c.assign(n_specs, 0);
+      }
+      cmb.exact.assign(n_specs, kNaN);
+      cmb.exact_lower.assign(n_specs, kNaN);
+      meets_c.assign(n_specs, 0);
+      spec_notes.assign(2 * n_specs, std::string{});
+      task_errors.assign(n_tasks, nullptr);
+      run_tasks();
+      better = !task_errors[0] && (check_failed || n_uncertified() < first_uncertified);
     }
-    cmb.K_star_discrete = discretize_zoh(cmb.K_star, T);
-    sampled_loop = sampled_closed_loop(P, cmb.K_star_discrete, T);
-    cmb.sampled_spectral_radius = sampled_loop.spectral_radius;
-    sampled_ok = sampled_loop.stable;
-    cmb.sampled_stable = sampled_ok;
-    cmb.exact.assign(n_specs, kNaN);
-    cmb.exact_lower.assign(n_specs, kNaN);
-    cmb.sampled.assign(n_specs, kNaN);
-    cmb.sampled_lower.assign(n_specs, kNaN);
-    spec_notes.assign(2 * n_specs, std::string{});
-    meets_c.assign(n_specs, 0);
-    sampled_meets_c.assign(n_specs, 0);
-    task_errors.assign(n_tasks, nullptr);
-    run_tasks();
-    const bool better = !task_errors[0] && (check_failed || n_uncertified() < first_uncertified);
     if (better) {
-      result.notes.push_back(recovered_note(cmb.K_star, why));
+      result.notes.push_back(recovered_note(cmb.K_star, why, sampled_domain));
     } else if (!check_failed) {
       cmb = first_cmb;
       sampled_loop = first_loop;

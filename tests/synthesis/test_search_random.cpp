@@ -668,3 +668,15 @@ TEST_CASE(
   const std::vector<int> trials = {81, 141};
   CHECK(run_batch(31415926u, 150, true, 4, 2, trials).recovered == trials);
 }
+
+TEST_CASE(
+    "random output-feedback trials 141 and 166 designed in the sampled domain: K*'s continuous "
+    "counterpart certifies its specs in the recovered realization",
+    "[synthesis][search_random][recovery]") {
+  // The sequence with every case in the sampled domain. On the staircase's realization of the
+  // continuous counterpart neither e_hinf nor f_hinf had a certificate within 1e-3 (the report
+  // showed "not certified" and said the continuous values would give another verdict); on the
+  // recovered realization both certify and its exact check holds.
+  const std::vector<int> trials = {141, 166};
+  CHECK(run_batch(31415926u, 300, true, 1, 2, trials).recovered == trials);
+}
