@@ -322,6 +322,7 @@ json combined_json(const SpecFile& spec, const DesignResult& r) {
   k["dc_gain"] = c.dc_gain ? matrix_rows(*c.dc_gain) : json(nullptr);
   j["controller"] = std::move(k);
   j["order_before_reduction"] = c.order_before_reduction;
+  j["realization"] = c.recovered_realization ? "recovered" : "minimal";
   // The designed loop: continuous in the continuous domain, the sampled loop in the sampled one.
   const bool sampled_design = c.domain == DesignDomain::kSampled;
   j["closed_loop_stable"] = sampled_design ? c.sampled_stable : c.loop.internally_stable;

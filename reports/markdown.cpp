@@ -708,8 +708,12 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
     s += "## The combined controller K*\n\n";
     const StateSpace& Kd = sampled_domain ? c.K_star_discrete : c.K_star;
     s += fmt::format(
-        "K* = (I + R* P_yu)^-1 R* with R* = sum_j lambda_j R_j (Eqs. 52-53), reduced to a minimal "
-        "realization{}.\n\n- order: {} (before reduction: {})\n- {}\n- poles{}: {}\n",
+        "K* = (I + R* P_yu)^-1 R* with R* = sum_j lambda_j R_j (Eqs. 52-53), {}{}.\n\n- order: "
+        "{} (before reduction: {})\n- {}\n- poles{}: {}\n",
+        c.recovered_realization
+            ? "in its recovered realization, balanced exactly (the staircase's minimal "
+              "realization was set aside: see the notes)"
+            : "reduced to a minimal realization",
         sampled_domain ? ", in discrete time on the ZOH plant at T (the algebra of Eqs. 47-53 "
                          "holds there unchanged)"
                        : "",

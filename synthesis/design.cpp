@@ -802,6 +802,7 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
         cmb.K_star = balanced(K_recovered);
         cmb.loop = std::move(unreduced);
         kstar_recovered = true;
+        if (!sampled_domain) cmb.recovered_realization = true;
         result.notes.push_back("minimal_realization changed the closed loop; K* is kept unreduced");
       }
     }
@@ -834,8 +835,8 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
       if (!form_continuous_kstar(true)) return false;
       msg = check_combination();
       if (msg.empty())
-        result.notes.push_back(
-            recovered_note(cmb.K_star, fmt::format("the exact check failed ({})", failed)));
+        result.notes.push_back(recovered_note(
+            cmb.K_star, fmt::format("the exact check failed ({})", failed), sampled_domain));
     }
     if (!msg.empty()) {
       if (sampled_domain) {
@@ -881,6 +882,7 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
       SampledLoop unreduced = form(true);
       if (unreduced.stable) {
         recovered = true;
+        cmb.recovered_realization = true;
         sl = std::move(unreduced);
         result.notes.push_back(
             "minimal_realization changed the sampled loop; K* is kept unreduced");
@@ -914,6 +916,7 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
       if (unreduced.stable && check_sampled(unreduced).empty()) {
         result.notes.push_back(recovered_note(cmb.K_star_discrete,
                                               fmt::format("the exact check failed ({})", failed)));
+        cmb.recovered_realization = true;
         sl = std::move(unreduced);
         failed.clear();
       }
@@ -1199,6 +1202,7 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     }
     if (better) {
       result.notes.push_back(recovered_note(cmb.K_star, why, sampled_domain));
+      if (!sampled_domain) cmb.recovered_realization = true;
     } else if (!check_failed) {
       cmb = first_cmb;
       sampled_loop = first_loop;

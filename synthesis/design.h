@@ -78,13 +78,17 @@ struct CombinedResult {
   std::vector<double> exact_lower;  // attained values of the same
   std::vector<bool> meets;          // exact[k] <= max_k
   bool meets_all = false;
-  // Minimal realization of K* in continuous time. In the sampled domain this is the continuous
+  // K* in continuous time, its minimal realization (or its recovered one, recovered_realization
+  // below, in the continuous domain). In the sampled domain this is the continuous
   // counterpart (the same lambda on the samples' continuous forms, for the continuous column;
   // empty with has_continuous = false when one of their loops is not stable); the designed K*
   // is then K_star_discrete.
   StateSpace K_star;
   bool has_continuous = true;
   Eigen::Index order_before_reduction = 0;
+  // K* as designed is its recovered realization, balanced exactly, not the staircase's minimal
+  // one: that one's loop was unstable, failed the exact check, or certified fewer specs.
+  bool recovered_realization = false;
   bool is_static = false;                  // K* reduced to a static gain (order 0)
   Eigen::VectorXcd poles;                  // poles of K*
   std::optional<Eigen::MatrixXd> dc_gain;  // absent when K* has a pole at s = 0

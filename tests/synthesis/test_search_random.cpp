@@ -394,6 +394,12 @@ bool run_case(unsigned seed, int trial, int kind, bool output_feedback, bool sam
   INFO("notes:" << notes);
   if (notes.find("kept in its recovered realization") != std::string::npos)
     tally.recovered.push_back(trial);
+  // The designed K* (not a counterpart) in its recovered realization: flagged, and unreduced.
+  if (notes.find("- K* is kept in its recovered realization") != std::string::npos) {
+    CHECK(r.combined.recovered_realization);
+    const StateSpace& K = sampled ? r.combined.K_star_discrete : r.combined.K_star;
+    CHECK(K.n_states() == r.combined.order_before_reduction);
+  }
   const std::size_t n_specs = spec.specs.size();
   const GeneralizedPlant& P = r.plant;
 
