@@ -169,14 +169,15 @@ void check_rel_tol(double rel_tol, const char* fn) {
 
 namespace specs_detail {
 
-double gramian_trace_correction(const MatrixXd& A, const MatrixXd& W, const MatrixXd& Q,
-                                const MatrixXd& W_dual, bool discrete) {
+GramianTrace gramian_trace(const MatrixXd& A, const MatrixXd& B, const MatrixXd& C,
+                           const MatrixXd& W, const MatrixXd& W_dual, bool discrete) {
   const Index n = A.rows();
-  MatrixXd hi = Q, lo = MatrixXd::Zero(n, n);
+  MatrixXd hi = MatrixXd::Zero(n, n), lo = MatrixXd::Zero(n, n);
+  dd_gemm(hi, lo, B, MatrixXd(B.transpose()), 1.0);  // B B', exactly enough
   const MatrixXd At = A.transpose();
   if (discrete) {
-    // A W A' - W + Q: A W in double-double, then both parts times A' (the low part's product
-    // is 1e-16 of the high one's, so plain double suffices for it).
+    // A W A' - W + B B': A W in double-double, then both parts times A' (the low part's
+    // product is 1e-16 of the high one's, so plain double suffices for it).
     MatrixXd aw_hi = MatrixXd::Zero(n, n), aw_lo = MatrixXd::Zero(n, n);
     dd_gemm(aw_hi, aw_lo, A, W, 1.0);
     dd_gemm(hi, lo, aw_hi, At, 1.0);
@@ -187,8 +188,49 @@ double gramian_trace_correction(const MatrixXd& A, const MatrixXd& W, const Matr
     dd_gemm(hi, lo, A, W, 1.0);
     dd_gemm(hi, lo, W, At, 1.0);
   }
-  const MatrixXd R = hi + lo;
-  return W_dual.cwiseProduct(R.transpose()).sum();  // trace(W_dual R)
+  GramianTrace out;
+  out.residual = hi + lo;
+  out.residual = 0.5 * (out.residual + out.residual.transpose()).eval();
+  out.correction = W_dual.cwiseProduct(out.residual.transpose()).sum();  // trace(W_dual R)
+  // trace(C W C') = sum_ik (C W)_ik C_ik: C W in double-double, the sum by Dot2.
+  const Index p = C.rows();
+  MatrixXd cw_hi = MatrixXd::Zero(p, n), cw_lo = MatrixXd::Zero(p, n);
+  dd_gemm(cw_hi, cw_lo, C, W, 1.0);
+  double s = 0.0, e = 0.0;
+  for (Index k = 0; k < n; ++k)
+    for (Index i = 0; i < p; ++i) {
+      const double prod = cw_hi(i, k) * C(i, k);
+      const double prod_err = std::fma(cw_hi(i, k), C(i, k), -prod);
+      double t = 0.0, t_err = 0.0;
+      two_sum(s, prod, t, t_err);
+      s = t;
+      e += t_err + prod_err + cw_lo(i, k) * C(i, k);
+    }
+  out.value = s + (e + out.correction);
+  return out;
+}
+
+std::pair<double, double> refined_gramian_traces(const MatrixXd& A, const MatrixXd& B,
+                                                 const MatrixXd& C, MatrixXd& Wc, MatrixXd& Wo,
+                                                 bool discrete) {
+  const MatrixXd At = A.transpose(), Bt = B.transpose(), Ct = C.transpose();
+  const auto solve = [&](const MatrixXd& M, const MatrixXd& Q) {
+    return discrete ? solve_discrete_lyapunov(M, Q).X : solve_lyapunov(M, Q).X;
+  };
+  const auto relative = [](const GramianTrace& g) {
+    return std::abs(g.correction) / std::max(std::abs(g.value), 1e-300);
+  };
+  // The error left after the first-order correction is a fraction (the dual Gramian's relative
+  // error where the residual lies) of the correction itself: once both corrections are below
+  // 1e-12 of their traces, so is the error. Most loops need one refinement to get there.
+  for (int refinements = 0;; ++refinements) {
+    const GramianTrace gc = gramian_trace(A, B, C, Wc, Wo, discrete);
+    const GramianTrace go = gramian_trace(At, Ct, Bt, Wo, Wc, discrete);
+    if (std::max(relative(gc), relative(go)) <= 1e-12 || refinements == 3)
+      return {gc.value, go.value};
+    Wc += solve(A, gc.residual);
+    Wo += solve(At, go.residual);
+  }
 }
 
 }  // namespace specs_detail
@@ -204,15 +246,9 @@ double h2_norm(const StateSpace& H) {
   if (s.n == 0 || s.m == 0 || s.p == 0) return 0.0;
   // Controllability and observability Gramians give the same trace; both are computed, as
   // an independent check of the Lyapunov solutions.
-  const MatrixXd BB = s.B * s.B.transpose(), CC = s.C.transpose() * s.C;
-  const MatrixXd Wc = solve_lyapunov(s.A, BB).X;
-  const MatrixXd Wo = solve_lyapunov(s.A.transpose(), CC).X;
-  // Each trace with the first-order correction through the other Gramian (specs_detail::
-  // gramian_trace_correction): the solver's own error is then squared.
-  const double tc = (s.C * Wc * s.C.transpose()).trace() +
-                    specs_detail::gramian_trace_correction(s.A, Wc, BB, Wo, false);
-  const double to = (s.B.transpose() * Wo * s.B).trace() +
-                    specs_detail::gramian_trace_correction(s.A.transpose(), Wo, CC, Wc, false);
+  MatrixXd Wc = solve_lyapunov(s.A, s.B * s.B.transpose()).X;
+  MatrixXd Wo = solve_lyapunov(s.A.transpose(), s.C.transpose() * s.C).X;
+  const auto [tc, to] = specs_detail::refined_gramian_traces(s.A, s.B, s.C, Wc, Wo, false);
   if (!(std::abs(tc - to) <= 1e-8 * std::max(std::abs(tc), std::abs(to)) + 1e-300)) {
     throw NumericalError(fmt::format(
         "h2_norm: controllability and observability Gramians disagree (trace {:.12e} vs "

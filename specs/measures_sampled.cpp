@@ -239,14 +239,12 @@ double h2_norm_sampled(const SampledLoop& loop, const std::vector<int>& inputs,
   const StateSpace s = balanced(select_channels(loop.H, inputs, outputs));
   const double dd = s.D.squaredNorm();
   if (s.n_states() == 0 || s.n_inputs() == 0 || s.n_outputs() == 0) return std::sqrt(dd / loop.T);
-  const MatrixXd BB = s.B * s.B.transpose(), CC = s.C.transpose() * s.C;
-  const MatrixXd Wc = solve_discrete_lyapunov(s.A, BB).X;
-  const MatrixXd Wo = solve_discrete_lyapunov(s.A.transpose(), CC).X;
-  // Each trace with the first-order correction through the other Gramian, as h2_norm.
-  const double tc = (s.C * Wc * s.C.transpose()).trace() +
-                    specs_detail::gramian_trace_correction(s.A, Wc, BB, Wo, true) + dd;
-  const double to = (s.B.transpose() * Wo * s.B).trace() +
-                    specs_detail::gramian_trace_correction(s.A.transpose(), Wo, CC, Wc, true) + dd;
+  MatrixXd Wc = solve_discrete_lyapunov(s.A, s.B * s.B.transpose()).X;
+  MatrixXd Wo = solve_discrete_lyapunov(s.A.transpose(), s.C.transpose() * s.C).X;
+  // Both traces to double precision, as h2_norm (specs/detail/lyapunov_refine.h), plus D's.
+  auto [tc, to] = specs_detail::refined_gramian_traces(s.A, s.B, s.C, Wc, Wo, true);
+  tc += dd;
+  to += dd;
   if (!(std::abs(tc - to) <= 1e-8 * std::max(std::abs(tc), std::abs(to)) + 1e-300))
     throw NumericalError(fmt::format(
         "h2_norm_sampled: controllability and observability Gramians disagree (trace {:.12e} vs "

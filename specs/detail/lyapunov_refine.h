@@ -1,21 +1,40 @@
 #pragma once
-// Internal to specs/: the first-order correction of a trace through a Gramian, shared by
-// h2_norm (measures.cpp) and h2_norm_sampled (measures_sampled.cpp).
+// Internal to specs/: a Gramian's trace to double precision, shared by h2_norm (measures.cpp)
+// and h2_norm_sampled (measures_sampled.cpp).
 
 #include <Eigen/Core>
+#include <utility>
 
 namespace ccs::specs_detail {
 
-/// trace(W_dual R) with R = A W + W A' + Q (continuous) or A W A' - W + Q (discrete) the
-/// residual of the computed Gramian W, evaluated in double-double (dd_gemm), so that R is
-/// accurate to double precision relative to itself. For the exact W* = W + dX,
-/// trace(M dX) = trace(W_dual* R) when W_dual* solves the dual equation with M on its right
-/// (A' Y + Y A + M = 0, or A' Y A - Y + M = 0); a computed W_dual makes the error second order.
-/// So trace(M W) + this is trace(M W*) up to (error of W_dual) x (error of W), where trace(M W)
-/// alone carries the Lyapunov solver's whole error (1.6e-9 relative on a review's 12-state loop).
-/// Preconditions: A, W, Q and W_dual are n x n.
-[[nodiscard]] double gramian_trace_correction(const Eigen::MatrixXd& A, const Eigen::MatrixXd& W,
-                                              const Eigen::MatrixXd& Q,
-                                              const Eigen::MatrixXd& W_dual, bool discrete);
+struct GramianTrace {
+  double value = 0.0;        // trace(C W* C') for the exact Gramian W*, to first order in W's error
+  double correction = 0.0;   // the first-order part, trace(W_dual R)
+  Eigen::MatrixXd residual;  // R = A W + W A' + B B' (continuous) or A W A' - W + B B' (discrete)
+};
+
+/// trace(C W* C') where W* solves A W + W A' + B B' = 0 (continuous) or A W A' - W + B B' = 0
+/// (discrete), from a computed W and a computed dual Gramian W_dual (A' Y + Y A + C' C = 0, or
+/// A' Y A - Y + C' C = 0). Everything whose rounding would not be an error of W is in
+/// double-double (dd_gemm): B B' and the residual R, and trace(C W C') itself, so that
+/// cancellation (a mode B excites strongly and C sees only faintly) costs nothing. Then
+/// trace(C W* C') = trace(C W C') + trace(Y* R) exactly, and with the computed W_dual for Y*
+/// the error is second order: (error of W_dual) x (error of W). A caller whose correction is
+/// not small refines W (W + the solution for R) and calls again.
+/// Preconditions: A, W and W_dual are n x n, B has n rows, C has n columns.
+[[nodiscard]] GramianTrace gramian_trace(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B,
+                                         const Eigen::MatrixXd& C, const Eigen::MatrixXd& W,
+                                         const Eigen::MatrixXd& W_dual, bool discrete);
+
+/// Both traces of the H2 norm, trace(C Wc* C') and trace(B' Wo* B), by gramian_trace, from the
+/// computed Gramians Wc (of A, B) and Wo (of A', C'). While either first-order correction
+/// exceeds 1e-12 of its trace, each Gramian is refined by the Lyapunov solution for its
+/// residual (at most three times): without it a strongly non-normal chain kept 7.8e-11 of error.
+/// @throws NumericalError if a refining Lyapunov solve fails its checks.
+[[nodiscard]] std::pair<double, double> refined_gramian_traces(const Eigen::MatrixXd& A,
+                                                               const Eigen::MatrixXd& B,
+                                                               const Eigen::MatrixXd& C,
+                                                               Eigen::MatrixXd& Wc,
+                                                               Eigen::MatrixXd& Wo, bool discrete);
 
 }  // namespace ccs::specs_detail

@@ -11,6 +11,7 @@
 #include <Eigen/Dense>
 #include <cmath>
 #include <random>
+#include <unsupported/Eigen/MatrixFunctions>
 #include <vector>
 
 #include "plant_models/errors.h"
@@ -32,7 +33,13 @@ double h2_squared_quad(const ccs::StateSpace& H, bool discrete) {
   const auto at = [&](int i, int j) -> Q& {
     return M[static_cast<std::size_t>(i) + static_cast<std::size_t>(N) * j];
   };
-  const MatrixXd BB = b.B * b.B.transpose();
+  // B B' in quad too: in double its rounding alone moves a cancelling trace (a mode B excites
+  // strongly and C sees faintly) by 1e-8.
+  const auto bb = [&](int i, int j) {
+    Q acc = 0;
+    for (int k = 0; k < b.B.cols(); ++k) acc += Q(b.B(i, k)) * Q(b.B(j, k));
+    return acc;
+  };
   for (int j = 0; j < n; ++j)
     for (int i = 0; i < n; ++i) {
       const int row = i + n * j;
@@ -46,7 +53,7 @@ double h2_squared_quad(const ccs::StateSpace& H, bool discrete) {
           if (!discrete && k == i) at(row, k + n * l) += Q(b.A(j, l));  // W A'
         }
       if (discrete) at(row, row) -= 1;
-      r[static_cast<std::size_t>(row)] = -Q(BB(i, j));
+      r[static_cast<std::size_t>(row)] = -bb(i, j);
     }
   for (int k = 0; k < N; ++k) {
     int piv = k;
@@ -77,6 +84,46 @@ double h2_squared_quad(const ccs::StateSpace& H, bool discrete) {
   return static_cast<double>(tr);
 }
 
+// h2_norm (continuous) or h2_norm_sampled at T (discrete) against the quad reference: the
+// relative error, or NaN where the measure refuses (its two Gramians disagree by more than 1e-8:
+// refused, not wrong) or the system is not stable.
+double h2_error(const ccs::StateSpace& H, bool discrete, double T) {
+  double v = 0.0;
+  try {
+    if (discrete) {
+      ccs::SampledLoop loop;
+      loop.H = H;
+      loop.T = T;
+      loop.stable = true;
+      loop.spectral_radius = 0.0;
+      std::vector<int> in(static_cast<std::size_t>(H.n_inputs())),
+          out(static_cast<std::size_t>(H.n_outputs()));
+      for (std::size_t k = 0; k < in.size(); ++k) in[k] = static_cast<int>(k);
+      for (std::size_t k = 0; k < out.size(); ++k) out[k] = static_cast<int>(k);
+      v = ccs::h2_norm_sampled(loop, in, out) * std::sqrt(T);  // its 1/T: per second
+    } else {
+      v = ccs::h2_norm(H);
+    }
+  } catch (const ccs::NumericalError&) {
+    return std::nan("");
+  } catch (const ccs::InputError&) {
+    return std::nan("");  // not stable: a non-normal chain's similarity can move its poles
+  }
+  const double ref = std::sqrt(h2_squared_quad(H, discrete));
+  return std::abs(v - ref) / ref;
+}
+
+// The zero-order hold of (A, B) at T: the exponential of the augmented matrix.
+void hold(MatrixXd& A, MatrixXd& B, double T) {
+  const Eigen::Index n = A.rows(), m = B.cols();
+  MatrixXd M = MatrixXd::Zero(n + m, n + m);
+  M.topLeftCorner(n, n) = A * T;
+  M.topRightCorner(n, m) = B * T;
+  const MatrixXd E = M.exp();
+  A = E.topLeftCorner(n, n);
+  B = E.topRightCorner(n, m);
+}
+
 }  // namespace
 
 TEST_CASE(
@@ -95,31 +142,89 @@ TEST_CASE(
     ccs::StateSpace H = rs.H;
     H.D.setZero();
     CAPTURE(trial, discrete, H.n_states());
-    double v = 0.0;
-    try {
-      if (discrete) {
-        ccs::SampledLoop loop;
-        loop.H = H;
-        loop.T = T;
-        loop.stable = true;
-        loop.spectral_radius = 0.0;
-        std::vector<int> in(static_cast<std::size_t>(H.n_inputs())),
-            out(static_cast<std::size_t>(H.n_outputs()));
-        for (std::size_t k = 0; k < in.size(); ++k) in[k] = static_cast<int>(k);
-        for (std::size_t k = 0; k < out.size(); ++k) out[k] = static_cast<int>(k);
-        v = ccs::h2_norm_sampled(loop, in, out) * std::sqrt(T);  // its 1/T: per second
-      } else {
-        v = ccs::h2_norm(H);
-      }
-    } catch (const ccs::NumericalError&) {
-      continue;  // the two Gramians disagree by more than 1e-8: refused, not wrong
-    }
-    const double ref = std::sqrt(h2_squared_quad(H, discrete));
-    const double err = std::abs(v - ref) / ref;
+    const double err = h2_error(H, discrete, T);
+    if (std::isnan(err)) continue;
     worst = std::max(worst, err);
     CHECK(err < 1e-11);
     ++compared;
   }
   CHECK(compared >= 100);
   WARN("h2: " << compared << " compared, worst relative error " << worst);
+}
+
+TEST_CASE(
+    "h2_norm and h2_norm_sampled agree with a quad-precision Kronecker solve to 1e-11 on "
+    "cancelling, strongly non-normal and lightly damped loops",
+    "[measures][h2]") {
+  // A review's families (2026-12-24). Cancellation: a mode that B excites by up to 1e5 and C
+  // does not see, in rotated coordinates; h2_norm was 4e-9 low there (the trace C W C' and
+  // B B' were formed in double, and a threshold between the two gave "meets every spec").
+  // Non-normal chains (coupling 10..1000 times the decay): 7.8e-11 left after the first-order
+  // correction alone, so the Gramians are refined. Lightly damped clustered modes (damping
+  // 1e-7..1e-4), continuous and held at T = 1e-3.
+  std::mt19937 gen(20261224);
+  std::uniform_real_distribution<double> U(0.0, 1.0);
+  const auto rnd = [&](Eigen::Index r, Eigen::Index c) {
+    MatrixXd M(r, c);
+    for (Eigen::Index j = 0; j < c; ++j)
+      for (Eigen::Index i = 0; i < r; ++i) M(i, j) = 2.0 * U(gen) - 1.0;
+    return M;
+  };
+  const double T = 1e-3;
+  int compared = 0;
+  double worst = 0.0;
+  for (int trial = 0; trial < 96; ++trial) {
+    const int family = trial % 3;
+    const bool discrete = (trial / 3) % 2 == 1;
+    const int n = 2 + static_cast<int>(U(gen) * 7), m = 1 + static_cast<int>(U(gen) * 2),
+              p = 1 + static_cast<int>(U(gen) * 2);
+    MatrixXd A = MatrixXd::Zero(n, n), B, C;
+    if (family == 0) {
+      for (int i = 0; i < n; ++i) A(i, i) = -std::pow(10.0, -1.0 + 2.0 * U(gen));
+      const MatrixXd Qr = Eigen::HouseholderQR<MatrixXd>(rnd(n, n)).householderQ();
+      MatrixXd Bm = rnd(n, m), Cm = rnd(p, n);
+      Bm.row(0) *= std::pow(10.0, 2.0 + 3.0 * U(gen));
+      Cm.col(0).setZero();
+      A = Qr * A * Qr.transpose();
+      B = Qr * Bm;
+      C = Cm * Qr.transpose();
+    } else {
+      if (family == 1) {
+        const double a = std::pow(10.0, -1.0 + 2.0 * U(gen)),
+                     c = std::pow(10.0, 1.0 + 2.0 * U(gen));
+        for (int i = 0; i < n; ++i) {
+          A(i, i) = -a * (1.0 + 0.01 * i);
+          if (i + 1 < n) A(i, i + 1) = c;
+        }
+      } else {
+        const double w0 = std::pow(10.0, -1.0 + 3.0 * U(gen));
+        for (int i = 0; i < n;) {
+          const double w = w0 * (1.0 + 1e-3 * U(gen)), z = std::pow(10.0, -7.0 + 3.0 * U(gen));
+          if (i + 1 < n) {
+            A(i, i) = A(i + 1, i + 1) = -z * w;
+            A(i, i + 1) = w * std::sqrt(1.0 - z * z);
+            A(i + 1, i) = -A(i, i + 1);
+            i += 2;
+          } else {
+            A(i, i) = -w;
+            ++i;
+          }
+        }
+      }
+      const MatrixXd S = MatrixXd::Identity(n, n) + (family == 1 ? 0.3 : 0.5) * rnd(n, n);
+      A = S * A * S.inverse();
+      B = rnd(n, m) * std::pow(10.0, -3.0 + 6.0 * U(gen));
+      C = rnd(p, n) * std::pow(10.0, -3.0 + 6.0 * U(gen));
+    }
+    if (discrete) hold(A, B, T);
+    const ccs::StateSpace H{A, B, C, MatrixXd::Zero(p, m)};
+    CAPTURE(trial, family, discrete, n);
+    const double err = h2_error(H, discrete, T);
+    if (std::isnan(err)) continue;
+    worst = std::max(worst, err);
+    CHECK(err < 1e-11);
+    ++compared;
+  }
+  CHECK(compared >= 80);
+  WARN("h2 (hard families): " << compared << " compared, worst relative error " << worst);
 }

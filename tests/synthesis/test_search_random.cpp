@@ -299,6 +299,9 @@ struct Tally {
   int met = 0, generated = 0, structured_met = 0;
   int generation_differs = 0;  // cases whose generation differs from the certified-values one
   std::vector<int> recovered;  // trials whose K* kept its recovered realization (the fallback)
+  // ... of them, the designed K* because the staircase's realization failed the exact check,
+  // and because it certified fewer specs
+  std::vector<int> recovered_check, recovered_certify;
 };
 
 // One case: thresholds around the first given sample's own values, then run_design and every
@@ -396,6 +399,9 @@ bool run_case(unsigned seed, int trial, int kind, bool output_feedback, bool sam
     tally.recovered.push_back(trial);
   // The designed K* (not a counterpart) in its recovered realization: flagged, and unreduced.
   if (notes.find("- K* is kept in its recovered realization") != std::string::npos) {
+    (notes.find("on which the exact check failed") != std::string::npos ? tally.recovered_check
+                                                                        : tally.recovered_certify)
+        .push_back(trial);
     CHECK(r.combined.recovered_realization);
     const StateSpace& K = sampled ? r.combined.K_star_discrete : r.combined.K_star;
     CHECK(K.n_states() == r.combined.order_before_reduction);
@@ -630,7 +636,24 @@ TEST_CASE(
   // 150 cases, one in four in the sampled domain; at least 90 % must run (skipped: a case whose
   // random spec subset keeps fewer than two specs, or whose LQG problem parse_spec or
   // run_design refuses as unsolvable).
-  run_batch(31415926u, 150, true, 4, 135);
+  const Tally t = run_batch(31415926u, 150, true, 4, 135);
+  // The fallback to K*'s recovered realization (synthesis/design.cpp form_continuous_kstar) is
+  // met here both ways, and run_case checks those designs like every other: they run (no
+  // NumericalError) and every value is what an independent evaluation of the exported K*
+  // gives. Where the staircase's realization (SLICOT TB01PD) fails the exact check H(P, K*) =
+  // sum lambda_j H_j (1.1e-9..5.9e-9 relative where the recovered one met it to 1.5e-11),
+  // the design threw (exit 3) without it; where it certifies fewer specs (trial 141: three
+  // H-infinity values with no certificate within 1e-3 on the 9-state staircase realization,
+  // poles -5.9e6 .. -0.98), the verdict said no design meets every spec. Which trials take it
+  // moves with the rounding of any numerical change (h2_norm's refinement moved 29 and 111 off
+  // and 105 and 113 on); an empty list means this batch no longer exercises the fallback and
+  // needs other cases, not a looser check.
+  CHECK_FALSE(t.recovered_check.empty());
+  CHECK_FALSE(t.recovered_certify.empty());
+  WARN(
+      fmt::format("the exact check failed on the staircase's realization in trials [{}]; it "
+                  "certified fewer specs in [{}]",
+                  fmt::join(t.recovered_check, ", "), fmt::join(t.recovered_certify, ", ")));
 }
 
 TEST_CASE(
@@ -644,35 +667,15 @@ TEST_CASE(
 }
 
 TEST_CASE(
-    "random output-feedback trials 29, 66, 111 and 271: where the staircase's realization of K* "
-    "fails the exact check, the recovered realization passes it and the design runs",
+    "random output-feedback trial 271 of the 300-case sequence: where the staircase's "
+    "realization of the discrete K* fails the exact check, the recovered realization passes it",
     "[synthesis][search_random][recovery]") {
-  // With h2_norm's trace correction these designs land on K*s whose minimal realization
-  // (SLICOT TB01PD) met H(P, K*) = sum lambda_j H_j only to 1.1e-9..5.9e-9 relative, above
-  // kCombinationTol: exit 3. Trials 29 and 66 (continuous domain; 20 and 12 states, none
-  // removed) and 111 (sampled domain, K*'s continuous counterpart; 6 -> 5 states) take the
-  // fallback of form_continuous_kstar, trial 271 (sampled domain, 20 states) that of the
-  // designed discrete K* (synthesis/design.cpp): the recovered realization, balanced exactly,
-  // meets the check. Each must run (run_case fails on a NumericalError) and take the fallback;
-  // should a change move them off it, this test needs new reproducers, not a looser check.
-  const std::vector<int> first = {29, 66, 111};
-  CHECK(run_batch(31415926u, 150, true, 4, 3, first).recovered == first);
-  CHECK(run_batch(31415926u, 300, true, 4, 1, {271}).recovered == std::vector<int>{271});
-}
-
-TEST_CASE(
-    "random output-feedback trials 81 and 141: where specs cannot be certified on the "
-    "staircase's realization of K*, the recovered realization certifies them",
-    "[synthesis][search_random][recovery]") {
-  // Trial 141 (unstable plant): e_hinf and f_hinf on the continuous loop and f_hinf on the
-  // sampled one had no bounded-real-lemma certificate within 1e-3 on the 9-state staircase
-  // realization (poles -5.9e6 .. -0.98), so they counted as not met and the verdict said no
-  // design meets every spec, although the mix they equal to 5e-9 is certified below the
-  // thresholds. Trial 81: one such spec. On the recovered realization, balanced exactly, all
-  // certify and the check holds (run_case checks every value against an independent
-  // evaluation of the exported K*).
-  const std::vector<int> trials = {81, 141};
-  CHECK(run_batch(31415926u, 150, true, 4, 2, trials).recovered == trials);
+  // Designed in the sampled domain (20 states): the minimal realization met H_d(P, K*) =
+  // sum lambda_j H_dj only to 1.07e-9, above kCombinationTol (exit 3); the recovered one,
+  // balanced exactly, meets it. Should a numerical change move this trial off the fallback,
+  // the test needs another reproducer, not a looser check.
+  const Tally t = run_batch(31415926u, 300, true, 4, 1, {271});
+  CHECK(t.recovered_check == std::vector<int>{271});
 }
 
 TEST_CASE(
