@@ -832,8 +832,8 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     std::string msg = check_combination();
     if (!msg.empty() && !kstar_recovered) {
       const std::string failed = msg;
-      if (!form_continuous_kstar(true)) return false;
-      msg = check_combination();
+      // An unstable recovered loop leaves the first failure standing (and its note below).
+      msg = form_continuous_kstar(true) ? check_combination() : failed;
       if (msg.empty())
         result.notes.push_back(recovered_note(
             cmb.K_star, fmt::format("the exact check failed ({})", failed), sampled_domain));
@@ -1136,11 +1136,20 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
   run_tasks();
   // Specs whose value on the continuous K*'s loops could not be certified (NaN without an
   // error); in the sampled domain only the counterpart's continuous values are its.
-  const auto n_uncertified = [&] {
+  // With sensitive_only, only the measures whose certification depends on the realization (an
+  // H-infinity certificate, the two Gramians of H2); a step peak or an L1 march that reaches
+  // its sample cap does so in every realization (a review: a slow mode's sampled step peak
+  // made every design run twice, 2.1 s -> 4.1 s, for nothing).
+  const auto n_uncertified = [&](bool sensitive_only) {
     int n = 0;
-    for (std::size_t k = 0; k < n_specs; ++k)
+    for (std::size_t k = 0; k < n_specs; ++k) {
+      const MeasureKind m = spec.specs[k].measure;
+      if (sensitive_only && m != MeasureKind::kHinf && m != MeasureKind::kRobust &&
+          m != MeasureKind::kH2)
+        continue;
       n += (cmb.has_continuous && std::isnan(cmb.exact[k])) +
            (!sampled_domain && sampled_ok && std::isnan(cmb.sampled[k]));
+    }
     return n;
   };
   // Where the exact check failed on the staircase's realization of the continuous K*, or a
@@ -1152,8 +1161,8 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
   // sampled domain this is the continuous counterpart (the designed K* took its own fallback
   // above), whose exact check runs here, serially.
   const bool check_failed = task_errors[0] != nullptr;
-  const int first_uncertified = check_failed ? 0 : n_uncertified();
-  if (cmb.has_continuous && !kstar_recovered && (check_failed || first_uncertified > 0)) {
+  const int first_uncertified = check_failed ? 0 : n_uncertified(false);
+  if (cmb.has_continuous && !kstar_recovered && (check_failed || n_uncertified(true) > 0)) {
     std::string why;
     if (check_failed) {
       try {
@@ -1171,39 +1180,44 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     const std::vector<std::string> first_notes = spec_notes;
     const std::vector<char> first_meets = meets_c, first_sampled_meets = sampled_meets_c;
     const std::vector<std::exception_ptr> first_errors = task_errors;
+    // The recovered realization is taken only if everything on it runs (an exception there,
+    // e.g. a hidden unstable mode of the recovered realization, keeps the first results and,
+    // after a failed check, its error), its check holds, its sampled loop is as stable, and it
+    // certifies more specs. K*'s DC gain is the first realization's: the transfer function is
+    // the same, and a hidden mode at s = 0 of the recovered one would make it look infinite.
     bool better = false;
-    // The continuous domain throws where the recovered loop is unstable; the sampled domain's
-    // counterpart returns false (and its check must hold before anything is evaluated on it).
-    if (form_continuous_kstar(true) && (!sampled_domain || check_combination().empty())) {
-      if (!sampled_domain) {
-        cmb.is_static = cmb.K_star.is_static();
-        cmb.poles = poles(cmb.K_star);
-        try {
-          cmb.dc_gain = dc_gain(cmb.K_star);
-        } catch (const NumericalError&) {
-          cmb.dc_gain.reset();  // the same transfer function: its note is there already
+    try {
+      if (form_continuous_kstar(true) && (!sampled_domain || check_combination().empty())) {
+        if (!sampled_domain) {
+          cmb.is_static = cmb.K_star.is_static();
+          cmb.poles = poles(cmb.K_star);
+          cmb.K_star_discrete = discretize_zoh(cmb.K_star, T);
+          sampled_loop = sampled_closed_loop(P, cmb.K_star_discrete, T);
+          cmb.sampled_spectral_radius = sampled_loop.spectral_radius;
+          sampled_ok = sampled_loop.stable;
+          cmb.sampled_stable = sampled_ok;
+          cmb.sampled.assign(n_specs, kNaN);
+          cmb.sampled_lower.assign(n_specs, kNaN);
+          sampled_meets_c.assign(n_specs, 0);
         }
-        cmb.K_star_discrete = discretize_zoh(cmb.K_star, T);
-        sampled_loop = sampled_closed_loop(P, cmb.K_star_discrete, T);
-        cmb.sampled_spectral_radius = sampled_loop.spectral_radius;
-        sampled_ok = sampled_loop.stable;
-        cmb.sampled_stable = sampled_ok;
-        cmb.sampled.assign(n_specs, kNaN);
-        cmb.sampled_lower.assign(n_specs, kNaN);
-        sampled_meets_c.assign(n_specs, 0);
+        cmb.exact.assign(n_specs, kNaN);
+        cmb.exact_lower.assign(n_specs, kNaN);
+        meets_c.assign(n_specs, 0);
+        spec_notes.assign(2 * n_specs, std::string{});
+        task_errors.assign(n_tasks, nullptr);
+        run_tasks();
+        const bool ran = std::none_of(task_errors.begin(), task_errors.end(),
+                                      [](const std::exception_ptr& e) { return bool(e); });
+        better = ran && (check_failed ||
+                         (sampled_ok >= first_ok && n_uncertified(false) < first_uncertified));
       }
-      cmb.exact.assign(n_specs, kNaN);
-      cmb.exact_lower.assign(n_specs, kNaN);
-      meets_c.assign(n_specs, 0);
-      spec_notes.assign(2 * n_specs, std::string{});
-      task_errors.assign(n_tasks, nullptr);
-      run_tasks();
-      better = !task_errors[0] && (check_failed || n_uncertified() < first_uncertified);
+    } catch (const std::exception&) {
+      better = false;
     }
     if (better) {
       result.notes.push_back(recovered_note(cmb.K_star, why, sampled_domain));
       if (!sampled_domain) cmb.recovered_realization = true;
-    } else if (!check_failed) {
+    } else {
       cmb = first_cmb;
       sampled_loop = first_loop;
       sampled_ok = first_ok;
