@@ -401,6 +401,44 @@ void prune_negligible_weights(const LambdaProblem& lp, DesignResult& result) {
 }  // namespace
 
 // Everything but the structured gain: samples (given and generated), LP, K*, its checks.
+namespace {
+
+// The controller seen through the measurement y' = y - sign D u (sign = +1: from y to the
+// strictly proper y'; -1: back): u = K y becomes u = K' y' with K' = (I - sign K D)^-1 K.
+// Empty if I - sign D_K D is singular (an ill-posed loop).
+std::optional<StateSpace> measurement_shifted(const StateSpace& K, const Eigen::MatrixXd& D,
+                                              double sign) {
+  const Eigen::Index nu = K.n_outputs();
+  const Eigen::FullPivLU<Eigen::MatrixXd> lu(Eigen::MatrixXd::Identity(nu, nu) - sign * K.D * D);
+  if (!lu.isInvertible()) return std::nullopt;
+  const Eigen::MatrixXd E = lu.inverse();  // u = E (C x + D_K y')
+  StateSpace out;
+  out.A = K.A + sign * K.B * D * E * K.C;
+  out.B = K.B * (Eigen::MatrixXd::Identity(D.rows(), D.rows()) + sign * D * E * K.D);
+  out.C = E * K.C;
+  out.D = E * K.D;
+  return out;
+}
+
+// combined_controller for D_yu != 0, through the strictly proper measurement (see recover in
+// run_design_combination). Empty if a shift is ill-posed.
+std::optional<StateSpace> shifted_combined_controller(const GeneralizedPlant& P,
+                                                      const std::vector<StateSpace>& Ks,
+                                                      const Eigen::VectorXd& lambda) {
+  GeneralizedPlant strict = P;
+  strict.D_yu.setZero();
+  std::vector<StateSpace> shifted = Ks;
+  for (std::size_t j = 0; j < Ks.size(); ++j) {
+    if (!(lambda(static_cast<Eigen::Index>(j)) > 0.0)) continue;
+    std::optional<StateSpace> s = measurement_shifted(Ks[j], P.D_yu, +1.0);
+    if (!s) return std::nullopt;
+    shifted[j] = std::move(*s);
+  }
+  return measurement_shifted(combined_controller(strict, shifted, lambda), P.D_yu, -1.0);
+}
+
+}  // namespace
+
 static DesignResult run_design_combination(const SpecFile& spec, const ProgressFn& progress) {
   validate_design_inputs(spec);
   const auto n_specs = spec.specs.size();
@@ -733,6 +771,13 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
   const auto recover = [&](const GeneralizedPlant& plant, const std::vector<StateSpace>& Ks) {
     if (const auto j = vertex_sample()) return Ks[*j];
     if (plant.D_yu.isZero(0.0)) return combined_controller(plant, Ks, cmb.lambda);
+    // D_yu != 0: the same structured realization on the plant seen through y' = y - D_yu u,
+    // which is strictly proper. R_j = K_j (I - P_yu K_j)^-1 is the same for (P, K_j) and
+    // (P', K'_j) with K'_j = (I - K_j D_yu)^-1 K_j, so R* and K* are too, and K* = (I + K'*
+    // D_yu)^-1 K'*. The literal loop around R* (below) keeps the plant's own modes as hidden
+    // modes of K*, which an open-loop unstable or integrating plant makes unstable ones that
+    // the staircase does not remove (a review: exit 3 on legal designs).
+    if (std::optional<StateSpace> K = shifted_combined_controller(plant, Ks, cmb.lambda)) return *K;
     StateSpace R_star;
     bool first = true;
     for (std::size_t j = 0; j < n_samples; ++j) {

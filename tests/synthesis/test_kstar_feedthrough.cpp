@@ -1,0 +1,168 @@
+// K* of plants whose measurement has a feedthrough from u (D_yu != 0): recovered through the
+// strictly proper measurement y' = y - D_yu u (synthesis/design.cpp shifted_combined_controller).
+// A review found that the literal loop around R* (Eq. 53) kept an open-loop unstable or
+// integrating plant's modes as hidden unstable modes of K*, so that legal designs threw
+// "K* recovery: the closed loop is not internally stable" (exit 3).
+#include <fmt/format.h>
+
+#include <catch2/catch.hpp>
+
+#include <Eigen/Dense>
+#include <cmath>
+#include <complex>
+#include <random>
+#include <string>
+
+#include "plant_models/state_space.h"
+#include "specs/spec_file.h"
+#include "synthesis/design.h"
+
+using namespace ccs;
+using Eigen::MatrixXd;
+
+namespace {
+
+std::string row_text(const MatrixXd& M) {
+  std::string s = "[";
+  for (Eigen::Index i = 0; i < M.rows(); ++i) {
+    s += i ? ", [" : "[";
+    for (Eigen::Index j = 0; j < M.cols(); ++j)
+      s += fmt::format("{}{:.17g}", j ? ", " : "", M(i, j));
+    s += "]";
+  }
+  return s + "]";
+}
+
+// A random n-state plant with one input and one measurement y = C_y x + D_yu u + 0.01 n, two
+// LQG samples (soft and hard), H2 specs on the error and the effort with thresholds e_max and
+// f_max.
+std::string spec_text(const MatrixXd& A, const MatrixXd& Bu, const MatrixXd& Cy, double dyu,
+                      bool sampled, double e_max, double f_max) {
+  const Eigen::Index n = A.rows();
+  MatrixXd Bw = MatrixXd::Zero(n, 2);
+  Bw.col(0) = Bu;
+  Bw(0, 0) += 0.5;
+  MatrixXd Cz = MatrixXd::Zero(2, n);
+  Cz(0, 0) = 1.0;
+  std::string q_soft, q_hard;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    q_soft += fmt::format("{}{}", i ? ", " : "", 1.0);
+    q_hard += fmt::format("{}{}", i ? ", " : "", 100.0);
+  }
+  return fmt::format(R"([design]
+name = "feedthrough"
+servo_rate_hz = 1e5
+domain = "{}"
+
+[plant]
+kind = "state_space"
+A = {}
+B_w = {}
+B_u = {}
+C_z = {}
+D_zu = [[0], [1]]
+C_y = {}
+D_yw = [[0, 0.01]]
+D_yu = [[{:.17g}]]
+w = ["d", "n"]
+u = ["f"]
+z = ["e", "f"]
+y = ["m"]
+
+[[controllers]]
+name = "soft"
+lqg = {{ q = [{}], r = [1], v = [1e-4] }}
+
+[[controllers]]
+name = "hard"
+lqg = {{ q = [{}], r = [0.1], v = [1e-4] }}
+
+[[specs]]
+name = "e_h2"
+measure = "h2"
+inputs = ["d"]
+outputs = ["e"]
+max = {:.17g}
+
+[[specs]]
+name = "f_h2"
+measure = "h2"
+inputs = ["d"]
+outputs = ["f"]
+max = {:.17g}
+)",
+                     sampled ? "sampled" : "continuous", row_text(A), row_text(Bw), row_text(Bu),
+                     row_text(Cz), row_text(Cy), dyu, q_soft, q_hard, e_max, f_max);
+}
+
+}  // namespace
+
+TEST_CASE(
+    "K* of random plants with a measurement feedthrough (D_yu != 0), open-loop unstable or "
+    "integrating: the design runs and H(P, K*) is the mix at every frequency",
+    "[synthesis][design][feedthrough]") {
+  std::mt19937 gen(20261224);
+  std::uniform_real_distribution<double> U(0.0, 1.0);
+  int mixed = 0;
+  for (int trial = 0; trial < 24; ++trial) {
+    const bool sampled = trial % 2 == 1;
+    const int n = 2 + trial % 3;
+    MatrixXd A = MatrixXd::Zero(n, n), Bu = MatrixXd::Zero(n, 1), Cy = MatrixXd::Zero(1, n);
+    // A chain x_1' = x_2, ..., x_n' = a . x + u, measured in x_1: controllable and observable.
+    for (int i = 0; i + 1 < n; ++i) A(i, i + 1) = 1.0;
+    for (int j = 0; j < n; ++j) A(n - 1, j) = 2.0 * U(gen) - 1.0;
+    if (trial % 3 == 0) A(n - 1, 0) = 0.0;           // a pole at s = 0
+    if (trial % 3 == 1) A(n - 1, 0) = 1.0 + U(gen);  // open-loop unstable
+    Bu(n - 1, 0) = 1.0;
+    Cy(0, 0) = 1.0;
+    const double dyu = std::pow(10.0, -2.0 + 2.0 * U(gen)) * (U(gen) < 0.5 ? -1.0 : 1.0);
+    CAPTURE(trial, sampled, n, dyu);
+    // Pass 1: the samples' own values; pass 2: thresholds at their means, met by a mix only.
+    const SpecFile probe = parse_spec(spec_text(A, Bu, Cy, dyu, sampled, 1e9, 1e9), "p.toml");
+    const DesignResult r1 = run_design(probe);
+    REQUIRE(r1.samples.size() == 2);
+    if (!r1.samples[0].usable || !r1.samples[1].usable) continue;
+    const double e_max = 0.5 * (r1.samples[0].values[0] + r1.samples[1].values[0]);
+    const double f_max = 0.5 * (r1.samples[0].values[1] + r1.samples[1].values[1]);
+    const SpecFile spec = parse_spec(spec_text(A, Bu, Cy, dyu, sampled, e_max, f_max), "f.toml");
+    DesignResult r;
+    REQUIRE_NOTHROW(r = run_design(spec));
+    const CombinedResult& c = r.combined;
+    if (!(c.lambda.size() == 2 && c.lambda(0) > 0.0 && c.lambda(1) > 0.0)) continue;
+    ++mixed;
+    CHECK(c.combination_error <= kCombinationTol);
+    // (In the sampled domain at 1e5 Hz the staircase's realization of the discrete K* often
+    // fails the exact check, 5.9e-9, and the recovered one is kept: the fallback at work.)
+    // Independently of the design's quadrature: the closed loop of the exported K* against
+    // the mix of the samples' loops at 25 frequencies (on the unit circle when sampled).
+    const double T = 1.0 / spec.servo_rate_hz;
+    const StateSpace H = sampled ? sampled_closed_loop(spec.plant, c.K_star_discrete, T).H
+                                 : closed_loop(spec.plant, c.K_star).H;
+    for (int k = 0; k < 25; ++k) {
+      const double w = std::pow(10.0, -3.0 + 7.0 * k / 24.0);
+      if (sampled && w * T > 3.1) break;
+      const auto at = [&](const StateSpace& G) {
+        if (!sampled) return freq_response(G, w);
+        // G(e^{jwT}) = C (z I - A)^-1 B + D
+        const std::complex<double> z = std::polar(1.0, w * T);
+        const Eigen::MatrixXcd M = z * Eigen::MatrixXcd::Identity(G.n_states(), G.n_states()) -
+                                   G.A.cast<std::complex<double>>();
+        return Eigen::MatrixXcd(G.C.cast<std::complex<double>>() *
+                                    M.partialPivLu().solve(G.B.cast<std::complex<double>>()) +
+                                G.D.cast<std::complex<double>>());
+      };
+      Eigen::MatrixXcd mix = Eigen::MatrixXcd::Zero(H.n_outputs(), H.n_inputs());
+      for (int j = 0; j < 2; ++j) {
+        const StateSpace Hj =
+            sampled ? sampled_closed_loop(spec.plant,
+                                          r.samples[static_cast<std::size_t>(j)].K_discrete, T)
+                          .H
+                    : r.samples[static_cast<std::size_t>(j)].loop.H;
+        mix += c.lambda(j) * at(Hj);
+      }
+      CAPTURE(w);
+      CHECK((at(H) - mix).norm() <= 1e-8 * mix.norm());
+    }
+  }
+  CHECK(mixed >= 12);
+}
