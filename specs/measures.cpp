@@ -222,12 +222,25 @@ std::pair<double, double> refined_gramian_traces(const MatrixXd& A, const Matrix
   };
   // The error left after the first-order correction is a fraction (the dual Gramian's relative
   // error where the residual lies) of the correction itself: once both corrections are below
-  // 1e-12 of their traces, so is the error. Most loops need one refinement to get there.
+  // 1e-12 of their traces, so is the error. Most loops need one refinement to get there; an
+  // extremely non-normal one shrinks its corrections only tenfold per refinement (a review:
+  // 0.055, 3.7e-3, 2.4e-4, ...), so refinement goes on while they shrink. Where they stall
+  // above 1e-10 (a tenth of the verdicts' 1e-9), the value is refused, not returned.
+  double last = std::numeric_limits<double>::infinity();
   for (int refinements = 0;; ++refinements) {
     const GramianTrace gc = gramian_trace(A, B, C, Wc, Wo, discrete);
     const GramianTrace go = gramian_trace(At, Ct, Bt, Wo, Wc, discrete);
-    if (std::max(relative(gc), relative(go)) <= 1e-12 || refinements == 3)
-      return {gc.value, go.value};
+    const double worst = std::max(relative(gc), relative(go));
+    if (worst <= 1e-12) return {gc.value, go.value};
+    if (!(worst < 0.5 * last) || refinements == 30) {
+      if (worst <= 1e-10) return {gc.value, go.value};
+      throw NumericalError(fmt::format(
+          "H2: the Gramians' refinement stalls with a first-order correction of {:.3g} of the "
+          "trace after {} refinements (an extremely non-normal or ill-conditioned loop): the "
+          "value cannot be given to 1e-10",
+          worst, refinements));
+    }
+    last = worst;
     Wc += solve(A, gc.residual);
     Wo += solve(At, go.residual);
   }

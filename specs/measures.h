@@ -24,12 +24,15 @@ namespace ccs {
 
 /// H2 norm sqrt(trace(C Wc C^T)), A Wc + Wc A^T + B B^T = 0 (controllability Gramian). The
 /// observability Gramian gives the same trace; both are computed and must agree to 1e-8
-/// relative (else NumericalError), and the returned value is their mean. Each trace carries
-/// the first-order correction through the other Gramian (residual in double-double), so the
-/// Lyapunov solver's error enters squared: within 1e-11 of a quadruple-precision Kronecker
-/// solve on random hard loops (tests/specs/test_h2_accuracy.cpp), 1.6e-9 low without it.
+/// relative (else NumericalError), and the returned value is their mean. B B', the residuals
+/// and the traces are formed in double-double, each trace carries the first-order correction
+/// through the other Gramian, and the Gramians are refined until that correction is below
+/// 1e-12 of the trace (specs/detail/lyapunov_refine.h): within 1e-11 of a quadruple-precision
+/// Kronecker solve on random hard, cancelling, non-normal and lightly damped loops
+/// (tests/specs/test_h2_accuracy.cpp; 4e-9 low before on a cancelling loop).
 /// @throws InputError if H does not validate, is not stable, or D != 0 (the H2 norm is then
-///         infinite).
+///         infinite); NumericalError if the Gramians disagree or their refinement stalls
+///         above 1e-10 of the trace.
 [[nodiscard]] double h2_norm(const StateSpace& H);
 
 struct StepPeak {

@@ -30,10 +30,11 @@ namespace ccs {
 
 /// H2 norm of the sampled loop from the w channels `inputs` to the z channels `outputs`, as
 /// described above: both discrete Gramians (SLICOT SB03MD, residual-checked) must give the same
-/// trace to 1e-8 relative, each corrected to first order as in h2_norm (1e-11 of a
+/// trace to 1e-8 relative, each formed and refined as in h2_norm (1e-11 of a
 /// quadruple-precision solve in the same test). Finite also when D != 0 (a held sequence has
 /// finite power).
-/// @throws InputError if the loop is not stable; NumericalError if the Gramians disagree.
+/// @throws InputError if the loop is not stable; NumericalError if the Gramians disagree or
+///         their refinement stalls above 1e-10 of the trace.
 [[nodiscard]] double h2_norm_sampled(const SampledLoop& loop, const std::vector<int>& inputs,
                                      const std::vector<int>& outputs);
 

@@ -29,8 +29,10 @@ struct GramianTrace {
 /// Both traces of the H2 norm, trace(C Wc* C') and trace(B' Wo* B), by gramian_trace, from the
 /// computed Gramians Wc (of A, B) and Wo (of A', C'). While either first-order correction
 /// exceeds 1e-12 of its trace, each Gramian is refined by the Lyapunov solution for its
-/// residual (at most three times): without it a strongly non-normal chain kept 7.8e-11 of error.
-/// @throws NumericalError if a refining Lyapunov solve fails its checks.
+/// residual, as long as the corrections keep shrinking (without it a strongly non-normal chain
+/// kept 7.8e-11 of error).
+/// @throws NumericalError if a refining Lyapunov solve fails its checks, or the corrections
+///         stall above 1e-10 of the traces (the value would not be accurate to that).
 [[nodiscard]] std::pair<double, double> refined_gramian_traces(const Eigen::MatrixXd& A,
                                                                const Eigen::MatrixXd& B,
                                                                const Eigen::MatrixXd& C,

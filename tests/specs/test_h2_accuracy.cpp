@@ -161,7 +161,10 @@ TEST_CASE(
   // B B' were formed in double, and a threshold between the two gave "meets every spec").
   // Non-normal chains (coupling 10..1000 times the decay): 7.8e-11 left after the first-order
   // correction alone, so the Gramians are refined. Lightly damped clustered modes (damping
-  // 1e-7..1e-4), continuous and held at T = 1e-3.
+  // 1e-7..1e-4), continuous and held at T = 1e-3. Extreme non-normal chains (coupling 1e2..1e5
+  // times the decay, in coordinates S = I + (1..4) x random): a second review found the value
+  // 1.35e-9 off where a cap of three refinements was reached; refinement now goes on while it
+  // converges and refuses the value where it stalls, so a returned value still meets 1e-11.
   std::mt19937 gen(20261224);
   std::uniform_real_distribution<double> U(0.0, 1.0);
   const auto rnd = [&](Eigen::Index r, Eigen::Index c) {
@@ -173,9 +176,9 @@ TEST_CASE(
   const double T = 1e-3;
   int compared = 0;
   double worst = 0.0;
-  for (int trial = 0; trial < 96; ++trial) {
-    const int family = trial % 3;
-    const bool discrete = (trial / 3) % 2 == 1;
+  for (int trial = 0; trial < 128; ++trial) {
+    const int family = trial % 4;
+    const bool discrete = (trial / 4) % 2 == 1;
     const int n = 2 + static_cast<int>(U(gen) * 7), m = 1 + static_cast<int>(U(gen) * 2),
               p = 1 + static_cast<int>(U(gen) * 2);
     MatrixXd A = MatrixXd::Zero(n, n), B, C;
@@ -188,6 +191,16 @@ TEST_CASE(
       A = Qr * A * Qr.transpose();
       B = Qr * Bm;
       C = Cm * Qr.transpose();
+    } else if (family == 3) {
+      const double a = std::pow(10.0, -1.0 + 2.0 * U(gen)), c = std::pow(10.0, 2.0 + 3.0 * U(gen));
+      for (int i = 0; i < n; ++i) {
+        A(i, i) = -a * (1.0 + 0.01 * i);
+        if (i + 1 < n) A(i, i + 1) = c;
+      }
+      const MatrixXd S = MatrixXd::Identity(n, n) + (1.0 + 3.0 * U(gen)) * rnd(n, n);
+      A = S * A * S.inverse();
+      B = rnd(n, m);
+      C = rnd(p, n);
     } else {
       if (family == 1) {
         const double a = std::pow(10.0, -1.0 + 2.0 * U(gen)),
