@@ -112,7 +112,11 @@ std::string measure_description(MeasureKind k) {
     case MeasureKind::kH2:
       return "**h2** — the H2 norm of T(outputs <- inputs), sqrt(trace(C W_c C^T)) with the "
              "controllability Gramian W_c from the Lyapunov equation A W_c + W_c A^T + B B^T = 0 "
-             "(the RMS output for unit-intensity white noise on the inputs).";
+             "(the RMS output for unit-intensity white noise on the inputs), from both Gramians, "
+             "which must agree, with B B^T, the residuals and the traces in double-double and the "
+             "Gramians refined until the trace's first-order correction is below 1e-12 (within "
+             "1e-11 of a quadruple-precision solve on the tests' hard loops; a value whose "
+             "refinement stalls is not certified).";
     case MeasureKind::kHinf:
       return "**hinf** — the H-infinity norm of T(outputs <- inputs), the peak over frequency of "
              "the largest singular value (the worst output amplitude per unit of sinusoidal "
