@@ -182,8 +182,12 @@ GramianTrace gramian_trace(const MatrixXd& A, const MatrixXd& B, const MatrixXd&
     dd_gemm(aw_hi, aw_lo, A, W, 1.0);
     dd_gemm(hi, lo, aw_hi, At, 1.0);
     lo.noalias() += aw_lo * At;
-    const MatrixXd I = MatrixXd::Identity(n, n);
-    dd_gemm(hi, lo, W, I, -1.0);
+    for (Index j = 0; j < n; ++j)  // - W, each element by TwoSum, then renormalized
+      for (Index i = 0; i < n; ++i) {
+        double t = 0.0, t_err = 0.0;
+        two_sum(hi(i, j), -W(i, j), t, t_err);
+        two_sum(t, lo(i, j) + t_err, hi(i, j), lo(i, j));
+      }
   } else {
     dd_gemm(hi, lo, A, W, 1.0);
     dd_gemm(hi, lo, W, At, 1.0);

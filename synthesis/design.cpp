@@ -398,11 +398,6 @@ void prune_negligible_weights(const LambdaProblem& lp, DesignResult& result) {
   result.lp = std::move(r2);
 }
 
-}  // namespace
-
-// Everything but the structured gain: samples (given and generated), LP, K*, its checks.
-namespace {
-
 // The controller seen through the measurement y' = y - sign D u (sign = +1: from y to the
 // strictly proper y'; -1: back): u = K y becomes u = K' y' with K' = (I - sign K D)^-1 K.
 // Empty if I - sign D_K D is singular (an ill-posed loop).
@@ -439,6 +434,7 @@ std::optional<StateSpace> shifted_combined_controller(const GeneralizedPlant& P,
 
 }  // namespace
 
+// Everything but the structured gain: samples (given and generated), LP, K*, its checks.
 static DesignResult run_design_combination(const SpecFile& spec, const ProgressFn& progress) {
   validate_design_inputs(spec);
   const auto n_specs = spec.specs.size();
@@ -1026,18 +1022,24 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
   const bool bound_ok = bound_worst <= 1.0 + kSpecTolerance;
 
   // The loop that runs: K* discretized by ZOH (continuous domain) or as designed (sampled).
-  if (!sampled_domain)
-    cmb.K_star_discrete = check_first([&] { return discretize_zoh(cmb.K_star, T); });
-  // The project's stability rule (plant_models/stability.h), in its discrete form: a loop
-  // within the damping margin of the unit circle is marginal, not stable.
+  const auto discretized_kstar_loop = [&] {
+    cmb.K_star_discrete = discretize_zoh(cmb.K_star, T);
+    return sampled_closed_loop(P, cmb.K_star_discrete, T);
+  };
   SampledLoop sampled_loop =
-      designed_loop ? std::move(*designed_loop)
-                    : check_first([&] { return sampled_closed_loop(P, cmb.K_star_discrete, T); });
-  cmb.sampled_spectral_radius = sampled_loop.spectral_radius;
-  bool sampled_ok = sampled_loop.stable;
-  cmb.sampled_stable = sampled_ok;
-  cmb.sampled.assign(n_specs, kNaN);
-  cmb.sampled_lower.assign(n_specs, kNaN);
+      designed_loop ? std::move(*designed_loop) : check_first(discretized_kstar_loop);
+  // The project's stability rule (plant_models/stability.h), in its discrete form: a loop
+  // within the damping margin of the unit circle is marginal, not stable. Its values are
+  // cleared for the spec tasks below to fill.
+  bool sampled_ok = false;
+  const auto adopt_sampled_loop = [&] {
+    cmb.sampled_spectral_radius = sampled_loop.spectral_radius;
+    sampled_ok = sampled_loop.stable;
+    cmb.sampled_stable = sampled_ok;
+    cmb.sampled.assign(n_specs, kNaN);
+    cmb.sampled_lower.assign(n_specs, kNaN);
+  };
+  adopt_sampled_loop();
   cmb.sampled_meets.assign(n_specs, false);
 
   // One pool on all cores for everything that needs only K*: task 0 the exact check of the
@@ -1236,13 +1238,8 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
         if (!sampled_domain) {
           cmb.is_static = cmb.K_star.is_static();
           cmb.poles = poles(cmb.K_star);
-          cmb.K_star_discrete = discretize_zoh(cmb.K_star, T);
-          sampled_loop = sampled_closed_loop(P, cmb.K_star_discrete, T);
-          cmb.sampled_spectral_radius = sampled_loop.spectral_radius;
-          sampled_ok = sampled_loop.stable;
-          cmb.sampled_stable = sampled_ok;
-          cmb.sampled.assign(n_specs, kNaN);
-          cmb.sampled_lower.assign(n_specs, kNaN);
+          sampled_loop = discretized_kstar_loop();
+          adopt_sampled_loop();
           sampled_meets_c.assign(n_specs, 0);
         }
         cmb.exact.assign(n_specs, kNaN);
