@@ -14,6 +14,18 @@
 
 namespace ccs_test {
 
+/// The zero-order hold of (A, B) at T, in place: the exponential of the augmented matrix
+/// [A B; 0 0] T (independent of ccs::discretize_zoh, which balances first).
+inline void zoh_hold(Eigen::MatrixXd& A, Eigen::MatrixXd& B, double T) {
+  const Eigen::Index n = A.rows(), m = B.cols();
+  Eigen::MatrixXd M = Eigen::MatrixXd::Zero(n + m, n + m);
+  M.topLeftCorner(n, n) = A * T;
+  M.topRightCorner(n, m) = B * T;
+  const Eigen::MatrixXd E = M.exp();
+  A = E.topLeftCorner(n, n);
+  B = E.topRightCorner(n, m);
+}
+
 struct RandomSystem {
   ccs::StateSpace H;
   bool unstable_plant_loop = false;
@@ -82,14 +94,7 @@ inline RandomSystem random_system(std::mt19937& g, double T = 0.0) {
   B *= sb;
   C *= sc;
   D *= sb * sc;
-  if (discrete) {
-    MatrixXd M = MatrixXd::Zero(n + m, n + m);
-    M.topLeftCorner(n, n) = A * T;
-    M.topRightCorner(n, m) = B * T;
-    const MatrixXd E = M.exp();
-    A = E.topLeftCorner(n, n);
-    B = E.topRightCorner(n, m);
-  }
+  if (discrete) zoh_hold(A, B, T);
   out.H = ccs::StateSpace{A, B, C, D};
   return out;
 }

@@ -113,17 +113,6 @@ double h2_error(const ccs::StateSpace& H, bool discrete, double T) {
   return std::abs(v - ref) / ref;
 }
 
-// The zero-order hold of (A, B) at T: the exponential of the augmented matrix.
-void hold(MatrixXd& A, MatrixXd& B, double T) {
-  const Eigen::Index n = A.rows(), m = B.cols();
-  MatrixXd M = MatrixXd::Zero(n + m, n + m);
-  M.topLeftCorner(n, n) = A * T;
-  M.topRightCorner(n, m) = B * T;
-  const MatrixXd E = M.exp();
-  A = E.topLeftCorner(n, n);
-  B = E.topRightCorner(n, m);
-}
-
 }  // namespace
 
 TEST_CASE(
@@ -229,7 +218,7 @@ TEST_CASE(
       B = rnd(n, m) * std::pow(10.0, -3.0 + 6.0 * U(gen));
       C = rnd(p, n) * std::pow(10.0, -3.0 + 6.0 * U(gen));
     }
-    if (discrete) hold(A, B, T);
+    if (discrete) ccs_test::zoh_hold(A, B, T);
     const ccs::StateSpace H{A, B, C, MatrixXd::Zero(p, m)};
     CAPTURE(trial, family, discrete, n);
     const double err = h2_error(H, discrete, T);
