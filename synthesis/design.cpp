@@ -210,10 +210,12 @@ StateSpace controller_from_r(const GeneralizedPlant& plant, const StateSpace& R)
   return closed_loop(injection_plant(plant, -1.0), R).H;  // Eq. (53)
 }
 
-StateSpace combined_controller(const GeneralizedPlant& P, const std::vector<StateSpace>& samples,
-                               const Eigen::VectorXd& lambda) {
-  if (!P.D_yu.isZero(0.0))
-    throw InputError("combined_controller: the structured K* realization needs D_yu = 0");
+namespace {
+
+// combined_controller for D_yu = 0 (P_yu strictly proper).
+StateSpace combined_controller_strict(const GeneralizedPlant& P,
+                                      const std::vector<StateSpace>& samples,
+                                      const Eigen::VectorXd& lambda) {
   if (lambda.size() != static_cast<Eigen::Index>(samples.size()))
     throw InputError("combined_controller: one weight per sample is needed");
   const auto nx = P.n_x(), nu = P.n_u(), ny = P.n_y();
@@ -274,6 +276,8 @@ StateSpace combined_controller(const GeneralizedPlant& P, const std::vector<Stat
   }
   return StateSpace{S * Af * T, S * Bf, Cu * T, Du};
 }
+
+}  // namespace
 
 StateSpace sample_controller(const SpecFile& spec, const GeneralizedPlant& P,
                              const ControllerSpec& c, double* care_residual) {
@@ -415,24 +419,42 @@ std::optional<StateSpace> measurement_shifted(const StateSpace& K, const Eigen::
   return out;
 }
 
-// combined_controller for D_yu != 0, through the strictly proper measurement (see recover in
-// run_design_combination). Empty if a shift is ill-posed.
-std::optional<StateSpace> shifted_combined_controller(const GeneralizedPlant& P,
-                                                      const std::vector<StateSpace>& Ks,
-                                                      const Eigen::VectorXd& lambda) {
+}  // namespace
+
+StateSpace combined_controller(const GeneralizedPlant& P, const std::vector<StateSpace>& samples,
+                               const Eigen::VectorXd& lambda) {
+  if (P.D_yu.isZero(0.0)) return combined_controller_strict(P, samples, lambda);
+  if (lambda.size() != static_cast<Eigen::Index>(samples.size()))
+    throw InputError("combined_controller: one weight per sample is needed");
+  // Through the strictly proper measurement y' = y - D_yu u: R_j = K_j (I - P_yu K_j)^-1 is the
+  // same for (P, K_j) and (P', K'_j = (I - K_j D_yu)^-1 K_j), so R* and K* are too, and
+  // K* = (I + K'* D_yu)^-1 K'*. The literal loop around R* (Eq. 53, controller_from_r) keeps
+  // the plant's own modes as hidden modes of K*, which an open-loop unstable or integrating
+  // plant makes unstable ones that the staircase does not remove (a review: exit 3 on legal
+  // designs). The literal loop is no way out where the last shift is ill-posed: it is ill-posed
+  // then too (det(I + D_yu D_R*) = det(I + D_R* D_yu)).
   GeneralizedPlant strict = P;
   strict.D_yu.setZero();
-  std::vector<StateSpace> shifted = Ks;
-  for (std::size_t j = 0; j < Ks.size(); ++j) {
+  std::vector<StateSpace> shifted = samples;
+  for (std::size_t j = 0; j < samples.size(); ++j) {
     if (!(lambda(static_cast<Eigen::Index>(j)) > 0.0)) continue;
-    std::optional<StateSpace> s = measurement_shifted(Ks[j], P.D_yu, +1.0);
-    if (!s) return std::nullopt;
+    std::optional<StateSpace> s = measurement_shifted(samples[j], P.D_yu, +1.0);
+    if (!s)
+      throw InputError(fmt::format(
+          "combined_controller: sample {} closes an ill-posed loop (I - D_K D_yu is singular)",
+          j + 1));
     shifted[j] = std::move(*s);
   }
-  return measurement_shifted(combined_controller(strict, shifted, lambda), P.D_yu, -1.0);
+  std::optional<StateSpace> K =
+      measurement_shifted(combined_controller_strict(strict, shifted, lambda), P.D_yu, -1.0);
+  if (!K)
+    throw NumericalError(
+        "K* recovery: K* = (I + R* P_yu)^-1 R* is improper at these weights: I + D_R* D_yu is "
+        "singular (D_R* = sum_j lambda_j D_Kj (I - D_yu D_Kj)^-1, R*'s feedthrough), so no "
+        "proper controller realizes the combination; a sample with a smaller feedthrough gain "
+        "D_K, or one sample fewer, moves the weights off it");
+  return *K;
 }
-
-}  // namespace
 
 // Everything but the structured gain: samples (given and generated), LP, K*, its checks.
 static DesignResult run_design_combination(const SpecFile& spec, const ProgressFn& progress) {
@@ -766,25 +788,7 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
   };
   const auto recover = [&](const GeneralizedPlant& plant, const std::vector<StateSpace>& Ks) {
     if (const auto j = vertex_sample()) return Ks[*j];
-    if (plant.D_yu.isZero(0.0)) return combined_controller(plant, Ks, cmb.lambda);
-    // D_yu != 0: the same structured realization on the plant seen through y' = y - D_yu u,
-    // which is strictly proper. R_j = K_j (I - P_yu K_j)^-1 is the same for (P, K_j) and
-    // (P', K'_j) with K'_j = (I - K_j D_yu)^-1 K_j, so R* and K* are too, and K* = (I + K'*
-    // D_yu)^-1 K'*. The literal loop around R* (below) keeps the plant's own modes as hidden
-    // modes of K*, which an open-loop unstable or integrating plant makes unstable ones that
-    // the staircase does not remove (a review: exit 3 on legal designs).
-    if (std::optional<StateSpace> K = shifted_combined_controller(plant, Ks, cmb.lambda)) return *K;
-    StateSpace R_star;
-    bool first = true;
-    for (std::size_t j = 0; j < n_samples; ++j) {
-      const double l = cmb.lambda(static_cast<Eigen::Index>(j));
-      if (l <= 0.0) continue;
-      const StateSpace R_j = r_parameterization(plant, Ks[j]);  // Eq. (48)
-      R_star =
-          first ? StateSpace{R_j.A, R_j.B, l * R_j.C, l * R_j.D} : parallel(R_star, R_j, 1.0, l);
-      first = false;
-    }
-    return controller_from_r(plant, R_star);
+    return combined_controller(plant, Ks, cmb.lambda);  // Eqs. (52)-(53), any D_yu
   };
   const auto discrete_dc_gain = [](const StateSpace& K) {  // D + C (I - A)^-1 B
     StateSpace shifted = K;

@@ -276,7 +276,13 @@ struct SpecValue {
 /// the plant state minus K*'s internal plant model) the internal plant model is exactly
 /// unobservable, and sum_j lambda_j xi_j = 0 is an exactly invariant (uncontrollable) subspace,
 /// so both are dropped by construction. Order: sum_j (n_x + n_Kj) - n_x over lambda_j > 0.
-/// Needs D_yu = 0 (strictly proper P_yu); throws InputError otherwise. lambda >= 0, sum 1.
+/// With D_yu != 0 the same realization is formed for the strictly proper measurement
+/// y' = y - D_yu u (R_j, hence R* and K*, are unchanged by that shift) and shifted back:
+/// K* = (I + K'* D_yu)^-1 K'*. lambda >= 0, sum 1.
+/// @throws InputError on a weight count that does not match, all weights zero, or a weighted
+/// sample whose own loop is ill-posed; NumericalError "K* ... is improper" where
+/// I + D_R* D_yu is singular (no proper controller realizes the combination; controller_from_r
+/// is then ill-posed as well).
 [[nodiscard]] StateSpace combined_controller(const GeneralizedPlant& plant,
                                              const std::vector<StateSpace>& samples,
                                              const Eigen::VectorXd& lambda);

@@ -1,5 +1,5 @@
 // K* of plants whose measurement has a feedthrough from u (D_yu != 0): recovered through the
-// strictly proper measurement y' = y - D_yu u (synthesis/design.cpp shifted_combined_controller).
+// strictly proper measurement y' = y - D_yu u (synthesis/design.h combined_controller).
 // A review found that the literal loop around R* (Eq. 53) kept an open-loop unstable or
 // integrating plant's modes as hidden unstable modes of K*, so that legal designs threw
 // "K* recovery: the closed loop is not internally stable" (exit 3).
@@ -13,6 +13,8 @@
 #include <random>
 #include <string>
 
+#include "plant_models/errors.h"
+#include "plant_models/generalized_plant.h"
 #include "plant_models/state_space.h"
 #include "specs/spec_file.h"
 #include "synthesis/design.h"
@@ -165,4 +167,70 @@ TEST_CASE(
     }
   }
   CHECK(mixed >= 12);
+}
+
+namespace {
+
+// x' = -x + w - u, z = [x; u], y = x + w_n - u (D_yu = -1): static samples u = K y with
+// K = 1 and K = -3 close stable loops (x' = -(1 + D'_j) x + ..., D'_j = K_j / (1 + K_j) = 0.5
+// and 1.5), and at lambda = (1/2, 1/2) R*'s feedthrough D_R* = 1 makes I + D_R* D_yu = 0
+// exactly (every number here is a dyadic rational, so the rounding cannot move it).
+GeneralizedPlant improper_mix_plant() {
+  GeneralizedPlant P;
+  P.kind = "state_space";
+  P.A = MatrixXd::Constant(1, 1, -1.0);
+  P.B_w = (MatrixXd(1, 2) << 1.0, 0.0).finished();
+  P.B_u = MatrixXd::Constant(1, 1, -1.0);
+  P.C_z = (MatrixXd(2, 1) << 1.0, 0.0).finished();
+  P.D_zw = MatrixXd::Zero(2, 2);
+  P.D_zu = (MatrixXd(2, 1) << 0.0, 1.0).finished();
+  P.C_y = MatrixXd::Constant(1, 1, 1.0);
+  P.D_yw = (MatrixXd(1, 2) << 0.0, 1.0).finished();
+  P.D_yu = MatrixXd::Constant(1, 1, -1.0);
+  P.w_names = {"d", "n"};
+  P.u_names = {"f"};
+  P.z_names = {"e", "f"};
+  P.y_names = {"m"};
+  P.z_units = {"", ""};
+  P.validate();
+  return P;
+}
+
+}  // namespace
+
+TEST_CASE(
+    "combined_controller with D_yu != 0 refuses an improper K* (I + D_R* D_yu singular) and "
+    "realizes the mix next to it",
+    "[feedthrough]") {
+  const GeneralizedPlant P = improper_mix_plant();
+  const std::vector<StateSpace> Ks = {StateSpace::gain(MatrixXd::Constant(1, 1, 1.0)),
+                                      StateSpace::gain(MatrixXd::Constant(1, 1, -3.0))};
+  std::vector<ClosedLoop> loops;
+  for (const StateSpace& K : Ks) {
+    loops.push_back(closed_loop(P, K));
+    REQUIRE(loops.back().internally_stable);
+  }
+  const Eigen::VectorXd half = (Eigen::VectorXd(2) << 0.5, 0.5).finished();
+  REQUIRE_THROWS_AS(combined_controller(P, Ks, half), NumericalError);
+  REQUIRE_THROWS_WITH(combined_controller(P, Ks, half), Catch::Contains("improper"));
+  // The literal loop around R* (Eq. 53) is ill-posed at the same weights, as the header says.
+  StateSpace R = r_parameterization(P, Ks[0]);
+  R.C *= 0.5, R.D *= 0.5;
+  R = parallel(R, r_parameterization(P, Ks[1]), 1.0, 0.5);
+  CHECK_THROWS_AS(controller_from_r(P, R), NumericalError);
+  // Off the singular weights K* exists (with a feedthrough of about 1/eps) and its loop is
+  // the mix: the closed loop is affine in R, whatever K*'s gain.
+  for (const double eps : {0x1p-4, 0x1p-12, 0x1p-20}) {
+    const Eigen::VectorXd lambda = (Eigen::VectorXd(2) << 0.5 - eps, 0.5 + eps).finished();
+    INFO("eps = " << eps);
+    StateSpace K;
+    REQUIRE_NOTHROW(K = combined_controller(P, Ks, lambda));
+    const ClosedLoop L = closed_loop(P, K);
+    REQUIRE(L.internally_stable);
+    const CombinationError e =
+        combination_error(L.H, {{lambda(0), &loops[0].H}, {lambda(1), &loops[1].H}});
+    CHECK(e.h2_relative <= 1e-9);
+    CHECK(e.d_relative <= 1e-9);
+    CHECK(std::abs(K.D(0, 0)) > 0.1 / eps);
+  }
 }
