@@ -5,6 +5,7 @@
 #include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <exception>
 #include <limits>
 #include <optional>
@@ -402,6 +403,24 @@ void prune_negligible_weights(const LambdaProblem& lp, DesignResult& result) {
   result.lp = std::move(r2);
 }
 
+// Bit-for-bit equality of two realizations (or sampled loops): a measure is a deterministic
+// function of these matrices, so equal ones give equal values.
+bool same_bits(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
+  return a.rows() == b.rows() && a.cols() == b.cols() &&
+         (a.size() == 0 || std::memcmp(a.data(), b.data(),
+                                       sizeof(double) * static_cast<std::size_t>(a.size())) == 0);
+}
+
+bool same_system(const StateSpace& a, const StateSpace& b) {
+  return same_bits(a.A, b.A) && same_bits(a.B, b.B) && same_bits(a.C, b.C) && same_bits(a.D, b.D);
+}
+
+bool same_sampled_loop(const SampledLoop& a, const SampledLoop& b) {
+  return a.T == b.T && same_system(a.H, b.H) && same_system(a.hold, b.hold) &&
+         same_bits(a.A, b.A) && same_bits(a.B, b.B) && same_bits(a.C_z, b.C_z) &&
+         same_bits(a.D_z, b.D_z);
+}
+
 // The controller seen through the measurement y' = y - sign D u (sign = +1: from y to the
 // strictly proper y'; -1: back): u = K y becomes u = K' y' with K' = (I - sign K D)^-1 K.
 // Empty if I - sign D_K D is singular (an ill-posed loop).
@@ -539,6 +558,8 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     double value = kNaN, lower = kNaN;
     std::string fail;  // why the spec cannot be certified there
   };
+  // Every sample's evaluations, kept for K* at a vertex of the simplex (see vertex_value).
+  std::vector<SpecEvaluation> sample_evaluations;
   // Samples first .. first + count - 1. Task t: sample first + t / (2 n_specs), domain
   // (t / n_specs) % 2 (0 continuous, 1 sampled), spec t % n_specs: the order of the serial
   // loops, so the first error by index is theirs.
@@ -588,6 +609,9 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
       for (std::size_t t = 2 * n_specs * i; t < 2 * n_specs * (i + 1); ++t)
         if (task_errors[t]) std::rethrow_exception(task_errors[t]);
     }
+    sample_evaluations.resize((first + count) * 2 * n_specs);
+    std::copy(evaluations.begin(), evaluations.end(),
+              sample_evaluations.begin() + static_cast<std::ptrdiff_t>(first * 2 * n_specs));
     for (std::size_t idx = first; idx < first + count; ++idx) {
       SampleResult& s = result.samples[idx];
       const SampledLoop& sl = sample_sampled_loops[idx];
@@ -1120,12 +1144,31 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
       cmb.min_stable_rate_hz = hi;
     }
   };
+  // K* at a vertex of the simplex is that sample. Where its loop is the sample's bit for bit
+  // (the same closed_loop of the same matrices; the sampled one from the same hold), a spec's
+  // value is the one the sample's evaluation certified: the measures are deterministic
+  // functions of the matrices. Only certified values are taken, anything else is evaluated
+  // again. (The paper's case: 12 of this stage's evaluations, 15 M of its 21 M instructions.)
+  const auto vertex_value = [&](bool in_sampled, std::size_t k) -> std::optional<SpecValue> {
+    const std::optional<std::size_t> j = vertex_sample();
+    if (!j || sample_evaluations.size() < (*j + 1) * 2 * n_specs) return std::nullopt;
+    const SpecEvaluation& e = sample_evaluations[(2 * *j + (in_sampled ? 1 : 0)) * n_specs + k];
+    if (std::isnan(e.value) || !e.fail.empty()) return std::nullopt;
+    const bool same = in_sampled ? same_sampled_loop(sampled_loop, sample_sampled_loops[*j])
+                                 : same_system(cmb.loop.H, result.samples[*j].loop.H);
+    if (!same) return std::nullopt;
+    SpecValue v;
+    v.value = e.value;
+    v.lower = e.lower;
+    return v;
+  };
   const auto spec_task = [&](std::size_t task) {
     const std::size_t k = task % n_specs;
     if (task < n_specs) {
       if (!cmb.has_continuous) return;
       try {
-        const SpecValue v = evaluate_spec(spec.specs[k], cmb.loop.H);
+        const std::optional<SpecValue> kept = vertex_value(false, k);
+        const SpecValue v = kept ? *kept : evaluate_spec(spec.specs[k], cmb.loop.H);
         cmb.exact[k] = v.value;
         cmb.exact_lower[k] = v.lower;
         meets_c[k] = meets_max(k, cmb.exact[k], cmb.exact_lower[k]);
@@ -1141,7 +1184,8 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     }
     if (!sampled_ok) return;
     try {
-      const SpecValue v = evaluate_spec_sampled(spec.specs[k], sampled_loop);
+      const std::optional<SpecValue> kept = vertex_value(true, k);
+      const SpecValue v = kept ? *kept : evaluate_spec_sampled(spec.specs[k], sampled_loop);
       cmb.sampled[k] = v.value;
       cmb.sampled_lower[k] = v.lower;
       sampled_meets_c[k] = meets_max(k, v.value, v.lower);

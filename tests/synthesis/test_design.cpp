@@ -1,6 +1,7 @@
 #include <catch2/catch.hpp>
 
 #include <Eigen/LU>
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <random>
@@ -361,5 +362,34 @@ TEST_CASE("K* of axis-decoupled LQR and Table II samples keeps the axes apart an
     INFO(spec.specs[k].name);
     CHECK(r.combined.exact[k] <= r.combined.exact_lower[k] * (1.0 + 1.0001e-10));
     CHECK(r.combined.sampled[k] <= r.combined.sampled_lower[k] * (1.0 + 1.0001e-10));
+  }
+}
+
+TEST_CASE(
+    "K* at a vertex has the values of its own loops, not only of the sample's (the stage reuses "
+    "the sample's evaluations where the loops are the same bit for bit)",
+    "[vertex]") {
+  SpecFile s = load_spec_file(std::string(CCS_SOURCE_DIR) + "/examples/mmt_3pprs.toml");
+  // The paper's K1 (the vertex) moved to the end, so that a wrong sample index shows.
+  std::rotate(s.controllers.begin(), s.controllers.begin() + 1, s.controllers.end());
+  const DesignResult r = run_design(s);
+  const CombinedResult& c = r.combined;
+  Eigen::Index j = -1;
+  for (Eigen::Index i = 0; i < c.lambda.size(); ++i)
+    if (c.lambda(i) == 1.0) j = i;
+  REQUIRE(j == c.lambda.size() - 1);
+  REQUIRE(r.samples[static_cast<std::size_t>(j)].name == "K1");
+  const StateSpace H = closed_loop(s.plant, c.K_star).H;
+  const SampledLoop sl = sampled_closed_loop(s.plant, c.K_star_discrete, 1.0 / s.servo_rate_hz);
+  for (std::size_t k = 0; k < s.specs.size(); ++k) {
+    INFO("spec " << s.specs[k].name);
+    const SpecValue ce = evaluate_spec(s.specs[k], H), se = evaluate_spec_sampled(s.specs[k], sl);
+    CHECK(c.exact[k] == ce.value);
+    CHECK(c.exact_lower[k] == ce.lower);
+    CHECK(c.sampled[k] == se.value);
+    CHECK(c.sampled_lower[k] == se.lower);
+    // and every other sample's values differ from these, so a wrong index could not pass
+    for (std::size_t i = 0; i + 1 < r.samples.size(); ++i)
+      CHECK(r.samples[i].continuous[k] != ce.value);
   }
 }
