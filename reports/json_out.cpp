@@ -281,6 +281,8 @@ json combined_json(const SpecFile& spec, const DesignResult& r) {
   j["sampled_combination_error"] = number(c.sampled_combination_error);
   j["bound"] = per_spec_numbers(spec, c.bound);
   j["exact"] = per_spec_numbers(spec, c.exact);
+  // The attained values (witnesses) of the same certified intervals [exact_lower, exact].
+  j["exact_lower"] = per_spec_numbers(spec, c.exact_lower);
   j["meets"] = per_spec_bools(spec, c.meets);
   j["meets_all"] = c.meets_all;
   j["sampled_spectral_radius"] = number(c.sampled_spectral_radius);

@@ -12,7 +12,7 @@ packages=(
   libplplot-dev nettle-dev libnlopt-dev
   libopenmpi-dev openmpi-bin libmujoco-dev
   catch2 libbenchmark-dev
-  pybind11-dev python3-dev python3-numpy python3-matplotlib python3-tomli-w
+  pybind11-dev python3-dev python3-numpy python3-scipy python3-matplotlib python3-tomli-w
   librsvg2-bin
 )
 if [ "${1:-}" = "--fuzz" ]; then packages+=(clang libclang-rt-14-dev); fi

@@ -50,6 +50,15 @@ foreach(cls Measures Synthesize MachineAndSimulation)
            WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/python)
   set_tests_properties("python: ${cls}" PROPERTIES ENVIRONMENT "${ccs_python_env}")
 endforeach()
+# The exported gains against design.json by numpy and scipy alone (the CLI's outputs).
+foreach(cls TwoMassServoSampled TwoMassServoContinuous ContourMix PaperCase)
+  add_test(NAME "python: exported gains of ${cls} reproduce design.json's intervals"
+           COMMAND ${Python3_EXECUTABLE} -m unittest -v test_exported_gains.${cls}
+           WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/python)
+  set_tests_properties("python: exported gains of ${cls} reproduce design.json's intervals"
+                       PROPERTIES ENVIRONMENT
+                       "${ccs_python_env};CCS_SYNTHESIZE_EXE=$<TARGET_FILE:synthesize>")
+endforeach()
 add_test(NAME "python: examples/python/design_and_simulate.py runs headless"
          COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/examples/python/design_and_simulate.py
                  --output ${CMAKE_CURRENT_BINARY_DIR}/python_example
