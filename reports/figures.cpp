@@ -40,10 +40,20 @@ void on_plplot_abort(PLCHAR_VECTOR msg) {
 }
 
 // Colour map 0: 0 background (white), 1 axes and K* (black), then well-separated colours.
-constexpr int kNumColours = 10;
-constexpr PLINT kRed[kNumColours] = {255, 0, 31, 255, 44, 214, 148, 140, 227, 23};
-constexpr PLINT kGreen[kNumColours] = {255, 0, 119, 127, 160, 39, 103, 86, 119, 190};
-constexpr PLINT kBlue[kNumColours] = {255, 0, 180, 14, 44, 40, 189, 75, 194, 207};
+// cmap0: 0 white, 1 black, 2..9 the samples' colours, 10 the grey of K*'s band in the step
+// figure.
+constexpr int kNumColours = 11;
+constexpr int kNumSampleColours = 8;
+constexpr PLINT kKStarBand = 10;
+constexpr PLINT kThreshold = 5;  // red
+constexpr PLINT kRed[kNumColours] = {255, 0, 31, 255, 44, 214, 148, 140, 227, 23, 120};
+constexpr PLINT kGreen[kNumColours] = {255, 0, 119, 127, 160, 39, 103, 86, 119, 190, 120};
+constexpr PLINT kBlue[kNumColours] = {255, 0, 180, 14, 44, 40, 189, 75, 194, 207, 120};
+// Every line is solid: PLplot draws a dashed line in software, one SVG element per dash (293 of
+// the step figure's 397 elements were K*'s dots, and the dashes were 40 % of the three design
+// figures' bytes), which the drawing thread formatted at the end of every run. K* is a wide grey
+// band under the samples' lines instead (a sample it equals runs inside it), and a threshold a
+// red line.
 // Plain letters: "#" is PLplot's escape character, "o" and "*" are kept for K*.
 // Open geometric markers (UTF-8; PLplot's SVG driver writes them as text centred on the point)
 // for the samples; K* gets filled ones (spec_value_figure).
@@ -135,7 +145,7 @@ std::string figure_unit(std::string_view unit) {
 // still work.
 int on_plplot_exit(PLCHAR_VECTOR) { exit_now(3); }
 
-PLINT sample_colour(std::size_t j) { return static_cast<PLINT>(2 + j % (kNumColours - 2)); }
+PLINT sample_colour(std::size_t j) { return static_cast<PLINT>(2 + j % kNumSampleColours); }
 const char* sample_marker(std::size_t j) { return kMarkers[j % std::size(kMarkers)]; }
 
 // A scale for axis labels: the SI prefix that puts `max_abs` (in `unit`) between 1 and 1000.
@@ -295,8 +305,8 @@ StepFigureData step_figure_data(const SpecFile& spec, const DesignResult& result
     }
   // Continuous step responses; in the sampled domain K*'s continuous counterpart, when it exists.
   if (has_kstar(result) && result.combined.has_continuous) {
-    d.curves.push_back(
-        {result.combined.domain == DesignDomain::kSampled ? "K* (cont.)" : "K*", 1, 2.4, 2});
+    d.curves.push_back({result.combined.domain == DesignDomain::kSampled ? "K* (cont.)" : "K*",
+                        kKStarBand, 5.0, 1, true});
     systems.push_back(&result.combined.loop.H);
   }
   if (d.curves.empty()) return d;
@@ -399,7 +409,12 @@ std::string step_figure(const SpecFile& spec, const StepFigureData& d,
     // from ~370 kB with it.
     const double tol = 2e-4 * (hi - lo + 2.0 * margin) * y_factor;
     std::vector<PLFLT> dx, dy;
-    for (std::size_t c = 0; c < curves.size(); ++c) {
+    std::vector<std::size_t> order;  // the bands first, under the other curves
+    for (std::size_t c = 0; c < curves.size(); ++c)
+      if (curves[c].under) order.push_back(c);
+    for (std::size_t c = 0; c < curves.size(); ++c)
+      if (!curves[c].under) order.push_back(c);
+    for (const std::size_t c : order) {
       for (Eigen::Index s = 0; s < t.size(); ++s)
         yy[static_cast<std::size_t>(s)] = y[i][c](s) * y_factor;
       dx.clear();
@@ -529,11 +544,9 @@ std::string spec_value_figure(const SpecFile& spec, const DesignResult& result,
   }
   // The threshold line, value / max = 1.
   const PLFLT tx[2] = {x0, x1}, ty[2] = {ymap(1.0), ymap(1.0)};
-  plcol0(5);
-  plwidth(2.0);
-  pllsty(2);
+  plcol0(kThreshold);
+  plwidth(1.5);
   plline(2, tx, ty);
-  pllsty(1);
   plwidth(1.0);
   for (const auto& s : series) {
     std::vector<PLFLT> yy;
@@ -554,10 +567,10 @@ std::string spec_value_figure(const SpecFile& spec, const DesignResult& result,
     symbols.push_back(s.marker);
   }
   labels.push_back("threshold");
-  colours.push_back(5);
+  colours.push_back(kThreshold);
   opts.push_back(PL_LEGEND_LINE);
-  widths.push_back(2.0);
-  styles.push_back(2);
+  widths.push_back(1.5);
+  styles.push_back(1);
   symbols.push_back("");
   plcol0(1);
   draw_legend(labels, colours, opts, widths, styles, symbols);
@@ -904,16 +917,16 @@ void write_line_chart(const std::string& path, const std::vector<ChartPanel>& pa
       widths.push_back(k == 0 ? 2.0 : 1.3);
       symbols.push_back(sample_marker(k));
     }
-    plwidth(1.0);
-    pllsty(2);
-    plcol0(1);
+    plwidth(1.5);
+    plcol0(kThreshold);
     for (double h : panel.hlines) {
       if (!std::isfinite(h) || (panel.log_y && !(h > 0.0))) continue;
       const PLFLT hy = panel.log_y ? std::log10(h) : h * yf;
       PLFLT tx[2] = {x_lo * xf, x_hi * xf}, ty[2] = {hy, hy};
       plline(2, tx, ty);
     }
-    pllsty(1);
+    plwidth(1.0);
+    plcol0(1);
     if (!labels.empty()) draw_legend(labels, colours, opts, widths, styles, symbols);
   }
   fig.finish(path);

@@ -73,12 +73,14 @@ class FigureCapture {
 /// (under the figures' PLplot mutex). @throws NumericalError if PLplot reports an error.
 void warm_up_plplot();
 
-/// One curve of the step figure: its legend label and PLplot colour, width and line style.
+/// One curve of the step figure: its legend label and PLplot colour, width and line style;
+/// `under`: drawn before the others, as a band under them (K*).
 struct StepCurve {
   std::string label;
   int colour = 1;
   double width = 1.0;
   int style = 1;
+  bool under = false;
 };
 
 /// The step figure's data: its curves and their step responses, computed without PLplot (so on
@@ -138,7 +140,7 @@ struct ChartPanel {
   std::string title, x_label, x_unit, y_label, y_unit;
   std::vector<Series> series;
   bool log_y = false;
-  std::vector<double> hlines;  // dashed horizontal reference lines (e.g. a threshold), y units
+  std::vector<double> hlines;  // horizontal reference lines (red: a threshold), y units
 };
 
 /// One curve in 3-D (m), drawn in mm.
