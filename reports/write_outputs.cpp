@@ -877,15 +877,14 @@ WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& re
     scratch.set_tmp(tmp);
   }
 
-  // Every file written with its write-back started and synced later, each once, all before the
-  // manifest: the text files while the figures are still being drawn (this thread would only
-  // wait), the figures and the report once they are written (all of them there when no figure
-  // is drawn).
+  // Every file is written with its write-back started, and all are synced together at the end,
+  // the manifest with them: the first fsync commits the journal for all, the others find their
+  // data written. (Syncing the text files while the figures were drawn, and the manifest after
+  // the rest, cost three journal commits; once the figures took less time than the texts, the
+  // early syncs were on the critical path: 0.5 ms of the paper's case.)
   for (const Entry& e : entries) write_new_file(tmp / e.name, e.text, false);
-  std::size_t synced = 0;
   std::vector<std::string> figure_files;
   if (drawn.valid()) {
-    for (; synced < entries.size(); ++synced) fsync_path(tmp / entries[synced].name, false);
     for (Entry& f : drawn.get()) {
       write_new_file(tmp / f.name, f.text, false);
       figure_files.push_back(f.name);
@@ -895,14 +894,15 @@ WrittenOutputs write_design_outputs(const SpecFile& spec, const DesignResult& re
   entries.push_back(
       {"report.md", report_markdown(spec, result, options, figure_files, verification)});
   write_new_file(tmp / "report.md", entries.back().text, false);
-  for (; synced < entries.size(); ++synced) fsync_path(tmp / entries[synced].name, false);
 
-  // The manifest, written last and moved into place last: it names this run's files only.
+  // The manifest names this run's files only; it is moved into place last.
   std::vector<ManifestEntry> manifest;
   for (const Entry& e : entries) {
     manifest.push_back({e.name, sha256_hex(e.text)});
   }
-  write_new_file(tmp / kManifestName, manifest_text(manifest));
+  write_new_file(tmp / kManifestName, manifest_text(manifest), false);
+  for (const Entry& e : entries) fsync_path(tmp / e.name, false);
+  fsync_path(tmp / kManifestName, false);
   fsync_path(tmp, true);
 
   WrittenOutputs out;
