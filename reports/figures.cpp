@@ -39,13 +39,12 @@ void on_plplot_abort(PLCHAR_VECTOR msg) {
   g_plplot_errors += msg ? msg : "(no message)";
 }
 
-// Colour map 0: 0 background (white), 1 axes and K* (black), then well-separated colours.
-// cmap0: 0 white, 1 black, 2..9 the samples' colours, 10 the grey of K*'s band in the step
-// figure.
+// Colour map 0: 0 background (white), 1 axes, grid and thresholds (black), 2..9 the samples'
+// well-separated colours, 10 the grey of K*'s band in the step figure.
 constexpr int kNumColours = 11;
 constexpr int kNumSampleColours = 8;
 constexpr PLINT kKStarBand = 10;
-constexpr PLINT kThreshold = 5;  // red
+constexpr PLINT kThreshold = 1;  // black, wider than the grid: no sample or series has it
 constexpr PLINT kRed[kNumColours] = {255, 0, 31, 255, 44, 214, 148, 140, 227, 23, 120};
 constexpr PLINT kGreen[kNumColours] = {255, 0, 119, 127, 160, 39, 103, 86, 119, 190, 120};
 constexpr PLINT kBlue[kNumColours] = {255, 0, 180, 14, 44, 40, 189, 75, 194, 207, 120};
@@ -53,7 +52,7 @@ constexpr PLINT kBlue[kNumColours] = {255, 0, 180, 14, 44, 40, 189, 75, 194, 207
 // the step figure's 397 elements were K*'s dots, and the dashes were 40 % of the three design
 // figures' bytes), which the drawing thread formatted at the end of every run. K* is a wide grey
 // band under the samples' lines instead (a sample it equals runs inside it), and a threshold a
-// red line.
+// wide black line.
 // Plain letters: "#" is PLplot's escape character, "o" and "*" are kept for K*.
 // Open geometric markers (UTF-8; PLplot's SVG driver writes them as text centred on the point)
 // for the samples; K* gets filled ones (spec_value_figure).
@@ -545,7 +544,7 @@ std::string spec_value_figure(const SpecFile& spec, const DesignResult& result,
   // The threshold line, value / max = 1.
   const PLFLT tx[2] = {x0, x1}, ty[2] = {ymap(1.0), ymap(1.0)};
   plcol0(kThreshold);
-  plwidth(1.5);
+  plwidth(2.0);
   plline(2, tx, ty);
   plwidth(1.0);
   for (const auto& s : series) {
@@ -569,7 +568,7 @@ std::string spec_value_figure(const SpecFile& spec, const DesignResult& result,
   labels.push_back("threshold");
   colours.push_back(kThreshold);
   opts.push_back(PL_LEGEND_LINE);
-  widths.push_back(1.5);
+  widths.push_back(2.0);
   styles.push_back(1);
   symbols.push_back("");
   plcol0(1);
@@ -917,7 +916,7 @@ void write_line_chart(const std::string& path, const std::vector<ChartPanel>& pa
       widths.push_back(k == 0 ? 2.0 : 1.3);
       symbols.push_back(sample_marker(k));
     }
-    plwidth(1.5);
+    plwidth(2.0);
     plcol0(kThreshold);
     for (double h : panel.hlines) {
       if (!std::isfinite(h) || (panel.log_y && !(h > 0.0))) continue;

@@ -140,7 +140,7 @@ struct ChartPanel {
   std::string title, x_label, x_unit, y_label, y_unit;
   std::vector<Series> series;
   bool log_y = false;
-  std::vector<double> hlines;  // horizontal reference lines (red: a threshold), y units
+  std::vector<double> hlines;  // horizontal reference lines (a threshold: wide black), y units
 };
 
 /// One curve in 3-D (m), drawn in mm.

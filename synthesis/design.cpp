@@ -469,9 +469,10 @@ StateSpace combined_controller(const GeneralizedPlant& P, const std::vector<Stat
   if (!K)
     throw NumericalError(
         "K* recovery: K* = (I + R* P_yu)^-1 R* is improper at these weights: I + D_R* D_yu is "
-        "singular (D_R* = sum_j lambda_j D_Kj (I - D_yu D_Kj)^-1, R*'s feedthrough), so no "
-        "proper controller realizes the combination; a sample with a smaller feedthrough gain "
-        "D_K, or one sample fewer, moves the weights off it");
+        "singular to working precision (D_R* = sum_j lambda_j D_Kj (I - D_yu D_Kj)^-1, R*'s "
+        "feedthrough), so K*'s feedthrough would exceed ~1/eps and no controller in double "
+        "precision realizes the combination; a sample with a smaller feedthrough gain D_K, or "
+        "one sample fewer, moves the weights off it");
   return *K;
 }
 
@@ -795,9 +796,9 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
         mix.emplace_back(cmb.lambda(static_cast<Eigen::Index>(j)), select(j));
     return mix;
   };
-  // Eq. (53). With D_yu = 0 the structured realization drops K*'s internal plant model and the
-  // common mode exactly; otherwise the literal loop around R* = sum lambda_j R_j (Eqs. 48, 52) is
-  // realized and reduced numerically.
+  // Eq. (53). The structured realization (combined_controller) drops K*'s internal plant model
+  // and the common mode exactly; with D_yu != 0 it is formed for the strictly proper
+  // measurement y - D_yu u and shifted back.
   // At a vertex of the simplex (one weight 1, the others 0) R* = R_j, so K* = K_j exactly: the
   // sample itself, in its own realization, without the round trip through Eq. (48) and the
   // reduction, whose realization can be too badly conditioned to certify (random trial 142:

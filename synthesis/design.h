@@ -281,8 +281,8 @@ struct SpecValue {
 /// K* = (I + K'* D_yu)^-1 K'*. lambda >= 0, sum 1.
 /// @throws InputError on a weight count that does not match, all weights zero, or a weighted
 /// sample whose own loop is ill-posed; NumericalError "K* ... is improper" where
-/// I + D_R* D_yu is singular (no proper controller realizes the combination; controller_from_r
-/// is then ill-posed as well).
+/// I + D_R* D_yu is singular to working precision (Eigen's FullPivLU rank test: no controller
+/// in double precision realizes the combination; controller_from_r is then ill-posed as well).
 [[nodiscard]] StateSpace combined_controller(const GeneralizedPlant& plant,
                                              const std::vector<StateSpace>& samples,
                                              const Eigen::VectorXd& lambda);

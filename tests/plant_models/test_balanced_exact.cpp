@@ -45,7 +45,8 @@ bool exact_scaling(const MatrixXd& in, const MatrixXd& out, const Eigen::VectorX
         continue;
       }
       if (std::fpclassify(y) != FP_NORMAL) return false;
-      if (std::ldexp(y, -shift) != x) return false;
+      // Both ways: from a subnormal x the way back alone would round away wrong low bits of y.
+      if (y != std::ldexp(x, shift) || std::ldexp(y, -shift) != x) return false;
     }
   return true;
 }

@@ -5,7 +5,8 @@ design.json. Here the plant is read from the spec file (a state_space plant), cl
 exported K* by numpy, and every spec is evaluated again with numpy and scipy only: H-infinity by a
 dense frequency sweep refined at its peaks, H2 by scipy's Lyapunov solvers, the step peak by a fine
 simulation (for the sampled loop: the continuous plant inside every period), peak-to-peak by the
-pulse response's sum. Each certified interval [attained, upper] in design.json must contain what the
+impulse response integrated exactly between its sign changes (the pulse response's sum for the
+sampled loop); a measure without an independent check here fails the test. Each certified interval [attained, upper] in design.json must contain what the
 independent computation finds, up to that computation's own resolution, and the upper bound must be
 tight. Both domains are checked: the shipped two_mass_servo spec (designed in the sampled domain:
 the discrete K* as designed) and the same spec designed in the continuous domain (the continuous
@@ -157,6 +158,37 @@ def l1_sampled(A, B, C, D):
         X = A @ X
     assert np.abs(C @ X).max() <= 1e-16 * total.max()
     return float(total.max())
+
+
+def l1_continuous(A, B, C, D):
+    """max_i sum_j int_0^inf |C_i e^{At} B_j| dt (D = 0): the impulse response's sign changes
+    found on a grid of 0.02 / max |pole| up to 40 / decay and refined by brentq, and h integrated
+    exactly between them (int_a^b C e^{At} B dt = C A^-1 (e^{Ab} - e^{Aa}) B)."""
+    assert not np.any(D), "l1 of a map with feedthrough is infinite"
+    lam = np.linalg.eigvals(A)
+    h = 0.02 / np.abs(lam).max()
+    horizon = 40.0 / -np.real(lam).max()
+    Phi = linalg.expm(A * h)
+    Ainv = np.linalg.inv(A)
+    totals = np.zeros(C.shape[0])
+    for j in range(B.shape[1]):
+        for i in range(C.shape[0]):
+            c, b = C[i], B[:, j]
+            imp = lambda t: float(c @ linalg.expm(A * t) @ b)
+            cut = [0.0]
+            x, t, prev = b.copy(), 0.0, float(c @ b)
+            while t < horizon:
+                x = Phi @ x
+                t += h
+                v = float(c @ x)
+                if (v > 0) != (prev > 0) and v != 0.0:
+                    cut.append(optimize.brentq(imp, t - h, t, xtol=1e-15 * t, rtol=1e-15))
+                prev = v
+            cut.append(np.inf)
+            E = [linalg.expm(A * tt) if np.isfinite(tt) else np.zeros_like(A) for tt in cut]
+            totals[i] += sum(abs(float(c @ Ainv @ (E[k + 1] - E[k]) @ b))
+                             for k in range(len(cut) - 1))
+    return float(totals.max())
 
 
 def step_peak_continuous(A, B, C, D, u):
@@ -320,8 +352,11 @@ class ExportedGains:
                 v = (s["delta_D"] * hinf(A, Bs, C[e_in], D[np.ix_(e_in, wi)]) +
                      s["delta_x"] * hinf(A, Bs, C[x_in], D[np.ix_(x_in, wi)]))
                 self.check_interval(name, v, lower, upper, 2e-10)
-            elif m == "peak_to_peak" and sampled:
-                self.check_interval(name, l1_sampled(A, Bs, Cs, Ds), lower, upper, 1e-8)
+            elif m == "peak_to_peak":
+                v = l1_sampled(A, Bs, Cs, Ds) if sampled else l1_continuous(A, Bs, Cs, Ds)
+                self.check_interval(name, v, lower, upper, 1e-8)
+            else:
+                self.fail(f"spec {name}: measure {m} has no independent check here")
 
 
 class TwoMassServoSampled(ExportedGains, unittest.TestCase):
