@@ -359,6 +359,25 @@ class ExportedGains:
                 self.fail(f"spec {name}: measure {m} has no independent check here")
 
 
+class ContinuousKStar:
+    """For a design in the continuous domain: the exported discrete K* is the zero-order hold of
+    the exported continuous K* at the servo period (scipy's expm of the augmented matrix)."""
+
+    def test_the_exported_discrete_kstar_is_the_zoh_of_the_continuous_one(self):
+        self.assertEqual(self.gains["discrete"]["method"], "zoh")
+        A, B, C, D = self.kstar("continuous")
+        Ad, Bd, Cd, Dd = self.kstar("discrete")
+        n, m = B.shape
+        if n:
+            M = np.zeros((n + m, n + m))
+            M[:n, :n], M[:n, n:] = A, B
+            E = linalg.expm(M * self.T)
+            np.testing.assert_allclose(Ad, E[:n, :n], rtol=0, atol=1e-12 * np.abs(E[:n, :n]).max())
+            np.testing.assert_allclose(Bd, E[:n, n:], rtol=0, atol=1e-12 * np.abs(E[:n, n:]).max())
+        np.testing.assert_array_equal(Cd, C)
+        np.testing.assert_array_equal(Dd, D)
+
+
 class TwoMassServoSampled(ExportedGains, unittest.TestCase):
     """The shipped spec as it is: designed in the sampled domain, K* mixes two LQR samples."""
     spec_file, domain = "two_mass_servo.toml", "sampled"
@@ -369,7 +388,7 @@ class TwoMassServoSampled(ExportedGains, unittest.TestCase):
         self.check_column("sampled", self.sampled_loop(), True)
 
 
-class TwoMassServoContinuous(ExportedGains, unittest.TestCase):
+class TwoMassServoContinuous(ContinuousKStar, ExportedGains, unittest.TestCase):
     """The same spec designed in the continuous domain: K* and its zero-order hold."""
     spec_file, domain = "two_mass_servo.toml", "continuous"
 
@@ -381,7 +400,7 @@ class TwoMassServoContinuous(ExportedGains, unittest.TestCase):
         self.check_column("sampled", self.sampled_loop(), True)
 
 
-class ContourMix(ExportedGains, unittest.TestCase):
+class ContourMix(ContinuousKStar, ExportedGains, unittest.TestCase):
     """The paper's error plant (gains of 1e7, errors of 1e-7 m) with a 6-state K* that mixes two
     LQR samples; H-infinity, step peak and H2 specs."""
     spec_file, domain = "lqr_contour_mix.toml", "continuous"
@@ -394,7 +413,7 @@ class ContourMix(ExportedGains, unittest.TestCase):
         self.check_column("sampled", self.sampled_loop(), True)
 
 
-class PaperCase(ExportedGains, unittest.TestCase):
+class PaperCase(ContinuousKStar, ExportedGains, unittest.TestCase):
     """The paper's Table III case (K* = K1): the six specs, the robust measure among them."""
     spec_file, domain = "mmt_3pprs.toml", "continuous"
 
