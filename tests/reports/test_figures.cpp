@@ -12,6 +12,8 @@
 #include <string>
 #include <thread>
 
+#include <unsupported/Eigen/MatrixFunctions>
+
 #include "plant_models/errors.h"
 #include "reports/figures.h"
 #include "reports/report_util.h"
@@ -84,6 +86,47 @@ TEST_CASE(
         (1.0 / kp) * (1.0 - (p2 * std::exp(-p1 * t(k)) - p1 * std::exp(-p2 * t(k))) / (p2 - p1));
     CHECK(std::abs(y(0, k) - exact) <= 1e-9 / kp);
   }
+}
+
+TEST_CASE(
+    "step_response of random MIMO systems of 1 to 8 states equals D u + C A^-1 (e^{At} - I) B u "
+    "from the matrix exponential (the march's fixed-size and general paths alike)") {
+  std::mt19937 g(42);
+  std::uniform_real_distribution<double> U(-1.0, 1.0);
+  int by_order[9] = {};
+  for (int trial = 0; trial < 400 && *std::min_element(by_order + 1, by_order + 9) < 4; ++trial) {
+    const int n = 1 + trial % 8, m = 1 + trial % 2, p = 1 + trial % 3;
+    // A stable A with eigenvalues spread over two decades, coupled by a random similarity.
+    Eigen::MatrixXd Q = Eigen::MatrixXd::NullaryExpr(n, n, [&] { return U(g); });
+    Q += 2.0 * Eigen::MatrixXd::Identity(n, n);
+    Eigen::VectorXd lam(n);
+    for (int i = 0; i < n; ++i) lam(i) = -std::pow(10.0, 1.0 + 2.0 * (0.5 + 0.5 * U(g)));
+    const Eigen::MatrixXd A = Q * lam.asDiagonal() * Q.inverse();
+    const StateSpace sys{A, Eigen::MatrixXd::NullaryExpr(n, m, [&] { return U(g); }),
+                         Eigen::MatrixXd::NullaryExpr(p, n, [&] { return U(g); }),
+                         Eigen::MatrixXd::NullaryExpr(p, m, [&] { return U(g); })};
+    if (!(max_real_pole(sys) < 0.0)) continue;
+    ++by_order[n];
+    const int in = trial % m;
+    const double amp = 0.5 + U(g);
+    const Eigen::VectorXd t = step_time_grid({&sys}, 1201);
+    const Eigen::MatrixXd y = step_response(sys, in, amp, t);
+    REQUIRE(y.rows() == p);
+    REQUIRE(y.cols() == t.size());
+    const Eigen::MatrixXd Ainv = A.inverse();
+    const Eigen::VectorXd bu = amp * sys.B.col(in);
+    double scale = 0.0, worst = 0.0;
+    for (Eigen::Index k = 0; k < t.size(); k += 30) {
+      const Eigen::MatrixXd E = (A * t(k)).exp();
+      const Eigen::VectorXd ref =
+          amp * sys.D.col(in) + sys.C * (Ainv * ((E - Eigen::MatrixXd::Identity(n, n)) * bu));
+      scale = std::max(scale, ref.cwiseAbs().maxCoeff());
+      worst = std::max(worst, (y.col(k) - ref).cwiseAbs().maxCoeff());
+    }
+    INFO("trial " << trial << ", " << n << " states");
+    CHECK(worst <= 1e-10 * scale);
+  }
+  for (int n = 1; n <= 8; ++n) CHECK(by_order[n] >= 4);
 }
 
 TEST_CASE("step_response and step_time_grid reject bad arguments") {
