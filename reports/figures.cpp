@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -603,24 +604,30 @@ Eigen::VectorXd step_time_grid(const std::vector<const StateSpace*>& systems, in
 
 namespace {
 
-// The march of step_response on raw column-major buffers: cm (ny x nx), phi (nx x nx), g and
-// x (nx), u0 (ny), y (ny x n_t). NX > 0: the state count fixed at compile time.
+// The march of step_response on raw column-major buffers: cm (ny x nx), phi (nx x nx), g (nx),
+// u0 (ny), y (ny x n_t). NX > 0: the state count nx fixed at compile time (the compiler then
+// unrolls the sums); NX = 0: nx at run time.
 template <int NX>
-void march_fixed(Eigen::Index ny, const double* cm, const double* phi, const double* g,
-                 const double* u0, double* y, Eigen::Index n_t) {
-  double x[NX] = {}, x_next[NX];
+void march(Eigen::Index nx, Eigen::Index ny, const double* cm, const double* phi, const double* g,
+           const double* u0, double* y, Eigen::Index n_t) {
+  const Eigen::Index n = NX > 0 ? NX : nx;
+  constexpr std::size_t kFixed = NX > 0 ? 2 * NX : 1;
+  std::array<double, kFixed> fixed_size{};
+  std::vector<double> sized(NX > 0 ? 0 : static_cast<std::size_t>(2 * nx), 0.0);
+  double* x = NX > 0 ? fixed_size.data() : sized.data();
+  double* x_next = x + n;
   for (Eigen::Index s = 0; s < n_t; ++s, y += ny) {
     for (Eigen::Index r = 0; r < ny; ++r) {
       double acc = u0[r];
-      for (int j = 0; j < NX; ++j) acc += cm[r + j * ny] * x[j];
+      for (Eigen::Index j = 0; j < n; ++j) acc += cm[r + j * ny] * x[j];
       y[r] = acc;
     }
-    for (int i = 0; i < NX; ++i) {
+    for (Eigen::Index i = 0; i < n; ++i) {
       double acc = g[i];
-      for (int j = 0; j < NX; ++j) acc += phi[i + j * NX] * x[j];
+      for (Eigen::Index j = 0; j < n; ++j) acc += phi[i + j * n] * x[j];
       x_next[i] = acc;
     }
-    for (int i = 0; i < NX; ++i) x[i] = x_next[i];
+    for (Eigen::Index i = 0; i < n; ++i) x[i] = x_next[i];  // a copy keeps fixed x in registers
   }
 }
 
@@ -628,31 +635,15 @@ void march_step_response(Eigen::Index nx, Eigen::Index ny, const double* cm, con
                          const double* g, const double* u0, double* y, Eigen::Index n_t) {
   switch (nx) {
     case 1:
-      return march_fixed<1>(ny, cm, phi, g, u0, y, n_t);
+      return march<1>(nx, ny, cm, phi, g, u0, y, n_t);
     case 2:
-      return march_fixed<2>(ny, cm, phi, g, u0, y, n_t);
+      return march<2>(nx, ny, cm, phi, g, u0, y, n_t);
     case 3:
-      return march_fixed<3>(ny, cm, phi, g, u0, y, n_t);
+      return march<3>(nx, ny, cm, phi, g, u0, y, n_t);
     case 4:
-      return march_fixed<4>(ny, cm, phi, g, u0, y, n_t);
+      return march<4>(nx, ny, cm, phi, g, u0, y, n_t);
     default:
-      break;
-  }
-  std::vector<double> buf(static_cast<std::size_t>(2 * nx), 0.0);
-  double* x = buf.data();
-  double* x_next = x + nx;
-  for (Eigen::Index s = 0; s < n_t; ++s, y += ny) {
-    for (Eigen::Index r = 0; r < ny; ++r) {
-      double acc = u0[r];
-      for (Eigen::Index j = 0; j < nx; ++j) acc += cm[r + j * ny] * x[j];
-      y[r] = acc;
-    }
-    for (Eigen::Index i = 0; i < nx; ++i) {
-      double acc = g[i];
-      for (Eigen::Index j = 0; j < nx; ++j) acc += phi[i + j * nx] * x[j];
-      x_next[i] = acc;
-    }
-    std::swap(x, x_next);
+      return march<0>(nx, ny, cm, phi, g, u0, y, n_t);
   }
 }
 
