@@ -359,9 +359,16 @@ class ExportedGains:
                 self.fail(f"spec {name}: measure {m} has no independent check here")
 
 
-class ContinuousKStar:
-    """For a design in the continuous domain: the exported discrete K* is the zero-order hold of
-    the exported continuous K* at the servo period (scipy's expm of the augmented matrix)."""
+class ContinuousDesign:
+    """The checks of a design in the continuous domain: the continuous K*'s exact column, its
+    zero-order hold's sampled column, and that the exported discrete K* is that hold (scipy's
+    expm of the augmented matrix)."""
+
+    def test_the_continuous_kstar_has_the_reported_exact_values(self):
+        self.check_column("exact", self.continuous_loop(), False)
+
+    def test_its_zero_order_hold_has_the_reported_sampled_values(self):
+        self.check_column("sampled", self.sampled_loop(), True)
 
     def test_the_exported_discrete_kstar_is_the_zoh_of_the_continuous_one(self):
         self.assertEqual(self.gains["discrete"]["method"], "zoh")
@@ -388,40 +395,23 @@ class TwoMassServoSampled(ExportedGains, unittest.TestCase):
         self.check_column("sampled", self.sampled_loop(), True)
 
 
-class TwoMassServoContinuous(ContinuousKStar, ExportedGains, unittest.TestCase):
+class TwoMassServoContinuous(ContinuousDesign, ExportedGains, unittest.TestCase):
     """The same spec designed in the continuous domain: K* and its zero-order hold."""
     spec_file, domain = "two_mass_servo.toml", "continuous"
 
-    def test_the_continuous_kstar_has_the_reported_exact_values(self):
-        self.check_column("exact", self.continuous_loop(), False)
 
-    def test_its_zero_order_hold_has_the_reported_sampled_values(self):
-        self.assertEqual(self.gains["discrete"]["method"], "zoh")
-        self.check_column("sampled", self.sampled_loop(), True)
-
-
-class ContourMix(ContinuousKStar, ExportedGains, unittest.TestCase):
+class ContourMix(ContinuousDesign, ExportedGains, unittest.TestCase):
     """The paper's error plant (gains of 1e7, errors of 1e-7 m) with a 6-state K* that mixes two
     LQR samples; H-infinity, step peak and H2 specs."""
     spec_file, domain = "lqr_contour_mix.toml", "continuous"
 
-    def test_the_continuous_kstar_has_the_reported_exact_values(self):
+    def test_kstar_is_the_dynamic_mix(self):
         self.assertEqual(self.design["combined"]["controller"]["order"], 6)
-        self.check_column("exact", self.continuous_loop(), False)
-
-    def test_its_zero_order_hold_has_the_reported_sampled_values(self):
-        self.check_column("sampled", self.sampled_loop(), True)
 
 
-class PaperCase(ContinuousKStar, ExportedGains, unittest.TestCase):
+class PaperCase(ContinuousDesign, ExportedGains, unittest.TestCase):
     """The paper's Table III case (K* = K1): the six specs, the robust measure among them."""
     spec_file, domain = "mmt_3pprs.toml", "continuous"
-
-    def test_the_continuous_kstar_has_the_reported_exact_values(self):
-        self.check_column("exact", self.continuous_loop(), False)
-
-    def test_its_zero_order_hold_has_the_reported_sampled_values(self):
-        self.check_column("sampled", self.sampled_loop(), True)
 
 
 if __name__ == "__main__":
