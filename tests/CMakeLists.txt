@@ -48,7 +48,10 @@ foreach(cls Measures Synthesize MachineAndSimulation)
   add_test(NAME "python: ${cls}"
            COMMAND ${Python3_EXECUTABLE} -m unittest -v test_ccsynth.${cls}
            WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/python)
-  set_tests_properties("python: ${cls}" PROPERTIES ENVIRONMENT "${ccs_python_env}")
+  # Python 3.11's unittest passes a class that holds no test ("Ran 0 tests", exit 0): CTest
+  # fails it instead, as `-w NoTests` does for Catch2.
+  set_tests_properties("python: ${cls}" PROPERTIES ENVIRONMENT "${ccs_python_env}"
+                       FAIL_REGULAR_EXPRESSION "Ran 0 tests")
 endforeach()
 # The exported gains against design.json by numpy and scipy alone (the CLI's outputs).
 foreach(cls TwoMassServoSampled TwoMassServoContinuous ContourMix PaperCase)
@@ -57,7 +60,8 @@ foreach(cls TwoMassServoSampled TwoMassServoContinuous ContourMix PaperCase)
            WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/python)
   set_tests_properties("python: exported gains of ${cls} reproduce design.json's intervals"
                        PROPERTIES ENVIRONMENT
-                       "${ccs_python_env};CCS_SYNTHESIZE_EXE=$<TARGET_FILE:synthesize>")
+                       "${ccs_python_env};CCS_SYNTHESIZE_EXE=$<TARGET_FILE:synthesize>"
+                       FAIL_REGULAR_EXPRESSION "Ran 0 tests")
 endforeach()
 add_test(NAME "python: examples/python/design_and_simulate.py runs headless"
          COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/examples/python/design_and_simulate.py
