@@ -82,3 +82,14 @@ add_test(NAME "apps: pkm-model --cross-check reports agreement with MuJoCo on th
                  ${PROJECT_SOURCE_DIR}/examples/mmt_3pprs_generated.toml)
 set_tests_properties("apps: pkm-model --cross-check reports agreement with MuJoCo on the default path"
                      PROPERTIES PASS_REGULAR_EXPRESSION "Verdict: the two models agree")
+
+# synthesize carries no Fortran runtime (plant_models/fortran_strings.cpp): its libquadmath part
+# registers printf hooks, which put every printf of the process (PLplot's SVG output) on glibc's
+# slow path. Checked on the symbol tables: no printf hook is imported, no runtime internal is
+# linked. Only where the solvers are linked statically (with shared ones, libgfortran.so is
+# loaded anyway).
+if(CCS_STATIC_SOLVERS AND ccs_static_archives AND NOT CCS_SANITIZE)
+  add_test(NAME "apps: synthesize links no Fortran runtime and registers no printf hook"
+           COMMAND bash -c "! ${CMAKE_NM} \"$0\" | grep -E 'register_printf|_gfortrani_|quadmath'"
+                   $<TARGET_FILE:synthesize>)
+endif()
