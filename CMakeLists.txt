@@ -126,8 +126,9 @@ endif()
 # (ccs_static_runtime_programs below): the tests, the benchmarks and pkm-model link C++ shared
 # libraries (Google Benchmark, MuJoCo), and two copies of the C++ runtime in one process must
 # not meet, so they keep the shared one. The MPI plugin synthesize loads under mpirun uses no
-# C++ runtime (apps/CMakeLists.txt). The Fortran runtime (libgfortran, libquadmath: C ABI) is
-# linked statically into every executable that links the static solver archives.
+# C++ runtime (apps/CMakeLists.txt). The Fortran runtime's archives (libgfortran, libquadmath: C
+# ABI) follow the static solver archives on the link line, but nothing is taken from them: the
+# one routine the solvers call is the project's (plant_models/fortran_strings.cpp, which says why).
 execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libgfortran.a
                 OUTPUT_VARIABLE CCS_gfortran_ARCHIVE OUTPUT_STRIP_TRAILING_WHITESPACE)
 execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libquadmath.a
