@@ -310,14 +310,36 @@ StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_
   const MatrixXd absCA2 = s.C.cwiseAbs() * (s.A.cwiseAbs() * s.A.cwiseAbs());
   const double kCA2 = mt.kappa(CA2), kA3 = mt.induced(A3);
   const double round_ca2 = 3.0 * static_cast<double>(s.n + 2) * kEps;
-  auto curvature = [&](const VectorXd& zz, double a, double h) {
-    const double metric_bound = kC * (mt.norm(A2 * zz) + kA2 * a);
-    const double taylor_bound = (CA2 * zz).norm() + round_ca2 * (absCA2 * zz.cwiseAbs()).norm() +
-                                kCA2 * a + h * kC * (mt.norm(A3 * zz) + kA3 * a);
-    return std::min(metric_bound, taylor_bound);
+  // The march's products go through these buffers: it takes thousands of steps on a lightly
+  // damped loop, and a temporary vector per product was most of its cost.
+  VectorXd buf_n(s.n), buf_lz(s.n), buf_p(s.p);
+  auto norm_P = [&](const VectorXd& v) {  // mt.norm(v)
+    buf_lz.noalias() = mt.Lt * v;
+    return buf_lz.norm();
   };
-  const double scale = out.final_value + kC * mt.norm(z0);  // bound (ii) at t = 0
-  if (!(scale > 0.0)) return out;                           // y = 0 for all t
+  auto norm_P_of = [&](const MatrixXd& M, const VectorXd& v) {  // mt.norm(M v)
+    buf_n.noalias() = M * v;
+    return norm_P(buf_n);
+  };
+  auto output_norm = [&](const VectorXd& zz) {  // ||y_inf + C z||
+    buf_p.noalias() = s.C * zz;
+    buf_p += yinf;
+    return buf_p.norm();
+  };
+  auto taylor_curvature = [&](const VectorXd& zz, double a, double h) {
+    buf_p.noalias() = CA2 * zz;
+    double bound = buf_p.norm();
+    buf_n = zz.cwiseAbs();
+    buf_p.noalias() = absCA2 * buf_n;
+    bound += round_ca2 * buf_p.norm();
+    return bound + kCA2 * a + h * kC * (norm_P_of(A3, zz) + kA3 * a);
+  };
+  auto curvature = [&](const VectorXd& zz, double a, double h) {
+    const double metric_bound = kC * (norm_P_of(A2, zz) + kA2 * a);
+    return std::min(metric_bound, taylor_curvature(zz, a, h));
+  };
+  const double scale = out.final_value + kC * norm_P(z0);  // bound (ii) at t = 0
+  if (!(scale > 0.0)) return out;                          // y = 0 for all t
   const double h0 = 1.0 / spectral_radius(s);
   DyadicSteps steps(s.A, h0, mt);
 
@@ -340,27 +362,26 @@ StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_
     double curv;   // the curvature term h^2/8 sup||y''|| in `bound`
   };
   std::vector<Interval> pending;
-  VectorXd z = z0, zn(s.n), y(s.p);
+  VectorXd z = z0, zn(s.n);
   double t = 0.0, acc = 0.0, ny = Du.norm();
   for (long k = 0;; ++k) {
-    const double zP = mt.norm(z);
+    const double zP = norm_P(z);
     if (out.final_value + kC * (zP + acc) <= target()) break;  // (ii): nothing later can beat L
     if (k >= kMaxSamples)
       throw NumericalError(fmt::format(
           "step_peak: more than {:.0e} samples needed to bound the response (t = {:.6g} s, "
           "remaining envelope {:.3g} of the best value {:.6g})",
           double(kMaxSamples), t, kC * zP / L, L));
-    const double wP = mt.norm(A2 * z) + kA2 * acc;
+    const double wP = norm_P_of(A2, z) + kA2 * acc;
     const double allowed = std::max(kCoarse * scale, target() - ny);
     const int j = dyadic_floor(wP > 0.0 ? std::sqrt(8.0 * allowed / (kC * wP)) : kInf, h0);
     const double h = steps.h(j);
     zn.noalias() = steps.phi(j) * z;
     // Errors made earlier decay with the dynamics: ||e^{A h} e||_P <= e^{-decay h / 2} ||e||_P.
     const double acc_n = acc * std::exp(-0.5 * mt.decay * h) + steps.step_error(j, zP + acc);
-    y = yinf + s.C * zn;
-    const double nyn = y.norm();
+    const double nyn = output_norm(zn);
     note(nyn, t + h, h);
-    const double curv = h * h / 8.0 * std::min(kC * wP, curvature(z, acc, h));
+    const double curv = h * h / 8.0 * std::min(kC * wP, taylor_curvature(z, acc, h));
     const double bound = std::max(ny, nyn) + kC * acc_n + curv;  // (i)
     if (bound > target()) pending.push_back({t, j, z, acc, ny, nyn, bound, 0, kC * acc_n, curv});
     t += h;
@@ -389,16 +410,17 @@ StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_
     }
     const int j = iv.j - 1;
     const double h = steps.h(j);
-    const VectorXd zm = steps.phi(j) * iv.z;
-    const double acc_m = iv.acc + steps.step_error(j, mt.norm(iv.z) + iv.acc);
-    const double acc_b = acc_m + steps.step_error(j, mt.norm(zm) + acc_m);
-    const double ym = (yinf + s.C * zm).norm();
+    zn.noalias() = steps.phi(j) * iv.z;
+    const VectorXd& zm = zn;
+    const double acc_m = iv.acc + steps.step_error(j, norm_P(iv.z) + iv.acc);
+    const double acc_b = acc_m + steps.step_error(j, norm_P(zm) + acc_m);
+    const double ym = output_norm(zm);
     note(ym, iv.t + h, h);
     const double ca = curvature(iv.z, iv.acc, h), cm = curvature(zm, acc_m, h);
     const double bl = std::max(iv.ya, ym) + kC * acc_m + h * h / 8.0 * ca;
     const double br = std::max(ym, iv.yb) + kC * acc_b + h * h / 8.0 * cm;
-    pending.push_back(
-        {iv.t, j, iv.z, iv.acc, iv.ya, ym, bl, iv.depth + 1, kC * acc_m, h * h / 8.0 * ca});
+    pending.push_back({iv.t, j, std::move(iv.z), iv.acc, iv.ya, ym, bl, iv.depth + 1, kC * acc_m,
+                       h * h / 8.0 * ca});
     pending.push_back(
         {iv.t + h, j, zm, acc_m, ym, iv.yb, br, iv.depth + 1, kC * acc_b, h * h / 8.0 * cm});
   }
@@ -408,20 +430,47 @@ StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_
     out.peak = out.final_value;
   } else {
     // The attained value, recomputed from e^{A t} directly (not from the march), at the best
-    // sample and at the local maximum around it (golden section on the exact response).
-    auto exact = [&](double tt) { return (yinf + s.C * ((s.A * tt).exp() * z0)).norm(); };
-    out.peak = exact(best_t);
+    // sample and at the local maximum around it.
+    const VectorXd z_best = (s.A * best_t).exp() * z0;
+    out.peak = (yinf + s.C * z_best).norm();
     if (polish_peak) {
-      double a = std::max(0.0, best_t - best_h), b = best_t + best_h;
-      const double g = 0.5 * (std::sqrt(5.0) - 1.0);
-      double x1 = b - g * (b - a), x2 = a + g * (b - a), f1 = exact(x1), f2 = exact(x2);
-      for (int it = 0; it < 80 && b - a > 1e-15 * std::max(1.0, b); ++it) {
-        if (f1 > f2) {
-          b = x2, x2 = x1, f2 = f1, x1 = b - g * (b - a), f1 = exact(x1);
-        } else {
-          a = x1, x1 = x2, f1 = f2, x2 = a + g * (b - a), f2 = exact(x2);
+      // The maximum is located by a golden section on the Taylor series of the response around
+      // the best sample, y(best_t + tau) = y_inf + sum_k tau^k C A^k z_best / k!, where
+      // ||A||_1 best_h <= 1 bounds its terms (the remainder after kTaylor terms is below
+      // 1/(kTaylor+1)! = 8e-18 of ||C|| ||z_best||, the rounding of an exponential); wider
+      // intervals take e^{A t} at every point. Either way the values reported, at the
+      // section's last two points, are e^{A t}'s: the series only chooses where to look.
+      constexpr int kTaylor = 18;
+      const bool taylor = s.A.cwiseAbs().colwise().sum().maxCoeff() * best_h <= 1.0;
+      MatrixXd coef(s.p, taylor ? kTaylor + 1 : 0);  // column k: C A^k z_best / k!
+      if (taylor) {
+        VectorXd w = z_best, w_next(s.n);
+        for (int k = 0; k <= kTaylor; ++k) {
+          coef.col(k).noalias() = s.C * w;
+          w_next.noalias() = s.A * w;
+          w = w_next / static_cast<double>(k + 1);
         }
       }
+      VectorXd y_tau(s.p);
+      auto exact = [&](double tt) { return (yinf + s.C * ((s.A * tt).exp() * z0)).norm(); };
+      auto located = [&](double tt) {
+        if (!taylor) return exact(tt);
+        const double tau = tt - best_t;
+        y_tau = coef.col(kTaylor);
+        for (int k = kTaylor - 1; k >= 0; --k) y_tau = y_tau * tau + coef.col(k);
+        return (yinf + y_tau).norm();
+      };
+      double a = std::max(0.0, best_t - best_h), b = best_t + best_h;
+      const double g = 0.5 * (std::sqrt(5.0) - 1.0);
+      double x1 = b - g * (b - a), x2 = a + g * (b - a), f1 = located(x1), f2 = located(x2);
+      for (int it = 0; it < 80 && b - a > 1e-15 * std::max(1.0, b); ++it) {
+        if (f1 > f2) {
+          b = x2, x2 = x1, f2 = f1, x1 = b - g * (b - a), f1 = located(x1);
+        } else {
+          a = x1, x1 = x2, f1 = f2, x2 = a + g * (b - a), f2 = located(x2);
+        }
+      }
+      if (taylor) f1 = exact(x1), f2 = exact(x2);
       if (f1 > out.peak) out.peak = f1, out.time = x1;
       if (f2 > out.peak) out.peak = f2, out.time = x2;
     }

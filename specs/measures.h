@@ -65,7 +65,9 @@ struct StepPeak {
 /// reported as it is. That floor, not rel_tol, then sets the gap: up to ~2e-6 relative on the
 /// randomized tests (lightly damped modes, states scaled over 1e-5..1e5), ~1e-9 on Table II.
 /// The attained value `peak` is the local maximum of ||y|| around the best sample (a golden-
-/// section search on e^{At}, about 50 matrix exponentials); with polish_peak = false it is
+/// section search located on the response's Taylor series there, then e^{At} at its last two
+/// points: three matrix exponentials; on e^{At} throughout where the series' terms are not
+/// bounded, ||A||_1 h > 1); with polish_peak = false it is
 /// ||y|| at the best sample itself (one exponential), for a caller that uses `upper` alone (a
 /// search). `upper` is then the same number unless the polished peak, recomputed from e^{At}
 /// rather than taken from the march, exceeds the march's bound, which lies rel_tol / 2 above

@@ -108,6 +108,11 @@ TEST_CASE(
                   << " brute = " << brute);
     CHECK(sp.upper >= brute * (1.0 - 1e-12));
     CHECK(sp.peak <= sp.upper);
+    // The attained value is one the response reaches (e^{At}'s, wherever the polish's Taylor
+    // series looked), and the maximum the brute force finds. The two evaluate e^{At} on
+    // differently scaled realizations (h and h0), which differ by up to 8.4e-12 here.
+    CHECK(sp.peak <= brute * (1.0 + 2e-11));
+    CHECK(sp.peak >= brute * (1.0 - 2e-11));
     // The floor of the march's rounding bound sets the gap here (measured up to 2.1e-6).
     CHECK(sp.upper <= brute * (1.0 + 1e-5));
   }
