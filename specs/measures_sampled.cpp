@@ -281,6 +281,52 @@ StepPeak step_peak_sampled(const SampledLoop& loop, const std::vector<int>& inpu
   return specs_detail::step_peak_sampled_march(loop, inputs, outputs, input_scale, rel_tol, true);
 }
 
+namespace {
+
+// out = M e for a column-major rows x n matrix M, each row summed in column order (the same
+// sums whatever n is). For n up to 8 the column count is a compile-time constant, which lets
+// the compiler keep a row's sum in a register and vectorize across rows: the sampled step
+// peak's march does this product once or twice per period, tens of thousands of times.
+template <int N>
+void product_fixed(const double* col, Index rows, const double* e, double* out) {
+  for (Index r = 0; r < rows; ++r) {
+    double sum = col[r] * e[0];
+    for (int j = 1; j < N; ++j) sum += col[j * rows + r] * e[j];
+    out[r] = sum;
+  }
+}
+
+void product_columns(const double* col, Index rows, Index n, const double* e, double* out) {
+  switch (n) {
+    case 1:
+      return product_fixed<1>(col, rows, e, out);
+    case 2:
+      return product_fixed<2>(col, rows, e, out);
+    case 3:
+      return product_fixed<3>(col, rows, e, out);
+    case 4:
+      return product_fixed<4>(col, rows, e, out);
+    case 5:
+      return product_fixed<5>(col, rows, e, out);
+    case 6:
+      return product_fixed<6>(col, rows, e, out);
+    case 7:
+      return product_fixed<7>(col, rows, e, out);
+    case 8:
+      return product_fixed<8>(col, rows, e, out);
+    default:
+      break;
+  }
+  for (Index r = 0; r < rows; ++r) out[r] = col[r] * e[0];
+  for (Index j = 1; j < n; ++j) {
+    col += rows;
+    const double ej = e[j];
+    for (Index r = 0; r < rows; ++r) out[r] += col[r] * ej;
+  }
+}
+
+}  // namespace
+
 StepPeak specs_detail::step_peak_sampled_march(const SampledLoop& loop,
                                                const std::vector<int>& inputs,
                                                const std::vector<int>& outputs,
@@ -383,7 +429,8 @@ StepPeak specs_detail::step_peak_sampled_march(const SampledLoop& loop,
   W_mid = Y.middleRows(pz, n_mid);
   VectorXd e = -zeta_inf, we(W.rows()), y_mid(n_mid), abs_e(n), ae(n);
   double acc = 0.0;
-  const double curv_c = curv0 * cr.norm();
+  const double cr_norm = cr.norm();
+  const double curv_c = curv0 * cr_norm;
   const double curv_period = static_cast<double>(N0) * static_cast<double>(N0) * curv0;
   // The rounding of A e in the P-norm: step_error's ||P^1/2|| eps (n + 2) || |A| |e| ||_2, or,
   // from ||e||_2 <= ||e||_P / sqrt(pmin), the constant gain below times ||e||_P, which saves a
@@ -394,15 +441,7 @@ StepPeak specs_detail::step_peak_sampled_march(const SampledLoop& loop,
   // out = M e, written out: the matrices are a few dozen rows by a few columns, where the call
   // and blocking of a library product cost more than its arithmetic.
   const auto product = [&](const MatrixXd& Mat, VectorXd& out_v) {
-    const Index rows = Mat.rows();
-    double* out = out_v.data();
-    const double* col = Mat.data();
-    for (Index r = 0; r < rows; ++r) out[r] = col[r] * e(0);
-    for (Index j = 1; j < n; ++j) {
-      col += rows;
-      const double ej = e(j);
-      for (Index r = 0; r < rows; ++r) out[r] += col[r] * ej;
-    }
+    product_columns(Mat.data(), Mat.rows(), n, e.data(), out_v.data());
   };
   // sum_i (a_i + b_i)^2 over m entries.
   const auto sum_sq = [](const double* a, const double* b, Index m) {
@@ -437,7 +476,7 @@ StepPeak specs_detail::step_peak_sampled_march(const SampledLoop& loop,
     const double ends = std::sqrt(std::max(v2_first, v2_last));
     // r_norm with its own rounding: cr is rounding noise once the loop is at rest, so a
     // relative margin alone would not cover it.
-    const double r_bound = r_norm * (1.0 + 1e-6) + eval_tol * (cr.norm() + kR * eP);
+    const double r_bound = r_norm * (1.0 + 1e-6) + eval_tol * (cr_norm + kR * eP);
     const bool settled =
         settle_from_ends &&
         ends + (curv_period + curv0) * r_bound + (kY + curv0 * kR) * acc + 3.0 * rounding <= L;
