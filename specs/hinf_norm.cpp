@@ -701,6 +701,30 @@ BrlCheck check_brl(const Sys& s, const DD& X, double gamma,
   return r;
 }
 
+// Candidate by continuation in gamma, for a gamma so close to the norm that the Hamiltonian's
+// eigenvalues near the axis are within its rounding (a peak at w = 0 splits them only by
+// ~sqrt(gamma - norm)): the stabilizing solution at a gamma' farther from the norm, where the
+// Riccati solvers resolve them, then Newton's method down to gamma in steps (the stabilizing
+// solution is continuous in gamma above the norm). Only a candidate: the check decides.
+std::optional<DD> continued_candidate(const Sys& s, double gamma, double lower,
+                                      const VectorXd& reg) {
+  const double d = gamma / lower - 1.0;
+  for (int j = 1; j <= 8; ++j) {
+    const double dj = d * std::pow(4.0, j);
+    if (!(dj < 1e-2)) break;
+    int info = 0;
+    MatrixXd X0 = riccati_candidate(s, lower * (1.0 + dj), reg, info);
+    if (X0.size() == 0) X0 = hamiltonian_candidate(s, lower * (1.0 + dj), reg);
+    if (X0.size() == 0) continue;
+    DD X(X0);
+    std::optional<BrlBlocks> blocks;
+    for (int i = j - 1; i >= 0; --i)
+      newton_refine(s, lower * (1.0 + d * std::pow(4.0, i)), reg, X, false, blocks);
+    return X;
+  }
+  return std::nullopt;
+}
+
 // The bounded-real-lemma certificate for gamma; see hinf_norm.h. The regularization eps of
 // Q = C'C + eps I makes the Schur complement of M exactly -eps I for the exact Riccati
 // solution, so the margin to prove is eps; eps is chosen just above the rounding floor of the
@@ -753,6 +777,9 @@ HinfCertificate certify(const Sys& s, double gamma, double lower) {
     int info = 0;
     MatrixXd X0 = riccati_candidate(sn, gn, reg, info);
     if (X0.size() == 0) X0 = hamiltonian_candidate(sn, gn, reg);
+    std::optional<DD> X_cont;
+    if (X0.size() == 0 && ln > 0.0 && ln < gn) X_cont = continued_candidate(sn, gn, ln, reg);
+    if (X0.size() == 0 && X_cont) X0 = X_cont->hi;
     if (X0.size() == 0) {
       cert.reason = fmt::format(
           "no stabilizing solution of the H-infinity Riccati equation at gamma = {:.17g} "
@@ -763,7 +790,7 @@ HinfCertificate certify(const Sys& s, double gamma, double lower) {
       continue;
     }
     // The fast refinement first; if it ended early and its X fails the check, refine on.
-    DD X(X0);
+    DD X = X_cont ? *X_cont : DD(X0);
     BrlCheck c;
     std::optional<BrlBlocks> blocks;  // brl_blocks at X, from the refinement
     if (newton_refine(sn, gn, reg, X, true, blocks)) {
