@@ -8,7 +8,8 @@
 //          re-searched here if the certificate below fails.
 //   upper  gamma for which a bounded-real-lemma certificate holds: a symmetric X (the
 //          stabilizing solution of the regularized H-infinity Riccati equation, SLICOT
-//          SB02OD) with
+//          SB02OD; where it and an ordered Schur form find none, as just above a peak at w = 0,
+//          continued from a gamma farther from the norm by Newton's method) with
 //            continuous: M = [A'X + XA + C'C, XB + C'D; B'X + D'C, D'D - gamma^2 I] < 0
 //            discrete:   M = [A'XA - X + C'C, A'XB + C'D; B'XA + D'C, B'XB + D'D - gamma^2 I] < 0
 //          checked in floating point with an a-priori bound on the rounding error of forming
