@@ -234,3 +234,66 @@ TEST_CASE(
     CHECK(std::abs(K.D(0, 0)) > 0.1 / eps);
   }
 }
+
+namespace {
+
+// Two copies of improper_mix_plant's channel, x_i' = -x_i + d_i - u_i, z = [x; u],
+// y = x + n - u (D_yu = -I), so that the singular matrix is 2 x 2 and only rank deficient:
+// samples K1 = diag(1, 1) and K2 = diag(-3, 1) give at lambda = (1/2, 1/2) I + D_R* D_yu =
+// diag(0, 1/2) exactly (dyadic rationals throughout), singular in the first channel alone.
+GeneralizedPlant improper_mix_plant_2x2() {
+  GeneralizedPlant P;
+  P.kind = "state_space";
+  const MatrixXd I = MatrixXd::Identity(2, 2), O = MatrixXd::Zero(2, 2);
+  P.A = -I;
+  P.B_w = (MatrixXd(2, 4) << I, O).finished();
+  P.B_u = -I;
+  P.C_z = (MatrixXd(4, 2) << I, O).finished();
+  P.D_zw = MatrixXd::Zero(4, 4);
+  P.D_zu = (MatrixXd(4, 2) << O, I).finished();
+  P.C_y = I;
+  P.D_yw = (MatrixXd(2, 4) << O, I).finished();
+  P.D_yu = -I;
+  P.w_names = {"d1", "d2", "n1", "n2"};
+  P.u_names = {"f1", "f2"};
+  P.z_names = {"e1", "e2", "f1", "f2"};
+  P.y_names = {"m1", "m2"};
+  P.z_units = {"", "", "", ""};
+  P.validate();
+  return P;
+}
+
+}  // namespace
+
+TEST_CASE(
+    "combined_controller with two inputs refuses a K* whose I + D_R* D_yu is rank deficient and "
+    "realizes the mix next to it",
+    "[feedthrough]") {
+  const GeneralizedPlant P = improper_mix_plant_2x2();
+  const std::vector<StateSpace> Ks = {
+      StateSpace::gain(Eigen::Vector2d(1.0, 1.0).asDiagonal().toDenseMatrix()),
+      StateSpace::gain(Eigen::Vector2d(-3.0, 1.0).asDiagonal().toDenseMatrix())};
+  std::vector<ClosedLoop> loops;
+  for (const StateSpace& K : Ks) {
+    loops.push_back(closed_loop(P, K));
+    REQUIRE(loops.back().internally_stable);
+  }
+  const Eigen::VectorXd half = (Eigen::VectorXd(2) << 0.5, 0.5).finished();
+  REQUIRE_THROWS_AS(combined_controller(P, Ks, half), NumericalError);
+  REQUIRE_THROWS_WITH(combined_controller(P, Ks, half), Catch::Contains("improper"));
+  for (const double eps : {0x1p-4, 0x1p-12, 0x1p-20}) {
+    const Eigen::VectorXd lambda = (Eigen::VectorXd(2) << 0.5 - eps, 0.5 + eps).finished();
+    INFO("eps = " << eps);
+    StateSpace K;
+    REQUIRE_NOTHROW(K = combined_controller(P, Ks, lambda));
+    const ClosedLoop L = closed_loop(P, K);
+    REQUIRE(L.internally_stable);
+    const CombinationError e =
+        combination_error(L.H, {{lambda(0), &loops[0].H}, {lambda(1), &loops[1].H}});
+    CHECK(e.h2_relative <= 1e-9);
+    CHECK(e.d_relative <= 1e-9);
+    // The first channel's gain grows as 1/eps, the second stays the samples' common 1.
+    CHECK(std::abs(K.D(0, 0)) > 0.1 / eps);
+    CHECK(K.D(1, 1) == Approx(1.0).epsilon(1e-12));
+  }
+}
