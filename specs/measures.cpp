@@ -13,6 +13,7 @@
 #include <limits>
 #include <map>
 #include <memory>
+#include <optional>
 #include <queue>
 #include <unsupported/Eigen/MatrixFunctions>
 #include <vector>
@@ -89,10 +90,11 @@ struct Metric {
   }
 };
 
-Metric make_metric(const System& s, const char* fn) {
+// The metric of A'P + PA = -Q for a diagonal Q > 0, checked; nullopt if the check fails.
+std::optional<Metric> metric_for(const System& s, const VectorXd& q) {
   const Index n = s.n;
   Metric mt;
-  mt.P = solve_lyapunov(s.A.transpose(), MatrixXd::Identity(n, n)).X;
+  mt.P = solve_lyapunov(s.A.transpose(), MatrixXd(q.asDiagonal())).X;
   mt.P = (0.5 * (mt.P + mt.P.transpose())).eval();
   MatrixXd N = s.A.transpose() * mt.P;
   N = (N + N.transpose()).eval();
@@ -100,37 +102,136 @@ Metric make_metric(const System& s, const char* fn) {
   const double err = 4.0 * kEps * static_cast<double>(n + 4) * (aAP + aAP.transpose()).norm() +
                      8.0 * kEps * static_cast<double>(n) * N.norm();
   const double nmax = sym_lambda_max(N);
-  if (!(nmax + err < 0.0))
-    throw NumericalError(fmt::format(
-        "{}: the Lyapunov metric failed its check (A'P + PA has eigenvalue {:.3g}, rounding "
-        "bound {:.3g}); the loop is too ill-conditioned to bound its time response",
-        fn, nmax, err));
+  if (!(nmax + err < 0.0)) return std::nullopt;
   mt.llt.compute(mt.P);
-  if (mt.llt.info() != Eigen::Success)
-    throw NumericalError(fmt::format("{}: the Lyapunov solution P is not positive definite", fn));
+  if (mt.llt.info() != Eigen::Success) return std::nullopt;
   mt.Lt = mt.llt.matrixU();
   const Eigen::SelfAdjointEigenSolver<MatrixXd> ep(mt.P, Eigen::EigenvaluesOnly);
   const double pmin = ep.eigenvalues()(0), pmax = ep.eigenvalues()(n - 1);
-  if (!(pmin > 0.0))
-    throw NumericalError(fmt::format("{}: the Lyapunov solution P is not positive definite", fn));
+  if (!(pmin > 0.0)) return std::nullopt;
   mt.decay = -(nmax + err) / pmax;
   mt.cond_sqrt = std::sqrt(pmax / pmin);
   return mt;
 }
 
-// Exact transition matrices e^{A h0 2^j}, computed on first use.
+// The Lyapunov metric: A'P + PA = -I, or where that P is badly conditioned (a stiff loop: fast
+// modes' P entries are 1/(2 rate), the slow ones' 1/(2 decay)), A'P + PA = -Q with Q = diag(P)^-1
+// from the first solution, which brings P's diagonal near one: every error bound here maps a
+// state error into the metric through sqrt(cond P), and the tail and curvature bounds through
+// kappa, so on a loop with modes 1e6 times apart the first metric made the upper bound
+// thousands of times the peak (tests/specs/test_step_peak_certified.cpp). Any Q > 0 gives a
+// valid metric (the check above); the better conditioned one is taken.
+Metric make_metric(const System& s, const char* fn) {
+  std::optional<Metric> mt = metric_for(s, VectorXd::Ones(s.n));
+  if (!mt)
+    throw NumericalError(fmt::format(
+        "{}: the Lyapunov metric failed its check (A'P + PA is not proven negative definite); "
+        "the loop is too ill-conditioned to bound its time response",
+        fn));
+  if (mt->cond_sqrt > 1e2) {
+    const VectorXd q = mt->P.diagonal().cwiseInverse();
+    if (q.allFinite() && (q.array() > 0.0).all()) {
+      std::optional<Metric> scaled = metric_for(s, q / q.maxCoeff());
+      if (scaled && scaled->cond_sqrt < mt->cond_sqrt) mt = std::move(scaled);
+    }
+  }
+  return std::move(*mt);
+}
+
+// A matrix in double-double, X = hi + lo with |lo| <= ulp(hi) / 2 elementwise.
+struct DDMatrix {
+  MatrixXd hi, lo;
+};
+
+void dd_renormalize(DDMatrix& X) {
+  for (Index i = 0; i < X.hi.size(); ++i) specs_detail::two_sum(X.hi(i), X.lo(i), X.hi(i), X.lo(i));
+}
+
+// X^2, to about (n eps)^2 of |X|^2: hi hi by Dot2 (specs_detail::dd_gemm), the cross terms in
+// double (they are eps of it).
+DDMatrix dd_square(const DDMatrix& X) {
+  const Index n = X.hi.rows();
+  DDMatrix Y{MatrixXd::Zero(n, n), MatrixXd::Zero(n, n)};
+  specs_detail::dd_gemm(Y.hi, Y.lo, X.hi, X.hi, 1.0);
+  Y.lo.noalias() += X.hi * X.lo;
+  Y.lo.noalias() += X.lo * X.hi;
+  dd_renormalize(Y);
+  return Y;
+}
+
+// e^M for ||M||_1 <= 1/8 by its Taylor series in double-double, summed until a term is below
+// 1e-36 of the sum (at most 20 terms: (1/8)^21 / 21! < 2e-38).
+DDMatrix dd_exp_taylor(const MatrixXd& M) {
+  const Index n = M.rows();
+  DDMatrix sum{MatrixXd::Identity(n, n), MatrixXd::Zero(n, n)};
+  DDMatrix term = sum;
+  for (int k = 1; k <= 20; ++k) {
+    DDMatrix next{MatrixXd::Zero(n, n), MatrixXd::Zero(n, n)};
+    specs_detail::dd_gemm(next.hi, next.lo, term.hi, M, 1.0);
+    next.lo.noalias() += term.lo * M;
+    const double dk = k;
+    for (Index i = 0; i < next.hi.size(); ++i) {  // next / k: the remainder of hi / k is exact
+      const double q = next.hi(i) / dk;
+      const double r = std::fma(-q, dk, next.hi(i));
+      specs_detail::two_sum(q, (r + next.lo(i)) / dk, next.hi(i), next.lo(i));
+    }
+    for (Index i = 0; i < sum.hi.size(); ++i) {
+      double s_hi = 0.0, s_err = 0.0;
+      specs_detail::two_sum(sum.hi(i), next.hi(i), s_hi, s_err);
+      specs_detail::two_sum(s_hi, sum.lo(i) + (s_err + next.lo(i)), sum.hi(i), sum.lo(i));
+    }
+    term = std::move(next);
+    if (term.hi.cwiseAbs().maxCoeff() <= 1e-36 * sum.hi.cwiseAbs().maxCoeff()) break;
+  }
+  return sum;
+}
+
+// e^M to about eps of |e^M| elementwise. Eigen's scaling and squaring rounds its Pade
+// approximant of M / 2^s and squares it s times, and each squaring doubles the relative error
+// it is given (d(X^2) = X dX + dX X): the result is off by ~2^s eps ~ eps ||M||_1 of itself.
+// On a stiff loop ||M|| is the fast modes' while the slow modes are what the response shows:
+// at ||M|| = 2e7 the slow block came out 3.5e-10 high against 40-digit arithmetic. Here the
+// approximant (a Taylor series) and the squarings are in double-double, so the doubling acts
+// on errors of ~1e-32; only the final rounding to double remains. Without squarings (||M||_1
+// <= 1/8) Eigen's own approximant is that accurate already.
+DDMatrix accurate_exp(const MatrixXd& M) {
+  const double l1 = M.size() == 0 ? 0.0 : M.cwiseAbs().colwise().sum().maxCoeff();
+  if (!std::isfinite(l1)) throw NumericalError("measures: the matrix exponential overflowed");
+  if (l1 <= 0.125) return {M.exp(), MatrixXd::Zero(M.rows(), M.cols())};
+  const int squarings = static_cast<int>(std::ceil(std::log2(8.0 * l1)));
+  DDMatrix X = dd_exp_taylor(std::ldexp(1.0, -squarings) * M);  // exact scaling
+  for (int i = 0; i < squarings; ++i) X = dd_square(X);
+  return X;
+}
+
+// Transition matrices e^{A h0 2^j}, computed on first use to about eps of their entries: at or
+// below the level jb where ||A h||_1 <= 1/8 by Eigen's approximant (no squaring), above it by
+// squaring e^{A h(jb)} in double-double level by level (accurate_exp's reasoning: the march's
+// long steps on a stiff loop would otherwise carry 2^s eps of error where its bound counts a few
+// ulps).
 class DyadicSteps {
  public:
-  DyadicSteps(const MatrixXd& A, double h0, const Metric& mt) : A_(A), h0_(h0), mt_(mt) {}
+  DyadicSteps(const MatrixXd& A, double h0, const Metric& mt) : A_(A), h0_(h0), mt_(mt) {
+    const double l1 = A.cwiseAbs().colwise().sum().maxCoeff();
+    jb_ = kMinStep;
+    while (jb_ < kMaxStep && l1 * h(jb_ + 1) <= 0.125) ++jb_;
+  }
   [[nodiscard]] double h(int j) const { return std::ldexp(h0_, j); }
   const MatrixXd& phi(int j) {
     auto it = phi_.find(j);
     if (it != phi_.end()) return it->second;
-    MatrixXd E = (A_ * h(j)).exp();
+    MatrixXd E;
+    if (j <= jb_) {
+      E = (A_ * h(j)).exp();
+    } else {
+      if (chain_.empty()) chain_.push_back(dd_exp_taylor(A_ * h(jb_)));
+      while (static_cast<int>(chain_.size()) <= j - jb_) chain_.push_back(dd_square(chain_.back()));
+      E = chain_[static_cast<std::size_t>(j - jb_)].hi;
+    }
     if (!E.allFinite()) throw NumericalError("measures: the matrix exponential overflowed");
     // First-order bound on one propagation step in the P metric: the product's rounding
-    // (n ulps of |Phi||z|) and Pade/squaring error of Phi (~ (10 + squarings) ulps of
-    // ||Phi||), mapped into the metric through its condition.
+    // (n ulps of |Phi||z|) and Phi's own error (its rounding to double, and Eigen's approximant
+    // at the short steps: a few ulps of ||Phi||), mapped into the metric through its condition.
     const double sq = std::max(0.0, std::log2(std::max(1.0, (A_ * h(j)).norm())));
     err_[j] = kEps * (static_cast<double>(A_.rows()) + 10.0 + sq) * E.norm() * mt_.cond_sqrt;
     return phi_.emplace(j, std::move(E)).first->second;
@@ -147,6 +248,8 @@ class DyadicSteps {
   const MatrixXd& A_;
   double h0_;
   const Metric& mt_;
+  int jb_ = kMinStep;
+  std::vector<DDMatrix> chain_;  // e^{A h(jb_ + k)}, k = 0, 1, ...
   std::map<int, MatrixXd> phi_;
   std::map<int, double> err_;
 };
@@ -431,7 +534,12 @@ StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_
   } else {
     // The attained value, recomputed from e^{A t} directly (not from the march), at the best
     // sample and at the local maximum around it.
-    const VectorXd z_best = (s.A * best_t).exp() * z0;
+    // e^{At} z0 from accurate_exp: at t ~ the peak time ||A t|| is large on a stiff loop.
+    auto state_at = [&](double tt) {
+      const DDMatrix E = accurate_exp(s.A * tt);
+      return VectorXd(E.hi * z0 + E.lo * z0);
+    };
+    const VectorXd z_best = state_at(best_t);
     out.peak = (yinf + s.C * z_best).norm();
     if (polish_peak) {
       // The maximum is located by a golden section on the Taylor series of the response around
@@ -452,7 +560,7 @@ StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_
         }
       }
       VectorXd y_tau(s.p);
-      auto exact = [&](double tt) { return (yinf + s.C * ((s.A * tt).exp() * z0)).norm(); };
+      auto exact = [&](double tt) { return (yinf + s.C * state_at(tt)).norm(); };
       auto located = [&](double tt) {
         if (!taylor) return exact(tt);
         const double tau = tt - best_t;

@@ -49,8 +49,9 @@ struct StepPeak {
 /// [peak, upper] with upper / peak - 1 <= rel_tol (to the floating-point bound below).
 /// Method (see measures.cpp): y(t) = y_inf + C z(t), z(t) = e^{At} A^-1 B u, is sampled
 /// exactly on an adaptive grid of dyadic steps. Two bounds make the result rigorous, both
-/// from the Lyapunov metric V(z) = z'Pz, A'P + PA = -I (checked negative definite beyond its
-/// rounding): V never increases along a trajectory, so
+/// from the Lyapunov metric V(z) = z'Pz, A'P + PA = -Q with Q = I, or Q = diag(P)^-1 of that
+/// first solution where it is better conditioned (a stiff loop; checked negative definite
+/// beyond its rounding): V never increases along a trajectory, so
 ///   (i)  on [t, t + h]:  ||y|| <= max(||y(t)||, ||y(t+h)||) + h^2/8 M
 ///        (the linear-interpolation error bound), with sup ||y''|| <= M the smaller of
 ///        kappa ||A^2 z(t)||_P (kappa = max ||C z|| over V(z) = 1) and the Taylor bound
@@ -59,7 +60,9 @@ struct StepPeak {
 /// Intervals whose bound (i) exceeds the best sample are halved until it does not; the time
 /// march stops when (ii) drops below it. The step grows as the response settles, so lightly
 /// damped loops (damping ratio 1e-4 and below) need ~1/zeta samples, not millions. The
-/// floating-point error of the exact-step propagation is bounded (first order, per step)
+/// transition matrices of the long steps, and e^{At} of the attained value, are squared in
+/// double-double (a double scaling and squaring is off by ~eps ||A t||, 1e-9 on a stiff loop).
+/// The floating-point error of the exact-step propagation is bounded (first order, per step)
 /// and added to every sampled value; where that error alone keeps an interval above the best
 /// sample, halving stops once the curvature term is below it, and the interval's bound is
 /// reported as it is. That floor, not rel_tol, then sets the gap: up to ~2e-6 relative on the

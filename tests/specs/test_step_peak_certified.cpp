@@ -2,9 +2,12 @@
 // lightly damped MIMO modes, states scaled over 1e-5..1e5, feedthrough, against a dense
 // brute-force march of the exact transition matrix with a golden-section search at the best
 // grid points. The upper bound must never be below the true peak, and must stay close to it.
+#include <quadmath.h>
+
 #include <catch2/catch.hpp>
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <unsupported/Eigen/MatrixFunctions>
@@ -116,6 +119,112 @@ TEST_CASE(
     // The floor of the march's rounding bound sets the gap here (measured up to 2.1e-6).
     CHECK(sp.upper <= brute * (1.0 + 1e-5));
   }
+}
+
+namespace {
+
+// The step response of a block-diagonal stiff loop, A = blockdiag([a w; -w a], -r_1, ..., -r_k)
+// (a < 0), in quadruple precision from its closed form: z0 = A^-1 B u and e^{At} block by block,
+// so the reference involves no matrix exponential. Its sup over t >= 0: a grid over the slow
+// mode (400 points a period, to 40 time constants) and a log grid over the fast transients,
+// then golden sections in quad around the 6 best grid points.
+struct StiffReference {
+  double a = 0.0, w = 0.0;
+  std::vector<double> rates;
+  VectorXd B, C;
+  double D = 0.0;
+  [[nodiscard]] __float128 y(__float128 t) const {
+    using Q = __float128;
+    const Q qa = a, qw = w, det = qa * qa + qw * qw;
+    // [a w; -w a]^-1 = [a -w; w a] / det
+    const Q z1 = (qa * Q(B(0)) - qw * Q(B(1))) / det, z2 = (qw * Q(B(0)) + qa * Q(B(1))) / det;
+    const Q e = expq(qa * t), c = cosq(qw * t), s = sinq(qw * t);
+    Q out = Q(D) - (Q(C(0)) * z1 + Q(C(1)) * z2);  // y_inf
+    out += Q(C(0)) * e * (c * z1 + s * z2) + Q(C(1)) * e * (-s * z1 + c * z2);
+    for (std::size_t i = 0; i < rates.size(); ++i) {
+      const Q zi = Q(B(2 + static_cast<Eigen::Index>(i))) / Q(-rates[i]);
+      out += Q(C(2 + static_cast<Eigen::Index>(i))) * zi * (expq(Q(-rates[i]) * t) - Q(1));
+    }
+    return out;
+  }
+  [[nodiscard]] double peak() const {
+    using Q = __float128;
+    std::vector<std::pair<double, double>> grid;  // (|y|, t)
+    const double period = 2.0 * M_PI / w, t_end = 40.0 / -a;
+    for (double t = 0.0; t <= t_end; t += period / 400.0)
+      grid.emplace_back(static_cast<double>(fabsq(y(t))), t);
+    for (int j = 0; j <= 400; ++j) {
+      const double t = 1e-10 * std::pow(10.0, j / 50.0);  // 1e-10 .. 1e-2 s
+      grid.emplace_back(static_cast<double>(fabsq(y(t))), t);
+    }
+    std::sort(grid.rbegin(), grid.rend());
+    Q best = 0;
+    for (std::size_t i = 0; i < 6 && i < grid.size(); ++i) {
+      const double t0 = grid[i].second, d = std::max(period / 400.0, 0.5 * t0);
+      Q lo = std::max(0.0, t0 - d), hi = t0 + d;
+      const Q g = (sqrtq(Q(5)) - 1) / 2;
+      Q x1 = hi - g * (hi - lo), x2 = lo + g * (hi - lo), f1 = fabsq(y(x1)), f2 = fabsq(y(x2));
+      for (int it = 0; it < 200; ++it) {
+        if (f1 > f2)
+          hi = x2, x2 = x1, f2 = f1, x1 = hi - g * (hi - lo), f1 = fabsq(y(x1));
+        else
+          lo = x1, x1 = x2, f1 = f2, x2 = lo + g * (hi - lo), f2 = fabsq(y(x2));
+      }
+      best = std::max({best, f1, f2, fabsq(y(t0)), fabsq(y(0))});
+    }
+    return static_cast<double>(best);
+  }
+};
+
+}  // namespace
+
+TEST_CASE(
+    "step_peak on 30 stiff loops (an overshooting pair and modes 1e5 .. 1e7 times faster, "
+    "states scaled by powers of two): the bound covers the quad-precision peak and is within "
+    "1e-7 of it, the attained value is attained",
+    "[measures][step_peak]") {
+  // The peak comes at t ~ 3 s (or in the first microseconds) while ||A|| ~ 1e5 .. 1e7: the
+  // march's long steps and the attained value's e^{At} need ~25 squarings, which in double
+  // left e^{At}'s slow block ~1e-9 high, and A'P + PA = -I gave a metric whose bound was up to
+  // 5800 times the peak.
+  std::mt19937 rng(24);
+  std::uniform_real_distribution<double> uni(0.0, 1.0);
+  std::normal_distribution<double> nd;
+  double worst_gap = 0.0;
+  for (int trial = 0; trial < 30; ++trial) {
+    const int fast = 1 + trial % 3, n = 2 + fast;
+    StiffReference ref;
+    const double zeta = 0.2 + 0.5 * uni(rng);
+    ref.a = -zeta;
+    ref.w = std::sqrt(1.0 - zeta * zeta);
+    for (int i = 0; i < fast; ++i) ref.rates.push_back(std::pow(10.0, 5.0 + 2.0 * uni(rng)));
+    ref.B = VectorXd::NullaryExpr(n, [&] { return nd(rng); });
+    ref.C = VectorXd::NullaryExpr(n, [&] { return nd(rng); });
+    for (int i = 0; i < fast; ++i) ref.B(2 + i) *= ref.rates[static_cast<std::size_t>(i)];
+    MatrixXd A = MatrixXd::Zero(n, n);
+    A.block(0, 0, 2, 2) << ref.a, ref.w, -ref.w, ref.a;
+    for (int i = 0; i < fast; ++i) A(2 + i, 2 + i) = -ref.rates[static_cast<std::size_t>(i)];
+    // States scaled by powers of two over 2^-10 .. 2^10: an exact similarity.
+    VectorXd sc(n);
+    for (int i = 0; i < n; ++i) sc(i) = std::ldexp(1.0, static_cast<int>(-10 + 20 * uni(rng)));
+    ccs::StateSpace h;
+    h.A = sc.asDiagonal() * A * sc.cwiseInverse().asDiagonal();
+    h.B = sc.asDiagonal() * ref.B;
+    h.C = ref.C.transpose() * sc.cwiseInverse().asDiagonal();
+    h.D = MatrixXd::Zero(1, 1);
+    const ccs::StepPeak sp = ccs::step_peak(h, VectorXd::Ones(1));
+    const double truth = ref.peak();
+    INFO("trial " << trial << " n = " << n << " peak = " << sp.peak << " upper = " << sp.upper
+                  << " quad = " << truth << " at t = " << sp.time);
+    CHECK(sp.upper >= truth * (1.0 - 1e-15));
+    CHECK(sp.peak <= truth * (1.0 + 1e-15));
+    CHECK(sp.peak >= truth * (1.0 - 1e-14));  // measured 7.8e-16 below at most
+    // The march's rounding floor sets the gap (measured up to 5.7e-8; A'P + PA = -I: 5800).
+    CHECK(sp.upper <= truth * (1.0 + 1e-7));
+    worst_gap = std::max(worst_gap, sp.upper / truth - 1.0);
+  }
+  INFO("widest gap above the quad-precision peak: " << worst_gap);
+  CHECK(worst_gap > 0.0);
 }
 
 TEST_CASE(
