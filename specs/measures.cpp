@@ -21,6 +21,7 @@
 #include "plant_models/errors.h"
 #include "plant_models/lyapunov.h"
 #include "plant_models/stability.h"
+#include "specs/detail/accurate_exp.h"
 #include "specs/detail/double_double.h"
 #include "specs/detail/lyapunov_refine.h"
 
@@ -66,7 +67,7 @@ double sym_lambda_max(const MatrixXd& S) {
   return es.eigenvalues()(es.eigenvalues().size() - 1);
 }
 
-// The Lyapunov metric ||z||_P = sqrt(z'Pz), A'P + PA = -I. Along any trajectory of
+// The Lyapunov metric ||z||_P = sqrt(z'Pz), A'P + PA = -Q (make_metric). Along any trajectory of
 // z_dot = A z, V = z'Pz is non-increasing (checked: A'P + PA < 0 beyond its rounding), and
 // dV/dt <= -decay V.
 struct Metric {
@@ -138,10 +139,11 @@ Metric make_metric(const System& s, const char* fn) {
   return std::move(*mt);
 }
 
-// A matrix in double-double, X = hi + lo with |lo| <= ulp(hi) / 2 elementwise.
-struct DDMatrix {
-  MatrixXd hi, lo;
-};
+}  // namespace
+
+namespace specs_detail {
+
+namespace {
 
 void dd_renormalize(DDMatrix& X) {
   for (Index i = 0; i < X.hi.size(); ++i) specs_detail::two_sum(X.hi(i), X.lo(i), X.hi(i), X.lo(i));
@@ -186,23 +188,29 @@ DDMatrix dd_exp_taylor(const MatrixXd& M) {
   return sum;
 }
 
-// e^M to about eps of |e^M| elementwise. Eigen's scaling and squaring rounds its Pade
-// approximant of M / 2^s and squares it s times, and each squaring doubles the relative error
-// it is given (d(X^2) = X dX + dX X): the result is off by ~2^s eps ~ eps ||M||_1 of itself.
-// On a stiff loop ||M|| is the fast modes' while the slow modes are what the response shows:
-// at ||M|| = 2e7 the slow block came out 3.5e-10 high against 40-digit arithmetic. Here the
-// approximant (a Taylor series) and the squarings are in double-double, so the doubling acts
-// on errors of ~1e-32; only the final rounding to double remains. Without squarings (||M||_1
-// <= 1/8) Eigen's own approximant is that accurate already.
+}  // namespace
+
+// See specs/detail/accurate_exp.h.
 DDMatrix accurate_exp(const MatrixXd& M) {
+  // maxCoeff may pass over a NaN: finiteness is checked on the entries themselves.
   const double l1 = M.size() == 0 ? 0.0 : M.cwiseAbs().colwise().sum().maxCoeff();
-  if (!std::isfinite(l1)) throw NumericalError("measures: the matrix exponential overflowed");
+  if (!M.allFinite() || !(l1 <= 1e300))  // 8 l1 and the squarings must not overflow
+    throw NumericalError("measures: the matrix exponential overflowed");
   if (l1 <= 0.125) return {M.exp(), MatrixXd::Zero(M.rows(), M.cols())};
   const int squarings = static_cast<int>(std::ceil(std::log2(8.0 * l1)));
   DDMatrix X = dd_exp_taylor(std::ldexp(1.0, -squarings) * M);  // exact scaling
   for (int i = 0; i < squarings; ++i) X = dd_square(X);
   return X;
 }
+
+}  // namespace specs_detail
+
+namespace {
+
+using specs_detail::accurate_exp;
+using specs_detail::dd_exp_taylor;
+using specs_detail::dd_square;
+using specs_detail::DDMatrix;
 
 // Transition matrices e^{A h0 2^j}, computed on first use to about eps of their entries: at or
 // below the level jb where ||A h||_1 <= 1/8 by Eigen's approximant (no squaring), above it by

@@ -90,6 +90,6 @@ set_tests_properties("apps: pkm-model --cross-check reports agreement with MuJoC
 # loaded anyway).
 if(CCS_STATIC_SOLVERS AND ccs_static_archives AND NOT CCS_SANITIZE)
   add_test(NAME "apps: synthesize links no Fortran runtime and registers no printf hook"
-           COMMAND bash -c "! ${CMAKE_NM} \"$0\" | grep -E 'register_printf|_gfortrani_|quadmath'"
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/apps/no_fortran_runtime.sh ${CMAKE_NM}
                    $<TARGET_FILE:synthesize>)
 endif()

@@ -21,8 +21,8 @@ inline __attribute__((always_inline)) void two_sum(double a, double b, double& s
 /// for K terms. Chooses dd_gemm_fma() where the CPU has FMA, else dd_gemm_portable(); both
 /// give the same bits.
 /// Preconditions: hi and lo are A.rows() x B.cols(), A.cols() == B.rows(), sign is +1 or -1,
-/// and hi, lo, A and B are four different matrices (checked by assert; empty ones may share
-/// Eigen's null pointer).
+/// and neither A nor B is hi or lo (checked by assert; empty ones may share Eigen's null
+/// pointer). A and B may be the same matrix (a square: both are only read).
 void dd_gemm(Eigen::MatrixXd& hi, Eigen::MatrixXd& lo, const Eigen::MatrixXd& A,
              const Eigen::MatrixXd& B, double sign);
 
