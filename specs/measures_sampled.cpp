@@ -283,10 +283,8 @@ StepPeak step_peak_sampled(const SampledLoop& loop, const std::vector<int>& inpu
 
 namespace {
 
-// out = M e for a column-major rows x n matrix M, each row summed in column order (the same
-// sums whatever n is). For n up to 8 the column count is a compile-time constant, which lets
-// the compiler keep a row's sum in a register and vectorize across rows: the sampled step
-// peak's march does this product once or twice per period, tens of thousands of times.
+// See specs/detail/step_peak_sampled_march.h: the sampled step peak's march does this product
+// once or twice per period, tens of thousands of times.
 template <int N>
 void product_fixed(const double* col, Index rows, const double* e, double* out) {
   for (Index r = 0; r < rows; ++r) {
@@ -296,7 +294,10 @@ void product_fixed(const double* col, Index rows, const double* e, double* out) 
   }
 }
 
-void product_columns(const double* col, Index rows, Index n, const double* e, double* out) {
+}  // namespace
+
+void specs_detail::product_columns(const double* col, Index rows, Index n, const double* e,
+                                   double* out) {
   switch (n) {
     case 1:
       return product_fixed<1>(col, rows, e, out);
@@ -324,8 +325,6 @@ void product_columns(const double* col, Index rows, Index n, const double* e, do
     for (Index r = 0; r < rows; ++r) out[r] += col[r] * ej;
   }
 }
-
-}  // namespace
 
 StepPeak specs_detail::step_peak_sampled_march(const SampledLoop& loop,
                                                const std::vector<int>& inputs,

@@ -1,5 +1,6 @@
 #pragma once
-// Internal to specs/ and its tests: step_peak_sampled() with the march's shortcut selectable.
+// Internal to specs/ and its tests: step_peak_sampled() with the march's shortcut selectable, and
+// the march's product.
 
 #include <Eigen/Core>
 #include <vector>
@@ -17,5 +18,12 @@ namespace ccs::specs_detail {
                                                const std::vector<int>& outputs,
                                                const Eigen::VectorXd& input_scale, double rel_tol,
                                                bool settle_from_ends);
+
+/// out = M e for a column-major rows x n matrix M (col, its data), each row summed in column
+/// order, out[r] = ((M(r,0) e0 + M(r,1) e1) + M(r,2) e2) + ...: the same sums whatever n is, with
+/// n a compile-time constant up to 8 (a row's sum in a register, the rows vectorized). The
+/// tests compare it bit for bit with that textbook loop.
+void product_columns(const double* col, Eigen::Index rows, Eigen::Index n, const double* e,
+                     double* out);
 
 }  // namespace ccs::specs_detail
