@@ -285,11 +285,13 @@ namespace {
 
 // See specs/detail/step_peak_sampled_march.h: the sampled step peak's march does this product
 // once or twice per period, tens of thousands of times.
+// N > 0: the column count fixed at compile time; N = 0: n at run time.
 template <int N>
-void product_fixed(const double* col, Index rows, const double* e, double* out) {
+void product_fixed(const double* col, Index rows, Index n, const double* e, double* out) {
+  const Index cols = N > 0 ? N : n;
   for (Index r = 0; r < rows; ++r) {
     double sum = col[r] * e[0];
-    for (int j = 1; j < N; ++j) sum += col[j * rows + r] * e[j];
+    for (Index j = 1; j < cols; ++j) sum += col[j * rows + r] * e[j];
     out[r] = sum;
   }
 }
@@ -300,29 +302,23 @@ void specs_detail::product_columns(const double* col, Index rows, Index n, const
                                    double* out) {
   switch (n) {
     case 1:
-      return product_fixed<1>(col, rows, e, out);
+      return product_fixed<1>(col, rows, n, e, out);
     case 2:
-      return product_fixed<2>(col, rows, e, out);
+      return product_fixed<2>(col, rows, n, e, out);
     case 3:
-      return product_fixed<3>(col, rows, e, out);
+      return product_fixed<3>(col, rows, n, e, out);
     case 4:
-      return product_fixed<4>(col, rows, e, out);
+      return product_fixed<4>(col, rows, n, e, out);
     case 5:
-      return product_fixed<5>(col, rows, e, out);
+      return product_fixed<5>(col, rows, n, e, out);
     case 6:
-      return product_fixed<6>(col, rows, e, out);
+      return product_fixed<6>(col, rows, n, e, out);
     case 7:
-      return product_fixed<7>(col, rows, e, out);
+      return product_fixed<7>(col, rows, n, e, out);
     case 8:
-      return product_fixed<8>(col, rows, e, out);
+      return product_fixed<8>(col, rows, n, e, out);
     default:
-      break;
-  }
-  for (Index r = 0; r < rows; ++r) out[r] = col[r] * e[0];
-  for (Index j = 1; j < n; ++j) {
-    col += rows;
-    const double ej = e[j];
-    for (Index r = 0; r < rows; ++r) out[r] += col[r] * ej;
+      return product_fixed<0>(col, rows, n, e, out);
   }
 }
 
