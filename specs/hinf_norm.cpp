@@ -383,14 +383,7 @@ MatrixXd hamiltonian_candidate(const Sys& s, double gamma, const VectorXd& reg) 
 // and even the rounding of X itself, would swamp the margin. X, M11, M21, V and the Schur
 // complement are therefore carried as unevaluated sums hi + lo ("double-double"): every
 // product is accumulated by Dot2, with |error| <= (K eps)^2 sum |a||b| for K terms.
-struct DD {
-  MatrixXd hi, lo;
-  DD(Index r, Index c) : hi(MatrixXd::Zero(r, c)), lo(MatrixXd::Zero(r, c)) {}
-  explicit DD(const MatrixXd& h) : hi(h), lo(MatrixXd::Zero(h.rows(), h.cols())) {}
-  [[nodiscard]] MatrixXd value() const { return hi + lo; }
-  [[nodiscard]] MatrixXd abs() const { return hi.cwiseAbs() + lo.cwiseAbs(); }
-};
-
+using specs_detail::DD;  // specs/detail/double_double.h
 using specs_detail::two_sum;
 
 // C += sign * A B (sign = +1 or -1, exact to the Dot2 bound; specs/detail/double_double.h).
@@ -701,6 +694,14 @@ BrlCheck check_brl(const Sys& s, const DD& X, double gamma,
   return r;
 }
 
+// The stabilizing solution's candidate at gamma: SB02OD's, else the ordered Schur form's. Empty
+// if neither finds one; info is SB02OD's.
+MatrixXd stabilizing_candidate(const Sys& s, double gamma, const VectorXd& reg, int& info) {
+  MatrixXd X0 = riccati_candidate(s, gamma, reg, info);
+  if (X0.size() == 0) X0 = hamiltonian_candidate(s, gamma, reg);
+  return X0;
+}
+
 // Candidate by continuation in gamma, for a gamma so close to the norm that the Hamiltonian's
 // eigenvalues near the axis are within its rounding (a peak at w = 0 splits them only by
 // ~sqrt(gamma - norm)): the stabilizing solution at a gamma' farther from the norm, where the
@@ -713,8 +714,7 @@ std::optional<DD> continued_candidate(const Sys& s, double gamma, double lower,
     const double dj = d * std::pow(4.0, j);
     if (!(dj < 1e-2)) break;
     int info = 0;
-    MatrixXd X0 = riccati_candidate(s, lower * (1.0 + dj), reg, info);
-    if (X0.size() == 0) X0 = hamiltonian_candidate(s, lower * (1.0 + dj), reg);
+    const MatrixXd X0 = stabilizing_candidate(s, lower * (1.0 + dj), reg, info);
     if (X0.size() == 0) continue;
     DD X(X0);
     std::optional<BrlBlocks> blocks;
@@ -775,12 +775,12 @@ HinfCertificate certify(const Sys& s, double gamma, double lower) {
   VectorXd reg = VectorXd::Constant(sn.n, 0.2 * eps_max);
   for (int attempt = 0; attempt < 4; ++attempt) {
     int info = 0;
-    MatrixXd X0 = riccati_candidate(sn, gn, reg, info);
-    if (X0.size() == 0) X0 = hamiltonian_candidate(sn, gn, reg);
-    std::optional<DD> X_cont;
-    if (X0.size() == 0 && ln > 0.0 && ln < gn) X_cont = continued_candidate(sn, gn, ln, reg);
-    if (X0.size() == 0 && X_cont) X0 = X_cont->hi;
-    if (X0.size() == 0) {
+    std::optional<DD> X_start;
+    if (const MatrixXd X0 = stabilizing_candidate(sn, gn, reg, info); X0.size() != 0)
+      X_start.emplace(X0);
+    else if (ln > 0.0 && ln < gn)
+      X_start = continued_candidate(sn, gn, ln, reg);
+    if (!X_start) {
       cert.reason = fmt::format(
           "no stabilizing solution of the H-infinity Riccati equation at gamma = {:.17g} "
           "(SLICOT SB02OD info = {}): gamma is at or below the norm, or too close to it",
@@ -790,7 +790,7 @@ HinfCertificate certify(const Sys& s, double gamma, double lower) {
       continue;
     }
     // The fast refinement first; if it ended early and its X fails the check, refine on.
-    DD X = X_cont ? *X_cont : DD(X0);
+    DD X = std::move(*X_start);
     BrlCheck c;
     std::optional<BrlBlocks> blocks;  // brl_blocks at X, from the refinement
     if (newton_refine(sn, gn, reg, X, true, blocks)) {

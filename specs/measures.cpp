@@ -145,15 +145,15 @@ namespace specs_detail {
 
 namespace {
 
-void dd_renormalize(DDMatrix& X) {
+void dd_renormalize(DD& X) {
   for (Index i = 0; i < X.hi.size(); ++i) specs_detail::two_sum(X.hi(i), X.lo(i), X.hi(i), X.lo(i));
 }
 
 // X^2, to about (n eps)^2 of |X|^2: hi hi by Dot2 (specs_detail::dd_gemm), the cross terms in
 // double (they are eps of it).
-DDMatrix dd_square(const DDMatrix& X) {
+DD dd_square(const DD& X) {
   const Index n = X.hi.rows();
-  DDMatrix Y{MatrixXd::Zero(n, n), MatrixXd::Zero(n, n)};
+  DD Y(n, n);
   specs_detail::dd_gemm(Y.hi, Y.lo, X.hi, X.hi, 1.0);
   Y.lo.noalias() += X.hi * X.lo;
   Y.lo.noalias() += X.lo * X.hi;
@@ -163,12 +163,12 @@ DDMatrix dd_square(const DDMatrix& X) {
 
 // e^M for ||M||_1 <= 1/8 by its Taylor series in double-double, summed until a term is below
 // 1e-36 of the sum (at most 20 terms: (1/8)^21 / 21! < 2e-38).
-DDMatrix dd_exp_taylor(const MatrixXd& M) {
+DD dd_exp_taylor(const MatrixXd& M) {
   const Index n = M.rows();
-  DDMatrix sum{MatrixXd::Identity(n, n), MatrixXd::Zero(n, n)};
-  DDMatrix term = sum;
+  DD sum(MatrixXd::Identity(n, n));
+  DD term = sum;
   for (int k = 1; k <= 20; ++k) {
-    DDMatrix next{MatrixXd::Zero(n, n), MatrixXd::Zero(n, n)};
+    DD next(n, n);
     specs_detail::dd_gemm(next.hi, next.lo, term.hi, M, 1.0);
     next.lo.noalias() += term.lo * M;
     const double dk = k;
@@ -191,14 +191,14 @@ DDMatrix dd_exp_taylor(const MatrixXd& M) {
 }  // namespace
 
 // See specs/detail/accurate_exp.h.
-DDMatrix accurate_exp(const MatrixXd& M) {
+DD accurate_exp(const MatrixXd& M) {
   // maxCoeff may pass over a NaN: finiteness is checked on the entries themselves.
   const double l1 = M.size() == 0 ? 0.0 : M.cwiseAbs().colwise().sum().maxCoeff();
   if (!M.allFinite() || !(l1 <= 1e300))  // 8 l1 and the squarings must not overflow
     throw NumericalError("measures: the matrix exponential overflowed");
-  if (l1 <= 0.125) return {M.exp(), MatrixXd::Zero(M.rows(), M.cols())};
+  if (l1 <= 0.125) return DD(MatrixXd(M.exp()));
   const int squarings = static_cast<int>(std::ceil(std::log2(8.0 * l1)));
-  DDMatrix X = dd_exp_taylor(std::ldexp(1.0, -squarings) * M);  // exact scaling
+  DD X = dd_exp_taylor(std::ldexp(1.0, -squarings) * M);  // exact scaling
   for (int i = 0; i < squarings; ++i) X = dd_square(X);
   return X;
 }
@@ -208,9 +208,9 @@ DDMatrix accurate_exp(const MatrixXd& M) {
 namespace {
 
 using specs_detail::accurate_exp;
+using specs_detail::DD;
 using specs_detail::dd_exp_taylor;
 using specs_detail::dd_square;
-using specs_detail::DDMatrix;
 
 // Transition matrices e^{A h0 2^j}, computed on first use to about eps of their entries: at or
 // below the level jb where ||A h||_1 <= 1/8 by Eigen's approximant (no squaring), above it by
@@ -257,7 +257,7 @@ class DyadicSteps {
   double h0_;
   const Metric& mt_;
   int jb_ = kMinStep;
-  std::vector<DDMatrix> chain_;  // e^{A h(jb_ + k)}, k = 0, 1, ...
+  std::vector<DD> chain_;  // e^{A h(jb_ + k)}, k = 0, 1, ...
   std::map<int, MatrixXd> phi_;
   std::map<int, double> err_;
 };
@@ -544,7 +544,7 @@ StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_
     // sample and at the local maximum around it.
     // e^{At} z0 from accurate_exp: at t ~ the peak time ||A t|| is large on a stiff loop.
     auto state_at = [&](double tt) {
-      const DDMatrix E = accurate_exp(s.A * tt);
+      const DD E = accurate_exp(s.A * tt);
       return VectorXd(E.hi * z0 + E.lo * z0);
     };
     const VectorXd z_best = state_at(best_t);

@@ -5,12 +5,9 @@
 
 #include <Eigen/Core>
 
-namespace ccs::specs_detail {
+#include "specs/detail/double_double.h"
 
-/// A matrix in double-double: X = hi + lo, |lo| <= ulp(hi) / 2 elementwise.
-struct DDMatrix {
-  Eigen::MatrixXd hi, lo;
-};
+namespace ccs::specs_detail {
 
 /// e^M to about eps of |e^M| elementwise (hi, the rounded value; hi + lo to ~1e-25 of
 /// ||e^M|| on the tests' coupled stiff matrices). Eigen's scaling and squaring rounds its Pade
@@ -22,6 +19,6 @@ struct DDMatrix {
 /// sum) and the squarings are in double-double, so the doubling acts on errors of ~1e-32.
 /// With ||M||_1 <= 1/8 (no squaring) Eigen's own approximant is returned (lo = 0).
 /// @throws NumericalError if M holds NaN or inf or ||M||_1 > 1e300.
-[[nodiscard]] DDMatrix accurate_exp(const Eigen::MatrixXd& M);
+[[nodiscard]] DD accurate_exp(const Eigen::MatrixXd& M);
 
 }  // namespace ccs::specs_detail

@@ -7,6 +7,18 @@
 
 namespace ccs::specs_detail {
 
+/// A matrix in double-double: the unevaluated sum hi + lo (|lo| <= ulp(hi) / 2 elementwise once
+/// renormalized). The H-infinity certificate's X and blocks (hinf_norm.cpp) and the step peak's
+/// transition matrices (measures.cpp, accurate_exp.h) are carried so.
+struct DD {
+  Eigen::MatrixXd hi, lo;
+  DD(Eigen::Index r, Eigen::Index c)
+      : hi(Eigen::MatrixXd::Zero(r, c)), lo(Eigen::MatrixXd::Zero(r, c)) {}
+  explicit DD(const Eigen::MatrixXd& h) : hi(h), lo(Eigen::MatrixXd::Zero(h.rows(), h.cols())) {}
+  [[nodiscard]] Eigen::MatrixXd value() const { return hi + lo; }
+  [[nodiscard]] Eigen::MatrixXd abs() const { return hi.cwiseAbs() + lo.cwiseAbs(); }
+};
+
 /// TwoSum (Knuth): s = fl(a + b) and e with s + e = a + b exactly (no overflow). Shared by the
 /// product below and hinf_norm.cpp's double-double sums.
 inline __attribute__((always_inline)) void two_sum(double a, double b, double& s, double& e) {

@@ -66,7 +66,7 @@ TEST_CASE(
     for (int i = 0; i < n; ++i)
       for (int j = 0; j < n; ++j) V(i, j) = nd(rng) + (i == j ? 3.0 : 0.0);
     const MatrixXd M = std::pow(10.0, -2.0 + 3.0 * uni(rng)) * (V * D * V.inverse());
-    const ccs::specs_detail::DDMatrix E = ccs::specs_detail::accurate_exp(M);
+    const ccs::specs_detail::DD E = ccs::specs_detail::accurate_exp(M);
     const MatrixQ R = quad_exp(M);
     Q err = 0, err_eigen = 0, scale = 0;
     const MatrixXd Ee = M.exp();
@@ -107,7 +107,7 @@ TEST_CASE("accurate_exp refuses a matrix with NaN, inf or a norm above 1e300") {
   M(0, 1) = 1e301;
   CHECK_THROWS_AS(ccs::specs_detail::accurate_exp(M), ccs::NumericalError);
   M(0, 1) = -1.0;  // e^[[1, -1], [0, 1]] = e [[1, -1], [0, 1]]
-  const ccs::specs_detail::DDMatrix E = ccs::specs_detail::accurate_exp(M);
+  const ccs::specs_detail::DD E = ccs::specs_detail::accurate_exp(M);
   CHECK(E.hi(0, 0) == Approx(std::exp(1.0)).epsilon(1e-15));
   CHECK(E.hi(0, 1) == Approx(-std::exp(1.0)).epsilon(1e-15));
   CHECK(E.hi(1, 0) == 0.0);
