@@ -162,8 +162,9 @@ DD dd_square(const DD& X) {
 }
 
 // e^M for ||M||_1 <= 1/8 by its Taylor series in double-double, summed until a term is below
-// 1e-36 of the sum (at most 20 terms: (1/8)^21 / 21! < 2e-38).
-DD dd_exp_taylor(const MatrixXd& M) {
+// 1e-36 of the sum (at most 20 terms: (1/8)^21 / 21! < 2e-38). M = M + M_lo if M_lo is given
+// (M_lo's products with the terms' high parts in double: they are eps of the rest).
+DD dd_exp_taylor(const MatrixXd& M, const MatrixXd* M_lo = nullptr) {
   const Index n = M.rows();
   DD sum(MatrixXd::Identity(n, n));
   DD term = sum;
@@ -171,6 +172,7 @@ DD dd_exp_taylor(const MatrixXd& M) {
     DD next(n, n);
     specs_detail::dd_gemm(next.hi, next.lo, term.hi, M, 1.0);
     next.lo.noalias() += term.lo * M;
+    if (M_lo != nullptr) next.lo.noalias() += term.hi * *M_lo;
     const double dk = k;
     for (Index i = 0; i < next.hi.size(); ++i) {  // next / k: the remainder of hi / k is exact
       const double q = next.hi(i) / dk;
@@ -203,6 +205,24 @@ DD accurate_exp(const MatrixXd& M) {
   return X;
 }
 
+// See specs/detail/accurate_exp.h.
+DD accurate_exp(const MatrixXd& A, double t) {
+  const double a1 = A.size() == 0 ? 0.0 : A.cwiseAbs().colwise().sum().maxCoeff();
+  const double l1 = a1 * std::abs(t);
+  if (!A.allFinite() || !std::isfinite(t) || !(l1 <= 1e300))
+    throw NumericalError("measures: the matrix exponential overflowed");
+  // At ||A t||_1 <= 1/8 the rounding of A t moves e^{At} by ~eps/8 of its unit-sized entries.
+  if (l1 <= 0.125) return DD(MatrixXd((A * t).exp()));
+  const int squarings = static_cast<int>(std::ceil(std::log2(8.0 * l1)));
+  const double ts = std::ldexp(t, -squarings);  // exact
+  const Index n = A.rows();
+  MatrixXd M_hi = A * ts, M_lo(n, n);  // A ts = M_hi + M_lo exactly (fma's remainder)
+  for (Index i = 0; i < M_hi.size(); ++i) M_lo(i) = std::fma(A(i), ts, -M_hi(i));
+  DD X = dd_exp_taylor(M_hi, &M_lo);
+  for (int i = 0; i < squarings; ++i) X = dd_square(X);
+  return X;
+}
+
 }  // namespace specs_detail
 
 namespace {
@@ -210,6 +230,7 @@ namespace {
 using specs_detail::accurate_exp;
 using specs_detail::DD;
 using specs_detail::dd_exp_taylor;
+using specs_detail::dd_gemm;
 using specs_detail::dd_square;
 
 // Transition matrices e^{A h0 2^j}, computed on first use to about eps of their entries: at or
@@ -386,6 +407,46 @@ double h2_norm(const StateSpace& H) {
   return std::sqrt(std::max(0.5 * (tc + to), 0.0));
 }
 
+namespace {
+
+// The step's steady state z0 = A^-1 B u (A Hurwitz, so invertible) and y_inf = D u - C z0, both
+// in double-double. LU alone leaves z0 off by ~cond(A) eps, and that error shifts y(t) by C dz
+// at every t: on a stiff coupled loop (cond(A) ~ 1e9) the attained value came out above the
+// true sup and the march started from another state. Two steps of iterative refinement with
+// the residual B u - A z0 in double-double (dd_gemm) bring z0 to ~(cond(A) eps)^2 relative
+// (Higham, Accuracy and Stability, sec. 12.1), well below an ulp for cond(A) < 1e12.
+struct SteadyState {
+  VectorXd z_hi, z_lo, y_hi, y_lo;
+};
+
+SteadyState steady_state(const System& s, const VectorXd& u) {
+  const Eigen::PartialPivLU<MatrixXd> lu(s.A);
+  const MatrixXd um = u;
+  MatrixXd bu_hi = MatrixXd::Zero(s.n, 1), bu_lo = MatrixXd::Zero(s.n, 1);
+  dd_gemm(bu_hi, bu_lo, s.B, um, 1.0);
+  MatrixXd z_hi = lu.solve(bu_hi), z_lo = MatrixXd::Zero(s.n, 1);
+  MatrixXd r_hi(s.n, 1), r_lo(s.n, 1);
+  for (int step = 0; step < 2; ++step) {
+    r_hi = bu_hi;
+    r_lo = bu_lo;
+    dd_gemm(r_hi, r_lo, s.A, z_hi, -1.0);
+    dd_gemm(r_hi, r_lo, s.A, z_lo, -1.0);
+    const VectorXd dz = lu.solve(r_hi + r_lo);
+    for (Index i = 0; i < s.n; ++i) {
+      double sum = 0.0, err = 0.0;
+      specs_detail::two_sum(z_hi(i), dz(i), sum, err);
+      specs_detail::two_sum(sum, z_lo(i) + err, z_hi(i), z_lo(i));
+    }
+  }
+  MatrixXd y_hi = MatrixXd::Zero(s.p, 1), y_lo = MatrixXd::Zero(s.p, 1);
+  dd_gemm(y_hi, y_lo, s.D, um, 1.0);
+  dd_gemm(y_hi, y_lo, s.C, z_hi, -1.0);
+  dd_gemm(y_hi, y_lo, s.C, z_lo, -1.0);
+  return {z_hi, z_lo, y_hi, y_lo};
+}
+
+}  // namespace
+
 StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_tol,
                    bool polish_peak) {
   check_rel_tol(rel_tol, "step_peak");
@@ -402,10 +463,10 @@ StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_
     return out;
   }
   // y(t) = y_inf + C z(t), z(t) = e^{At} z0, z0 = A^-1 B u.
-  const Eigen::PartialPivLU<MatrixXd> lu(s.A);
-  const VectorXd z0 = lu.solve(s.B * u);
-  const VectorXd yinf = Du - s.C * z0;
-  out.final_value = yinf.norm();
+  const SteadyState ss = steady_state(s, u);
+  const VectorXd& z0 = ss.z_hi;
+  const VectorXd& yinf = ss.y_hi;
+  out.final_value = (ss.y_hi + ss.y_lo).norm();
   const Metric mt = make_metric(s, "step_peak");
   const double kC = mt.kappa(s.C);
   const MatrixXd A2 = s.A * s.A;
@@ -543,12 +604,25 @@ StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_
     // The attained value, recomputed from e^{A t} directly (not from the march), at the best
     // sample and at the local maximum around it.
     // e^{At} z0 from accurate_exp: at t ~ the peak time ||A t|| is large on a stiff loop.
-    auto state_at = [&](double tt) {
-      const DD E = accurate_exp(s.A * tt);
-      return VectorXd(E.hi * z0 + E.lo * z0);
+    // y_inf + C e^{At} z0 is summed in double-double (z0 and y_inf are double-double too):
+    // before the peak y_inf and C e^{At} z0 nearly cancel on a stiff loop.
+    MatrixXd w_hi(s.n, 1), w_lo(s.n, 1), y_hi(s.p, 1), y_lo(s.p, 1);
+    const MatrixXd z0_hi = ss.z_hi, z0_lo = ss.z_lo;
+    auto response_at = [&](double tt) {  // leaves e^{At} z0 in w_hi + w_lo, returns ||y(t)||
+      const DD E = accurate_exp(s.A, tt);
+      w_hi.setZero();
+      w_lo.setZero();
+      dd_gemm(w_hi, w_lo, E.hi, z0_hi, 1.0);
+      dd_gemm(w_hi, w_lo, E.hi, z0_lo, 1.0);
+      dd_gemm(w_hi, w_lo, E.lo, z0_hi, 1.0);
+      y_hi = ss.y_hi;
+      y_lo = ss.y_lo;
+      dd_gemm(y_hi, y_lo, s.C, w_hi, 1.0);
+      dd_gemm(y_hi, y_lo, s.C, w_lo, 1.0);
+      return (y_hi + y_lo).norm();
     };
-    const VectorXd z_best = state_at(best_t);
-    out.peak = (yinf + s.C * z_best).norm();
+    out.peak = response_at(best_t);
+    const VectorXd z_best = w_hi;
     if (polish_peak) {
       // The maximum is located by a golden section on the Taylor series of the response around
       // the best sample, y(best_t + tau) = y_inf + sum_k tau^k C A^k z_best / k!, where
@@ -568,7 +642,7 @@ StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_
         }
       }
       VectorXd y_tau(s.p);
-      auto exact = [&](double tt) { return (yinf + s.C * state_at(tt)).norm(); };
+      auto exact = [&](double tt) { return response_at(tt); };
       auto located = [&](double tt) {
         if (!taylor) return exact(tt);
         const double tau = tt - best_t;

@@ -62,6 +62,12 @@ struct StepPeak {
 /// damped loops (damping ratio 1e-4 and below) need ~1/zeta samples, not millions. The
 /// transition matrices of the long steps, and e^{At} of the attained value, are squared in
 /// double-double (a double scaling and squaring is off by ~eps ||A t||, 1e-9 on a stiff loop).
+/// The attained value's A t is not rounded (accurate_exp(A, t)), and z0 = A^-1 B u and y_inf
+/// are refined to double-double (a residual in double-double, two steps): on a stiff loop whose
+/// modes are coupled either rounding alone had moved the attained value by up to 5e-10, above
+/// the true sup (tests/specs: 24 such loops against their closed form in quad precision).
+/// There the march itself declines about half the loops (its single quadratic metric is
+/// conditioned like the coupling: more than 5e6 samples) and its bound is loose (up to 67 %).
 /// The floating-point error of the exact-step propagation is bounded (first order, per step)
 /// and added to every sampled value; where that error alone keeps an interval above the best
 /// sample, halving stops once the curvature term is below it, and the interval's bound is

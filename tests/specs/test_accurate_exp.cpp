@@ -22,13 +22,14 @@ namespace {
 using Q = __float128;
 using MatrixQ = Eigen::Matrix<Q, Eigen::Dynamic, Eigen::Dynamic>;
 
-MatrixQ quad_exp(const MatrixXd& M) {
+// e^{M t} with M t formed in quad (t = 1: e^M).
+MatrixQ quad_exp(const MatrixXd& M, double t = 1.0) {
   const Eigen::Index n = M.rows();
-  const double l1 = M.cwiseAbs().colwise().sum().maxCoeff();
+  const double l1 = M.cwiseAbs().colwise().sum().maxCoeff() * std::abs(t);
   const int s = std::max(0, static_cast<int>(std::ceil(std::log2(l1 * 64.0))));
   MatrixQ X(n, n);
   for (Eigen::Index i = 0; i < n; ++i)
-    for (Eigen::Index j = 0; j < n; ++j) X(i, j) = ldexpq(Q(M(i, j)), -s);
+    for (Eigen::Index j = 0; j < n; ++j) X(i, j) = ldexpq(Q(M(i, j)) * Q(t), -s);
   MatrixQ sum = MatrixQ::Identity(n, n), term = MatrixQ::Identity(n, n);
   const auto product = [n](const MatrixQ& a, const MatrixQ& b) {
     MatrixQ c = MatrixQ::Zero(n, n);
@@ -98,6 +99,46 @@ TEST_CASE(
   CHECK(worst_eigen > 1e-12);  // the cases are hard: a double exponential fails them
 }
 
+TEST_CASE(
+    "accurate_exp(A, t) is within 1e-27 ||A t||_1 of the quad-precision e^{At} on 60 coupled "
+    "stiff matrices and arbitrary t, where e^{fl(A t)} is off by ~eps ||A t|| in the slow modes") {
+  std::mt19937 rng(27);
+  std::uniform_real_distribution<double> uni(0.0, 1.0);
+  std::normal_distribution<double> nd;
+  double worst = 0.0, worst_rounded = 0.0;
+  for (int trial = 0; trial < 60; ++trial) {
+    const int n = 2 + trial % 5;
+    MatrixXd D = MatrixXd::Zero(n, n);
+    const double zeta = 0.1 + 0.8 * uni(rng), w = 0.5 + uni(rng);
+    D.block(0, 0, 2, 2) << -zeta * w, w, -w, -zeta * w;
+    for (int i = 2; i < n; ++i) D(i, i) = -std::pow(10.0, 7.0 * uni(rng));
+    MatrixXd V(n, n);
+    for (int i = 0; i < n; ++i)
+      for (int j = 0; j < n; ++j) V(i, j) = nd(rng) + (i == j ? 3.0 : 0.0);
+    const MatrixXd A = V * D * V.inverse();
+    const double t = std::pow(10.0, -2.0 + 3.0 * uni(rng));  // not a power of two
+    const ccs::specs_detail::DD E = ccs::specs_detail::accurate_exp(A, t);
+    const ccs::specs_detail::DD Er = ccs::specs_detail::accurate_exp(MatrixXd(A * t));
+    const MatrixQ R = quad_exp(A, t);
+    Q err = 0, err_rounded = 0, scale = 0;
+    for (int i = 0; i < n; ++i)
+      for (int j = 0; j < n; ++j) {
+        scale = std::max(scale, fabsq(R(i, j)));
+        err = std::max(err, fabsq(Q(E.hi(i, j)) + Q(E.lo(i, j)) - R(i, j)));
+        err_rounded = std::max(err_rounded, fabsq(Q(Er.hi(i, j)) + Q(Er.lo(i, j)) - R(i, j)));
+      }
+    const double l1 = A.cwiseAbs().colwise().sum().maxCoeff() * t;
+    const double rel = static_cast<double>(err / scale);
+    INFO("trial " << trial << ", n = " << n << ", ||A t||_1 = " << l1 << ": accurate_exp(A, t) "
+                  << rel << ", of the rounded A t " << static_cast<double>(err_rounded / scale));
+    if (l1 > 0.125) CHECK(rel <= 1e-27 * l1);
+    worst = std::max(worst, rel);
+    worst_rounded = std::max(worst_rounded, static_cast<double>(err_rounded / scale));
+  }
+  INFO("worst: accurate_exp(A, t) " << worst << ", accurate_exp(fl(A t)) " << worst_rounded);
+  CHECK(worst_rounded > 1e-12);  // the rounding of A t is what this overload removes
+}
+
 TEST_CASE("accurate_exp refuses a matrix with NaN, inf or a norm above 1e300") {
   MatrixXd M = MatrixXd::Identity(2, 2);
   M(0, 1) = std::nan("");
@@ -106,9 +147,20 @@ TEST_CASE("accurate_exp refuses a matrix with NaN, inf or a norm above 1e300") {
   CHECK_THROWS_AS(ccs::specs_detail::accurate_exp(M), ccs::NumericalError);
   M(0, 1) = 1e301;
   CHECK_THROWS_AS(ccs::specs_detail::accurate_exp(M), ccs::NumericalError);
+  // The (A, t) form: the same refusals, of t too.
+  CHECK_THROWS_AS(ccs::specs_detail::accurate_exp(M, 1.0), ccs::NumericalError);
+  M(0, 1) = 1e150;
+  CHECK_THROWS_AS(ccs::specs_detail::accurate_exp(M, 1e151), ccs::NumericalError);
   M(0, 1) = -1.0;  // e^[[1, -1], [0, 1]] = e [[1, -1], [0, 1]]
+  CHECK_THROWS_AS(ccs::specs_detail::accurate_exp(M, std::nan("")), ccs::NumericalError);
+  CHECK_THROWS_AS(ccs::specs_detail::accurate_exp(M, INFINITY), ccs::NumericalError);
   const ccs::specs_detail::DD E = ccs::specs_detail::accurate_exp(M);
   CHECK(E.hi(0, 0) == Approx(std::exp(1.0)).epsilon(1e-15));
   CHECK(E.hi(0, 1) == Approx(-std::exp(1.0)).epsilon(1e-15));
   CHECK(E.hi(1, 0) == 0.0);
+  const ccs::specs_detail::DD Et =
+      ccs::specs_detail::accurate_exp(M, 3.0);  // e^3 [[1, -3], [0, 1]]
+  CHECK(Et.hi(0, 0) == Approx(std::exp(3.0)).epsilon(1e-15));
+  CHECK(Et.hi(0, 1) == Approx(-3.0 * std::exp(3.0)).epsilon(1e-15));
+  CHECK(Et.hi(1, 0) == 0.0);
 }

@@ -12,6 +12,7 @@
 #include <random>
 #include <unsupported/Eigen/MatrixFunctions>
 
+#include "plant_models/errors.h"
 #include "plant_models/state_space.h"
 #include "random_systems.h"
 #include "specs/measures.h"
@@ -266,4 +267,110 @@ TEST_CASE(
              << polished_higher);
   CHECK(loops >= 100);
   CHECK(polished_higher > 0);  // the polish does something, so the comparison means something
+}
+
+namespace {
+
+// A unimodular integer matrix V = L U (L unit lower, U unit upper triangular, entries in
+// {-1, 0, 1}) and its integer inverse, so that a modal system carried through V stays exact in
+// double (checked by the caller) and the block-diagonal closed form above is its reference.
+std::pair<MatrixXd, MatrixXd> unimodular(int n, std::mt19937& rng) {
+  std::uniform_int_distribution<int> pick(-1, 1);
+  MatrixXd L = MatrixXd::Identity(n, n), U = MatrixXd::Identity(n, n);
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < i; ++j) L(i, j) = pick(rng), U(j, i) = pick(rng);
+  const MatrixXd V = L * U;
+  const MatrixXd Vinv = (U.inverse() * L.inverse()).array().round().matrix();
+  return {V, Vinv};
+}
+
+// x rounded to `bits` significant bits: a value whose products with small integers and sums
+// with other such values stay exact in double.
+double short_mantissa(double x, int bits) {
+  int e = 0;
+  std::frexp(x, &e);
+  return std::ldexp(std::round(std::ldexp(x, bits - e)), e - bits);
+}
+
+}  // namespace
+
+TEST_CASE(
+    "step_peak on 24 coupled stiff loops (the stiff pair and fast modes mixed by an integer "
+    "similarity, cond(A) up to ~1e9): the attained value is never above the quad-precision "
+    "peak, the bound never below it",
+    "[measures][step_peak]") {
+  // A = V D V^-1 with D block-diagonal. Two roundings had moved step_peak's response by up to
+  // 5e-10 relative, either way, here: z0 = A^-1 B u solved in double (off by ~cond(A) eps;
+  // now refined with a double-double residual), and A t rounded to double before e^{At} (an
+  // entry's eps of the fast rate is a large change of the slow mode; now A t is carried
+  // exactly). Either alone fails the attained value's checks below. The system is exact in
+  // double, so the closed-form reference of its modal form is the reference of the system
+  // step_peak sees.
+  std::mt19937 rng(26);
+  std::uniform_real_distribution<double> uni(0.0, 1.0);
+  std::normal_distribution<double> nd;
+  double worst_gap = 0.0, worst_above = -1.0;
+  int evaluated = 0, declined = 0;
+  for (int trial = 0; trial < 24; ++trial) {
+    const int fast = 1 + trial % 3, n = 2 + fast;
+    StiffReference ref;
+    const double zeta = (13.0 + std::floor(32.0 * uni(rng))) / 64.0;
+    ref.a = -zeta;
+    ref.w = short_mantissa(std::sqrt(1.0 - zeta * zeta), 10);
+    for (int i = 0; i < fast; ++i)
+      ref.rates.push_back(short_mantissa(std::pow(10.0, 5.0 + 2.0 * uni(rng)), 8));
+    ref.B = VectorXd::NullaryExpr(n, [&] { return short_mantissa(nd(rng), 12); });
+    ref.C = VectorXd::NullaryExpr(n, [&] { return short_mantissa(nd(rng), 12); });
+    for (int i = 0; i < fast; ++i) ref.B(2 + i) *= ref.rates[static_cast<std::size_t>(i)];
+    MatrixXd Dm = MatrixXd::Zero(n, n);
+    Dm.block(0, 0, 2, 2) << ref.a, ref.w, -ref.w, ref.a;
+    for (int i = 0; i < fast; ++i) Dm(2 + i, 2 + i) = -ref.rates[static_cast<std::size_t>(i)];
+    const auto [V, Vinv] = unimodular(n, rng);
+    REQUIRE((V * Vinv - MatrixXd::Identity(n, n)).cwiseAbs().maxCoeff() == 0.0);
+    ccs::StateSpace h;
+    h.A = V * Dm * Vinv;  // z = V z_modal
+    h.B = V * ref.B;
+    h.C = ref.C.transpose() * Vinv;
+    h.D = MatrixXd::Zero(1, 1);
+    // Exactness: the same products in quad precision.
+    using Q = __float128;
+    for (int i = 0; i < n; ++i) {
+      Q b = 0, c = 0;
+      for (int k = 0; k < n; ++k) b += Q(V(i, k)) * Q(ref.B(k)), c += Q(ref.C(k)) * Q(Vinv(k, i));
+      REQUIRE(Q(h.B(i)) == b);
+      REQUIRE(Q(h.C(0, i)) == c);
+      for (int j = 0; j < n; ++j) {
+        Q s = 0;
+        for (int k = 0; k < n; ++k)
+          for (int l = 0; l < n; ++l) s += Q(V(i, k)) * Q(Dm(k, l)) * Q(Vinv(l, j));
+        REQUIRE(Q(h.A(i, j)) == s);
+      }
+    }
+    const double cond =
+        h.A.jacobiSvd().singularValues()(0) / h.A.jacobiSvd().singularValues()(n - 1);
+    ccs::StepPeak sp;
+    try {
+      sp = ccs::step_peak(h, VectorXd::Ones(1));
+    } catch (const ccs::NumericalError& e) {
+      // A loop the march cannot bound within its sample budget is declined, not misreported.
+      // Here that is 13 of the 24: the march's single quadratic metric is conditioned like the
+      // coupling, so its envelope stays above the peak for long and its steps stay short.
+      INFO("trial " << trial << " declined: " << e.what());
+      ++declined;
+      continue;
+    }
+    ++evaluated;
+    const double truth = ref.peak();
+    INFO("trial " << trial << " n = " << n << " cond(A) = " << cond << " peak = " << sp.peak
+                  << " upper = " << sp.upper << " quad = " << truth << " at t = " << sp.time);
+    CHECK(sp.upper >= truth * (1.0 - 1e-15));
+    CHECK(sp.peak <= truth * (1.0 + 1e-15));
+    CHECK(sp.peak >= truth * (1.0 - 1e-14));
+    worst_gap = std::max(worst_gap, sp.upper / truth - 1.0);
+    worst_above = std::max(worst_above, sp.peak / truth - 1.0);
+  }
+  INFO(evaluated << " evaluated, " << declined << " declined; widest gap " << worst_gap
+                 << ", attained value at most " << worst_above << " above the quad peak");
+  CHECK(evaluated >= 10);  // measured 11
+  CHECK(worst_gap > 0.0);
 }
