@@ -92,11 +92,11 @@ struct Metric {
 };
 
 // The metric of A'P + PA = -Q for a diagonal Q > 0, checked; nullopt if the check fails.
-std::optional<Metric> metric_for(const System& s, const VectorXd& q) {
+// The metric of a candidate P, if it passes the check that A'P + PA < 0 beyond its rounding.
+std::optional<Metric> metric_checked(const System& s, const MatrixXd& P) {
   const Index n = s.n;
   Metric mt;
-  mt.P = solve_lyapunov(s.A.transpose(), MatrixXd(q.asDiagonal())).X;
-  mt.P = (0.5 * (mt.P + mt.P.transpose())).eval();
+  mt.P = (0.5 * (P + P.transpose())).eval();
   MatrixXd N = s.A.transpose() * mt.P;
   N = (N + N.transpose()).eval();
   const MatrixXd aAP = s.A.cwiseAbs().transpose() * mt.P.cwiseAbs();
@@ -115,13 +115,36 @@ std::optional<Metric> metric_for(const System& s, const VectorXd& q) {
   return mt;
 }
 
+std::optional<Metric> metric_for(const System& s, const VectorXd& q) {
+  return metric_checked(s, solve_lyapunov(s.A.transpose(), MatrixXd(q.asDiagonal())).X);
+}
+
+// P = Re(W^H W), W = V^-1 for A's eigenvectors V (unit columns): ||z||_P is the Euclidean norm
+// of z's modal coordinates, so A'P + PA = W^H 2 Re(Lambda) W decays at the slowest mode's rate
+// and cond(P) = cond(V)^2 whatever the modes' rates. Empty if V is too ill-conditioned
+// (rcond < 1e-8, a nearly defective A) to be worth the check.
+std::optional<Metric> modal_metric(const System& s) {
+  const Eigen::EigenSolver<MatrixXd> es(s.A);
+  if (es.info() != Eigen::Success) return std::nullopt;
+  const Eigen::PartialPivLU<Eigen::MatrixXcd> lu(es.eigenvectors());
+  if (!(lu.rcond() > 1e-8)) return std::nullopt;
+  const Eigen::MatrixXcd W = lu.inverse();
+  MatrixXd P = (W.adjoint() * W).real();
+  const double scale = P.cwiseAbs().maxCoeff();
+  if (!(scale > 0.0) || !std::isfinite(scale)) return std::nullopt;
+  return metric_checked(s, P / scale);
+}
+
 // The Lyapunov metric: A'P + PA = -I, or where that P is badly conditioned (a stiff loop: fast
 // modes' P entries are 1/(2 rate), the slow ones' 1/(2 decay)), A'P + PA = -Q with Q = diag(P)^-1
 // from the first solution, which brings P's diagonal near one: every error bound here maps a
 // state error into the metric through sqrt(cond P), and the tail and curvature bounds through
 // kappa, so on a loop with modes 1e6 times apart the first metric made the upper bound
-// thousands of times the peak (tests/specs/test_step_peak_certified.cpp). Any Q > 0 gives a
-// valid metric (the check above); the better conditioned one is taken.
+// thousands of times the peak (tests/specs/test_step_peak_certified.cpp). Where the modes are
+// coupled (A = V D V^-1 with fast and slow D) neither Q helps (sqrt(cond P) 4e3..1e7 on the
+// coupled test loops, which then needed more than 5e6 samples or gave bounds 67 % high); the
+// modal metric (modal_metric) is then tried too (sqrt(cond P) ~ cond(V): 8..8e3 there). Any
+// P > 0 that passes the check is a valid metric; the best conditioned one is taken.
 Metric make_metric(const System& s, const char* fn) {
   std::optional<Metric> mt = metric_for(s, VectorXd::Ones(s.n));
   if (!mt)
@@ -135,6 +158,10 @@ Metric make_metric(const System& s, const char* fn) {
       std::optional<Metric> scaled = metric_for(s, q / q.maxCoeff());
       if (scaled && scaled->cond_sqrt < mt->cond_sqrt) mt = std::move(scaled);
     }
+  }
+  if (mt->cond_sqrt > 1e2) {
+    std::optional<Metric> modal = modal_metric(s);
+    if (modal && modal->cond_sqrt < mt->cond_sqrt) mt = std::move(modal);
   }
   return std::move(*mt);
 }

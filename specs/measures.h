@@ -50,8 +50,9 @@ struct StepPeak {
 /// Method (see measures.cpp): y(t) = y_inf + C z(t), z(t) = e^{At} A^-1 B u, is sampled
 /// exactly on an adaptive grid of dyadic steps. Two bounds make the result rigorous, both
 /// from the Lyapunov metric V(z) = z'Pz, A'P + PA = -Q with Q = I, or Q = diag(P)^-1 of that
-/// first solution where it is better conditioned (a stiff loop; checked negative definite
-/// beyond its rounding): V never increases along a trajectory, so
+/// first solution, or the modal metric below, whichever is best conditioned (a stiff loop;
+/// A'P + PA checked negative definite beyond its rounding): V never increases along a
+/// trajectory, so
 ///   (i)  on [t, t + h]:  ||y|| <= max(||y(t)||, ||y(t+h)||) + h^2/8 M
 ///        (the linear-interpolation error bound), with sup ||y''|| <= M the smaller of
 ///        kappa ||A^2 z(t)||_P (kappa = max ||C z|| over V(z) = 1) and the Taylor bound
@@ -66,8 +67,11 @@ struct StepPeak {
 /// are refined to double-double (a residual in double-double, two steps): on a stiff loop whose
 /// modes are coupled either rounding alone had moved the attained value by up to 5e-10, above
 /// the true sup (tests/specs: 24 such loops against their closed form in quad precision).
-/// There the march itself declines about half the loops (its single quadratic metric is
-/// conditioned like the coupling: more than 5e6 samples) and its bound is loose (up to 67 %).
+/// There the Lyapunov metrics are conditioned like the coupling (sqrt(cond P) up to 1e7), and
+/// the march declined half those loops (more than 5e6 samples) and bounded the others up to 67 %
+/// high; where they are badly conditioned the modal metric P = Re(V^-H V^-1) (V: A's
+/// eigenvectors, sqrt(cond P) = cond V) is tried as well and the best conditioned one that
+/// passes the check is used: every test loop bounded, within 3.9e-5.
 /// The floating-point error of the exact-step propagation is bounded (first order, per step)
 /// and added to every sampled value; where that error alone keeps an interval above the best
 /// sample, halving stops once the curvature term is below it, and the interval's bound is

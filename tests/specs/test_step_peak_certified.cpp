@@ -296,8 +296,8 @@ double short_mantissa(double x, int bits) {
 
 TEST_CASE(
     "step_peak on 24 coupled stiff loops (the stiff pair and fast modes mixed by an integer "
-    "similarity, cond(A) up to ~1e9): the attained value is never above the quad-precision "
-    "peak, the bound never below it",
+    "similarity, cond(A) up to ~1e8): the attained value is the quad-precision peak, the bound "
+    "covers it and is within 1e-4 of it, and no loop is declined",
     "[measures][step_peak]") {
   // A = V D V^-1 with D block-diagonal. Two roundings had moved step_peak's response by up to
   // 5e-10 relative, either way, here: z0 = A^-1 B u solved in double (off by ~cond(A) eps;
@@ -353,8 +353,8 @@ TEST_CASE(
       sp = ccs::step_peak(h, VectorXd::Ones(1));
     } catch (const ccs::NumericalError& e) {
       // A loop the march cannot bound within its sample budget is declined, not misreported.
-      // Here that is 13 of the 24: the march's single quadratic metric is conditioned like the
-      // coupling, so its envelope stays above the peak for long and its steps stay short.
+      // With the Lyapunov metrics alone that was 13 of the 24 (sqrt(cond P) up to 1e7: the
+      // envelope stayed above the peak and the steps short); the modal metric bounds them all.
       INFO("trial " << trial << " declined: " << e.what());
       ++declined;
       continue;
@@ -366,11 +366,13 @@ TEST_CASE(
     CHECK(sp.upper >= truth * (1.0 - 1e-15));
     CHECK(sp.peak <= truth * (1.0 + 1e-15));
     CHECK(sp.peak >= truth * (1.0 - 1e-14));
+    // Measured up to 3.9e-5 (the Lyapunov metrics alone: up to 0.67).
+    CHECK(sp.upper <= truth * (1.0 + 1e-4));
     worst_gap = std::max(worst_gap, sp.upper / truth - 1.0);
     worst_above = std::max(worst_above, sp.peak / truth - 1.0);
   }
   INFO(evaluated << " evaluated, " << declined << " declined; widest gap " << worst_gap
                  << ", attained value at most " << worst_above << " above the quad peak");
-  CHECK(evaluated >= 10);  // measured 11
+  CHECK(declined == 0);  // 13 with the Lyapunov metrics alone
   CHECK(worst_gap > 0.0);
 }
