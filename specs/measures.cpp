@@ -446,25 +446,34 @@ struct SteadyState {
   VectorXd z_hi, z_lo, y_hi, y_lo;
 };
 
+// x_hi + x_lo = A^-1 (b_hi + b_lo) to ~(cond(A) eps)^2 (lu: A's factorization).
+void refined_solve(const Eigen::PartialPivLU<MatrixXd>& lu, const MatrixXd& A, const MatrixXd& b_hi,
+                   const MatrixXd& b_lo, MatrixXd& x_hi, MatrixXd& x_lo) {
+  const Index n = A.rows();
+  x_hi = lu.solve(b_hi);
+  x_lo = MatrixXd::Zero(n, 1);
+  MatrixXd r_hi(n, 1), r_lo(n, 1);
+  for (int step = 0; step < 2; ++step) {
+    r_hi = b_hi;
+    r_lo = b_lo;
+    dd_gemm(r_hi, r_lo, A, x_hi, -1.0);
+    dd_gemm(r_hi, r_lo, A, x_lo, -1.0);
+    const VectorXd dx = lu.solve(r_hi + r_lo);
+    for (Index i = 0; i < n; ++i) {
+      double sum = 0.0, err = 0.0;
+      specs_detail::two_sum(x_hi(i), dx(i), sum, err);
+      specs_detail::two_sum(sum, x_lo(i) + err, x_hi(i), x_lo(i));
+    }
+  }
+}
+
 SteadyState steady_state(const System& s, const VectorXd& u) {
   const Eigen::PartialPivLU<MatrixXd> lu(s.A);
   const MatrixXd um = u;
   MatrixXd bu_hi = MatrixXd::Zero(s.n, 1), bu_lo = MatrixXd::Zero(s.n, 1);
   dd_gemm(bu_hi, bu_lo, s.B, um, 1.0);
-  MatrixXd z_hi = lu.solve(bu_hi), z_lo = MatrixXd::Zero(s.n, 1);
-  MatrixXd r_hi(s.n, 1), r_lo(s.n, 1);
-  for (int step = 0; step < 2; ++step) {
-    r_hi = bu_hi;
-    r_lo = bu_lo;
-    dd_gemm(r_hi, r_lo, s.A, z_hi, -1.0);
-    dd_gemm(r_hi, r_lo, s.A, z_lo, -1.0);
-    const VectorXd dz = lu.solve(r_hi + r_lo);
-    for (Index i = 0; i < s.n; ++i) {
-      double sum = 0.0, err = 0.0;
-      specs_detail::two_sum(z_hi(i), dz(i), sum, err);
-      specs_detail::two_sum(sum, z_lo(i) + err, z_hi(i), z_lo(i));
-    }
-  }
+  MatrixXd z_hi, z_lo;
+  refined_solve(lu, s.A, bu_hi, bu_lo, z_hi, z_lo);
   MatrixXd y_hi = MatrixXd::Zero(s.p, 1), y_lo = MatrixXd::Zero(s.p, 1);
   dd_gemm(y_hi, y_lo, s.D, um, 1.0);
   dd_gemm(y_hi, y_lo, s.C, z_hi, -1.0);
@@ -712,12 +721,20 @@ class PairL1 {
     const Index n = A_.rows();
     System s{A_, siso.B, siso.C, siso.D, n, 1, 1, eigenvalues_balanced(A_)};
     mt_ = make_metric(s, "peak_to_peak");
-    cAi_ = A_.transpose().partialPivLu().solve(c_.transpose()).transpose();  // c A^-1
+    // c A^-1, refined (as the step's z0): F = c A^-1 x is summed over every piece, and on a
+    // stiff coupled loop c A^-1 from LU alone is off by ~cond(A) eps.
+    const MatrixXd At = A_.transpose(), ct = c_.transpose();
+    MatrixXd y_hi, y_lo;
+    refined_solve(Eigen::PartialPivLU<MatrixXd>(At), At, ct, MatrixXd::Zero(n, 1), y_hi, y_lo);
+    cAi_ = (y_hi + y_lo).transpose();
     kC_ = mt_.kappa(c_);
     kF_ = mt_.kappa(cAi_);
     A2_ = A_ * A_;
     kA2_ = mt_.induced(A2_);
-    h0_ = 1.0 / spectral_radius(s);
+    // A power of two, so that every step's A h is A scaled exactly: on a stiff loop whose modes
+    // are coupled, a rounded A h moves e^{Ah}'s slow response by ~eps ||A h||, and the pieces
+    // of the coupled test loops came out above the quad-precision norm by 1.7e-10.
+    h0_ = std::ldexp(1.0, std::ilogb(1.0 / spectral_radius(s)));
     steps_ = std::make_unique<DyadicSteps>(A_, h0_, mt_);
   }
 

@@ -115,6 +115,11 @@ struct PeakToPeak {
 /// first order per piece; on lightly damped loops whose metric is badly conditioned that bound,
 /// not rel_tol, sets the gap upper / norm - 1: up to ~8e-2 on the randomized tests (damping
 /// 1e-4..3e-3 in realizations of condition ~1e3; tests/specs/test_peak_to_peak_certified.cpp).
+/// On stiff loops whose modes are coupled (fast rates 1e5..1e7 mixed with a slow pair) the
+/// interval holds the quad-precision norm but is wide: the upper bound up to 1.2e4 times it,
+/// the attained value up to 5.7e-4 below. c A^-1 is refined as step_peak's z0, and the steps
+/// are powers of two times A (A h exact): without both the attained value there came out above
+/// the norm.
 /// @throws InputError if H is invalid or not stable.
 /// @throws NumericalError as step_peak.
 [[nodiscard]] PeakToPeak peak_to_peak(const StateSpace& H, double rel_tol = 1e-10);

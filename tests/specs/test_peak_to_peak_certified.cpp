@@ -8,10 +8,13 @@
 #include <catch2/catch.hpp>
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <unsupported/Eigen/MatrixFunctions>
+#include <vector>
 
+#include "coupled_stiff.h"
 #include "plant_models/state_space.h"
 #include "specs/measures.h"
 
@@ -144,4 +147,91 @@ TEST_CASE(
     // metric's condition: 2e-5 .. 8e-2 on these twelve.
     check_against_reference(A, b, c, Grid{0.02 / wf, 40.0 / sf, 0.02 / ws, 40.0 / sigma_s}, 0.1);
   }
+}
+
+namespace {
+
+// ||h||_1 of a coupled stiff loop's h(t) = Cm' e^{Dt} Bm in quad precision from its modal
+// closed form: the sign changes located on a log grid over the fast transients (1e-12 .. 1e-2
+// s, 300 points a decade) and a grid of 200 points a slow period up to e^{a t} = e^-80, each
+// refined by 200 bisections, and the pieces integrated exactly through the antiderivative
+// F(t) = Cm' D^-1 e^{Dt} Bm (F(inf) = 0).
+double l1_coupled_quad(const ccs_test::CoupledStiff& c) {
+  using Q = __float128;
+  const Q a = c.a, w = c.w, det = a * a + w * w;
+  auto slow = [&](Q t, Q& x0, Q& x1) {
+    const Q e = expq(a * t), co = cosq(w * t), si = sinq(w * t);
+    x0 = e * (co * Q(c.Bm(0)) + si * Q(c.Bm(1)));
+    x1 = e * (-si * Q(c.Bm(0)) + co * Q(c.Bm(1)));
+  };
+  auto h = [&](Q t) {
+    Q x0, x1;
+    slow(t, x0, x1);
+    Q out = Q(c.Cm(0)) * x0 + Q(c.Cm(1)) * x1;
+    for (std::size_t i = 0; i < c.rates.size(); ++i) {
+      const auto k = static_cast<Eigen::Index>(2 + i);
+      out += Q(c.Cm(k)) * Q(c.Bm(k)) * expq(-Q(c.rates[i]) * t);
+    }
+    return out;
+  };
+  auto F = [&](Q t) {
+    Q x0, x1;
+    slow(t, x0, x1);  // [a w; -w a]^-1 = [a -w; w a] / det
+    Q out = Q(c.Cm(0)) * (a * x0 - w * x1) / det + Q(c.Cm(1)) * (w * x0 + a * x1) / det;
+    for (std::size_t i = 0; i < c.rates.size(); ++i) {
+      const auto k = static_cast<Eigen::Index>(2 + i);
+      const Q r = c.rates[i];
+      out -= Q(c.Cm(k)) * Q(c.Bm(k)) * expq(-r * t) / r;
+    }
+    return out;
+  };
+  std::vector<Q> grid{0};
+  for (int j = 0; j <= 3000; ++j) grid.push_back(1e-12 * std::pow(10.0, j / 300.0));
+  const double period = 2.0 * M_PI / c.w, t_end = 80.0 / -c.a;
+  for (double t = 1e-2 + period / 200.0; t <= t_end; t += period / 200.0) grid.push_back(t);
+  std::vector<Q> cuts{0};
+  for (std::size_t i = 1; i < grid.size(); ++i) {
+    Q lo = grid[i - 1], hi = grid[i];
+    const Q hl = h(lo), hh = h(hi);
+    if ((hl > 0) == (hh > 0) || hh == 0) continue;
+    for (int it = 0; it < 200; ++it) {
+      const Q mid = 0.5 * (lo + hi);
+      if ((h(mid) > 0) == (hl > 0))
+        lo = mid;
+      else
+        hi = mid;
+    }
+    cuts.push_back(0.5 * (lo + hi));
+  }
+  Q sum = 0;
+  for (std::size_t i = 1; i < cuts.size(); ++i) sum += fabsq(F(cuts[i]) - F(cuts[i - 1]));
+  sum += fabsq(F(cuts.back()));  // to t = inf
+  return static_cast<double>(sum);
+}
+
+}  // namespace
+
+TEST_CASE(
+    "peak_to_peak on 24 coupled stiff loops (an overshooting pair and fast modes mixed by an "
+    "integer similarity): the certified interval holds the quad-precision ||h||_1",
+    "[measures][peak_to_peak]") {
+  std::mt19937 rng(28);
+  double worst_gap = 0.0;
+  for (int trial = 0; trial < 24; ++trial) {
+    const ccs_test::CoupledStiff cs = ccs_test::coupled_stiff(1 + trial % 3, rng);
+    REQUIRE(ccs_test::exact_in_double(cs));
+    const ccs::PeakToPeak p = ccs::peak_to_peak(cs.H);
+    const double truth = l1_coupled_quad(cs);
+    INFO("trial " << trial << ": norm " << p.norm << ", upper " << p.upper << ", quad " << truth
+                  << ", gap " << p.gap());
+    // Measured: the attained value up to 5.7e-4 below (it was 2.6e-10 above on trial 6 with
+    // c A^-1 from LU alone and the march's steps A h rounded, 1.7e-10 with the first fixed).
+    CHECK(p.norm <= truth * (1.0 + 1e-13));
+    CHECK(p.upper >= truth * (1.0 - 1e-13));
+    worst_gap = std::max(worst_gap, p.upper / truth - 1.0);
+  }
+  // Valid but loose: the upper bound is up to 1.2e4 times the norm here, its propagation error
+  // term, counted once per run of exact pieces, dominating (left as it is; see measures.h).
+  INFO("widest gap above the quad-precision norm: " << worst_gap);
+  CHECK(worst_gap > 0.0);
 }

@@ -12,6 +12,7 @@
 #include <random>
 #include <unsupported/Eigen/MatrixFunctions>
 
+#include "coupled_stiff.h"
 #include "plant_models/errors.h"
 #include "plant_models/state_space.h"
 #include "random_systems.h"
@@ -269,31 +270,6 @@ TEST_CASE(
   CHECK(polished_higher > 0);  // the polish does something, so the comparison means something
 }
 
-namespace {
-
-// A unimodular integer matrix V = L U (L unit lower, U unit upper triangular, entries in
-// {-1, 0, 1}) and its integer inverse, so that a modal system carried through V stays exact in
-// double (checked by the caller) and the block-diagonal closed form above is its reference.
-std::pair<MatrixXd, MatrixXd> unimodular(int n, std::mt19937& rng) {
-  std::uniform_int_distribution<int> pick(-1, 1);
-  MatrixXd L = MatrixXd::Identity(n, n), U = MatrixXd::Identity(n, n);
-  for (int i = 0; i < n; ++i)
-    for (int j = 0; j < i; ++j) L(i, j) = pick(rng), U(j, i) = pick(rng);
-  const MatrixXd V = L * U;
-  const MatrixXd Vinv = (U.inverse() * L.inverse()).array().round().matrix();
-  return {V, Vinv};
-}
-
-// x rounded to `bits` significant bits: a value whose products with small integers and sums
-// with other such values stay exact in double.
-double short_mantissa(double x, int bits) {
-  int e = 0;
-  std::frexp(x, &e);
-  return std::ldexp(std::round(std::ldexp(x, bits - e)), e - bits);
-}
-
-}  // namespace
-
 TEST_CASE(
     "step_peak on 24 coupled stiff loops (the stiff pair and fast modes mixed by an integer "
     "similarity, cond(A) up to ~1e8): the attained value is the quad-precision peak, the bound "
@@ -307,45 +283,19 @@ TEST_CASE(
   // double, so the closed-form reference of its modal form is the reference of the system
   // step_peak sees.
   std::mt19937 rng(26);
-  std::uniform_real_distribution<double> uni(0.0, 1.0);
-  std::normal_distribution<double> nd;
   double worst_gap = 0.0, worst_above = -1.0;
   int evaluated = 0, declined = 0;
   for (int trial = 0; trial < 24; ++trial) {
     const int fast = 1 + trial % 3, n = 2 + fast;
+    const ccs_test::CoupledStiff cs = ccs_test::coupled_stiff(fast, rng);
+    REQUIRE(ccs_test::exact_in_double(cs));
     StiffReference ref;
-    const double zeta = (13.0 + std::floor(32.0 * uni(rng))) / 64.0;
-    ref.a = -zeta;
-    ref.w = short_mantissa(std::sqrt(1.0 - zeta * zeta), 10);
-    for (int i = 0; i < fast; ++i)
-      ref.rates.push_back(short_mantissa(std::pow(10.0, 5.0 + 2.0 * uni(rng)), 8));
-    ref.B = VectorXd::NullaryExpr(n, [&] { return short_mantissa(nd(rng), 12); });
-    ref.C = VectorXd::NullaryExpr(n, [&] { return short_mantissa(nd(rng), 12); });
-    for (int i = 0; i < fast; ++i) ref.B(2 + i) *= ref.rates[static_cast<std::size_t>(i)];
-    MatrixXd Dm = MatrixXd::Zero(n, n);
-    Dm.block(0, 0, 2, 2) << ref.a, ref.w, -ref.w, ref.a;
-    for (int i = 0; i < fast; ++i) Dm(2 + i, 2 + i) = -ref.rates[static_cast<std::size_t>(i)];
-    const auto [V, Vinv] = unimodular(n, rng);
-    REQUIRE((V * Vinv - MatrixXd::Identity(n, n)).cwiseAbs().maxCoeff() == 0.0);
-    ccs::StateSpace h;
-    h.A = V * Dm * Vinv;  // z = V z_modal
-    h.B = V * ref.B;
-    h.C = ref.C.transpose() * Vinv;
-    h.D = MatrixXd::Zero(1, 1);
-    // Exactness: the same products in quad precision.
-    using Q = __float128;
-    for (int i = 0; i < n; ++i) {
-      Q b = 0, c = 0;
-      for (int k = 0; k < n; ++k) b += Q(V(i, k)) * Q(ref.B(k)), c += Q(ref.C(k)) * Q(Vinv(k, i));
-      REQUIRE(Q(h.B(i)) == b);
-      REQUIRE(Q(h.C(0, i)) == c);
-      for (int j = 0; j < n; ++j) {
-        Q s = 0;
-        for (int k = 0; k < n; ++k)
-          for (int l = 0; l < n; ++l) s += Q(V(i, k)) * Q(Dm(k, l)) * Q(Vinv(l, j));
-        REQUIRE(Q(h.A(i, j)) == s);
-      }
-    }
+    ref.a = cs.a;
+    ref.w = cs.w;
+    ref.rates = cs.rates;
+    ref.B = cs.Bm;
+    ref.C = cs.Cm;
+    const ccs::StateSpace& h = cs.H;
     const double cond =
         h.A.jacobiSvd().singularValues()(0) / h.A.jacobiSvd().singularValues()(n - 1);
     ccs::StepPeak sp;
