@@ -319,6 +319,14 @@ int dyadic_floor(double h, double h0) {
 
 double spectral_radius(const System& s) { return s.poles.cwiseAbs().maxCoeff(); }
 
+// The marches' base step: the power of two at or below 1 / rho(A), so that every step's A h is
+// A scaled exactly. On a stiff loop whose modes are coupled a rounded A h moves e^{Ah}'s slow
+// response by ~eps ||A h||: on the coupled test loops the step peak's march then bounded 3 of
+// 24 below the quad-precision peak, and peak-to-peak's pieces summed 1.7e-10 above the norm.
+double dyadic_base(const System& s) {
+  return std::ldexp(1.0, std::ilogb(1.0 / spectral_radius(s)));
+}
+
 void check_rel_tol(double rel_tol, const char* fn) {
   if (!(rel_tol >= 1e-14 && rel_tol <= 1e-2))
     throw InputError(fmt::format("{}: rel_tol must be in [1e-14, 1e-2]; found {}", fn, rel_tol));
@@ -548,7 +556,7 @@ StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_
   };
   const double scale = out.final_value + kC * norm_P(z0);  // bound (ii) at t = 0
   if (!(scale > 0.0)) return out;                          // y = 0 for all t
-  const double h0 = 1.0 / spectral_radius(s);
+  const double h0 = dyadic_base(s);
   DyadicSteps steps(s.A, h0, mt);
 
   double L = std::max(Du.norm(), out.final_value);  // best value so far (sampled or the limit)
@@ -731,10 +739,7 @@ class PairL1 {
     kF_ = mt_.kappa(cAi_);
     A2_ = A_ * A_;
     kA2_ = mt_.induced(A2_);
-    // A power of two, so that every step's A h is A scaled exactly: on a stiff loop whose modes
-    // are coupled, a rounded A h moves e^{Ah}'s slow response by ~eps ||A h||, and the pieces
-    // of the coupled test loops came out above the quad-precision norm by 1.7e-10.
-    h0_ = std::ldexp(1.0, std::ilogb(1.0 / spectral_radius(s)));
+    h0_ = dyadic_base(s);
     steps_ = std::make_unique<DyadicSteps>(A_, h0_, mt_);
   }
 

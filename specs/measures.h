@@ -66,7 +66,9 @@ struct StepPeak {
 /// The attained value's A t is not rounded (accurate_exp(A, t)), and z0 = A^-1 B u and y_inf
 /// are refined to double-double (a residual in double-double, two steps): on a stiff loop whose
 /// modes are coupled either rounding alone had moved the attained value by up to 5e-10, above
-/// the true sup (tests/specs: 24 such loops against their closed form in quad precision).
+/// the true sup (tests/specs: 24 such loops against their closed form in quad precision). The
+/// march's steps are powers of two (A h exact): with h0 = 1 / rho(A) its own bound was below
+/// the quad peak on 3 of those loops (`upper` covered it only through the attained value).
 /// There the Lyapunov metrics are conditioned like the coupling (sqrt(cond P) up to 1e7), and
 /// the march declined half those loops (more than 5e6 samples) and bounded the others up to 67 %
 /// high; where they are badly conditioned the modal metric P = Re(V^-H V^-1) (V: A's

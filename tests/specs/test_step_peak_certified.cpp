@@ -316,6 +316,9 @@ TEST_CASE(
     CHECK(sp.upper >= truth * (1.0 - 1e-15));
     CHECK(sp.peak <= truth * (1.0 + 1e-15));
     CHECK(sp.peak >= truth * (1.0 - 1e-14));
+    // The march's own bound, without the polished peak that `upper` also covers.
+    const ccs::StepPeak plain = ccs::step_peak(h, VectorXd::Ones(1), 1e-10, false);
+    CHECK(plain.upper >= truth * (1.0 - 1e-15));
     // Measured up to 3.9e-5 (the Lyapunov metrics alone: up to 0.67).
     CHECK(sp.upper <= truth * (1.0 + 1e-4));
     worst_gap = std::max(worst_gap, sp.upper / truth - 1.0);

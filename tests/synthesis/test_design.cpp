@@ -357,11 +357,16 @@ TEST_CASE("K* of axis-decoupled LQR and Table II samples keeps the axes apart an
   const SampledLoop sl =
       sampled_closed_loop(spec.plant, r.combined.K_star_discrete, 1.0 / spec.servo_rate_hz);
   CHECK(decoupled_blocks(sl.H).size() == 3);
+  // At the 1e-10 gap, except a norm that peaks at DC (the contour axes' position maps): there
+  // the certificate's Riccati solution is nearly singular and may take retries, to at most
+  // 3.2e-8 (tests/specs/test_hinf_dc_peak.cpp's bound; K*'s continuous contour_position since
+  // 2026-12-25, whose generation took another way: 3.16e-8 after retries).
   for (std::size_t k = 0; k < spec.specs.size(); ++k) {
     if (spec.specs[k].measure != MeasureKind::kHinf) continue;
     INFO(spec.specs[k].name);
-    CHECK(r.combined.exact[k] <= r.combined.exact_lower[k] * (1.0 + 1.0001e-10));
-    CHECK(r.combined.sampled[k] <= r.combined.sampled_lower[k] * (1.0 + 1.0001e-10));
+    const double gap = spec.specs[k].name == "contour_position" ? 3.2e-8 : 1.0001e-10;
+    CHECK(r.combined.exact[k] <= r.combined.exact_lower[k] * (1.0 + gap));
+    CHECK(r.combined.sampled[k] <= r.combined.sampled_lower[k] * (1.0 + gap));
   }
 }
 
