@@ -120,9 +120,10 @@ std::optional<Metric> metric_for(const System& s, const VectorXd& q) {
 }
 
 // P = Re(W^H W), W = V^-1 for A's eigenvectors V (unit columns): ||z||_P is the Euclidean norm
-// of z's modal coordinates, so A'P + PA = W^H 2 Re(Lambda) W decays at the slowest mode's rate
-// and cond(P) = cond(V)^2 whatever the modes' rates. Empty if V is too ill-conditioned
-// (rcond < 1e-8, a nearly defective A) to be worth the check.
+// of z's modal coordinates, so A'P + PA = Re(W^H 2 Re(Lambda) W) < 0 and cond(P) <= cond(V)^2
+// whatever the modes' rates. (The decay rate the check proves, -lambda_max(A'P + PA) /
+// lambda_max(P), is below the slowest mode's by up to cond(P): conservative.) Empty if V is too
+// ill-conditioned (rcond < 1e-8, a nearly defective A) to be worth the check.
 std::optional<Metric> modal_metric(const System& s) {
   const Eigen::EigenSolver<MatrixXd> es(s.A);
   if (es.info() != Eigen::Success) return std::nullopt;
@@ -143,7 +144,7 @@ std::optional<Metric> modal_metric(const System& s) {
 // thousands of times the peak (tests/specs/test_step_peak_certified.cpp). Where the modes are
 // coupled (A = V D V^-1 with fast and slow D) neither Q helps (sqrt(cond P) 4e3..1e7 on the
 // coupled test loops, which then needed more than 5e6 samples or gave bounds 67 % high); the
-// modal metric (modal_metric) is then tried too (sqrt(cond P) ~ cond(V): 8..8e3 there). Any
+// modal metric (modal_metric) is then tried too (sqrt(cond P) <= cond(V): 8..8e3 there). Any
 // P > 0 that passes the check is a valid metric; the best conditioned one is taken.
 Metric make_metric(const System& s, const char* fn) {
   std::optional<Metric> mt = metric_for(s, VectorXd::Ones(s.n));
@@ -322,7 +323,7 @@ double spectral_radius(const System& s) { return s.poles.cwiseAbs().maxCoeff(); 
 // The marches' base step: the power of two at or below 1 / rho(A), so that every step's A h is
 // A scaled exactly. On a stiff loop whose modes are coupled a rounded A h moves e^{Ah}'s slow
 // response by ~eps ||A h||: on the coupled test loops the step peak's march then bounded 3 of
-// 24 below the quad-precision peak, and peak-to-peak's pieces summed 1.7e-10 above the norm.
+// 24 below the quad-precision peak. (Peak-to-peak's march takes the same steps.)
 double dyadic_base(const System& s) {
   return std::ldexp(1.0, std::ilogb(1.0 / spectral_radius(s)));
 }

@@ -72,7 +72,7 @@ struct StepPeak {
 /// There the Lyapunov metrics are conditioned like the coupling (sqrt(cond P) up to 1e7), and
 /// the march declined half those loops (more than 5e6 samples) and bounded the others up to 67 %
 /// high; where they are badly conditioned the modal metric P = Re(V^-H V^-1) (V: A's
-/// eigenvectors, sqrt(cond P) = cond V) is tried as well and the best conditioned one that
+/// eigenvectors, sqrt(cond P) <= cond V) is tried as well and the best conditioned one that
 /// passes the check is used: every test loop bounded, within 3.9e-5.
 /// The floating-point error of the exact-step propagation is bounded (first order, per step)
 /// and added to every sampled value; where that error alone keeps an interval above the best
@@ -117,11 +117,13 @@ struct PeakToPeak {
 /// first order per piece; on lightly damped loops whose metric is badly conditioned that bound,
 /// not rel_tol, sets the gap upper / norm - 1: up to ~8e-2 on the randomized tests (damping
 /// 1e-4..3e-3 in realizations of condition ~1e3; tests/specs/test_peak_to_peak_certified.cpp).
-/// On stiff loops whose modes are coupled (fast rates 1e5..1e7 mixed with a slow pair) the
-/// interval holds the quad-precision norm but is wide: the upper bound up to 1.2e4 times it,
-/// the attained value up to 5.7e-4 below. c A^-1 is refined as step_peak's z0, and the steps
-/// are powers of two times A (A h exact): without both the attained value there came out above
-/// the norm.
+/// Each pair is measured on its minimal realization (SLICOT TB01PD), an orthogonal staircase
+/// computed in double: the interval is that realization's, which on a stiff loop whose modes
+/// are coupled (fast rates 1e5..1e7 mixed with a slow pair) has an ||h||_1 up to 2.3e-6 off the
+/// given pair's (tests/specs: 24 such loops against the given system's norm in quad). There the
+/// interval is also wide: the upper bound up to 1.2e4 times the norm, the attained value up to
+/// 5.7e-4 below. (Measuring the given pair where the order does not drop was tried: in its
+/// coordinates the bounds reached 6e6 times the norm and one metric failed its check.)
 /// @throws InputError if H is invalid or not stable.
 /// @throws NumericalError as step_peak.
 [[nodiscard]] PeakToPeak peak_to_peak(const StateSpace& H, double rel_tol = 1e-10);

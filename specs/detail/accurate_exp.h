@@ -22,9 +22,11 @@ namespace ccs::specs_detail {
 [[nodiscard]] DD accurate_exp(const Eigen::MatrixXd& M);
 
 /// e^{A t} as accurate_exp(A t), without rounding the product A t: it is carried as A t / 2^s
-/// = hi + lo exactly (fma's remainder) into the Taylor series. On a stiff loop whose modes are
-/// coupled, fl(A t) alone moves the slow response by ~eps ||A t|| (e^{fl(At)} was up to 2.3e-8
-/// of max |e^{At}| off on the tests' coupled stiff matrices, this form within 1e-27 ||A t||_1).
+/// = hi + lo exactly (fma's remainder; barring underflow of tiny entries) into the Taylor
+/// series. A growing e^{At} may overflow to inf (the callers' e^{At} decay: A is Hurwitz, t >= 0).
+/// On a stiff loop whose modes are coupled, fl(A t) alone moves the slow response by ~eps ||A t||
+/// (e^{fl(At)} was up to 2.3e-8 of max |e^{At}| off on the tests' coupled stiff matrices, this form
+/// within 1e-27 ||A t||_1).
 /// @throws NumericalError if A or t holds NaN or inf or ||A t||_1 > 1e300.
 [[nodiscard]] DD accurate_exp(const Eigen::MatrixXd& A, double t);
 
