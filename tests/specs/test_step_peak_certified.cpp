@@ -151,28 +151,33 @@ struct StiffReference {
   }
   [[nodiscard]] double peak() const {
     using Q = __float128;
-    std::vector<std::pair<double, double>> grid;  // (|y|, t)
+    // The 6 best points of each grid are refined: with a feedthrough |y| can stay within 1e-11
+    // of the overshoot on many of the log grid's early points, which would crowd out the slow
+    // grid's.
+    std::vector<std::pair<double, double>> slow_grid, fast_grid;  // (|y|, t)
     const double period = 2.0 * M_PI / w, t_end = 40.0 / -a;
     for (double t = 0.0; t <= t_end; t += period / 400.0)
-      grid.emplace_back(static_cast<double>(fabsq(y(t))), t);
+      slow_grid.emplace_back(static_cast<double>(fabsq(y(t))), t);
     for (int j = 0; j <= 400; ++j) {
       const double t = 1e-10 * std::pow(10.0, j / 50.0);  // 1e-10 .. 1e-2 s
-      grid.emplace_back(static_cast<double>(fabsq(y(t))), t);
+      fast_grid.emplace_back(static_cast<double>(fabsq(y(t))), t);
     }
-    std::sort(grid.rbegin(), grid.rend());
-    Q best = 0;
-    for (std::size_t i = 0; i < 6 && i < grid.size(); ++i) {
-      const double t0 = grid[i].second, d = std::max(period / 400.0, 0.5 * t0);
-      Q lo = std::max(0.0, t0 - d), hi = t0 + d;
-      const Q g = (sqrtq(Q(5)) - 1) / 2;
-      Q x1 = hi - g * (hi - lo), x2 = lo + g * (hi - lo), f1 = fabsq(y(x1)), f2 = fabsq(y(x2));
-      for (int it = 0; it < 200; ++it) {
-        if (f1 > f2)
-          hi = x2, x2 = x1, f2 = f1, x1 = hi - g * (hi - lo), f1 = fabsq(y(x1));
-        else
-          lo = x1, x1 = x2, f1 = f2, x2 = lo + g * (hi - lo), f2 = fabsq(y(x2));
+    Q best = fabsq(y(0));
+    for (auto* grid : {&slow_grid, &fast_grid}) {
+      std::sort(grid->rbegin(), grid->rend());
+      for (std::size_t i = 0; i < 6 && i < grid->size(); ++i) {
+        const double t0 = (*grid)[i].second, d = std::max(period / 400.0, 0.5 * t0);
+        Q lo = std::max(0.0, t0 - d), hi = t0 + d;
+        const Q g = (sqrtq(Q(5)) - 1) / 2;
+        Q x1 = hi - g * (hi - lo), x2 = lo + g * (hi - lo), f1 = fabsq(y(x1)), f2 = fabsq(y(x2));
+        for (int it = 0; it < 200; ++it) {
+          if (f1 > f2)
+            hi = x2, x2 = x1, f2 = f1, x1 = hi - g * (hi - lo), f1 = fabsq(y(x1));
+          else
+            lo = x1, x1 = x2, f1 = f2, x2 = lo + g * (hi - lo), f2 = fabsq(y(x2));
+        }
+        best = std::max({best, f1, f2, fabsq(y(t0))});
       }
-      best = std::max({best, f1, f2, fabsq(y(t0)), fabsq(y(0))});
     }
     return static_cast<double>(best);
   }
@@ -319,6 +324,23 @@ TEST_CASE(
     // The march's own bound, without the polished peak that `upper` also covers.
     const ccs::StepPeak plain = ccs::step_peak(h, VectorXd::Ones(1), 1e-10, false);
     CHECK(plain.upper >= truth * (1.0 - 1e-15));
+    // A feedthrough that puts y(0) = D a hair below the shifted overshoot (|D| (1 + 2 e)), so
+    // that the attained value is y(0) and only the march bounds the overshoot (a helper's
+    // review: with the steps' A h rounded, upper came out 1e-11 below the quad peak on trials
+    // 10 and 21 at e = 3e-11, rel_tol 1e-10, and 2e-11 below at e = 1e-11, rel_tol 1e-12).
+    for (const auto& [e, rel_tol] : {std::pair{3e-11, 1e-10}, std::pair{1e-11, 1e-12}}) {
+      const double sign = static_cast<double>(ref.y(sp.time)) > 0.0 ? 1.0 : -1.0;
+      StiffReference ref_d = ref;
+      ref_d.D = -sign * 0.5 * truth * (1.0 - e);
+      ccs::StateSpace hd = h;
+      hd.D(0, 0) = ref_d.D;
+      const double truth_d = ref_d.peak();
+      const ccs::StepPeak spd = ccs::step_peak(hd, VectorXd::Ones(1), rel_tol);
+      INFO("D = " << ref_d.D << ", rel_tol " << rel_tol << ": upper " << spd.upper << ", quad "
+                  << truth_d);
+      CHECK(spd.upper >= truth_d * (1.0 - 1e-15));
+      CHECK(spd.peak <= truth_d * (1.0 + 1e-15));
+    }
     // Measured up to 3.9e-5 (the Lyapunov metrics alone: up to 0.67).
     CHECK(sp.upper <= truth * (1.0 + 1e-4));
     worst_gap = std::max(worst_gap, sp.upper / truth - 1.0);
