@@ -46,6 +46,20 @@ MatrixQ quad_exp(const MatrixXd& M, double t = 1.0) {
   return sum;
 }
 
+// V D V^-1: D a slow decaying pair and faster real modes (rates up to 1e7), V a random
+// well-conditioned similarity.
+MatrixXd coupled_stiff_matrix(int n, std::mt19937& rng, std::uniform_real_distribution<double>& uni,
+                              std::normal_distribution<double>& nd) {
+  MatrixXd D = MatrixXd::Zero(n, n);
+  const double zeta = 0.1 + 0.8 * uni(rng), w = 0.5 + uni(rng);
+  D.block(0, 0, 2, 2) << -zeta * w, w, -w, -zeta * w;
+  for (int i = 2; i < n; ++i) D(i, i) = -std::pow(10.0, 7.0 * uni(rng));
+  MatrixXd V(n, n);
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) V(i, j) = nd(rng) + (i == j ? 3.0 : 0.0);
+  return V * D * V.inverse();
+}
+
 }  // namespace
 
 TEST_CASE(
@@ -57,16 +71,9 @@ TEST_CASE(
   double worst = 0.0, worst_eigen = 0.0;
   for (int trial = 0; trial < 60; ++trial) {
     const int n = 2 + trial % 5;
-    // M = t V D V^-1: D a slow decaying pair and faster real modes, V a random well-conditioned
-    // similarity, t from 1e-2 .. 10 (so ||M|| spans 1 .. 1e8).
-    MatrixXd D = MatrixXd::Zero(n, n);
-    const double zeta = 0.1 + 0.8 * uni(rng), w = 0.5 + uni(rng);
-    D.block(0, 0, 2, 2) << -zeta * w, w, -w, -zeta * w;
-    for (int i = 2; i < n; ++i) D(i, i) = -std::pow(10.0, 7.0 * uni(rng));
-    MatrixXd V(n, n);
-    for (int i = 0; i < n; ++i)
-      for (int j = 0; j < n; ++j) V(i, j) = nd(rng) + (i == j ? 3.0 : 0.0);
-    const MatrixXd M = std::pow(10.0, -2.0 + 3.0 * uni(rng)) * (V * D * V.inverse());
+    // M = t V D V^-1, t from 1e-2 .. 10 (so ||M|| spans 1 .. 1e8).
+    const MatrixXd VDVi = coupled_stiff_matrix(n, rng, uni, nd);
+    const MatrixXd M = std::pow(10.0, -2.0 + 3.0 * uni(rng)) * VDVi;
     const ccs::specs_detail::DD E = ccs::specs_detail::accurate_exp(M);
     const MatrixQ R = quad_exp(M);
     Q err = 0, err_eigen = 0, scale = 0;
@@ -108,14 +115,7 @@ TEST_CASE(
   double worst = 0.0, worst_rounded = 0.0;
   for (int trial = 0; trial < 60; ++trial) {
     const int n = 2 + trial % 5;
-    MatrixXd D = MatrixXd::Zero(n, n);
-    const double zeta = 0.1 + 0.8 * uni(rng), w = 0.5 + uni(rng);
-    D.block(0, 0, 2, 2) << -zeta * w, w, -w, -zeta * w;
-    for (int i = 2; i < n; ++i) D(i, i) = -std::pow(10.0, 7.0 * uni(rng));
-    MatrixXd V(n, n);
-    for (int i = 0; i < n; ++i)
-      for (int j = 0; j < n; ++j) V(i, j) = nd(rng) + (i == j ? 3.0 : 0.0);
-    const MatrixXd A = V * D * V.inverse();
+    const MatrixXd A = coupled_stiff_matrix(n, rng, uni, nd);
     const double t = std::pow(10.0, -2.0 + 3.0 * uni(rng));  // not a power of two
     const ccs::specs_detail::DD E = ccs::specs_detail::accurate_exp(A, t);
     const ccs::specs_detail::DD Er = ccs::specs_detail::accurate_exp(MatrixXd(A * t));
