@@ -221,17 +221,7 @@ DD dd_exp_taylor(const MatrixXd& M, const MatrixXd* M_lo = nullptr) {
 }  // namespace
 
 // See specs/detail/accurate_exp.h.
-DD accurate_exp(const MatrixXd& M) {
-  // maxCoeff may pass over a NaN: finiteness is checked on the entries themselves.
-  const double l1 = M.size() == 0 ? 0.0 : M.cwiseAbs().colwise().sum().maxCoeff();
-  if (!M.allFinite() || !(l1 <= 1e300))  // 8 l1 and the squarings must not overflow
-    throw NumericalError("measures: the matrix exponential overflowed");
-  if (l1 <= 0.125) return DD(MatrixXd(M.exp()));
-  const int squarings = static_cast<int>(std::ceil(std::log2(8.0 * l1)));
-  DD X = dd_exp_taylor(std::ldexp(1.0, -squarings) * M);  // exact scaling
-  for (int i = 0; i < squarings; ++i) X = dd_square(X);
-  return X;
-}
+DD accurate_exp(const MatrixXd& M) { return accurate_exp(M, 1.0); }
 
 // See specs/detail/accurate_exp.h.
 DD accurate_exp(const MatrixXd& A, double t) {
@@ -246,7 +236,9 @@ DD accurate_exp(const MatrixXd& A, double t) {
   const Index n = A.rows();
   MatrixXd M_hi = A * ts, M_lo(n, n);  // A ts = M_hi + M_lo exactly (fma's remainder)
   for (Index i = 0; i < M_hi.size(); ++i) M_lo(i) = std::fma(A(i), ts, -M_hi(i));
-  DD X = dd_exp_taylor(M_hi, &M_lo);
+  // With t a power of two (accurate_exp(M): t = 1) A ts is exact: no low part to carry.
+  const bool exact = (M_lo.array() == 0.0).all();
+  DD X = dd_exp_taylor(M_hi, exact ? nullptr : &M_lo);
   for (int i = 0; i < squarings; ++i) X = dd_square(X);
   return X;
 }
@@ -445,17 +437,8 @@ double h2_norm(const StateSpace& H) {
 
 namespace {
 
-// The step's steady state z0 = A^-1 B u (A Hurwitz, so invertible) and y_inf = D u - C z0, both
-// in double-double. LU alone leaves z0 off by ~cond(A) eps, and that error shifts y(t) by C dz
-// at every t: on a stiff coupled loop (cond(A) ~ 1e9) the attained value came out above the
-// true sup and the march started from another state. Two steps of iterative refinement with
-// the residual B u - A z0 in double-double (dd_gemm) bring z0 to ~(cond(A) eps)^2 relative
-// (Higham, Accuracy and Stability, sec. 12.1), well below an ulp for cond(A) < 1e12.
-struct SteadyState {
-  VectorXd z_hi, z_lo, y_hi, y_lo;
-};
-
-// x_hi + x_lo = A^-1 (b_hi + b_lo) to ~(cond(A) eps)^2 (lu: A's factorization).
+// x_hi + x_lo = A^-1 (b_hi + b_lo): LU's solution (lu: A's factorization) and two steps of
+// iterative refinement with the residual in double-double (dd_gemm), to ~(cond(A) eps)^2.
 void refined_solve(const Eigen::PartialPivLU<MatrixXd>& lu, const MatrixXd& A, const MatrixXd& b_hi,
                    const MatrixXd& b_lo, MatrixXd& x_hi, MatrixXd& x_lo) {
   const Index n = A.rows();
@@ -475,6 +458,16 @@ void refined_solve(const Eigen::PartialPivLU<MatrixXd>& lu, const MatrixXd& A, c
     }
   }
 }
+
+// The step's steady state z0 = A^-1 B u (A Hurwitz, so invertible) and y_inf = D u - C z0, both
+// in double-double. LU alone leaves z0 off by ~cond(A) eps, and that error shifts y(t) by C dz
+// at every t: on a stiff coupled loop (cond(A) ~ 1e9) the attained value came out above the
+// true sup and the march started from another state. Two steps of iterative refinement with
+// the residual B u - A z0 in double-double (dd_gemm) bring z0 to ~(cond(A) eps)^2 relative
+// (Higham, Accuracy and Stability, sec. 12.1), well below an ulp for cond(A) < 1e12.
+struct SteadyState {
+  VectorXd z_hi, z_lo, y_hi, y_lo;
+};
 
 SteadyState steady_state(const System& s, const VectorXd& u) {
   const Eigen::PartialPivLU<MatrixXd> lu(s.A);

@@ -17,7 +17,8 @@ namespace ccs::specs_detail {
 /// at ||M|| = 2e7 the slow block came out 3.5e-10 high against 40-digit arithmetic. Here the
 /// approximant (a Taylor series of M / 2^s, ||M / 2^s||_1 <= 1/8, until a term is 1e-36 of the
 /// sum) and the squarings are in double-double, so the doubling acts on errors of ~1e-32.
-/// With ||M||_1 <= 1/8 (no squaring) Eigen's own approximant is returned (lo = 0).
+/// With ||M||_1 <= 1/8 (no squaring) Eigen's own approximant is returned (lo = 0). The same
+/// as accurate_exp(M, 1) below.
 /// @throws NumericalError if M holds NaN or inf or ||M||_1 > 1e300.
 [[nodiscard]] DD accurate_exp(const Eigen::MatrixXd& M);
 
