@@ -21,9 +21,20 @@
 //
 // Only programs opt in (use_huge_page_heaps() in main): a library user, e.g. the Python module,
 // keeps the C library's defaults, and its threads call nothing.
+//
+// The main thread's heap is not an arena but the program break (brk), which starts wherever the
+// program's data ends, not on a huge-page boundary, so that its first allocations fault page by
+// page below the first boundary (about 120 faults of the paper's case, ~1 ms on this host:
+// BENCHMARKS.md, twenty-first session). use_huge_page_heaps() therefore also moves the break up
+// to the next boundary with sbrk() and lets malloc grow its heap from there: glibc takes the
+// moved break as a "foreign sbrk" (its sysmalloc() leaves the old top as a free chunk and starts
+// the new top at the break), so that the main heap's growth begins on a huge page, which is
+// then asked for as for an arena. The skipped gap (under 2 MB of address space) is never
+// touched, so it costs no memory.
 
 #include <malloc.h>
 #include <sys/mman.h>
+#include <unistd.h>
 
 #include <atomic>
 #include <cstdint>
@@ -82,10 +93,48 @@ inline std::uintptr_t transparent_huge_page_size() {
 }
 }  // namespace support_detail
 
-/// Opts the program in: sets malloc's top pad to 4 MB and lets back_thread_heap_with_huge_page()
-/// act. Setting the top pad (like glibc.malloc.top_pad) also freezes malloc's mmap and trim
-/// thresholds at their values then, which at the start of main() are the 128 kB defaults,
-/// instead of letting them grow; the whole default spec, with its 200,000-tick runs, takes the
+namespace support_detail {
+// The huge-page extent the main heap's growth starts at (set by use_huge_page_heaps(); 0 if it
+// was not moved), for the tests.
+inline std::atomic<std::uintptr_t> main_heap_extent{0};
+
+// The main heap's growth moved onto a huge page (see the top of this file). Called on the main
+// thread before any other thread exists. Any step that does not go as expected (brk refused, the
+// growth not at the moved break) leaves the rest undone; malloc works the same either way.
+inline void back_main_heap_with_huge_page(std::uintptr_t page) noexcept {
+  const auto brk_now = [] { return reinterpret_cast<std::uintptr_t>(::sbrk(0)); };
+  const std::uintptr_t c = brk_now();
+  if (c == static_cast<std::uintptr_t>(-1)) return;
+  const std::uintptr_t a = (c + page - 1) & ~(page - 1);
+  if (a != c && ::sbrk(static_cast<std::intptr_t>(a - c)) == reinterpret_cast<void*>(-1)) return;
+  // Blocks below any mmap threshold (its minimum is 128 kB) until one does not fit in the old
+  // top and malloc moves the break: that block starts the new top at a. The old top is at most
+  // a few hundred kB at the start of main(); 64 blocks are 4 MB.
+  constexpr std::size_t kBlock = 64 << 10;
+  constexpr int kMaxBlocks = 64;
+  void* blocks[kMaxBlocks] = {};
+  void* grown = nullptr;
+  for (int i = 0; i < kMaxBlocks && grown == nullptr; ++i) {
+    blocks[i] = std::malloc(kBlock);
+    if (blocks[i] == nullptr) break;
+    if (brk_now() != a) grown = blocks[i];
+  }
+  const std::uintptr_t g = reinterpret_cast<std::uintptr_t>(grown);
+  const std::uintptr_t end = brk_now();
+  if (grown != nullptr && g >= a && g < a + page && end >= a + page) {
+    (void)::madvise(reinterpret_cast<void*>(a), ((end - a) / page) * page, MADV_HUGEPAGE);
+    (void)::madvise(reinterpret_cast<void*>(a), page, kMadvCollapse);
+    main_heap_extent.store(a, std::memory_order_relaxed);
+  }
+  for (void* b : blocks) std::free(b);
+}
+}  // namespace support_detail
+
+/// Opts the program in: sets malloc's top pad to 4 MB, moves the main heap's growth onto a huge
+/// page (back_main_heap_with_huge_page) and lets back_thread_heap_with_huge_page() act. Setting
+/// the top pad (like glibc.malloc.top_pad) also freezes malloc's mmap and trim thresholds at
+/// their values then, which at the start of main() are the 128 kB defaults, instead of letting
+/// them grow; the whole default spec, with its 200,000-tick runs, takes the
 /// same CPU time either way (BENCHMARKS.md). Call once at the start of main(), before any thread
 /// is started. False, with nothing changed, where the kernel lets programs ask for no huge pages,
 /// under a sanitizer, or where malloc refuses the setting. Never throws.
@@ -95,6 +144,7 @@ inline bool use_huge_page_heaps() noexcept {
   const std::uintptr_t page = transparent_huge_page_size();
   if (page == 0 || ::mallopt(M_TOP_PAD, kTopPad) != 1) return false;
   heap_huge_page.store(page, std::memory_order_relaxed);
+  back_main_heap_with_huge_page(page);
   return true;
 }
 

@@ -1,6 +1,7 @@
 // support/heap_pages.h: a program's threads get their malloc arena backed by a huge page, and
-// only when the program opted in. Each case runs in a forked child, so that the opt-in (a
-// process-wide malloc setting) stays out of the test process.
+// its main thread its heap's growth, only when the program opted in; malloc stays intact. Each case
+// runs in a forked child, so that the opt-in (a process-wide malloc setting) stays out of the test
+// process.
 
 #include <catch2/catch.hpp>
 
@@ -8,6 +9,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstdint>
 #include <cstdlib>
@@ -15,6 +17,7 @@
 #include <sstream>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "support/heap_pages.h"
 
@@ -130,4 +133,93 @@ TEST_CASE("heap pages: without the program's opt-in a thread's arena keeps the C
     return kb == 0 ? 0 : kb < 0 ? 2 : 1;
   });
   CHECK(status == 0);  // 1: a huge page there without the opt-in; 2: no mapping found
+}
+
+TEST_CASE("heap pages: an opted-in program's main thread allocates on a huge page") {
+  if (!huge_pages_observable()) {
+    WARN(kNotObservable);
+    return;
+  }
+  // The main heap (the program break) is moved to a huge-page boundary at the opt-in and its
+  // first extent collapsed: the main thread's allocations reach that extent once the old top's
+  // leftovers are used, and it is one huge page. Without the move (checked) the extent is 0 or
+  // its blocks have 4 kB pages.
+  const int status = in_child([] {
+    if (!ccs::use_huge_page_heaps()) return 3;
+    const std::uintptr_t page = ccs::support_detail::transparent_huge_page_size();
+    const std::uintptr_t extent = ccs::support_detail::main_heap_extent.load();
+    if (extent == 0 || extent % page != 0) return 5;
+    // 16 kB blocks (below any mmap threshold) until one lies in the extent; 4096 are 64 MB.
+    char* inside = nullptr;
+    for (int i = 0; i < 4096 && inside == nullptr; ++i) {
+      auto* b = static_cast<char*>(std::malloc(16 << 10));  // kept: the leftovers stay used
+      if (b == nullptr) return 4;
+      const auto ab = reinterpret_cast<std::uintptr_t>(b);
+      if (ab >= extent && ab < extent + page) inside = b;
+    }
+    if (inside == nullptr) return 6;
+    inside[0] = 1;
+    return anon_huge_kb_at(inside) >= static_cast<long>(page / 1024) ? 0 : 1;
+  });
+  // 1: no huge page under it; 3: not opted in; 5: the break not moved; 6: never reached
+  CHECK(status == 0);
+}
+
+TEST_CASE("heap pages: after the main heap's move malloc keeps every block intact") {
+  // The move hands malloc a break it did not set (glibc's "foreign sbrk"). A seeded mix of
+  // allocations across the mmap threshold, reallocations, frees and trims, each block filled
+  // with its own pattern and checked before it is freed: a corrupted heap fails a check or makes
+  // glibc abort (status 100). It runs whether or not huge pages can be observed here.
+  const int status = in_child([] {
+    (void)ccs::use_huge_page_heaps();
+    std::uint64_t state = 0x9e3779b97f4a7c15ull;
+    const auto next = [&state] {
+      state ^= state << 13;
+      state ^= state >> 7;
+      state ^= state << 17;
+      return state;
+    };
+    struct Block {
+      unsigned char* p = nullptr;
+      std::size_t n = 0;
+      unsigned char fill = 0;
+    };
+    std::vector<Block> live(256);
+    const auto intact = [](const Block& b) {
+      for (std::size_t i = 0; i < b.n; ++i)
+        if (b.p[i] != static_cast<unsigned char>(b.fill + i)) return false;
+      return true;
+    };
+    for (int step = 0; step < 6000; ++step) {
+      Block& b = live[next() % live.size()];
+      if (b.p != nullptr && !intact(b)) return 1;
+      const std::uint64_t r = next();
+      // Mostly small, some across the 128 kB mmap threshold, a few of several MB.
+      const std::size_t n = r % 64 == 0  ? (r >> 8) % (3 << 20)
+                            : r % 8 == 0 ? (r >> 8) % (300 << 10)
+                                         : (r >> 8) % 2000;
+      if (r % 5 == 0 && b.p != nullptr) {
+        auto* q = static_cast<unsigned char*>(std::realloc(b.p, n + 1));
+        if (q == nullptr) return 4;
+        b.p = q;  // the old contents up to min(old, new) are kept: checked below
+        const std::size_t kept = std::min(b.n, n + 1);
+        for (std::size_t i = 0; i < kept; ++i)
+          if (b.p[i] != static_cast<unsigned char>(b.fill + i)) return 2;
+      } else {
+        std::free(b.p);
+        b.p = static_cast<unsigned char*>(std::malloc(n + 1));
+        if (b.p == nullptr) return 4;
+      }
+      b.n = n + 1;
+      b.fill = static_cast<unsigned char>(r >> 3);
+      for (std::size_t i = 0; i < b.n; ++i) b.p[i] = static_cast<unsigned char>(b.fill + i);
+      if (step % 997 == 0) (void)::malloc_trim(0);
+    }
+    for (Block& b : live) {
+      if (b.p != nullptr && !intact(b)) return 1;
+      std::free(b.p);
+    }
+    return 0;
+  });
+  CHECK(status == 0);  // 1, 2: a block's contents changed; 4: out of memory; 100: glibc aborted
 }
