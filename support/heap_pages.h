@@ -24,13 +24,14 @@
 //
 // The main thread's heap is not an arena but the program break (brk), which starts wherever the
 // program's data ends, not on a huge-page boundary, so that its first allocations fault page by
-// page below the first boundary (about 120 faults of the paper's case, ~1 ms on this host:
+// page below the first boundary (about 100 of the paper's case's faults, ~1 ms on this host:
 // BENCHMARKS.md, twenty-first session). use_huge_page_heaps() therefore also moves the break up
 // to the next boundary with sbrk() and lets malloc grow its heap from there: glibc takes the
-// moved break as a "foreign sbrk" (its sysmalloc() leaves the old top as a free chunk and starts
-// the new top at the break), so that the main heap's growth begins on a huge page, which is
-// then asked for as for an arena. The skipped gap (under 2 MB of address space) is never
-// touched, so it costs no memory.
+// moved break as a "foreign sbrk" (its sysmalloc() frees the old top, fenced, as a chunk and
+// starts the new top at the break), so that the main heap's growth begins on a huge page, which
+// is then asked for as for an arena (2 MB of memory at once). The skipped gap (up to 2 MB: the
+// boundary is the next one strictly above the break) is never touched, so it takes no memory,
+// but it counts against RLIMIT_DATA and in malloc's statistics (mallinfo2().arena) like any heap.
 
 #include <malloc.h>
 #include <sys/mman.h>
@@ -99,17 +100,22 @@ namespace support_detail {
 inline std::atomic<std::uintptr_t> main_heap_extent{0};
 
 // The main heap's growth moved onto a huge page (see the top of this file). Called on the main
-// thread before any other thread exists. Any step that does not go as expected (brk refused, the
-// growth not at the moved break) leaves the rest undone; malloc works the same either way.
+// thread before any other thread exists. Where a step does not go as expected (brk refused, the
+// growth not where the break was, an old top larger than the blocks below) nothing is advised
+// and a break already moved stays moved; malloc works the same either way.
 inline void back_main_heap_with_huge_page(std::uintptr_t page) noexcept {
   const auto brk_now = [] { return reinterpret_cast<std::uintptr_t>(::sbrk(0)); };
   const std::uintptr_t c = brk_now();
   if (c == static_cast<std::uintptr_t>(-1)) return;
-  const std::uintptr_t a = (c + page - 1) & ~(page - 1);
-  if (a != c && ::sbrk(static_cast<std::intptr_t>(a - c)) == reinterpret_cast<void*>(-1)) return;
+  // The next boundary strictly above the break, so that glibc always sees a moved break (with
+  // the break already on a boundary, one run in 512, it would extend its old top in place and
+  // the growth would begin below the boundary).
+  const std::uintptr_t a = (c + page) & ~(page - 1);
+  if (::sbrk(static_cast<std::intptr_t>(a - c)) == reinterpret_cast<void*>(-1)) return;
   // Blocks below any mmap threshold (its minimum is 128 kB) until one does not fit in the old
-  // top and malloc moves the break: that block starts the new top at a. The old top is at most
-  // a few hundred kB at the start of main(); 64 blocks are 4 MB.
+  // top and malloc moves the break: that block starts the new top at a. The old top is 60-130 kB
+  // at the start of main() (it can be large only if the program freed much before); 64 blocks
+  // are 4 MB.
   constexpr std::size_t kBlock = 64 << 10;
   constexpr int kMaxBlocks = 64;
   void* blocks[kMaxBlocks] = {};

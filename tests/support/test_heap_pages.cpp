@@ -135,18 +135,41 @@ TEST_CASE("heap pages: without the program's opt-in a thread's arena keeps the C
   CHECK(status == 0);  // 1: a huge page there without the opt-in; 2: no mapping found
 }
 
-TEST_CASE("heap pages: an opted-in program's main thread allocates on a huge page") {
-  if (!huge_pages_observable()) {
-    WARN(kNotObservable);
-    return;
+// Grows malloc's own heap so that its top ends exactly on a huge-page boundary (the break there,
+// contiguous with the heap: no sbrk of anyone else's since); in a forked child only, as it
+// changes malloc's settings. With no top pad sysmalloc asks sbrk for the chunk size plus
+// MINSIZE (32) less the old top, rounded up to 4 kB; a request that fits in the old top or a
+// growth a page off (seen on a fresh heap) takes another attempt. False if it did not get there.
+bool break_on_boundary_by_malloc(std::uintptr_t page) {
+  if (::mallopt(M_TOP_PAD, 0) != 1 || ::mallopt(M_MMAP_THRESHOLD, 16 << 20) != 1 ||
+      ::mallopt(M_TRIM_THRESHOLD, 64 << 20) != 1)
+    return false;
+  for (int attempt = 0; attempt < 8; ++attempt) {
+    const auto brk = reinterpret_cast<std::uintptr_t>(::sbrk(0));
+    const std::uintptr_t to_boundary = ((brk + page) & ~(page - 1)) - brk;
+    const std::size_t chunk = to_boundary - 32 + ::mallinfo2().keepcost;
+    void* volatile held = std::malloc(chunk - 24);  // a chunk is the request + 8, 16-aligned
+    if (held == nullptr) return false;
+    const auto now = reinterpret_cast<std::uintptr_t>(::sbrk(0));
+    if (now % page == 0) return true;  // held: kept
+    // Where it fitted in the old top it is kept (the next attempt sees the top used up); where
+    // the heap grew a page too far it is given back.
+    if (now != brk) std::free(held);
   }
-  // The main heap (the program break) is moved to a huge-page boundary at the opt-in and its
-  // first extent collapsed: the main thread's allocations reach that extent once the old top's
-  // leftovers are used, and it is one huge page. Without the move (checked) the extent is 0 or
-  // its blocks have 4 kB pages.
-  const int status = in_child([] {
-    if (!ccs::use_huge_page_heaps()) return 3;
+  return false;
+}
+
+// In a forked child: trims the inherited heap (a test before may have left a large top, which the
+// move's 64 blocks of 64 kB would not use up), with pre_align also puts malloc's break on a
+// huge-page boundary (one run in 512 starts so), then opts in and returns 0 if the main thread's
+// allocations reach a huge page. 1: no huge page under them; 3: not opted in; 4: no memory; 5: no
+// extent advised; 6: never reached; 8: the break could not be put on the boundary.
+int main_heap_on_huge_page(bool pre_align) {
+  return in_child([pre_align] {
+    (void)::malloc_trim(0);
     const std::uintptr_t page = ccs::support_detail::transparent_huge_page_size();
+    if (pre_align && !break_on_boundary_by_malloc(page)) return 8;
+    if (!ccs::use_huge_page_heaps()) return 3;
     const std::uintptr_t extent = ccs::support_detail::main_heap_extent.load();
     if (extent == 0 || extent % page != 0) return 5;
     // 16 kB blocks (below any mmap threshold) until one lies in the extent; 4096 are 64 MB.
@@ -161,8 +184,27 @@ TEST_CASE("heap pages: an opted-in program's main thread allocates on a huge pag
     inside[0] = 1;
     return anon_huge_kb_at(inside) >= static_cast<long>(page / 1024) ? 0 : 1;
   });
-  // 1: no huge page under it; 3: not opted in; 5: the break not moved; 6: never reached
-  CHECK(status == 0);
+}
+
+TEST_CASE("heap pages: an opted-in program's main thread allocates on a huge page") {
+  if (!huge_pages_observable()) {
+    WARN(kNotObservable);
+    return;
+  }
+  // The main heap (the program break) is moved to a huge-page boundary at the opt-in and its
+  // first extent collapsed: the main thread's allocations reach that extent once the old top's
+  // leftovers are used, and it is one huge page. Without the move (checked) there is no extent
+  // (5), without the collapse no huge page (1). Both for a break off the boundary and for one on
+  // it (which got nothing while the move went to the next boundary at or above the break: 2 of
+  // 1500 runs of this test, found in review; checked). A collapse
+  // can fail for a moment on a busy host: three children before the property counts as false.
+  for (const bool pre_align : {false, true}) {
+    int status = -1;
+    for (int attempt = 0; attempt < 3 && status != 0; ++attempt)
+      status = main_heap_on_huge_page(pre_align);
+    INFO("break put on the boundary before the opt-in: " << pre_align);
+    CHECK(status == 0);
+  }
 }
 
 TEST_CASE("heap pages: after the main heap's move malloc keeps every block intact") {
@@ -170,8 +212,12 @@ TEST_CASE("heap pages: after the main heap's move malloc keeps every block intac
   // allocations across the mmap threshold, reallocations, frees and trims, each block filled
   // with its own pattern and checked before it is freed: a corrupted heap fails a check or makes
   // glibc abort (status 100). It runs whether or not huge pages can be observed here.
-  const int status = in_child([] {
+  const bool observable = huge_pages_observable();
+  const int status = in_child([observable] {
+    (void)::malloc_trim(0);
     (void)ccs::use_huge_page_heaps();
+    // Where huge pages can be observed the heap must have been moved, or this tests nothing new.
+    if (observable && ccs::support_detail::main_heap_extent.load() == 0) return 7;
     std::uint64_t state = 0x9e3779b97f4a7c15ull;
     const auto next = [&state] {
       state ^= state << 13;
@@ -221,5 +267,7 @@ TEST_CASE("heap pages: after the main heap's move malloc keeps every block intac
     }
     return 0;
   });
-  CHECK(status == 0);  // 1, 2: a block's contents changed; 4: out of memory; 100: glibc aborted
+  // 1, 2: a block's contents changed; 4: out of memory; 7: the heap not moved; 100: glibc aborted
+  CHECK(status == 0);
+  if (!observable) WARN(kNotObservable);
 }
