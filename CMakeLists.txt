@@ -20,6 +20,12 @@ option(CCS_SANITIZE "Instrument everything with AddressSanitizer and UndefinedBe
 option(CCS_BUILD_FUZZERS "Build the libFuzzer targets in fuzz/ (needs clang)" OFF)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
+# Every C++ function starts on a cache line (64 bytes; the default places them on 16): the hot
+# loops' placement then no longer moves with unrelated code. Measured (BENCHMARKS.md,
+# twenty-first session): two builds whose only difference was an inline header ran the whole
+# default spec 4 % apart in CPU time; with this flag both sources ran alike, 5-7 % faster than
+# either without it, at 0.9 % more text.
+add_compile_options($<$<COMPILE_LANGUAGE:CXX>:-falign-functions=64>)
 # Both set before any target exists, so that every library, test and app is instrumented (the
 # Fortran/LAPACK/SLICOT/Clp system libraries are not: their memory is invisible to ASan).
 if(CCS_SANITIZE)
