@@ -92,9 +92,7 @@ inline std::uintptr_t transparent_huge_page_size() {
   if (size < 4096 || (size & (size - 1)) != 0 || 2 * size > kTopPad) return 0;
   return static_cast<std::uintptr_t>(size);
 }
-}  // namespace support_detail
 
-namespace support_detail {
 // The huge-page extent the main heap's growth starts at (set by use_huge_page_heaps(); 0 if it
 // was not moved), for the tests.
 inline std::atomic<std::uintptr_t> main_heap_extent{0};
