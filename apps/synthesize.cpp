@@ -309,7 +309,6 @@ struct CampaignBroadcast {
 
 int main(int argc, char** argv) {
   use_one_blas_thread();
-  (void)ccs::use_huge_page_heaps();  // before any thread: support/heap_pages.h
   CLI::App app{
       "synthesize: convex-combination controller synthesis (Le, Mills, Benhabib, Robotica).\n"
       "Reads a TOML design spec, builds the generalized plant, the sample controllers, the six\n"
@@ -356,6 +355,10 @@ int main(int argc, char** argv) {
     std::printf("synthesize %s\n", CCS_VERSION);
     return 0;
   }
+  // Before any thread (MPI's included: support/heap_pages.h), and only for a run that designs:
+  // --help, --version and --check would pay the heap's huge page (its collapse, ~0.4 ms, and 2 MB)
+  // for nothing.
+  if (!check_only) (void)ccs::use_huge_page_heaps();
   std::optional<ccs_app::MpiRuntime> mpi;
   try {
     mpi.emplace(ccs_app::MpiRuntime::from_environment());

@@ -112,8 +112,7 @@ inline void back_main_heap_with_huge_page(std::uintptr_t page) noexcept {
   if (::sbrk(static_cast<std::intptr_t>(a - c)) == reinterpret_cast<void*>(-1)) return;
   // Blocks below any mmap threshold (its minimum is 128 kB) until one does not fit in the old
   // top and malloc moves the break: that block starts the new top at a. The old top is 60-130 kB
-  // at the start of main() (it can be large only if the program freed much before); 64 blocks
-  // are 4 MB.
+  // early in main() (it can be large only if the program freed much before); 64 blocks are 4 MB.
   constexpr std::size_t kBlock = 64 << 10;
   constexpr int kMaxBlocks = 64;
   void* blocks[kMaxBlocks] = {};
@@ -137,11 +136,12 @@ inline void back_main_heap_with_huge_page(std::uintptr_t page) noexcept {
 /// Opts the program in: sets malloc's top pad to 4 MB, moves the main heap's growth onto a huge
 /// page (back_main_heap_with_huge_page) and lets back_thread_heap_with_huge_page() act. Setting
 /// the top pad (like glibc.malloc.top_pad) also freezes malloc's mmap and trim thresholds at
-/// their values then, which at the start of main() are the 128 kB defaults, instead of letting
-/// them grow; the whole default spec, with its 200,000-tick runs, takes the
-/// same CPU time either way (BENCHMARKS.md). Call once at the start of main(), before any thread
-/// is started. False, with nothing changed, where the kernel lets programs ask for no huge pages,
-/// under a sanitizer, or where malloc refuses the setting. Never throws.
+/// their values then, which early in main() (no mmapped block freed yet) are the 128 kB
+/// defaults, instead of letting them grow; the whole default spec, with its 200,000-tick runs,
+/// takes the same CPU time either way (BENCHMARKS.md). Call once early in main(), before any
+/// thread is started (synthesize: once its command line says the run designs). False, with nothing
+/// changed, where the kernel lets programs ask for no huge pages, under a sanitizer, or where
+/// malloc refuses the setting. Never throws.
 inline bool use_huge_page_heaps() noexcept {
   using namespace support_detail;
   if (kSanitizerMalloc) return false;

@@ -196,8 +196,8 @@ TEST_CASE("heap pages: an opted-in program's main thread allocates on a huge pag
   // leftovers are used, and it is one huge page. Without the move (checked) there is no extent
   // (5), without the collapse no huge page (1). Both for a break off the boundary and for one on
   // it (which got nothing while the move went to the next boundary at or above the break: 2 of
-  // 1500 runs of this test, found in review; checked). A collapse
-  // can fail for a moment on a busy host: three children before the property counts as false.
+  // 1500 runs of this test, found in review; checked). A collapse can fail for a moment on a
+  // busy host: three children before the property counts as false.
   for (const bool pre_align : {false, true}) {
     int status = -1;
     for (int attempt = 0; attempt < 3 && status != 0; ++attempt)
@@ -247,10 +247,8 @@ TEST_CASE("heap pages: after the main heap's move malloc keeps every block intac
       if (r % 5 == 0 && b.p != nullptr) {
         auto* q = static_cast<unsigned char*>(std::realloc(b.p, n + 1));
         if (q == nullptr) return 4;
-        b.p = q;  // the old contents up to min(old, new) are kept: checked below
-        const std::size_t kept = std::min(b.n, n + 1);
-        for (std::size_t i = 0; i < kept; ++i)
-          if (b.p[i] != static_cast<unsigned char>(b.fill + i)) return 2;
+        b.p = q;  // the old contents up to min(old, new) are kept
+        if (!intact({b.p, std::min(b.n, n + 1), b.fill})) return 2;
       } else {
         std::free(b.p);
         b.p = static_cast<unsigned char*>(std::malloc(n + 1));
