@@ -25,6 +25,7 @@
 #include "reports/reports.h"
 #include "specs/spec_file.h"
 #include "support/heap_pages.h"
+#include "support/program_pages.h"
 #include "synthesis/campaign.h"
 #include "synthesis/design.h"
 #include "synthesis/verify.h"
@@ -356,9 +357,12 @@ int main(int argc, char** argv) {
     return 0;
   }
   // Before any thread (MPI's included: support/heap_pages.h), and only for a run that designs:
-  // --help, --version and --check would pay the heap's huge page (its collapse, ~0.4 ms, and 2 MB)
-  // for nothing.
-  if (!check_only) (void)ccs::use_huge_page_heaps();
+  // --help, --version and --check would pay the program's pages (~0.2 ms) and the heap's huge
+  // page (its collapse, ~0.4 ms, and 2 MB) for nothing.
+  if (!check_only) {
+    (void)ccs::populate_program_image();
+    (void)ccs::use_huge_page_heaps();
+  }
   std::optional<ccs_app::MpiRuntime> mpi;
   try {
     mpi.emplace(ccs_app::MpiRuntime::from_environment());

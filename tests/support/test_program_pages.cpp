@@ -1,0 +1,91 @@
+// support/program_pages.h: after populate_program_image() every page of the program's read-only
+// and executable segments is mapped (present in its page table), where before some were not.
+// Runs in a forked child, so that the test process's own pages stay as the kernel left them.
+
+#include <catch2/catch.hpp>
+
+#include <fcntl.h>
+#include <link.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdint>
+#include <vector>
+
+#include "support/program_pages.h"
+
+namespace {
+
+struct Range {
+  std::uintptr_t begin, end;
+};
+
+// The program's PT_LOAD segments without PF_W, page-aligned, as the kernel maps them.
+std::vector<Range> read_only_segments() {
+  std::vector<Range> out;
+  (void)dl_iterate_phdr(
+      [](dl_phdr_info* info, std::size_t, void* data) {
+        auto& ranges = *static_cast<std::vector<Range>*>(data);
+        const auto page = static_cast<std::uintptr_t>(sysconf(_SC_PAGESIZE));
+        for (int i = 0; i < info->dlpi_phnum; ++i) {
+          const ElfW(Phdr)& ph = info->dlpi_phdr[i];
+          if (ph.p_type != PT_LOAD || (ph.p_flags & PF_W) != 0 || ph.p_memsz == 0) continue;
+          ranges.push_back({(info->dlpi_addr + ph.p_vaddr) & ~(page - 1),
+                            (info->dlpi_addr + ph.p_vaddr + ph.p_memsz + page - 1) & ~(page - 1)});
+        }
+        return 1;
+      },
+      &out);
+  return out;
+}
+
+// Pages of `ranges` not present in this process's page table (/proc/self/pagemap, bit 63;
+// readable by the process itself, without privileges); -1 if pagemap cannot be read.
+long absent_pages(const std::vector<Range>& ranges) {
+  const int fd = open("/proc/self/pagemap", O_RDONLY);
+  if (fd < 0) return -1;
+  const auto page = static_cast<std::uintptr_t>(sysconf(_SC_PAGESIZE));
+  long absent = 0;
+  std::vector<std::uint64_t> entries;
+  for (const Range& r : ranges) {
+    const std::size_t n = (r.end - r.begin) / page;
+    entries.assign(n, 0);
+    const auto bytes = static_cast<ssize_t>(n * sizeof(std::uint64_t));
+    if (pread(fd, entries.data(), static_cast<std::size_t>(bytes),
+              static_cast<off_t>(r.begin / page * sizeof(std::uint64_t))) != bytes) {
+      close(fd);
+      return -1;
+    }
+    for (std::uint64_t e : entries)
+      if ((e >> 63) == 0) ++absent;
+  }
+  close(fd);
+  return absent;
+}
+
+}  // namespace
+
+TEST_CASE("populate_program_image maps every page of the program's read-only segments",
+          "[support][program_pages]") {
+  const std::vector<Range> ranges = read_only_segments();
+  REQUIRE(ranges.size() >= 2);  // at least the code and the read-only data
+  const pid_t pid = fork();
+  REQUIRE(pid >= 0);
+  if (pid == 0) {
+    // 10: pagemap unreadable; 11: nothing to show (every page already mapped, so the check
+    // below could not fail); 12: the kernel refused; 13: pages still absent after the call.
+    const long before = absent_pages(ranges);
+    if (before < 0) _exit(10);
+    if (before == 0) _exit(11);
+    if (!ccs::populate_program_image()) _exit(12);
+    _exit(absent_pages(ranges) == 0 ? 0 : 13);
+  }
+  int status = 0;
+  REQUIRE(waitpid(pid, &status, 0) == pid);
+  REQUIRE(WIFEXITED(status));
+  const int code = WEXITSTATUS(status);
+  INFO("child's exit code " << code
+                            << " (10: pagemap unreadable, 11: no page was absent before the call, "
+                               "12: MADV_POPULATE_READ refused, 13: pages absent after it)");
+  CHECK(code == 0);
+}
