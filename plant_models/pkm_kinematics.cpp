@@ -497,28 +497,36 @@ Matrix6d unscaled_jacobian(const Machine& machine, Matrix6d Js) {
 
 namespace {
 
+// The status "ok" without the estimates, from the squared Frobenius norms tr_A of A = S_q J^-1
+// S_x^-1 and tr_J of its inverse Js (finite, det A != 0): true (k's sigma_min, sigma_max and cond
+// NaN, its status ok) where the tests below decide. The estimates lambda of lambda_max_psd are
+// Rayleigh quotients, so lambda <= lambda_max <= trace of each Gram matrix = the squared
+// Frobenius norm; kMargin covers the rounding of the traces, of the quotients and of
+// 1 / sqrt(lambda). Then the estimate sigma_min = 1 / sqrt(lambda_J) >= 1 / sqrt(tr_J) and
+// sigma_max = sqrt(lambda_A) <= sqrt(tr_A), and the tests, where they hold, give the status the
+// estimates would: ok. The caller sets k.J.
+bool ok_by_norms(const Machine& machine, double tr_A, double tr_J, PkmKinematics& k) {
+  constexpr double kMargin = 1.0 + 1e-10;
+  tr_A *= kMargin;
+  tr_J *= kMargin;
+  const double warn = machine.singular_sigma_warn;
+  const double lost = 1e3 * std::numeric_limits<double>::epsilon();
+  if (!(tr_J * warn * warn < 1.0 && tr_J * tr_A * lost * lost < 1.0)) return false;
+  k.sigma_min = k.sigma_max = k.cond = std::numeric_limits<double>::quiet_NaN();
+  k.status = SingularityStatus::ok;
+  return true;
+}
+
 // The conditioning and the status from A = S_q J^-1 S_x^-1, its inverse Js and det A (Js and
 // det from gauss_jordan_inverse(A)).
 void finish_conditioning(const Machine& machine, const Matrix6d& A, Matrix6d Js, double det,
                          PkmKinematics& k, ConditioningDetail detail) {
   k.det_Jinv_scaled = det;
   if (k.det_Jinv_scaled == 0.0) Js.setConstant(std::numeric_limits<double>::quiet_NaN());
-  if (detail == ConditioningDetail::status && k.det_Jinv_scaled != 0.0 && Js.allFinite()) {
-    // The estimates lambda of lambda_max_psd are Rayleigh quotients, so lambda <= lambda_max <=
-    // trace of each Gram matrix = the squared Frobenius norm; kMargin covers the rounding of the
-    // traces, of the quotients and of 1 / sqrt(lambda). Then the estimate sigma_min = 1 /
-    // sqrt(lambda_J) >= 1 / sqrt(tr_J) and sigma_max = sqrt(lambda_A) <= sqrt(tr_A), and the
-    // tests below, where they hold, give the status the estimates would: ok.
-    constexpr double kMargin = 1.0 + 1e-10;
-    const double tr_A = A.squaredNorm() * kMargin, tr_J = Js.squaredNorm() * kMargin;
-    const double warn = machine.singular_sigma_warn;
-    const double lost = 1e3 * std::numeric_limits<double>::epsilon();
-    if (tr_J * warn * warn < 1.0 && tr_J * tr_A * lost * lost < 1.0) {
-      k.sigma_min = k.sigma_max = k.cond = std::numeric_limits<double>::quiet_NaN();
-      k.J = unscaled_jacobian(machine, Js);
-      k.status = SingularityStatus::ok;
-      return;
-    }
+  if (detail == ConditioningDetail::status && k.det_Jinv_scaled != 0.0 && Js.allFinite() &&
+      ok_by_norms(machine, A.squaredNorm(), Js.squaredNorm(), k)) {
+    k.J = unscaled_jacobian(machine, Js);
+    return;
   }
   const double lam_A = lambda_max_psd(gram(A));
   const double lam_J = Js.allFinite() ? lambda_max_psd(gram(Js)) : 0.0;
@@ -550,6 +558,14 @@ void jacobian_and_conditioning(const Machine& machine, PkmKinematics& k,
 
 void conditioning_from_chord(const Machine& machine, const FkChord& chord, PkmKinematics& k,
                              ConditioningDetail detail) {
+  // The status from the norms refresh_chord() took of the same A and Js, and J as it made it:
+  // the same bits as finish_conditioning() below, without A, its norm or a copy of Js.
+  if (detail == ConditioningDetail::status &&
+      ok_by_norms(machine, chord.Jinv_scaled_norm2, chord.J_scaled_norm2, k)) {
+    k.det_Jinv_scaled = chord.det_Jinv_scaled;
+    k.J = chord.J;
+    return;
+  }
   finish_conditioning(machine, scaled_inverse_jacobian(machine, k.Jinv), chord.J_scaled,
                       chord.det_Jinv_scaled, k, detail);
 }
@@ -641,11 +657,14 @@ namespace {
 // or not finite.
 bool refresh_chord(const Machine& machine, const PkmKinematics& k, FkChord& chord) {
   Matrix6d& Js = chord.J_scaled;  // = S_x J S_q^-1
-  const double det = gauss_jordan_inverse(scaled_inverse_jacobian(machine, k.Jinv), Js);
+  const Matrix6d A = scaled_inverse_jacobian(machine, k.Jinv);
+  const double det = gauss_jordan_inverse(A, Js);
   chord.det_Jinv_scaled = det;
   chord.valid = det != 0.0 && std::isfinite(det) && Js.allFinite();
   if (!chord.valid) return false;
   chord.J = unscaled_jacobian(machine, Js);
+  chord.Jinv_scaled_norm2 = A.squaredNorm();
+  chord.J_scaled_norm2 = Js.squaredNorm();
   return true;
 }
 

@@ -223,6 +223,9 @@ struct FkChord {
   /// S_q J^-1 S_x^-1, and that matrix's determinant (for conditioning_from_chord()).
   Matrix6d J_scaled = Matrix6d::Zero();
   double det_Jinv_scaled = 0.0;
+  /// The squared Frobenius norms of S_q J^-1 S_x^-1 and of J_scaled (conditioning_from_chord()'s
+  /// status test needs no more of them).
+  double Jinv_scaled_norm2 = 0.0, J_scaled_norm2 = 0.0;
   /// The forward kinematics' anchor (KinematicsAnchor): its guesses' joints and its chord
   /// steps' pose levels within 1e-3 rad of it take their trig and joint angles from it. Set and
   /// used by forward_kinematics(); a new FkChord starts without one.

@@ -741,11 +741,17 @@ TEST_CASE(
       return;  // singular there
     }
     if (!chord.valid) return;
-    PkmKinematics c = at_x, d = at_x;
+    PkmKinematics c = at_x, d = at_x, e = at_x;
     jacobian_and_conditioning(m, c);
+    jacobian_and_conditioning(m, e, ConditioningDetail::status);
     conditioning_from_chord(m, chord, d, ConditioningDetail::status);
     CHECK(c.status == d.status);
+    CHECK(d.det_Jinv_scaled == e.det_Jinv_scaled);
     if (c.status != SingularityStatus::singular) CHECK(c.J == d.J);
+    // The chord's stored norms decide as the matrices' own do (the same bits): the bound
+    // decides the same poses, and where it cannot, the estimates are the same.
+    CHECK(std::isnan(d.sigma_min) == std::isnan(e.sigma_min));
+    if (!std::isnan(e.sigma_min)) CHECK(d.sigma_min == e.sigma_min);
     ++tested;
   };
   for (int trial = 0; trial < 400; ++trial) compare(random_box_pose(pick, 30 * kDeg));
