@@ -560,7 +560,9 @@ void conditioning_from_chord(const Machine& machine, const FkChord& chord, PkmKi
                              ConditioningDetail detail) {
   // The status from the norms refresh_chord() took of the same A and Js, and J as it made it:
   // the same bits as finish_conditioning() below, without A, its norm or a copy of Js.
-  if (detail == ConditioningDetail::status &&
+  // chord.valid is the precondition; checked anyway, since an invalid chord's norms are those of
+  // an earlier pose (or 0), which would pass the test (the old path gives "singular" there).
+  if (detail == ConditioningDetail::status && chord.valid &&
       ok_by_norms(machine, chord.Jinv_scaled_norm2, chord.J_scaled_norm2, k)) {
     k.det_Jinv_scaled = chord.det_Jinv_scaled;
     k.J = chord.J;

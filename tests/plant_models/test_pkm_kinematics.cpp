@@ -751,7 +751,12 @@ TEST_CASE(
     // The chord's stored norms decide as the matrices' own do (the same bits): the bound
     // decides the same poses, and where it cannot, the estimates are the same.
     CHECK(std::isnan(d.sigma_min) == std::isnan(e.sigma_min));
-    if (!std::isnan(e.sigma_min)) CHECK(d.sigma_min == e.sigma_min);
+    if (!std::isnan(e.sigma_min)) {
+      CHECK(d.sigma_min == e.sigma_min);
+      CHECK(d.sigma_max == e.sigma_max);
+      CHECK(d.cond == e.cond);
+    }
+    if (e.status != SingularityStatus::singular) CHECK(d.J == e.J);
     ++tested;
   };
   for (int trial = 0; trial < 400; ++trial) compare(random_box_pose(pick, 30 * kDeg));
@@ -765,6 +770,26 @@ TEST_CASE(
   for (int i = 0; i <= 400; ++i) compare(hemisphere_pose((34.5 + 1.5 * i / 400.0) * kDeg, 0.3));
   CHECK(near >= 10);
   CHECK(by_bound - by_bound_random < 400);
+}
+
+TEST_CASE(
+    "conditioning_from_chord with a chord that holds no Jacobian (never refreshed) reports the "
+    "pose "
+    "singular, as jacobian_and_conditioning does for a singular matrix, in both details",
+    "[kinematics]") {
+  // Outside its precondition (chord.valid), but a singularity check must not answer "ok" for
+  // a chord whose J_scaled is zero and whose norms are still their initial 0.
+  const Machine m;
+  PkmKinematics k;
+  inverse_kinematics(m, hemisphere_pose(45.0 * kDeg, 0.3), k);
+  const FkChord never_refreshed;
+  REQUIRE_FALSE(never_refreshed.valid);
+  for (const ConditioningDetail detail :
+       {ConditioningDetail::status, ConditioningDetail::estimates}) {
+    PkmKinematics c = k;
+    conditioning_from_chord(m, never_refreshed, c, detail);
+    CHECK(c.status == SingularityStatus::singular);
+  }
 }
 
 TEST_CASE(

@@ -6,10 +6,16 @@
 
 #include <fcntl.h>
 #include <link.h>
+#include <sys/utsname.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <cstdint>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
 #include <vector>
 
 #include "support/program_pages.h"
@@ -37,6 +43,49 @@ std::vector<Range> read_only_segments() {
       },
       &out);
   return out;
+}
+
+// Whether every range lies inside mappings of the program's file (/proc/self/exe) that are
+// readable and not writable, by /proc/self/maps: the kernel's view of the same segments, as a
+// check of the program headers' arithmetic that does not repeat it.
+bool inside_read_only_mappings_of_the_program(const std::vector<Range>& ranges) {
+  std::error_code ec;
+  const std::string exe = std::filesystem::read_symlink("/proc/self/exe", ec).string();
+  if (ec) return false;
+  std::vector<Range> maps;
+  std::ifstream in("/proc/self/maps");
+  std::string line;
+  while (std::getline(in, line)) {
+    std::istringstream f(line);
+    std::string span, perms, offset, dev, inode, path;
+    if (!(f >> span >> perms >> offset >> dev >> inode >> path) || path != exe) continue;
+    if (perms.size() < 2 || perms[0] != 'r' || perms[1] == 'w') continue;
+    const std::size_t dash = span.find('-');
+    maps.push_back({std::stoull(span.substr(0, dash), nullptr, 16),
+                    std::stoull(span.substr(dash + 1), nullptr, 16)});
+  }
+  for (const Range& r : ranges) {
+    // Adjacent mappings may split a range (a segment's pages mapped in two parts).
+    std::uintptr_t covered = r.begin;
+    for (bool grew = true; grew && covered < r.end;) {
+      grew = false;
+      for (const Range& m : maps)
+        if (m.begin <= covered && covered < m.end) {
+          covered = m.end;
+          grew = true;
+        }
+    }
+    if (covered < r.end) return false;
+  }
+  return true;
+}
+
+// Linux's version as major * 100 + minor (5.14 -> 514); 0 if unknown.
+int kernel_version() {
+  utsname u{};
+  if (uname(&u) != 0) return 0;
+  int major = 0, minor = 0;
+  return std::sscanf(u.release, "%d.%d", &major, &minor) == 2 ? major * 100 + minor : 0;
 }
 
 // Pages of `ranges` not present in this process's page table (/proc/self/pagemap, bit 63;
@@ -68,7 +117,8 @@ long absent_pages(const std::vector<Range>& ranges) {
 TEST_CASE("populate_program_image maps every page of the program's read-only segments",
           "[support][program_pages]") {
   const std::vector<Range> ranges = read_only_segments();
-  REQUIRE(ranges.size() >= 2);  // at least the code and the read-only data
+  REQUIRE(!ranges.empty());  // the code (with or without separate read-only data)
+  REQUIRE(inside_read_only_mappings_of_the_program(ranges));
   const pid_t pid = fork();
   REQUIRE(pid >= 0);
   if (pid == 0) {
@@ -84,8 +134,17 @@ TEST_CASE("populate_program_image maps every page of the program's read-only seg
   REQUIRE(waitpid(pid, &status, 0) == pid);
   REQUIRE(WIFEXITED(status));
   const int code = WEXITSTATUS(status);
+  if (code == 10) {
+    WARN("/proc/self/pagemap cannot be read here: nothing to check");
+    return;
+  }
+  if (code == 12 && kernel_version() < 514) {
+    WARN("MADV_POPULATE_READ refused on Linux " << kernel_version() / 100 << "."
+                                                << kernel_version() % 100 << " (< 5.14)");
+    return;
+  }
   INFO("child's exit code " << code
-                            << " (10: pagemap unreadable, 11: no page was absent before the call, "
-                               "12: MADV_POPULATE_READ refused, 13: pages absent after it)");
+                            << " (11: no page was absent before the call, 12: MADV_POPULATE_READ "
+                               "refused on Linux >= 5.14, 13: pages absent after it)");
   CHECK(code == 0);
 }
