@@ -280,7 +280,9 @@ ccs::CampaignResult run_campaign_ranks(
   const std::size_t n_values = ccs::campaign_parameters(job->spec).size();
   for (const std::string& r : replies) {
     std::vector<double> b((r.size() - 1) / sizeof(double));
-    std::memcpy(b.data(), r.data() + 1, b.size() * sizeof(double));
+    // A rank with no draws (more ranks than draws) replies with none: b is empty and its data()
+    // may be null, which memcpy must not get even for 0 bytes (UBSan, mpirun -n 3, 2 draws).
+    if (!b.empty()) std::memcpy(b.data(), r.data() + 1, b.size() * sizeof(double));
     const auto d = ccs::unpack(b, n_values, job->compared_names.size());
     all.insert(all.end(), d.begin(), d.end());
   }
