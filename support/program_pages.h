@@ -29,6 +29,25 @@ inline constexpr int kMadvPopulateRead = MADV_POPULATE_READ;
 #else
 inline constexpr int kMadvPopulateRead = 22;  // Linux 5.14's value; older kernels reject it
 #endif
+
+// Calls f(begin, end) for each of the program's (the first object dl_iterate_phdr reports)
+// PT_LOAD segments without PF_W, page-aligned as the kernel maps them.
+template <class F>
+void for_each_read_only_segment(F f) {
+  (void)::dl_iterate_phdr(
+      [](dl_phdr_info* info, std::size_t, void* data) {
+        F& visit = *static_cast<F*>(data);
+        const auto page = static_cast<std::uintptr_t>(::sysconf(_SC_PAGESIZE));
+        for (int i = 0; i < info->dlpi_phnum; ++i) {
+          const ElfW(Phdr)& ph = info->dlpi_phdr[i];
+          if (ph.p_type != PT_LOAD || (ph.p_flags & PF_W) != 0 || ph.p_memsz == 0) continue;
+          visit((info->dlpi_addr + ph.p_vaddr) & ~(page - 1),
+                (info->dlpi_addr + ph.p_vaddr + ph.p_memsz + page - 1) & ~(page - 1));
+        }
+        return 1;  // the program only
+      },
+      &f);
+}
 }  // namespace support_detail
 
 /// Maps every page of the program's (the executable's, not its shared libraries') read-only and
@@ -38,29 +57,15 @@ inline constexpr int kMadvPopulateRead = 22;  // Linux 5.14's value; older kerne
 /// kernel refused a segment (before Linux 5.14: EINVAL) or the program has none; the rest is
 /// mapped anyway. Never throws.
 inline bool populate_program_image() noexcept {
-  struct Outcome {
-    bool ok = true;
-    int segments = 0;
-  } outcome;
-  (void)::dl_iterate_phdr(
-      [](dl_phdr_info* info, std::size_t, void* data) {
-        auto& out = *static_cast<Outcome*>(data);
-        const auto page = static_cast<std::uintptr_t>(::sysconf(_SC_PAGESIZE));
-        for (int i = 0; i < info->dlpi_phnum; ++i) {
-          const ElfW(Phdr)& ph = info->dlpi_phdr[i];
-          if (ph.p_type != PT_LOAD || (ph.p_flags & PF_W) != 0 || ph.p_memsz == 0) continue;
-          const std::uintptr_t begin = (info->dlpi_addr + ph.p_vaddr) & ~(page - 1);
-          const std::uintptr_t end =
-              (info->dlpi_addr + ph.p_vaddr + ph.p_memsz + page - 1) & ~(page - 1);
-          ++out.segments;
-          if (::madvise(reinterpret_cast<void*>(begin), end - begin,
-                        support_detail::kMadvPopulateRead) != 0)
-            out.ok = false;
-        }
-        return 1;  // the first object dl_iterate_phdr reports is the program itself
-      },
-      &outcome);
-  return outcome.ok && outcome.segments > 0;
+  bool ok = true;
+  int segments = 0;
+  support_detail::for_each_read_only_segment([&](std::uintptr_t begin, std::uintptr_t end) {
+    ++segments;
+    if (::madvise(reinterpret_cast<void*>(begin), end - begin, support_detail::kMadvPopulateRead) !=
+        0)
+      ok = false;
+  });
+  return ok && segments > 0;
 }
 
 }  // namespace ccs

@@ -5,7 +5,6 @@
 #include <catch2/catch.hpp>
 
 #include <fcntl.h>
-#include <link.h>
 #include <sys/utsname.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -26,22 +25,13 @@ struct Range {
   std::uintptr_t begin, end;
 };
 
-// The program's PT_LOAD segments without PF_W, page-aligned, as the kernel maps them.
+// The program's PT_LOAD segments without PF_W, as populate_program_image() visits them (checked
+// against the kernel's own mappings below).
 std::vector<Range> read_only_segments() {
   std::vector<Range> out;
-  (void)dl_iterate_phdr(
-      [](dl_phdr_info* info, std::size_t, void* data) {
-        auto& ranges = *static_cast<std::vector<Range>*>(data);
-        const auto page = static_cast<std::uintptr_t>(sysconf(_SC_PAGESIZE));
-        for (int i = 0; i < info->dlpi_phnum; ++i) {
-          const ElfW(Phdr)& ph = info->dlpi_phdr[i];
-          if (ph.p_type != PT_LOAD || (ph.p_flags & PF_W) != 0 || ph.p_memsz == 0) continue;
-          ranges.push_back({(info->dlpi_addr + ph.p_vaddr) & ~(page - 1),
-                            (info->dlpi_addr + ph.p_vaddr + ph.p_memsz + page - 1) & ~(page - 1)});
-        }
-        return 1;
-      },
-      &out);
+  ccs::support_detail::for_each_read_only_segment([&](std::uintptr_t begin, std::uintptr_t end) {
+    out.push_back({begin, end});
+  });
   return out;
 }
 
