@@ -16,6 +16,8 @@
 #include <cstdio>
 #include <exception>
 #include <filesystem>
+#include <future>
+#include <memory>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -447,6 +449,13 @@ int main(int argc, char** argv) {
     // After every check of the spec, so that a bad one exits at once (and PLplot's own fatal
     // errors cannot come before the spec's).
     if (spec.figures) ccs::warm_up_figures();
+    // The verification's reference, read on a thread of its own while the design runs: the
+    // design leaves a core idle for about half its time, and the read takes 20-170 ms (most of
+    // it the first touch of 100 MB), which the verification would otherwise wait for.
+    std::future<std::shared_ptr<const ccs::ReferenceTicks>> reference;
+    if (spec.verification && !no_verify)
+      reference =
+          std::async(std::launch::async, [&spec] { return ccs::verification_reference(spec); });
     const bool searches = spec.generation.enabled || spec.structured.enabled;
     const ccs::DesignResult result = ccs::run_design(
         spec, searches && show ? ccs::ProgressFn(progress_line("design")) : ccs::ProgressFn());
@@ -455,7 +464,8 @@ int main(int argc, char** argv) {
     if (spec.figures && spec.verification && !no_verify) ccs::require_figures();
     std::optional<ccs::VerificationReport> verification;
     if (spec.verification && !no_verify)
-      verification = ccs::verify_design(spec, result, progress_line("verification"));
+      verification =
+          ccs::verify_design(spec, result, progress_line("verification"), reference.get());
     // The campaign needs a simulated K*: not after a refused or impossible verification.
     if (verification && ccs::campaign_follows(spec, *verification)) {
       std::string msg = campaign_message(spec, ccs::campaign_controllers(spec, result));

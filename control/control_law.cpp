@@ -197,7 +197,8 @@ const ControlOutput& ControlLaw::update(const PathSample& ref, const Vector6d& x
 
 const ControlOutput& ControlLaw::update(const PathSample& ref, const Vector6d& x,
                                         const Vector6d& xdot, const SpindleState& spindle,
-                                        double dt, const ModelKinematicsAtPose& known) noexcept {
+                                        double dt, const ModelKinematicsAtPose& known,
+                                        const FrenetFrame* ref_frame) noexcept {
   ControlOutput& o = out_;
   o.status = ControlStatus::ok;
   const DiscreteController& lin = config_.linear;
@@ -250,7 +251,9 @@ const ControlOutput& ControlLaw::update(const PathSample& ref, const Vector6d& x
   o.e_dot = ref.v - xdot.head<3>();
   o.e_o = ref.euler - x.tail<3>();
   const Eigen::Vector3d e_o_dot = ref.euler_dot - xdot.tail<3>();
-  const FrenetFrame frame = frenet_frame(ref);
+  FrenetFrame frame_read;
+  if (!ref_frame) frame_read = frenet_frame(ref);
+  const FrenetFrame& frame = ref_frame ? *ref_frame : frame_read;
   o.rho = frame.rho;
   o.frame_status = frame.status;
   // One frame F' = F R_theta for eps, eps_dot and the output (see the header).

@@ -242,10 +242,13 @@ class ControlLaw {
   /// (a reference to an internal buffer, valid until the next update()). noexcept, no heap.
   const ControlOutput& update(const PathSample& ref, const Vector6d& x, const Vector6d& xdot,
                               const SpindleState& spindle, double dt) noexcept;
-  /// The same, with the model's kinematics at x already known (see ModelKinematicsAtPose).
+  /// The same, with the model's kinematics at x already known (see ModelKinematicsAtPose) and,
+  /// if ref_frame is not null, the reference's frame: it must be frenet_frame(ref) (a reference
+  /// generator that has it, e.g. tabulate_reference()).
   const ControlOutput& update(const PathSample& ref, const Vector6d& x, const Vector6d& xdot,
                               const SpindleState& spindle, double dt,
-                              const ModelKinematicsAtPose& known) noexcept;
+                              const ModelKinematicsAtPose& known,
+                              const FrenetFrame* ref_frame = nullptr) noexcept;
 
   [[nodiscard]] const ControlOutput& last() const noexcept { return out_; }
   [[nodiscard]] const ControlLawConfig& config() const noexcept { return config_; }

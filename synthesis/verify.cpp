@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <functional>
+#include <memory>
 #include <mutex>
 #include <optional>
 
@@ -214,7 +215,8 @@ class RunBatch {
 std::vector<std::size_t> add_structured_runs(const SpecFile& spec, const Eigen::MatrixXd& K,
                                              const std::vector<PlantVariant>& variants,
                                              const ReferencePath& path, RunBatch& batch,
-                                             StructuredVerification& out) {
+                                             StructuredVerification& out,
+                                             std::shared_ptr<const ReferenceTicks> reference = {}) {
   const VerificationSpec& v = *spec.verification;
   if (K.rows() != 3 || K.cols() != 6 || !K.allFinite() || variants.empty()) {
     out.message = fmt::format(
@@ -223,7 +225,8 @@ std::vector<std::size_t> add_structured_runs(const SpecFile& spec, const Eigen::
         K.rows(), K.cols(), K.allFinite() ? "" : ", not finite");
     return {};
   }
-  const SimulationOptions opts = base_options(spec, v, path.duration());
+  SimulationOptions opts = base_options(spec, v, path.duration());
+  opts.reference_ticks = std::move(reference);
   const ControlLawConfig cfg =
       law_config(v, DiscreteController::static_gain(Matrix36d(K)), v.gyro_compensation);
   out.loop = sampled_loop_verdict(spec, cfg, variants);
@@ -498,8 +501,19 @@ StructuredVerification verify_structured_gain(const SpecFile& spec, const Eigen:
   return out;
 }
 
+std::shared_ptr<const ReferenceTicks> verification_reference(const SpecFile& spec) {
+  if (!spec.verification) return nullptr;
+  const ReferencePath path = spec.verification->make_path();
+  const auto n_ticks = static_cast<std::size_t>(std::llround(path.duration() * spec.servo_rate_hz));
+  constexpr std::size_t kMaxReferenceBytes = std::size_t{256} << 20;
+  if (n_ticks > kMaxReferenceBytes / sizeof(ReferenceTick)) return nullptr;
+  return std::make_shared<const ReferenceTicks>(
+      tabulate_reference(path, spec.servo_rate_hz, n_ticks));
+}
+
 VerificationReport verify_design(const SpecFile& spec, const DesignResult& design,
-                                 const std::function<void(double, const std::string&)>& progress) {
+                                 const std::function<void(double, const std::string&)>& progress,
+                                 std::shared_ptr<const ReferenceTicks> reference) {
   if (!spec.verification) throw InputError("verify_design: the spec has no [verification] table");
   check_verification_budget(spec);
   const VerificationSpec& v = *spec.verification;
@@ -585,6 +599,9 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
 
   SimulationOptions opts = base_options(spec, v, duration);
   opts.imperfections = rep.plants.front().imperfections;
+  // Every run below reads the same reference at the same ticks: read once (bit for bit what
+  // each run would compute), here unless the caller read it while the design ran.
+  opts.reference_ticks = reference ? std::move(reference) : verification_reference(spec);
   const DiscreteController kstar = DiscreteController::from_state_space(
       design.combined.K_star_discrete, design.combined.sample_time);
   const ControlLawConfig kcfg = law_config(v, kstar, v.gyro_compensation);
@@ -646,8 +663,8 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
   std::vector<std::size_t> structured_runs;
   if (design.structured && design.structured->K.size() > 0) {
     structured.emplace();
-    structured_runs =
-        add_structured_runs(spec, design.structured->K, rep.plants, path, batch, *structured);
+    structured_runs = add_structured_runs(spec, design.structured->K, rep.plants, path, batch,
+                                          *structured, opts.reference_ticks);
   }
   // Studies.
   std::vector<std::size_t> sweep_runs;

@@ -7,6 +7,7 @@
 // exit code from VerificationReport::passed.
 
 #include <functional>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -145,14 +146,24 @@ inline constexpr double kMaxVerificationRecords = 4e6;
 /// the spec has no [verification].
 void check_verification_budget(const SpecFile& spec);
 
+/// The reference of the verification's runs, read once (tabulate_reference() at the servo
+/// rate over the path's duration), for a caller that reads it while the design runs and hands
+/// it to verify_design(). Null without a [verification], or where the ticks would take more
+/// than 256 MB (the runs then read the path themselves). ~500 B a tick: 100 MB, 20-170 ms for
+/// the default spec's 200,000 (most of it the first touch of the memory).
+[[nodiscard]] std::shared_ptr<const ReferenceTicks> verification_reference(const SpecFile& spec);
+
 /// Runs the verification that `spec.verification` describes on `design` (its K*).
 /// `progress(fraction, what)` (may be empty) is called after the scans and after each run; the
-/// runs share all cores, so it is called from their threads, one call at a time.
+/// runs share all cores, so it is called from their threads, one call at a time. `reference`:
+/// verification_reference(spec), if the caller has it; else it is read here. The results are
+/// the same bits with or without it.
 /// Preconditions: spec.verification is set; design has a K*.
 /// @throws InputError for settings the simulation rejects; NumericalError from the simulation.
 [[nodiscard]] VerificationReport verify_design(
     const SpecFile& spec, const DesignResult& design,
-    const std::function<void(double, const std::string&)>& progress = {});
+    const std::function<void(double, const std::string&)>& progress = {},
+    std::shared_ptr<const ReferenceTicks> reference = {});
 
 /// Whether the spec's [campaign] runs after this verification: only when the verification
 /// simulated K* (not after a path refused near a singularity, nor without a K*).

@@ -1,8 +1,19 @@
 #include "trajectories/frenet.h"
 
+#include <fmt/format.h>
+
+#include <sys/mman.h>
+
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
+#include <cstddef>
+#include <cstdlib>
 #include <limits>
+#include <new>
+
+#include "plant_models/errors.h"
+#include "support/heap_pages.h"
 
 namespace ccs {
 
@@ -98,6 +109,38 @@ FrenetFrame frenet_frame(const PathSample& s) noexcept {
   f.F_dot << t.u_dot, n.u_dot, b.u_dot;
   f.F_ddot << t.u_ddot, n.u_ddot, b.u_ddot;
   return f;
+}
+
+namespace trajectories_detail {
+
+void* allocate_ticks(std::size_t bytes) {
+  const std::size_t page = support_detail::heap_huge_page.load(std::memory_order_relaxed);
+  const std::size_t align = page != 0 && bytes >= page ? page : alignof(std::max_align_t);
+  const std::size_t size = (std::max<std::size_t>(bytes, 1) + align - 1) / align * align;
+  void* p = std::aligned_alloc(align, size);
+  if (p == nullptr) throw std::bad_alloc();
+  if (align == page) ::madvise(p, size, MADV_HUGEPAGE);  // a hint: the ticks are the same without
+  return p;
+}
+
+void free_ticks(void* p) noexcept { std::free(p); }
+
+}  // namespace trajectories_detail
+
+ReferenceTicks tabulate_reference(const ReferencePath& path, double servo_rate_hz,
+                                  std::size_t n_ticks) {
+  if (!(std::isfinite(servo_rate_hz) && servo_rate_hz > 0.0))
+    throw InputError(fmt::format(
+        "tabulate_reference: servo_rate_hz must be finite and > 0, found {}", servo_rate_hz));
+  ReferenceTicks out{path, servo_rate_hz, {}};
+  out.ticks.reserve(n_ticks);
+  const double T = 1.0 / servo_rate_hz;  // as simulate() forms t
+  PathAnchor anchor;
+  for (std::size_t k = 0; k < n_ticks; ++k) {
+    const PathSample s = path.sample(static_cast<double>(k) * T, anchor);
+    out.ticks.push_back({s, frenet_frame(s)});
+  }
+  return out;
 }
 
 }  // namespace ccs

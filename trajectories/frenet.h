@@ -85,6 +85,8 @@
 // osculating circle whatever the orientation of the frame's normal plane.
 
 #include <Eigen/Core>
+#include <cstddef>
+#include <vector>
 
 #include "trajectories/reference_path.h"
 
@@ -115,5 +117,50 @@ struct FrenetFrame {
 /// The path frame of sample `s` (uses s.v, s.a, s.j, s.snap, s.frame_rule, s.frame_axis) and its
 /// derivatives; see the header comment. Never throws, never allocates (~50 ns).
 [[nodiscard]] FrenetFrame frenet_frame(const PathSample& s) noexcept;
+
+/// The reference as a servo loop reads it at tick k: the sample at t = k T and its frame.
+struct ReferenceTick {
+  PathSample sample;
+  FrenetFrame frame;
+};
+
+namespace trajectories_detail {
+// Memory for the ticks (std::bad_alloc if there is none): where the program asked for huge
+// pages (use_huge_page_heaps(), support/heap_pages.h) and the block spans one, aligned to huge
+// pages and advised MADV_HUGEPAGE, so that writing 100 MB of ticks takes 50 page faults, not
+// 25,000 (~8 us each on the PVM host: 0.2 s, as long as computing the ticks).
+void* allocate_ticks(std::size_t bytes);
+void free_ticks(void* p) noexcept;
+template <class T>
+struct TickAllocator {
+  using value_type = T;
+  TickAllocator() = default;
+  template <class U>
+  TickAllocator(const TickAllocator<U>&) noexcept {}
+  T* allocate(std::size_t n) { return static_cast<T*>(allocate_ticks(n * sizeof(T))); }
+  void deallocate(T* p, std::size_t) noexcept { free_ticks(p); }
+  template <class U>
+  bool operator==(const TickAllocator<U>&) const noexcept {
+    return true;
+  }
+};
+}  // namespace trajectories_detail
+
+/// The reference of a batch of runs on one path at one servo rate, read once and shared: every
+/// run reads the same samples tick by tick, and computing them was ~5 % of a tick.
+struct ReferenceTicks {
+  ReferencePath path;          ///< the path the ticks were read from (a copy)
+  double servo_rate_hz = 0.0;  ///< Hz
+  /// ticks[k]: t = k T
+  std::vector<ReferenceTick, trajectories_detail::TickAllocator<ReferenceTick>> ticks;
+};
+
+/// path.sample(k T, anchor) for k = 0 .. n_ticks - 1 in that order with one PathAnchor, as a
+/// run reads them tick by tick (T = 1 / servo_rate_hz, t = k T as the run computes it), and
+/// frenet_frame() of each: bit for bit what the run would compute on this path or on any
+/// ReferencePath::identical() to it. ~500 B a tick (100 MB for the default spec's 200,000).
+/// @throws InputError if servo_rate_hz is not finite and > 0.
+[[nodiscard]] ReferenceTicks tabulate_reference(const ReferencePath& path, double servo_rate_hz,
+                                                std::size_t n_ticks);
 
 }  // namespace ccs

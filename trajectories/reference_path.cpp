@@ -3,7 +3,9 @@
 #include <fmt/format.h>
 
 #include <Eigen/Geometry>
+#include <bit>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 
 #include "plant_models/errors.h"
@@ -439,6 +441,54 @@ PathSample ReferencePath::sample_to_acceleration(double t, PathAnchor& anchor) c
 Eigen::Vector3d ReferencePath::position(double t) const noexcept {
   if (const auto* h = std::get_if<HemispherePath>(&impl_)) return h->position(t);
   return sample(t).p;
+}
+
+namespace {
+
+// Bit-for-bit equality of the parameters (a field added to a parameter struct must be added
+// here too: the sizes below catch a new field).
+bool same(double a, double b) {
+  return std::bit_cast<std::uint64_t>(a) == std::bit_cast<std::uint64_t>(b);
+}
+bool same(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+  return same(a.x(), b.x()) && same(a.y(), b.y()) && same(a.z(), b.z());
+}
+static_assert(sizeof(HemispherePathParams) == 12 * sizeof(double));
+bool same(const HemispherePathParams& a, const HemispherePathParams& b) {
+  return same(a.radius, b.radius) && same(a.centre, b.centre) &&
+         same(a.sigma_centre, b.sigma_centre) && same(a.sigma_amplitude, b.sigma_amplitude) &&
+         same(a.sigma_rate, b.sigma_rate) && same(a.sigma_phase, b.sigma_phase) &&
+         same(a.omega_start, b.omega_start) && same(a.omega_rate, b.omega_rate) &&
+         same(a.gamma, b.gamma) && same(a.duration, b.duration);
+}
+static_assert(sizeof(LinePathParams) == 10 * sizeof(double));
+bool same(const LinePathParams& a, const LinePathParams& b) {
+  return same(a.start, b.start) && same(a.end, b.end) && same(a.speed, b.speed) &&
+         same(a.euler, b.euler);
+}
+static_assert(sizeof(HelixPathParams) == 16 * sizeof(double));
+bool same(const HelixPathParams& a, const HelixPathParams& b) {
+  return same(a.centre, b.centre) && same(a.radius, b.radius) && same(a.axis, b.axis) &&
+         same(a.start_direction, b.start_direction) && same(a.pitch, b.pitch) &&
+         same(a.speed, b.speed) && same(a.duration, b.duration) && same(a.euler, b.euler);
+}
+static_assert(sizeof(FigureEightPathParams) == 16 * sizeof(double));
+bool same(const FigureEightPathParams& a, const FigureEightPathParams& b) {
+  return same(a.centre, b.centre) && same(a.size, b.size) && same(a.normal, b.normal) &&
+         same(a.major_direction, b.major_direction) && same(a.period, b.period) &&
+         same(a.phase, b.phase) && same(a.duration, b.duration) && same(a.euler, b.euler);
+}
+
+}  // namespace
+
+bool ReferencePath::identical(const ReferencePath& other) const noexcept {
+  if (kind_ != other.kind_ || impl_.index() != other.impl_.index()) return false;
+  return std::visit(
+      [&other](const auto& path) {
+        using Path = std::decay_t<decltype(path)>;
+        return same(path.params(), std::get<Path>(other.impl_).params());
+      },
+      impl_);
 }
 
 double ReferencePath::duration() const noexcept {

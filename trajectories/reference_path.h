@@ -301,6 +301,9 @@ class ReferencePath {
   /// The path is the image of [0, duration()], s.
   [[nodiscard]] double duration() const noexcept;
   [[nodiscard]] PathKind kind() const noexcept { return kind_; }
+  /// The same kind with the same parameters, bit for bit (0.0 and -0.0 differ): then every
+  /// sample of the two is the same, bit for bit.
+  [[nodiscard]] bool identical(const ReferencePath& other) const noexcept;
   /// The underlying path, for parameter access: std::get<HemispherePath>(path.impl()).
   [[nodiscard]] const std::variant<HemispherePath, LinePath, HelixPath, FigureEightPath>& impl()
       const noexcept {

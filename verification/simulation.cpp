@@ -509,6 +509,11 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
   // The reference's and the closest-point tracking's path samples take their trig from anchors
   // along the run (PathAnchor: to an ulp of libm's, three sincos less a sample).
   PathAnchor reference_anchor, closest_anchor;
+  const ReferenceTicks* ticks = opt.reference_ticks.get();
+  if (ticks && !(ticks->servo_rate_hz == opt.servo_rate_hz && ticks->ticks.size() >= n_ticks &&
+                 ticks->path.identical(path)))
+    ticks = nullptr;
+  PathSample ref_read;  // the sample read here when there is no table
   rhs.set_lag_decay(h, opt.substeps);
 
   std::size_t k = 0;
@@ -574,12 +579,18 @@ SimulationResult simulate(const Machine& plant, ControlLaw& controller, const Re
       x_meas_prev = x_meas;
 
       // 3. The control law.
-      const PathSample ref = path.sample(t, reference_anchor);
+      const FrenetFrame* ref_frame = nullptr;
+      if (ticks) {
+        ref_frame = &ticks->ticks[k].frame;
+      } else {
+        ref_read = path.sample(t, reference_anchor);
+      }
+      const PathSample& ref = ticks ? ticks->ticks[k].sample : ref_read;
       // The drive has just evaluated the model's kinematics at x_meas (unless noise moved it):
       // the control law uses them if its model is that sensor model (it checks).
       ModelKinematicsAtPose known;
       if (sensor_model) known = {sensor_model, &model_kin, &fk_chord};
-      const ControlOutput& out = controller.update(ref, x_meas, xd_meas, spin, T, known);
+      const ControlOutput& out = controller.update(ref, x_meas, xd_meas, spin, T, known, ref_frame);
       if (out.status != ControlStatus::ok && out.status != ControlStatus::near_singular) {
         r.status = SimulationStatus::controller_failed;
         r.message =

@@ -37,6 +37,7 @@
 #include <cstdint>
 #include <functional>
 #include <limits>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -44,6 +45,7 @@
 #include "control/control_law.h"
 #include "plant_models/pkm_dynamics.h"
 #include "trajectories/contour_error.h"
+#include "trajectories/frenet.h"
 #include "trajectories/reference_path.h"
 
 namespace ccs {
@@ -168,6 +170,11 @@ struct SimulationOptions {
   ClosestPointOptions contour_search{0.005, 5, 60};
   /// The run stops with status diverged when the true contour error exceeds this (m).
   double divergence_limit = 1e-3;
+  /// The reference's samples and frames at the run's ticks, read once for a batch of runs on
+  /// the same path (tabulate_reference()). Used where it was read from a path identical() to
+  /// the run's, at this servo rate, and covers every tick; otherwise the run reads the path
+  /// itself. The same bits either way.
+  std::shared_ptr<const ReferenceTicks> reference_ticks;
   bool singularity_scan = true;            ///< run scan_path_singularity() first
   double singularity_scan_spacing = 1e-3;  ///< s
 

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "plant_models/errors.h"
 #include "trajectories/frenet.h"
 #include "trajectories/reference_path.h"
 
@@ -471,4 +472,36 @@ TEST_CASE("Frenet frame at zero speed reports stopped and returns the identity",
   CHECK(std::string(ccs::to_string(FrenetStatus::axis)) == "axis");
   CHECK(std::string(ccs::to_string(FrenetStatus::straight)) == "straight");
   CHECK(std::string(ccs::to_string(FrenetStatus::regular)) == "regular");
+}
+
+TEST_CASE("tabulate_reference reads the path as a run does: tick by tick with one anchor") {
+  ccs::HemispherePathParams hp;
+  hp.sigma_centre = 0.8;
+  hp.sigma_amplitude = 0.12;
+  const ReferencePath path(hp);
+  const double rate = 50000.0;
+  const std::size_t n = 3000;
+  const ccs::ReferenceTicks table = ccs::tabulate_reference(path, rate, n);
+  CHECK(table.path.identical(path));
+  CHECK(table.servo_rate_hz == rate);
+  REQUIRE(table.ticks.size() == n);
+  const double T = 1.0 / rate;
+  ccs::PathAnchor anchor;
+  bool same = true;
+  for (std::size_t k = 0; k < n; ++k) {
+    const PathSample s = path.sample(static_cast<double>(k) * T, anchor);
+    const FrenetFrame f = ccs::frenet_frame(s);
+    const ccs::ReferenceTick& tk = table.ticks[k];
+    same = same && tk.sample.t == s.t && tk.sample.p == s.p && tk.sample.v == s.v &&
+           tk.sample.a == s.a && tk.sample.j == s.j && tk.sample.snap == s.snap &&
+           tk.sample.euler == s.euler && tk.sample.euler_dot == s.euler_dot &&
+           tk.sample.euler_ddot == s.euler_ddot && tk.frame.F == f.F && tk.frame.F_dot == f.F_dot &&
+           tk.frame.F_ddot == f.F_ddot && tk.frame.rho == f.rho && tk.frame.status == f.status;
+  }
+  CHECK(same);
+  // Against the anchor-free reads, to the anchor's documented ulp level (not bit for bit).
+  const PathSample late = path.sample(static_cast<double>(n - 1) * T);
+  CHECK((table.ticks[n - 1].sample.p - late.p).norm() <= 1e-15);
+  CHECK_THROWS_AS(ccs::tabulate_reference(path, 0.0, 10), ccs::InputError);
+  CHECK_THROWS_AS(ccs::tabulate_reference(path, std::nan(""), 10), ccs::InputError);
 }

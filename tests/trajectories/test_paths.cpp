@@ -462,3 +462,50 @@ TEST_CASE(
   CHECK(line.sample(0.3, unused).p == line.sample(0.3).p);
   CHECK(!unused.phase.valid);
 }
+
+TEST_CASE("ReferencePath::identical: the same kind and every parameter bit for bit") {
+  using namespace ccs;
+  HemispherePathParams h;
+  LinePathParams l;
+  CirclePathParams c;
+  HelixPathParams x;
+  FigureEightPathParams f;
+  const std::vector<ReferencePath> paths = {ReferencePath(h), ReferencePath(l), ReferencePath(c),
+                                            ReferencePath(x), ReferencePath(f)};
+  for (std::size_t i = 0; i < paths.size(); ++i)
+    for (std::size_t j = 0; j < paths.size(); ++j) CHECK(paths[i].identical(paths[j]) == (i == j));
+  CHECK(ReferencePath(h).identical(ReferencePath(h)));  // another object, the same values
+  // One ulp of any one parameter, or the sign of a zero, makes another path.
+  const auto ulp = [](double v) { return std::nextafter(v, 1e300); };
+  std::vector<HemispherePathParams> hs(12, h);
+  hs[0].radius = ulp(h.radius);
+  hs[1].centre.x() = ulp(h.centre.x());
+  hs[2].centre.y() = ulp(h.centre.y());
+  hs[3].centre.z() = ulp(h.centre.z());
+  hs[4].sigma_centre = ulp(h.sigma_centre);
+  hs[5].sigma_amplitude = ulp(h.sigma_amplitude);
+  hs[6].sigma_rate = ulp(h.sigma_rate);
+  hs[7].sigma_phase = -0.0;
+  hs[8].omega_start = -0.0;
+  hs[9].omega_rate = ulp(h.omega_rate);
+  hs[10].gamma = -0.0;
+  hs[11].duration = ulp(h.duration);
+  for (const auto& p : hs) CHECK_FALSE(ReferencePath(p).identical(paths[0]));
+  std::vector<HelixPathParams> xs(5, x);
+  xs[0].axis.y() = 1e-3;
+  xs[1].start_direction.z() = 1e-3;
+  xs[2].pitch = ulp(x.pitch);
+  xs[3].speed = ulp(x.speed);
+  xs[4].euler.z() = ulp(x.euler.z());
+  for (const auto& p : xs) CHECK_FALSE(ReferencePath(p).identical(paths[3]));
+  LinePathParams l2 = l;
+  l2.end.x() = ulp(l.end.x());
+  CHECK_FALSE(ReferencePath(l2).identical(paths[1]));
+  FigureEightPathParams f2 = f;
+  f2.period = ulp(f.period);
+  CHECK_FALSE(ReferencePath(f2).identical(paths[4]));
+  // A circle is a helix inside, but not the helix with the same numbers.
+  CirclePathParams c2 = c;
+  c2.radius = ulp(c.radius);
+  CHECK_FALSE(ReferencePath(c2).identical(paths[2]));
+}

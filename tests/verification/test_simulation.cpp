@@ -7,6 +7,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <memory>
 #include <numbers>
 #include <random>
 
@@ -494,4 +495,75 @@ TEST_CASE(
   CHECK(largest > 1e-5);
   CHECK(smallest < 1e-7);  // the loop's error on the heavier plant, about 50 nm
   CHECK(r.contour_search_failures == 0);
+}
+
+TEST_CASE(
+    "A run that reads the batch's reference table gives the bits of one that reads the path, "
+    "and reads the table only where it was made from its path at its rate") {
+  const Machine m;
+  Machine plant = scaled_masses(m, 1.05);
+  plant.l_link *= 1.0000013;
+  const ReferencePath path = margin_path();
+  SimulationOptions o = short_run(10000.0, 0.2);
+  o.record_every = 1;
+  PlantImperfections& im = o.imperfections;
+  im.joint_offset << 1e-7, -1e-7, 1e-7, 2e-8, -2e-8, 2e-8;
+  im.viscous_friction.setConstant(0.05);
+  im.coulomb_friction.setConstant(0.01);
+  im.actuator_lag_s = 5e-5;
+  im.sensor_model = m;
+  o.spindle.xi_dot0 = 2e4;
+  const ControlLawConfig cfg = config_with(table_v_k3());
+  const auto simulate_with = [&](std::shared_ptr<const ReferenceTicks> ticks) {
+    SimulationOptions oo = o;
+    oo.reference_ticks = std::move(ticks);
+    ControlLaw law(m, cfg);
+    return simulate(plant, law, path, oo);
+  };
+  const auto same_bits = [](const SimulationResult& a, const SimulationResult& b) {
+    REQUIRE(a.status == SimulationStatus::completed);
+    REQUIRE(b.status == SimulationStatus::completed);
+    CHECK(a.max_contour_error_true == b.max_contour_error_true);
+    CHECK(a.max_lag_error_true == b.max_lag_error_true);
+    CHECK(a.max_contour_error_estimated == b.max_contour_error_estimated);
+    CHECK(a.rms_contour_error_true == b.rms_contour_error_true);
+    CHECK(a.peak_actuator == b.peak_actuator);
+    REQUIRE(a.trace.x.size() == b.trace.x.size());
+    bool all_same = true;
+    for (std::size_t i = 0; i < a.trace.x.size(); ++i)
+      all_same = all_same && a.trace.x[i] == b.trace.x[i] && a.trace.x_ref[i] == b.trace.x_ref[i] &&
+                 a.trace.eps[i] == b.trace.eps[i] && a.trace.tau_qa[i] == b.trace.tau_qa[i];
+    CHECK(all_same);
+  };
+  const auto n_ticks = static_cast<std::size_t>(std::llround(0.2 * 10000.0));
+  const SimulationResult reads_path = simulate_with(nullptr);
+  const auto table =
+      std::make_shared<const ReferenceTicks>(tabulate_reference(path, 10000.0, n_ticks));
+  same_bits(reads_path, simulate_with(table));
+
+  // The table is what the run reads: one tick's sample moved by 1 um moves the run.
+  ReferenceTicks doctored = *table;
+  doctored.ticks[n_ticks / 2].sample.p.x() += 1e-6;
+  const SimulationResult moved = simulate_with(std::make_shared<const ReferenceTicks>(doctored));
+  CHECK(moved.max_lag_error_true != reads_path.max_lag_error_true);
+
+  // Read from an identical path, another object: read (the doctored sample moves the run).
+  ReferenceTicks copy = doctored;
+  copy.path = margin_path();
+  CHECK(simulate_with(std::make_shared<const ReferenceTicks>(copy)).max_lag_error_true ==
+        moved.max_lag_error_true);
+  // From a path that differs by one ulp of one parameter, at another rate, or too short: not
+  // read (the same doctored sample changes nothing).
+  HemispherePathParams hp = std::get<HemispherePath>(path.impl()).params();
+  hp.omega_rate = std::nextafter(hp.omega_rate, 1.0);
+  ReferenceTicks foreign = doctored;
+  foreign.path = ReferencePath(hp);
+  CHECK_FALSE(foreign.path.identical(path));
+  same_bits(reads_path, simulate_with(std::make_shared<const ReferenceTicks>(foreign)));
+  ReferenceTicks other_rate = doctored;
+  other_rate.servo_rate_hz = 20000.0;
+  same_bits(reads_path, simulate_with(std::make_shared<const ReferenceTicks>(other_rate)));
+  ReferenceTicks too_short = doctored;
+  too_short.ticks.pop_back();
+  same_bits(reads_path, simulate_with(std::make_shared<const ReferenceTicks>(too_short)));
 }
