@@ -454,8 +454,10 @@ int main(int argc, char** argv) {
     // it the first touch of 100 MB), which the verification would otherwise wait for.
     std::future<std::shared_ptr<const ccs::ReferenceTicks>> reference;
     if (spec.verification && !no_verify)
-      reference =
-          std::async(std::launch::async, [&spec] { return ccs::verification_reference(spec); });
+      reference = std::async(std::launch::async, [&spec] {
+        ccs::back_thread_heap_with_huge_page();  // as every thread the program starts
+        return ccs::verification_reference(spec);
+      });
     const bool searches = spec.generation.enabled || spec.structured.enabled;
     const ccs::DesignResult result = ccs::run_design(
         spec, searches && show ? ccs::ProgressFn(progress_line("design")) : ccs::ProgressFn());

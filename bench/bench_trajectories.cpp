@@ -6,7 +6,6 @@
 
 #include <Eigen/Core>
 
-#include "support/heap_pages.h"
 #include "trajectories/contour_error.h"
 #include "trajectories/frenet.h"
 #include "trajectories/reference_path.h"
@@ -93,23 +92,15 @@ void BM_ClosestPoint(benchmark::State& state) {
 BENCHMARK(BM_ClosestPoint)->Arg(9)->Arg(17)->Arg(33);
 
 // The verification's reference read once (tabulate_reference): 200,000 ticks of 4 s at 50 kHz,
-// ~100 MB written, each iteration into fresh memory, first with the C library's pages, then as
-// synthesize runs it, after use_huge_page_heaps() (the process keeps that setting, so it runs
-// last).
-void tabulate_4s_50khz(benchmark::State& state) {
+// ~100 MB written, each iteration into fresh memory (on huge pages where the system allows them).
+void BM_TabulateReference4s_50kHz(benchmark::State& state) {
   const ccs::ReferencePath& path = hemisphere();
   for (auto _ : state) {
     const ccs::ReferenceTicks table = ccs::tabulate_reference(path, 50000.0, 200000);
     benchmark::DoNotOptimize(table.ticks.back().frame.rho);
   }
 }
-void BM_TabulateReference4s_50kHz(benchmark::State& state) { tabulate_4s_50khz(state); }
 BENCHMARK(BM_TabulateReference4s_50kHz)->Unit(benchmark::kMillisecond)->Iterations(5);
-void BM_TabulateReference4s_50kHz_HugePages(benchmark::State& state) {
-  if (!ccs::use_huge_page_heaps()) state.SkipWithError("no transparent huge pages here");
-  tabulate_4s_50khz(state);
-}
-BENCHMARK(BM_TabulateReference4s_50kHz_HugePages)->Unit(benchmark::kMillisecond)->Iterations(5);
 
 }  // namespace
 

@@ -7,6 +7,7 @@
 #include <functional>
 #include <memory>
 #include <mutex>
+#include <new>
 #include <optional>
 
 #include <Eigen/Cholesky>
@@ -507,8 +508,12 @@ std::shared_ptr<const ReferenceTicks> verification_reference(const SpecFile& spe
   const auto n_ticks = static_cast<std::size_t>(std::llround(path.duration() * spec.servo_rate_hz));
   constexpr std::size_t kMaxReferenceBytes = std::size_t{256} << 20;
   if (n_ticks > kMaxReferenceBytes / sizeof(ReferenceTick)) return nullptr;
-  return std::make_shared<const ReferenceTicks>(
-      tabulate_reference(path, spec.servo_rate_hz, n_ticks));
+  try {
+    return std::make_shared<const ReferenceTicks>(
+        tabulate_reference(path, spec.servo_rate_hz, n_ticks));
+  } catch (const std::bad_alloc&) {
+    return nullptr;  // a speed-up only: without the memory the runs read the path themselves
+  }
 }
 
 VerificationReport verify_design(const SpecFile& spec, const DesignResult& design,

@@ -148,9 +148,10 @@ void check_verification_budget(const SpecFile& spec);
 
 /// The reference of the verification's runs, read once (tabulate_reference() at the servo
 /// rate over the path's duration), for a caller that reads it while the design runs and hands
-/// it to verify_design(). Null without a [verification], or where the ticks would take more
-/// than 256 MB (the runs then read the path themselves). ~500 B a tick: 100 MB, 20-170 ms for
-/// the default spec's 200,000 (most of it the first touch of the memory).
+/// it to verify_design(). Null without a [verification], where the ticks would take more than
+/// 256 MB, or where that memory cannot be had (the runs then read the path themselves). ~500 B a
+/// tick: 100 MB, 20-170 ms for the default spec's 200,000 (most of it the first touch of the
+/// memory).
 [[nodiscard]] std::shared_ptr<const ReferenceTicks> verification_reference(const SpecFile& spec);
 
 /// Runs the verification that `spec.verification` describes on `design` (its K*).

@@ -114,7 +114,9 @@ FrenetFrame frenet_frame(const PathSample& s) noexcept {
 namespace trajectories_detail {
 
 void* allocate_ticks(std::size_t bytes) {
-  const std::size_t page = support_detail::heap_huge_page.load(std::memory_order_relaxed);
+  // The huge page size whether or not the program moved its heaps onto huge pages: the advice
+  // below concerns this block alone (a library user's, e.g. the Python module's, too).
+  static const std::size_t page = support_detail::transparent_huge_page_size();
   const std::size_t align = page != 0 && bytes >= page ? page : alignof(std::max_align_t);
   const std::size_t size = (std::max<std::size_t>(bytes, 1) + align - 1) / align * align;
   void* p = std::aligned_alloc(align, size);

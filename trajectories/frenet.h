@@ -125,10 +125,10 @@ struct ReferenceTick {
 };
 
 namespace trajectories_detail {
-// Memory for the ticks (std::bad_alloc if there is none): where the program asked for huge
-// pages (use_huge_page_heaps(), support/heap_pages.h) and the block spans one, aligned to huge
-// pages and advised MADV_HUGEPAGE, so that writing 100 MB of ticks takes 50 page faults, not
-// 25,000 (~8 us each on the PVM host: 0.2 s, as long as computing the ticks).
+// Memory for the ticks (std::bad_alloc if there is none): where the administrator lets programs
+// ask for transparent huge pages and the block spans one, aligned to huge pages and advised
+// MADV_HUGEPAGE, so that writing 100 MB of ticks takes 50 page faults, not 25,000 (~8 us each on
+// the PVM host: 0.2 s, several times as long as computing the ticks).
 void* allocate_ticks(std::size_t bytes);
 void free_ticks(void* p) noexcept;
 template <class T>

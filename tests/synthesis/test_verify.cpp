@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <memory>
 #include <random>
 #include <sstream>
 #include <string>
@@ -442,4 +443,32 @@ TEST_CASE(
         rep.gyro_uncompensated.max_contour_error_true);  // another speed: another run
   CHECK(sep.sweep_max_contour[0] == rep.sweep_max_contour[1]);
   CHECK(sep.sweep_max_lag[0] == rep.sweep_max_lag[1]);
+}
+
+TEST_CASE(
+    "verify_design's runs read the reference from the table they are given, or from one of its "
+    "own: the same bits, and a doctored tick in the given table moves every run") {
+  const SpecFile spec =
+      parse_spec(replace(default_spec_text(), "duration_s = 4.0", "duration_s = 0.05"), "t.toml");
+  const DesignResult design = run_design(spec);
+  const std::shared_ptr<const ReferenceTicks> table = verification_reference(spec);
+  REQUIRE(table);
+  CHECK(table->ticks.size() == static_cast<std::size_t>(std::llround(0.05 * spec.servo_rate_hz)));
+  const VerificationReport own = verify_design(spec, design);
+  const VerificationReport given = verify_design(spec, design, {}, table);
+  REQUIRE(own.status == VerificationStatus::kPassed);
+  REQUIRE(given.status == VerificationStatus::kPassed);
+  CHECK(given.kstar.max_contour_error_true == own.kstar.max_contour_error_true);
+  CHECK(given.kstar.max_lag_error_true == own.kstar.max_lag_error_true);
+  CHECK(given.gyro_uncompensated.max_contour_error_true ==
+        own.gyro_uncompensated.max_contour_error_true);
+  ReferenceTicks doctored = *table;
+  doctored.ticks[doctored.ticks.size() / 2].sample.p.x() += 1e-6;
+  const VerificationReport moved =
+      verify_design(spec, design, {}, std::make_shared<const ReferenceTicks>(doctored));
+  CHECK(moved.kstar.max_lag_error_true != own.kstar.max_lag_error_true);
+  CHECK(moved.gyro_uncompensated.max_lag_error_true != own.gyro_uncompensated.max_lag_error_true);
+  REQUIRE(moved.table_v.size() == own.table_v.size());
+  for (std::size_t i = 0; i < own.table_v.size(); ++i)
+    CHECK(moved.table_v[i].result.max_lag_error_true != own.table_v[i].result.max_lag_error_true);
 }

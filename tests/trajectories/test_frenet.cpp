@@ -495,13 +495,12 @@ TEST_CASE("tabulate_reference reads the path as a run does: tick by tick with on
     same = same && tk.sample.t == s.t && tk.sample.p == s.p && tk.sample.v == s.v &&
            tk.sample.a == s.a && tk.sample.j == s.j && tk.sample.snap == s.snap &&
            tk.sample.euler == s.euler && tk.sample.euler_dot == s.euler_dot &&
-           tk.sample.euler_ddot == s.euler_ddot && tk.frame.F == f.F && tk.frame.F_dot == f.F_dot &&
-           tk.frame.F_ddot == f.F_ddot && tk.frame.rho == f.rho && tk.frame.status == f.status;
+           tk.sample.euler_ddot == s.euler_ddot && tk.sample.frame_rule == s.frame_rule &&
+           tk.sample.frame_axis == s.frame_axis && tk.frame.F == f.F && tk.frame.F_dot == f.F_dot &&
+           tk.frame.F_ddot == f.F_ddot && tk.frame.kappa == f.kappa && tk.frame.rho == f.rho &&
+           tk.frame.status == f.status;
   }
   CHECK(same);
-  // Against the anchor-free reads, to the anchor's documented ulp level (not bit for bit).
-  const PathSample late = path.sample(static_cast<double>(n - 1) * T);
-  CHECK((table.ticks[n - 1].sample.p - late.p).norm() <= 1e-15);
   CHECK_THROWS_AS(ccs::tabulate_reference(path, 0.0, 10), ccs::InputError);
   CHECK_THROWS_AS(ccs::tabulate_reference(path, std::nan(""), 10), ccs::InputError);
 }

@@ -541,8 +541,14 @@ TEST_CASE(
       std::make_shared<const ReferenceTicks>(tabulate_reference(path, 10000.0, n_ticks));
   same_bits(reads_path, simulate_with(table));
 
-  // The table is what the run reads: one tick's sample moved by 1 um moves the run.
-  ReferenceTicks doctored = *table;
+  // The table is what the run reads, sample and frame: one tick's sample moved by 1 um moves
+  // the run, and so does one tick's frame rate F_dot alone (the control law's frame-rate terms).
+  ReferenceTicks frame_only = *table;
+  frame_only.ticks[n_ticks / 3].frame.F_dot *= 1.5;
+  const SimulationResult frame_moved =
+      simulate_with(std::make_shared<const ReferenceTicks>(frame_only));
+  CHECK(frame_moved.trace.tau_qa[n_ticks / 3] != reads_path.trace.tau_qa[n_ticks / 3]);
+  ReferenceTicks doctored = frame_only;
   doctored.ticks[n_ticks / 2].sample.p.x() += 1e-6;
   const SimulationResult moved = simulate_with(std::make_shared<const ReferenceTicks>(doctored));
   CHECK(moved.max_lag_error_true != reads_path.max_lag_error_true);
@@ -553,7 +559,7 @@ TEST_CASE(
   CHECK(simulate_with(std::make_shared<const ReferenceTicks>(copy)).max_lag_error_true ==
         moved.max_lag_error_true);
   // From a path that differs by one ulp of one parameter, at another rate, or too short: not
-  // read (the same doctored sample changes nothing).
+  // read (the same doctored sample and frame change nothing).
   HemispherePathParams hp = std::get<HemispherePath>(path.impl()).params();
   hp.omega_rate = std::nextafter(hp.omega_rate, 1.0);
   ReferenceTicks foreign = doctored;
