@@ -427,7 +427,8 @@ PathSample ReferencePath::sample_to_acceleration(double t) const noexcept {
   return sample(t);
 }
 
-PathSample ReferencePath::sample(double t, PathAnchor& anchor) const noexcept {
+// Never inlined (under LTO too), for tabulate_reference() as frenet_frame().
+[[gnu::noinline]] PathSample ReferencePath::sample(double t, PathAnchor& anchor) const noexcept {
   if (const auto* h = std::get_if<HemispherePath>(&impl_)) return h->sample(t, anchor);
   return sample(t);
 }
