@@ -5,7 +5,9 @@
 // Run: build/bench/bench_campaign --benchmark_repetitions=3 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
 
+#include <cmath>
 #include <fstream>
+#include <memory>
 #include <numeric>
 #include <sstream>
 #include <string>
@@ -67,6 +69,24 @@ void BM_CampaignDraw4s(benchmark::State& state) {
   time_draws(state, spec);
 }
 BENCHMARK(BM_CampaignDraw4s)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime();
+
+// The same draw as a campaign of several draws runs it: the path's ticks read once beforehand
+// (run_campaign_draws() does so for two draws or more) and shared.
+void BM_CampaignDraw4sSharedReference(benchmark::State& state) {
+  SpecFile spec = default_spec();
+  spec.campaign->duration_s = 4.0;
+  const ReferencePath path = spec.verification->make_path();
+  const auto ticks = std::make_shared<const ReferenceTicks>(tabulate_reference(
+      path, spec.servo_rate_hz,
+      static_cast<std::size_t>(std::llround(path.duration() * spec.servo_rate_hz))));
+  const std::vector<DiscreteController> k = {law()};
+  std::int64_t i = 0;
+  for (auto _ : state) {
+    ccs::clear_hinf_memo();
+    benchmark::DoNotOptimize(run_campaign_draw(spec, k, i++ % 8, ticks));
+  }
+}
+BENCHMARK(BM_CampaignDraw4sSharedReference)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime();
 
 void BM_Campaign8(benchmark::State& state) {
   const SpecFile& spec = default_spec();

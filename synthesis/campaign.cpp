@@ -196,7 +196,8 @@ CampaignDraw run_campaign_draw(const SpecFile& spec, const DiscreteController& l
 }
 
 CampaignDraw run_campaign_draw(const SpecFile& spec, const std::vector<DiscreteController>& laws,
-                               std::int64_t index) {
+                               std::int64_t index,
+                               std::shared_ptr<const ReferenceTicks> reference) {
   if (laws.empty()) throw std::invalid_argument("run_campaign_draw: no controller");
   const CampaignSpec& c = campaign_of(spec);
   static_assert(kParameterCount == 22);
@@ -260,6 +261,7 @@ CampaignDraw run_campaign_draw(const SpecFile& spec, const std::vector<DiscreteC
   SimulationOptions o = verify_detail::base_options(s, v, duration);
   o.imperfections = im;
   o.record_every = std::numeric_limits<int>::max();  // statistics only, no traces
+  o.reference_ticks = std::move(reference);
 
   // One controller on this machine: its sampled loop along the path, its run, its outcome.
   struct LawRun {
@@ -327,6 +329,16 @@ std::vector<CampaignDraw> run_campaign_draws(
   std::size_t workers = threads > 0 ? static_cast<std::size_t>(threads)
                                     : std::max(1u, std::thread::hardware_concurrency());
   workers = std::min(workers, n);
+  // Every draw reads the same path at the same ticks (the drawn quantities are the machine's
+  // and the sensors'): read once, where there is more than one draw to share them.
+  std::shared_ptr<const ReferenceTicks> reference;
+  if (n >= 2) {
+    const ReferencePath path = spec.verification->make_path();
+    const CampaignSpec& c = campaign_of(spec);
+    reference = verify_detail::reference_ticks(
+        path, spec.servo_rate_hz,
+        c.duration_s > 0.0 ? std::min(c.duration_s, path.duration()) : path.duration());
+  }
   std::atomic<std::size_t> next{0};
   std::atomic<bool> stop{false};
   std::mutex m;
@@ -335,7 +347,7 @@ std::vector<CampaignDraw> run_campaign_draws(
   auto work = [&] {
     for (std::size_t i = next++; i < n && !stop; i = next++) {
       try {
-        out[i] = run_campaign_draw(spec, laws, indices[i]);
+        out[i] = run_campaign_draw(spec, laws, indices[i], reference);
       } catch (...) {
         errors[i] = std::current_exception();
         stop = true;

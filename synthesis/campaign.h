@@ -12,6 +12,7 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -85,13 +86,17 @@ struct CampaignDraw {
 [[nodiscard]] CampaignDraw run_campaign_draw(const SpecFile& spec, const DiscreteController& linear,
                                              std::int64_t index);
 /// The same with several controllers on the same drawn machine: laws[0] (K*) gives the draw's
-/// record, the others its `compared` entries (in order).
+/// record, the others its `compared` entries (in order). `reference`: the path's ticks over
+/// the draw's duration (tabulate_reference()), shared by the draws of a campaign; the same
+/// bits with or without it.
 [[nodiscard]] CampaignDraw run_campaign_draw(const SpecFile& spec,
                                              const std::vector<DiscreteController>& laws,
-                                             std::int64_t index);
+                                             std::int64_t index,
+                                             std::shared_ptr<const ReferenceTicks> reference = {});
 
 /// Runs the draws `indices` on `threads` threads (0: every core), each on its own index, and
-/// returns them in the order of `indices`. `progress(done, total)` is called from the calling
+/// returns them in the order of `indices` (with two or more, the path's ticks read once for
+/// all of them). `progress(done, total)` is called from the calling
 /// thread after each completed draw (may be empty). After an exception of a draw no new draw
 /// starts; once every thread has stopped, the exception of the first failed draw in the order
 /// of `indices` is rethrown (also one thrown by `progress`).

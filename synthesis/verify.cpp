@@ -24,6 +24,18 @@ namespace ccs {
 
 namespace verify_detail {
 
+std::shared_ptr<const ReferenceTicks> reference_ticks(const ReferencePath& path,
+                                                      double servo_rate_hz, double duration) {
+  const auto n_ticks = static_cast<std::size_t>(std::llround(duration * servo_rate_hz));
+  constexpr std::size_t kMaxReferenceBytes = std::size_t{256} << 20;
+  if (n_ticks > kMaxReferenceBytes / sizeof(ReferenceTick)) return nullptr;
+  try {
+    return std::make_shared<const ReferenceTicks>(tabulate_reference(path, servo_rate_hz, n_ticks));
+  } catch (const std::bad_alloc&) {
+    return nullptr;  // a speed-up only: without the memory the runs read the path themselves
+  }
+}
+
 SimulationOptions base_options(const SpecFile& spec, const VerificationSpec& v, double duration) {
   SimulationOptions o;
   o.servo_rate_hz = spec.servo_rate_hz;
@@ -505,15 +517,7 @@ StructuredVerification verify_structured_gain(const SpecFile& spec, const Eigen:
 std::shared_ptr<const ReferenceTicks> verification_reference(const SpecFile& spec) {
   if (!spec.verification) return nullptr;
   const ReferencePath path = spec.verification->make_path();
-  const auto n_ticks = static_cast<std::size_t>(std::llround(path.duration() * spec.servo_rate_hz));
-  constexpr std::size_t kMaxReferenceBytes = std::size_t{256} << 20;
-  if (n_ticks > kMaxReferenceBytes / sizeof(ReferenceTick)) return nullptr;
-  try {
-    return std::make_shared<const ReferenceTicks>(
-        tabulate_reference(path, spec.servo_rate_hz, n_ticks));
-  } catch (const std::bad_alloc&) {
-    return nullptr;  // a speed-up only: without the memory the runs read the path themselves
-  }
+  return verify_detail::reference_ticks(path, spec.servo_rate_hz, path.duration());
 }
 
 VerificationReport verify_design(const SpecFile& spec, const DesignResult& design,

@@ -3,6 +3,7 @@
 // verification (verify.cpp) and the Monte-Carlo campaign (campaign.cpp) both derive from the
 // spec, so that a campaign draw runs exactly what the verification runs.
 
+#include <memory>
 #include <vector>
 
 #include "control/control_law.h"
@@ -11,6 +12,12 @@
 #include "verification/simulation.h"
 
 namespace ccs::verify_detail {
+
+/// The reference ticks of runs of `duration` s on `path` (tabulate_reference()); null where
+/// they would take more than 256 MB or that memory cannot be had.
+[[nodiscard]] std::shared_ptr<const ReferenceTicks> reference_ticks(const ReferencePath& path,
+                                                                    double servo_rate_hz,
+                                                                    double duration);
 
 /// The verification's SimulationOptions for a run of `duration` s (servo rate, substeps, delay,
 /// actuator limits, sensors, spindle, 1 kHz traces; no singularity scan: done once up front).

@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <fstream>
 #include <limits>
+#include <memory>
 #include <sstream>
 #include <string>
 #include <tuple>
@@ -240,8 +241,19 @@ TEST_CASE("campaign: results are identical on one thread, two threads and split 
   CHECK(pack(a.draws) == pack(b.draws));
   CHECK(a.message == b.message);
   CHECK(a.quantiles.contour == b.quantiles.contour);
-  // A draw re-run alone is the batch's draw.
+  // A draw re-run alone is the batch's draw (the batch's draws read the path's ticks from one
+  // table, the draw alone reads the path itself).
   CHECK(pack({run_campaign_draw(spec, k, 3)}) == pack({one[3]}));
+  // The table is what a draw reads when it has one: a doctored tick moves the draw.
+  const ReferencePath path = spec.verification->make_path();
+  const auto n_ticks = static_cast<std::size_t>(std::llround(0.02 * spec.servo_rate_hz));
+  ReferenceTicks doctored = tabulate_reference(path, spec.servo_rate_hz, n_ticks);
+  CHECK(pack({run_campaign_draw(spec, {k}, 3, std::make_shared<const ReferenceTicks>(doctored))}) ==
+        pack({one[3]}));
+  doctored.ticks[n_ticks / 2].sample.p.x() += 1e-6;
+  const CampaignDraw moved =
+      run_campaign_draw(spec, {k}, 3, std::make_shared<const ReferenceTicks>(doctored));
+  CHECK(moved.max_lag_error_true != one[3].max_lag_error_true);
   // pack / unpack round trip.
   CHECK(pack(unpack(pack(one), one[0].values.size())) == pack(one));
   CHECK_THROWS_AS(unpack(std::vector<double>(7), one[0].values.size()), std::invalid_argument);
