@@ -329,12 +329,14 @@ std::vector<CampaignDraw> run_campaign_draws(
   std::size_t workers = threads > 0 ? static_cast<std::size_t>(threads)
                                     : std::max(1u, std::thread::hardware_concurrency());
   workers = std::min(workers, n);
-  // Every draw reads the same path at the same ticks (the drawn quantities are the machine's
-  // and the sensors'): read once, where there is more than one draw to share them.
+  // Every draw reads the same path at the same ticks (what a draw draws, the machine, its
+  // spindle speed, delay, payload and sensors, does not enter the path): read once, where the
+  // draws save more than the table costs. On huge pages it costs about what 1-3 draws save; on
+  // 4 kB pages, whose first touch is slow on some hosts (BENCHMARKS.md), up to ~14.
   std::shared_ptr<const ReferenceTicks> reference;
-  if (n >= 2) {
+  if (n >= 4) {
+    const CampaignSpec& c = campaign_of(spec);  // first: it names a missing table
     const ReferencePath path = spec.verification->make_path();
-    const CampaignSpec& c = campaign_of(spec);
     reference = verify_detail::reference_ticks(
         path, spec.servo_rate_hz,
         c.duration_s > 0.0 ? std::min(c.duration_s, path.duration()) : path.duration());

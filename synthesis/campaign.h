@@ -95,11 +95,11 @@ struct CampaignDraw {
                                              std::shared_ptr<const ReferenceTicks> reference = {});
 
 /// Runs the draws `indices` on `threads` threads (0: every core), each on its own index, and
-/// returns them in the order of `indices` (with two or more, the path's ticks read once for
-/// all of them). `progress(done, total)` is called from the calling
-/// thread after each completed draw (may be empty). After an exception of a draw no new draw
-/// starts; once every thread has stopped, the exception of the first failed draw in the order
-/// of `indices` is rethrown (also one thrown by `progress`).
+/// returns them in the order of `indices` (with four or more, the path's ticks read once for
+/// all of them: ~500 B a tick, 100 MB for draws of 200,000 ticks). `progress(done, total)` is
+/// called from the calling thread after each completed draw (may be empty). After an exception of a
+/// draw no new draw starts; once every thread has stopped, the exception of the first failed draw
+/// in the order of `indices` is rethrown (also one thrown by `progress`).
 [[nodiscard]] std::vector<CampaignDraw> run_campaign_draws(
     const SpecFile& spec, const DiscreteController& linear,
     const std::vector<std::int64_t>& indices, int threads,

@@ -80,10 +80,11 @@ void axis_frame(const UnitDerivatives& t, Eigen::Vector3d g, UnitDerivatives& n,
 
 }  // namespace
 
-// Never inlined: tabulate_reference() below and the control law then run the same machine code,
-// so that a table's frames are the control law's own to the bit under any flags (an inlined
-// copy may contract multiplies and adds into FMAs differently where the target has them).
-[[gnu::noinline]] FrenetFrame frenet_frame(const PathSample& s) noexcept {
+// No interprocedural optimization (no inlining, no cloning): tabulate_reference() below and the
+// control law then run the same machine code, so that a table's frames are the control law's
+// own to the bit whatever the flags allow (an inlined copy may contract multiplies and adds into
+// FMAs differently where the target has them).
+[[gnu::noipa]] FrenetFrame frenet_frame(const PathSample& s) noexcept {
   FrenetFrame f;
   const double speed = s.v.norm();
   if (!(speed > 0.0) || !std::isfinite(speed)) return f;  // stopped

@@ -427,8 +427,8 @@ PathSample ReferencePath::sample_to_acceleration(double t) const noexcept {
   return sample(t);
 }
 
-// Never inlined (under LTO too), for tabulate_reference() as frenet_frame().
-[[gnu::noinline]] PathSample ReferencePath::sample(double t, PathAnchor& anchor) const noexcept {
+// No interprocedural optimization (under LTO too), for tabulate_reference() as frenet_frame().
+[[gnu::noipa]] PathSample ReferencePath::sample(double t, PathAnchor& anchor) const noexcept {
   if (const auto* h = std::get_if<HemispherePath>(&impl_)) return h->sample(t, anchor);
   return sample(t);
 }

@@ -18,6 +18,7 @@
 #include "plant_models/errors.h"
 #include "specs/spec_file.h"
 #include "synthesis/campaign.h"
+#include "synthesis/detail/verify_options.h"
 #include "synthesis/verify.h"
 #include "tests/common/example_text.h"
 
@@ -244,9 +245,16 @@ TEST_CASE("campaign: results are identical on one thread, two threads and split 
   // A draw re-run alone is the batch's draw (the batch's draws read the path's ticks from one
   // table, the draw alone reads the path itself).
   CHECK(pack({run_campaign_draw(spec, k, 3)}) == pack({one[3]}));
-  // The table is what a draw reads when it has one: a doctored tick moves the draw.
+  // The table the batch reads (run_campaign_draws: the draws' duration at the servo rate) covers
+  // a draw's ticks on an identical() path, so that the draws read it rather than the path.
   const ReferencePath path = spec.verification->make_path();
   const auto n_ticks = static_cast<std::size_t>(std::llround(0.02 * spec.servo_rate_hz));
+  const auto batch_table = verify_detail::reference_ticks(path, spec.servo_rate_hz, 0.02);
+  REQUIRE(batch_table);
+  CHECK(batch_table->ticks.size() == n_ticks);
+  CHECK(batch_table->servo_rate_hz == spec.servo_rate_hz);
+  CHECK(batch_table->path.identical(path));
+  // The table is what a draw reads when it has one: a doctored tick moves the draw.
   ReferenceTicks doctored = tabulate_reference(path, spec.servo_rate_hz, n_ticks);
   CHECK(pack({run_campaign_draw(spec, {k}, 3, std::make_shared<const ReferenceTicks>(doctored))}) ==
         pack({one[3]}));
