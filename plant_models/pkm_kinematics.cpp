@@ -446,14 +446,14 @@ bool gauss_jordan_step(double (&W)[6][6], int (&unit)[6], int (&col)[6], double&
   if (pivot == 0.0) return false;
   const double r = 1.0 / pivot;
   col[k] = unit[k];
-  for (int j = 0; j < 6; ++j)
-    if (j != k) W[k][j] *= r;
+  // Whole rows, column k included and then overwritten: the rows' operations are then whole
+  // 6-vectors (the compiler pairs them into SSE2 operations), each element computed as before.
+  for (int j = 0; j < 6; ++j) W[k][j] *= r;
   W[k][k] = r;  // the unit's 1 times r
   for (int i = 0; i < 6; ++i) {
     if (i == k) continue;
     const double m = W[i][k];
-    for (int j = 0; j < 6; ++j)
-      if (j != k) W[i][j] -= m * W[k][j];
+    for (int j = 0; j < 6; ++j) W[i][j] -= m * W[k][j];
     W[i][k] = 0.0 - m * r;  // the unit column's 0 - m r, as on [A | I]
   }
   return true;
