@@ -71,7 +71,7 @@ void BM_CampaignDraw4s(benchmark::State& state) {
 BENCHMARK(BM_CampaignDraw4s)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime();
 
 // The same draw as a campaign of several draws runs it: the path's ticks read once beforehand
-// (run_campaign_draws() does so for two draws or more) and shared.
+// (run_campaign_draws() does so for four draws or more) and shared.
 void BM_CampaignDraw4sSharedReference(benchmark::State& state) {
   SpecFile spec = default_spec();
   spec.campaign->duration_s = 4.0;

@@ -77,6 +77,12 @@ const CampaignSpec& campaign_of(const SpecFile& spec) {
   return *spec.campaign;
 }
 
+// A draw's simulated time on `path`, s: the campaign's duration_s, at most the path's.
+// run_campaign_draws() reads the shared ticks over the same time.
+double draw_duration(const CampaignSpec& c, const ReferencePath& path) {
+  return c.duration_s > 0.0 ? std::min(c.duration_s, path.duration()) : path.duration();
+}
+
 }  // namespace
 
 const char* to_string(CampaignOutcome o) {
@@ -245,8 +251,7 @@ CampaignDraw run_campaign_draw(const SpecFile& spec, const std::vector<DiscreteC
   v.encoder_noise_rad = x[kEncoderNoiseRad];
   v.seed = campaign_sensor_seed(spec, index);  // the sensor noise: from (seed, index) too
   const ReferencePath path = v.make_path();
-  const double duration =
-      c.duration_s > 0.0 ? std::min(c.duration_s, path.duration()) : path.duration();
+  const double duration = draw_duration(c, path);
 
   // The drawn machine against its singularity margin along the path: counted, not dropped.
   const SingularityScan scan = scan_path_singularity(pv.machine, path, 1e-3, duration);
@@ -337,9 +342,7 @@ std::vector<CampaignDraw> run_campaign_draws(
   if (n >= 4) {
     const CampaignSpec& c = campaign_of(spec);  // first: it names a missing table
     const ReferencePath path = spec.verification->make_path();
-    reference = verify_detail::reference_ticks(
-        path, spec.servo_rate_hz,
-        c.duration_s > 0.0 ? std::min(c.duration_s, path.duration()) : path.duration());
+    reference = verify_detail::reference_ticks(path, spec.servo_rate_hz, draw_duration(c, path));
   }
   std::atomic<std::size_t> next{0};
   std::atomic<bool> stop{false};

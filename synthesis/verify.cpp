@@ -610,7 +610,9 @@ VerificationReport verify_design(const SpecFile& spec, const DesignResult& desig
   opts.imperfections = rep.plants.front().imperfections;
   // Every run below reads the same reference at the same ticks: read once (bit for bit what
   // each run would compute), here unless the caller read it while the design ran.
-  opts.reference_ticks = reference ? std::move(reference) : verification_reference(spec);
+  opts.reference_ticks = reference
+                             ? std::move(reference)
+                             : verify_detail::reference_ticks(path, spec.servo_rate_hz, duration);
   const DiscreteController kstar = DiscreteController::from_state_space(
       design.combined.K_star_discrete, design.combined.sample_time);
   const ControlLawConfig kcfg = law_config(v, kstar, v.gyro_compensation);
