@@ -26,8 +26,26 @@ struct Run {
   std::string out;
 };
 
+// This process's scratch folder, removed with everything in it when the process exits: ctest
+// runs each test case in a process of its own, and a folder left per case piles up in /tmp.
+class ScratchRoot {
+ public:
+  ScratchRoot() : path_(fs::temp_directory_path() / ("ccs_cli_" + std::to_string(::getpid()))) {}
+  ScratchRoot(const ScratchRoot&) = delete;
+  ScratchRoot& operator=(const ScratchRoot&) = delete;
+  ~ScratchRoot() {
+    std::error_code ignored;  // a destructor at exit has nobody to report to
+    fs::remove_all(path_, ignored);
+  }
+  const fs::path& path() const { return path_; }
+
+ private:
+  fs::path path_;
+};
+
 fs::path scratch(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("ccs_cli_" + std::to_string(::getpid())) / name;
+  static const ScratchRoot root;
+  const fs::path p = root.path() / name;
   fs::remove_all(p);
   fs::create_directories(p);
   return p;
