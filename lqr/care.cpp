@@ -13,6 +13,7 @@
 #include "lqr/detail_checks.h"
 #include "plant_models/errors.h"
 #include "plant_models/lyapunov.h"
+#include "plant_models/stability.h"
 
 extern "C" {
 // LAPACK (Fortran) prototypes; the trailing size_t are gfortran's hidden CHARACTER lengths.
@@ -48,14 +49,21 @@ double min_singular_value(const Eigen::MatrixXcd& M) {
   return svd.singularValues()(svd.singularValues().size() - 1);
 }
 
-// Eigenvalues with Re >= -delta that a PBH test must look at: one of each conjugate pair
-// (the rank test gives the same answer for both) and one of each (numerically) repeated value.
-std::vector<std::complex<double>> modes_to_test(const Eigen::VectorXcd& eig, double delta,
-                                                double scale) {
+// The eigenvalues a PBH test must look at: those that are not stable by the project's rule
+// (plant_models/stability.h: Re s < -(kDampingMargin |s| + kRoundingMargin rho), rho the
+// spectral radius), so that a mode the rest of the project calls stable, however lightly
+// damped or slow beside the fast ones, needs neither an input nor a weight; one of each
+// conjugate pair (the rank test gives the same answer for both) and one of each
+// (numerically) repeated value. (A margin of sqrt(eps) ||A|| before called a mode at
+// -1.4e-4 + 0.046i unstable next to a fast one of ||A|| = 1e4 and refused the weights.)
+std::vector<std::complex<double>> modes_to_test(const Eigen::VectorXcd& eig, double scale) {
+  double rho = 0.0;
+  for (Index i = 0; i < eig.size(); ++i) rho = std::max(rho, std::abs(eig(i)));
   std::vector<std::complex<double>> out;
   for (Index i = 0; i < eig.size(); ++i) {
     const std::complex<double> l = eig(i);
-    if (l.real() < -delta || l.imag() < 0.0) continue;
+    const bool stable = l.real() < -(kDampingMargin * std::abs(l) + kRoundingMargin * rho);
+    if (stable || l.imag() < 0.0) continue;
     bool seen = false;
     for (const auto& o : out) seen = seen || std::abs(o - l) <= 1e-12 * scale;
     if (!seen) out.push_back(l);
@@ -75,32 +83,32 @@ void check_stabilizable_detectable(const MatrixXd& A, const MatrixXd& B, const M
   const Index n = A.rows();
   const Index m = B.cols();
   {
-    const Eigen::VectorXcd eig = A.eigenvalues();
-    const double delta = std::sqrt(kEps) * A.norm();
+    const Eigen::VectorXcd eig = eigenvalues_balanced(A);
     Eigen::MatrixXcd M(n, n + m);
     const double scale = std::hypot(A.norm(), B.norm());
-    for (const std::complex<double> l : modes_to_test(eig, delta, A.norm())) {
+    for (const std::complex<double> l : modes_to_test(eig, A.norm())) {
       M.leftCols(n) = A.cast<std::complex<double>>() - l * Eigen::MatrixXcd::Identity(n, n);
       M.rightCols(m) = B.cast<std::complex<double>>();
       if (min_singular_value(M) <= kPbhTol * scale) {
         throw InputError(fmt::format(
-            "solve_care: (A, B) is not stabilizable: the mode at lambda = {} (Re >= 0) is "
+            "solve_care: (A, B) is not stabilizable: the mode at lambda = {} (Re >= 0, or within "
+            "the stability margin of plant_models/stability.h) is "
             "uncontrollable from the inputs (PBH rank test), so no feedback can stabilize it",
             fmt_complex(l)));
       }
     }
   }
   {
-    const Eigen::VectorXcd eig = Ahat.eigenvalues();
-    const double delta = std::sqrt(kEps) * Ahat.norm();
+    const Eigen::VectorXcd eig = eigenvalues_balanced(Ahat);
     Eigen::MatrixXcd M(2 * n, n);
     const double scale = std::hypot(Ahat.norm(), Qh.norm());
-    for (const std::complex<double> l : modes_to_test(eig, delta, Ahat.norm())) {
+    for (const std::complex<double> l : modes_to_test(eig, Ahat.norm())) {
       M.topRows(n) = Ahat.cast<std::complex<double>>() - l * Eigen::MatrixXcd::Identity(n, n);
       M.bottomRows(n) = Qh.cast<std::complex<double>>();
       if (scale == 0.0 || min_singular_value(M) <= kPbhTol * scale) {
         throw InputError(fmt::format(
-            "solve_care: (Q, A) is not detectable: the mode at lambda = {} (Re >= 0) is "
+            "solve_care: (Q, A) is not detectable: the mode at lambda = {} (Re >= 0, or within "
+            "the stability margin of plant_models/stability.h) is "
             "unobservable in the state weight Q - N R^-1 N^T, so the LQR cost does not see it "
             "and the optimal control would leave it unstable; give that mode a positive weight",
             fmt_complex(l)));

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <random>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "lqr/care.h"
@@ -200,6 +201,43 @@ TEST_CASE("undetectable (Q, A) with an unstable unobservable mode is an InputErr
   B2 << 0, 1;
   const MatrixXd Q2 = VectorXd{{0.0, 1e7}}.asDiagonal();
   CHECK_THROWS_AS(ccs::solve_care(A2, B2, Q2, R), ccs::InputError);
+}
+
+TEST_CASE(
+    "a lightly damped slow mode that no input reaches and no weight sees is accepted beside a "
+    "fast one (stable by the project's rule), a marginal one is still refused",
+    "[care][errors]") {
+  // Block diagonal: a slow mode at -1.4e-4 +- 0.046i (damping ratio 3e-3) that neither B nor Q
+  // touches, and a fast mass-spring-damper of ||A|| ~ 1e8 that they do. A margin of
+  // sqrt(eps) ||A|| (1.5 here) took the slow mode for an unstable one and refused the problem.
+  const auto problem = [](double re_slow) {
+    MatrixXd A = MatrixXd::Zero(4, 4);
+    A(0, 0) = A(1, 1) = re_slow;
+    A(0, 1) = 0.046;
+    A(1, 0) = -0.046;
+    A(2, 3) = 1.0;
+    A(3, 2) = -1e8;
+    A(3, 3) = -2e3;
+    MatrixXd B = MatrixXd::Zero(4, 1);
+    B(3, 0) = 1e4;
+    const MatrixXd Q = VectorXd{{0.0, 0.0, 1e10, 1.0}}.asDiagonal();
+    return std::tuple{A, B, Q};
+  };
+  const MatrixXd R = MatrixXd::Identity(1, 1);
+  {
+    const auto [A, B, Q] = problem(-1.4e-4);
+    const ccs::CareSolution s = ccs::solve_care(A, B, Q, R);
+    check_solution_properties(A, B, Q, R, s);
+    // The slow mode is left where it is (no input reaches it).
+    CHECK(s.P.topLeftCorner(2, 2).norm() <= 1e-12 * s.P.norm());
+  }
+  {
+    // Damping ratio 1e-9: marginal by the project's rule, and unreachable: refused.
+    const auto [A, B, Q] = problem(-4.6e-11);
+    CHECK_THROWS_TYPE_WITH(ccs::solve_care(A, B, Q, R), ccs::InputError,
+                           Catch::Matchers::Contains("not stabilizable") &&
+                               Catch::Matchers::Contains("stability margin"));
+  }
 }
 
 TEST_CASE("R not positive definite is an InputError", "[care][errors]") {
