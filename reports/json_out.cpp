@@ -214,6 +214,7 @@ json samples_json(const SpecFile& spec, const DesignResult& r) {
     o["stable"] = s.loop.internally_stable;  // the continuous loop
     o["sampled_stable"] = s.sampled_stable;
     o["usable"] = s.usable;
+    o["designed"] = s.designed;  // false: the controller's design failed (message says why)
     o["closed_loop_max_real_pole"] = number(s.loop.max_real_pole);
     o["message"] = s.message;
     arr.push_back(std::move(o));

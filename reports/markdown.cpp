@@ -428,6 +428,10 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
     const SampleResult& smp = r.samples[j];
     s += fmt::format("### {} ({})\n\n", smp.name, to_string(smp.kind));
     if (smp.generated) s.append("Generated ([samples] generate; see the section below).\n\n");
+    if (!smp.designed) {  // no gain to show: the solver's reason instead
+      s += fmt::format("**Not designed.** {}.\n\n", smp.message);
+      continue;
+    }
     if (smp.kind == ControllerKind::kLqr && smp.q.size() > 0) {
       s += "LQR weights (u = -K_lqr x on (A, B_u), used as K = -K_lqr C_y^-1):\n\n";
       s += matrix_block(smp.q, "Q") + "\n" + matrix_block(smp.r, "R") + "\n";
@@ -494,7 +498,9 @@ std::string report_markdown(const SpecFile& spec, const DesignResult& r,
     s += fmt::format("| {} |", cell(smp.name));
     for (std::size_t k = 0; k < spec.specs.size(); ++k) {
       if (!smp.usable)
-        s += smp.loop.internally_stable ? " unusable |" : " unstable |";
+        s += !smp.designed                ? " not designed |"
+             : smp.loop.internally_stable ? " unusable |"
+                                          : " unstable |";
       else
         s += fmt::format(" {} |",
                          spec_cell(k < smp.values.size() ? smp.values[k] : NAN, spec.specs[k].max,

@@ -540,8 +540,23 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     s.kind = c.kind;
     if (c.kind == ControllerKind::kLqr || c.kind == ControllerKind::kLqg) s.q = c.q, s.r = c.r;
     if (c.kind == ControllerKind::kLqg) s.w_noise = c.w_noise, s.v_noise = c.v_noise;
-    s.K = sample_controller(spec, P, c, &s.care_residual);
-    s.K_discrete = sample_controller_discrete(spec, P, c, s.K, &s.dare_residual);
+    try {
+      s.K = sample_controller(spec, P, c, &s.care_residual);
+      s.K_discrete = sample_controller_discrete(spec, P, c, s.K, &s.dare_residual);
+    } catch (const NumericalError& e) {
+      // A legal sample whose design fails its solver's own check (an LQR weight pair whose
+      // Riccati equation is too ill-conditioned to solve to the residual tolerance, say) costs
+      // the design that sample, not the run: it is left out with the solver's reason, like a
+      // sample whose loop is unstable. Nothing of it is used: its gains are left empty.
+      s.designed = false;
+      s.K = StateSpace{};
+      s.K_discrete = StateSpace{};
+      s.sampled_spectral_radius = kNaN;
+      s.message = fmt::format(
+          "{}: its controller could not be designed ({}); it is left out of the combination",
+          s.name, e.what());
+      return;
+    }
     s.loop = closed_loop(P, s.K);
     SampledLoop sl;
     try {
@@ -628,7 +643,7 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
         if (!ec.fail.empty()) c_fail += (c_fail.empty() ? "" : "; ") + ec.fail;
         if (!es.fail.empty()) s_fail += (s_fail.empty() ? "" : "; ") + es.fail;
       }
-      const bool stable = sampled_domain ? sl.stable : s.loop.internally_stable;
+      const bool stable = s.designed && (sampled_domain ? sl.stable : s.loop.internally_stable);
       const std::string& fail = sampled_domain ? s_fail : c_fail;
       s.usable = stable && fail.empty();
       s.values.assign(n_specs, std::numeric_limits<double>::infinity());
@@ -645,7 +660,9 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
         for (std::size_t k = 0; k < n_specs; ++k)
           s.meets[k] = meets_max(k, s.values[k], s.lower[k]);
       }
-      if (!stable) {
+      if (!s.designed) {
+        sample_notes[idx] = s.message;  // set where the design failed
+      } else if (!stable) {
         s.message =
             sampled_domain
                 ? fmt::format(

@@ -41,11 +41,15 @@ struct SampleResult {
   bool sampled_stable = false;           // that loop is stable (discrete rule)
   bool usable = false;                   // stable and every spec certified in the design's domain
   std::string message;                   // why not usable
-  bool generated = false;                // made by [samples] generate (result.generation)
-  Eigen::MatrixXd q, r;                  // LQR and LQG samples: the weights
-  Eigen::MatrixXd w_noise, v_noise;      // LQG samples: the filter's noise intensities
-  double care_residual = 0.0;            // LQR samples: relative CARE residual
-  double dare_residual = 0.0;  // LQR samples in the sampled domain: relative DARE residual
+  // The controller was made: false where its design (the LQR or LQG Riccati equation, the
+  // sampled-cost DARE, the hold) failed its solver's own check; K and K_discrete are then empty
+  // (0 x 0), the sample is not usable and `message` says why.
+  bool designed = true;
+  bool generated = false;            // made by [samples] generate (result.generation)
+  Eigen::MatrixXd q, r;              // LQR and LQG samples: the weights
+  Eigen::MatrixXd w_noise, v_noise;  // LQG samples: the filter's noise intensities
+  double care_residual = 0.0;        // LQR samples: relative CARE residual
+  double dare_residual = 0.0;        // LQR samples in the sampled domain: relative DARE residual
   std::vector<double> values;  // phi_k(H_j) in the design's domain, certified upper bound, one
                                // per spec (inf: not usable; NaN: the measure could not be
                                // certified); the LP's matrix phi (Eq. 50)

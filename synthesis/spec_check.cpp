@@ -14,10 +14,17 @@ void validate_design_inputs(const SpecFile& spec) {
   check_verification_budget(spec);
   const GeneralizedPlant& P = spec.plant;
   for (const ControllerSpec& c : spec.controllers) {
-    const StateSpace K = sample_controller(spec, P, c);
-    // The sampled domain's sample (for LQR: the sampled-cost DARE must be solvable).
+    // A design that fails its solver's own check (NumericalError) is not bad input: the design
+    // leaves that sample out and says why (design.h: SampleResult::designed).
+    StateSpace K, Kd;
+    try {
+      K = sample_controller(spec, P, c);
+      if (spec.domain == DesignDomain::kSampled) Kd = sample_controller_discrete(spec, P, c, K);
+    } catch (const NumericalError&) {
+      continue;
+    }
+    // The sampled domain's gain (for LQR: the sampled-cost DARE's).
     if (spec.domain == DesignDomain::kSampled) {
-      const StateSpace Kd = sample_controller_discrete(spec, P, c, K);
       const Eigen::MatrixXd IDd = Eigen::MatrixXd::Identity(P.n_u(), P.n_u()) - Kd.D * P.D_yu;
       if (!Eigen::FullPivLU<Eigen::MatrixXd>(IDd).isInvertible())
         throw InputError(fmt::format(

@@ -9,6 +9,7 @@
 #include <string>
 
 #include "../specs/random_systems.h"
+#include "lqr/lqr.h"
 #include "plant_models/errors.h"
 #include "plant_models/generalized_plant.h"
 #include "specs/spec_file.h"
@@ -187,6 +188,73 @@ TEST_CASE("an unstable sample is left out of the combination with a note naming 
   CHECK(r.combined.lambda(1) == 0.0);
   REQUIRE_FALSE(r.notes.empty());
   CHECK_THAT(r.notes[0], Catch::Contains("Kb") && Catch::Contains("not internally stable"));
+}
+
+// A random 7-state plant (a stress run's case) with two LQR samples: k0's weights (Q up to 9e5,
+// R = 2.3e-5) give a Riccati equation that the CARE solver cannot solve to its residual
+// tolerance (1.8e-10 > 1e-10 after 3 Newton steps), k2's a well-posed one.
+const std::string kIllConditionedLqrSpec = R"(
+[design]
+name = "ill_conditioned_lqr"
+servo_rate_hz = 1000.0
+domain = "continuous"
+
+[plant]
+kind = "state_space"
+A = [[0.6061881239395819, 0.4030567131230623, -0.1388819672169443, -0.9933146318982665, -0.03799449419757442, -0.1975196936669476, -0.6487483958770685], [-1.2638548082504706, -0.641385287952832, 0.5987606917250685, 1.0306673134865891, -0.5477515653513862, 0.7034357121707475, -0.8664224689908686], [-0.7561811736902546, -0.3505898816230505, 0.48854860161291935, -0.3521881188825068, -0.1629548775473221, -0.22898387841697931, -0.12262332674107473], [4.898396812665586, 2.297530623448367, -1.497132962696862, -2.724199772583501, 0.39569950536233606, 0.6404706024422848, -4.076417179194474], [-5.718497704362728, -2.7279776785492533, 1.888576526445408, 2.851414992097933, -0.45315351368263024, -0.8315216272062549, 4.502170512045629], [2.3276081038941685, 0.6306653916742817, -0.948652967836592, -0.006111529390808834, 1.3449765586044056, -0.2985982185594284, 1.3929263526441689], [-0.7527244662713964, -0.21684884663377152, 0.10494679999293728, 0.33791251905051184, -0.1755425069790708, -0.14336624103724877, 0.6582874334135693]]
+B_w = [[-0.029801632048980804], [0.01467714002656315], [0.0009035636655442522], [0.0184906750422538], [-0.00010966549830554478], [-0.009087331262466285], [0.005852010960513815]]
+B_u = [[-0.49485968043432726], [0.24371567339995084], [0.015003783217254702], [0.30703988047988934], [-0.001821008774182524], [-0.15089622733258096], [0.09717334503890318]]
+C_z = [[0.13028978203773714, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [-0.16526324606076873, 0.2823705395040184, -0.13196387678981122, 0.030323934718173635, -0.16532281366845292, -0.04392770792716092, 0.009370106543716299], [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]]
+D_zu = [[0.0], [0.0], [1.0]]
+C_y = [[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]]
+w = ["w0"]
+u = ["u0"]
+z = ["e0", "e1", "u0_z"]
+y = ["y0", "y1", "y2", "y3", "y4", "y5", "y6"]
+
+[[controllers]]
+name = "k0"
+lqr = { q = [8002.102030884242, 140937.43456527896, 8.113539838909645, 43.040874985655236, 1842.4075945801974, 34451.611115326035, 881114.9031582183], r = [2.3266531645721588e-05] }
+
+[[controllers]]
+name = "k2"
+lqr = { q = [15074265.336417582, 173118.45343451816, 1458526.8354775424, 1090.5613214327873, 149358.00165922806, 4147.131276803882, 327.312883110638], r = [11.408415280803297] }
+
+[[specs]]
+name = "s0_hinf"
+measure = "hinf"
+inputs = ["w0"]
+outputs = ["e0", "e1", "u0_z"]
+max = 1.0
+
+[outputs]
+figures = false
+)";
+
+TEST_CASE(
+    "a sample whose design fails its solver's own check is left out with the solver's reason: "
+    "the spec is valid and the design goes on with the rest") {
+  const SpecFile s = parse_spec(kIllConditionedLqrSpec, "ill.toml");
+  // The premise: k0's CARE fails its check (if a better solver passes it, this case needs
+  // another sample that fails).
+  REQUIRE_THROWS_AS(lqr(s.plant.A, s.plant.B_u, s.controllers[0].q, s.controllers[0].r),
+                    NumericalError);
+  CHECK_NOTHROW(validate_design_inputs(s));  // what --check runs: not bad input
+  const DesignResult r = run_design(s);
+  REQUIRE(r.samples.size() == 2);
+  CHECK_FALSE(r.samples[0].designed);
+  CHECK_FALSE(r.samples[0].usable);
+  CHECK(r.samples[0].K.D.size() == 0);
+  CHECK_THAT(r.samples[0].message,
+             Catch::Contains("k0") && Catch::Contains("could not be designed") &&
+                 Catch::Contains("residual check failed") && Catch::Contains("ill.toml:"));
+  CHECK(r.samples[1].designed);
+  CHECK(r.samples[1].usable);
+  CHECK(r.combined.lambda(0) == 0.0);
+  CHECK(r.combined.lambda(1) == 1.0);
+  CHECK(std::any_of(r.notes.begin(), r.notes.end(), [](const std::string& n) {
+    return n.find("could not be designed") != n.npos;
+  }));
 }
 
 TEST_CASE("generic K* route (literal loop of Eq. 53) agrees with the structured realization") {
