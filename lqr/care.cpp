@@ -75,13 +75,30 @@ std::string fmt_complex(std::complex<double> z) {
   return fmt::format("{:.6g}{:+.6g}i", z.real(), z.imag());
 }
 
-// PBH tests on the modes with Re(lambda) >= -delta: (A, B) stabilizable and (Qh, A)
+// PBH tests on the modes modes_to_test() picks: (A, B) stabilizable and (Qh, A)
 // detectable, where Qh is a square root of the state weight (so the rank test sees the
 // weight's range with its own, not squared, conditioning).
-void check_stabilizable_detectable(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Ahat,
-                                   const MatrixXd& Qh) {
+// The tests do not depend on the units of u or of the cost: each column of B, and Qh as a
+// whole, is first scaled to the norm of A (a column scaling of B and a scalar on Qh leave the
+// ranks as they are), so that an input in units of 1e-8, or a weight pair q = r = 1e-15, is
+// judged as the same problem in units of 1. (Compared with ||B|| and ||Qh|| as given, a
+// plant at 1000 1/s with B = 1e-8 was called unstabilizable, and one with q = r = 1e-15
+// undetectable: a random-spec stress run.) B's columns are input data, exact zeros where an
+// input does not act; Qh is computed, so it is scaled as a whole, not row by row, which
+// would lift its rounding in the unweighted directions.
+void check_stabilizable_detectable(const MatrixXd& A, const MatrixXd& B_in, const MatrixXd& Ahat,
+                                   const MatrixXd& Qh_in) {
   const Index n = A.rows();
-  const Index m = B.cols();
+  const Index m = B_in.cols();
+  MatrixXd B = B_in;
+  const double unit_a = A.norm() > 0.0 ? A.norm() : 1.0;
+  for (Index j = 0; j < m; ++j) {
+    const double nj = B.col(j).norm();
+    if (nj > 0.0) B.col(j) *= unit_a / nj;
+  }
+  const double unit_ahat = Ahat.norm() > 0.0 ? Ahat.norm() : 1.0;
+  const double nq = Qh_in.norm();
+  const MatrixXd Qh = nq > 0.0 ? MatrixXd(Qh_in * (unit_ahat / nq)) : Qh_in;
   {
     const Eigen::VectorXcd eig = eigenvalues_balanced(A);
     Eigen::MatrixXcd M(n, n + m);

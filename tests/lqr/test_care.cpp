@@ -240,6 +240,30 @@ TEST_CASE(
   }
 }
 
+TEST_CASE(
+    "the stabilizability and detectability tests do not depend on the units of u or of the "
+    "cost: the scalar LQR matches its closed form with B = 1e-8 and with q = r = 1e-15",
+    "[care][errors]") {
+  // x_dot = a x + b u, cost q x^2 + r u^2: K = (a + sqrt(a^2 + q b^2 / r)) / b.
+  const double a = 1000.0;
+  const auto closed_form = [&](double b, double q, double r) {
+    return (a + std::sqrt(a * a + q * b * b / r)) / b;
+  };
+  const auto gain = [&](double b, double q, double r) {
+    const MatrixXd A = MatrixXd::Constant(1, 1, a), B = MatrixXd::Constant(1, 1, b);
+    const MatrixXd Q = MatrixXd::Constant(1, 1, q), R = MatrixXd::Constant(1, 1, r);
+    const ccs::CareSolution s = ccs::solve_care(A, B, Q, R);
+    CHECK(s.relative_residual <= ccs::kCareResidualTol);
+    return s.K(0, 0);
+  };
+  // u in units of 1e-8 (B = 1e-8, the weight on u 1e16 times smaller, so R = 1 with Q = 1e16):
+  // the problem B = 1, q = r = 1. Refused as unstabilizable when ||B|| was compared with ||A||.
+  CHECK(gain(1e-8, 1e16, 1.0) == Approx(closed_form(1e-8, 1e16, 1.0)).epsilon(1e-12));
+  // The cost in units of 1e-15: refused as undetectable when ||Q^1/2|| was compared with ||A||.
+  CHECK(gain(1.0, 1e-15, 1e-15) == Approx(closed_form(1.0, 1.0, 1.0)).epsilon(1e-12));
+  CHECK(gain(1.0, 1.0, 1.0) == Approx(closed_form(1.0, 1.0, 1.0)).epsilon(1e-12));
+}
+
 TEST_CASE("R not positive definite is an InputError", "[care][errors]") {
   MatrixXd A(2, 2), B(2, 2);
   A << 0, 1, 0, 0;
