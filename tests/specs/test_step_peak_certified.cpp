@@ -351,3 +351,54 @@ TEST_CASE(
   CHECK(declined == 0);  // 13 with the Lyapunov metrics alone
   CHECK(worst_gap > 0.0);
 }
+
+TEST_CASE(
+    "step_peak on a slow loop whose propagation error floor sits at rel_tol: the work budget "
+    "runs out, and the upper end is still within 1e-6 of the peak, above a dense evaluation") {
+  // K*'s closed loop of a random stress spec (8 states, poles -1671 .. -1.29, the peak the final
+  // value 24.19157, approached from below). At rel_tol = 1e-10 the halvings spent their budget
+  // and the intervals left kept their coarse bounds: upper came out 31.82 (+31 %), a false
+  // "fails" against a threshold of 25.
+  const MatrixXd A{
+      {-885.43129983537699, -2404.6408721280354, -9.0371112766549366, -106.52978074959198, 0, 0, 0,
+       -1817.3200053476442},
+      {-155.55236485397052, -566.77886745157525, -2.1304153415495768, -25.113409837844721, 0, 0, 0,
+       -428.41637126887963},
+      {169.74421512035369, 618.59049138989803, 2.3133838900669241, 27.511039201487907, 0, 0, 0,
+       467.5030222395863},
+      {-349.33542467492532, -1273.0659001035328, -291.78028298108711, -56.410438016119052, 0, 0, 0,
+       -962.12625976727099},
+      {-2.6355171180859194, -20.37031346398657, -1.875851025145935, 0.0014155123628435834,
+       -67.148653389754529, -125.68310179692669, -106.76684232696687, -256.38188170792728},
+      {19.134204449982796, 147.89118228654564, 13.618927680849163, -0.010276807828817293,
+       35.037798781928757, -44.206403438942715, -670.0136067426065, 992.94870189681671},
+      {4.3722896812011243, 33.794093292061582, 3.1120132077429901, -0.0023483171690299991, 0,
+       64.442280946683923, -219.19052050092407, 368.74544251660757},
+      {-19.001432130014155, -146.86496479072977, -13.524425888083325, 0.010205497018855442, 0, 0,
+       827.69831856958524, -1120.7845409172178}};
+  const MatrixXd B{{-0.13095262355249607},
+                   {0.096575650040845049},
+                   {-0.44436508854903989},
+                   {-0.26672741173031883},
+                   {0},
+                   {0},
+                   {0},
+                   {0}};
+  const MatrixXd C{{0.18043229882689218, -0.15986452871517606, -0.097445947784467107,
+                    0.33191852526629001, 0, 0, 0, 0},
+                   {0, 0, 0, 7.2093565448738213, 0, 0, 0, 0},
+                   {0.1923109524565137, 0.70082934193301805, 0.0026338539040919656,
+                    0.031047961050805095, 0, 0, 0, 0.52965546672354968}};
+  const MatrixXd D = MatrixXd::Zero(3, 1);
+  const ccs::StateSpace H{A, B, C, D};
+  const ccs::StepPeak p = ccs::step_peak(H);
+  CHECK(p.peak == Approx(24.19156941).epsilon(1e-9));
+  CHECK(p.upper <= p.peak * (1.0 + 1e-6));
+  // Independent: ||y(t)|| on a dense grid, by the matrix exponential, never above `upper`.
+  const VectorXd z0 = A.partialPivLu().solve(B.col(0));  // y(t) = C (e^{At} - I) A^-1 B
+  double dense = 0.0;
+  for (double t = 0.0; t <= 40.0; t += 0.01)
+    dense = std::max(dense, (C * ((A * t).exp() * z0 - z0)).norm());
+  CHECK(dense <= p.upper);
+  CHECK(dense >= p.peak * (1.0 - 1e-9));
+}
