@@ -576,9 +576,18 @@ static StepPeak step_peak_at(const StateSpace& H, const VectorXd& input_scale, d
   std::vector<Interval> pending;
   VectorXd z = z0, zn(s.n);
   double t = 0.0, acc = 0.0, ny = Du.norm();
+  double unresolved_tail = 0.0;  // bound (ii) where the march stopped at its error floor
   for (long k = 0;; ++k) {
     const double zP = norm_P(z);
     if (out.final_value + kC * (zP + acc) <= target()) break;  // (ii): nothing later can beat L
+    // The state is below its own propagation error: marching on cannot bring (ii) closer to L
+    // (the error floor, not rel_tol, decides the gap), and the march would run to kMaxSamples
+    // (a random stress spec: "remaining envelope 0" at t = 78,164 s). (ii) bounds every later
+    // t here, with the error: stop and report it.
+    if (zP <= acc) {
+      unresolved_tail = out.final_value + kC * (zP + acc);
+      break;
+    }
     if (k >= kMaxSamples)
       throw NumericalError(fmt::format(
           "step_peak: more than {:.0e} samples needed to bound the response (t = {:.6g} s, "
@@ -637,7 +646,7 @@ static StepPeak step_peak_at(const StateSpace& H, const VectorXd& input_scale, d
     pending.push_back(
         {iv.t + h, j, zm, acc_m, ym, iv.yb, br, iv.depth + 1, kC * acc_b, h * h / 8.0 * cm});
   }
-  out.upper = std::max(target(), unresolved);
+  out.upper = std::max({target(), unresolved, unresolved_tail});
   out.time = best_t;
   if (std::isinf(best_t)) {
     out.peak = out.final_value;
