@@ -485,10 +485,8 @@ SteadyState steady_state(const System& s, const VectorXd& u) {
 
 }  // namespace
 
-// step_peak() at one rel_tol; *budget_spent is set when the halvings ran out of their work
-// budget (kMaxSamples), so that intervals were left at their coarse bounds.
-static StepPeak step_peak_at(const StateSpace& H, const VectorXd& input_scale, double rel_tol,
-                             bool polish_peak, bool* budget_spent) {
+StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_tol,
+                   bool polish_peak) {
   check_rel_tol(rel_tol, "step_peak");
   const System s = prepare(H, "step_peak");
   const VectorXd u = input_scale.size() == 0 ? VectorXd::Ones(s.m) : input_scale;
@@ -581,9 +579,11 @@ static StepPeak step_peak_at(const StateSpace& H, const VectorXd& input_scale, d
     const double zP = norm_P(z);
     if (out.final_value + kC * (zP + acc) <= target()) break;  // (ii): nothing later can beat L
     // The state is below its own propagation error: marching on cannot bring (ii) closer to L
-    // (the error floor, not rel_tol, decides the gap), and the march would run to kMaxSamples
-    // (a random stress spec: "remaining envelope 0" at t = 78,164 s). (ii) bounds every later
-    // t here, with the error: stop and report it.
+    // (the error floor, not rel_tol, decides the gap). (ii) bounds every later t here, with
+    // the error: stop and report it. Marching on, the random stress specs ran to kMaxSamples
+    // and threw ("remaining envelope 0" at t = 78,164 s), or left so many intervals to halve
+    // that the work budget ran out and the rest kept their coarse bounds (an upper end 31 %
+    // above the peak, a false "fails").
     if (zP <= acc) {
       unresolved_tail = out.final_value + kC * (zP + acc);
       break;
@@ -626,7 +626,6 @@ static StepPeak step_peak_at(const StateSpace& H, const VectorXd& input_scale, d
       continue;
     }
     if (iv.depth >= kMaxHalvings || iv.j - 1 < kMinStep || ++work > kMaxSamples) {
-      if (work > kMaxSamples) *budget_spent = true;
       unresolved = std::max(unresolved, iv.bound);
       continue;
     }
@@ -717,26 +716,6 @@ static StepPeak step_peak_at(const StateSpace& H, const VectorXd& input_scale, d
     if (out.final_value > out.peak) out.peak = out.final_value, out.time = kInf;
   }
   out.upper = std::max(out.upper, out.peak);
-  return out;
-}
-
-// Where rel_tol lies below the propagation error floor of a slow loop, the tail bound (ii)
-// closes only late and the march leaves so many intervals to halve that the work budget runs
-// out: the intervals left are reported at their coarse bounds, and the upper end came out
-// 31 % above the peak at rel_tol = 1e-10 where rel_tol = 1e-6 certified it within 5e-7 (K* of
-// a random stress spec; the verdict then said "fails" for a met spec). Every run's `upper` is
-// a certified bound, so where the budget ran out the march runs again at looser tolerances
-// (x 1000, up to 1e-3) and the smallest bound is kept; the attained value is the first run's.
-StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_tol,
-                   bool polish_peak) {
-  bool spent = false;
-  StepPeak out = step_peak_at(H, input_scale, rel_tol, polish_peak, &spent);
-  for (double tol = rel_tol; spent && tol < 1e-3 && out.gap() > rel_tol;) {
-    tol = std::min(1e-3, 1e3 * tol);
-    spent = false;
-    const StepPeak looser = step_peak_at(H, input_scale, tol, polish_peak, &spent);
-    out.upper = std::max(std::min(out.upper, looser.upper), out.peak);
-  }
   return out;
 }
 

@@ -88,11 +88,8 @@ struct StepPeak {
 /// rather than taken from the march, exceeds the march's bound, which lies rel_tol / 2 above
 /// the best sample: only the exponential's rounding could do that (tests/specs compare the two
 /// modes bit for bit on random loops at both gaps the design uses).
-/// Where rel_tol lies below a slow loop's propagation error floor, the halvings can spend their
-/// work budget (5e6) and leave intervals at their coarse bounds: the march then runs again at
-/// rel_tol x 1000 (up to 1e-3) and the smallest of the certified bounds is kept. The march
-/// stops where the state is below its own propagation error bound, with (ii) there as the
-/// bound of the rest (the error floor sets the gap).
+/// The march also stops where the state is below its own propagation error bound, with (ii)
+/// there as the bound of the rest (the error floor, not rel_tol, sets the gap).
 /// @throws InputError if H is invalid or not stable, or input_scale has the wrong size.
 /// @throws NumericalError if the Lyapunov metric fails its check, or more than 5e6 samples
 ///         would be needed (the measure cannot be computed for this loop).

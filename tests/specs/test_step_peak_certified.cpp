@@ -353,12 +353,12 @@ TEST_CASE(
 }
 
 TEST_CASE(
-    "step_peak on a slow loop whose propagation error floor sits at rel_tol: the work budget "
-    "runs out, and the upper end is still within 1e-6 of the peak, above a dense evaluation") {
+    "step_peak on a slow loop whose propagation error floor sits at rel_tol: the upper end is "
+    "within 1e-6 of the peak, above a dense evaluation") {
   // K*'s closed loop of a random stress spec (8 states, poles -1671 .. -1.29, the peak the final
-  // value 24.19157, approached from below). At rel_tol = 1e-10 the halvings spent their budget
-  // and the intervals left kept their coarse bounds: upper came out 31.82 (+31 %), a false
-  // "fails" against a threshold of 25.
+  // value 24.19157, approached from below). At rel_tol = 1e-10 the march went on past its error
+  // floor (to t = 5.7e5 s), the halvings spent their budget and the intervals left kept their
+  // coarse bounds: upper came out 31.82 (+31 %), a false "fails" against a threshold of 25.
   const MatrixXd A{
       {-885.43129983537699, -2404.6408721280354, -9.0371112766549366, -106.52978074959198, 0, 0, 0,
        -1817.3200053476442},
@@ -394,11 +394,9 @@ TEST_CASE(
   const ccs::StepPeak p = ccs::step_peak(H);
   CHECK(p.peak == Approx(24.19156941).epsilon(1e-9));
   CHECK(p.upper <= p.peak * (1.0 + 1e-6));
-  // Independent: ||y(t)|| on a dense grid, by the matrix exponential, never above `upper`.
-  const VectorXd z0 = A.partialPivLu().solve(B.col(0));  // y(t) = C (e^{At} - I) A^-1 B
-  double dense = 0.0;
-  for (double t = 0.0; t <= 40.0; t += 0.01)
-    dense = std::max(dense, (C * ((A * t).exp() * z0 - z0)).norm());
+  // Independent: the dense march with golden sections (the final value included), never
+  // above `upper`.
+  const double dense = brute_step_peak(H, VectorXd::Ones(1), 40.0, 1e-4);
   CHECK(dense <= p.upper);
   CHECK(dense >= p.peak * (1.0 - 1e-9));
 }
@@ -435,9 +433,5 @@ TEST_CASE(
   const ccs::StepPeak p = ccs::step_peak(H);
   CHECK(p.peak == Approx(0.0120332).epsilon(1e-5));
   CHECK(p.upper <= p.peak * (1.0 + 1e-4));
-  const VectorXd z0 = A.partialPivLu().solve(B.col(0));  // y(t) = C (e^{At} - I) A^-1 B
-  double dense = 0.0;
-  for (double t = 0.0; t <= 20.0; t += 0.005)
-    dense = std::max(dense, (C * ((A * t).exp() * z0 - z0)).norm());
-  CHECK(dense <= p.upper);
+  CHECK(brute_step_peak(H, VectorXd::Ones(1), 20.0, 1e-4) <= p.upper);
 }
