@@ -549,8 +549,7 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
       // the design that sample, not the run: it is left out with the solver's reason, like a
       // sample whose loop is unstable. Nothing of it is used: its gains are left empty.
       s.designed = false;
-      s.K = StateSpace{};
-      s.K_discrete = StateSpace{};
+      s.K = StateSpace{};  // if the continuous design succeeded and the sampled one failed
       s.sampled_spectral_radius = kNaN;
       s.message = fmt::format(
           "{}: its controller could not be designed ({}); it is left out of the combination",
