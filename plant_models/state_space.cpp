@@ -347,10 +347,26 @@ StateSpace discretize_zoh(const StateSpace& sys, double T) {
   if (!scaled) s = sys;
   Eigen::MatrixXd M = Eigen::MatrixXd::Zero(n + m, n + m);
   M.topLeftCorner(n, n) = s.A * T;
-  M.topRightCorner(n, m) = s.B * T;
+  // Each input column scaled by a power of two to the size of A T (at least 1) and scaled back
+  // exactly: expm([A B f; 0 0] T) = [Ad, Bd f; 0 I]. The squarings are set by the whole matrix,
+  // so a column with ||B_j T|| = 1e7 (a motor's gain in SI units) would add ~23 squarings, each
+  // adding its rounding to Ad and to every other column.
+  const double a_size = std::max(1.0, M.topLeftCorner(n, n).cwiseAbs().colwise().sum().maxCoeff());
+  Eigen::VectorXi f = Eigen::VectorXi::Zero(m);
+  for (Eigen::Index j = 0; j < m; ++j) {
+    const double bj = T * s.B.col(j).cwiseAbs().sum();
+    if (bj > 0.0 && std::isfinite(bj)) {
+      int ex = 0;
+      std::frexp(bj / a_size, &ex);
+      f(j) = -ex;
+    }
+    for (Eigen::Index i = 0; i < n; ++i) M(i, n + j) = std::ldexp(s.B(i, j) * T, f(j));
+  }
   const Eigen::MatrixXd E = M.exp();  // scaling and squaring with Pade approximants
   if (!E.allFinite()) throw NumericalError("discretize_zoh: the matrix exponential overflowed");
   StateSpace d{E.topLeftCorner(n, n), E.topRightCorner(n, m), sys.C, sys.D};
+  for (Eigen::Index j = 0; j < m; ++j)
+    for (Eigen::Index i = 0; i < n; ++i) d.B(i, j) = std::ldexp(d.B(i, j), -f(j));
   if (scaled) {
     for (Eigen::Index j = 0; j < n; ++j)
       for (Eigen::Index i = 0; i < n; ++i) d.A(i, j) = std::ldexp(d.A(i, j), e(i) - e(j));

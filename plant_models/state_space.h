@@ -83,7 +83,10 @@ struct DecoupledBlock {
 
 /// Zero-order-hold discretization with sample time T (s): x[k+1] = Ad x[k] + Bd u[k],
 /// y[k] = C x[k] + D u[k], with [Ad Bd; 0 I] = expm([A B; 0 0] T). Exact for inputs held
-/// constant over each sample. Throws InputError if T <= 0.
+/// constant over each sample. The exponential is taken with the states balanced and each input
+/// column scaled to A T's size by powers of two (exact), so Ad and Bd do not depend on the
+/// states' or inputs' units (tested with input scales 1e-8..1e8 to 1e-13). Throws InputError if
+/// T <= 0, NumericalError if the exponential overflows.
 [[nodiscard]] StateSpace discretize_zoh(const StateSpace& sys, double T);
 
 }  // namespace ccs

@@ -131,6 +131,41 @@ TEST_CASE("zero-order-hold discretization is exact for a first-order system") {
   CHECK_THROWS_AS(discretize_zoh(g, 0.0), InputError);
 }
 
+TEST_CASE(
+    "zero-order-hold discretization does not depend on the inputs' units: B's columns scaled "
+    "by 1e-8..1e8 give the same Ad and Bd, column by column, as unit columns") {
+  // The exponential of [A B; 0 0] T with ||B T|| = 1e7 takes ~23 more squarings than A T needs,
+  // each adding its rounding to Ad: 1e-9 relative (measured) before the inputs were scaled.
+  std::mt19937 g(77u);
+  std::uniform_real_distribution<double> U(-1.0, 1.0);
+  for (int trial = 0; trial < 200; ++trial) {
+    INFO("trial " << trial);
+    const int n = 1 + trial % 6, m = 1 + trial % 3;
+    Eigen::MatrixXd A(n, n), B0(n, m);
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i) A(i, j) = U(g);
+    if (n >= 2 && trial % 4 == 0) A.topLeftCorner(2, 2) << -1e-4, 30.0, -30.0, -1e-4;
+    for (int j = 0; j < m; ++j)
+      for (int i = 0; i < n; ++i) B0(i, j) = U(g);
+    B0 = B0.colwise().normalized().eval();
+    const double T = std::pow(10.0, -2.0 + 2.5 * (0.5 + 0.5 * U(g))) / A.operatorNorm();
+    Eigen::VectorXd s(m);
+    for (int j = 0; j < m; ++j) s(j) = std::pow(10.0, 8.0 * U(g));
+    const Eigen::MatrixXd Bs = B0 * s.asDiagonal();
+    const Eigen::MatrixXd C = Eigen::MatrixXd::Identity(n, n), D = Eigen::MatrixXd::Zero(n, m);
+    const StateSpace d0 = discretize_zoh(StateSpace{A, B0, C, D}, T);
+    const StateSpace ds = discretize_zoh(StateSpace{A, Bs, C, D}, T);
+    const double err_a = (ds.A - d0.A).norm() / d0.A.norm();
+    INFO("Ad: relative difference " << err_a);
+    CHECK(err_a <= 1e-13);
+    for (int j = 0; j < m; ++j) {
+      const double err_b = (ds.B.col(j) / s(j) - d0.B.col(j)).norm() / d0.B.col(j).norm();
+      INFO("Bd column " << j << " (scale " << s(j) << "): relative difference " << err_b);
+      CHECK(err_b <= 1e-13);
+    }
+  }
+}
+
 TEST_CASE("series and parallel connections compose frequency responses") {
   StateSpace a{Eigen::MatrixXd::Constant(1, 1, -1.0), Eigen::MatrixXd::Ones(1, 1),
                Eigen::MatrixXd::Ones(1, 1), Eigen::MatrixXd::Zero(1, 1)};
