@@ -346,11 +346,37 @@ StepPeak specs_detail::step_peak_sampled_march(const SampledLoop& loop,
   MatrixXd Zq(static_cast<Index>(outputs.size()), nq);
   Zq << pick_rows(loop.C_z, outputs), pick_rows(loop.D_z, outputs);
   const MatrixXd CzA = pick_rows(loop.C_z, outputs) * loop.A;
-  const double g_curv = norm2(CzA);     // ||z''|| <= g_curv ||e^{A s}|| ||x'||
-  const double a_norm = norm2(loop.A);  // ||e^{A s}|| <= e^{a_norm s}
-  const double m_norm = norm2(M);       // ||e^{M s}|| <= e^{m_norm s}
-  const MatrixXd Rq = M.topRows(nx);    // x' = Rq q
-  const double zq_norm = norm2(Zq);
+  const double g_curv = norm2(CzA);  // ||z''|| <= g_curv ||e^{A s}|| ||x'||
+  // ||e^{A s}|| <= e^{a_grow s}: A's logarithmic norm mu(A) = lambda_max((A + A')/2) (rounded
+  // up), at most ||A||. On a lightly damped or stiff plant mu(A) T is near 0 or below it where
+  // ||A|| T is 2..10, and e^{||A|| T} would inflate every curvature term by 8..4e4.
+  const double a_grow = std::min(
+      norm2(loop.A), std::max(0.0, sym_lambda_max(0.5 * (loop.A + loop.A.transpose())) +
+                                       4.0 * kEps * static_cast<double>(nx + 2) * loop.A.norm()));
+  // The refinement's rounding is measured in q_D = D^-1 q with D = diag(I, d), d_j = 1 /
+  // (T ||B_j||): there the held inputs move x by O(1) per period, so x and the held vector are
+  // commensurate whatever their units. sup over s in [0, T] of ||e^{M_D s}||, M_D = D^-1 M D:
+  // e^{M_D s} = [e^{A s}, int_0^s e^{A r} dr B d; 0, I], at most e^{a_grow T} (1 + T ||B d||)
+  // + 1. Unscaled, e^{||M|| T} counted the held input's gain as a growth rate (e^27 on a
+  // 954 Hz LQG loop with ||B|| = 2.5e4: a refined period's bound 300 times the peak).
+  // d_j is a power of two, so that the exponentials below are taken of M_D and mapped back
+  // exactly (e^{M tau} = D e^{M_D tau} D^-1): unscaled, the squarings that ||B T|| = 1e7 asks
+  // for add their rounding to every entry (discretize_zoh scales its inputs the same way).
+  VectorXd d_q = VectorXd::Ones(nq);
+  for (Index j = 0; j < loop.B.cols(); ++j) {
+    const double bj = T * loop.B.col(j).norm();
+    int ex = 0;
+    if (bj > 0.0 && std::isfinite(bj)) std::frexp(bj, &ex);
+    d_q(nx + j) = std::ldexp(1.0, -ex);
+  }
+  const VectorXd d_inv = d_q.cwiseInverse();
+  const MatrixXd M_D = d_inv.asDiagonal() * M * d_q.asDiagonal();
+  const auto held_exp = [&](double tau) -> MatrixXd {
+    return d_q.asDiagonal() * (M_D * tau).exp() * d_inv.asDiagonal();
+  };
+  const double m_grow =
+      std::exp(a_grow * T) * (1.0 + T * norm2(loop.B * d_q.tail(nq - nx).asDiagonal())) + 1.0;
+  const MatrixXd Rq = M.topRows(nx);  // x' = Rq q
 
   StepPeak out;
   VectorXd zeta_inf = VectorXd::Zero(n);
@@ -365,7 +391,7 @@ StepPeak specs_detail::step_peak_sampled_march(const SampledLoop& loop,
   VectorXd c((N0 + 1) * pz);
   double kY = 0.0, c_max = 0.0;
   for (int i = 0; i <= N0; ++i) {
-    const MatrixXd Zi = Zq * (M * (T * i / N0)).exp();
+    const MatrixXd Zi = Zq * held_exp(T * i / N0);
     Y.middleRows(i * pz, pz) = Zi * hp.C;
     c.segment(i * pz, pz) = Zi * p_inf;
     c_max = std::max(c_max, c.segment(i * pz, pz).norm());
@@ -373,7 +399,7 @@ StepPeak specs_detail::step_peak_sampled_march(const SampledLoop& loop,
   const MatrixXd Cr = Rq * hp.C;
   const VectorXd cr = Rq * p_inf;
   const double h0 = T / N0;
-  const double curv0 = h0 * h0 / 8.0 * g_curv * std::exp(a_norm * T);
+  const double curv0 = h0 * h0 / 8.0 * g_curv * std::exp(a_grow * T);
   const double eval_tol = 64.0 * kEps * static_cast<double>(nq + n + 10);
 
   double L = out.final_value, best_t = kInf;
@@ -398,7 +424,7 @@ StepPeak specs_detail::step_peak_sampled_march(const SampledLoop& loop,
       pick_metric(make_metrics(hp.A, "step_peak_sampled"),
                   [&](const DiscreteMetric& m) { return kappa_points(m) * (m.Lt * e0).norm(); });
   kY = kappa_points(mt);
-  const double kR = mt.kappa(Cr), kP = mt.kappa(hp.C);
+  const double kR = mt.kappa(Cr);
   const MatrixXd absA = hp.A.cwiseAbs();
 
   struct Pending {
@@ -503,36 +529,51 @@ StepPeak specs_detail::step_peak_sampled_march(const SampledLoop& loop,
   }
 
   // Periods whose bound is above the best value: re-evaluated from p[k] with N doubled, each
-  // sub-interval's curvature bounded from its own start (x' = e^{A s} x'(tau_j)).
+  // sub-interval's curvature bounded from its own start (x' = e^{A s} x'(tau_j)). The response
+  // from the march's e differs from the true one by the propagated error of e, at most
+  // (kY + curv0 kR) acc over the whole period (the march's own bound for it); the refinement's
+  // own rounding (q0, the N products by E, E's expm error taken as (nq + 10) eps ||E||_F) is
+  // carried to z by e^{M tau} (m_grow) and enters the values and the curvature terms. A refined
+  // bound above the march's is discarded: both hold.
   std::map<int, MatrixXd> E_h;
+  const double rq_norm = norm2(Rq * d_q.asDiagonal()), zd_norm = norm2(Zq * d_q.asDiagonal());
+  const double gamma = static_cast<double>(2 * nq + 12) * kEps;
+  const MatrixXd abs_hc = hp.C.cwiseAbs();
   for (const Pending& pd : pending) {
     if (pd.bound <= target()) continue;
     const VectorXd q0 = p_inf + hp.C * pd.e;
+    const double q0_round =
+        (d_inv.asDiagonal() * (p_inf.cwiseAbs() + abs_hc * pd.e.cwiseAbs())).norm();
+    const double carried = (kY + curv0 * kR) * pd.acc;
     double bound = pd.bound;
     for (int N = 2 * N0; N <= kMaxPoints && bound > target(); N *= 2) {
       const double h = T / N;
       auto it = E_h.find(N);
-      if (it == E_h.end()) it = E_h.emplace(N, (M * h).exp()).first;
+      if (it == E_h.end()) it = E_h.emplace(N, held_exp(h)).first;
       const MatrixXd& E = it->second;
-      const double local = h * h / 8.0 * g_curv * std::exp(a_norm * h);
-      // Rounding: the march's error in p, carried by e^{M tau}, and N + 1 products.
-      const double err = zq_norm * std::exp(m_norm * T) *
-                             (kP * pd.acc + static_cast<double>(N + 1) *
-                                                static_cast<double>(nq + 10) * kEps * q0.norm()) +
-                         local * norm2(Rq) * std::exp(m_norm * T) * kP * pd.acc;
+      const double e_fro = (d_inv.asDiagonal() * E.cwiseAbs() * d_q.asDiagonal()).norm();
+      const double local = h * h / 8.0 * g_curv * std::exp(a_grow * h);
       VectorXd q = q0;
       double prev = (Zq * q).norm(), worst = 0.0, top = prev;
+      double q_sum = 0.0, q_max = q.cwiseProduct(d_inv).norm();
       note(prev, static_cast<double>(pd.k) * T);
       for (int j = 0; j < N; ++j) {
         const double curv = local * (Rq * q).norm();
         q = E * q;
+        const double qd = q.cwiseProduct(d_inv).norm();
+        q_sum += qd;
+        q_max = std::max(q_max, qd);
         const double val = (Zq * q).norm();
         note(val, static_cast<double>(pd.k) * T + h * (j + 1));
         worst = std::max(worst, std::max(prev, val) + curv);
         top = std::max(top, val);
         prev = val;
       }
-      bound = worst + err;
+      // In q_D: the rounding of q0 and of each product, |fl(E q) - E q| <= gamma |E| |q|
+      // componentwise (and so gamma |E_D| |q_D| in q_D), carried by e^{M_D tau}.
+      const double dq = m_grow * gamma * (q0_round + e_fro * q_sum) * (1.0 + 1e-10);
+      const double err = (zd_norm + local * rq_norm) * dq + gamma * zd_norm * q_max + carried;
+      bound = std::min(bound, worst + err);
       // Finer points shrink only the curvature term; once the rounding bound dominates it,
       // doubling again cannot close the gap.
       if (worst - top <= err) break;

@@ -22,6 +22,7 @@
 #include "plant_models/lyapunov.h"
 #include "specs/detail/step_peak_sampled_march.h"
 #include "specs/measures_sampled.h"
+#include "tests/common/sampled_reference.h"
 
 using ccs::GeneralizedPlant;
 using ccs::SampledLoop;
@@ -113,69 +114,12 @@ std::vector<int> all(Eigen::Index k) {
   return v;
 }
 
-// q_dot = Mg q for q = [x; w; u] with w and u held: the plant between two samples.
-MatrixXd held_generator(const GeneralizedPlant& P) {
-  const Eigen::Index n = P.n_x(), nw = P.n_w(), nu = P.n_u();
-  MatrixXd Mg = MatrixXd::Zero(n + nw + nu, n + nw + nu);
-  Mg.topLeftCorner(n, n) = P.A;
-  Mg.block(0, n, n, nw) = P.B_w;
-  Mg.block(0, n + nw, n, nu) = P.B_u;
-  return Mg;
+// The brute-force reference (tests/common/sampled_reference.h) on the unscaled copy.
+ccs_test::BruteStep brute_step(const Case& c, const VectorXd& w, long periods, int sub) {
+  return ccs_test::brute_step(c.P_unscaled, c.Kd, c.T, w, periods, sub);
 }
-
-// The step response z(t) of the sampled-data loop, simulated from the definitions: per period,
-// y[k] = C_y x + D_yw w, u[k] = C_K x_K + D_K y[k], x_K <- A_K x_K + B_K y[k], and the continuous
-// plant driven by the held (w, u[k]) over `sub` sub-steps of its own matrix exponential.
-// Returns max ||z|| over the sub-step grid and the value z at each sampling instant.
-struct Brute {
-  double max_norm = 0.0;
-  std::vector<VectorXd> z_samples;
-};
-Brute brute_step(const Case& c, const VectorXd& w, long periods, int sub) {
-  const GeneralizedPlant& P = c.P_unscaled;
-  const Eigen::Index n = P.n_x(), nw = P.n_w(), nu = P.n_u();
-  const MatrixXd Mg = held_generator(P);
-  const MatrixXd E = (Mg * (c.T / sub)).exp();
-  VectorXd x = VectorXd::Zero(n), xk = VectorXd::Zero(c.Kd.n_states()), q(n + nw + nu);
-  Brute b;
-  for (long k = 0; k < periods; ++k) {
-    const VectorXd y = P.C_y * x + P.D_yw * w;
-    const VectorXd u = c.Kd.C * xk + c.Kd.D * y;
-    xk = (c.Kd.A * xk + c.Kd.B * y).eval();
-    q << x, w, u;
-    for (int j = 0; j <= sub; ++j) {
-      const VectorXd z = P.C_z * q.head(n) + P.D_zw * w + P.D_zu * u;
-      if (j == 0) b.z_samples.push_back(z);
-      b.max_norm = std::max(b.max_norm, z.norm());
-      if (j < sub) q = (E * q).eval();
-    }
-    x = q.head(n);
-  }
-  return b;
-}
-
-// ||z|| at one time t of the same simulation (its own exponential over the last part), from
-// the period that starts at floor(t/T) T -- or, with left_limit, the left limit at t, from the
-// period before.
 double brute_value_at(const Case& c, const VectorXd& w, double t, bool left_limit = false) {
-  const GeneralizedPlant& P = c.P_unscaled;
-  const Eigen::Index n = P.n_x(), nw = P.n_w(), nu = P.n_u();
-  const MatrixXd Mg = held_generator(P);
-  const MatrixXd E = (Mg * c.T).exp();
-  long periods = static_cast<long>(std::floor(t / c.T));
-  if (left_limit) --periods;
-  const double tau = t - static_cast<double>(periods) * c.T;
-  VectorXd x = VectorXd::Zero(n), xk = VectorXd::Zero(c.Kd.n_states()), q(n + nw + nu), u;
-  for (long k = 0; k <= periods; ++k) {
-    const VectorXd y = P.C_y * x + P.D_yw * w;
-    u = c.Kd.C * xk + c.Kd.D * y;
-    xk = (c.Kd.A * xk + c.Kd.B * y).eval();
-    q << x, w, u;
-    if (k == periods) break;
-    x = (E * q).head(n);
-  }
-  q = ((Mg * tau).exp() * q).eval();
-  return (P.C_z * q.head(n) + P.D_zw * w + P.D_zu * u).norm();
+  return ccs_test::brute_value_at(c.P_unscaled, c.Kd, c.T, w, t, left_limit);
 }
 
 // A double integrator x'' = b_u u + w, z = x, y = (x, x'): the paper's axis error plant.
@@ -301,7 +245,7 @@ TEST_CASE(
     CHECK((sp.time == every.time || (std::isinf(sp.time) && std::isinf(every.time))));
     CHECK(sp.periods == every.periods);
     const long periods = std::min<long>(200'000, static_cast<long>(40.0 / (1.0 - rho)) + 50);
-    const Brute b = brute_step(c, w, periods, 64);
+    const ccs_test::BruteStep b = brute_step(c, w, periods, 64);
     REQUIRE(std::isfinite(b.max_norm));
     // Certified: nothing on the reference's T/64 grid is above the bound. Attained: the
     // reference evaluated at the reported peak time gives the reported peak. Narrow: the
@@ -334,6 +278,51 @@ TEST_CASE(
                                           << ", worst step gap: " << worst_step_gap);
   CHECK(checked == 150);
   CHECK(dynamic >= 30);
+}
+
+TEST_CASE(
+    "the sampled step peak does not depend on the input's unit: with B_u times 1e2..1e7 and the "
+    "controller's output divided by it, the interval is as narrow and holds the brute-force "
+    "simulation's peak",
+    "[sampled]") {
+  // The loop is the same; only ||B|| grows, which a bound through e^{||[A B; 0 0]|| T} counted
+  // as a growth rate (a stress spec's 954 Hz LQG loop with ||B|| = 2.5e4: e^27, an upper end
+  // 300 times the attained peak).
+  std::mt19937 g(4242);
+  int checked = 0, refined = 0;
+  for (int trial = 0; checked < 60 && trial < 1000; ++trial) {
+    Case c = random_case(g);
+    const SampledLoop L0 = ccs::sampled_closed_loop(c.P, c.Kd, c.T);
+    if (!L0.stable) continue;
+    ++checked;
+    const Case c0 = c;  // the reference runs on the inputs' original unit
+    const double s = std::pow(10.0, 2.0 + 5.0 * std::uniform_real_distribution<double>(0, 1)(g));
+    c.P.B_u *= s;
+    c.P.D_zu *= s;
+    c.P_unscaled.B_u *= s;
+    c.P_unscaled.D_zu *= s;
+    c.Kd.C /= s;
+    c.Kd.D /= s;
+    const SampledLoop L = ccs::sampled_closed_loop(c.P, c.Kd, c.T);
+    REQUIRE(L.stable);
+    INFO("trial " << trial << ", n = " << c.P.n_x() << ", rho = " << L.spectral_radius
+                  << ", input scale " << s);
+    const std::vector<int> in = all(c.P.n_w()), out = all(c.P.n_z());
+    VectorXd w(c.P.n_w());
+    for (Eigen::Index i = 0; i < w.size(); ++i) w(i) = 0.5 + 0.25 * static_cast<double>(i);
+    const ccs::StepPeak sp0 = ccs::step_peak_sampled(L0, in, out, w);
+    const ccs::StepPeak sp = ccs::step_peak_sampled(L, in, out, w);
+    const long periods =
+        std::min<long>(200'000, static_cast<long>(40.0 / (1.0 - L.spectral_radius)) + 50);
+    const ccs_test::BruteStep b = brute_step(c0, w, periods, 64);
+    REQUIRE(std::isfinite(b.max_norm));
+    CHECK(sp.upper >= b.max_norm * (1.0 - 1e-12));
+    CHECK(sp.gap() <= 1e-6);
+    CHECK(std::abs(sp.peak - sp0.peak) <= 1e-8 * sp0.peak);
+    if (sp0.gap() > 1e-12) ++refined;
+  }
+  CHECK(checked == 60);
+  INFO("loops with a gap left after the march: " << refined);
 }
 
 TEST_CASE(
