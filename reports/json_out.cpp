@@ -333,6 +333,10 @@ json combined_json(const SpecFile& spec, const DesignResult& r) {
   j["combination_error"] = number(c.combination_error);
   j["feedthrough_error"] = number(c.feedthrough_error);
   j["combination_tolerance"] = number(kCombinationTol);
+  // false: the exact check failed or K*'s loop is unstable though every sample's is; the
+  // message says which, and the design claims nothing for K* (meets_all false, exit 1).
+  j["recovered_exactly"] = c.recovered_exactly;
+  j["recovery_message"] = c.recovery_message;
   j["sample_time"] = number(c.sample_time);
   return j;
 }

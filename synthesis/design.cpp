@@ -866,8 +866,8 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
   StateSpace K_recovered;
   bool kstar_recovered = false;  // K* is already that realization (no fallback left)
   // Forms the continuous K* and its loop: from the recovered realization reduced, or with
-  // recovered = true from the one the last call recovered, balanced. False (sampled domain
-  // only; the continuous domain throws) where the loop is not internally stable.
+  // recovered = true from the one the last call recovered, balanced. False where the loop is
+  // not internally stable.
   const auto form_continuous_kstar = [&](bool recovered) -> bool {
     if (!recovered) {
       std::vector<StateSpace> Ks;
@@ -892,14 +892,7 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
         result.notes.push_back("minimal_realization changed the closed loop; K* is kept unreduced");
       }
     }
-    if (!cmb.loop.internally_stable) {
-      if (sampled_domain) return false;
-      throw NumericalError(fmt::format(
-          "K* recovery: {}, although every combined sample is stable; the R-parameterization "
-          "round trip lost accuracy",
-          cmb.loop.message));
-    }
-    return true;
+    return cmb.loop.internally_stable;
   };
   const auto recovered_note = [](const StateSpace& K, const std::string& why,
                                  bool counterpart = false) {
@@ -934,19 +927,6 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     return true;
   };
 
-  // In the continuous domain the exact check runs in the pool below; a step before it that
-  // fails on a K* that would fail the check reports the check's failure, as the serial order
-  // (check first) would.
-  const auto check_first = [&](auto&& step) {
-    try {
-      return step();
-    } catch (const std::exception&) {
-      if (!sampled_domain)
-        if (const std::string msg = check_combination(); !msg.empty()) throw NumericalError(msg);
-      throw;
-    }
-  };
-
   std::optional<SampledLoop> designed_loop;  // sampled domain: the loop K* was designed for
   if (sampled_domain) {
     const GeneralizedPlant Pd = discretized_plant(P, T);
@@ -974,11 +954,13 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
             "minimal_realization changed the sampled loop; K* is kept unreduced");
       }
     }
-    if (!sl.stable)
-      throw NumericalError(fmt::format(
-          "K* recovery (sampled domain): {}, although every combined sample's sampled loop is "
-          "stable; the R-parameterization round trip lost accuracy",
-          sl.message));
+    if (!sl.stable) {
+      cmb.recovered_exactly = false;
+      cmb.recovery_message = fmt::format(
+          "K*'s sampled loop is not stable although every combined sample's is ({}): the "
+          "R-parameterization round trip lost accuracy on this mix",
+          sl.message);
+    }
     // The exact check in discrete time: both the sampled closed loop w -> z and the held vector
     // p = [x; w; u] that the inter-sample measures start from are the convex mix. The message
     // of a failed check, empty if it holds.
@@ -996,18 +978,34 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
           "(relative, on the unit circle; D terms {:.3g}), above the tolerance {:.0e}",
           cmb.sampled_combination_error, d, kCombinationTol);
     };
-    std::string failed = check_sampled(sl);
+    std::string failed = sl.stable ? check_sampled(sl) : std::string();
     if (!failed.empty() && !recovered) {
+      const StateSpace reduced = cmb.K_star_discrete;
+      const double reduced_error = std::max(cmb.sampled_combination_error, cmb.feedthrough_error);
       SampledLoop unreduced = form(true);
-      if (unreduced.stable && check_sampled(unreduced).empty()) {
+      const std::string unreduced_failed =
+          unreduced.stable ? check_sampled(unreduced) : std::string("unstable");
+      if (unreduced_failed.empty()) {
         result.notes.push_back(recovered_note(cmb.K_star_discrete,
                                               fmt::format("the exact check failed ({})", failed)));
         cmb.recovered_realization = true;
         sl = std::move(unreduced);
         failed.clear();
+      } else if (unreduced.stable &&
+                 std::max(cmb.sampled_combination_error, cmb.feedthrough_error) < reduced_error) {
+        // Neither meets the check: K* is the realization closer to the mix.
+        cmb.recovered_realization = true;
+        sl = std::move(unreduced);
+        failed = unreduced_failed;
+      } else {
+        cmb.K_star_discrete = reduced;
+        failed = check_sampled(sl);  // the fields back to the reduced realization's
       }
     }
-    if (!failed.empty()) throw NumericalError(failed);
+    if (!failed.empty()) {
+      cmb.recovered_exactly = false;
+      cmb.recovery_message = failed;
+    }
     cmb.combination_error = cmb.sampled_combination_error;
     designed_loop = std::move(sl);
     cmb.is_static = cmb.K_star_discrete.is_static();
@@ -1036,10 +1034,25 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
       cmb.K_star = StateSpace{};
       cmb.loop = ClosedLoop{};
     }
-  } else {
-    continuous_kstar(false);  // checked below, beside the spec evaluations
+  } else if (!continuous_kstar(false)) {  // checked below, beside the spec evaluations
+    // Every combined sample's loop is stable, so the mix's is (Eq. 52); K*'s is not only where
+    // the round trip through Eqs. (48)-(53) lost accuracy. K* is then reported with the reason
+    // and no values on its continuous loop; nothing is claimed for it.
+    cmb.recovered_exactly = false;
+    cmb.recovery_message = fmt::format(
+        "K*'s closed loop is not internally stable although every combined sample's is ({}): "
+        "the R-parameterization round trip lost accuracy on this mix",
+        cmb.loop.message);
     cmb.is_static = cmb.K_star.is_static();
-    cmb.poles = check_first([&] { return poles(cmb.K_star); });
+    cmb.poles = poles(cmb.K_star);
+    try {
+      cmb.dc_gain = dc_gain(cmb.K_star);
+    } catch (const NumericalError&) {
+      cmb.dc_gain.reset();
+    }
+  } else {
+    cmb.is_static = cmb.K_star.is_static();
+    cmb.poles = poles(cmb.K_star);
     try {
       cmb.dc_gain = dc_gain(cmb.K_star);
     } catch (const NumericalError&) {
@@ -1071,8 +1084,7 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     cmb.K_star_discrete = discretize_zoh(cmb.K_star, T);
     return sampled_closed_loop(P, cmb.K_star_discrete, T);
   };
-  SampledLoop sampled_loop =
-      designed_loop ? std::move(*designed_loop) : check_first(discretized_kstar_loop);
+  SampledLoop sampled_loop = designed_loop ? std::move(*designed_loop) : discretized_kstar_loop();
   // The project's stability rule (plant_models/stability.h), in its discrete form: a loop
   // within the damping margin of the unit circle is marginal, not stable. Its values are
   // cleared for the spec tasks below to fill.
@@ -1182,7 +1194,7 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
   const auto spec_task = [&](std::size_t task) {
     const std::size_t k = task % n_specs;
     if (task < n_specs) {
-      if (!cmb.has_continuous) return;
+      if (!cmb.has_continuous || !cmb.loop.internally_stable) return;
       try {
         const std::optional<SpecValue> kept = vertex_value(false, k);
         const SpecValue v = kept ? *kept : evaluate_spec(spec.specs[k], cmb.loop.H);
@@ -1230,7 +1242,7 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
         if (task == 0) {
           // Thrown, not returned, so that the check's failure comes before any spec's, sweep's
           // or boundary's.
-          if (!sampled_domain)
+          if (!sampled_domain && cmb.loop.internally_stable)
             if (const std::string msg = check_combination(); !msg.empty())
               throw NumericalError(msg);
         } else if (task < first_rate) {
@@ -1334,6 +1346,17 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
       task_errors = first_errors;
     }
   }
+  // A failed exact check (after the fallback above) is a result: K* is reported as not
+  // recovered exactly, with its own values, and the design claims nothing for it.
+  if (task_errors[0]) {
+    try {
+      std::rethrow_exception(task_errors[0]);
+    } catch (const NumericalError& e) {
+      cmb.recovered_exactly = false;
+      cmb.recovery_message = e.what();
+      task_errors[0] = nullptr;
+    }
+  }
   for (const auto& e : task_errors)
     if (e) std::rethrow_exception(e);
   for (auto& note : spec_notes)
@@ -1357,7 +1380,7 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
     }
   }
   if (!sweep) cmb.min_stable_rate_hz = kNaN;
-  if (!sampled_ok)
+  if (!sampled_ok && cmb.recovered_exactly)
     result.notes.push_back(fmt::format(
         "K* is too fast for the servo rate: the sampled loop (plant by zero-order hold at {} Hz, "
         "K* discretized the same way) has spectral radius {:.4g} >= 1, so the exported gains "
@@ -1365,6 +1388,26 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
         "or use slower samples.",
         spec.servo_rate_hz, cmb.sampled_spectral_radius));
   result.meets_all = sampled_domain ? cmb.sampled_meets_all : cmb.meets_all && sampled_ok;
+  if (!cmb.recovered_exactly) {
+    // K* is not the LP's combination to kCombinationTol, so neither the LP bound nor the
+    // pipeline's claim carries over to it. Its own values stay in the report (exactly
+    // evaluated, as for any controller), for the designer to judge; the exit code is 1.
+    const bool own_meets = sampled_domain ? cmb.sampled_meets_all : cmb.meets_all && sampled_ok;
+    result.meets_all = false;
+    result.verdict = fmt::format(
+        "No design is claimed: K* could not be recovered exactly ({}). The values shown for K* "
+        "are its own closed loop's, exactly evaluated; {}.",
+        cmb.recovery_message,
+        own_meets ? "on them it meets every spec, but it is not the convex combination the LP "
+                    "chose"
+                  : "it is not the convex combination the LP chose");
+    result.notes.push_back(
+        "K* recovery: the identity H(P, K*) = sum lambda_j H_j (Eq. 52) is checked to 1e-9 "
+        "relative on every design; here it failed. Samples of very different scales (weights "
+        "or gains many decades apart) make the round trip through Eqs. (48)-(53) lose accuracy: "
+        "leaving one out or rescaling the plant's channels may let K* be recovered.");
+    return result;
+  }
 
   // The specs not met, each with its value; a value that could not be certified (NaN: it
   // counts as not met, and the notes say why) is named as such, not as "nan > max". With

@@ -97,6 +97,13 @@ struct CombinedResult {
   Eigen::VectorXcd poles;                  // poles of K*
   std::optional<Eigen::MatrixXd> dc_gain;  // absent when K* has a pole at s = 0
   ClosedLoop loop;                         // (P, K*)
+  // K* met the exact check H(P, K*) = sum lambda_j H_j (kCombinationTol, in the design's
+  // domain) on a stable loop. False where the R-parameterization round trip lost more than
+  // that on a badly conditioned mix, or gave an unstable loop: K* is then the realization it
+  // gave (the closer of the two in the sampled domain), with its own values where its loop is
+  // stable, DesignResult::meets_all is false and recovery_message says why.
+  bool recovered_exactly = true;
+  std::string recovery_message;
   double combination_error = 0.0;  // ||H(P,K*) - sum lambda_j H_j||_2 / ||sum lambda_j H_j||_2
   double feedthrough_error = 0.0;  // the same for the D terms (max abs entry, relative)
   // K* as it runs at the servo rate: the ZOH discretization of K_star (continuous domain), or

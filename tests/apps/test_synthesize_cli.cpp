@@ -184,6 +184,25 @@ TEST_CASE("the same spec, verification included, gives a byte-identical design.j
   CHECK_THAT(slurp(d / "a" / "report.md"), Catch::Contains("## Nonlinear verification"));
 }
 
+TEST_CASE(
+    "a K* that misses the exact recovery check gives exit 1 and a report that says so, not exit "
+    "3 with nothing written") {
+  const fs::path d = scratch("kstar_inexact");
+  const Run r =
+      run(std::string(CCS_SOURCE_DIR) +
+              "/tests/synthesis/data/kstar_recovery_inexact_sampled.toml --no-verify -o " +
+              (d / "out").string(),
+          d);
+  CHECK(r.code == 1);
+  const auto j = nlohmann::json::parse(slurp(d / "out" / "design.json"));
+  CHECK_FALSE(j["meets_all"].get<bool>());
+  CHECK_FALSE(j["combined"]["recovered_exactly"].get<bool>());
+  CHECK_THAT(j["combined"]["recovery_message"].get<std::string>(),
+             Catch::Contains("above the tolerance 1e-09"));
+  CHECK_THAT(slurp(d / "out" / "report.md"), Catch::Contains("K* could not be recovered exactly"));
+  CHECK(fs::exists(d / "out" / "gains.json"));
+}
+
 TEST_CASE("a verification that fails its own limit makes the exit code 1 and the report says so") {
   const fs::path d = scratch("verification_limit");
   {
