@@ -87,7 +87,7 @@ std::string fmt_complex(std::complex<double> z) {
 // input does not act; Qh is computed, so it is scaled as a whole, not row by row, which
 // would lift its rounding in the unweighted directions.
 void check_stabilizable_detectable(const MatrixXd& A, const MatrixXd& B_in, const MatrixXd& Ahat,
-                                   const MatrixXd& Qh_in) {
+                                   const MatrixXd& Qh_in, CareRole role) {
   const Index n = A.rows();
   const Index m = B_in.cols();
   MatrixXd B = B_in;
@@ -107,6 +107,13 @@ void check_stabilizable_detectable(const MatrixXd& A, const MatrixXd& B_in, cons
       M.leftCols(n) = A.cast<std::complex<double>>() - l * Eigen::MatrixXcd::Identity(n, n);
       M.rightCols(m) = B.cast<std::complex<double>>();
       if (min_singular_value(M) <= kPbhTol * scale) {
+        if (role == CareRole::kFilter)  // A, B here are the dual's A^T, C_y^T
+          throw InputError(fmt::format(
+              "solve_care: (C_y, A) is not detectable: the mode at lambda = {} (Re >= 0, or "
+              "within the stability margin of plant_models/stability.h) is unobservable from "
+              "the measurements y (PBH rank test), so no estimator can track it; measure it "
+              "(a row of C_y that sees the mode)",
+              fmt_complex(l)));
         throw InputError(fmt::format(
             "solve_care: (A, B) is not stabilizable: the mode at lambda = {} (Re >= 0, or within "
             "the stability margin of plant_models/stability.h) is "
@@ -123,6 +130,14 @@ void check_stabilizable_detectable(const MatrixXd& A, const MatrixXd& B_in, cons
       M.topRows(n) = Ahat.cast<std::complex<double>>() - l * Eigen::MatrixXcd::Identity(n, n);
       M.bottomRows(n) = Qh.cast<std::complex<double>>();
       if (scale == 0.0 || min_singular_value(M) <= kPbhTol * scale) {
+        if (role == CareRole::kFilter)  // Q here is the dual's B_w W B_w^T
+          throw InputError(fmt::format(
+              "solve_care: (A, B_w W^1/2) is not stabilizable: the mode at lambda = {} (Re >= "
+              "0, or within the stability margin of plant_models/stability.h) is not reached by "
+              "the process noise B_w W B_w^T (PBH rank test), so the Kalman filter would not "
+              "correct it and its error would not decay; give that mode process noise (the "
+              "LQG sample's w intensity, or a column of B_w that drives it)",
+              fmt_complex(l)));
         throw InputError(fmt::format(
             "solve_care: (Q, A) is not detectable: the mode at lambda = {} (Re >= 0, or within "
             "the stability margin of plant_models/stability.h) is "
@@ -223,7 +238,7 @@ double relative_residual(const MatrixXd& A, const MatrixXd& Q, const MatrixXd& R
 }  // namespace
 
 CareSolution solve_care(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q_in,
-                        const MatrixXd& R_in, const MatrixXd& N) {
+                        const MatrixXd& R_in, const MatrixXd& N, CareRole role) {
   const Index n = A.rows();
   if (A.cols() != n) {
     throw InputError(
@@ -285,7 +300,7 @@ CareSolution solve_care(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q_
     Qh = es.eigenvectors() * es.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal() *
          es.eigenvectors().transpose();
   }
-  check_stabilizable_detectable(A, B, Ahat, Qh);
+  check_stabilizable_detectable(A, B, Ahat, Qh, role);
 
   // A problem that decouples exactly (detail::riccati_parts: e.g. the three axes of the
   // Frenet-frame error plant under diagonal weights) is solved part by part, so that P and K are
@@ -293,9 +308,10 @@ CareSolution solve_care(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q_
   // eigenvalues coincide (two identical axes) and leaves couplings of rounding size (~1e-22 against
   // gains of 1e8), which the loops built from K then carry: the measures (specs/hinf_norm.h) and
   // minimal realizations can no longer split them by axis.
-  const auto solve_part = [](const MatrixXd& Ap, const MatrixXd& Bp, const MatrixXd& Qp,
-                             const MatrixXd& Rp,
-                             const MatrixXd& Np) { return solve_care(Ap, Bp, Qp, Rp, Np); };
+  const auto solve_part = [role](const MatrixXd& Ap, const MatrixXd& Bp, const MatrixXd& Qp,
+                                 const MatrixXd& Rp, const MatrixXd& Np) {
+    return solve_care(Ap, Bp, Qp, Rp, Np, role);
+  };
   const auto accept = [&](CareSolution& sol) {
     sol.relative_residual = relative_residual(A, Q, R, sol.P, sol.K);
     sol.closed_loop_poles = (A - B * sol.K).eigenvalues();

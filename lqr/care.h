@@ -42,10 +42,16 @@ struct CareSolution {
 [[nodiscard]] CareSolution solve_care(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B,
                                       const Eigen::MatrixXd& Q, const Eigen::MatrixXd& R);
 
+/// Whose Riccati equation solve_care solves, for the words of its refusals only: kControl an
+/// LQR's; kFilter a Kalman filter's, given as the control equation of the dual system
+/// (A^T, C^T, B_w W B_w^T, V), whose "not stabilizable" is a mode the measurements do not see
+/// and whose "not detectable" is a mode the process noise does not reach.
+enum class CareRole { kControl, kFilter };
+
 /// As above with the cross term N (n x m).
 [[nodiscard]] CareSolution solve_care(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B,
                                       const Eigen::MatrixXd& Q, const Eigen::MatrixXd& R,
-                                      const Eigen::MatrixXd& N);
+                                      const Eigen::MatrixXd& N, CareRole role = CareRole::kControl);
 
 /// Relative residual accepted by solve_care (measured as in CareSolution::relative_residual).
 /// Newton refinement reaches O(n eps) on well-posed problems; 1e-10 flags genuine trouble.

@@ -35,7 +35,8 @@ LqgSolution lqg(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B_w, const Eige
   // The filter equation is the control one of the dual system (A^T, C_y^T).
   const Eigen::MatrixXd BWB = B_w * W * B_w.transpose();
   s.filter = named("LQG Kalman filter (filter Riccati equation)", [&] {
-    return solve_care(A.transpose(), C_y.transpose(), 0.5 * (BWB + BWB.transpose()), V);
+    return solve_care(A.transpose(), C_y.transpose(), 0.5 * (BWB + BWB.transpose()), V,
+                      Eigen::MatrixXd::Zero(n, C_y.rows()), CareRole::kFilter);
   });
   const Eigen::MatrixXd& F = s.control.K;
   s.L = s.filter.K.transpose();

@@ -156,5 +156,25 @@ TEST_CASE("LQG refuses an undetectable measurement and names the filter equation
   CHECK_THROWS_WITH(
       lqg(A, B, B, C, MatrixXd::Zero(1, 1), MatrixXd::Identity(2, 2), MatrixXd::Identity(1, 1),
           MatrixXd::Identity(1, 1), MatrixXd::Identity(1, 1)),
-      Catch::Contains("Kalman filter"));
+      Catch::Contains("Kalman filter") && Catch::Contains("(C_y, A) is not detectable") &&
+          Catch::Contains("lambda = 2") && Catch::Contains("measurements y"));
+}
+
+TEST_CASE(
+    "LQG refuses process noise that does not reach an unstable mode, in the filter's words, not "
+    "the control equation's",
+    "[lqr][lqg]") {
+  // w drives only x1 of two decoupled unstable modes; u and y see both. The filter equation is
+  // the control one of the dual system, whose "state weight" is B_w W B_w^T: its refusal must
+  // name the process noise, not ask for a positive (control) weight.
+  MatrixXd A(2, 2), B_w(2, 1), B_u(2, 1), C(1, 2);
+  A << 1.0, 0.0, 0.0, 2.0;
+  B_w << 1.0, 0.0;
+  B_u << 1.0, 1.0;
+  C << 1.0, 1.0;
+  CHECK_THROWS_WITH(
+      lqg(A, B_w, B_u, C, MatrixXd::Zero(1, 1), MatrixXd::Identity(2, 2), MatrixXd::Identity(1, 1),
+          MatrixXd::Identity(1, 1), MatrixXd::Identity(1, 1)),
+      Catch::Contains("Kalman filter") && Catch::Contains("lambda = 2") &&
+          Catch::Contains("process noise") && !Catch::Contains("positive weight"));
 }
