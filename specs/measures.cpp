@@ -575,8 +575,42 @@ StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_
   VectorXd z = z0, zn(s.n);
   double t = 0.0, acc = 0.0, ny = Du.norm();
   double unresolved_tail = 0.0;  // bound (ii) where the march stopped at its error floor
+  // Restarts: z(t) = e^{At} z0 taken afresh (accurate_exp, one product), whose error bound is
+  // one step's from z0 instead of the sum of every step's so far. On a stiff loop the march's
+  // steps stay short (its curvature bound carries ||A^2||_P times that sum) and the sum grows
+  // with them: a random stress loop (poles -2.5e4 .. -0.06) took 3e6 steps to t = 52 s, where
+  // the sum reached the state and the march stopped at its error floor with an upper end 15.7
+  // times the peak (now 5e-11 above it, in 210 restarts and 1.2 s instead of 12 s). A restart
+  // is tried where the sum's share of the next interval's bound, kC acc, is above a tenth of
+  // that interval's margin to the target (an interval it would keep from settling) and has
+  // grown fourfold since the last restart (at most 256 of them, each a matrix exponential), and
+  // kept where its bound is below half the sum.
+  double acc_restarted = 0.0;
+  int restarts = 0;
+  const double z0P = norm_P(z0);
   for (long k = 0;; ++k) {
-    const double zP = norm_P(z);
+    double zP = norm_P(z);
+    if (kC * acc > 0.1 * (target() - ny) && acc > 4.0 * acc_restarted && restarts < 256 &&
+        t > 0.0) {
+      ++restarts;
+      const DD Et = accurate_exp(s.A, t);
+      if (Et.hi.allFinite()) {
+        const double sq = std::max(0.0, std::log2(std::max(1.0, (s.A * t).norm())));
+        // steps.step_error's model for one step of length t from z0: the product's rounding
+        // and e^{At}'s (its rounding to double and the approximant's), mapped into the metric.
+        const double err =
+            kEps * (static_cast<double>(s.n) + 10.0 + sq) * Et.hi.norm() * mt.cond_sqrt * z0P;
+        if (err < 0.5 * acc) {
+          buf_n.noalias() = Et.hi * z0;
+          buf_n.noalias() += Et.lo * z0;
+          z = buf_n;
+          acc = err;
+          ny = output_norm(z);
+          zP = norm_P(z);
+        }
+      }
+      acc_restarted = acc;
+    }
     if (out.final_value + kC * (zP + acc) <= target()) break;  // (ii): nothing later can beat L
     // The state is below its own propagation error: marching on cannot bring (ii) closer to L
     // (the error floor, not rel_tol, decides the gap). (ii) bounds every later t here, with

@@ -9,7 +9,9 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <fstream>
 #include <random>
+#include <string>
 #include <unsupported/Eigen/MatrixFunctions>
 
 #include "coupled_stiff.h"
@@ -434,4 +436,33 @@ TEST_CASE(
   CHECK(p.peak == Approx(0.0120332).epsilon(1e-5));
   CHECK(p.upper <= p.peak * (1.0 + 1e-4));
   CHECK(brute_step_peak(H, VectorXd::Ones(1), 20.0, 1e-4) <= p.upper);
+}
+
+TEST_CASE(
+    "step_peak on a stiff coupled 14-state loop restarts its march from e^{At} z0 and bounds "
+    "the peak within 1e-6 (was 15.7 times above it)",
+    "[measures]") {
+  // A random stress spec's K* loop (poles -2.5e4 .. -0.06): the march's steps stay short on a
+  // stiff loop, and the sum of their propagation errors reached the state at t = 52 s after
+  // 3e6 steps. The march stopped at its error floor, (ii) there 0.185 against a peak of
+  // 0.01174 (the final value: the response rises to it).
+  std::ifstream in(std::string(CCS_SOURCE_DIR) +
+                   "/tests/specs/data/stiff_coupled_step_peak_14_states.txt");
+  REQUIRE(in);
+  std::string comment;
+  std::getline(in, comment);
+  int n = 0, m = 0, p = 0;
+  in >> n >> m >> p;
+  REQUIRE((n == 14 && m == 1 && p == 1));
+  ccs::StateSpace H{MatrixXd(n, n), MatrixXd(n, m), MatrixXd(p, n), MatrixXd(p, m)};
+  for (MatrixXd* M : {&H.A, &H.B, &H.C, &H.D})
+    for (Eigen::Index i = 0; i < M->rows(); ++i)
+      for (Eigen::Index j = 0; j < M->cols(); ++j) in >> (*M)(i, j);
+  REQUIRE(in);
+  const ccs::StepPeak sp = ccs::step_peak(H);
+  INFO("peak " << sp.peak << ", upper " << sp.upper << ", final " << sp.final_value);
+  CHECK(sp.gap() <= 1e-6);
+  const double dense = brute_step_peak(H, VectorXd::Ones(1), 400.0, 1e-3);
+  CHECK(dense <= sp.upper);
+  CHECK(sp.peak >= dense * (1.0 - 1e-6));
 }

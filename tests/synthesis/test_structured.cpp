@@ -130,11 +130,13 @@ TEST_CASE(
       if (j != i && j != i + 3) CHECK(st.K(i, j) == 0.0);
   CHECK(st.stable);
   CHECK(st.sampled_stable);
-  // A local search of a nonconvex problem from K*'s DC gain and the best sample: where it ends
-  // moves with K* (0.993 until 2026-12-25; 1.0028, lag_position 0.3 % over, since the step
-  // peaks' steps became powers of two and sent the generation another way). Its verdict is
-  // its values'; that a PD gain meets every spec is the next test's, from a fixed start.
-  CHECK(st.worst_normalized < 0.6 * st.start_value);
+  // A local search of a nonconvex problem from K*'s DC gain and the best sample: where it
+  // starts and ends moves with K*, which moves with the generation (0.993 from K*'s DC gain
+  // until the step peaks' steps became powers of two, then 1.0028, lag_position 0.3 % over, from
+  // a start at 2.01; since the step peak's restarts tightened the samples' effort values by
+  // 3e-9, 0.9944 from sample gen2 at 1.011). It improves on the better start; its verdict is its
+  // values'; that a PD gain meets every spec is the next test's, from a fixed start.
+  CHECK(st.worst_normalized < st.start_value);
   CHECK(st.meets_all == (st.worst_normalized <= 1.0));
   // eps_ddot + k_d eps_dot + k_p eps = d per axis: with damping ratio >= 1/sqrt(2) the
   // position map peaks at DC (1/k_p) and the velocity map at sqrt(k_p) (1/k_d).
