@@ -593,7 +593,12 @@ StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_
     if (kC * acc > 0.1 * (target() - ny) && acc > 4.0 * acc_restarted && restarts < 256 &&
         t > 0.0) {
       ++restarts;
-      const DD Et = accurate_exp(s.A, t);
+      DD Et(s.n, s.n);
+      try {
+        Et = accurate_exp(s.A, t);
+      } catch (const NumericalError&) {
+        Et.hi.setConstant(kInf);  // no restart: the march goes on as it is
+      }
       if (Et.hi.allFinite()) {
         const double sq = std::max(0.0, std::log2(std::max(1.0, (s.A * t).norm())));
         // steps.step_error's model for one step of length t from z0: the product's rounding
