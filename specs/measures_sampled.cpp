@@ -356,7 +356,7 @@ StepPeak specs_detail::step_peak_sampled_march(const SampledLoop& loop,
   // The refinement's rounding is measured in q_D = D^-1 q with D = diag(I, d), d_j = 1 /
   // (T ||B_j||): there the held inputs move x by O(1) per period, so x and the held vector are
   // commensurate whatever their units. sup over s in [0, T] of ||e^{M_D s}||, M_D = D^-1 M D:
-  // e^{M_D s} = [e^{A s}, int_0^s e^{A r} dr B d; 0, I], at most e^{a_grow T} (1 + T ||B d||)
+  // e^{M_D s} = [e^{A s}, int_0^s e^{A r} dr B d; 0, I], at most g_A (1 + T ||B d||) (g_A below)
   // + 1. Unscaled, e^{||M|| T} counted the held input's gain as a growth rate (e^27 on a
   // 954 Hz LQG loop with ||B|| = 2.5e4: a refined period's bound 300 times the peak).
   // d_j is a power of two, so that the exponentials below are taken of M_D and mapped back
@@ -374,8 +374,22 @@ StepPeak specs_detail::step_peak_sampled_march(const SampledLoop& loop,
   const auto held_exp = [&](double tau) -> MatrixXd {
     return d_q.asDiagonal() * (M_D * tau).exp() * d_inv.asDiagonal();
   };
-  const double m_grow =
-      std::exp(a_grow * T) * (1.0 + T * norm2(loop.B * d_q.tail(nq - nx).asDiagonal())) + 1.0;
+  // sup over s in [0, T] of ||e^{A s}||, at most e^{a_grow T}; where that is large, on a grid of
+  // kGrowthGrid steps instead: ||e^{A s}|| <= ||e^{A s_k}|| e^{a_grow (s - s_k)} between grid
+  // points. A plant that is far from normal has mu(A) far above its decay: a stress loop's
+  // (modes to 1352 rad/s at T = 9 ms) mu(A) T = 23.3 made every curvature term 1e10 times its
+  // size and the step peak's upper end 2.8 times the peak.
+  double g_A = std::exp(a_grow * T);
+  if (a_grow * T > 0.05 && nx > 0) {
+    constexpr int kGrowthGrid = 64;
+    double grid_max = 1.0;
+    for (int k = 1; k <= kGrowthGrid; ++k)
+      grid_max = std::max(grid_max, norm2((loop.A * (T * k / kGrowthGrid)).exp()));
+    // The exponentials' own error, a few ulps of their norm (accurate_exp's reasoning), is
+    // covered by the rounding-up factor.
+    g_A = std::min(g_A, grid_max * std::exp(a_grow * T / kGrowthGrid) * (1.0 + 1e-8));
+  }
+  const double m_grow = g_A * (1.0 + T * norm2(loop.B * d_q.tail(nq - nx).asDiagonal())) + 1.0;
   const MatrixXd Rq = M.topRows(nx);  // x' = Rq q
 
   StepPeak out;
@@ -399,7 +413,7 @@ StepPeak specs_detail::step_peak_sampled_march(const SampledLoop& loop,
   const MatrixXd Cr = Rq * hp.C;
   const VectorXd cr = Rq * p_inf;
   const double h0 = T / N0;
-  const double curv0 = h0 * h0 / 8.0 * g_curv * std::exp(a_grow * T);
+  const double curv0 = h0 * h0 / 8.0 * g_curv * g_A;
   const double eval_tol = 64.0 * kEps * static_cast<double>(nq + n + 10);
 
   double L = out.final_value, best_t = kInf;
@@ -552,7 +566,7 @@ StepPeak specs_detail::step_peak_sampled_march(const SampledLoop& loop,
       if (it == E_h.end()) it = E_h.emplace(N, held_exp(h)).first;
       const MatrixXd& E = it->second;
       const double e_fro = (d_inv.asDiagonal() * E.cwiseAbs() * d_q.asDiagonal()).norm();
-      const double local = h * h / 8.0 * g_curv * std::exp(a_grow * h);
+      const double local = h * h / 8.0 * g_curv * std::min(std::exp(a_grow * h), g_A);
       VectorXd q = q0;
       double prev = (Zq * q).norm(), worst = 0.0, top = prev;
       double q_sum = 0.0, q_max = q.cwiseProduct(d_inv).norm();

@@ -1,8 +1,9 @@
-// The sampled step peak (specs/measures_sampled.h) on two loops of the random-spec stress run
+// The sampled step peak (specs/measures_sampled.h) on three loops of the random-spec stress run
 // whose upper end was far above the attained value, a false "fails": a 73 Hz static-gain loop
 // (6 states, spectral radius 0.99995; upper 2.86e13 against 1.2124e5) and a 954 Hz LQG loop
-// (8 states, 0.99992, ||B_u|| = 3.4e6; upper 4.679 against 0.01574, a spec <= 1 called failed).
-// Both from the spec files in data/, the sample designed as the pipeline designs it, and
+// (8 states, 0.99992, ||B_u|| = 3.4e6; upper 4.679 against 0.01574, a spec <= 1 called failed),
+// and a 111 Hz LQG loop whose plant is far from normal (upper 2.8 times the peak).
+// All from the spec files in data/, the sample designed as the pipeline designs it, and
 // checked against a brute-force simulation of the sampled-data loop (tests/common/
 // sampled_reference.h) in the spec's own units.
 #include <catch2/catch.hpp>
@@ -21,7 +22,7 @@ using namespace ccs;
 
 namespace {
 
-void check_stress_spec(const std::string& file, double max_attained) {
+void check_stress_spec(const std::string& file, double max_attained, int sub = 16) {
   const SpecFile s = load_spec_file(std::string(CCS_SOURCE_DIR) + "/tests/synthesis/data/" + file);
   REQUIRE(s.controllers.size() == 1);
   REQUIRE(s.specs.size() == 1);
@@ -31,11 +32,12 @@ void check_stress_spec(const std::string& file, double max_attained) {
   const SampledLoop L = sampled_closed_loop(s.plant, Kd, T);
   REQUIRE(L.stable);
   const MeasureSpec& m = s.specs[0];
-  const StepPeak sp = step_peak_sampled(L, m.inputs, m.outputs);
+  const StepPeak sp = step_peak_sampled(L, m.inputs, m.outputs, m.input_scale);
   Eigen::VectorXd w = Eigen::VectorXd::Zero(s.plant.n_w());
-  for (const int i : m.inputs) w(i) = 1.0;
+  for (std::size_t i = 0; i < m.inputs.size(); ++i)
+    w(m.inputs[i]) = m.input_scale.size() > 0 ? m.input_scale(static_cast<Eigen::Index>(i)) : 1.0;
   const long periods = static_cast<long>(30.0 / (1.0 - L.spectral_radius));
-  const ccs_test::BruteStep b = ccs_test::brute_step(s.plant, Kd, T, w, periods, 16, m.outputs);
+  const ccs_test::BruteStep b = ccs_test::brute_step(s.plant, Kd, T, w, periods, sub, m.outputs);
   INFO(file << ": spectral radius " << L.spectral_radius << ", peak " << sp.peak
             << " at t = " << sp.time << " s, upper " << sp.upper << ", brute force " << b.max_norm);
   REQUIRE(std::isfinite(b.max_norm));
@@ -69,4 +71,14 @@ TEST_CASE(
     "a brute-force simulation's peak (was 300 times above it, a met spec called failed)",
     "[sampled]") {
   check_stress_spec("sampled_step_peak_954hz_lqg.toml", 0.01574);
+}
+
+TEST_CASE(
+    "the sampled step peak of a 111 Hz stress loop whose plant is far from normal is within 1e-6 "
+    "of a brute-force simulation's peak (was 2.8 times above it)",
+    "[sampled]") {
+  // mu(A) T = 23.3 while the plant's modes decay: e^{mu(A) T} bounded ||e^{A s}|| by 1e10 and
+  // every curvature term with it; sup ||e^{A s}|| over the period is now taken on a grid.
+  // The reference's sub-steps: 0.76 rad of the fastest mode, enough to find the peak to 1e-4.
+  check_stress_spec("sampled_step_peak_111hz_nonnormal.toml", 0.0014739, 64);
 }
