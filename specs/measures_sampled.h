@@ -48,8 +48,10 @@ namespace ccs {
 /// input_scale (empty = ones) applied from t = 0. Method: the discrete loop is marched sample
 /// by sample; inside each period z(kT + tau) is evaluated at N + 1 points tau_i = i T / N from
 /// the held vector p[k], and between two points the deviation from the chord is at most
-/// (T/N)^2 / 8 sup ||z''||, sup ||z''|| <= ||C_z A|| e^{mu(A) T} ||A x[k] + B v[k]|| (mu: the
-/// logarithmic norm, at most ||A||). Periods whose bound exceeds the best attained value are
+/// (T/N)^2 / 8 sup ||z''||, sup ||z''|| <= ||C_z A|| G ||A x[k] + B v[k]||, G >= sup over the
+/// period of ||e^{A s}||: e^{mu(A) T} (mu: the logarithmic norm, at most ||A||), or where that
+/// is above 1.05, the largest ||e^{A s_k}|| on a grid of 64 steps times e^{mu(A) T / 64} (a plant
+/// far from normal has mu(A) T far above its decay). Periods whose bound exceeds the best attained value are
 /// re-evaluated with N doubled (up to 2^16), their rounding bounded with the held inputs scaled
 /// to move x by O(1) per period, so that the interval does not depend on the inputs' units
 /// (tested with B_u times up to 1e7); the refined bound is kept only where it is lower. The march
