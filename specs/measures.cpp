@@ -258,6 +258,15 @@ using specs_detail::dd_square;
 // squaring e^{A h(jb)} in double-double level by level (accurate_exp's reasoning: the march's
 // long steps on a stiff loop would otherwise carry 2^s eps of error where its bound counts a few
 // ulps).
+// First-order bound on one propagation step z -> fl(E z) in the P metric, per unit of ||z||_P,
+// for E ~ e^{A h}: the product's rounding (n ulps of |E||z|) and E's own error (its rounding to
+// double, and Eigen's approximant at the short steps: a few ulps of ||E||, one more per
+// squaring), mapped into the metric through its condition.
+double step_error_gain(const MatrixXd& A, double h, const MatrixXd& E, double cond_sqrt) {
+  const double sq = std::max(0.0, std::log2(std::max(1.0, (A * h).norm())));
+  return kEps * (static_cast<double>(A.rows()) + 10.0 + sq) * E.norm() * cond_sqrt;
+}
+
 class DyadicSteps {
  public:
   DyadicSteps(const MatrixXd& A, double h0, const Metric& mt) : A_(A), h0_(h0), mt_(mt) {
@@ -278,11 +287,7 @@ class DyadicSteps {
       E = chain_[static_cast<std::size_t>(j - jb_)].hi;
     }
     if (!E.allFinite()) throw NumericalError("measures: the matrix exponential overflowed");
-    // First-order bound on one propagation step in the P metric: the product's rounding
-    // (n ulps of |Phi||z|) and Phi's own error (its rounding to double, and Eigen's approximant
-    // at the short steps: a few ulps of ||Phi||), mapped into the metric through its condition.
-    const double sq = std::max(0.0, std::log2(std::max(1.0, (A_ * h(j)).norm())));
-    err_[j] = kEps * (static_cast<double>(A_.rows()) + 10.0 + sq) * E.norm() * mt_.cond_sqrt;
+    err_[j] = step_error_gain(A_, h(j), E, mt_.cond_sqrt);
     return phi_.emplace(j, std::move(E)).first->second;
   }
   // Bound on the P-norm error added by one step from a state of P-norm zP.
@@ -548,8 +553,9 @@ StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_
     const double metric_bound = kC * (norm_P_of(A2, zz) + kA2 * a);
     return std::min(metric_bound, taylor_curvature(zz, a, h));
   };
-  const double scale = out.final_value + kC * norm_P(z0);  // bound (ii) at t = 0
-  if (!(scale > 0.0)) return out;                          // y = 0 for all t
+  const double z0P = norm_P(z0);
+  const double scale = out.final_value + kC * z0P;  // bound (ii) at t = 0
+  if (!(scale > 0.0)) return out;                   // y = 0 for all t
   const double h0 = dyadic_base(s);
   DyadicSteps steps(s.A, h0, mt);
 
@@ -587,7 +593,6 @@ StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_
   // kept where its bound is below half the sum.
   double acc_restarted = 0.0;
   int restarts = 0;
-  const double z0P = norm_P(z0);
   for (long k = 0;; ++k) {
     double zP = norm_P(z);
     if (kC * acc > 0.1 * (target() - ny) && acc > 4.0 * acc_restarted && restarts < 256 &&
@@ -600,11 +605,8 @@ StepPeak step_peak(const StateSpace& H, const VectorXd& input_scale, double rel_
         Et.hi.setConstant(kInf);  // no restart: the march goes on as it is
       }
       if (Et.hi.allFinite()) {
-        const double sq = std::max(0.0, std::log2(std::max(1.0, (s.A * t).norm())));
-        // steps.step_error's model for one step of length t from z0: the product's rounding
-        // and e^{At}'s (its rounding to double and the approximant's), mapped into the metric.
-        const double err =
-            kEps * (static_cast<double>(s.n) + 10.0 + sq) * Et.hi.norm() * mt.cond_sqrt * z0P;
+        // One step of length t from z0, in the march's own model of a step.
+        const double err = step_error_gain(s.A, t, Et.hi, mt.cond_sqrt) * z0P;
         if (err < 0.5 * acc) {
           buf_n.noalias() = Et.hi * z0;
           buf_n.noalias() += Et.lo * z0;

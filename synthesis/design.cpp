@@ -1034,30 +1034,26 @@ static DesignResult run_design_combination(const SpecFile& spec, const ProgressF
       cmb.K_star = StateSpace{};
       cmb.loop = ClosedLoop{};
     }
-  } else if (!continuous_kstar(false)) {  // checked below, beside the spec evaluations
-    // Every combined sample's loop is stable, so the mix's is (Eq. 52); K*'s is not only where
-    // the round trip through Eqs. (48)-(53) lost accuracy. K* is then reported with the reason
-    // and no values on its continuous loop; nothing is claimed for it.
-    cmb.recovered_exactly = false;
-    cmb.recovery_message = fmt::format(
-        "K*'s closed loop is not internally stable although every combined sample's is ({}): "
-        "the R-parameterization round trip lost accuracy on this mix",
-        cmb.loop.message);
-    cmb.is_static = cmb.K_star.is_static();
-    cmb.poles = poles(cmb.K_star);
-    try {
-      cmb.dc_gain = dc_gain(cmb.K_star);
-    } catch (const NumericalError&) {
-      cmb.dc_gain.reset();
-    }
   } else {
+    if (!continuous_kstar(false)) {  // checked below, beside the spec evaluations
+      // Every combined sample's loop is stable, so the mix's is (Eq. 52); K*'s is not only
+      // where the round trip through Eqs. (48)-(53) lost accuracy. K* is then reported with the
+      // reason and no values on its continuous loop; nothing is claimed for it.
+      cmb.recovered_exactly = false;
+      cmb.recovery_message = fmt::format(
+          "K*'s closed loop is not internally stable although every combined sample's is ({}): "
+          "the R-parameterization round trip lost accuracy on this mix",
+          cmb.loop.message);
+    }
     cmb.is_static = cmb.K_star.is_static();
     cmb.poles = poles(cmb.K_star);
     try {
       cmb.dc_gain = dc_gain(cmb.K_star);
     } catch (const NumericalError&) {
       cmb.dc_gain.reset();
-      result.notes.push_back("K* has a pole at s = 0 (integral action); its DC gain is infinite.");
+      if (cmb.recovered_exactly)
+        result.notes.push_back(
+            "K* has a pole at s = 0 (integral action); its DC gain is infinite.");
     }
   }
 

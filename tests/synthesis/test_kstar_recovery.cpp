@@ -20,6 +20,14 @@ DesignResult design_of(const std::string& file) {
   return run_design(load_spec_file(std::string(CCS_SOURCE_DIR) + "/tests/synthesis/data/" + file));
 }
 
+// What every unrecovered K* reports: the flag, the check's message, and no claim.
+void check_nothing_claimed(const DesignResult& r, const std::string& message_part) {
+  CHECK_FALSE(r.combined.recovered_exactly);
+  CHECK_THAT(r.combined.recovery_message, Catch::Contains(message_part));
+  CHECK_FALSE(r.meets_all);
+  CHECK_THAT(r.verdict, Catch::StartsWith("No design is claimed: K* could not be recovered"));
+}
+
 }  // namespace
 
 TEST_CASE(
@@ -30,10 +38,7 @@ TEST_CASE(
   const CombinedResult& c = r.combined;
   // The premise: the identity fails (if a better recovery meets it, this case needs another).
   REQUIRE(c.combination_error > kCombinationTol);
-  CHECK_FALSE(c.recovered_exactly);
-  CHECK_THAT(c.recovery_message, Catch::Contains("differs from sum lambda_j H_j"));
-  CHECK_FALSE(r.meets_all);
-  CHECK_THAT(r.verdict, Catch::StartsWith("No design is claimed: K* could not be recovered"));
+  check_nothing_claimed(r, "differs from sum lambda_j H_j");
   // K* is there, stable, and evaluated as any controller is (its H-infinity norm does not
   // certify on this loop: not certified, not met; its H2 norm does).
   REQUIRE(c.loop.internally_stable);
@@ -53,10 +58,7 @@ TEST_CASE(
   const DesignResult r = design_of("kstar_recovery_inexact_sampled.toml");
   const CombinedResult& c = r.combined;
   REQUIRE(c.sampled_combination_error > kCombinationTol);
-  CHECK_FALSE(c.recovered_exactly);
-  CHECK_THAT(c.recovery_message, Catch::Contains("(sampled domain)"));
-  CHECK_FALSE(r.meets_all);
-  CHECK_THAT(r.verdict, Catch::StartsWith("No design is claimed: K* could not be recovered"));
+  check_nothing_claimed(r, "(sampled domain)");
   REQUIRE(c.sampled_stable);
   for (std::size_t k = 0; k < c.sampled.size(); ++k) CHECK(std::isfinite(c.sampled[k]));
 }
